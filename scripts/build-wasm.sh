@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Builds pkg/ (the wasm module + its JS glue) for the web page.
+#   1. rustup target wasm32-unknown-unknown, wasm-bindgen-cli (pinned to Cargo.toml's wasm-bindgen),
+#      npm packages (binaryen's wasm-opt) — each installed only if missing;
+#   2. cargo build --release --target wasm32-unknown-unknown --lib  (SIMD128 via .cargo/config.toml);
+#   3. wasm-bindgen --target web --out-dir pkg;
+#   4. wasm-opt -O3 (npm binaryen; Debian's is too old for this output).
+# Honours CARGO_TARGET_DIR. Prints the .wasm sizes (raw and gzip).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+WBG_VERSION=0.2.130
+export PATH="$HOME/.cargo/bin:$PATH"
+
+log() { printf '\033[1m[build-wasm]\033[0m %s\n' "$*" >&2; }
+
+if ! rustup target list --installed 2>/dev/null | grep -qx wasm32-unknown-unknown; then
+  log "adding rust target wasm32-unknown-unknown"
+  rustup target add wasm32-unknown-unknown
+fi
+
+if ! command -v wasm-bindgen >/dev/null 2>&1 || [[ "$(wasm-bindgen --version 2>/dev/null)" != *"$WBG_VERSION"* ]]; then
+  log "installing wasm-bindgen-cli $WBG_VERSION (a few minutes, once)"
+  cargo install wasm-bindgen-cli --version "$WBG_VERSION" --locked \
+    || cargo install wasm-bindgen-cli --version "$WBG_VERSION"
+fi
+
+if [[ ! -x node_modules/.bin/wasm-opt ]]; then
+  log "installing npm dev dependencies (binaryen, playwright-core)"
+  if [[ -f package-lock.json ]]; then npm ci --no-audit --no-fund; else npm install --no-audit --no-fund; fi
+fi
+
+TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
+log "cargo build --release --target wasm32-unknown-unknown --lib"
+cargo build --release --target wasm32-unknown-unknown --lib
+RAW="$TARGET_DIR/wasm32-unknown-unknown/release/spheremosaic.wasm"
+[[ -f "$RAW" ]] || { echo "build-wasm: $RAW not found" >&2; exit 1; }
+
+log "wasm-bindgen --target web --out-dir pkg"
+rm -rf pkg
+wasm-bindgen --target web --out-dir pkg "$RAW"
+
+log "wasm-opt -O3 (binaryen $(node_modules/.bin/wasm-opt --version | awk '{print $3}'))"
+WASM=pkg/spheremosaic_bg.wasm
+node_modules/.bin/wasm-opt -O3 \
+  --enable-simd --enable-bulk-memory --enable-nontrapping-float-to-int \
+  --enable-sign-ext --enable-mutable-globals --enable-multivalue --enable-reference-types \
+  "$WASM" -o "$WASM.opt"
+mv "$WASM.opt" "$WASM"
+
+raw=$(stat -c %s "$WASM")
+gz=$(gzip -9 -c "$WASM" | wc -c)
+log "pkg/ ready: $WASM $((raw / 1024)) KiB, gzip -9 $((gz / 1024)) KiB"

@@ -1,0 +1,703 @@
+// spheremosaic page: photos in, capture grid, stitch in a Web Worker, spherical viewer out.
+//
+// Automation hooks (for tests and scripts):
+//   document.body.dataset.state ∈ idle | loading | ready | aligning | rendering | done | error
+//   window.spheremosaic.setGrid(rowsText, hfovDeg)  same grammar as the CLI's --grid; throws on bad text
+//   window.spheremosaic.stitch()                     Promise → cameras object (rejects with an Error)
+//   window.spheremosaic.result                       cameras object (cameras.json) after 'done', else null
+//   window.spheremosaic.error                        message after 'error', else null
+//   extras: loadSample(), cancel(), timings, images (names in order), truth (for the sample), version
+
+import { parseExif, hfovFromExif } from './exif.js';
+import {
+  parseGrid, formatGrid, gridCount, presetRows, gridPoses, mulVec, rayToLonLat, relativeRotationError,
+} from './grid.js';
+import { SphereViewer, downscale } from './viewer.js';
+
+const $ = (id) => document.getElementById(id);
+const el = {
+  drop: $('drop'), files: $('files'), sample: $('sample'), thumbs: $('thumbs'), count: $('photo-count'),
+  preset: $('preset'), grid: $('grid'), hfov: $('hfov'), hfovSource: $('hfov-source'),
+  rows: $('grid-rows').querySelector('tbody'), addRow: $('add-row'), gridSummary: $('grid-summary'),
+  preview: $('grid-preview'), alignMax: $('align-max'), panoWidth: $('pano-width'),
+  stitch: $('stitch'), cancel: $('cancel'), progress: $('progress'), status: $('status'), error: $('error'),
+  viewer: $('viewer'), fullscreen: $('fullscreen'), flat: $('flat'),
+  dlJpeg: $('dl-jpeg'), dlPng: $('dl-png'), dlJson: $('dl-json'), info: $('result-info'),
+};
+
+// Total pixels kept for the final render (RGBA bytes = 4×): enough for 28 × 12 MP photos at ~1/4.
+const RENDER_PIXEL_BUDGET = 48e6;
+const MAX_PANO_WIDTH = 8192;
+
+const app = {
+  state: 'idle',
+  images: [], // {id, name, width, height, bitmap, exif, hfov}
+  nextId: 1,
+  hfovFromUser: false,
+  truth: null, // cameras object of the sample's truth
+  result: null,
+  error: null,
+  timings: null,
+  version: null,
+  pending: null, // {resolve, reject} of the running stitch()
+  sampleWaiter: null,
+};
+
+// ---------------------------------------------------------------- state, errors, status
+function setState(s) {
+  app.state = s;
+  document.body.dataset.state = s;
+  const busy = s === 'loading' || s === 'aligning' || s === 'rendering';
+  el.stitch.disabled = busy || app.images.length === 0;
+  el.cancel.disabled = !(s === 'aligning' || s === 'rendering');
+  el.sample.disabled = busy;
+  el.files.disabled = busy;
+}
+
+function showError(msg) {
+  app.error = msg;
+  el.error.textContent = msg;
+  el.error.hidden = false;
+  setState('error');
+}
+
+function clearError() {
+  app.error = null;
+  el.error.hidden = true;
+  el.error.textContent = '';
+}
+
+function status(text) {
+  el.status.textContent = text;
+}
+
+// ---------------------------------------------------------------- worker
+let worker = null;
+let workerReady = null;
+
+function startWorker() {
+  worker = new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
+  workerReady = new Promise((resolve, reject) => {
+    worker.addEventListener('message', function first(ev) {
+      if (ev.data.type === 'ready') {
+        app.version = ev.data.version;
+        resolve();
+      } else if (ev.data.type === 'error' && ev.data.fatal) {
+        reject(new Error(ev.data.message));
+      }
+    });
+    worker.addEventListener('error', (e) => reject(new Error(`The stitcher could not start: ${e.message || 'worker error'}`)));
+  });
+  workerReady.catch(() => {});
+  worker.addEventListener('message', onWorkerMessage);
+}
+
+function onWorkerMessage(ev) {
+  const m = ev.data;
+  switch (m.type) {
+    case 'progress': {
+      const levels = Math.max(1, m.levels || 1);
+      const lvlDone = Math.min(levels - 1, Math.max(0, m.level ?? 0));
+      const frac = (lvlDone + Math.min(1, (m.iteration || 0) / 25)) / levels;
+      el.progress.value = m.done ? 1 : Math.min(0.99, frac);
+      status(`level ${lvlDone + 1}/${levels} · iteration ${m.iteration} · objective ${fmt(m.objective)}${m.step != null ? ` · step ${fmt(m.step)}` : ''}`);
+      break;
+    }
+    case 'phase':
+      setState('rendering');
+      status(`rendering the ${m.width}×${m.height} mosaic…`);
+      break;
+    case 'done':
+      onDone(m).catch((e) => fail(`Showing the result failed: ${e.message}`));
+      break;
+    case 'cancelled':
+      el.progress.value = 0;
+      status('Cancelled.');
+      setState(app.images.length ? 'ready' : 'idle');
+      app.pending?.reject(new Error('cancelled'));
+      app.pending = null;
+      break;
+    case 'sample':
+      app.sampleWaiter?.resolve(m);
+      app.sampleWaiter = null;
+      break;
+    case 'error':
+      if (app.sampleWaiter) {
+        app.sampleWaiter.reject(new Error(m.message));
+        app.sampleWaiter = null;
+      } else fail(m.message);
+      break;
+  }
+}
+
+function fail(msg) {
+  showError(msg);
+  status('Stopped.');
+  el.progress.value = 0;
+  app.pending?.reject(new Error(msg));
+  app.pending = null;
+}
+
+const fmt = (x) => (x == null || !Number.isFinite(x) ? '—' : Math.abs(x) >= 1e4 || Math.abs(x) < 1e-3 ? x.toExponential(3) : x.toPrecision(4));
+
+// ---------------------------------------------------------------- loading photos
+const IMAGE_EXT = /\.(jpe?g|png|webp|gif|bmp|avif|tiff?)$/i;
+
+async function addFiles(fileList) {
+  const files = [...fileList];
+  if (!files.length) return;
+  clearError();
+  setState('loading');
+  status(`reading ${files.length} file${files.length > 1 ? 's' : ''}…`);
+  app.truth = null;
+  const bad = [];
+  const loaded = [];
+  for (const file of files) {
+    try {
+      if (file.type && !file.type.startsWith('image/') && !IMAGE_EXT.test(file.name)) throw new Error('not an image');
+      const bitmap = await createImageBitmap(file);
+      let exif = {};
+      if (/jpe?g$/i.test(file.type) || /\.jpe?g$/i.test(file.name)) {
+        exif = parseExif(await file.slice(0, 256 * 1024).arrayBuffer());
+      }
+      loaded.push({ id: app.nextId++, name: file.name, width: bitmap.width, height: bitmap.height, bitmap, exif });
+    } catch {
+      bad.push(file.name);
+    }
+  }
+  loaded.sort((a, b) => a.name.localeCompare(b.name, undefined, { numeric: true }));
+  app.images.push(...loaded);
+  afterImagesChanged();
+  if (!app.hfovFromUser) {
+    for (const im of loaded) {
+      const g = hfovFromExif(im.exif, im.width, im.height);
+      if (g) {
+        el.hfov.value = g.hfov;
+        el.hfovSource.textContent = `from ${g.source} (${im.name})`;
+        break;
+      }
+    }
+  }
+  autoPreset();
+  if (bad.length) {
+    const list = bad.map((n) => `“${n}”`).join(', ');
+    showError(`${bad.length === 1 ? `${list} is not an image` : `${list} are not images`} this browser can read (JPEG, PNG or WebP photos are needed); ${bad.length === 1 ? 'it was' : 'they were'} skipped.`);
+    status(app.images.length ? `${app.images.length} photos loaded.` : 'Add photos to start.');
+    return;
+  }
+  setState(app.images.length ? 'ready' : 'idle');
+  status(`${app.images.length} photos loaded. Check the grid, then Stitch.`);
+}
+
+async function loadSample() {
+  clearError();
+  setState('loading');
+  status('synthesising the sample (a procedural 360° scene)…');
+  try {
+    await workerReady;
+    const grid = '0:8';
+    const hfov = 70;
+    const s = await new Promise((resolve, reject) => {
+      app.sampleWaiter = { resolve, reject };
+      worker.postMessage({ type: 'sample', grid, hfov, width: 320, height: 240, seed: 1 });
+    });
+    app.images = [];
+    for (const im of s.images) {
+      const data = new ImageData(new Uint8ClampedArray(im.rgba), im.width, im.height);
+      const bitmap = await createImageBitmap(data);
+      app.images.push({ id: app.nextId++, name: im.name, width: im.width, height: im.height, bitmap, exif: {} });
+    }
+    app.truth = typeof s.truth === 'string' ? JSON.parse(s.truth) : s.truth;
+    afterImagesChanged();
+    setGridInternal(s.grid, s.hfov);
+    el.hfovSource.textContent = 'the sample’s nominal field of view';
+    setState('ready');
+    status(`Sample loaded: ${app.images.length} views of a procedural scene. Press Stitch.`);
+  } catch (e) {
+    showError(`The sample could not be made: ${e.message}`);
+  }
+}
+
+function afterImagesChanged() {
+  renderThumbs();
+  const n = app.images.length;
+  el.count.textContent = n ? `${n} photo${n > 1 ? 's' : ''}${n ? ` · ${app.images[0].width}×${app.images[0].height}` : ''}` : '';
+  updateGridSummary();
+  drawPreview();
+  if (app.state !== 'loading' && app.state !== 'error') setState(n ? 'ready' : 'idle');
+}
+
+// ---------------------------------------------------------------- thumbnails (reorderable)
+let dragId = null;
+
+function renderThumbs() {
+  el.thumbs.replaceChildren();
+  app.images.forEach((im, k) => {
+    const li = document.createElement('li');
+    li.draggable = true;
+    li.dataset.id = im.id;
+    const c = document.createElement('canvas');
+    c.width = 104;
+    c.height = 78;
+    const ctx = c.getContext('2d');
+    const s = Math.max(104 / im.width, 78 / im.height);
+    ctx.drawImage(im.bitmap, (104 - im.width * s) / 2, (78 - im.height * s) / 2, im.width * s, im.height * s);
+    const num = document.createElement('span');
+    num.className = 'num';
+    num.textContent = k;
+    const name = document.createElement('div');
+    name.className = 'name';
+    name.textContent = im.name;
+    name.title = `${im.name} (${im.width}×${im.height})`;
+    const moves = document.createElement('div');
+    moves.className = 'moves';
+    for (const [label, d, title] of [['◀', -1, 'earlier'], ['✕', 0, 'remove'], ['▶', 1, 'later']]) {
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.textContent = label;
+      b.title = title;
+      b.addEventListener('click', () => moveImage(im.id, d));
+      moves.append(b);
+    }
+    li.append(c, num, name, moves);
+    li.addEventListener('dragstart', (e) => {
+      dragId = im.id;
+      li.classList.add('dragging');
+      e.dataTransfer.effectAllowed = 'move';
+      e.dataTransfer.setData('text/plain', String(im.id));
+    });
+    li.addEventListener('dragend', () => {
+      dragId = null;
+      li.classList.remove('dragging');
+    });
+    li.addEventListener('dragover', (e) => {
+      if (dragId == null) return;
+      e.preventDefault();
+      li.classList.add('drop-before');
+    });
+    li.addEventListener('dragleave', () => li.classList.remove('drop-before'));
+    li.addEventListener('drop', (e) => {
+      if (dragId == null) return;
+      e.preventDefault();
+      e.stopPropagation();
+      li.classList.remove('drop-before');
+      const from = app.images.findIndex((x) => x.id === dragId);
+      const [moved] = app.images.splice(from, 1);
+      const to = app.images.findIndex((x) => x.id === im.id);
+      app.images.splice(to, 0, moved);
+      afterImagesChanged();
+    });
+    el.thumbs.append(li);
+  });
+}
+
+function moveImage(id, d) {
+  const i = app.images.findIndex((x) => x.id === id);
+  if (i < 0) return;
+  if (d === 0) app.images.splice(i, 1);
+  else {
+    const j = i + d;
+    if (j < 0 || j >= app.images.length) return;
+    [app.images[i], app.images[j]] = [app.images[j], app.images[i]];
+  }
+  afterImagesChanged();
+}
+
+// ---------------------------------------------------------------- grid helper
+function currentRows() {
+  try {
+    return parseGrid(el.grid.value);
+  } catch {
+    return null;
+  }
+}
+
+function setGridInternal(text, hfov) {
+  const rows = parseGrid(text); // throws with a plain-words message
+  el.grid.value = formatGrid(rows);
+  if (hfov != null) {
+    const h = Number(hfov);
+    if (!Number.isFinite(h) || h <= 0 || h >= 180) throw new Error('The field of view must be a number of degrees between 0 and 180.');
+    el.hfov.value = h;
+    app.hfovFromUser = true;
+  }
+  el.preset.value = '';
+  renderRowsTable(rows);
+  updateGridSummary();
+  drawPreview();
+}
+
+function renderRowsTable(rows) {
+  el.rows.replaceChildren();
+  rows.forEach((r, i) => {
+    const tr = document.createElement('tr');
+    const cell = (key, step) => {
+      const td = document.createElement('td');
+      const inp = document.createElement('input');
+      inp.type = 'number';
+      inp.step = step;
+      inp.value = r[key];
+      inp.addEventListener('input', () => {
+        const cur = currentRows() || rows;
+        cur[i] = { ...cur[i], [key]: Number(inp.value) };
+        el.grid.value = formatGrid(cur);
+        updateGridSummary();
+        drawPreview();
+      });
+      td.append(inp);
+      return td;
+    };
+    const th = document.createElement('td');
+    th.textContent = i + 1;
+    const del = document.createElement('td');
+    const b = document.createElement('button');
+    b.type = 'button';
+    b.textContent = 'remove';
+    b.addEventListener('click', () => {
+      const cur = currentRows() || rows;
+      cur.splice(i, 1);
+      if (!cur.length) cur.push({ pitch: 0, count: Math.max(1, app.images.length), yaw0: 0 });
+      el.grid.value = formatGrid(cur);
+      renderRowsTable(cur);
+      updateGridSummary();
+      drawPreview();
+    });
+    del.append(b);
+    tr.append(th, cell('pitch', 'any'), cell('count', 1), cell('yaw0', 'any'), del);
+    el.rows.append(tr);
+  });
+}
+
+function autoPreset() {
+  // With a fresh set of photos whose count does not match the grid, fall back to one row of N.
+  const rows = currentRows();
+  const n = app.images.length;
+  if (n && (!rows || gridCount(rows) !== n)) {
+    const r = presetRows('row', n);
+    el.grid.value = formatGrid(r);
+    renderRowsTable(r);
+  }
+  updateGridSummary();
+  drawPreview();
+}
+
+function updateGridSummary() {
+  const n = app.images.length;
+  let rows;
+  try {
+    rows = parseGrid(el.grid.value);
+  } catch (e) {
+    el.gridSummary.textContent = e.message;
+    return;
+  }
+  const c = gridCount(rows);
+  el.gridSummary.textContent = `${rows.length} row${rows.length > 1 ? 's' : ''}, ${c} position${c > 1 ? 's' : ''}` +
+    (n ? (c === n ? ` — matches the ${n} photos.` : ` — but there are ${n} photos.`) : '.');
+}
+
+function imageAspect() {
+  const im = app.images[0];
+  return im ? im.height / im.width : 0.75;
+}
+
+function drawPreview() {
+  const c = el.preview;
+  const ctx = c.getContext('2d');
+  const W = c.width, H = c.height;
+  ctx.fillStyle = '#05080a';
+  ctx.fillRect(0, 0, W, H);
+  ctx.strokeStyle = '#1f2a33';
+  ctx.lineWidth = 1;
+  ctx.fillStyle = '#4a5863';
+  ctx.font = '10px system-ui, sans-serif';
+  for (let lon = -180; lon <= 180; lon += 30) {
+    const x = ((lon + 180) / 360) * W;
+    ctx.beginPath(); ctx.moveTo(x, 0); ctx.lineTo(x, H); ctx.stroke();
+    if (lon > -180 && lon < 180) ctx.fillText(`${lon}°`, x + 2, H - 3);
+  }
+  for (let lat = -60; lat <= 60; lat += 30) {
+    const y = ((90 - lat) / 180) * H;
+    ctx.beginPath(); ctx.moveTo(0, y); ctx.lineTo(W, y); ctx.stroke();
+    ctx.fillText(`${lat}°`, 2, y - 2);
+  }
+  const rows = currentRows();
+  const hfov = Number(el.hfov.value);
+  if (!rows || !(hfov > 0 && hfov < 180)) return;
+  const poses = gridPoses(rows);
+  const t = Math.tan((hfov * Math.PI) / 360);
+  const tv = t * imageAspect();
+  const toXY = ([lon, lat]) => [((lon / Math.PI + 1) / 2) * W, (0.5 - lat / Math.PI) * H];
+  poses.forEach((p, k) => {
+    // border of the photo, sampled, as world rays → lon/lat, unwrapped so the outline is continuous
+    const pts = [];
+    const N = 16;
+    for (let i = 0; i < N; i++) pts.push([-t + (2 * t * i) / N, -tv]);
+    for (let i = 0; i < N; i++) pts.push([t, -tv + (2 * tv * i) / N]);
+    for (let i = 0; i < N; i++) pts.push([t - (2 * t * i) / N, tv]);
+    for (let i = 0; i < N; i++) pts.push([-t, tv - (2 * tv * i) / N]);
+    let prev = null;
+    const xy = pts.map(([x, y]) => {
+      let [lon, lat] = rayToLonLat(mulVec(p.C, [x, y, 1]));
+      if (prev != null) while (lon - prev > Math.PI) lon -= 2 * Math.PI;
+      if (prev != null) while (prev - lon > Math.PI) lon += 2 * Math.PI;
+      prev = lon;
+      return toXY([lon, lat]);
+    });
+    const hue = (k * 137.5) % 360;
+    for (const off of [-W, 0, W]) {
+      ctx.beginPath();
+      xy.forEach(([x, y], i) => (i ? ctx.lineTo(x + off, y) : ctx.moveTo(x + off, y)));
+      ctx.closePath();
+      ctx.fillStyle = `hsla(${hue}, 70%, 55%, 0.13)`;
+      ctx.strokeStyle = `hsla(${hue}, 80%, 65%, 0.9)`;
+      ctx.fill();
+      ctx.stroke();
+    }
+    const [cx, cy] = toXY(rayToLonLat(mulVec(p.C, [0, 0, 1])));
+    const im = app.images[k];
+    if (im) {
+      const w = 36, h = 36 * (im.height / im.width);
+      ctx.globalAlpha = 0.85;
+      ctx.drawImage(im.bitmap, cx - w / 2, cy - h / 2, w, h);
+      ctx.globalAlpha = 1;
+    }
+    ctx.fillStyle = '#fff';
+    ctx.font = 'bold 12px system-ui, sans-serif';
+    ctx.fillText(String(k), cx - 4, cy + 4);
+  });
+}
+
+// ---------------------------------------------------------------- stitch
+function bitmapToRGBA(bitmap, width, height) {
+  const c = new OffscreenCanvas(width, height);
+  const ctx = c.getContext('2d', { willReadFrequently: true });
+  ctx.imageSmoothingQuality = 'high';
+  ctx.drawImage(bitmap, 0, 0, width, height);
+  return ctx.getImageData(0, 0, width, height).data.buffer;
+}
+
+function validate() {
+  const n = app.images.length;
+  if (n === 0) throw new Error('Add some photos first (or press “Try the sample”).');
+  if (n < 2) throw new Error('One photo is not a panorama: add at least two overlapping photos.');
+  const w = app.images[0].width, h = app.images[0].height;
+  const odd = app.images.find((im) => im.width !== w || im.height !== h);
+  if (odd) throw new Error(`All photos must have the same size: “${odd.name}” is ${odd.width}×${odd.height}, but “${app.images[0].name}” is ${w}×${h}.`);
+  const rows = parseGrid(el.grid.value);
+  const c = gridCount(rows);
+  if (c !== n) throw new Error(`The grid describes ${c} photo position${c > 1 ? 's' : ''}, but there ${n > 1 ? 'are' : 'is'} ${n} photo${n > 1 ? 's' : ''}. Change the rows (or add/remove photos) so the counts match.`);
+  const hfov = Number(el.hfov.value);
+  if (!(hfov > 0 && hfov < 180)) throw new Error('The horizontal field of view must be between 0 and 180 degrees.');
+  return { rows, hfov };
+}
+
+function stitch() {
+  if (app.pending) return Promise.reject(new Error('A stitch is already running.'));
+  return new Promise((resolve, reject) => {
+    app.pending = { resolve, reject };
+    runStitch().catch((e) => fail(e.message));
+  });
+}
+
+async function runStitch() {
+  clearError();
+  app.result = null;
+  app.timings = null;
+  const { rows, hfov } = validate();
+  setState('aligning');
+  el.progress.value = 0;
+  status('preparing the photos…');
+  await workerReady;
+  app.t0 = performance.now();
+  const w = app.images[0].width, h = app.images[0].height;
+  const alignMax = Math.max(64, Number(el.alignMax.value) || 1024);
+  const sAlign = Math.min(1, alignMax / w);
+  const aw = Math.round(w * sAlign), ah = Math.round(h * sAlign);
+  const sRender = Math.min(1, Math.sqrt(RENDER_PIXEL_BUDGET / (w * h * app.images.length)));
+  const rw = Math.round(w * sRender), rh = Math.round(h * sRender);
+  app.scale = { align: aw / w, alignH: ah / h, width: w, height: h };
+  const transfer = [];
+  const images = app.images.map((im) => {
+    const rgba = bitmapToRGBA(im.bitmap, aw, ah);
+    transfer.push(rgba);
+    const out = { name: im.name, width: aw, height: ah, rgba };
+    if (rw > aw) {
+      const r = bitmapToRGBA(im.bitmap, rw, rh);
+      transfer.push(r);
+      out.render = { width: rw, height: rh, rgba: r };
+    }
+    return out;
+  });
+  const pw = el.panoWidth.value === 'auto' ? 'auto' : Math.min(MAX_PANO_WIDTH, Number(el.panoWidth.value));
+  status(`aligning ${images.length} photos at ${aw}×${ah}…`);
+  worker.postMessage({ type: 'stitch', images, grid: { text: formatGrid(rows), hfov }, panoWidth: pw }, transfer);
+}
+
+/** cameras.json from the worker is in alignment pixels: report it at the photos' own size. */
+function toOriginalScale(cams) {
+  const { align, alignH, width, height } = app.scale;
+  if (align === 1 && alignH === 1) return cams;
+  const out = structuredClone(cams);
+  const fix = (o) => {
+    if (o.f != null) o.f /= align;
+    if (o.cx != null) o.cx = (o.cx + 0.5) / align - 0.5;
+    if (o.cy != null) o.cy = (o.cy + 0.5) / alignH - 0.5;
+  };
+  if (out.intrinsics) fix(out.intrinsics);
+  for (const im of out.images || []) {
+    fix(im);
+    im.width = width;
+    im.height = height;
+  }
+  return out;
+}
+
+async function onDone(m) {
+  const cams = toOriginalScale(JSON.parse(m.cameras));
+  const total = performance.now() - app.t0;
+  app.timings = { ...m.timings, total_ms: total };
+  const { width, height } = m.pano;
+  const data = new Uint8ClampedArray(m.pano.rgba);
+  const pano = { width, height, data };
+  // flat preview
+  const full = new OffscreenCanvas(width, height);
+  full.getContext('2d').putImageData(new ImageData(data, width, height), 0, 0);
+  const fctx = el.flat.getContext('2d');
+  el.flat.height = Math.round(el.flat.width / 2);
+  fctx.fillStyle = '#05080a';
+  fctx.fillRect(0, 0, el.flat.width, el.flat.height);
+  fctx.imageSmoothingQuality = 'high';
+  fctx.drawImage(full, 0, 0, el.flat.width, el.flat.height);
+  viewer.setImage(pano);
+  await setDownloads(full, cams);
+  let info = `Mosaic ${width}×${height}. Stitch took ${(total / 1000).toFixed(2)} s (alignment ${(m.timings.align_ms / 1000).toFixed(2)} s in ${m.timings.steps} steps, rendering ${(m.timings.render_ms / 1000).toFixed(2)} s).`;
+  if (app.truth) {
+    const e = relativeRotationError(cams, app.truth);
+    info += ` Against the sample’s truth: rotation RMS ${e.rms.toFixed(4)}° over ${e.n} pairs (max ${e.max.toFixed(4)}°).`;
+    app.timings.truth_rms_deg = e.rms;
+  }
+  el.info.textContent = info;
+  el.progress.value = 1;
+  status(`done in ${(total / 1000).toFixed(2)} s.`);
+  app.result = cams;
+  setState('done');
+  app.pending?.resolve(cams);
+  app.pending = null;
+}
+
+const urls = [];
+async function setDownloads(full, cams) {
+  while (urls.length) URL.revokeObjectURL(urls.pop());
+  const link = (a, blob) => {
+    const u = URL.createObjectURL(blob);
+    urls.push(u);
+    a.href = u;
+    a.classList.remove('disabled');
+  };
+  link(el.dlPng, await full.convertToBlob({ type: 'image/png' }));
+  // JPEG has no alpha: uncovered parts become black.
+  const j = new OffscreenCanvas(full.width, full.height);
+  const jctx = j.getContext('2d');
+  jctx.fillStyle = '#000';
+  jctx.fillRect(0, 0, j.width, j.height);
+  jctx.drawImage(full, 0, 0);
+  link(el.dlJpeg, await j.convertToBlob({ type: 'image/jpeg', quality: 0.92 }));
+  link(el.dlJson, new Blob([JSON.stringify(cams, null, 2) + '\n'], { type: 'application/json' }));
+}
+
+function cancel() {
+  if (app.state === 'aligning' || app.state === 'rendering') {
+    worker.postMessage({ type: 'cancel' });
+    status('cancelling…');
+    // Rendering is one long wasm call: if the worker does not answer soon, restart it.
+    const pending = app.pending;
+    setTimeout(() => {
+      if (app.pending && app.pending === pending && (app.state === 'aligning' || app.state === 'rendering')) {
+        worker.terminate();
+        startWorker();
+        onWorkerMessage({ data: { type: 'cancelled' } });
+      }
+    }, 1500);
+  }
+}
+
+// ---------------------------------------------------------------- wiring
+const viewer = new SphereViewer(el.viewer);
+el.viewer.dataset.renderer = viewer.mode;
+
+el.files.addEventListener('change', () => {
+  addFiles(el.files.files);
+  el.files.value = '';
+});
+for (const t of ['dragenter', 'dragover']) {
+  el.drop.addEventListener(t, (e) => {
+    if (dragId != null) return;
+    e.preventDefault();
+    el.drop.classList.add('over');
+  });
+}
+for (const t of ['dragleave', 'drop']) el.drop.addEventListener(t, () => el.drop.classList.remove('over'));
+el.drop.addEventListener('drop', (e) => {
+  if (dragId != null) return;
+  e.preventDefault();
+  addFiles(e.dataTransfer.files);
+});
+// Dropping a file anywhere else must not navigate away from the page.
+window.addEventListener('dragover', (e) => e.preventDefault());
+window.addEventListener('drop', (e) => e.preventDefault());
+
+el.sample.addEventListener('click', loadSample);
+el.stitch.addEventListener('click', () => stitch().catch(() => {}));
+el.cancel.addEventListener('click', cancel);
+el.fullscreen.addEventListener('click', () => viewer.toggleFullscreen());
+el.grid.addEventListener('input', () => {
+  const rows = currentRows();
+  if (rows) renderRowsTable(rows);
+  el.preset.value = '';
+  updateGridSummary();
+  drawPreview();
+});
+el.hfov.addEventListener('input', () => {
+  app.hfovFromUser = true;
+  el.hfovSource.textContent = '';
+  drawPreview();
+});
+el.preset.addEventListener('change', () => {
+  const rows = presetRows(el.preset.value, app.images.length || 8);
+  if (!rows) return;
+  el.grid.value = formatGrid(rows);
+  renderRowsTable(rows);
+  updateGridSummary();
+  drawPreview();
+});
+el.addRow.addEventListener('click', () => {
+  const rows = currentRows() || [];
+  rows.push({ pitch: rows.length ? rows[rows.length - 1].pitch + 30 : 0, count: 8, yaw0: 0 });
+  el.grid.value = formatGrid(rows);
+  renderRowsTable(rows);
+  updateGridSummary();
+  drawPreview();
+});
+
+window.spheremosaic = {
+  setGrid(rowsText, hfovDeg) {
+    setGridInternal(rowsText, hfovDeg);
+  },
+  stitch,
+  cancel,
+  loadSample,
+  get result() { return app.result; },
+  get error() { return app.error; },
+  get state() { return app.state; },
+  get timings() { return app.timings; },
+  get truth() { return app.truth; },
+  get version() { return app.version; },
+  get images() { return app.images.map((i) => i.name); },
+};
+
+startWorker();
+renderRowsTable(parseGrid(el.grid.value));
+updateGridSummary();
+drawPreview();
+setState('idle');
+workerReady.catch((e) => showError(e.message));

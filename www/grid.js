@@ -1,0 +1,137 @@
+// Capture-grid helpers shared by the page (the worker uses the core's own parser for the
+// real initial rotations; this one drives the editor and the preview).
+//
+// Grammar (same as the CLI's --grid): "PITCH:COUNT[:YAW0],..." — degrees, pitch up positive,
+// yaw offset to the right positive. Image k of a row has yaw YAW0 + k·360/COUNT; images are
+// numbered row by row in the order the rows are given.
+// Camera-to-world C = R_y(yaw) · R_x(pitch) (roll 0); world x right, y down, z forward.
+
+export function parseGrid(text) {
+  const s = String(text ?? '').trim();
+  if (!s) throw new Error('The grid is empty: give rows as PITCH:COUNT, for example "0:8" or "-30:8,0:12,30:8".');
+  return s.split(',').map((tok, i) => {
+    const parts = tok.trim().split(':');
+    if (parts.length < 2 || parts.length > 3) {
+      throw new Error(`Grid row ${i + 1} ("${tok.trim()}") should look like PITCH:COUNT or PITCH:COUNT:YAW0.`);
+    }
+    const [pitch, count, yaw0 = 0] = parts.map(Number);
+    if (!Number.isFinite(pitch) || pitch < -90 || pitch > 90) throw new Error(`Grid row ${i + 1}: pitch must be a number of degrees between −90 and 90.`);
+    if (!Number.isInteger(count) || count < 1 || count > 1000) throw new Error(`Grid row ${i + 1}: count must be a whole number of photos (1 or more).`);
+    if (!Number.isFinite(yaw0)) throw new Error(`Grid row ${i + 1}: the yaw offset must be a number of degrees.`);
+    return { pitch, count, yaw0 };
+  });
+}
+
+export function formatGrid(rows) {
+  return rows.map((r) => (r.yaw0 ? `${r.pitch}:${r.count}:${r.yaw0}` : `${r.pitch}:${r.count}`)).join(',');
+}
+
+export function gridCount(rows) {
+  return rows.reduce((n, r) => n + r.count, 0);
+}
+
+/** Presets for n photos: one row; three rows (−30, 0, +30) split roughly 8/12/8; + zenith. */
+export function presetRows(kind, n) {
+  n = Math.max(1, n | 0);
+  if (kind === 'row') return [{ pitch: 0, count: n, yaw0: 0 }];
+  if (kind === '3rows' || kind === '3rows-zenith') {
+    const z = kind === '3rows-zenith' && n >= 4 ? 1 : 0;
+    const m = n - z;
+    const mid = Math.max(1, Math.round((m * 12) / 28));
+    const lo = Math.max(1, Math.floor((m - mid) / 2));
+    const hi = Math.max(1, m - mid - lo);
+    const rows = [
+      { pitch: -30, count: lo, yaw0: 0 },
+      { pitch: 0, count: mid, yaw0: 0 },
+      { pitch: 30, count: hi, yaw0: 0 },
+    ];
+    if (z) rows.push({ pitch: 90, count: 1, yaw0: 0 });
+    return rows;
+  }
+  return null;
+}
+
+/** Camera-to-world 3×3 (row-major array of rows) for one grid position. */
+export function cameraToWorld(pitchDeg, yawDeg) {
+  const p = (pitchDeg * Math.PI) / 180;
+  const y = (yawDeg * Math.PI) / 180;
+  const cp = Math.cos(p), sp = Math.sin(p), cy = Math.cos(y), sy = Math.sin(y);
+  // R_y(y) · R_x(p)
+  return [
+    [cy, sy * sp, sy * cp],
+    [0, cp, -sp],
+    [-sy, cy * sp, cy * cp],
+  ];
+}
+
+export function gridPoses(rows) {
+  const poses = [];
+  for (const r of rows) {
+    for (let k = 0; k < r.count; k++) {
+      const yaw = r.yaw0 + (k * 360) / r.count;
+      poses.push({ pitch: r.pitch, yaw, C: cameraToWorld(r.pitch, yaw) });
+    }
+  }
+  return poses;
+}
+
+/** World ray → (lon, lat) in radians; lon grows to the right (+x), lat up (−y). */
+export function rayToLonLat([x, y, z]) {
+  const n = Math.hypot(x, y, z) || 1;
+  return [Math.atan2(x, z), Math.asin(Math.max(-1, Math.min(1, -y / n)))];
+}
+
+export function mulVec(C, v) {
+  return [
+    C[0][0] * v[0] + C[0][1] * v[1] + C[0][2] * v[2],
+    C[1][0] * v[0] + C[1][1] * v[1] + C[1][2] * v[2],
+    C[2][0] * v[0] + C[2][1] * v[1] + C[2][2] * v[2],
+  ];
+}
+
+/** Quaternion [w,x,y,z] → world-to-camera R (row-major rows). */
+export function quatToMatrix(q) {
+  let [w, x, y, z] = q;
+  const n = Math.hypot(w, x, y, z) || 1;
+  w /= n; x /= n; y /= n; z /= n;
+  return [
+    [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+  ];
+}
+
+export function transpose(M) {
+  return [0, 1, 2].map((i) => [0, 1, 2].map((j) => M[j][i]));
+}
+
+export function matMul(A, B) {
+  return [0, 1, 2].map((i) => [0, 1, 2].map((j) => A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j]));
+}
+
+/** Angle (degrees) of the rotation matrix M. */
+export function rotationAngleDeg(M) {
+  const c = Math.max(-1, Math.min(1, (M[0][0] + M[1][1] + M[2][2] - 1) / 2));
+  return (Math.acos(c) * 180) / Math.PI;
+}
+
+/**
+ * Gauge-invariant rotation error between two camera sets (cameras.json objects): RMS and max
+ * over all pairs (i<j) of the angle of (R_j R_iᵀ)_est · (R_j R_iᵀ)_trueᵀ, matched by name.
+ */
+export function relativeRotationError(est, truth) {
+  const byName = new Map(est.images.map((im) => [im.name, quatToMatrix(im.q)]));
+  const pairs = [];
+  const T = truth.images.filter((im) => byName.has(im.name));
+  for (let i = 0; i < T.length; i++) {
+    for (let j = i + 1; j < T.length; j++) {
+      const Ti = quatToMatrix(T[i].q), Tj = quatToMatrix(T[j].q);
+      const Ei = byName.get(T[i].name), Ej = byName.get(T[j].name);
+      const relT = matMul(Tj, transpose(Ti));
+      const relE = matMul(Ej, transpose(Ei));
+      pairs.push(rotationAngleDeg(matMul(relE, transpose(relT))));
+    }
+  }
+  const rms = Math.sqrt(pairs.reduce((s, a) => s + a * a, 0) / Math.max(1, pairs.length));
+  return { n: pairs.length, rms, max: Math.max(0, ...pairs), missing: truth.images.length - T.length };
+}

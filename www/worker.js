@@ -1,0 +1,134 @@
+// The optimiser's Web Worker: owns the wasm module so the page never freezes.
+//
+// Protocol (all messages are plain objects; pixel buffers are transferred, not copied):
+//   page → worker
+//     {type: 'sample', grid, hfov, width, height, seed}
+//         → {type: 'sample', images: [{name, width, height, rgba: ArrayBuffer}], truth, init, grid, hfov}
+//     {type: 'stitch', images: [{name, width, height, rgba, render?: {width, height, rgba}}],
+//      grid?: {text, hfov}, init?: cameras.json string, panoWidth: 'auto' | N, options?: {...}}
+//         → {type: 'progress', level, levels, iteration, objective, step, done}   (many)
+//         → {type: 'phase', phase: 'rendering', width, height}
+//         → {type: 'done', cameras: cameras.json string, pano: {width, height, rgba: ArrayBuffer},
+//            timings: {setup_ms, align_ms, render_ms, steps}}
+//     {type: 'cancel'}  → the running stitch stops before its next step → {type: 'cancelled'}
+//   worker → page on any failure: {type: 'error', message}  (plain words, from the core's errors)
+//   worker → page once loaded: {type: 'ready', version, simd} or {type: 'error', message, fatal: true}
+
+import init, { Mosaic, synthSample, version } from './pkg/spheremosaic.js';
+
+let cancelled = false;
+let busy = false;
+
+const ready = init()
+  .then(() => {
+    postMessage({ type: 'ready', version: version() });
+  })
+  .catch((e) => {
+    postMessage({ type: 'error', fatal: true, message: `The WebAssembly module could not be loaded: ${message(e)}` });
+    throw e;
+  });
+
+function message(e) {
+  if (e instanceof Error) return e.message;
+  if (typeof e === 'string') return e;
+  try {
+    return JSON.stringify(e);
+  } catch {
+    return String(e);
+  }
+}
+
+// Lets queued messages (a 'cancel') run between optimiser steps, without setTimeout's clamping.
+const channel = new MessageChannel();
+const waiters = [];
+channel.port1.onmessage = () => waiters.shift()?.();
+const yieldToEvents = () => new Promise((r) => { waiters.push(r); channel.port2.postMessage(0); });
+
+self.onmessage = async (ev) => {
+  const msg = ev.data;
+  if (msg.type === 'cancel') {
+    cancelled = true;
+    return;
+  }
+  try {
+    await ready;
+  } catch {
+    return;
+  }
+  if (busy) {
+    postMessage({ type: 'error', message: 'The stitcher is still busy with the previous job.' });
+    return;
+  }
+  busy = true;
+  cancelled = false;
+  try {
+    if (msg.type === 'sample') await sample(msg);
+    else if (msg.type === 'stitch') await stitch(msg);
+    else throw new Error(`unknown message ${msg.type}`);
+  } catch (e) {
+    postMessage({ type: 'error', message: message(e) });
+  } finally {
+    busy = false;
+  }
+};
+
+async function sample({ grid, hfov, width, height, seed }) {
+  const s = synthSample(grid, hfov, width, height, seed ?? 1);
+  const images = s.images.map((im) => {
+    const rgba = im.rgba.buffer.byteLength === im.rgba.byteLength ? im.rgba.buffer : im.rgba.slice().buffer;
+    return { name: im.name, width: im.width, height: im.height, rgba };
+  });
+  postMessage({ type: 'sample', images, truth: s.truth, init: s.init, grid, hfov }, images.map((i) => i.rgba));
+}
+
+async function stitch(msg) {
+  const t0 = performance.now();
+  const m = new Mosaic();
+  try {
+    for (const im of msg.images) {
+      const i = m.addImage(im.name, im.width, im.height, new Uint8Array(im.rgba));
+      if (im.render) m.setRenderImage(i, im.render.width, im.render.height, new Uint8Array(im.render.rgba));
+    }
+    if (msg.options) m.setOptions(msg.options);
+    if (msg.init) m.setInit(msg.init);
+    else m.setGrid(msg.grid.text, msg.grid.hfov);
+    m.start();
+    const t1 = performance.now();
+    let steps = 0;
+    for (;;) {
+      const p = m.step();
+      steps++;
+      postMessage({ type: 'progress', ...p });
+      if (p.done) break;
+      await yieldToEvents();
+      if (cancelled) {
+        postMessage({ type: 'cancelled' });
+        return;
+      }
+    }
+    const t2 = performance.now();
+    const cameras = m.camerasJson();
+    const width = msg.panoWidth === 'auto' || !msg.panoWidth ? m.suggestedPanoWidth() : Number(msg.panoWidth);
+    const height = width / 2;
+    postMessage({ type: 'phase', phase: 'rendering', width, height });
+    await yieldToEvents();
+    if (cancelled) {
+      postMessage({ type: 'cancelled' });
+      return;
+    }
+    const out = new Uint8Array(width * height * 4);
+    m.renderEquirect(width, out);
+    const t3 = performance.now();
+    postMessage(
+      {
+        type: 'done',
+        cameras,
+        pano: { width, height, rgba: out.buffer },
+        timings: { setup_ms: t1 - t0, align_ms: t2 - t1, render_ms: t3 - t2, steps },
+      },
+      [out.buffer],
+    );
+  } finally {
+    m.free();
+  }
+}
