@@ -1,0 +1,277 @@
+//! Which photos overlap: explicit pairs, capture grids, view-cone overlap, connectivity.
+
+use glam::DVec3;
+
+use crate::camera::Intrinsics;
+use crate::error::{Error, Result};
+use crate::rotation::{from_yaw_pitch_roll, quat_to_mat, Quat};
+
+/// One row of a capture grid: photos at one pitch, evenly spaced in yaw.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridRow {
+    /// Degrees, up positive.
+    pub pitch_deg: f64,
+    /// Photos in the row.
+    pub count: usize,
+    /// Yaw of the row's first photo, degrees, to the right positive.
+    pub yaw0_deg: f64,
+}
+
+/// A capture grid: rows of pitch; image k of a row has yaw `yaw0 + k·360/count`. Images are
+/// numbered row by row in the order the rows are given.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grid {
+    pub rows: Vec<GridRow>,
+}
+
+impl Grid {
+    /// Parses `"PITCH:COUNT[:YAW0],..."`, e.g. `"-30:8,0:12,30:8"`.
+    pub fn parse(text: &str) -> Result<Self> {
+        let bad = |reason: String| Error::BadGrid {
+            text: text.to_string(),
+            reason,
+        };
+        let mut rows = Vec::new();
+        for tok in text.split(',').map(str::trim).filter(|t| !t.is_empty()) {
+            let parts: Vec<&str> = tok.split(':').map(str::trim).collect();
+            if parts.len() < 2 || parts.len() > 3 {
+                return Err(bad(format!(
+                    "row '{tok}' needs pitch:count or pitch:count:yaw0"
+                )));
+            }
+            let num = |s: &str, what: &str| -> Result<f64> {
+                s.parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| bad(format!("{what} '{s}' in row '{tok}' is not a number")))
+            };
+            let pitch_deg = num(parts[0], "pitch")?;
+            if !(-90.0..=90.0).contains(&pitch_deg) {
+                return Err(bad(format!("pitch {pitch_deg} is outside −90..90")));
+            }
+            let count: usize = parts[1]
+                .parse()
+                .ok()
+                .filter(|&c| c > 0 && c <= 10_000)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "count '{}' in row '{tok}' must be a whole number ≥ 1",
+                        parts[1]
+                    ))
+                })?;
+            let yaw0_deg = if parts.len() == 3 {
+                num(parts[2], "yaw offset")?
+            } else {
+                0.0
+            };
+            rows.push(GridRow {
+                pitch_deg,
+                count,
+                yaw0_deg,
+            });
+        }
+        if rows.is_empty() {
+            return Err(bad("no rows".into()));
+        }
+        Ok(Self { rows })
+    }
+
+    /// Total number of photos.
+    pub fn count(&self) -> usize {
+        self.rows.iter().map(|r| r.count).sum()
+    }
+
+    /// Yaw, pitch (degrees) of every photo, row by row.
+    pub fn yaw_pitch_deg(&self) -> Vec<(f64, f64)> {
+        self.rows
+            .iter()
+            .flat_map(|r| {
+                (0..r.count)
+                    .map(move |k| (r.yaw0_deg + k as f64 * 360.0 / r.count as f64, r.pitch_deg))
+            })
+            .collect()
+    }
+
+    /// World→camera rotations of every photo (roll 0), row by row.
+    pub fn rotations(&self) -> Vec<Quat> {
+        self.yaw_pitch_deg()
+            .into_iter()
+            .map(|(y, p)| from_yaw_pitch_roll(y.to_radians(), p.to_radians(), 0.0))
+            .collect()
+    }
+}
+
+/// Fraction of image i's view (sampled on a 24×24 grid) that falls inside image j.
+pub fn overlap_fraction(qi: Quat, qj: Quat, k: &Intrinsics, w: usize, h: usize) -> f64 {
+    let m = quat_to_mat(qj) * quat_to_mat(qi).transpose();
+    let n = 24;
+    let mut inside = 0;
+    for a in 0..n {
+        for b in 0..n {
+            let u = (b as f64 + 0.5) * w as f64 / n as f64 - 0.5;
+            let v = (a as f64 + 0.5) * h as f64 / n as f64 - 0.5;
+            if let Some((x, y)) = k.project(m * k.unproject(u, v)) {
+                if x >= -0.5 && x <= w as f64 - 0.5 && y >= -0.5 && y <= h as f64 - 0.5 {
+                    inside += 1;
+                }
+            }
+        }
+    }
+    inside as f64 / (n * n) as f64
+}
+
+/// Pairs `(i < j)` whose views overlap by more than `threshold` (mean of both directions), as
+/// `../shared/bench/synth.py` defines adjacency. A cheap cone test skips pairs far apart.
+pub fn from_view_overlap(
+    rots: &[Quat],
+    k: &Intrinsics,
+    w: usize,
+    h: usize,
+    threshold: f64,
+) -> Vec<[usize; 2]> {
+    let half_diag = ((w as f64 / 2.0).hypot(h as f64 / 2.0) / k.f).atan();
+    let axes: Vec<DVec3> = rots
+        .iter()
+        .map(|&q| quat_to_mat(q).transpose() * DVec3::Z)
+        .collect();
+    let mut pairs = Vec::new();
+    for i in 0..rots.len() {
+        for j in i + 1..rots.len() {
+            if axes[i].dot(axes[j]).clamp(-1.0, 1.0).acos() >= 2.0 * half_diag {
+                continue;
+            }
+            let f = 0.5
+                * (overlap_fraction(rots[i], rots[j], k, w, h)
+                    + overlap_fraction(rots[j], rots[i], k, w, h));
+            if f > threshold {
+                pairs.push([i, j]);
+            }
+        }
+    }
+    pairs
+}
+
+/// Checks every pair names two different existing images; removes duplicates; orders `i < j`.
+pub fn validate_pairs(pairs: &[[usize; 2]], n: usize) -> Result<Vec<[usize; 2]>> {
+    let mut out: Vec<[usize; 2]> = Vec::with_capacity(pairs.len());
+    for &[i, j] in pairs {
+        if i >= n || j >= n {
+            return Err(Error::BadPair {
+                i,
+                j,
+                reason: format!(
+                    "there are only {n} images (indices 0..{})",
+                    n.saturating_sub(1)
+                ),
+            });
+        }
+        if i == j {
+            return Err(Error::BadPair {
+                i,
+                j,
+                reason: "an image cannot be paired with itself".into(),
+            });
+        }
+        out.push([i.min(j), i.max(j)]);
+    }
+    out.sort_unstable();
+    out.dedup();
+    Ok(out)
+}
+
+/// Connected components of the pair graph (each sorted; ordered by first member).
+pub fn components(pairs: &[[usize; 2]], n: usize) -> Vec<Vec<usize>> {
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    for &[i, j] in pairs {
+        let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+        if a != b {
+            parent[a.max(b)] = a.min(b);
+        }
+    }
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut root_slot = vec![usize::MAX; n];
+    for x in 0..n {
+        let r = find(&mut parent, x);
+        if root_slot[r] == usize::MAX {
+            root_slot[r] = groups.len();
+            groups.push(Vec::new());
+        }
+        groups[root_slot[r]].push(x);
+    }
+    groups
+}
+
+/// Errors with the groups (by image name) when the pair graph is not connected.
+pub fn check_connected(pairs: &[[usize; 2]], names: &[String]) -> Result<()> {
+    let comps = components(pairs, names.len());
+    if comps.len() <= 1 {
+        return Ok(());
+    }
+    let groups = comps
+        .iter()
+        .map(|g| {
+            let shown: Vec<&str> = g.iter().take(6).map(|&i| names[i].as_str()).collect();
+            let more = if g.len() > 6 {
+                format!(" and {} more", g.len() - 6)
+            } else {
+                String::new()
+            };
+            format!("[{}{more}]", shown.join(", "))
+        })
+        .collect::<Vec<_>>()
+        .join(" ");
+    Err(Error::Disconnected {
+        n: comps.len(),
+        groups,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_parses_and_numbers_row_by_row() {
+        let g = Grid::parse("-30:8, 0:12:15,30:8").unwrap();
+        assert_eq!(g.count(), 28);
+        let yp = g.yaw_pitch_deg();
+        assert_eq!(yp[8], (15.0, 0.0));
+        assert_eq!(yp[9], (45.0, 0.0));
+        assert_eq!(yp[27], (315.0, 30.0));
+        for bad in ["", "0", "0:x", "a:3", "100:3", "0:0", "0:3:1:2"] {
+            assert!(Grid::parse(bad).is_err(), "{bad:?} should fail");
+        }
+    }
+
+    #[test]
+    fn ring_adjacency_closes_the_loop() {
+        let g = Grid::parse("0:12").unwrap();
+        let k = Intrinsics::from_hfov(60.0, 640, 480).unwrap();
+        let pairs = from_view_overlap(&g.rotations(), &k, 640, 480, 0.1);
+        assert!(pairs.contains(&[0, 1]) && pairs.contains(&[0, 11]) && pairs.contains(&[5, 6]));
+        assert!(!pairs.contains(&[0, 6]));
+        assert_eq!(components(&pairs, 12).len(), 1);
+    }
+
+    #[test]
+    fn disconnected_graph_names_the_groups() {
+        let names: Vec<String> = (0..4).map(|i| format!("img{i}.png")).collect();
+        let err = check_connected(&[[0, 1], [2, 3]], &names)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("2 separate groups") && err.contains("[img0.png, img1.png]"),
+            "{err}"
+        );
+        assert!(validate_pairs(&[[0, 7]], 4).is_err());
+        assert!(validate_pairs(&[[2, 2]], 4).is_err());
+        assert_eq!(validate_pairs(&[[1, 0], [0, 1]], 4).unwrap(), vec![[0, 1]]);
+    }
+}

@@ -1,0 +1,599 @@
+//! The alignment schedule: coarse-to-fine Levenberg–Marquardt over all rotations and the shared
+//! intrinsics, one resumable iteration at a time (so a page can show progress and cancel).
+
+use glam::{DMat3, DVec3};
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::adjacency::{check_connected, from_view_overlap, overlap_fraction, validate_pairs};
+use crate::camera::Intrinsics;
+use crate::correlation::{accumulate_pair, PairSystem, TermOptions};
+use crate::error::{Error, Result};
+use crate::formats::CameraSet;
+use crate::image::Plane;
+use crate::pyramid::{auto_levels, BandPass, Pyramid};
+use crate::rotation::{retract, Quat};
+use crate::solver::{Layout, NormalEquations};
+
+/// How the shared intrinsics are refined.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum IntrinsicsMode {
+    /// Keep f, cx, cy as given.
+    Fixed,
+    /// The seed's schedule: a rotation step, then an intrinsics step with rotations held.
+    Alternate,
+    /// One LM step over rotations and intrinsics together.
+    Joint,
+}
+
+impl std::str::FromStr for IntrinsicsMode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "fixed" => Ok(Self::Fixed),
+            "alternate" => Ok(Self::Alternate),
+            "joint" => Ok(Self::Joint),
+            _ => Err(Error::BadOption(format!(
+                "intrinsics mode '{s}': use fixed, alternate or joint"
+            ))),
+        }
+    }
+}
+
+/// Alignment settings. Defaults suit 2° / 5 % initial errors on 320–2048 px photos.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AlignOptions {
+    /// Pyramid levels (None: automatic, coarsest side ≥ `min_level_side`).
+    pub levels: Option<usize>,
+    pub min_level_side: usize,
+    /// Finest level optimised (0 = full resolution).
+    pub finest_level: usize,
+    /// Maximum LM iterations per level.
+    pub max_iterations: usize,
+    /// Relative decrease of the normalised objective below which a level has converged
+    /// (the finest level uses a tenth of it).
+    pub tolerance: f64,
+    pub band_pass: BandPass,
+    pub intrinsics: IntrinsicsMode,
+    pub refine_focal: bool,
+    pub refine_principal_point: bool,
+    /// Sampling stride on the finest level (1 = every pixel).
+    pub stride: usize,
+    /// The image whose rotation defines the world frame.
+    pub base_image: usize,
+    /// Initial Marquardt damping μ.
+    pub initial_damping: f64,
+    /// Border pixels (per level) left out of the objective, see [`TermOptions::margin`].
+    pub margin: usize,
+}
+
+impl Default for AlignOptions {
+    fn default() -> Self {
+        Self {
+            levels: None,
+            min_level_side: 24,
+            finest_level: 0,
+            max_iterations: 30,
+            tolerance: 1e-5,
+            band_pass: BandPass::default(),
+            intrinsics: IntrinsicsMode::Joint,
+            refine_focal: true,
+            refine_principal_point: true,
+            stride: 1,
+            base_image: 0,
+            initial_damping: 1e-4,
+            margin: 0,
+        }
+    }
+}
+
+/// What one iteration did.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Progress {
+    /// Pyramid level (0 = full resolution) and the number of levels.
+    pub level: usize,
+    pub levels: usize,
+    /// Iteration within the level, and over the whole run.
+    pub iteration: usize,
+    pub total_iterations: usize,
+    /// Mean squared residual per term after the iteration.
+    pub objective: f64,
+    /// Largest rotation change of any image in this iteration, degrees.
+    pub step_deg: f64,
+    /// Focal length after the iteration.
+    pub focal: f64,
+    /// Damping μ in use.
+    pub damping: f64,
+    /// Whether the step was accepted.
+    pub accepted: bool,
+    /// Terms evaluated so far.
+    pub terms: u64,
+    /// True once the finest level has converged.
+    pub done: bool,
+}
+
+/// Per-image statistics at the end.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ImageStats {
+    pub name: String,
+    /// RMS of the band-passed residual over the image's overlaps.
+    pub residual_rms: f64,
+    /// Number of terms (both directions) involving the image.
+    pub overlap_terms: u64,
+    /// Little information constrains its rotation (textureless overlap).
+    pub weakly_constrained: bool,
+    /// Its rotation was held at the initial value (flat image, or the base image).
+    pub held_fixed: bool,
+}
+
+struct Evaluation {
+    pairs: Vec<PairSystem>,
+    sse: f64,
+    count: u64,
+}
+
+impl Evaluation {
+    fn objective(&self) -> f64 {
+        if self.count == 0 {
+            f64::INFINITY
+        } else {
+            self.sse / self.count as f64
+        }
+    }
+}
+
+/// A resumable alignment. Call [`Aligner::step`] until it reports `done`, or [`Aligner::run`].
+pub struct Aligner {
+    names: Vec<String>,
+    pyramids: Vec<Pyramid>,
+    pairs: Vec<[usize; 2]>,
+    q: Vec<Quat>,
+    k: Intrinsics,
+    free: Vec<bool>,
+    opts: AlignOptions,
+    levels: usize,
+    /// Index into the schedule (0 = coarsest level).
+    stage: usize,
+    iter_in_level: usize,
+    total_iters: usize,
+    mu_rot: f64,
+    mu_int: f64,
+    eval: Option<Evaluation>,
+    terms: u64,
+    done: bool,
+    template: CameraSet,
+}
+
+impl Aligner {
+    /// Prepares an alignment of `lumas` (luminance planes, in the order of `cams.images`) from the
+    /// initial cameras. Errors on inconsistent input (see [`Error`]).
+    pub fn new(lumas: Vec<Plane>, cams: &CameraSet, opts: AlignOptions) -> Result<Self> {
+        let mut cams = cams.clone();
+        cams.validate()?;
+        let n = lumas.len();
+        if n < 2 {
+            return Err(Error::TooFewImages(n));
+        }
+        if cams.images.len() != n {
+            return Err(Error::InvalidCameras(format!(
+                "{n} images were given but the cameras list {}; give one camera per image",
+                cams.images.len()
+            )));
+        }
+        let (w, h) = (lumas[0].width, lumas[0].height);
+        for (p, e) in lumas.iter().zip(&cams.images) {
+            if (p.width, p.height) != (w, h) {
+                return Err(Error::SizeMismatch {
+                    name: e.name.clone(),
+                    got_w: p.width,
+                    got_h: p.height,
+                    want_w: w,
+                    want_h: h,
+                });
+            }
+            if (e.width, e.height) != (w, h) {
+                return Err(Error::InvalidCameras(format!(
+                    "cameras say '{}' is {}×{} but the image is {w}×{h}",
+                    e.name, e.width, e.height
+                )));
+            }
+        }
+        if opts.base_image >= n {
+            return Err(Error::BadOption(format!(
+                "base image {} does not exist (there are {n})",
+                opts.base_image
+            )));
+        }
+        if opts.max_iterations == 0 || opts.stride == 0 {
+            return Err(Error::BadOption(
+                "iterations and stride must be at least 1".into(),
+            ));
+        }
+        let k = cams.intrinsics;
+        let q = cams.rotations();
+        let names = cams.names();
+        let pairs = match &cams.adjacency {
+            Some(p) => validate_pairs(p, n)?,
+            None => from_view_overlap(&q, &k, w, h, 0.1),
+        };
+        check_connected(&pairs, &names)?;
+        for &[a, b] in &pairs {
+            if overlap_fraction(q[a], q[b], &k, w, h) == 0.0
+                && overlap_fraction(q[b], q[a], &k, w, h) == 0.0
+            {
+                return Err(Error::NoOverlap {
+                    a: names[a].clone(),
+                    b: names[b].clone(),
+                });
+            }
+        }
+        let levels = opts
+            .levels
+            .unwrap_or_else(|| auto_levels(w, h, opts.min_level_side))
+            .max(1);
+        if opts.finest_level >= levels {
+            return Err(Error::BadOption(format!(
+                "finest level {} but only {levels} levels",
+                opts.finest_level
+            )));
+        }
+        let build = |p: &Plane| Pyramid::build(p, levels, opts.band_pass);
+        #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+        let pyramids: Vec<Pyramid> = {
+            use rayon::prelude::*;
+            lumas.par_iter().map(build).collect()
+        };
+        #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+        let pyramids: Vec<Pyramid> = lumas.iter().map(build).collect();
+        // Hold textureless images: their band-passed luminance carries no information.
+        let mut tex: Vec<f64> = pyramids.iter().map(|p| p.texture[0]).collect();
+        tex.sort_by(f64::total_cmp);
+        let median = tex[n / 2];
+        let free: Vec<bool> = (0..n)
+            .map(|i| {
+                i != opts.base_image
+                    && pyramids[i].texture[0] > 1e-3 * median
+                    && pyramids[i].texture[0] > 1e-7
+            })
+            .collect();
+        let mut template = cams.clone();
+        template.adjacency = Some(pairs.clone());
+        Ok(Self {
+            names,
+            pyramids,
+            pairs,
+            q,
+            k,
+            free,
+            mu_rot: opts.initial_damping,
+            mu_int: opts.initial_damping,
+            opts,
+            levels,
+            stage: 0,
+            iter_in_level: 0,
+            total_iters: 0,
+            eval: None,
+            terms: 0,
+            done: false,
+            template,
+        })
+    }
+
+    /// Current pyramid level.
+    pub fn level(&self) -> usize {
+        self.levels - 1 - self.stage
+    }
+
+    /// Number of pyramid levels.
+    pub fn levels(&self) -> usize {
+        self.levels
+    }
+
+    /// The adjacent pairs in use.
+    pub fn pairs(&self) -> &[[usize; 2]] {
+        &self.pairs
+    }
+
+    /// Current rotations.
+    pub fn rotations(&self) -> &[Quat] {
+        &self.q
+    }
+
+    /// Current intrinsics.
+    pub fn intrinsics(&self) -> Intrinsics {
+        self.k
+    }
+
+    /// Whether the finest level has converged.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    fn term_options(&self, level: usize) -> TermOptions {
+        TermOptions {
+            stride: if level == 0 { self.opts.stride } else { 1 },
+            intrinsics: self.opts.intrinsics != IntrinsicsMode::Fixed,
+            margin: self.opts.margin,
+        }
+    }
+
+    fn evaluate(&mut self, q: &[Quat], k: &Intrinsics) -> Evaluation {
+        let level = self.level();
+        let opts = self.term_options(level);
+        let pyr = &self.pyramids;
+        let one = |&[a, b]: &[usize; 2]| {
+            accumulate_pair(
+                &pyr[a].levels[level],
+                &pyr[b].levels[level],
+                q[a],
+                q[b],
+                k,
+                level,
+                &opts,
+            )
+        };
+        #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+        let pairs: Vec<PairSystem> = {
+            use rayon::prelude::*;
+            self.pairs.par_iter().map(one).collect()
+        };
+        #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+        let pairs: Vec<PairSystem> = self.pairs.iter().map(one).collect();
+        let sse = pairs.iter().map(|p| p.sse()).sum();
+        let count = pairs.iter().map(|p| p.count()).sum();
+        self.terms += count;
+        Evaluation { pairs, sse, count }
+    }
+
+    fn intrinsics_mask(&self) -> [bool; 3] {
+        let pp = self.opts.refine_principal_point;
+        [self.opts.refine_focal, pp, pp]
+    }
+
+    /// One damped step over the unknowns selected by `rot` / `int`; retries with more damping until
+    /// the normalised objective decreases (at most a few times). Returns (accepted, relative
+    /// decrease, largest rotation step in degrees).
+    fn lm_step(&mut self, rot: bool, int: bool) -> Result<(bool, f64, f64)> {
+        let free: Vec<bool> = if rot {
+            self.free.clone()
+        } else {
+            vec![false; self.q.len()]
+        };
+        let imask = if int {
+            self.intrinsics_mask()
+        } else {
+            [false; 3]
+        };
+        let layout = Layout::new(&free, imask);
+        if layout.dim == 0 {
+            return Ok((false, 0.0, 0.0));
+        }
+        let cur = self.eval.take().expect("evaluation present");
+        let ne = NormalEquations::assemble(layout.clone(), &self.pairs, &cur.pairs);
+        let mut mu = if rot { self.mu_rot } else { self.mu_int };
+        let mut result = (false, 0.0, 0.0);
+        let mut next = cur;
+        for _ in 0..6 {
+            let x = match ne.solve(mu) {
+                Ok(x) => x,
+                Err(_) => {
+                    mu *= 10.0;
+                    continue;
+                }
+            };
+            let mut q = self.q.clone();
+            let mut max_step = 0.0f64;
+            for (i, v) in layout.rot_var.iter().enumerate() {
+                if let Some(v) = *v {
+                    let t = DVec3::new(x[v], x[v + 1], x[v + 2]);
+                    max_step = max_step.max(2.0 * t.length());
+                    q[i] = retract(q[i], t);
+                }
+            }
+            let mut k = self.k;
+            let params = [&mut k.f, &mut k.cx, &mut k.cy];
+            for (c, p) in params.into_iter().enumerate() {
+                if let Some(v) = layout.int_var[c] {
+                    *p += x[v];
+                }
+            }
+            if !(k.f.is_finite() && k.f > 0.0) {
+                mu *= 10.0;
+                continue;
+            }
+            let trial = self.evaluate(&q, &k);
+            let (old, new) = (next.objective(), trial.objective());
+            if new.is_finite() && new < old {
+                self.q = q;
+                self.k = k;
+                result = (true, (old - new) / old.max(1e-300), max_step.to_degrees());
+                next = trial;
+                mu = (mu * 0.3).max(1e-10);
+                break;
+            }
+            mu *= 10.0;
+        }
+        if rot {
+            self.mu_rot = mu.min(1e6);
+        } else {
+            self.mu_int = mu.min(1e6);
+        }
+        self.eval = Some(next);
+        Ok(result)
+    }
+
+    /// Runs one LM iteration (a rotation step and, per the intrinsics mode, an intrinsics step) and
+    /// advances the schedule. Call until `done`.
+    pub fn step(&mut self) -> Result<Progress> {
+        if self.done {
+            return Ok(self.progress(0.0, false));
+        }
+        if self.eval.is_none() {
+            let (q, k) = (self.q.clone(), self.k);
+            let e = self.evaluate(&q, &k);
+            if e.count == 0 {
+                return Err(Error::Diverged(
+                    "no pixel of any pair overlaps at the current rotations; check the grid and field of view".into(),
+                ));
+            }
+            self.eval = Some(e);
+        }
+        let (accepted, rel, step_deg) = match self.opts.intrinsics {
+            IntrinsicsMode::Fixed => self.lm_step(true, false)?,
+            IntrinsicsMode::Joint => self.lm_step(true, true)?,
+            IntrinsicsMode::Alternate => {
+                let a = self.lm_step(true, false)?;
+                let b = self.lm_step(false, true)?;
+                (a.0 || b.0, a.1.max(b.1), a.2)
+            }
+        };
+        if !self.q.iter().all(|q| q.iter().all(|v| v.is_finite())) {
+            return Err(Error::Diverged("rotations became non-finite".into()));
+        }
+        self.iter_in_level += 1;
+        self.total_iters += 1;
+        let level = self.level();
+        let tol = if level == self.opts.finest_level {
+            self.opts.tolerance * 0.1
+        } else {
+            self.opts.tolerance
+        };
+        let converged = !accepted || rel < tol || self.iter_in_level >= self.opts.max_iterations;
+        let p = self.progress(step_deg, accepted);
+        if converged {
+            if level == self.opts.finest_level {
+                self.done = true;
+                return Ok(Progress { done: true, ..p });
+            }
+            self.stage += 1;
+            self.iter_in_level = 0;
+            self.eval = None;
+            // A new level starts with moderate damping.
+            self.mu_rot = self.mu_rot.min(self.opts.initial_damping * 10.0);
+            self.mu_int = self.mu_int.min(self.opts.initial_damping * 10.0);
+        }
+        Ok(p)
+    }
+
+    fn progress(&self, step_deg: f64, accepted: bool) -> Progress {
+        Progress {
+            level: self.level(),
+            levels: self.levels,
+            iteration: self.iter_in_level,
+            total_iterations: self.total_iters,
+            objective: self.eval.as_ref().map_or(f64::NAN, |e| e.objective()),
+            step_deg,
+            focal: self.k.f,
+            damping: self.mu_rot,
+            accepted,
+            terms: self.terms,
+            done: self.done,
+        }
+    }
+
+    /// Runs to the end; `on_progress` returning `false` cancels (→ [`Error::Cancelled`]).
+    pub fn run(&mut self, mut on_progress: impl FnMut(&Progress) -> bool) -> Result<()> {
+        while !self.done {
+            let p = self.step()?;
+            if !on_progress(&p) {
+                return Err(Error::Cancelled);
+            }
+        }
+        Ok(())
+    }
+
+    /// Per-image statistics at the current rotations (from the last evaluation).
+    pub fn image_stats(&self) -> Vec<ImageStats> {
+        let n = self.q.len();
+        let mut sse = vec![0.0; n];
+        let mut cnt = vec![0u64; n];
+        let mut info = vec![DMat3::ZERO; n];
+        if let Some(e) = &self.eval {
+            for (&[a, b], s) in self.pairs.iter().zip(&e.pairs) {
+                for i in [a, b] {
+                    sse[i] += s.sse();
+                    cnt[i] += s.count();
+                }
+                let (_, _, h_aa, _, h_bb) = s.rotation_blocks();
+                info[a] += h_aa;
+                info[b] += h_bb;
+            }
+        }
+        let min_eig: Vec<f64> = info.iter().map(|m| min_eigenvalue(*m)).collect();
+        let mut sorted = min_eig.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[n / 2];
+        (0..n)
+            .map(|i| ImageStats {
+                name: self.names[i].clone(),
+                residual_rms: if cnt[i] > 0 {
+                    (sse[i] / cnt[i] as f64).sqrt()
+                } else {
+                    0.0
+                },
+                overlap_terms: cnt[i],
+                weakly_constrained: min_eig[i] < 0.01 * median
+                    || (!self.free[i] && i != self.opts.base_image),
+                held_fixed: !self.free[i],
+            })
+            .collect()
+    }
+
+    /// The cameras now, in `cameras.json` form with per-image statistics and run figures.
+    pub fn cameras(&self) -> CameraSet {
+        let mut out = self.template.clone();
+        out.intrinsics = self.k;
+        for ((e, q), s) in out.images.iter_mut().zip(&self.q).zip(self.image_stats()) {
+            e.q = *q;
+            e.extra
+                .insert("residual_rms".into(), Value::from(s.residual_rms));
+            e.extra
+                .insert("overlap_terms".into(), Value::from(s.overlap_terms));
+            if s.weakly_constrained {
+                e.extra
+                    .insert("weakly_constrained".into(), Value::Bool(true));
+            }
+        }
+        out.extra.insert("method".into(), Value::from("global"));
+        out.extra
+            .insert("iterations".into(), Value::from(self.total_iters));
+        out.extra.insert("levels".into(), Value::from(self.levels));
+        out.extra
+            .insert("terms_evaluated".into(), Value::from(self.terms));
+        if let Some(e) = &self.eval {
+            out.extra
+                .insert("objective".into(), Value::from(e.objective()));
+        }
+        out
+    }
+}
+
+/// Smallest eigenvalue of a symmetric 3×3 matrix (closed form).
+fn min_eigenvalue(m: DMat3) -> f64 {
+    let (a, b, c) = (m.x_axis.x, m.y_axis.y, m.z_axis.z);
+    let (d, e, f) = (m.y_axis.x, m.z_axis.y, m.z_axis.x);
+    let p1 = d * d + e * e + f * f;
+    let q = (a + b + c) / 3.0;
+    let p2 = (a - q).powi(2) + (b - q).powi(2) + (c - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    if p < 1e-300 {
+        return q;
+    }
+    let bm = (m - DMat3::from_diagonal(DVec3::splat(q))) * (1.0 / p);
+    let r = (bm.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn min_eigenvalue_of_known_matrices() {
+        let m = DMat3::from_diagonal(DVec3::new(3.0, 1.0, 2.0));
+        assert!((min_eigenvalue(m) - 1.0).abs() < 1e-12);
+        let r = crate::rotation::axis_angle(DVec3::new(1.0, 2.0, 3.0), 0.7);
+        assert!((min_eigenvalue(r * m * r.transpose()) - 1.0).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,80 @@
+//! The crate's one error type. Every message says what was wrong and how to fix it.
+
+use thiserror::Error;
+
+/// Result alias used by every fallible public function.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Everything that can go wrong, in words a user can act on.
+#[derive(Debug, Error)]
+pub enum Error {
+    /// Too few images to stitch.
+    #[error("need at least 2 overlapping images, got {0}; add more photos of the same scene")]
+    TooFewImages(usize),
+    /// Images whose size differs from the first one.
+    #[error(
+        "image '{name}' is {got_w}×{got_h} but the others are {want_w}×{want_h}; \
+         all photos must come from the same camera at the same size"
+    )]
+    SizeMismatch {
+        name: String,
+        got_w: usize,
+        got_h: usize,
+        want_w: usize,
+        want_h: usize,
+    },
+    /// An image with no pixels or an inconsistent buffer.
+    #[error("image '{name}': {reason}")]
+    BadImage { name: String, reason: String },
+    /// A file that could not be read or decoded.
+    #[error("could not read '{path}': {reason}")]
+    Io { path: String, reason: String },
+    /// JSON that does not parse or does not fit the cameras.json schema.
+    #[error("cameras.json is not valid: {0}")]
+    Json(String),
+    /// A camera set that parses but makes no sense.
+    #[error("invalid cameras: {0}")]
+    InvalidCameras(String),
+    /// Bad intrinsics (focal length, principal point).
+    #[error("invalid intrinsics: {0}")]
+    InvalidIntrinsics(String),
+    /// An adjacency pair naming an image that does not exist, or pairing an image with itself.
+    #[error("adjacency pair [{i}, {j}] is invalid: {reason}")]
+    BadPair { i: usize, j: usize, reason: String },
+    /// The adjacency graph splits into several groups that share no pair.
+    #[error(
+        "the photos form {n} separate groups with no overlap between them: {groups}; \
+         add photos that bridge the groups or check the capture grid"
+    )]
+    Disconnected { n: usize, groups: String },
+    /// A pair declared adjacent whose images do not overlap at the initial rotations.
+    #[error(
+        "images '{a}' and '{b}' are listed as adjacent but do not overlap at their initial \
+         rotations; check the grid or the field of view"
+    )]
+    NoOverlap { a: String, b: String },
+    /// A capture-grid description that does not parse.
+    #[error("grid '{text}' is invalid: {reason}; expected rows like \"-30:8,0:12,30:8\" (pitch:count[:yaw0])")]
+    BadGrid { text: String, reason: String },
+    /// Grid and image count disagree.
+    #[error("the grid describes {grid} photos but {images} were given; fix the counts per row")]
+    GridCount { grid: usize, images: usize },
+    /// A bad option value.
+    #[error("invalid option: {0}")]
+    BadOption(String),
+    /// The optimisation produced non-finite values or could not make progress.
+    #[error("alignment failed: {0}")]
+    Diverged(String),
+    /// The caller cancelled.
+    #[error("cancelled")]
+    Cancelled,
+}
+
+impl Error {
+    pub fn io(path: impl AsRef<std::path::Path>, reason: impl std::fmt::Display) -> Self {
+        Error::Io {
+            path: path.as_ref().display().to_string(),
+            reason: reason.to_string(),
+        }
+    }
+}

@@ -1,0 +1,123 @@
+//! `cameras.json`, the interchange file (input and output):
+//! `{"intrinsics": {"f", "cx", "cy"}, "images": [{"name", "width", "height", "q": [w, x, y, z]}],
+//!   "adjacency": [[i, j], ...]}`. `q` follows [`crate::rotation`] (world → camera). Unknown fields
+//! are kept in `extra` and written back; output adds per-image and run statistics there.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+use crate::camera::Intrinsics;
+use crate::error::{Error, Result};
+use crate::rotation::{normalize, Quat};
+
+/// One photo's entry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CameraEntry {
+    pub name: String,
+    pub width: usize,
+    pub height: usize,
+    pub q: Quat,
+    #[serde(flatten)]
+    pub extra: Map<String, Value>,
+}
+
+/// The whole camera set.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CameraSet {
+    pub intrinsics: Intrinsics,
+    pub images: Vec<CameraEntry>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adjacency: Option<Vec<[usize; 2]>>,
+    #[serde(flatten)]
+    pub extra: Map<String, Value>,
+}
+
+impl CameraSet {
+    /// Parses and validates (see [`CameraSet::validate`]). Syntax errors give line and column.
+    pub fn from_json_str(text: &str) -> Result<Self> {
+        let mut set: CameraSet =
+            serde_json::from_str(text).map_err(|e| Error::Json(e.to_string()))?;
+        set.validate()?;
+        Ok(set)
+    }
+
+    /// Pretty JSON.
+    pub fn to_json_string(&self) -> String {
+        // Serialising plain structs and JSON values cannot fail.
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Checks intrinsics and image sizes; normalises non-unit quaternions (noting it in the entry's
+    /// `"normalised": true`) and rejects zero or non-finite ones.
+    pub fn validate(&mut self) -> Result<()> {
+        self.intrinsics.validate()?;
+        if self.images.is_empty() {
+            return Err(Error::TooFewImages(0));
+        }
+        for e in &mut self.images {
+            if e.width < 8 || e.height < 8 {
+                return Err(Error::InvalidCameras(format!(
+                    "image '{}' has size {}×{}; width and height must be at least 8",
+                    e.name, e.width, e.height
+                )));
+            }
+            let n = e.q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let q = normalize(e.q).ok_or_else(|| {
+                Error::InvalidCameras(format!(
+                    "image '{}' has quaternion {:?}, which is zero or not finite; give a rotation \
+                     [w, x, y, z] such as [1, 0, 0, 0]",
+                    e.name, e.q
+                ))
+            })?;
+            if (n - 1.0).abs() > 1e-6 {
+                e.q = q;
+                e.extra.insert("normalised".into(), Value::Bool(true));
+            }
+        }
+        Ok(())
+    }
+
+    /// Image names in order.
+    pub fn names(&self) -> Vec<String> {
+        self.images.iter().map(|e| e.name.clone()).collect()
+    }
+
+    /// Quaternions in order.
+    pub fn rotations(&self) -> Vec<Quat> {
+        self.images.iter().map(|e| e.q).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"{"intrinsics": {"f": 500, "cx": 319.5, "cy": 239.5},
+        "images": [{"name": "a.png", "width": 640, "height": 480, "q": [2, 0, 0, 0], "gain": 1.1},
+                   {"name": "b.png", "width": 640, "height": 480, "q": [1, 0, 0.1, 0]}],
+        "adjacency": [[0, 1]], "wall_s": 3.5}"#;
+
+    #[test]
+    fn parses_normalises_and_keeps_extra_fields() {
+        let set = CameraSet::from_json_str(GOOD).unwrap();
+        assert_eq!(set.images[0].q, [1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(set.images[0].extra["normalised"], Value::Bool(true));
+        assert_eq!(set.images[0].extra["gain"], 1.1);
+        assert_eq!(set.extra["wall_s"], 3.5);
+        let again = CameraSet::from_json_str(&set.to_json_string()).unwrap();
+        assert_eq!(again.adjacency, Some(vec![[0, 1]]));
+    }
+
+    #[test]
+    fn bad_json_says_where() {
+        let err = CameraSet::from_json_str("{\"intrinsics\": {\"f\": 1,\n \"cx\": }").unwrap_err();
+        assert!(err.to_string().contains("line 2"), "{err}");
+        let zero_q = GOOD.replace("[2, 0, 0, 0]", "[0, 0, 0, 0]");
+        assert!(CameraSet::from_json_str(&zero_q)
+            .unwrap_err()
+            .to_string()
+            .contains("a.png"));
+        let neg_f = GOOD.replace("\"f\": 500", "\"f\": -5");
+        assert!(CameraSet::from_json_str(&neg_f).is_err());
+    }
+}

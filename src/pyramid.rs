@@ -1,0 +1,77 @@
+//! Coarse-to-fine pyramid of band-pass-filtered luminance with Sobel gradients.
+
+use crate::filter::{band_pass, downsample2, gaussian_blur, sobel};
+use crate::image::{GradPlane, Plane};
+
+/// Band-pass filter settings, in pixels of each pyramid level.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BandPass {
+    /// σ of the fine Gaussian (removes pixel noise).
+    pub sigma_fine: f32,
+    /// σ of the coarse Gaussian subtracted (removes low frequencies).
+    pub sigma_coarse: f32,
+}
+
+impl Default for BandPass {
+    fn default() -> Self {
+        Self {
+            sigma_fine: 1.0,
+            sigma_coarse: 4.0,
+        }
+    }
+}
+
+/// One image's pyramid: level 0 is full resolution.
+#[derive(Clone, Debug)]
+pub struct Pyramid {
+    pub levels: Vec<GradPlane>,
+    /// Standard deviation of the band-passed luminance per level (texture measure).
+    pub texture: Vec<f64>,
+}
+
+impl Pyramid {
+    /// Builds `n_levels` levels from a luminance plane.
+    pub fn build(luma: &Plane, n_levels: usize, bp: BandPass) -> Self {
+        let mut levels = Vec::with_capacity(n_levels);
+        let mut texture = Vec::with_capacity(n_levels);
+        let mut cur = luma.clone();
+        for l in 0..n_levels.max(1) {
+            if l > 0 {
+                // Anti-alias lightly, then average 2×2 blocks.
+                cur = downsample2(&gaussian_blur(&cur, 0.6));
+            }
+            let band = band_pass(&cur, bp.sigma_fine, bp.sigma_coarse);
+            texture.push(band.mean_std().1);
+            let (gx, gy) = sobel(&band);
+            levels.push(GradPlane::new(&band, &gx, &gy));
+        }
+        Self { levels, texture }
+    }
+}
+
+/// Number of levels so that the coarsest level's smaller side is still at least `min_side` pixels.
+pub fn auto_levels(width: usize, height: usize, min_side: usize) -> usize {
+    let mut n = 1;
+    let mut s = width.min(height);
+    while s / 2 >= min_side && n < 8 {
+        s /= 2;
+        n += 1;
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn levels_halve_and_auto_levels_respects_min_side() {
+        let p = Plane::from_fn(64, 48, |u, v| ((u * 7 + v * 3) % 11) as f32);
+        let pyr = Pyramid::build(&p, 3, BandPass::default());
+        let sizes: Vec<_> = pyr.levels.iter().map(|l| (l.width, l.height)).collect();
+        assert_eq!(sizes, vec![(64, 48), (32, 24), (16, 12)]);
+        assert_eq!(auto_levels(640, 480, 48), 4);
+        assert_eq!(auto_levels(320, 240, 48), 3);
+        assert_eq!(auto_levels(40, 40, 48), 1);
+    }
+}

@@ -1,0 +1,308 @@
+//! Rendering the mosaic: equirectangular or cylindrical, feather blending, transparent where no
+//! photo covers.
+//!
+//! Output frame: the world frame of [`crate::rotation`] (x right, y down, z forward = longitude 0),
+//! i.e. the base image's camera at yaw/pitch/roll 0. Equirectangular pixel (x, y) of a W×H output
+//! looks along `lon = ((x+½)/W − ½)·2π` (to the right positive), `lat = (½ − (y+½)/H)·π` (up positive).
+//! Cylindrical: same longitudes, rows linear in `tan(lat)` over the covered latitude range.
+
+use glam::{Mat3, Vec3};
+
+use crate::error::{Error, Result};
+use crate::formats::CameraSet;
+use crate::image::RgbaImage;
+use crate::rotation::quat_to_mat;
+
+/// Output projection.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Projection {
+    Equirectangular,
+    Cylindrical,
+}
+
+impl std::str::FromStr for Projection {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "equirect" | "equirectangular" => Ok(Self::Equirectangular),
+            "cylindrical" | "cylinder" => Ok(Self::Cylindrical),
+            _ => Err(Error::BadOption(format!(
+                "projection '{s}': use equirect or cylindrical"
+            ))),
+        }
+    }
+}
+
+/// Rendering settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Output width in pixels (height follows from the projection).
+    pub width: usize,
+    pub projection: Projection,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            width: 2048,
+            projection: Projection::Equirectangular,
+        }
+    }
+}
+
+struct View<'a> {
+    img: &'a RgbaImage,
+    r: Mat3,
+    axis: Vec3,
+    f: f32,
+    cx: f32,
+    cy: f32,
+}
+
+/// Highest |tan(latitude)| of any photo corner, capped at 75° (for the cylindrical height).
+fn covered_tan_lat(cams: &CameraSet) -> f64 {
+    let k = cams.intrinsics;
+    let mut t: f64 = 0.1;
+    for e in &cams.images {
+        let rt = quat_to_mat(e.q).transpose();
+        for (u, v) in [
+            (0.0, 0.0),
+            (e.width as f64, 0.0),
+            (0.0, e.height as f64),
+            (e.width as f64, e.height as f64),
+            (e.width as f64 / 2.0, 0.0),
+            (e.width as f64 / 2.0, e.height as f64),
+        ] {
+            let d = rt * k.unproject(u, v);
+            t = t.max(d.y.abs() / d.x.hypot(d.z).max(1e-9));
+        }
+    }
+    t.min(75f64.to_radians().tan())
+}
+
+/// Output size for `opts` (equirectangular: W × W/2).
+pub fn output_size(cams: &CameraSet, opts: &RenderOptions) -> (usize, usize) {
+    let w = opts.width.max(2);
+    match opts.projection {
+        Projection::Equirectangular => (w, (w / 2).max(1)),
+        Projection::Cylindrical => {
+            let t = covered_tan_lat(cams);
+            (
+                w,
+                ((w as f64 / std::f64::consts::TAU) * 2.0 * t)
+                    .round()
+                    .max(1.0) as usize,
+            )
+        }
+    }
+}
+
+/// Renders the mosaic of `images` (same order as `cams.images`).
+pub fn render(images: &[RgbaImage], cams: &CameraSet, opts: &RenderOptions) -> Result<RgbaImage> {
+    let (w, h) = output_size(cams, opts);
+    let mut out = RgbaImage {
+        width: w,
+        height: h,
+        data: vec![0; w * h * 4],
+    };
+    render_into(images, cams, opts, &mut out)?;
+    Ok(out)
+}
+
+/// [`render`] into a caller's image of size [`output_size`].
+pub fn render_into(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    out: &mut RgbaImage,
+) -> Result<()> {
+    if images.len() != cams.images.len() {
+        return Err(Error::InvalidCameras(format!(
+            "{} images but {} cameras; give one camera per image",
+            images.len(),
+            cams.images.len()
+        )));
+    }
+    let (w, h) = output_size(cams, opts);
+    if (out.width, out.height) != (w, h) || out.data.len() != w * h * 4 {
+        return Err(Error::BadOption(format!(
+            "output buffer is {}×{} ({} bytes) but {w}×{h} RGBA ({} bytes) is needed",
+            out.width,
+            out.height,
+            out.data.len(),
+            w * h * 4
+        )));
+    }
+    if w * h > 1 << 30 {
+        return Err(Error::BadOption(format!(
+            "{w}×{h} is too large to render in one piece"
+        )));
+    }
+    cams.intrinsics.validate()?;
+    let k = cams.intrinsics;
+    let views: Vec<View> = images
+        .iter()
+        .zip(&cams.images)
+        .map(|(img, e)| {
+            let r = quat_to_mat(e.q).as_mat3();
+            // Scale the intrinsics when the image is a resized copy of the aligned one.
+            let s = img.width as f64 / e.width as f64;
+            View {
+                img,
+                r,
+                axis: r.transpose() * Vec3::Z,
+                f: (k.f * s) as f32,
+                cx: ((k.cx + 0.5) * s - 0.5) as f32,
+                cy: ((k.cy + 0.5) * img.height as f64 / e.height as f64 - 0.5) as f32,
+            }
+        })
+        .collect();
+    // A photo can only cover directions within its half-diagonal field of view of its axis.
+    let cos_limit: Vec<f32> = views
+        .iter()
+        .map(|v| {
+            let half = ((v.img.width as f32 / 2.0).hypot(v.img.height as f32 / 2.0) / v.f).atan();
+            (half + 0.01).min(std::f32::consts::FRAC_PI_2).cos()
+        })
+        .collect();
+    let tan_max = covered_tan_lat(cams) as f32;
+    let proj = opts.projection;
+    let row = |y: usize, line: &mut [u8]| {
+        let lat = match proj {
+            Projection::Equirectangular => {
+                (0.5 - (y as f32 + 0.5) / h as f32) * std::f32::consts::PI
+            }
+            Projection::Cylindrical => (tan_max * (1.0 - 2.0 * (y as f32 + 0.5) / h as f32)).atan(),
+        };
+        let (sl, cl) = lat.sin_cos();
+        for x in 0..w {
+            let lon = ((x as f32 + 0.5) / w as f32 - 0.5) * std::f32::consts::TAU;
+            let (so, co) = lon.sin_cos();
+            let d = Vec3::new(cl * so, -sl, cl * co);
+            let mut acc = [0.0f32; 3];
+            let mut wsum = 0.0f32;
+            for (v, &cl) in views.iter().zip(&cos_limit) {
+                if d.dot(v.axis) < cl {
+                    continue;
+                }
+                let r = v.r * d;
+                if r.z <= 1e-6 {
+                    continue;
+                }
+                let u = v.f * r.x / r.z + v.cx;
+                let vv = v.f * r.y / r.z + v.cy;
+                let (iw, ih) = ((v.img.width - 1) as f32, (v.img.height - 1) as f32);
+                if !(u >= 0.0 && vv >= 0.0 && u <= iw && vv <= ih) {
+                    continue;
+                }
+                // Feather: weight falls linearly to 0 at every border.
+                let wgt =
+                    (1.0 - (2.0 * u / iw - 1.0).abs()) * (1.0 - (2.0 * vv / ih - 1.0).abs()) + 1e-6;
+                if let Some(c) = v.img.bilinear(u, vv) {
+                    for i in 0..3 {
+                        acc[i] += wgt * c[i];
+                    }
+                    wsum += wgt;
+                }
+            }
+            let px = &mut line[x * 4..x * 4 + 4];
+            if wsum > 0.0 {
+                for i in 0..3 {
+                    px[i] = (acc[i] / wsum + 0.5).clamp(0.0, 255.0) as u8;
+                }
+                px[3] = 255;
+            } else {
+                px.copy_from_slice(&[0, 0, 0, 0]);
+            }
+        }
+    };
+    #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+    {
+        use rayon::prelude::*;
+        out.data
+            .par_chunks_mut(w * 4)
+            .enumerate()
+            .for_each(|(y, l)| row(y, l));
+    }
+    #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+    out.data
+        .chunks_mut(w * 4)
+        .enumerate()
+        .for_each(|(y, l)| row(y, l));
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::adjacency::Grid;
+    use crate::synth::{synth_set, ProceduralScene, Scene, SynthOptions};
+
+    #[test]
+    fn equirect_of_true_cameras_reproduces_the_scene() {
+        let scene = ProceduralScene { seed: 5 };
+        let grid = Grid::parse("0:6").unwrap();
+        let o = SynthOptions {
+            width: 96,
+            height: 72,
+            hfov_deg: 90.0,
+            supersample: 1,
+            ..Default::default()
+        };
+        let set = synth_set(&scene, &grid, &o).unwrap();
+        let out = render(
+            &set.images,
+            &set.truth,
+            &RenderOptions {
+                width: 256,
+                projection: Projection::Equirectangular,
+            },
+        )
+        .unwrap();
+        assert_eq!((out.width, out.height), (256, 128));
+        // On the horizon every direction is covered and matches the scene closely.
+        let mut err = 0.0;
+        let mut n = 0;
+        for x in (0..256).step_by(7) {
+            let y = 64;
+            let lon = ((x as f64 + 0.5) / 256.0 - 0.5) * std::f64::consts::TAU;
+            let lat = (0.5 - (y as f64 + 0.5) / 128.0) * std::f64::consts::PI;
+            let d = glam::DVec3::new(lat.cos() * lon.sin(), -lat.sin(), lat.cos() * lon.cos());
+            let want = scene.color(d);
+            let px = &out.data[(y * 256 + x) * 4..][..4];
+            assert_eq!(px[3], 255);
+            err += (0..3).map(|c| (px[c] as f32 - want[c]).abs()).sum::<f32>() / 3.0;
+            n += 1;
+        }
+        assert!(err / (n as f32) < 25.0, "mean abs error {}", err / n as f32);
+        // The poles are not covered by a single ±37° row: transparent.
+        assert_eq!(out.data[3], 0);
+    }
+
+    #[test]
+    fn cylindrical_height_follows_coverage_and_bad_buffers_error() {
+        let grid = Grid::parse("0:4").unwrap();
+        let o = SynthOptions {
+            width: 32,
+            height: 24,
+            hfov_deg: 100.0,
+            supersample: 1,
+            ..Default::default()
+        };
+        let set = synth_set(&ProceduralScene { seed: 1 }, &grid, &o).unwrap();
+        let opts = RenderOptions {
+            width: 200,
+            projection: Projection::Cylindrical,
+        };
+        let (w, h) = output_size(&set.truth, &opts);
+        assert_eq!(w, 200);
+        assert!(h > 20 && h < 100, "{h}");
+        let mut small = RgbaImage {
+            width: 10,
+            height: 10,
+            data: vec![0; 400],
+        };
+        assert!(render_into(&set.images, &set.truth, &opts, &mut small).is_err());
+        assert!(render(&set.images[..2], &set.truth, &opts).is_err());
+    }
+}

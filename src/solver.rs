@@ -1,0 +1,513 @@
+//! The block-sparse Levenberg–Marquardt step.
+//!
+//! Unknowns: a tangent step θ_i ∈ ℝ³ per free image (see [`crate::rotation`]) and, optionally, the
+//! shared intrinsics (f, cx, cy). The seed's constrained system
+//! `[[H, Q], [Qᵀ, 0]] [ΔQ; Λ] = −[G; 0]` (Lagrange multipliers keeping `q_i · δq_i = 0`) is solved in
+//! its documented equivalent tangent-space form: with `δq_i = B_i θ_i`, `Bᵢ` an orthonormal basis of
+//! the tangent space at `q_i`, it reduces to `Bᵀ H B θ = −Bᵀ G`, the same step in a smaller,
+//! positive-definite system ([`kkt_step`] solves the full Lagrange form, and a test checks both agree).
+//! The base image's rotation is held fixed (gauge). Damping is Marquardt's: `A + μ diag(A)`.
+//!
+//! The reduced matrix is block-sparse (3×3 blocks, non-zero only for adjacent pairs) with a dense
+//! border for the intrinsics. Up to [`DENSE_MAX_DIM`] unknowns it is solved by dense Cholesky;
+//! beyond, by conjugate gradients with a block-Jacobi preconditioner (cost per iteration linear in
+//! the number of pairs).
+
+use glam::{DMat3, DVec3};
+
+use crate::correlation::PairSystem;
+use crate::error::{Error, Result};
+
+/// Above this many unknowns the solve switches from dense Cholesky to preconditioned CG.
+pub const DENSE_MAX_DIM: usize = 600;
+
+/// Which unknowns are free.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layout {
+    /// Index of each image's first unknown, `None` when its rotation is held fixed.
+    pub rot_var: Vec<Option<usize>>,
+    /// Index of each of f, cx, cy, `None` when held fixed.
+    pub int_var: [Option<usize>; 3],
+    pub dim: usize,
+}
+
+impl Layout {
+    /// Free rotations for images with `free[i]`, and intrinsics with `intrinsics[c]`.
+    pub fn new(free: &[bool], intrinsics: [bool; 3]) -> Self {
+        let mut dim = 0;
+        let rot_var = free
+            .iter()
+            .map(|&f| {
+                f.then(|| {
+                    dim += 3;
+                    dim - 3
+                })
+            })
+            .collect();
+        let int_var = intrinsics.map(|on| {
+            on.then(|| {
+                dim += 1;
+                dim - 1
+            })
+        });
+        Self {
+            rot_var,
+            int_var,
+            dim,
+        }
+    }
+}
+
+/// The assembled normal equations `A x = −g` (A = JᵀJ, g = Jᵀe), block-sparse.
+#[derive(Clone, Debug)]
+pub struct NormalEquations {
+    pub layout: Layout,
+    /// Diagonal 3×3 blocks, per image (zero for fixed images).
+    diag: Vec<DMat3>,
+    /// Off-diagonal blocks `(i, j, A_ij)` with i < j, both free.
+    off: Vec<(usize, usize, DMat3)>,
+    /// Rotation–intrinsics coupling per image: column c = A_{θ_i, int_c}.
+    border: Vec<[DVec3; 3]>,
+    /// Intrinsics block.
+    corner: [[f64; 3]; 3],
+    g_rot: Vec<DVec3>,
+    g_int: [f64; 3],
+}
+
+impl NormalEquations {
+    /// Sums the pairs' contributions.
+    pub fn assemble(layout: Layout, pairs: &[[usize; 2]], systems: &[PairSystem]) -> Self {
+        let n = layout.rot_var.len();
+        let mut s = Self {
+            diag: vec![DMat3::ZERO; n],
+            off: Vec::with_capacity(pairs.len()),
+            border: vec![[DVec3::ZERO; 3]; n],
+            corner: [[0.0; 3]; 3],
+            g_rot: vec![DVec3::ZERO; n],
+            g_int: [0.0; 3],
+            layout,
+        };
+        for (&[a, b], sys) in pairs.iter().zip(systems) {
+            let (g_a, g_b, h_aa, h_ab, h_bb) = sys.rotation_blocks();
+            s.diag[a] += h_aa;
+            s.diag[b] += h_bb;
+            s.g_rot[a] += g_a;
+            s.g_rot[b] += g_b;
+            if s.layout.rot_var[a].is_some() && s.layout.rot_var[b].is_some() {
+                s.off.push((a, b, h_ab));
+            }
+            // Direction a→b: ∂e/∂θ_b = j, ∂e/∂θ_a = −j; b→a: the reverse.
+            for (dir, target, source) in [(&sys.ab, b, a), (&sys.ba, a, b)] {
+                for c in 0..3 {
+                    s.border[target][c] += dir.h_rot_int[c];
+                    s.border[source][c] -= dir.h_rot_int[c];
+                    s.g_int[c] += dir.g_int[c];
+                    for d in 0..3 {
+                        s.corner[c][d] += dir.h_int[c][d];
+                    }
+                }
+            }
+        }
+        s
+    }
+
+    /// The reduced gradient restricted to the free unknowns.
+    pub fn gradient(&self) -> Vec<f64> {
+        let mut g = vec![0.0; self.layout.dim];
+        for (i, v) in self.layout.rot_var.iter().enumerate() {
+            if let Some(v) = *v {
+                g[v..v + 3].copy_from_slice(&self.g_rot[i].to_array());
+            }
+        }
+        for (c, v) in self.layout.int_var.iter().enumerate() {
+            if let Some(v) = *v {
+                g[v] = self.g_int[c];
+            }
+        }
+        g
+    }
+
+    /// Diagonal 3×3 block of image i (its information matrix).
+    pub fn diag_block(&self, i: usize) -> DMat3 {
+        self.diag[i]
+    }
+
+    /// `y = A x` (undamped), on the free unknowns.
+    fn matvec(&self, x: &[f64], y: &mut [f64]) {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        let lay = &self.layout;
+        let v3 = |x: &[f64], i: usize| DVec3::new(x[i], x[i + 1], x[i + 2]);
+        let add3 = |y: &mut [f64], i: usize, d: DVec3| {
+            y[i] += d.x;
+            y[i + 1] += d.y;
+            y[i + 2] += d.z;
+        };
+        for (i, v) in lay.rot_var.iter().enumerate() {
+            if let Some(v) = *v {
+                add3(y, v, self.diag[i] * v3(x, v));
+                for (c, iv) in lay.int_var.iter().enumerate() {
+                    if let Some(iv) = *iv {
+                        add3(y, v, self.border[i][c] * x[iv]);
+                        y[iv] += self.border[i][c].dot(v3(x, v));
+                    }
+                }
+            }
+        }
+        for &(a, b, m) in &self.off {
+            let (va, vb) = (lay.rot_var[a].unwrap_or(0), lay.rot_var[b].unwrap_or(0));
+            add3(y, va, m * v3(x, vb));
+            add3(y, vb, m.transpose() * v3(x, va));
+        }
+        for (c, iv) in lay.int_var.iter().enumerate() {
+            for (d, jv) in lay.int_var.iter().enumerate() {
+                if let (Some(iv), Some(jv)) = (iv, jv) {
+                    y[*iv] += self.corner[c][d] * x[*jv];
+                }
+            }
+        }
+    }
+
+    /// Diagonal of A on the free unknowns.
+    fn diagonal(&self) -> Vec<f64> {
+        let mut d = vec![0.0; self.layout.dim];
+        for (i, v) in self.layout.rot_var.iter().enumerate() {
+            if let Some(v) = *v {
+                for k in 0..3 {
+                    d[v + k] = self.diag[i].col(k)[k];
+                }
+            }
+        }
+        for (c, v) in self.layout.int_var.iter().enumerate() {
+            if let Some(v) = *v {
+                d[v] = self.corner[c][c];
+            }
+        }
+        d
+    }
+
+    /// The damped diagonal `A_kk + μ max(A_kk, floor)`: the floor keeps unknowns with no information
+    /// (a textureless image) from making the system singular.
+    fn damped_diagonal(&self, mu: f64) -> Vec<f64> {
+        let d = self.diagonal();
+        let mean = d.iter().sum::<f64>() / d.len().max(1) as f64;
+        let floor = (1e-9 * mean).max(1e-300);
+        d.iter().map(|&v| v + mu * v.max(floor) + floor).collect()
+    }
+
+    /// Dense copy of the damped matrix (small problems and tests).
+    pub fn to_dense(&self, mu: f64) -> Vec<Vec<f64>> {
+        let n = self.layout.dim;
+        let mut m = vec![vec![0.0; n]; n];
+        let mut e = vec![0.0; n];
+        let mut col = vec![0.0; n];
+        for c in 0..n {
+            e[c] = 1.0;
+            self.matvec(&e, &mut col);
+            e[c] = 0.0;
+            for r in 0..n {
+                m[r][c] = col[r];
+            }
+        }
+        let dd = self.damped_diagonal(mu);
+        let d = self.diagonal();
+        for k in 0..n {
+            m[k][k] += dd[k] - d[k];
+        }
+        m
+    }
+
+    /// Solves `(A + μ diag A) x = −g` on the free unknowns.
+    pub fn solve(&self, mu: f64) -> Result<Vec<f64>> {
+        let g = self.gradient();
+        if g.is_empty() {
+            return Ok(g);
+        }
+        let rhs: Vec<f64> = g.iter().map(|v| -v).collect();
+        let x = if self.layout.dim <= DENSE_MAX_DIM {
+            cholesky_solve(self.to_dense(mu), &rhs)?
+        } else {
+            self.pcg(mu, &rhs)?
+        };
+        if x.iter().all(|v| v.is_finite()) {
+            Ok(x)
+        } else {
+            Err(Error::Diverged(
+                "the linear solve produced non-finite values".into(),
+            ))
+        }
+    }
+
+    /// Conjugate gradients on the damped system, preconditioned by the inverse 3×3 diagonal blocks.
+    fn pcg(&self, mu: f64, b: &[f64]) -> Result<Vec<f64>> {
+        let n = b.len();
+        let dd = self.damped_diagonal(mu);
+        let d = self.diagonal();
+        // Block-Jacobi preconditioner: inverse damped 3×3 blocks, scalar for the intrinsics.
+        let mut pre: Vec<(usize, DMat3)> = Vec::new();
+        for (i, v) in self.layout.rot_var.iter().enumerate() {
+            if let Some(v) = *v {
+                let mut blk = self.diag[i];
+                for k in 0..3 {
+                    blk.col_mut(k)[k] += dd[v + k] - d[v + k];
+                }
+                pre.push((v, blk.inverse()));
+            }
+        }
+        let apply_pre = |r: &[f64], z: &mut [f64]| {
+            for (k, zk) in z.iter_mut().enumerate() {
+                *zk = r[k] / dd[k];
+            }
+            for &(v, inv) in &pre {
+                let p = inv * DVec3::new(r[v], r[v + 1], r[v + 2]);
+                z[v..v + 3].copy_from_slice(&p.to_array());
+            }
+        };
+        let matvec = |x: &[f64], y: &mut [f64]| {
+            self.matvec(x, y);
+            for k in 0..n {
+                y[k] += (dd[k] - d[k]) * x[k];
+            }
+        };
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let mut x = vec![0.0; n];
+        let mut r = b.to_vec();
+        let mut z = vec![0.0; n];
+        apply_pre(&r, &mut z);
+        let mut p = z.clone();
+        let mut rz = dot(&r, &z);
+        let b_norm = dot(b, b).sqrt().max(1e-300);
+        let mut ap = vec![0.0; n];
+        for _ in 0..(10 * n).max(100) {
+            matvec(&p, &mut ap);
+            let pap = dot(&p, &ap);
+            if pap <= 0.0 || !pap.is_finite() {
+                return Err(Error::Diverged(
+                    "the normal equations are not positive definite".into(),
+                ));
+            }
+            let alpha = rz / pap;
+            for k in 0..n {
+                x[k] += alpha * p[k];
+                r[k] -= alpha * ap[k];
+            }
+            if dot(&r, &r).sqrt() < 1e-10 * b_norm {
+                break;
+            }
+            apply_pre(&r, &mut z);
+            let rz_new = dot(&r, &z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            for k in 0..n {
+                p[k] = z[k] + beta * p[k];
+            }
+        }
+        Ok(x)
+    }
+
+    /// Solves with PCG even when small (tests, benchmarks).
+    pub fn solve_pcg(&self, mu: f64) -> Result<Vec<f64>> {
+        let rhs: Vec<f64> = self.gradient().iter().map(|v| -v).collect();
+        self.pcg(mu, &rhs)
+    }
+
+    /// Predicted decrease of Σe² for step x: `−(2 gᵀx + xᵀ A x)` (Gauss–Newton model).
+    pub fn predicted_decrease(&self, x: &[f64]) -> f64 {
+        let g = self.gradient();
+        let mut ax = vec![0.0; x.len()];
+        self.matvec(x, &mut ax);
+        let gx: f64 = g.iter().zip(x).map(|(a, b)| a * b).sum();
+        let xax: f64 = x.iter().zip(&ax).map(|(a, b)| a * b).sum();
+        -(2.0 * gx + xax)
+    }
+}
+
+/// Dense Cholesky solve of a symmetric positive-definite system.
+pub fn cholesky_solve(mut a: Vec<Vec<f64>>, b: &[f64]) -> Result<Vec<f64>> {
+    let n = b.len();
+    for j in 0..n {
+        let mut d = a[j][j];
+        for k in 0..j {
+            d -= a[j][k] * a[j][k];
+        }
+        if d <= 0.0 || !d.is_finite() {
+            return Err(Error::Diverged(
+                "the normal equations are not positive definite".into(),
+            ));
+        }
+        let d = d.sqrt();
+        a[j][j] = d;
+        for i in j + 1..n {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= a[i][k] * a[j][k];
+            }
+            a[i][j] = s / d;
+        }
+    }
+    let mut y = b.to_vec();
+    for i in 0..n {
+        for k in 0..i {
+            y[i] -= a[i][k] * y[k];
+        }
+        y[i] /= a[i][i];
+    }
+    for i in (0..n).rev() {
+        for k in i + 1..n {
+            y[i] -= a[k][i] * y[k];
+        }
+        y[i] /= a[i][i];
+    }
+    Ok(y)
+}
+
+/// The seed's Lagrange form for the rotations alone: given quaternion-space `H` (4n×4n), `G` (4n)
+/// and the unit quaternions, solves `[[H, Q], [Qᵀ, 0]] [ΔQ; Λ] = −[G; 0]` densely (Gaussian
+/// elimination with partial pivoting). Returns `ΔQ`. For tests and small problems.
+pub fn kkt_step(h: &[Vec<f64>], g: &[f64], qs: &[[f64; 4]]) -> Result<Vec<f64>> {
+    let n4 = g.len();
+    let n = qs.len();
+    let dim = n4 + n;
+    let mut m = vec![vec![0.0; dim + 1]; dim];
+    for r in 0..n4 {
+        m[r][..n4].copy_from_slice(&h[r][..n4]);
+        m[r][dim] = -g[r];
+    }
+    for (i, q) in qs.iter().enumerate() {
+        for k in 0..4 {
+            m[4 * i + k][n4 + i] = q[k];
+            m[n4 + i][4 * i + k] = q[k];
+        }
+    }
+    for c in 0..dim {
+        let p = (c..dim)
+            .max_by(|&a, &b| m[a][c].abs().total_cmp(&m[b][c].abs()))
+            .unwrap_or(c);
+        if m[p][c].abs() < 1e-300 {
+            return Err(Error::Diverged("the Lagrange system is singular".into()));
+        }
+        m.swap(c, p);
+        for r in 0..dim {
+            if r != c {
+                let f = m[r][c] / m[c][c];
+                if f != 0.0 {
+                    for k in c..=dim {
+                        m[r][k] -= f * m[c][k];
+                    }
+                }
+            }
+        }
+    }
+    Ok((0..n4).map(|r| m[r][dim] / m[r][r]).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Intrinsics;
+    use crate::correlation::{accumulate_pair, TermOptions};
+    use crate::filter::sobel;
+    use crate::image::{GradPlane, Plane};
+    use crate::rotation::{from_yaw_pitch_roll, tangent_basis};
+
+    fn textured(w: usize, h: usize, seed: u32) -> GradPlane {
+        let p = Plane::from_fn(w, h, |u, v| {
+            let x = u as f32 * 0.21 + seed as f32;
+            let y = v as f32 * 0.17;
+            (x.sin() * y.cos() + (0.13 * x + 0.4 * y).sin()) * 0.5
+        });
+        let (gx, gy) = sobel(&p);
+        GradPlane::new(&p, &gx, &gy)
+    }
+
+    /// Three overlapping views in a row, image 0 fixed.
+    fn small_problem() -> (NormalEquations, Vec<[f64; 4]>) {
+        let k = Intrinsics::centred(100.0, 96, 72);
+        let qs: Vec<_> = (0..3)
+            .map(|i| from_yaw_pitch_roll(0.3 * i as f64 + 0.01, 0.02 * i as f64, 0.0))
+            .collect();
+        let planes: Vec<_> = (0..3).map(|i| textured(96, 72, i)).collect();
+        let pairs = vec![[0, 1], [1, 2], [0, 2]];
+        let systems: Vec<_> = pairs
+            .iter()
+            .map(|&[a, b]| {
+                accumulate_pair(
+                    &planes[a],
+                    &planes[b],
+                    qs[a],
+                    qs[b],
+                    &k,
+                    0,
+                    &TermOptions::default(),
+                )
+            })
+            .collect();
+        let layout = Layout::new(&[false, true, true], [false; 3]);
+        (NormalEquations::assemble(layout, &pairs, &systems), qs)
+    }
+
+    #[test]
+    fn tangent_step_equals_the_lagrange_step_and_keeps_q_dot_dq_zero() {
+        let (ne, qs) = small_problem();
+        let theta = ne.solve(0.0).unwrap();
+        // Build the 4n quaternion-space system of the free images from B A Bᵀ, B g.
+        let free = [1usize, 2];
+        let bs: Vec<_> = free.iter().map(|&i| tangent_basis(qs[i])).collect();
+        let dense = ne.to_dense(0.0);
+        let g3 = ne.gradient();
+        let n4 = 4 * free.len();
+        let mut h = vec![vec![0.0; n4]; n4];
+        let mut g = vec![0.0; n4];
+        for (a, ba) in bs.iter().enumerate() {
+            for r in 0..4 {
+                g[4 * a + r] = (0..3).map(|s| ba[s][r] * g3[3 * a + s]).sum();
+                for (b, bb) in bs.iter().enumerate() {
+                    for c in 0..4 {
+                        let mut v = 0.0;
+                        for s in 0..3 {
+                            for t in 0..3 {
+                                v += ba[s][r] * dense[3 * a + s][3 * b + t] * bb[t][c];
+                            }
+                        }
+                        h[4 * a + r][4 * b + c] = v;
+                    }
+                }
+            }
+        }
+        let free_q: Vec<_> = free.iter().map(|&i| qs[i]).collect();
+        let dq = kkt_step(&h, &g, &free_q).unwrap();
+        for (a, ba) in bs.iter().enumerate() {
+            let dot: f64 = (0..4).map(|k| dq[4 * a + k] * free_q[a][k]).sum();
+            assert!(dot.abs() < 1e-12, "q·δq = {dot}");
+            for k in 0..4 {
+                let from_theta: f64 = (0..3).map(|s| ba[s][k] * theta[3 * a + s]).sum();
+                assert!(
+                    (from_theta - dq[4 * a + k]).abs() < 1e-9 * (1.0 + dq[4 * a + k].abs()),
+                    "{from_theta} vs {}",
+                    dq[4 * a + k]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn pcg_matches_cholesky() {
+        let (ne, _) = small_problem();
+        for mu in [0.0, 1e-2] {
+            let a = ne.solve(mu).unwrap();
+            let b = ne.solve_pcg(mu).unwrap();
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x - y).abs() < 1e-7 * (1.0 + x.abs()), "{x} vs {y}");
+            }
+        }
+    }
+
+    #[test]
+    fn damping_shrinks_the_step_and_prediction_is_positive() {
+        let (ne, _) = small_problem();
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let x0 = ne.solve(0.0).unwrap();
+        let x1 = ne.solve(10.0).unwrap();
+        assert!(norm(&x1) < norm(&x0));
+        assert!(ne.predicted_decrease(&x0) > 0.0);
+    }
+}

@@ -1,0 +1,366 @@
+//! Synthetic capture sets with exact ground truth: perspective views of a procedural, richly
+//! textured 360° scene (no file needed) or of an equirectangular panorama.
+//!
+//! The equirectangular frame follows `../shared/bench/synth.py`: world x right, y down, z forward at
+//! longitude 0; longitude grows to the right, latitude up; pixel x ↔ `lon = ((x+½)/W − ½)·2π`,
+//! y ↔ `lat = (½ − (y+½)/H)·π`.
+
+use glam::DVec3;
+
+use crate::adjacency::{from_view_overlap, Grid};
+use crate::camera::Intrinsics;
+use crate::error::{Error, Result};
+use crate::formats::{CameraEntry, CameraSet};
+use crate::image::RgbaImage;
+use crate::rotation::{axis_angle, mat_to_quat, quat_to_mat, Quat};
+
+/// Something that has a colour (0–255 RGB) in every world direction.
+pub trait Scene: Sync {
+    fn color(&self, dir: DVec3) -> [f32; 3];
+}
+
+/// A seam-free procedural scene: fractal value noise evaluated in 3-D on the unit sphere, mapped
+/// through a palette, plus coloured discs. Texture at every scale from ~90° down to ~0.3°.
+#[derive(Clone, Debug)]
+pub struct ProceduralScene {
+    pub seed: u64,
+}
+
+impl ProceduralScene {
+    fn noise(&self, p: DVec3, salt: u64) -> f64 {
+        let fl = p.floor();
+        let t = p - fl;
+        let s = t * t * (DVec3::splat(3.0) - 2.0 * t);
+        let (ix, iy, iz) = (fl.x as i64, fl.y as i64, fl.z as i64);
+        let h = |x: i64, y: i64, z: i64| -> f64 {
+            let mut k = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+                ^ (z as u64).wrapping_mul(0x1656_67B1_9E37_79F9)
+                ^ self.seed.wrapping_mul(0x27D4_EB2F_1656_67C5)
+                ^ salt;
+            k ^= k >> 31;
+            k = k.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            k ^= k >> 29;
+            (k >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+        let x00 = lerp(h(ix, iy, iz), h(ix + 1, iy, iz), s.x);
+        let x10 = lerp(h(ix, iy + 1, iz), h(ix + 1, iy + 1, iz), s.x);
+        let x01 = lerp(h(ix, iy, iz + 1), h(ix + 1, iy, iz + 1), s.x);
+        let x11 = lerp(h(ix, iy + 1, iz + 1), h(ix + 1, iy + 1, iz + 1), s.x);
+        lerp(lerp(x00, x10, s.y), lerp(x01, x11, s.y), s.z)
+    }
+
+    fn fbm(&self, d: DVec3, base: f64, octaves: u32, gain: f64, salt: u64) -> f64 {
+        let (mut sum, mut amp, mut freq, mut norm) = (0.0, 1.0, base, 0.0);
+        for o in 0..octaves {
+            sum += amp * self.noise(d * freq + DVec3::splat(o as f64 * 17.3), salt + o as u64);
+            norm += amp;
+            amp *= gain;
+            freq *= 2.03;
+        }
+        sum / norm
+    }
+}
+
+impl Scene for ProceduralScene {
+    fn color(&self, d: DVec3) -> [f32; 3] {
+        let d = d.normalize();
+        let detail = self.fbm(d, 3.0, 8, 0.72, 1);
+        let hue = self.fbm(d, 1.5, 3, 0.5, 99);
+        let tone = (detail - 0.5) * 2.2 + 0.5;
+        let base = [
+            0.55 + 0.45 * (std::f64::consts::TAU * hue).sin(),
+            0.55 + 0.45 * (std::f64::consts::TAU * hue + 2.1).sin(),
+            0.55 + 0.45 * (std::f64::consts::TAU * hue + 4.2).sin(),
+        ];
+        let mut c = base.map(|b| (b * tone).clamp(0.0, 1.0));
+        // A few crisp discs for sharp edges.
+        let cells = (d * 6.0).floor();
+        let centre = (cells + DVec3::splat(0.5)).normalize();
+        let r = self.noise(cells * 1.7, 7) * 0.06 + 0.02;
+        if (d - centre).length() < r {
+            let k = self.noise(cells * 3.1, 8);
+            c = [k, 1.0 - k, 0.5 * k + 0.25];
+        }
+        c.map(|v| (v * 255.0) as f32)
+    }
+}
+
+/// An equirectangular panorama (RGBA8) as a scene, sampled bilinearly, wrapping in longitude.
+pub struct EquirectScene {
+    pub image: RgbaImage,
+}
+
+impl Scene for EquirectScene {
+    fn color(&self, d: DVec3) -> [f32; 3] {
+        let (w, h) = (self.image.width as f64, self.image.height as f64);
+        let lon = d.x.atan2(d.z);
+        let lat = (-d.y).atan2(d.x.hypot(d.z));
+        let ex = (lon / std::f64::consts::TAU + 0.5) * w - 0.5;
+        let ey = ((0.5 - lat / std::f64::consts::PI) * h - 0.5).clamp(0.0, h - 1.0);
+        let x0 = ex.floor();
+        let (fx, fy) = (ex - x0, ey - ey.floor());
+        let xi0 = (x0 as i64).rem_euclid(self.image.width as i64) as usize;
+        let xi1 = (xi0 + 1) % self.image.width;
+        let yi0 = ey.floor() as usize;
+        let yi1 = (yi0 + 1).min(self.image.height - 1);
+        let px = |x: usize, y: usize, c: usize| {
+            self.image.data[(y * self.image.width + x) * 4 + c] as f64
+        };
+        [0, 1, 2].map(|c| {
+            let top = px(xi0, yi0, c) * (1.0 - fx) + px(xi1, yi0, c) * fx;
+            let bot = px(xi0, yi1, c) * (1.0 - fx) + px(xi1, yi1, c) * fx;
+            (top * (1.0 - fy) + bot * fy) as f32
+        })
+    }
+}
+
+/// Renders one perspective view: each pixel averages `ss × ss` samples of the scene.
+pub fn render_view(
+    scene: &dyn Scene,
+    q: Quat,
+    k: &Intrinsics,
+    width: usize,
+    height: usize,
+    ss: usize,
+) -> RgbaImage {
+    let rt = quat_to_mat(q).transpose();
+    let ss = ss.max(1);
+    let mut data = vec![0u8; width * height * 4];
+    let row = |v: usize, out: &mut [u8]| {
+        for u in 0..width {
+            let mut acc = [0.0f32; 3];
+            for sy in 0..ss {
+                for sx in 0..ss {
+                    let ox = (sx as f64 + 0.5) / ss as f64 - 0.5;
+                    let oy = (sy as f64 + 0.5) / ss as f64 - 0.5;
+                    let c = scene.color(rt * k.unproject(u as f64 + ox, v as f64 + oy));
+                    for i in 0..3 {
+                        acc[i] += c[i];
+                    }
+                }
+            }
+            let n = (ss * ss) as f32;
+            for i in 0..3 {
+                out[u * 4 + i] = (acc[i] / n + 0.5).clamp(0.0, 255.0) as u8;
+            }
+            out[u * 4 + 3] = 255;
+        }
+    };
+    #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+    {
+        use rayon::prelude::*;
+        data.par_chunks_mut(width * 4)
+            .enumerate()
+            .for_each(|(v, out)| row(v, out));
+    }
+    #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+    data.chunks_mut(width * 4)
+        .enumerate()
+        .for_each(|(v, out)| row(v, out));
+    RgbaImage {
+        width,
+        height,
+        data,
+    }
+}
+
+/// How to perturb a synthetic set.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SynthOptions {
+    pub width: usize,
+    pub height: usize,
+    pub hfov_deg: f64,
+    /// Uniform ±degrees of roll on the true cameras.
+    pub roll_jitter_deg: f64,
+    /// Initial rotation error: this angle (degrees) about a random axis, per image.
+    pub init_rot_deg: f64,
+    /// Initial focal error, percent (random sign).
+    pub init_f_pct: f64,
+    /// Samples per pixel side.
+    pub supersample: usize,
+    pub seed: u64,
+}
+
+impl Default for SynthOptions {
+    fn default() -> Self {
+        Self {
+            width: 320,
+            height: 240,
+            hfov_deg: 60.0,
+            roll_jitter_deg: 0.0,
+            init_rot_deg: 2.0,
+            init_f_pct: 5.0,
+            supersample: 2,
+            seed: 0,
+        }
+    }
+}
+
+/// A rendered set: images, exact cameras, and perturbed initial cameras.
+pub struct SynthSet {
+    pub images: Vec<RgbaImage>,
+    pub truth: CameraSet,
+    pub init: CameraSet,
+}
+
+/// Small deterministic generator (SplitMix64) so sets are reproducible on every platform.
+#[derive(Clone, Debug)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Self(seed ^ 0x5DEE_CE66_D1CE_4E5B)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u = self.uniform().max(1e-300);
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * self.uniform()).cos()
+    }
+    /// Uniformly random unit vector.
+    pub fn unit_vector(&mut self) -> DVec3 {
+        loop {
+            let v = DVec3::new(self.normal(), self.normal(), self.normal());
+            if v.length() > 1e-6 {
+                return v.normalize();
+            }
+        }
+    }
+}
+
+/// Renders a grid capture of `scene` with exact truth and perturbed initial cameras
+/// (names `img_000.png`, …; adjacency as `synth.py` defines it: mean overlap > 10 %).
+pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<SynthSet> {
+    let k = Intrinsics::from_hfov(o.hfov_deg, o.width, o.height)?;
+    if o.width < 8 || o.height < 8 {
+        return Err(Error::BadOption(
+            "synthetic images must be at least 8×8".into(),
+        ));
+    }
+    let mut rng = Rng::new(o.seed);
+    let truth_q: Vec<Quat> = grid
+        .yaw_pitch_deg()
+        .into_iter()
+        .map(|(y, p)| {
+            let roll = (2.0 * rng.uniform() - 1.0) * o.roll_jitter_deg;
+            crate::rotation::from_yaw_pitch_roll(y.to_radians(), p.to_radians(), roll.to_radians())
+        })
+        .collect();
+    let images: Vec<RgbaImage> = truth_q
+        .iter()
+        .map(|&q| render_view(scene, q, &k, o.width, o.height, o.supersample))
+        .collect();
+    let adjacency = from_view_overlap(&truth_q, &k, o.width, o.height, 0.1);
+    let entry = |i: usize, q: Quat| CameraEntry {
+        name: format!("img_{i:03}.png"),
+        width: o.width,
+        height: o.height,
+        q,
+        extra: Default::default(),
+    };
+    let truth = CameraSet {
+        intrinsics: k,
+        images: truth_q
+            .iter()
+            .enumerate()
+            .map(|(i, &q)| entry(i, q))
+            .collect(),
+        adjacency: Some(adjacency.clone()),
+        extra: Default::default(),
+    };
+    let sign = if rng.uniform() < 0.5 { 1.0 } else { -1.0 };
+    let init_images = truth_q
+        .iter()
+        .enumerate()
+        .map(|(i, &q)| {
+            let err = axis_angle(rng.unit_vector(), o.init_rot_deg.to_radians());
+            entry(i, mat_to_quat(err * quat_to_mat(q)))
+        })
+        .collect();
+    let init = CameraSet {
+        intrinsics: Intrinsics::centred(
+            k.f * (1.0 + sign * o.init_f_pct / 100.0),
+            o.width,
+            o.height,
+        ),
+        images: init_images,
+        adjacency: Some(adjacency),
+        extra: Default::default(),
+    };
+    Ok(SynthSet {
+        images,
+        truth,
+        init,
+    })
+}
+
+/// Gauge-invariant rotation error between two camera sets (same images, same order): RMS and max
+/// over all pairs of the angle of `(R_j R_iᵀ)_estᵀ (R_j R_iᵀ)_true`, in degrees — what
+/// `../shared/bench/score.py` calls `rot_err_deg.all_pairs`.
+pub fn pairwise_rotation_error_deg(est: &[Quat], truth: &[Quat]) -> (f64, f64) {
+    let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
+    for i in 0..est.len() {
+        for j in i + 1..est.len() {
+            let re = quat_to_mat(est[j]) * quat_to_mat(est[i]).transpose();
+            let rt = quat_to_mat(truth[j]) * quat_to_mat(truth[i]).transpose();
+            let a = crate::rotation::angle_of(re.transpose() * rt).to_degrees();
+            sum += a * a;
+            max = max.max(a);
+            n += 1;
+        }
+    }
+    ((sum / n.max(1) as f64).sqrt(), max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn procedural_scene_is_textured_everywhere() {
+        let scene = ProceduralScene { seed: 1 };
+        let k = Intrinsics::from_hfov(60.0, 64, 48).unwrap();
+        for (y, p) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.5), (3.0, -1.5)] {
+            let img = render_view(
+                &scene,
+                crate::rotation::from_yaw_pitch_roll(y, p, 0.0),
+                &k,
+                64,
+                48,
+                1,
+            );
+            let (_, sd) = img.luminance().mean_std();
+            assert!(sd > 0.03, "view yaw {y} pitch {p}: std {sd}");
+        }
+    }
+
+    #[test]
+    fn init_error_has_the_requested_size() {
+        let scene = ProceduralScene { seed: 2 };
+        let grid = Grid::parse("0:4").unwrap();
+        let o = SynthOptions {
+            width: 32,
+            height: 24,
+            hfov_deg: 100.0,
+            ..Default::default()
+        };
+        let set = synth_set(&scene, &grid, &o).unwrap();
+        for (a, b) in set.init.images.iter().zip(&set.truth.images) {
+            let d = quat_to_mat(a.q) * quat_to_mat(b.q).transpose();
+            assert!((crate::rotation::angle_of(d).to_degrees() - 2.0).abs() < 1e-9);
+        }
+        assert!((set.init.intrinsics.f / set.truth.intrinsics.f - 1.0).abs() - 0.05 < 1e-12);
+    }
+}

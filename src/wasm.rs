@@ -1,0 +1,428 @@
+//! WebAssembly bindings (compiled only for `wasm32`): a thin [`Mosaic`] object over the core for
+//! the page's Web Worker, plus [`synth_sample`] for the page's "Try the sample" button.
+//!
+//! JS usage (see `www/worker.js`):
+//! ```js
+//! const m = new Mosaic();
+//! m.addImage(name, width, height, rgbaUint8Array);      // once per photo, in capture order
+//! m.setRenderImage(i, w, h, rgba);                       // optional: a larger copy for the render
+//! m.setGrid("-30:8,0:12,30:8", 60);  // or m.setInit(camerasJsonText)
+//! m.setOptions({ max_iterations: 30 });                  // optional
+//! for (;;) { const p = m.step(); if (p.done) break; }    // cancel = stop calling step()
+//! const json = m.camerasJson();                          // cameras.json text (alignment pixels)
+//! const out = new Uint8Array(w * (w / 2) * 4); m.renderEquirect(w, out);  // or suggestedPanoWidth()
+//! ```
+//! Every failure is a JS `Error` whose message is the core's plain-words [`Error`] text; bad input
+//! never traps. A panic (a bug) is reported on the console by `console_error_panic_hook`.
+
+use serde::Deserialize;
+use wasm_bindgen::prelude::*;
+
+use crate::adjacency::Grid;
+use crate::align::{AlignOptions, Aligner, IntrinsicsMode};
+use crate::camera::Intrinsics;
+use crate::error::Error;
+use crate::formats::{CameraEntry, CameraSet};
+use crate::image::RgbaImage;
+use crate::render::{render, Projection, RenderOptions};
+use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+
+fn js(e: Error) -> JsError {
+    JsError::new(&e.to_string())
+}
+
+fn bad(msg: impl Into<String>) -> JsError {
+    JsError::new(&msg.into())
+}
+
+/// Installs the panic hook (runs when the module is instantiated).
+#[wasm_bindgen(start)]
+pub fn start() {
+    console_error_panic_hook::set_once();
+}
+
+/// The crate version.
+#[wasm_bindgen]
+pub fn version() -> String {
+    env!("CARGO_PKG_VERSION").to_string()
+}
+
+/// Options settable from JS (all optional; snake_case keys as in [`AlignOptions`]).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WebOptions {
+    levels: Option<usize>,
+    min_level_side: Option<usize>,
+    finest_level: Option<usize>,
+    max_iterations: Option<usize>,
+    tolerance: Option<f64>,
+    stride: Option<usize>,
+    base_image: Option<usize>,
+    intrinsics: Option<String>,
+    refine_focal: Option<bool>,
+    refine_principal_point: Option<bool>,
+}
+
+/// One stitching job: photos, initial cameras, a resumable alignment and the render.
+#[wasm_bindgen]
+pub struct Mosaic {
+    images: Vec<RgbaImage>,
+    names: Vec<String>,
+    render_images: Vec<Option<RgbaImage>>,
+    init: Option<CameraSet>,
+    opts: AlignOptions,
+    aligner: Option<Aligner>,
+}
+
+impl Default for Mosaic {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[wasm_bindgen]
+impl Mosaic {
+    #[wasm_bindgen(constructor)]
+    pub fn new() -> Mosaic {
+        Mosaic {
+            images: Vec::new(),
+            names: Vec::new(),
+            render_images: Vec::new(),
+            init: None,
+            opts: AlignOptions::default(),
+            aligner: None,
+        }
+    }
+
+    /// Adds a photo (RGBA, row-major, `width*height*4` bytes) at the alignment resolution; returns
+    /// its index. All photos must have the same size.
+    #[wasm_bindgen(js_name = addImage)]
+    pub fn add_image(
+        &mut self,
+        name: String,
+        width: usize,
+        height: usize,
+        rgba: Vec<u8>,
+    ) -> Result<usize, JsError> {
+        let img = RgbaImage::from_raw(&name, width, height, rgba).map_err(js)?;
+        if let Some(first) = self.images.first() {
+            if (first.width, first.height) != (width, height) {
+                return Err(js(Error::SizeMismatch {
+                    name,
+                    got_w: width,
+                    got_h: height,
+                    want_w: first.width,
+                    want_h: first.height,
+                }));
+            }
+        }
+        self.images.push(img);
+        self.names.push(name);
+        self.render_images.push(None);
+        self.aligner = None;
+        Ok(self.images.len() - 1)
+    }
+
+    /// Number of photos added.
+    #[wasm_bindgen(getter)]
+    pub fn length(&self) -> usize {
+        self.images.len()
+    }
+
+    /// Gives photo `index` a larger copy (same aspect ratio) used only by [`Mosaic::render_equirect`].
+    #[wasm_bindgen(js_name = setRenderImage)]
+    pub fn set_render_image(
+        &mut self,
+        index: usize,
+        width: usize,
+        height: usize,
+        rgba: Vec<u8>,
+    ) -> Result<(), JsError> {
+        let Some(a) = self.images.get(index) else {
+            return Err(bad(format!(
+                "there is no photo number {index} (there are {})",
+                self.images.len()
+            )));
+        };
+        let name = &self.names[index];
+        let img = RgbaImage::from_raw(name, width, height, rgba).map_err(js)?;
+        let (ra, rr) = (
+            a.width as f64 / a.height as f64,
+            width as f64 / height as f64,
+        );
+        if (ra - rr).abs() > 0.01 * ra {
+            return Err(bad(format!(
+                "the render copy of '{name}' is {width}×{height}, not the shape of the {}×{} photo",
+                a.width, a.height
+            )));
+        }
+        if let Some(first) = self.render_images.iter().flatten().next() {
+            if (first.width, first.height) != (width, height) {
+                return Err(bad(format!(
+                    "the render copy of '{name}' has a different size from the others"
+                )));
+            }
+        }
+        self.render_images[index] = Some(img);
+        Ok(())
+    }
+
+    /// Initial cameras from a capture grid (same grammar as the CLI's `--grid`) and the approximate
+    /// horizontal field of view in degrees. Adjacency comes from the view overlap.
+    #[wasm_bindgen(js_name = setGrid)]
+    pub fn set_grid(&mut self, rows: &str, hfov_deg: f64) -> Result<(), JsError> {
+        let grid = Grid::parse(rows).map_err(js)?;
+        let n = self.images.len();
+        if n < 2 {
+            return Err(js(Error::TooFewImages(n)));
+        }
+        if grid.count() != n {
+            return Err(js(Error::GridCount {
+                grid: grid.count(),
+                images: n,
+            }));
+        }
+        let (w, h) = (self.images[0].width, self.images[0].height);
+        let intrinsics = Intrinsics::from_hfov(hfov_deg, w, h).map_err(js)?;
+        let images = grid
+            .rotations()
+            .into_iter()
+            .zip(&self.names)
+            .map(|(q, name)| CameraEntry {
+                name: name.clone(),
+                width: w,
+                height: h,
+                q,
+                extra: Default::default(),
+            })
+            .collect();
+        self.init = Some(CameraSet {
+            intrinsics,
+            images,
+            adjacency: None,
+            extra: Default::default(),
+        });
+        self.aligner = None;
+        Ok(())
+    }
+
+    /// Initial cameras from a `cameras.json` text (one entry per photo, in the same order; its
+    /// intrinsics in the pixels of the photos as added).
+    #[wasm_bindgen(js_name = setInit)]
+    pub fn set_init(&mut self, json: &str) -> Result<(), JsError> {
+        let cams = CameraSet::from_json_str(json).map_err(js)?;
+        let n = self.images.len();
+        if cams.images.len() != n {
+            return Err(js(Error::InvalidCameras(format!(
+                "cameras.json lists {} images but {n} photos were given",
+                cams.images.len()
+            ))));
+        }
+        self.init = Some(cams);
+        self.aligner = None;
+        Ok(())
+    }
+
+    /// Alignment options, e.g. `{max_iterations: 30, intrinsics: "joint", refine_principal_point: false}`.
+    #[wasm_bindgen(js_name = setOptions)]
+    pub fn set_options(&mut self, options: JsValue) -> Result<(), JsError> {
+        let o: WebOptions = serde_wasm_bindgen::from_value(options)
+            .map_err(|e| bad(format!("invalid option: {e}")))?;
+        let d = &mut self.opts;
+        if o.levels.is_some() {
+            d.levels = o.levels;
+        }
+        d.min_level_side = o.min_level_side.unwrap_or(d.min_level_side);
+        d.finest_level = o.finest_level.unwrap_or(d.finest_level);
+        d.max_iterations = o.max_iterations.unwrap_or(d.max_iterations);
+        d.tolerance = o.tolerance.unwrap_or(d.tolerance);
+        d.stride = o.stride.unwrap_or(d.stride);
+        d.base_image = o.base_image.unwrap_or(d.base_image);
+        if let Some(m) = o.intrinsics {
+            d.intrinsics = m.parse::<IntrinsicsMode>().map_err(js)?;
+        }
+        d.refine_focal = o.refine_focal.unwrap_or(d.refine_focal);
+        d.refine_principal_point = o.refine_principal_point.unwrap_or(d.refine_principal_point);
+        self.aligner = None;
+        Ok(())
+    }
+
+    /// Prepares the alignment (filters, pyramids, pairs); [`Mosaic::step`] calls it if needed.
+    pub fn start(&mut self) -> Result<(), JsError> {
+        let n = self.images.len();
+        if n < 2 {
+            return Err(js(Error::TooFewImages(n)));
+        }
+        let init = self
+            .init
+            .as_ref()
+            .ok_or_else(|| bad("no initial cameras: describe the capture grid (setGrid) or give a cameras.json (setInit)"))?;
+        let lumas = self.images.iter().map(RgbaImage::luminance).collect();
+        self.aligner = Some(Aligner::new(lumas, init, self.opts.clone()).map_err(js)?);
+        Ok(())
+    }
+
+    /// One Levenberg–Marquardt iteration; returns the progress
+    /// `{level, levels, iteration, total_iterations, objective, step_deg, focal, damping, accepted, terms, done}`.
+    pub fn step(&mut self) -> Result<JsValue, JsError> {
+        if self.aligner.is_none() {
+            self.start()?;
+        }
+        let a = self
+            .aligner
+            .as_mut()
+            .ok_or_else(|| bad("the alignment is not started"))?;
+        let p = a.step().map_err(js)?;
+        serde_wasm_bindgen::to_value(&p).map_err(|e| bad(e.to_string()))
+    }
+
+    /// Whether the alignment has converged.
+    #[wasm_bindgen(getter)]
+    pub fn done(&self) -> bool {
+        self.aligner.as_ref().is_some_and(Aligner::is_done)
+    }
+
+    fn current(&self) -> Result<CameraSet, JsError> {
+        match (&self.aligner, &self.init) {
+            (Some(a), _) => Ok(a.cameras()),
+            (None, Some(c)) => Ok(c.clone()),
+            _ => Err(bad("no cameras yet: call setGrid or setInit first")),
+        }
+    }
+
+    /// The cameras now (after alignment: the result), as `cameras.json` text, in the pixels of the
+    /// photos as added.
+    #[wasm_bindgen(js_name = camerasJson)]
+    pub fn cameras_json(&self) -> Result<String, JsError> {
+        Ok(self.current()?.to_json_string())
+    }
+
+    /// A mosaic width that keeps the photos' resolution: about 2π·f of the render images, rounded
+    /// up to a multiple of 16, clamped to 512–8192.
+    #[wasm_bindgen(js_name = suggestedPanoWidth)]
+    pub fn suggested_pano_width(&self) -> Result<usize, JsError> {
+        let f = self.render_focal()?;
+        let w = (std::f64::consts::TAU * f / 16.0).ceil() as usize * 16;
+        Ok(w.clamp(512, 8192))
+    }
+
+    /// Renders the equirectangular mosaic (`width` × `width/2`, RGBA, transparent where no photo
+    /// covers) into `out`, a `Uint8Array` of `width * width/2 * 4` bytes. Uses the render copies
+    /// when every photo has one (the core scales the intrinsics to their size).
+    #[wasm_bindgen(js_name = renderEquirect)]
+    pub fn render_equirect(
+        &mut self,
+        width: usize,
+        out: &js_sys::Uint8Array,
+    ) -> Result<(), JsError> {
+        if width < 4 || width % 2 != 0 || width > 16384 {
+            return Err(bad(format!(
+                "mosaic width {width} must be even and between 4 and 16384"
+            )));
+        }
+        let need = width * (width / 2) * 4;
+        if out.length() as usize != need {
+            return Err(bad(format!(
+                "the output buffer has {} bytes; a {width}×{} mosaic needs {need}",
+                out.length(),
+                width / 2
+            )));
+        }
+        let cams = self.current()?;
+        let opts = RenderOptions {
+            width,
+            projection: Projection::Equirectangular,
+        };
+        let pano = if self.has_render_copies() {
+            // Move the copies out (no clone of possibly hundreds of MB), render, put them back.
+            let big: Vec<RgbaImage> = self
+                .render_images
+                .iter_mut()
+                .filter_map(Option::take)
+                .collect();
+            let r = render(&big, &cams, &opts);
+            self.render_images = big.into_iter().map(Some).collect();
+            r
+        } else {
+            render(&self.images, &cams, &opts)
+        }
+        .map_err(js)?;
+        out.copy_from(&pano.data);
+        Ok(())
+    }
+}
+
+impl Mosaic {
+    /// Whether every photo has a render copy.
+    fn has_render_copies(&self) -> bool {
+        !self.render_images.is_empty() && self.render_images.iter().all(Option::is_some)
+    }
+
+    /// Focal length in the pixels of the images the render will use.
+    fn render_focal(&self) -> Result<f64, JsError> {
+        let cams = self.current()?;
+        let first = self
+            .images
+            .first()
+            .ok_or_else(|| js(Error::TooFewImages(0)))?;
+        let s = match self.render_images.first() {
+            Some(Some(big)) if self.render_images.iter().all(Option::is_some) => {
+                big.width as f64 / first.width as f64
+            }
+            _ => 1.0,
+        };
+        Ok(cams.intrinsics.f * s)
+    }
+}
+
+/// The built-in sample: `grid` rows of `width`×`height` views (horizontal field of view
+/// `hfov_deg`) of the procedural 360° scene, with ±2° roll on the truth. Returns
+/// `{images: [{name, width, height, rgba: Uint8Array}], truth: cameras.json text, init: text}`;
+/// `init` is off by 2° per image and 5 % in focal length.
+#[wasm_bindgen(js_name = synthSample)]
+pub fn synth_sample(
+    grid: &str,
+    hfov_deg: f64,
+    width: usize,
+    height: usize,
+    seed: u32,
+) -> Result<JsValue, JsError> {
+    let grid = Grid::parse(grid).map_err(js)?;
+    if grid.count() > 64 || width * height > 1 << 22 {
+        return Err(bad(
+            "the sample is limited to 64 images of at most 4 megapixels",
+        ));
+    }
+    let o = SynthOptions {
+        width,
+        height,
+        hfov_deg,
+        roll_jitter_deg: 2.0,
+        seed: seed as u64,
+        ..SynthOptions::default()
+    };
+    let set = synth_set(&ProceduralScene { seed: seed as u64 }, &grid, &o).map_err(js)?;
+    let images = js_sys::Array::new();
+    for (img, e) in set.images.iter().zip(&set.truth.images) {
+        let obj = js_sys::Object::new();
+        let put =
+            |k: &str, v: JsValue| js_sys::Reflect::set(&obj, &JsValue::from_str(k), &v).map(|_| ());
+        put("name", JsValue::from_str(&e.name)).map_err(|_| bad("cannot build the sample"))?;
+        put("width", JsValue::from(img.width as u32))
+            .map_err(|_| bad("cannot build the sample"))?;
+        put("height", JsValue::from(img.height as u32))
+            .map_err(|_| bad("cannot build the sample"))?;
+        put("rgba", js_sys::Uint8Array::from(img.data.as_slice()).into())
+            .map_err(|_| bad("cannot build the sample"))?;
+        images.push(&obj);
+    }
+    let out = js_sys::Object::new();
+    let set_field = |k: &str, v: JsValue| {
+        js_sys::Reflect::set(&out, &JsValue::from_str(k), &v)
+            .map_err(|_| bad("cannot build the sample"))
+    };
+    set_field("images", images.into())?;
+    set_field("truth", JsValue::from_str(&set.truth.to_json_string()))?;
+    set_field("init", JsValue::from_str(&set.init.to_json_string()))?;
+    Ok(out.into())
+}

@@ -1,0 +1,254 @@
+// End-to-end test of the page in real headless Chromium (Debian's /usr/bin/chromium, driven by
+// playwright-core; no browser download). Serves www/ + pkg/ on 127.0.0.1, uploads real PNG files
+// made by the native CLI's `synth`, stitches, checks the rotations against truth.json
+// (gauge-invariant: relative rotations R_j R_iᵀ), checks the viewer is not blank, saves
+// docs/screenshot.png, checks the plain-words errors, and asserts no request left 127.0.0.1.
+//
+//   node --test tests/e2e/           (needs pkg/: npm run build)
+// Env: SPHEREMOSAIC_E2E_DATA=DIR  use an existing synth folder (img_*.png, truth.json) instead of
+//      generating one; SPHEREMOSAIC_E2E_GRID / _HFOV describe it (default "0:8", 70);
+//      SPHEREMOSAIC_E2E_MAX_DEG  rotation RMS bound in degrees (default 0.05);
+//      CHROMIUM=/path            browser binary (default /usr/bin/chromium).
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawnSync } from 'node:child_process';
+import { existsSync, mkdtempSync, readdirSync, readFileSync, writeFileSync, mkdirSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join, resolve } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+import { startServer } from '../../scripts/serve.mjs';
+
+const ROOT = resolve(fileURLToPath(new URL('../..', import.meta.url)));
+const GRID = process.env.SPHEREMOSAIC_E2E_GRID || '0:8';
+const HFOV = Number(process.env.SPHEREMOSAIC_E2E_HFOV || 70);
+const MAX_DEG = Number(process.env.SPHEREMOSAIC_E2E_MAX_DEG || 0.05);
+const TIMEOUT = Number(process.env.SPHEREMOSAIC_E2E_TIMEOUT_MS || 600_000);
+
+// playwright-core adds --headless itself (headless: true).
+export const CHROMIUM_ARGS = [
+  '--no-sandbox',
+  '--disable-gpu',
+  '--disable-background-networking',
+  '--disable-component-update',
+  '--disable-sync',
+  '--no-first-run',
+  '--disable-quic',
+  '--disable-dev-shm-usage',
+  '--disable-default-apps',
+  '--disable-extensions',
+  // WebGL without a GPU: SwiftShader (the viewer falls back to Canvas 2D if this is refused).
+  '--use-angle=swiftshader',
+  '--enable-unsafe-swiftshader',
+];
+
+let server, browser, origin, dataDir, work;
+const requests = [];
+const outside = []; // requests to anything but the test server (blocked and recorded)
+
+// ---- gauge-invariant rotation error (same maths as www/grid.js, kept independent on purpose)
+function quatToMatrix([w, x, y, z]) {
+  const n = Math.hypot(w, x, y, z);
+  [w, x, y, z] = [w / n, x / n, y / n, z / n];
+  return [
+    [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+  ];
+}
+const mul = (A, B) => A.map((r, i) => [0, 1, 2].map((j) => A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j]));
+const tr = (A) => [0, 1, 2].map((i) => [0, 1, 2].map((j) => A[j][i]));
+const angleDeg = (M) => (Math.acos(Math.max(-1, Math.min(1, (M[0][0] + M[1][1] + M[2][2] - 1) / 2))) * 180) / Math.PI;
+
+export function rotationRms(est, truth) {
+  const E = new Map(est.images.map((im) => [im.name, quatToMatrix(im.q)]));
+  const errs = [];
+  for (let i = 0; i < truth.images.length; i++) {
+    for (let j = i + 1; j < truth.images.length; j++) {
+      const a = truth.images[i], b = truth.images[j];
+      assert.ok(E.has(a.name) && E.has(b.name), `estimate lacks ${a.name} or ${b.name}`);
+      const relT = mul(quatToMatrix(b.q), tr(quatToMatrix(a.q)));
+      const relE = mul(E.get(b.name), tr(E.get(a.name)));
+      errs.push(angleDeg(mul(relE, tr(relT))));
+    }
+  }
+  return { rms: Math.sqrt(errs.reduce((s, e) => s + e * e, 0) / errs.length), max: Math.max(...errs), n: errs.length };
+}
+
+function makeData() {
+  if (process.env.SPHEREMOSAIC_E2E_DATA) return resolve(process.env.SPHEREMOSAIC_E2E_DATA);
+  const dir = join(work, 'set');
+  const args = ['run', '--release', '--quiet', '--', 'synth', dir, '--grid', GRID, '--hfov', String(HFOV),
+    '--width', '320', '--height', '240'];
+  const r = spawnSync('cargo', args, { cwd: ROOT, stdio: ['ignore', 'inherit', 'inherit'] });
+  assert.equal(r.status, 0, `cargo ${args.join(' ')} failed`);
+  return dir;
+}
+
+const pngs = () => readdirSync(dataDir).filter((f) => /^img_.*\.png$/.test(f)).sort().map((f) => join(dataDir, f));
+
+before(async () => {
+  assert.ok(existsSync(join(ROOT, 'pkg', 'spheremosaic_bg.wasm')), 'pkg/ is missing: run `npm run build` first');
+  work = mkdtempSync(join(tmpdir(), 'spheremosaic-e2e-'));
+  dataDir = makeData();
+  server = await startServer(0);
+  origin = `http://127.0.0.1:${server.address().port}`;
+  browser = await chromium.launch({
+    executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
+    headless: true,
+    args: CHROMIUM_ARGS,
+  });
+});
+
+after(async () => {
+  await browser?.close();
+  await new Promise((r) => (server ? server.close(r) : r()));
+});
+
+async function openPage() {
+  const context = await browser.newContext({ viewport: { width: 1280, height: 900 }, deviceScaleFactor: 1 });
+  await context.route((url) => !url.href.startsWith(`${origin}/`), (route) => {
+    outside.push(route.request().url());
+    return route.abort();
+  });
+  const page = await context.newPage();
+  page.on('request', (r) => requests.push(r.url()));
+  page.on('console', (m) => {
+    if (m.type() === 'error' || process.env.SPHEREMOSAIC_E2E_VERBOSE) console.log(`[page ${m.type()}] ${m.text()}`);
+  });
+  page.on('pageerror', (e) => console.log(`[page error] ${e.message}`));
+  const t0 = Date.now();
+  await page.goto(`${origin}/`, { waitUntil: 'load' });
+  await page.waitForFunction(() => window.spheremosaic && window.spheremosaic.version, null, { timeout: 60_000 });
+  const loadMs = Date.now() - t0;
+  return { context, page, loadMs };
+}
+
+test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIMEOUT }, async () => {
+  const { context, page, loadMs } = await openPage();
+  const files = pngs();
+  const truth = JSON.parse(readFileSync(join(dataDir, 'truth.json'), 'utf8'));
+  assert.equal(files.length, truth.images.length);
+  assert.equal(await page.evaluate(() => document.body.dataset.state), 'idle');
+
+  await page.setInputFiles('#files', files);
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 60_000 });
+  assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), files.map((f) => f.split('/').pop()));
+
+  await page.evaluate(([g, h]) => window.spheremosaic.setGrid(g, h), [GRID, HFOV]);
+  const t0 = Date.now();
+  const cams = await page.evaluate(() => window.spheremosaic.stitch());
+  const stitchMs = Date.now() - t0;
+  assert.equal(await page.evaluate(() => document.body.dataset.state), 'done');
+  const result = await page.evaluate(() => window.spheremosaic.result);
+  assert.deepEqual(result, cams);
+  assert.equal(cams.images.length, truth.images.length);
+
+  const err = rotationRms(cams, truth);
+  const fTrue = truth.intrinsics.f, fEst = cams.intrinsics.f;
+  const timings = await page.evaluate(() => window.spheremosaic.timings);
+  const figures = {
+    images: files.length, grid: GRID, load_ms: loadMs, stitch_ms: stitchMs, ...timings,
+    rot_rms_deg: err.rms, rot_max_deg: err.max, focal_rel_err: Math.abs(fEst - fTrue) / fTrue,
+    renderer: await page.evaluate(() => document.getElementById('viewer').dataset.renderer),
+  };
+  console.log(`e2e figures: ${JSON.stringify(figures)}`);
+  writeFileSync(join(work, 'figures.json'), JSON.stringify(figures, null, 2));
+  assert.ok(err.rms < MAX_DEG, `rotation RMS ${err.rms}° ≥ ${MAX_DEG}°`);
+
+  // the viewer shows something: luminance varies across the canvas
+  const spread = await page.evaluate(() => {
+    const v = document.getElementById('viewer');
+    const c = document.createElement('canvas');
+    c.width = v.width;
+    c.height = v.height;
+    const ctx = c.getContext('2d');
+    ctx.drawImage(v, 0, 0);
+    const d = ctx.getImageData(0, 0, c.width, c.height).data;
+    let s = 0, s2 = 0, n = 0;
+    for (let i = 0; i < d.length; i += 16) {
+      const y = 0.2126 * d[i] + 0.7152 * d[i + 1] + 0.0722 * d[i + 2];
+      s += y; s2 += y * y; n++;
+    }
+    const m = s / n;
+    return { mean: m, std: Math.sqrt(Math.max(0, s2 / n - m * m)) };
+  });
+  assert.ok(spread.std > 8 && spread.mean > 10, `viewer looks blank: ${JSON.stringify(spread)}`);
+
+  // downloads are ready
+  for (const id of ['dl-jpeg', 'dl-png', 'dl-json']) {
+    const href = await page.getAttribute(`#${id}`, 'href');
+    assert.ok(href && href.startsWith('blob:'), `${id} has no blob href`);
+  }
+
+  // drag the view a bit so the screenshot is not the default framing, then save it
+  const box = await page.locator('#viewer').boundingBox();
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width / 2 - 120, box.y + box.height / 2 + 40, { steps: 5 });
+  await page.mouse.up();
+  await page.waitForTimeout(100);
+  mkdirSync(join(ROOT, 'docs'), { recursive: true });
+  await page.screenshot({ path: join(ROOT, 'docs', 'screenshot.png'), fullPage: true });
+  await context.close();
+});
+
+test('plain-words errors, and the page stays usable', { timeout: 120_000 }, async () => {
+  const { context, page } = await openPage();
+  const junk = join(work, 'notes.txt');
+  writeFileSync(junk, 'this is not a photo\n');
+  await page.setInputFiles('#files', [junk]);
+  await page.waitForFunction(() => document.body.dataset.state === 'error', null, { timeout: 30_000 });
+  const msg = await page.evaluate(() => window.spheremosaic.error);
+  assert.match(msg, /notes\.txt/);
+  assert.match(msg, /not an image/);
+  assert.equal(await page.isVisible('#error'), true);
+  assert.match(await page.textContent('#error'), /not an image/);
+
+  // too few images
+  const files = pngs();
+  await page.setInputFiles('#files', files.slice(0, 1));
+  await page.waitForFunction(() => document.body.dataset.state === 'ready');
+  const few = await page.evaluate(() => window.spheremosaic.stitch().then(() => null, (e) => e.message));
+  assert.match(few, /at least two/);
+  assert.equal(await page.evaluate(() => document.body.dataset.state), 'error');
+
+  // grid count ≠ number of photos
+  await page.setInputFiles('#files', files.slice(1, 3));
+  await page.waitForFunction(() => document.body.dataset.state === 'ready');
+  await page.evaluate(() => window.spheremosaic.setGrid('0:8', 70));
+  const mismatch = await page.evaluate(() => window.spheremosaic.stitch().then(() => null, (e) => e.message));
+  assert.match(mismatch, /grid describes 8 photo positions, but there are 3 photos/);
+
+  // a malformed grid is refused in words
+  const bad = await page.evaluate(() => {
+    try {
+      window.spheremosaic.setGrid('zero:eight', 70);
+      return null;
+    } catch (e) {
+      return e.message;
+    }
+  });
+  assert.match(bad, /PITCH:COUNT/);
+  await context.close();
+});
+
+test('"Try the sample" works offline', { timeout: TIMEOUT }, async () => {
+  const { context, page } = await openPage();
+  await page.click('#sample');
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 120_000 });
+  await page.click('#stitch');
+  await page.waitForFunction(() => ['done', 'error'].includes(document.body.dataset.state), null, { timeout: TIMEOUT });
+  assert.equal(await page.evaluate(() => document.body.dataset.state), 'done', await page.evaluate(() => window.spheremosaic.error));
+  const t = await page.evaluate(() => window.spheremosaic.timings);
+  console.log(`sample figures: ${JSON.stringify(t)}`);
+  assert.ok(t.truth_rms_deg < MAX_DEG, `sample rotation RMS ${t.truth_rms_deg}°`);
+  await context.close();
+});
+
+test('no request left 127.0.0.1', () => {
+  assert.ok(requests.length > 0);
+  const foreign = requests.filter((u) => !(u.startsWith(`${origin}/`) || u.startsWith('blob:') || u.startsWith('data:')));
+  assert.deepEqual(foreign, []);
+  assert.deepEqual(outside.filter((u) => !u.startsWith('blob:') && !u.startsWith('data:')), []);
+});

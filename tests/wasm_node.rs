@@ -1,0 +1,149 @@
+//! wasm-bindgen tests run in Node (`wasm-bindgen-test-runner`): the core aligns a small procedural
+//! set inside wasm and agrees with the native result (the fixture that `wasm_parity_native.rs`
+//! checks natively), the `Mosaic` binding the page uses works end to end, and bad input gives
+//! plain-words errors rather than traps.
+//!
+//! `CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner cargo test --target wasm32-unknown-unknown --test wasm_node`
+#![cfg(target_arch = "wasm32")]
+
+mod wasm_support;
+
+use spheremosaic::formats::CameraSet;
+use spheremosaic::synth::pairwise_rotation_error_deg;
+use spheremosaic::wasm::{synth_sample, Mosaic};
+use wasm_bindgen::prelude::*;
+use wasm_bindgen_test::*;
+
+fn msg(e: JsError) -> String {
+    let v: JsValue = e.into();
+    js_sys::Error::from(v).message().into()
+}
+
+fn ok<T>(r: Result<T, JsError>) -> T {
+    r.unwrap_or_else(|e| panic!("unexpected error: {}", msg(e)))
+}
+
+fn err<T>(r: Result<T, JsError>) -> String {
+    match r {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => msg(e),
+    }
+}
+
+fn get(o: &JsValue, k: &str) -> JsValue {
+    js_sys::Reflect::get(o, &JsValue::from_str(k)).expect("field")
+}
+
+#[wasm_bindgen_test]
+fn core_aligns_in_wasm_and_agrees_with_native() {
+    let set = wasm_support::sample();
+    let (cams, steps) = wasm_support::align(&set);
+    let (rms, max) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
+    assert!(
+        rms < 0.05,
+        "wasm rotation RMS vs truth {rms}° (max {max}°) after {steps} steps"
+    );
+    let df = (cams.intrinsics.f - set.truth.intrinsics.f).abs() / set.truth.intrinsics.f;
+    assert!(df < 0.005, "wasm focal error {df}");
+    let native = CameraSet::from_json_str(wasm_support::NATIVE_FIXTURE).expect("fixture");
+    let (d_rms, d_max) = pairwise_rotation_error_deg(&cams.rotations(), &native.rotations());
+    assert!(
+        d_max < 1e-3,
+        "wasm and native disagree: rms {d_rms}°, max {d_max}°"
+    );
+    let dfn = (cams.intrinsics.f - native.intrinsics.f).abs() / native.intrinsics.f;
+    assert!(dfn < 1e-5, "wasm and native focal disagree by {dfn}");
+}
+
+#[wasm_bindgen_test]
+fn mosaic_binding_stitches_the_sample() {
+    let s = ok(synth_sample("0:8", 70.0, 192, 144, 3));
+    let images = js_sys::Array::from(&get(&s, "images"));
+    assert_eq!(images.length(), 8);
+    let mut m = Mosaic::new();
+    for im in images.iter() {
+        let name = get(&im, "name").as_string().unwrap();
+        let w = get(&im, "width").as_f64().unwrap() as usize;
+        let h = get(&im, "height").as_f64().unwrap() as usize;
+        let rgba = js_sys::Uint8Array::from(get(&im, "rgba")).to_vec();
+        ok(m.add_image(name, w, h, rgba));
+    }
+    let truth = CameraSet::from_json_str(&get(&s, "truth").as_string().unwrap()).unwrap();
+    ok(m.set_grid("0:8", 66.0)); // a rough guess of the field of view, as a user would give
+    let mut last = JsValue::NULL;
+    for _ in 0..1000 {
+        last = ok(m.step());
+        if get(&last, "done").as_bool() == Some(true) {
+            break;
+        }
+    }
+    assert!(m.done());
+    assert!(get(&last, "objective").as_f64().unwrap().is_finite());
+    let cams = CameraSet::from_json_str(&ok(m.cameras_json())).unwrap();
+    let (rms, _) = pairwise_rotation_error_deg(&cams.rotations(), &truth.rotations());
+    assert!(rms < 0.05, "Mosaic rotation RMS {rms}°");
+    let width = ok(m.suggested_pano_width());
+    assert!(width >= 512 && width % 16 == 0);
+    let buf = js_sys::Uint8Array::new_with_length(512 * 256 * 4);
+    ok(m.render_equirect(512, &buf));
+    let out = buf.to_vec();
+    let covered = out.chunks_exact(4).filter(|p| p[3] > 0).count();
+    assert!(covered > 512 * 256 / 3, "only {covered} pixels covered");
+}
+
+#[wasm_bindgen_test]
+fn bad_inputs_are_errors_not_traps() {
+    let mut m = Mosaic::new();
+    // a buffer of the wrong length
+    let e = err(m.add_image("a.png".into(), 16, 16, vec![0; 10]));
+    assert!(e.contains("a.png"), "{e}");
+    // too few images
+    ok(m.add_image("a.png".into(), 16, 12, vec![128; 16 * 12 * 4]));
+    let e = err(m.set_grid("0:1", 60.0));
+    assert!(e.contains("at least 2"), "{e}");
+    assert!(err(m.step()).contains("at least 2"));
+    // different sizes
+    let e = err(m.add_image("b.png".into(), 12, 16, vec![128; 16 * 12 * 4]));
+    assert!(e.contains("b.png") && e.contains("12×16"), "{e}");
+    ok(m.add_image("b.png".into(), 16, 12, vec![100; 16 * 12 * 4]));
+    // no initial cameras yet
+    assert!(err(m.step()).contains("setGrid"));
+    // grid grammar, grid count, field of view
+    assert!(err(m.set_grid("zero:eight", 60.0)).contains("pitch:count"));
+    assert!(err(m.set_grid("0:8", 60.0)).contains("grid describes 8 photos but 2"));
+    assert!(err(m.set_grid("0:2", f64::NAN)).contains("field of view"));
+    assert!(err(m.set_grid("0:2", -5.0)).contains("field of view"));
+    // malformed or inconsistent cameras.json
+    assert!(err(m.set_init("{\"intrinsics\": {\"f\": 1,\n \"cx\": }")).contains("line 2"));
+    let one = r#"{"intrinsics":{"f":10,"cx":7.5,"cy":5.5},"images":[{"name":"a.png","width":16,"height":12,"q":[1,0,0,0]}]}"#;
+    assert!(err(m.set_init(one)).contains("1 images but 2"));
+    let zero_q = r#"{"intrinsics":{"f":10,"cx":7.5,"cy":5.5},"images":[{"name":"a.png","width":16,"height":12,"q":[0,0,0,0]},{"name":"b.png","width":16,"height":12,"q":[1,0,0,0]}]}"#;
+    assert!(err(m.set_init(zero_q)).contains("a.png"));
+    // bad options
+    let o = js_sys::JSON::parse(r#"{"intrinsics": "sometimes"}"#).unwrap();
+    assert!(err(m.set_options(o)).contains("fixed, alternate or joint"));
+    let o = js_sys::JSON::parse(r#"{"no_such_option": 1}"#).unwrap();
+    assert!(err(m.set_options(o)).contains("no_such_option"));
+    // flat images: a clear error or a finite result, never a trap
+    ok(m.set_grid("0:2", 90.0));
+    for _ in 0..200 {
+        match m.step() {
+            Ok(p) if get(&p, "done").as_bool() == Some(true) => break,
+            Ok(_) => {}
+            Err(e) => {
+                assert!(!msg(e).is_empty());
+                break;
+            }
+        }
+    }
+    // render buffer of the wrong size, odd width
+    let small = js_sys::Uint8Array::new_with_length(8);
+    assert!(err(m.render_equirect(64, &small)).contains("needs"));
+    assert!(err(m.render_equirect(63, &small)).contains("even"));
+    // render copy of the wrong shape, for a photo that does not exist
+    assert!(err(m.set_render_image(0, 16, 16, vec![0; 16 * 16 * 4])).contains("shape"));
+    assert!(err(m.set_render_image(5, 16, 12, vec![0; 16 * 12 * 4])).contains("no photo number 5"));
+    // the sample generator refuses silly sizes
+    assert!(err(synth_sample("0:8", 70.0, 100_000, 100_000, 1)).contains("limited"));
+    assert!(err(synth_sample("0:8", 500.0, 64, 48, 1)).contains("field of view"));
+}
