@@ -35,6 +35,19 @@ fn bad(msg: impl Into<String>) -> JsError {
     JsError::new(&msg.into())
 }
 
+/// Checks `width*height*4 == len` without overflowing 32-bit `usize`.
+fn check_rgba(name: &str, width: usize, height: usize, len: usize) -> Result<(), JsError> {
+    match width.checked_mul(height).and_then(|p| p.checked_mul(4)) {
+        Some(n) if n == len => Ok(()),
+        _ => Err(js(Error::BadImage {
+            name: name.into(),
+            reason: format!(
+                "{width}×{height} RGBA needs width×height×4 bytes, but {len} were given"
+            ),
+        })),
+    }
+}
+
 /// Installs the panic hook (runs when the module is instantiated).
 #[wasm_bindgen(start)]
 pub fn start() {
@@ -47,9 +60,21 @@ pub fn version() -> String {
     env!("CARGO_PKG_VERSION").to_string()
 }
 
+const OPTION_KEYS: [&str; 10] = [
+    "levels",
+    "min_level_side",
+    "finest_level",
+    "max_iterations",
+    "tolerance",
+    "stride",
+    "base_image",
+    "intrinsics",
+    "refine_focal",
+    "refine_principal_point",
+];
+
 /// Options settable from JS (all optional; snake_case keys as in [`AlignOptions`]).
 #[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
 struct WebOptions {
     levels: Option<usize>,
     min_level_side: Option<usize>,
@@ -104,6 +129,7 @@ impl Mosaic {
         height: usize,
         rgba: Vec<u8>,
     ) -> Result<usize, JsError> {
+        check_rgba(&name, width, height, rgba.len())?;
         let img = RgbaImage::from_raw(&name, width, height, rgba).map_err(js)?;
         if let Some(first) = self.images.first() {
             if (first.width, first.height) != (width, height) {
@@ -145,6 +171,7 @@ impl Mosaic {
             )));
         };
         let name = &self.names[index];
+        check_rgba(name, width, height, rgba.len())?;
         let img = RgbaImage::from_raw(name, width, height, rgba).map_err(js)?;
         let (ra, rr) = (
             a.width as f64 / a.height as f64,
@@ -226,6 +253,18 @@ impl Mosaic {
     /// Alignment options, e.g. `{max_iterations: 30, intrinsics: "joint", refine_principal_point: false}`.
     #[wasm_bindgen(js_name = setOptions)]
     pub fn set_options(&mut self, options: JsValue) -> Result<(), JsError> {
+        // serde-wasm-bindgen only looks up the known keys: report unknown ones (typos) explicitly.
+        if options.is_object() {
+            for k in js_sys::Object::keys(&js_sys::Object::from(options.clone())).iter() {
+                let k = k.as_string().unwrap_or_default();
+                if !OPTION_KEYS.contains(&k.as_str()) {
+                    return Err(bad(format!(
+                        "invalid option: unknown option '{k}'; known: {}",
+                        OPTION_KEYS.join(", ")
+                    )));
+                }
+            }
+        }
         let o: WebOptions = serde_wasm_bindgen::from_value(options)
             .map_err(|e| bad(format!("invalid option: {e}")))?;
         let d = &mut self.opts;
@@ -315,7 +354,7 @@ impl Mosaic {
         width: usize,
         out: &js_sys::Uint8Array,
     ) -> Result<(), JsError> {
-        if width < 4 || width % 2 != 0 || width > 16384 {
+        if width < 4 || !width.is_multiple_of(2) || width > 16384 {
             return Err(bad(format!(
                 "mosaic width {width} must be even and between 4 and 16384"
             )));
@@ -388,7 +427,7 @@ pub fn synth_sample(
     seed: u32,
 ) -> Result<JsValue, JsError> {
     let grid = Grid::parse(grid).map_err(js)?;
-    if grid.count() > 64 || width * height > 1 << 22 {
+    if grid.count() > 64 || width.checked_mul(height).is_none_or(|p| p > 1 << 22) {
         return Err(bad(
             "the sample is limited to 64 images of at most 4 megapixels",
         ));

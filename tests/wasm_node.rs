@@ -19,10 +19,12 @@ fn msg(e: JsError) -> String {
     js_sys::Error::from(v).message().into()
 }
 
+#[track_caller]
 fn ok<T>(r: Result<T, JsError>) -> T {
     r.unwrap_or_else(|e| panic!("unexpected error: {}", msg(e)))
 }
 
+#[track_caller]
 fn err<T>(r: Result<T, JsError>) -> String {
     match r {
         Ok(_) => panic!("expected an error"),
@@ -88,7 +90,8 @@ fn mosaic_binding_stitches_the_sample() {
     ok(m.render_equirect(512, &buf));
     let out = buf.to_vec();
     let covered = out.chunks_exact(4).filter(|p| p[3] > 0).count();
-    assert!(covered > 512 * 256 / 3, "only {covered} pixels covered");
+    // one row at hfov 66–70° covers a ±27° band: about 30 % of the sphere's rows
+    assert!(covered > 512 * 256 / 5, "only {covered} pixels covered");
 }
 
 #[wasm_bindgen_test]
@@ -97,6 +100,10 @@ fn bad_inputs_are_errors_not_traps() {
     // a buffer of the wrong length
     let e = err(m.add_image("a.png".into(), 16, 16, vec![0; 10]));
     assert!(e.contains("a.png"), "{e}");
+    let e = err(m.add_image("huge.png".into(), 1 << 20, 1 << 20, vec![0; 64]));
+    assert!(e.contains("huge.png"), "{e}");
+    let e = err(m.add_image("tiny.png".into(), 2, 2, vec![0; 16]));
+    assert!(e.contains("at least 8"), "{e}");
     // too few images
     ok(m.add_image("a.png".into(), 16, 12, vec![128; 16 * 12 * 4]));
     let e = err(m.set_grid("0:1", 60.0));

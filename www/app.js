@@ -86,7 +86,7 @@ function startWorker() {
         reject(new Error(ev.data.message));
       }
     });
-    worker.addEventListener('error', (e) => reject(new Error(`The stitcher could not start: ${e.message || 'worker error'}`)));
+    worker.addEventListener('error', (e) => reject(new Error(`The stitcher could not start: ${e.message || 'its WebAssembly module did not load (has \`npm run build\` been run?)'}`)));
   });
   workerReady.catch(() => {});
   worker.addEventListener('message', onWorkerMessage);
