@@ -24,6 +24,8 @@ pub mod error;
 pub mod filter;
 pub mod formats;
 pub mod image;
+pub mod local;
+pub mod loops;
 pub mod pyramid;
 pub mod render;
 pub mod rotation;

@@ -1,0 +1,74 @@
+//! The global method against the local (pairwise) baseline on a small procedural 360° row: both
+//! methods run here, so the advantage is measured, not assumed.
+
+use spheremosaic::adjacency::Grid;
+use spheremosaic::align::{AlignOptions, Aligner};
+use spheremosaic::image::Plane;
+use spheremosaic::local::{align_local, LocalOptions};
+use spheremosaic::loops::{loop_closures, relative_from_absolute, summary};
+use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
+
+#[test]
+fn global_beats_local_on_a_procedural_row() {
+    let grid = Grid::parse("0:10").unwrap();
+    let o = SynthOptions {
+        width: 320,
+        height: 240,
+        hfov_deg: 65.0,
+        init_rot_deg: 2.0,
+        init_f_pct: 5.0,
+        seed: 5,
+        ..Default::default()
+    };
+    let set = synth_set(&ProceduralScene { seed: 5 }, &grid, &o).unwrap();
+    let truth = set.truth.rotations();
+    let lumas: Vec<Plane> = set.images.iter().map(|i| i.luminance()).collect();
+    let n = lumas.len();
+    let t = std::time::Instant::now();
+
+    let lopts = LocalOptions {
+        estimate_focal: true,
+        ..Default::default()
+    };
+    let local = align_local(lumas.clone(), &set.init, &lopts).unwrap();
+    let t_local = t.elapsed();
+    let mut al = Aligner::new(lumas, &set.init, AlignOptions::default()).unwrap();
+    al.run(|_| true).unwrap();
+    let global = al.cameras();
+
+    let (l_rms, _) = pairwise_rotation_error_deg(&local.cameras.rotations(), &truth);
+    let (g_rms, _) = pairwise_rotation_error_deg(&global.rotations(), &truth);
+    let pairs = local.cameras.adjacency.clone().unwrap();
+    let lk = local.cameras.intrinsics;
+    let l_loops = summary(&loop_closures(n, &pairs, &local.relative, 0, &lk, 320, 240));
+    let g_rel = relative_from_absolute(&global.rotations(), &pairs);
+    let g_loops = summary(&loop_closures(
+        n,
+        &pairs,
+        &g_rel,
+        0,
+        &global.intrinsics,
+        320,
+        240,
+    ));
+    let f_true = set.truth.intrinsics.f;
+    eprintln!(
+        "local: rms {l_rms:.4}° loop {:.4}° {:.3}px f err {:.3}% ({t_local:?}); \
+         global: rms {g_rms:.5}° loop {:.2e}° {:.2e}px f err {:.4}% (total {:?})",
+        l_loops.1,
+        l_loops.2,
+        100.0 * (lk.f / f_true - 1.0),
+        g_loops.1,
+        g_loops.2,
+        100.0 * (global.intrinsics.f / f_true - 1.0),
+        t.elapsed()
+    );
+    assert_eq!(local.cameras.extra["method"], "local");
+    assert_eq!(l_loops.0, 1, "a 360° row has one independent loop");
+    assert!(
+        g_loops.1 < 1e-6 && g_loops.2 < 1e-4,
+        "global loop gap {g_loops:?}"
+    );
+    assert!(l_loops.1 > 0.01, "local loop gap {l_loops:?}");
+    assert!(g_rms * 5.0 <= l_rms, "global {g_rms}° vs local {l_rms}°");
+}
