@@ -26,11 +26,13 @@ pub mod formats;
 pub mod image;
 pub mod local;
 pub mod loops;
+pub mod pto;
 pub mod pyramid;
 pub mod render;
 pub mod rotation;
 pub mod solver;
 pub mod synth;
+pub mod xmp;
 
 #[cfg(target_arch = "wasm32")]
 pub mod wasm;
