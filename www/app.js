@@ -35,6 +35,7 @@ const app = {
   nextId: 1,
   hfovFromUser: false,
   truth: null, // cameras object of the sample's truth
+  init: null, // cameras.json text to start from instead of the grid (the sample's perturbed init)
   result: null,
   error: null,
   timings: null,
@@ -96,11 +97,12 @@ function onWorkerMessage(ev) {
   const m = ev.data;
   switch (m.type) {
     case 'progress': {
+      // level counts down to 0 (full resolution); stage counts up from the coarsest
       const levels = Math.max(1, m.levels || 1);
-      const lvlDone = Math.min(levels - 1, Math.max(0, m.level ?? 0));
+      const lvlDone = Math.min(levels - 1, Math.max(0, levels - 1 - (m.level ?? 0)));
       const frac = (lvlDone + Math.min(1, (m.iteration || 0) / 25)) / levels;
       el.progress.value = m.done ? 1 : Math.min(0.99, frac);
-      status(`level ${lvlDone + 1}/${levels} · iteration ${m.iteration} · objective ${fmt(m.objective)}${m.step != null ? ` · step ${fmt(m.step)}` : ''}`);
+      status(`level ${lvlDone + 1}/${levels} · iteration ${m.iteration} · objective ${fmt(m.objective)} · step ${fmt(m.step_deg)}° · f ${fmt(m.focal)} px`);
       break;
     }
     case 'phase':
@@ -211,6 +213,9 @@ async function loadSample() {
     afterImagesChanged();
     setGridInternal(s.grid, s.hfov);
     el.hfovSource.textContent = 'the sample’s nominal field of view';
+    // Start from the sample's own initial cameras (off by 2° each and 5 % in focal length), so the
+    // demo shows the optimiser at work; editing the grid or the photos switches back to the grid.
+    app.init = s.init;
     setState('ready');
     status(`Sample loaded: ${app.images.length} views of a procedural scene. Press Stitch.`);
   } catch (e) {
@@ -219,6 +224,7 @@ async function loadSample() {
 }
 
 function afterImagesChanged() {
+  app.init = null;
   renderThumbs();
   const n = app.images.length;
   el.count.textContent = n ? `${n} photo${n > 1 ? 's' : ''}${n ? ` · ${app.images[0].width}×${app.images[0].height}` : ''}` : '';
@@ -314,6 +320,7 @@ function currentRows() {
 
 function setGridInternal(text, hfov) {
   const rows = parseGrid(text); // throws with a plain-words message
+  app.init = null;
   el.grid.value = formatGrid(rows);
   if (hfov != null) {
     const h = Number(hfov);
@@ -338,6 +345,7 @@ function renderRowsTable(rows) {
       inp.step = step;
       inp.value = r[key];
       inp.addEventListener('input', () => {
+        app.init = null;
         const cur = currentRows() || rows;
         cur[i] = { ...cur[i], [key]: Number(inp.value) };
         el.grid.value = formatGrid(cur);
@@ -529,8 +537,15 @@ async function runStitch() {
     return out;
   });
   const pw = el.panoWidth.value === 'auto' ? 'auto' : Math.min(MAX_PANO_WIDTH, Number(el.panoWidth.value));
-  status(`aligning ${images.length} photos at ${aw}×${ah}…`);
-  worker.postMessage({ type: 'stitch', images, grid: { text: formatGrid(rows), hfov }, panoWidth: pw }, transfer);
+  const job = { type: 'stitch', images, panoWidth: pw };
+  if (app.init && aw === w) {
+    job.init = app.init;
+    status(`aligning ${images.length} photos at ${aw}×${ah} from the sample’s perturbed initial cameras…`);
+  } else {
+    job.grid = { text: formatGrid(rows), hfov };
+    status(`aligning ${images.length} photos at ${aw}×${ah}…`);
+  }
+  worker.postMessage(job, transfer);
 }
 
 /** cameras.json from the worker is in alignment pixels: report it at the photos' own size. */
@@ -651,6 +666,7 @@ el.stitch.addEventListener('click', () => stitch().catch(() => {}));
 el.cancel.addEventListener('click', cancel);
 el.fullscreen.addEventListener('click', () => viewer.toggleFullscreen());
 el.grid.addEventListener('input', () => {
+  app.init = null;
   const rows = currentRows();
   if (rows) renderRowsTable(rows);
   el.preset.value = '';
@@ -658,11 +674,13 @@ el.grid.addEventListener('input', () => {
   drawPreview();
 });
 el.hfov.addEventListener('input', () => {
+  app.init = null;
   app.hfovFromUser = true;
   el.hfovSource.textContent = '';
   drawPreview();
 });
 el.preset.addEventListener('change', () => {
+  app.init = null;
   const rows = presetRows(el.preset.value, app.images.length || 8);
   if (!rows) return;
   el.grid.value = formatGrid(rows);
@@ -671,6 +689,7 @@ el.preset.addEventListener('change', () => {
   drawPreview();
 });
 el.addRow.addEventListener('click', () => {
+  app.init = null;
   const rows = currentRows() || [];
   rows.push({ pitch: rows.length ? rows[rows.length - 1].pitch + 30 : 0, count: 8, yaw0: 0 });
   el.grid.value = formatGrid(rows);

@@ -6,7 +6,8 @@
 //         → {type: 'sample', images: [{name, width, height, rgba: ArrayBuffer}], truth, init, grid, hfov}
 //     {type: 'stitch', images: [{name, width, height, rgba, render?: {width, height, rgba}}],
 //      grid?: {text, hfov}, init?: cameras.json string, panoWidth: 'auto' | N, options?: {...}}
-//         → {type: 'progress', level, levels, iteration, objective, step, done}   (many)
+//         → {type: 'progress', level, levels, iteration, total_iterations, objective, step_deg,
+//            focal, damping, accepted, terms, done}   (one per LM iteration; level 0 = full resolution)
 //         → {type: 'phase', phase: 'rendering', width, height}
 //         → {type: 'done', cameras: cameras.json string, pano: {width, height, rgba: ArrayBuffer},
 //            timings: {setup_ms, align_ms, render_ms, steps}}
@@ -117,7 +118,7 @@ async function stitch(msg) {
       return;
     }
     const out = new Uint8Array(width * height * 4);
-    m.renderEquirect(width, out);
+    m.renderEquirect(width, out); // copies the mosaic out of wasm memory into `out`
     const t3 = performance.now();
     postMessage(
       {
