@@ -410,13 +410,20 @@ function imageAspect() {
 
 function drawPreview() {
   const c = el.preview;
-  const ctx = c.getContext('2d');
+  const ctx = c.getContext('2d', { willReadFrequently: true });
   const W = c.width, H = c.height;
   ctx.fillStyle = '#05080a';
   ctx.fillRect(0, 0, W, H);
-  ctx.strokeStyle = '#1f2a33';
+  const rows = currentRows();
+  const hfov = Number(el.hfov.value);
+  const ok = rows && hfov > 0 && hfov < 180;
+  const poses = ok ? gridPoses(rows) : [];
+  const t = Math.tan((hfov * Math.PI) / 360);
+  const tv = t * imageAspect();
+  if (ok && app.images.length === poses.length) paintInitialMosaic(ctx, W, H, poses, t, tv);
+  ctx.strokeStyle = 'rgba(120, 140, 155, 0.35)';
   ctx.lineWidth = 1;
-  ctx.fillStyle = '#4a5863';
+  ctx.fillStyle = '#8796a3';
   ctx.font = '10px system-ui, sans-serif';
   for (let lon = -180; lon <= 180; lon += 30) {
     const x = ((lon + 180) / 360) * W;
@@ -428,12 +435,7 @@ function drawPreview() {
     ctx.beginPath(); ctx.moveTo(0, y); ctx.lineTo(W, y); ctx.stroke();
     ctx.fillText(`${lat}°`, 2, y - 2);
   }
-  const rows = currentRows();
-  const hfov = Number(el.hfov.value);
-  if (!rows || !(hfov > 0 && hfov < 180)) return;
-  const poses = gridPoses(rows);
-  const t = Math.tan((hfov * Math.PI) / 360);
-  const tv = t * imageAspect();
+  if (!ok) return;
   const toXY = ([lon, lat]) => [((lon / Math.PI + 1) / 2) * W, (0.5 - lat / Math.PI) * H];
   poses.forEach((p, k) => {
     // border of the photo, sampled, as world rays → lon/lat, unwrapped so the outline is continuous
@@ -456,23 +458,69 @@ function drawPreview() {
       ctx.beginPath();
       xy.forEach(([x, y], i) => (i ? ctx.lineTo(x + off, y) : ctx.moveTo(x + off, y)));
       ctx.closePath();
-      ctx.fillStyle = `hsla(${hue}, 70%, 55%, 0.13)`;
-      ctx.strokeStyle = `hsla(${hue}, 80%, 65%, 0.9)`;
-      ctx.fill();
+      ctx.strokeStyle = `hsla(${hue}, 85%, 65%, 0.8)`;
       ctx.stroke();
     }
     const [cx, cy] = toXY(rayToLonLat(mulVec(p.C, [0, 0, 1])));
-    const im = app.images[k];
-    if (im) {
-      const w = 36, h = 36 * (im.height / im.width);
-      ctx.globalAlpha = 0.85;
-      ctx.drawImage(im.bitmap, cx - w / 2, cy - h / 2, w, h);
-      ctx.globalAlpha = 1;
-    }
+    ctx.font = 'bold 13px system-ui, sans-serif';
+    ctx.lineWidth = 3;
+    ctx.strokeStyle = 'rgba(0,0,0,0.8)';
+    ctx.strokeText(String(k), cx - 4, cy + 4);
     ctx.fillStyle = '#fff';
-    ctx.font = 'bold 12px system-ui, sans-serif';
     ctx.fillText(String(k), cx - 4, cy + 4);
+    ctx.lineWidth = 1;
   });
+}
+
+/** Small RGBA copy of a photo for the preview (cached). */
+function smallCopy(im) {
+  if (!im.small) {
+    const w = 96, h = Math.max(1, Math.round((96 * im.height) / im.width));
+    const c = new OffscreenCanvas(w, h);
+    const cx = c.getContext('2d', { willReadFrequently: true });
+    cx.drawImage(im.bitmap, 0, 0, w, h);
+    im.small = cx.getImageData(0, 0, w, h);
+  }
+  return im.small;
+}
+
+/**
+ * Paints the photos where the grid starts them: each preview pixel shows the photo whose axis is
+ * nearest among those that see it (a rough initial mosaic, before any alignment).
+ */
+function paintInitialMosaic(ctx, W, H, poses, t, tv) {
+  const smalls = app.images.map(smallCopy);
+  const out = ctx.getImageData(0, 0, W, H);
+  const o = out.data;
+  // world→camera R = Cᵀ: camera x, y, z components are the columns of C dotted with d
+  const R = poses.map(({ C }) => [C[0][0], C[1][0], C[2][0], C[0][1], C[1][1], C[2][1], C[0][2], C[1][2], C[2][2]]);
+  for (let y = 0; y < H; y++) {
+    const lat = (0.5 - (y + 0.5) / H) * Math.PI;
+    const cl = Math.cos(lat), dy = -Math.sin(lat);
+    for (let x = 0; x < W; x++) {
+      const lon = ((x + 0.5) / W - 0.5) * 2 * Math.PI;
+      const dx = cl * Math.sin(lon), dz = cl * Math.cos(lon);
+      let best = -1, bz = 0, bu = 0, bv = 0;
+      for (let k = 0; k < R.length; k++) {
+        const r = R[k];
+        const cz = r[6] * dx + r[7] * dy + r[8] * dz;
+        if (cz <= bz) continue;
+        const nx = (r[0] * dx + r[1] * dy + r[2] * dz) / cz;
+        const ny = (r[3] * dx + r[4] * dy + r[5] * dz) / cz;
+        if (nx <= -t || nx >= t || ny <= -tv || ny >= tv) continue;
+        best = k; bz = cz; bu = (nx / t + 1) / 2; bv = (ny / tv + 1) / 2;
+      }
+      if (best < 0) continue;
+      const sm = smalls[best];
+      const si = (Math.min(sm.height - 1, (bv * sm.height) | 0) * sm.width + Math.min(sm.width - 1, (bu * sm.width) | 0)) * 4;
+      const di = (y * W + x) * 4;
+      o[di] = sm.data[si] * 0.8;
+      o[di + 1] = sm.data[si + 1] * 0.8;
+      o[di + 2] = sm.data[si + 2] * 0.8;
+      o[di + 3] = 255;
+    }
+  }
+  ctx.putImageData(out, 0, 0);
 }
 
 // ---------------------------------------------------------------- stitch

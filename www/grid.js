@@ -9,15 +9,19 @@
 export function parseGrid(text) {
   const s = String(text ?? '').trim();
   if (!s) throw new Error('The grid is empty: give rows as PITCH:COUNT, for example "0:8" or "-30:8,0:12,30:8".');
+  const hint = 'rows look like PITCH:COUNT or PITCH:COUNT:YAW0 in degrees, e.g. "0:8" or "-30:8,0:12,30:8"';
   return s.split(',').map((tok, i) => {
-    const parts = tok.trim().split(':');
-    if (parts.length < 2 || parts.length > 3) {
-      throw new Error(`Grid row ${i + 1} ("${tok.trim()}") should look like PITCH:COUNT or PITCH:COUNT:YAW0.`);
-    }
-    const [pitch, count, yaw0 = 0] = parts.map(Number);
-    if (!Number.isFinite(pitch) || pitch < -90 || pitch > 90) throw new Error(`Grid row ${i + 1}: pitch must be a number of degrees between −90 and 90.`);
-    if (!Number.isInteger(count) || count < 1 || count > 1000) throw new Error(`Grid row ${i + 1}: count must be a whole number of photos (1 or more).`);
-    if (!Number.isFinite(yaw0)) throw new Error(`Grid row ${i + 1}: the yaw offset must be a number of degrees.`);
+    const t = tok.trim();
+    const parts = t.split(':');
+    const fail = (what) => {
+      throw new Error(`Grid row ${i + 1} ("${t}"): ${what}; ${hint}.`);
+    };
+    if (parts.length < 2 || parts.length > 3) fail('it needs a pitch and a count');
+    const [pitch, count, yaw0 = 0] = parts.map((x) => (x.trim() === '' ? NaN : Number(x)));
+    if (!Number.isFinite(pitch)) fail(`the pitch "${parts[0]}" is not a number`);
+    if (pitch < -90 || pitch > 90) fail('the pitch must be between −90° and 90°');
+    if (!Number.isInteger(count) || count < 1 || count > 10000) fail(`the count "${parts[1]}" must be a whole number of photos (1 or more)`);
+    if (!Number.isFinite(yaw0)) fail(`the yaw offset "${parts[2]}" is not a number`);
     return { pitch, count, yaw0 };
   });
 }

@@ -7,6 +7,7 @@
 //   node --test tests/e2e/           (needs pkg/: npm run build)
 // Env: SPHEREMOSAIC_E2E_DATA=DIR  use an existing synth folder (img_*.png, truth.json) instead of
 //      generating one; SPHEREMOSAIC_E2E_GRID / _HFOV describe it (default "0:8", 70);
+//      SPHEREMOSAIC_E2E_HFOV_GUESS  the field of view typed into the page (default 0.96 × HFOV);
 //      SPHEREMOSAIC_E2E_MAX_DEG  rotation RMS bound in degrees (default 0.05);
 //      CHROMIUM=/path            browser binary (default /usr/bin/chromium).
 import { test, before, after } from 'node:test';
@@ -22,6 +23,8 @@ import { startServer } from '../../scripts/serve.mjs';
 const ROOT = resolve(fileURLToPath(new URL('../..', import.meta.url)));
 const GRID = process.env.SPHEREMOSAIC_E2E_GRID || '0:8';
 const HFOV = Number(process.env.SPHEREMOSAIC_E2E_HFOV || 70);
+// What the "user" types into the field-of-view box: a rough guess, 4 % off the truth.
+const HFOV_GUESS = Number(process.env.SPHEREMOSAIC_E2E_HFOV_GUESS || (HFOV * 0.96).toFixed(1));
 const MAX_DEG = Number(process.env.SPHEREMOSAIC_E2E_MAX_DEG || 0.05);
 const TIMEOUT = Number(process.env.SPHEREMOSAIC_E2E_TIMEOUT_MS || 600_000);
 
@@ -79,7 +82,7 @@ function makeData() {
   if (process.env.SPHEREMOSAIC_E2E_DATA) return resolve(process.env.SPHEREMOSAIC_E2E_DATA);
   const dir = join(work, 'set');
   const args = ['run', '--release', '--quiet', '--', 'synth', dir, '--grid', GRID, '--hfov', String(HFOV),
-    '--width', '320', '--height', '240'];
+    '--width', '320', '--height', '240', '--roll-jitter', '2', '--seed', '5'];
   const r = spawnSync('cargo', args, { cwd: ROOT, stdio: ['ignore', 'inherit', 'inherit'] });
   assert.equal(r.status, 0, `cargo ${args.join(' ')} failed`);
   return dir;
@@ -135,7 +138,7 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
   await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 60_000 });
   assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), files.map((f) => f.split('/').pop()));
 
-  await page.evaluate(([g, h]) => window.spheremosaic.setGrid(g, h), [GRID, HFOV]);
+  await page.evaluate(([g, h]) => window.spheremosaic.setGrid(g, h), [GRID, HFOV_GUESS]);
   const t0 = Date.now();
   const cams = await page.evaluate(() => window.spheremosaic.stitch());
   const stitchMs = Date.now() - t0;
