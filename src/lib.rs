@@ -18,6 +18,7 @@
 
 pub mod adjacency;
 pub mod align;
+pub mod blend;
 pub mod camera;
 pub mod correlation;
 pub mod error;
