@@ -6,6 +6,7 @@
 //   window.spheremosaic.stitch()                     Promise → cameras object (rejects with an Error)
 //   window.spheremosaic.result                       cameras object (cameras.json) after 'done', else null
 //   window.spheremosaic.error                        message after 'error', else null
+//   window.spheremosaic.setInit(cameras)             start from a cameras.json (text/object) instead
 //   extras: loadSample(), cancel(), timings, images (names in order), truth (for the sample), version
 
 import { parseExif, hfovFromExif } from './exif.js';
@@ -154,7 +155,12 @@ async function addFiles(fileList) {
   app.truth = null;
   const bad = [];
   const loaded = [];
+  let initFile = null;
   for (const file of files) {
+    if (/\.json$/i.test(file.name) || file.type === 'application/json') {
+      initFile = file; // a cameras.json to start from (instead of the grid)
+      continue;
+    }
     try {
       if (file.type && !file.type.startsWith('image/') && !IMAGE_EXT.test(file.name)) throw new Error('not an image');
       const bitmap = await createImageBitmap(file);
@@ -181,6 +187,16 @@ async function addFiles(fileList) {
     }
   }
   autoPreset();
+  if (initFile) {
+    try {
+      setInitInternal(await initFile.text(), initFile.name);
+    } catch (e) {
+      bad.length = 0;
+      showError(e.message);
+      status(app.images.length ? `${app.images.length} photos loaded.` : 'Add photos to start.');
+      return;
+    }
+  }
   if (bad.length) {
     const list = bad.map((n) => `“${n}”`).join(', ');
     showError(`${bad.length === 1 ? `${list} is not an image` : `${list} are not images`} this browser can read (JPEG, PNG or WebP photos are needed); ${bad.length === 1 ? 'it was' : 'they were'} skipped.`);
@@ -216,6 +232,7 @@ async function loadSample() {
     // Start from the sample's own initial cameras (off by 2° each and 5 % in focal length), so the
     // demo shows the optimiser at work; editing the grid or the photos switches back to the grid.
     app.init = s.init;
+    app.initLabel = 'the sample’s perturbed initial cameras (2°, 5 %)';
     setState('ready');
     status(`Sample loaded: ${app.images.length} views of a procedural scene. Press Stitch.`);
   } catch (e) {
@@ -332,6 +349,35 @@ function setGridInternal(text, hfov) {
   renderRowsTable(rows);
   updateGridSummary();
   drawPreview();
+}
+
+/**
+ * Starts the next stitch from a cameras.json (text) instead of the grid: photos are put in its
+ * order by name; its intrinsics are in the photos' own pixels. Editing the grid drops it.
+ */
+function setInitInternal(text, label = 'cameras.json') {
+  let cams;
+  try {
+    cams = JSON.parse(text);
+  } catch (e) {
+    throw new Error(`“${label}” is not valid JSON (${e.message}).`);
+  }
+  if (!cams || !Array.isArray(cams.images) || !cams.intrinsics) {
+    throw new Error(`“${label}” is not a cameras.json: it needs "intrinsics" and "images".`);
+  }
+  const byName = new Map(app.images.map((im) => [im.name, im]));
+  const missing = cams.images.filter((e) => !byName.has(e.name)).map((e) => e.name);
+  if (missing.length) {
+    throw new Error(`“${label}” names ${missing.length} photo${missing.length > 1 ? 's' : ''} that ${missing.length > 1 ? 'are' : 'is'} not loaded: ${missing.slice(0, 5).join(', ')}${missing.length > 5 ? ', …' : ''}.`);
+  }
+  if (cams.images.length !== app.images.length) {
+    throw new Error(`“${label}” lists ${cams.images.length} photos but ${app.images.length} are loaded.`);
+  }
+  app.images = cams.images.map((e) => byName.get(e.name));
+  afterImagesChanged(); // clears app.init
+  app.init = text;
+  app.initLabel = label;
+  el.gridSummary.textContent = `Starting from ${label} (its rotations and intrinsics); edit the grid to use the grid instead.`;
 }
 
 function renderRowsTable(rows) {
@@ -541,7 +587,7 @@ function validate() {
   if (odd) throw new Error(`All photos must have the same size: “${odd.name}” is ${odd.width}×${odd.height}, but “${app.images[0].name}” is ${w}×${h}.`);
   const rows = parseGrid(el.grid.value);
   const c = gridCount(rows);
-  if (c !== n) throw new Error(`The grid describes ${c} photo position${c > 1 ? 's' : ''}, but there ${n > 1 ? 'are' : 'is'} ${n} photo${n > 1 ? 's' : ''}. Change the rows (or add/remove photos) so the counts match.`);
+  if (c !== n && !app.init) throw new Error(`The grid describes ${c} photo position${c > 1 ? 's' : ''}, but there ${n > 1 ? 'are' : 'is'} ${n} photo${n > 1 ? 's' : ''}. Change the rows (or add/remove photos) so the counts match.`);
   const hfov = Number(el.hfov.value);
   if (!(hfov > 0 && hfov < 180)) throw new Error('The horizontal field of view must be between 0 and 180 degrees.');
   return { rows, hfov };
@@ -586,14 +632,31 @@ async function runStitch() {
   });
   const pw = el.panoWidth.value === 'auto' ? 'auto' : Math.min(MAX_PANO_WIDTH, Number(el.panoWidth.value));
   const job = { type: 'stitch', images, panoWidth: pw };
-  if (app.init && aw === w) {
-    job.init = app.init;
-    status(`aligning ${images.length} photos at ${aw}×${ah} from the sample’s perturbed initial cameras…`);
+  if (app.init) {
+    job.init = scaleInit(app.init, aw / w, ah / h, aw, ah);
+    status(`aligning ${images.length} photos at ${aw}×${ah} from ${app.initLabel}…`);
   } else {
     job.grid = { text: formatGrid(rows), hfov };
     status(`aligning ${images.length} photos at ${aw}×${ah}…`);
   }
   worker.postMessage(job, transfer);
+}
+
+/** A cameras.json text in the photos' pixels → in alignment pixels (sx, sy = scale factors). */
+function scaleInit(text, sx, sy, aw, ah) {
+  const c = JSON.parse(text);
+  const fix = (o) => {
+    if (o.f != null) o.f *= sx;
+    if (o.cx != null) o.cx = sx * (o.cx + 0.5) - 0.5;
+    if (o.cy != null) o.cy = sy * (o.cy + 0.5) - 0.5;
+  };
+  if (c.intrinsics) fix(c.intrinsics);
+  for (const im of c.images) {
+    fix(im);
+    im.width = aw;
+    im.height = ah;
+  }
+  return JSON.stringify(c);
 }
 
 /** cameras.json from the worker is in alignment pixels: report it at the photos' own size. */
@@ -749,6 +812,10 @@ el.addRow.addEventListener('click', () => {
 window.spheremosaic = {
   setGrid(rowsText, hfovDeg) {
     setGridInternal(rowsText, hfovDeg);
+  },
+  /** Start from a cameras.json (text or object) instead of the grid; photos must be loaded. */
+  setInit(cameras) {
+    setInitInternal(typeof cameras === 'string' ? cameras : JSON.stringify(cameras), 'the given cameras');
   },
   stitch,
   cancel,

@@ -19,6 +19,7 @@ import { join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 import { startServer } from '../../scripts/serve.mjs';
+import { CHROMIUM_ARGS, rotationRms } from './lib.mjs';
 
 const ROOT = resolve(fileURLToPath(new URL('../..', import.meta.url)));
 const GRID = process.env.SPHEREMOSAIC_E2E_GRID || '0:8';
@@ -28,55 +29,9 @@ const HFOV_GUESS = Number(process.env.SPHEREMOSAIC_E2E_HFOV_GUESS || (HFOV * 0.9
 const MAX_DEG = Number(process.env.SPHEREMOSAIC_E2E_MAX_DEG || 0.05);
 const TIMEOUT = Number(process.env.SPHEREMOSAIC_E2E_TIMEOUT_MS || 600_000);
 
-// playwright-core adds --headless itself (headless: true).
-export const CHROMIUM_ARGS = [
-  '--no-sandbox',
-  '--disable-gpu',
-  '--disable-background-networking',
-  '--disable-component-update',
-  '--disable-sync',
-  '--no-first-run',
-  '--disable-quic',
-  '--disable-dev-shm-usage',
-  '--disable-default-apps',
-  '--disable-extensions',
-  // WebGL without a GPU: SwiftShader (the viewer falls back to Canvas 2D if this is refused).
-  '--use-angle=swiftshader',
-  '--enable-unsafe-swiftshader',
-];
-
 let server, browser, origin, dataDir, work;
 const requests = [];
 const outside = []; // requests to anything but the test server (blocked and recorded)
-
-// ---- gauge-invariant rotation error (same maths as www/grid.js, kept independent on purpose)
-function quatToMatrix([w, x, y, z]) {
-  const n = Math.hypot(w, x, y, z);
-  [w, x, y, z] = [w / n, x / n, y / n, z / n];
-  return [
-    [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-  ];
-}
-const mul = (A, B) => A.map((r, i) => [0, 1, 2].map((j) => A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j]));
-const tr = (A) => [0, 1, 2].map((i) => [0, 1, 2].map((j) => A[j][i]));
-const angleDeg = (M) => (Math.acos(Math.max(-1, Math.min(1, (M[0][0] + M[1][1] + M[2][2] - 1) / 2))) * 180) / Math.PI;
-
-export function rotationRms(est, truth) {
-  const E = new Map(est.images.map((im) => [im.name, quatToMatrix(im.q)]));
-  const errs = [];
-  for (let i = 0; i < truth.images.length; i++) {
-    for (let j = i + 1; j < truth.images.length; j++) {
-      const a = truth.images[i], b = truth.images[j];
-      assert.ok(E.has(a.name) && E.has(b.name), `estimate lacks ${a.name} or ${b.name}`);
-      const relT = mul(quatToMatrix(b.q), tr(quatToMatrix(a.q)));
-      const relE = mul(E.get(b.name), tr(E.get(a.name)));
-      errs.push(angleDeg(mul(relE, tr(relT))));
-    }
-  }
-  return { rms: Math.sqrt(errs.reduce((s, e) => s + e * e, 0) / errs.length), max: Math.max(...errs), n: errs.length };
-}
 
 function makeData() {
   if (process.env.SPHEREMOSAIC_E2E_DATA) return resolve(process.env.SPHEREMOSAIC_E2E_DATA);
@@ -222,6 +177,13 @@ test('plain-words errors, and the page stays usable', { timeout: 120_000 }, asyn
   await page.evaluate(() => window.spheremosaic.setGrid('0:8', 70));
   const mismatch = await page.evaluate(() => window.spheremosaic.stitch().then(() => null, (e) => e.message));
   assert.match(mismatch, /grid describes 8 photo positions, but there are 3 photos/);
+
+  // a cameras.json that is not JSON, dropped with the photos
+  const badJson = join(work, 'cameras.json');
+  writeFileSync(badJson, '{"intrinsics": {"f": 1,\n');
+  await page.setInputFiles('#files', [files[0], badJson]);
+  await page.waitForFunction(() => document.body.dataset.state === 'error');
+  assert.match(await page.evaluate(() => window.spheremosaic.error), /cameras\.json.*not valid JSON/);
 
   // a malformed grid is refused in words
   const bad = await page.evaluate(() => {
