@@ -21,6 +21,7 @@ pub mod align;
 pub mod blend;
 pub mod camera;
 pub mod correlation;
+pub mod cubemap;
 pub mod error;
 pub mod filter;
 pub mod formats;
