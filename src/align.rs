@@ -289,7 +289,7 @@ impl Aligner {
         self.levels
     }
 
-    /// The adjacent pairs in use.
+    /// The adjacent pairs in use (pairs with a textureless image are left out).
     pub fn pairs(&self) -> &[[usize; 2]] {
         &self.pairs
     }

@@ -1,1 +1,601 @@
-fn main() {}
+//! `spheremosaic`: the native command line over the core library.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::Value;
+
+use spheremosaic::adjacency::Grid;
+use spheremosaic::align::{AlignOptions, Aligner, IntrinsicsMode};
+use spheremosaic::camera::Intrinsics;
+use spheremosaic::formats::{CameraEntry, CameraSet};
+use spheremosaic::image::RgbaImage;
+use spheremosaic::pyramid::BandPass;
+use spheremosaic::render::{render, Projection, RenderOptions};
+use spheremosaic::synth::{synth_set, EquirectScene, ProceduralScene, Scene, SynthOptions};
+use spheremosaic::{Error, Result};
+
+#[derive(Parser)]
+#[command(
+    name = "spheremosaic",
+    version,
+    about = "360° panorama stitcher: global dense correlation with quaternions"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Refine rotations and intrinsics; write cameras.json.
+    Align {
+        #[command(flatten)]
+        input: InputArgs,
+        #[command(flatten)]
+        align: AlignArgs,
+        /// Output cameras.json.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Render a mosaic from cameras.json and the images it names.
+    Render {
+        cameras: PathBuf,
+        images_dir: PathBuf,
+        #[command(flatten)]
+        render: RenderArgs,
+        /// Output image (.png or .jpg).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Align and render in one go.
+    Stitch {
+        #[command(flatten)]
+        input: InputArgs,
+        #[command(flatten)]
+        align: AlignArgs,
+        #[command(flatten)]
+        render: RenderArgs,
+        /// Output mosaic (.png or .jpg).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Also write the cameras here.
+        #[arg(long)]
+        cameras_out: Option<PathBuf>,
+    },
+    /// Render perspective views with exact truth (truth.json, init.json) from a procedural scene or
+    /// an equirectangular panorama.
+    Synth {
+        outdir: PathBuf,
+        /// Equirectangular panorama to sample (default: the built-in procedural scene).
+        #[arg(long)]
+        equirect: Option<PathBuf>,
+        #[arg(long, default_value = "0:12")]
+        grid: String,
+        #[arg(long, default_value_t = 60.0)]
+        hfov: f64,
+        #[arg(long, default_value_t = 640)]
+        width: usize,
+        #[arg(long, default_value_t = 480)]
+        height: usize,
+        #[arg(long, default_value_t = 2.0)]
+        init_rot_deg: f64,
+        #[arg(long, default_value_t = 5.0)]
+        init_f_pct: f64,
+        #[arg(long, default_value_t = 0.0)]
+        roll_jitter: f64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Synthesise the procedural sample, stitch it and report the accuracy (the headless demo).
+    Demo {
+        /// Where the sample, cameras and mosaic go.
+        #[arg(default_value = "out/demo")]
+        outdir: PathBuf,
+    },
+}
+
+#[derive(Args)]
+struct InputArgs {
+    /// Photos (files), or one directory holding the files cameras.json names.
+    #[arg(required = true)]
+    images: Vec<PathBuf>,
+    /// Initial cameras (cameras.json).
+    #[arg(long, conflicts_with = "grid")]
+    init: Option<PathBuf>,
+    /// Capture grid "PITCH:COUNT[:YAW0],..." (rows in order; photos numbered row by row).
+    #[arg(long, requires = "hfov")]
+    grid: Option<String>,
+    /// Approximate horizontal field of view, degrees (with --grid).
+    #[arg(long)]
+    hfov: Option<f64>,
+}
+
+#[derive(Args)]
+struct AlignArgs {
+    /// Pyramid levels (default: automatic).
+    #[arg(long)]
+    levels: Option<usize>,
+    /// Maximum LM iterations per level.
+    #[arg(long, default_value_t = 30)]
+    iterations: usize,
+    /// Relative objective change that ends a level.
+    #[arg(long, default_value_t = 1e-5)]
+    tolerance: f64,
+    /// Band-pass fine σ (pixels per level).
+    #[arg(long, default_value_t = 1.0)]
+    sigma_fine: f32,
+    /// Band-pass coarse σ (pixels per level).
+    #[arg(long, default_value_t = 4.0)]
+    sigma_coarse: f32,
+    /// How to refine f, cx, cy: joint, alternate (the seed's schedule) or fixed.
+    #[arg(long, default_value = "joint")]
+    intrinsics: String,
+    /// Keep the focal length as given.
+    #[arg(long)]
+    fix_focal: bool,
+    /// Keep cx, cy as given.
+    #[arg(long)]
+    fix_principal_point: bool,
+    /// Sampling stride on the full-resolution level.
+    #[arg(long, default_value_t = 1)]
+    stride: usize,
+    /// The image that defines the world frame.
+    #[arg(long, default_value_t = 0)]
+    base: usize,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// Output width in pixels.
+    #[arg(long, default_value_t = 4096)]
+    width: usize,
+    /// equirect or cylindrical.
+    #[arg(long, default_value = "equirect")]
+    projection: String,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Align {
+            input,
+            align,
+            output,
+        } => {
+            let (images, init) = load_input(&input)?;
+            let cams = align_images(&images, &init, &align)?;
+            write_text(&output, &cams.to_json_string())?;
+            eprintln!("wrote {}", output.display());
+            Ok(())
+        }
+        Cmd::Render {
+            cameras,
+            images_dir,
+            render: r,
+            output,
+        } => {
+            let cams = read_cameras(&cameras)?;
+            let images = cams
+                .images
+                .iter()
+                .map(|e| load_image(&images_dir.join(&e.name)))
+                .collect::<Result<Vec<_>>>()?;
+            render_to(&images, &cams, &r, &output)
+        }
+        Cmd::Stitch {
+            input,
+            align,
+            render: r,
+            output,
+            cameras_out,
+        } => {
+            let (images, init) = load_input(&input)?;
+            let cams = align_images(&images, &init, &align)?;
+            if let Some(p) = cameras_out {
+                write_text(&p, &cams.to_json_string())?;
+            }
+            render_to(&images, &cams, &r, &output)
+        }
+        Cmd::Synth {
+            outdir,
+            equirect,
+            grid,
+            hfov,
+            width,
+            height,
+            init_rot_deg,
+            init_f_pct,
+            roll_jitter,
+            seed,
+        } => {
+            let o = SynthOptions {
+                width,
+                height,
+                hfov_deg: hfov,
+                roll_jitter_deg: roll_jitter,
+                init_rot_deg,
+                init_f_pct,
+                supersample: 2,
+                seed,
+            };
+            let grid = Grid::parse(&grid)?;
+            let scene: Box<dyn Scene> = match equirect {
+                Some(p) => Box::new(EquirectScene {
+                    image: load_image(&p)?,
+                }),
+                None => Box::new(ProceduralScene { seed }),
+            };
+            write_synth(scene.as_ref(), &grid, &o, &outdir)?;
+            Ok(())
+        }
+        Cmd::Demo { outdir } => demo(&outdir),
+    }
+}
+
+fn write_synth(
+    scene: &dyn Scene,
+    grid: &Grid,
+    o: &SynthOptions,
+    outdir: &Path,
+) -> Result<spheremosaic::synth::SynthSet> {
+    let set = synth_set(scene, grid, o)?;
+    std::fs::create_dir_all(outdir).map_err(|e| Error::io(outdir, e))?;
+    for (img, e) in set.images.iter().zip(&set.truth.images) {
+        save_image(img, &outdir.join(&e.name))?;
+    }
+    write_text(&outdir.join("truth.json"), &set.truth.to_json_string())?;
+    write_text(&outdir.join("init.json"), &set.init.to_json_string())?;
+    eprintln!(
+        "{} images, {} adjacent pairs, f = {:.2} → {}",
+        set.images.len(),
+        set.truth.adjacency.as_ref().map_or(0, |a| a.len()),
+        set.truth.intrinsics.f,
+        outdir.display()
+    );
+    Ok(set)
+}
+
+fn demo(outdir: &Path) -> Result<()> {
+    let grid = Grid::parse("-30:8,0:12,30:8")?;
+    let o = SynthOptions {
+        width: 640,
+        height: 480,
+        hfov_deg: 60.0,
+        roll_jitter_deg: 2.0,
+        seed: 1,
+        ..Default::default()
+    };
+    eprintln!("synthesising the procedural sample (28 × 640×480, init off by 2° and 5 %) …");
+    let set = write_synth(
+        &ProceduralScene { seed: 1 },
+        &grid,
+        &o,
+        &outdir.join("sample"),
+    )?;
+    let t = Instant::now();
+    let args = AlignArgs {
+        levels: None,
+        iterations: 30,
+        tolerance: 1e-5,
+        sigma_fine: 1.0,
+        sigma_coarse: 4.0,
+        intrinsics: "joint".into(),
+        fix_focal: false,
+        fix_principal_point: false,
+        stride: 1,
+        base: 0,
+        quiet: false,
+    };
+    let cams = align_images(&set.images, &set.init, &args)?;
+    let secs = t.elapsed().as_secs_f64();
+    let (init_rms, _) = spheremosaic::synth::pairwise_rotation_error_deg(
+        &set.init.rotations(),
+        &set.truth.rotations(),
+    );
+    let (rms, max) =
+        spheremosaic::synth::pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
+    let f_err = 100.0 * (cams.intrinsics.f / set.truth.intrinsics.f - 1.0);
+    write_text(&outdir.join("cameras.json"), &cams.to_json_string())?;
+    render_to(
+        &set.images,
+        &cams,
+        &RenderArgs {
+            width: 4096,
+            projection: "equirect".into(),
+        },
+        &outdir.join("mosaic.jpg"),
+    )?;
+    println!(
+        "aligned 28 photos in {secs:.2} s: rotation RMS over all pairs {init_rms:.3}° → {rms:.4}° (max {max:.4}°), focal error {f_err:+.4} %"
+    );
+    println!("mosaic: {}", outdir.join("mosaic.jpg").display());
+    Ok(())
+}
+
+fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result<CameraSet> {
+    let opts = AlignOptions {
+        levels: a.levels,
+        max_iterations: a.iterations,
+        tolerance: a.tolerance,
+        band_pass: BandPass {
+            sigma_fine: a.sigma_fine,
+            sigma_coarse: a.sigma_coarse,
+        },
+        intrinsics: a.intrinsics.parse::<IntrinsicsMode>()?,
+        refine_focal: !a.fix_focal,
+        refine_principal_point: !a.fix_principal_point,
+        stride: a.stride,
+        base_image: a.base,
+        ..Default::default()
+    };
+    if !(opts.tolerance.is_finite() && opts.tolerance > 0.0) {
+        return Err(Error::BadOption(
+            "--tolerance must be a positive number".into(),
+        ));
+    }
+    if !(a.sigma_fine > 0.0 && a.sigma_coarse > a.sigma_fine) {
+        return Err(Error::BadOption(
+            "band-pass needs 0 < --sigma-fine < --sigma-coarse".into(),
+        ));
+    }
+    let lumas = images.iter().map(|i| i.luminance()).collect();
+    let t = Instant::now();
+    let mut al = Aligner::new(lumas, init, opts)?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let c = cancel.clone();
+        // A second handler registration fails harmlessly (stitch after align in one process).
+        let _ = ctrlc::set_handler(move || c.store(true, Ordering::SeqCst));
+    }
+    let bar = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new_spinner()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {elapsed} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+    );
+    al.run(|p| {
+        bar.set_message(format!(
+            "level {}/{} iteration {} objective {:.4e} step {:.4}° f {:.2}",
+            p.levels - p.level,
+            p.levels,
+            p.iteration,
+            p.objective,
+            p.step_deg,
+            p.focal
+        ));
+        bar.tick();
+        !cancel.load(Ordering::SeqCst)
+    })?;
+    bar.finish_and_clear();
+    let mut cams = al.cameras();
+    cams.extra
+        .insert("wall_s".into(), Value::from(t.elapsed().as_secs_f64()));
+    let weak: Vec<&str> = cams
+        .images
+        .iter()
+        .filter(|e| e.extra.get("weakly_constrained") == Some(&Value::Bool(true)))
+        .map(|e| e.name.as_str())
+        .collect();
+    if !weak.is_empty() {
+        eprintln!(
+            "note: weakly constrained (little texture in the overlaps): {}",
+            weak.join(", ")
+        );
+    }
+    eprintln!(
+        "aligned {} images in {:.2} s, {} iterations, f = {:.2}",
+        cams.images.len(),
+        t.elapsed().as_secs_f64(),
+        cams.extra
+            .get("iterations")
+            .and_then(Value::as_u64)
+            .unwrap_or(0),
+        cams.intrinsics.f
+    );
+    Ok(cams)
+}
+
+fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Path) -> Result<()> {
+    let opts = RenderOptions {
+        width: r.width,
+        projection: r.projection.parse::<Projection>()?,
+    };
+    let t = Instant::now();
+    let pano = render(images, cams, &opts)?;
+    save_image(&pano, output)?;
+    eprintln!(
+        "rendered {}×{} in {:.2} s → {}",
+        pano.width,
+        pano.height,
+        t.elapsed().as_secs_f64(),
+        output.display()
+    );
+    Ok(())
+}
+
+/// Loads the photos and the initial cameras from `--init` or `--grid` + `--hfov`.
+fn load_input(a: &InputArgs) -> Result<(Vec<RgbaImage>, CameraSet)> {
+    if let Some(init) = &a.init {
+        let cams = read_cameras(init)?;
+        let paths: Vec<PathBuf> = if a.images.len() == 1 && a.images[0].is_dir() {
+            cams.images
+                .iter()
+                .map(|e| a.images[0].join(&e.name))
+                .collect()
+        } else {
+            // Match files to cameras by name.
+            cams.images
+                .iter()
+                .map(|e| {
+                    a.images
+                        .iter()
+                        .find(|p| {
+                            p.file_name()
+                                .map(|n| n.to_string_lossy() == e.name.as_str())
+                                .unwrap_or(false)
+                        })
+                        .cloned()
+                        .ok_or_else(|| {
+                            Error::InvalidCameras(format!(
+                                "cameras.json names '{}' but no such image was given",
+                                e.name
+                            ))
+                        })
+                })
+                .collect::<Result<_>>()?
+        };
+        let images = paths
+            .iter()
+            .map(|p| load_image(p))
+            .collect::<Result<Vec<_>>>()?;
+        return Ok((images, cams));
+    }
+    let (Some(grid), Some(hfov)) = (&a.grid, a.hfov) else {
+        return Err(Error::BadOption(
+            "give the initial cameras: --init cameras.json, or --grid \"0:12\" with --hfov DEG"
+                .into(),
+        ));
+    };
+    let paths: Vec<PathBuf> = if a.images.len() == 1 && a.images[0].is_dir() {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(&a.images[0])
+            .map_err(|e| Error::io(&a.images[0], e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                matches!(
+                    p.extension()
+                        .and_then(|x| x.to_str())
+                        .map(str::to_ascii_lowercase)
+                        .as_deref(),
+                    Some("png" | "jpg" | "jpeg")
+                )
+            })
+            .collect();
+        v.sort();
+        v
+    } else {
+        a.images.clone()
+    };
+    let images = paths
+        .iter()
+        .map(|p| load_image(p))
+        .collect::<Result<Vec<_>>>()?;
+    let names: Vec<String> = paths
+        .iter()
+        .map(|p| {
+            p.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        })
+        .collect();
+    let cams = cameras_from_grid(&Grid::parse(grid)?, hfov, &images, &names)?;
+    Ok((images, cams))
+}
+
+/// Initial cameras for photos taken on a grid.
+fn cameras_from_grid(
+    grid: &Grid,
+    hfov: f64,
+    images: &[RgbaImage],
+    names: &[String],
+) -> Result<CameraSet> {
+    if grid.count() != images.len() {
+        return Err(Error::GridCount {
+            grid: grid.count(),
+            images: images.len(),
+        });
+    }
+    let first = images.first().ok_or(Error::TooFewImages(0))?;
+    let k = Intrinsics::from_hfov(hfov, first.width, first.height)?;
+    Ok(CameraSet {
+        intrinsics: k,
+        images: grid
+            .rotations()
+            .into_iter()
+            .zip(images.iter().zip(names))
+            .map(|(q, (img, name))| CameraEntry {
+                name: name.clone(),
+                width: img.width,
+                height: img.height,
+                q,
+                extra: Default::default(),
+            })
+            .collect(),
+        adjacency: None,
+        extra: Default::default(),
+    })
+}
+
+fn read_cameras(p: &Path) -> Result<CameraSet> {
+    let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+    CameraSet::from_json_str(&text)
+}
+
+fn load_image(p: &Path) -> Result<RgbaImage> {
+    let img = image::open(p).map_err(|e| match e {
+        image::ImageError::IoError(io) => Error::io(p, io),
+        other => Error::io(p, format!("not a readable PNG or JPEG image ({other})")),
+    })?;
+    let rgba = img.to_rgba8();
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    RgbaImage::from_raw(
+        &name,
+        rgba.width() as usize,
+        rgba.height() as usize,
+        rgba.into_raw(),
+    )
+}
+
+fn save_image(img: &RgbaImage, p: &Path) -> Result<()> {
+    if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let buf = image::RgbaImage::from_raw(img.width as u32, img.height as u32, img.data.clone())
+        .ok_or_else(|| Error::io(p, "internal: image buffer size mismatch"))?;
+    let ext = p
+        .extension()
+        .and_then(|x| x.to_str())
+        .map(str::to_ascii_lowercase);
+    let res = match ext.as_deref() {
+        Some("jpg" | "jpeg") => image::DynamicImage::ImageRgba8(buf).to_rgb8().save(p),
+        Some("png") => buf.save(p),
+        _ => {
+            return Err(Error::BadOption(format!(
+                "output '{}' must end in .png or .jpg",
+                p.display()
+            )))
+        }
+    };
+    res.map_err(|e| Error::io(p, e))
+}
+
+fn write_text(p: &Path, text: &str) -> Result<()> {
+    if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    std::fs::write(p, text).map_err(|e| Error::io(p, e))
+}

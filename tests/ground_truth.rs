@@ -42,4 +42,48 @@ fn procedural_row_is_recovered_to_hundredths_of_a_degree() {
     );
     assert!(rms <= 0.02, "rotation RMS {rms}°");
     assert!(f_err.abs() <= 0.002, "focal error {f_err}");
+    // The loop closes: the seam between the last and the first photo is as good as any other.
+    let closing = pairwise_rotation_error_deg(
+        &[al.rotations()[11], al.rotations()[0]],
+        &[truth[11], truth[0]],
+    )
+    .0;
+    assert!(closing <= 0.02, "closing pair error {closing}°");
+}
+
+#[test]
+fn a_textureless_image_does_not_diverge_and_is_reported() {
+    // Wide views, so the ring stays closed through 3–5 without the flat image 4.
+    let grid = Grid::parse("0:12").unwrap();
+    let o = SynthOptions {
+        width: 240,
+        height: 180,
+        hfov_deg: 90.0,
+        seed: 4,
+        ..Default::default()
+    };
+    let set = synth_set(&ProceduralScene { seed: 4 }, &grid, &o).unwrap();
+    let mut l = lumas(&set);
+    l[4] = Plane::new(240, 180, 0.4);
+    let mut al = Aligner::new(l, &set.init, AlignOptions::default()).unwrap();
+    al.run(|_| true).unwrap();
+    let cams = al.cameras();
+    let flat = &cams.images[4];
+    assert!(flat.q.iter().all(|v| v.is_finite()));
+    assert_eq!(
+        flat.extra.get("weakly_constrained"),
+        Some(&serde_json::Value::Bool(true))
+    );
+    // It keeps its initial rotation; the others are still recovered.
+    assert_eq!(flat.q, set.init.images[4].q);
+    let keep: Vec<usize> = (0..12).filter(|&i| i != 4).collect();
+    let est: Vec<_> = keep.iter().map(|&i| cams.images[i].q).collect();
+    let tru: Vec<_> = keep.iter().map(|&i| set.truth.images[i].q).collect();
+    let (rms, _) = pairwise_rotation_error_deg(&est, &tru);
+    assert!(rms < 0.05, "others RMS {rms}°");
+    assert!(cams
+        .images
+        .iter()
+        .enumerate()
+        .all(|(i, e)| i == 4 || e.extra.get("weakly_constrained").is_none()));
 }
