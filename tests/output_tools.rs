@@ -218,3 +218,50 @@ fn nona_renders_exported_pto_like_we_do() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Hugin's own writer (`pano_modify`) re-emits our project: importing its file gives back our
+/// rotations within 1e-6°, and after Hugin's `--straighten` the relative rotations are intact and
+/// our horizon estimate agrees with Hugin's levelling.
+#[test]
+fn hugin_written_projects_import_to_the_same_rotations() {
+    if !tool("pano_modify") {
+        return;
+    }
+    use spheremosaic::cubemap::{estimate_up, rotate_world};
+    use spheremosaic::rotation::{angle_of, quat_to_mat};
+    let s = small_set();
+    let tilt = glam::DMat3::from_axis_angle(glam::DVec3::new(0.8, 0.0, 0.6), 0.15);
+    let tilted = rotate_world(&s.truth, tilt);
+    let dir = tmpdir("pano_modify");
+    let ours = dir.join("ours.pto");
+    std::fs::write(&ours, pto::to_pto(&tilted, 1024, "").unwrap()).unwrap();
+    let run = |args: &[&str], out: &str| -> CameraSet {
+        let o = Command::new("pano_modify")
+            .args(args)
+            .arg("-o")
+            .arg(dir.join(out))
+            .arg(&ours)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        pto::from_pto(&std::fs::read_to_string(dir.join(out)).unwrap()).unwrap()
+    };
+    let same = run(&[], "same.pto");
+    for (a, b) in tilted.images.iter().zip(&same.images) {
+        let ang = angle_of(quat_to_mat(a.q).transpose() * quat_to_mat(b.q)).to_degrees();
+        assert!(ang < 1e-6, "{ang}°");
+    }
+    let st = run(&["--straighten"], "straight.pto");
+    let rel = |c: &CameraSet, i: usize, j: usize| {
+        quat_to_mat(c.images[j].q) * quat_to_mat(c.images[i].q).transpose()
+    };
+    for j in 1..st.images.len() {
+        let ang = angle_of(rel(&st, 0, j).transpose() * rel(&tilted, 0, j)).to_degrees();
+        assert!(ang < 1e-6, "relative rotation 0–{j} changed by {ang}°");
+    }
+    let up = estimate_up(&st).unwrap();
+    let off = up.angle_between(glam::DVec3::NEG_Y).to_degrees();
+    eprintln!("after Hugin's straighten our up estimate is {off:.2e}° from vertical");
+    assert!(off < 1e-3, "{off}°");
+    let _ = std::fs::remove_dir_all(&dir);
+}
