@@ -12,8 +12,8 @@
 //! giving a Laplacian pyramid with no edge at the photo's border; band `l` is accumulated with
 //! weight `G_l(seam) · G_l(valid)` and the normalised bands are collapsed. Low frequencies (exposure)
 //! thus blend over wide regions, high frequencies (detail) switch at the seam, without ghosting.
-//! Memory: one f32 RGBA pyramid for the accumulator and one for the photo being added (about
-//! 2 × 16 × 4/3 bytes per output pixel), so multi-band suits outputs up to a few tens of megapixels;
+//! Memory: f32 RGBA pyramids for the accumulator, the photo being added and its seam mask, plus
+//! labels and weights (about 75 bytes per output pixel), so multi-band is limited to 2²⁵ pixels;
 //! [`render_tiled`] renders larger outputs with feather blending row band by row band.
 
 use glam::{Mat3, Vec3};
@@ -229,10 +229,10 @@ pub fn render_blended(
     blend: Blend,
 ) -> Result<RgbaImage> {
     let (w, h) = output_size(cams, opts);
-    if w * h > 1 << 28 {
+    if blend == Blend::MultiBand && w * h > 1 << 25 {
         return Err(Error::BadOption(format!(
-            "{w}×{h} is too large to blend in one piece; use render_tiled (feather) for outputs \
-             above 268 megapixels"
+            "{w}×{h} is too large for multi-band blending (about 75 bytes per pixel, limit 33 \
+             megapixels, e.g. 8192×4096); use feather blending or render_tiled for larger outputs"
         )));
     }
     match blend {
