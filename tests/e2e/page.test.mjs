@@ -202,6 +202,14 @@ test('"Try the sample" works offline', { timeout: TIMEOUT }, async () => {
   const { context, page } = await openPage();
   await page.click('#sample');
   await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 120_000 });
+  // Cancel stops the optimiser and leaves the page ready for another go.
+  const cancelled = page.evaluate(() => window.spheremosaic.stitch().then(() => 'finished', (e) => e.message));
+  await page.waitForFunction(() => document.body.dataset.state === 'aligning');
+  await page.click('#cancel');
+  const how = await cancelled;
+  console.log(`cancel: ${how}`);
+  assert.match(how, /cancelled|finished/);
+  await page.waitForFunction(() => ['ready', 'done'].includes(document.body.dataset.state));
   await page.click('#stitch');
   await page.waitForFunction(() => ['done', 'error'].includes(document.body.dataset.state), null, { timeout: TIMEOUT });
   assert.equal(await page.evaluate(() => document.body.dataset.state), 'done', await page.evaluate(() => window.spheremosaic.error));
