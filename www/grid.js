@@ -37,9 +37,11 @@ export function gridCount(rows) {
 /** Presets for n photos: one row; three rows (−30, 0, +30) split roughly 8/12/8; + zenith. */
 export function presetRows(kind, n) {
   n = Math.max(1, n | 0);
-  if (kind === 'row') return [{ pitch: 0, count: n, yaw0: 0 }];
+  if (kind === 'row' || (kind === '3rows' && n < 3) || (kind === '3rows-zenith' && n < 4)) {
+    return [{ pitch: 0, count: n, yaw0: 0 }]; // too few photos for rows: one row
+  }
   if (kind === '3rows' || kind === '3rows-zenith') {
-    const z = kind === '3rows-zenith' && n >= 4 ? 1 : 0;
+    const z = kind === '3rows-zenith' ? 1 : 0;
     const m = n - z;
     const mid = Math.max(1, Math.round((m * 12) / 28));
     const lo = Math.max(1, Math.floor((m - mid) / 2));

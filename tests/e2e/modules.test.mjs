@@ -1,0 +1,117 @@
+// Unit tests of the page's pure modules (no browser): the EXIF reader and the grid helpers.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { parseExif, hfovFromExif } from '../../www/exif.js';
+import { parseGrid, formatGrid, gridCount, presetRows, gridPoses, rayToLonLat, mulVec, relativeRotationError } from '../../www/grid.js';
+
+/** A minimal JPEG (SOI, APP1 Exif with IFD0 → ExifIFD, EOI) carrying the given EXIF tags. */
+function jpegWithExif(tags, littleEndian = true) {
+  // entries: [tag, type, count, value] with type 3 SHORT, 4 LONG or 5 RATIONAL ([num, den])
+  const exifEntries = tags;
+  const ifd0Size = 2 + 12 + 4;
+  const exifIfdOff = 8 + ifd0Size;
+  const exifIfdSize = 2 + 12 * exifEntries.length + 4;
+  let dataOff = exifIfdOff + exifIfdSize;
+  const tiff = new DataView(new ArrayBuffer(dataOff + 8 * exifEntries.length));
+  const le = littleEndian;
+  tiff.setUint16(0, le ? 0x4949 : 0x4d4d);
+  tiff.setUint16(2, 42, le);
+  tiff.setUint32(4, 8, le);
+  tiff.setUint16(8, 1, le);
+  tiff.setUint16(10, 0x8769, le);
+  tiff.setUint16(12, 4, le);
+  tiff.setUint32(14, 1, le);
+  tiff.setUint32(18, exifIfdOff, le);
+  tiff.setUint32(22, 0, le);
+  tiff.setUint16(exifIfdOff, exifEntries.length, le);
+  exifEntries.forEach(([tag, type, value], k) => {
+    const e = exifIfdOff + 2 + 12 * k;
+    tiff.setUint16(e, tag, le);
+    tiff.setUint16(e + 2, type, le);
+    tiff.setUint32(e + 4, 1, le);
+    if (type === 3) tiff.setUint16(e + 8, value, le);
+    else if (type === 4) tiff.setUint32(e + 8, value, le);
+    else {
+      tiff.setUint32(e + 8, dataOff, le);
+      tiff.setUint32(dataOff, value[0], le);
+      tiff.setUint32(dataOff + 4, value[1], le);
+      dataOff += 8;
+    }
+  });
+  const tiffBytes = new Uint8Array(tiff.buffer);
+  const app1Len = 2 + 6 + tiffBytes.length;
+  const out = new Uint8Array(2 + 2 + app1Len + 2);
+  out.set([0xff, 0xd8, 0xff, 0xe1, app1Len >> 8, app1Len & 255, 0x45, 0x78, 0x69, 0x66, 0, 0], 0);
+  out.set(tiffBytes, 12);
+  out.set([0xff, 0xd9], out.length - 2);
+  return out.buffer;
+}
+
+test('EXIF: 35 mm-equivalent focal length gives the field of view by the diagonal', () => {
+  for (const le of [true, false]) {
+    const exif = parseExif(jpegWithExif([[0xa405, 3, 24]], le));
+    assert.equal(exif.FocalLengthIn35mmFilm, 24);
+    const g = hfovFromExif(exif, 6000, 4000); // 3:2, like the 36×24 frame: hfov = 2 atan(18/24)
+    assert.ok(Math.abs(g.hfov - 73.7) < 0.1, JSON.stringify(g));
+    // portrait: the same lens sees less horizontally
+    assert.ok(hfovFromExif(exif, 4000, 6000).hfov < 55);
+  }
+});
+
+test('EXIF: focal length with the focal-plane resolution wins over the 35 mm figure', () => {
+  // 4.0 mm lens, 1000 px per cm on the sensor (unit 3 = cm), 4000 px wide image → f = 400 px
+  const exif = parseExif(jpegWithExif([
+    [0x920a, 5, [40, 10]],
+    [0xa20e, 5, [1000, 1]],
+    [0xa210, 3, 3],
+    [0xa002, 4, 4000],
+    [0xa405, 3, 99],
+  ]));
+  const g = hfovFromExif(exif, 4000, 3000);
+  const want = (2 * Math.atan(4000 / 2 / 400) * 180) / Math.PI;
+  assert.ok(Math.abs(g.hfov - want) < 0.1, `${g.hfov} vs ${want}`);
+  // downscaled decode: same field of view
+  assert.ok(Math.abs(hfovFromExif(exif, 2000, 1500).hfov - want) < 0.1);
+});
+
+test('EXIF: none, not a JPEG, truncated', () => {
+  assert.deepEqual(parseExif(new Uint8Array([0x89, 0x50, 0x4e, 0x47]).buffer), {});
+  assert.equal(hfovFromExif({}, 100, 100), null);
+  const buf = jpegWithExif([[0xa405, 3, 24]]);
+  assert.doesNotThrow(() => parseExif(buf.slice(0, 20)));
+});
+
+test('grid: grammar, presets and poses follow the CLI conventions', () => {
+  assert.deepEqual(parseGrid(' -30:8, 0:12:15 ,30:8'), [
+    { pitch: -30, count: 8, yaw0: 0 }, { pitch: 0, count: 12, yaw0: 15 }, { pitch: 30, count: 8, yaw0: 0 },
+  ]);
+  assert.equal(formatGrid(parseGrid('0:12:15,30:8')), '0:12:15,30:8');
+  for (const bad of ['', 'zero:8', '0:', '0:1.5', '100:4', '0:4:x', '1:2:3:4']) {
+    assert.throws(() => parseGrid(bad), /PITCH:COUNT|empty/, bad);
+  }
+  for (const n of [1, 7, 28, 29]) {
+    for (const kind of ['row', '3rows', '3rows-zenith']) assert.equal(gridCount(presetRows(kind, n)), n, `${kind} ${n}`);
+  }
+  // pitch up looks up (−y), yaw to the right looks to +x
+  const [a, b] = gridPoses(parseGrid('30:1,0:4')).slice(0, 3).map((p) => rayToLonLat(mulVec(p.C, [0, 0, 1])));
+  assert.ok(Math.abs(a[1] - Math.PI / 6) < 1e-12 && Math.abs(a[0]) < 1e-12);
+  assert.ok(Math.abs(b[1]) < 1e-12 && Math.abs(b[0]) < 1e-12);
+  const c = rayToLonLat(mulVec(gridPoses(parseGrid('0:4'))[1].C, [0, 0, 1]));
+  assert.ok(Math.abs(c[0] - Math.PI / 2) < 1e-12);
+});
+
+test('grid: relative rotation error is gauge invariant', () => {
+  const truth = { images: [{ name: 'a', q: [1, 0, 0, 0] }, { name: 'b', q: [Math.cos(0.3), 0, Math.sin(0.3), 0] }] };
+  // the same cameras after a global rotation: zero error
+  const g = [Math.cos(0.2), Math.sin(0.2), 0, 0];
+  const qmul = ([aw, ax, ay, az], [bw, bx, by, bz]) => [
+    aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+    aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw,
+  ];
+  const est = { images: truth.images.map((im) => ({ name: im.name, q: qmul(im.q, g) })) };
+  assert.ok(relativeRotationError(est, truth).rms < 1e-9);
+  // 0.1° more on b
+  const d = (0.1 * Math.PI) / 360;
+  est.images[1].q = qmul([Math.cos(d), 0, 0, Math.sin(d)], est.images[1].q);
+  assert.ok(Math.abs(relativeRotationError(est, truth).rms - 0.1) < 1e-6);
+});
