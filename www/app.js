@@ -695,7 +695,7 @@ async function onDone(m) {
   fctx.imageSmoothingQuality = 'high';
   fctx.drawImage(full, 0, 0, el.flat.width, el.flat.height);
   viewer.setImage(pano);
-  await setDownloads(full, cams);
+  setDownloads(full, cams);
   let info = `Mosaic ${width}×${height}. Stitch took ${(total / 1000).toFixed(2)} s (alignment ${(m.timings.align_ms / 1000).toFixed(2)} s in ${m.timings.steps} steps, rendering ${(m.timings.render_ms / 1000).toFixed(2)} s).`;
   if (app.truth) {
     const e = relativeRotationError(cams, app.truth);
@@ -712,23 +712,54 @@ async function onDone(m) {
 }
 
 const urls = [];
-async function setDownloads(full, cams) {
+
+/**
+ * Download links: cameras.json at once; PNG and JPEG encoded in the background after `done`
+ * (a large mosaic takes seconds); a click before that waits for its encoding.
+ */
+function setDownloads(full, cams) {
   while (urls.length) URL.revokeObjectURL(urls.pop());
   const link = (a, blob) => {
     const u = URL.createObjectURL(blob);
     urls.push(u);
     a.href = u;
-    a.classList.remove('disabled');
   };
-  link(el.dlPng, await full.convertToBlob({ type: 'image/png' }));
-  // JPEG has no alpha: uncovered parts become black.
-  const j = new OffscreenCanvas(full.width, full.height);
-  const jctx = j.getContext('2d');
-  jctx.fillStyle = '#000';
-  jctx.fillRect(0, 0, j.width, j.height);
-  jctx.drawImage(full, 0, 0);
-  link(el.dlJpeg, await j.convertToBlob({ type: 'image/jpeg', quality: 0.92 }));
+  for (const a of [el.dlPng, el.dlJpeg, el.dlJson]) {
+    a.removeAttribute('href');
+    a.classList.remove('disabled');
+  }
   link(el.dlJson, new Blob([JSON.stringify(cams, null, 2) + '\n'], { type: 'application/json' }));
+  const jpeg = () => {
+    // JPEG has no alpha: uncovered parts become black.
+    const j = new OffscreenCanvas(full.width, full.height);
+    const jctx = j.getContext('2d');
+    jctx.fillStyle = '#000';
+    jctx.fillRect(0, 0, j.width, j.height);
+    jctx.drawImage(full, 0, 0);
+    return j.convertToBlob({ type: 'image/jpeg', quality: 0.92 });
+  };
+  const pending = new Map();
+  const png = full.convertToBlob({ type: 'image/png' });
+  pending.set(el.dlPng, png);
+  pending.set(el.dlJpeg, png.then(jpeg)); // one after the other: less memory at once
+  for (const [a, p] of pending) {
+    const label = a.dataset.label || (a.dataset.label = a.textContent);
+    a.textContent = `${label} (encoding…)`;
+    p.then((blob) => {
+      link(a, blob);
+      a.textContent = label;
+    }).catch((err) => {
+      a.textContent = label;
+      a.classList.add('disabled');
+      showError(`The ${a === el.dlPng ? 'PNG' : 'JPEG'} could not be made: ${err.message}`);
+    });
+    a.onclick = async (e) => {
+      if (a.href) return; // ready: the browser downloads it
+      e.preventDefault();
+      await p.catch(() => {});
+      if (a.href) a.click();
+    };
+  }
 }
 
 function cancel() {

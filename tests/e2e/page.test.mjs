@@ -133,10 +133,15 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
   });
   assert.ok(spread.std > 8 && spread.mean > 10, `viewer looks blank: ${JSON.stringify(spread)}`);
 
-  // downloads are ready
-  for (const id of ['dl-jpeg', 'dl-png', 'dl-json']) {
-    const href = await page.getAttribute(`#${id}`, 'href');
-    assert.ok(href && href.startsWith('blob:'), `${id} has no blob href`);
+  // downloads: cameras.json at once, the images encoded on click
+  for (const [id, name, magic] of [['dl-json', 'cameras.json', '{'], ['dl-png', 'spheremosaic.png', '\x89PNG'], ['dl-jpeg', 'spheremosaic.jpg', '\xff\xd8\xff']]) {
+    const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 60_000 }), page.click(`#${id}`)]);
+    assert.equal(dl.suggestedFilename(), name);
+    if (process.env.SPHEREMOSAIC_E2E_VERBOSE) console.log(`download ${name} at ${Date.now()}`);
+    const path = join(work, name);
+    await dl.saveAs(path);
+    assert.equal(readFileSync(path).subarray(0, magic.length).toString('latin1'), magic, name);
+    if (name === 'cameras.json') assert.deepEqual(JSON.parse(readFileSync(path, 'utf8')).images.map((i) => i.q), cams.images.map((i) => i.q));
   }
 
   // drag the view a bit so the screenshot is not the default framing, then save it
