@@ -4,6 +4,7 @@
 // (gauge-invariant, all pairs) and focal error against truth.json.
 //
 //   node scripts/bench-web.mjs DIR [--init | --grid ROWS --hfov DEG] [--out cameras.json] [--width N]
+//                              [--screenshot RESULT.png]   (the page's result section)
 //
 // DIR holds img_*.png (or .jpg), truth.json and, for --init, init.json (what synth.py or
 // `spheremosaic synth` write). --init starts from DIR/init.json (same start as the native
@@ -62,6 +63,16 @@ try {
     rot_max_deg: err.max,
     focal_rel_err: Math.abs(cams.intrinsics.f - truth.intrinsics.f) / truth.intrinsics.f,
   };
+  if (opt('--screenshot')) {
+    await page.evaluate(() => document.getElementById('viewer').scrollIntoView());
+    const box = await page.locator('#viewer').boundingBox();
+    await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+    await page.mouse.down();
+    await page.mouse.move(box.x + box.width / 2 + 60, box.y + box.height / 2 + 80, { steps: 5 });
+    await page.mouse.up();
+    await page.waitForTimeout(200);
+    await page.locator('#result-section').screenshot({ path: opt('--screenshot') });
+  }
   if (opt('--out')) writeFileSync(opt('--out'), JSON.stringify(cams, null, 2) + '\n');
   console.log(JSON.stringify(figures, null, 2));
 } finally {

@@ -125,6 +125,10 @@ function onWorkerMessage(ev) {
       app.sampleWaiter = null;
       break;
     case 'error':
+      if (m.restart) {
+        worker.terminate();
+        startWorker();
+      }
       if (app.sampleWaiter) {
         app.sampleWaiter.reject(new Error(m.message));
         app.sampleWaiter = null;

@@ -12,7 +12,8 @@
 //         → {type: 'done', cameras: cameras.json string, pano: {width, height, rgba: ArrayBuffer},
 //            timings: {setup_ms, align_ms, render_ms, steps}}
 //     {type: 'cancel'}  → the running stitch stops before its next step → {type: 'cancelled'}
-//   worker → page on any failure: {type: 'error', message}  (plain words, from the core's errors)
+//   worker → page on any failure: {type: 'error', message, restart?}  (plain words, from the core's
+//     errors; restart: true after a trap, when the page should replace this worker)
 //   worker → page once loaded: {type: 'ready', version, simd} or {type: 'error', message, fatal: true}
 
 import init, { Mosaic, synthSample, version } from './pkg/spheremosaic.js';
@@ -67,7 +68,18 @@ self.onmessage = async (ev) => {
     else if (msg.type === 'stitch') await stitch(msg);
     else throw new Error(`unknown message ${msg.type}`);
   } catch (e) {
-    postMessage({ type: 'error', message: message(e) });
+    if (e instanceof WebAssembly.RuntimeError || e instanceof RangeError) {
+      // A trap (out of memory, or a bug: the panic hook has logged it). The module's state is
+      // unknown now: ask the page to start a fresh worker.
+      postMessage({
+        type: 'error',
+        restart: true,
+        message: `The stitcher ran out of memory or hit an internal error (${message(e)}). ` +
+          'Try fewer or smaller photos (Options → “Align at most”), or a narrower mosaic.',
+      });
+    } else {
+      postMessage({ type: 'error', message: message(e) });
+    }
   } finally {
     busy = false;
   }

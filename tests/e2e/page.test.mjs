@@ -32,6 +32,7 @@ const TIMEOUT = Number(process.env.SPHEREMOSAIC_E2E_TIMEOUT_MS || 600_000);
 let server, browser, origin, dataDir, work;
 const requests = [];
 const outside = []; // requests to anything but the test server (blocked and recorded)
+const cspViolations = []; // console reports of anything the page's CSP refused
 
 function makeData() {
   if (process.env.SPHEREMOSAIC_E2E_DATA) return resolve(process.env.SPHEREMOSAIC_E2E_DATA);
@@ -72,6 +73,7 @@ async function openPage() {
   const page = await context.newPage();
   page.on('request', (r) => requests.push(r.url()));
   page.on('console', (m) => {
+    if (/Content.Security.Policy/i.test(m.text())) cspViolations.push(m.text());
     if (m.type() === 'error' || process.env.SPHEREMOSAIC_E2E_VERBOSE) console.log(`[page ${m.type()}] ${m.text()}`);
   });
   page.on('pageerror', (e) => console.log(`[page error] ${e.message}`));
@@ -224,7 +226,8 @@ test('"Try the sample" works offline', { timeout: TIMEOUT }, async () => {
   await context.close();
 });
 
-test('no request left 127.0.0.1', () => {
+test('no request left 127.0.0.1, and the CSP refused nothing the page needs', () => {
+  assert.deepEqual(cspViolations, []);
   assert.ok(requests.length > 0);
   const foreign = requests.filter((u) => !(u.startsWith(`${origin}/`) || u.startsWith('blob:') || u.startsWith('data:')));
   assert.deepEqual(foreign, []);
