@@ -85,7 +85,7 @@ fn mosaic_binding_stitches_the_sample() {
     let (rms, _) = pairwise_rotation_error_deg(&cams.rotations(), &truth.rotations());
     assert!(rms < 0.05, "Mosaic rotation RMS {rms}°");
     let width = ok(m.suggested_pano_width());
-    assert!(width >= 512 && width % 16 == 0);
+    assert!(width >= 512 && width.is_multiple_of(16));
     let buf = js_sys::Uint8Array::new_with_length(512 * 256 * 4);
     ok(m.render_equirect(512, &buf));
     let out = buf.to_vec();

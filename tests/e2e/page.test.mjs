@@ -146,12 +146,31 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
     if (name === 'cameras.json') assert.deepEqual(JSON.parse(readFileSync(path, 'utf8')).images.map((i) => i.q), cams.images.map((i) => i.q));
   }
 
-  // drag the view a bit so the screenshot is not the default framing, then save it
+  // drag to look around and wheel to zoom both change the view; then save the screenshot
+  const signature = () => page.evaluate(() => {
+    const v = document.getElementById('viewer');
+    const c = document.createElement('canvas');
+    c.width = 64;
+    c.height = 36;
+    const ctx = c.getContext('2d');
+    ctx.drawImage(v, 0, 0, 64, 36);
+    return Array.from(ctx.getImageData(0, 0, 64, 36).data.filter((_, i) => i % 4 === 1));
+  });
+  const differs = (a, b) => a.reduce((s, x, i) => s + Math.abs(x - b[i]), 0) / a.length > 2;
+  await page.locator('#viewer').scrollIntoViewIfNeeded();
   const box = await page.locator('#viewer').boundingBox();
+  const s0 = await signature();
   await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
   await page.mouse.down();
   await page.mouse.move(box.x + box.width / 2 - 120, box.y + box.height / 2 + 40, { steps: 5 });
   await page.mouse.up();
+  await page.waitForTimeout(100);
+  const s1 = await signature();
+  assert.ok(differs(s0, s1), 'dragging did not move the view');
+  await page.mouse.wheel(0, 300);
+  await page.waitForTimeout(100);
+  assert.ok(differs(s1, await signature()), 'the wheel did not zoom');
+  await page.mouse.wheel(0, -300);
   await page.waitForTimeout(100);
   mkdirSync(join(ROOT, 'docs'), { recursive: true });
   await page.screenshot({ path: join(ROOT, 'docs', 'screenshot.png'), fullPage: true });
@@ -170,8 +189,20 @@ test('plain-words errors, and the page stays usable', { timeout: 120_000 }, asyn
   assert.equal(await page.isVisible('#error'), true);
   assert.match(await page.textContent('#error'), /not an image/);
 
-  // too few images
+  // thumbnails reorder (◀ ▶) and remove (✕)
   const files = pngs();
+  await page.setInputFiles('#files', files.slice(0, 3));
+  await page.waitForFunction(() => document.body.dataset.state === 'ready');
+  const names = files.slice(0, 3).map((f) => f.split('/').pop());
+  await page.click('#thumbs li:nth-child(1) button[title=later]');
+  assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), [names[1], names[0], names[2]]);
+  await page.click('#thumbs li:nth-child(3) button[title=remove]');
+  assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), [names[1], names[0]]);
+  await page.click('#thumbs li:nth-child(1) button[title=remove]');
+  await page.click('#thumbs li:nth-child(1) button[title=remove]');
+  assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), []);
+
+  // too few images
   await page.setInputFiles('#files', files.slice(0, 1));
   await page.waitForFunction(() => document.body.dataset.state === 'ready');
   const few = await page.evaluate(() => window.spheremosaic.stitch().then(() => null, (e) => e.message));
