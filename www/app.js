@@ -32,7 +32,9 @@ const MAX_PANO_WIDTH = 8192;
 
 const app = {
   state: 'idle',
-  images: [], // {id, name, width, height, bitmap, exif, hfov}
+  // {id, name, width, height, bitmap (≤ 320 px, for thumbnails/preview), file (decoded again at
+  // stitch time, so full-size pixels are never all held at once), exif}
+  images: [],
   nextId: 1,
   hfovFromUser: false,
   truth: null, // cameras object of the sample's truth
@@ -167,12 +169,16 @@ async function addFiles(fileList) {
     }
     try {
       if (file.type && !file.type.startsWith('image/') && !IMAGE_EXT.test(file.name)) throw new Error('not an image');
-      const bitmap = await createImageBitmap(file);
+      const full = await createImageBitmap(file);
+      const tw = Math.min(320, full.width);
+      const bitmap = await createImageBitmap(full, { resizeWidth: tw, resizeHeight: Math.max(1, Math.round((tw * full.height) / full.width)), resizeQuality: 'high' });
+      const { width, height } = full;
+      full.close();
       let exif = {};
       if (/jpe?g$/i.test(file.type) || /\.jpe?g$/i.test(file.name)) {
         exif = parseExif(await file.slice(0, 256 * 1024).arrayBuffer());
       }
-      loaded.push({ id: app.nextId++, name: file.name, width: bitmap.width, height: bitmap.height, bitmap, exif });
+      loaded.push({ id: app.nextId++, name: file.name, width, height, bitmap, file, exif });
     } catch {
       bad.push(file.name);
     }
@@ -623,17 +629,24 @@ async function runStitch() {
   const rw = Math.round(w * sRender), rh = Math.round(h * sRender);
   app.scale = { align: aw / w, alignH: ah / h, width: w, height: h };
   const transfer = [];
-  const images = app.images.map((im) => {
-    const rgba = bitmapToRGBA(im.bitmap, aw, ah);
+  const images = [];
+  for (const [k, im] of app.images.entries()) {
+    status(`preparing photo ${k + 1} of ${app.images.length}…`);
+    // Photos from files are decoded again here (the page keeps only small copies); the sample's
+    // bitmaps are full size already.
+    const src = im.file ? await createImageBitmap(im.file) : im.bitmap;
+    if (src.width !== w || src.height !== h) throw new Error(`“${im.name}” changed size since it was loaded; add it again.`);
+    const rgba = bitmapToRGBA(src, aw, ah);
     transfer.push(rgba);
     const out = { name: im.name, width: aw, height: ah, rgba };
     if (rw > aw) {
-      const r = bitmapToRGBA(im.bitmap, rw, rh);
+      const r = bitmapToRGBA(src, rw, rh);
       transfer.push(r);
       out.render = { width: rw, height: rh, rgba: r };
     }
-    return out;
-  });
+    if (im.file) src.close();
+    images.push(out);
+  }
   const pw = el.panoWidth.value === 'auto' ? 'auto' : Math.min(MAX_PANO_WIDTH, Number(el.panoWidth.value));
   const job = { type: 'stitch', images, panoWidth: pw };
   if (app.init) {

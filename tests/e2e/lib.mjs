@@ -47,3 +47,47 @@ export function rotationRms(est, truth) {
   return { rms: Math.sqrt(errs.reduce((s, e) => s + e * e, 0) / errs.length), max: Math.max(...errs), n: errs.length };
 }
 
+
+/** A minimal JPEG (SOI, APP1 Exif with IFD0 → ExifIFD, EOI) carrying the given EXIF tags. */
+export function jpegWithExif(tags, littleEndian = true) {
+  // entries: [tag, type, count, value] with type 3 SHORT, 4 LONG or 5 RATIONAL ([num, den])
+  const exifEntries = tags;
+  const ifd0Size = 2 + 12 + 4;
+  const exifIfdOff = 8 + ifd0Size;
+  const exifIfdSize = 2 + 12 * exifEntries.length + 4;
+  let dataOff = exifIfdOff + exifIfdSize;
+  const tiff = new DataView(new ArrayBuffer(dataOff + 8 * exifEntries.length));
+  const le = littleEndian;
+  tiff.setUint16(0, le ? 0x4949 : 0x4d4d);
+  tiff.setUint16(2, 42, le);
+  tiff.setUint32(4, 8, le);
+  tiff.setUint16(8, 1, le);
+  tiff.setUint16(10, 0x8769, le);
+  tiff.setUint16(12, 4, le);
+  tiff.setUint32(14, 1, le);
+  tiff.setUint32(18, exifIfdOff, le);
+  tiff.setUint32(22, 0, le);
+  tiff.setUint16(exifIfdOff, exifEntries.length, le);
+  exifEntries.forEach(([tag, type, value], k) => {
+    const e = exifIfdOff + 2 + 12 * k;
+    tiff.setUint16(e, tag, le);
+    tiff.setUint16(e + 2, type, le);
+    tiff.setUint32(e + 4, 1, le);
+    if (type === 3) tiff.setUint16(e + 8, value, le);
+    else if (type === 4) tiff.setUint32(e + 8, value, le);
+    else {
+      tiff.setUint32(e + 8, dataOff, le);
+      tiff.setUint32(dataOff, value[0], le);
+      tiff.setUint32(dataOff + 4, value[1], le);
+      dataOff += 8;
+    }
+  });
+  const tiffBytes = new Uint8Array(tiff.buffer);
+  const app1Len = 2 + 6 + tiffBytes.length;
+  const out = new Uint8Array(2 + 2 + app1Len + 2);
+  out.set([0xff, 0xd8, 0xff, 0xe1, app1Len >> 8, app1Len & 255, 0x45, 0x78, 0x69, 0x66, 0, 0], 0);
+  out.set(tiffBytes, 12);
+  out.set([0xff, 0xd9], out.length - 2);
+  return out.buffer;
+}
+

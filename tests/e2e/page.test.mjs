@@ -19,7 +19,7 @@ import { join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 import { startServer } from '../../scripts/serve.mjs';
-import { CHROMIUM_ARGS, rotationRms } from './lib.mjs';
+import { CHROMIUM_ARGS, jpegWithExif, rotationRms } from './lib.mjs';
 
 const ROOT = resolve(fileURLToPath(new URL('../..', import.meta.url)));
 const GRID = process.env.SPHEREMOSAIC_E2E_GRID || '0:8';
@@ -174,6 +174,33 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
   await page.waitForTimeout(100);
   mkdirSync(join(ROOT, 'docs'), { recursive: true });
   await page.screenshot({ path: join(ROOT, 'docs', 'screenshot.png'), fullPage: true });
+  await context.close();
+});
+
+test('a JPEG with EXIF pre-fills the field of view', { timeout: 60_000 }, async () => {
+  const { context, page } = await openPage();
+  // a real JPEG made by the browser, with an EXIF segment (35 mm-equivalent 24 mm) spliced in
+  const b64 = await page.evaluate(() => {
+    const c = document.createElement('canvas');
+    c.width = 320;
+    c.height = 240;
+    const ctx = c.getContext('2d');
+    const g = ctx.createLinearGradient(0, 0, 320, 240);
+    g.addColorStop(0, '#246');
+    g.addColorStop(1, '#fc8');
+    ctx.fillStyle = g;
+    ctx.fillRect(0, 0, 320, 240);
+    return c.toDataURL('image/jpeg', 0.9).split(',')[1];
+  });
+  const jpeg = Buffer.from(b64, 'base64');
+  const exif = Buffer.from(jpegWithExif([[0xa405, 3, 24]]));
+  const file = join(work, 'IMG_0001.JPG');
+  writeFileSync(file, Buffer.concat([jpeg.subarray(0, 2), exif.subarray(2, exif.length - 2), jpeg.subarray(2)]));
+  await page.setInputFiles('#files', [file]);
+  await page.waitForFunction(() => document.body.dataset.state === 'ready');
+  const want = (2 * Math.atan(160 / ((24 * 400) / Math.hypot(36, 24))) * 180) / Math.PI; // 71.6°
+  assert.ok(Math.abs(Number(await page.inputValue('#hfov')) - want) < 0.1);
+  assert.match(await page.textContent('#hfov-source'), /35 mm-equivalent 24 mm.*IMG_0001\.JPG/);
   await context.close();
 });
 
