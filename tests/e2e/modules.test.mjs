@@ -73,3 +73,34 @@ test('grid: relative rotation error is gauge invariant', () => {
   est.images[1].q = qmul([Math.cos(d), 0, 0, Math.sin(d)], est.images[1].q);
   assert.ok(Math.abs(relativeRotationError(est, truth).rms - 0.1) < 1e-6);
 });
+
+test('serve.mjs: 127.0.0.1 only, strict CSP, wasm MIME, no path traversal', async () => {
+  const { startServer, CSP } = await import('../../scripts/serve.mjs');
+  const server = await startServer(0);
+  try {
+    const { address, port } = server.address();
+    assert.equal(address, '127.0.0.1');
+    const base = `http://127.0.0.1:${port}`;
+    const page = await fetch(`${base}/`);
+    assert.equal(page.status, 200);
+    assert.match(page.headers.get('content-type'), /text\/html/);
+    assert.equal(page.headers.get('content-security-policy'), CSP);
+    assert.match(CSP, /default-src 'none'/);
+    assert.match(CSP, /connect-src 'self'/);
+    assert.doesNotMatch(CSP, /'unsafe-inline'|'unsafe-eval'|\*/);
+    const js = await fetch(`${base}/app.js`);
+    assert.match(js.headers.get('content-type'), /text\/javascript/);
+    const http = await import('node:http');
+    const raw = (path) => new Promise((ok, fail) => {
+      http.get({ host: '127.0.0.1', port, path }, (r) => { r.resume(); ok(r.statusCode); }).on('error', fail);
+    });
+    assert.equal(await raw('/../Cargo.toml'), 404);
+    assert.equal(await raw('/pkg/..%2f..%2fCargo.toml'), 404);
+    assert.equal(await raw('/%2e%2e/package.json'), 404);
+    const wasm = await fetch(`${base}/pkg/spheremosaic_bg.wasm`);
+    if (wasm.status === 200) assert.equal(wasm.headers.get('content-type'), 'application/wasm');
+    assert.equal((await fetch(`${base}/`, { method: 'POST' })).status, 405);
+  } finally {
+    server.close();
+  }
+});
