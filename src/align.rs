@@ -65,6 +65,9 @@ pub struct AlignOptions {
     pub initial_damping: f64,
     /// Border pixels (per level) left out of the objective, see [`TermOptions::margin`].
     pub margin: usize,
+    /// A level has converged only once the largest rotation step moves pixels by less than this
+    /// (in pixels of that level).
+    pub step_tolerance_px: f64,
 }
 
 impl Default for AlignOptions {
@@ -83,6 +86,7 @@ impl Default for AlignOptions {
             base_image: 0,
             initial_damping: 1e-4,
             margin: 0,
+            step_tolerance_px: 0.01,
         }
     }
 }
@@ -373,7 +377,7 @@ impl Aligner {
         let mut mu = if rot { self.mu_rot } else { self.mu_int };
         let mut result = (false, 0.0, 0.0);
         let mut next = cur;
-        for _ in 0..6 {
+        for _ in 0..4 {
             let x = match ne.solve(mu) {
                 Ok(x) => x,
                 Err(_) => {
@@ -381,6 +385,11 @@ impl Aligner {
                     continue;
                 }
             };
+            // When the Gauss–Newton model promises (almost) nothing, the level has converged:
+            // don't spend an evaluation pass to find that out.
+            if ne.predicted_decrease(&x) < 1e-3 * self.opts.tolerance * next.sse {
+                break;
+            }
             let mut q = self.q.clone();
             let mut max_step = 0.0f64;
             for (i, v) in layout.rot_var.iter().enumerate() {
@@ -458,7 +467,12 @@ impl Aligner {
         } else {
             self.opts.tolerance
         };
-        let converged = !accepted || rel < tol || self.iter_in_level >= self.opts.max_iterations;
+        // Converged when the objective stalls AND no image still moves by more than `step_tolerance`
+        // pixels of this level (weakly textured images move while the total barely changes).
+        let step_px = step_deg.to_radians() * self.k.at_level(level).f;
+        let converged = !accepted
+            || (rel < tol && step_px < self.opts.step_tolerance_px)
+            || self.iter_in_level >= self.opts.max_iterations;
         let p = self.progress(step_deg, accepted);
         if converged {
             if level == self.opts.finest_level {

@@ -128,7 +128,7 @@ struct AlignArgs {
     #[arg(long, default_value_t = 1e-5)]
     tolerance: f64,
     /// Band-pass fine σ (pixels per level).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 0.5)]
     sigma_fine: f32,
     /// Band-pass coarse σ (pixels per level).
     #[arg(long, default_value_t = 4.0)]
@@ -151,6 +151,21 @@ struct AlignArgs {
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
+    /// Print every iteration.
+    #[arg(long, short)]
+    verbose: bool,
+}
+
+impl AlignArgs {
+    /// The command line's defaults (one source of truth for `demo`).
+    fn defaults() -> Self {
+        #[derive(Parser)]
+        struct Only {
+            #[command(flatten)]
+            a: AlignArgs,
+        }
+        Only::parse_from(["spheremosaic"]).a
+    }
 }
 
 #[derive(Args)]
@@ -292,19 +307,7 @@ fn demo(outdir: &Path) -> Result<()> {
         &outdir.join("sample"),
     )?;
     let t = Instant::now();
-    let args = AlignArgs {
-        levels: None,
-        iterations: 30,
-        tolerance: 1e-5,
-        sigma_fine: 1.0,
-        sigma_coarse: 4.0,
-        intrinsics: "joint".into(),
-        fix_focal: false,
-        fix_principal_point: false,
-        stride: 1,
-        base: 0,
-        quiet: false,
-    };
+    let args = AlignArgs::defaults();
     let cams = align_images(&set.images, &set.init, &args)?;
     let secs = t.elapsed().as_secs_f64();
     let (init_rms, _) = spheremosaic::synth::pairwise_rotation_error_deg(
@@ -376,15 +379,21 @@ fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result
             .unwrap_or_else(|_| ProgressStyle::default_spinner()),
     );
     al.run(|p| {
-        bar.set_message(format!(
-            "level {}/{} iteration {} objective {:.4e} step {:.4}° f {:.2}",
+        let line = format!(
+            "level {}/{} iteration {} objective {:.4e} step {:.4}° f {:.2} μ {:.0e}{}",
             p.levels - p.level,
             p.levels,
             p.iteration,
             p.objective,
             p.step_deg,
-            p.focal
-        ));
+            p.focal,
+            p.damping,
+            if p.accepted { "" } else { " (rejected)" }
+        );
+        if a.verbose {
+            bar.suspend(|| eprintln!("{line}"));
+        }
+        bar.set_message(line);
         bar.tick();
         !cancel.load(Ordering::SeqCst)
     })?;

@@ -6,7 +6,8 @@ use crate::image::{GradPlane, Plane};
 /// Band-pass filter settings, in pixels of each pyramid level.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BandPass {
-    /// σ of the fine Gaussian (removes pixel noise).
+    /// σ of the fine Gaussian (removes pixel noise) on the full-resolution level; coarser levels
+    /// use at least 1.
     pub sigma_fine: f32,
     /// σ of the coarse Gaussian subtracted (removes low frequencies).
     pub sigma_coarse: f32,
@@ -14,8 +15,9 @@ pub struct BandPass {
 
 impl Default for BandPass {
     fn default() -> Self {
+        // σ_fine 0.5 measured best on Jordan Pond (0.0033° vs 0.0064° at 1.0; see README).
         Self {
-            sigma_fine: 1.0,
+            sigma_fine: 0.5,
             sigma_coarse: 4.0,
         }
     }
@@ -40,7 +42,14 @@ impl Pyramid {
                 // Anti-alias lightly, then average 2×2 blocks.
                 cur = downsample2(&gaussian_blur(&cur, 0.6));
             }
-            let band = band_pass(&cur, bp.sigma_fine, bp.sigma_coarse);
+            // Coarse levels are there for the basin of convergence: keep them smooth (σ ≥ 1);
+            // only the finest level uses the sharper σ_fine, which sets the final precision.
+            let fine = if l == 0 {
+                bp.sigma_fine
+            } else {
+                bp.sigma_fine.max(1.0)
+            };
+            let band = band_pass(&cur, fine, bp.sigma_coarse);
             texture.push(band.mean_std().1);
             let (gx, gy) = sobel(&band);
             levels.push(GradPlane::new(&band, &gx, &gy));
