@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # The web side's tests; exits non-zero on the first failure.
+#   0. the native reference the wasm tests compare with (tests/wasm_parity_native.rs)
 #   1. wasm-bindgen-test in Node           (tests/wasm_node.rs)
 #   2. wasm-bindgen-test in headless Chromium via chromedriver + webdriver.json (tests/wasm_browser.rs)
 #   3. the end-to-end test of the page in headless Chromium with playwright-core (tests/e2e/)
@@ -19,6 +20,9 @@ export CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner
 export WASM_BINDGEN_TEST_TIMEOUT=${WASM_BINDGEN_TEST_TIMEOUT:-600}
 
 if [[ -z "${SKIP_WASM_TESTS:-}" ]]; then
+  log "native reference for the wasm/native agreement check"
+  SPHEREMOSAIC_WRITE_PARITY=1 cargo test --release --test wasm_parity_native
+
   log "wasm-bindgen-test in Node"
   cargo test --target wasm32-unknown-unknown --test wasm_node
 

@@ -26,6 +26,7 @@ use crate::formats::{CameraEntry, CameraSet};
 use crate::image::RgbaImage;
 use crate::render::{render, Projection, RenderOptions};
 use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+use crate::xmp::{gpano_packet, insert_xmp, GPano};
 
 fn js(e: Error) -> JsError {
     JsError::new(&e.to_string())
@@ -464,4 +465,43 @@ pub fn synth_sample(
     set_field("truth", JsValue::from_str(&set.truth.to_json_string()))?;
     set_field("init", JsValue::from_str(&set.init.to_json_string()))?;
     Ok(out.into())
+}
+
+/// Adds Google's GPano XMP (as the CLI writes it, see [`crate::xmp`]) to a JPEG of an
+/// equirectangular mosaic, so photo sites and panorama viewers show it as a sphere. The JPEG holds
+/// the `cropped_width × cropped_height` part of a `full_width × full_width/2` sphere whose top-left
+/// corner is at (`cropped_left`, `cropped_top`).
+#[wasm_bindgen(js_name = addGpanoXmp)]
+pub fn add_gpano_xmp(
+    jpeg: &[u8],
+    full_width: usize,
+    cropped_width: usize,
+    cropped_height: usize,
+    cropped_left: usize,
+    cropped_top: usize,
+) -> Result<Vec<u8>, JsError> {
+    let full_height = full_width / 2;
+    if cropped_width == 0
+        || cropped_height == 0
+        || cropped_left
+            .checked_add(cropped_width)
+            .is_none_or(|r| r > full_width)
+        || cropped_top
+            .checked_add(cropped_height)
+            .is_none_or(|b| b > full_height)
+    {
+        return Err(bad(format!(
+            "the crop {cropped_width}×{cropped_height} at ({cropped_left}, {cropped_top}) does not fit a {full_width}×{full_height} sphere"
+        )));
+    }
+    let g = GPano {
+        full_width,
+        full_height,
+        cropped_width,
+        cropped_height,
+        cropped_left,
+        cropped_top,
+        pose_heading_deg: 0.0,
+    };
+    insert_xmp(jpeg, &gpano_packet(&g)).map_err(js)
 }

@@ -37,7 +37,7 @@ fn aligns_in_the_browser_and_agrees_with_native() {
     let cams = CameraSet::from_json_str(&m.cameras_json().map_err(msg).unwrap()).unwrap();
     let (rms, _) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
     assert!(rms < 0.05, "rotation RMS {rms}° in the browser");
-    let native = CameraSet::from_json_str(wasm_support::NATIVE_FIXTURE).unwrap();
+    let native = CameraSet::from_json_str(wasm_support::NATIVE_RESULT).unwrap();
     let (_, d_max) = pairwise_rotation_error_deg(&cams.rotations(), &native.rotations());
     assert!(
         d_max < 1e-3,

@@ -1,6 +1,6 @@
 //! wasm-bindgen tests run in Node (`wasm-bindgen-test-runner`): the core aligns a small procedural
-//! set inside wasm and agrees with the native result (the fixture that `wasm_parity_native.rs`
-//! checks natively), the `Mosaic` binding the page uses works end to end, and bad input gives
+//! set inside wasm and agrees with the native result (written by `wasm_parity_native.rs`, see
+//! `tests/wasm_support`), the `Mosaic` binding the page uses works end to end, and bad input gives
 //! plain-words errors rather than traps.
 //!
 //! `CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner cargo test --target wasm32-unknown-unknown --test wasm_node`
@@ -10,7 +10,7 @@ mod wasm_support;
 
 use spheremosaic::formats::CameraSet;
 use spheremosaic::synth::pairwise_rotation_error_deg;
-use spheremosaic::wasm::{synth_sample, Mosaic};
+use spheremosaic::wasm::{add_gpano_xmp, synth_sample, Mosaic};
 use wasm_bindgen::prelude::*;
 use wasm_bindgen_test::*;
 
@@ -47,7 +47,7 @@ fn core_aligns_in_wasm_and_agrees_with_native() {
     );
     let df = (cams.intrinsics.f - set.truth.intrinsics.f).abs() / set.truth.intrinsics.f;
     assert!(df < 0.005, "wasm focal error {df}");
-    let native = CameraSet::from_json_str(wasm_support::NATIVE_FIXTURE).expect("fixture");
+    let native = CameraSet::from_json_str(wasm_support::NATIVE_RESULT).expect("fixture");
     let (d_rms, d_max) = pairwise_rotation_error_deg(&cams.rotations(), &native.rotations());
     assert!(
         d_max < 1e-3,
@@ -153,4 +153,24 @@ fn bad_inputs_are_errors_not_traps() {
     // the sample generator refuses silly sizes
     assert!(err(synth_sample("0:8", 70.0, 100_000, 100_000, 1)).contains("limited"));
     assert!(err(synth_sample("0:8", 500.0, 64, 48, 1)).contains("field of view"));
+}
+
+#[wasm_bindgen_test]
+fn gpano_xmp_goes_into_the_jpeg() {
+    let jpeg = [0xFF, 0xD8, 0xFF, 0xD9];
+    let out = ok(add_gpano_xmp(&jpeg, 4096, 4096, 800, 0, 624));
+    let back = spheremosaic::xmp::parse_gpano(&spheremosaic::xmp::read_xmp(&out).expect("xmp"))
+        .expect("gpano");
+    assert_eq!(
+        (
+            back.full_width,
+            back.full_height,
+            back.cropped_height,
+            back.cropped_top
+        ),
+        (4096, 2048, 800, 624)
+    );
+    assert!(err(add_gpano_xmp(&jpeg, 4096, 4096, 800, 0, 1500)).contains("does not fit"));
+    assert!(err(add_gpano_xmp(&jpeg, 4096, 4097, 800, 0, 0)).contains("does not fit"));
+    assert!(err(add_gpano_xmp(&[1, 2, 3, 4], 64, 64, 32, 0, 0)).contains("not a JPEG"));
 }

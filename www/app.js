@@ -122,6 +122,12 @@ function onWorkerMessage(ev) {
       app.pending?.reject(new Error('cancelled'));
       app.pending = null;
       break;
+    case 'gpano': {
+      const w = gpanoWaiters.get(m.id);
+      gpanoWaiters.delete(m.id);
+      if (w) (m.error ? w.reject(new Error(m.error)) : w.resolve(m.jpeg));
+      break;
+    }
     case 'sample':
       app.sampleWaiter?.resolve(m);
       app.sampleWaiter = null;
@@ -137,6 +143,41 @@ function onWorkerMessage(ev) {
       } else fail(m.message);
       break;
   }
+}
+
+const gpanoWaiters = new Map();
+let gpanoId = 0;
+/** JPEG bytes + crop → JPEG bytes with the GPano XMP (done by the core, in the worker). */
+function withGpano(jpeg, crop) {
+  return new Promise((resolve, reject) => {
+    const id = ++gpanoId;
+    gpanoWaiters.set(id, { resolve, reject });
+    worker.postMessage({ type: 'gpano', id, jpeg, crop }, [jpeg]);
+  });
+}
+
+/** Bounding box of the covered (alpha > 0) pixels, widened to even sizes (as the CLI crops). */
+function coverage({ width: w, height: h, data }) {
+  let x0 = w, x1 = 0, y0 = h, y1 = 0;
+  for (let y = 0; y < h; y++) {
+    const row = y * w * 4;
+    let first = -1, last = -1;
+    for (let x = 0; x < w; x++) {
+      if (data[row + x * 4 + 3] > 0) {
+        if (first < 0) first = x;
+        last = x;
+      }
+    }
+    if (first < 0) continue;
+    x0 = Math.min(x0, first);
+    x1 = Math.max(x1, last + 1);
+    y0 = Math.min(y0, y);
+    y1 = y + 1;
+  }
+  if (x0 >= x1) return { fullWidth: w, width: w, height: h, left: 0, top: 0 };
+  if ((x1 - x0) % 2) (x1 < w ? x1++ : x0--);
+  if ((y1 - y0) % 2) (y1 < h ? y1++ : y0--);
+  return { fullWidth: w, width: x1 - x0, height: y1 - y0, left: x0, top: y0 };
 }
 
 function fail(msg) {
@@ -712,7 +753,7 @@ async function onDone(m) {
   fctx.imageSmoothingQuality = 'high';
   fctx.drawImage(full, 0, 0, el.flat.width, el.flat.height);
   viewer.setImage(pano);
-  setDownloads(full, cams);
+  setDownloads(full, pano, cams);
   let info = `Mosaic ${width}×${height}. Stitch took ${(total / 1000).toFixed(2)} s (alignment ${(m.timings.align_ms / 1000).toFixed(2)} s in ${m.timings.steps} steps, rendering ${(m.timings.render_ms / 1000).toFixed(2)} s).`;
   if (app.truth) {
     const e = relativeRotationError(cams, app.truth);
@@ -734,7 +775,7 @@ const urls = [];
  * Download links: cameras.json at once; PNG and JPEG encoded in the background after `done`
  * (a large mosaic takes seconds); a click before that waits for its encoding.
  */
-function setDownloads(full, cams) {
+function setDownloads(full, pano, cams) {
   while (urls.length) URL.revokeObjectURL(urls.pop());
   const link = (a, blob) => {
     const u = URL.createObjectURL(blob);
@@ -746,14 +787,17 @@ function setDownloads(full, cams) {
     a.classList.remove('disabled');
   }
   link(el.dlJson, new Blob([JSON.stringify(cams, null, 2) + '\n'], { type: 'application/json' }));
-  const jpeg = () => {
-    // JPEG has no alpha: uncovered parts become black.
-    const j = new OffscreenCanvas(full.width, full.height);
+  const jpeg = async () => {
+    // Cropped to the covered part (JPEG has no alpha: what is left uncovered becomes black), with
+    // the GPano XMP saying where the crop sits on the sphere — the same file the CLI writes.
+    const crop = coverage(pano);
+    const j = new OffscreenCanvas(crop.width, crop.height);
     const jctx = j.getContext('2d');
     jctx.fillStyle = '#000';
     jctx.fillRect(0, 0, j.width, j.height);
-    jctx.drawImage(full, 0, 0);
-    return j.convertToBlob({ type: 'image/jpeg', quality: 0.92 });
+    jctx.drawImage(full, -crop.left, -crop.top);
+    const plain = await j.convertToBlob({ type: 'image/jpeg', quality: 0.92 });
+    return new Blob([await withGpano(await plain.arrayBuffer(), crop)], { type: 'image/jpeg' });
   };
   const pending = new Map();
   const png = full.convertToBlob({ type: 'image/png' });

@@ -12,11 +12,13 @@
 //         → {type: 'done', cameras: cameras.json string, pano: {width, height, rgba: ArrayBuffer},
 //            timings: {setup_ms, align_ms, render_ms, steps}}
 //     {type: 'cancel'}  → the running stitch stops before its next step → {type: 'cancelled'}
+//     {type: 'gpano', id, jpeg: ArrayBuffer, crop: {fullWidth, width, height, left, top}}
+//         → {type: 'gpano', id, jpeg: ArrayBuffer | error}   (adds the GPano XMP 360° metadata)
 //   worker → page on any failure: {type: 'error', message, restart?}  (plain words, from the core's
 //     errors; restart: true after a trap, when the page should replace this worker)
 //   worker → page once loaded: {type: 'ready', version, simd} or {type: 'error', message, fatal: true}
 
-import init, { Mosaic, synthSample, version } from './pkg/spheremosaic.js';
+import init, { Mosaic, addGpanoXmp, synthSample, version } from './pkg/spheremosaic.js';
 
 let cancelled = false;
 let busy = false;
@@ -55,6 +57,17 @@ self.onmessage = async (ev) => {
   try {
     await ready;
   } catch {
+    return;
+  }
+  if (msg.type === 'gpano') {
+    // quick and independent of any running job, so it is answered even while busy
+    try {
+      const c = msg.crop;
+      const bytes = addGpanoXmp(new Uint8Array(msg.jpeg), c.fullWidth, c.width, c.height, c.left, c.top);
+      postMessage({ type: 'gpano', id: msg.id, jpeg: bytes.buffer }, [bytes.buffer]);
+    } catch (e) {
+      postMessage({ type: 'gpano', id: msg.id, error: message(e) });
+    }
     return;
   }
   if (busy) {

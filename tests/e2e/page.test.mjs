@@ -44,6 +44,25 @@ function makeData() {
   return dir;
 }
 
+/** The JPEG carries GPano XMP describing its crop of the full sphere (checked by exiftool too, if installed). */
+function checkGpano(path) {
+  const text = readFileSync(path).toString('latin1');
+  assert.match(text, /<GPano:ProjectionType>equirectangular<\/GPano:ProjectionType>/);
+  const num = (k) => Number(text.match(new RegExp(`<GPano:${k}>(\\d+)<`))[1]);
+  const full = num('FullPanoWidthPixels');
+  assert.equal(num('FullPanoHeightPixels'), full / 2);
+  assert.ok(num('CroppedAreaImageWidthPixels') <= full && num('CroppedAreaImageHeightPixels') < full / 2);
+  assert.ok(num('CroppedAreaTopPixels') > 0, 'a one-row set covers a band: the crop starts below the top');
+  const r = spawnSync('exiftool', ['-j', '-XMP-GPano:all', '-ImageWidth', '-ImageHeight', path], { encoding: 'utf8' });
+  if (r.status === 0) {
+    const [e] = JSON.parse(r.stdout);
+    assert.equal(e.ProjectionType, 'equirectangular');
+    assert.equal(e.CroppedAreaImageWidthPixels, e.ImageWidth);
+    assert.equal(e.CroppedAreaImageHeightPixels, e.ImageHeight);
+    assert.equal(e.FullPanoWidthPixels, full);
+  }
+}
+
 const pngs = () => readdirSync(dataDir).filter((f) => /^img_.*\.png$/.test(f)).sort().map((f) => join(dataDir, f));
 
 before(async () => {
@@ -143,6 +162,7 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
     const path = join(work, name);
     await dl.saveAs(path);
     assert.equal(readFileSync(path).subarray(0, magic.length).toString('latin1'), magic, name);
+    if (name === 'spheremosaic.jpg') checkGpano(path);
     if (name === 'cameras.json') assert.deepEqual(JSON.parse(readFileSync(path, 'utf8')).images.map((i) => i.q), cams.images.map((i) => i.q));
   }
 

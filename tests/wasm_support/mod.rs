@@ -1,6 +1,8 @@
-//! Shared by the wasm tests (`tests/wasm_node.rs`, `tests/wasm_browser.rs`) and the native parity
-//! check (`tests/wasm_parity_native.rs`): one small procedural set, aligned the same way on both
-//! targets, and the fixture that records the native result.
+//! Shared by the wasm tests (`tests/wasm_node.rs`, `tests/wasm_browser.rs`) and the native side of
+//! the parity check (`tests/wasm_parity_native.rs`): one small procedural set, aligned the same way
+//! on both targets. The native result is written to [`NATIVE_RESULT_PATH`] (not committed) by
+//! `SPHEREMOSAIC_WRITE_PARITY=1 cargo test --release --test wasm_parity_native`, which
+//! `scripts/test-web.sh` runs first; the wasm tests compile it in and compare.
 #![allow(dead_code)]
 
 use spheremosaic::adjacency::Grid;
@@ -8,9 +10,12 @@ use spheremosaic::align::{AlignOptions, Aligner};
 use spheremosaic::formats::CameraSet;
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions, SynthSet};
 
-/// The native result for [`sample`], written by `SPHEREMOSAIC_UPDATE_FIXTURES=1 cargo test --test wasm_parity_native`.
-pub const NATIVE_FIXTURE: &str = include_str!("../fixtures/wasm_parity.json");
-pub const FIXTURE_PATH: &str = "tests/fixtures/wasm_parity.json";
+/// Where the native result for [`sample`] goes (relative to the crate root; git-ignored).
+pub const NATIVE_RESULT_PATH: &str = "tests/fixtures/wasm_parity.native.json";
+
+/// The native result, compiled into the wasm tests (run the native side first: see above).
+#[cfg(target_arch = "wasm32")]
+pub const NATIVE_RESULT: &str = include_str!("../fixtures/wasm_parity.native.json");
 
 /// 8 views (one row) of 256×192, hfov 70°, ±2° roll; init off by 2° and 5 %.
 pub fn sample() -> SynthSet {
