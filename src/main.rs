@@ -12,12 +12,15 @@ use serde_json::Value;
 
 use spheremosaic::adjacency::Grid;
 use spheremosaic::align::{AlignOptions, Aligner, IntrinsicsMode};
+use spheremosaic::blend::{render_blended, Blend};
 use spheremosaic::camera::Intrinsics;
 use spheremosaic::formats::{CameraEntry, CameraSet};
 use spheremosaic::image::RgbaImage;
+use spheremosaic::local::{align_local, LocalOptions};
 use spheremosaic::pyramid::BandPass;
-use spheremosaic::render::{render, Projection, RenderOptions};
+use spheremosaic::render::{Projection, RenderOptions};
 use spheremosaic::synth::{synth_set, EquirectScene, ProceduralScene, Scene, SynthOptions};
+use spheremosaic::{cubemap, loops, xmp};
 use spheremosaic::{Error, Result};
 
 #[derive(Parser)]
@@ -92,6 +95,16 @@ enum Cmd {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Export a Hugin project (.pto) for cameras.json; Hugin's `nona` renders it.
+    Pto {
+        cameras: PathBuf,
+        images_dir: PathBuf,
+        /// Panorama width in the project's p line.
+        #[arg(long, default_value_t = 4096)]
+        width: usize,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Synthesise the procedural sample, stitch it and report the accuracy (the headless demo).
     Demo {
         /// Where the sample, cameras and mosaic go.
@@ -105,7 +118,7 @@ struct InputArgs {
     /// Photos (files), or one directory holding the files cameras.json names.
     #[arg(required = true)]
     images: Vec<PathBuf>,
-    /// Initial cameras (cameras.json).
+    /// Initial cameras (cameras.json, or a Hugin .pto project).
     #[arg(long, conflicts_with = "grid")]
     init: Option<PathBuf>,
     /// Capture grid "PITCH:COUNT[:YAW0],..." (rows in order; photos numbered row by row).
@@ -118,6 +131,10 @@ struct InputArgs {
 
 #[derive(Args)]
 struct AlignArgs {
+    /// global (all rotations at once, the default) or local (pairwise homographies chained from
+    /// the base image: the baseline the global method is compared with).
+    #[arg(long, default_value = "global")]
+    method: String,
     /// Pyramid levels (default: automatic).
     #[arg(long)]
     levels: Option<usize>,
@@ -170,12 +187,25 @@ impl AlignArgs {
 
 #[derive(Args)]
 struct RenderArgs {
-    /// Output width in pixels.
+    /// Output width in pixels (cube map: the face size is width / 4).
     #[arg(long, default_value_t = 4096)]
     width: usize,
-    /// equirect or cylindrical.
+    /// equirect, cylindrical or cubemap (six faces NAME_front.png … next to the output).
     #[arg(long, default_value = "equirect")]
     projection: String,
+    /// multiband (Burt–Adelson, default while the output fits) or feather (fast, any size).
+    #[arg(long)]
+    blend: Option<String>,
+    /// Level the horizon automatically (up from the photos' x axes).
+    #[arg(long)]
+    level: bool,
+    /// Turn the output: yaw (right), pitch (up), roll, degrees; applied after --level.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    yaw: f64,
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pitch: f64,
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    roll: f64,
 }
 
 fn main() -> ExitCode {
@@ -262,6 +292,18 @@ fn run(cli: Cli) -> Result<()> {
             write_synth(scene.as_ref(), &grid, &o, &outdir)?;
             Ok(())
         }
+        Cmd::Pto {
+            cameras,
+            images_dir,
+            width,
+            output,
+        } => {
+            let cams = read_cameras(&cameras)?;
+            let text = spheremosaic::pto::to_pto(&cams, width, &images_dir.to_string_lossy())?;
+            write_text(&output, &text)?;
+            eprintln!("wrote {}", output.display());
+            Ok(())
+        }
         Cmd::Demo { outdir } => demo(&outdir),
     }
 }
@@ -321,10 +363,7 @@ fn demo(outdir: &Path) -> Result<()> {
     render_to(
         &set.images,
         &cams,
-        &RenderArgs {
-            width: 4096,
-            projection: "equirect".into(),
-        },
+        &RenderArgs::defaults(),
         &outdir.join("mosaic.jpg"),
     )?;
     println!(
@@ -335,22 +374,7 @@ fn demo(outdir: &Path) -> Result<()> {
 }
 
 fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result<CameraSet> {
-    let opts = AlignOptions {
-        levels: a.levels,
-        max_iterations: a.iterations,
-        tolerance: a.tolerance,
-        band_pass: BandPass {
-            sigma_fine: a.sigma_fine,
-            sigma_coarse: a.sigma_coarse,
-        },
-        intrinsics: a.intrinsics.parse::<IntrinsicsMode>()?,
-        refine_focal: !a.fix_focal,
-        refine_principal_point: !a.fix_principal_point,
-        stride: a.stride,
-        base_image: a.base,
-        ..Default::default()
-    };
-    if !(opts.tolerance.is_finite() && opts.tolerance > 0.0) {
+    if !(a.tolerance.is_finite() && a.tolerance > 0.0) {
         return Err(Error::BadOption(
             "--tolerance must be a positive number".into(),
         ));
@@ -360,8 +384,106 @@ fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result
             "band-pass needs 0 < --sigma-fine < --sigma-coarse".into(),
         ));
     }
-    let lumas = images.iter().map(|i| i.luminance()).collect();
+    let band_pass = BandPass {
+        sigma_fine: a.sigma_fine,
+        sigma_coarse: a.sigma_coarse,
+    };
+    let lumas: Vec<_> = images.iter().map(|i| i.luminance()).collect();
     let t = Instant::now();
+    let (mut cams, relative) = match a.method.as_str() {
+        "global" => {
+            let cams = align_global(lumas, init, a, band_pass)?;
+            let rel = loops::relative_from_absolute(
+                &cams.rotations(),
+                cams.adjacency.as_deref().unwrap_or(&[]),
+            );
+            (cams, rel)
+        }
+        "local" => {
+            let opts = LocalOptions {
+                levels: a.levels,
+                max_iterations: a.iterations,
+                tolerance: a.tolerance,
+                band_pass,
+                stride: a.stride,
+                base_image: a.base,
+                estimate_focal: !a.fix_focal,
+                ..Default::default()
+            };
+            eprintln!("local method: registering every adjacent pair …");
+            let r = align_local(lumas, init, &opts)?;
+            (r.cameras, r.relative)
+        }
+        m => {
+            return Err(Error::BadOption(format!(
+                "--method {m}: use global or local"
+            )))
+        }
+    };
+    // Loop closure: the composed relative rotations around every independent cycle.
+    let pairs = cams.adjacency.clone().unwrap_or_default();
+    if let Some(first) = images.first() {
+        let lc = loops::loop_closures(
+            cams.images.len(),
+            &pairs,
+            &relative,
+            a.base,
+            &cams.intrinsics,
+            first.width,
+            first.height,
+        );
+        let (n_loops, max_deg, max_px) = loops::summary(&lc);
+        cams.extra.insert("loops".into(), Value::from(n_loops));
+        cams.extra
+            .insert("loop_gap_deg_max".into(), Value::from(max_deg));
+        cams.extra
+            .insert("loop_gap_px_max".into(), Value::from(max_px));
+        eprintln!(
+            "{n_loops} independent loops, largest closure gap {max_deg:.2e}° ({max_px:.2e} px)"
+        );
+    }
+    cams.extra
+        .insert("wall_s".into(), Value::from(t.elapsed().as_secs_f64()));
+    let weak: Vec<&str> = cams
+        .images
+        .iter()
+        .filter(|e| e.extra.get("weakly_constrained") == Some(&Value::Bool(true)))
+        .map(|e| e.name.as_str())
+        .collect();
+    if !weak.is_empty() {
+        eprintln!(
+            "note: weakly constrained (little texture in the overlaps): {}",
+            weak.join(", ")
+        );
+    }
+    eprintln!(
+        "aligned {} images in {:.2} s ({} method), f = {:.2}",
+        cams.images.len(),
+        t.elapsed().as_secs_f64(),
+        a.method,
+        cams.intrinsics.f
+    );
+    Ok(cams)
+}
+
+fn align_global(
+    lumas: Vec<spheremosaic::image::Plane>,
+    init: &CameraSet,
+    a: &AlignArgs,
+    band_pass: BandPass,
+) -> Result<CameraSet> {
+    let opts = AlignOptions {
+        levels: a.levels,
+        max_iterations: a.iterations,
+        tolerance: a.tolerance,
+        band_pass,
+        intrinsics: a.intrinsics.parse::<IntrinsicsMode>()?,
+        refine_focal: !a.fix_focal,
+        refine_principal_point: !a.fix_principal_point,
+        stride: a.stride,
+        base_image: a.base,
+        ..Default::default()
+    };
     let mut al = Aligner::new(lumas, init, opts)?;
     let cancel = Arc::new(AtomicBool::new(false));
     {
@@ -398,50 +520,96 @@ fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result
         !cancel.load(Ordering::SeqCst)
     })?;
     bar.finish_and_clear();
-    let mut cams = al.cameras();
-    cams.extra
-        .insert("wall_s".into(), Value::from(t.elapsed().as_secs_f64()));
-    let weak: Vec<&str> = cams
-        .images
-        .iter()
-        .filter(|e| e.extra.get("weakly_constrained") == Some(&Value::Bool(true)))
-        .map(|e| e.name.as_str())
-        .collect();
-    if !weak.is_empty() {
-        eprintln!(
-            "note: weakly constrained (little texture in the overlaps): {}",
-            weak.join(", ")
-        );
-    }
-    eprintln!(
-        "aligned {} images in {:.2} s, {} iterations, f = {:.2}",
-        cams.images.len(),
-        t.elapsed().as_secs_f64(),
-        cams.extra
-            .get("iterations")
-            .and_then(Value::as_u64)
-            .unwrap_or(0),
-        cams.intrinsics.f
-    );
-    Ok(cams)
+    Ok(al.cameras())
 }
 
 fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Path) -> Result<()> {
+    let mut cams = cams.clone();
+    if r.level {
+        let (levelled, tilt) = cubemap::level_horizon(&cams)?;
+        eprintln!("levelled the horizon (tilt {:.2}°)", tilt.to_degrees());
+        cams = levelled;
+    }
+    if r.yaw != 0.0 || r.pitch != 0.0 || r.roll != 0.0 {
+        cams = cubemap::rotate_output(
+            &cams,
+            r.yaw.to_radians(),
+            r.pitch.to_radians(),
+            r.roll.to_radians(),
+        );
+    }
+    let cube = r.projection == "cubemap";
+    let projection = if cube {
+        Projection::Equirectangular
+    } else {
+        r.projection.parse::<Projection>()?
+    };
     let opts = RenderOptions {
         width: r.width,
-        projection: r.projection.parse::<Projection>()?,
+        projection,
+    };
+    let blend = match &r.blend {
+        Some(b) => b.parse::<Blend>()?,
+        None => {
+            let (w, h) = spheremosaic::render::output_size(&cams, &opts);
+            if w * h <= 1 << 25 {
+                Blend::MultiBand
+            } else {
+                eprintln!("note: {w}×{h} is large; using feather blending (--blend multiband works up to 8192×4096)");
+                Blend::Feather
+            }
+        }
     };
     let t = Instant::now();
-    let pano = render(images, cams, &opts)?;
-    save_image(&pano, output)?;
+    let pano = render_blended(images, &cams, &opts, blend)?;
+    let ext = output
+        .extension()
+        .and_then(|x| x.to_str())
+        .map(str::to_ascii_lowercase);
+    if cube {
+        let faces = cubemap::equirect_to_cubemap(&pano, (r.width / 4).max(8))?;
+        let stem = output
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "cube".into());
+        for (face, name) in faces.iter().zip(cubemap::FACE_NAMES) {
+            let p =
+                output.with_file_name(format!("{stem}_{name}.{}", ext.as_deref().unwrap_or("png")));
+            save_image(face, &p)?;
+        }
+        eprintln!(
+            "rendered six {0}×{0} cube faces in {1:.2} s → {stem}_*.png",
+            r.width / 4,
+            t.elapsed().as_secs_f64()
+        );
+        return Ok(());
+    }
+    if projection == Projection::Equirectangular && matches!(ext.as_deref(), Some("jpg" | "jpeg")) {
+        // 360° viewers and photo sites recognise the sphere from GPano XMP.
+        xmp::write_equirect_jpeg(output, &pano, 0.0, 92)?;
+    } else {
+        save_image(&pano, output)?;
+    }
     eprintln!(
-        "rendered {}×{} in {:.2} s → {}",
+        "rendered {}×{} ({blend:?}) in {:.2} s → {}",
         pano.width,
         pano.height,
         t.elapsed().as_secs_f64(),
         output.display()
     );
     Ok(())
+}
+
+impl RenderArgs {
+    /// The command line's defaults.
+    fn defaults() -> Self {
+        #[derive(Parser)]
+        struct Only {
+            #[command(flatten)]
+            r: RenderArgs,
+        }
+        Only::parse_from(["spheremosaic"]).r
+    }
 }
 
 /// Loads the photos and the initial cameras from `--init` or `--grid` + `--hfov`.
@@ -556,8 +724,15 @@ fn cameras_from_grid(
     })
 }
 
+/// Reads cameras.json, or a Hugin project when the file ends in `.pto`.
 fn read_cameras(p: &Path) -> Result<CameraSet> {
     let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+    if p.extension()
+        .and_then(|x| x.to_str())
+        .is_some_and(|x| x.eq_ignore_ascii_case("pto"))
+    {
+        return spheremosaic::pto::from_pto(&text);
+    }
     CameraSet::from_json_str(&text)
 }
 
