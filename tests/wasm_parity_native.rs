@@ -17,10 +17,10 @@ fn native_alignment_of_the_parity_sample() {
     let df = (cams.intrinsics.f - set.truth.intrinsics.f).abs() / set.truth.intrinsics.f;
     assert!(df < 0.005, "native focal error {df}");
     if std::env::var_os("SPHEREMOSAIC_WRITE_PARITY").is_some() {
-        std::fs::write(
-            wasm_support::NATIVE_RESULT_PATH,
-            cams.to_json_string() + "\n",
-        )
-        .expect("write the native parity result");
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(wasm_support::NATIVE_RESULT_PATH);
+        std::fs::create_dir_all(path.parent().expect("parent")).expect("create tests/fixtures");
+        std::fs::write(&path, cams.to_json_string() + "\n")
+            .expect("write the native parity result");
     }
 }
