@@ -755,6 +755,10 @@ async function onDone(m) {
   viewer.setImage(pano);
   setDownloads(full, pano, cams);
   let info = `Mosaic ${width}×${height}. Stitch took ${(total / 1000).toFixed(2)} s (alignment ${(m.timings.align_ms / 1000).toFixed(2)} s in ${m.timings.steps} steps, rendering ${(m.timings.render_ms / 1000).toFixed(2)} s).`;
+  const weak = (cams.images || []).filter((im) => im.weakly_constrained).map((im) => im.name);
+  if (weak.length) {
+    info += ` Little texture constrains ${weak.length === 1 ? 'the rotation of' : 'the rotations of'} ${weak.join(', ')} (plain sky or walls in the overlaps): check ${weak.length === 1 ? 'it' : 'them'} in the viewer.`;
+  }
   if (app.truth) {
     const e = relativeRotationError(cams, app.truth);
     info += ` Against the sample’s truth: rotation RMS ${e.rms.toFixed(4)}° over ${e.n} pairs (max ${e.max.toFixed(4)}°).`;
