@@ -12,7 +12,7 @@
 //! The quaternion-space blocks of the seed (`G = Σ e ∂e/∂q`, 4×4 `H`) follow as `B θ`-blocks,
 //! [`PairSystem::quaternion_blocks`]; the derivative of e along q itself is zero (R(s q) = s² R(q)).
 
-use glam::{DMat3, DVec3, Vec3};
+use glam::{DMat3, DVec3, Vec3, Vec4};
 
 use crate::camera::{warp_intrinsics_jacobian, Intrinsics};
 use crate::image::GradPlane;
@@ -149,9 +149,345 @@ impl PairSystem {
     }
 }
 
+/// Number of per-pixel sums the fast path keeps (see [`Lanes`]).
+const NSUM: usize = 28;
+
+/// Source pixels per chunk of the row buffers (stack arrays: no allocation anywhere in the loop).
+const CHUNK: usize = 128;
+
+/// Per-row partial sums, one f32 lane per pixel position mod 4 (so 4 pixels are accumulated at once,
+/// SSE2 natively and SIMD128 in wasm through glam's `Vec4`). With `j̃ = j / 2f` and
+/// `k̃ = −k / s` (s = 2⁻ˡ the level scale) the slots are: 0 `e²`; 1–3 `e j̃`; 4–9 `j̃ j̃ᵀ` (upper
+/// triangle, row-major); 10–12 `e k̃`; 13–21 `j̃_r k̃_c` (index 13 + 3r + c); 22–27 `k̃ k̃ᵀ` (upper
+/// triangle). A row holds at most a few thousand terms, ≤ ~500 per lane, so the f32 partial sums lose
+/// no more than ~1e-5 relative before they are flushed into the f64 totals at the end of each row.
+type Lanes = [Vec4; NSUM];
+
+/// One chunk's warped-and-sampled terms, compacted (valid terms only), structure of arrays.
+struct ChunkBuf {
+    e: [f32; CHUNK],
+    gx: [f32; CHUNK],
+    gy: [f32; CHUNK],
+    xn: [f32; CHUNK],
+    yn: [f32; CHUNK],
+    iz: [f32; CHUNK],
+}
+
+/// The warp of one direction at one level, in f32 for the loop.
+struct Warp {
+    m1: Vec3,
+    m2: Vec3,
+    m3: Vec3,
+    f: f32,
+    inv_f: f32,
+    cx: f32,
+    cy: f32,
+    /// Valid window of the warped point in the target: `[lo, hi_x] × [lo, hi_y]`.
+    lo: f32,
+    hi_x: f32,
+    hi_y: f32,
+}
+
+/// The source pixels `u = u_min + i·stride`, `i < count`, of the row whose rays are
+/// `r(u) = base + m1 (u − cx)/f`, that can land in the target window: `[i0, i1)`, or `None`.
+///
+/// A row of the source is a line, and the homography maps it to a line: each condition
+/// (`r_z > 0`, `px ≥ lo`, `px ≤ hi_x`, `py ≥ lo`, `py ≤ hi_y`; with `r_z > 0` each is `a + b u ≥ 0`)
+/// is a half-line in u, so the valid pixels form one interval. It is computed in f64 and widened
+/// by 2 pixels; the per-pixel f32 test in [`fill_chunk`] still decides every term, so the interval
+/// only has to contain the valid pixels (it skips the rest of the row without warping it).
+fn row_span(
+    w: &Warp,
+    base: Vec3,
+    u_min: usize,
+    count: usize,
+    stride: usize,
+) -> Option<(usize, usize)> {
+    let (m1, base) = (w.m1.as_dvec3(), base.as_dvec3());
+    let (f, cx, cy) = (w.f as f64, w.cx as f64, w.cy as f64);
+    let p = base - m1 * (cx / f);
+    let q = m1 / f;
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    let mut half_line = |a: f64, b: f64| {
+        if b > 0.0 {
+            lo = lo.max(-a / b);
+        } else if b < 0.0 {
+            hi = hi.min(-a / b);
+        } else if a < 0.0 {
+            lo = f64::INFINITY;
+        }
+    };
+    half_line(p.z - 1e-6, q.z);
+    let (wlo, wx, wy) = (w.lo as f64, w.hi_x as f64, w.hi_y as f64);
+    half_line(f * p.x + (cx - wlo) * p.z, f * q.x + (cx - wlo) * q.z);
+    half_line(-(f * p.x + (cx - wx) * p.z), -(f * q.x + (cx - wx) * q.z));
+    half_line(f * p.y + (cy - wlo) * p.z, f * q.y + (cy - wlo) * q.z);
+    half_line(-(f * p.y + (cy - wy) * p.z), -(f * q.y + (cy - wy) * q.z));
+    let (lo, hi) = (lo - 2.0, hi + 2.0);
+    // (`f64::max`/`min` ignore a NaN bound, so lo and hi are never NaN.)
+    if lo > hi {
+        return None;
+    }
+    let s = stride as f64;
+    let i0 = ((lo - u_min as f64) / s).ceil().max(0.0);
+    let i1 = ((hi - u_min as f64) / s).floor() + 1.0;
+    let i1 = i1.min(count as f64);
+    (i0 < i1).then_some((i0 as usize, i1 as usize))
+}
+
+/// Warps and samples `len` source pixels `u = u0 + i·stride` of one row (`src_row`) into `buf`,
+/// keeping only the valid terms (branch-free: every pixel is written at the next free slot, which
+/// only advances when the pixel is valid). Returns the number of valid terms.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn fill_chunk(
+    buf: &mut ChunkBuf,
+    w: &Warp,
+    base: Vec3,
+    src_row: &[[f32; 4]],
+    dst: &GradPlane,
+    u0: usize,
+    len: usize,
+    stride: usize,
+) -> usize {
+    let (dw, dh) = (dst.width, dst.height);
+    let (xmax, ymax) = ((dw - 1) as f32, (dh - 1) as f32);
+    let mut n = 0usize;
+    for i in 0..len {
+        let u = u0 + i * stride;
+        let rx = (u as f32 - w.cx) * w.inv_f;
+        let r = base + w.m1 * rx;
+        let iz = 1.0 / r.z;
+        let (xn, yn) = (r.x * iz, r.y * iz);
+        let (px, py) = (w.f * xn + w.cx, w.f * yn + w.cy);
+        let ok = (r.z > 1e-6) & (px >= w.lo) & (px <= w.hi_x) & (py >= w.lo) & (py <= w.hi_y);
+        // Sample at the point clamped into the image (NaN → 0), so the reads are always in bounds;
+        // an invalid pixel's slot is overwritten by the next one.
+        let (qx, qy) = (px.max(0.0).min(xmax), py.max(0.0).min(ymax));
+        let (x0, y0) = ((qx as usize).min(dw - 2), (qy as usize).min(dh - 2));
+        let (fx, fy) = (qx - x0 as f32, qy - y0 as f32);
+        let i0 = y0 * dw + x0;
+        let quad = &dst.data[i0..i0 + dw + 2];
+        let (a, b) = (Vec4::from_array(quad[0]), Vec4::from_array(quad[1]));
+        let (c, d) = (Vec4::from_array(quad[dw]), Vec4::from_array(quad[dw + 1]));
+        let top = a + (b - a) * fx;
+        let bot = c + (d - c) * fx;
+        let smp = top + (bot - top) * fy;
+        // n ≤ i < len ≤ CHUNK (a power of two): the mask only spares the bounds check.
+        let k = n & (CHUNK - 1);
+        buf.e[k] = src_row[u][0] - smp.x;
+        buf.gx[k] = smp.y;
+        buf.gy[k] = smp.z;
+        buf.xn[k] = xn;
+        buf.yn[k] = yn;
+        buf.iz[k] = iz;
+        n += ok as usize;
+    }
+    n
+}
+
+/// Adds the first `n` terms of `buf` to the lane sums, 4 at a time (the tail padded with zero
+/// terms, which add nothing).
+#[inline(always)]
+fn accumulate_chunk<const INT: bool>(buf: &mut ChunkBuf, n: usize, w: &Warp, acc: &mut Lanes) {
+    let n4 = n.div_ceil(4) * 4;
+    for i in n..n4 {
+        buf.e[i] = 0.0;
+        buf.gx[i] = 0.0;
+        buf.gy[i] = 0.0;
+        buf.xn[i] = 0.0;
+        buf.yn[i] = 0.0;
+        buf.iz[i] = 0.0;
+    }
+    let mut a = *acc;
+    let (m1, m2, m3) = (w.m1, w.m2, w.m3);
+    let cols = buf.e[..n4]
+        .chunks_exact(4)
+        .zip(buf.gx[..n4].chunks_exact(4))
+        .zip(buf.gy[..n4].chunks_exact(4))
+        .zip(buf.xn[..n4].chunks_exact(4))
+        .zip(buf.yn[..n4].chunks_exact(4))
+        .zip(buf.iz[..n4].chunks_exact(4));
+    for (((((e, gx), gy), xn), yn), iz) in cols {
+        let (e, gx, gy) = (
+            Vec4::from_slice(e),
+            Vec4::from_slice(gx),
+            Vec4::from_slice(gy),
+        );
+        let (xn, yn) = (Vec4::from_slice(xn), Vec4::from_slice(yn));
+        let s = gx * xn + gy * yn;
+        let j0 = gy + yn * s;
+        let j1 = -(gx + xn * s);
+        let j2 = gx * yn - gy * xn;
+        a[0] += e * e;
+        a[1] += e * j0;
+        a[2] += e * j1;
+        a[3] += e * j2;
+        a[4] += j0 * j0;
+        a[5] += j0 * j1;
+        a[6] += j0 * j2;
+        a[7] += j1 * j1;
+        a[8] += j1 * j2;
+        a[9] += j2 * j2;
+        if INT {
+            // k̃ = −∂e/∂(f, cx, cy) / s, from camera::warp_intrinsics_jacobian with
+            // t_c = g_x m_c.x + g_y m_c.y − s m_c.z: k̃ = (s + t₃/r_z, g_x − t₁/r_z, g_y − t₂/r_z).
+            let iz = Vec4::from_slice(iz);
+            let t = |m: Vec3| gx * m.x + gy * m.y - s * m.z;
+            let k0 = s + iz * t(m3);
+            let k1 = gx - iz * t(m1);
+            let k2 = gy - iz * t(m2);
+            a[10] += e * k0;
+            a[11] += e * k1;
+            a[12] += e * k2;
+            a[13] += j0 * k0;
+            a[14] += j0 * k1;
+            a[15] += j0 * k2;
+            a[16] += j1 * k0;
+            a[17] += j1 * k1;
+            a[18] += j1 * k2;
+            a[19] += j2 * k0;
+            a[20] += j2 * k1;
+            a[21] += j2 * k2;
+            a[22] += k0 * k0;
+            a[23] += k0 * k1;
+            a[24] += k0 * k2;
+            a[25] += k1 * k1;
+            a[26] += k1 * k2;
+            a[27] += k2 * k2;
+        }
+    }
+    *acc = a;
+}
+
+/// All rows of one direction: the f64 totals of the [`Lanes`] slots and the number of terms.
+fn accumulate_rows<const INT: bool>(
+    src: &GradPlane,
+    dst: &GradPlane,
+    w: &Warp,
+    mg: usize,
+    stride: usize,
+) -> ([f64; NSUM], u64) {
+    let mut tot = [0.0f64; NSUM];
+    let mut count = 0u64;
+    let mut buf = ChunkBuf {
+        e: [0.0; CHUNK],
+        gx: [0.0; CHUNK],
+        gy: [0.0; CHUNK],
+        xn: [0.0; CHUNK],
+        yn: [0.0; CHUNK],
+        iz: [0.0; CHUNK],
+    };
+    let (sw, sh) = (src.width, src.height);
+    let n_u = (sw - 2 * mg).div_ceil(stride);
+    for v in (mg..sh - mg).step_by(stride) {
+        let ry = (v as f32 - w.cy) / w.f;
+        let base = w.m2 * ry + w.m3;
+        let Some((i0, i1)) = row_span(w, base, mg, n_u, stride) else {
+            continue;
+        };
+        let row = &src.data[v * sw..(v + 1) * sw];
+        let mut lanes: Lanes = [Vec4::ZERO; NSUM];
+        let mut row_terms = 0usize;
+        let mut i = i0;
+        while i < i1 {
+            let len = CHUNK.min(i1 - i);
+            let n = fill_chunk(&mut buf, w, base, row, dst, mg + i * stride, len, stride);
+            accumulate_chunk::<INT>(&mut buf, n, w, &mut lanes);
+            row_terms += n;
+            i += len;
+        }
+        if row_terms > 0 {
+            count += row_terms as u64;
+            let slots = if INT { NSUM } else { 10 };
+            for (t, l) in tot.iter_mut().zip(&lanes).take(slots) {
+                let [a, b, c, d] = l.to_array();
+                *t += (a as f64 + b as f64) + (c as f64 + d as f64);
+            }
+        }
+    }
+    (tot, count)
+}
+
 /// Accumulates one direction: source plane `src` (image a), target `dst` (image b), rotations `qa`,
 /// `qb`, full-resolution intrinsics `k`, at pyramid `level`.
+///
+/// The fast path: per row, only the interval of pixels that can land in b is visited
+/// ([`row_span`]); those are warped, tested and sampled without branches into small stack
+/// buffers, then accumulated 4 terms at a time in f32 lanes flushed into f64 once per row. No
+/// allocation. Equals [`accumulate_direction_reference`] up to float rounding (tested).
 pub fn accumulate_direction(
+    src: &GradPlane,
+    dst: &GradPlane,
+    qa: Quat,
+    qb: Quat,
+    k: &Intrinsics,
+    level: usize,
+    opts: &TermOptions,
+) -> DirectionSums {
+    let rb = quat_to_mat(qb);
+    let m = rb * quat_to_mat(qa).transpose();
+    let kl = k.at_level(level);
+    let scale = 0.5f64.powi(level as i32);
+    let stride = opts.stride.max(1);
+    let (w, h) = (src.width, src.height);
+    let mg = opts.margin.min(w.min(h) / 4);
+    if dst.width < 2 + 2 * mg || dst.height < 2 + 2 * mg || w <= 2 * mg || h <= 2 * mg {
+        return DirectionSums::default();
+    }
+    let warp = Warp {
+        m1: m.x_axis.as_vec3(),
+        m2: m.y_axis.as_vec3(),
+        m3: m.z_axis.as_vec3(),
+        f: kl.f as f32,
+        inv_f: (1.0 / kl.f) as f32,
+        cx: kl.cx as f32,
+        cy: kl.cy as f32,
+        lo: mg as f32,
+        hi_x: (dst.width - 1 - mg) as f32,
+        hi_y: (dst.height - 1 - mg) as f32,
+    };
+    let (t, count) = if opts.intrinsics {
+        accumulate_rows::<true>(src, dst, &warp, mg, stride)
+    } else {
+        accumulate_rows::<false>(src, dst, &warp, mg, stride)
+    };
+    // Undo the factoring: j = 2f j̃ (camera-b frame), k = −s k̃.
+    let jf = 2.0 * kl.f;
+    let ks = -scale;
+    let sym = |a: f64, b: f64, c: f64, d: f64, e: f64, f: f64| {
+        DMat3::from_cols(
+            DVec3::new(a, b, c),
+            DVec3::new(b, d, e),
+            DVec3::new(c, e, f),
+        )
+    };
+    let g_rot = DVec3::new(t[1], t[2], t[3]) * jf;
+    let h_rot = sym(t[4], t[5], t[6], t[7], t[8], t[9]) * (jf * jf);
+    let kk = [
+        [t[22], t[23], t[24]],
+        [t[23], t[25], t[26]],
+        [t[24], t[26], t[27]],
+    ];
+    // Camera-b frame → world frame: ∂e/∂θ_b = R_bᵀ j'.
+    let rt = rb.transpose();
+    DirectionSums {
+        sse: t[0],
+        count,
+        h_rot: rt * h_rot * rb,
+        g_rot: rt * g_rot,
+        h_rot_int: [0, 1, 2]
+            .map(|c| rt * (DVec3::new(t[13 + c], t[16 + c], t[19 + c]) * (jf * ks))),
+        h_int: kk.map(|row| row.map(|v| v * ks * ks)),
+        g_int: [t[10] * ks, t[11] * ks, t[12] * ks],
+    }
+}
+
+/// The straightforward per-pixel form of [`accumulate_direction`] (f64 sums of every term, one
+/// bounds test and one bilinear sample per source pixel): kept as the reference the fast path is
+/// tested against, and for the benchmark's before/after ratio. Same arguments and results (up to
+/// float rounding).
+pub fn accumulate_direction_reference(
     src: &GradPlane,
     dst: &GradPlane,
     qa: Quat,
@@ -483,5 +819,111 @@ mod tests {
         assert!(hq.abs() < 1e-6 * blocks.h_aa[1][1].abs().max(1.0));
         assert!(gq.abs() < 1e-6 * blocks.g_a.iter().map(|v| v.abs()).sum::<f64>().max(1.0));
         assert!(sys.ab.count > 1000);
+    }
+
+    /// Two overlapping views of the procedural scene (partial overlap: many pixels leave b), as
+    /// pyramids.
+    fn scene_pair() -> (Vec<GradPlane>, Vec<GradPlane>, Quat, Quat, Intrinsics) {
+        use crate::pyramid::{BandPass, Pyramid};
+        use crate::synth::{render_view, ProceduralScene};
+        let scene = ProceduralScene { seed: 3 };
+        let k = Intrinsics::from_hfov(60.0, 200, 150).unwrap();
+        let qa = from_yaw_pitch_roll(0.1, 0.05, 0.02);
+        let qb = from_yaw_pitch_roll(0.1 + 0.45, 0.05 - 0.2, -0.03);
+        let pyr = |q| {
+            let img = render_view(&scene, q, &k, 200, 150, 1);
+            Pyramid::build(&img.luminance(), 2, BandPass::default()).levels
+        };
+        // Rotations slightly off the truth, as during an alignment.
+        let qb_est = crate::rotation::retract(qb, DVec3::new(0.004, -0.003, 0.002));
+        let k_est = Intrinsics { f: k.f * 1.03, ..k };
+        (pyr(qa), pyr(qb), qa, qb_est, k_est)
+    }
+
+    fn assert_sums_close(fast: &DirectionSums, slow: &DirectionSums, what: &str) {
+        // Terms whose warped point is within float rounding of the window's edge may differ.
+        let dc = (fast.count as i64 - slow.count as i64).abs();
+        assert!(dc <= 2, "{what}: count {} vs {}", fast.count, slow.count);
+        let tol = 1e-4 + 3.0 * dc as f64 / slow.count.max(1) as f64;
+        let close = |a: f64, b: f64, scale: f64, name: &str| {
+            assert!(
+                (a - b).abs() <= tol * scale.max(1e-30),
+                "{what} {name}: fast {a} vs reference {b} (scale {scale})"
+            );
+        };
+        close(fast.sse, slow.sse, slow.sse, "sse");
+        let hs = (0..3).map(|i| slow.h_rot.col(i)[i]).fold(0.0, f64::max);
+        let gs = (slow.sse * hs).sqrt();
+        for c in 0..3 {
+            close(fast.g_rot[c], slow.g_rot[c], gs, "g_rot");
+            for r in 0..3 {
+                close(fast.h_rot.col(c)[r], slow.h_rot.col(c)[r], hs, "h_rot");
+            }
+        }
+        let is = (0..3).map(|i| slow.h_int[i][i]).fold(0.0, f64::max);
+        let ms = (hs * is).sqrt();
+        for c in 0..3 {
+            close(
+                fast.g_int[c],
+                slow.g_int[c],
+                (slow.sse * is).sqrt(),
+                "g_int",
+            );
+            for d in 0..3 {
+                close(fast.h_int[c][d], slow.h_int[c][d], is, "h_int");
+                close(fast.h_rot_int[c][d], slow.h_rot_int[c][d], ms, "h_rot_int");
+            }
+        }
+    }
+
+    #[test]
+    fn fast_path_equals_the_reference_implementation() {
+        let (pa, pb, qa, qb, k) = scene_pair();
+        for level in [0usize, 1] {
+            for (stride, margin, intrinsics) in
+                [(1, 0, true), (1, 3, true), (2, 0, false), (3, 2, true)]
+            {
+                let opts = TermOptions {
+                    stride,
+                    intrinsics,
+                    margin,
+                };
+                for (s, d, q1, q2) in [(&pa, &pb, qa, qb), (&pb, &pa, qb, qa)] {
+                    let (s, d) = (&s[level], &d[level]);
+                    let fast = accumulate_direction(s, d, q1, q2, &k, level, &opts);
+                    let slow = accumulate_direction_reference(s, d, q1, q2, &k, level, &opts);
+                    let what = format!("level {level} {opts:?}");
+                    // A partial overlap: the row intervals matter.
+                    let all = (s.width * s.height) as u64 / (stride * stride) as u64;
+                    assert!(slow.count > all / 10 && slow.count < all * 9 / 10, "{what}");
+                    assert_sums_close(&fast, &slow, &what);
+                    if !intrinsics {
+                        assert_eq!(fast.h_int, [[0.0; 3]; 3]);
+                        assert_eq!(fast.g_int, [0.0; 3]);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn fast_path_handles_no_overlap_and_views_behind() {
+        let (pa, pb, qa, _, k) = scene_pair();
+        // b looks the opposite way: every ray is behind it or outside.
+        let qb = from_yaw_pitch_roll(0.1 + std::f64::consts::PI, 0.0, 0.0);
+        let opts = TermOptions::default();
+        let fast = accumulate_direction(&pa[0], &pb[0], qa, qb, &k, 0, &opts);
+        let slow = accumulate_direction_reference(&pa[0], &pb[0], qa, qb, &k, 0, &opts);
+        assert_eq!((fast.count, slow.count), (0, 0));
+        assert_eq!(fast.sse, 0.0);
+        // Sideways by 90°: the horizon of b cuts through a, rays with r_z near 0.
+        let qb = from_yaw_pitch_roll(0.1 + std::f64::consts::FRAC_PI_2, 0.3, 0.0);
+        let fast = accumulate_direction(&pa[0], &pb[0], qa, qb, &k, 0, &opts);
+        let slow = accumulate_direction_reference(&pa[0], &pb[0], qa, qb, &k, 0, &opts);
+        if slow.count > 0 {
+            assert_sums_close(&fast, &slow, "sideways");
+        } else {
+            assert_eq!(fast.count, 0);
+        }
     }
 }
