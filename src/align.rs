@@ -68,6 +68,8 @@ pub struct AlignOptions {
     /// A level has converged only once the largest rotation step moves pixels by less than this
     /// (in pixels of that level).
     pub step_tolerance_px: f64,
+    /// Relative half-range of the coarse focal-length sweep (0 = off; see `Aligner::sweep_focal`).
+    pub focal_sweep: f64,
 }
 
 impl Default for AlignOptions {
@@ -87,6 +89,7 @@ impl Default for AlignOptions {
             initial_damping: 1e-4,
             margin: 0,
             step_tolerance_px: 0.01,
+            focal_sweep: 0.25,
         }
     }
 }
@@ -163,6 +166,7 @@ pub struct Aligner {
     mu_rot: f64,
     mu_int: f64,
     eval: Option<Evaluation>,
+    swept: bool,
     terms: u64,
     done: bool,
     template: CameraSet,
@@ -277,6 +281,7 @@ impl Aligner {
             iter_in_level: 0,
             total_iters: 0,
             eval: None,
+            swept: false,
             terms: 0,
             done: false,
             template,
@@ -437,25 +442,17 @@ impl Aligner {
         if self.done {
             return Ok(self.progress(0.0, false));
         }
-        if self.eval.is_none() {
-            let (q, k) = (self.q.clone(), self.k);
-            let e = self.evaluate(&q, &k);
-            if e.count == 0 {
-                return Err(Error::Diverged(
-                    "no pixel of any pair overlaps at the current rotations; check the grid and field of view".into(),
-                ));
+        if self.stage == 0 && !self.swept {
+            self.swept = true;
+            if self.opts.focal_sweep > 0.0
+                && self.opts.refine_focal
+                && self.opts.intrinsics != IntrinsicsMode::Fixed
+            {
+                self.sweep_focal()?;
             }
-            self.eval = Some(e);
         }
-        let (accepted, rel, step_deg) = match self.opts.intrinsics {
-            IntrinsicsMode::Fixed => self.lm_step(true, false)?,
-            IntrinsicsMode::Joint => self.lm_step(true, true)?,
-            IntrinsicsMode::Alternate => {
-                let a = self.lm_step(true, false)?;
-                let b = self.lm_step(false, true)?;
-                (a.0 || b.0, a.1.max(b.1), a.2)
-            }
-        };
+        self.ensure_evaluation()?;
+        let (accepted, rel, step_deg) = self.iterate()?;
         if !self.q.iter().all(|q| q.iter().all(|v| v.is_finite())) {
             return Err(Error::Diverged("rotations became non-finite".into()));
         }
@@ -487,6 +484,80 @@ impl Aligner {
             self.mu_int = self.mu_int.min(self.opts.initial_damping * 10.0);
         }
         Ok(p)
+    }
+
+    fn ensure_evaluation(&mut self) -> Result<()> {
+        if self.eval.is_none() {
+            let (q, k) = (self.q.clone(), self.k);
+            let e = self.evaluate(&q, &k);
+            if e.count == 0 {
+                return Err(Error::Diverged(
+                    "no pixel of any pair overlaps at the current rotations; check the grid and field of view".into(),
+                ));
+            }
+            self.eval = Some(e);
+        }
+        Ok(())
+    }
+
+    /// One LM iteration per the intrinsics mode: (accepted, relative decrease, step in degrees).
+    fn iterate(&mut self) -> Result<(bool, f64, f64)> {
+        Ok(match self.opts.intrinsics {
+            IntrinsicsMode::Fixed => self.lm_step(true, false)?,
+            IntrinsicsMode::Joint => self.lm_step(true, true)?,
+            IntrinsicsMode::Alternate => {
+                let a = self.lm_step(true, false)?;
+                let b = self.lm_step(false, true)?;
+                (a.0 || b.0, a.1.max(b.1), a.2)
+            }
+        })
+    }
+
+    /// The focal length's basin is narrow (a ring of photos locks into a wrong-focal local minimum
+    /// beyond ~5 % error), so on the coarsest level, where an iteration is cheap, try focal lengths
+    /// 6 % apart over ±`focal_sweep` and keep the one that converges to the lowest objective.
+    fn sweep_focal(&mut self) -> Result<()> {
+        let (q0, k0) = (self.q.clone(), self.k);
+        let r = self.opts.focal_sweep.clamp(0.0, 0.9);
+        let steps = ((1.0 + r).ln() / 1.06f64.ln()).floor() as i32;
+        let low = -((1.0 / (1.0 - r)).ln() / 1.06f64.ln()).floor() as i32;
+        let mut best: Option<(f64, Vec<Quat>, Intrinsics, Evaluation)> = None;
+        for s in low..=steps {
+            self.q = q0.clone();
+            self.k = Intrinsics {
+                f: k0.f * 1.06f64.powi(s),
+                ..k0
+            };
+            self.eval = None;
+            self.mu_rot = self.opts.initial_damping;
+            self.mu_int = self.opts.initial_damping;
+            if self.ensure_evaluation().is_err() {
+                continue;
+            }
+            for _ in 0..self.opts.max_iterations {
+                let (accepted, rel, step_deg) = self.iterate()?;
+                let step_px = step_deg.to_radians() * self.k.at_level(self.level()).f;
+                if !accepted || (rel < self.opts.tolerance && step_px < self.opts.step_tolerance_px)
+                {
+                    break;
+                }
+            }
+            let Some(e) = self.eval.take() else { continue };
+            if best.as_ref().is_none_or(|b| e.objective() < b.0) {
+                best = Some((e.objective(), self.q.clone(), self.k, e));
+            }
+        }
+        let (_, q, k, e) = best.ok_or_else(|| {
+            Error::Diverged(
+                "no focal length in the sweep gave any overlap; check the field of view".into(),
+            )
+        })?;
+        self.q = q;
+        self.k = k;
+        self.eval = Some(e);
+        self.mu_rot = self.opts.initial_damping;
+        self.mu_int = self.opts.initial_damping;
+        Ok(())
     }
 
     fn progress(&self, step_deg: f64, accepted: bool) -> Progress {

@@ -161,13 +161,16 @@ fn check_buffer(
             reason: format!("{width}×{height} is too small; photos must be at least 8×8 pixels"),
         });
     }
-    if len != width * height * channels {
+    let want = width
+        .checked_mul(height)
+        .and_then(|n| n.checked_mul(channels));
+    if want != Some(len) {
         return Err(Error::BadImage {
             name: name.into(),
-            reason: format!(
-                "pixel buffer has {len} bytes but {width}×{height}×{channels} = {} were expected",
-                width * height * channels
-            ),
+            reason: match want {
+                Some(w) => format!("pixel buffer has {len} bytes but {width}×{height}×{channels} = {w} were expected"),
+                None => format!("{width}×{height} is too large"),
+            },
         });
     }
     Ok(())

@@ -1,4 +1,7 @@
 //! `spheremosaic`: the native command line over the core library.
+// The CLI is native only; for wasm32 (e.g. `cargo test --target wasm32-unknown-unknown`) the bin is empty.
+#![cfg_attr(target_arch = "wasm32", no_main)]
+#![cfg(not(target_arch = "wasm32"))]
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
