@@ -22,6 +22,20 @@
 //! **Chaining:** absolute rotations follow a breadth-first spanning tree from the base image
 //! (`R_b = R_ab R_a` along each tree edge); the base keeps its initial rotation. Pairs not in the tree
 //! are estimated but unused — which is exactly where the loop fails to close ([`crate::loops`]).
+//!
+//! **Failed pairs** do not abort the run. A pair is left out when its initial rotation cannot be
+//! parametrised (near 90°), when fewer than [`MIN_TERMS`] pixels overlap on every level, when the fit
+//! is not finite, when its normalised residual (residual over signal power in the overlap) exceeds
+//! [`LocalOptions::max_objective_ratio`] × the median over the pairs, when `K⁻¹ M K` is degenerate or mirrored (det ≤ 0: no rotation), or when the
+//! extracted rotation is more than [`LocalOptions::max_rotation_change_deg`] away from the initial
+//! cameras' (a fit that slid over sky or water, whose residual is small for any warp). Failed pairs
+//! are listed in [`LocalResult::failed`] and, by image names, in the output's `extra["failed_pairs"]`;
+//! the output adjacency holds only the pairs that were used (so `fits`, `relative` and
+//! `cameras.adjacency` stay index-aligned). The spanning tree is built over the remaining graph. An
+//! image it no longer reaches **keeps its initial rotation** and is marked (per image
+//! `extra["unreachable"] = true` and `"weakly_constrained" = true`; `extra["unreachable_images"]` lists
+//! the names): keeping it, rather than dropping it, keeps image indices stable for callers that pair
+//! the output with the input photos (rendering, loop figures).
 
 use glam::{DMat3, DVec3};
 use serde_json::Value;
@@ -33,7 +47,7 @@ use crate::formats::CameraSet;
 use crate::image::{GradPlane, Plane};
 use crate::loops::bfs_tree;
 use crate::pyramid::{auto_levels, BandPass, Pyramid};
-use crate::rotation::{mat_to_quat, quat_to_mat};
+use crate::rotation::{angle_of, mat_to_quat, quat_to_mat};
 
 /// Settings of the local method. Defaults mirror [`crate::align::AlignOptions`] where they overlap.
 #[derive(Clone, Debug, PartialEq)]
@@ -56,7 +70,18 @@ pub struct LocalOptions {
     pub estimate_focal: bool,
     /// Initial Marquardt damping (relative to the diagonal).
     pub initial_damping: f64,
+    /// A pair whose normalised residual (final mean squared residual over the mean squared
+    /// band-passed signal of the overlap, see [`PairFit::signal`]) exceeds this multiple of the
+    /// median over the registered pairs is treated as failed (`f64::INFINITY` disables the test).
+    pub max_objective_ratio: f64,
+    /// A pair whose extracted relative rotation differs from the initial cameras' `R_b R_aᵀ` by more
+    /// than this many degrees is treated as failed: far beyond the pyramid's capture range, such a
+    /// fit has slid along texture-poor regions (sky, water) rather than registered them.
+    pub max_rotation_change_deg: f64,
 }
+
+/// Fewest residual terms for a pyramid level to be registered (and for a pair to count as overlapping).
+pub const MIN_TERMS: u64 = 16;
 
 impl Default for LocalOptions {
     fn default() -> Self {
@@ -71,6 +96,8 @@ impl Default for LocalOptions {
             base_image: 0,
             estimate_focal: false,
             initial_damping: 1e-3,
+            max_objective_ratio: 5.0,
+            max_rotation_change_deg: 10.0,
         }
     }
 }
@@ -85,21 +112,36 @@ pub struct PairFit {
     /// Mean squared band-passed residual at the finest level, and the number of terms.
     pub objective: f64,
     pub terms: u64,
+    /// Mean squared band-passed signal over the same terms (how much texture the overlap has).
+    pub signal: f64,
     /// LM iterations over all levels.
     pub iterations: usize,
+}
+
+/// An adjacent pair that could not be registered and was left out of the chain.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FailedPair {
+    /// `[a, b]` as in the input adjacency.
+    pub pair: [usize; 2],
+    /// Why, in words (also written to `extra["failed_pairs"]`).
+    pub reason: String,
 }
 
 /// Output of [`align_local`].
 #[derive(Clone, Debug)]
 pub struct LocalResult {
-    /// `cameras.json` form; `extra["method"] = "local"`.
+    /// `cameras.json` form; `extra["method"] = "local"`. Its adjacency holds only the pairs used.
     pub cameras: CameraSet,
-    /// Per pair (in `cameras.adjacency` order) the registration.
+    /// Per used pair (in `cameras.adjacency` order) the registration.
     pub fits: Vec<PairFit>,
-    /// Per pair the extracted relative rotation `R_ab` (`≈ R_b R_aᵀ`).
+    /// Per used pair the extracted relative rotation `R_ab` (`≈ R_b R_aᵀ`).
     pub relative: Vec<DMat3>,
     /// The Szeliski–Shum focal estimate (when it could be formed), full-resolution pixels.
     pub focal_estimate: Option<f64>,
+    /// Pairs left out (see the module doc).
+    pub failed: Vec<FailedPair>,
+    /// Images the spanning tree over the used pairs does not reach; they keep their initial rotation.
+    pub unreachable: Vec<usize>,
 }
 
 /// Pixel homography at level 0 → the same homography at level `level`, with the pixel-centre
@@ -178,6 +220,8 @@ pub fn warp_jacobian(g: &[f64; 8], nx: f64, ny: f64) -> Option<WarpJacobian> {
 
 struct Sums {
     sse: f64,
+    /// Σ of the squared band-passed signal (mean of both images) over the terms.
+    energy: f64,
     count: u64,
     h: [[f64; 8]; 8],
     g: [f64; 8],
@@ -194,6 +238,7 @@ fn accumulate(
 ) -> Sums {
     let mut s = Sums {
         sse: 0.0,
+        energy: 0.0,
         count: 0,
         h: [[0.0; 8]; 8],
         g: [0.0; 8],
@@ -210,8 +255,10 @@ fn accumulate(
             let Some([lb, gx, gy]) = dst.sample(px as f32, py as f32) else {
                 continue;
             };
-            let e = lb as f64 - src.data[v * w + u][0] as f64;
+            let la = src.data[v * w + u][0] as f64;
+            let e = lb as f64 - la;
             s.sse += e * e;
+            s.energy += 0.5 * (la * la + lb as f64 * lb as f64);
             s.count += 1;
             if normal {
                 let (gx, gy) = (gx as f64 * k.f, gy as f64 * k.f);
@@ -277,23 +324,24 @@ fn solve8(a: &[[f64; 8]; 8], b: &[f64; 8]) -> Option<[f64; 8]> {
 }
 
 /// Registers one pair coarse-to-fine. `g` is `K₀⁻¹ M K₀` (8 parameters); returns the refined
-/// parameters, the finest level's mean squared residual and term count, and the iterations used.
+/// parameters, the finest level's mean squared residual, term count and mean squared signal, and the
+/// iterations used.
 fn register_pair(
     pa: &Pyramid,
     pb: &Pyramid,
     k0: &Intrinsics,
     mut g: [f64; 8],
     opts: &LocalOptions,
-) -> ([f64; 8], f64, u64, usize) {
+) -> PairOutcome {
     let levels = pa.levels.len();
     let mut iters = 0;
-    let (mut obj, mut cnt) = (f64::INFINITY, 0);
+    let (mut obj, mut cnt, mut signal) = (f64::INFINITY, 0, 0.0);
     for l in (opts.finest_level..levels).rev() {
         let k = k0.at_level(l);
         let (src, dst) = (&pa.levels[l], &pb.levels[l]);
         let mut mu = opts.initial_damping;
         let mut cur = accumulate(src, dst, &k, &g, opts.stride, true);
-        if cur.count < 16 {
+        if cur.count < MIN_TERMS {
             continue;
         }
         for _ in 0..opts.max_iterations {
@@ -315,7 +363,7 @@ fn register_pair(
                     trial[p] += step[p];
                 }
                 let t = accumulate(src, dst, &k, &trial, opts.stride, false);
-                if t.count >= 16 && t.sse / (t.count as f64) < cur_obj {
+                if t.count >= MIN_TERMS && t.sse / (t.count as f64) < cur_obj {
                     accepted = Some((trial, t.sse / t.count as f64));
                     mu = (mu / 10.0).max(1e-9);
                     break;
@@ -332,10 +380,14 @@ fn register_pair(
             }
         }
         obj = cur.sse / cur.count.max(1) as f64;
+        signal = cur.energy / cur.count.max(1) as f64;
         cnt = cur.count;
     }
-    (g, obj, cnt, iters)
+    (g, obj, cnt, signal, iters)
 }
+
+/// Refined parameters, objective, terms, signal, iterations (see [`register_pair`]).
+type PairOutcome = ([f64; 8], f64, u64, f64, usize);
 
 /// Nearest rotation to `m` (Frobenius norm): `m` is scaled to determinant 1 (error if det ≤ 0), then
 /// the orthogonal factor of its polar decomposition is found by Newton's iteration
@@ -540,50 +592,92 @@ pub fn align_local(
         )));
     }
     let rots: Vec<DMat3> = q.iter().map(|&q| quat_to_mat(q)).collect();
-    let mut inits = Vec::with_capacity(pairs.len());
+    let mut failed: Vec<FailedPair> = Vec::new();
+    let fail = |failed: &mut Vec<FailedPair>, pair: [usize; 2], reason: String| {
+        failed.push(FailedPair { pair, reason });
+    };
+    // Pairs whose initial rotation can be parametrised (G₂₂ safely positive).
+    let mut todo: Vec<([usize; 2], [f64; 8])> = Vec::with_capacity(pairs.len());
     for &[a, b] in &pairs {
-        let g = mat_to_params(rots[b] * rots[a].transpose()).ok_or_else(|| Error::NoOverlap {
-            a: names[a].clone(),
-            b: names[b].clone(),
-        })?;
-        inits.push(g);
+        match mat_to_params(rots[b] * rots[a].transpose()) {
+            Some(g) => todo.push(([a, b], g)),
+            None => fail(
+                &mut failed,
+                [a, b],
+                "the initial cameras are about 90° apart (no homography between them)".into(),
+            ),
+        }
     }
     let build = |p: &Plane| Pyramid::build(p, levels, opts.band_pass);
     #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
-    let results: Vec<([f64; 8], f64, u64, usize)> = {
+    let results: Vec<PairOutcome> = {
         use rayon::prelude::*;
         let pyr: Vec<Pyramid> = lumas.par_iter().map(build).collect();
-        pairs
-            .par_iter()
-            .zip(inits.par_iter())
+        todo.par_iter()
             .map(|(p, g)| register_pair(&pyr[p[0]], &pyr[p[1]], &k0, *g, opts))
             .collect()
     };
     #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
-    let results: Vec<([f64; 8], f64, u64, usize)> = {
+    let results: Vec<PairOutcome> = {
         let pyr: Vec<Pyramid> = lumas.iter().map(build).collect();
-        pairs
-            .iter()
-            .zip(inits.iter())
+        todo.iter()
             .map(|(p, g)| register_pair(&pyr[p[0]], &pyr[p[1]], &k0, *g, opts))
             .collect()
     };
     let km = k_matrix(&k0);
     let kmi = km.inverse();
-    let mut fits = Vec::with_capacity(pairs.len());
-    for (&pair, (g, obj, cnt, it)) in pairs.iter().zip(results) {
-        if g.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Diverged(format!(
-                "registering '{}' with '{}' produced non-finite values",
-                names[pair[0]], names[pair[1]]
-            )));
+    let mut fits = Vec::with_capacity(todo.len());
+    for (&(pair, _), (g, obj, cnt, signal, it)) in todo.iter().zip(results) {
+        if cnt < MIN_TERMS || !obj.is_finite() {
+            fail(
+                &mut failed,
+                pair,
+                "the images do not overlap on any pyramid level".into(),
+            );
+        } else if g.iter().any(|v| !v.is_finite()) {
+            fail(
+                &mut failed,
+                pair,
+                "the fit produced non-finite values".into(),
+            );
+        } else {
+            fits.push(PairFit {
+                pair,
+                homography: km * params_to_mat(&g) * kmi,
+                objective: obj,
+                terms: cnt,
+                signal,
+                iterations: it,
+            });
         }
-        fits.push(PairFit {
-            pair,
-            homography: km * params_to_mat(&g) * kmi,
-            objective: obj,
-            terms: cnt,
-            iterations: it,
+    }
+    // Robustness: the residual relative to the signal, `ε = mean e² / mean ½(L_a² + L_b²)`
+    // (= 2(1 − ρ) for the correlation ρ of equally strong signals; 2 for unrelated ones), much larger
+    // than the typical pair's means the fit has locked onto the wrong structure, or onto none (sky,
+    // water, where any warp leaves a small absolute residual).
+    let norm = |f: &PairFit| {
+        if f.signal > 0.0 {
+            f.objective / f.signal
+        } else {
+            f64::INFINITY
+        }
+    };
+    if let Some(m) = median(fits.iter().map(norm).collect()) {
+        let limit = opts.max_objective_ratio * m;
+        fits.retain(|f| {
+            let e = norm(f);
+            let keep = e <= limit;
+            if !keep {
+                failed.push(FailedPair {
+                    pair: f.pair,
+                    reason: format!(
+                        "normalised residual {e:.3} is {:.1}× the median over the pairs \
+                         ({m:.3}): the fit did not register (texture-poor or mismatched overlap)",
+                        e / m
+                    ),
+                });
+            }
+            keep
         });
     }
     let homs: Vec<DMat3> = fits.iter().map(|f| f.homography).collect();
@@ -602,13 +696,54 @@ pub fn align_local(
             }
         }
     }
-    let relative = rotations_from_homographies(&homs, &k)?;
-    let abs = chain_rotations(n, &pairs, &relative, opts.base_image, rots[opts.base_image]);
+    let kf = k_matrix(&k);
+    let kfi = kf.inverse();
+    let mut relative = Vec::with_capacity(fits.len());
+    fits.retain(|f| match nearest_rotation(kfi * f.homography * kf) {
+        Ok(r) => {
+            let [a, b] = f.pair;
+            let change = angle_of(r * (rots[b] * rots[a].transpose()).transpose()).to_degrees();
+            if change > opts.max_rotation_change_deg || !change.is_finite() {
+                failed.push(FailedPair {
+                    pair: f.pair,
+                    reason: format!(
+                        "the fit turns the pair {change:.1}° away from the initial cameras \
+                         (limit {:.1}°)",
+                        opts.max_rotation_change_deg
+                    ),
+                });
+                return false;
+            }
+            relative.push(r);
+            true
+        }
+        Err(_) => {
+            failed.push(FailedPair {
+                pair: f.pair,
+                reason: format!(
+                    "K⁻¹MK is degenerate or mirrored (det {:.2e}), not a rotation",
+                    (kfi * f.homography * kf).determinant()
+                ),
+            });
+            false
+        }
+    });
+    failed.sort_by_key(|f| f.pair);
+    let used: Vec<[usize; 2]> = fits.iter().map(|f| f.pair).collect();
+    let abs = chain_rotations(n, &used, &relative, opts.base_image, rots[opts.base_image]);
+    let tree = bfs_tree(n, &used, opts.base_image);
+    let unreachable: Vec<usize> = (0..n).filter(|&i| tree.depth[i] == usize::MAX).collect();
     let mut out = cams.clone();
     out.intrinsics = k;
-    out.adjacency = Some(pairs.clone());
+    out.adjacency = Some(used);
     for (e, r) in out.images.iter_mut().zip(&abs) {
         e.q = mat_to_quat(*r);
+    }
+    for &i in &unreachable {
+        out.images[i].q = cams.images[i].q;
+        let e = &mut out.images[i].extra;
+        e.insert("unreachable".into(), Value::Bool(true));
+        e.insert("weakly_constrained".into(), Value::Bool(true));
     }
     out.extra.insert("method".into(), Value::from("local"));
     out.extra.insert("levels".into(), Value::from(levels));
@@ -619,11 +754,51 @@ pub fn align_local(
     if let Some(f) = focal_estimate {
         out.extra.insert("focal_estimate".into(), Value::from(f));
     }
+    out.extra.insert(
+        "failed_pairs".into(),
+        Value::Array(
+            failed
+                .iter()
+                .map(|f| {
+                    serde_json::json!({
+                        "images": [names[f.pair[0]], names[f.pair[1]]],
+                        "reason": f.reason,
+                    })
+                })
+                .collect(),
+        ),
+    );
+    out.extra.insert(
+        "unreachable_images".into(),
+        Value::Array(
+            unreachable
+                .iter()
+                .map(|&i| Value::from(names[i].clone()))
+                .collect(),
+        ),
+    );
     Ok(LocalResult {
         cameras: out,
         fits,
         relative,
         focal_estimate,
+        failed,
+        unreachable,
+    })
+}
+
+/// Median of finite values (`None` when there are none).
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
     })
 }
 
