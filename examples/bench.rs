@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! cargo run --release --example bench -- [--quick] [--runs N] [--sets 12,28,100,12big] [--no-solve]
-//!                                         [--export DIR]
+//!                                         [--export DIR [--set NAME]] [--kernel N [--set NAME]]
 //! ```
 //! Each set runs in a child process of this binary (so its peak RSS, `VmHWM`, is its own). Sets:
 //! `12` = one row `0:12`, `28` = `-30:8,0:12,30:8`, both 640×480 at hfov 60°; `100` = seven rows
@@ -13,8 +13,9 @@
 //! 2048×1536, hfov 60°. Procedural scene (seed 1), ±2° roll on the truth, initial cameras 2° / 5 %
 //! off — the 640×480 sets exactly as the wasm `synthSample(grid, hfov, w, h, 1)` draws them, so
 //! `scripts/bench-wasm.mjs` aligns the same images. `--quick` (a smoke run, < 1 min): the 12-image
-//! set, one run, the solve for 100 images only. `--export DIR` writes the 28-image set as raw RGBA
-//! (`img_###.rgba`) plus `init.json` / `truth.json` and exits.
+//! set, one run, the solve for 100 images only. `--export DIR [--set NAME]` writes a set (default
+//! `28`) as raw RGBA (`img_###.rgba`) plus `init.json` / `truth.json` and exits, for
+//! `scripts/bench-wasm.mjs --dir DIR`.
 
 use std::time::Instant;
 
@@ -90,6 +91,15 @@ fn proc_status_mib(key: &str) -> f64 {
         .map_or(0.0, |kb| kb / 1024.0)
 }
 
+/// CPU time this thread has run, seconds (`/proc/thread-self/schedstat`, ns resolution; 0 elsewhere):
+/// unlike wall time it does not grow when other processes share the cores.
+fn thread_cpu_s() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or(0.0, |ns| ns * 1e-9)
+}
+
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -163,7 +173,7 @@ fn align_once(lumas: Vec<Plane>, init: &CameraSet, truth: &CameraSet) -> Value {
 }
 
 /// The correlation kernel alone: all pairs of the set at `level`, at the true cameras; returns
-/// (seconds, terms) of one pass.
+/// (wall seconds, terms, this thread's CPU seconds) of one pass.
 fn kernel_pass(
     pyr: &[Vec<spheremosaic::image::GradPlane>],
     cams: &CameraSet,
@@ -171,7 +181,7 @@ fn kernel_pass(
     level: usize,
     intrinsics: bool,
     parallel: bool,
-) -> (f64, u64) {
+) -> (f64, u64, f64) {
     let q = cams.rotations();
     let k = cams.intrinsics;
     let opts = TermOptions {
@@ -182,6 +192,7 @@ fn kernel_pass(
         accumulate_pair(&pyr[a][level], &pyr[b][level], q[a], q[b], &k, level, &opts)
     };
     let t = Instant::now();
+    let c = thread_cpu_s();
     #[cfg(feature = "parallel")]
     let systems: Vec<PairSystem> = if parallel {
         use rayon::prelude::*;
@@ -195,7 +206,8 @@ fn kernel_pass(
         pairs.iter().map(one).collect()
     };
     let secs = t.elapsed().as_secs_f64();
-    (secs, systems.iter().map(|s| s.count()).sum())
+    let cpu = thread_cpu_s() - c;
+    (secs, systems.iter().map(|s| s.count()).sum(), cpu)
 }
 
 fn child(name: &str, runs: usize) -> Value {
@@ -216,21 +228,24 @@ fn child(name: &str, runs: usize) -> Value {
         .collect();
     let pairs = truth.adjacency.clone().expect("adjacency");
     let mut kernel = serde_json::Map::new();
-    for (label, intr, par) in [
-        ("l0_int_1t", true, false),
-        ("l0_rot_1t", false, false),
-        ("l0_int_par", true, true),
+    for (label, level, intr, par) in [
+        ("l0_int_1t", 0, true, false),
+        ("l0_rot_1t", 0, false, false),
+        ("l1_int_1t", 1, true, false),
+        ("l0_int_par", 0, true, true),
     ] {
         let mut ns = Vec::new();
+        let mut cpu_ns = Vec::new();
         let mut terms = 0;
         for _ in 0..runs.max(3) {
-            let (sec, n) = kernel_pass(&pyr, &truth, &pairs, 0, intr, par);
+            let (sec, n, cpu) = kernel_pass(&pyr, &truth, &pairs, level, intr, par);
             ns.push(1e9 * sec / n.max(1) as f64);
+            cpu_ns.push(1e9 * cpu / n.max(1) as f64);
             terms = n;
         }
         kernel.insert(
             label.into(),
-            json!({"ns_per_term": median(&mut ns), "terms": terms}),
+            json!({"ns_per_term": median(&mut ns), "cpu_ns_per_term": median(&mut cpu_ns), "terms": terms}),
         );
     }
     let pass_s_1t = {
@@ -374,8 +389,9 @@ fn solve_bench(sizes: &[usize], pair_pass_s: f64) -> Vec<Value> {
         .collect()
 }
 
-fn export(dir: &str) {
-    let (images, init, truth) = make_set(spec("28"));
+fn export(dir: &str, set: &str) {
+    let s = spec(set);
+    let (images, init, truth) = make_set(s);
     std::fs::create_dir_all(dir).expect("mkdir");
     for (img, e) in images.iter().zip(&init.images) {
         let name = e.name.replace(".png", ".rgba");
@@ -383,7 +399,12 @@ fn export(dir: &str) {
     }
     std::fs::write(format!("{dir}/init.json"), init.to_json_string()).expect("write");
     std::fs::write(format!("{dir}/truth.json"), truth.to_json_string()).expect("write");
-    println!("wrote {} images (raw RGBA 640×480) to {dir}", images.len());
+    println!(
+        "wrote set {set}: {} images (raw RGBA {}×{}) to {dir}",
+        images.len(),
+        s.width,
+        s.height
+    );
 }
 
 fn arg(args: &[String], name: &str) -> Option<String> {
@@ -402,8 +423,36 @@ fn main() {
         println!("RESULT {}", child(&name, runs));
         return;
     }
+    if let Some(n) = arg(&args, "--kernel") {
+        // Kernel only, one thread, level 0 with intrinsics: min and median of N passes (the
+        // minimum is the least disturbed by other processes on a shared machine).
+        let s = spec(&arg(&args, "--set").unwrap_or_else(|| "12".into()));
+        let (images, _, truth) = make_set(s);
+        let o = AlignOptions::default();
+        let pyr: Vec<Vec<_>> = images
+            .iter()
+            .map(|i| spheremosaic::pyramid::Pyramid::build(&i.luminance(), 1, o.band_pass).levels)
+            .collect();
+        let pairs = truth.adjacency.clone().expect("adjacency");
+        let (mut wall, mut cpu) = (Vec::new(), Vec::new());
+        for _ in 0..n.parse::<usize>().expect("--kernel N") {
+            let (w, t, c) = kernel_pass(&pyr, &truth, &pairs, 0, true, false);
+            wall.push(1e9 * w / t as f64);
+            cpu.push(1e9 * c / t as f64);
+        }
+        let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
+        println!(
+            "kernel set {}: ns/term wall min {:.2} median {:.2}; CPU min {:.2} median {:.2}",
+            s.name,
+            min(&wall),
+            median(&mut wall),
+            min(&cpu),
+            median(&mut cpu)
+        );
+        return;
+    }
     if let Some(dir) = arg(&args, "--export") {
-        export(&dir);
+        export(&dir, &arg(&args, "--set").unwrap_or_else(|| "28".into()));
         return;
     }
     let sets: Vec<String> = arg(&args, "--sets")
@@ -446,14 +495,14 @@ fn main() {
         eprintln!("{r}");
         results.push(r);
     }
-    println!("\n| set | images × size | pairs | align 1 thread (s) | align rayon (s) | iterations | terms (M) | ns/term 1t / rayon (wall) | kernel ns/term 1t: joint / rot only / rayon | rot RMS (°) | focal err (%) | peak RSS (MiB) | images RSS (MiB) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("\n| set | images × size | pairs | align 1 thread (s) | align rayon (s) | iterations | terms (M) | ns/term 1t / rayon (wall) | kernel ns/term L0 wall 1t: joint / rot only / rayon | kernel CPU ns/term 1t joint: L0 / L1 | rot RMS (°) | focal err (%) | peak RSS (MiB) | images RSS (MiB) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &results {
         let a1 = &r["align"]["1t"];
         let ap = &r["align"]["par"];
         let kn = &r["kernel"];
         println!(
-            "| {} | {}×{}×{} | {} | {:.2} | {:.2} | {} | {:.1} | {:.1} / {:.1} | {:.2} / {:.2} / {:.2} | {:.4} | {:.4} | {:.0} | {:.0} |",
+            "| {} | {}×{}×{} | {} | {:.2} | {:.2} | {} | {:.1} | {:.1} / {:.1} | {:.2} / {:.2} / {:.2} | {:.2} / {:.2} | {:.4} | {:.4} | {:.0} | {:.0} |",
             r["set"].as_str().unwrap(),
             r["images"],
             r["width"],
@@ -468,6 +517,8 @@ fn main() {
             kn["l0_int_1t"]["ns_per_term"].as_f64().unwrap(),
             kn["l0_rot_1t"]["ns_per_term"].as_f64().unwrap(),
             kn["l0_int_par"]["ns_per_term"].as_f64().unwrap(),
+            kn["l0_int_1t"]["cpu_ns_per_term"].as_f64().unwrap(),
+            kn["l1_int_1t"]["cpu_ns_per_term"].as_f64().unwrap(),
             a1["rot_rms_deg"].as_f64().unwrap(),
             a1["focal_err_pct"].as_f64().unwrap(),
             r["peak_rss_mib"].as_f64().unwrap(),

@@ -12,7 +12,7 @@
 //! The quaternion-space blocks of the seed (`G = Σ e ∂e/∂q`, 4×4 `H`) follow as `B θ`-blocks,
 //! [`PairSystem::quaternion_blocks`]; the derivative of e along q itself is zero (R(s q) = s² R(q)).
 
-use glam::{DMat3, DVec3, Vec3, Vec4};
+use glam::{BVec4A, DMat3, DVec3, Mat4, Vec3, Vec4};
 
 use crate::camera::{warp_intrinsics_jacobian, Intrinsics};
 use crate::image::GradPlane;
@@ -152,9 +152,6 @@ impl PairSystem {
 /// Number of per-pixel sums the fast path keeps (see [`Lanes`]).
 const NSUM: usize = 28;
 
-/// Source pixels per chunk of the row buffers (stack arrays: no allocation anywhere in the loop).
-const CHUNK: usize = 128;
-
 /// Per-row partial sums, one f32 lane per pixel position mod 4 (so 4 pixels are accumulated at once,
 /// SSE2 natively and SIMD128 in wasm through glam's `Vec4`). With `j̃ = j / 2f` and
 /// `k̃ = −k / s` (s = 2⁻ˡ the level scale) the slots are: 0 `e²`; 1–3 `e j̃`; 4–9 `j̃ j̃ᵀ` (upper
@@ -162,16 +159,6 @@ const CHUNK: usize = 128;
 /// triangle). A row holds at most a few thousand terms, ≤ ~500 per lane, so the f32 partial sums lose
 /// no more than ~1e-5 relative before they are flushed into the f64 totals at the end of each row.
 type Lanes = [Vec4; NSUM];
-
-/// One chunk's warped-and-sampled terms, compacted (valid terms only), structure of arrays.
-struct ChunkBuf {
-    e: [f32; CHUNK],
-    gx: [f32; CHUNK],
-    gy: [f32; CHUNK],
-    xn: [f32; CHUNK],
-    yn: [f32; CHUNK],
-    iz: [f32; CHUNK],
-}
 
 /// The warp of one direction at one level, in f32 for the loop.
 struct Warp {
@@ -194,7 +181,7 @@ struct Warp {
 /// A row of the source is a line, and the homography maps it to a line: each condition
 /// (`r_z > 0`, `px ≥ lo`, `px ≤ hi_x`, `py ≥ lo`, `py ≤ hi_y`; with `r_z > 0` each is `a + b u ≥ 0`)
 /// is a half-line in u, so the valid pixels form one interval. It is computed in f64 and widened
-/// by 2 pixels; the per-pixel f32 test in [`fill_chunk`] still decides every term, so the interval
+/// by 2 pixels; the per-pixel f32 test in [`accumulate_group`] still decides every term, so the interval
 /// only has to contain the valid pixels (it skips the rest of the row without warping it).
 fn row_span(
     w: &Warp,
@@ -235,129 +222,117 @@ fn row_span(
     (i0 < i1).then_some((i0 as usize, i1 as usize))
 }
 
-/// Warps and samples `len` source pixels `u = u0 + i·stride` of one row (`src_row`) into `buf`,
-/// keeping only the valid terms (branch-free: every pixel is written at the next free slot, which
-/// only advances when the pixel is valid). Returns the number of valid terms.
+/// Bilinear `[L, ∂L/∂u, ∂L/∂v, 0]` of `dst` at `(px, py)` clamped into the image (NaN → 0), so
+/// the reads are always in bounds; callers mask out the points that are not inside the window.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn fill_chunk(
-    buf: &mut ChunkBuf,
-    w: &Warp,
-    base: Vec3,
-    src_row: &[[f32; 4]],
-    dst: &GradPlane,
-    u0: usize,
-    len: usize,
-    stride: usize,
-) -> usize {
+fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
     let (dw, dh) = (dst.width, dst.height);
-    let (xmax, ymax) = ((dw - 1) as f32, (dh - 1) as f32);
-    let mut n = 0usize;
-    for i in 0..len {
-        let u = u0 + i * stride;
-        let rx = (u as f32 - w.cx) * w.inv_f;
-        let r = base + w.m1 * rx;
-        let iz = 1.0 / r.z;
-        let (xn, yn) = (r.x * iz, r.y * iz);
-        let (px, py) = (w.f * xn + w.cx, w.f * yn + w.cy);
-        let ok = (r.z > 1e-6) & (px >= w.lo) & (px <= w.hi_x) & (py >= w.lo) & (py <= w.hi_y);
-        // Sample at the point clamped into the image (NaN → 0), so the reads are always in bounds;
-        // an invalid pixel's slot is overwritten by the next one.
-        let (qx, qy) = (px.max(0.0).min(xmax), py.max(0.0).min(ymax));
-        let (x0, y0) = ((qx as usize).min(dw - 2), (qy as usize).min(dh - 2));
-        let (fx, fy) = (qx - x0 as f32, qy - y0 as f32);
-        let i0 = y0 * dw + x0;
-        let quad = &dst.data[i0..i0 + dw + 2];
-        let (a, b) = (Vec4::from_array(quad[0]), Vec4::from_array(quad[1]));
-        let (c, d) = (Vec4::from_array(quad[dw]), Vec4::from_array(quad[dw + 1]));
-        let top = a + (b - a) * fx;
-        let bot = c + (d - c) * fx;
-        let smp = top + (bot - top) * fy;
-        // n ≤ i < len ≤ CHUNK (a power of two): the mask only spares the bounds check.
-        let k = n & (CHUNK - 1);
-        buf.e[k] = src_row[u][0] - smp.x;
-        buf.gx[k] = smp.y;
-        buf.gy[k] = smp.z;
-        buf.xn[k] = xn;
-        buf.yn[k] = yn;
-        buf.iz[k] = iz;
-        n += ok as usize;
-    }
-    n
+    let qx = px.max(0.0).min((dw - 1) as f32);
+    let qy = py.max(0.0).min((dh - 1) as f32);
+    let (x0, y0) = ((qx as usize).min(dw - 2), (qy as usize).min(dh - 2));
+    let (fx, fy) = (qx - x0 as f32, qy - y0 as f32);
+    let i0 = y0 * dw + x0;
+    let quad = &dst.data[i0..i0 + dw + 2];
+    let (a, b) = (Vec4::from_array(quad[0]), Vec4::from_array(quad[1]));
+    let (c, d) = (Vec4::from_array(quad[dw]), Vec4::from_array(quad[dw + 1]));
+    let top = a + (b - a) * fx;
+    let bot = c + (d - c) * fx;
+    top + (bot - top) * fy
 }
 
-/// Adds the first `n` terms of `buf` to the lane sums, 4 at a time (the tail padded with zero
-/// terms, which add nothing).
+/// Four grid pixels `us` of one source row (`live`: which of them exist): warps them together,
+/// tests them against the window without branches, samples the target and adds their terms to the
+/// lane sums (invalid lanes are zeroed by a select, so NaN/∞ from rays behind b cannot leak).
+/// Returns the number of valid terms.
 #[inline(always)]
-fn accumulate_chunk<const INT: bool>(buf: &mut ChunkBuf, n: usize, w: &Warp, acc: &mut Lanes) {
-    let n4 = n.div_ceil(4) * 4;
-    for i in n..n4 {
-        buf.e[i] = 0.0;
-        buf.gx[i] = 0.0;
-        buf.gy[i] = 0.0;
-        buf.xn[i] = 0.0;
-        buf.yn[i] = 0.0;
-        buf.iz[i] = 0.0;
+#[allow(clippy::too_many_arguments)]
+fn accumulate_group<const INT: bool>(
+    w: &Warp,
+    base: Vec3,
+    row: &[[f32; 4]],
+    dst: &GradPlane,
+    us: [usize; 4],
+    live: BVec4A,
+    acc: &mut Lanes,
+) -> u32 {
+    let uf = Vec4::new(us[0] as f32, us[1] as f32, us[2] as f32, us[3] as f32);
+    let rx = (uf - Vec4::splat(w.cx)) * w.inv_f;
+    let r_x = Vec4::splat(base.x) + rx * w.m1.x;
+    let r_y = Vec4::splat(base.y) + rx * w.m1.y;
+    let r_z = Vec4::splat(base.z) + rx * w.m1.z;
+    let iz = Vec4::ONE / r_z;
+    let (xn, yn) = (r_x * iz, r_y * iz);
+    let px = xn * w.f + Vec4::splat(w.cx);
+    let py = yn * w.f + Vec4::splat(w.cy);
+    let (lo, hx, hy) = (Vec4::splat(w.lo), Vec4::splat(w.hi_x), Vec4::splat(w.hi_y));
+    let ok = live
+        & r_z.cmpgt(Vec4::splat(1e-6))
+        & px.cmpge(lo)
+        & px.cmple(hx)
+        & py.cmpge(lo)
+        & py.cmple(hy);
+    let bits = ok.bitmask();
+    if bits == 0 {
+        return 0;
     }
-    let mut a = *acc;
-    let (m1, m2, m3) = (w.m1, w.m2, w.m3);
-    let cols = buf.e[..n4]
-        .chunks_exact(4)
-        .zip(buf.gx[..n4].chunks_exact(4))
-        .zip(buf.gy[..n4].chunks_exact(4))
-        .zip(buf.xn[..n4].chunks_exact(4))
-        .zip(buf.yn[..n4].chunks_exact(4))
-        .zip(buf.iz[..n4].chunks_exact(4));
-    for (((((e, gx), gy), xn), yn), iz) in cols {
-        let (e, gx, gy) = (
-            Vec4::from_slice(e),
-            Vec4::from_slice(gx),
-            Vec4::from_slice(gy),
-        );
-        let (xn, yn) = (Vec4::from_slice(xn), Vec4::from_slice(yn));
-        let s = gx * xn + gy * yn;
-        let j0 = gy + yn * s;
-        let j1 = -(gx + xn * s);
-        let j2 = gx * yn - gy * xn;
-        a[0] += e * e;
-        a[1] += e * j0;
-        a[2] += e * j1;
-        a[3] += e * j2;
-        a[4] += j0 * j0;
-        a[5] += j0 * j1;
-        a[6] += j0 * j2;
-        a[7] += j1 * j1;
-        a[8] += j1 * j2;
-        a[9] += j2 * j2;
-        if INT {
-            // k̃ = −∂e/∂(f, cx, cy) / s, from camera::warp_intrinsics_jacobian with
-            // t_c = g_x m_c.x + g_y m_c.y − s m_c.z: k̃ = (s + t₃/r_z, g_x − t₁/r_z, g_y − t₂/r_z).
-            let iz = Vec4::from_slice(iz);
-            let t = |m: Vec3| gx * m.x + gy * m.y - s * m.z;
-            let k0 = s + iz * t(m3);
-            let k1 = gx - iz * t(m1);
-            let k2 = gy - iz * t(m2);
-            a[10] += e * k0;
-            a[11] += e * k1;
-            a[12] += e * k2;
-            a[13] += j0 * k0;
-            a[14] += j0 * k1;
-            a[15] += j0 * k2;
-            a[16] += j1 * k0;
-            a[17] += j1 * k1;
-            a[18] += j1 * k2;
-            a[19] += j2 * k0;
-            a[20] += j2 * k1;
-            a[21] += j2 * k2;
-            a[22] += k0 * k0;
-            a[23] += k0 * k1;
-            a[24] += k0 * k2;
-            a[25] += k1 * k1;
-            a[26] += k1 * k2;
-            a[27] += k2 * k2;
-        }
+    let (pxa, pya) = (px.to_array(), py.to_array());
+    let t = Mat4::from_cols(
+        sample_clamped(dst, pxa[0], pya[0]),
+        sample_clamped(dst, pxa[1], pya[1]),
+        sample_clamped(dst, pxa[2], pya[2]),
+        sample_clamped(dst, pxa[3], pya[3]),
+    )
+    .transpose();
+    let src = Vec4::new(row[us[0]][0], row[us[1]][0], row[us[2]][0], row[us[3]][0]);
+    let z = Vec4::ZERO;
+    let e = Vec4::select(ok, src - t.x_axis, z);
+    let gx = Vec4::select(ok, t.y_axis, z);
+    let gy = Vec4::select(ok, t.z_axis, z);
+    let xn = Vec4::select(ok, xn, z);
+    let yn = Vec4::select(ok, yn, z);
+    let a = acc;
+    let s = gx * xn + gy * yn;
+    let j0 = gy + yn * s;
+    let j1 = -(gx + xn * s);
+    let j2 = gx * yn - gy * xn;
+    a[0] += e * e;
+    a[1] += e * j0;
+    a[2] += e * j1;
+    a[3] += e * j2;
+    a[4] += j0 * j0;
+    a[5] += j0 * j1;
+    a[6] += j0 * j2;
+    a[7] += j1 * j1;
+    a[8] += j1 * j2;
+    a[9] += j2 * j2;
+    if INT {
+        // k̃ = −∂e/∂(f, cx, cy) / s, from camera::warp_intrinsics_jacobian with
+        // t_c = g_x m_c.x + g_y m_c.y − s m_c.z: k̃ = (s + t₃/r_z, g_x − t₁/r_z, g_y − t₂/r_z).
+        let iz = Vec4::select(ok, iz, z);
+        let t = |m: Vec3| gx * m.x + gy * m.y - s * m.z;
+        let k0 = s + iz * t(w.m3);
+        let k1 = gx - iz * t(w.m1);
+        let k2 = gy - iz * t(w.m2);
+        a[10] += e * k0;
+        a[11] += e * k1;
+        a[12] += e * k2;
+        a[13] += j0 * k0;
+        a[14] += j0 * k1;
+        a[15] += j0 * k2;
+        a[16] += j1 * k0;
+        a[17] += j1 * k1;
+        a[18] += j1 * k2;
+        a[19] += j2 * k0;
+        a[20] += j2 * k1;
+        a[21] += j2 * k2;
+        a[22] += k0 * k0;
+        a[23] += k0 * k1;
+        a[24] += k0 * k2;
+        a[25] += k1 * k1;
+        a[26] += k1 * k2;
+        a[27] += k2 * k2;
     }
-    *acc = a;
+    bits.count_ones()
 }
 
 /// All rows of one direction: the f64 totals of the [`Lanes`] slots and the number of terms.
@@ -370,14 +345,6 @@ fn accumulate_rows<const INT: bool>(
 ) -> ([f64; NSUM], u64) {
     let mut tot = [0.0f64; NSUM];
     let mut count = 0u64;
-    let mut buf = ChunkBuf {
-        e: [0.0; CHUNK],
-        gx: [0.0; CHUNK],
-        gy: [0.0; CHUNK],
-        xn: [0.0; CHUNK],
-        yn: [0.0; CHUNK],
-        iz: [0.0; CHUNK],
-    };
     let (sw, sh) = (src.width, src.height);
     let n_u = (sw - 2 * mg).div_ceil(stride);
     for v in (mg..sh - mg).step_by(stride) {
@@ -388,14 +355,20 @@ fn accumulate_rows<const INT: bool>(
         };
         let row = &src.data[v * sw..(v + 1) * sw];
         let mut lanes: Lanes = [Vec4::ZERO; NSUM];
-        let mut row_terms = 0usize;
-        let mut i = i0;
-        while i < i1 {
-            let len = CHUNK.min(i1 - i);
-            let n = fill_chunk(&mut buf, w, base, row, dst, mg + i * stride, len, stride);
-            accumulate_chunk::<INT>(&mut buf, n, w, &mut lanes);
-            row_terms += n;
-            i += len;
+        let mut row_terms = 0u32;
+        for i in (i0..i1).step_by(4) {
+            // Lanes past the interval repeat its last pixel (in bounds) and are masked off.
+            let u = |l: usize| mg + (i + l).min(i1 - 1) * stride;
+            let live = BVec4A::new(true, i + 1 < i1, i + 2 < i1, i + 3 < i1);
+            row_terms += accumulate_group::<INT>(
+                w,
+                base,
+                row,
+                dst,
+                [u(0), u(1), u(2), u(3)],
+                live,
+                &mut lanes,
+            );
         }
         if row_terms > 0 {
             count += row_terms as u64;
@@ -413,9 +386,9 @@ fn accumulate_rows<const INT: bool>(
 /// `qb`, full-resolution intrinsics `k`, at pyramid `level`.
 ///
 /// The fast path: per row, only the interval of pixels that can land in b is visited
-/// ([`row_span`]); those are warped, tested and sampled without branches into small stack
-/// buffers, then accumulated 4 terms at a time in f32 lanes flushed into f64 once per row. No
-/// allocation. Equals [`accumulate_direction_reference`] up to float rounding (tested).
+/// ([`row_span`]); those are warped, tested, sampled and accumulated 4 at a time
+/// ([`accumulate_group`]: glam's `Vec4`, i.e. SSE2 natively and SIMD128 in wasm, no branch per
+/// pixel) in f32 lanes flushed into f64 once per row. No allocation. Equals [`accumulate_direction_reference`] up to float rounding (tested).
 pub fn accumulate_direction(
     src: &GradPlane,
     dst: &GradPlane,
