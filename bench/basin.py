@@ -2,7 +2,8 @@
 """Basin of convergence: perturb a set's true cameras by a given rotation (random axis per image)
 and focal error, align with spheremosaic, and score against the truth.
 
-usage: basin.py SET_DIR [--rot 2,5,8,10] [--fpct 5,10,15,20] [--seeds 3] [--bin target/release/spheremosaic]
+usage: basin.py SET_DIR [--rot 2,5,8,10] [--fpct 5,10,15,20] [--seeds 3] [--extra "ALIGN FLAGS"]
+                [--bin target/release/spheremosaic]
 SET_DIR holds img_###.png and truth.json (as ../shared/bench/synth.py writes them). Needs numpy
 (run with the bench venv's python: P=$(../shared/bench/setup.sh | tail -1)).
 """
@@ -22,6 +23,7 @@ def main():
     ap.add_argument("--fpct", default="0,5,10,15,20")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--bin", default=os.path.join(HERE, "..", "target", "release", "spheremosaic"))
+    ap.add_argument("--extra", default="", help="more align flags, e.g. '--focal-sweep 0.25'")
     ap.add_argument("--ok-deg", type=float, default=0.02, help="success: rotation RMS below this")
     a = ap.parse_args()
     truth = load_cameras(os.path.join(a.set_dir, "truth.json"))
@@ -41,7 +43,7 @@ def main():
                 save_cameras(init, intr, imgs, truth["adjacency"])
                 out = os.path.join(tmp, "out.json")
                 t = time.time()
-                r = subprocess.run([a.bin, "align", a.set_dir, "--init", init, "-o", out, "-q"], capture_output=True, text=True)
+                r = subprocess.run([a.bin, "align", a.set_dir, "--init", init, "-o", out, "-q"] + a.extra.split(), capture_output=True, text=True)
                 secs.append(time.time() - t)
                 if r.returncode != 0:
                     rms.append(float("inf"))

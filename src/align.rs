@@ -69,6 +69,8 @@ pub struct AlignOptions {
     /// (in pixels of that level).
     pub step_tolerance_px: f64,
     /// Relative half-range of the coarse focal-length sweep (0 = off; see `Aligner::sweep_focal`).
+    /// Off by default: on a 360° ring it widens the focal basin from ~5 % to 20 %, but on sets
+    /// with sky-only views the coarse objective can prefer a wrong focal length.
     pub focal_sweep: f64,
 }
 
@@ -89,7 +91,7 @@ impl Default for AlignOptions {
             initial_damping: 1e-4,
             margin: 0,
             step_tolerance_px: 0.01,
-            focal_sweep: 0.25,
+            focal_sweep: 0.0,
         }
     }
 }

@@ -165,6 +165,10 @@ struct AlignArgs {
     /// Sampling stride on the full-resolution level.
     #[arg(long, default_value_t = 1)]
     stride: usize,
+    /// Try focal lengths over ±this fraction on the coarsest level and keep the best (e.g. 0.25
+    /// when the field of view is only roughly known; 0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    focal_sweep: f64,
     /// The image that defines the world frame.
     #[arg(long, default_value_t = 0)]
     base: usize,
@@ -485,6 +489,7 @@ fn align_global(
         refine_principal_point: !a.fix_principal_point,
         stride: a.stride,
         base_image: a.base,
+        focal_sweep: a.focal_sweep,
         ..Default::default()
     };
     let mut al = Aligner::new(lumas, init, opts)?;
