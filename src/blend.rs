@@ -12,9 +12,10 @@
 //! giving a Laplacian pyramid with no edge at the photo's border; band `l` is accumulated with
 //! weight `G_l(seam) · G_l(valid)` and the normalised bands are collapsed. Low frequencies (exposure)
 //! thus blend over wide regions, high frequencies (detail) switch at the seam, without ghosting.
-//! Memory: f32 RGBA pyramids for the accumulator, the photo being added and its seam mask, plus
-//! labels and weights (about 75 bytes per output pixel), so multi-band is limited to 2²⁵ pixels;
-//! [`render_tiled`] renders larger outputs with feather blending row band by row band.
+//! Each photo's pyramids cover only its window in the output (see [`multiband`]); the full-size
+//! buffers are the f32 RGBA accumulator pyramid, the labels and the output (about 30 bytes per
+//! output pixel), so multi-band is limited to 2²⁵ pixels; [`render_tiled`] renders larger outputs
+//! with feather blending row band by row band.
 
 use glam::{Mat3, Vec3};
 
@@ -231,7 +232,7 @@ pub fn render_blended(
     let (w, h) = output_size(cams, opts);
     if blend == Blend::MultiBand && w * h > 1 << 25 {
         return Err(Error::BadOption(format!(
-            "{w}×{h} is too large for multi-band blending (about 75 bytes per pixel, limit 33 \
+            "{w}×{h} is too large for multi-band blending (about 30 bytes per pixel, limit 33 \
              megapixels, e.g. 8192×4096); use feather blending or render_tiled for larger outputs"
         )));
     }
