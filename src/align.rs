@@ -151,6 +151,93 @@ impl Evaluation {
     }
 }
 
+/// Validated input shared by the global and local methods.
+pub struct CheckedInput {
+    /// The cameras, validated (quaternions normalised).
+    pub cams: CameraSet,
+    /// Adjacent pairs `i < j`: explicit, or derived from view overlap at the initial rotations.
+    pub pairs: Vec<[usize; 2]>,
+    pub width: usize,
+    pub height: usize,
+}
+
+/// Checks images against cameras (count, one size, base image, options) and the pair graph
+/// (valid indices, connected, every declared pair overlapping). Every failure is a plain-words
+/// [`Error`].
+pub fn check_input(
+    lumas: &[Plane],
+    cams: &CameraSet,
+    base_image: usize,
+    max_iterations: usize,
+    stride: usize,
+) -> Result<CheckedInput> {
+    let mut cams = cams.clone();
+    cams.validate()?;
+    let n = lumas.len();
+    if n < 2 {
+        return Err(Error::TooFewImages(n));
+    }
+    if cams.images.len() != n {
+        return Err(Error::InvalidCameras(format!(
+            "{n} images were given but the cameras list {}; give one camera per image",
+            cams.images.len()
+        )));
+    }
+    let (w, h) = (lumas[0].width, lumas[0].height);
+    for (p, e) in lumas.iter().zip(&cams.images) {
+        if (p.width, p.height) != (w, h) {
+            return Err(Error::SizeMismatch {
+                name: e.name.clone(),
+                got_w: p.width,
+                got_h: p.height,
+                want_w: w,
+                want_h: h,
+            });
+        }
+        if (e.width, e.height) != (w, h) {
+            return Err(Error::InvalidCameras(format!(
+                "cameras say '{}' is {}×{} but the image is {w}×{h}",
+                e.name, e.width, e.height
+            )));
+        }
+    }
+    if base_image >= n {
+        return Err(Error::BadOption(format!(
+            "base image {} does not exist (there are {n})",
+            base_image
+        )));
+    }
+    if max_iterations == 0 || stride == 0 {
+        return Err(Error::BadOption(
+            "iterations and stride must be at least 1".into(),
+        ));
+    }
+    let k = cams.intrinsics;
+    let q = cams.rotations();
+    let names = cams.names();
+    let pairs = match &cams.adjacency {
+        Some(p) => validate_pairs(p, n)?,
+        None => from_view_overlap(&q, &k, w, h, 0.1),
+    };
+    check_connected(&pairs, &names)?;
+    for &[a, b] in &pairs {
+        if overlap_fraction(q[a], q[b], &k, w, h) == 0.0
+            && overlap_fraction(q[b], q[a], &k, w, h) == 0.0
+        {
+            return Err(Error::NoOverlap {
+                a: names[a].clone(),
+                b: names[b].clone(),
+            });
+        }
+    }
+    Ok(CheckedInput {
+        cams,
+        pairs,
+        width: w,
+        height: h,
+    })
+}
+
 /// A resumable alignment. Call [`Aligner::step`] until it reports `done`, or [`Aligner::run`].
 pub struct Aligner {
     names: Vec<String>,
@@ -178,65 +265,22 @@ impl Aligner {
     /// Prepares an alignment of `lumas` (luminance planes, in the order of `cams.images`) from the
     /// initial cameras. Errors on inconsistent input (see [`Error`]).
     pub fn new(lumas: Vec<Plane>, cams: &CameraSet, opts: AlignOptions) -> Result<Self> {
-        let mut cams = cams.clone();
-        cams.validate()?;
+        let CheckedInput {
+            cams,
+            pairs,
+            width: w,
+            height: h,
+        } = check_input(
+            &lumas,
+            cams,
+            opts.base_image,
+            opts.max_iterations,
+            opts.stride,
+        )?;
         let n = lumas.len();
-        if n < 2 {
-            return Err(Error::TooFewImages(n));
-        }
-        if cams.images.len() != n {
-            return Err(Error::InvalidCameras(format!(
-                "{n} images were given but the cameras list {}; give one camera per image",
-                cams.images.len()
-            )));
-        }
-        let (w, h) = (lumas[0].width, lumas[0].height);
-        for (p, e) in lumas.iter().zip(&cams.images) {
-            if (p.width, p.height) != (w, h) {
-                return Err(Error::SizeMismatch {
-                    name: e.name.clone(),
-                    got_w: p.width,
-                    got_h: p.height,
-                    want_w: w,
-                    want_h: h,
-                });
-            }
-            if (e.width, e.height) != (w, h) {
-                return Err(Error::InvalidCameras(format!(
-                    "cameras say '{}' is {}×{} but the image is {w}×{h}",
-                    e.name, e.width, e.height
-                )));
-            }
-        }
-        if opts.base_image >= n {
-            return Err(Error::BadOption(format!(
-                "base image {} does not exist (there are {n})",
-                opts.base_image
-            )));
-        }
-        if opts.max_iterations == 0 || opts.stride == 0 {
-            return Err(Error::BadOption(
-                "iterations and stride must be at least 1".into(),
-            ));
-        }
         let k = cams.intrinsics;
         let q = cams.rotations();
         let names = cams.names();
-        let pairs = match &cams.adjacency {
-            Some(p) => validate_pairs(p, n)?,
-            None => from_view_overlap(&q, &k, w, h, 0.1),
-        };
-        check_connected(&pairs, &names)?;
-        for &[a, b] in &pairs {
-            if overlap_fraction(q[a], q[b], &k, w, h) == 0.0
-                && overlap_fraction(q[b], q[a], &k, w, h) == 0.0
-            {
-                return Err(Error::NoOverlap {
-                    a: names[a].clone(),
-                    b: names[b].clone(),
-                });
-            }
-        }
         let levels = opts
             .levels
             .unwrap_or_else(|| auto_levels(w, h, opts.min_level_side))
