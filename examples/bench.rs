@@ -5,6 +5,7 @@
 //!
 //! ```text
 //! cargo run --release --example bench -- [--quick] [--runs N] [--sets 12,28,100,12big] [--no-solve]
+//!                                         [--stride N]
 //!                                         [--export DIR [--set NAME]] [--kernel N [--set NAME]]
 //! ```
 //! Each set runs in a child process of this binary (so its peak RSS, `VmHWM`, is its own). Sets:
@@ -132,7 +133,16 @@ fn make_set(s: &SetSpec) -> (Vec<RgbaImage>, CameraSet, CameraSet) {
 /// One alignment: figures as JSON.
 fn align_once(lumas: Vec<Plane>, init: &CameraSet, truth: &CameraSet) -> Value {
     let t0 = Instant::now();
-    let mut al = Aligner::new(lumas, init, AlignOptions::default()).expect("aligner");
+    // `--stride N` (passed to the child as BENCH_STRIDE): the finest level's sampling stride.
+    let stride = std::env::var("BENCH_STRIDE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let opts = AlignOptions {
+        stride,
+        ..AlignOptions::default()
+    };
+    let mut al = Aligner::new(lumas, init, opts).expect("aligner");
     let setup = t0.elapsed().as_secs_f64();
     let levels = al.levels();
     let mut level_s = vec![0.0; levels];
@@ -476,6 +486,10 @@ fn main() {
             .collect::<Vec<_>>()
             .join(" ")
     );
+    if let Some(st) = arg(&args, "--stride") {
+        std::env::set_var("BENCH_STRIDE", &st);
+        println!("# finest-level sampling stride {st} (AlignOptions::stride)");
+    }
     let exe = std::env::current_exe().expect("exe");
     let mut results = Vec::new();
     for name in &sets {

@@ -229,7 +229,11 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
     let (dw, dh) = (dst.width, dst.height);
     let qx = px.max(0.0).min((dw - 1) as f32);
     let qy = py.max(0.0).min((dh - 1) as f32);
-    let (x0, y0) = ((qx as usize).min(dw - 2), (qy as usize).min(dh - 2));
+    // Via i32 (qx, qy ∈ [0, 2³¹)): the cheaper conversion natively and in wasm.
+    let (x0, y0) = (
+        (qx as i32 as usize).min(dw - 2),
+        (qy as i32 as usize).min(dh - 2),
+    );
     let (fx, fy) = (qx - x0 as f32, qy - y0 as f32);
     let i0 = y0 * dw + x0;
     let quad = &dst.data[i0..i0 + dw + 2];
@@ -240,7 +244,7 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
     top + (bot - top) * fy
 }
 
-/// Four grid pixels `us` of one source row (`live`: which of them exist): warps them together,
+/// Four grid pixels `us` (as f32: `uf`) of one source row (`live`: which of them exist): warps them together,
 /// tests them against the window without branches, samples the target and adds their terms to the
 /// lane sums (invalid lanes are zeroed by a select, so NaN/∞ from rays behind b cannot leak).
 /// Returns the number of valid terms.
@@ -251,11 +255,11 @@ fn accumulate_group<const INT: bool>(
     base: Vec3,
     row: &[[f32; 4]],
     dst: &GradPlane,
+    uf: Vec4,
     us: [usize; 4],
     live: BVec4A,
     acc: &mut Lanes,
 ) -> u32 {
-    let uf = Vec4::new(us[0] as f32, us[1] as f32, us[2] as f32, us[3] as f32);
     let rx = (uf - Vec4::splat(w.cx)) * w.inv_f;
     let r_x = Vec4::splat(base.x) + rx * w.m1.x;
     let r_y = Vec4::splat(base.y) + rx * w.m1.y;
@@ -356,6 +360,16 @@ fn accumulate_rows<const INT: bool>(
         let row = &src.data[v * sw..(v + 1) * sw];
         let mut lanes: Lanes = [Vec4::ZERO; NSUM];
         let mut row_terms = 0u32;
+        // The lanes' u as f32, stepped by 4·stride (exact: integers far below 2²⁴).
+        let u_first = (mg + i0 * stride) as f32;
+        let st = stride as f32;
+        let mut uf = Vec4::new(
+            u_first,
+            u_first + st,
+            u_first + 2.0 * st,
+            u_first + 3.0 * st,
+        );
+        let du = Vec4::splat(4.0 * st);
         for i in (i0..i1).step_by(4) {
             // Lanes past the interval repeat its last pixel (in bounds) and are masked off.
             let u = |l: usize| mg + (i + l).min(i1 - 1) * stride;
@@ -365,10 +379,12 @@ fn accumulate_rows<const INT: bool>(
                 base,
                 row,
                 dst,
+                uf,
                 [u(0), u(1), u(2), u(3)],
                 live,
                 &mut lanes,
             );
+            uf += du;
         }
         if row_terms > 0 {
             count += row_terms as u64;
