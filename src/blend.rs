@@ -55,6 +55,8 @@ pub(crate) struct Warper<'a> {
     height: usize,
     projection: Projection,
     tan_max: f32,
+    /// Per output column the longitude's `(sin, cos)`.
+    lon_sc: Vec<(f32, f32)>,
 }
 
 struct View<'a> {
@@ -134,6 +136,12 @@ impl<'a> Warper<'a> {
             height,
             projection: opts.projection,
             tan_max: covered_tan_lat(cams) as f32,
+            lon_sc: (0..width)
+                .map(|x| {
+                    let lon = ((x as f32 + 0.5) / width as f32 - 0.5) * std::f32::consts::TAU;
+                    lon.sin_cos()
+                })
+                .collect(),
         })
     }
 
@@ -151,8 +159,7 @@ impl<'a> Warper<'a> {
     /// World direction of output pixel `(x, y)`, given the row's latitude.
     #[inline]
     fn dir(&self, x: usize, (sl, cl): (f32, f32)) -> Vec3 {
-        let lon = ((x as f32 + 0.5) / self.width as f32 - 0.5) * std::f32::consts::TAU;
-        let (so, co) = lon.sin_cos();
+        let (so, co) = self.lon_sc[x];
         Vec3::new(cl * so, -sl, cl * co)
     }
 
@@ -1337,6 +1344,20 @@ mod tests {
         ] {
             let opts = RenderOptions { width, projection };
             let wp = Warper::new(&set.images, &set.init, &opts).unwrap();
+            // The windows are what is being tested: partial ones, one across ±180°, a full-width one.
+            let (w, h) = (wp.width, wp.height);
+            let mut label = vec![u32::MAX; w * h];
+            let mut cover = Cover::new(wp.views.len(), w);
+            for (y, line) in label.chunks_mut(w).enumerate() {
+                wp.label_row(y, line, &mut cover);
+            }
+            let wins: Vec<Win> = (0..wp.views.len())
+                .filter_map(|i| cover.window(i, w, h))
+                .collect();
+            assert_eq!(wins.len(), wp.views.len());
+            assert!(wins.iter().any(|v| v.xlen < w / 2 && v.ylen < h / 2));
+            assert!(wins.iter().any(|v| v.xlen < w && v.x0 + v.xlen > w));
+            assert!(wins.iter().any(|v| v.xlen == w && v.y0 == 0));
             for levels in [0, 2] {
                 let new = multiband(&wp, levels).unwrap();
                 let old = multiband_reference(&wp, levels).unwrap();
