@@ -40,7 +40,7 @@
 use glam::{DMat3, DVec3};
 use serde_json::Value;
 
-use crate::adjacency::{check_connected, from_view_overlap, validate_pairs};
+use crate::align::{check_input, CheckedInput};
 use crate::camera::Intrinsics;
 use crate::error::{Error, Result};
 use crate::formats::CameraSet;
@@ -532,55 +532,22 @@ pub fn align_local(
     cams: &CameraSet,
     opts: &LocalOptions,
 ) -> Result<LocalResult> {
-    let mut cams = cams.clone();
-    cams.validate()?;
+    let CheckedInput {
+        cams,
+        pairs,
+        width: w,
+        height: h,
+    } = check_input(
+        &lumas,
+        cams,
+        opts.base_image,
+        opts.max_iterations,
+        opts.stride,
+    )?;
     let n = lumas.len();
-    if n < 2 {
-        return Err(Error::TooFewImages(n));
-    }
-    if cams.images.len() != n {
-        return Err(Error::InvalidCameras(format!(
-            "{n} images were given but the cameras list {}; give one camera per image",
-            cams.images.len()
-        )));
-    }
-    let (w, h) = (lumas[0].width, lumas[0].height);
-    for (p, e) in lumas.iter().zip(&cams.images) {
-        if (p.width, p.height) != (w, h) {
-            return Err(Error::SizeMismatch {
-                name: e.name.clone(),
-                got_w: p.width,
-                got_h: p.height,
-                want_w: w,
-                want_h: h,
-            });
-        }
-        if (e.width, e.height) != (w, h) {
-            return Err(Error::InvalidCameras(format!(
-                "cameras say '{}' is {}×{} but the image is {w}×{h}",
-                e.name, e.width, e.height
-            )));
-        }
-    }
-    if opts.base_image >= n {
-        return Err(Error::BadOption(format!(
-            "base image {} does not exist (there are {n})",
-            opts.base_image
-        )));
-    }
-    if opts.max_iterations == 0 || opts.stride == 0 {
-        return Err(Error::BadOption(
-            "iterations and stride must be at least 1".into(),
-        ));
-    }
     let k0 = cams.intrinsics;
     let q = cams.rotations();
     let names = cams.names();
-    let pairs = match &cams.adjacency {
-        Some(p) => validate_pairs(p, n)?,
-        None => from_view_overlap(&q, &k0, w, h, 0.1),
-    };
-    check_connected(&pairs, &names)?;
     let levels = opts
         .levels
         .unwrap_or_else(|| auto_levels(w, h, opts.min_level_side))
