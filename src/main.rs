@@ -451,16 +451,39 @@ fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result
     }
     cams.extra
         .insert("wall_s".into(), Value::from(t.elapsed().as_secs_f64()));
-    let weak: Vec<&str> = cams
-        .images
-        .iter()
-        .filter(|e| e.extra.get("weakly_constrained") == Some(&Value::Bool(true)))
-        .map(|e| e.name.as_str())
+    let flagged = |key: &str| -> Vec<&str> {
+        cams.images
+            .iter()
+            .filter(|e| e.extra.get(key) == Some(&Value::Bool(true)))
+            .map(|e| e.name.as_str())
+            .collect()
+    };
+    let unreachable = flagged("unreachable");
+    let weak: Vec<&str> = flagged("weakly_constrained")
+        .into_iter()
+        .filter(|n| !unreachable.contains(n))
         .collect();
     if !weak.is_empty() {
         eprintln!(
             "note: weakly constrained (little texture in the overlaps): {}",
             weak.join(", ")
+        );
+    }
+    if let Some(failed) = cams
+        .extra
+        .get("failed_pairs")
+        .and_then(Value::as_array)
+        .filter(|f| !f.is_empty())
+    {
+        eprintln!(
+            "note: {} pairs could not be registered and were left out",
+            failed.len()
+        );
+    }
+    if !unreachable.is_empty() {
+        eprintln!(
+            "note: no registered pair reaches {}; they keep their initial rotation",
+            unreachable.join(", ")
         );
     }
     eprintln!(
