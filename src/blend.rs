@@ -22,7 +22,7 @@ use glam::{Mat3, Vec3};
 use crate::error::{Error, Result};
 use crate::formats::CameraSet;
 use crate::image::RgbaImage;
-use crate::render::{output_size, Projection, RenderOptions};
+use crate::render::{covered_tan_lat, output_size, Projection, RenderOptions};
 use crate::rotation::quat_to_mat;
 
 /// How overlapping photos are combined.
@@ -67,29 +67,6 @@ struct View<'a> {
     f: f32,
     cx: f32,
     cy: f32,
-}
-
-/// Highest |tan(latitude)| of any photo corner, capped at 75° (as [`crate::render`] computes it for
-/// the cylindrical height).
-fn covered_tan_lat(cams: &CameraSet) -> f64 {
-    let k = cams.intrinsics;
-    let mut t: f64 = 0.1;
-    for e in &cams.images {
-        let rt = quat_to_mat(e.q).transpose();
-        let (w, h) = (e.width as f64, e.height as f64);
-        for (u, v) in [
-            (0.0, 0.0),
-            (w, 0.0),
-            (0.0, h),
-            (w, h),
-            (w / 2.0, 0.0),
-            (w / 2.0, h),
-        ] {
-            let d = rt * k.unproject(u, v);
-            t = t.max(d.y.abs() / d.x.hypot(d.z).max(1e-9));
-        }
-    }
-    t.min(75f64.to_radians().tan())
 }
 
 impl<'a> Warper<'a> {
@@ -186,7 +163,7 @@ impl<'a> Warper<'a> {
     }
 
     /// Feather-blended RGBA of one output row into `line` (`4·W` bytes), as [`crate::render`].
-    fn feather_row(&self, y: usize, line: &mut [u8]) {
+    pub(crate) fn feather_row(&self, y: usize, line: &mut [u8]) {
         let lat = self.row_lat(y);
         for x in 0..self.width {
             let d = self.dir(x, lat);

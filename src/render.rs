@@ -6,8 +6,6 @@
 //! looks along `lon = ((x+½)/W − ½)·2π` (to the right positive), `lat = (½ − (y+½)/H)·π` (up positive).
 //! Cylindrical: same longitudes, rows linear in `tan(lat)` over the covered latitude range.
 
-use glam::{Mat3, Vec3};
-
 use crate::error::{Error, Result};
 use crate::formats::CameraSet;
 use crate::image::RgbaImage;
@@ -50,17 +48,8 @@ impl Default for RenderOptions {
     }
 }
 
-struct View<'a> {
-    img: &'a RgbaImage,
-    r: Mat3,
-    axis: Vec3,
-    f: f32,
-    cx: f32,
-    cy: f32,
-}
-
 /// Highest |tan(latitude)| of any photo corner, capped at 75° (for the cylindrical height).
-fn covered_tan_lat(cams: &CameraSet) -> f64 {
+pub(crate) fn covered_tan_lat(cams: &CameraSet) -> f64 {
     let k = cams.intrinsics;
     let mut t: f64 = 0.1;
     for e in &cams.images {
@@ -138,84 +127,9 @@ pub fn render_into(
             "{w}×{h} is too large to render in one piece"
         )));
     }
-    cams.intrinsics.validate()?;
-    let k = cams.intrinsics;
-    let views: Vec<View> = images
-        .iter()
-        .zip(&cams.images)
-        .map(|(img, e)| {
-            let r = quat_to_mat(e.q).as_mat3();
-            // Scale the intrinsics when the image is a resized copy of the aligned one.
-            let s = img.width as f64 / e.width as f64;
-            View {
-                img,
-                r,
-                axis: r.transpose() * Vec3::Z,
-                f: (k.f * s) as f32,
-                cx: ((k.cx + 0.5) * s - 0.5) as f32,
-                cy: ((k.cy + 0.5) * img.height as f64 / e.height as f64 - 0.5) as f32,
-            }
-        })
-        .collect();
-    // A photo can only cover directions within its half-diagonal field of view of its axis.
-    let cos_limit: Vec<f32> = views
-        .iter()
-        .map(|v| {
-            let half = ((v.img.width as f32 / 2.0).hypot(v.img.height as f32 / 2.0) / v.f).atan();
-            (half + 0.01).min(std::f32::consts::FRAC_PI_2).cos()
-        })
-        .collect();
-    let tan_max = covered_tan_lat(cams) as f32;
-    let proj = opts.projection;
-    let row = |y: usize, line: &mut [u8]| {
-        let lat = match proj {
-            Projection::Equirectangular => {
-                (0.5 - (y as f32 + 0.5) / h as f32) * std::f32::consts::PI
-            }
-            Projection::Cylindrical => (tan_max * (1.0 - 2.0 * (y as f32 + 0.5) / h as f32)).atan(),
-        };
-        let (sl, cl) = lat.sin_cos();
-        for x in 0..w {
-            let lon = ((x as f32 + 0.5) / w as f32 - 0.5) * std::f32::consts::TAU;
-            let (so, co) = lon.sin_cos();
-            let d = Vec3::new(cl * so, -sl, cl * co);
-            let mut acc = [0.0f32; 3];
-            let mut wsum = 0.0f32;
-            for (v, &cl) in views.iter().zip(&cos_limit) {
-                if d.dot(v.axis) < cl {
-                    continue;
-                }
-                let r = v.r * d;
-                if r.z <= 1e-6 {
-                    continue;
-                }
-                let u = v.f * r.x / r.z + v.cx;
-                let vv = v.f * r.y / r.z + v.cy;
-                let (iw, ih) = ((v.img.width - 1) as f32, (v.img.height - 1) as f32);
-                if !(u >= 0.0 && vv >= 0.0 && u <= iw && vv <= ih) {
-                    continue;
-                }
-                // Feather: weight falls linearly to 0 at every border.
-                let wgt =
-                    (1.0 - (2.0 * u / iw - 1.0).abs()) * (1.0 - (2.0 * vv / ih - 1.0).abs()) + 1e-6;
-                if let Some(c) = v.img.bilinear(u, vv) {
-                    for i in 0..3 {
-                        acc[i] += wgt * c[i];
-                    }
-                    wsum += wgt;
-                }
-            }
-            let px = &mut line[x * 4..x * 4 + 4];
-            if wsum > 0.0 {
-                for i in 0..3 {
-                    px[i] = (acc[i] / wsum + 0.5).clamp(0.0, 255.0) as u8;
-                }
-                px[3] = 255;
-            } else {
-                px.copy_from_slice(&[0, 0, 0, 0]);
-            }
-        }
-    };
+    // The per-pixel projection and feather weights live in one place, shared with the blends.
+    let warper = crate::blend::Warper::new(images, cams, opts)?;
+    let row = |y: usize, line: &mut [u8]| warper.feather_row(y, line);
     #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
     {
         use rayon::prelude::*;
