@@ -11,7 +11,7 @@ use crate::correlation::{accumulate_pair, PairSystem, TermOptions};
 use crate::error::{Error, Result};
 use crate::formats::CameraSet;
 use crate::image::Plane;
-use crate::pyramid::{auto_levels, BandPass, Pyramid};
+use crate::pyramid::{auto_levels, build_all, BandPass, Pyramid};
 use crate::rotation::{retract, Quat};
 use crate::solver::{Layout, NormalEquations};
 
@@ -291,14 +291,7 @@ impl Aligner {
                 opts.finest_level
             )));
         }
-        let build = |p: &Plane| Pyramid::build(p, levels, opts.band_pass);
-        #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
-        let pyramids: Vec<Pyramid> = {
-            use rayon::prelude::*;
-            lumas.par_iter().map(build).collect()
-        };
-        #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
-        let pyramids: Vec<Pyramid> = lumas.iter().map(build).collect();
+        let pyramids = build_all(&lumas, levels, opts.band_pass);
         // Hold textureless images: their band-passed luminance carries no information.
         let mut tex: Vec<f64> = pyramids.iter().map(|p| p.texture[0]).collect();
         tex.sort_by(f64::total_cmp);

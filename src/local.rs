@@ -575,22 +575,16 @@ pub fn align_local(
             ),
         }
     }
-    let build = |p: &Plane| Pyramid::build(p, levels, opts.band_pass);
+    let pyr = crate::pyramid::build_all(&lumas, levels, opts.band_pass);
+    let register =
+        |(p, g): &([usize; 2], [f64; 8])| register_pair(&pyr[p[0]], &pyr[p[1]], &k0, *g, opts);
     #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
     let results: Vec<PairOutcome> = {
         use rayon::prelude::*;
-        let pyr: Vec<Pyramid> = lumas.par_iter().map(build).collect();
-        todo.par_iter()
-            .map(|(p, g)| register_pair(&pyr[p[0]], &pyr[p[1]], &k0, *g, opts))
-            .collect()
+        todo.par_iter().map(register).collect()
     };
     #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
-    let results: Vec<PairOutcome> = {
-        let pyr: Vec<Pyramid> = lumas.iter().map(build).collect();
-        todo.iter()
-            .map(|(p, g)| register_pair(&pyr[p[0]], &pyr[p[1]], &k0, *g, opts))
-            .collect()
-    };
+    let results: Vec<PairOutcome> = todo.iter().map(register).collect();
     let km = k_matrix(&k0);
     let kmi = km.inverse();
     let mut fits = Vec::with_capacity(todo.len());

@@ -58,6 +58,18 @@ impl Pyramid {
     }
 }
 
+/// Pyramids of every plane (in parallel natively, under the `parallel` feature).
+pub fn build_all(lumas: &[Plane], n_levels: usize, bp: BandPass) -> Vec<Pyramid> {
+    let build = |p: &Plane| Pyramid::build(p, n_levels, bp);
+    #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+    {
+        use rayon::prelude::*;
+        lumas.par_iter().map(build).collect()
+    }
+    #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+    lumas.iter().map(build).collect()
+}
+
 /// Number of levels so that the coarsest level's smaller side is still at least `min_side` pixels.
 pub fn auto_levels(width: usize, height: usize, min_side: usize) -> usize {
     let mut n = 1;
