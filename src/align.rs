@@ -11,7 +11,7 @@ use crate::correlation::{accumulate_pair, PairSystem, TermOptions};
 use crate::error::{Error, Result};
 use crate::formats::CameraSet;
 use crate::image::Plane;
-use crate::pyramid::{auto_levels, build_all, BandPass, Pyramid};
+use crate::pyramid::{build_all, resolve_levels, BandPass, Pyramid};
 use crate::rotation::{retract, Quat};
 use crate::solver::{Layout, NormalEquations};
 
@@ -281,16 +281,7 @@ impl Aligner {
         let k = cams.intrinsics;
         let q = cams.rotations();
         let names = cams.names();
-        let levels = opts
-            .levels
-            .unwrap_or_else(|| auto_levels(w, h, opts.min_level_side))
-            .max(1);
-        if opts.finest_level >= levels {
-            return Err(Error::BadOption(format!(
-                "finest level {} but only {levels} levels",
-                opts.finest_level
-            )));
-        }
+        let levels = resolve_levels(opts.levels, w, h, opts.min_level_side, opts.finest_level)?;
         let pyramids = build_all(&lumas, levels, opts.band_pass);
         // Hold textureless images: their band-passed luminance carries no information.
         let mut tex: Vec<f64> = pyramids.iter().map(|p| p.texture[0]).collect();

@@ -46,7 +46,7 @@ use crate::error::{Error, Result};
 use crate::formats::CameraSet;
 use crate::image::{GradPlane, Plane};
 use crate::loops::bfs_tree;
-use crate::pyramid::{auto_levels, BandPass, Pyramid};
+use crate::pyramid::{resolve_levels, BandPass, Pyramid};
 use crate::rotation::{angle_of, mat_to_quat, quat_to_mat};
 
 /// Settings of the local method. Defaults mirror [`crate::align::AlignOptions`] where they overlap.
@@ -548,16 +548,7 @@ pub fn align_local(
     let k0 = cams.intrinsics;
     let q = cams.rotations();
     let names = cams.names();
-    let levels = opts
-        .levels
-        .unwrap_or_else(|| auto_levels(w, h, opts.min_level_side))
-        .max(1);
-    if opts.finest_level >= levels {
-        return Err(Error::BadOption(format!(
-            "finest level {} but only {levels} levels",
-            opts.finest_level
-        )));
-    }
+    let levels = resolve_levels(opts.levels, w, h, opts.min_level_side, opts.finest_level)?;
     let rots: Vec<DMat3> = q.iter().map(|&q| quat_to_mat(q)).collect();
     let mut failed: Vec<FailedPair> = Vec::new();
     let fail = |failed: &mut Vec<FailedPair>, pair: [usize; 2], reason: String| {

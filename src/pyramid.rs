@@ -70,6 +70,26 @@ pub fn build_all(lumas: &[Plane], n_levels: usize, bp: BandPass) -> Vec<Pyramid>
     lumas.iter().map(build).collect()
 }
 
+/// The number of levels to use: `levels`, or automatic ([`auto_levels`]); errors when
+/// `finest_level` does not exist.
+pub fn resolve_levels(
+    levels: Option<usize>,
+    width: usize,
+    height: usize,
+    min_side: usize,
+    finest_level: usize,
+) -> crate::Result<usize> {
+    let levels = levels
+        .unwrap_or_else(|| auto_levels(width, height, min_side))
+        .max(1);
+    if finest_level >= levels {
+        return Err(crate::Error::BadOption(format!(
+            "finest level {finest_level} but only {levels} levels"
+        )));
+    }
+    Ok(levels)
+}
+
 /// Number of levels so that the coarsest level's smaller side is still at least `min_side` pixels.
 pub fn auto_levels(width: usize, height: usize, min_side: usize) -> usize {
     let mut n = 1;
