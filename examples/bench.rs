@@ -125,6 +125,7 @@ fn make_set(s: &SetSpec) -> (Vec<RgbaImage>, CameraSet, CameraSet) {
         init_f_pct: 5.0,
         supersample: s.supersample,
         seed: 1,
+        ..Default::default()
     };
     let set = synth_set(&ProceduralScene { seed: 1 }, &grid, &o).expect("synth");
     (set.images, set.init, set.truth)
@@ -352,6 +353,7 @@ fn synthetic_system(n: usize) -> (Layout, Vec<[usize; 2]>, Vec<PairSystem>) {
             h_rot_int: [DVec3::new(rnd(), rnd(), rnd()) * 10.0; 3],
             h_int: [[1e3, 0.0, 0.0], [0.0, 1e3, 0.0], [0.0, 0.0, 1e3]],
             g_int: [rnd(), rnd(), rnd()],
+            ..Default::default()
         }
     };
     let systems = pairs

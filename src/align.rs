@@ -7,10 +7,14 @@ use serde_json::Value;
 
 use crate::adjacency::{check_connected, from_view_overlap, overlap_fraction, validate_pairs};
 use crate::camera::Intrinsics;
-use crate::correlation::{accumulate_pair, PairSystem, TermOptions};
+use crate::correlation::{accumulate_pair, residuals_direction, PairSystem, TermOptions};
 use crate::error::{Error, Result};
+use crate::filter::band_pass;
 use crate::formats::CameraSet;
 use crate::image::Plane;
+use crate::photometric::{
+    compensate_plane, estimate, PhotometricModel, PhotometricOptions, WorkingImage,
+};
 use crate::pyramid::{build_all, resolve_levels, BandPass, Pyramid};
 use crate::rotation::{retract, Quat};
 use crate::solver::{Layout, NormalEquations};
@@ -72,6 +76,16 @@ pub struct AlignOptions {
     /// Off by default: on a 360° ring it widens the focal basin from ~5 % to 20 %, but on sets
     /// with sky-only views the coarse objective can prefer a wrong focal length.
     pub focal_sweep: f64,
+    /// Estimate per-image gains (and `vignetting`) from the overlaps and compare compensated
+    /// luminance ([`crate::photometric`]): once from the initial cameras, again before the two
+    /// finest levels.
+    pub photometric: bool,
+    /// Also estimate the shared radial vignetting.
+    pub vignetting: bool,
+    /// Huber threshold as a multiple of the residual's robust σ (1.4826 × median |e|, measured at
+    /// the start of each level), so moving water, clouds and people stop pulling the rotations;
+    /// 0 = plain least squares.
+    pub huber: f64,
 }
 
 impl Default for AlignOptions {
@@ -92,6 +106,9 @@ impl Default for AlignOptions {
             margin: 0,
             step_tolerance_px: 0.01,
             focal_sweep: 0.0,
+            photometric: true,
+            vignetting: true,
+            huber: 1.345,
         }
     }
 }
@@ -259,6 +276,15 @@ pub struct Aligner {
     terms: u64,
     done: bool,
     template: CameraSet,
+    /// Raw luminance (kept to rebuild the pyramids when the photometric model changes).
+    lumas: Vec<Plane>,
+    photo: PhotometricModel,
+    /// Reduced luminance the photometric model is estimated from.
+    working: Vec<WorkingImage>,
+    /// Whether the model has been re-estimated at the refined cameras.
+    photo_refined: bool,
+    /// Huber δ of the current level (∞: least squares).
+    huber_delta: f32,
 }
 
 impl Aligner {
@@ -282,20 +308,31 @@ impl Aligner {
         let q = cams.rotations();
         let names = cams.names();
         let levels = resolve_levels(opts.levels, w, h, opts.min_level_side, opts.finest_level)?;
-        let pyramids = build_all(&lumas, levels, opts.band_pass);
+        let mut template = cams.clone();
+        template.adjacency = Some(pairs.clone());
+        // Reduced luminance: for the photometric model, and to find flat images (the
+        // compensation would give a flat photo a faint radial texture).
+        let working: Vec<WorkingImage> = lumas
+            .iter()
+            .map(|p| WorkingImage::new(vec![p.clone()], crate::photometric::PHOTO_MAX_SIDE))
+            .collect();
+        let photo = if opts.photometric {
+            estimate(&working, &template, &pairs, &photo_options(&opts))?
+        } else {
+            PhotometricModel::identity(n)
+        };
+        let pyramids = build_all(&compensated(&lumas, &photo), levels, opts.band_pass);
         // Hold textureless images: their band-passed luminance carries no information.
-        let mut tex: Vec<f64> = pyramids.iter().map(|p| p.texture[0]).collect();
+        let texture: Vec<f64> = working
+            .iter()
+            .map(|w| band_pass(&w.channels[0], 1.0, 4.0).mean_std().1)
+            .collect();
+        let mut tex = texture.clone();
         tex.sort_by(f64::total_cmp);
         let median = tex[n / 2];
         let free: Vec<bool> = (0..n)
-            .map(|i| {
-                i != opts.base_image
-                    && pyramids[i].texture[0] > 1e-3 * median
-                    && pyramids[i].texture[0] > 1e-7
-            })
+            .map(|i| i != opts.base_image && texture[i] > 1e-3 * median && texture[i] > 1e-7)
             .collect();
-        let mut template = cams.clone();
-        template.adjacency = Some(pairs.clone());
         Ok(Self {
             names,
             pyramids,
@@ -315,7 +352,59 @@ impl Aligner {
             terms: 0,
             done: false,
             template,
+            lumas,
+            photo,
+            working,
+            photo_refined: false,
+            huber_delta: f32::INFINITY,
         })
+    }
+
+    /// The photometric model in use.
+    pub fn photometric(&self) -> &PhotometricModel {
+        &self.photo
+    }
+
+    /// Re-estimates the photometric model at the current cameras and rebuilds the pyramids when it
+    /// changed noticeably (> 0.2 % in a gain or in the vignetting at the corners).
+    fn refine_photometric(&mut self) -> Result<()> {
+        self.photo_refined = true;
+        if !self.opts.photometric {
+            return Ok(());
+        }
+        let mut cams = self.template.clone();
+        cams.intrinsics = self.k;
+        for (e, q) in cams.images.iter_mut().zip(&self.q) {
+            e.q = *q;
+        }
+        let m = estimate(
+            &self.working,
+            &cams,
+            &self.pairs,
+            &photo_options(&self.opts),
+        )?;
+        let dg = m
+            .gains
+            .iter()
+            .zip(&self.photo.gains)
+            .map(|(a, b)| (a[1] / b[1]).ln().abs())
+            .fold(0.0, f64::max);
+        let dv = (crate::photometric::vignetting_factor(&m.vignetting, 1.0)
+            / crate::photometric::vignetting_factor(&self.photo.vignetting, 1.0))
+        .ln()
+        .abs();
+        self.photo = m;
+        if dg > 2e-3 || dv > 2e-3 {
+            // Free the old pyramids first: two sets at once would double the peak memory.
+            self.pyramids = Vec::new();
+            self.pyramids = build_all(
+                &compensated(&self.lumas, &self.photo),
+                self.levels,
+                self.opts.band_pass,
+            );
+            self.eval = None;
+        }
+        Ok(())
     }
 
     /// Current pyramid level.
@@ -353,6 +442,7 @@ impl Aligner {
             stride: if level == 0 { self.opts.stride } else { 1 },
             intrinsics: self.opts.intrinsics != IntrinsicsMode::Fixed,
             margin: self.opts.margin,
+            huber_delta: self.huber_delta,
         }
     }
 
@@ -481,6 +571,9 @@ impl Aligner {
                 self.sweep_focal()?;
             }
         }
+        if !self.photo_refined && self.level() <= self.opts.finest_level + 1 && self.stage > 0 {
+            self.refine_photometric()?;
+        }
         self.ensure_evaluation()?;
         let (accepted, rel, step_deg) = self.iterate()?;
         if !self.q.iter().all(|q| q.iter().all(|v| v.is_finite())) {
@@ -516,8 +609,47 @@ impl Aligner {
         Ok(p)
     }
 
+    /// The Huber δ for the current level: `huber` × the robust σ of the residuals at the current
+    /// cameras (a strided sample of every pair, both directions).
+    fn robust_delta(&self) -> f32 {
+        if self.opts.huber.is_nan() || self.opts.huber <= 0.0 {
+            return f32::INFINITY;
+        }
+        let level = self.level();
+        let pyr = &self.pyramids;
+        let w = pyr[0].levels[level].width;
+        let stride = (w / 80).max(1);
+        let mut abs: Vec<f32> = Vec::new();
+        for &[a, b] in &self.pairs {
+            for (i, j) in [(a, b), (b, a)] {
+                let r = residuals_direction(
+                    &pyr[i].levels[level],
+                    &pyr[j].levels[level],
+                    self.q[i],
+                    self.q[j],
+                    &self.k,
+                    level,
+                    stride,
+                );
+                abs.extend(r.into_iter().flatten().map(f32::abs));
+            }
+        }
+        if abs.len() < 100 {
+            return f32::INFINITY;
+        }
+        let mid = abs.len() / 2;
+        let (_, med, _) = abs.select_nth_unstable_by(mid, f32::total_cmp);
+        let sigma = 1.4826 * *med as f64;
+        if sigma > 0.0 {
+            (self.opts.huber * sigma) as f32
+        } else {
+            f32::INFINITY
+        }
+    }
+
     fn ensure_evaluation(&mut self) -> Result<()> {
         if self.eval.is_none() {
+            self.huber_delta = self.robust_delta();
             let (q, k) = (self.q.clone(), self.k);
             let e = self.evaluate(&q, &k);
             if e.count == 0 {
@@ -669,6 +801,13 @@ impl Aligner {
                     .insert("weakly_constrained".into(), Value::Bool(true));
             }
         }
+        if self.opts.photometric {
+            self.photo.store(&mut out);
+            out.extra.insert(
+                "photometric_downweighted".into(),
+                Value::from(self.photo.downweighted),
+            );
+        }
         out.extra.insert("method".into(), Value::from("global"));
         out.extra
             .insert("iterations".into(), Value::from(self.total_iters));
@@ -678,9 +817,41 @@ impl Aligner {
         if let Some(e) = &self.eval {
             out.extra
                 .insert("objective".into(), Value::from(e.objective()));
+            let heavy: u64 = e
+                .pairs
+                .iter()
+                .map(|p| p.ab.downweighted + p.ba.downweighted)
+                .sum();
+            out.extra.insert(
+                "robust_downweighted".into(),
+                Value::from(heavy as f64 / e.count.max(1) as f64),
+            );
         }
         out
     }
+}
+
+fn photo_options(o: &AlignOptions) -> PhotometricOptions {
+    PhotometricOptions {
+        vignetting: o.vignetting,
+        base_image: o.base_image,
+        ..Default::default()
+    }
+}
+
+/// Luminance divided by each image's gain and the vignetting (a copy; the identity model skips it).
+fn compensated(lumas: &[Plane], m: &PhotometricModel) -> Vec<Plane> {
+    lumas
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut p = p.clone();
+            if !m.is_identity() {
+                compensate_plane(&mut p, m.luma_gain(i), &m.vignetting);
+            }
+            p
+        })
+        .collect()
 }
 
 /// Smallest eigenvalue of a symmetric 3×3 matrix (closed form).

@@ -67,6 +67,11 @@ struct View<'a> {
     f: f32,
     cx: f32,
     cy: f32,
+    /// Exposure compensation ([`crate::photometric`]): 1 / gain per channel, the vignetting β and
+    /// `1 / half-diagonal²` of the image as given.
+    gain_inv: [f32; 3],
+    vignetting: Option<[f64; 3]>,
+    inv_half_diag2: f32,
 }
 
 impl<'a> Warper<'a> {
@@ -84,6 +89,8 @@ impl<'a> Warper<'a> {
         }
         cams.intrinsics.validate()?;
         let k = cams.intrinsics;
+        let vignetting = cams.vignetting().filter(|b| b.iter().any(|&v| v != 0.0));
+        let (w0, h0) = (cams.images[0].width, cams.images[0].height);
         let mut views = Vec::with_capacity(images.len());
         for (img, e) in images.iter().zip(&cams.images) {
             if img.width < 2 || img.height < 2 || img.data.len() != img.width * img.height * 4 {
@@ -93,6 +100,7 @@ impl<'a> Warper<'a> {
                 });
             }
             let r = quat_to_mat(e.q).as_mat3();
+            let k = k.for_image(w0, h0, e.width, e.height);
             let s = img.width as f64 / e.width as f64;
             let f = (k.f * s) as f32;
             let half = ((img.width as f32 / 2.0).hypot(img.height as f32 / 2.0) / f).atan();
@@ -104,6 +112,9 @@ impl<'a> Warper<'a> {
                 f,
                 cx: ((k.cx + 0.5) * s - 0.5) as f32,
                 cy: ((k.cy + 0.5) * img.height as f64 / e.height as f64 - 0.5) as f32,
+                gain_inv: e.gain().unwrap_or([1.0; 3]).map(|g| (1.0 / g) as f32),
+                vignetting,
+                inv_half_diag2: crate::photometric::inv_half_diag2(img.width, img.height) as f32,
             });
         }
         let (width, height) = output_size(cams, opts);
@@ -159,7 +170,14 @@ impl<'a> Warper<'a> {
         }
         let wgt = (1.0 - (2.0 * u / iw - 1.0).abs()) * (1.0 - (2.0 * vv / ih - 1.0).abs()) + 1e-6;
         let c = v.img.bilinear(u, vv)?;
-        Some(([c[0], c[1], c[2]], wgt))
+        let mut s = v.gain_inv;
+        if let Some(b) = &v.vignetting {
+            let (du, dv) = (u - 0.5 * iw, vv - 0.5 * ih);
+            let rho2 = ((du * du + dv * dv) * v.inv_half_diag2) as f64;
+            let inv = (1.0 / crate::photometric::vignetting_factor(b, rho2)) as f32;
+            s = s.map(|g| g * inv);
+        }
+        Some(([c[0] * s[0], c[1] * s[1], c[2] * s[2]], wgt))
     }
 
     /// Feather-blended RGBA of one output row into `line` (`4·W` bytes), as [`crate::render`].

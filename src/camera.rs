@@ -41,6 +41,27 @@ impl Intrinsics {
         }
     }
 
+    /// The same camera for the image resampled by `s` (pixel centres map by `u' = s (u + ½) − ½`).
+    #[inline]
+    pub fn scaled(&self, s: f64) -> Self {
+        let mut k = *self;
+        k.f = self.f * s;
+        k.cx = (self.cx + 0.5) * s - 0.5;
+        k.cy = (self.cy + 0.5) * s - 0.5;
+        k
+    }
+
+    /// The intrinsics of an image of `w × h` pixels when `self` is for `ref_w × ref_h`: same focal
+    /// length, principal point at the same offset from the image's own centre (portrait and
+    /// landscape shots, or differently cropped frames, of one camera).
+    #[inline]
+    pub fn for_image(&self, ref_w: usize, ref_h: usize, w: usize, h: usize) -> Self {
+        let mut k = *self;
+        k.cx += (w as f64 - ref_w as f64) / 2.0;
+        k.cy += (h as f64 - ref_h as f64) / 2.0;
+        k
+    }
+
     /// Horizontal field of view in degrees for an image of `width` pixels.
     pub fn hfov_deg(&self, width: usize) -> f64 {
         (2.0 * (width as f64 / (2.0 * self.f)).atan()).to_degrees()

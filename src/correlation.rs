@@ -28,6 +28,10 @@ pub struct TermOptions {
     /// Pixels this close to a border (in level pixels) are skipped on both sides: the band-pass
     /// filter's replicated border makes them disagree between overlapping images.
     pub margin: usize,
+    /// Huber threshold δ on |e| (band-passed luminance units): terms beyond it count
+    /// `2δ|e| − δ²` instead of `e²` and get weight `δ/|e|` in the gradient and Hessian (one IRLS
+    /// step per evaluation). `f32::INFINITY` = plain least squares.
+    pub huber_delta: f32,
 }
 
 impl Default for TermOptions {
@@ -36,6 +40,7 @@ impl Default for TermOptions {
             stride: 1,
             intrinsics: true,
             margin: 0,
+            huber_delta: f32::INFINITY,
         }
     }
 }
@@ -44,10 +49,12 @@ impl Default for TermOptions {
 /// (derivatives with respect to the full-resolution values).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DirectionSums {
-    /// Σ e².
+    /// Σ e² (Σ of the Huber cost `ρ(e)`, scaled so ρ = e² below δ, when robust).
     pub sse: f64,
     /// Number of terms.
     pub count: u64,
+    /// Terms beyond the Huber threshold (down-weighted).
+    pub downweighted: u64,
     /// Σ j jᵀ with j = ∂e/∂θ_target (symmetric 3×3).
     pub h_rot: DMat3,
     /// Σ e j.
@@ -64,6 +71,7 @@ impl DirectionSums {
     fn add(&mut self, o: &DirectionSums) {
         self.sse += o.sse;
         self.count += o.count;
+        self.downweighted += o.downweighted;
         self.h_rot += o.h_rot;
         self.g_rot += o.g_rot;
         for c in 0..3 {
@@ -173,6 +181,8 @@ struct Warp {
     lo: f32,
     hi_x: f32,
     hi_y: f32,
+    /// Huber δ (used only by the robust variant).
+    huber: f32,
 }
 
 /// The source pixels `u = u_min + i·stride`, `i < count`, of the row whose rays are
@@ -250,7 +260,7 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
 /// Returns the number of valid terms.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn accumulate_group<const INT: bool>(
+fn accumulate_group<const INT: bool, const ROB: bool>(
     w: &Warp,
     base: Vec3,
     row: &[[f32; 4]],
@@ -259,6 +269,7 @@ fn accumulate_group<const INT: bool>(
     us: [usize; 4],
     live: BVec4A,
     acc: &mut Lanes,
+    heavy: &mut u32,
 ) -> u32 {
     let rx = (uf - Vec4::splat(w.cx)) * w.inv_f;
     let r_x = Vec4::splat(base.x) + rx * w.m1.x;
@@ -299,16 +310,28 @@ fn accumulate_group<const INT: bool>(
     let j0 = gy + yn * s;
     let j1 = -(gx + xn * s);
     let j2 = gx * yn - gy * xn;
-    a[0] += e * e;
-    a[1] += e * j0;
-    a[2] += e * j1;
-    a[3] += e * j2;
-    a[4] += j0 * j0;
-    a[5] += j0 * j1;
-    a[6] += j0 * j2;
-    a[7] += j1 * j1;
-    a[8] += j1 * j2;
-    a[9] += j2 * j2;
+    // IRLS weight w (1 below δ) applied once to e (we = w e) and to one factor of each product.
+    let (we, wj0, wj1, wj2, wt) = if ROB {
+        let d = Vec4::splat(w.huber);
+        let ae = e.abs();
+        let small = ae.cmple(d);
+        *heavy += (!small & ok).bitmask().count_ones();
+        let wt = Vec4::select(small, Vec4::ONE, d / ae);
+        a[0] += Vec4::select(small, e * e, (ae + ae - d) * d);
+        (wt * e, wt * j0, wt * j1, wt * j2, wt)
+    } else {
+        a[0] += e * e;
+        (e, j0, j1, j2, Vec4::ONE)
+    };
+    a[1] += we * j0;
+    a[2] += we * j1;
+    a[3] += we * j2;
+    a[4] += wj0 * j0;
+    a[5] += wj0 * j1;
+    a[6] += wj0 * j2;
+    a[7] += wj1 * j1;
+    a[8] += wj1 * j2;
+    a[9] += wj2 * j2;
     if INT {
         // k̃ = −∂e/∂(f, cx, cy) / s, from camera::warp_intrinsics_jacobian with
         // t_c = g_x m_c.x + g_y m_c.y − s m_c.z: k̃ = (s + t₃/r_z, g_x − t₁/r_z, g_y − t₂/r_z).
@@ -317,38 +340,42 @@ fn accumulate_group<const INT: bool>(
         let k0 = s + iz * t(w.m3);
         let k1 = gx - iz * t(w.m1);
         let k2 = gy - iz * t(w.m2);
-        a[10] += e * k0;
-        a[11] += e * k1;
-        a[12] += e * k2;
-        a[13] += j0 * k0;
-        a[14] += j0 * k1;
-        a[15] += j0 * k2;
-        a[16] += j1 * k0;
-        a[17] += j1 * k1;
-        a[18] += j1 * k2;
-        a[19] += j2 * k0;
-        a[20] += j2 * k1;
-        a[21] += j2 * k2;
-        a[22] += k0 * k0;
-        a[23] += k0 * k1;
-        a[24] += k0 * k2;
-        a[25] += k1 * k1;
-        a[26] += k1 * k2;
-        a[27] += k2 * k2;
+        a[10] += we * k0;
+        a[11] += we * k1;
+        a[12] += we * k2;
+        a[13] += wj0 * k0;
+        a[14] += wj0 * k1;
+        a[15] += wj0 * k2;
+        a[16] += wj1 * k0;
+        a[17] += wj1 * k1;
+        a[18] += wj1 * k2;
+        a[19] += wj2 * k0;
+        a[20] += wj2 * k1;
+        a[21] += wj2 * k2;
+        let wk0 = if ROB { wt * k0 } else { k0 };
+        let wk1 = if ROB { wt * k1 } else { k1 };
+        a[22] += wk0 * k0;
+        a[23] += wk0 * k1;
+        a[24] += wk0 * k2;
+        a[25] += wk1 * k1;
+        a[26] += wk1 * k2;
+        a[27] += wt * k2 * k2;
     }
     bits.count_ones()
 }
 
-/// All rows of one direction: the f64 totals of the [`Lanes`] slots and the number of terms.
-fn accumulate_rows<const INT: bool>(
+/// All rows of one direction: the f64 totals of the [`Lanes`] slots, the number of terms and of
+/// down-weighted terms.
+fn accumulate_rows<const INT: bool, const ROB: bool>(
     src: &GradPlane,
     dst: &GradPlane,
     w: &Warp,
     mg: usize,
     stride: usize,
-) -> ([f64; NSUM], u64) {
+) -> ([f64; NSUM], u64, u64) {
     let mut tot = [0.0f64; NSUM];
     let mut count = 0u64;
+    let mut heavy = 0u32;
     let (sw, sh) = (src.width, src.height);
     let n_u = (sw - 2 * mg).div_ceil(stride);
     for v in (mg..sh - mg).step_by(stride) {
@@ -374,7 +401,7 @@ fn accumulate_rows<const INT: bool>(
             // Lanes past the interval repeat its last pixel (in bounds) and are masked off.
             let u = |l: usize| mg + (i + l).min(i1 - 1) * stride;
             let live = BVec4A::new(true, i + 1 < i1, i + 2 < i1, i + 3 < i1);
-            row_terms += accumulate_group::<INT>(
+            row_terms += accumulate_group::<INT, ROB>(
                 w,
                 base,
                 row,
@@ -383,6 +410,7 @@ fn accumulate_rows<const INT: bool>(
                 [u(0), u(1), u(2), u(3)],
                 live,
                 &mut lanes,
+                &mut heavy,
             );
             uf += du;
         }
@@ -395,7 +423,7 @@ fn accumulate_rows<const INT: bool>(
             }
         }
     }
-    (tot, count)
+    (tot, count, heavy as u64)
 }
 
 /// Accumulates one direction: source plane `src` (image a), target `dst` (image b), rotations `qa`,
@@ -435,11 +463,14 @@ pub fn accumulate_direction(
         lo: mg as f32,
         hi_x: (dst.width - 1 - mg) as f32,
         hi_y: (dst.height - 1 - mg) as f32,
+        huber: opts.huber_delta,
     };
-    let (t, count) = if opts.intrinsics {
-        accumulate_rows::<true>(src, dst, &warp, mg, stride)
-    } else {
-        accumulate_rows::<false>(src, dst, &warp, mg, stride)
+    let robust = opts.huber_delta.is_finite();
+    let (t, count, downweighted) = match (opts.intrinsics, robust) {
+        (true, false) => accumulate_rows::<true, false>(src, dst, &warp, mg, stride),
+        (false, false) => accumulate_rows::<false, false>(src, dst, &warp, mg, stride),
+        (true, true) => accumulate_rows::<true, true>(src, dst, &warp, mg, stride),
+        (false, true) => accumulate_rows::<false, true>(src, dst, &warp, mg, stride),
     };
     // Undo the factoring: j = 2f j̃ (camera-b frame), k = −s k̃.
     let jf = 2.0 * kl.f;
@@ -463,6 +494,7 @@ pub fn accumulate_direction(
     DirectionSums {
         sse: t[0],
         count,
+        downweighted,
         h_rot: rt * h_rot * rb,
         g_rot: rt * g_rot,
         h_rot_int: [0, 1, 2]
@@ -523,18 +555,26 @@ pub fn accumulate_direction_reference(
             let s = gx * xn + gy * yn;
             let j = Vec3::new(gy + yn * s, -gx - xn * s, gx * yn - gy * xn) * (2.0 * f);
             let (jd, ed) = (j.as_dvec3(), e as f64);
-            local.sse += ed * ed;
+            // Huber: ρ = e² below δ, 2δ|e| − δ² above, IRLS weight δ/|e|.
+            let delta = opts.huber_delta as f64;
+            let (rho, wt) = if ed.abs() <= delta {
+                (ed * ed, 1.0)
+            } else {
+                local.downweighted += 1;
+                ((2.0 * ed.abs() - delta) * delta, delta / ed.abs())
+            };
+            local.sse += rho;
             local.count += 1;
-            local.g_rot += jd * ed;
-            local.h_rot += outer(jd, jd);
+            local.g_rot += jd * (wt * ed);
+            local.h_rot += outer(jd, jd) * wt;
             if opts.intrinsics {
                 let dp = warp_intrinsics_jacobian(m.x_axis, m.y_axis, m.z_axis, r.as_dvec3());
                 let kv = dp.map(|d| -(gx as f64 * d[0] + gy as f64 * d[1]) * scale);
                 for c in 0..3 {
-                    local.h_rot_int[c] += jd * kv[c];
-                    local.g_int[c] += ed * kv[c];
+                    local.h_rot_int[c] += jd * (wt * kv[c]);
+                    local.g_int[c] += wt * ed * kv[c];
                     for d in 0..3 {
-                        local.h_int[c][d] += kv[c] * kv[d];
+                        local.h_int[c][d] += wt * kv[c] * kv[d];
                     }
                 }
             }
@@ -763,6 +803,41 @@ mod tests {
     }
 
     #[test]
+    fn huber_gradient_matches_finite_differences() {
+        use crate::rotation::retract;
+        let (pa, pb, qa, qb, k) = setup();
+        let plain = one_way(&pa, &pb, qa, qb, &k, 0);
+        // The Huber cost Σρ has gradient 2 Σ w e ∂e/∂θ (dρ/de = 2 w e), for a fixed δ.
+        let opts = TermOptions {
+            huber_delta: (0.5 * plain.sse() / plain.count() as f64).sqrt() as f32,
+            ..Default::default()
+        };
+        let robust = |a: Quat, b: Quat, k: &Intrinsics| PairSystem {
+            ab: accumulate_direction(&pa, &pb, a, b, k, 0, &opts),
+            ba: DirectionSums::default(),
+        };
+        let sys = robust(qa, qb, &k);
+        assert!(sys.ab.downweighted > sys.ab.count / 10);
+        let (_, g_b, _, _, _) = sys.rotation_blocks();
+        for axis in 0..3 {
+            let mut t = DVec3::ZERO;
+            t[axis] = 1e-4;
+            let fd = (robust(qa, retract(qb, t), &k).sse() - robust(qa, retract(qb, -t), &k).sse())
+                / 2e-4;
+            assert!(
+                rel_close(fd, 2.0 * g_b[axis], 0.01),
+                "axis {axis}: {fd} vs {}",
+                2.0 * g_b[axis]
+            );
+        }
+        let h = 2e-2;
+        let kf = |s: f64| Intrinsics { f: k.f + s, ..k };
+        let fd = (robust(qa, qb, &kf(h)).sse() - robust(qa, qb, &kf(-h)).sse()) / (2.0 * h);
+        let an = 2.0 * sys.ab.g_int[0];
+        assert!(rel_close(fd, an, 0.01), "f: {fd} vs {an}");
+    }
+
+    #[test]
     fn intrinsics_gradient_matches_finite_differences() {
         let (pa, pb, qa, qb, k) = setup();
         for level in [0usize, 1] {
@@ -869,13 +944,30 @@ mod tests {
     fn fast_path_equals_the_reference_implementation() {
         let (pa, pb, qa, qb, k) = scene_pair();
         for level in [0usize, 1] {
-            for (stride, margin, intrinsics) in
-                [(1, 0, true), (1, 3, true), (2, 0, false), (3, 2, true)]
-            {
+            // A Huber δ near the residuals' RMS, so both branches of the robust cost occur.
+            let plain = accumulate_direction(
+                &pa[level],
+                &pb[level],
+                qa,
+                qb,
+                &k,
+                level,
+                &TermOptions::default(),
+            );
+            let rms = (plain.sse / plain.count as f64).sqrt() as f32;
+            for (stride, margin, intrinsics, huber_delta) in [
+                (1, 0, true, f32::INFINITY),
+                (1, 3, true, f32::INFINITY),
+                (2, 0, false, f32::INFINITY),
+                (3, 2, true, f32::INFINITY),
+                (1, 0, true, rms),
+                (2, 1, false, rms),
+            ] {
                 let opts = TermOptions {
                     stride,
                     intrinsics,
                     margin,
+                    huber_delta,
                 };
                 for (s, d, q1, q2) in [(&pa, &pb, qa, qb), (&pb, &pa, qb, qa)] {
                     let (s, d) = (&s[level], &d[level]);
@@ -886,6 +978,13 @@ mod tests {
                     let all = (s.width * s.height) as u64 / (stride * stride) as u64;
                     assert!(slow.count > all / 10 && slow.count < all * 9 / 10, "{what}");
                     assert_sums_close(&fast, &slow, &what);
+                    if huber_delta.is_finite() {
+                        let heavy = slow.downweighted as f64 / slow.count as f64;
+                        assert!(heavy > 0.05 && heavy < 0.6, "{what}: {heavy}");
+                        assert!(fast.downweighted.abs_diff(slow.downweighted) <= 2, "{what}");
+                    } else {
+                        assert_eq!((fast.downweighted, slow.downweighted), (0, 0));
+                    }
                     if !intrinsics {
                         assert_eq!(fast.h_int, [[0.0; 3]; 3]);
                         assert_eq!(fast.g_int, [0.0; 3]);

@@ -2,6 +2,10 @@
 //! `{"intrinsics": {"f", "cx", "cy"}, "images": [{"name", "width", "height", "q": [w, x, y, z]}],
 //!   "adjacency": [[i, j], ...]}`. `q` follows [`crate::rotation`] (world → camera). Unknown fields
 //! are kept in `extra` and written back; output adds per-image and run statistics there.
+//! Optional photometric fields ([`crate::photometric`]): per image `"gain": [r, g, b]`, and
+//! `"vignetting": [β₁, β₂, β₃]` at the top level. `cx`, `cy` are for the first image's size; an image
+//! of another size has its principal point at the same offset from its own centre
+//! ([`Intrinsics::for_image`]).
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -19,6 +23,22 @@ pub struct CameraEntry {
     pub q: Quat,
     #[serde(flatten)]
     pub extra: Map<String, Value>,
+}
+
+impl CameraEntry {
+    /// The photometric gain per channel, if estimated (`"gain"`, a number or `[r, g, b]`).
+    pub fn gain(&self) -> Option<[f64; 3]> {
+        match self.extra.get("gain")? {
+            Value::Number(n) => n.as_f64().map(|g| [g; 3]),
+            v => serde_json::from_value::<[f64; 3]>(v.clone()).ok(),
+        }
+        .filter(|g| g.iter().all(|v| v.is_finite() && *v > 0.0))
+    }
+
+    /// Stores the gain per channel.
+    pub fn set_gain(&mut self, g: [f64; 3]) {
+        self.extra.insert("gain".into(), Value::from(g.to_vec()));
+    }
 }
 
 /// The whole camera set.
@@ -77,6 +97,19 @@ impl CameraSet {
         Ok(())
     }
 
+    /// The shared vignetting coefficients, if estimated (`"vignetting"`).
+    pub fn vignetting(&self) -> Option<[f64; 3]> {
+        serde_json::from_value::<[f64; 3]>(self.extra.get("vignetting")?.clone())
+            .ok()
+            .filter(|b| b.iter().all(|v| v.is_finite()))
+    }
+
+    /// Stores the vignetting coefficients.
+    pub fn set_vignetting(&mut self, b: [f64; 3]) {
+        self.extra
+            .insert("vignetting".into(), Value::from(b.to_vec()));
+    }
+
     /// Image names in order.
     pub fn names(&self) -> Vec<String> {
         self.images.iter().map(|e| e.name.clone()).collect()
@@ -104,7 +137,14 @@ mod tests {
         assert_eq!(set.images[0].extra["normalised"], Value::Bool(true));
         assert_eq!(set.images[0].extra["gain"], 1.1);
         assert_eq!(set.extra["wall_s"], 3.5);
-        let again = CameraSet::from_json_str(&set.to_json_string()).unwrap();
+        assert_eq!(set.images[0].gain(), Some([1.1; 3]));
+        assert_eq!(set.images[1].gain(), None);
+        let mut again = CameraSet::from_json_str(&set.to_json_string()).unwrap();
+        again.images[1].set_gain([0.9, 1.0, 1.2]);
+        again.set_vignetting([-0.3, 0.01, 0.0]);
+        let again = CameraSet::from_json_str(&again.to_json_string()).unwrap();
+        assert_eq!(again.images[1].gain(), Some([0.9, 1.0, 1.2]));
+        assert_eq!(again.vignetting(), Some([-0.3, 0.01, 0.0]));
         assert_eq!(again.adjacency, Some(vec![[0, 1]]));
     }
 

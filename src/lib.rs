@@ -28,6 +28,7 @@ pub mod formats;
 pub mod image;
 pub mod local;
 pub mod loops;
+pub mod photometric;
 pub mod pto;
 pub mod pyramid;
 pub mod render;

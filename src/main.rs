@@ -97,6 +97,15 @@ enum Cmd {
         roll_jitter: f64,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Per-image gain exp(σ N(0,1)).
+        #[arg(long, default_value_t = 0.0)]
+        gain_sigma: f64,
+        /// Vignetting 1 − k ρ² (ρ = 1 at the corners).
+        #[arg(long, default_value_t = 0.0)]
+        vignette: f64,
+        /// Gaussian noise σ, 8-bit levels.
+        #[arg(long, default_value_t = 0.0)]
+        noise: f64,
     },
     /// Export a Hugin project (.pto) for cameras.json; Hugin's `nona` renders it.
     Pto {
@@ -169,6 +178,15 @@ struct AlignArgs {
     /// when the field of view is only roughly known; 0 = off).
     #[arg(long, default_value_t = 0.0)]
     focal_sweep: f64,
+    /// Don't estimate per-image gains and vignetting (compare raw luminance).
+    #[arg(long)]
+    no_photometric: bool,
+    /// Estimate gains but no vignetting.
+    #[arg(long)]
+    no_vignetting: bool,
+    /// Huber threshold in robust σ of the residuals (0 = plain least squares).
+    #[arg(long, default_value_t = 1.345)]
+    huber: f64,
     /// The image that defines the world frame.
     #[arg(long, default_value_t = 0)]
     base: usize,
@@ -213,6 +231,10 @@ struct RenderArgs {
     pitch: f64,
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     roll: f64,
+    /// Keep the photos' own exposure and colour (by default gains per channel and the
+    /// vignetting the alignment estimated are compensated).
+    #[arg(long)]
+    no_exposure: bool,
 }
 
 fn main() -> ExitCode {
@@ -278,6 +300,9 @@ fn run(cli: Cli) -> Result<()> {
             init_f_pct,
             roll_jitter,
             seed,
+            gain_sigma,
+            vignette,
+            noise,
         } => {
             let o = SynthOptions {
                 width,
@@ -288,6 +313,9 @@ fn run(cli: Cli) -> Result<()> {
                 init_f_pct,
                 supersample: 2,
                 seed,
+                gain_sigma,
+                vignette,
+                noise,
             };
             let grid = Grid::parse(&grid)?;
             let scene: Box<dyn Scene> = match equirect {
@@ -513,6 +541,9 @@ fn align_global(
         stride: a.stride,
         base_image: a.base,
         focal_sweep: a.focal_sweep,
+        photometric: !a.no_photometric,
+        vignetting: !a.no_vignetting,
+        huber: a.huber,
         ..Default::default()
     };
     let mut al = Aligner::new(lumas, init, opts)?;
@@ -556,6 +587,14 @@ fn align_global(
 
 fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Path) -> Result<()> {
     let mut cams = cams.clone();
+    if r.no_exposure {
+        cams.extra.remove("vignetting");
+        for e in &mut cams.images {
+            e.extra.remove("gain");
+        }
+    } else if cams.vignetting().is_some() {
+        cams = spheremosaic::photometric::estimate_colour(images, &cams)?;
+    }
     if r.level {
         let (levelled, tilt) = cubemap::level_horizon(&cams)?;
         eprintln!("levelled the horizon (tilt {:.2}°)", tilt.to_degrees());

@@ -181,6 +181,12 @@ pub struct SynthOptions {
     /// Samples per pixel side.
     pub supersample: usize,
     pub seed: u64,
+    /// Per-image gain `exp(σ N(0, 1))` on all channels, as `synth.py --gain-sigma`.
+    pub gain_sigma: f64,
+    /// Vignetting `1 − k ρ²` (ρ = 1 at the corners), as `synth.py --vignette`.
+    pub vignette: f64,
+    /// Gaussian noise σ in 8-bit levels, as `synth.py --noise`.
+    pub noise: f64,
 }
 
 impl Default for SynthOptions {
@@ -194,6 +200,9 @@ impl Default for SynthOptions {
             init_f_pct: 5.0,
             supersample: 2,
             seed: 0,
+            gain_sigma: 0.0,
+            vignette: 0.0,
+            noise: 0.0,
         }
     }
 }
@@ -240,6 +249,26 @@ impl Rng {
     }
 }
 
+/// Multiplies by `gain · (1 − vignette ρ²)`, adds Gaussian noise (σ in 8-bit levels), clips to 8 bits.
+fn perturb_photometry(img: &mut RgbaImage, gain: f64, vignette: f64, noise: f64, rng: &mut Rng) {
+    let (w, h) = (img.width, img.height);
+    let inv = crate::photometric::inv_half_diag2(w, h);
+    let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+    for (i, px) in img.data.chunks_exact_mut(4).enumerate() {
+        let (u, v) = ((i % w) as f64, (i / w) as f64);
+        let rho2 = ((u - cx).powi(2) + (v - cy).powi(2)) * inv;
+        let s = gain * (1.0 - vignette * rho2);
+        for c in px.iter_mut().take(3) {
+            let n = if noise > 0.0 {
+                noise * rng.normal()
+            } else {
+                0.0
+            };
+            *c = (*c as f64 * s + n + 0.5).clamp(0.0, 255.0) as u8;
+        }
+    }
+}
+
 /// Renders a grid capture of `scene` with exact truth and perturbed initial cameras
 /// (names `img_000.png`, …; adjacency as `synth.py` defines it: mean overlap > 10 %).
 pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<SynthSet> {
@@ -258,9 +287,21 @@ pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<Syn
             crate::rotation::from_yaw_pitch_roll(y.to_radians(), p.to_radians(), roll.to_radians())
         })
         .collect();
-    let images: Vec<RgbaImage> = truth_q
+    let mut images: Vec<RgbaImage> = truth_q
         .iter()
         .map(|&q| render_view(scene, q, &k, o.width, o.height, o.supersample))
+        .collect();
+    // Photometric effects from their own stream, so the geometry does not depend on them.
+    let mut prng = Rng::new(o.seed ^ 0xF070);
+    let gains: Vec<f64> = images
+        .iter_mut()
+        .map(|img| {
+            let g = (o.gain_sigma * prng.normal()).exp();
+            if g != 1.0 || o.vignette != 0.0 || o.noise != 0.0 {
+                perturb_photometry(img, g, o.vignette, o.noise, &mut prng);
+            }
+            g
+        })
         .collect();
     let adjacency = from_view_overlap(&truth_q, &k, o.width, o.height, 0.1);
     let entry = |i: usize, q: Quat| CameraEntry {
@@ -275,7 +316,13 @@ pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<Syn
         images: truth_q
             .iter()
             .enumerate()
-            .map(|(i, &q)| entry(i, q))
+            .map(|(i, &q)| {
+                let mut e = entry(i, q);
+                if o.gain_sigma != 0.0 {
+                    e.set_gain([gains[i]; 3]);
+                }
+                e
+            })
             .collect(),
         adjacency: Some(adjacency.clone()),
         extra: Default::default(),

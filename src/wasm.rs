@@ -61,7 +61,7 @@ pub fn version() -> String {
     env!("CARGO_PKG_VERSION").to_string()
 }
 
-const OPTION_KEYS: [&str; 10] = [
+const OPTION_KEYS: [&str; 13] = [
     "levels",
     "min_level_side",
     "finest_level",
@@ -72,6 +72,9 @@ const OPTION_KEYS: [&str; 10] = [
     "intrinsics",
     "refine_focal",
     "refine_principal_point",
+    "photometric",
+    "vignetting",
+    "huber",
 ];
 
 /// Options settable from JS (all optional; snake_case keys as in [`AlignOptions`]).
@@ -87,6 +90,9 @@ struct WebOptions {
     intrinsics: Option<String>,
     refine_focal: Option<bool>,
     refine_principal_point: Option<bool>,
+    photometric: Option<bool>,
+    vignetting: Option<bool>,
+    huber: Option<f64>,
 }
 
 /// One stitching job: photos, initial cameras, a resumable alignment and the render.
@@ -283,6 +289,16 @@ impl Mosaic {
         }
         d.refine_focal = o.refine_focal.unwrap_or(d.refine_focal);
         d.refine_principal_point = o.refine_principal_point.unwrap_or(d.refine_principal_point);
+        d.photometric = o.photometric.unwrap_or(d.photometric);
+        d.vignetting = o.vignetting.unwrap_or(d.vignetting);
+        if let Some(h) = o.huber {
+            if !(h.is_finite() && h >= 0.0) {
+                return Err(bad(format!(
+                    "invalid option: huber {h} must be 0 (least squares) or a positive multiple of σ"
+                )));
+            }
+            d.huber = h;
+        }
         self.aligner = None;
         Ok(())
     }
@@ -368,7 +384,11 @@ impl Mosaic {
                 width / 2
             )));
         }
-        let cams = self.current()?;
+        let mut cams = self.current()?;
+        if cams.vignetting().is_some() {
+            // Colour gains from the (small) alignment copies; the render uses the same model.
+            cams = crate::photometric::estimate_colour(&self.images, &cams).map_err(js)?;
+        }
         let opts = RenderOptions {
             width,
             projection: Projection::Equirectangular,

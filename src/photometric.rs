@@ -1,0 +1,498 @@
+//! Photometric model: a gain per image (per colour channel) and a radial vignetting shared by all
+//! images, estimated from the overlaps at the current cameras.
+//!
+//! **Model:** an observed value is `O = g_{i,c} · V(ρ) · T` (T: the scene), with
+//! `ρ = |x − centre| / half-diagonal` (0 at the image centre, 1 at its corners, so the same
+//! coefficients fit every image size) and `V(ρ) = exp(β₁ρ² + β₂ρ⁴ + β₃ρ⁶)` (1 at the centre).
+//! In the log domain this is linear, `log O_a(x) − log O_b(p) = γ_a − γ_b + β·(φ(ρ_a) − φ(ρ_b))`
+//! with `γ = log g` and `φ(ρ) = (ρ², ρ⁴, ρ⁶)`, so the estimate is one small linear least-squares
+//! problem, made robust by IRLS with Huber weights (moving water and clouds). The base image's gains
+//! are 1 (gauge); a weak prior pulls gains towards 1 so an image with little overlap keeps 1.
+//! There is no additive bias: the band-pass filter of the objective removes offsets anyway, and
+//! JPEGs rarely have a black-level offset worth modelling.
+
+use glam::DVec3;
+
+use crate::camera::Intrinsics;
+use crate::error::{Error, Result};
+use crate::filter::{downsample2, gaussian_blur};
+use crate::formats::CameraSet;
+use crate::image::{Plane, RgbaImage};
+use crate::rotation::quat_to_mat;
+use crate::solver::cholesky_solve;
+
+/// Number of vignetting coefficients (β₁, β₂, β₃).
+pub const VIGNETTING_TERMS: usize = 3;
+
+/// Estimated gains and vignetting.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PhotometricModel {
+    /// Per image, per channel (R, G, B; a luminance-only estimate repeats one value).
+    pub gains: Vec<[f64; 3]>,
+    /// β of [`vignetting_factor`]; zeros = none.
+    pub vignetting: [f64; VIGNETTING_TERMS],
+    /// Fraction of correspondences the Huber weights down-weighted in the last IRLS pass.
+    pub downweighted: f64,
+    /// Correspondences used.
+    pub samples: usize,
+}
+
+impl PhotometricModel {
+    /// No compensation (gains 1, no vignetting) for `n` images.
+    pub fn identity(n: usize) -> Self {
+        Self {
+            gains: vec![[1.0; 3]; n],
+            vignetting: [0.0; VIGNETTING_TERMS],
+            downweighted: 0.0,
+            samples: 0,
+        }
+    }
+
+    /// Luminance gain of image `i` (Rec. 709 weights of the channel gains).
+    pub fn luma_gain(&self, i: usize) -> f64 {
+        let g = self.gains[i];
+        0.2126 * g[0] + 0.7152 * g[1] + 0.0722 * g[2]
+    }
+
+    /// The model stored in a camera set (`gain` per image, `vignetting`), identity where absent.
+    pub fn from_cameras(cams: &CameraSet) -> Self {
+        let mut m = Self::identity(cams.images.len());
+        for (g, e) in m.gains.iter_mut().zip(&cams.images) {
+            if let Some(v) = e.gain() {
+                *g = v;
+            }
+        }
+        if let Some(v) = cams.vignetting() {
+            m.vignetting = v;
+        }
+        m
+    }
+
+    /// Writes the model into a camera set.
+    pub fn store(&self, cams: &mut CameraSet) {
+        for (e, g) in cams.images.iter_mut().zip(&self.gains) {
+            e.set_gain(*g);
+        }
+        cams.set_vignetting(self.vignetting);
+    }
+
+    /// Whether the model changes anything.
+    pub fn is_identity(&self) -> bool {
+        self.vignetting.iter().all(|&b| b == 0.0) && self.gains.iter().flatten().all(|&g| g == 1.0)
+    }
+}
+
+/// `V(ρ)` for `ρ² = rho2` (see the module doc).
+#[inline]
+pub fn vignetting_factor(beta: &[f64; VIGNETTING_TERMS], rho2: f64) -> f64 {
+    (rho2 * (beta[0] + rho2 * (beta[1] + rho2 * beta[2]))).exp()
+}
+
+/// `1 / half-diagonal²` of a `w × h` image, so `ρ² = |x − centre|² · inv_half_diag2(w, h)`.
+#[inline]
+pub fn inv_half_diag2(w: usize, h: usize) -> f64 {
+    4.0 / ((w * w + h * h) as f64)
+}
+
+/// Divides `plane` (an image of `full_w × full_h` pixels, possibly shown at a reduced size) by
+/// `gain · V(ρ)` in place: the compensated luminance the objective compares.
+pub fn compensate_plane(plane: &mut Plane, gain: f64, beta: &[f64; VIGNETTING_TERMS]) {
+    let (w, h) = (plane.width, plane.height);
+    let inv = inv_half_diag2(w, h);
+    let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+    let g_inv = 1.0 / gain.max(1e-6);
+    let vig = beta.iter().any(|&b| b != 0.0);
+    for v in 0..h {
+        let dy2 = (v as f64 - cy).powi(2);
+        let row = &mut plane.data[v * w..(v + 1) * w];
+        for (u, p) in row.iter_mut().enumerate() {
+            let s = if vig {
+                g_inv / vignetting_factor(beta, ((u as f64 - cx).powi(2) + dy2) * inv)
+            } else {
+                g_inv
+            };
+            *p = (*p as f64 * s) as f32;
+        }
+    }
+}
+
+/// Estimation settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PhotometricOptions {
+    /// Estimate the vignetting (else hold `fixed_vignetting`).
+    pub vignetting: bool,
+    /// Vignetting used when not estimated.
+    pub fixed_vignetting: [f64; VIGNETTING_TERMS],
+    /// The working planes are halved until their longer side is at most this.
+    pub max_side: usize,
+    /// Image whose gains are 1.
+    pub base_image: usize,
+    /// IRLS passes.
+    pub passes: usize,
+}
+
+impl Default for PhotometricOptions {
+    fn default() -> Self {
+        Self {
+            vignetting: true,
+            fixed_vignetting: [0.0; VIGNETTING_TERMS],
+            max_side: 200,
+            base_image: 0,
+            passes: 4,
+        }
+    }
+}
+
+/// Reduced, blurred copies of one image's channels (values in any consistent unit, > 0 where valid)
+/// with the size of the full image they come from.
+pub struct WorkingImage {
+    pub channels: Vec<Plane>,
+    pub full_width: usize,
+    pub full_height: usize,
+    /// Halvings from the full image.
+    pub level: usize,
+}
+
+impl WorkingImage {
+    /// Halves `channels` (full resolution) until the longer side is ≤ `max_side`, then blurs them
+    /// lightly, so a small misalignment does not look like a gain difference.
+    pub fn new(channels: Vec<Plane>, max_side: usize) -> Self {
+        let (fw, fh) = (channels[0].width, channels[0].height);
+        let mut level = 0;
+        let mut side = fw.max(fh);
+        while side > max_side.max(16) {
+            side = side.div_ceil(2);
+            level += 1;
+        }
+        let channels = channels
+            .into_iter()
+            .map(|mut p| {
+                for _ in 0..level {
+                    p = downsample2(&p);
+                }
+                gaussian_blur(&p, 1.0)
+            })
+            .collect();
+        Self {
+            channels,
+            full_width: fw,
+            full_height: fh,
+            level,
+        }
+    }
+
+    /// From an RGBA image: three channels in [0, 1].
+    pub fn from_rgba(img: &RgbaImage, max_side: usize) -> Self {
+        let chan = |c: usize| Plane {
+            width: img.width,
+            height: img.height,
+            data: img
+                .data
+                .chunks_exact(4)
+                .map(|p| p[c] as f32 / 255.0)
+                .collect(),
+        };
+        Self::new(vec![chan(0), chan(1), chan(2)], max_side)
+    }
+}
+
+/// One correspondence: log-ratio per channel and the vignetting features' difference.
+struct Sample {
+    a: u32,
+    b: u32,
+    d: [f32; 3],
+    dphi: [f32; VIGNETTING_TERMS],
+}
+
+/// Values outside this range (of 1) are clipped or too dark to carry a ratio.
+const VALID: (f32, f32) = (6.0 / 255.0, 247.0 / 255.0);
+
+/// Correspondences of all pairs, both directions, at the working resolution.
+fn collect_samples(
+    imgs: &[WorkingImage],
+    cams: &CameraSet,
+    pairs: &[[usize; 2]],
+    nc: usize,
+) -> Vec<Sample> {
+    let rots: Vec<_> = cams.images.iter().map(|e| quat_to_mat(e.q)).collect();
+    let (w0, h0) = (cams.images[0].width, cams.images[0].height);
+    let k_of = |i: usize| -> Intrinsics {
+        let wi = &imgs[i];
+        cams.intrinsics
+            .for_image(w0, h0, wi.full_width, wi.full_height)
+            .at_level(wi.level)
+    };
+    let mut out = Vec::new();
+    for &[i, j] in pairs {
+        for (a, b) in [(i, j), (j, i)] {
+            let (ia, ib) = (&imgs[a], &imgs[b]);
+            let (ka, kb) = (k_of(a), k_of(b));
+            let m = rots[b] * rots[a].transpose();
+            let (wa, ha) = (ia.channels[0].width, ia.channels[0].height);
+            let (wb, hb) = (ib.channels[0].width, ib.channels[0].height);
+            let (inv_a, inv_b) = (
+                inv_half_diag2(ia.full_width, ia.full_height),
+                inv_half_diag2(ib.full_width, ib.full_height),
+            );
+            let sa = (1u64 << ia.level) as f64;
+            let sb = (1u64 << ib.level) as f64;
+            let (ca, cb) = (
+                (
+                    (ia.full_width as f64 - 1.0) / 2.0,
+                    (ia.full_height as f64 - 1.0) / 2.0,
+                ),
+                (
+                    (ib.full_width as f64 - 1.0) / 2.0,
+                    (ib.full_height as f64 - 1.0) / 2.0,
+                ),
+            );
+            // Stay 2 working pixels inside both images (the blur's replicated border).
+            for v in 2..ha.saturating_sub(2) {
+                for u in 2..wa.saturating_sub(2) {
+                    let r: DVec3 = m * ka.unproject(u as f64, v as f64);
+                    let Some((x, y)) = kb.project(r) else {
+                        continue;
+                    };
+                    if !(x >= 2.0 && y >= 2.0 && x <= (wb - 3) as f64 && y <= (hb - 3) as f64) {
+                        continue;
+                    }
+                    let mut d = [0.0f32; 3];
+                    let mut ok = true;
+                    for c in 0..nc {
+                        let va = ia.channels[c].get(u, v);
+                        let vb = ib.channels[c].bilinear(x as f32, y as f32).unwrap_or(0.0);
+                        if !(va > VALID.0 && va < VALID.1 && vb > VALID.0 && vb < VALID.1) {
+                            ok = false;
+                            break;
+                        }
+                        d[c] = va.ln() - vb.ln();
+                    }
+                    if !ok {
+                        continue;
+                    }
+                    // Radii in full-resolution pixels (working pixel centres map back by
+                    // u_full = s (u + ½) − ½).
+                    let rho2 = |uu: f64, vv: f64, s: f64, c: (f64, f64), inv: f64| {
+                        let (fu, fv) = (s * (uu + 0.5) - 0.5, s * (vv + 0.5) - 0.5);
+                        ((fu - c.0).powi(2) + (fv - c.1).powi(2)) * inv
+                    };
+                    let (p2a, p2b) = (
+                        rho2(u as f64, v as f64, sa, ca, inv_a),
+                        rho2(x, y, sb, cb, inv_b),
+                    );
+                    let phi = |p2: f64| [p2, p2 * p2, p2 * p2 * p2];
+                    let (fa, fb) = (phi(p2a), phi(p2b));
+                    out.push(Sample {
+                        a: a as u32,
+                        b: b as u32,
+                        d,
+                        dphi: [0, 1, 2].map(|t| (fa[t] - fb[t]) as f32),
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Estimates gains (per channel of `imgs`: 1 for luminance, 3 for RGB) and, if enabled, the
+/// vignetting, from the overlaps of `pairs` at the cameras `cams`.
+pub fn estimate(
+    imgs: &[WorkingImage],
+    cams: &CameraSet,
+    pairs: &[[usize; 2]],
+    opts: &PhotometricOptions,
+) -> Result<PhotometricModel> {
+    let n = imgs.len();
+    if n != cams.images.len() {
+        return Err(Error::InvalidCameras(format!(
+            "{n} images but {} cameras; give one camera per image",
+            cams.images.len()
+        )));
+    }
+    if opts.base_image >= n {
+        return Err(Error::BadOption(format!(
+            "base image {} does not exist (there are {n})",
+            opts.base_image
+        )));
+    }
+    let nc = imgs.iter().map(|w| w.channels.len()).min().unwrap_or(0);
+    if !(nc == 1 || nc == 3) {
+        return Err(Error::BadOption(
+            "photometric estimation needs 1 (luminance) or 3 (RGB) channels per image".into(),
+        ));
+    }
+    let samples = collect_samples(imgs, cams, pairs, nc);
+    let mut model = PhotometricModel::identity(n);
+    model.samples = samples.len();
+    model.vignetting = opts.fixed_vignetting;
+    if samples.len() < 50 {
+        return Ok(model);
+    }
+    // Unknowns: γ_{i,c} (i ≠ base) at (var(i))·nc + c, then β (if estimated).
+    let var: Vec<Option<usize>> = {
+        let mut k = 0;
+        (0..n)
+            .map(|i| {
+                (i != opts.base_image).then(|| {
+                    k += 1;
+                    k - 1
+                })
+            })
+            .collect()
+    };
+    let n_gamma = (n - 1) * nc;
+    let nb = if opts.vignetting { VIGNETTING_TERMS } else { 0 };
+    let dim = n_gamma + nb;
+    let fixed_beta = opts.fixed_vignetting;
+    let mut gamma = vec![0.0f64; n_gamma];
+    let mut beta = fixed_beta;
+    let mut delta = [f64::INFINITY; 3];
+    for pass in 0..opts.passes.max(1) {
+        let mut a = vec![vec![0.0f64; dim]; dim];
+        let mut rhs = vec![0.0f64; dim];
+        let mut heavy = 0usize;
+        let mut total = 0usize;
+        for s in &samples {
+            let (va, vb) = (var[s.a as usize], var[s.b as usize]);
+            for c in 0..nc {
+                // residual r = d − (γ_a − γ_b) − β·Δφ; unknown coefficients x: (+1, −1, Δφ).
+                let ga = va.map_or(0.0, |v| gamma[v * nc + c]);
+                let gb = vb.map_or(0.0, |v| gamma[v * nc + c]);
+                let vig: f64 = (0..3).map(|t| beta[t] * s.dphi[t] as f64).sum();
+                let d = s.d[c] as f64;
+                let r = d - (ga - gb) - vig;
+                let w = if r.abs() <= delta[c] {
+                    1.0
+                } else {
+                    heavy += 1;
+                    delta[c] / r.abs()
+                };
+                total += 1;
+                // Target: d − β_fixed·Δφ when β is held.
+                let y = if nb == 0 { d - vig } else { d };
+                let mut idx = [(0usize, 0.0f64); 2 + VIGNETTING_TERMS];
+                let mut m = 0;
+                if let Some(v) = va {
+                    idx[m] = (v * nc + c, 1.0);
+                    m += 1;
+                }
+                if let Some(v) = vb {
+                    idx[m] = (v * nc + c, -1.0);
+                    m += 1;
+                }
+                for t in 0..nb {
+                    idx[m] = (n_gamma + t, s.dphi[t] as f64);
+                    m += 1;
+                }
+                for p in 0..m {
+                    let (ip, xp) = idx[p];
+                    rhs[ip] += w * xp * y;
+                    for q in 0..m {
+                        let (iq, xq) = idx[q];
+                        a[ip][iq] += w * xp * xq;
+                    }
+                }
+            }
+        }
+        // Weak priors: gains towards 1 (one sample's weight per 1000 of the mean per image), β
+        // towards 0, so an image with no usable overlap keeps 1 and the system stays definite.
+        let per_image = (samples.len() * nc) as f64 / n as f64;
+        for i in 0..n_gamma {
+            a[i][i] += 1e-3 * per_image + 1e-9;
+        }
+        for t in 0..nb {
+            let i = n_gamma + t;
+            a[i][i] += 1e-6 * (samples.len() * nc) as f64 + 1e-9;
+        }
+        let x = cholesky_solve(a, &rhs)?;
+        gamma.copy_from_slice(&x[..n_gamma]);
+        if nb > 0 {
+            beta.copy_from_slice(&x[n_gamma..]);
+        }
+        model.downweighted = if pass == 0 {
+            0.0
+        } else {
+            heavy as f64 / total.max(1) as f64
+        };
+        // Huber scale from the residuals' median absolute deviation, per channel.
+        for c in 0..nc {
+            let mut res: Vec<f32> = samples
+                .iter()
+                .map(|s| {
+                    let ga = var[s.a as usize].map_or(0.0, |v| gamma[v * nc + c]);
+                    let gb = var[s.b as usize].map_or(0.0, |v| gamma[v * nc + c]);
+                    let vig: f64 = (0..3).map(|t| beta[t] * s.dphi[t] as f64).sum();
+                    (s.d[c] as f64 - (ga - gb) - vig).abs() as f32
+                })
+                .collect();
+            let mid = res.len() / 2;
+            let (_, med, _) = res.select_nth_unstable_by(mid, f32::total_cmp);
+            delta[c] = (1.345 * 1.4826 * *med as f64).max(1e-4);
+        }
+    }
+    for i in 0..n {
+        if let Some(v) = var[i] {
+            let mut g = [0.0; 3];
+            for (k, gk) in g.iter_mut().enumerate() {
+                *gk = gamma[v * nc + k.min(nc - 1)].exp();
+            }
+            model.gains[i] = g;
+        }
+    }
+    model.vignetting = beta;
+    Ok(model)
+}
+
+/// The colour version of the aligner's model, for rendering: per-channel gains of `images` (any
+/// size; reduced internally) at the cameras `cams`, with the vignetting `cams` carries held fixed
+/// (the same compensation the alignment used), written into a copy of `cams`. Pairs are `cams`'
+/// adjacency, or derived from view overlap.
+pub fn estimate_colour(images: &[RgbaImage], cams: &CameraSet) -> Result<CameraSet> {
+    if images.len() != cams.images.len() {
+        return Err(Error::InvalidCameras(format!(
+            "{} images but {} cameras; give one camera per image",
+            images.len(),
+            cams.images.len()
+        )));
+    }
+    let pairs = match &cams.adjacency {
+        Some(p) => crate::adjacency::validate_pairs(p, images.len())?,
+        None => crate::adjacency::from_view_overlap(
+            &cams.rotations(),
+            &cams.intrinsics,
+            cams.images[0].width,
+            cams.images[0].height,
+            0.1,
+        ),
+    };
+    // Describe the cameras at the size of the images given (render copies may be larger).
+    let s = images[0].width as f64 / cams.images[0].width as f64;
+    let mut scaled = cams.clone();
+    scaled.intrinsics = cams.intrinsics.scaled(s);
+    for (e, img) in scaled.images.iter_mut().zip(images) {
+        (e.width, e.height) = (img.width, img.height);
+    }
+    let working: Vec<WorkingImage> = images
+        .iter()
+        .map(|img| WorkingImage::from_rgba(img, PHOTO_MAX_SIDE))
+        .collect();
+    let base = cams
+        .extra
+        .get("base_image")
+        .and_then(|v| v.as_u64())
+        .unwrap_or(0) as usize;
+    let opts = PhotometricOptions {
+        vignetting: false,
+        fixed_vignetting: cams.vignetting().unwrap_or([0.0; VIGNETTING_TERMS]),
+        base_image: base.min(images.len() - 1),
+        ..Default::default()
+    };
+    let m = estimate(&working, &scaled, &pairs, &opts)?;
+    let mut out = cams.clone();
+    m.store(&mut out);
+    Ok(out)
+}
+
+/// Longer side of the reduced images photometric models are estimated from.
+pub const PHOTO_MAX_SIDE: usize = 200;
