@@ -15,17 +15,28 @@ pub struct GridRow {
     pub count: usize,
     /// Yaw of the row's first photo, degrees, to the right positive.
     pub yaw0_deg: f64,
+    /// Yaw between neighbouring photos, degrees (`None`: `360/count`, a full turn). A partial pan
+    /// (a few photos of a skyline) gives its own step.
+    pub yaw_step_deg: Option<f64>,
 }
 
-/// A capture grid: rows of pitch; image k of a row has yaw `yaw0 + k·360/count`. Images are
-/// numbered row by row in the order the rows are given.
+impl GridRow {
+    /// Yaw between neighbouring photos of the row, degrees.
+    pub fn step_deg(&self) -> f64 {
+        self.yaw_step_deg.unwrap_or(360.0 / self.count as f64)
+    }
+}
+
+/// A capture grid: rows of pitch; image k of a row has yaw `yaw0 + k·step` (step `360/count`
+/// unless given). Images are numbered row by row in the order the rows are given.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grid {
     pub rows: Vec<GridRow>,
 }
 
 impl Grid {
-    /// Parses `"PITCH:COUNT[:YAW0],..."`, e.g. `"-30:8,0:12,30:8"`.
+    /// Parses `"PITCH:COUNT[:YAW0[:STEP]],..."`, e.g. `"-30:8,0:12,30:8"`, or `"0:6:0:20"` for six
+    /// photos 20° apart.
     pub fn parse(text: &str) -> Result<Self> {
         let bad = |reason: String| Error::BadGrid {
             text: text.to_string(),
@@ -34,9 +45,9 @@ impl Grid {
         let mut rows = Vec::new();
         for tok in text.split(',').map(str::trim).filter(|t| !t.is_empty()) {
             let parts: Vec<&str> = tok.split(':').map(str::trim).collect();
-            if parts.len() < 2 || parts.len() > 3 {
+            if parts.len() < 2 || parts.len() > 4 {
                 return Err(bad(format!(
-                    "row '{tok}' needs pitch:count or pitch:count:yaw0"
+                    "row '{tok}' needs pitch:count, pitch:count:yaw0 or pitch:count:yaw0:step"
                 )));
             }
             let num = |s: &str, what: &str| -> Result<f64> {
@@ -59,15 +70,27 @@ impl Grid {
                         parts[1]
                     ))
                 })?;
-            let yaw0_deg = if parts.len() == 3 {
+            let yaw0_deg = if parts.len() >= 3 {
                 num(parts[2], "yaw offset")?
             } else {
                 0.0
+            };
+            let yaw_step_deg = if parts.len() == 4 {
+                let st = num(parts[3], "yaw step")?;
+                if !(st.abs() > 0.0 && st.abs() <= 360.0) {
+                    return Err(bad(format!(
+                        "yaw step {st} in row '{tok}' must be between −360 and 360 and not 0"
+                    )));
+                }
+                Some(st)
+            } else {
+                None
             };
             rows.push(GridRow {
                 pitch_deg,
                 count,
                 yaw0_deg,
+                yaw_step_deg,
             });
         }
         if rows.is_empty() {
@@ -86,8 +109,7 @@ impl Grid {
         self.rows
             .iter()
             .flat_map(|r| {
-                (0..r.count)
-                    .map(move |k| (r.yaw0_deg + k as f64 * 360.0 / r.count as f64, r.pitch_deg))
+                (0..r.count).map(move |k| (r.yaw0_deg + k as f64 * r.step_deg(), r.pitch_deg))
             })
             .collect()
     }
@@ -245,7 +267,10 @@ mod tests {
         assert_eq!(yp[8], (15.0, 0.0));
         assert_eq!(yp[9], (45.0, 0.0));
         assert_eq!(yp[27], (315.0, 30.0));
-        for bad in ["", "0", "0:x", "a:3", "100:3", "0:0", "0:3:1:2"] {
+        // A partial pan: six photos 20° apart from −50°.
+        let pan = Grid::parse("0:6:-50:20").unwrap().yaw_pitch_deg();
+        assert_eq!((pan[0], pan[5]), ((-50.0, 0.0), (50.0, 0.0)));
+        for bad in ["", "0", "0:x", "a:3", "100:3", "0:0", "0:3:1:0", "0:3:1:2:5", "0:3:0:400"] {
             assert!(Grid::parse(bad).is_err(), "{bad:?} should fail");
         }
     }

@@ -54,7 +54,7 @@ pub enum Error {
     )]
     NoOverlap { a: String, b: String },
     /// A capture-grid description that does not parse.
-    #[error("grid '{text}' is invalid: {reason}; expected rows like \"-30:8,0:12,30:8\" (pitch:count[:yaw0])")]
+    #[error("grid '{text}' is invalid: {reason}; expected rows like \"-30:8,0:12,30:8\" (pitch:count[:yaw0[:step]])")]
     BadGrid { text: String, reason: String },
     /// Grid and image count disagree.
     #[error("the grid describes {grid} photos but {images} were given; fix the counts per row")]

@@ -440,11 +440,14 @@ function renderRowsTable(rows) {
       const inp = document.createElement('input');
       inp.type = 'number';
       inp.step = step;
-      inp.value = r[key];
+      inp.value = r[key] ?? '';
+      if (key === 'step') inp.placeholder = 'full turn';
       inp.addEventListener('input', () => {
         app.init = null;
         const cur = currentRows() || rows;
-        cur[i] = { ...cur[i], [key]: Number(inp.value) };
+        const v = inp.value.trim();
+        // An empty step means a full turn (360° / count).
+        cur[i] = { ...cur[i], [key]: key === 'step' && (v === '' || Number(v) === 0) ? undefined : Number(v) };
         el.grid.value = formatGrid(cur);
         updateGridSummary();
         drawPreview();
@@ -468,7 +471,7 @@ function renderRowsTable(rows) {
       drawPreview();
     });
     del.append(b);
-    tr.append(th, cell('pitch', 'any'), cell('count', 1), cell('yaw0', 'any'), del);
+    tr.append(th, cell('pitch', 'any'), cell('count', 1), cell('yaw0', 'any'), cell('step', 'any'), del);
     el.rows.append(tr);
   });
 }

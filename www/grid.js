@@ -1,33 +1,46 @@
 // Capture-grid helpers shared by the page (the worker uses the core's own parser for the
 // real initial rotations; this one drives the editor and the preview).
 //
-// Grammar (same as the CLI's --grid): "PITCH:COUNT[:YAW0],..." — degrees, pitch up positive,
-// yaw offset to the right positive. Image k of a row has yaw YAW0 + k·360/COUNT; images are
-// numbered row by row in the order the rows are given.
+// Grammar (same as the CLI's --grid): "PITCH:COUNT[:YAW0[:STEP]],..." — degrees, pitch up
+// positive, yaw offset to the right positive. Image k of a row has yaw YAW0 + k·STEP, STEP
+// 360/COUNT unless given (a partial pan); images are numbered row by row in the order given.
 // Camera-to-world C = R_y(yaw) · R_x(pitch) (roll 0); world x right, y down, z forward.
 
 export function parseGrid(text) {
   const s = String(text ?? '').trim();
   if (!s) throw new Error('The grid is empty: give rows as PITCH:COUNT, for example "0:8" or "-30:8,0:12,30:8".');
-  const hint = 'rows look like PITCH:COUNT or PITCH:COUNT:YAW0 in degrees, e.g. "0:8" or "-30:8,0:12,30:8"';
+  const hint = 'rows look like PITCH:COUNT, PITCH:COUNT:YAW0 or PITCH:COUNT:YAW0:STEP in degrees, e.g. "0:8", "-30:8,0:12,30:8" or "0:6:0:20" for six photos 20° apart';
   return s.split(',').map((tok, i) => {
     const t = tok.trim();
     const parts = t.split(':');
     const fail = (what) => {
       throw new Error(`Grid row ${i + 1} ("${t}"): ${what}; ${hint}.`);
     };
-    if (parts.length < 2 || parts.length > 3) fail('it needs a pitch and a count');
-    const [pitch, count, yaw0 = 0] = parts.map((x) => (x.trim() === '' ? NaN : Number(x)));
+    if (parts.length < 2 || parts.length > 4) fail('it needs a pitch and a count');
+    const [pitch, count, yaw0 = 0, step] = parts.map((x) => (x.trim() === '' ? NaN : Number(x)));
     if (!Number.isFinite(pitch)) fail(`the pitch "${parts[0]}" is not a number`);
     if (pitch < -90 || pitch > 90) fail('the pitch must be between −90° and 90°');
     if (!Number.isInteger(count) || count < 1 || count > 10000) fail(`the count "${parts[1]}" must be a whole number of photos (1 or more)`);
     if (!Number.isFinite(yaw0)) fail(`the yaw offset "${parts[2]}" is not a number`);
-    return { pitch, count, yaw0 };
+    if (parts.length === 4 && !(Number.isFinite(step) && step !== 0 && Math.abs(step) <= 360)) {
+      fail(`the yaw step "${parts[3]}" must be a number of degrees between −360 and 360, not 0`);
+    }
+    return parts.length === 4 ? { pitch, count, yaw0, step } : { pitch, count, yaw0 };
   });
 }
 
+/** Yaw between neighbouring photos of a row, degrees. */
+export function rowStep(r) {
+  return r.step ?? 360 / r.count;
+}
+
 export function formatGrid(rows) {
-  return rows.map((r) => (r.yaw0 ? `${r.pitch}:${r.count}:${r.yaw0}` : `${r.pitch}:${r.count}`)).join(',');
+  return rows
+    .map((r) => {
+      if (r.step != null) return `${r.pitch}:${r.count}:${r.yaw0 || 0}:${r.step}`;
+      return r.yaw0 ? `${r.pitch}:${r.count}:${r.yaw0}` : `${r.pitch}:${r.count}`;
+    })
+    .join(',');
 }
 
 export function gridCount(rows) {
@@ -74,7 +87,7 @@ export function gridPoses(rows) {
   const poses = [];
   for (const r of rows) {
     for (let k = 0; k < r.count; k++) {
-      const yaw = r.yaw0 + (k * 360) / r.count;
+      const yaw = r.yaw0 + k * rowStep(r);
       poses.push({ pitch: r.pitch, yaw, C: cameraToWorld(r.pitch, yaw) });
     }
   }

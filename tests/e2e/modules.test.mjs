@@ -44,7 +44,11 @@ test('grid: grammar, presets and poses follow the CLI conventions', () => {
     { pitch: -30, count: 8, yaw0: 0 }, { pitch: 0, count: 12, yaw0: 15 }, { pitch: 30, count: 8, yaw0: 0 },
   ]);
   assert.equal(formatGrid(parseGrid('0:12:15,30:8')), '0:12:15,30:8');
-  for (const bad of ['', 'zero:8', '0:', '0:1.5', '100:4', '0:4:x', '1:2:3:4']) {
+  // A partial pan: yaw step given; it survives formatting, and poses follow it.
+  assert.deepEqual(parseGrid('0:6:-50:20'), [{ pitch: 0, count: 6, yaw0: -50, step: 20 }]);
+  assert.equal(formatGrid(parseGrid('0:6:-50:20,30:8')), '0:6:-50:20,30:8');
+  assert.deepEqual(gridPoses(parseGrid('0:6:-50:20')).map((p) => p.yaw), [-50, -30, -10, 10, 30, 50]);
+  for (const bad of ['', 'zero:8', '0:', '0:1.5', '100:4', '0:4:x', '1:2:3:0', '1:2:3:4:5', '0:4:0:400']) {
     assert.throws(() => parseGrid(bad), /PITCH:COUNT|empty/, bad);
   }
   for (const n of [1, 7, 28, 29]) {
