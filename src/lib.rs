@@ -31,6 +31,7 @@ pub mod loops;
 pub mod photometric;
 pub mod pto;
 pub mod pyramid;
+pub mod quality;
 pub mod render;
 pub mod rotation;
 pub mod solver;

@@ -117,6 +117,15 @@ enum Cmd {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Measure how well cameras.json explains the photos: robust RMS of the exposure-compensated
+    /// luminance difference over every overlap (works for any tool's cameras, e.g. OpenCV's).
+    Residual {
+        cameras: PathBuf,
+        images_dir: PathBuf,
+        /// Compare at this longer side (pixels) or less.
+        #[arg(long, default_value_t = 1024)]
+        max_side: usize,
+    },
     /// Synthesise the procedural sample, stitch it and report the accuracy (the headless demo).
     Demo {
         /// Where the sample, cameras and mosaic go.
@@ -288,6 +297,21 @@ fn run(cli: Cli) -> Result<()> {
                 write_text(&p, &cams.to_json_string())?;
             }
             render_to(&images, &cams, &r, &output)
+        }
+        Cmd::Residual {
+            cameras,
+            images_dir,
+            max_side,
+        } => {
+            let cams = read_cameras(&cameras)?;
+            let images = cams
+                .images
+                .iter()
+                .map(|e| load_image(&images_dir.join(&e.name)))
+                .collect::<Result<Vec<_>>>()?;
+            let r = spheremosaic::quality::overlap_residual(&images, &cams, max_side)?;
+            println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
+            Ok(())
         }
         Cmd::Synth {
             outdir,
@@ -806,11 +830,25 @@ fn read_cameras(p: &Path) -> Result<CameraSet> {
     CameraSet::from_json_str(&text)
 }
 
+/// Decodes a PNG or JPEG, upright by its EXIF orientation (as a viewer shows it, so a portrait
+/// shot from a phone is portrait here too).
 fn load_image(p: &Path) -> Result<RgbaImage> {
-    let img = image::open(p).map_err(|e| match e {
+    use image::ImageDecoder;
+    let err = |e: image::ImageError| match e {
         image::ImageError::IoError(io) => Error::io(p, io),
         other => Error::io(p, format!("not a readable PNG or JPEG image ({other})")),
-    })?;
+    };
+    let mut decoder = image::ImageReader::open(p)
+        .map_err(|e| Error::io(p, e))?
+        .with_guessed_format()
+        .map_err(|e| Error::io(p, e))?
+        .into_decoder()
+        .map_err(err)?;
+    let orientation = decoder
+        .orientation()
+        .unwrap_or(image::metadata::Orientation::NoTransforms);
+    let mut img = image::DynamicImage::from_decoder(decoder).map_err(err)?;
+    img.apply_orientation(orientation);
     let rgba = img.to_rgba8();
     let name = p
         .file_name()

@@ -210,7 +210,7 @@ async function addFiles(fileList) {
     }
     try {
       if (file.type && !file.type.startsWith('image/') && !IMAGE_EXT.test(file.name)) throw new Error('not an image');
-      const full = await createImageBitmap(file);
+      const full = await createImageBitmap(file, { imageOrientation: 'from-image' }); // upright by EXIF
       const tw = Math.min(320, full.width);
       const bitmap = await createImageBitmap(full, { resizeWidth: tw, resizeHeight: Math.max(1, Math.round((tw * full.height) / full.width)), resizeQuality: 'high' });
       const { width, height } = full;
@@ -678,7 +678,7 @@ async function runStitch() {
     status(`preparing photo ${k + 1} of ${app.images.length}…`);
     // Photos from files are decoded again here (the page keeps only small copies); the sample's
     // bitmaps are full size already.
-    const src = im.file ? await createImageBitmap(im.file) : im.bitmap;
+    const src = im.file ? await createImageBitmap(im.file, { imageOrientation: 'from-image' }) : im.bitmap;
     if (src.width !== w || src.height !== h) throw new Error(`“${im.name}” changed size since it was loaded; add it again.`);
     const rgba = bitmapToRGBA(src, aw, ah);
     transfer.push(rgba);

@@ -1,0 +1,217 @@
+//! How well a camera set explains the photos: the photometric residual over every overlap, by the
+//! same code for any camera set (ours, OpenCV's, Hugin's), so they can be compared on real photos
+//! without ground truth.
+//!
+//! For each adjacent pair and both directions, every pixel of image a (at a reduced working size)
+//! is warped into image b with the set's cameras and the two luminances are compared, after the
+//! photometric model of [`crate::photometric`] (estimated at these cameras) is divided out. Two
+//! residuals are reported: of that compensated luminance, and of its band-pass (σ 1–4 working
+//! pixels), which ignores what exposure compensation cannot fix and measures misalignment (ghosts).
+//! "Robust RMS" is `1.4826 · median |e|`, the standard deviation a Gaussian with the same median
+//! would have: moving water and clouds, which no camera set can explain, do not dominate it.
+
+use glam::DVec3;
+use serde::Serialize;
+
+use crate::camera::Intrinsics;
+use crate::error::{Error, Result};
+use crate::filter::band_pass;
+use crate::formats::CameraSet;
+use crate::image::{Plane, RgbaImage};
+use crate::photometric::{
+    compensate_plane, estimate, PhotometricModel, PhotometricOptions, WorkingImage,
+};
+use crate::rotation::quat_to_mat;
+
+/// Residual statistics of one camera set.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OverlapResidual {
+    /// Robust RMS (1.4826 · median |e|) of the compensated luminance difference, in 8-bit levels.
+    pub luminance_robust_rms: f64,
+    /// Plain RMS of the same.
+    pub luminance_rms: f64,
+    /// Robust RMS of the band-passed difference, 8-bit levels.
+    pub band_robust_rms: f64,
+    /// Terms (pixel comparisons over both directions of every pair).
+    pub terms: usize,
+    /// Longer side of the working images the comparison ran at.
+    pub working_side: usize,
+}
+
+/// The intrinsics of image `i`: its own `f`, `cx`, `cy` when the entry has them (peers such as
+/// OpenCV estimate one focal length per photo), else the shared ones (for its size).
+fn intrinsics_of(cams: &CameraSet, i: usize) -> Intrinsics {
+    let e = &cams.images[i];
+    let (w0, h0) = (cams.images[0].width, cams.images[0].height);
+    let mut k = cams.intrinsics.for_image(w0, h0, e.width, e.height);
+    let get = |key: &str| e.extra.get(key).and_then(|v| v.as_f64());
+    if let Some(f) = get("f").filter(|f| f.is_finite() && *f > 0.0) {
+        k.f = f;
+    }
+    if let (Some(cx), Some(cy)) = (get("cx"), get("cy")) {
+        k.cx = cx;
+        k.cy = cy;
+    }
+    k
+}
+
+/// Measures the residual of `cams` over the overlaps of `images` (full size, in `cams` order),
+/// compared at a working size whose longer side is at most `max_side`.
+pub fn overlap_residual(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    max_side: usize,
+) -> Result<OverlapResidual> {
+    let n = images.len();
+    if n < 2 || n != cams.images.len() {
+        return Err(Error::InvalidCameras(format!(
+            "{n} images but {} cameras; give one camera per image (at least 2)",
+            cams.images.len()
+        )));
+    }
+    for (img, e) in images.iter().zip(&cams.images) {
+        if (img.width, img.height) != (e.width, e.height) {
+            return Err(Error::InvalidCameras(format!(
+                "cameras say '{}' is {}×{} but the image is {}×{}",
+                e.name, e.width, e.height, img.width, img.height
+            )));
+        }
+    }
+    let pairs = match &cams.adjacency {
+        Some(p) => crate::adjacency::validate_pairs(p, n)?,
+        None => crate::adjacency::from_view_overlap(
+            &cams.rotations(),
+            &cams.intrinsics,
+            cams.images[0].width,
+            cams.images[0].height,
+            0.1,
+        ),
+    };
+    let working: Vec<WorkingImage> = images
+        .iter()
+        .map(|img| WorkingImage::new(vec![img.luminance()], max_side))
+        .collect();
+    // The photometric model at these cameras, by the code our own alignment uses.
+    let model = estimate(
+        &working,
+        cams,
+        &pairs,
+        &PhotometricOptions {
+            max_side,
+            ..Default::default()
+        },
+    )
+    .unwrap_or_else(|_| PhotometricModel::identity(n));
+    let planes: Vec<Plane> = working
+        .iter()
+        .enumerate()
+        .map(|(i, w)| {
+            let mut p = w.channels[0].clone();
+            compensate_plane(&mut p, model.luma_gain(i), &model.vignetting);
+            p
+        })
+        .collect();
+    let bands: Vec<Plane> = planes.iter().map(|p| band_pass(p, 1.0, 4.0)).collect();
+    let rots: Vec<_> = cams.images.iter().map(|e| quat_to_mat(e.q)).collect();
+    let ks: Vec<Intrinsics> = (0..n)
+        .map(|i| intrinsics_of(cams, i).at_level(working[i].level))
+        .collect();
+    let mut lum = Vec::new();
+    let mut band = Vec::new();
+    for &[i, j] in &pairs {
+        for (a, b) in [(i, j), (j, i)] {
+            let m = rots[b] * rots[a].transpose();
+            let (pa, pb) = (&planes[a], &planes[b]);
+            // 3σ of the band-pass from every border: the filters' replicated borders disagree.
+            const MG: usize = 12;
+            for v in MG..pa.height.saturating_sub(MG) {
+                for u in MG..pa.width.saturating_sub(MG) {
+                    let r: DVec3 = m * ks[a].unproject(u as f64, v as f64);
+                    let Some((x, y)) = ks[b].project(r) else {
+                        continue;
+                    };
+                    let lim = |s: usize| (s as f64 - 1.0 - MG as f64).max(MG as f64);
+                    let lo = MG as f64;
+                    if !(x >= lo && y >= lo && x <= lim(pb.width) && y <= lim(pb.height)) {
+                        continue;
+                    }
+                    let (xf, yf) = (x as f32, y as f32);
+                    if let (Some(lb), Some(bb)) = (pb.bilinear(xf, yf), bands[b].bilinear(xf, yf)) {
+                        lum.push((pa.get(u, v) - lb) * 255.0);
+                        band.push((bands[a].get(u, v) - bb) * 255.0);
+                    }
+                }
+            }
+        }
+    }
+    if lum.is_empty() {
+        return Err(Error::InvalidCameras(
+            "no pixel of any pair overlaps with these cameras".into(),
+        ));
+    }
+    let rms = (lum.iter().map(|&e| (e as f64).powi(2)).sum::<f64>() / lum.len() as f64).sqrt();
+    Ok(OverlapResidual {
+        luminance_robust_rms: robust_rms(&mut lum),
+        luminance_rms: rms,
+        band_robust_rms: robust_rms(&mut band),
+        terms: band.len(),
+        working_side: working
+            .iter()
+            .map(|w| w.channels[0].width.max(w.channels[0].height))
+            .max()
+            .unwrap_or(0),
+    })
+}
+
+/// `1.4826 · median |e|`.
+fn robust_rms(e: &mut [f32]) -> f64 {
+    for v in e.iter_mut() {
+        *v = v.abs();
+    }
+    let mid = e.len() / 2;
+    let (_, med, _) = e.select_nth_unstable_by(mid, f32::total_cmp);
+    1.4826 * *med as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::adjacency::Grid;
+    use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+
+    #[test]
+    fn the_true_cameras_explain_the_photos_better_than_perturbed_ones() {
+        let o = SynthOptions {
+            width: 240,
+            height: 180,
+            gain_sigma: 0.1,
+            seed: 2,
+            ..Default::default()
+        };
+        let set = synth_set(
+            &ProceduralScene { seed: 2 },
+            &Grid::parse("0:10").unwrap(),
+            &o,
+        )
+        .unwrap();
+        let good = overlap_residual(&set.images, &set.truth, 240).unwrap();
+        let bad = overlap_residual(&set.images, &set.init, 240).unwrap();
+        assert!(good.terms > 10_000);
+        eprintln!("{good:?}\n{bad:?}");
+        // Exact cameras: only rounding, interpolation and the filters' scale differences between
+        // views remain (measured 0.53 / 1.64 levels).
+        assert!(good.luminance_robust_rms < 1.0, "{good:?}");
+        assert!(good.band_robust_rms < 2.5, "{good:?}");
+        assert!(
+            bad.band_robust_rms > 2.0 * good.band_robust_rms,
+            "{bad:?} vs {good:?}"
+        );
+        // Per-image focal lengths (as peers write them) are honoured.
+        let mut odd = set.truth.clone();
+        odd.images[3]
+            .extra
+            .insert("f".into(), (set.truth.intrinsics.f * 1.05).into());
+        let worse = overlap_residual(&set.images, &odd, 240).unwrap();
+        assert!(worse.band_robust_rms > good.band_robust_rms, "{worse:?}");
+    }
+}
