@@ -125,15 +125,27 @@ impl Grid {
 
 /// Fraction of image i's view (sampled on a 24×24 grid) that falls inside image j.
 pub fn overlap_fraction(qi: Quat, qj: Quat, k: &Intrinsics, w: usize, h: usize) -> f64 {
+    overlap_fraction_sized(qi, qj, k, k, (w, h), (w, h))
+}
+
+/// [`overlap_fraction`] for photos of different sizes: intrinsics and `(width, height)` of each.
+pub fn overlap_fraction_sized(
+    qi: Quat,
+    qj: Quat,
+    ki: &Intrinsics,
+    kj: &Intrinsics,
+    (wi, hi): (usize, usize),
+    (wj, hj): (usize, usize),
+) -> f64 {
     let m = quat_to_mat(qj) * quat_to_mat(qi).transpose();
     let n = 24;
     let mut inside = 0;
     for a in 0..n {
         for b in 0..n {
-            let u = (b as f64 + 0.5) * w as f64 / n as f64 - 0.5;
-            let v = (a as f64 + 0.5) * h as f64 / n as f64 - 0.5;
-            if let Some((x, y)) = k.project(m * k.unproject(u, v)) {
-                if x >= -0.5 && x <= w as f64 - 0.5 && y >= -0.5 && y <= h as f64 - 0.5 {
+            let u = (b as f64 + 0.5) * wi as f64 / n as f64 - 0.5;
+            let v = (a as f64 + 0.5) * hi as f64 / n as f64 - 0.5;
+            if let Some((x, y)) = kj.project(m * ki.unproject(u, v)) {
+                if x >= -0.5 && x <= wj as f64 - 0.5 && y >= -0.5 && y <= hj as f64 - 0.5 {
                     inside += 1;
                 }
             }
@@ -151,7 +163,28 @@ pub fn from_view_overlap(
     h: usize,
     threshold: f64,
 ) -> Vec<[usize; 2]> {
-    let half_diag = ((w as f64 / 2.0).hypot(h as f64 / 2.0) / k.f).atan();
+    from_view_overlap_sized(rots, k, &vec![(w, h); rots.len()], threshold)
+}
+
+/// [`from_view_overlap`] for photos of different sizes: `k` is for `sizes[0]`, the others have
+/// [`Intrinsics::for_image`].
+pub fn from_view_overlap_sized(
+    rots: &[Quat],
+    k: &Intrinsics,
+    sizes: &[(usize, usize)],
+    threshold: f64,
+) -> Vec<[usize; 2]> {
+    let Some(&(w0, h0)) = sizes.first() else {
+        return Vec::new();
+    };
+    let ks: Vec<Intrinsics> = sizes
+        .iter()
+        .map(|&(w, h)| k.for_image(w0, h0, w, h))
+        .collect();
+    let half_diag: Vec<f64> = sizes
+        .iter()
+        .map(|&(w, h)| ((w as f64 / 2.0).hypot(h as f64 / 2.0) / k.f).atan())
+        .collect();
     let axes: Vec<DVec3> = rots
         .iter()
         .map(|&q| quat_to_mat(q).transpose() * DVec3::Z)
@@ -159,12 +192,12 @@ pub fn from_view_overlap(
     let mut pairs = Vec::new();
     for i in 0..rots.len() {
         for j in i + 1..rots.len() {
-            if axes[i].dot(axes[j]).clamp(-1.0, 1.0).acos() >= 2.0 * half_diag {
+            if axes[i].dot(axes[j]).clamp(-1.0, 1.0).acos() >= half_diag[i] + half_diag[j] {
                 continue;
             }
             let f = 0.5
-                * (overlap_fraction(rots[i], rots[j], k, w, h)
-                    + overlap_fraction(rots[j], rots[i], k, w, h));
+                * (overlap_fraction_sized(rots[i], rots[j], &ks[i], &ks[j], sizes[i], sizes[j])
+                    + overlap_fraction_sized(rots[j], rots[i], &ks[j], &ks[i], sizes[j], sizes[i]));
             if f > threshold {
                 pairs.push([i, j]);
             }
@@ -270,7 +303,17 @@ mod tests {
         // A partial pan: six photos 20° apart from −50°.
         let pan = Grid::parse("0:6:-50:20").unwrap().yaw_pitch_deg();
         assert_eq!((pan[0], pan[5]), ((-50.0, 0.0), (50.0, 0.0)));
-        for bad in ["", "0", "0:x", "a:3", "100:3", "0:0", "0:3:1:0", "0:3:1:2:5", "0:3:0:400"] {
+        for bad in [
+            "",
+            "0",
+            "0:x",
+            "a:3",
+            "100:3",
+            "0:0",
+            "0:3:1:0",
+            "0:3:1:2:5",
+            "0:3:0:400",
+        ] {
             assert!(Grid::parse(bad).is_err(), "{bad:?} should fail");
         }
     }

@@ -5,9 +5,11 @@ use glam::{DMat3, DVec3};
 use serde::Serialize;
 use serde_json::Value;
 
-use crate::adjacency::{check_connected, from_view_overlap, overlap_fraction, validate_pairs};
+use crate::adjacency::{
+    check_connected, from_view_overlap_sized, overlap_fraction_sized, validate_pairs,
+};
 use crate::camera::Intrinsics;
-use crate::correlation::{accumulate_pair, residuals_direction, PairSystem, TermOptions};
+use crate::correlation::{accumulate_pair_between, residuals_direction, PairSystem, TermOptions};
 use crate::error::{Error, Result};
 use crate::filter::band_pass;
 use crate::formats::CameraSet;
@@ -60,6 +62,10 @@ pub struct AlignOptions {
     pub band_pass: BandPass,
     pub intrinsics: IntrinsicsMode,
     pub refine_focal: bool,
+    /// Off by default: a single row or a few photos barely constrain the principal point (it trades
+    /// against a common tilt), and on real sets refining it let it drift by 30–430 px while making
+    /// the overlaps agree worse (`docs/real-photos.md`); on the 3-row synthetic sets it changes the
+    /// rotations by < 0.001°.
     pub refine_principal_point: bool,
     /// Sampling stride on the finest level (1 = every pixel).
     pub stride: usize,
@@ -80,7 +86,8 @@ pub struct AlignOptions {
     /// luminance ([`crate::photometric`]): once from the initial cameras, again before the two
     /// finest levels.
     pub photometric: bool,
-    /// Also estimate the shared radial vignetting.
+    /// Also estimate the shared radial vignetting (only with 4 photos or more: with fewer, the few
+    /// overlaps cannot tell vignetting from exposure and tone-curve differences).
     pub vignetting: bool,
     /// Huber threshold as a multiple of the residual's robust σ (1.4826 × median |e|, measured at
     /// the start of each level), so moving water, clouds and people stop pulling the rotations;
@@ -99,7 +106,7 @@ impl Default for AlignOptions {
             band_pass: BandPass::default(),
             intrinsics: IntrinsicsMode::Joint,
             refine_focal: true,
-            refine_principal_point: true,
+            refine_principal_point: false,
             stride: 1,
             base_image: 0,
             initial_damping: 1e-4,
@@ -174,8 +181,11 @@ pub struct CheckedInput {
     pub cams: CameraSet,
     /// Adjacent pairs `i < j`: explicit, or derived from view overlap at the initial rotations.
     pub pairs: Vec<[usize; 2]>,
+    /// The smallest width and height over the photos (the pyramid depth follows them).
     pub width: usize,
     pub height: usize,
+    /// Whether every photo has the same size.
+    pub uniform: bool,
 }
 
 /// Checks images against cameras (count, one size, base image, options) and the pair graph
@@ -200,21 +210,14 @@ pub fn check_input(
             cams.images.len()
         )));
     }
+    // Photos may differ in size (portrait and landscape shots of one camera): each entry must
+    // match its own image.
     let (w, h) = (lumas[0].width, lumas[0].height);
     for (p, e) in lumas.iter().zip(&cams.images) {
-        if (p.width, p.height) != (w, h) {
-            return Err(Error::SizeMismatch {
-                name: e.name.clone(),
-                got_w: p.width,
-                got_h: p.height,
-                want_w: w,
-                want_h: h,
-            });
-        }
-        if (e.width, e.height) != (w, h) {
+        if (e.width, e.height) != (p.width, p.height) {
             return Err(Error::InvalidCameras(format!(
-                "cameras say '{}' is {}×{} but the image is {w}×{h}",
-                e.name, e.width, e.height
+                "cameras say '{}' is {}×{} but the image is {}×{}",
+                e.name, e.width, e.height, p.width, p.height
             )));
         }
     }
@@ -232,14 +235,16 @@ pub fn check_input(
     let k = cams.intrinsics;
     let q = cams.rotations();
     let names = cams.names();
+    let sizes = cams.sizes();
     let pairs = match &cams.adjacency {
         Some(p) => validate_pairs(p, n)?,
-        None => from_view_overlap(&q, &k, w, h, 0.1),
+        None => from_view_overlap_sized(&q, &k, &sizes, 0.1),
     };
     check_connected(&pairs, &names)?;
     for &[a, b] in &pairs {
-        if overlap_fraction(q[a], q[b], &k, w, h) == 0.0
-            && overlap_fraction(q[b], q[a], &k, w, h) == 0.0
+        let (ka, kb) = (cams.intrinsics_of(a), cams.intrinsics_of(b));
+        if overlap_fraction_sized(q[a], q[b], &ka, &kb, sizes[a], sizes[b]) == 0.0
+            && overlap_fraction_sized(q[b], q[a], &kb, &ka, sizes[b], sizes[a]) == 0.0
         {
             return Err(Error::NoOverlap {
                 a: names[a].clone(),
@@ -247,11 +252,13 @@ pub fn check_input(
             });
         }
     }
+    let uniform = sizes.iter().all(|&s| s == (w, h));
     Ok(CheckedInput {
+        width: sizes.iter().map(|s| s.0).min().unwrap_or(w),
+        height: sizes.iter().map(|s| s.1).min().unwrap_or(h),
+        uniform,
         cams,
         pairs,
-        width: w,
-        height: h,
     })
 }
 
@@ -285,6 +292,8 @@ pub struct Aligner {
     photo_refined: bool,
     /// Huber δ of the current level (∞: least squares).
     huber_delta: f32,
+    /// `(width, height)` of every photo (full resolution).
+    sizes: Vec<(usize, usize)>,
 }
 
 impl Aligner {
@@ -296,6 +305,7 @@ impl Aligner {
             pairs,
             width: w,
             height: h,
+            ..
         } = check_input(
             &lumas,
             cams,
@@ -317,7 +327,7 @@ impl Aligner {
             .map(|p| WorkingImage::new(vec![p.clone()], crate::photometric::PHOTO_MAX_SIDE))
             .collect();
         let photo = if opts.photometric {
-            estimate(&working, &template, &pairs, &photo_options(&opts))?
+            estimate(&working, &template, &pairs, &photo_options(&opts, n))?
         } else {
             PhotometricModel::identity(n)
         };
@@ -357,6 +367,7 @@ impl Aligner {
             working,
             photo_refined: false,
             huber_delta: f32::INFINITY,
+            sizes: cams.sizes(),
         })
     }
 
@@ -381,7 +392,7 @@ impl Aligner {
             &self.working,
             &cams,
             &self.pairs,
-            &photo_options(&self.opts),
+            &photo_options(&self.opts, self.q.len()),
         )?;
         let dg = m
             .gains
@@ -450,13 +461,18 @@ impl Aligner {
         let level = self.level();
         let opts = self.term_options(level);
         let pyr = &self.pyramids;
+        let sizes = &self.sizes;
+        let (w0, h0) = sizes[0];
         let one = |&[a, b]: &[usize; 2]| {
-            accumulate_pair(
+            let ka = k.for_image(w0, h0, sizes[a].0, sizes[a].1);
+            let kb = k.for_image(w0, h0, sizes[b].0, sizes[b].1);
+            accumulate_pair_between(
                 &pyr[a].levels[level],
                 &pyr[b].levels[level],
                 q[a],
                 q[b],
-                k,
+                &ka,
+                &kb,
                 level,
                 &opts,
             )
@@ -831,9 +847,9 @@ impl Aligner {
     }
 }
 
-fn photo_options(o: &AlignOptions) -> PhotometricOptions {
+fn photo_options(o: &AlignOptions, n: usize) -> PhotometricOptions {
     PhotometricOptions {
-        vignetting: o.vignetting,
+        vignetting: o.vignetting && n >= 4,
         base_image: o.base_image,
         ..Default::default()
     }

@@ -31,6 +31,14 @@ impl Intrinsics {
         Ok(Self::centred(f, width, height))
     }
 
+    /// Focal length from the field of view across the LONGER side (a landscape shot's horizontal
+    /// field of view, which also describes the same camera's portrait shots), principal point at
+    /// the centre of this `width × height` image.
+    pub fn from_long_side_fov(fov_deg: f64, width: usize, height: usize) -> Result<Self> {
+        let k = Self::from_hfov(fov_deg, width.max(height), height)?;
+        Ok(Self::centred(k.f, width, height))
+    }
+
     /// Intrinsics with focal `f` and the principal point at the image centre.
     #[inline]
     pub fn centred(f: f64, width: usize, height: usize) -> Self {

@@ -175,8 +175,12 @@ struct Warp {
     m3: Vec3,
     f: f32,
     inv_f: f32,
+    /// Principal point of the target (`cx`, `cy`) and of the source (`scx`, `scy`): photos of
+    /// different sizes share f and the principal point's offset from their own centre.
     cx: f32,
     cy: f32,
+    scx: f32,
+    scy: f32,
     /// Valid window of the warped point in the target: `[lo, hi_x] × [lo, hi_y]`.
     lo: f32,
     hi_x: f32,
@@ -186,7 +190,7 @@ struct Warp {
 }
 
 /// The source pixels `u = u_min + i·stride`, `i < count`, of the row whose rays are
-/// `r(u) = base + m1 (u − cx)/f`, that can land in the target window: `[i0, i1)`, or `None`.
+/// `r(u) = base + m1 (u − scx)/f`, that can land in the target window: `[i0, i1)`, or `None`.
 ///
 /// A row of the source is a line, and the homography maps it to a line: each condition
 /// (`r_z > 0`, `px ≥ lo`, `px ≤ hi_x`, `py ≥ lo`, `py ≤ hi_y`; with `r_z > 0` each is `a + b u ≥ 0`)
@@ -202,7 +206,7 @@ fn row_span(
 ) -> Option<(usize, usize)> {
     let (m1, base) = (w.m1.as_dvec3(), base.as_dvec3());
     let (f, cx, cy) = (w.f as f64, w.cx as f64, w.cy as f64);
-    let p = base - m1 * (cx / f);
+    let p = base - m1 * (w.scx as f64 / f);
     let q = m1 / f;
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
     let mut half_line = |a: f64, b: f64| {
@@ -271,7 +275,7 @@ fn accumulate_group<const INT: bool, const ROB: bool>(
     acc: &mut Lanes,
     heavy: &mut u32,
 ) -> u32 {
-    let rx = (uf - Vec4::splat(w.cx)) * w.inv_f;
+    let rx = (uf - Vec4::splat(w.scx)) * w.inv_f;
     let r_x = Vec4::splat(base.x) + rx * w.m1.x;
     let r_y = Vec4::splat(base.y) + rx * w.m1.y;
     let r_z = Vec4::splat(base.z) + rx * w.m1.z;
@@ -379,7 +383,7 @@ fn accumulate_rows<const INT: bool, const ROB: bool>(
     let (sw, sh) = (src.width, src.height);
     let n_u = (sw - 2 * mg).div_ceil(stride);
     for v in (mg..sh - mg).step_by(stride) {
-        let ry = (v as f32 - w.cy) / w.f;
+        let ry = (v as f32 - w.scy) / w.f;
         let base = w.m2 * ry + w.m3;
         let Some((i0, i1)) = row_span(w, base, mg, n_u, stride) else {
             continue;
@@ -442,9 +446,28 @@ pub fn accumulate_direction(
     level: usize,
     opts: &TermOptions,
 ) -> DirectionSums {
+    accumulate_direction_between(src, dst, qa, qb, k, k, level, opts)
+}
+
+/// [`accumulate_direction`] for photos of different sizes: `ka`, `kb` are the two images'
+/// full-resolution intrinsics (see [`Intrinsics::for_image`]; the same f, principal points at the
+/// same offset from each centre, so the derivatives with respect to the shared f, cx, cy are
+/// those of one camera).
+#[allow(clippy::too_many_arguments)]
+pub fn accumulate_direction_between(
+    src: &GradPlane,
+    dst: &GradPlane,
+    qa: Quat,
+    qb: Quat,
+    ka: &Intrinsics,
+    kb: &Intrinsics,
+    level: usize,
+    opts: &TermOptions,
+) -> DirectionSums {
     let rb = quat_to_mat(qb);
     let m = rb * quat_to_mat(qa).transpose();
-    let kl = k.at_level(level);
+    let kl = kb.at_level(level);
+    let ksrc = ka.at_level(level);
     let scale = 0.5f64.powi(level as i32);
     let stride = opts.stride.max(1);
     let (w, h) = (src.width, src.height);
@@ -460,6 +483,8 @@ pub fn accumulate_direction(
         inv_f: (1.0 / kl.f) as f32,
         cx: kl.cx as f32,
         cy: kl.cy as f32,
+        scx: ksrc.cx as f32,
+        scy: ksrc.cy as f32,
         lo: mg as f32,
         hi_x: (dst.width - 1 - mg) as f32,
         hi_y: (dst.height - 1 - mg) as f32,
@@ -506,20 +531,24 @@ pub fn accumulate_direction(
 
 /// The straightforward per-pixel form of [`accumulate_direction`] (f64 sums of every term, one
 /// bounds test and one bilinear sample per source pixel): kept as the reference the fast path is
-/// tested against, and for the benchmark's before/after ratio. Same arguments and results (up to
-/// float rounding).
+/// tested against, and for the benchmark's before/after ratio. The arguments of
+/// [`accumulate_direction_between`], the same results (up to float rounding).
+#[allow(clippy::too_many_arguments)]
 pub fn accumulate_direction_reference(
     src: &GradPlane,
     dst: &GradPlane,
     qa: Quat,
     qb: Quat,
-    k: &Intrinsics,
+    ka: &Intrinsics,
+    kb: &Intrinsics,
     level: usize,
     opts: &TermOptions,
 ) -> DirectionSums {
     let rb = quat_to_mat(qb);
     let m = rb * quat_to_mat(qa).transpose();
-    let kl = k.at_level(level);
+    let kl = kb.at_level(level);
+    let ksrc = ka.at_level(level);
+    let (scx, scy) = (ksrc.cx as f32, ksrc.cy as f32);
     let scale = 0.5f64.powi(level as i32);
     let mut local = DirectionSums::default();
     let (m1, m2, m3) = (m.x_axis.as_vec3(), m.y_axis.as_vec3(), m.z_axis.as_vec3());
@@ -533,11 +562,11 @@ pub fn accumulate_direction_reference(
         (dst.height - 1 - mg) as f32,
     );
     for v in (mg..h - mg).step_by(stride) {
-        let ry = (v as f32 - cy) / f;
+        let ry = (v as f32 - scy) / f;
         let base = m2 * ry + m3;
         let row = &src.data[v * w..(v + 1) * w];
         for u in (mg..w - mg).step_by(stride) {
-            let rx = (u as f32 - cx) / f;
+            let rx = (u as f32 - scx) / f;
             let r: Vec3 = base + m1 * rx;
             if r.z <= 1e-6 {
                 continue;
@@ -616,6 +645,25 @@ pub fn residuals_direction(
         }
     }
     out
+}
+
+/// Both directions of the pair `(a, b)` of photos of different sizes (intrinsics `ka`, `kb`, see
+/// [`accumulate_direction_between`]).
+#[allow(clippy::too_many_arguments)]
+pub fn accumulate_pair_between(
+    pa: &GradPlane,
+    pb: &GradPlane,
+    qa: Quat,
+    qb: Quat,
+    ka: &Intrinsics,
+    kb: &Intrinsics,
+    level: usize,
+    opts: &TermOptions,
+) -> PairSystem {
+    PairSystem {
+        ab: accumulate_direction_between(pa, pb, qa, qb, ka, kb, level, opts),
+        ba: accumulate_direction_between(pb, pa, qb, qa, kb, ka, level, opts),
+    }
 }
 
 /// Both directions of the pair `(a, b)`.
@@ -972,7 +1020,7 @@ mod tests {
                 for (s, d, q1, q2) in [(&pa, &pb, qa, qb), (&pb, &pa, qb, qa)] {
                     let (s, d) = (&s[level], &d[level]);
                     let fast = accumulate_direction(s, d, q1, q2, &k, level, &opts);
-                    let slow = accumulate_direction_reference(s, d, q1, q2, &k, level, &opts);
+                    let slow = accumulate_direction_reference(s, d, q1, q2, &k, &k, level, &opts);
                     let what = format!("level {level} {opts:?}");
                     // A partial overlap: the row intervals matter.
                     let all = (s.width * s.height) as u64 / (stride * stride) as u64;
@@ -995,19 +1043,61 @@ mod tests {
     }
 
     #[test]
+    fn fast_path_equals_the_reference_for_photos_of_different_sizes() {
+        use crate::pyramid::{BandPass, Pyramid};
+        use crate::synth::{render_view, ProceduralScene};
+        let scene = ProceduralScene { seed: 5 };
+        // A landscape and a portrait photo of one camera, principal point off-centre.
+        let mut k = Intrinsics::from_hfov(60.0, 200, 150).unwrap();
+        k.cx += 3.0;
+        k.cy -= 2.0;
+        let kp = k.for_image(200, 150, 150, 200);
+        let qa = from_yaw_pitch_roll(0.1, 0.05, 0.02);
+        let qb = from_yaw_pitch_roll(0.1 + 0.4, 0.05 - 0.15, -0.03);
+        let pa = Pyramid::build(
+            &render_view(&scene, qa, &k, 200, 150, 1).luminance(),
+            1,
+            BandPass::default(),
+        );
+        let pb = Pyramid::build(
+            &render_view(&scene, qb, &kp, 150, 200, 1).luminance(),
+            1,
+            BandPass::default(),
+        );
+        let opts = TermOptions::default();
+        for (s, d, q1, q2, k1, k2) in [(&pa, &pb, qa, qb, &k, &kp), (&pb, &pa, qb, qa, &kp, &k)] {
+            let (s, d) = (&s.levels[0], &d.levels[0]);
+            let fast = accumulate_direction_between(s, d, q1, q2, k1, k2, 0, &opts);
+            let slow = accumulate_direction_reference(s, d, q1, q2, k1, k2, 0, &opts);
+            assert!(slow.count > 3000, "{}", slow.count);
+            assert_sums_close(&fast, &slow, "portrait/landscape");
+            // At the true cameras the photos agree far better than with the portrait's principal
+            // point taken at the landscape's absolute position (the mistake this API prevents).
+            let wrong = if std::ptr::eq(k2, &kp) {
+                (k1, &k)
+            } else {
+                (&k, k1)
+            };
+            let bad = accumulate_direction_between(s, d, q1, q2, wrong.0, wrong.1, 0, &opts);
+            let (mse, bad_mse) = (slow.sse / slow.count as f64, bad.sse / bad.count as f64);
+            assert!(bad_mse > 2.0 * mse, "{mse} vs {bad_mse}");
+        }
+    }
+
+    #[test]
     fn fast_path_handles_no_overlap_and_views_behind() {
         let (pa, pb, qa, _, k) = scene_pair();
         // b looks the opposite way: every ray is behind it or outside.
         let qb = from_yaw_pitch_roll(0.1 + std::f64::consts::PI, 0.0, 0.0);
         let opts = TermOptions::default();
         let fast = accumulate_direction(&pa[0], &pb[0], qa, qb, &k, 0, &opts);
-        let slow = accumulate_direction_reference(&pa[0], &pb[0], qa, qb, &k, 0, &opts);
+        let slow = accumulate_direction_reference(&pa[0], &pb[0], qa, qb, &k, &k, 0, &opts);
         assert_eq!((fast.count, slow.count), (0, 0));
         assert_eq!(fast.sse, 0.0);
         // Sideways by 90°: the horizon of b cuts through a, rays with r_z near 0.
         let qb = from_yaw_pitch_roll(0.1 + std::f64::consts::FRAC_PI_2, 0.3, 0.0);
         let fast = accumulate_direction(&pa[0], &pb[0], qa, qb, &k, 0, &opts);
-        let slow = accumulate_direction_reference(&pa[0], &pb[0], qa, qb, &k, 0, &opts);
+        let slow = accumulate_direction_reference(&pa[0], &pb[0], qa, qb, &k, &k, 0, &opts);
         if slow.count > 0 {
             assert_sums_close(&fast, &slow, "sideways");
         } else {

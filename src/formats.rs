@@ -110,6 +110,22 @@ impl CameraSet {
             .insert("vignetting".into(), Value::from(b.to_vec()));
     }
 
+    /// `(width, height)` of every image, in order.
+    pub fn sizes(&self) -> Vec<(usize, usize)> {
+        self.images.iter().map(|e| (e.width, e.height)).collect()
+    }
+
+    /// The intrinsics of image `i` (principal point for its own size, see
+    /// [`Intrinsics::for_image`]).
+    ///
+    /// # Panics
+    /// When `i` is out of range.
+    pub fn intrinsics_of(&self, i: usize) -> Intrinsics {
+        let (e0, e) = (&self.images[0], &self.images[i]);
+        self.intrinsics
+            .for_image(e0.width, e0.height, e.width, e.height)
+    }
+
     /// Image names in order.
     pub fn names(&self) -> Vec<String> {
         self.images.iter().map(|e| e.name.clone()).collect()

@@ -537,6 +537,7 @@ pub fn align_local(
         pairs,
         width: w,
         height: h,
+        uniform,
     } = check_input(
         &lumas,
         cams,
@@ -544,6 +545,12 @@ pub fn align_local(
         opts.max_iterations,
         opts.stride,
     )?;
+    if !uniform {
+        return Err(Error::BadOption(
+            "the local method needs photos of one size; use the global method for mixed              portrait and landscape shots"
+                .into(),
+        ));
+    }
     let n = lumas.len();
     let k0 = cams.intrinsics;
     let q = cams.rotations();

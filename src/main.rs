@@ -177,9 +177,9 @@ struct AlignArgs {
     /// Keep the focal length as given.
     #[arg(long)]
     fix_focal: bool,
-    /// Keep cx, cy as given.
+    /// Also refine the principal point cx, cy (kept as given by default).
     #[arg(long)]
-    fix_principal_point: bool,
+    refine_principal_point: bool,
     /// Sampling stride on the full-resolution level.
     #[arg(long, default_value_t = 1)]
     stride: usize,
@@ -561,7 +561,7 @@ fn align_global(
         band_pass,
         intrinsics: a.intrinsics.parse::<IntrinsicsMode>()?,
         refine_focal: !a.fix_focal,
-        refine_principal_point: !a.fix_principal_point,
+        refine_principal_point: a.refine_principal_point,
         stride: a.stride,
         base_image: a.base,
         focal_sweep: a.focal_sweep,
@@ -798,7 +798,7 @@ fn cameras_from_grid(
         });
     }
     let first = images.first().ok_or(Error::TooFewImages(0))?;
-    let k = Intrinsics::from_hfov(hfov, first.width, first.height)?;
+    let k = Intrinsics::from_long_side_fov(hfov, first.width, first.height)?;
     Ok(CameraSet {
         intrinsics: k,
         images: grid

@@ -127,7 +127,8 @@ impl Mosaic {
     }
 
     /// Adds a photo (RGBA, row-major, `width*height*4` bytes) at the alignment resolution; returns
-    /// its index. All photos must have the same size.
+    /// its index. Photos may differ in size (portrait and landscape shots of one camera) when all
+    /// are scaled by the same factor.
     #[wasm_bindgen(js_name = addImage)]
     pub fn add_image(
         &mut self,
@@ -138,17 +139,6 @@ impl Mosaic {
     ) -> Result<usize, JsError> {
         check_rgba(&name, width, height, rgba.len())?;
         let img = RgbaImage::from_raw(&name, width, height, rgba).map_err(js)?;
-        if let Some(first) = self.images.first() {
-            if (first.width, first.height) != (width, height) {
-                return Err(js(Error::SizeMismatch {
-                    name,
-                    got_w: width,
-                    got_h: height,
-                    want_w: first.width,
-                    want_h: first.height,
-                }));
-            }
-        }
         self.images.push(img);
         self.names.push(name);
         self.render_images.push(None);
@@ -217,15 +207,15 @@ impl Mosaic {
             }));
         }
         let (w, h) = (self.images[0].width, self.images[0].height);
-        let intrinsics = Intrinsics::from_hfov(hfov_deg, w, h).map_err(js)?;
+        let intrinsics = Intrinsics::from_long_side_fov(hfov_deg, w, h).map_err(js)?;
         let images = grid
             .rotations()
             .into_iter()
-            .zip(&self.names)
-            .map(|(q, name)| CameraEntry {
+            .zip(self.names.iter().zip(&self.images))
+            .map(|(q, (name, img))| CameraEntry {
                 name: name.clone(),
-                width: w,
-                height: h,
+                width: img.width,
+                height: img.height,
                 q,
                 extra: Default::default(),
             })

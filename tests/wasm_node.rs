@@ -109,9 +109,9 @@ fn bad_inputs_are_errors_not_traps() {
     let e = err(m.set_grid("0:1", 60.0));
     assert!(e.contains("at least 2"), "{e}");
     assert!(err(m.step()).contains("at least 2"));
-    // different sizes
-    let e = err(m.add_image("b.png".into(), 12, 16, vec![128; 16 * 12 * 4]));
-    assert!(e.contains("b.png") && e.contains("12×16"), "{e}");
+    // a buffer that does not match its size
+    let e = err(m.add_image("b.png".into(), 12, 15, vec![128; 16 * 12 * 4]));
+    assert!(e.contains("b.png") && e.contains("12×15"), "{e}");
     ok(m.add_image("b.png".into(), 16, 12, vec![100; 16 * 12 * 4]));
     // no initial cameras yet
     assert!(err(m.step()).contains("setGrid"));
