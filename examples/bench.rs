@@ -349,9 +349,9 @@ fn synthetic_system(n: usize) -> (Layout, Vec<[usize; 2]>, Vec<PairSystem>) {
             count: 1000,
             h_rot: a * a.transpose() * 1e4 + DMat3::IDENTITY * 1e3,
             g_rot: DVec3::new(rnd(), rnd(), rnd()) * 100.0,
-            h_rot_int: [DVec3::new(rnd(), rnd(), rnd()) * 10.0; 3],
-            h_int: [[1e3, 0.0, 0.0], [0.0, 1e3, 0.0], [0.0, 0.0, 1e3]],
-            g_int: [rnd(), rnd(), rnd()],
+            h_rot_int: [DVec3::new(rnd(), rnd(), rnd()) * 10.0; 5],
+            h_int: std::array::from_fn(|c| std::array::from_fn(|d| if c == d { 1e3 } else { 0.0 })),
+            g_int: [rnd(), rnd(), rnd(), rnd(), rnd()],
         }
     };
     let systems = pairs
@@ -363,7 +363,7 @@ fn synthetic_system(n: usize) -> (Layout, Vec<[usize; 2]>, Vec<PairSystem>) {
         .collect();
     let mut free = vec![true; n];
     free[0] = false;
-    (Layout::new(&free, [true; 3]), pairs, systems)
+    (Layout::new(&free, [true; 5]), pairs, systems)
 }
 
 fn solve_bench(sizes: &[usize], pair_pass_s: f64) -> Vec<Value> {

@@ -6,7 +6,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 use crate::adjacency::{check_connected, from_view_overlap, overlap_fraction, validate_pairs};
-use crate::camera::Intrinsics;
+use crate::camera::{Intrinsics, RadialTerms};
 use crate::correlation::{accumulate_pair, PairSystem, TermOptions};
 use crate::error::{Error, Result};
 use crate::formats::CameraSet;
@@ -72,6 +72,9 @@ pub struct AlignOptions {
     /// Off by default: on a 360° ring it widens the focal basin from ~5 % to 20 %, but on sets
     /// with sky-only views the coarse objective can prefer a wrong focal length.
     pub focal_sweep: f64,
+    /// Radial distortion coefficients refined with the other intrinsics (see
+    /// [`crate::camera`]). Default k1 (see the measurement note in the README).
+    pub refine_distortion: RadialTerms,
 }
 
 impl Default for AlignOptions {
@@ -92,6 +95,7 @@ impl Default for AlignOptions {
             margin: 0,
             step_tolerance_px: 0.01,
             focal_sweep: 0.0,
+            refine_distortion: RadialTerms::K1,
         }
     }
 }
@@ -353,6 +357,7 @@ impl Aligner {
             stride: if level == 0 { self.opts.stride } else { 1 },
             intrinsics: self.opts.intrinsics != IntrinsicsMode::Fixed,
             margin: self.opts.margin,
+            distortion: self.opts.refine_distortion != RadialTerms::None,
         }
     }
 
@@ -384,9 +389,10 @@ impl Aligner {
         Evaluation { pairs, sse, count }
     }
 
-    fn intrinsics_mask(&self) -> [bool; 3] {
+    fn intrinsics_mask(&self) -> [bool; 5] {
         let pp = self.opts.refine_principal_point;
-        [self.opts.refine_focal, pp, pp]
+        let [k1, k2] = self.opts.refine_distortion.mask();
+        [self.opts.refine_focal, pp, pp, k1, k2]
     }
 
     /// One damped step over the unknowns selected by `rot` / `int`; retries with more damping until
@@ -401,7 +407,7 @@ impl Aligner {
         let imask = if int {
             self.intrinsics_mask()
         } else {
-            [false; 3]
+            [false; 5]
         };
         let layout = Layout::new(&free, imask);
         if layout.dim == 0 {
@@ -435,13 +441,16 @@ impl Aligner {
                 }
             }
             let mut k = self.k;
-            let params = [&mut k.f, &mut k.cx, &mut k.cy];
+            let params = [&mut k.f, &mut k.cx, &mut k.cy, &mut k.k1, &mut k.k2];
             for (c, p) in params.into_iter().enumerate() {
                 if let Some(v) = layout.int_var[c] {
                     *p += x[v];
                 }
             }
-            if !(k.f.is_finite() && k.f > 0.0) {
+            let full = &self.pyramids[0].levels[0];
+            if !(k.f.is_finite() && k.f > 0.0)
+                || k.validate_for_size(full.width, full.height).is_err()
+            {
                 mu *= 10.0;
                 continue;
             }

@@ -1,24 +1,53 @@
-//! Pinhole camera intrinsics, projection and its derivatives.
+//! Camera intrinsics (pinhole plus radial lens distortion), projection and its derivatives.
 //!
 //! **Convention:** pixel `(u, v)` is the centre of column u, row v; the image centre is
-//! `((W−1)/2, (H−1)/2)`. `ray_cam = K⁻¹ (u, v, 1)ᵀ` with `K = [[f, 0, cx], [0, f, cy], [0, 0, 1]]`;
-//! the camera looks along +z, x right, y down. Pyramid level `l` (scale `s = 2⁻ˡ`, 2×2 box
-//! decimation) sees the same camera with `f_l = s f` and `c_l = s (c + ½) − ½`.
+//! `((W−1)/2, (H−1)/2)`. The camera looks along +z, x right, y down. Pyramid level `l` (scale
+//! `s = 2⁻ˡ`, 2×2 box decimation) sees the same camera with `f_l = s f` and `c_l = s (c + ½) − ½`;
+//! `k1`, `k2` act on f-normalised coordinates and are the same at every level.
+//!
+//! **Lens model** (Brown radial, the one `../shared/bench/synth.py --radial K1` renders): a camera
+//! ray `(x, y, z)` has undistorted normalised coordinates `n_u = (x/z, y/z)`, distorted ones
+//! `n_d = D(n_u) = n_u (1 + k1 r² + k2 r⁴)` with `r² = |n_u|²`, and pixel `f n_d + c`. The inverse
+//! `U = D⁻¹` ([`Intrinsics::undistort`]) is solved per radius by safeguarded Newton. D is used only
+//! where it is monotone in the radius (`D′(r) = 1 + 3 k1 r² + 5 k2 r⁴ > 0`, i.e. `r² <`
+//! [`Intrinsics::fold_radius2`]): a ray beyond that radius does not project (a real lens images no
+//! point twice), and a pixel beyond `D(fold)` has no ray.
 
-use glam::DVec3;
+use glam::{DMat2, DMat3, DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
-/// Shared internal calibration: focal length and principal point, in full-resolution pixels.
+/// Shared internal calibration: focal length and principal point in full-resolution pixels, and the
+/// radial distortion coefficients (see the module doc; 0 = pinhole, the default when absent).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Intrinsics {
     pub f: f64,
     pub cx: f64,
     pub cy: f64,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub k1: f64,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub k2: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Intrinsics {
+    /// A pinhole camera (no distortion).
+    #[inline]
+    pub fn new(f: f64, cx: f64, cy: f64) -> Self {
+        Self {
+            f,
+            cx,
+            cy,
+            k1: 0.0,
+            k2: 0.0,
+        }
+    }
+
     /// Focal length from a horizontal field of view (degrees) for an image of `width` pixels, with
     /// the principal point at the image centre.
     pub fn from_hfov(hfov_deg: f64, width: usize, height: usize) -> Result<Self> {
@@ -31,22 +60,18 @@ impl Intrinsics {
         Ok(Self::centred(f, width, height))
     }
 
-    /// Intrinsics with focal `f` and the principal point at the image centre.
+    /// Intrinsics with focal `f`, the principal point at the image centre and no distortion.
     #[inline]
     pub fn centred(f: f64, width: usize, height: usize) -> Self {
-        Self {
-            f,
-            cx: (width as f64 - 1.0) / 2.0,
-            cy: (height as f64 - 1.0) / 2.0,
-        }
+        Self::new(f, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0)
     }
 
-    /// Horizontal field of view in degrees for an image of `width` pixels.
+    /// Horizontal field of view in degrees for an image of `width` pixels (of the pinhole part).
     pub fn hfov_deg(&self, width: usize) -> f64 {
         (2.0 * (width as f64 / (2.0 * self.f)).atan()).to_degrees()
     }
 
-    /// Checks the values are usable (finite, positive focal).
+    /// Checks the values are usable (finite, positive focal, finite distortion).
     pub fn validate(&self) -> Result<()> {
         if !(self.f.is_finite() && self.f > 0.0) {
             return Err(Error::InvalidIntrinsics(format!(
@@ -60,7 +85,43 @@ impl Intrinsics {
                 self.cx, self.cy
             )));
         }
+        if !(self.k1.is_finite() && self.k2.is_finite()) {
+            return Err(Error::InvalidIntrinsics(format!(
+                "distortion k1 = {}, k2 = {} must be finite",
+                self.k1, self.k2
+            )));
+        }
         Ok(())
+    }
+
+    /// Checks that every pixel of a `width × height` image has a ray: the image corners lie inside
+    /// the radius where the distortion polynomial folds back (see the module doc).
+    pub fn validate_for_size(&self, width: usize, height: usize) -> Result<()> {
+        self.validate()?;
+        let lim = self.max_distorted_radius2();
+        let r2 = self.corner_radius2(width as f64 - 1.0, height as f64 - 1.0);
+        if r2 >= lim {
+            return Err(Error::InvalidIntrinsics(format!(
+                "distortion k1 = {}, k2 = {} folds back inside the {width}×{height} image (f = {}): \
+                 the corners would have no ray; use smaller coefficients",
+                self.k1, self.k2, self.f
+            )));
+        }
+        Ok(())
+    }
+
+    /// Largest squared normalised distance from the principal point of the corners of the pixel
+    /// window `[0, x1] × [0, y1]`.
+    pub fn corner_radius2(&self, x1: f64, y1: f64) -> f64 {
+        let dx = self.cx.abs().max((x1 - self.cx).abs()) / self.f;
+        let dy = self.cy.abs().max((y1 - self.cy).abs()) / self.f;
+        dx * dx + dy * dy
+    }
+
+    /// Whether the lens has any distortion.
+    #[inline]
+    pub fn has_distortion(&self) -> bool {
+        self.k1 != 0.0 || self.k2 != 0.0
     }
 
     /// The same camera seen at pyramid level `level` (see the module doc).
@@ -71,23 +132,245 @@ impl Intrinsics {
             f: self.f * s,
             cx: (self.cx + 0.5) * s - 0.5,
             cy: (self.cy + 0.5) * s - 0.5,
+            ..*self
         }
     }
 
-    /// `K⁻¹ (u, v, 1)ᵀ` (not normalised; z = 1).
-    #[inline]
-    pub fn unproject(&self, u: f64, v: f64) -> DVec3 {
-        DVec3::new((u - self.cx) / self.f, (v - self.cy) / self.f, 1.0)
+    /// Squared undistorted radius below which D is monotone: the smallest positive root of
+    /// `1 + 3 k1 x + 5 k2 x² = 0` (x = r²), or ∞.
+    pub fn fold_radius2(&self) -> f64 {
+        let (a, b) = (5.0 * self.k2, 3.0 * self.k1);
+        let mut best = f64::INFINITY;
+        if a == 0.0 {
+            if b < 0.0 {
+                best = -1.0 / b;
+            }
+        } else {
+            let disc = b * b - 4.0 * a;
+            if disc >= 0.0 {
+                let sq = disc.sqrt();
+                for x in [(-b - sq) / (2.0 * a), (-b + sq) / (2.0 * a)] {
+                    if x > 0.0 {
+                        best = best.min(x);
+                    }
+                }
+            }
+        }
+        best
     }
 
-    /// Pixel of a camera ray; `None` when the ray points behind the camera.
+    /// Squared distorted radius `D(fold)²`: pixels at or beyond it have no ray (∞ without a fold).
+    pub fn max_distorted_radius2(&self) -> f64 {
+        let x = self.fold_radius2();
+        if x.is_finite() {
+            let d = x.sqrt() * self.radial_factor(x);
+            d * d
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// `1 + k1 r² + k2 r⁴` at `r2 = r²`.
+    #[inline]
+    pub fn radial_factor(&self, r2: f64) -> f64 {
+        1.0 + r2 * (self.k1 + self.k2 * r2)
+    }
+
+    /// `D(n_u)`: undistorted → distorted normalised coordinates.
+    #[inline]
+    pub fn distort(&self, n: DVec2) -> DVec2 {
+        n * self.radial_factor(n.length_squared())
+    }
+
+    /// Jacobian of D at `n`: `L I + (2 k1 + 4 k2 r²) n nᵀ` (symmetric), L the radial factor.
+    #[inline]
+    pub fn distort_jacobian(&self, n: DVec2) -> DMat2 {
+        let r2 = n.length_squared();
+        let l = self.radial_factor(r2);
+        let beta = 2.0 * self.k1 + 4.0 * self.k2 * r2;
+        DMat2::from_cols(
+            DVec2::new(l + beta * n.x * n.x, beta * n.x * n.y),
+            DVec2::new(beta * n.x * n.y, l + beta * n.y * n.y),
+        )
+    }
+
+    /// `U(n_d) = D⁻¹(n_d)`: distorted → undistorted normalised coordinates, `None` when `n_d` is at
+    /// or beyond the fold (no ray). The radius is found by Newton's method safeguarded by
+    /// bisection on `[0, min(fold, bracket)]`, to `|Δr| ≤ 1e-15 (1 + r)`: D(U(n_d)) = n_d to a few
+    /// ulps (tested).
+    pub fn undistort(&self, nd: DVec2) -> Option<DVec2> {
+        if !self.has_distortion() {
+            return Some(nd);
+        }
+        let rd = nd.length();
+        if rd == 0.0 {
+            return Some(nd);
+        }
+        let d = |r: f64| r * self.radial_factor(r * r);
+        let dd = |r: f64| 1.0 + r * r * (3.0 * self.k1 + 5.0 * self.k2 * r * r);
+        let fold = self.fold_radius2();
+        let mut lo = 0.0;
+        let mut hi = if fold.is_finite() {
+            fold.sqrt()
+        } else {
+            // No fold: D is increasing without bound (k2 ≥ 0); grow a bracket.
+            let mut h = rd.max(1.0);
+            for _ in 0..200 {
+                if d(h) >= rd {
+                    break;
+                }
+                h *= 2.0;
+            }
+            h
+        };
+        if !(d(hi) >= rd) || (fold.is_finite() && d(hi) <= rd) {
+            return None;
+        }
+        let mut r = rd.clamp(lo, hi);
+        for _ in 0..100 {
+            let e = d(r) - rd;
+            if e > 0.0 {
+                hi = r;
+            } else {
+                lo = r;
+            }
+            let mut next = r - e / dd(r);
+            if !(next > lo && next < hi) {
+                next = 0.5 * (lo + hi);
+            }
+            let done = (next - r).abs() <= 1e-15 * (1.0 + r);
+            r = next;
+            if done {
+                break;
+            }
+        }
+        Some(nd * (r / rd))
+    }
+
+    /// The ray of pixel `(u, v)`: `(U((u − cx)/f, (v − cy)/f), 1)` (not normalised; z = 1). A pixel
+    /// beyond the fold (rejected by [`Intrinsics::validate_for_size`] for real images) gets the
+    /// pinhole ray instead.
+    #[inline]
+    pub fn unproject(&self, u: f64, v: f64) -> DVec3 {
+        let nd = DVec2::new((u - self.cx) / self.f, (v - self.cy) / self.f);
+        let n = self.undistort(nd).unwrap_or(nd);
+        DVec3::new(n.x, n.y, 1.0)
+    }
+
+    /// Pixel of a camera ray; `None` when the ray points behind the camera or beyond the fold.
     #[inline]
     pub fn project(&self, r: DVec3) -> Option<(f64, f64)> {
         if r.z <= 1e-9 {
             return None;
         }
-        Some((self.f * r.x / r.z + self.cx, self.f * r.y / r.z + self.cy))
+        let n = DVec2::new(r.x / r.z, r.y / r.z);
+        if self.has_distortion() && n.length_squared() >= self.fold_radius2() {
+            return None;
+        }
+        let p = self.distort(n);
+        Some((self.f * p.x + self.cx, self.f * p.y + self.cy))
     }
+}
+
+/// Which radial distortion coefficients an alignment refines (the others keep their given values).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum RadialTerms {
+    None,
+    K1,
+    K1K2,
+}
+
+impl RadialTerms {
+    /// `[k1, k2]` refined.
+    pub fn mask(self) -> [bool; 2] {
+        match self {
+            Self::None => [false, false],
+            Self::K1 => [true, false],
+            Self::K1K2 => [true, true],
+        }
+    }
+}
+
+impl std::str::FromStr for RadialTerms {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "none" => Ok(Self::None),
+            "k1" => Ok(Self::K1),
+            "k1k2" => Ok(Self::K1K2),
+            _ => Err(Error::BadOption(format!(
+                "distortion '{s}': use none, k1 or k1k2"
+            ))),
+        }
+    }
+}
+
+/// One source pixel warped into the target with its derivatives: see [`warp_point`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WarpPoint {
+    /// Target pixel.
+    pub p: DVec2,
+    /// Target ray `r = M (n_u, 1)` and its undistorted normalised coordinates `n' = (r_x, r_y)/r_z`.
+    pub r: DVec3,
+    pub n: DVec2,
+    /// `J_D(n')`: the rotation derivatives of p are those of the pinhole warp times `f J_D`.
+    pub jd: DMat2,
+    /// `∂p/∂(f, cx, cy, k1, k2)` (same K on both sides, the level's values).
+    pub dp: [DVec2; 5],
+}
+
+/// The warp `p = f D(π(M (U((x − c)/f), 1))) + c` of source pixel `(u, v)` under `M = R_b R_aᵀ` and
+/// its derivatives with respect to the shared intrinsics (both sides). `None` where the pixel has no
+/// ray or the ray does not project.
+///
+/// Source side by the implicit function theorem on `D(n_u) = n_d`:
+/// `dn_u = J_D(n_u)⁻¹ (dn_d − ∂D/∂k dk)`, with `dn_d = −(n_d df + dc)/f`, `∂D/∂k1 = n r²`,
+/// `∂D/∂k2 = n r⁴`, and `J_D⁻¹ = (I − β n nᵀ/Λ)/L` (Sherman–Morrison, `Λ = L + β r²`), so the f and
+/// k terms are radial: `J_D⁻¹ n = n/Λ`. Then `dr = M (dn_u, 0)`, `dn' = J_π dr` and
+/// `dp = f J_D(n') dn' + (D(n') df, dc, f n' r'² dk1, f n' r'⁴ dk2)`.
+pub fn warp_point(k: &Intrinsics, m: DMat3, u: f64, v: f64) -> Option<WarpPoint> {
+    let nd = DVec2::new((u - k.cx) / k.f, (v - k.cy) / k.f);
+    let nu = k.undistort(nd)?;
+    let r = m * DVec3::new(nu.x, nu.y, 1.0);
+    if r.z <= 1e-9 {
+        return None;
+    }
+    let n = DVec2::new(r.x / r.z, r.y / r.z);
+    let rn2 = n.length_squared();
+    if k.has_distortion() && rn2 >= k.fold_radius2() {
+        return None;
+    }
+    let lp = k.radial_factor(rn2);
+    let jd = k.distort_jacobian(n);
+    let p = n * (k.f * lp) + DVec2::new(k.cx, k.cy);
+    // Source side.
+    let ru2 = nu.length_squared();
+    let lu = k.radial_factor(ru2);
+    let bu = 2.0 * k.k1 + 4.0 * k.k2 * ru2;
+    let lam = lu + bu * ru2;
+    let g_inv = |w: DVec2| (w - nu * (bu * nu.dot(w) / lam)) / lu;
+    let dnu = [
+        -nu * (lu / lam) / k.f,
+        -g_inv(DVec2::X) / k.f,
+        -g_inv(DVec2::Y) / k.f,
+        -nu * (ru2 / lam),
+        -nu * (ru2 * ru2 / lam),
+    ];
+    let direct = [
+        n * lp,
+        DVec2::X,
+        DVec2::Y,
+        n * (k.f * rn2),
+        n * (k.f * rn2 * rn2),
+    ];
+    let iz = 1.0 / r.z;
+    let mut dp = [DVec2::ZERO; 5];
+    for c in 0..5 {
+        let dr = m.x_axis * dnu[c].x + m.y_axis * dnu[c].y;
+        let dn = DVec2::new(dr.x - n.x * dr.z, dr.y - n.y * dr.z) * iz;
+        dp[c] = jd * dn * k.f + direct[c];
+    }
+    Some(WarpPoint { p, r, n, jd, dp })
 }
 
 /// Derivatives of the warped pixel `p = π(K M K⁻¹ x)` with respect to the shared `f, cx, cy`
@@ -123,11 +406,7 @@ mod tests {
 
     #[test]
     fn intrinsics_jacobian_matches_finite_differences() {
-        let k = Intrinsics {
-            f: 500.0,
-            cx: 321.0,
-            cy: 237.5,
-        };
+        let k = Intrinsics::new(500.0, 321.0, 237.5);
         let qi = crate::rotation::normalize([0.99, 0.02, 0.1, -0.03]).unwrap();
         let qj = crate::rotation::normalize([0.97, -0.01, -0.2, 0.05]).unwrap();
         let m = quat_to_mat(qj) * quat_to_mat(qi).transpose();
@@ -168,13 +447,152 @@ mod tests {
         assert!((k.hfov_deg(640) - 60.0).abs() < 1e-12);
         assert!(Intrinsics::from_hfov(0.0, 640, 480).is_err());
         for f in [f64::NAN, 0.0, -3.0] {
-            assert!(Intrinsics {
-                f,
-                cx: 0.0,
-                cy: 0.0
+            assert!(Intrinsics::new(f, 0.0, 0.0).validate().is_err());
+        }
+    }
+
+    fn distorted() -> Intrinsics {
+        Intrinsics {
+            k1: -0.08,
+            k2: 0.012,
+            ..Intrinsics::new(500.0, 321.0, 237.5)
+        }
+    }
+
+    #[test]
+    fn undistort_inverts_distort() {
+        for (k1, k2) in [
+            (-0.05, 0.0),
+            (-0.2, 0.03),
+            (0.1, 0.0),
+            (0.05, -0.01),
+            (0.0, 0.02),
+        ] {
+            let k = Intrinsics {
+                k1,
+                k2,
+                ..Intrinsics::new(500.0, 320.0, 240.0)
+            };
+            let lim = k.fold_radius2().min(4.0).sqrt();
+            for i in 0..200 {
+                let a = i as f64 * 0.7;
+                let r = lim * 0.98 * (i as f64 / 199.0);
+                let n = DVec2::new(a.cos(), a.sin()) * r;
+                let back = k.undistort(k.distort(n)).unwrap();
+                assert!(
+                    (back - n).length() < 1e-13,
+                    "k {k1} {k2} r {r}: {n} -> {back}"
+                );
+                let d = k.distort(k.undistort(n).unwrap_or(n));
+                if k.undistort(n).is_some() {
+                    assert!((d - n).length() < 1e-13);
+                }
             }
-            .validate()
-            .is_err());
+            // Pixel round trip through the ray.
+            for (u, v) in [(0.0, 0.0), (639.0, 479.0), (100.5, 400.25)] {
+                let (pu, pv) = k.project(k.unproject(u, v) * 3.0).unwrap();
+                assert!((pu - u).abs() < 1e-9 && (pv - v).abs() < 1e-9);
+            }
+        }
+        // Beyond the fold there is no ray, and rays beyond it do not project.
+        let k = Intrinsics {
+            k1: -0.3,
+            ..Intrinsics::new(100.0, 50.0, 50.0)
+        };
+        let fold = k.fold_radius2();
+        assert!((fold - 1.0 / 0.9).abs() < 1e-12);
+        assert!(k.undistort(DVec2::new(2.0, 0.0)).is_none());
+        assert!(k
+            .project(DVec3::new(fold.sqrt() * 1.01, 0.0, 1.0))
+            .is_none());
+        assert!(k.validate_for_size(400, 400).is_err());
+        let centred = Intrinsics {
+            k1: -0.3,
+            ..Intrinsics::centred(100.0, 90, 90)
+        };
+        assert!(centred.validate_for_size(90, 90).is_ok());
+        assert!(centred.validate_for_size(110, 110).is_err());
+        assert_eq!(Intrinsics::new(1.0, 0.0, 0.0).fold_radius2(), f64::INFINITY);
+    }
+
+    #[test]
+    fn distortion_jacobian_matches_finite_differences() {
+        let k = distorted();
+        for n in [
+            DVec2::new(0.3, -0.2),
+            DVec2::new(-0.6, 0.45),
+            DVec2::new(0.0, 0.1),
+        ] {
+            let j = k.distort_jacobian(n);
+            for c in 0..2 {
+                let mut h = DVec2::ZERO;
+                h[c] = 1e-6;
+                let fd = (k.distort(n + h) - k.distort(n - h)) / 2e-6;
+                assert!((fd - j.col(c)).length() < 1e-8, "{fd} vs {}", j.col(c));
+            }
+        }
+    }
+
+    #[test]
+    fn distorted_warp_jacobian_matches_finite_differences() {
+        let qi = crate::rotation::normalize([0.99, 0.02, 0.1, -0.03]).unwrap();
+        let qj = crate::rotation::normalize([0.97, -0.01, -0.2, 0.05]).unwrap();
+        let m = quat_to_mat(qj) * quat_to_mat(qi).transpose();
+        for k in [distorted(), Intrinsics::new(500.0, 321.0, 237.5)] {
+            for (u, v) in [(10.0, 20.0), (600.0, 400.0), (320.0, 240.0), (150.0, 420.0)] {
+                let w = warp_point(&k, m, u, v).unwrap();
+                let (pu, pv) = warp(&k, qi, qj, u, v);
+                assert!((w.p - DVec2::new(pu, pv)).length() < 1e-9);
+                for (n, d) in w.dp.iter().enumerate() {
+                    let h = if n < 3 { 1e-4 } else { 1e-6 };
+                    let bump = |s: f64| {
+                        let mut kk = k;
+                        match n {
+                            0 => kk.f += s,
+                            1 => kk.cx += s,
+                            2 => kk.cy += s,
+                            3 => kk.k1 += s,
+                            _ => kk.k2 += s,
+                        };
+                        let (a, b) = warp(&kk, qi, qj, u, v);
+                        DVec2::new(a, b)
+                    };
+                    let fd = (bump(h) - bump(-h)) / (2.0 * h);
+                    let tol = 1e-6 * (1.0 + fd.length());
+                    assert!(
+                        (fd - *d).length() < tol,
+                        "k1 {} param {n} at ({u}, {v}): {d} vs {fd}",
+                        k.k1
+                    );
+                }
+                if !k.has_distortion() {
+                    let old = warp_intrinsics_jacobian(m.x_axis, m.y_axis, m.z_axis, w.r);
+                    for c in 0..3 {
+                        assert!((DVec2::from(old[c]) - w.dp[c]).length() < 1e-9);
+                    }
+                }
+                // Rotation: bumping M by a small rotation of the target moves p by f J_D dn'.
+                for axis in 0..3 {
+                    let mut t = DVec3::ZERO;
+                    t[axis] = 1e-6;
+                    let rp = crate::rotation::axis_angle(t.normalize(), 1e-6);
+                    let rm = crate::rotation::axis_angle(t.normalize(), -1e-6);
+                    let nu = k.unproject(u, v);
+                    let proj = |r: DMat3| {
+                        let (a, b) = k.project(r * m * nu).unwrap();
+                        DVec2::new(a, b)
+                    };
+                    let fd = (proj(rp) - proj(rm)) / 2e-6;
+                    // Analytic: dr = [axis]× r, dn' = J_π dr, dp = f J_D dn'.
+                    let dr = t.normalize().cross(w.r);
+                    let dn = DVec2::new(dr.x - w.n.x * dr.z, dr.y - w.n.y * dr.z) / w.r.z;
+                    let an = w.jd * dn * k.f;
+                    assert!(
+                        (fd - an).length() < 1e-5 * (1.0 + an.length()),
+                        "{fd} vs {an}"
+                    );
+                }
+            }
         }
     }
 }

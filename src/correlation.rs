@@ -14,7 +14,7 @@
 
 use glam::{BVec4A, DMat3, DVec3, Mat4, Vec3, Vec4};
 
-use crate::camera::{warp_intrinsics_jacobian, Intrinsics};
+use crate::camera::{warp_point, Intrinsics};
 use crate::image::GradPlane;
 use crate::rotation::{quat_to_mat, tangent_basis, Quat};
 
@@ -28,6 +28,9 @@ pub struct TermOptions {
     /// Pixels this close to a border (in level pixels) are skipped on both sides: the band-pass
     /// filter's replicated border makes them disagree between overlapping images.
     pub margin: usize,
+    /// With `intrinsics`, also accumulate derivatives with respect to k1, k2 (this takes the
+    /// distorted path even when k1 = k2 = 0; a lens with distortion always takes it).
+    pub distortion: bool,
 }
 
 impl Default for TermOptions {
@@ -36,12 +39,18 @@ impl Default for TermOptions {
             stride: 1,
             intrinsics: true,
             margin: 0,
+            distortion: false,
         }
     }
 }
 
-/// Sums over the terms of one direction, in the WORLD frame. Index order of intrinsics: f, cx, cy
-/// (derivatives with respect to the full-resolution values).
+/// Number of shared intrinsics in the sums. Index order everywhere: f, cx, cy, k1, k2.
+pub const N_INTRINSICS: usize = 5;
+const NI: usize = N_INTRINSICS;
+
+/// Sums over the terms of one direction, in the WORLD frame. Intrinsics in the order of
+/// [`N_INTRINSICS`] (derivatives with respect to the full-resolution values); k1, k2 entries are
+/// zero unless the pass took the distorted path.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DirectionSums {
     /// Σ e².
@@ -52,12 +61,12 @@ pub struct DirectionSums {
     pub h_rot: DMat3,
     /// Σ e j.
     pub g_rot: DVec3,
-    /// Σ j kᵀ with k = ∂e/∂(f, cx, cy): column c is Σ j k_c.
-    pub h_rot_int: [DVec3; 3],
+    /// Σ j kᵀ with k = ∂e/∂(f, cx, cy, k1, k2): column c is Σ j k_c.
+    pub h_rot_int: [DVec3; NI],
     /// Σ k kᵀ.
-    pub h_int: [[f64; 3]; 3],
+    pub h_int: [[f64; NI]; NI],
     /// Σ e k.
-    pub g_int: [f64; 3],
+    pub g_int: [f64; NI],
 }
 
 impl DirectionSums {
@@ -66,10 +75,10 @@ impl DirectionSums {
         self.count += o.count;
         self.h_rot += o.h_rot;
         self.g_rot += o.g_rot;
-        for c in 0..3 {
+        for c in 0..NI {
             self.h_rot_int[c] += o.h_rot_int[c];
             self.g_int[c] += o.g_int[c];
-            for d in 0..3 {
+            for d in 0..NI {
                 self.h_int[c][d] += o.h_int[c][d];
             }
         }
@@ -149,15 +158,24 @@ impl PairSystem {
     }
 }
 
+/// Lane slots: 0 `e²`; 1–3 `e j̃`; 4–9 `j̃ j̃ᵀ` (upper triangle, row-major); then `e k̃`
+/// ([`E_K`] + c), `j̃_r k̃_c` ([`J_K`] + NI r + c) and `k̃ k̃ᵀ` ([`K_K`] + [`tri`]).
+const E_K: usize = 10;
+const J_K: usize = E_K + NI;
+const K_K: usize = J_K + 3 * NI;
 /// Number of per-pixel sums the fast path keeps (see [`Lanes`]).
-const NSUM: usize = 28;
+const NSUM: usize = K_K + NI * (NI + 1) / 2;
+
+/// Index of `(c, d)`, `c ≤ d`, in the row-major upper triangle of an NI×NI matrix.
+const fn tri(c: usize, d: usize) -> usize {
+    c * (2 * NI - c + 1) / 2 + (d - c)
+}
 
 /// Per-row partial sums, one f32 lane per pixel position mod 4 (so 4 pixels are accumulated at once,
-/// SSE2 natively and SIMD128 in wasm through glam's `Vec4`). With `j̃ = j / 2f` and
-/// `k̃ = −k / s` (s = 2⁻ˡ the level scale) the slots are: 0 `e²`; 1–3 `e j̃`; 4–9 `j̃ j̃ᵀ` (upper
-/// triangle, row-major); 10–12 `e k̃`; 13–21 `j̃_r k̃_c` (index 13 + 3r + c); 22–27 `k̃ k̃ᵀ` (upper
-/// triangle). A row holds at most a few thousand terms, ≤ ~500 per lane, so the f32 partial sums lose
-/// no more than ~1e-5 relative before they are flushed into the f64 totals at the end of each row.
+/// SSE2 natively and SIMD128 in wasm through glam's `Vec4`). With `j̃ = j / 2f` and `k̃_c = −k_c / σ_c`
+/// (σ = s for f, cx, cy with s = 2⁻ˡ the level scale, σ = 1 for k1, k2), slots as [`E_K`] says. A
+/// row holds at most a few thousand terms, ≤ ~500 per lane, so the f32 partial sums lose no more
+/// than ~1e-5 relative before they are flushed into the f64 totals at the end of each row.
 type Lanes = [Vec4; NSUM];
 
 /// The warp of one direction at one level, in f32 for the loop.
@@ -173,43 +191,74 @@ struct Warp {
     lo: f32,
     hi_x: f32,
     hi_y: f32,
+    /// Distortion (the distorted path only).
+    k1: f32,
+    k2: f32,
+    /// Target rays with `|n'|²` at or beyond this do not project ([`Intrinsics::fold_radius2`]).
+    fold2: f32,
+    /// Source pixels with `|n_d|²` at or beyond this have no ray.
+    src_lim2: f32,
+    /// [`row_span`]'s bounds for the distorted path: the source factor `t = |n_u| / |n_d|` lies in
+    /// `[t_lo, t_hi]`, and the target window is widened by `grow` pixels. Pinhole: 1, 1, 0.
+    t_lo: f64,
+    t_hi: f64,
+    grow: f64,
+    /// No usable bounds: visit whole rows (the per-pixel test still decides).
+    full_rows: bool,
 }
 
-/// The source pixels `u = u_min + i·stride`, `i < count`, of the row whose rays are
-/// `r(u) = base + m1 (u − cx)/f`, that can land in the target window: `[i0, i1)`, or `None`.
+/// The source pixels `u = u_min + i·stride`, `i < count`, of row `v` (`ry = (v − cy)/f`) that can
+/// land in the target window: `[i0, i1)`, or `None`.
 ///
-/// A row of the source is a line, and the homography maps it to a line: each condition
-/// (`r_z > 0`, `px ≥ lo`, `px ≤ hi_x`, `py ≥ lo`, `py ≤ hi_y`; with `r_z > 0` each is `a + b u ≥ 0`)
-/// is a half-line in u, so the valid pixels form one interval. It is computed in f64 and widened
-/// by 2 pixels; the per-pixel f32 test in [`accumulate_group`] still decides every term, so the interval
-/// only has to contain the valid pixels (it skips the rest of the row without warping it).
+/// Pinhole: a row of the source is a line, and the homography maps it to a line: each condition
+/// (`r_z > 0`, `px ≥ lo`, `px ≤ hi_x`, `py ≥ lo`, `py ≤ hi_y`; with `r_z > 0` each is `α·r ≥ 0`,
+/// i.e. `a + b u ≥ 0`) is a half-line in u, so the valid pixels form one interval.
+///
+/// Distorted: the ray of source pixel u is `r = t (p + q u) + m3` with `p + q u` the pinhole ray's
+/// xy part through M and `t = |U(n_d)| / |n_d| ∈ [t_lo, t_hi]`; each condition then holds only where
+/// `t (a₀ + b u) + c ≥ 0` for some t in that range, the union of the two half-lines at the ends,
+/// again a half-line. The target condition `D(n') ∈ window` implies `n'` in the window widened by
+/// the largest displacement `|U(x) − x|` over the target (`grow`). So the interval is conservative.
+///
+/// Computed in f64 and widened by 2 pixels; the per-pixel f32 test in [`accumulate_group`] still
+/// decides every term, so the interval only has to contain the valid pixels.
 fn row_span(
     w: &Warp,
-    base: Vec3,
+    ry: f32,
     u_min: usize,
     count: usize,
     stride: usize,
 ) -> Option<(usize, usize)> {
-    let (m1, base) = (w.m1.as_dvec3(), base.as_dvec3());
+    if w.full_rows {
+        return (count > 0).then_some((0, count));
+    }
+    let (m1, m2, m3) = (w.m1.as_dvec3(), w.m2.as_dvec3(), w.m3.as_dvec3());
     let (f, cx, cy) = (w.f as f64, w.cx as f64, w.cy as f64);
-    let p = base - m1 * (cx / f);
+    let p = m2 * ry as f64 - m1 * (cx / f);
     let q = m1 / f;
+    let (t_lo, t_hi) = (w.t_lo, w.t_hi);
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-    let mut half_line = |a: f64, b: f64| {
+    let mut cond = |alpha: DVec3, eps: f64| {
+        let (a0, b, c) = (alpha.dot(p), alpha.dot(q), alpha.dot(m3) - eps);
+        let root = |t: f64| -(t * a0 + c) / (t * b);
         if b > 0.0 {
-            lo = lo.max(-a / b);
+            lo = lo.max(root(t_lo).min(root(t_hi)));
         } else if b < 0.0 {
-            hi = hi.min(-a / b);
-        } else if a < 0.0 {
+            hi = hi.min(root(t_lo).max(root(t_hi)));
+        } else if (t_lo * a0).max(t_hi * a0) + c < 0.0 {
             lo = f64::INFINITY;
         }
     };
-    half_line(p.z - 1e-6, q.z);
-    let (wlo, wx, wy) = (w.lo as f64, w.hi_x as f64, w.hi_y as f64);
-    half_line(f * p.x + (cx - wlo) * p.z, f * q.x + (cx - wlo) * q.z);
-    half_line(-(f * p.x + (cx - wx) * p.z), -(f * q.x + (cx - wx) * q.z));
-    half_line(f * p.y + (cy - wlo) * p.z, f * q.y + (cy - wlo) * q.z);
-    half_line(-(f * p.y + (cy - wy) * p.z), -(f * q.y + (cy - wy) * q.z));
+    cond(DVec3::Z, 1e-6);
+    let (wlo, wx, wy) = (
+        w.lo as f64 - w.grow,
+        w.hi_x as f64 + w.grow,
+        w.hi_y as f64 + w.grow,
+    );
+    cond(DVec3::new(f, 0.0, cx - wlo), 0.0);
+    cond(-DVec3::new(f, 0.0, cx - wx), 0.0);
+    cond(DVec3::new(0.0, f, cy - wlo), 0.0);
+    cond(-DVec3::new(0.0, f, cy - wy), 0.0);
     let (lo, hi) = (lo - 2.0, hi + 2.0);
     // (`f64::max`/`min` ignore a NaN bound, so lo and hi are never NaN.)
     if lo > hi {
@@ -220,6 +269,22 @@ fn row_span(
     let i1 = ((hi - u_min as f64) / s).floor() + 1.0;
     let i1 = i1.min(count as f64);
     (i0 < i1).then_some((i0 as usize, i1 as usize))
+}
+
+/// Over distorted radii `0 ≤ |n_d|² ≤ r2max`: the range of `t = |U(n_d)| / |n_d|` and the largest
+/// displacement `|U(n_d) − n_d|`, sampled at 65 radii and widened (t by 1e-4 relative, the
+/// displacement by 2 % + 1e-6); `None` when some radius has no ray.
+fn radial_bounds(k: &Intrinsics, r2max: f64) -> Option<(f64, f64, f64)> {
+    let rmax = r2max.max(0.0).sqrt();
+    let (mut t_lo, mut t_hi, mut disp) = (1.0f64, 1.0f64, 0.0f64);
+    for i in 1..=64 {
+        let rd = rmax * i as f64 / 64.0;
+        let ru = k.undistort(glam::DVec2::new(rd, 0.0))?.x;
+        t_lo = t_lo.min(ru / rd);
+        t_hi = t_hi.max(ru / rd);
+        disp = disp.max((ru - rd).abs());
+    }
+    Some((t_lo * (1.0 - 1e-4), t_hi * (1.0 + 1e-4), disp * 1.02 + 1e-6))
 }
 
 /// Bilinear `[L, ∂L/∂u, ∂L/∂v, 0]` of `dst` at `(px, py)` clamped into the image (NaN → 0), so
@@ -244,15 +309,23 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
     top + (bot - top) * fy
 }
 
-/// Four grid pixels `us` (as f32: `uf`) of one source row (`live`: which of them exist): warps them together,
-/// tests them against the window without branches, samples the target and adds their terms to the
-/// lane sums (invalid lanes are zeroed by a select, so NaN/∞ from rays behind b cannot leak).
-/// Returns the number of valid terms.
+/// Four grid pixels `us` (as f32: `uf`) of one source row (`base = m2 ry + m3`, `ry = (v − cy)/f`;
+/// `live`: which of them exist): warps them together, tests them against the window without
+/// branches, samples the target and adds their terms to the lane sums (invalid lanes are zeroed by
+/// a select, so NaN/∞ from rays behind b cannot leak). Returns the number of valid terms.
+///
+/// `DIST` is the distorted model of [`crate::camera::warp_point`]: the source ray is undistorted
+/// by Newton's method on `t = |n_u| / |n_d|` (`t (1 + a t² + b t⁴) = 1`, `a = k1 |n_d|²`,
+/// `b = k2 |n_d|⁴`) from `t₀ = 1/(1 + a + b)` (error ≈ 2a²) with two steps (error ≈ 432 a¹¹, below
+/// f32 rounding for |a| ≤ 0.15, i.e. |k1| ≤ 0.3 at the corner of a 60° view); the rotation
+/// derivatives use `g̃ = J_D(n')ᵀ g` in place of the target gradient g, the intrinsics ones the
+/// closed forms of `warp_point`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn accumulate_group<const INT: bool>(
+fn accumulate_group<const INT: bool, const DIST: bool>(
     w: &Warp,
     base: Vec3,
+    ry: f32,
     row: &[[f32; 4]],
     dst: &GradPlane,
     uf: Vec4,
@@ -260,21 +333,52 @@ fn accumulate_group<const INT: bool>(
     live: BVec4A,
     acc: &mut Lanes,
 ) -> u32 {
-    let rx = (uf - Vec4::splat(w.cx)) * w.inv_f;
-    let r_x = Vec4::splat(base.x) + rx * w.m1.x;
-    let r_y = Vec4::splat(base.y) + rx * w.m1.y;
-    let r_z = Vec4::splat(base.z) + rx * w.m1.z;
-    let iz = Vec4::ONE / r_z;
+    let one = Vec4::ONE;
+    let z = Vec4::ZERO;
+    let xd = (uf - Vec4::splat(w.cx)) * w.inv_f;
+    // Undistorted source coordinates (xu, yu) = t (xd, yd), and the ray r = M (xu, yu, 1).
+    let (xu, yu, tt, rd2, r_x, r_y, r_z) = if DIST {
+        let yd = Vec4::splat(ry);
+        let rd2 = xd * xd + yd * yd;
+        let a = rd2 * w.k1;
+        let b = rd2 * rd2 * w.k2;
+        let mut t = one / (one + a + b);
+        for _ in 0..2 {
+            let t2 = t * t;
+            let h = t * (one + t2 * (a + b * t2)) - one;
+            let dh = one + t2 * (a * 3.0 + b * t2 * 5.0);
+            t -= h / dh;
+        }
+        let (xu, yu) = (xd * t, yd * t);
+        let m = |c: usize| Vec4::splat(w.m3[c]) + xu * w.m1[c] + yu * w.m2[c];
+        (xu, yu, t, rd2, m(0), m(1), m(2))
+    } else {
+        let r_x = Vec4::splat(base.x) + xd * w.m1.x;
+        let r_y = Vec4::splat(base.y) + xd * w.m1.y;
+        let r_z = Vec4::splat(base.z) + xd * w.m1.z;
+        (xd, z, one, z, r_x, r_y, r_z)
+    };
+    let iz = one / r_z;
     let (xn, yn) = (r_x * iz, r_y * iz);
-    let px = xn * w.f + Vec4::splat(w.cx);
-    let py = yn * w.f + Vec4::splat(w.cy);
+    let (rn2, lp) = if DIST {
+        let rn2 = xn * xn + yn * yn;
+        (rn2, one + rn2 * (Vec4::splat(w.k1) + rn2 * w.k2))
+    } else {
+        (z, one)
+    };
+    let (dx, dy) = if DIST { (xn * lp, yn * lp) } else { (xn, yn) };
+    let px = dx * w.f + Vec4::splat(w.cx);
+    let py = dy * w.f + Vec4::splat(w.cy);
     let (lo, hx, hy) = (Vec4::splat(w.lo), Vec4::splat(w.hi_x), Vec4::splat(w.hi_y));
-    let ok = live
+    let mut ok = live
         & r_z.cmpgt(Vec4::splat(1e-6))
         & px.cmpge(lo)
         & px.cmple(hx)
         & py.cmpge(lo)
         & py.cmple(hy);
+    if DIST {
+        ok = ok & rd2.cmplt(Vec4::splat(w.src_lim2)) & rn2.cmplt(Vec4::splat(w.fold2));
+    }
     let bits = ok.bitmask();
     if bits == 0 {
         return 0;
@@ -288,17 +392,29 @@ fn accumulate_group<const INT: bool>(
     )
     .transpose();
     let src = Vec4::new(row[us[0]][0], row[us[1]][0], row[us[2]][0], row[us[3]][0]);
-    let z = Vec4::ZERO;
     let e = Vec4::select(ok, src - t.x_axis, z);
     let gx = Vec4::select(ok, t.y_axis, z);
     let gy = Vec4::select(ok, t.z_axis, z);
     let xn = Vec4::select(ok, xn, z);
     let yn = Vec4::select(ok, yn, z);
-    let a = acc;
     let s = gx * xn + gy * yn;
-    let j0 = gy + yn * s;
-    let j1 = -(gx + xn * s);
-    let j2 = gx * yn - gy * xn;
+    // g̃ = J_D(n') g = L' g + β' n' (n'·g), and s̃ = g̃·n'.
+    let (rn2, lp) = if DIST {
+        (Vec4::select(ok, rn2, z), Vec4::select(ok, lp, z))
+    } else {
+        (z, one)
+    };
+    let (gtx, gty, st) = if DIST {
+        let beta = Vec4::splat(2.0 * w.k1) + rn2 * (4.0 * w.k2);
+        let bs = beta * s;
+        (lp * gx + bs * xn, lp * gy + bs * yn, s * (lp + beta * rn2))
+    } else {
+        (gx, gy, s)
+    };
+    let a = acc;
+    let j0 = gty + yn * st;
+    let j1 = -(gtx + xn * st);
+    let j2 = gtx * yn - gty * xn;
     a[0] += e * e;
     a[1] += e * j0;
     a[2] += e * j1;
@@ -310,37 +426,60 @@ fn accumulate_group<const INT: bool>(
     a[8] += j1 * j2;
     a[9] += j2 * j2;
     if INT {
-        // k̃ = −∂e/∂(f, cx, cy) / s, from camera::warp_intrinsics_jacobian with
-        // t_c = g_x m_c.x + g_y m_c.y − s m_c.z: k̃ = (s + t₃/r_z, g_x − t₁/r_z, g_y − t₂/r_z).
+        // k̃ = g·∂p/∂(f, cx, cy, k1, k2) at this level, from camera::warp_point with
+        // T(m) = g̃_x m.x + g̃_y m.y − s̃ m.z (pinhole: k̃ = (s + T(m3)/r_z, g_x − T(m1)/r_z, g_y − T(m2)/r_z)).
         let iz = Vec4::select(ok, iz, z);
-        let t = |m: Vec3| gx * m.x + gy * m.y - s * m.z;
-        let k0 = s + iz * t(w.m3);
-        let k1 = gx - iz * t(w.m1);
-        let k2 = gy - iz * t(w.m2);
-        a[10] += e * k0;
-        a[11] += e * k1;
-        a[12] += e * k2;
-        a[13] += j0 * k0;
-        a[14] += j0 * k1;
-        a[15] += j0 * k2;
-        a[16] += j1 * k0;
-        a[17] += j1 * k1;
-        a[18] += j1 * k2;
-        a[19] += j2 * k0;
-        a[20] += j2 * k1;
-        a[21] += j2 * k2;
-        a[22] += k0 * k0;
-        a[23] += k0 * k1;
-        a[24] += k0 * k2;
-        a[25] += k1 * k1;
-        a[26] += k1 * k2;
-        a[27] += k2 * k2;
+        let tv = |m: Vec3| gtx * m.x + gty * m.y - st * m.z;
+        let kv: [Vec4; NI] = if DIST {
+            let (xu, yu, tt) = (
+                Vec4::select(ok, xu, z),
+                Vec4::select(ok, yu, z),
+                Vec4::select(ok, tt, z),
+            );
+            let (t1, t2) = (tv(w.m1), tv(w.m2));
+            let ru2 = xu * xu + yu * yu;
+            let lu = one + ru2 * (Vec4::splat(w.k1) + ru2 * w.k2);
+            let bu = Vec4::splat(2.0 * w.k1) + ru2 * (4.0 * w.k2);
+            let lam = lu + bu * ru2;
+            // q = R_n / (r_z Λ_u) with R_n = n_u·(T(m1), T(m2)); 1/L_u = t.
+            let q = iz * (xu * t1 + yu * t2) / lam;
+            let tb = tt * bu * q;
+            [
+                lp * s - lu * q,
+                gx - iz * tt * t1 + tb * xu,
+                gy - iz * tt * t2 + tb * yu,
+                (s * rn2 - ru2 * q) * w.f,
+                (s * rn2 * rn2 - ru2 * ru2 * q) * w.f,
+            ]
+        } else {
+            [
+                s + iz * tv(w.m3),
+                gx - iz * tv(w.m1),
+                gy - iz * tv(w.m2),
+                z,
+                z,
+            ]
+        };
+        let nk = if DIST { NI } else { 3 };
+        for c in 0..nk {
+            a[E_K + c] += e * kv[c];
+        }
+        for (r, j) in [j0, j1, j2].into_iter().enumerate() {
+            for c in 0..nk {
+                a[J_K + NI * r + c] += j * kv[c];
+            }
+        }
+        for c in 0..nk {
+            for d in c..nk {
+                a[K_K + tri(c, d)] += kv[c] * kv[d];
+            }
+        }
     }
     bits.count_ones()
 }
 
 /// All rows of one direction: the f64 totals of the [`Lanes`] slots and the number of terms.
-fn accumulate_rows<const INT: bool>(
+fn accumulate_rows<const INT: bool, const DIST: bool>(
     src: &GradPlane,
     dst: &GradPlane,
     w: &Warp,
@@ -354,7 +493,7 @@ fn accumulate_rows<const INT: bool>(
     for v in (mg..sh - mg).step_by(stride) {
         let ry = (v as f32 - w.cy) / w.f;
         let base = w.m2 * ry + w.m3;
-        let Some((i0, i1)) = row_span(w, base, mg, n_u, stride) else {
+        let Some((i0, i1)) = row_span(w, ry, mg, n_u, stride) else {
             continue;
         };
         let row = &src.data[v * sw..(v + 1) * sw];
@@ -374,9 +513,10 @@ fn accumulate_rows<const INT: bool>(
             // Lanes past the interval repeat its last pixel (in bounds) and are masked off.
             let u = |l: usize| mg + (i + l).min(i1 - 1) * stride;
             let live = BVec4A::new(true, i + 1 < i1, i + 2 < i1, i + 3 < i1);
-            row_terms += accumulate_group::<INT>(
+            row_terms += accumulate_group::<INT, DIST>(
                 w,
                 base,
+                ry,
                 row,
                 dst,
                 uf,
@@ -398,13 +538,26 @@ fn accumulate_rows<const INT: bool>(
     (tot, count)
 }
 
+/// Whether a pass takes the distorted path: the lens has distortion, or its derivatives are wanted.
+fn distorted_path(k: &Intrinsics, opts: &TermOptions) -> bool {
+    k.has_distortion() || (opts.intrinsics && opts.distortion)
+}
+
+/// `σ_c` of [`Lanes`]: ∂e/∂(full-resolution intrinsic c) = −σ_c k̃_c.
+fn intrinsics_scale(level: usize) -> [f64; NI] {
+    let s = 0.5f64.powi(level as i32);
+    [s, s, s, 1.0, 1.0]
+}
+
 /// Accumulates one direction: source plane `src` (image a), target `dst` (image b), rotations `qa`,
 /// `qb`, full-resolution intrinsics `k`, at pyramid `level`.
 ///
 /// The fast path: per row, only the interval of pixels that can land in b is visited
 /// ([`row_span`]); those are warped, tested, sampled and accumulated 4 at a time
 /// ([`accumulate_group`]: glam's `Vec4`, i.e. SSE2 natively and SIMD128 in wasm, no branch per
-/// pixel) in f32 lanes flushed into f64 once per row. No allocation. Equals [`accumulate_direction_reference`] up to float rounding (tested).
+/// pixel) in f32 lanes flushed into f64 once per row. A pinhole lens whose distortion is not
+/// refined takes the pinhole instantiation (no distortion arithmetic at all). No allocation.
+/// Equals [`accumulate_direction_reference`] up to float rounding (tested).
 pub fn accumulate_direction(
     src: &GradPlane,
     dst: &GradPlane,
@@ -417,12 +570,26 @@ pub fn accumulate_direction(
     let rb = quat_to_mat(qb);
     let m = rb * quat_to_mat(qa).transpose();
     let kl = k.at_level(level);
-    let scale = 0.5f64.powi(level as i32);
     let stride = opts.stride.max(1);
     let (w, h) = (src.width, src.height);
     let mg = opts.margin.min(w.min(h) / 4);
     if dst.width < 2 + 2 * mg || dst.height < 2 + 2 * mg || w <= 2 * mg || h <= 2 * mg {
         return DirectionSums::default();
+    }
+    let dist = distorted_path(k, opts);
+    let (mut t_lo, mut t_hi, mut grow, mut full_rows) = (1.0, 1.0, 0.0, false);
+    if dist && kl.has_distortion() {
+        let src_b = radial_bounds(&kl, kl.corner_radius2(w as f64 - 1.0, h as f64 - 1.0));
+        let dst_b = radial_bounds(
+            &kl,
+            kl.corner_radius2(dst.width as f64 - 1.0, dst.height as f64 - 1.0),
+        );
+        match (src_b, dst_b) {
+            (Some((lo, hi, _)), Some((_, _, d))) => {
+                (t_lo, t_hi, grow) = (lo, hi, kl.f * d + 0.5);
+            }
+            _ => full_rows = true,
+        }
     }
     let warp = Warp {
         m1: m.x_axis.as_vec3(),
@@ -435,15 +602,24 @@ pub fn accumulate_direction(
         lo: mg as f32,
         hi_x: (dst.width - 1 - mg) as f32,
         hi_y: (dst.height - 1 - mg) as f32,
+        k1: kl.k1 as f32,
+        k2: kl.k2 as f32,
+        fold2: kl.fold_radius2() as f32,
+        src_lim2: kl.max_distorted_radius2() as f32,
+        t_lo,
+        t_hi,
+        grow,
+        full_rows,
     };
-    let (t, count) = if opts.intrinsics {
-        accumulate_rows::<true>(src, dst, &warp, mg, stride)
-    } else {
-        accumulate_rows::<false>(src, dst, &warp, mg, stride)
+    let (t, count) = match (opts.intrinsics, dist) {
+        (true, false) => accumulate_rows::<true, false>(src, dst, &warp, mg, stride),
+        (false, false) => accumulate_rows::<false, false>(src, dst, &warp, mg, stride),
+        (true, true) => accumulate_rows::<true, true>(src, dst, &warp, mg, stride),
+        (false, true) => accumulate_rows::<false, true>(src, dst, &warp, mg, stride),
     };
-    // Undo the factoring: j = 2f j̃ (camera-b frame), k = −s k̃.
+    // Undo the factoring: j = 2f j̃ (camera-b frame), k_c = −σ_c k̃_c.
     let jf = 2.0 * kl.f;
-    let ks = -scale;
+    let ks = intrinsics_scale(level).map(|v| -v);
     let sym = |a: f64, b: f64, c: f64, d: f64, e: f64, f: f64| {
         DMat3::from_cols(
             DVec3::new(a, b, c),
@@ -453,29 +629,31 @@ pub fn accumulate_direction(
     };
     let g_rot = DVec3::new(t[1], t[2], t[3]) * jf;
     let h_rot = sym(t[4], t[5], t[6], t[7], t[8], t[9]) * (jf * jf);
-    let kk = [
-        [t[22], t[23], t[24]],
-        [t[23], t[25], t[26]],
-        [t[24], t[26], t[27]],
-    ];
     // Camera-b frame → world frame: ∂e/∂θ_b = R_bᵀ j'.
     let rt = rb.transpose();
+    let mut h_int = [[0.0; NI]; NI];
+    for (c, row) in h_int.iter_mut().enumerate() {
+        for (d, v) in row.iter_mut().enumerate() {
+            *v = t[K_K + tri(c.min(d), c.max(d))] * ks[c] * ks[d];
+        }
+    }
     DirectionSums {
         sse: t[0],
         count,
         h_rot: rt * h_rot * rb,
         g_rot: rt * g_rot,
-        h_rot_int: [0, 1, 2]
-            .map(|c| rt * (DVec3::new(t[13 + c], t[16 + c], t[19 + c]) * (jf * ks))),
-        h_int: kk.map(|row| row.map(|v| v * ks * ks)),
-        g_int: [t[10] * ks, t[11] * ks, t[12] * ks],
+        h_rot_int: std::array::from_fn(|c| {
+            rt * (DVec3::new(t[J_K + c], t[J_K + NI + c], t[J_K + 2 * NI + c]) * (jf * ks[c]))
+        }),
+        h_int,
+        g_int: std::array::from_fn(|c| t[E_K + c] * ks[c]),
     }
 }
 
-/// The straightforward per-pixel form of [`accumulate_direction`] (f64 sums of every term, one
-/// bounds test and one bilinear sample per source pixel): kept as the reference the fast path is
-/// tested against, and for the benchmark's before/after ratio. Same arguments and results (up to
-/// float rounding).
+/// The straightforward per-pixel form of [`accumulate_direction`] (f64 warp and derivatives from
+/// [`crate::camera::warp_point`], f64 sums of every term, one bounds test and one bilinear sample
+/// per source pixel): kept as the reference the fast path is tested against, and for the
+/// benchmark's before/after ratio. Same arguments and results (up to float rounding).
 pub fn accumulate_direction_reference(
     src: &GradPlane,
     dst: &GradPlane,
@@ -488,52 +666,54 @@ pub fn accumulate_direction_reference(
     let rb = quat_to_mat(qb);
     let m = rb * quat_to_mat(qa).transpose();
     let kl = k.at_level(level);
-    let scale = 0.5f64.powi(level as i32);
+    let sigma = intrinsics_scale(level);
+    let nk = if distorted_path(k, opts) { NI } else { 3 };
     let mut local = DirectionSums::default();
-    let (m1, m2, m3) = (m.x_axis.as_vec3(), m.y_axis.as_vec3(), m.z_axis.as_vec3());
-    let (f, cx, cy) = (kl.f as f32, kl.cx as f32, kl.cy as f32);
+    let f = kl.f;
     let stride = opts.stride.max(1);
     let (w, h) = (src.width, src.height);
     let mg = opts.margin.min(w.min(h) / 4);
+    if dst.width < 2 + 2 * mg || dst.height < 2 + 2 * mg || w <= 2 * mg || h <= 2 * mg {
+        return local;
+    }
     let (lo, hi_x, hi_y) = (
         mg as f32,
         (dst.width - 1 - mg) as f32,
         (dst.height - 1 - mg) as f32,
     );
     for v in (mg..h - mg).step_by(stride) {
-        let ry = (v as f32 - cy) / f;
-        let base = m2 * ry + m3;
         let row = &src.data[v * w..(v + 1) * w];
         for u in (mg..w - mg).step_by(stride) {
-            let rx = (u as f32 - cx) / f;
-            let r: Vec3 = base + m1 * rx;
-            if r.z <= 1e-6 {
+            let Some(wp) = warp_point(&kl, m, u as f64, v as f64) else {
+                continue;
+            };
+            if wp.r.z <= 1e-6 {
                 continue;
             }
-            let iz = 1.0 / r.z;
-            let (xn, yn) = (r.x * iz, r.y * iz);
-            let (px, py) = (f * xn + cx, f * yn + cy);
+            let (px, py) = (wp.p.x as f32, wp.p.y as f32);
             if !(px >= lo && px <= hi_x && py >= lo && py <= hi_y) {
                 continue;
             }
             let Some([lb, gx, gy]) = dst.sample(px, py) else {
                 continue;
             };
-            let e = row[u][0] - lb;
-            let s = gx * xn + gy * yn;
-            let j = Vec3::new(gy + yn * s, -gx - xn * s, gx * yn - gy * xn) * (2.0 * f);
-            let (jd, ed) = (j.as_dvec3(), e as f64);
-            local.sse += ed * ed;
+            let e = (row[u][0] - lb) as f64;
+            let g = glam::DVec2::new(gx as f64, gy as f64);
+            // ∂p/∂θ = f J_D ∂n'/∂θ, so the pinhole formula applies with g̃ = J_Dᵀ g.
+            let gt = wp.jd.transpose() * g;
+            let (xn, yn) = (wp.n.x, wp.n.y);
+            let st = gt.x * xn + gt.y * yn;
+            let j = DVec3::new(gt.y + yn * st, -gt.x - xn * st, gt.x * yn - gt.y * xn) * (2.0 * f);
+            local.sse += e * e;
             local.count += 1;
-            local.g_rot += jd * ed;
-            local.h_rot += outer(jd, jd);
+            local.g_rot += j * e;
+            local.h_rot += outer(j, j);
             if opts.intrinsics {
-                let dp = warp_intrinsics_jacobian(m.x_axis, m.y_axis, m.z_axis, r.as_dvec3());
-                let kv = dp.map(|d| -(gx as f64 * d[0] + gy as f64 * d[1]) * scale);
-                for c in 0..3 {
-                    local.h_rot_int[c] += jd * kv[c];
-                    local.g_int[c] += ed * kv[c];
-                    for d in 0..3 {
+                let kv: [f64; NI] = std::array::from_fn(|c| -g.dot(wp.dp[c]) * sigma[c]);
+                for c in 0..nk {
+                    local.h_rot_int[c] += j * kv[c];
+                    local.g_int[c] += e * kv[c];
+                    for d in 0..nk {
                         local.h_int[c][d] += kv[c] * kv[d];
                     }
                 }
@@ -545,7 +725,7 @@ pub fn accumulate_direction_reference(
     let mut out = local;
     out.g_rot = rt * local.g_rot;
     out.h_rot = rt * local.h_rot * rb;
-    for c in 0..3 {
+    for c in 0..NI {
         out.h_rot_int[c] = rt * local.h_rot_int[c];
     }
     out
@@ -639,10 +819,17 @@ mod tests {
     /// A small source view whose every pixel lands well inside a large target view, so the set of
     /// terms cannot change under the finite-difference bumps.
     fn setup() -> (GradPlane, GradPlane, Quat, Quat, Intrinsics) {
+        setup_lens(0.0, 0.0)
+    }
+
+    /// The pinhole lens and a barrel one with both coefficients, for the FD tests.
+    const LENSES: [(f64, f64); 2] = [(0.0, 0.0), (-0.07, 0.015)];
+
+    fn setup_lens(k1: f64, k2: f64) -> (GradPlane, GradPlane, Quat, Quat, Intrinsics) {
         let k = Intrinsics {
-            f: 150.0,
-            cx: 80.3,
-            cy: 59.1,
+            k1,
+            k2,
+            ..Intrinsics::new(150.0, 80.3, 59.1)
         };
         let qa = from_yaw_pitch_roll(0.05, 0.02, 0.01);
         let qb = from_yaw_pitch_roll(0.05 - 0.45, 0.02 + 0.4, 0.03);
@@ -675,8 +862,10 @@ mod tests {
 
     #[test]
     fn every_source_pixel_is_a_term_in_the_fd_setup() {
-        let (pa, pb, qa, qb, k) = setup();
-        assert_eq!(one_way(&pa, &pb, qa, qb, &k, 0).count(), 160 * 120);
+        for (k1, k2) in LENSES {
+            let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
+            assert_eq!(one_way(&pa, &pb, qa, qb, &k, 0).count(), 160 * 120);
+        }
     }
 
     #[test]
@@ -714,8 +903,14 @@ mod tests {
 
     #[test]
     fn tangent_gradient_and_hessian_match_finite_differences() {
+        for (k1, k2) in LENSES {
+            tangent_fd(k1, k2);
+        }
+    }
+
+    fn tangent_fd(k1: f64, k2: f64) {
         use crate::rotation::retract;
-        let (pa, pb, qa, qb, k) = setup();
+        let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
         let sys = one_way(&pa, &pb, qa, qb, &k, 0);
         let (g_a, g_b, _, _, h_bb) = sys.rotation_blocks();
         // H = Σ j jᵀ with j from central differences of the residual vector.
@@ -764,7 +959,14 @@ mod tests {
 
     #[test]
     fn intrinsics_gradient_matches_finite_differences() {
-        let (pa, pb, qa, qb, k) = setup();
+        for (k1, k2) in LENSES {
+            intrinsics_fd(k1, k2);
+        }
+    }
+
+    fn intrinsics_fd(k1: f64, k2: f64) {
+        let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
+        let n = if k.has_distortion() { NI } else { 3 };
         for level in [0usize, 1] {
             // The same level-`level` camera for every level, so the support stays inside.
             let s = 2f64.powi(level as i32);
@@ -772,17 +974,20 @@ mod tests {
                 f: k.f * s,
                 cx: (k.cx + 0.5) * s - 0.5,
                 cy: (k.cy + 0.5) * s - 0.5,
+                ..k
             };
             let sys = one_way(&pa, &pb, qa, qb, &k, level);
             assert_eq!(sys.count(), 160 * 120);
-            for c in 0..3 {
-                let h = 2e-2;
+            for c in 0..n {
+                let h = if c < 3 { 2e-2 } else { 2e-4 };
                 let bump = |s: f64| {
                     let mut kk = k;
                     match c {
                         0 => kk.f += s,
                         1 => kk.cx += s,
-                        _ => kk.cy += s,
+                        2 => kk.cy += s,
+                        3 => kk.k1 += s,
+                        _ => kk.k2 += s,
                     }
                     one_way(&pa, &pb, qa, qb, &kk, level).sse()
                 };
@@ -790,7 +995,7 @@ mod tests {
                 let an = 2.0 * sys.ab.g_int[c];
                 assert!(
                     rel_close(fd, an, 0.01),
-                    "level {level} param {c}: fd {fd} vs {an}"
+                    "k1 {k1} level {level} param {c}: fd {fd} vs {an}"
                 );
             }
         }
@@ -810,13 +1015,21 @@ mod tests {
         assert!(sys.ab.count > 1000);
     }
 
-    /// Two overlapping views of the procedural scene (partial overlap: many pixels leave b), as
-    /// pyramids.
-    fn scene_pair() -> (Vec<GradPlane>, Vec<GradPlane>, Quat, Quat, Intrinsics) {
+    /// Two overlapping views of the procedural scene through a lens with distortion `k1, k2`
+    /// (partial overlap: many pixels leave b), as pyramids; the estimate is off by 3 % in f and
+    /// 0.01 in k1.
+    fn scene_pair_lens(
+        k1: f64,
+        k2: f64,
+    ) -> (Vec<GradPlane>, Vec<GradPlane>, Quat, Quat, Intrinsics) {
         use crate::pyramid::{BandPass, Pyramid};
         use crate::synth::{render_view, ProceduralScene};
         let scene = ProceduralScene { seed: 3 };
-        let k = Intrinsics::from_hfov(60.0, 200, 150).unwrap();
+        let k = Intrinsics {
+            k1,
+            k2,
+            ..Intrinsics::from_hfov(60.0, 200, 150).unwrap()
+        };
         let qa = from_yaw_pitch_roll(0.1, 0.05, 0.02);
         let qb = from_yaw_pitch_roll(0.1 + 0.45, 0.05 - 0.2, -0.03);
         let pyr = |q| {
@@ -825,7 +1038,11 @@ mod tests {
         };
         // Rotations slightly off the truth, as during an alignment.
         let qb_est = crate::rotation::retract(qb, DVec3::new(0.004, -0.003, 0.002));
-        let k_est = Intrinsics { f: k.f * 1.03, ..k };
+        let k_est = Intrinsics {
+            f: k.f * 1.03,
+            k1: if k1 != 0.0 { k1 + 0.01 } else { 0.0 },
+            ..k
+        };
         (pyr(qa), pyr(qb), qa, qb_est, k_est)
     }
 
@@ -849,25 +1066,49 @@ mod tests {
                 close(fast.h_rot.col(c)[r], slow.h_rot.col(c)[r], hs, "h_rot");
             }
         }
-        let is = (0..3).map(|i| slow.h_int[i][i]).fold(0.0, f64::max);
-        let ms = (hs * is).sqrt();
-        for c in 0..3 {
+        // Per-entry scales: f/c and k derivatives differ by orders of magnitude.
+        let is: [f64; NI] = std::array::from_fn(|i| slow.h_int[i][i]);
+        for c in 0..NI {
             close(
                 fast.g_int[c],
                 slow.g_int[c],
-                (slow.sse * is).sqrt(),
+                (slow.sse * is[c]).sqrt(),
                 "g_int",
             );
-            for d in 0..3 {
-                close(fast.h_int[c][d], slow.h_int[c][d], is, "h_int");
-                close(fast.h_rot_int[c][d], slow.h_rot_int[c][d], ms, "h_rot_int");
+            for d in 0..NI {
+                close(
+                    fast.h_int[c][d],
+                    slow.h_int[c][d],
+                    (is[c] * is[d]).sqrt(),
+                    "h_int",
+                );
+            }
+            for r in 0..3 {
+                close(
+                    fast.h_rot_int[c][r],
+                    slow.h_rot_int[c][r],
+                    (hs * is[c]).sqrt(),
+                    "h_rot_int",
+                );
             }
         }
     }
 
     #[test]
     fn fast_path_equals_the_reference_implementation() {
-        let (pa, pb, qa, qb, k) = scene_pair();
+        // Pinhole; pinhole with the k derivatives (distorted path at k = 0); barrel; pincushion.
+        for (k1, k2, distortion) in [
+            (0.0, 0.0, false),
+            (0.0, 0.0, true),
+            (-0.12, 0.02, true),
+            (0.08, 0.0, false),
+        ] {
+            fast_equals_reference(k1, k2, distortion);
+        }
+    }
+
+    fn fast_equals_reference(k1: f64, k2: f64, distortion: bool) {
+        let (pa, pb, qa, qb, k) = scene_pair_lens(k1, k2);
         for level in [0usize, 1] {
             for (stride, margin, intrinsics) in
                 [(1, 0, true), (1, 3, true), (2, 0, false), (3, 2, true)]
@@ -876,19 +1117,25 @@ mod tests {
                     stride,
                     intrinsics,
                     margin,
+                    distortion,
                 };
                 for (s, d, q1, q2) in [(&pa, &pb, qa, qb), (&pb, &pa, qb, qa)] {
                     let (s, d) = (&s[level], &d[level]);
                     let fast = accumulate_direction(s, d, q1, q2, &k, level, &opts);
                     let slow = accumulate_direction_reference(s, d, q1, q2, &k, level, &opts);
-                    let what = format!("level {level} {opts:?}");
+                    let what = format!("k1 {k1} k2 {k2} level {level} {opts:?}");
                     // A partial overlap: the row intervals matter.
                     let all = (s.width * s.height) as u64 / (stride * stride) as u64;
                     assert!(slow.count > all / 10 && slow.count < all * 9 / 10, "{what}");
                     assert_sums_close(&fast, &slow, &what);
                     if !intrinsics {
-                        assert_eq!(fast.h_int, [[0.0; 3]; 3]);
-                        assert_eq!(fast.g_int, [0.0; 3]);
+                        assert_eq!(fast.h_int, [[0.0; NI]; NI]);
+                        assert_eq!(fast.g_int, [0.0; NI]);
+                    } else if !distorted_path(&k, &opts) {
+                        assert_eq!(fast.g_int[3..], [0.0; 2]);
+                        assert_eq!(slow.g_int[3..], [0.0; 2]);
+                    } else {
+                        assert!(fast.h_int[3][3] > 0.0 && fast.h_int[4][4] > 0.0, "{what}");
                     }
                 }
             }
@@ -897,7 +1144,13 @@ mod tests {
 
     #[test]
     fn fast_path_handles_no_overlap_and_views_behind() {
-        let (pa, pb, qa, _, k) = scene_pair();
+        for (k1, k2) in [(0.0, 0.0), (-0.12, 0.02)] {
+            no_overlap_and_behind(k1, k2);
+        }
+    }
+
+    fn no_overlap_and_behind(k1: f64, k2: f64) {
+        let (pa, pb, qa, _, k) = scene_pair_lens(k1, k2);
         // b looks the opposite way: every ray is behind it or outside.
         let qb = from_yaw_pitch_roll(0.1 + std::f64::consts::PI, 0.0, 0.0);
         let opts = TermOptions::default();

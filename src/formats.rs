@@ -61,6 +61,7 @@ impl CameraSet {
                     e.name, e.width, e.height
                 )));
             }
+            self.intrinsics.validate_for_size(e.width, e.height)?;
             let n = e.q.iter().map(|v| v * v).sum::<f64>().sqrt();
             let q = normalize(e.q).ok_or_else(|| {
                 Error::InvalidCameras(format!(

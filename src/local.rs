@@ -820,11 +820,7 @@ mod tests {
 
     #[test]
     fn szeliski_shum_recovers_the_focal_length() {
-        let k = Intrinsics {
-            f: 612.0,
-            cx: 330.0,
-            cy: 236.0,
-        };
+        let k = Intrinsics::new(612.0, 330.0, 236.0);
         for (axis, ang) in [
             (DVec3::new(0.05, 1.0, 0.02), 0.5),
             (DVec3::new(1.0, 0.3, 0.1), 0.4),

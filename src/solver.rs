@@ -1,7 +1,7 @@
 //! The block-sparse Levenberg–Marquardt step.
 //!
 //! Unknowns: a tangent step θ_i ∈ ℝ³ per free image (see [`crate::rotation`]) and, optionally, the
-//! shared intrinsics (f, cx, cy). The seed's constrained system
+//! shared intrinsics (f, cx, cy, k1, k2 in the order of [`N_INTRINSICS`]). The seed's constrained system
 //! `[[H, Q], [Qᵀ, 0]] [ΔQ; Λ] = −[G; 0]` (Lagrange multipliers keeping `q_i · δq_i = 0`) is solved in
 //! its documented equivalent tangent-space form: with `δq_i = B_i θ_i`, `Bᵢ` an orthonormal basis of
 //! the tangent space at `q_i`, it reduces to `Bᵀ H B θ = −Bᵀ G`, the same step in a smaller,
@@ -15,7 +15,7 @@
 
 use glam::{DMat3, DVec3};
 
-use crate::correlation::PairSystem;
+use crate::correlation::{PairSystem, N_INTRINSICS};
 use crate::error::{Error, Result};
 
 /// Above this many unknowns the solve switches from dense Cholesky to preconditioned CG.
@@ -26,14 +26,14 @@ pub const DENSE_MAX_DIM: usize = 600;
 pub struct Layout {
     /// Index of each image's first unknown, `None` when its rotation is held fixed.
     pub rot_var: Vec<Option<usize>>,
-    /// Index of each of f, cx, cy, `None` when held fixed.
-    pub int_var: [Option<usize>; 3],
+    /// Index of each of f, cx, cy, k1, k2, `None` when held fixed.
+    pub int_var: [Option<usize>; N_INTRINSICS],
     pub dim: usize,
 }
 
 impl Layout {
     /// Free rotations for images with `free[i]`, and intrinsics with `intrinsics[c]`.
-    pub fn new(free: &[bool], intrinsics: [bool; 3]) -> Self {
+    pub fn new(free: &[bool], intrinsics: [bool; N_INTRINSICS]) -> Self {
         let mut dim = 0;
         let rot_var = free
             .iter()
@@ -67,11 +67,11 @@ pub struct NormalEquations {
     /// Off-diagonal blocks `(i, j, A_ij)` with i < j, both free.
     off: Vec<(usize, usize, DMat3)>,
     /// Rotation–intrinsics coupling per image: column c = A_{θ_i, int_c}.
-    border: Vec<[DVec3; 3]>,
+    border: Vec<[DVec3; N_INTRINSICS]>,
     /// Intrinsics block.
-    corner: [[f64; 3]; 3],
+    corner: [[f64; N_INTRINSICS]; N_INTRINSICS],
     g_rot: Vec<DVec3>,
-    g_int: [f64; 3],
+    g_int: [f64; N_INTRINSICS],
 }
 
 impl NormalEquations {
@@ -81,10 +81,10 @@ impl NormalEquations {
         let mut s = Self {
             diag: vec![DMat3::ZERO; n],
             off: Vec::with_capacity(pairs.len()),
-            border: vec![[DVec3::ZERO; 3]; n],
-            corner: [[0.0; 3]; 3],
+            border: vec![[DVec3::ZERO; N_INTRINSICS]; n],
+            corner: [[0.0; N_INTRINSICS]; N_INTRINSICS],
             g_rot: vec![DVec3::ZERO; n],
-            g_int: [0.0; 3],
+            g_int: [0.0; N_INTRINSICS],
             layout,
         };
         for (&[a, b], sys) in pairs.iter().zip(systems) {
@@ -98,11 +98,11 @@ impl NormalEquations {
             }
             // Direction a→b: ∂e/∂θ_b = j, ∂e/∂θ_a = −j; b→a: the reverse.
             for (dir, target, source) in [(&sys.ab, b, a), (&sys.ba, a, b)] {
-                for c in 0..3 {
+                for c in 0..N_INTRINSICS {
                     s.border[target][c] += dir.h_rot_int[c];
                     s.border[source][c] -= dir.h_rot_int[c];
                     s.g_int[c] += dir.g_int[c];
-                    for d in 0..3 {
+                    for d in 0..N_INTRINSICS {
                         s.corner[c][d] += dir.h_int[c][d];
                     }
                 }
@@ -441,7 +441,7 @@ mod tests {
                 )
             })
             .collect();
-        let layout = Layout::new(&[false, true, true], [false; 3]);
+        let layout = Layout::new(&[false, true, true], [false; N_INTRINSICS]);
         (NormalEquations::assemble(layout, &pairs, &systems), qs)
     }
 
