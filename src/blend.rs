@@ -67,6 +67,38 @@ struct View<'a> {
     f: f32,
     cx: f32,
     cy: f32,
+    /// Radial distortion (see [`crate::camera`]): applied after projection, so a photo taken
+    /// through a distorting lens lands straight; `fold2` bounds the rays that project.
+    k1: f32,
+    k2: f32,
+    fold2: f32,
+}
+
+impl View<'_> {
+    /// Pixel of world direction `d` in this photo, `None` outside it.
+    #[inline]
+    fn pixel(&self, d: Vec3) -> Option<(f32, f32)> {
+        if d.dot(self.axis) < self.cos_limit {
+            return None;
+        }
+        let r = self.r * d;
+        if r.z <= 1e-6 {
+            return None;
+        }
+        let (mut x, mut y) = (r.x / r.z, r.y / r.z);
+        if self.k1 != 0.0 || self.k2 != 0.0 {
+            let r2 = x * x + y * y;
+            if r2 >= self.fold2 {
+                return None;
+            }
+            let l = 1.0 + r2 * (self.k1 + self.k2 * r2);
+            (x, y) = (x * l, y * l);
+        }
+        let u = self.f * x + self.cx;
+        let vv = self.f * y + self.cy;
+        let (iw, ih) = ((self.img.width - 1) as f32, (self.img.height - 1) as f32);
+        (u >= 0.0 && vv >= 0.0 && u <= iw && vv <= ih).then_some((u, vv))
+    }
 }
 
 impl<'a> Warper<'a> {
@@ -95,7 +127,12 @@ impl<'a> Warper<'a> {
             let r = quat_to_mat(e.q).as_mat3();
             let s = img.width as f64 / e.width as f64;
             let f = (k.f * s) as f32;
-            let half = ((img.width as f32 / 2.0).hypot(img.height as f32 / 2.0) / f).atan();
+            // Half-angle of the view cone: the undistorted radius of the corner.
+            let rd = (img.width as f64 / 2.0).hypot(img.height as f64 / 2.0) / (k.f * s);
+            let ru = k
+                .undistort(glam::DVec2::new(rd, 0.0))
+                .map_or(k.fold_radius2().sqrt(), |n| n.x);
+            let half = ru.atan() as f32;
             views.push(View {
                 img,
                 r,
@@ -104,6 +141,9 @@ impl<'a> Warper<'a> {
                 f,
                 cx: ((k.cx + 0.5) * s - 0.5) as f32,
                 cy: ((k.cy + 0.5) * img.height as f64 / e.height as f64 - 0.5) as f32,
+                k1: k.k1 as f32,
+                k2: k.k2 as f32,
+                fold2: k.fold_radius2() as f32,
             });
         }
         let (width, height) = output_size(cams, opts);
@@ -144,19 +184,8 @@ impl<'a> Warper<'a> {
     #[inline]
     fn sample(&self, i: usize, d: Vec3) -> Option<([f32; 3], f32)> {
         let v = &self.views[i];
-        if d.dot(v.axis) < v.cos_limit {
-            return None;
-        }
-        let r = v.r * d;
-        if r.z <= 1e-6 {
-            return None;
-        }
-        let u = v.f * r.x / r.z + v.cx;
-        let vv = v.f * r.y / r.z + v.cy;
+        let (u, vv) = v.pixel(d)?;
         let (iw, ih) = ((v.img.width - 1) as f32, (v.img.height - 1) as f32);
-        if !(u >= 0.0 && vv >= 0.0 && u <= iw && vv <= ih) {
-            return None;
-        }
         let wgt = (1.0 - (2.0 * u / iw - 1.0).abs()) * (1.0 - (2.0 * vv / ih - 1.0).abs()) + 1e-6;
         let c = v.img.bilinear(u, vv)?;
         Some(([c[0], c[1], c[2]], wgt))
@@ -505,19 +534,8 @@ impl Warper<'_> {
     #[inline]
     fn weight(&self, i: usize, d: Vec3) -> Option<f32> {
         let v = &self.views[i];
-        if d.dot(v.axis) < v.cos_limit {
-            return None;
-        }
-        let r = v.r * d;
-        if r.z <= 1e-6 {
-            return None;
-        }
-        let u = v.f * r.x / r.z + v.cx;
-        let vv = v.f * r.y / r.z + v.cy;
+        let (u, vv) = v.pixel(d)?;
         let (iw, ih) = ((v.img.width - 1) as f32, (v.img.height - 1) as f32);
-        if !(u >= 0.0 && vv >= 0.0 && u <= iw && vv <= ih) {
-            return None;
-        }
         Some((1.0 - (2.0 * u / iw - 1.0).abs()) * (1.0 - (2.0 * vv / ih - 1.0).abs()) + 1e-6)
     }
 

@@ -95,6 +95,9 @@ enum Cmd {
         init_f_pct: f64,
         #[arg(long, default_value_t = 0.0)]
         roll_jitter: f64,
+        /// True radial distortion k1 of the lens (negative = barrel; as synth.py --radial).
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        radial: f64,
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
@@ -169,6 +172,9 @@ struct AlignArgs {
     /// when the field of view is only roughly known; 0 = off).
     #[arg(long, default_value_t = 0.0)]
     focal_sweep: f64,
+    /// Radial distortion coefficients to refine: none, k1 or k1k2 (see the README).
+    #[arg(long, default_value = "k1")]
+    distortion: String,
     /// The image that defines the world frame.
     #[arg(long, default_value_t = 0)]
     base: usize,
@@ -277,6 +283,7 @@ fn run(cli: Cli) -> Result<()> {
             init_rot_deg,
             init_f_pct,
             roll_jitter,
+            radial,
             seed,
         } => {
             let o = SynthOptions {
@@ -288,6 +295,8 @@ fn run(cli: Cli) -> Result<()> {
                 init_f_pct,
                 supersample: 2,
                 seed,
+                radial_k1: radial,
+                ..Default::default()
             };
             let grid = Grid::parse(&grid)?;
             let scene: Box<dyn Scene> = match equirect {
@@ -513,6 +522,7 @@ fn align_global(
         stride: a.stride,
         base_image: a.base,
         focal_sweep: a.focal_sweep,
+        refine_distortion: a.distortion.parse()?,
         ..Default::default()
     };
     let mut al = Aligner::new(lumas, init, opts)?;

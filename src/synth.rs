@@ -116,7 +116,8 @@ impl Scene for EquirectScene {
     }
 }
 
-/// Renders one perspective view: each pixel averages `ss × ss` samples of the scene.
+/// Renders one perspective view through `k`'s lens (its radial distortion included, as
+/// `synth.py --radial` does): each pixel averages `ss × ss` samples of the scene.
 pub fn render_view(
     scene: &dyn Scene,
     q: Quat,
@@ -181,6 +182,9 @@ pub struct SynthOptions {
     /// Samples per pixel side.
     pub supersample: usize,
     pub seed: u64,
+    /// True radial distortion of the lens (see [`crate::camera`]); the initial cameras get 0.
+    pub radial_k1: f64,
+    pub radial_k2: f64,
 }
 
 impl Default for SynthOptions {
@@ -194,6 +198,8 @@ impl Default for SynthOptions {
             init_f_pct: 5.0,
             supersample: 2,
             seed: 0,
+            radial_k1: 0.0,
+            radial_k2: 0.0,
         }
     }
 }
@@ -243,12 +249,17 @@ impl Rng {
 /// Renders a grid capture of `scene` with exact truth and perturbed initial cameras
 /// (names `img_000.png`, …; adjacency as `synth.py` defines it: mean overlap > 10 %).
 pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<SynthSet> {
-    let k = Intrinsics::from_hfov(o.hfov_deg, o.width, o.height)?;
+    let k = Intrinsics {
+        k1: o.radial_k1,
+        k2: o.radial_k2,
+        ..Intrinsics::from_hfov(o.hfov_deg, o.width, o.height)?
+    };
     if o.width < 8 || o.height < 8 {
         return Err(Error::BadOption(
             "synthetic images must be at least 8×8".into(),
         ));
     }
+    k.validate_for_size(o.width, o.height)?;
     let mut rng = Rng::new(o.seed);
     let truth_q: Vec<Quat> = grid
         .yaw_pitch_deg()

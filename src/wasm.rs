@@ -20,7 +20,7 @@ use wasm_bindgen::prelude::*;
 
 use crate::adjacency::Grid;
 use crate::align::{AlignOptions, Aligner, IntrinsicsMode};
-use crate::camera::Intrinsics;
+use crate::camera::{Intrinsics, RadialTerms};
 use crate::error::Error;
 use crate::formats::{CameraEntry, CameraSet};
 use crate::image::RgbaImage;
@@ -61,7 +61,7 @@ pub fn version() -> String {
     env!("CARGO_PKG_VERSION").to_string()
 }
 
-const OPTION_KEYS: [&str; 10] = [
+const OPTION_KEYS: [&str; 11] = [
     "levels",
     "min_level_side",
     "finest_level",
@@ -72,6 +72,7 @@ const OPTION_KEYS: [&str; 10] = [
     "intrinsics",
     "refine_focal",
     "refine_principal_point",
+    "refine_distortion",
 ];
 
 /// Options settable from JS (all optional; snake_case keys as in [`AlignOptions`]).
@@ -87,6 +88,8 @@ struct WebOptions {
     intrinsics: Option<String>,
     refine_focal: Option<bool>,
     refine_principal_point: Option<bool>,
+    /// "none", "k1" or "k1k2".
+    refine_distortion: Option<String>,
 }
 
 /// One stitching job: photos, initial cameras, a resumable alignment and the render.
@@ -283,6 +286,9 @@ impl Mosaic {
         }
         d.refine_focal = o.refine_focal.unwrap_or(d.refine_focal);
         d.refine_principal_point = o.refine_principal_point.unwrap_or(d.refine_principal_point);
+        if let Some(m) = o.refine_distortion {
+            d.refine_distortion = m.parse::<RadialTerms>().map_err(js)?;
+        }
         self.aligner = None;
         Ok(())
     }
