@@ -7,8 +7,21 @@
 //! `pano_trafo` in `../shared/bench/README.md` "Convention facts". Our quaternion is world→camera, so
 //! `R(q) = Cᵀ`: import is `q = from_yaw_pitch_roll(y°, p°, r°)` and export is
 //! `(y, p, r) = to_yaw_pitch_roll(q)` (both in [`crate::rotation`], radians there, degrees in the file).
-//! The horizontal field of view is `v = 2 atan(W / 2f)`; the principal point is
-//! `((W−1)/2 + d, (H−1)/2 + e)` (no lens distortion: `a = b = c = 0`).
+//! The horizontal field of view is `v = 2 atan(W / 2f_h)`; the principal point is
+//! `((W−1)/2 + d, (H−1)/2 + e)`.
+//!
+//! **Lens distortion.** Hugin maps the ideal (rectilinear) radius r to the source radius
+//! `r_src = r (a r³ + b r² + c r + δ)`, `δ = 1 − a − b − c`, both in units of `R = min(W, H)/2`
+//! pixels, the ideal image having focal `f_h` (from `v`). Because δ ≠ 1 keeps `r = 1` fixed, Hugin's
+//! centre focal is `δ f_h`, not `f_h`. Our Brown model (see [`crate::camera`]) with `s = R/f`,
+//! `κ1 = k1 s²`, `κ2 = k2 s⁴` reads `r_src = (r/u)(1 + κ1 r²/u² + κ2 r⁴/u⁴)` with `f_h = u f`,
+//! where `u` is fixed by Hugin's constraint `r_src(1) = 1`: `u⁵ − u⁴ − κ1 u² − κ2 = 0` (Newton from
+//! 1). With `k2 = 0` this is exact: `a = c = 0`, `b = κ1/u³` (≈ `k1 s²` to first order), `δ = 1/u`.
+//! Hugin's cubic has no r⁴ term, so with `k2 ≠ 0` `(a, b, c)` is the least-squares fit (64 radii
+//! uniform over the image's ideal radius, subject to `r_src(1) = 1`): an approximation (k1 = −0.08,
+//! k2 = 0.02 at 63° on 640×480 comes back within 0.06 px after export and import). Import inverts: `f = δ f_h`; with `a = c = 0` exactly
+//! `k1 = (b/δ)/(δ s)²`, `k2 = 0`; otherwise k1, k2 are the least-squares fit of Hugin's polynomial
+//! over the image.
 //! Exported projects use one lens: image 0 carries `v`, `d`, `e`, … and the others refer to it with
 //! `v=0`, `d=0`, … An equirectangular `p` line (`f2`, 360°×180°, `W × W/2`) is written.
 
@@ -58,12 +71,13 @@ pub fn to_pto(cams: &CameraSet, pano_width: usize, image_dir: &str) -> Result<St
         let (y, p, r) = to_yaw_pitch_roll(e.q);
         let _ = write!(s, "i w{} h{} f0", e.width, e.height);
         if i == 0 {
-            let v = k.hfov_deg(e.width);
+            let (a, b, c, u) = brown_to_hugin(&k, e.width, e.height)?;
+            let v = Intrinsics { f: k.f * u, ..k }.hfov_deg(e.width);
             let d = k.cx - (e.width as f64 - 1.0) / 2.0;
             let ee = k.cy - (e.height as f64 - 1.0) / 2.0;
             let _ = write!(
                 s,
-                " v{v:.12} Ra0 Rb0 Rc0 Rd0 Re0 a0 b0 c0 d{d:.12} e{ee:.12} g0"
+                " v{v:.12} Ra0 Rb0 Rc0 Rd0 Re0 a{a:.12} b{b:.12} c{c:.12} d{d:.12} e{ee:.12} g0"
             );
         } else {
             for var in LENS_VARS {
@@ -86,6 +100,113 @@ pub fn to_pto(cams: &CameraSet, pano_width: usize, image_dir: &str) -> Result<St
         let _ = writeln!(s, " n\"{name}\"");
     }
     Ok(s)
+}
+
+/// Hugin's `(a, b, c)` and the focal ratio `u = f_h / f` for our lens on a `w × h` image (see the
+/// module doc).
+fn brown_to_hugin(k: &Intrinsics, w: usize, h: usize) -> Result<(f64, f64, f64, f64)> {
+    if !k.has_distortion() {
+        return Ok((0.0, 0.0, 0.0, 1.0));
+    }
+    k.validate_for_size(w, h)?;
+    let big_r = w.min(h) as f64 / 2.0;
+    let s = big_r / k.f;
+    let (k1, k2) = (k.k1 * s * s, k.k2 * s.powi(4));
+    let mut u = 1.0f64;
+    for _ in 0..50 {
+        let g = u.powi(5) - u.powi(4) - k1 * u * u - k2;
+        let dg = 5.0 * u.powi(4) - 4.0 * u.powi(3) - 2.0 * k1 * u;
+        let step = g / dg;
+        u -= step;
+        if step.abs() < 1e-15 {
+            break;
+        }
+    }
+    if !(u.is_finite() && u > 0.0) {
+        return Err(Error::InvalidIntrinsics(format!(
+            "distortion k1 = {}, k2 = {} has no Hugin equivalent",
+            k.k1, k.k2
+        )));
+    }
+    let target = |r: f64| (1.0 + k1 * r * r / (u * u) + k2 * r.powi(4) / u.powi(4)) / u;
+    if k.k2 == 0.0 {
+        return Ok((0.0, k1 / u.powi(3), 0.0, u));
+    }
+    // Ideal radius of the farthest corner, in units of R: u ρ_u / s.
+    let rd = k.corner_radius2(w as f64 - 1.0, h as f64 - 1.0).sqrt();
+    let ru = k.undistort(glam::DVec2::new(rd, 0.0)).map_or(rd, |n| n.x);
+    let r_max = u * ru / s;
+    // h(r) = 1 + a (r³ − 1) + b (r² − 1) + c (r − 1) fitted to target(r).
+    let mut ata = vec![vec![0.0; 3]; 3];
+    let mut atb = [0.0; 3];
+    for i in 0..64 {
+        let r = r_max * (i as f64 + 0.5) / 64.0;
+        let row = [r.powi(3) - 1.0, r * r - 1.0, r - 1.0];
+        let y = target(r) - 1.0;
+        for p in 0..3 {
+            atb[p] += row[p] * y;
+            for q in 0..3 {
+                ata[p][q] += row[p] * row[q];
+            }
+        }
+    }
+    let x = crate::solver::cholesky_solve(ata, &atb)?;
+    Ok((x[0], x[1], x[2], u))
+}
+
+/// Our intrinsics from Hugin's `v` (`hfov_deg`), `a, b, c` and shifts `d, e` on a `w × h` image
+/// (see the module doc).
+fn hugin_to_brown(
+    hfov_deg: f64,
+    abc: [f64; 3],
+    shift: [f64; 2],
+    w: usize,
+    h: usize,
+) -> Result<Intrinsics> {
+    let [a, b, c] = abc;
+    let mut k = Intrinsics::from_hfov(hfov_deg, w, h)?;
+    k.cx += shift[0];
+    k.cy += shift[1];
+    if a == 0.0 && b == 0.0 && c == 0.0 {
+        return Ok(k);
+    }
+    let delta = 1.0 - a - b - c;
+    if !(delta > 0.0 && delta.is_finite()) {
+        return Err(Error::InvalidIntrinsics(format!(
+            "Hugin lens a = {a}, b = {b}, c = {c} has 1 − a − b − c ≤ 0"
+        )));
+    }
+    k.f *= delta;
+    let s = w.min(h) as f64 / 2.0 / k.f;
+    let ds = delta * s;
+    if a == 0.0 && c == 0.0 {
+        k.k1 = b / delta / (ds * ds);
+        return Ok(k);
+    }
+    // ρ_d/ρ_u − 1 = (c/δ) r + (b/δ) r² + (a/δ) r³ with r = ρ_u/(δ s), fitted by k1 ρ² + k2 ρ⁴.
+    let rho_max = k.corner_radius2(w as f64 - 1.0, h as f64 - 1.0).sqrt() * 1.1;
+    let (mut m, mut y) = ([[0.0; 2]; 2], [0.0; 2]);
+    for i in 0..64 {
+        let rho = rho_max * (i as f64 + 0.5) / 64.0;
+        let r = rho / ds;
+        let t = (c * r + b * r * r + a * r.powi(3)) / delta;
+        let basis = [rho * rho, rho.powi(4)];
+        for p in 0..2 {
+            y[p] += basis[p] * t;
+            for q in 0..2 {
+                m[p][q] += basis[p] * basis[q];
+            }
+        }
+    }
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    if !(det.abs() > 1e-300) {
+        return Err(Error::InvalidIntrinsics(
+            "cannot fit the Hugin lens polynomial".into(),
+        ));
+    }
+    k.k1 = (y[0] * m[1][1] - y[1] * m[0][1]) / det;
+    k.k2 = (m[0][0] * y[1] - m[1][0] * y[0]) / det;
+    Ok(k)
 }
 
 /// One `i` line: variable → value or link to another image's value.
@@ -222,9 +343,24 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
             rows[0].2
         )));
     }
-    let mut k = Intrinsics::from_hfov(v, w0, h0)?;
-    k.cx += get(0, "d")?.unwrap_or(0.0);
-    k.cy += get(0, "e")?.unwrap_or(0.0);
+    let num = |key: &str| -> Result<f64> {
+        let v = get(0, key)?.unwrap_or(0.0);
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(Error::Json(format!(
+                "pto line {}: '{key}' is not finite",
+                rows[0].2
+            )))
+        }
+    };
+    let k = hugin_to_brown(
+        v,
+        [num("a")?, num("b")?, num("c")?],
+        [num("d")?, num("e")?],
+        w0,
+        h0,
+    )?;
     let mut set = CameraSet {
         intrinsics: k,
         images,
@@ -301,6 +437,48 @@ mod tests {
             assert!((r2.to_degrees() - r).abs() < 1e-6);
         }
         assert!((set.intrinsics.hfov_deg(640) - 70.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn distortion_round_trips_through_hugin_lens_variables() {
+        let base = set();
+        // k2 = 0: exact (a = c = 0).
+        let mut s = base.clone();
+        s.intrinsics.k1 = -0.05;
+        let text = to_pto(&s, 4000, "").unwrap();
+        assert!(text.contains(" a0.000000000000 ") && text.contains(" c0.000000000000 "));
+        let back = from_pto(&text).unwrap();
+        assert!((back.intrinsics.f / s.intrinsics.f - 1.0).abs() < 1e-10);
+        assert!(
+            (back.intrinsics.k1 + 0.05).abs() < 1e-10,
+            "{}",
+            back.intrinsics.k1
+        );
+        assert_eq!(back.intrinsics.k2, 0.0);
+        let sc = 240.0 / s.intrinsics.f;
+        let (_, b, _, u) = brown_to_hugin(&s.intrinsics, 640, 480).unwrap();
+        assert!((b / (-0.05 * sc * sc) - 1.0).abs() < 0.05, "b = {b}");
+        assert!(
+            u < 1.0,
+            "barrel: Hugin's ideal focal is the shorter one, u = {u}"
+        );
+        // k2 ≠ 0: least squares both ways; the pixels agree to 0.06 px over a 640×480 image.
+        s.intrinsics.k1 = -0.08;
+        s.intrinsics.k2 = 0.02;
+        let back = from_pto(&to_pto(&s, 4000, "").unwrap()).unwrap();
+        let (k0, k1) = (s.intrinsics, back.intrinsics);
+        let mut worst = 0.0f64;
+        for (u, v) in [
+            (0.0, 0.0),
+            (639.0, 479.0),
+            (320.0, 0.0),
+            (0.0, 240.0),
+            (500.0, 100.0),
+        ] {
+            let (pu, pv) = k1.project(k0.unproject(u, v)).unwrap();
+            worst = worst.max((pu - u).hypot(pv - v));
+        }
+        assert!(worst < 0.1, "worst pixel difference {worst}");
     }
 
     #[test]

@@ -37,7 +37,14 @@ fn tmpdir(tag: &str) -> PathBuf {
 }
 
 fn small_set() -> spheremosaic::synth::SynthSet {
+    small_set_lens(0.0, 0.0)
+}
+
+/// [`small_set`] shot through a lens with radial distortion `k1, k2`.
+fn small_set_lens(k1: f64, k2: f64) -> spheremosaic::synth::SynthSet {
     let o = SynthOptions {
+        radial_k1: k1,
+        radial_k2: k2,
         width: 160,
         height: 120,
         hfov_deg: 70.0,
@@ -144,8 +151,15 @@ fn nona_renders_exported_pto_like_we_do() {
     if !tool("nona") {
         return;
     }
-    let s = small_set();
-    let dir = tmpdir("nona");
+    // Pinhole; barrel k1 (exact in Hugin's a, b, c); k1 and k2 (least squares).
+    for (k1, k2) in [(0.0, 0.0), (-0.12, 0.0), (-0.1, 0.03)] {
+        nona_renders(k1, k2);
+    }
+}
+
+fn nona_renders(k1: f64, k2: f64) {
+    let s = small_set_lens(k1, k2);
+    let dir = tmpdir(&format!("nona{k1}{k2}"));
     for (img, e) in s.images.iter().zip(&s.truth.images) {
         save_png(&dir.join(&e.name), img);
     }
@@ -155,7 +169,10 @@ fn nona_renders_exported_pto_like_we_do() {
     std::fs::write(&project, &text).unwrap();
     // Hugin reads our project back as the same cameras.
     let back = pto::from_pto(&text).unwrap();
-    assert!((back.intrinsics.f - s.truth.intrinsics.f).abs() < 1e-6);
+    if k2 == 0.0 {
+        assert!((back.intrinsics.f - s.truth.intrinsics.f).abs() < 1e-6);
+        assert!((back.intrinsics.k1 - k1).abs() < 1e-9);
+    }
     for k in [0usize, 7] {
         let prefix = dir.join(format!("nona{k}_"));
         let st = Command::new("nona")
@@ -212,7 +229,9 @@ fn nona_renders_exported_pto_like_we_do() {
         }
         let iou = both as f64 / either as f64;
         let (d0, d2) = (diff(0), diff(2).min(diff(-2)));
-        eprintln!("image {k}: coverage IoU {iou:.4}, mean |Δ| {d0:.2} (at ±2 px: {d2:.2})");
+        eprintln!(
+            "k1 {k1} k2 {k2} image {k}: coverage IoU {iou:.4}, mean |Δ| {d0:.2} (at ±2 px: {d2:.2})"
+        );
         assert!(iou > 0.97, "coverage IoU {iou}");
         assert!(d0 < 8.0 && d0 < 0.6 * d2, "mean |Δ| {d0} vs shifted {d2}");
     }
