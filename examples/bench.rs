@@ -125,6 +125,7 @@ fn make_set(s: &SetSpec) -> (Vec<RgbaImage>, CameraSet, CameraSet) {
         init_f_pct: 5.0,
         supersample: s.supersample,
         seed: 1,
+        ..Default::default()
     };
     let set = synth_set(&ProceduralScene { seed: 1 }, &grid, &o).expect("synth");
     (set.images, set.init, set.truth)
@@ -182,8 +183,9 @@ fn align_once(lumas: Vec<Plane>, init: &CameraSet, truth: &CameraSet) -> Value {
     })
 }
 
-/// The correlation kernel alone: all pairs of the set at `level`, at the true cameras; returns
-/// (wall seconds, terms, this thread's CPU seconds) of one pass.
+/// The correlation kernel alone: all pairs of the set at `level`, at the true cameras (with radial
+/// distortion `k1` when non-zero: the distorted path, k derivatives included with `intrinsics`);
+/// returns (wall seconds, terms, this thread's CPU seconds) of one pass.
 fn kernel_pass(
     pyr: &[Vec<spheremosaic::image::GradPlane>],
     cams: &CameraSet,
@@ -191,11 +193,16 @@ fn kernel_pass(
     level: usize,
     intrinsics: bool,
     parallel: bool,
+    k1: f64,
 ) -> (f64, u64, f64) {
     let q = cams.rotations();
-    let k = cams.intrinsics;
+    let k = spheremosaic::camera::Intrinsics {
+        k1,
+        ..cams.intrinsics
+    };
     let opts = TermOptions {
         intrinsics,
+        distortion: k1 != 0.0,
         ..TermOptions::default()
     };
     let one = |&[a, b]: &[usize; 2]| {
@@ -238,17 +245,19 @@ fn child(name: &str, runs: usize) -> Value {
         .collect();
     let pairs = truth.adjacency.clone().expect("adjacency");
     let mut kernel = serde_json::Map::new();
-    for (label, level, intr, par) in [
-        ("l0_int_1t", 0, true, false),
-        ("l0_rot_1t", 0, false, false),
-        ("l1_int_1t", 1, true, false),
-        ("l0_int_par", 0, true, true),
+    for (label, level, intr, par, k1) in [
+        ("l0_int_1t", 0, true, false, 0.0),
+        ("l0_rot_1t", 0, false, false, 0.0),
+        ("l1_int_1t", 1, true, false, 0.0),
+        ("l0_int_par", 0, true, true, 0.0),
+        ("l0_int_k1_1t", 0, true, false, -0.05),
+        ("l0_rot_k1_1t", 0, false, false, -0.05),
     ] {
         let mut ns = Vec::new();
         let mut cpu_ns = Vec::new();
         let mut terms = 0;
         for _ in 0..runs.max(3) {
-            let (sec, n, cpu) = kernel_pass(&pyr, &truth, &pairs, level, intr, par);
+            let (sec, n, cpu) = kernel_pass(&pyr, &truth, &pairs, level, intr, par, k1);
             ns.push(1e9 * sec / n.max(1) as f64);
             cpu_ns.push(1e9 * cpu / n.max(1) as f64);
             terms = n;
@@ -261,7 +270,7 @@ fn child(name: &str, runs: usize) -> Value {
     let pass_s_1t = {
         let mut v = Vec::new();
         for _ in 0..3 {
-            v.push(kernel_pass(&pyr, &truth, &pairs, 0, true, false).0);
+            v.push(kernel_pass(&pyr, &truth, &pairs, 0, true, false, 0.0).0);
         }
         median(&mut v)
     };
@@ -444,21 +453,25 @@ fn main() {
             .map(|i| spheremosaic::pyramid::Pyramid::build(&i.luminance(), 1, o.band_pass).levels)
             .collect();
         let pairs = truth.adjacency.clone().expect("adjacency");
-        let (mut wall, mut cpu) = (Vec::new(), Vec::new());
-        for _ in 0..n.parse::<usize>().expect("--kernel N") {
-            let (w, t, c) = kernel_pass(&pyr, &truth, &pairs, 0, true, false);
-            wall.push(1e9 * w / t as f64);
-            cpu.push(1e9 * c / t as f64);
+        // Pinhole and through a k1 = −0.05 lens (the distorted path), joint and rotations only.
+        for (intr, k1) in [(true, 0.0), (false, 0.0), (true, -0.05), (false, -0.05)] {
+            let (mut wall, mut cpu) = (Vec::new(), Vec::new());
+            for _ in 0..n.parse::<usize>().expect("--kernel N") {
+                let (w, t, c) = kernel_pass(&pyr, &truth, &pairs, 0, intr, false, k1);
+                wall.push(1e9 * w / t as f64);
+                cpu.push(1e9 * c / t as f64);
+            }
+            let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
+            println!(
+                "kernel set {} ({}, k1 {k1}): ns/term wall min {:.2} median {:.2}; CPU min {:.2} median {:.2}",
+                s.name,
+                if intr { "joint" } else { "rot only" },
+                min(&wall),
+                median(&mut wall),
+                min(&cpu),
+                median(&mut cpu)
+            );
         }
-        let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
-        println!(
-            "kernel set {}: ns/term wall min {:.2} median {:.2}; CPU min {:.2} median {:.2}",
-            s.name,
-            min(&wall),
-            median(&mut wall),
-            min(&cpu),
-            median(&mut cpu)
-        );
         return;
     }
     if let Some(dir) = arg(&args, "--export") {
