@@ -205,6 +205,8 @@ struct Warp {
     grow: f64,
     /// No usable bounds: visit whole rows (the per-pixel test still decides).
     full_rows: bool,
+    /// Newton steps of the source undistortion (see [`accumulate_group`]).
+    newton: usize,
 }
 
 /// The source pixels `u = u_min + i·stride`, `i < count`, of row `v` (`ry = (v − cy)/f`) that can
@@ -316,8 +318,9 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
 ///
 /// `DIST` is the distorted model of [`crate::camera::warp_point`]: the source ray is undistorted
 /// by Newton's method on `t = |n_u| / |n_d|` (`t (1 + a t² + b t⁴) = 1`, `a = k1 |n_d|²`,
-/// `b = k2 |n_d|⁴`) from `t₀ = 1/(1 + a + b)` (error ≈ 2a²) with two steps (error ≈ 432 a¹¹, below
-/// f32 rounding for |a| ≤ 0.15, i.e. |k1| ≤ 0.3 at the corner of a 60° view); the rotation
+/// `b = k2 |n_d|⁴`) from the series `t₀ = 1 − a + 3a² − b` (no division) with [`Warp::newton`]
+/// steps: one when `|a| + |b| ≤ 0.035` over the image (relative error ≤ 5e-8, e.g. k1 = −0.05 at
+/// the corner of a 60° view: 5e-9), three otherwise (≤ 6e-6 up to |a| = 0.16); the rotation
 /// derivatives use `g̃ = J_D(n')ᵀ g` in place of the target gradient g, the intrinsics ones the
 /// closed forms of `warp_point`.
 #[inline(always)]
@@ -342,8 +345,8 @@ fn accumulate_group<const INT: bool, const DIST: bool>(
         let rd2 = xd * xd + yd * yd;
         let a = rd2 * w.k1;
         let b = rd2 * rd2 * w.k2;
-        let mut t = one / (one + a + b);
-        for _ in 0..2 {
+        let mut t = one + a * (a * 3.0 - one) - b;
+        for _ in 0..w.newton {
             let t2 = t * t;
             let h = t * (one + t2 * (a + b * t2)) - one;
             let dh = one + t2 * (a * 3.0 + b * t2 * 5.0);
@@ -578,8 +581,10 @@ pub fn accumulate_direction(
     }
     let dist = distorted_path(k, opts);
     let (mut t_lo, mut t_hi, mut grow, mut full_rows) = (1.0, 1.0, 0.0, false);
+    let r2 = kl.corner_radius2(w as f64 - 1.0, h as f64 - 1.0);
+    let a_max = kl.k1.abs() * r2 + kl.k2.abs() * r2 * r2;
     if dist && kl.has_distortion() {
-        let src_b = radial_bounds(&kl, kl.corner_radius2(w as f64 - 1.0, h as f64 - 1.0));
+        let src_b = radial_bounds(&kl, r2);
         let dst_b = radial_bounds(
             &kl,
             kl.corner_radius2(dst.width as f64 - 1.0, dst.height as f64 - 1.0),
@@ -610,6 +615,7 @@ pub fn accumulate_direction(
         t_hi,
         grow,
         full_rows,
+        newton: if a_max <= 0.035 { 1 } else { 3 },
     };
     let (t, count) = match (opts.intrinsics, dist) {
         (true, false) => accumulate_rows::<true, false>(src, dst, &warp, mg, stride),
@@ -1097,9 +1103,11 @@ mod tests {
     #[test]
     fn fast_path_equals_the_reference_implementation() {
         // Pinhole; pinhole with the k derivatives (distorted path at k = 0); barrel; pincushion.
+        // (k1 = −0.05 takes one Newton step, the others three.)
         for (k1, k2, distortion) in [
             (0.0, 0.0, false),
             (0.0, 0.0, true),
+            (-0.05, 0.0, true),
             (-0.12, 0.02, true),
             (0.08, 0.0, false),
         ] {
