@@ -129,7 +129,13 @@ pub fn from_view_overlap(
     h: usize,
     threshold: f64,
 ) -> Vec<[usize; 2]> {
-    let half_diag = ((w as f64 / 2.0).hypot(h as f64 / 2.0) / k.f).atan();
+    // Half-angle of the view cone: the widest corner ray (through the lens's distortion).
+    let (wm, hm) = (w as f64 - 1.0, h as f64 - 1.0);
+    let half_diag = [(0.0, 0.0), (wm, 0.0), (0.0, hm), (wm, hm)]
+        .iter()
+        .map(|&(u, v)| k.unproject(u, v).truncate().length().atan())
+        .fold(0.0, f64::max)
+        .max(((w as f64 / 2.0).hypot(h as f64 / 2.0) / k.f).atan());
     let axes: Vec<DVec3> = rots
         .iter()
         .map(|&q| quat_to_mat(q).transpose() * DVec3::Z)

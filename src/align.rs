@@ -72,8 +72,14 @@ pub struct AlignOptions {
     /// Off by default: on a 360° ring it widens the focal basin from ~5 % to 20 %, but on sets
     /// with sky-only views the coarse objective can prefer a wrong focal length.
     pub focal_sweep: f64,
-    /// Radial distortion coefficients refined with the other intrinsics (see
-    /// [`crate::camera`]). Default k1 (see the measurement note in the README).
+    /// Radial distortion coefficients refined with the other intrinsics (model in
+    /// [`crate::camera`]; only when `intrinsics` is not `Fixed`). Default k1, because real lenses
+    /// distort and ignoring it is costly: on Jordan Pond (28 × 640×480, 60°) shot through
+    /// k1 = −0.05, refining k1 from 0 gives 0.0014° RMS and k1 = −0.04999, leaving it out 0.19° and
+    /// −1.1 % focal. k2 is off: it adds nothing there (k2 ≈ 7e-6, same RMS) and on pinhole data it
+    /// drifts the focal (+0.002 %). The price on pinhole data is time (the distorted kernel costs
+    /// ~2× per term and level 0 takes 2 more iterations: 3.3 s → 7.2 s on one thread) and 0.0033° →
+    /// 0.0036° RMS; `RadialTerms::None` is the pinhole path exactly as before.
     pub refine_distortion: RadialTerms,
 }
 

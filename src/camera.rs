@@ -223,7 +223,10 @@ impl Intrinsics {
             }
             h
         };
-        if !(d(hi) >= rd) || (fold.is_finite() && d(hi) <= rd) {
+        // (NaN-safe: a NaN D(hi) also has no ray.)
+        let dh = d(hi);
+        let bracketed = if fold.is_finite() { dh > rd } else { dh >= rd };
+        if !bracketed {
             return None;
         }
         let mut r = rd.clamp(lo, hi);

@@ -6,6 +6,10 @@
 //! initialised from `K R_b R_aᵀ K⁻¹` of the initial cameras. The residual is one-directional,
 //! `e(x) = L_b(W(x)) − L_a(x)` over the pixels x of `a` whose warp lands inside `b`.
 //!
+//! **Lens distortion** (k1, k2 of [`crate::camera::Intrinsics`]) is ignored here: a homography is a
+//! pinhole-to-pinhole map, and this baseline is kept as it was measured. Use the global method for
+//! photos through a distorting lens.
+//!
 //! **Parametrisation.** Internally the pair is registered in coordinates normalised by the initial
 //! intrinsics, `G = K₀⁻¹ M K₀` with `G₂₂ = 1`; the 8 free parameters are the other entries of G
 //! (row-major). At pyramid level `l` the pixel homography is `M_l = K₀,l G K₀,l⁻¹`, which equals

@@ -199,7 +199,7 @@ fn hugin_to_brown(
         }
     }
     let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-    if !(det.abs() > 1e-300) {
+    if det.is_nan() || det.abs() <= 1e-300 {
         return Err(Error::InvalidIntrinsics(
             "cannot fit the Hugin lens polynomial".into(),
         ));
