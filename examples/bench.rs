@@ -202,7 +202,11 @@ fn kernel_pass(
     };
     let opts = TermOptions {
         intrinsics,
-        distortion: k1 != 0.0,
+        distortion: if k1 != 0.0 {
+            spheremosaic::camera::RadialTerms::K1
+        } else {
+            spheremosaic::camera::RadialTerms::None
+        },
         ..TermOptions::default()
     };
     let one = |&[a, b]: &[usize; 2]| {

@@ -363,7 +363,7 @@ impl Aligner {
             stride: if level == 0 { self.opts.stride } else { 1 },
             intrinsics: self.opts.intrinsics != IntrinsicsMode::Fixed,
             margin: self.opts.margin,
-            distortion: self.opts.refine_distortion != RadialTerms::None,
+            distortion: self.opts.refine_distortion,
         }
     }
 

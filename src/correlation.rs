@@ -14,7 +14,7 @@
 
 use glam::{BVec4A, DMat3, DVec3, Mat4, Vec3, Vec4};
 
-use crate::camera::{warp_point, Intrinsics};
+use crate::camera::{warp_point, Intrinsics, RadialTerms};
 use crate::image::GradPlane;
 use crate::rotation::{quat_to_mat, tangent_basis, Quat};
 
@@ -28,9 +28,9 @@ pub struct TermOptions {
     /// Pixels this close to a border (in level pixels) are skipped on both sides: the band-pass
     /// filter's replicated border makes them disagree between overlapping images.
     pub margin: usize,
-    /// With `intrinsics`, also accumulate derivatives with respect to k1, k2 (this takes the
-    /// distorted path even when k1 = k2 = 0; a lens with distortion always takes it).
-    pub distortion: bool,
+    /// With `intrinsics`, also accumulate derivatives with respect to these of k1, k2 (this takes
+    /// the distorted path even when k1 = k2 = 0; a lens with distortion always takes it).
+    pub distortion: RadialTerms,
 }
 
 impl Default for TermOptions {
@@ -39,7 +39,7 @@ impl Default for TermOptions {
             stride: 1,
             intrinsics: true,
             margin: 0,
-            distortion: false,
+            distortion: RadialTerms::None,
         }
     }
 }
@@ -50,7 +50,7 @@ const NI: usize = N_INTRINSICS;
 
 /// Sums over the terms of one direction, in the WORLD frame. Intrinsics in the order of
 /// [`N_INTRINSICS`] (derivatives with respect to the full-resolution values); k1, k2 entries are
-/// zero unless the pass took the distorted path.
+/// zero unless [`TermOptions::distortion`] asks for them.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DirectionSums {
     /// Σ e².
@@ -325,7 +325,7 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
 /// closed forms of `warp_point`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn accumulate_group<const INT: bool, const DIST: bool>(
+fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize>(
     w: &Warp,
     base: Vec3,
     ry: f32,
@@ -353,8 +353,10 @@ fn accumulate_group<const INT: bool, const DIST: bool>(
             t -= h / dh;
         }
         let (xu, yu) = (xd * t, yd * t);
-        let m = |c: usize| Vec4::splat(w.m3[c]) + xu * w.m1[c] + yu * w.m2[c];
-        (xu, yu, t, rd2, m(0), m(1), m(2))
+        let r_x = Vec4::splat(w.m3.x) + xu * w.m1.x + yu * w.m2.x;
+        let r_y = Vec4::splat(w.m3.y) + xu * w.m1.y + yu * w.m2.y;
+        let r_z = Vec4::splat(w.m3.z) + xu * w.m1.z + yu * w.m2.z;
+        (xu, yu, t, rd2, r_x, r_y, r_z)
     } else {
         let r_x = Vec4::splat(base.x) + xd * w.m1.x;
         let r_y = Vec4::splat(base.y) + xd * w.m1.y;
@@ -463,7 +465,7 @@ fn accumulate_group<const INT: bool, const DIST: bool>(
                 z,
             ]
         };
-        let nk = if DIST { NI } else { 3 };
+        let nk = NK;
         for c in 0..nk {
             a[E_K + c] += e * kv[c];
         }
@@ -482,7 +484,7 @@ fn accumulate_group<const INT: bool, const DIST: bool>(
 }
 
 /// All rows of one direction: the f64 totals of the [`Lanes`] slots and the number of terms.
-fn accumulate_rows<const INT: bool, const DIST: bool>(
+fn accumulate_rows<const INT: bool, const DIST: bool, const NK: usize>(
     src: &GradPlane,
     dst: &GradPlane,
     w: &Warp,
@@ -516,7 +518,7 @@ fn accumulate_rows<const INT: bool, const DIST: bool>(
             // Lanes past the interval repeat its last pixel (in bounds) and are masked off.
             let u = |l: usize| mg + (i + l).min(i1 - 1) * stride;
             let live = BVec4A::new(true, i + 1 < i1, i + 2 < i1, i + 3 < i1);
-            row_terms += accumulate_group::<INT, DIST>(
+            row_terms += accumulate_group::<INT, DIST, NK>(
                 w,
                 base,
                 ry,
@@ -543,7 +545,17 @@ fn accumulate_rows<const INT: bool, const DIST: bool>(
 
 /// Whether a pass takes the distorted path: the lens has distortion, or its derivatives are wanted.
 fn distorted_path(k: &Intrinsics, opts: &TermOptions) -> bool {
-    k.has_distortion() || (opts.intrinsics && opts.distortion)
+    k.has_distortion() || (opts.intrinsics && opts.distortion != RadialTerms::None)
+}
+
+/// How many of the intrinsics (in [`N_INTRINSICS`] order) a pass accumulates: f, cx, cy, and
+/// k1 / k1, k2 as `opts.distortion` asks.
+fn intrinsics_count(opts: &TermOptions) -> usize {
+    match opts.distortion {
+        RadialTerms::None => 3,
+        RadialTerms::K1 => 4,
+        RadialTerms::K1K2 => 5,
+    }
 }
 
 /// `σ_c` of [`Lanes`]: ∂e/∂(full-resolution intrinsic c) = −σ_c k̃_c.
@@ -617,11 +629,13 @@ pub fn accumulate_direction(
         full_rows,
         newton: if a_max <= 0.035 { 1 } else { 3 },
     };
-    let (t, count) = match (opts.intrinsics, dist) {
-        (true, false) => accumulate_rows::<true, false>(src, dst, &warp, mg, stride),
-        (false, false) => accumulate_rows::<false, false>(src, dst, &warp, mg, stride),
-        (true, true) => accumulate_rows::<true, true>(src, dst, &warp, mg, stride),
-        (false, true) => accumulate_rows::<false, true>(src, dst, &warp, mg, stride),
+    let (t, count) = match (opts.intrinsics, dist, intrinsics_count(opts)) {
+        (false, false, _) => accumulate_rows::<false, false, 0>(src, dst, &warp, mg, stride),
+        (false, true, _) => accumulate_rows::<false, true, 0>(src, dst, &warp, mg, stride),
+        (true, false, _) => accumulate_rows::<true, false, 3>(src, dst, &warp, mg, stride),
+        (true, true, 3) => accumulate_rows::<true, true, 3>(src, dst, &warp, mg, stride),
+        (true, true, 4) => accumulate_rows::<true, true, 4>(src, dst, &warp, mg, stride),
+        (true, true, _) => accumulate_rows::<true, true, 5>(src, dst, &warp, mg, stride),
     };
     // Undo the factoring: j = 2f j̃ (camera-b frame), k_c = −σ_c k̃_c.
     let jf = 2.0 * kl.f;
@@ -673,7 +687,11 @@ pub fn accumulate_direction_reference(
     let m = rb * quat_to_mat(qa).transpose();
     let kl = k.at_level(level);
     let sigma = intrinsics_scale(level);
-    let nk = if distorted_path(k, opts) { NI } else { 3 };
+    let nk = if distorted_path(k, opts) {
+        intrinsics_count(opts)
+    } else {
+        3
+    };
     let mut local = DirectionSums::default();
     let f = kl.f;
     let stride = opts.stride.max(1);
@@ -857,10 +875,18 @@ mod tests {
         level: usize,
     ) -> PairSystem {
         PairSystem {
-            ab: accumulate_direction(pa, pb, qa, qb, k, level, &TermOptions::default()),
+            ab: accumulate_direction(pa, pb, qa, qb, k, level, &ALL),
             ba: DirectionSums::default(),
         }
     }
+
+    /// Every derivative, k1 and k2 included.
+    const ALL: TermOptions = TermOptions {
+        stride: 1,
+        intrinsics: true,
+        margin: 0,
+        distortion: RadialTerms::K1K2,
+    };
 
     fn rel_close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol * a.abs().max(b.abs()).max(1e-9)
@@ -1104,18 +1130,19 @@ mod tests {
     fn fast_path_equals_the_reference_implementation() {
         // Pinhole; pinhole with the k derivatives (distorted path at k = 0); barrel; pincushion.
         // (k1 = −0.05 takes one Newton step, the others three.)
+        use RadialTerms::{None, K1, K1K2};
         for (k1, k2, distortion) in [
-            (0.0, 0.0, false),
-            (0.0, 0.0, true),
-            (-0.05, 0.0, true),
-            (-0.12, 0.02, true),
-            (0.08, 0.0, false),
+            (0.0, 0.0, None),
+            (0.0, 0.0, K1K2),
+            (-0.05, 0.0, K1),
+            (-0.12, 0.02, K1K2),
+            (0.08, 0.0, None),
         ] {
             fast_equals_reference(k1, k2, distortion);
         }
     }
 
-    fn fast_equals_reference(k1: f64, k2: f64, distortion: bool) {
+    fn fast_equals_reference(k1: f64, k2: f64, distortion: RadialTerms) {
         let (pa, pb, qa, qb, k) = scene_pair_lens(k1, k2);
         for level in [0usize, 1] {
             for (stride, margin, intrinsics) in
@@ -1139,11 +1166,16 @@ mod tests {
                     if !intrinsics {
                         assert_eq!(fast.h_int, [[0.0; NI]; NI]);
                         assert_eq!(fast.g_int, [0.0; NI]);
-                    } else if !distorted_path(&k, &opts) {
-                        assert_eq!(fast.g_int[3..], [0.0; 2]);
-                        assert_eq!(slow.g_int[3..], [0.0; 2]);
                     } else {
-                        assert!(fast.h_int[3][3] > 0.0 && fast.h_int[4][4] > 0.0, "{what}");
+                        let nk = if distorted_path(&k, &opts) {
+                            intrinsics_count(&opts)
+                        } else {
+                            3
+                        };
+                        for c in 0..NI {
+                            assert_eq!(fast.h_int[c][c] > 0.0, c < nk, "{what} {c}");
+                            assert_eq!(slow.h_int[c][c] > 0.0, c < nk, "{what} {c}");
+                        }
                     }
                 }
             }
