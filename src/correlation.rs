@@ -11,6 +11,13 @@
 //! `(x̄, ȳ) = (r_x/r_z, r_y/r_z)`, `r = R_b R_aᵀ K⁻¹ x`, `g = ∇L_b(p)` and `s = g_x x̄ + g_y ȳ`.
 //! The quaternion-space blocks of the seed (`G = Σ e ∂e/∂q`, 4×4 `H`) follow as `B θ`-blocks,
 //! [`PairSystem::quaternion_blocks`]; the derivative of e along q itself is zero (R(s q) = s² R(q)).
+//!
+//! **Lens distortion** ([`crate::camera`]): the warp becomes
+//! `n_d = (x − c)/f → n_u = U(n_d) → r = R_b R_aᵀ (n_u, 1) → n' = (r_x, r_y)/r_z → p = f D(n') + c`.
+//! Since `∂p/∂θ = f J_D(n') ∂n'/∂θ`, the rotation formula above holds with `g̃ = J_D(n')ᵀ g` in place
+//! of g (and `s̃ = g̃·n'`); the intrinsics derivatives (f, cx, cy, k1, k2, the source side through U
+//! included) are those of [`crate::camera::warp_point`]. Without distortion the pass runs the
+//! pinhole instantiation of the loop unchanged.
 
 use glam::{BVec4A, DMat3, DVec3, Mat4, Vec3, Vec4};
 

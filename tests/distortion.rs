@@ -132,3 +132,29 @@ fn rendering_undistorts_the_photos() {
         "ignoring distortion should be visibly worse: {bad} vs {good}"
     );
 }
+
+#[test]
+fn cameras_json_without_k_loads_and_a_folding_lens_is_an_error() {
+    use spheremosaic::formats::CameraSet;
+    let json = |intr: &str| {
+        format!(
+            r#"{{"intrinsics": {intr}, "images": [{{"name": "a.png", "width": 640, "height": 480, "q": [1, 0, 0, 0]}}]}}"#
+        )
+    };
+    let set = CameraSet::from_json_str(&json(r#"{"f": 500, "cx": 319.5, "cy": 239.5}"#)).unwrap();
+    assert_eq!((set.intrinsics.k1, set.intrinsics.k2), (0.0, 0.0));
+    // A pinhole camera writes no k1/k2, so files stay as they were.
+    assert!(!set.to_json_string().contains("k1"));
+    let set = CameraSet::from_json_str(&json(
+        r#"{"f": 500, "cx": 319.5, "cy": 239.5, "k1": -0.05, "k2": 0.001}"#,
+    ))
+    .unwrap();
+    assert_eq!((set.intrinsics.k1, set.intrinsics.k2), (-0.05, 0.001));
+    assert!(set.to_json_string().contains("\"k1\""));
+    // k1 = −1 folds back well inside a 640×480 frame at f = 500: no ray for the corners.
+    let err =
+        CameraSet::from_json_str(&json(r#"{"f": 500, "cx": 319.5, "cy": 239.5, "k1": -1.0}"#))
+            .err()
+            .expect("a folding lens is rejected");
+    assert!(err.to_string().contains("folds back"), "{err}");
+}
