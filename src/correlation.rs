@@ -165,17 +165,26 @@ impl PairSystem {
     }
 }
 
-/// Lane slots: 0 `e²`; 1–3 `e j̃`; 4–9 `j̃ j̃ᵀ` (upper triangle, row-major); then `e k̃`
-/// ([`E_K`] + c), `j̃_r k̃_c` ([`J_K`] + NI r + c) and `k̃ k̃ᵀ` ([`K_K`] + [`tri`]).
+/// Lane slots for `nk` accumulated intrinsics: 0 `e²`; 1–3 `e j̃`; 4–9 `j̃ j̃ᵀ` (upper triangle,
+/// row-major); then `e k̃_c` at [`E_K`] + c, `j̃_r k̃_c` at [`j_k`]`(nk)` + nk r + c and `k̃ k̃ᵀ` at
+/// [`k_k`]`(nk)` + [`tri`]`(nk, c, d)`; [`nsum`]`(nk)` slots in all (28 for the pinhole 3, as
+/// before distortion existed, so the pinhole loop keeps its register and memory footprint).
 const E_K: usize = 10;
-const J_K: usize = E_K + NI;
-const K_K: usize = J_K + 3 * NI;
-/// Number of per-pixel sums the fast path keeps (see [`Lanes`]).
-const NSUM: usize = K_K + NI * (NI + 1) / 2;
+const fn j_k(nk: usize) -> usize {
+    E_K + nk
+}
+const fn k_k(nk: usize) -> usize {
+    E_K + 4 * nk
+}
+const fn nsum(nk: usize) -> usize {
+    k_k(nk) + nk * (nk + 1) / 2
+}
+/// The most slots any instantiation keeps.
+const NSUM: usize = nsum(NI);
 
-/// Index of `(c, d)`, `c ≤ d`, in the row-major upper triangle of an NI×NI matrix.
-const fn tri(c: usize, d: usize) -> usize {
-    c * (2 * NI - c + 1) / 2 + (d - c)
+/// Index of `(c, d)`, `c ≤ d`, in the row-major upper triangle of an nk×nk matrix.
+const fn tri(nk: usize, c: usize, d: usize) -> usize {
+    c * (2 * nk - c + 1) / 2 + (d - c)
 }
 
 /// Per-row partial sums, one f32 lane per pixel position mod 4 (so 4 pixels are accumulated at once,
@@ -183,7 +192,7 @@ const fn tri(c: usize, d: usize) -> usize {
 /// (σ = s for f, cx, cy with s = 2⁻ˡ the level scale, σ = 1 for k1, k2), slots as [`E_K`] says. A
 /// row holds at most a few thousand terms, ≤ ~500 per lane, so the f32 partial sums lose no more
 /// than ~1e-5 relative before they are flushed into the f64 totals at the end of each row.
-type Lanes = [Vec4; NSUM];
+type Lanes<const L: usize> = [Vec4; L];
 
 /// The warp of one direction at one level, in f32 for the loop.
 struct Warp {
@@ -332,7 +341,7 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
 /// closed forms of `warp_point`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize>(
+fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize, const L: usize>(
     w: &Warp,
     base: Vec3,
     ry: f32,
@@ -341,7 +350,7 @@ fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize>(
     uf: Vec4,
     us: [usize; 4],
     live: BVec4A,
-    acc: &mut Lanes,
+    acc: &mut Lanes<L>,
 ) -> u32 {
     let one = Vec4::ONE;
     let z = Vec4::ZERO;
@@ -478,26 +487,28 @@ fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize>(
         }
         for (r, j) in [j0, j1, j2].into_iter().enumerate() {
             for c in 0..nk {
-                a[J_K + NI * r + c] += j * kv[c];
+                a[j_k(NK) + NK * r + c] += j * kv[c];
             }
         }
         for c in 0..nk {
             for d in c..nk {
-                a[K_K + tri(c, d)] += kv[c] * kv[d];
+                a[k_k(NK) + tri(NK, c, d)] += kv[c] * kv[d];
             }
         }
     }
     bits.count_ones()
 }
 
-/// All rows of one direction: the f64 totals of the [`Lanes`] slots and the number of terms.
-fn accumulate_rows<const INT: bool, const DIST: bool, const NK: usize>(
+/// All rows of one direction: the f64 totals of the [`Lanes`] slots (the first `L = nsum(NK)`)
+/// and the number of terms.
+fn accumulate_rows<const INT: bool, const DIST: bool, const NK: usize, const L: usize>(
     src: &GradPlane,
     dst: &GradPlane,
     w: &Warp,
     mg: usize,
     stride: usize,
 ) -> ([f64; NSUM], u64) {
+    const { assert!(L == nsum(NK) && NK <= NI) };
     let mut tot = [0.0f64; NSUM];
     let mut count = 0u64;
     let (sw, sh) = (src.width, src.height);
@@ -509,7 +520,7 @@ fn accumulate_rows<const INT: bool, const DIST: bool, const NK: usize>(
             continue;
         };
         let row = &src.data[v * sw..(v + 1) * sw];
-        let mut lanes: Lanes = [Vec4::ZERO; NSUM];
+        let mut lanes: Lanes<L> = [Vec4::ZERO; L];
         let mut row_terms = 0u32;
         // The lanes' u as f32, stepped by 4·stride (exact: integers far below 2²⁴).
         let u_first = (mg + i0 * stride) as f32;
@@ -525,7 +536,7 @@ fn accumulate_rows<const INT: bool, const DIST: bool, const NK: usize>(
             // Lanes past the interval repeat its last pixel (in bounds) and are masked off.
             let u = |l: usize| mg + (i + l).min(i1 - 1) * stride;
             let live = BVec4A::new(true, i + 1 < i1, i + 2 < i1, i + 3 < i1);
-            row_terms += accumulate_group::<INT, DIST, NK>(
+            row_terms += accumulate_group::<INT, DIST, NK, L>(
                 w,
                 base,
                 ry,
@@ -540,8 +551,7 @@ fn accumulate_rows<const INT: bool, const DIST: bool, const NK: usize>(
         }
         if row_terms > 0 {
             count += row_terms as u64;
-            let slots = if INT { NSUM } else { 10 };
-            for (t, l) in tot.iter_mut().zip(&lanes).take(slots) {
+            for (t, l) in tot.iter_mut().zip(&lanes) {
                 let [a, b, c, d] = l.to_array();
                 *t += (a as f64 + b as f64) + (c as f64 + d as f64);
             }
@@ -636,13 +646,18 @@ pub fn accumulate_direction(
         full_rows,
         newton: if a_max <= 0.035 { 1 } else { 3 },
     };
-    let (t, count) = match (opts.intrinsics, dist, intrinsics_count(opts)) {
-        (false, false, _) => accumulate_rows::<false, false, 0>(src, dst, &warp, mg, stride),
-        (false, true, _) => accumulate_rows::<false, true, 0>(src, dst, &warp, mg, stride),
-        (true, false, _) => accumulate_rows::<true, false, 3>(src, dst, &warp, mg, stride),
-        (true, true, 3) => accumulate_rows::<true, true, 3>(src, dst, &warp, mg, stride),
-        (true, true, 4) => accumulate_rows::<true, true, 4>(src, dst, &warp, mg, stride),
-        (true, true, _) => accumulate_rows::<true, true, 5>(src, dst, &warp, mg, stride),
+    let nk = match (opts.intrinsics, dist) {
+        (false, _) => 0,
+        (true, false) => 3,
+        (true, true) => intrinsics_count(opts),
+    };
+    let (t, count) = match (dist, nk) {
+        (false, 0) => accumulate_rows::<false, false, 0, 10>(src, dst, &warp, mg, stride),
+        (true, 0) => accumulate_rows::<false, true, 0, 10>(src, dst, &warp, mg, stride),
+        (false, _) => accumulate_rows::<true, false, 3, 28>(src, dst, &warp, mg, stride),
+        (true, 3) => accumulate_rows::<true, true, 3, 28>(src, dst, &warp, mg, stride),
+        (true, 4) => accumulate_rows::<true, true, 4, 36>(src, dst, &warp, mg, stride),
+        (true, _) => accumulate_rows::<true, true, 5, 45>(src, dst, &warp, mg, stride),
     };
     // Undo the factoring: j = 2f j̃ (camera-b frame), k_c = −σ_c k̃_c.
     let jf = 2.0 * kl.f;
@@ -658,23 +673,23 @@ pub fn accumulate_direction(
     let h_rot = sym(t[4], t[5], t[6], t[7], t[8], t[9]) * (jf * jf);
     // Camera-b frame → world frame: ∂e/∂θ_b = R_bᵀ j'.
     let rt = rb.transpose();
-    let mut h_int = [[0.0; NI]; NI];
-    for (c, row) in h_int.iter_mut().enumerate() {
-        for (d, v) in row.iter_mut().enumerate() {
-            *v = t[K_K + tri(c.min(d), c.max(d))] * ks[c] * ks[d];
-        }
-    }
-    DirectionSums {
+    let mut out = DirectionSums {
         sse: t[0],
         count,
         h_rot: rt * h_rot * rb,
         g_rot: rt * g_rot,
-        h_rot_int: std::array::from_fn(|c| {
-            rt * (DVec3::new(t[J_K + c], t[J_K + NI + c], t[J_K + 2 * NI + c]) * (jf * ks[c]))
-        }),
-        h_int,
-        g_int: std::array::from_fn(|c| t[E_K + c] * ks[c]),
+        ..Default::default()
+    };
+    let (jk, kk) = (j_k(nk), k_k(nk));
+    for c in 0..nk {
+        out.g_int[c] = t[E_K + c] * ks[c];
+        out.h_rot_int[c] =
+            rt * (DVec3::new(t[jk + c], t[jk + nk + c], t[jk + 2 * nk + c]) * (jf * ks[c]));
+        for d in 0..nk {
+            out.h_int[c][d] = t[kk + tri(nk, c.min(d), c.max(d))] * ks[c] * ks[d];
+        }
     }
+    out
 }
 
 /// The straightforward per-pixel form of [`accumulate_direction`] (f64 warp and derivatives from
