@@ -154,7 +154,6 @@ fn cameras_json_without_k_loads_and_a_folding_lens_is_an_error() {
     // k1 = −1 folds back well inside a 640×480 frame at f = 500: no ray for the corners.
     let err =
         CameraSet::from_json_str(&json(r#"{"f": 500, "cx": 319.5, "cy": 239.5, "k1": -1.0}"#))
-            .err()
-            .expect("a folding lens is rejected");
+            .expect_err("a folding lens is rejected");
     assert!(err.to_string().contains("folds back"), "{err}");
 }
