@@ -181,9 +181,18 @@ pub fn from_view_overlap_sized(
         .iter()
         .map(|&(w, h)| k.for_image(w0, h0, w, h))
         .collect();
+    // Half-angle of each view cone: the widest corner ray (through the lens's distortion).
     let half_diag: Vec<f64> = sizes
         .iter()
-        .map(|&(w, h)| ((w as f64 / 2.0).hypot(h as f64 / 2.0) / k.f).atan())
+        .zip(&ks)
+        .map(|(&(w, h), k)| {
+            let (wm, hm) = (w as f64 - 1.0, h as f64 - 1.0);
+            [(0.0, 0.0), (wm, 0.0), (0.0, hm), (wm, hm)]
+                .iter()
+                .map(|&(u, v)| k.unproject(u, v).truncate().length().atan())
+                .fold(0.0, f64::max)
+                .max(((w as f64 / 2.0).hypot(h as f64 / 2.0) / k.f).atan())
+        })
         .collect();
     let axes: Vec<DVec3> = rots
         .iter()

@@ -8,7 +8,7 @@ use serde_json::Value;
 use crate::adjacency::{
     check_connected, from_view_overlap_sized, overlap_fraction_sized, validate_pairs,
 };
-use crate::camera::Intrinsics;
+use crate::camera::{Intrinsics, RadialTerms};
 use crate::correlation::{accumulate_pair_between, residuals_direction, PairSystem, TermOptions};
 use crate::error::{Error, Result};
 use crate::filter::band_pass;
@@ -93,6 +93,15 @@ pub struct AlignOptions {
     /// the start of each level), so moving water, clouds and people stop pulling the rotations;
     /// 0 = plain least squares.
     pub huber: f64,
+    /// Radial distortion coefficients refined with the other intrinsics (model in
+    /// [`crate::camera`]; only when `intrinsics` is not `Fixed`). Default k1, because real lenses
+    /// distort and ignoring it is costly: on Jordan Pond (28 × 640×480, 60°) shot through
+    /// k1 = −0.05, refining k1 from 0 gives 0.0014° RMS and k1 = −0.04999, leaving it out 0.19° and
+    /// −1.1 % focal. k2 is off: it adds nothing there (k2 ≈ 7e-6, same RMS) and on pinhole data it
+    /// drifts the focal (+0.002 %). The price on pinhole data is time (the distorted kernel costs
+    /// ~2× per term and level 0 takes 2 more iterations: 3.3 s → 7.2 s on one thread) and 0.0033° →
+    /// 0.0036° RMS; `RadialTerms::None` is the pinhole path exactly as before.
+    pub refine_distortion: RadialTerms,
 }
 
 impl Default for AlignOptions {
@@ -116,6 +125,7 @@ impl Default for AlignOptions {
             photometric: true,
             vignetting: true,
             huber: 1.345,
+            refine_distortion: RadialTerms::K1,
         }
     }
 }
@@ -454,6 +464,7 @@ impl Aligner {
             intrinsics: self.opts.intrinsics != IntrinsicsMode::Fixed,
             margin: self.opts.margin,
             huber_delta: self.huber_delta,
+            distortion: self.opts.refine_distortion,
         }
     }
 
@@ -490,9 +501,10 @@ impl Aligner {
         Evaluation { pairs, sse, count }
     }
 
-    fn intrinsics_mask(&self) -> [bool; 3] {
+    fn intrinsics_mask(&self) -> [bool; 5] {
         let pp = self.opts.refine_principal_point;
-        [self.opts.refine_focal, pp, pp]
+        let [k1, k2] = self.opts.refine_distortion.mask();
+        [self.opts.refine_focal, pp, pp, k1, k2]
     }
 
     /// One damped step over the unknowns selected by `rot` / `int`; retries with more damping until
@@ -507,7 +519,7 @@ impl Aligner {
         let imask = if int {
             self.intrinsics_mask()
         } else {
-            [false; 3]
+            [false; 5]
         };
         let layout = Layout::new(&free, imask);
         if layout.dim == 0 {
@@ -541,13 +553,16 @@ impl Aligner {
                 }
             }
             let mut k = self.k;
-            let params = [&mut k.f, &mut k.cx, &mut k.cy];
+            let params = [&mut k.f, &mut k.cx, &mut k.cy, &mut k.k1, &mut k.k2];
             for (c, p) in params.into_iter().enumerate() {
                 if let Some(v) = layout.int_var[c] {
                     *p += x[v];
                 }
             }
-            if !(k.f.is_finite() && k.f > 0.0) {
+            let full = &self.pyramids[0].levels[0];
+            if !(k.f.is_finite() && k.f > 0.0)
+                || k.validate_for_size(full.width, full.height).is_err()
+            {
                 mu *= 10.0;
                 continue;
             }

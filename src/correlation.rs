@@ -11,10 +11,17 @@
 //! `(x̄, ȳ) = (r_x/r_z, r_y/r_z)`, `r = R_b R_aᵀ K⁻¹ x`, `g = ∇L_b(p)` and `s = g_x x̄ + g_y ȳ`.
 //! The quaternion-space blocks of the seed (`G = Σ e ∂e/∂q`, 4×4 `H`) follow as `B θ`-blocks,
 //! [`PairSystem::quaternion_blocks`]; the derivative of e along q itself is zero (R(s q) = s² R(q)).
+//!
+//! **Lens distortion** ([`crate::camera`]): the warp becomes
+//! `n_d = (x − c)/f → n_u = U(n_d) → r = R_b R_aᵀ (n_u, 1) → n' = (r_x, r_y)/r_z → p = f D(n') + c`.
+//! Since `∂p/∂θ = f J_D(n') ∂n'/∂θ`, the rotation formula above holds with `g̃ = J_D(n')ᵀ g` in place
+//! of g (and `s̃ = g̃·n'`); the intrinsics derivatives (f, cx, cy, k1, k2, the source side through U
+//! included) are those of [`crate::camera::warp_point`]. Without distortion the pass runs the
+//! pinhole instantiation of the loop unchanged.
 
 use glam::{BVec4A, DMat3, DVec3, Mat4, Vec3, Vec4};
 
-use crate::camera::{warp_intrinsics_jacobian, Intrinsics};
+use crate::camera::{warp_point, Intrinsics, RadialTerms};
 use crate::image::GradPlane;
 use crate::rotation::{quat_to_mat, tangent_basis, Quat};
 
@@ -28,6 +35,9 @@ pub struct TermOptions {
     /// Pixels this close to a border (in level pixels) are skipped on both sides: the band-pass
     /// filter's replicated border makes them disagree between overlapping images.
     pub margin: usize,
+    /// With `intrinsics`, also accumulate derivatives with respect to these of k1, k2 (this takes
+    /// the distorted path even when k1 = k2 = 0; a lens with distortion always takes it).
+    pub distortion: RadialTerms,
     /// Huber threshold δ on |e| (band-passed luminance units): terms beyond it count
     /// `2δ|e| − δ²` instead of `e²` and get weight `δ/|e|` in the gradient and Hessian (one IRLS
     /// step per evaluation). `f32::INFINITY` = plain least squares.
@@ -40,13 +50,19 @@ impl Default for TermOptions {
             stride: 1,
             intrinsics: true,
             margin: 0,
+            distortion: RadialTerms::None,
             huber_delta: f32::INFINITY,
         }
     }
 }
 
-/// Sums over the terms of one direction, in the WORLD frame. Index order of intrinsics: f, cx, cy
-/// (derivatives with respect to the full-resolution values).
+/// Number of shared intrinsics in the sums. Index order everywhere: f, cx, cy, k1, k2.
+pub const N_INTRINSICS: usize = 5;
+const NI: usize = N_INTRINSICS;
+
+/// Sums over the terms of one direction, in the WORLD frame. Intrinsics in the order of
+/// [`N_INTRINSICS`] (derivatives with respect to the full-resolution values); k1, k2 entries are
+/// zero unless [`TermOptions::distortion`] asks for them.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DirectionSums {
     /// Σ e² (Σ of the Huber cost `ρ(e)`, scaled so ρ = e² below δ, when robust).
@@ -59,12 +75,12 @@ pub struct DirectionSums {
     pub h_rot: DMat3,
     /// Σ e j.
     pub g_rot: DVec3,
-    /// Σ j kᵀ with k = ∂e/∂(f, cx, cy): column c is Σ j k_c.
-    pub h_rot_int: [DVec3; 3],
+    /// Σ j kᵀ with k = ∂e/∂(f, cx, cy, k1, k2): column c is Σ j k_c.
+    pub h_rot_int: [DVec3; NI],
     /// Σ k kᵀ.
-    pub h_int: [[f64; 3]; 3],
+    pub h_int: [[f64; NI]; NI],
     /// Σ e k.
-    pub g_int: [f64; 3],
+    pub g_int: [f64; NI],
 }
 
 impl DirectionSums {
@@ -74,10 +90,10 @@ impl DirectionSums {
         self.downweighted += o.downweighted;
         self.h_rot += o.h_rot;
         self.g_rot += o.g_rot;
-        for c in 0..3 {
+        for c in 0..NI {
             self.h_rot_int[c] += o.h_rot_int[c];
             self.g_int[c] += o.g_int[c];
-            for d in 0..3 {
+            for d in 0..NI {
                 self.h_int[c][d] += o.h_int[c][d];
             }
         }
@@ -157,16 +173,34 @@ impl PairSystem {
     }
 }
 
-/// Number of per-pixel sums the fast path keeps (see [`Lanes`]).
-const NSUM: usize = 28;
+/// Lane slots for `nk` accumulated intrinsics: 0 `e²`; 1–3 `e j̃`; 4–9 `j̃ j̃ᵀ` (upper triangle,
+/// row-major); then `e k̃_c` at [`E_K`] + c, `j̃_r k̃_c` at [`j_k`]`(nk)` + nk r + c and `k̃ k̃ᵀ` at
+/// [`k_k`]`(nk)` + [`tri`]`(nk, c, d)`; [`nsum`]`(nk)` slots in all (28 for the pinhole 3, as
+/// before distortion existed, so the pinhole loop keeps its register and memory footprint).
+const E_K: usize = 10;
+const fn j_k(nk: usize) -> usize {
+    E_K + nk
+}
+const fn k_k(nk: usize) -> usize {
+    E_K + 4 * nk
+}
+const fn nsum(nk: usize) -> usize {
+    k_k(nk) + nk * (nk + 1) / 2
+}
+/// The most slots any instantiation keeps.
+const NSUM: usize = nsum(NI);
+
+/// Index of `(c, d)`, `c ≤ d`, in the row-major upper triangle of an nk×nk matrix.
+const fn tri(nk: usize, c: usize, d: usize) -> usize {
+    c * (2 * nk - c + 1) / 2 + (d - c)
+}
 
 /// Per-row partial sums, one f32 lane per pixel position mod 4 (so 4 pixels are accumulated at once,
-/// SSE2 natively and SIMD128 in wasm through glam's `Vec4`). With `j̃ = j / 2f` and
-/// `k̃ = −k / s` (s = 2⁻ˡ the level scale) the slots are: 0 `e²`; 1–3 `e j̃`; 4–9 `j̃ j̃ᵀ` (upper
-/// triangle, row-major); 10–12 `e k̃`; 13–21 `j̃_r k̃_c` (index 13 + 3r + c); 22–27 `k̃ k̃ᵀ` (upper
-/// triangle). A row holds at most a few thousand terms, ≤ ~500 per lane, so the f32 partial sums lose
-/// no more than ~1e-5 relative before they are flushed into the f64 totals at the end of each row.
-type Lanes = [Vec4; NSUM];
+/// SSE2 natively and SIMD128 in wasm through glam's `Vec4`). With `j̃ = j / 2f` and `k̃_c = −k_c / σ_c`
+/// (σ = s for f, cx, cy with s = 2⁻ˡ the level scale, σ = 1 for k1, k2), slots as [`E_K`] says. A
+/// row holds at most a few thousand terms, ≤ ~500 per lane, so the f32 partial sums lose no more
+/// than ~1e-5 relative before they are flushed into the f64 totals at the end of each row.
+type Lanes<const L: usize> = [Vec4; L];
 
 /// The warp of one direction at one level, in f32 for the loop.
 struct Warp {
@@ -185,45 +219,78 @@ struct Warp {
     lo: f32,
     hi_x: f32,
     hi_y: f32,
-    /// Huber δ (used only by the robust variant).
+    /// Distortion (the distorted path only).
+    k1: f32,
+    k2: f32,
+    /// Target rays with `|n'|²` at or beyond this do not project ([`Intrinsics::fold_radius2`]).
+    fold2: f32,
+    /// Source pixels with `|n_d|²` at or beyond this have no ray.
+    src_lim2: f32,
+    /// [`row_span`]'s bounds for the distorted path: the source factor `t = |n_u| / |n_d|` lies in
+    /// `[t_lo, t_hi]`, and the target window is widened by `grow` pixels. Pinhole: 1, 1, 0.
+    t_lo: f64,
+    t_hi: f64,
+    grow: f64,
+    /// No usable bounds: visit whole rows (the per-pixel test still decides).
+    full_rows: bool,
+    /// Newton steps of the source undistortion (see [`accumulate_group`]).
+    newton: usize,
+    /// Huber δ (∞: least squares).
     huber: f32,
 }
 
-/// The source pixels `u = u_min + i·stride`, `i < count`, of the row whose rays are
-/// `r(u) = base + m1 (u − scx)/f`, that can land in the target window: `[i0, i1)`, or `None`.
+/// The source pixels `u = u_min + i·stride`, `i < count`, of row `v` (`ry = (v − scy)/f`) that can
+/// land in the target window: `[i0, i1)`, or `None`.
 ///
-/// A row of the source is a line, and the homography maps it to a line: each condition
-/// (`r_z > 0`, `px ≥ lo`, `px ≤ hi_x`, `py ≥ lo`, `py ≤ hi_y`; with `r_z > 0` each is `a + b u ≥ 0`)
-/// is a half-line in u, so the valid pixels form one interval. It is computed in f64 and widened
-/// by 2 pixels; the per-pixel f32 test in [`accumulate_group`] still decides every term, so the interval
-/// only has to contain the valid pixels (it skips the rest of the row without warping it).
+/// Pinhole: a row of the source is a line, and the homography maps it to a line: each condition
+/// (`r_z > 0`, `px ≥ lo`, `px ≤ hi_x`, `py ≥ lo`, `py ≤ hi_y`; with `r_z > 0` each is `α·r ≥ 0`,
+/// i.e. `a + b u ≥ 0`) is a half-line in u, so the valid pixels form one interval.
+///
+/// Distorted: the ray of source pixel u is `r = t (p + q u) + m3` with `p + q u` the pinhole ray's
+/// xy part through M and `t = |U(n_d)| / |n_d| ∈ [t_lo, t_hi]`; each condition then holds only where
+/// `t (a₀ + b u) + c ≥ 0` for some t in that range, the union of the two half-lines at the ends,
+/// again a half-line. The target condition `D(n') ∈ window` implies `n'` in the window widened by
+/// the largest displacement `|U(x) − x|` over the target (`grow`). So the interval is conservative.
+///
+/// Computed in f64 and widened by 2 pixels; the per-pixel f32 test in [`accumulate_group`] still
+/// decides every term, so the interval only has to contain the valid pixels.
 fn row_span(
     w: &Warp,
-    base: Vec3,
+    ry: f32,
     u_min: usize,
     count: usize,
     stride: usize,
 ) -> Option<(usize, usize)> {
-    let (m1, base) = (w.m1.as_dvec3(), base.as_dvec3());
+    if w.full_rows {
+        return (count > 0).then_some((0, count));
+    }
+    let (m1, m2, m3) = (w.m1.as_dvec3(), w.m2.as_dvec3(), w.m3.as_dvec3());
     let (f, cx, cy) = (w.f as f64, w.cx as f64, w.cy as f64);
-    let p = base - m1 * (w.scx as f64 / f);
+    let p = m2 * ry as f64 - m1 * (w.scx as f64 / f);
     let q = m1 / f;
+    let (t_lo, t_hi) = (w.t_lo, w.t_hi);
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-    let mut half_line = |a: f64, b: f64| {
+    let mut cond = |alpha: DVec3, eps: f64| {
+        let (a0, b, c) = (alpha.dot(p), alpha.dot(q), alpha.dot(m3) - eps);
+        let root = |t: f64| -(t * a0 + c) / (t * b);
         if b > 0.0 {
-            lo = lo.max(-a / b);
+            lo = lo.max(root(t_lo).min(root(t_hi)));
         } else if b < 0.0 {
-            hi = hi.min(-a / b);
-        } else if a < 0.0 {
+            hi = hi.min(root(t_lo).max(root(t_hi)));
+        } else if (t_lo * a0).max(t_hi * a0) + c < 0.0 {
             lo = f64::INFINITY;
         }
     };
-    half_line(p.z - 1e-6, q.z);
-    let (wlo, wx, wy) = (w.lo as f64, w.hi_x as f64, w.hi_y as f64);
-    half_line(f * p.x + (cx - wlo) * p.z, f * q.x + (cx - wlo) * q.z);
-    half_line(-(f * p.x + (cx - wx) * p.z), -(f * q.x + (cx - wx) * q.z));
-    half_line(f * p.y + (cy - wlo) * p.z, f * q.y + (cy - wlo) * q.z);
-    half_line(-(f * p.y + (cy - wy) * p.z), -(f * q.y + (cy - wy) * q.z));
+    cond(DVec3::Z, 1e-6);
+    let (wlo, wx, wy) = (
+        w.lo as f64 - w.grow,
+        w.hi_x as f64 + w.grow,
+        w.hi_y as f64 + w.grow,
+    );
+    cond(DVec3::new(f, 0.0, cx - wlo), 0.0);
+    cond(-DVec3::new(f, 0.0, cx - wx), 0.0);
+    cond(DVec3::new(0.0, f, cy - wlo), 0.0);
+    cond(-DVec3::new(0.0, f, cy - wy), 0.0);
     let (lo, hi) = (lo - 2.0, hi + 2.0);
     // (`f64::max`/`min` ignore a NaN bound, so lo and hi are never NaN.)
     if lo > hi {
@@ -234,6 +301,22 @@ fn row_span(
     let i1 = ((hi - u_min as f64) / s).floor() + 1.0;
     let i1 = i1.min(count as f64);
     (i0 < i1).then_some((i0 as usize, i1 as usize))
+}
+
+/// Over distorted radii `0 ≤ |n_d|² ≤ r2max`: the range of `t = |U(n_d)| / |n_d|` and the largest
+/// displacement `|U(n_d) − n_d|`, sampled at 65 radii and widened (t by 1e-4 relative, the
+/// displacement by 2 % + 1e-6); `None` when some radius has no ray.
+fn radial_bounds(k: &Intrinsics, r2max: f64) -> Option<(f64, f64, f64)> {
+    let rmax = r2max.max(0.0).sqrt();
+    let (mut t_lo, mut t_hi, mut disp) = (1.0f64, 1.0f64, 0.0f64);
+    for i in 1..=64 {
+        let rd = rmax * i as f64 / 64.0;
+        let ru = k.undistort(glam::DVec2::new(rd, 0.0))?.x;
+        t_lo = t_lo.min(ru / rd);
+        t_hi = t_hi.max(ru / rd);
+        disp = disp.max((ru - rd).abs());
+    }
+    Some((t_lo * (1.0 - 1e-4), t_hi * (1.0 + 1e-4), disp * 1.02 + 1e-6))
 }
 
 /// Bilinear `[L, ∂L/∂u, ∂L/∂v, 0]` of `dst` at `(px, py)` clamped into the image (NaN → 0), so
@@ -258,38 +341,80 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
     top + (bot - top) * fy
 }
 
-/// Four grid pixels `us` (as f32: `uf`) of one source row (`live`: which of them exist): warps them together,
-/// tests them against the window without branches, samples the target and adds their terms to the
-/// lane sums (invalid lanes are zeroed by a select, so NaN/∞ from rays behind b cannot leak).
-/// Returns the number of valid terms.
+/// Four grid pixels `us` (as f32: `uf`) of one source row (`base = m2 ry + m3`, `ry = (v − scy)/f`;
+/// `live`: which of them exist): warps them together, tests them against the window without
+/// branches, samples the target and adds their terms to the lane sums (invalid lanes are zeroed by
+/// a select, so NaN/∞ from rays behind b cannot leak). Returns the number of valid terms.
+///
+/// `DIST` is the distorted model of [`crate::camera::warp_point`]: the source ray is undistorted
+/// by Newton's method on `t = |n_u| / |n_d|` (`t (1 + a t² + b t⁴) = 1`, `a = k1 |n_d|²`,
+/// `b = k2 |n_d|⁴`) from the series `t₀ = 1 − a + 3a² − b` (no division) with [`Warp::newton`]
+/// steps: one when `|a| + |b| ≤ 0.035` over the image (relative error ≤ 5e-8, e.g. k1 = −0.05 at
+/// the corner of a 60° view: 5e-9), three otherwise (≤ 6e-6 up to |a| = 0.16); the rotation
+/// derivatives use `g̃ = J_D(n')ᵀ g` in place of the target gradient g, the intrinsics ones the
+/// closed forms of `warp_point`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn accumulate_group<const INT: bool, const ROB: bool>(
+fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize, const L: usize>(
     w: &Warp,
     base: Vec3,
+    ry: f32,
     row: &[[f32; 4]],
     dst: &GradPlane,
     uf: Vec4,
     us: [usize; 4],
     live: BVec4A,
-    acc: &mut Lanes,
+    acc: &mut Lanes<L>,
     heavy: &mut u32,
 ) -> u32 {
-    let rx = (uf - Vec4::splat(w.scx)) * w.inv_f;
-    let r_x = Vec4::splat(base.x) + rx * w.m1.x;
-    let r_y = Vec4::splat(base.y) + rx * w.m1.y;
-    let r_z = Vec4::splat(base.z) + rx * w.m1.z;
-    let iz = Vec4::ONE / r_z;
+    let one = Vec4::ONE;
+    let z = Vec4::ZERO;
+    let xd = (uf - Vec4::splat(w.scx)) * w.inv_f;
+    // Undistorted source coordinates (xu, yu) = t (xd, yd), and the ray r = M (xu, yu, 1).
+    let (xu, yu, tt, rd2, r_x, r_y, r_z) = if DIST {
+        let yd = Vec4::splat(ry);
+        let rd2 = xd * xd + yd * yd;
+        let a = rd2 * w.k1;
+        let b = rd2 * rd2 * w.k2;
+        let mut t = one + a * (a * 3.0 - one) - b;
+        for _ in 0..w.newton {
+            let t2 = t * t;
+            let h = t * (one + t2 * (a + b * t2)) - one;
+            let dh = one + t2 * (a * 3.0 + b * t2 * 5.0);
+            t -= h / dh;
+        }
+        let (xu, yu) = (xd * t, yd * t);
+        let r_x = Vec4::splat(w.m3.x) + xu * w.m1.x + yu * w.m2.x;
+        let r_y = Vec4::splat(w.m3.y) + xu * w.m1.y + yu * w.m2.y;
+        let r_z = Vec4::splat(w.m3.z) + xu * w.m1.z + yu * w.m2.z;
+        (xu, yu, t, rd2, r_x, r_y, r_z)
+    } else {
+        let r_x = Vec4::splat(base.x) + xd * w.m1.x;
+        let r_y = Vec4::splat(base.y) + xd * w.m1.y;
+        let r_z = Vec4::splat(base.z) + xd * w.m1.z;
+        (xd, z, one, z, r_x, r_y, r_z)
+    };
+    let iz = one / r_z;
     let (xn, yn) = (r_x * iz, r_y * iz);
-    let px = xn * w.f + Vec4::splat(w.cx);
-    let py = yn * w.f + Vec4::splat(w.cy);
+    let (rn2, lp) = if DIST {
+        let rn2 = xn * xn + yn * yn;
+        (rn2, one + rn2 * (Vec4::splat(w.k1) + rn2 * w.k2))
+    } else {
+        (z, one)
+    };
+    let (dx, dy) = if DIST { (xn * lp, yn * lp) } else { (xn, yn) };
+    let px = dx * w.f + Vec4::splat(w.cx);
+    let py = dy * w.f + Vec4::splat(w.cy);
     let (lo, hx, hy) = (Vec4::splat(w.lo), Vec4::splat(w.hi_x), Vec4::splat(w.hi_y));
-    let ok = live
+    let mut ok = live
         & r_z.cmpgt(Vec4::splat(1e-6))
         & px.cmpge(lo)
         & px.cmple(hx)
         & py.cmpge(lo)
         & py.cmple(hy);
+    if DIST {
+        ok = ok & rd2.cmplt(Vec4::splat(w.src_lim2)) & rn2.cmplt(Vec4::splat(w.fold2));
+    }
     let bits = ok.bitmask();
     if bits == 0 {
         return 0;
@@ -303,30 +428,39 @@ fn accumulate_group<const INT: bool, const ROB: bool>(
     )
     .transpose();
     let src = Vec4::new(row[us[0]][0], row[us[1]][0], row[us[2]][0], row[us[3]][0]);
-    let z = Vec4::ZERO;
     let e = Vec4::select(ok, src - t.x_axis, z);
     let gx = Vec4::select(ok, t.y_axis, z);
     let gy = Vec4::select(ok, t.z_axis, z);
     let xn = Vec4::select(ok, xn, z);
     let yn = Vec4::select(ok, yn, z);
-    let a = acc;
     let s = gx * xn + gy * yn;
-    let j0 = gy + yn * s;
-    let j1 = -(gx + xn * s);
-    let j2 = gx * yn - gy * xn;
-    // IRLS weight w (1 below δ) applied once to e (we = w e) and to one factor of each product.
-    let (we, wj0, wj1, wj2, wt) = if ROB {
-        let d = Vec4::splat(w.huber);
-        let ae = e.abs();
-        let small = ae.cmple(d);
-        *heavy += (!small & ok).bitmask().count_ones();
-        let wt = Vec4::select(small, Vec4::ONE, d / ae);
-        a[0] += Vec4::select(small, e * e, (ae + ae - d) * d);
-        (wt * e, wt * j0, wt * j1, wt * j2, wt)
+    // g̃ = J_D(n') g = L' g + β' n' (n'·g), and s̃ = g̃·n'.
+    let (rn2, lp) = if DIST {
+        (Vec4::select(ok, rn2, z), Vec4::select(ok, lp, z))
     } else {
-        a[0] += e * e;
-        (e, j0, j1, j2, Vec4::ONE)
+        (z, one)
     };
+    let (gtx, gty, st) = if DIST {
+        let beta = Vec4::splat(2.0 * w.k1) + rn2 * (4.0 * w.k2);
+        let bs = beta * s;
+        (lp * gx + bs * xn, lp * gy + bs * yn, s * (lp + beta * rn2))
+    } else {
+        (gx, gy, s)
+    };
+    let a = acc;
+    let j0 = gty + yn * st;
+    let j1 = -(gtx + xn * st);
+    let j2 = gtx * yn - gty * xn;
+    // IRLS (Huber) weight wt, 1 below δ (always, for δ = ∞), applied once to e (we = wt e) and to
+    // one factor of every product. Masked-off lanes have e = 0, weight 1 and add nothing.
+    let hd = Vec4::splat(w.huber);
+    let ae = e.abs();
+    let small = ae.cmple(hd);
+    *heavy += (!small & ok).bitmask().count_ones();
+    let wt = Vec4::select(small, one, hd / ae);
+    let we = wt * e;
+    let (wj0, wj1, wj2) = (wt * j0, wt * j1, wt * j2);
+    a[0] += Vec4::select(small, e * e, (ae + ae - hd) * hd);
     a[1] += we * j0;
     a[2] += we * j1;
     a[3] += we * j2;
@@ -337,46 +471,69 @@ fn accumulate_group<const INT: bool, const ROB: bool>(
     a[8] += wj1 * j2;
     a[9] += wj2 * j2;
     if INT {
-        // k̃ = −∂e/∂(f, cx, cy) / s, from camera::warp_intrinsics_jacobian with
-        // t_c = g_x m_c.x + g_y m_c.y − s m_c.z: k̃ = (s + t₃/r_z, g_x − t₁/r_z, g_y − t₂/r_z).
+        // k̃ = g·∂p/∂(f, cx, cy, k1, k2) at this level, from camera::warp_point with
+        // T(m) = g̃_x m.x + g̃_y m.y − s̃ m.z (pinhole: k̃ = (s + T(m3)/r_z, g_x − T(m1)/r_z, g_y − T(m2)/r_z)).
         let iz = Vec4::select(ok, iz, z);
-        let t = |m: Vec3| gx * m.x + gy * m.y - s * m.z;
-        let k0 = s + iz * t(w.m3);
-        let k1 = gx - iz * t(w.m1);
-        let k2 = gy - iz * t(w.m2);
-        a[10] += we * k0;
-        a[11] += we * k1;
-        a[12] += we * k2;
-        a[13] += wj0 * k0;
-        a[14] += wj0 * k1;
-        a[15] += wj0 * k2;
-        a[16] += wj1 * k0;
-        a[17] += wj1 * k1;
-        a[18] += wj1 * k2;
-        a[19] += wj2 * k0;
-        a[20] += wj2 * k1;
-        a[21] += wj2 * k2;
-        let wk0 = if ROB { wt * k0 } else { k0 };
-        let wk1 = if ROB { wt * k1 } else { k1 };
-        a[22] += wk0 * k0;
-        a[23] += wk0 * k1;
-        a[24] += wk0 * k2;
-        a[25] += wk1 * k1;
-        a[26] += wk1 * k2;
-        a[27] += wt * k2 * k2;
+        let tv = |m: Vec3| gtx * m.x + gty * m.y - st * m.z;
+        let kv: [Vec4; NI] = if DIST {
+            let (xu, yu, tt) = (
+                Vec4::select(ok, xu, z),
+                Vec4::select(ok, yu, z),
+                Vec4::select(ok, tt, z),
+            );
+            let (t1, t2) = (tv(w.m1), tv(w.m2));
+            let ru2 = xu * xu + yu * yu;
+            let lu = one + ru2 * (Vec4::splat(w.k1) + ru2 * w.k2);
+            let bu = Vec4::splat(2.0 * w.k1) + ru2 * (4.0 * w.k2);
+            let lam = lu + bu * ru2;
+            // q = R_n / (r_z Λ_u) with R_n = n_u·(T(m1), T(m2)); 1/L_u = t.
+            let q = iz * (xu * t1 + yu * t2) / lam;
+            let tb = tt * bu * q;
+            [
+                lp * s - lu * q,
+                gx - iz * tt * t1 + tb * xu,
+                gy - iz * tt * t2 + tb * yu,
+                (s * rn2 - ru2 * q) * w.f,
+                (s * rn2 * rn2 - ru2 * ru2 * q) * w.f,
+            ]
+        } else {
+            [
+                s + iz * tv(w.m3),
+                gx - iz * tv(w.m1),
+                gy - iz * tv(w.m2),
+                z,
+                z,
+            ]
+        };
+        let nk = NK;
+        for c in 0..nk {
+            a[E_K + c] += we * kv[c];
+        }
+        for (r, j) in [wj0, wj1, wj2].into_iter().enumerate() {
+            for c in 0..nk {
+                a[j_k(NK) + NK * r + c] += j * kv[c];
+            }
+        }
+        for c in 0..nk {
+            let wk = wt * kv[c];
+            for d in c..nk {
+                a[k_k(NK) + tri(NK, c, d)] += wk * kv[d];
+            }
+        }
     }
     bits.count_ones()
 }
 
-/// All rows of one direction: the f64 totals of the [`Lanes`] slots, the number of terms and of
-/// down-weighted terms.
-fn accumulate_rows<const INT: bool, const ROB: bool>(
+/// All rows of one direction: the f64 totals of the [`Lanes`] slots (the first `L = nsum(NK)`),
+/// the number of terms and of down-weighted terms.
+fn accumulate_rows<const INT: bool, const DIST: bool, const NK: usize, const L: usize>(
     src: &GradPlane,
     dst: &GradPlane,
     w: &Warp,
     mg: usize,
     stride: usize,
 ) -> ([f64; NSUM], u64, u64) {
+    const { assert!(L == nsum(NK) && NK <= NI) };
     let mut tot = [0.0f64; NSUM];
     let mut count = 0u64;
     let mut heavy = 0u32;
@@ -385,11 +542,11 @@ fn accumulate_rows<const INT: bool, const ROB: bool>(
     for v in (mg..sh - mg).step_by(stride) {
         let ry = (v as f32 - w.scy) / w.f;
         let base = w.m2 * ry + w.m3;
-        let Some((i0, i1)) = row_span(w, base, mg, n_u, stride) else {
+        let Some((i0, i1)) = row_span(w, ry, mg, n_u, stride) else {
             continue;
         };
         let row = &src.data[v * sw..(v + 1) * sw];
-        let mut lanes: Lanes = [Vec4::ZERO; NSUM];
+        let mut lanes: Lanes<L> = [Vec4::ZERO; L];
         let mut row_terms = 0u32;
         // The lanes' u as f32, stepped by 4·stride (exact: integers far below 2²⁴).
         let u_first = (mg + i0 * stride) as f32;
@@ -405,9 +562,10 @@ fn accumulate_rows<const INT: bool, const ROB: bool>(
             // Lanes past the interval repeat its last pixel (in bounds) and are masked off.
             let u = |l: usize| mg + (i + l).min(i1 - 1) * stride;
             let live = BVec4A::new(true, i + 1 < i1, i + 2 < i1, i + 3 < i1);
-            row_terms += accumulate_group::<INT, ROB>(
+            row_terms += accumulate_group::<INT, DIST, NK, L>(
                 w,
                 base,
+                ry,
                 row,
                 dst,
                 uf,
@@ -420,8 +578,7 @@ fn accumulate_rows<const INT: bool, const ROB: bool>(
         }
         if row_terms > 0 {
             count += row_terms as u64;
-            let slots = if INT { NSUM } else { 10 };
-            for (t, l) in tot.iter_mut().zip(&lanes).take(slots) {
+            for (t, l) in tot.iter_mut().zip(&lanes) {
                 let [a, b, c, d] = l.to_array();
                 *t += (a as f64 + b as f64) + (c as f64 + d as f64);
             }
@@ -430,13 +587,36 @@ fn accumulate_rows<const INT: bool, const ROB: bool>(
     (tot, count, heavy as u64)
 }
 
+/// Whether a pass takes the distorted path: the lens has distortion, or its derivatives are wanted.
+fn distorted_path(k: &Intrinsics, opts: &TermOptions) -> bool {
+    k.has_distortion() || (opts.intrinsics && opts.distortion != RadialTerms::None)
+}
+
+/// How many of the intrinsics (in [`N_INTRINSICS`] order) a pass accumulates: f, cx, cy, and
+/// k1 / k1, k2 as `opts.distortion` asks.
+fn intrinsics_count(opts: &TermOptions) -> usize {
+    match opts.distortion {
+        RadialTerms::None => 3,
+        RadialTerms::K1 => 4,
+        RadialTerms::K1K2 => 5,
+    }
+}
+
+/// `σ_c` of [`Lanes`]: ∂e/∂(full-resolution intrinsic c) = −σ_c k̃_c.
+fn intrinsics_scale(level: usize) -> [f64; NI] {
+    let s = 0.5f64.powi(level as i32);
+    [s, s, s, 1.0, 1.0]
+}
+
 /// Accumulates one direction: source plane `src` (image a), target `dst` (image b), rotations `qa`,
 /// `qb`, full-resolution intrinsics `k`, at pyramid `level`.
 ///
 /// The fast path: per row, only the interval of pixels that can land in b is visited
 /// ([`row_span`]); those are warped, tested, sampled and accumulated 4 at a time
 /// ([`accumulate_group`]: glam's `Vec4`, i.e. SSE2 natively and SIMD128 in wasm, no branch per
-/// pixel) in f32 lanes flushed into f64 once per row. No allocation. Equals [`accumulate_direction_reference`] up to float rounding (tested).
+/// pixel) in f32 lanes flushed into f64 once per row. A pinhole lens whose distortion is not
+/// refined takes the pinhole instantiation (no distortion arithmetic at all). No allocation.
+/// Equals [`accumulate_direction_reference`] up to float rounding (tested).
 pub fn accumulate_direction(
     src: &GradPlane,
     dst: &GradPlane,
@@ -450,9 +630,9 @@ pub fn accumulate_direction(
 }
 
 /// [`accumulate_direction`] for photos of different sizes: `ka`, `kb` are the two images'
-/// full-resolution intrinsics (see [`Intrinsics::for_image`]; the same f, principal points at the
-/// same offset from each centre, so the derivatives with respect to the shared f, cx, cy are
-/// those of one camera).
+/// full-resolution intrinsics (see [`Intrinsics::for_image`]: one lens, the same f and
+/// distortion, principal points at the same offset from each centre, so the derivatives with
+/// respect to the shared intrinsics are those of one camera).
 #[allow(clippy::too_many_arguments)]
 pub fn accumulate_direction_between(
     src: &GradPlane,
@@ -464,16 +644,33 @@ pub fn accumulate_direction_between(
     level: usize,
     opts: &TermOptions,
 ) -> DirectionSums {
+    let k = kb;
     let rb = quat_to_mat(qb);
     let m = rb * quat_to_mat(qa).transpose();
-    let kl = kb.at_level(level);
+    let kl = k.at_level(level);
     let ksrc = ka.at_level(level);
-    let scale = 0.5f64.powi(level as i32);
     let stride = opts.stride.max(1);
     let (w, h) = (src.width, src.height);
     let mg = opts.margin.min(w.min(h) / 4);
     if dst.width < 2 + 2 * mg || dst.height < 2 + 2 * mg || w <= 2 * mg || h <= 2 * mg {
         return DirectionSums::default();
+    }
+    let dist = distorted_path(k, opts);
+    let (mut t_lo, mut t_hi, mut grow, mut full_rows) = (1.0, 1.0, 0.0, false);
+    let r2 = ksrc.corner_radius2(w as f64 - 1.0, h as f64 - 1.0);
+    let a_max = kl.k1.abs() * r2 + kl.k2.abs() * r2 * r2;
+    if dist && kl.has_distortion() {
+        let src_b = radial_bounds(&ksrc, r2);
+        let dst_b = radial_bounds(
+            &kl,
+            kl.corner_radius2(dst.width as f64 - 1.0, dst.height as f64 - 1.0),
+        );
+        match (src_b, dst_b) {
+            (Some((lo, hi, _)), Some((_, _, d))) => {
+                (t_lo, t_hi, grow) = (lo, hi, kl.f * d + 0.5);
+            }
+            _ => full_rows = true,
+        }
     }
     let warp = Warp {
         m1: m.x_axis.as_vec3(),
@@ -488,18 +685,33 @@ pub fn accumulate_direction_between(
         lo: mg as f32,
         hi_x: (dst.width - 1 - mg) as f32,
         hi_y: (dst.height - 1 - mg) as f32,
+        k1: kl.k1 as f32,
+        k2: kl.k2 as f32,
+        fold2: kl.fold_radius2() as f32,
+        src_lim2: kl.max_distorted_radius2() as f32,
+        t_lo,
+        t_hi,
+        grow,
+        full_rows,
+        newton: if a_max <= 0.035 { 1 } else { 3 },
         huber: opts.huber_delta,
     };
-    let robust = opts.huber_delta.is_finite();
-    let (t, count, downweighted) = match (opts.intrinsics, robust) {
-        (true, false) => accumulate_rows::<true, false>(src, dst, &warp, mg, stride),
-        (false, false) => accumulate_rows::<false, false>(src, dst, &warp, mg, stride),
-        (true, true) => accumulate_rows::<true, true>(src, dst, &warp, mg, stride),
-        (false, true) => accumulate_rows::<false, true>(src, dst, &warp, mg, stride),
+    let nk = match (opts.intrinsics, dist) {
+        (false, _) => 0,
+        (true, false) => 3,
+        (true, true) => intrinsics_count(opts),
     };
-    // Undo the factoring: j = 2f j̃ (camera-b frame), k = −s k̃.
+    let (t, count, downweighted) = match (dist, nk) {
+        (false, 0) => accumulate_rows::<false, false, 0, 10>(src, dst, &warp, mg, stride),
+        (true, 0) => accumulate_rows::<false, true, 0, 10>(src, dst, &warp, mg, stride),
+        (false, _) => accumulate_rows::<true, false, 3, 28>(src, dst, &warp, mg, stride),
+        (true, 3) => accumulate_rows::<true, true, 3, 28>(src, dst, &warp, mg, stride),
+        (true, 4) => accumulate_rows::<true, true, 4, 36>(src, dst, &warp, mg, stride),
+        (true, _) => accumulate_rows::<true, true, 5, 45>(src, dst, &warp, mg, stride),
+    };
+    // Undo the factoring: j = 2f j̃ (camera-b frame), k_c = −σ_c k̃_c.
     let jf = 2.0 * kl.f;
-    let ks = -scale;
+    let ks = intrinsics_scale(level).map(|v| -v);
     let sym = |a: f64, b: f64, c: f64, d: f64, e: f64, f: f64| {
         DMat3::from_cols(
             DVec3::new(a, b, c),
@@ -509,30 +721,33 @@ pub fn accumulate_direction_between(
     };
     let g_rot = DVec3::new(t[1], t[2], t[3]) * jf;
     let h_rot = sym(t[4], t[5], t[6], t[7], t[8], t[9]) * (jf * jf);
-    let kk = [
-        [t[22], t[23], t[24]],
-        [t[23], t[25], t[26]],
-        [t[24], t[26], t[27]],
-    ];
     // Camera-b frame → world frame: ∂e/∂θ_b = R_bᵀ j'.
     let rt = rb.transpose();
-    DirectionSums {
+    let mut out = DirectionSums {
         sse: t[0],
         count,
         downweighted,
         h_rot: rt * h_rot * rb,
         g_rot: rt * g_rot,
-        h_rot_int: [0, 1, 2]
-            .map(|c| rt * (DVec3::new(t[13 + c], t[16 + c], t[19 + c]) * (jf * ks))),
-        h_int: kk.map(|row| row.map(|v| v * ks * ks)),
-        g_int: [t[10] * ks, t[11] * ks, t[12] * ks],
+        ..Default::default()
+    };
+    let (jk, kk) = (j_k(nk), k_k(nk));
+    for c in 0..nk {
+        out.g_int[c] = t[E_K + c] * ks[c];
+        out.h_rot_int[c] =
+            rt * (DVec3::new(t[jk + c], t[jk + nk + c], t[jk + 2 * nk + c]) * (jf * ks[c]));
+        for d in 0..nk {
+            out.h_int[c][d] = t[kk + tri(nk, c.min(d), c.max(d))] * ks[c] * ks[d];
+        }
     }
+    out
 }
 
-/// The straightforward per-pixel form of [`accumulate_direction`] (f64 sums of every term, one
-/// bounds test and one bilinear sample per source pixel): kept as the reference the fast path is
-/// tested against, and for the benchmark's before/after ratio. The arguments of
-/// [`accumulate_direction_between`], the same results (up to float rounding).
+/// The straightforward per-pixel form of [`accumulate_direction`] (f64 warp and derivatives from
+/// [`crate::camera::warp_point`], f64 sums of every term, one bounds test and one bilinear sample
+/// per source pixel): kept as the reference the fast path is tested against, and for the
+/// benchmark's before/after ratio. The arguments of [`accumulate_direction_between`], the same
+/// results (up to float rounding).
 #[allow(clippy::too_many_arguments)]
 pub fn accumulate_direction_reference(
     src: &GradPlane,
@@ -544,65 +759,74 @@ pub fn accumulate_direction_reference(
     level: usize,
     opts: &TermOptions,
 ) -> DirectionSums {
+    let k = kb;
     let rb = quat_to_mat(qb);
     let m = rb * quat_to_mat(qa).transpose();
-    let kl = kb.at_level(level);
+    let kl = k.at_level(level);
+    // The source's pixel (u, v) under its own principal point is (u + du, v + dv) under the
+    // target's (same f and lens), so one camera's warp serves both.
     let ksrc = ka.at_level(level);
-    let (scx, scy) = (ksrc.cx as f32, ksrc.cy as f32);
-    let scale = 0.5f64.powi(level as i32);
+    let (du, dv) = (kl.cx - ksrc.cx, kl.cy - ksrc.cy);
+    let sigma = intrinsics_scale(level);
+    let nk = if distorted_path(k, opts) {
+        intrinsics_count(opts)
+    } else {
+        3
+    };
     let mut local = DirectionSums::default();
-    let (m1, m2, m3) = (m.x_axis.as_vec3(), m.y_axis.as_vec3(), m.z_axis.as_vec3());
-    let (f, cx, cy) = (kl.f as f32, kl.cx as f32, kl.cy as f32);
+    let f = kl.f;
     let stride = opts.stride.max(1);
     let (w, h) = (src.width, src.height);
     let mg = opts.margin.min(w.min(h) / 4);
+    if dst.width < 2 + 2 * mg || dst.height < 2 + 2 * mg || w <= 2 * mg || h <= 2 * mg {
+        return local;
+    }
     let (lo, hi_x, hi_y) = (
         mg as f32,
         (dst.width - 1 - mg) as f32,
         (dst.height - 1 - mg) as f32,
     );
     for v in (mg..h - mg).step_by(stride) {
-        let ry = (v as f32 - scy) / f;
-        let base = m2 * ry + m3;
         let row = &src.data[v * w..(v + 1) * w];
         for u in (mg..w - mg).step_by(stride) {
-            let rx = (u as f32 - scx) / f;
-            let r: Vec3 = base + m1 * rx;
-            if r.z <= 1e-6 {
+            let Some(wp) = warp_point(&kl, m, u as f64 + du, v as f64 + dv) else {
+                continue;
+            };
+            if wp.r.z <= 1e-6 {
                 continue;
             }
-            let iz = 1.0 / r.z;
-            let (xn, yn) = (r.x * iz, r.y * iz);
-            let (px, py) = (f * xn + cx, f * yn + cy);
+            let (px, py) = (wp.p.x as f32, wp.p.y as f32);
             if !(px >= lo && px <= hi_x && py >= lo && py <= hi_y) {
                 continue;
             }
             let Some([lb, gx, gy]) = dst.sample(px, py) else {
                 continue;
             };
-            let e = row[u][0] - lb;
-            let s = gx * xn + gy * yn;
-            let j = Vec3::new(gy + yn * s, -gx - xn * s, gx * yn - gy * xn) * (2.0 * f);
-            let (jd, ed) = (j.as_dvec3(), e as f64);
+            let e = (row[u][0] - lb) as f64;
+            let g = glam::DVec2::new(gx as f64, gy as f64);
+            // ∂p/∂θ = f J_D ∂n'/∂θ, so the pinhole formula applies with g̃ = J_Dᵀ g.
+            let gt = wp.jd.transpose() * g;
+            let (xn, yn) = (wp.n.x, wp.n.y);
+            let st = gt.x * xn + gt.y * yn;
+            let j = DVec3::new(gt.y + yn * st, -gt.x - xn * st, gt.x * yn - gt.y * xn) * (2.0 * f);
             // Huber: ρ = e² below δ, 2δ|e| − δ² above, IRLS weight δ/|e|.
             let delta = opts.huber_delta as f64;
-            let (rho, wt) = if ed.abs() <= delta {
-                (ed * ed, 1.0)
+            let (rho, wt) = if e.abs() <= delta {
+                (e * e, 1.0)
             } else {
                 local.downweighted += 1;
-                ((2.0 * ed.abs() - delta) * delta, delta / ed.abs())
+                ((2.0 * e.abs() - delta) * delta, delta / e.abs())
             };
             local.sse += rho;
             local.count += 1;
-            local.g_rot += jd * (wt * ed);
-            local.h_rot += outer(jd, jd) * wt;
+            local.g_rot += j * (wt * e);
+            local.h_rot += outer(j, j) * wt;
             if opts.intrinsics {
-                let dp = warp_intrinsics_jacobian(m.x_axis, m.y_axis, m.z_axis, r.as_dvec3());
-                let kv = dp.map(|d| -(gx as f64 * d[0] + gy as f64 * d[1]) * scale);
-                for c in 0..3 {
-                    local.h_rot_int[c] += jd * (wt * kv[c]);
-                    local.g_int[c] += wt * ed * kv[c];
-                    for d in 0..3 {
+                let kv: [f64; NI] = std::array::from_fn(|c| -g.dot(wp.dp[c]) * sigma[c]);
+                for c in 0..nk {
+                    local.h_rot_int[c] += j * (wt * kv[c]);
+                    local.g_int[c] += wt * e * kv[c];
+                    for d in 0..nk {
                         local.h_int[c][d] += wt * kv[c] * kv[d];
                     }
                 }
@@ -614,7 +838,7 @@ pub fn accumulate_direction_reference(
     let mut out = local;
     out.g_rot = rt * local.g_rot;
     out.h_rot = rt * local.h_rot * rb;
-    for c in 0..3 {
+    for c in 0..NI {
         out.h_rot_int[c] = rt * local.h_rot_int[c];
     }
     out
@@ -727,10 +951,17 @@ mod tests {
     /// A small source view whose every pixel lands well inside a large target view, so the set of
     /// terms cannot change under the finite-difference bumps.
     fn setup() -> (GradPlane, GradPlane, Quat, Quat, Intrinsics) {
+        setup_lens(0.0, 0.0)
+    }
+
+    /// The pinhole lens and a barrel one with both coefficients, for the FD tests.
+    const LENSES: [(f64, f64); 2] = [(0.0, 0.0), (-0.07, 0.015)];
+
+    fn setup_lens(k1: f64, k2: f64) -> (GradPlane, GradPlane, Quat, Quat, Intrinsics) {
         let k = Intrinsics {
-            f: 150.0,
-            cx: 80.3,
-            cy: 59.1,
+            k1,
+            k2,
+            ..Intrinsics::new(150.0, 80.3, 59.1)
         };
         let qa = from_yaw_pitch_roll(0.05, 0.02, 0.01);
         let qb = from_yaw_pitch_roll(0.05 - 0.45, 0.02 + 0.4, 0.03);
@@ -752,10 +983,19 @@ mod tests {
         level: usize,
     ) -> PairSystem {
         PairSystem {
-            ab: accumulate_direction(pa, pb, qa, qb, k, level, &TermOptions::default()),
+            ab: accumulate_direction(pa, pb, qa, qb, k, level, &ALL),
             ba: DirectionSums::default(),
         }
     }
+
+    /// Every derivative, k1 and k2 included.
+    const ALL: TermOptions = TermOptions {
+        stride: 1,
+        intrinsics: true,
+        margin: 0,
+        distortion: RadialTerms::K1K2,
+        huber_delta: f32::INFINITY,
+    };
 
     fn rel_close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol * a.abs().max(b.abs()).max(1e-9)
@@ -763,8 +1003,10 @@ mod tests {
 
     #[test]
     fn every_source_pixel_is_a_term_in_the_fd_setup() {
-        let (pa, pb, qa, qb, k) = setup();
-        assert_eq!(one_way(&pa, &pb, qa, qb, &k, 0).count(), 160 * 120);
+        for (k1, k2) in LENSES {
+            let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
+            assert_eq!(one_way(&pa, &pb, qa, qb, &k, 0).count(), 160 * 120);
+        }
     }
 
     #[test]
@@ -802,8 +1044,14 @@ mod tests {
 
     #[test]
     fn tangent_gradient_and_hessian_match_finite_differences() {
+        for (k1, k2) in LENSES {
+            tangent_fd(k1, k2);
+        }
+    }
+
+    fn tangent_fd(k1: f64, k2: f64) {
         use crate::rotation::retract;
-        let (pa, pb, qa, qb, k) = setup();
+        let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
         let sys = one_way(&pa, &pb, qa, qb, &k, 0);
         let (g_a, g_b, _, _, h_bb) = sys.rotation_blocks();
         // H = Σ j jᵀ with j from central differences of the residual vector.
@@ -851,6 +1099,220 @@ mod tests {
     }
 
     #[test]
+    fn intrinsics_gradient_matches_finite_differences() {
+        for (k1, k2) in LENSES {
+            intrinsics_fd(k1, k2);
+        }
+    }
+
+    fn intrinsics_fd(k1: f64, k2: f64) {
+        let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
+        let n = if k.has_distortion() { NI } else { 3 };
+        for level in [0usize, 1] {
+            // The same level-`level` camera for every level, so the support stays inside.
+            let s = 2f64.powi(level as i32);
+            let k = Intrinsics {
+                f: k.f * s,
+                cx: (k.cx + 0.5) * s - 0.5,
+                cy: (k.cy + 0.5) * s - 0.5,
+                ..k
+            };
+            let sys = one_way(&pa, &pb, qa, qb, &k, level);
+            assert_eq!(sys.count(), 160 * 120);
+            for c in 0..n {
+                let h = if c < 3 { 2e-2 } else { 2e-4 };
+                let bump = |s: f64| {
+                    let mut kk = k;
+                    match c {
+                        0 => kk.f += s,
+                        1 => kk.cx += s,
+                        2 => kk.cy += s,
+                        3 => kk.k1 += s,
+                        _ => kk.k2 += s,
+                    }
+                    one_way(&pa, &pb, qa, qb, &kk, level).sse()
+                };
+                let fd = (bump(h) - bump(-h)) / (2.0 * h);
+                let an = 2.0 * sys.ab.g_int[c];
+                assert!(
+                    rel_close(fd, an, 0.01),
+                    "k1 {k1} level {level} param {c}: fd {fd} vs {an}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn hessian_is_gauss_newton_outer_product_and_tangent() {
+        let (pa, pb, qa, qb, k) = setup();
+        let sys = accumulate_pair(&pa, &pb, qa, qb, &k, 0, &TermOptions::default());
+        let blocks = sys.quaternion_blocks(qa, qb);
+        // ∂e/∂q ⊥ q, so H q = 0 and G·q = 0.
+        let qa_n = normalize(qa).unwrap();
+        let hq: f64 = (0..4).map(|c| blocks.h_aa[0][c] * qa_n[c]).sum();
+        let gq: f64 = (0..4).map(|c| blocks.g_a[c] * qa_n[c]).sum();
+        assert!(hq.abs() < 1e-6 * blocks.h_aa[1][1].abs().max(1.0));
+        assert!(gq.abs() < 1e-6 * blocks.g_a.iter().map(|v| v.abs()).sum::<f64>().max(1.0));
+        assert!(sys.ab.count > 1000);
+    }
+
+    /// Two overlapping views of the procedural scene through a lens with distortion `k1, k2`
+    /// (partial overlap: many pixels leave b), as pyramids; the estimate is off by 3 % in f and
+    /// 0.01 in k1.
+    fn scene_pair_lens(
+        k1: f64,
+        k2: f64,
+    ) -> (Vec<GradPlane>, Vec<GradPlane>, Quat, Quat, Intrinsics) {
+        use crate::pyramid::{BandPass, Pyramid};
+        use crate::synth::{render_view, ProceduralScene};
+        let scene = ProceduralScene { seed: 3 };
+        let k = Intrinsics {
+            k1,
+            k2,
+            ..Intrinsics::from_hfov(60.0, 200, 150).unwrap()
+        };
+        let qa = from_yaw_pitch_roll(0.1, 0.05, 0.02);
+        let qb = from_yaw_pitch_roll(0.1 + 0.45, 0.05 - 0.2, -0.03);
+        let pyr = |q| {
+            let img = render_view(&scene, q, &k, 200, 150, 1);
+            Pyramid::build(&img.luminance(), 2, BandPass::default()).levels
+        };
+        // Rotations slightly off the truth, as during an alignment.
+        let qb_est = crate::rotation::retract(qb, DVec3::new(0.004, -0.003, 0.002));
+        let k_est = Intrinsics {
+            f: k.f * 1.03,
+            k1: if k1 != 0.0 { k1 + 0.01 } else { 0.0 },
+            ..k
+        };
+        (pyr(qa), pyr(qb), qa, qb_est, k_est)
+    }
+
+    fn assert_sums_close(fast: &DirectionSums, slow: &DirectionSums, what: &str) {
+        // Terms whose warped point is within float rounding of the window's edge may differ.
+        let dc = (fast.count as i64 - slow.count as i64).abs();
+        assert!(dc <= 2, "{what}: count {} vs {}", fast.count, slow.count);
+        let tol = 1e-4 + 3.0 * dc as f64 / slow.count.max(1) as f64;
+        let close = |a: f64, b: f64, scale: f64, name: &str| {
+            assert!(
+                (a - b).abs() <= tol * scale.max(1e-30),
+                "{what} {name}: fast {a} vs reference {b} (scale {scale})"
+            );
+        };
+        close(fast.sse, slow.sse, slow.sse, "sse");
+        let hs = (0..3).map(|i| slow.h_rot.col(i)[i]).fold(0.0, f64::max);
+        let gs = (slow.sse * hs).sqrt();
+        for c in 0..3 {
+            close(fast.g_rot[c], slow.g_rot[c], gs, "g_rot");
+            for r in 0..3 {
+                close(fast.h_rot.col(c)[r], slow.h_rot.col(c)[r], hs, "h_rot");
+            }
+        }
+        // Per-entry scales: f/c and k derivatives differ by orders of magnitude.
+        let is: [f64; NI] = std::array::from_fn(|i| slow.h_int[i][i]);
+        for c in 0..NI {
+            close(
+                fast.g_int[c],
+                slow.g_int[c],
+                (slow.sse * is[c]).sqrt(),
+                "g_int",
+            );
+            for d in 0..NI {
+                close(
+                    fast.h_int[c][d],
+                    slow.h_int[c][d],
+                    (is[c] * is[d]).sqrt(),
+                    "h_int",
+                );
+            }
+            for r in 0..3 {
+                close(
+                    fast.h_rot_int[c][r],
+                    slow.h_rot_int[c][r],
+                    (hs * is[c]).sqrt(),
+                    "h_rot_int",
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn fast_path_equals_the_reference_implementation() {
+        // Pinhole; pinhole with the k derivatives (distorted path at k = 0); barrel; pincushion.
+        // (k1 = −0.05 takes one Newton step, the others three.)
+        use RadialTerms::{None, K1, K1K2};
+        for (k1, k2, distortion) in [
+            (0.0, 0.0, None),
+            (0.0, 0.0, K1K2),
+            (-0.05, 0.0, K1),
+            (-0.12, 0.02, K1K2),
+            (0.08, 0.0, None),
+        ] {
+            fast_equals_reference(k1, k2, distortion);
+        }
+    }
+
+    fn fast_equals_reference(k1: f64, k2: f64, distortion: RadialTerms) {
+        let (pa, pb, qa, qb, k) = scene_pair_lens(k1, k2);
+        for level in [0usize, 1] {
+            // A Huber δ near the residuals' RMS, so both branches of the robust cost occur.
+            let plain_opts = TermOptions {
+                distortion,
+                ..Default::default()
+            };
+            let plain =
+                accumulate_direction(&pa[level], &pb[level], qa, qb, &k, level, &plain_opts);
+            let rms = (plain.sse / plain.count as f64).sqrt() as f32;
+            for (stride, margin, intrinsics, huber_delta) in [
+                (1, 0, true, f32::INFINITY),
+                (1, 3, true, f32::INFINITY),
+                (2, 0, false, f32::INFINITY),
+                (3, 2, true, f32::INFINITY),
+                (1, 0, true, rms),
+                (2, 1, false, rms),
+            ] {
+                let opts = TermOptions {
+                    stride,
+                    intrinsics,
+                    margin,
+                    distortion,
+                    huber_delta,
+                };
+                for (s, d, q1, q2) in [(&pa, &pb, qa, qb), (&pb, &pa, qb, qa)] {
+                    let (s, d) = (&s[level], &d[level]);
+                    let fast = accumulate_direction(s, d, q1, q2, &k, level, &opts);
+                    let slow = accumulate_direction_reference(s, d, q1, q2, &k, &k, level, &opts);
+                    let what = format!("k1 {k1} k2 {k2} level {level} {opts:?}");
+                    // A partial overlap: the row intervals matter.
+                    let all = (s.width * s.height) as u64 / (stride * stride) as u64;
+                    assert!(slow.count > all / 10 && slow.count < all * 9 / 10, "{what}");
+                    assert_sums_close(&fast, &slow, &what);
+                    if huber_delta.is_finite() {
+                        let heavy = slow.downweighted as f64 / slow.count as f64;
+                        assert!(heavy > 0.05 && heavy < 0.6, "{what}: {heavy}");
+                        assert!(fast.downweighted.abs_diff(slow.downweighted) <= 2, "{what}");
+                    } else {
+                        assert_eq!((fast.downweighted, slow.downweighted), (0, 0));
+                    }
+                    if !intrinsics {
+                        assert_eq!(fast.h_int, [[0.0; NI]; NI]);
+                        assert_eq!(fast.g_int, [0.0; NI]);
+                    } else {
+                        let nk = if distorted_path(&k, &opts) {
+                            intrinsics_count(&opts)
+                        } else {
+                            3
+                        };
+                        for c in 0..NI {
+                            assert_eq!(fast.h_int[c][c] > 0.0, c < nk, "{what} {c}");
+                            assert_eq!(slow.h_int[c][c] > 0.0, c < nk, "{what} {c}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn huber_gradient_matches_finite_differences() {
         use crate::rotation::retract;
         let (pa, pb, qa, qb, k) = setup();
@@ -886,197 +1348,51 @@ mod tests {
     }
 
     #[test]
-    fn intrinsics_gradient_matches_finite_differences() {
-        let (pa, pb, qa, qb, k) = setup();
-        for level in [0usize, 1] {
-            // The same level-`level` camera for every level, so the support stays inside.
-            let s = 2f64.powi(level as i32);
-            let k = Intrinsics {
-                f: k.f * s,
-                cx: (k.cx + 0.5) * s - 0.5,
-                cy: (k.cy + 0.5) * s - 0.5,
-            };
-            let sys = one_way(&pa, &pb, qa, qb, &k, level);
-            assert_eq!(sys.count(), 160 * 120);
-            for c in 0..3 {
-                let h = 2e-2;
-                let bump = |s: f64| {
-                    let mut kk = k;
-                    match c {
-                        0 => kk.f += s,
-                        1 => kk.cx += s,
-                        _ => kk.cy += s,
-                    }
-                    one_way(&pa, &pb, qa, qb, &kk, level).sse()
-                };
-                let fd = (bump(h) - bump(-h)) / (2.0 * h);
-                let an = 2.0 * sys.ab.g_int[c];
-                assert!(
-                    rel_close(fd, an, 0.01),
-                    "level {level} param {c}: fd {fd} vs {an}"
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn hessian_is_gauss_newton_outer_product_and_tangent() {
-        let (pa, pb, qa, qb, k) = setup();
-        let sys = accumulate_pair(&pa, &pb, qa, qb, &k, 0, &TermOptions::default());
-        let blocks = sys.quaternion_blocks(qa, qb);
-        // ∂e/∂q ⊥ q, so H q = 0 and G·q = 0.
-        let qa_n = normalize(qa).unwrap();
-        let hq: f64 = (0..4).map(|c| blocks.h_aa[0][c] * qa_n[c]).sum();
-        let gq: f64 = (0..4).map(|c| blocks.g_a[c] * qa_n[c]).sum();
-        assert!(hq.abs() < 1e-6 * blocks.h_aa[1][1].abs().max(1.0));
-        assert!(gq.abs() < 1e-6 * blocks.g_a.iter().map(|v| v.abs()).sum::<f64>().max(1.0));
-        assert!(sys.ab.count > 1000);
-    }
-
-    /// Two overlapping views of the procedural scene (partial overlap: many pixels leave b), as
-    /// pyramids.
-    fn scene_pair() -> (Vec<GradPlane>, Vec<GradPlane>, Quat, Quat, Intrinsics) {
-        use crate::pyramid::{BandPass, Pyramid};
-        use crate::synth::{render_view, ProceduralScene};
-        let scene = ProceduralScene { seed: 3 };
-        let k = Intrinsics::from_hfov(60.0, 200, 150).unwrap();
-        let qa = from_yaw_pitch_roll(0.1, 0.05, 0.02);
-        let qb = from_yaw_pitch_roll(0.1 + 0.45, 0.05 - 0.2, -0.03);
-        let pyr = |q| {
-            let img = render_view(&scene, q, &k, 200, 150, 1);
-            Pyramid::build(&img.luminance(), 2, BandPass::default()).levels
-        };
-        // Rotations slightly off the truth, as during an alignment.
-        let qb_est = crate::rotation::retract(qb, DVec3::new(0.004, -0.003, 0.002));
-        let k_est = Intrinsics { f: k.f * 1.03, ..k };
-        (pyr(qa), pyr(qb), qa, qb_est, k_est)
-    }
-
-    fn assert_sums_close(fast: &DirectionSums, slow: &DirectionSums, what: &str) {
-        // Terms whose warped point is within float rounding of the window's edge may differ.
-        let dc = (fast.count as i64 - slow.count as i64).abs();
-        assert!(dc <= 2, "{what}: count {} vs {}", fast.count, slow.count);
-        let tol = 1e-4 + 3.0 * dc as f64 / slow.count.max(1) as f64;
-        let close = |a: f64, b: f64, scale: f64, name: &str| {
-            assert!(
-                (a - b).abs() <= tol * scale.max(1e-30),
-                "{what} {name}: fast {a} vs reference {b} (scale {scale})"
-            );
-        };
-        close(fast.sse, slow.sse, slow.sse, "sse");
-        let hs = (0..3).map(|i| slow.h_rot.col(i)[i]).fold(0.0, f64::max);
-        let gs = (slow.sse * hs).sqrt();
-        for c in 0..3 {
-            close(fast.g_rot[c], slow.g_rot[c], gs, "g_rot");
-            for r in 0..3 {
-                close(fast.h_rot.col(c)[r], slow.h_rot.col(c)[r], hs, "h_rot");
-            }
-        }
-        let is = (0..3).map(|i| slow.h_int[i][i]).fold(0.0, f64::max);
-        let ms = (hs * is).sqrt();
-        for c in 0..3 {
-            close(
-                fast.g_int[c],
-                slow.g_int[c],
-                (slow.sse * is).sqrt(),
-                "g_int",
-            );
-            for d in 0..3 {
-                close(fast.h_int[c][d], slow.h_int[c][d], is, "h_int");
-                close(fast.h_rot_int[c][d], slow.h_rot_int[c][d], ms, "h_rot_int");
-            }
-        }
-    }
-
-    #[test]
-    fn fast_path_equals_the_reference_implementation() {
-        let (pa, pb, qa, qb, k) = scene_pair();
-        for level in [0usize, 1] {
-            // A Huber δ near the residuals' RMS, so both branches of the robust cost occur.
-            let plain = accumulate_direction(
-                &pa[level],
-                &pb[level],
-                qa,
-                qb,
-                &k,
-                level,
-                &TermOptions::default(),
-            );
-            let rms = (plain.sse / plain.count as f64).sqrt() as f32;
-            for (stride, margin, intrinsics, huber_delta) in [
-                (1, 0, true, f32::INFINITY),
-                (1, 3, true, f32::INFINITY),
-                (2, 0, false, f32::INFINITY),
-                (3, 2, true, f32::INFINITY),
-                (1, 0, true, rms),
-                (2, 1, false, rms),
-            ] {
-                let opts = TermOptions {
-                    stride,
-                    intrinsics,
-                    margin,
-                    huber_delta,
-                };
-                for (s, d, q1, q2) in [(&pa, &pb, qa, qb), (&pb, &pa, qb, qa)] {
-                    let (s, d) = (&s[level], &d[level]);
-                    let fast = accumulate_direction(s, d, q1, q2, &k, level, &opts);
-                    let slow = accumulate_direction_reference(s, d, q1, q2, &k, &k, level, &opts);
-                    let what = format!("level {level} {opts:?}");
-                    // A partial overlap: the row intervals matter.
-                    let all = (s.width * s.height) as u64 / (stride * stride) as u64;
-                    assert!(slow.count > all / 10 && slow.count < all * 9 / 10, "{what}");
-                    assert_sums_close(&fast, &slow, &what);
-                    if huber_delta.is_finite() {
-                        let heavy = slow.downweighted as f64 / slow.count as f64;
-                        assert!(heavy > 0.05 && heavy < 0.6, "{what}: {heavy}");
-                        assert!(fast.downweighted.abs_diff(slow.downweighted) <= 2, "{what}");
-                    } else {
-                        assert_eq!((fast.downweighted, slow.downweighted), (0, 0));
-                    }
-                    if !intrinsics {
-                        assert_eq!(fast.h_int, [[0.0; 3]; 3]);
-                        assert_eq!(fast.g_int, [0.0; 3]);
-                    }
-                }
-            }
-        }
-    }
-
-    #[test]
     fn fast_path_equals_the_reference_for_photos_of_different_sizes() {
-        use crate::pyramid::{BandPass, Pyramid};
-        use crate::synth::{render_view, ProceduralScene};
+        use crate::synth::ProceduralScene;
         let scene = ProceduralScene { seed: 5 };
         // A landscape and a portrait photo of one camera, principal point off-centre.
+        for (k1, distortion) in [(0.0, RadialTerms::None), (-0.05, RadialTerms::K1)] {
+            different_sizes(&scene, k1, distortion);
+        }
+    }
+
+    fn different_sizes(scene: &crate::synth::ProceduralScene, k1: f64, distortion: RadialTerms) {
+        use crate::pyramid::{BandPass, Pyramid};
+        use crate::synth::render_view;
         let mut k = Intrinsics::from_hfov(60.0, 200, 150).unwrap();
         k.cx += 3.0;
         k.cy -= 2.0;
+        k.k1 = k1;
         let kp = k.for_image(200, 150, 150, 200);
         let qa = from_yaw_pitch_roll(0.1, 0.05, 0.02);
         let qb = from_yaw_pitch_roll(0.1 + 0.4, 0.05 - 0.15, -0.03);
         let pa = Pyramid::build(
-            &render_view(&scene, qa, &k, 200, 150, 1).luminance(),
+            &render_view(scene, qa, &k, 200, 150, 1).luminance(),
             1,
             BandPass::default(),
         );
         let pb = Pyramid::build(
-            &render_view(&scene, qb, &kp, 150, 200, 1).luminance(),
+            &render_view(scene, qb, &kp, 150, 200, 1).luminance(),
             1,
             BandPass::default(),
         );
-        let opts = TermOptions::default();
-        for (s, d, q1, q2, k1, k2) in [(&pa, &pb, qa, qb, &k, &kp), (&pb, &pa, qb, qa, &kp, &k)] {
+        let opts = TermOptions {
+            distortion,
+            ..Default::default()
+        };
+        for (s, d, q1, q2, ka, kb) in [(&pa, &pb, qa, qb, &k, &kp), (&pb, &pa, qb, qa, &kp, &k)] {
             let (s, d) = (&s.levels[0], &d.levels[0]);
-            let fast = accumulate_direction_between(s, d, q1, q2, k1, k2, 0, &opts);
-            let slow = accumulate_direction_reference(s, d, q1, q2, k1, k2, 0, &opts);
+            let fast = accumulate_direction_between(s, d, q1, q2, ka, kb, 0, &opts);
+            let slow = accumulate_direction_reference(s, d, q1, q2, ka, kb, 0, &opts);
             assert!(slow.count > 3000, "{}", slow.count);
-            assert_sums_close(&fast, &slow, "portrait/landscape");
+            assert_sums_close(&fast, &slow, &format!("portrait/landscape k1 {k1}"));
             // At the true cameras the photos agree far better than with the portrait's principal
             // point taken at the landscape's absolute position (the mistake this API prevents).
-            let wrong = if std::ptr::eq(k2, &kp) {
-                (k1, &k)
+            let wrong = if std::ptr::eq(kb, &kp) {
+                (ka, &k)
             } else {
-                (&k, k1)
+                (&k, ka)
             };
             let bad = accumulate_direction_between(s, d, q1, q2, wrong.0, wrong.1, 0, &opts);
             let (mse, bad_mse) = (slow.sse / slow.count as f64, bad.sse / bad.count as f64);
@@ -1086,7 +1402,13 @@ mod tests {
 
     #[test]
     fn fast_path_handles_no_overlap_and_views_behind() {
-        let (pa, pb, qa, _, k) = scene_pair();
+        for (k1, k2) in [(0.0, 0.0), (-0.12, 0.02)] {
+            no_overlap_and_behind(k1, k2);
+        }
+    }
+
+    fn no_overlap_and_behind(k1: f64, k2: f64) {
+        let (pa, pb, qa, _, k) = scene_pair_lens(k1, k2);
         // b looks the opposite way: every ray is behind it or outside.
         let qb = from_yaw_pitch_roll(0.1 + std::f64::consts::PI, 0.0, 0.0);
         let opts = TermOptions::default();

@@ -95,6 +95,9 @@ enum Cmd {
         init_f_pct: f64,
         #[arg(long, default_value_t = 0.0)]
         roll_jitter: f64,
+        /// True radial distortion k1 of the lens (negative = barrel; as synth.py --radial).
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        radial: f64,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Per-image gain exp(σ N(0,1)).
@@ -196,6 +199,9 @@ struct AlignArgs {
     /// Huber threshold in robust σ of the residuals (0 = plain least squares).
     #[arg(long, default_value_t = 1.345)]
     huber: f64,
+    /// Radial distortion coefficients to refine: none, k1 or k1k2 (see the README).
+    #[arg(long, default_value = "k1")]
+    distortion: String,
     /// The image that defines the world frame.
     #[arg(long, default_value_t = 0)]
     base: usize,
@@ -323,6 +329,7 @@ fn run(cli: Cli) -> Result<()> {
             init_rot_deg,
             init_f_pct,
             roll_jitter,
+            radial,
             seed,
             gain_sigma,
             vignette,
@@ -340,6 +347,8 @@ fn run(cli: Cli) -> Result<()> {
                 gain_sigma,
                 vignette,
                 noise,
+                radial_k1: radial,
+                ..Default::default()
             };
             let grid = Grid::parse(&grid)?;
             let scene: Box<dyn Scene> = match equirect {
@@ -568,6 +577,7 @@ fn align_global(
         photometric: !a.no_photometric,
         vignetting: !a.no_vignetting,
         huber: a.huber,
+        refine_distortion: a.distortion.parse()?,
         ..Default::default()
     };
     let mut al = Aligner::new(lumas, init, opts)?;

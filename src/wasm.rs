@@ -20,7 +20,7 @@ use wasm_bindgen::prelude::*;
 
 use crate::adjacency::Grid;
 use crate::align::{AlignOptions, Aligner, IntrinsicsMode};
-use crate::camera::Intrinsics;
+use crate::camera::{Intrinsics, RadialTerms};
 use crate::error::Error;
 use crate::formats::{CameraEntry, CameraSet};
 use crate::image::RgbaImage;
@@ -61,7 +61,7 @@ pub fn version() -> String {
     env!("CARGO_PKG_VERSION").to_string()
 }
 
-const OPTION_KEYS: [&str; 13] = [
+const OPTION_KEYS: [&str; 14] = [
     "levels",
     "min_level_side",
     "finest_level",
@@ -75,6 +75,7 @@ const OPTION_KEYS: [&str; 13] = [
     "photometric",
     "vignetting",
     "huber",
+    "refine_distortion",
 ];
 
 /// Options settable from JS (all optional; snake_case keys as in [`AlignOptions`]).
@@ -93,6 +94,8 @@ struct WebOptions {
     photometric: Option<bool>,
     vignetting: Option<bool>,
     huber: Option<f64>,
+    /// "none", "k1" or "k1k2".
+    refine_distortion: Option<String>,
 }
 
 /// One stitching job: photos, initial cameras, a resumable alignment and the render.
@@ -288,6 +291,9 @@ impl Mosaic {
                 )));
             }
             d.huber = h;
+        }
+        if let Some(m) = o.refine_distortion {
+            d.refine_distortion = m.parse::<RadialTerms>().map_err(js)?;
         }
         self.aligner = None;
         Ok(())
