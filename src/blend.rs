@@ -578,6 +578,24 @@ impl Warper<'_> {
     }
 }
 
+/// The seam labels of the mosaic `render_blended` draws for these inputs: per output pixel the
+/// photo with the largest feather weight (`u32::MAX` where none covers), row-major, with the
+/// output's width and height. Multi-band blending switches detail at these seams.
+pub fn seam_labels(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+) -> Result<(usize, usize, Vec<u32>)> {
+    let wp = Warper::new(images, cams, opts)?;
+    let (w, h) = (wp.width, wp.height);
+    let mut label = vec![u32::MAX; w * h];
+    let mut cover = Cover::new(wp.views.len(), w);
+    for (y, line) in label.chunks_mut(w).enumerate() {
+        wp.label_row(y, line, &mut cover);
+    }
+    Ok((w, h, label))
+}
+
 /// Photo `i`'s Laplacian bands, already weighted: per level over its window, `[w·(G − ↑G'), w]` with
 /// `w = G_l(seam)·G_l(valid)` (pixels with `w = 0` add nothing). `None` when it covers nothing.
 fn photo_bands(

@@ -129,6 +129,17 @@ enum Cmd {
         #[arg(long, default_value_t = 1024)]
         max_side: usize,
     },
+    /// Seam visibility of the mosaic, feather vs multi-band: mean luminance gradient on the seam
+    /// lines minus elsewhere (exposure compensated as `render` does); optionally saves both.
+    Seams {
+        cameras: PathBuf,
+        images_dir: PathBuf,
+        #[arg(long, default_value_t = 4096)]
+        width: usize,
+        /// Also write OUT_feather.png and OUT_multiband.png.
+        #[arg(long)]
+        save: Option<PathBuf>,
+    },
     /// Synthesise the procedural sample, stitch it and report the accuracy (the headless demo).
     Demo {
         /// Where the sample, cameras and mosaic go.
@@ -303,6 +314,39 @@ fn run(cli: Cli) -> Result<()> {
                 write_text(&p, &cams.to_json_string())?;
             }
             render_to(&images, &cams, &r, &output)
+        }
+        Cmd::Seams {
+            cameras,
+            images_dir,
+            width,
+            save,
+        } => {
+            let mut cams = read_cameras(&cameras)?;
+            let images = cams
+                .images
+                .iter()
+                .map(|e| load_image(&images_dir.join(&e.name)))
+                .collect::<Result<Vec<_>>>()?;
+            if cams.vignetting().is_some() {
+                cams = spheremosaic::photometric::estimate_colour(&images, &cams)?;
+            }
+            let opts = RenderOptions {
+                width,
+                projection: Projection::Equirectangular,
+            };
+            let (_, _, labels) = spheremosaic::blend::seam_labels(&images, &cams, &opts)?;
+            let mut out = serde_json::Map::new();
+            for (name, b) in [("feather", Blend::Feather), ("multiband", Blend::MultiBand)] {
+                let pano = render_blended(&images, &cams, &opts, b)?;
+                let v = spheremosaic::quality::seam_visibility(&pano, &labels)?;
+                out.insert(name.into(), serde_json::to_value(&v).unwrap_or_default());
+                if let Some(p) = &save {
+                    let stem = p.to_string_lossy();
+                    save_image(&pano, Path::new(&format!("{stem}_{name}.png")))?;
+                }
+            }
+            println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
+            Ok(())
         }
         Cmd::Residual {
             cameras,

@@ -163,6 +163,73 @@ pub fn overlap_residual(
     })
 }
 
+/// Gradient-domain seam visibility of a mosaic: the mean luminance gradient magnitude (8-bit
+/// levels per pixel, central differences) on the seam lines minus the mean elsewhere in the
+/// covered area. A seam that shows (an exposure step, a ghost) adds gradient where the photos
+/// meet; 0 means the seams look like the rest of the picture.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SeamVisibility {
+    pub seam_gradient: f64,
+    pub inside_gradient: f64,
+    /// `seam_gradient − inside_gradient`.
+    pub visibility: f64,
+    pub seam_pixels: usize,
+}
+
+/// [`SeamVisibility`] of `pano` with the seam `labels` (as [`crate::blend::seam_labels`] gives,
+/// same size): seam pixels are those whose right or lower neighbour belongs to another photo.
+pub fn seam_visibility(pano: &RgbaImage, labels: &[u32]) -> Result<SeamVisibility> {
+    let (w, h) = (pano.width, pano.height);
+    if labels.len() != w * h || w < 3 || h < 3 {
+        return Err(Error::BadOption(format!(
+            "seam labels ({}) do not fit the {w}×{h} mosaic",
+            labels.len()
+        )));
+    }
+    let luma = pano.luminance();
+    let covered = |x: usize, y: usize| pano.data[(y * w + x) * 4 + 3] > 0;
+    let (mut seam, mut ns, mut inside, mut ni) = (0.0f64, 0usize, 0.0f64, 0usize);
+    for y in 1..h - 1 {
+        for x in 1..w - 1 {
+            let l = labels[y * w + x];
+            if l == u32::MAX
+                || !(covered(x - 1, y)
+                    && covered(x + 1, y)
+                    && covered(x, y - 1)
+                    && covered(x, y + 1))
+            {
+                continue;
+            }
+            let gx = (luma.get(x + 1, y) - luma.get(x - 1, y)) as f64 * 0.5 * 255.0;
+            let gy = (luma.get(x, y + 1) - luma.get(x, y - 1)) as f64 * 0.5 * 255.0;
+            let g = gx.hypot(gy);
+            let other = |xx: usize, yy: usize| {
+                let m = labels[yy * w + xx];
+                m != l && m != u32::MAX
+            };
+            if other(x + 1, y) || other(x, y + 1) {
+                seam += g;
+                ns += 1;
+            } else if !(other(x - 1, y) || other(x, y - 1)) {
+                inside += g;
+                ni += 1;
+            }
+        }
+    }
+    if ns == 0 || ni == 0 {
+        return Err(Error::BadOption(
+            "the mosaic has no seam between two photos to measure".into(),
+        ));
+    }
+    let (sg, ig) = (seam / ns as f64, inside / ni as f64);
+    Ok(SeamVisibility {
+        seam_gradient: sg,
+        inside_gradient: ig,
+        visibility: sg - ig,
+        seam_pixels: ns,
+    })
+}
+
 /// `1.4826 · median |e|`.
 fn robust_rms(e: &mut [f32]) -> f64 {
     for v in e.iter_mut() {
@@ -178,6 +245,62 @@ mod tests {
     use super::*;
     use crate::adjacency::Grid;
     use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+
+    #[test]
+    fn an_exposure_step_at_the_seams_is_visible_and_the_gains_remove_it() {
+        use crate::blend::{render_blended, seam_labels, Blend};
+        use crate::render::RenderOptions;
+        let o = SynthOptions {
+            width: 160,
+            height: 120,
+            seed: 6,
+            ..Default::default()
+        };
+        let set = synth_set(
+            &ProceduralScene { seed: 6 },
+            &Grid::parse("0:8").unwrap(),
+            &o,
+        )
+        .unwrap();
+        // A plain grey scene (so only the seams can add gradient), every other photo 25 % darker.
+        let grey = RgbaImage::from_raw("grey", 160, 120, vec![160; 160 * 120 * 4]).unwrap();
+        let clean_imgs = vec![grey.clone(); 8];
+        let mut dark = clean_imgs.clone();
+        for img in dark.iter_mut().step_by(2) {
+            for c in img.data.chunks_exact_mut(4) {
+                for v in c.iter_mut().take(3) {
+                    *v = 120;
+                }
+            }
+        }
+        let ro = RenderOptions {
+            width: 1024,
+            ..Default::default()
+        };
+        let (_, _, labels) = seam_labels(&clean_imgs, &set.truth, &ro).unwrap();
+        let vis = |imgs: &[RgbaImage], cams: &CameraSet, b| {
+            let pano = render_blended(imgs, cams, &ro, b).unwrap();
+            seam_visibility(&pano, &labels).unwrap().visibility
+        };
+        // The photometric model's gains, as the alignment stores them.
+        let mut compensated = set.truth.clone();
+        for e in compensated.images.iter_mut().step_by(2) {
+            e.set_gain([0.75; 3]);
+        }
+        let mut steps = Vec::new();
+        for b in [Blend::Feather, Blend::MultiBand] {
+            let clean = vis(&clean_imgs, &set.truth, b);
+            let step = vis(&dark, &set.truth, b);
+            let fixed = vis(&dark, &compensated, b);
+            eprintln!("{b:?}: clean {clean:.3}, exposure step {step:.3}, compensated {fixed:.3}");
+            assert!(clean.abs() < 0.01, "{b:?}: {clean}");
+            assert!(step > 0.1, "{b:?}: the step should show: {step}");
+            assert!(fixed.abs() < 0.1 * step, "{b:?}: {fixed} vs {step}");
+            steps.push(step);
+        }
+        // Multi-band spreads the exposure difference over a wider band than feathering.
+        assert!(steps[1] < steps[0], "{steps:?}");
+    }
 
     #[test]
     fn the_true_cameras_explain_the_photos_better_than_perturbed_ones() {
