@@ -636,9 +636,8 @@ function validate() {
   const n = app.images.length;
   if (n === 0) throw new Error('Add some photos first (or press “Try the sample”).');
   if (n < 2) throw new Error('One photo is not a panorama: add at least two overlapping photos.');
-  const w = app.images[0].width, h = app.images[0].height;
-  const odd = app.images.find((im) => im.width !== w || im.height !== h);
-  if (odd) throw new Error(`All photos must have the same size: “${odd.name}” is ${odd.width}×${odd.height}, but “${app.images[0].name}” is ${w}×${h}.`);
+  // Photos may differ in size (portrait and landscape shots of one camera): the core shares the
+  // focal length and puts each principal point at the same offset from its photo's centre.
   const rows = parseGrid(el.grid.value);
   const c = gridCount(rows);
   if (c !== n && !app.init) throw new Error(`The grid describes ${c} photo position${c > 1 ? 's' : ''}, but there ${n > 1 ? 'are' : 'is'} ${n} photo${n > 1 ? 's' : ''}. Change the rows (or add/remove photos) so the counts match.`);
@@ -667,11 +666,14 @@ async function runStitch() {
   app.t0 = performance.now();
   const w = app.images[0].width, h = app.images[0].height;
   const alignMax = Math.max(64, Number(el.alignMax.value) || 1024);
-  const sAlign = Math.min(1, alignMax / w);
-  const aw = Math.round(w * sAlign), ah = Math.round(h * sAlign);
-  const sRender = Math.min(1, Math.sqrt(RENDER_PIXEL_BUDGET / (w * h * app.images.length)));
-  const rw = Math.round(w * sRender), rh = Math.round(h * sRender);
-  app.scale = { align: aw / w, alignH: ah / h, width: w, height: h };
+  // One scale for every photo (one camera): the longest side of any photo becomes at most alignMax.
+  const longest = Math.max(...app.images.map((im) => Math.max(im.width, im.height)));
+  const sAlign = Math.min(1, alignMax / longest);
+  const sized = (im, sc) => [Math.max(8, Math.round(im.width * sc)), Math.max(8, Math.round(im.height * sc))];
+  const [aw, ah] = sized(app.images[0], sAlign);
+  const pixels = app.images.reduce((n, im) => n + im.width * im.height, 0);
+  const sRender = Math.min(1, Math.sqrt(RENDER_PIXEL_BUDGET / pixels));
+  app.scale = { align: aw / w, alignH: ah / h, sizes: app.images.map((im) => [im.width, im.height]) };
   const transfer = [];
   const images = [];
   for (const [k, im] of app.images.entries()) {
@@ -679,11 +681,13 @@ async function runStitch() {
     // Photos from files are decoded again here (the page keeps only small copies); the sample's
     // bitmaps are full size already.
     const src = im.file ? await createImageBitmap(im.file, { imageOrientation: 'from-image' }) : im.bitmap;
-    if (src.width !== w || src.height !== h) throw new Error(`“${im.name}” changed size since it was loaded; add it again.`);
-    const rgba = bitmapToRGBA(src, aw, ah);
+    if (src.width !== im.width || src.height !== im.height) throw new Error(`“${im.name}” changed size since it was loaded; add it again.`);
+    const [iaw, iah] = sized(im, sAlign);
+    const [rw, rh] = sized(im, sRender);
+    const rgba = bitmapToRGBA(src, iaw, iah);
     transfer.push(rgba);
-    const out = { name: im.name, width: aw, height: ah, rgba };
-    if (rw > aw) {
+    const out = { name: im.name, width: iaw, height: iah, rgba };
+    if (rw > iaw) {
       const r = bitmapToRGBA(src, rw, rh);
       transfer.push(r);
       out.render = { width: rw, height: rh, rgba: r };
@@ -694,7 +698,7 @@ async function runStitch() {
   const pw = el.panoWidth.value === 'auto' ? 'auto' : Math.min(MAX_PANO_WIDTH, Number(el.panoWidth.value));
   const job = { type: 'stitch', images, panoWidth: pw };
   if (app.init) {
-    job.init = scaleInit(app.init, aw / w, ah / h, aw, ah);
+    job.init = scaleInit(app.init, aw / w, ah / h, images.map((im) => [im.width, im.height]));
     status(`aligning ${images.length} photos at ${aw}×${ah} from ${app.initLabel}…`);
   } else {
     job.grid = { text: formatGrid(rows), hfov };
@@ -704,7 +708,7 @@ async function runStitch() {
 }
 
 /** A cameras.json text in the photos' pixels → in alignment pixels (sx, sy = scale factors). */
-function scaleInit(text, sx, sy, aw, ah) {
+function scaleInit(text, sx, sy, sizes) {
   const c = JSON.parse(text);
   const fix = (o) => {
     if (o.f != null) o.f *= sx;
@@ -712,17 +716,16 @@ function scaleInit(text, sx, sy, aw, ah) {
     if (o.cy != null) o.cy = sy * (o.cy + 0.5) - 0.5;
   };
   if (c.intrinsics) fix(c.intrinsics);
-  for (const im of c.images) {
+  c.images.forEach((im, k) => {
     fix(im);
-    im.width = aw;
-    im.height = ah;
-  }
+    [im.width, im.height] = sizes[k] ?? sizes[0];
+  });
   return JSON.stringify(c);
 }
 
 /** cameras.json from the worker is in alignment pixels: report it at the photos' own size. */
 function toOriginalScale(cams) {
-  const { align, alignH, width, height } = app.scale;
+  const { align, alignH, sizes } = app.scale;
   if (align === 1 && alignH === 1) return cams;
   const out = structuredClone(cams);
   const fix = (o) => {
@@ -731,11 +734,10 @@ function toOriginalScale(cams) {
     if (o.cy != null) o.cy = (o.cy + 0.5) / alignH - 0.5;
   };
   if (out.intrinsics) fix(out.intrinsics);
-  for (const im of out.images || []) {
+  (out.images || []).forEach((im, k) => {
     fix(im);
-    im.width = width;
-    im.height = height;
-  }
+    [im.width, im.height] = sizes[k] ?? sizes[0];
+  });
   return out;
 }
 
