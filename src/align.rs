@@ -304,6 +304,11 @@ pub struct Aligner {
     huber_delta: f32,
     /// `(width, height)` of every photo (full resolution).
     sizes: Vec<(usize, usize)>,
+    /// The distortion terms refined now: `opts.refine_distortion` until the two finest levels,
+    /// where a lens found distortion-free (< 0.05 px at the corners) is fixed at k = 0, so the
+    /// costly iterations run the pinhole kernel (half the cost per term).
+    distortion: RadialTerms,
+    lens_checked: bool,
 }
 
 impl Aligner {
@@ -354,6 +359,7 @@ impl Aligner {
             .map(|i| i != opts.base_image && texture[i] > 1e-3 * median && texture[i] > 1e-7)
             .collect();
         Ok(Self {
+            distortion: opts.refine_distortion,
             names,
             pyramids,
             pairs,
@@ -378,12 +384,34 @@ impl Aligner {
             photo_refined: false,
             huber_delta: f32::INFINITY,
             sizes: cams.sizes(),
+            lens_checked: false,
         })
     }
 
     /// The photometric model in use.
     pub fn photometric(&self) -> &PhotometricModel {
         &self.photo
+    }
+
+    /// Before the two finest levels: a lens whose distortion moves the image corners by less than
+    /// 0.05 px is taken as distortion-free (k = 0, pinhole kernel from here on).
+    fn freeze_negligible_distortion(&mut self) {
+        if self.distortion == RadialTerms::None || self.stage == 0 {
+            return;
+        }
+        let (w, h) = self
+            .sizes
+            .iter()
+            .fold((0, 0), |a, s| (a.0.max(s.0), a.1.max(s.1)));
+        let r = (w as f64 / 2.0).hypot(h as f64 / 2.0) / self.k.f;
+        let r2 = r * r;
+        let disp = self.k.f * r * (self.k.k1 * r2 + self.k.k2 * r2 * r2).abs();
+        if disp < 0.05 {
+            self.k.k1 = 0.0;
+            self.k.k2 = 0.0;
+            self.distortion = RadialTerms::None;
+            self.eval = None;
+        }
     }
 
     /// Re-estimates the photometric model at the current cameras and rebuilds the pyramids when it
@@ -464,7 +492,7 @@ impl Aligner {
             intrinsics: self.opts.intrinsics != IntrinsicsMode::Fixed,
             margin: self.opts.margin,
             huber_delta: self.huber_delta,
-            distortion: self.opts.refine_distortion,
+            distortion: self.distortion,
         }
     }
 
@@ -503,7 +531,7 @@ impl Aligner {
 
     fn intrinsics_mask(&self) -> [bool; 5] {
         let pp = self.opts.refine_principal_point;
-        let [k1, k2] = self.opts.refine_distortion.mask();
+        let [k1, k2] = self.distortion.mask();
         [self.opts.refine_focal, pp, pp, k1, k2]
     }
 
@@ -604,6 +632,10 @@ impl Aligner {
         }
         if !self.photo_refined && self.level() <= self.opts.finest_level + 1 && self.stage > 0 {
             self.refine_photometric()?;
+        }
+        if !self.lens_checked && self.level() <= self.opts.finest_level + 1 && self.stage > 0 {
+            self.lens_checked = true;
+            self.freeze_negligible_distortion();
         }
         self.ensure_evaluation()?;
         let (accepted, rel, step_deg) = self.iterate()?;
