@@ -7,6 +7,7 @@ use serde_json::Value;
 
 use crate::adjacency::{check_connected, from_view_overlap, overlap_fraction, validate_pairs};
 use crate::camera::Intrinsics;
+use crate::coarse::{coarse_align, CoarseOptions, CoarseReport};
 use crate::correlation::{accumulate_pair, PairSystem, TermOptions};
 use crate::error::{Error, Result};
 use crate::formats::CameraSet;
@@ -72,6 +73,12 @@ pub struct AlignOptions {
     /// Off by default: on a 360° ring it widens the focal basin from ~5 % to 20 %, but on sets
     /// with sky-only views the coarse objective can prefer a wrong focal length.
     pub focal_sweep: f64,
+    /// Largest initial rotation error per photo the coarse pairwise search covers, degrees
+    /// (0 = no search; see [`crate::coarse`]).
+    pub search_range_deg: f64,
+    /// Relative uncertainty of the focal length the coarse stage searches, `f/(1+r) … f(1+r)`
+    /// (0 = trust f).
+    pub fov_uncertainty: f64,
 }
 
 impl Default for AlignOptions {
@@ -92,6 +99,8 @@ impl Default for AlignOptions {
             margin: 0,
             step_tolerance_px: 0.01,
             focal_sweep: 0.0,
+            search_range_deg: 10.0,
+            fov_uncertainty: 0.35,
         }
     }
 }
@@ -133,6 +142,11 @@ pub struct ImageStats {
     pub weakly_constrained: bool,
     /// Its rotation was held at the initial value (flat image, or the base image).
     pub held_fixed: bool,
+    /// False when the image could not be placed (no texture, or it matches no neighbour): it
+    /// keeps its initial rotation, its pairs are left out, and renders skip it.
+    pub placed: bool,
+    /// Why it could not be placed.
+    pub unplaced_reason: Option<String>,
 }
 
 struct Evaluation {
@@ -170,6 +184,19 @@ pub fn check_input(
     base_image: usize,
     max_iterations: usize,
     stride: usize,
+) -> Result<CheckedInput> {
+    check_input_with(lumas, cams, base_image, max_iterations, stride, true)
+}
+
+/// [`check_input`], optionally without requiring declared pairs to overlap at their initial
+/// rotations (the coarse search starts from errors where they may not).
+pub fn check_input_with(
+    lumas: &[Plane],
+    cams: &CameraSet,
+    base_image: usize,
+    max_iterations: usize,
+    stride: usize,
+    require_overlap: bool,
 ) -> Result<CheckedInput> {
     let mut cams = cams.clone();
     cams.validate()?;
@@ -220,7 +247,7 @@ pub fn check_input(
         None => from_view_overlap(&q, &k, w, h, 0.1),
     };
     check_connected(&pairs, &names)?;
-    for &[a, b] in &pairs {
+    for &[a, b] in pairs.iter().filter(|_| require_overlap) {
         if overlap_fraction(q[a], q[b], &k, w, h) == 0.0
             && overlap_fraction(q[b], q[a], &k, w, h) == 0.0
         {
@@ -256,6 +283,7 @@ pub struct Aligner {
     mu_int: f64,
     eval: Option<Evaluation>,
     swept: bool,
+    coarse: Option<CoarseReport>,
     terms: u64,
     done: bool,
     template: CameraSet,
@@ -270,12 +298,13 @@ impl Aligner {
             pairs,
             width: w,
             height: h,
-        } = check_input(
+        } = check_input_with(
             &lumas,
             cams,
             opts.base_image,
             opts.max_iterations,
             opts.stride,
+            opts.search_range_deg <= 0.0,
         )?;
         let n = lumas.len();
         let k = cams.intrinsics;
@@ -312,6 +341,7 @@ impl Aligner {
             total_iters: 0,
             eval: None,
             swept: false,
+            coarse: None,
             terms: 0,
             done: false,
             template,
@@ -474,6 +504,9 @@ impl Aligner {
         }
         if self.stage == 0 && !self.swept {
             self.swept = true;
+            if self.opts.search_range_deg > 0.0 {
+                self.coarse_stage();
+            }
             if self.opts.focal_sweep > 0.0
                 && self.opts.refine_focal
                 && self.opts.intrinsics != IntrinsicsMode::Fixed
@@ -590,6 +623,44 @@ impl Aligner {
         Ok(())
     }
 
+    /// The wide basin ([`crate::coarse`]): new starting rotations and focal length, and the
+    /// images that cannot be placed are held out (their pairs dropped).
+    fn coarse_stage(&mut self) {
+        let fit_f = self.opts.refine_focal && self.opts.intrinsics != IntrinsicsMode::Fixed;
+        let opts = CoarseOptions {
+            range_deg: self.opts.search_range_deg,
+            focal_range: if fit_f {
+                self.opts.fov_uncertainty
+            } else {
+                0.0
+            },
+            base_image: self.opts.base_image,
+        };
+        let r = coarse_align(
+            &self.pyramids,
+            &self.pairs,
+            &self.q,
+            &self.k,
+            &self.free,
+            &opts,
+        );
+        self.q.clone_from(&r.rotations);
+        self.k.f = r.focal;
+        for (free, u) in self.free.iter_mut().zip(&r.unplaced) {
+            *free &= u.is_none();
+        }
+        let out = &r.unplaced;
+        self.pairs
+            .retain(|&[a, b]| out[a].is_none() && out[b].is_none());
+        self.eval = None;
+        self.coarse = Some(r);
+    }
+
+    /// The coarse stage's findings, once it has run.
+    pub fn coarse_report(&self) -> Option<&CoarseReport> {
+        self.coarse.as_ref()
+    }
+
     fn progress(&self, step_deg: f64, accepted: bool) -> Progress {
         Progress {
             level: self.level(),
@@ -650,8 +721,19 @@ impl Aligner {
                 weakly_constrained: min_eig[i] < 0.01 * median
                     || (!self.free[i] && i != self.opts.base_image),
                 held_fixed: !self.free[i],
+                placed: self.unplaced_reason(i).is_none(),
+                unplaced_reason: self.unplaced_reason(i),
             })
             .collect()
+    }
+
+    /// Why image `i` is not placed: the coarse stage's reason, or no texture at all.
+    fn unplaced_reason(&self, i: usize) -> Option<String> {
+        if let Some(Some(why)) = self.coarse.as_ref().map(|c| &c.unplaced[i]) {
+            return Some(why.clone());
+        }
+        (!self.free[i] && i != self.opts.base_image)
+            .then(|| "no texture: nothing to align it by".to_string())
     }
 
     /// The cameras now, in `cameras.json` form with per-image statistics and run figures.
@@ -668,6 +750,29 @@ impl Aligner {
                 e.extra
                     .insert("weakly_constrained".into(), Value::Bool(true));
             }
+            if let Some(why) = s.unplaced_reason {
+                e.extra.insert("placed".into(), Value::Bool(false));
+                e.extra.insert("unplaced_reason".into(), Value::from(why));
+            }
+        }
+        let unplaced: Vec<Value> = out
+            .images
+            .iter()
+            .filter(|e| e.extra.get("placed") == Some(&Value::Bool(false)))
+            .map(|e| Value::from(e.name.clone()))
+            .collect();
+        out.extra.insert("unplaced".into(), Value::Array(unplaced));
+        if let Some(c) = &self.coarse {
+            out.extra.insert(
+                "coarse_search".into(),
+                serde_json::json!({
+                    "pairs_searched": c.pairs_searched,
+                    "pairs_significant": c.pairs_significant,
+                    "pairs_consistent": c.pairs_consistent,
+                    "focal": c.focal,
+                    "wall_s": c.wall_s,
+                }),
+            );
         }
         out.extra.insert("method".into(), Value::from("global"));
         out.extra

@@ -20,6 +20,7 @@ pub mod adjacency;
 pub mod align;
 pub mod blend;
 pub mod camera;
+pub mod coarse;
 pub mod correlation;
 pub mod cubemap;
 pub mod error;

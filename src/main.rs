@@ -169,6 +169,14 @@ struct AlignArgs {
     /// when the field of view is only roughly known; 0 = off).
     #[arg(long, default_value_t = 0.0)]
     focal_sweep: f64,
+    /// Coarse pairwise search before the alignment: the largest initial rotation error per
+    /// photo it covers, degrees (0 = off).
+    #[arg(long, default_value_t = 10.0)]
+    search_range: f64,
+    /// How uncertain the field of view is: the coarse search tries focal lengths from f/(1+R)
+    /// to f·(1+R) (0.35 covers ±25 %; 0 = trust it).
+    #[arg(long, default_value_t = 0.35)]
+    fov_uncertain: f64,
     /// The image that defines the world frame.
     #[arg(long, default_value_t = 0)]
     base: usize,
@@ -513,6 +521,8 @@ fn align_global(
         stride: a.stride,
         base_image: a.base,
         focal_sweep: a.focal_sweep,
+        search_range_deg: a.search_range,
+        fov_uncertainty: a.fov_uncertain,
         ..Default::default()
     };
     let mut al = Aligner::new(lumas, init, opts)?;
@@ -551,6 +561,24 @@ fn align_global(
         !cancel.load(Ordering::SeqCst)
     })?;
     bar.finish_and_clear();
+    if let Some(c) = al.coarse_report() {
+        eprintln!(
+            "coarse search: {} pairs, {} with a clear match, {} consistent; f {:.2}; {:.2} s",
+            c.pairs_searched, c.pairs_significant, c.pairs_consistent, c.focal, c.wall_s
+        );
+    }
+    let unplaced: Vec<String> = al
+        .image_stats()
+        .into_iter()
+        .filter_map(|s| s.unplaced_reason.map(|why| format!("{} ({why})", s.name)))
+        .collect();
+    if !unplaced.is_empty() {
+        eprintln!(
+            "warning: {} photo(s) could not be placed and are left out of the mosaic: {}",
+            unplaced.len(),
+            unplaced.join("; ")
+        );
+    }
     Ok(al.cameras())
 }
 

@@ -1,0 +1,1150 @@
+//! Coarse pairwise search: the wide basin in front of the dense alignment.
+//!
+//! The global LM of [`crate::align`] converges from ~2° / 5 % initial error. This module brings the
+//! cameras there from ~10° per photo and ±25 % focal length, and finds photos that cannot be placed:
+//!
+//! 1. **Pairwise search** on the coarsest pyramid level: for each adjacent pair (a, b) the relative
+//!    rotation is searched exhaustively, one level pixel apart, over a box of ±2·`range_deg` (two
+//!    photos each off by up to R are off by up to 2R relative to each other). The frame of the
+//!    search is camera a, centred on the overlap: `c` is the ray of the centroid `x_c` of a's
+//!    pixels that land in b at the initial rotations. A candidate is `(d, ρ)`: the overlap shifted
+//!    by `d` level pixels in a's image (yaw/pitch) and rolled by ρ about `c`; its relative rotation is
+//!    `M = M₀ R(c, ρ) T(d)`, with `M₀ = R_b R_aᵀ` initially and `T(d)` the smallest rotation taking
+//!    `c` to the ray of `x_c + d`. b is warped into a's frame once per roll on a padded canvas; the
+//!    shifts are translations of that canvas. The score is the zero-normalised cross-correlation
+//!    (ZNCC, insensitive to gain and offset) of band-passed luminance over the overlap; candidates
+//!    with less than half the largest overlap found are not considered (a tiny overlap correlates
+//!    by chance). The peak's significance is its height above the mean of the rest of the surface
+//!    in standard deviations of it.
+//! 2. **Local refinement** of the best candidate: a few pairwise LM steps with
+//!    [`correlation::accumulate_pair`](crate::correlation::accumulate_pair) on the two coarsest
+//!    levels (a held, b moving).
+//! 3. **Focal length** from loop consistency: each refined pair becomes point correspondences; at a
+//!    trial focal length they give a relative rotation (a small Wahba fit), and the robust rotation
+//!    averaging leaves a loop residual. A wrong focal length makes the measured angles between
+//!    photos too small or too large, so loops (a 360° row above all) do not close; the focal length
+//!    with the least residual wins (2 % steps, then a parabola).
+//! 4. **Rotation averaging**: a maximum-weight spanning tree from the base image, then iterative
+//!    Gauss–Newton in the tangent space (weights from the scores, Cauchy-robust), then pairs whose
+//!    measurement disagrees with the averaged rotations are rejected and the inliers re-solved.
+//!    The base image keeps its rotation (the gauge).
+//! 5. **Placement**: a textured photo none of whose pairs gives a significant peak that agrees with
+//!    the averaged rotations cannot be placed (it does not belong to the set, or its overlaps
+//!    have nothing in common with its neighbours'); it keeps its initial rotation and the caller
+//!    drops its pairs. Photos with little texture are not judged (they stay weakly constrained).
+
+use glam::{DMat3, DQuat, DVec3};
+
+use crate::camera::Intrinsics;
+use crate::correlation::{accumulate_pair, TermOptions};
+use crate::image::GradPlane;
+use crate::pyramid::Pyramid;
+use crate::rotation::{mat_to_quat, quat_to_mat, retract, Quat};
+
+/// Settings of the coarse stage.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CoarseOptions {
+    /// Largest initial rotation error of a photo, degrees (the pairwise box is twice this).
+    pub range_deg: f64,
+    /// Relative range of the focal-length search: `f / (1 + r) … f (1 + r)` (0: keep f).
+    pub focal_range: f64,
+    /// The image whose rotation is the gauge.
+    pub base_image: usize,
+}
+
+/// One candidate relative rotation of a pair.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Candidate {
+    /// `R_b R_aᵀ` at the focal length of the search, after local refinement.
+    pub relative: DMat3,
+    /// ZNCC of the search peak.
+    pub zncc: f64,
+    /// Full-resolution correspondences `[u_a, v_a, u_b, v_b]` of the warp on the overlap.
+    pub corr: Vec<[f64; 4]>,
+}
+
+/// One pair's search result: its distinct peaks, best first, and the one in use.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PairMatch {
+    pub pair: [usize; 2],
+    pub candidates: Vec<Candidate>,
+    pub chosen: usize,
+}
+
+impl PairMatch {
+    fn cand(&self) -> &Candidate {
+        &self.candidates[self.chosen]
+    }
+
+    /// A clear correlation peak: the ZNCC of unrelated band-passed images stays mostly below 0.5
+    /// over the overlap of a coarse level.
+    pub fn is_significant(&self) -> bool {
+        self.candidates[0].zncc >= 0.5
+    }
+}
+
+/// One relative-rotation measurement for [`average_rotations`]: `relative ≈ R_b R_aᵀ`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurement {
+    pub a: usize,
+    pub b: usize,
+    pub relative: DMat3,
+    pub weight: f64,
+}
+
+/// Result of [`average_rotations`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Averaged {
+    /// World→camera rotations.
+    pub rotations: Vec<DMat3>,
+    /// Per measurement, the angle (radians) between it and the averaged rotations.
+    pub residual: Vec<f64>,
+    /// Per measurement, whether it was kept as an inlier.
+    pub inlier: Vec<bool>,
+    /// Bounded robust cost `Σ w r²/(r² + scale²)` of the weighted measurements at the end.
+    pub cost: f64,
+}
+
+/// What the coarse stage found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CoarseReport {
+    pub rotations: Vec<Quat>,
+    pub focal: f64,
+    /// Per image: why it cannot be placed, or `None`.
+    pub unplaced: Vec<Option<String>>,
+    pub pairs_searched: usize,
+    pub pairs_significant: usize,
+    pub pairs_consistent: usize,
+    /// Wall seconds of the stage (0 in wasm, which has no clock here).
+    pub wall_s: f64,
+}
+
+/// `Exp(φ)`: rotation of angle |φ| about φ.
+fn exp_so3(phi: DVec3) -> DMat3 {
+    let a = phi.length();
+    if a < 1e-15 {
+        DMat3::IDENTITY
+    } else {
+        DMat3::from_axis_angle(phi / a, a)
+    }
+}
+
+/// `log(R)`: the rotation vector (angle in [0, π]).
+fn log_so3(m: DMat3) -> DVec3 {
+    let mut q = DQuat::from_mat3(&m).normalize();
+    if q.w < 0.0 {
+        q = -q;
+    }
+    let v = DVec3::new(q.x, q.y, q.z);
+    let s = v.length();
+    if s < 1e-12 {
+        2.0 * v
+    } else {
+        v * (2.0 * s.atan2(q.w) / s)
+    }
+}
+
+/// Robust rotation averaging (module doc, step 4) of `meas`; `base` is held. It starts once from
+/// the maximum-weight spanning tree and once from `init` itself (a wrong tree edge can put a whole
+/// branch in a wrong minimum; the initial cameras are within the search range) and keeps the
+/// lower robust cost. Images no measurement reaches keep `init`. `scale` is the Cauchy scale and
+/// the inlier threshold is 3× it (radians).
+pub fn average_rotations(
+    init: &[DMat3],
+    meas: &[Measurement],
+    base: usize,
+    scale: f64,
+) -> Averaged {
+    let a = average_from(init, meas, base, scale, true);
+    let b = average_from(init, meas, base, scale, false);
+    if b.cost < a.cost {
+        b
+    } else {
+        a
+    }
+}
+
+fn average_from(
+    init: &[DMat3],
+    meas: &[Measurement],
+    base: usize,
+    scale: f64,
+    tree: bool,
+) -> Averaged {
+    let n = init.len();
+    let mut r = init.to_vec();
+    // Maximum-weight spanning tree from the base (Prim, O(n·E): cheap next to the search).
+    let mut reached = vec![false; n];
+    if base < n {
+        reached[base] = true;
+    }
+    if !tree {
+        for m in meas.iter().filter(|m| m.weight > 0.0 && m.a < n && m.b < n) {
+            reached[m.a] = true;
+            reached[m.b] = true;
+        }
+    }
+    while tree {
+        let mut best: Option<(f64, usize)> = None;
+        for (e, m) in meas.iter().enumerate() {
+            if m.weight > 0.0 && m.a < n && m.b < n && reached[m.a] != reached[m.b] {
+                if best.is_none_or(|(w, _)| m.weight > w) {
+                    best = Some((m.weight, e));
+                }
+            }
+        }
+        let Some((_, e)) = best else { break };
+        let m = &meas[e];
+        if reached[m.a] {
+            r[m.b] = m.relative * r[m.a];
+            reached[m.b] = true;
+        } else {
+            r[m.a] = m.relative.transpose() * r[m.b];
+            reached[m.a] = true;
+        }
+    }
+    let residual_vec =
+        |r: &[DMat3], m: &Measurement| log_so3(r[m.b].transpose() * m.relative * r[m.a]);
+    // Cauchy IRLS with a scale halving from 8° down to `scale` (graduated non-convexity: a start
+    // within the search range lands in the right minimum, outliers lose their pull gradually), then
+    // the inliers alone with their plain weights.
+    let mut schedule = vec![Some(scale)];
+    while let Some(Some(s)) = schedule.last().copied() {
+        if s >= 8f64.to_radians() || schedule.len() > 12 {
+            break;
+        }
+        schedule.push(Some(2.0 * s));
+    }
+    schedule.reverse();
+    for sc in schedule.into_iter().chain([None]) {
+        let iters = if sc.is_some() { 8 } else { 10 };
+        let inliers: Vec<bool> = meas
+            .iter()
+            .map(|m| m.a < n && m.b < n && residual_vec(&r, m).length() < 3.0 * scale)
+            .collect();
+        for _ in 0..iters {
+            let w: Vec<f64> = meas
+                .iter()
+                .zip(&inliers)
+                .map(|(m, &inl)| {
+                    if m.weight <= 0.0 || m.a >= n || m.b >= n {
+                        return 0.0;
+                    }
+                    match sc {
+                        Some(c) => {
+                            let e = residual_vec(&r, m).length();
+                            m.weight / (1.0 + e * e / (c * c))
+                        }
+                        None if inl => m.weight,
+                        None => 0.0,
+                    }
+                })
+                .collect();
+            let phi = tangent_step(&r, meas, &w, base, &reached);
+            let mut max_step = 0.0f64;
+            for (ri, p) in r.iter_mut().zip(&phi) {
+                *ri *= exp_so3(*p);
+                max_step = max_step.max(p.length());
+            }
+            if max_step < 1e-10 {
+                break;
+            }
+        }
+    }
+    let c2 = scale * scale;
+    let residual: Vec<f64> = meas
+        .iter()
+        .map(|m| {
+            if m.a < n && m.b < n {
+                residual_vec(&r, m).length()
+            } else {
+                f64::INFINITY
+            }
+        })
+        .collect();
+    // Bounded (Geman–McClure) cost: an outlier counts at most its weight, so the cost measures how
+    // many measurements agree, and how well, rather than how far off the outliers are.
+    let cost = meas
+        .iter()
+        .zip(&residual)
+        .filter(|(m, e)| m.weight > 0.0 && e.is_finite())
+        .map(|(m, e)| m.weight * e * e / (e * e + c2))
+        .sum();
+    let inlier = meas
+        .iter()
+        .zip(&residual)
+        .map(|(m, &e)| m.weight > 0.0 && e < 3.0 * scale)
+        .collect();
+    Averaged {
+        rotations: r,
+        residual,
+        inlier,
+        cost,
+    }
+}
+
+/// One Gauss–Newton step: with `R_i ← R_i Exp(φ_i)` (a world-axis rotation, as
+/// [`crate::rotation::retract`]) the residual `log(R_bᵀ M R_a)` moves by `φ_a − φ_b`, so the step
+/// solves the weighted graph Laplacian `L φ = −Σ w r (e_a − e_b)`, the same scalar system for the
+/// three components (base and unreached images held). Preconditioned conjugate gradients.
+fn tangent_step(
+    r: &[DMat3],
+    meas: &[Measurement],
+    w: &[f64],
+    base: usize,
+    reached: &[bool],
+) -> Vec<DVec3> {
+    let n = r.len();
+    let free: Vec<bool> = (0..n).map(|i| i != base && reached[i]).collect();
+    let mut diag = vec![0.0; n];
+    let mut rhs = vec![DVec3::ZERO; n];
+    let mut edges = Vec::new();
+    for (m, &wi) in meas.iter().zip(w) {
+        if wi <= 0.0 || m.a >= n || m.b >= n || !reached[m.a] || !reached[m.b] {
+            continue;
+        }
+        let e = log_so3(r[m.b].transpose() * m.relative * r[m.a]);
+        diag[m.a] += wi;
+        diag[m.b] += wi;
+        rhs[m.a] -= wi * e;
+        rhs[m.b] += wi * e;
+        edges.push((m.a, m.b, wi));
+    }
+    let apply = |x: &[DVec3]| -> Vec<DVec3> {
+        let mut y: Vec<DVec3> = (0..n).map(|i| diag[i] * x[i]).collect();
+        for &(a, b, wi) in &edges {
+            y[a] -= wi * x[b];
+            y[b] -= wi * x[a];
+        }
+        for (yi, &f) in y.iter_mut().zip(&free) {
+            if !f {
+                *yi = DVec3::ZERO;
+            }
+        }
+        y
+    };
+    let inv: Vec<f64> = (0..n)
+        .map(|i| {
+            if free[i] && diag[i] > 0.0 {
+                1.0 / diag[i]
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let mut x = vec![DVec3::ZERO; n];
+    let mut res: Vec<DVec3> = (0..n)
+        .map(|i| if free[i] { rhs[i] } else { DVec3::ZERO })
+        .collect();
+    let mut z: Vec<DVec3> = res.iter().zip(&inv).map(|(v, s)| *v * *s).collect();
+    let mut p = z.clone();
+    // Three independent scalar systems share the operator: CG per component, run side by side.
+    let dot = |a: &[DVec3], b: &[DVec3]| -> DVec3 { a.iter().zip(b).map(|(u, v)| *u * *v).sum() };
+    let mut rz = dot(&res, &z);
+    let rz0 = rz.max_element().max(1e-300);
+    for _ in 0..(4 * n + 20) {
+        if rz.max_element() <= 1e-24 * rz0 {
+            break;
+        }
+        let ap = apply(&p);
+        let pap = dot(&p, &ap);
+        let alpha = DVec3::select(pap.cmpgt(DVec3::ZERO), rz / pap, DVec3::ZERO);
+        for i in 0..n {
+            x[i] += alpha * p[i];
+            res[i] -= alpha * ap[i];
+            z[i] = res[i] * inv[i];
+        }
+        let rz_new = dot(&res, &z);
+        let beta = DVec3::select(rz.cmpgt(DVec3::ZERO), rz_new / rz, DVec3::ZERO);
+        for i in 0..n {
+            p[i] = z[i] + beta * p[i];
+        }
+        rz = rz_new;
+    }
+    x
+}
+
+/// Peaks kept per pair.
+const CANDIDATES: usize = 3;
+
+/// The best distinct candidates `(M, zncc)` of one pair's exhaustive search (module doc, step 1),
+/// best first; none when the pair has no overlap or no texture.
+fn search_pair(
+    la: &GradPlane,
+    lb: &GradPlane,
+    qa: Quat,
+    qb: Quat,
+    k: &Intrinsics,
+    level: usize,
+    range: f64,
+    roll_range: f64,
+) -> Vec<(DMat3, f64)> {
+    let kl = k.at_level(level);
+    let m0 = quat_to_mat(qb) * quat_to_mat(qa).transpose();
+    let (w, h) = (la.width, la.height);
+    let inside = |x: f64, y: f64, p: &GradPlane| {
+        x >= 0.0 && y >= 0.0 && x <= (p.width - 1) as f64 && y <= (p.height - 1) as f64
+    };
+    // Shifts: ±f·tan(range), one level pixel apart (at most 25 steps a side).
+    let reach = (kl.f * range.min(1.2).tan()).ceil().max(1.0);
+    let step = (reach / 25.0).ceil().max(1.0) as i64;
+    let pad = reach as i64;
+    let shifts: Vec<i64> = (-pad / step..=pad / step).map(|s| s * step).collect();
+    // Overlap centroid and radius at the initial rotations; when they do not overlap (a large
+    // initial error), the pixels that land within the search reach of b.
+    let centroid = |grow: f64| {
+        let (mut sx, mut sy, mut sxx, mut cnt) = (0.0, 0.0, 0.0, 0usize);
+        for v in 0..h {
+            for u in 0..w {
+                if let Some((x, y)) = kl.project(m0 * kl.unproject(u as f64, v as f64)) {
+                    if x >= -grow
+                        && y >= -grow
+                        && x <= (lb.width - 1) as f64 + grow
+                        && y <= (lb.height - 1) as f64 + grow
+                    {
+                        sx += u as f64;
+                        sy += v as f64;
+                        sxx += (u * u + v * v) as f64;
+                        cnt += 1;
+                    }
+                }
+            }
+        }
+        (cnt >= 4).then(|| {
+            let (xc, yc) = (sx / cnt as f64, sy / cnt as f64);
+            (
+                xc,
+                yc,
+                (sxx / cnt as f64 - xc * xc - yc * yc).max(1.0).sqrt(),
+            )
+        })
+    };
+    let Some((xc, yc, radius)) = centroid(0.0).or_else(|| centroid(reach)) else {
+        return Vec::new();
+    };
+    let c = kl.unproject(xc, yc).normalize();
+    // Rolls: one level pixel at the overlap's radius, 1°–8° apart.
+    let roll_step = (1.0 / radius)
+        .atan()
+        .clamp(1f64.to_radians(), 8f64.to_radians());
+    let nr = (roll_range / roll_step).ceil().max(1.0) as i64;
+    let rolls: Vec<f64> = (-nr..=nr)
+        .map(|j| j as f64 * roll_range / nr as f64)
+        .collect();
+    // Both images are resampled into a virtual camera V looking along c (same focal length): there
+    // a rotation about an axis across c is, to a few per cent even at 20°, a translation of the
+    // image, and a roll about c a rotation about V's centre.
+    let axis = c.cross(DVec3::Z);
+    let rv = if axis.length() > 1e-12 {
+        DMat3::from_axis_angle(axis.normalize(), axis.length().atan2(c.z))
+    } else {
+        DMat3::IDENTITY
+    };
+    let rvt = rv.transpose();
+    // a's samples in V (every second pixel: the band-pass is smooth at this scale).
+    let samples: Vec<(i64, i64, f64)> = (0..h)
+        .step_by(2)
+        .flat_map(|v| (0..w).step_by(2).map(move |u| (u as i64, v as i64)))
+        .filter_map(|(u, v)| {
+            let (x, y) = kl.project(rvt * kl.unproject(u as f64, v as f64))?;
+            if !inside(x, y, la) {
+                return None;
+            }
+            la.sample(x as f32, y as f32).map(|s| (u, v, s[0] as f64))
+        })
+        .collect();
+    let (cw, ch) = (w as i64 + 2 * pad, h as i64 + 2 * pad);
+    let mut canvas = vec![f64::NAN; (cw * ch) as usize];
+    // (zncc, count) per (roll, dy, dx).
+    let ns = shifts.len();
+    let mut surf = vec![(f64::NAN, 0usize); rolls.len() * ns * ns];
+    for (ri, &roll) in rolls.iter().enumerate() {
+        let mr = m0 * DMat3::from_axis_angle(c, roll) * rvt;
+        for cv in 0..ch {
+            for cu in 0..cw {
+                let ray = mr * kl.unproject((cu - pad) as f64, (cv - pad) as f64);
+                canvas[(cv * cw + cu) as usize] = match kl.project(ray) {
+                    Some((x, y)) if inside(x, y, lb) => lb
+                        .sample(x as f32, y as f32)
+                        .map_or(f64::NAN, |s| s[0] as f64),
+                    _ => f64::NAN,
+                };
+            }
+        }
+        for (yi, &dy) in shifts.iter().enumerate() {
+            for (xi, &dx) in shifts.iter().enumerate() {
+                let (mut n, mut sa, mut sb, mut saa, mut sbb, mut sab) =
+                    (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
+                for &(u, v, a) in &samples {
+                    let b = canvas[((v + dy + pad) * cw + u + dx + pad) as usize];
+                    if b.is_finite() {
+                        n += 1;
+                        sa += a;
+                        sb += b;
+                        saa += a * a;
+                        sbb += b * b;
+                        sab += a * b;
+                    }
+                }
+                let nf = n as f64;
+                let va = nf * saa - sa * sa;
+                let vb = nf * sbb - sb * sb;
+                let z = if n >= 8 && va > 1e-12 * nf * nf && vb > 1e-12 * nf * nf {
+                    (nf * sab - sa * sb) / (va * vb).sqrt()
+                } else {
+                    f64::NAN
+                };
+                surf[(ri * ns + yi) * ns + xi] = (z, n);
+            }
+        }
+    }
+    let n_max = surf.iter().map(|s| s.1).max().unwrap_or(0);
+    let min_n = (n_max / 2).max(16);
+    let mut order: Vec<usize> = (0..surf.len())
+        .filter(|&i| surf[i].0.is_finite() && surf[i].1 >= min_n)
+        .collect();
+    order.sort_by(|&i, &j| surf[j].0.total_cmp(&surf[i].0));
+    // The best few distinct peaks (more than 2 level pixels apart in shift, any roll): on smooth or
+    // repetitive content the right one is often not the highest, and loop consistency decides.
+    let mut picked: Vec<usize> = Vec::new();
+    for i in order {
+        let (yi, xi) = ((i / ns) % ns, i % ns);
+        if picked
+            .iter()
+            .all(|&p| ((p / ns) % ns).abs_diff(yi) > 2 || (p % ns).abs_diff(xi) > 2)
+        {
+            picked.push(i);
+            if picked.len() == CANDIDATES {
+                break;
+            }
+        }
+    }
+    picked
+        .into_iter()
+        .map(|i| {
+            let (ri, yi, xi) = (i / (ns * ns), (i / ns) % ns, i % ns);
+            let (dx, dy) = (shifts[xi] as f64, shifts[yi] as f64);
+            let c2 = kl.unproject(kl.cx + dx, kl.cy + dy).normalize();
+            let axis = DVec3::Z.cross(c2);
+            let t = if axis.length() > 1e-15 {
+                rvt * DMat3::from_axis_angle(axis.normalize(), axis.length().atan2(c2.z)) * rv
+            } else {
+                DMat3::IDENTITY
+            };
+            (m0 * DMat3::from_axis_angle(c, rolls[ri]) * t, surf[i].0)
+        })
+        .collect()
+}
+
+/// A few pairwise LM steps on `levels` (coarse to fine), a held, b moving from `m ≈ R_b R_aᵀ`.
+fn refine_pair(
+    pa: &Pyramid,
+    pb: &Pyramid,
+    qa: Quat,
+    m: DMat3,
+    k: &Intrinsics,
+    levels: &[usize],
+) -> DMat3 {
+    let ra = quat_to_mat(qa);
+    let mut qb = mat_to_quat(m * ra);
+    let opts = TermOptions {
+        stride: 1,
+        intrinsics: false,
+        margin: 0,
+    };
+    for &l in levels {
+        let (ga, gb) = (&pa.levels[l], &pb.levels[l]);
+        let mut cur = accumulate_pair(ga, gb, qa, qb, k, l, &opts);
+        let mut mu = 1e-3;
+        let fl = k.at_level(l).f;
+        for _ in 0..6 {
+            if cur.count() == 0 {
+                break;
+            }
+            let mse = cur.sse() / cur.count() as f64;
+            let (_, g_b, _, _, h_bb) = cur.rotation_blocks();
+            let d = DVec3::new(h_bb.x_axis.x, h_bb.y_axis.y, h_bb.z_axis.z);
+            let hm = h_bb + DMat3::from_diagonal(d * mu + DVec3::splat(1e-12));
+            if hm.determinant().abs() < 1e-300 {
+                break;
+            }
+            let theta = -(hm.inverse() * g_b);
+            if !theta.is_finite() {
+                break;
+            }
+            let trial_q = retract(qb, theta);
+            let trial = accumulate_pair(ga, gb, qa, trial_q, k, l, &opts);
+            if trial.count() > 0 && trial.sse() / (trial.count() as f64) < mse {
+                qb = trial_q;
+                cur = trial;
+                mu = (mu * 0.3).max(1e-8);
+                if 2.0 * theta.length() * fl < 0.01 {
+                    break;
+                }
+            } else {
+                mu *= 10.0;
+            }
+        }
+    }
+    quat_to_mat(qb) * ra.transpose()
+}
+
+/// Correspondences of the warp `m` on an 8×6 grid of a's full-resolution pixels (those landing in b).
+fn correspondences(m: DMat3, k: &Intrinsics, w: usize, h: usize) -> Vec<[f64; 4]> {
+    let mut out = Vec::new();
+    for j in 0..6 {
+        for i in 0..8 {
+            let u = (i as f64 + 0.5) * w as f64 / 8.0 - 0.5;
+            let v = (j as f64 + 0.5) * h as f64 / 6.0 - 0.5;
+            if let Some((x, y)) = k.project(m * k.unproject(u, v)) {
+                if x >= 0.0 && y >= 0.0 && x <= (w - 1) as f64 && y <= (h - 1) as f64 {
+                    out.push([u, v, x, y]);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The rotation `M` nearest `start` with `ray_b ≈ M ray_a` for the correspondences seen with
+/// focal `f` (Gauss–Newton on `Σ |b − M a|²`, a Wahba problem).
+fn fit_relative(corr: &[[f64; 4]], k: &Intrinsics, start: DMat3) -> DMat3 {
+    let rays: Vec<(DVec3, DVec3)> = corr
+        .iter()
+        .map(|c| {
+            (
+                k.unproject(c[0], c[1]).normalize(),
+                k.unproject(c[2], c[3]).normalize(),
+            )
+        })
+        .collect();
+    let mut m = start;
+    for _ in 0..6 {
+        let (mut a_mat, mut rhs) = (DMat3::ZERO, DVec3::ZERO);
+        for (a, b) in &rays {
+            let v = m * *a;
+            let r0 = *b - v;
+            a_mat += DMat3::from_diagonal(DVec3::splat(v.length_squared()))
+                - DMat3::from_cols(v * v.x, v * v.y, v * v.z);
+            rhs += v.cross(r0);
+        }
+        if a_mat.determinant().abs() < 1e-18 {
+            break;
+        }
+        let phi = a_mat.inverse() * rhs;
+        m = exp_so3(phi) * m;
+        if phi.length() < 1e-12 {
+            break;
+        }
+    }
+    m
+}
+
+/// Measurements of `matches` at focal `kf`: the chosen candidates' correspondences re-fitted
+/// (they are pixels, so any search focal length gives them).
+fn measure(matches: &[PairMatch], kf: &Intrinsics) -> Vec<Measurement> {
+    matches
+        .iter()
+        .map(|p| {
+            let c = p.cand();
+            Measurement {
+                a: p.pair[0],
+                b: p.pair[1],
+                relative: if c.corr.len() < 3 {
+                    c.relative
+                } else {
+                    fit_relative(&c.corr, kf, c.relative)
+                },
+                weight: if p.is_significant() {
+                    c.zncc.max(0.0).powi(2)
+                } else {
+                    0.0
+                },
+            }
+        })
+        .collect()
+}
+
+/// Least-squares `y ≈ a₂x² + a₁x + a₀`: `(a₂, a₁)`, or `None` with fewer than 3 distinct points.
+fn parabola(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let mut m = DMat3::ZERO;
+    let mut r = DVec3::ZERO;
+    for &(x, y) in pts {
+        let v = DVec3::new(x * x, x, 1.0);
+        m += DMat3::from_cols(v * v.x, v * v.y, v * v.z);
+        r += v * y;
+    }
+    if m.determinant().abs() < 1e-9 {
+        return None;
+    }
+    let a = m.inverse() * r;
+    Some((a.x, a.y))
+}
+
+/// Per pair, the candidate that agrees best (within 3°) with the rotations `rot` at focal `kf`.
+fn select_candidates(matches: &mut [PairMatch], rot: &[DMat3], kf: &Intrinsics) {
+    for p in matches {
+        let [a, b] = p.pair;
+        let res = |c: &Candidate| {
+            let m = if c.corr.len() >= 3 {
+                fit_relative(&c.corr, kf, c.relative)
+            } else {
+                c.relative
+            };
+            log_so3(rot[b].transpose() * m * rot[a]).length()
+        };
+        let best = p
+            .candidates
+            .iter()
+            .map(res)
+            .enumerate()
+            .min_by(|x, y| x.1.total_cmp(&y.1));
+        if let Some((i, e)) = best {
+            if e < 3f64.to_radians() {
+                p.chosen = i;
+            }
+        }
+    }
+}
+
+/// Per image: the number of significant pairs, and of those that are inliers of `avg`.
+fn agreement(matches: &[PairMatch], avg: &Averaged, n: usize) -> (Vec<usize>, Vec<usize>) {
+    let mut sig = vec![0usize; n];
+    let mut agree = vec![0usize; n];
+    for (p, &ok) in matches.iter().zip(&avg.inlier) {
+        if p.is_significant() {
+            for i in p.pair {
+                sig[i] += 1;
+                agree[i] += ok as usize;
+            }
+        }
+    }
+    (sig, agree)
+}
+
+/// Placed by consensus: two pairs agree, or its only clear pair does.
+fn consensus(sig: usize, agree: usize) -> bool {
+    agree >= 2 || (agree == 1 && sig == 1)
+}
+
+/// The focal length over `f_mid · step^s`, `s ∈ [lo, hi]`, with the least loop residual (bounded
+/// cost of the averaging at scale 2°), refined by a parabola; `None` when the cost is flat (no loop
+/// constrains f) or no better than at `k.f`.
+fn best_focal(
+    matches: &[PairMatch],
+    init: &[DMat3],
+    k: &Intrinsics,
+    base: usize,
+    f_mid: f64,
+    step: f64,
+    (lo, hi): (i32, i32),
+) -> Option<f64> {
+    let cost_at = |f: f64| {
+        let kf = Intrinsics { f, ..*k };
+        average_rotations(init, &measure(matches, &kf), base, 2f64.to_radians()).cost
+    };
+    let costs: Vec<(i32, f64)> = (lo..=hi)
+        .map(|s| (s, cost_at(f_mid * step.powi(s))))
+        .collect();
+    let c_ref = cost_at(k.f);
+    let &(s, cb) = costs.iter().min_by(|a, b| a.1.total_cmp(&b.1))?;
+    // The cost varies by a few per cent from noise alone (each trial averages into its own local
+    // minimum); a flat curve (no loop constrains f) keeps the given focal length.
+    if !(cb < 0.97 * c_ref) {
+        return None;
+    }
+    // Least-squares parabola through the costs within ±3 steps of the minimum: the cost is noisy
+    // (each trial focal length averages to its own local minimum), a 3-point fit follows the noise.
+    let near: Vec<(f64, f64)> = costs
+        .iter()
+        .filter(|c| (c.0 - s).abs() <= 3)
+        .map(|c| ((c.0 - s) as f64, c.1))
+        .collect();
+    let (a2, a1) = parabola(&near)?;
+    if a2 <= 0.0 {
+        return None;
+    }
+    let best = s as f64 + (-a1 / (2.0 * a2)).clamp(-3.0, 3.0);
+    Some(f_mid * step.powf(best))
+}
+
+/// Runs the coarse stage (module doc) on `pairs` from rotations `q0` and intrinsics `k`. Images
+/// with `free[i] == false` (textureless, held by the caller) and their pairs are left out.
+///
+/// Two passes: the first searches every pair over ±2·range from `q0`; the second searches again
+/// the pairs of images the first could not place by consensus, from the averaged rotations of
+/// their placed neighbours (a box of ±(range + 1°) instead of ±2·range: a quarter of the area,
+/// so fewer chance peaks on weak texture such as sky).
+pub fn coarse_align(
+    pyramids: &[Pyramid],
+    pairs: &[[usize; 2]],
+    q0: &[Quat],
+    k: &Intrinsics,
+    free: &[bool],
+    opts: &CoarseOptions,
+) -> CoarseReport {
+    #[cfg(not(target_arch = "wasm32"))]
+    let t0 = std::time::Instant::now();
+    let n = q0.len();
+    let base = opts.base_image;
+    let level = pyramids[0].levels.len() - 1;
+    let usable = |i: usize| free[i] || i == base;
+    // Refinement on the two coarsest levels: the coarsest alone is too smooth to pin a pair.
+    let refine_levels: Vec<usize> = (level.saturating_sub(1)..=level).rev().collect();
+    let range = opts.range_deg.to_radians();
+    let (w, h) = (pyramids[0].levels[0].width, pyramids[0].levels[0].height);
+    // The shift box can grow with the focal uncertainty (a focal length off by r changes the
+    // apparent angle θ between two photos by about r·θ); measured on Jordan Pond it found more
+    // chance peaks than it recovered, so the passes below use 0.
+    let search =
+        |q: &[Quat], kk: &Intrinsics, todo: &[(usize, f64, f64)]| -> Vec<(usize, PairMatch)> {
+            let one = |&(e, box_rad, fr): &(usize, f64, f64)| -> Option<(usize, PairMatch)> {
+                let [a, b] = pairs[e];
+                if !(usable(a) && usable(b)) {
+                    return None;
+                }
+                let (pa, pb) = (&pyramids[a], &pyramids[b]);
+                let apart =
+                    crate::rotation::angle_of(quat_to_mat(q[b]) * quat_to_mat(q[a]).transpose());
+                let found = search_pair(
+                    &pa.levels[level],
+                    &pb.levels[level],
+                    q[a],
+                    q[b],
+                    kk,
+                    level,
+                    box_rad + fr * apart,
+                    box_rad,
+                );
+                let candidates: Vec<Candidate> = found
+                    .into_iter()
+                    .map(|(m0, zncc)| {
+                        let m = refine_pair(pa, pb, q[a], m0, kk, &refine_levels);
+                        // The refinement is local: one that runs away (to a sliver of overlap) is undone.
+                        let moved =
+                            crate::rotation::angle_of(m.transpose() * m0) * kk.at_level(level).f;
+                        let m = if moved < 8.0 { m } else { m0 };
+                        Candidate {
+                            relative: m,
+                            zncc,
+                            corr: correspondences(m, kk, w, h),
+                        }
+                    })
+                    .collect();
+                (!candidates.is_empty()).then_some((
+                    e,
+                    PairMatch {
+                        pair: [a, b],
+                        candidates,
+                        chosen: 0,
+                    },
+                ))
+            };
+            #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+            {
+                use rayon::prelude::*;
+                todo.par_iter().filter_map(one).collect()
+            }
+            #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+            todo.iter().filter_map(one).collect()
+        };
+    // Pass 1.
+    let todo: Vec<(usize, f64, f64)> = (0..pairs.len()).map(|e| (e, 2.0 * range, 0.0)).collect();
+    let found = search(q0, k, &todo);
+    let mut index: Vec<usize> = found.iter().map(|(e, _)| *e).collect();
+    let mut matches: Vec<PairMatch> = found.into_iter().map(|(_, m)| m).collect();
+    let init: Vec<DMat3> = q0.iter().map(|&q| quat_to_mat(q)).collect();
+    // Focal length from loop consistency (module doc, step 3): 2 % steps over the range.
+    let mut f = k.f;
+    let r = opts.focal_range.clamp(0.0, 1.0);
+    if r > 0.0 {
+        // Symmetric in log f: a focal length 25 % short needs +33 %.
+        let hi = ((1.0 + r).ln() / 1.02f64.ln()).floor() as i32;
+        let lo = -hi;
+        f = best_focal(&matches, &init, k, base, k.f, 1.02, (lo, hi)).unwrap_or(k.f);
+    }
+    let kf = Intrinsics { f, ..*k };
+    let avg = average_rotations(&init, &measure(&matches, &kf), base, 1f64.to_radians());
+    select_candidates(&mut matches, &avg.rotations, &kf);
+    if r > 0.0 {
+        f = best_focal(&matches, &init, k, base, f, 1.01, (-6, 6)).unwrap_or(f);
+    }
+    let kf = Intrinsics { f, ..*k };
+    let avg = average_rotations(&init, &measure(&matches, &kf), base, 1f64.to_radians());
+    let (sig, agree) = agreement(&matches, &avg, n);
+    let placed: Vec<bool> = (0..n)
+        .map(|i| i == base || consensus(sig[i], agree[i]))
+        .collect();
+    // Pass 2 (see above).
+    let q1: Vec<Quat> = (0..n)
+        .map(|i| {
+            if placed[i] {
+                mat_to_quat(avg.rotations[i])
+            } else {
+                q0[i]
+            }
+        })
+        .collect();
+    let slack = |i: usize| if placed[i] { 1f64.to_radians() } else { range };
+    let todo: Vec<(usize, f64, f64)> = (0..pairs.len())
+        .filter(|&e| !(placed[pairs[e][0]] && placed[pairs[e][1]]))
+        .map(|e| (e, slack(pairs[e][0]) + slack(pairs[e][1]), 0.05))
+        .collect();
+    let init1: Vec<DMat3> = q1.iter().map(|&q| quat_to_mat(q)).collect();
+    if !todo.is_empty() {
+        for (e, m) in search(&q1, &kf, &todo) {
+            match index.iter().position(|&x| x == e) {
+                Some(j) => matches[j] = m,
+                None => {
+                    index.push(e);
+                    matches.push(m);
+                }
+            }
+        }
+        let avg = average_rotations(&init1, &measure(&matches, &kf), base, 1f64.to_radians());
+        select_candidates(&mut matches, &avg.rotations, &kf);
+    }
+    let meas = measure(&matches, &kf);
+    let avg = average_rotations(&init1, &meas, base, 1f64.to_radians());
+    // Placement (module doc, step 5).
+    let tex_i: Vec<f64> = (0..n).map(|i| pyramids[i].texture[level]).collect();
+    let mut tex = tex_i.clone();
+    tex.sort_by(f64::total_cmp);
+    let median_tex = tex[n / 2];
+    let (sig, agree) = agreement(&matches, &avg, n);
+    // How far the placed images moved from their start (with the base held): the initial error.
+    let mut moves: Vec<f64> = (0..n)
+        .filter(|&i| i != base && consensus(sig[i], agree[i]))
+        .map(|i| crate::rotation::angle_of(avg.rotations[i] * init[i].transpose()))
+        .collect();
+    moves.sort_by(f64::total_cmp);
+    let moved = moves.get(moves.len() / 2).copied().unwrap_or(0.0);
+    // From a large initial error an image the search could not pin down would only pull its
+    // neighbours in the fine alignment; from a small one the fine alignment can still place it
+    // (the weakly textured sky views of a set).
+    let large = moved > 5f64.to_radians();
+    // Weak images agree with each other by chance (smooth sky): count the agreeing pairs with a
+    // textured neighbour.
+    let mut agree_textured = vec![0usize; n];
+    for (p, &ok) in matches.iter().zip(&avg.inlier) {
+        let [a, b] = p.pair;
+        if ok && p.is_significant() {
+            agree_textured[a] += (tex_i[b] >= 0.5 * median_tex) as usize;
+            agree_textured[b] += (tex_i[a] >= 0.5 * median_tex) as usize;
+        }
+    }
+    let jumped = |i: usize| {
+        crate::rotation::angle_of(avg.rotations[i] * init[i].transpose())
+            > 2.0 * moved + 2f64.to_radians()
+    };
+    let unplaced: Vec<Option<String>> = (0..n)
+        .map(|i| {
+            if i == base || !free[i] {
+                return None;
+            }
+            let weak = tex_i[i] < 0.5 * median_tex;
+            if consensus(sig[i], agree[i])
+                && !(weak && (jumped(i) || (large && agree_textured[i] == 0)))
+            {
+                return None;
+            }
+            if weak {
+                return large.then(|| {
+                    "too little texture to place it from so far off; give a closer start"
+                        .to_string()
+                });
+            }
+            Some(if sig[i] == 0 {
+                "no overlap matches a neighbour (no correlation peak above the noise)".to_string()
+            } else {
+                "its matches with the neighbours contradict each other (not part of the scene?)"
+                    .to_string()
+            })
+        })
+        .collect();
+    // Re-average without the held-out images, so they cannot pull the others.
+    let meas: Vec<Measurement> = meas
+        .into_iter()
+        .map(|m| {
+            if unplaced[m.a].is_some() || unplaced[m.b].is_some() {
+                Measurement { weight: 0.0, ..m }
+            } else {
+                m
+            }
+        })
+        .collect();
+    let avg2 = average_rotations(&init1, &meas, base, 1f64.to_radians());
+    let rotations: Vec<Quat> = (0..n)
+        .map(|i| {
+            if unplaced[i].is_some() || !usable(i) {
+                q0[i]
+            } else if !consensus(sig[i], agree[i]) || jumped(i) || (large && agree_textured[i] == 0)
+            {
+                // No agreeing pair (weak texture), or a consensus of chance peaks that moved it
+                // far more than the others: the best guess is where it started.
+                q0[i]
+            } else {
+                mat_to_quat(avg2.rotations[i])
+            }
+        })
+        .collect();
+    #[cfg(not(target_arch = "wasm32"))]
+    let wall_s = t0.elapsed().as_secs_f64();
+    #[cfg(target_arch = "wasm32")]
+    let wall_s = 0.0;
+    CoarseReport {
+        rotations,
+        focal: f,
+        unplaced,
+        pairs_searched: matches.len(),
+        pairs_significant: matches.iter().filter(|p| p.is_significant()).count(),
+        pairs_consistent: matches
+            .iter()
+            .zip(&avg.inlier)
+            .filter(|(p, &ok)| ok && p.is_significant())
+            .count(),
+        wall_s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rotation::axis_angle;
+    use crate::synth::Rng;
+
+    fn random_rotations(n: usize, seed: u64) -> Vec<DMat3> {
+        let mut rng = Rng::new(seed);
+        (0..n)
+            .map(|_| axis_angle(rng.unit_vector(), 3.0 * rng.uniform()))
+            .collect()
+    }
+
+    /// A ring with chords: every image paired with the next two.
+    fn ring_measurements(truth: &[DMat3]) -> Vec<Measurement> {
+        let n = truth.len();
+        (0..n)
+            .flat_map(|i| [(i, (i + 1) % n), (i, (i + 2) % n)])
+            .map(|(a, b)| Measurement {
+                a,
+                b,
+                relative: truth[b] * truth[a].transpose(),
+                weight: 1.0,
+            })
+            .collect()
+    }
+
+    fn max_err_deg(est: &[DMat3], truth: &[DMat3]) -> f64 {
+        est.iter()
+            .zip(truth)
+            .map(|(e, t)| crate::rotation::angle_of(e.transpose() * *t).to_degrees())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn exact_relative_rotations_give_the_exact_absolute_ones() {
+        let truth = random_rotations(10, 1);
+        let meas = ring_measurements(&truth);
+        // Start 20° off everywhere but at the base (the gauge).
+        let mut rng = Rng::new(9);
+        let init: Vec<DMat3> = truth
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                if i == 0 {
+                    *t
+                } else {
+                    axis_angle(rng.unit_vector(), 0.35) * *t
+                }
+            })
+            .collect();
+        let avg = average_rotations(&init, &meas, 0, 0.01);
+        assert!(max_err_deg(&avg.rotations, &truth) < 1e-7);
+        assert!(avg.inlier.iter().all(|&b| b));
+        assert_eq!(avg.rotations[0], truth[0]);
+    }
+
+    #[test]
+    fn one_corrupted_pair_is_rejected() {
+        let truth = random_rotations(10, 2);
+        let mut meas = ring_measurements(&truth);
+        // Noise of 0.05° on every measurement, and one pair 15° wrong.
+        let mut rng = Rng::new(3);
+        for m in &mut meas {
+            m.relative = axis_angle(rng.unit_vector(), 0.05f64.to_radians()) * m.relative;
+        }
+        meas[5].relative = axis_angle(DVec3::new(0.3, 1.0, -0.2), 0.26) * meas[5].relative;
+        meas[5].weight = 2.0;
+        let avg = average_rotations(&truth, &meas, 0, 0.5f64.to_radians());
+        assert!(!avg.inlier[5]);
+        assert_eq!(avg.inlier.iter().filter(|&&b| !b).count(), 1);
+        assert!(max_err_deg(&avg.rotations, &truth) < 0.1);
+    }
+
+    #[test]
+    fn a_quarter_of_outliers_from_a_10_degree_start() {
+        let truth = random_rotations(28, 5);
+        let n = truth.len();
+        let mut rng = Rng::new(11);
+        let mut meas: Vec<Measurement> = (0..n)
+            .flat_map(|i| [(i, (i + 1) % n), (i, (i + 3) % n), (i, (i + 7) % n)])
+            .map(|(a, b)| Measurement {
+                a,
+                b,
+                relative: axis_angle(rng.unit_vector(), 0.1f64.to_radians())
+                    * truth[b]
+                    * truth[a].transpose(),
+                weight: 0.5 + 0.4 * rng.uniform(),
+            })
+            .collect();
+        let mut bad = vec![false; meas.len()];
+        for (i, m) in meas.iter_mut().enumerate() {
+            if i % 4 == 1 {
+                m.relative = axis_angle(
+                    rng.unit_vector(),
+                    (10.0 + 20.0 * rng.uniform()).to_radians(),
+                ) * m.relative;
+                m.weight = 0.9;
+                bad[i] = true;
+            }
+        }
+        let init: Vec<DMat3> = truth
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                if i == 0 {
+                    *t
+                } else {
+                    axis_angle(rng.unit_vector(), 0.17) * *t
+                }
+            })
+            .collect();
+        let avg = average_rotations(&init, &meas, 0, 0.5f64.to_radians());
+        let err = max_err_deg(&avg.rotations, &truth);
+        let wrong = avg
+            .inlier
+            .iter()
+            .zip(&bad)
+            .filter(|(i, b)| **i == **b)
+            .count();
+        assert!(wrong <= 1, "misclassified {wrong}");
+        assert!(err < 0.5, "{err}");
+    }
+
+    #[test]
+    fn log_and_exp_are_inverse() {
+        let phi = DVec3::new(0.3, -1.2, 0.5);
+        assert!((log_so3(exp_so3(phi)) - phi).length() < 1e-12);
+        assert!(log_so3(DMat3::IDENTITY).length() < 1e-15);
+    }
+
+    #[test]
+    fn wahba_fit_recovers_a_rotation_from_its_correspondences() {
+        let k = Intrinsics::centred(300.0, 320, 240);
+        let m = axis_angle(DVec3::new(0.1, 1.0, 0.05), 0.3);
+        let corr = correspondences(m, &k, 320, 240);
+        assert!(corr.len() > 10);
+        let fit = fit_relative(&corr, &k, DMat3::IDENTITY);
+        assert!(crate::rotation::angle_of(fit.transpose() * m) < 1e-9);
+    }
+}
