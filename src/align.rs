@@ -74,7 +74,9 @@ pub struct AlignOptions {
     /// with sky-only views the coarse objective can prefer a wrong focal length.
     pub focal_sweep: f64,
     /// Largest initial rotation error per photo the coarse pairwise search covers, degrees
-    /// (0 = no search; see [`crate::coarse`]).
+    /// (0 = no search; see [`crate::coarse`]). Off by default: it keeps the 2° / 5 % Jordan Pond
+    /// accuracy but on two-row procedural sets its placement checks still hold out photos that
+    /// belong (see README, Basin).
     pub search_range_deg: f64,
     /// Relative uncertainty of the focal length the coarse stage searches, `f/(1+r) … f(1+r)`
     /// (0 = trust f).
@@ -99,7 +101,7 @@ impl Default for AlignOptions {
             margin: 0,
             step_tolerance_px: 0.01,
             focal_sweep: 0.0,
-            search_range_deg: 10.0,
+            search_range_deg: 0.0,
             fov_uncertainty: 0.35,
         }
     }
@@ -185,18 +187,18 @@ pub fn check_input(
     max_iterations: usize,
     stride: usize,
 ) -> Result<CheckedInput> {
-    check_input_with(lumas, cams, base_image, max_iterations, stride, true)
+    check_input_with(lumas, cams, base_image, max_iterations, stride, 0.0)
 }
 
-/// [`check_input`], optionally without requiring declared pairs to overlap at their initial
-/// rotations (the coarse search starts from errors where they may not).
+/// [`check_input`] where a declared pair need only come within `slack` radians of overlapping at
+/// its initial rotations (the coarse search starts from errors where it may not overlap yet).
 pub fn check_input_with(
     lumas: &[Plane],
     cams: &CameraSet,
     base_image: usize,
     max_iterations: usize,
     stride: usize,
-    require_overlap: bool,
+    slack: f64,
 ) -> Result<CheckedInput> {
     let mut cams = cams.clone();
     cams.validate()?;
@@ -247,10 +249,19 @@ pub fn check_input_with(
         None => from_view_overlap(&q, &k, w, h, 0.1),
     };
     check_connected(&pairs, &names)?;
-    for &[a, b] in pairs.iter().filter(|_| require_overlap) {
-        if overlap_fraction(q[a], q[b], &k, w, h) == 0.0
-            && overlap_fraction(q[b], q[a], &k, w, h) == 0.0
-        {
+    // Optical axes further apart than the view's diagonal (plus the slack) cannot overlap.
+    let diagonal = 2.0 * ((w as f64).hypot(h as f64) / (2.0 * k.f)).atan();
+    for &[a, b] in &pairs {
+        let apart = crate::rotation::angle_of(
+            crate::rotation::quat_to_mat(q[b]) * crate::rotation::quat_to_mat(q[a]).transpose(),
+        );
+        let no_overlap = if slack > 0.0 {
+            apart > diagonal + slack
+        } else {
+            overlap_fraction(q[a], q[b], &k, w, h) == 0.0
+                && overlap_fraction(q[b], q[a], &k, w, h) == 0.0
+        };
+        if no_overlap {
             return Err(Error::NoOverlap {
                 a: names[a].clone(),
                 b: names[b].clone(),
@@ -304,8 +315,21 @@ impl Aligner {
             opts.base_image,
             opts.max_iterations,
             opts.stride,
-            opts.search_range_deg <= 0.0,
+            // Two photos each off by the search range; the focal length off by its uncertainty.
+            (2.0 * opts.search_range_deg).to_radians() * (1.0 + opts.fov_uncertainty),
         )?;
+        if !(0.0..=45.0).contains(&opts.search_range_deg) {
+            return Err(Error::BadOption(format!(
+                "search range {}° must be between 0 (off) and 45",
+                opts.search_range_deg
+            )));
+        }
+        if !(0.0..=1.0).contains(&opts.fov_uncertainty) {
+            return Err(Error::BadOption(format!(
+                "field-of-view uncertainty {} must be between 0 (trust it) and 1 (a factor of 2)",
+                opts.fov_uncertainty
+            )));
+        }
         let n = lumas.len();
         let k = cams.intrinsics;
         let q = cams.rotations();

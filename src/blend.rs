@@ -96,11 +96,18 @@ impl<'a> Warper<'a> {
             let s = img.width as f64 / e.width as f64;
             let f = (k.f * s) as f32;
             let half = ((img.width as f32 / 2.0).hypot(img.height as f32 / 2.0) / f).atan();
+            // A photo the alignment could not place ("placed": false) is left out: no direction
+            // is within its view cone.
+            let placed = e.extra.get("placed") != Some(&serde_json::Value::Bool(false));
             views.push(View {
                 img,
                 r,
                 axis: r.transpose() * Vec3::Z,
-                cos_limit: (half + 0.01).min(std::f32::consts::FRAC_PI_2).cos(),
+                cos_limit: if placed {
+                    (half + 0.01).min(std::f32::consts::FRAC_PI_2).cos()
+                } else {
+                    2.0
+                },
                 f,
                 cx: ((k.cx + 0.5) * s - 0.5) as f32,
                 cy: ((k.cy + 0.5) * img.height as f64 / e.height as f64 - 0.5) as f32,

@@ -184,17 +184,13 @@ fn average_from(
             reached[m.b] = true;
         }
     }
-    while tree {
-        let mut best: Option<(f64, usize)> = None;
-        for (e, m) in meas.iter().enumerate() {
-            if m.weight > 0.0 && m.a < n && m.b < n && reached[m.a] != reached[m.b] {
-                if best.is_none_or(|(w, _)| m.weight > w) {
-                    best = Some((m.weight, e));
-                }
-            }
-        }
-        let Some((_, e)) = best else { break };
-        let m = &meas[e];
+    // Prim: the heaviest measurement from the reached set to an image outside it, until none.
+    let crossing = |reached: &[bool]| {
+        meas.iter()
+            .filter(|m| m.weight > 0.0 && m.a < n && m.b < n && reached[m.a] != reached[m.b])
+            .max_by(|x, y| x.weight.total_cmp(&y.weight))
+    };
+    while let Some(m) = crossing(&reached).filter(|_| tree) {
         if reached[m.a] {
             r[m.b] = m.relative * r[m.a];
             reached[m.b] = true;
@@ -369,6 +365,7 @@ const CANDIDATES: usize = 3;
 
 /// The best distinct candidates `(M, zncc)` of one pair's exhaustive search (module doc, step 1),
 /// best first; none when the pair has no overlap or no texture.
+#[allow(clippy::too_many_arguments)]
 fn search_pair(
     la: &GradPlane,
     lb: &GradPlane,
@@ -728,8 +725,9 @@ fn consensus(sig: usize, agree: usize) -> bool {
 }
 
 /// The focal length over `f_mid · step^s`, `s ∈ [lo, hi]`, with the least loop residual (bounded
-/// cost of the averaging at scale 2°), refined by a parabola; `None` when the cost is flat (no loop
+/// cost of the averaging at `scale`), refined by a parabola; `None` when the cost is flat (no loop
 /// constrains f) or no better than at `k.f`.
+#[allow(clippy::too_many_arguments)]
 fn best_focal(
     matches: &[PairMatch],
     init: &[DMat3],
@@ -738,19 +736,25 @@ fn best_focal(
     f_mid: f64,
     step: f64,
     (lo, hi): (i32, i32),
+    scale: f64,
 ) -> Option<f64> {
     let cost_at = |f: f64| {
         let kf = Intrinsics { f, ..*k };
-        average_rotations(init, &measure(matches, &kf), base, 2f64.to_radians()).cost
+        average_rotations(init, &measure(matches, &kf), base, scale).cost
     };
     let costs: Vec<(i32, f64)> = (lo..=hi)
         .map(|s| (s, cost_at(f_mid * step.powi(s))))
         .collect();
     let c_ref = cost_at(k.f);
+    if std::env::var("SM_DEBUG_F").is_ok() {
+        for c in &costs {
+            eprintln!("COST {:.1} {:.4}", f_mid * step.powi(c.0), c.1);
+        }
+    }
     let &(s, cb) = costs.iter().min_by(|a, b| a.1.total_cmp(&b.1))?;
     // The cost varies by a few per cent from noise alone (each trial averages into its own local
     // minimum); a flat curve (no loop constrains f) keeps the given focal length.
-    if !(cb < 0.97 * c_ref) {
+    if cb.partial_cmp(&(0.97 * c_ref)) != Some(std::cmp::Ordering::Less) {
         return None;
     }
     // Least-squares parabola through the costs within ±3 steps of the minimum: the cost is noisy
@@ -760,11 +764,20 @@ fn best_focal(
         .filter(|c| (c.0 - s).abs() <= 3)
         .map(|c| ((c.0 - s) as f64, c.1))
         .collect();
-    let (a2, a1) = parabola(&near)?;
-    if a2 <= 0.0 {
-        return None;
-    }
-    let best = s as f64 + (-a1 / (2.0 * a2)).clamp(-3.0, 3.0);
+    // …unless the minimum is a single sharp dip (one loop: every wrong f leaves one outlier pair,
+    // the right one none), where the 3-point parabola is the better fit.
+    let at = |t: i32| costs.iter().find(|c| c.0 == t).map(|c| c.1);
+    let three = match (at(s - 1), at(s + 1)) {
+        (Some(cm), Some(cp)) if cm - 2.0 * cb + cp > 0.0 => {
+            (0.5 * (cm - cp) / (cm - 2.0 * cb + cp)).clamp(-0.5, 0.5)
+        }
+        _ => 0.0,
+    };
+    let best = s as f64
+        + match parabola(&near) {
+            Some((a2, a1)) if a2 > 0.0 && (a1 / (2.0 * a2)).abs() <= 1.5 => -a1 / (2.0 * a2),
+            _ => three,
+        };
     Some(f_mid * step.powf(best))
 }
 
@@ -861,13 +874,33 @@ pub fn coarse_align(
         // Symmetric in log f: a focal length 25 % short needs +33 %.
         let hi = ((1.0 + r).ln() / 1.02f64.ln()).floor() as i32;
         let lo = -hi;
-        f = best_focal(&matches, &init, k, base, k.f, 1.02, (lo, hi)).unwrap_or(k.f);
+        f = best_focal(
+            &matches,
+            &init,
+            k,
+            base,
+            k.f,
+            1.02,
+            (lo, hi),
+            4f64.to_radians(),
+        )
+        .unwrap_or(k.f);
     }
     let kf = Intrinsics { f, ..*k };
     let avg = average_rotations(&init, &measure(&matches, &kf), base, 1f64.to_radians());
     select_candidates(&mut matches, &avg.rotations, &kf);
     if r > 0.0 {
-        f = best_focal(&matches, &init, k, base, f, 1.01, (-6, 6)).unwrap_or(f);
+        f = best_focal(
+            &matches,
+            &init,
+            k,
+            base,
+            f,
+            1.01,
+            (-6, 6),
+            1f64.to_radians(),
+        )
+        .unwrap_or(f);
     }
     let kf = Intrinsics { f, ..*k };
     let avg = average_rotations(&init, &measure(&matches, &kf), base, 1f64.to_radians());
@@ -943,9 +976,14 @@ pub fn coarse_align(
                 return None;
             }
             let weak = tex_i[i] < 0.5 * median_tex;
-            if consensus(sig[i], agree[i])
-                && !(weak && (jumped(i) || (large && agree_textured[i] == 0)))
-            {
+            // A textured photo is judged by the residual check below (contradicting peaks alone
+            // also happen to photos that belong, measured); a weak one by consensus.
+            let enough = if weak {
+                consensus(sig[i], agree[i])
+            } else {
+                sig[i] >= 1
+            };
+            if enough && !(weak && (jumped(i) || (large && agree_textured[i] == 0))) {
                 return None;
             }
             if weak {
@@ -974,12 +1012,11 @@ pub fn coarse_align(
         })
         .collect();
     let avg2 = average_rotations(&init1, &meas, base, 1f64.to_radians());
-    let rotations: Vec<Quat> = (0..n)
+    let mut rotations: Vec<Quat> = (0..n)
         .map(|i| {
             if unplaced[i].is_some() || !usable(i) {
                 q0[i]
-            } else if !consensus(sig[i], agree[i]) || jumped(i) || (large && agree_textured[i] == 0)
-            {
+            } else if agree[i] == 0 || jumped(i) || (large && agree_textured[i] == 0) {
                 // No agreeing pair (weak texture), or a consensus of chance peaks that moved it
                 // far more than the others: the best guess is where it started.
                 q0[i]
@@ -988,6 +1025,58 @@ pub fn coarse_align(
             }
         })
         .collect();
+    // The residual check: at the placed rotations, band-passed luminance of a photo that belongs
+    // explains its neighbours' (normalised SSD `Σe² / (n (σ_a² + σ_b²))` well below 1); one
+    // of another scene leaves them unexplained in every pair (≈ 1, or at least several times the
+    // others' best), whatever its peaks said.
+    let mut unplaced = unplaced;
+    let check = level.saturating_sub(1);
+    let opts_t = TermOptions {
+        stride: 1,
+        intrinsics: false,
+        margin: 0,
+    };
+    let mut best_nssd = vec![f64::INFINITY; n];
+    for &[a, b] in pairs {
+        if !(usable(a) && usable(b)) || unplaced[a].is_some() || unplaced[b].is_some() {
+            continue;
+        }
+        let (pa, pb) = (&pyramids[a], &pyramids[b]);
+        let ps = accumulate_pair(
+            &pa.levels[check],
+            &pb.levels[check],
+            rotations[a],
+            rotations[b],
+            &kf,
+            check,
+            &opts_t,
+        );
+        let var = pa.texture[check].powi(2) + pb.texture[check].powi(2);
+        if ps.count() > 0 && var > 0.0 {
+            let nssd = ps.sse() / (ps.count() as f64 * var);
+            best_nssd[a] = best_nssd[a].min(nssd);
+            best_nssd[b] = best_nssd[b].min(nssd);
+        }
+    }
+    let mut finite: Vec<f64> = best_nssd
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
+    finite.sort_by(f64::total_cmp);
+    let median_nssd = finite.get(finite.len() / 2).copied().unwrap_or(0.0);
+    for i in 0..n {
+        let weak = tex_i[i] < 0.5 * median_tex;
+        let unexplained =
+            best_nssd[i] > 0.8 || (best_nssd[i] > 0.1 && best_nssd[i] > 4.0 * median_nssd);
+        if i != base && usable(i) && unplaced[i].is_none() && !weak && unexplained {
+            unplaced[i] = Some(
+                "nothing in it matches its neighbours at any rotation tried (not part of the scene?)"
+                    .to_string(),
+            );
+            rotations[i] = q0[i];
+        }
+    }
     #[cfg(not(target_arch = "wasm32"))]
     let wall_s = t0.elapsed().as_secs_f64();
     #[cfg(target_arch = "wasm32")]

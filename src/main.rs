@@ -169,9 +169,10 @@ struct AlignArgs {
     /// when the field of view is only roughly known; 0 = off).
     #[arg(long, default_value_t = 0.0)]
     focal_sweep: f64,
-    /// Coarse pairwise search before the alignment: the largest initial rotation error per
-    /// photo it covers, degrees (0 = off).
-    #[arg(long, default_value_t = 10.0)]
+    /// Coarse pairwise search before the alignment (a wider basin; finds photos that do not
+    /// belong): the largest initial rotation error per photo it covers, degrees, e.g. 10
+    /// (0 = off, the default).
+    #[arg(long, default_value_t = 0.0)]
     search_range: f64,
     /// How uncertain the field of view is: the coarse search tries focal lengths from f/(1+R)
     /// to f·(1+R) (0.35 covers ±25 %; 0 = trust it).

@@ -52,7 +52,11 @@ impl Default for RenderOptions {
 pub(crate) fn covered_tan_lat(cams: &CameraSet) -> f64 {
     let k = cams.intrinsics;
     let mut t: f64 = 0.1;
-    for e in &cams.images {
+    for e in cams
+        .images
+        .iter()
+        .filter(|e| e.extra.get("placed") != Some(&serde_json::Value::Bool(false)))
+    {
         let rt = quat_to_mat(e.q).transpose();
         for (u, v) in [
             (0.0, 0.0),

@@ -61,7 +61,7 @@ pub fn version() -> String {
     env!("CARGO_PKG_VERSION").to_string()
 }
 
-const OPTION_KEYS: [&str; 10] = [
+const OPTION_KEYS: [&str; 12] = [
     "levels",
     "min_level_side",
     "finest_level",
@@ -72,6 +72,8 @@ const OPTION_KEYS: [&str; 10] = [
     "intrinsics",
     "refine_focal",
     "refine_principal_point",
+    "search_range_deg",
+    "fov_uncertainty",
 ];
 
 /// Options settable from JS (all optional; snake_case keys as in [`AlignOptions`]).
@@ -87,6 +89,8 @@ struct WebOptions {
     intrinsics: Option<String>,
     refine_focal: Option<bool>,
     refine_principal_point: Option<bool>,
+    search_range_deg: Option<f64>,
+    fov_uncertainty: Option<f64>,
 }
 
 /// One stitching job: photos, initial cameras, a resumable alignment and the render.
@@ -283,6 +287,8 @@ impl Mosaic {
         }
         d.refine_focal = o.refine_focal.unwrap_or(d.refine_focal);
         d.refine_principal_point = o.refine_principal_point.unwrap_or(d.refine_principal_point);
+        d.search_range_deg = o.search_range_deg.unwrap_or(d.search_range_deg);
+        d.fov_uncertainty = o.fov_uncertainty.unwrap_or(d.fov_uncertainty);
         self.aligner = None;
         Ok(())
     }
