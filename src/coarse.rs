@@ -806,9 +806,10 @@ pub fn coarse_align(
     let refine_levels: Vec<usize> = (level.saturating_sub(1)..=level).rev().collect();
     let range = opts.range_deg.to_radians();
     let (w, h) = (pyramids[0].levels[0].width, pyramids[0].levels[0].height);
-    // The shift box can grow with the focal uncertainty (a focal length off by r changes the
-    // apparent angle θ between two photos by about r·θ); measured on Jordan Pond it found more
-    // chance peaks than it recovered, so the passes below use 0.
+    // The shift box can grow with the focal uncertainty r (a focal length off by r changes the
+    // apparent angle θ between two photos by about r·θ): the third entry of a job. Measured on
+    // Jordan Pond, r = 0.35 in the first pass found more chance peaks than it recovered, so it
+    // uses 0; the second, after the focal estimate, allows 5 %.
     let search =
         |q: &[Quat], kk: &Intrinsics, todo: &[(usize, f64, f64)]| -> Vec<(usize, PairMatch)> {
             let one = |&(e, box_rad, fr): &(usize, f64, f64)| -> Option<(usize, PairMatch)> {
