@@ -9,6 +9,7 @@ use crate::adjacency::{
     check_connected, from_view_overlap_sized, overlap_fraction_sized, validate_pairs,
 };
 use crate::camera::{Intrinsics, RadialTerms};
+use crate::coarse::{coarse_align, CoarseOptions, CoarseReport};
 use crate::correlation::{accumulate_pair_between, residuals_direction, PairSystem, TermOptions};
 use crate::error::{Error, Result};
 use crate::filter::band_pass;
@@ -102,6 +103,14 @@ pub struct AlignOptions {
     /// ~2× per term and level 0 takes 2 more iterations: 3.3 s → 7.2 s on one thread) and 0.0033° →
     /// 0.0036° RMS; `RadialTerms::None` is the pinhole path exactly as before.
     pub refine_distortion: RadialTerms,
+    /// Largest initial rotation error per photo the coarse pairwise search covers, degrees
+    /// (0 = no search; see [`crate::coarse`]). Off by default: it keeps the 2° / 5 % Jordan Pond
+    /// accuracy but on two-row procedural sets its placement checks still hold out photos that
+    /// belong (see README, Basin).
+    pub search_range_deg: f64,
+    /// Relative uncertainty of the focal length the coarse stage searches, `f/(1+r) … f(1+r)`
+    /// (0 = trust f).
+    pub fov_uncertainty: f64,
 }
 
 impl Default for AlignOptions {
@@ -126,6 +135,8 @@ impl Default for AlignOptions {
             vignetting: true,
             huber: 1.345,
             refine_distortion: RadialTerms::K1,
+            search_range_deg: 0.0,
+            fov_uncertainty: 0.35,
         }
     }
 }
@@ -167,6 +178,11 @@ pub struct ImageStats {
     pub weakly_constrained: bool,
     /// Its rotation was held at the initial value (flat image, or the base image).
     pub held_fixed: bool,
+    /// False when the image could not be placed (no texture, or it matches no neighbour): it
+    /// keeps its initial rotation, its pairs are left out, and renders skip it.
+    pub placed: bool,
+    /// Why it could not be placed.
+    pub unplaced_reason: Option<String>,
 }
 
 struct Evaluation {
@@ -207,6 +223,19 @@ pub fn check_input(
     base_image: usize,
     max_iterations: usize,
     stride: usize,
+) -> Result<CheckedInput> {
+    check_input_with(lumas, cams, base_image, max_iterations, stride, 0.0)
+}
+
+/// [`check_input`] where a declared pair need only come within `slack` radians of overlapping at
+/// its initial rotations (the coarse search starts from errors where it may not overlap yet).
+pub fn check_input_with(
+    lumas: &[Plane],
+    cams: &CameraSet,
+    base_image: usize,
+    max_iterations: usize,
+    stride: usize,
+    slack: f64,
 ) -> Result<CheckedInput> {
     let mut cams = cams.clone();
     cams.validate()?;
@@ -251,11 +280,20 @@ pub fn check_input(
         None => from_view_overlap_sized(&q, &k, &sizes, 0.1),
     };
     check_connected(&pairs, &names)?;
+    // Optical axes further apart than the view's diagonal (plus the slack) cannot overlap.
+    let diagonal = 2.0 * ((w as f64).hypot(h as f64) / (2.0 * k.f)).atan();
     for &[a, b] in &pairs {
+        let apart = crate::rotation::angle_of(
+            crate::rotation::quat_to_mat(q[b]) * crate::rotation::quat_to_mat(q[a]).transpose(),
+        );
         let (ka, kb) = (cams.intrinsics_of(a), cams.intrinsics_of(b));
-        if overlap_fraction_sized(q[a], q[b], &ka, &kb, sizes[a], sizes[b]) == 0.0
-            && overlap_fraction_sized(q[b], q[a], &kb, &ka, sizes[b], sizes[a]) == 0.0
-        {
+        let no_overlap = if slack > 0.0 {
+            apart > diagonal + slack
+        } else {
+            overlap_fraction_sized(q[a], q[b], &ka, &kb, sizes[a], sizes[b]) == 0.0
+                && overlap_fraction_sized(q[b], q[a], &kb, &ka, sizes[b], sizes[a]) == 0.0
+        };
+        if no_overlap {
             return Err(Error::NoOverlap {
                 a: names[a].clone(),
                 b: names[b].clone(),
@@ -290,6 +328,7 @@ pub struct Aligner {
     mu_int: f64,
     eval: Option<Evaluation>,
     swept: bool,
+    coarse: Option<CoarseReport>,
     terms: u64,
     done: bool,
     template: CameraSet,
@@ -320,14 +359,35 @@ impl Aligner {
             pairs,
             width: w,
             height: h,
-            ..
-        } = check_input(
+            uniform,
+        } = check_input_with(
             &lumas,
             cams,
             opts.base_image,
             opts.max_iterations,
             opts.stride,
+            // Two photos each off by the search range; the focal length off by its uncertainty.
+            (2.0 * opts.search_range_deg).to_radians() * (1.0 + opts.fov_uncertainty),
         )?;
+        if opts.search_range_deg > 0.0 && !uniform {
+            return Err(Error::BadOption(
+                "the coarse search (search range) needs photos of one size; start from a closer \
+                 grid or cameras.json instead"
+                    .into(),
+            ));
+        }
+        if !(0.0..=45.0).contains(&opts.search_range_deg) {
+            return Err(Error::BadOption(format!(
+                "search range {}° must be between 0 (off) and 45",
+                opts.search_range_deg
+            )));
+        }
+        if !(0.0..=1.0).contains(&opts.fov_uncertainty) {
+            return Err(Error::BadOption(format!(
+                "field-of-view uncertainty {} must be between 0 (trust it) and 1 (a factor of 2)",
+                opts.fov_uncertainty
+            )));
+        }
         let n = lumas.len();
         let k = cams.intrinsics;
         let q = cams.rotations();
@@ -375,6 +435,7 @@ impl Aligner {
             total_iters: 0,
             eval: None,
             swept: false,
+            coarse: None,
             terms: 0,
             done: false,
             template,
@@ -623,6 +684,9 @@ impl Aligner {
         }
         if self.stage == 0 && !self.swept {
             self.swept = true;
+            if self.opts.search_range_deg > 0.0 {
+                self.coarse_stage();
+            }
             if self.opts.focal_sweep > 0.0
                 && self.opts.refine_focal
                 && self.opts.intrinsics != IntrinsicsMode::Fixed
@@ -785,6 +849,44 @@ impl Aligner {
         Ok(())
     }
 
+    /// The wide basin ([`crate::coarse`]): new starting rotations and focal length, and the
+    /// images that cannot be placed are held out (their pairs dropped).
+    fn coarse_stage(&mut self) {
+        let fit_f = self.opts.refine_focal && self.opts.intrinsics != IntrinsicsMode::Fixed;
+        let opts = CoarseOptions {
+            range_deg: self.opts.search_range_deg,
+            focal_range: if fit_f {
+                self.opts.fov_uncertainty
+            } else {
+                0.0
+            },
+            base_image: self.opts.base_image,
+        };
+        let r = coarse_align(
+            &self.pyramids,
+            &self.pairs,
+            &self.q,
+            &self.k,
+            &self.free,
+            &opts,
+        );
+        self.q.clone_from(&r.rotations);
+        self.k.f = r.focal;
+        for (free, u) in self.free.iter_mut().zip(&r.unplaced) {
+            *free &= u.is_none();
+        }
+        let out = &r.unplaced;
+        self.pairs
+            .retain(|&[a, b]| out[a].is_none() && out[b].is_none());
+        self.eval = None;
+        self.coarse = Some(r);
+    }
+
+    /// The coarse stage's findings, once it has run.
+    pub fn coarse_report(&self) -> Option<&CoarseReport> {
+        self.coarse.as_ref()
+    }
+
     fn progress(&self, step_deg: f64, accepted: bool) -> Progress {
         Progress {
             level: self.level(),
@@ -845,8 +947,19 @@ impl Aligner {
                 weakly_constrained: min_eig[i] < 0.01 * median
                     || (!self.free[i] && i != self.opts.base_image),
                 held_fixed: !self.free[i],
+                placed: self.unplaced_reason(i).is_none(),
+                unplaced_reason: self.unplaced_reason(i),
             })
             .collect()
+    }
+
+    /// Why image `i` is not placed: the coarse stage's reason, or no texture at all.
+    fn unplaced_reason(&self, i: usize) -> Option<String> {
+        if let Some(Some(why)) = self.coarse.as_ref().map(|c| &c.unplaced[i]) {
+            return Some(why.clone());
+        }
+        (!self.free[i] && i != self.opts.base_image)
+            .then(|| "no texture: nothing to align it by".to_string())
     }
 
     /// The cameras now, in `cameras.json` form with per-image statistics and run figures.
@@ -863,6 +976,29 @@ impl Aligner {
                 e.extra
                     .insert("weakly_constrained".into(), Value::Bool(true));
             }
+            if let Some(why) = s.unplaced_reason {
+                e.extra.insert("placed".into(), Value::Bool(false));
+                e.extra.insert("unplaced_reason".into(), Value::from(why));
+            }
+        }
+        let unplaced: Vec<Value> = out
+            .images
+            .iter()
+            .filter(|e| e.extra.get("placed") == Some(&Value::Bool(false)))
+            .map(|e| Value::from(e.name.clone()))
+            .collect();
+        out.extra.insert("unplaced".into(), Value::Array(unplaced));
+        if let Some(c) = &self.coarse {
+            out.extra.insert(
+                "coarse_search".into(),
+                serde_json::json!({
+                    "pairs_searched": c.pairs_searched,
+                    "pairs_significant": c.pairs_significant,
+                    "pairs_consistent": c.pairs_consistent,
+                    "focal": c.focal,
+                    "wall_s": c.wall_s,
+                }),
+            );
         }
         if self.opts.photometric {
             self.photo.store(&mut out);

@@ -141,11 +141,18 @@ impl<'a> Warper<'a> {
                 .undistort(glam::DVec2::new(rd, 0.0))
                 .map_or(k.fold_radius2().sqrt(), |n| n.x);
             let half = ru.atan() as f32;
+            // A photo the alignment could not place ("placed": false) is left out: no direction
+            // is within its view cone.
+            let placed = e.extra.get("placed") != Some(&serde_json::Value::Bool(false));
             views.push(View {
                 img,
                 r,
                 axis: r.transpose() * Vec3::Z,
-                cos_limit: (half + 0.01).min(std::f32::consts::FRAC_PI_2).cos(),
+                cos_limit: if placed {
+                    (half + 0.01).min(std::f32::consts::FRAC_PI_2).cos()
+                } else {
+                    2.0
+                },
                 f,
                 cx: ((k.cx + 0.5) * s - 0.5) as f32,
                 cy: ((k.cy + 0.5) * img.height as f64 / e.height as f64 - 0.5) as f32,

@@ -213,6 +213,15 @@ struct AlignArgs {
     /// Radial distortion coefficients to refine: none, k1 or k1k2 (see the README).
     #[arg(long, default_value = "k1")]
     distortion: String,
+    /// Coarse pairwise search before the alignment (a wider basin; finds photos that do not
+    /// belong): the largest initial rotation error per photo it covers, degrees, e.g. 10
+    /// (0 = off, the default).
+    #[arg(long, default_value_t = 0.0)]
+    search_range: f64,
+    /// How uncertain the field of view is: the coarse search tries focal lengths from f/(1+R)
+    /// to f·(1+R) (0.35 covers ±25 %; 0 = trust it).
+    #[arg(long, default_value_t = 0.35)]
+    fov_uncertain: f64,
     /// The image that defines the world frame.
     #[arg(long, default_value_t = 0)]
     base: usize,
@@ -622,6 +631,8 @@ fn align_global(
         vignetting: !a.no_vignetting,
         huber: a.huber,
         refine_distortion: a.distortion.parse()?,
+        search_range_deg: a.search_range,
+        fov_uncertainty: a.fov_uncertain,
         ..Default::default()
     };
     let mut al = Aligner::new(lumas, init, opts)?;
@@ -660,6 +671,24 @@ fn align_global(
         !cancel.load(Ordering::SeqCst)
     })?;
     bar.finish_and_clear();
+    if let Some(c) = al.coarse_report() {
+        eprintln!(
+            "coarse search: {} pairs, {} with a clear match, {} consistent; f {:.2}; {:.2} s",
+            c.pairs_searched, c.pairs_significant, c.pairs_consistent, c.focal, c.wall_s
+        );
+    }
+    let unplaced: Vec<String> = al
+        .image_stats()
+        .into_iter()
+        .filter_map(|s| s.unplaced_reason.map(|why| format!("{} ({why})", s.name)))
+        .collect();
+    if !unplaced.is_empty() {
+        eprintln!(
+            "warning: {} photo(s) could not be placed and are left out of the mosaic: {}",
+            unplaced.len(),
+            unplaced.join("; ")
+        );
+    }
     Ok(al.cameras())
 }
 

@@ -61,7 +61,7 @@ pub fn version() -> String {
     env!("CARGO_PKG_VERSION").to_string()
 }
 
-const OPTION_KEYS: [&str; 14] = [
+const OPTION_KEYS: [&str; 16] = [
     "levels",
     "min_level_side",
     "finest_level",
@@ -76,6 +76,8 @@ const OPTION_KEYS: [&str; 14] = [
     "vignetting",
     "huber",
     "refine_distortion",
+    "search_range_deg",
+    "fov_uncertainty",
 ];
 
 /// Options settable from JS (all optional; snake_case keys as in [`AlignOptions`]).
@@ -96,6 +98,8 @@ struct WebOptions {
     huber: Option<f64>,
     /// "none", "k1" or "k1k2".
     refine_distortion: Option<String>,
+    search_range_deg: Option<f64>,
+    fov_uncertainty: Option<f64>,
 }
 
 /// One stitching job: photos, initial cameras, a resumable alignment and the render.
@@ -295,6 +299,8 @@ impl Mosaic {
         if let Some(m) = o.refine_distortion {
             d.refine_distortion = m.parse::<RadialTerms>().map_err(js)?;
         }
+        d.search_range_deg = o.search_range_deg.unwrap_or(d.search_range_deg);
+        d.fov_uncertainty = o.fov_uncertainty.unwrap_or(d.fov_uncertainty);
         self.aligner = None;
         Ok(())
     }
