@@ -123,6 +123,20 @@ impl Grid {
     }
 }
 
+/// The adjacent pairs of a camera set: its explicit `adjacency` (validated), or those whose views
+/// overlap by more than 10 % at its rotations.
+pub fn pairs_of(cams: &crate::formats::CameraSet) -> Result<Vec<[usize; 2]>> {
+    match &cams.adjacency {
+        Some(p) => validate_pairs(p, cams.images.len()),
+        None => Ok(from_view_overlap_sized(
+            &cams.rotations(),
+            &cams.intrinsics,
+            &cams.sizes(),
+            0.1,
+        )),
+    }
+}
+
 /// Fraction of image i's view (sampled on a 24×24 grid) that falls inside image j.
 pub fn overlap_fraction(qi: Quat, qj: Quat, k: &Intrinsics, w: usize, h: usize) -> f64 {
     overlap_fraction_sized(qi, qj, k, k, (w, h), (w, h))

@@ -303,11 +303,7 @@ fn run(cli: Cli) -> Result<()> {
             output,
         } => {
             let cams = read_cameras(&cameras)?;
-            let images = cams
-                .images
-                .iter()
-                .map(|e| load_image(&images_dir.join(&e.name)))
-                .collect::<Result<Vec<_>>>()?;
+            let images = load_named(&cams, &images_dir)?;
             render_to(&images, &cams, &r, &output)
         }
         Cmd::Stitch {
@@ -331,11 +327,7 @@ fn run(cli: Cli) -> Result<()> {
             save,
         } => {
             let mut cams = read_cameras(&cameras)?;
-            let images = cams
-                .images
-                .iter()
-                .map(|e| load_image(&images_dir.join(&e.name)))
-                .collect::<Result<Vec<_>>>()?;
+            let images = load_named(&cams, &images_dir)?;
             if cams.vignetting().is_some() {
                 cams = spheremosaic::photometric::estimate_colour(&images, &cams)?;
             }
@@ -363,11 +355,7 @@ fn run(cli: Cli) -> Result<()> {
             max_side,
         } => {
             let cams = read_cameras(&cameras)?;
-            let images = cams
-                .images
-                .iter()
-                .map(|e| load_image(&images_dir.join(&e.name)))
-                .collect::<Result<Vec<_>>>()?;
+            let images = load_named(&cams, &images_dir)?;
             let r = spheremosaic::quality::overlap_residual(&images, &cams, max_side)?;
             println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
             Ok(())
@@ -911,6 +899,14 @@ fn read_cameras(p: &Path) -> Result<CameraSet> {
         return spheremosaic::pto::from_pto(&text);
     }
     CameraSet::from_json_str(&text)
+}
+
+/// The photos `cams` names, from `dir`, in its order.
+fn load_named(cams: &CameraSet, dir: &Path) -> Result<Vec<RgbaImage>> {
+    cams.images
+        .iter()
+        .map(|e| load_image(&dir.join(&e.name)))
+        .collect()
 }
 
 /// Decodes a PNG or JPEG, upright by its EXIF orientation (as a viewer shows it, so a portrait

@@ -456,16 +456,7 @@ pub fn estimate_colour(images: &[RgbaImage], cams: &CameraSet) -> Result<CameraS
             cams.images.len()
         )));
     }
-    let pairs = match &cams.adjacency {
-        Some(p) => crate::adjacency::validate_pairs(p, images.len())?,
-        None => crate::adjacency::from_view_overlap(
-            &cams.rotations(),
-            &cams.intrinsics,
-            cams.images[0].width,
-            cams.images[0].height,
-            0.1,
-        ),
-    };
+    let pairs = crate::adjacency::pairs_of(cams)?;
     // Describe the cameras at the size of the images given (render copies may be larger).
     let s = images[0].width as f64 / cams.images[0].width as f64;
     let mut scaled = cams.clone();

@@ -77,16 +77,7 @@ pub fn overlap_residual(
             )));
         }
     }
-    let pairs = match &cams.adjacency {
-        Some(p) => crate::adjacency::validate_pairs(p, n)?,
-        None => crate::adjacency::from_view_overlap(
-            &cams.rotations(),
-            &cams.intrinsics,
-            cams.images[0].width,
-            cams.images[0].height,
-            0.1,
-        ),
-    };
+    let pairs = crate::adjacency::pairs_of(cams)?;
     let working: Vec<WorkingImage> = images
         .iter()
         .map(|img| WorkingImage::new(vec![img.luminance()], max_side))

@@ -83,8 +83,9 @@ after(async () => {
   await new Promise((r) => (server ? server.close(r) : r()));
 });
 
-async function openPage() {
+async function openPage(initScript) {
   const context = await browser.newContext({ viewport: { width: 1280, height: 900 }, deviceScaleFactor: 1 });
+  if (initScript) await context.addInitScript(initScript);
   await context.route((url) => !url.href.startsWith(`${origin}/`), (route) => {
     outside.push(route.request().url());
     return route.abort();
@@ -280,6 +281,20 @@ test('plain-words errors, and the page stays usable', { timeout: 120_000 }, asyn
     }
   });
   assert.match(bad, /PITCH:COUNT/);
+  await context.close();
+});
+
+test('a mosaic size beyond the device is flagged, with the largest that fits offered', { timeout: 60_000 }, async () => {
+  // A small device: navigator.deviceMemory 0.25 GiB leaves ~128 MB for the mosaic.
+  const { context, page } = await openPage(() => Object.defineProperty(navigator, 'deviceMemory', { get: () => 0.25 }));
+  assert.equal(await page.isVisible('#pano-warning'), false);
+  await page.selectOption('#pano-width', '8192');
+  assert.equal(await page.isVisible('#pano-warning'), true);
+  assert.match(await page.textContent('#pano-warning'), /8192×4096 mosaic needs about 0\.9 GB.*may run out of memory/);
+  assert.match(await page.textContent('#pano-fit'), /Use 2048/);
+  await page.click('#pano-fit');
+  assert.equal(await page.inputValue('#pano-width'), '2048');
+  assert.equal(await page.isVisible('#pano-warning'), false);
   await context.close();
 });
 
