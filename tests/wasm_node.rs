@@ -95,6 +95,40 @@ fn mosaic_binding_stitches_the_sample() {
 }
 
 #[wasm_bindgen_test]
+fn mosaic_binding_aligns_a_portrait_photo_among_landscape_ones() {
+    use spheremosaic::adjacency::Grid;
+    use spheremosaic::synth::{render_view, synth_set, ProceduralScene, SynthOptions};
+    let scene = ProceduralScene { seed: 9 };
+    let o = SynthOptions {
+        width: 192,
+        height: 144,
+        hfov_deg: 70.0,
+        seed: 9,
+        ..SynthOptions::default()
+    };
+    let mut set = synth_set(&scene, &Grid::parse("0:8").unwrap(), &o).unwrap();
+    let kp = set.truth.intrinsics.for_image(192, 144, 144, 192);
+    set.images[2] = render_view(&scene, set.truth.images[2].q, &kp, 144, 192, 2);
+    let mut m = Mosaic::new();
+    for (img, e) in set.images.iter().zip(&set.truth.images) {
+        ok(m.add_image(e.name.clone(), img.width, img.height, img.data.clone()));
+    }
+    // The field of view across the longer side, as for the landscape photos.
+    ok(m.set_grid("0:8", 67.0));
+    for _ in 0..1000 {
+        if get(&ok(m.step()), "done").as_bool() == Some(true) {
+            break;
+        }
+    }
+    let cams = CameraSet::from_json_str(&ok(m.cameras_json())).unwrap();
+    assert_eq!((cams.images[2].width, cams.images[2].height), (144, 192));
+    let (rms, max) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
+    assert!(rms < 0.05, "rotation RMS {rms}° (max {max}°)");
+    let buf = js_sys::Uint8Array::new_with_length(512 * 256 * 4);
+    ok(m.render_equirect(512, &buf));
+}
+
+#[wasm_bindgen_test]
 fn bad_inputs_are_errors_not_traps() {
     let mut m = Mosaic::new();
     // a buffer of the wrong length
