@@ -287,6 +287,8 @@ test('plain-words errors, and the page stays usable', { timeout: 120_000 }, asyn
 test('a mosaic size beyond the device is flagged, with the largest that fits offered', { timeout: 60_000 }, async () => {
   // A small device: navigator.deviceMemory 0.25 GiB leaves ~128 MB for the mosaic.
   const { context, page } = await openPage(() => Object.defineProperty(navigator, 'deviceMemory', { get: () => 0.25 }));
+  // The width selector sits in the collapsed "options" box.
+  await page.evaluate(() => { document.querySelector('#pano-width').closest('details').open = true; });
   assert.equal(await page.isVisible('#pano-warning'), false);
   await page.selectOption('#pano-width', '8192');
   assert.equal(await page.isVisible('#pano-warning'), true);
