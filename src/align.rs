@@ -337,8 +337,9 @@ pub struct Aligner {
     photo: PhotometricModel,
     /// Reduced luminance the photometric model is estimated from.
     working: Vec<WorkingImage>,
-    /// Whether the model has been re-estimated at the refined cameras.
-    photo_refined: bool,
+    /// Whether the two finest levels have been prepared (photometric model re-estimated at the
+    /// refined cameras, negligible distortion frozen).
+    fine_prepared: bool,
     /// Huber δ of the current level (∞: least squares).
     huber_delta: f32,
     /// `(width, height)` of every photo (full resolution).
@@ -347,7 +348,6 @@ pub struct Aligner {
     /// where a lens found distortion-free (< 0.05 px at the corners) is fixed at k = 0, so the
     /// costly iterations run the pinhole kernel (half the cost per term).
     distortion: RadialTerms,
-    lens_checked: bool,
 }
 
 impl Aligner {
@@ -406,7 +406,7 @@ impl Aligner {
         } else {
             PhotometricModel::identity(n)
         };
-        let pyramids = build_all(&compensated(&lumas, &photo), levels, opts.band_pass);
+        let pyramids = build_compensated(&lumas, &photo, levels, opts.band_pass);
         // Hold textureless images: their band-passed luminance carries no information.
         let texture: Vec<f64> = working
             .iter()
@@ -442,10 +442,9 @@ impl Aligner {
             lumas,
             photo,
             working,
-            photo_refined: false,
+            fine_prepared: false,
             huber_delta: f32::INFINITY,
             sizes: cams.sizes(),
-            lens_checked: false,
         })
     }
 
@@ -457,7 +456,7 @@ impl Aligner {
     /// Before the two finest levels: a lens whose distortion moves the image corners by less than
     /// 0.05 px is taken as distortion-free (k = 0, pinhole kernel from here on).
     fn freeze_negligible_distortion(&mut self) {
-        if self.distortion == RadialTerms::None || self.stage == 0 {
+        if self.distortion == RadialTerms::None {
             return;
         }
         let (w, h) = self
@@ -478,7 +477,6 @@ impl Aligner {
     /// Re-estimates the photometric model at the current cameras and rebuilds the pyramids when it
     /// changed noticeably (> 0.2 % in a gain or in the vignetting at the corners).
     fn refine_photometric(&mut self) -> Result<()> {
-        self.photo_refined = true;
         if !self.opts.photometric {
             return Ok(());
         }
@@ -507,11 +505,8 @@ impl Aligner {
         if dg > 2e-3 || dv > 2e-3 {
             // Free the old pyramids first: two sets at once would double the peak memory.
             self.pyramids = Vec::new();
-            self.pyramids = build_all(
-                &compensated(&self.lumas, &self.photo),
-                self.levels,
-                self.opts.band_pass,
-            );
+            self.pyramids =
+                build_compensated(&self.lumas, &self.photo, self.levels, self.opts.band_pass);
             self.eval = None;
         }
         Ok(())
@@ -694,11 +689,9 @@ impl Aligner {
                 self.sweep_focal()?;
             }
         }
-        if !self.photo_refined && self.level() <= self.opts.finest_level + 1 && self.stage > 0 {
+        if !self.fine_prepared && self.level() <= self.opts.finest_level + 1 && self.stage > 0 {
+            self.fine_prepared = true;
             self.refine_photometric()?;
-        }
-        if !self.lens_checked && self.level() <= self.opts.finest_level + 1 && self.stage > 0 {
-            self.lens_checked = true;
             self.freeze_negligible_distortion();
         }
         self.ensure_evaluation()?;
@@ -1038,19 +1031,27 @@ fn photo_options(o: &AlignOptions, n: usize) -> PhotometricOptions {
     }
 }
 
-/// Luminance divided by each image's gain and the vignetting (a copy; the identity model skips it).
-fn compensated(lumas: &[Plane], m: &PhotometricModel) -> Vec<Plane> {
-    lumas
+/// Pyramids of the luminance divided by each image's gain and the vignetting (from a compensated
+/// copy; the identity model builds from `lumas` directly).
+fn build_compensated(
+    lumas: &[Plane],
+    m: &PhotometricModel,
+    levels: usize,
+    bp: BandPass,
+) -> Vec<Pyramid> {
+    if m.is_identity() {
+        return build_all(lumas, levels, bp);
+    }
+    let copies: Vec<Plane> = lumas
         .iter()
         .enumerate()
         .map(|(i, p)| {
             let mut p = p.clone();
-            if !m.is_identity() {
-                compensate_plane(&mut p, m.luma_gain(i), &m.vignetting);
-            }
+            compensate_plane(&mut p, m.luma_gain(i), &m.vignetting);
             p
         })
-        .collect()
+        .collect();
+    build_all(&copies, levels, bp)
 }
 
 /// Smallest eigenvalue of a symmetric 3×3 matrix (closed form).

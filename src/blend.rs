@@ -120,11 +120,9 @@ impl<'a> Warper<'a> {
             )));
         }
         cams.intrinsics.validate()?;
-        let k = cams.intrinsics;
         let vignetting = cams.vignetting().filter(|b| b.iter().any(|&v| v != 0.0));
-        let (w0, h0) = (cams.images[0].width, cams.images[0].height);
         let mut views = Vec::with_capacity(images.len());
-        for (img, e) in images.iter().zip(&cams.images) {
+        for (i, (img, e)) in images.iter().zip(&cams.images).enumerate() {
             if img.width < 2 || img.height < 2 || img.data.len() != img.width * img.height * 4 {
                 return Err(Error::BadImage {
                     name: e.name.clone(),
@@ -132,7 +130,7 @@ impl<'a> Warper<'a> {
                 });
             }
             let r = quat_to_mat(e.q).as_mat3();
-            let k = k.for_image(w0, h0, e.width, e.height);
+            let k = cams.intrinsics_of(i);
             let s = img.width as f64 / e.width as f64;
             let f = (k.f * s) as f32;
             // Half-angle of the view cone: the undistorted radius of the corner.

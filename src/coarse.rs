@@ -1129,23 +1129,29 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
-    #[test]
-    fn exact_relative_rotations_give_the_exact_absolute_ones() {
-        let truth = random_rotations(10, 1);
-        let meas = ring_measurements(&truth);
-        // Start 20° off everywhere but at the base (the gauge).
-        let mut rng = Rng::new(9);
-        let init: Vec<DMat3> = truth
+    /// `truth` with every rotation but the base's (the gauge) turned by `angle` radians about a
+    /// random axis.
+    fn perturbed(truth: &[DMat3], rng: &mut Rng, angle: f64) -> Vec<DMat3> {
+        truth
             .iter()
             .enumerate()
             .map(|(i, t)| {
                 if i == 0 {
                     *t
                 } else {
-                    axis_angle(rng.unit_vector(), 0.35) * *t
+                    axis_angle(rng.unit_vector(), angle) * *t
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn exact_relative_rotations_give_the_exact_absolute_ones() {
+        let truth = random_rotations(10, 1);
+        let meas = ring_measurements(&truth);
+        // Start 20° off everywhere but at the base (the gauge).
+        let mut rng = Rng::new(9);
+        let init = perturbed(&truth, &mut rng, 0.35);
         let avg = average_rotations(&init, &meas, 0, 0.01);
         assert!(max_err_deg(&avg.rotations, &truth) < 1e-7);
         assert!(avg.inlier.iter().all(|&b| b));
@@ -1196,17 +1202,7 @@ mod tests {
                 bad[i] = true;
             }
         }
-        let init: Vec<DMat3> = truth
-            .iter()
-            .enumerate()
-            .map(|(i, t)| {
-                if i == 0 {
-                    *t
-                } else {
-                    axis_angle(rng.unit_vector(), 0.17) * *t
-                }
-            })
-            .collect();
+        let init = perturbed(&truth, &mut rng, 0.17);
         let avg = average_rotations(&init, &meas, 0, 0.5f64.to_radians());
         let err = max_err_deg(&avg.rotations, &truth);
         let wrong = avg

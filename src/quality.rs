@@ -42,8 +42,7 @@ pub struct OverlapResidual {
 /// OpenCV estimate one focal length per photo), else the shared ones (for its size).
 fn intrinsics_of(cams: &CameraSet, i: usize) -> Intrinsics {
     let e = &cams.images[i];
-    let (w0, h0) = (cams.images[0].width, cams.images[0].height);
-    let mut k = cams.intrinsics.for_image(w0, h0, e.width, e.height);
+    let mut k = cams.intrinsics_of(i);
     let get = |key: &str| e.extra.get(key).and_then(|v| v.as_f64());
     if let Some(f) = get("f").filter(|f| f.is_finite() && *f > 0.0) {
         k.f = f;
