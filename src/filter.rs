@@ -28,26 +28,33 @@ pub fn gaussian_blur(src: &Plane, sigma: f32) -> Plane {
 pub fn gaussian_blur_into(src: &Plane, sigma: f32, dst: &mut Plane) {
     assert_eq!((src.width, src.height), (dst.width, dst.height));
     let k = gaussian_kernel(sigma);
-    let r = (k.len() / 2) as isize;
-    let (w, h) = (src.width as isize, src.height as isize);
+    let r = k.len() / 2;
+    let (w, h) = (src.width, src.height);
+    if w == 0 || h == 0 {
+        return;
+    }
+    // Horizontal pass over a row padded with its replicated edge pixels, one tap at a time over the
+    // whole row (contiguous slices, so it vectorises; each output sums its taps in kernel order).
     let mut tmp = vec![0.0f32; src.data.len()];
-    for y in 0..h {
-        let row = &src.data[(y * w) as usize..((y + 1) * w) as usize];
-        for x in 0..w {
-            let mut s = 0.0;
-            for (i, kv) in k.iter().enumerate() {
-                let xx = (x + i as isize - r).clamp(0, w - 1);
-                s += kv * row[xx as usize];
+    let mut pad = vec![0.0f32; w + 2 * r];
+    for (row, out) in src.data.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+        pad[..r].fill(row[0]);
+        pad[r..r + w].copy_from_slice(row);
+        pad[r + w..].fill(row[w - 1]);
+        for (i, kv) in k.iter().enumerate() {
+            for (o, s) in out.iter_mut().zip(&pad[i..i + w]) {
+                *o += kv * s;
             }
-            tmp[(y * w + x) as usize] = s;
         }
     }
+    let r = r as isize;
+    let h = h as isize;
     for y in 0..h {
-        let out = &mut dst.data[(y * w) as usize..((y + 1) * w) as usize];
+        let out = &mut dst.data[(y as usize) * w..(y as usize + 1) * w];
         out.iter_mut().for_each(|v| *v = 0.0);
         for (i, kv) in k.iter().enumerate() {
-            let yy = (y + i as isize - r).clamp(0, h - 1);
-            let row = &tmp[(yy * w) as usize..((yy + 1) * w) as usize];
+            let yy = (y + i as isize - r).clamp(0, h - 1) as usize;
+            let row = &tmp[yy * w..(yy + 1) * w];
             for (o, s) in out.iter_mut().zip(row) {
                 *o += kv * s;
             }
@@ -70,18 +77,31 @@ pub fn band_pass(src: &Plane, sigma_fine: f32, sigma_coarse: f32) -> Plane {
 
 /// Sobel derivatives `(∂/∂u, ∂/∂v)` normalised by 1/8, so a unit ramp has gradient 1 (y down).
 pub fn sobel(src: &Plane) -> (Plane, Plane) {
-    let (w, h) = (src.width as isize, src.height as isize);
-    let at = |x: isize, y: isize| src.data[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
-    let mut gx = Plane::new(src.width, src.height, 0.0);
-    let mut gy = Plane::new(src.width, src.height, 0.0);
+    let (w, h) = (src.width, src.height);
+    let mut gx = Plane::new(w, h, 0.0);
+    let mut gy = Plane::new(w, h, 0.0);
+    if w == 0 || h == 0 {
+        return (gx, gy);
+    }
+    let d = &src.data;
     for y in 0..h {
-        for x in 0..w {
-            let (a, b, c) = (at(x - 1, y - 1), at(x, y - 1), at(x + 1, y - 1));
-            let (d, f) = (at(x - 1, y), at(x + 1, y));
-            let (g, hh, i) = (at(x - 1, y + 1), at(x, y + 1), at(x + 1, y + 1));
-            let idx = (y * w + x) as usize;
-            gx.data[idx] = ((c + 2.0 * f + i) - (a + 2.0 * d + g)) / 8.0;
-            gy.data[idx] = ((g + 2.0 * hh + i) - (a + 2.0 * b + c)) / 8.0;
+        // Rows above and below, replicated at the top and bottom edges.
+        let (ra, rb, rc) = (y.saturating_sub(1) * w, y * w, (y + 1).min(h - 1) * w);
+        let (up, mid, dn) = (&d[ra..ra + w], &d[rb..rb + w], &d[rc..rc + w]);
+        let (ox, oy) = (&mut gx.data[rb..rb + w], &mut gy.data[rb..rb + w]);
+        let mut one = |x0: usize, x: usize, x1: usize| {
+            let (a, b, c) = (up[x0], up[x], up[x1]);
+            let (dd, f) = (mid[x0], mid[x1]);
+            let (g, hh, i) = (dn[x0], dn[x], dn[x1]);
+            ox[x] = ((c + 2.0 * f + i) - (a + 2.0 * dd + g)) / 8.0;
+            oy[x] = ((g + 2.0 * hh + i) - (a + 2.0 * b + c)) / 8.0;
+        };
+        one(0, 0, 1.min(w - 1));
+        for x in 1..w.saturating_sub(1) {
+            one(x - 1, x, x + 1);
+        }
+        if w > 1 {
+            one(w - 2, w - 1, w - 1);
         }
     }
     (gx, gy)
@@ -126,6 +146,68 @@ mod tests {
         let bp = band_pass(&p, 1.0, 3.0);
         let (_, sd) = bp.mean_std();
         assert!(sd > 0.2, "period-8 sine should pass, std {sd}");
+    }
+
+    /// The straightforward clamped-index versions the fast ones replaced.
+    fn blur_reference(src: &Plane, sigma: f32) -> Plane {
+        let k = gaussian_kernel(sigma);
+        let r = (k.len() / 2) as isize;
+        let (w, h) = (src.width as isize, src.height as isize);
+        let at =
+            |x: isize, y: isize| src.data[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
+        let tmp = Plane::from_fn(src.width, src.height, |x, y| {
+            let mut s = 0.0;
+            for (i, kv) in k.iter().enumerate() {
+                s += kv * at(x as isize + i as isize - r, y as isize);
+            }
+            s
+        });
+        let at = |x: isize, y: isize| tmp.data[(y.clamp(0, h - 1) * w + x) as usize];
+        Plane::from_fn(src.width, src.height, |x, y| {
+            let mut s = 0.0;
+            for (i, kv) in k.iter().enumerate() {
+                s += kv * at(x as isize, y as isize + i as isize - r);
+            }
+            s
+        })
+    }
+
+    fn sobel_reference(src: &Plane) -> (Plane, Plane) {
+        let (w, h) = (src.width as isize, src.height as isize);
+        let at =
+            |x: isize, y: isize| src.data[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
+        let g = |x: usize, y: usize| {
+            let (x, y) = (x as isize, y as isize);
+            let (a, b, c) = (at(x - 1, y - 1), at(x, y - 1), at(x + 1, y - 1));
+            let (d, f) = (at(x - 1, y), at(x + 1, y));
+            let (g, hh, i) = (at(x - 1, y + 1), at(x, y + 1), at(x + 1, y + 1));
+            (
+                ((c + 2.0 * f + i) - (a + 2.0 * d + g)) / 8.0,
+                ((g + 2.0 * hh + i) - (a + 2.0 * b + c)) / 8.0,
+            )
+        };
+        (
+            Plane::from_fn(src.width, src.height, |x, y| g(x, y).0),
+            Plane::from_fn(src.width, src.height, |x, y| g(x, y).1),
+        )
+    }
+
+    #[test]
+    fn fast_filters_equal_the_straightforward_ones() {
+        for (w, h) in [(37, 23), (1, 5), (6, 1), (2, 2), (64, 48)] {
+            let p = Plane::from_fn(w, h, |u, v| {
+                ((u * 7 + v * 13) % 17) as f32 * 0.1 + u as f32 * 0.01
+            });
+            for sigma in [0.5, 1.0, 4.0] {
+                // Wider than the image too (radius 12 on a 6-pixel row).
+                assert_eq!(
+                    gaussian_blur(&p, sigma).data,
+                    blur_reference(&p, sigma).data
+                );
+            }
+            let ((gx, gy), (rx, ry)) = (sobel(&p), sobel_reference(&p));
+            assert_eq!((gx.data, gy.data), (rx.data, ry.data), "{w}×{h}");
+        }
     }
 
     #[test]
