@@ -35,12 +35,15 @@ pub struct TermOptions {
     /// Pixels this close to a border (in level pixels) are skipped on both sides: the band-pass
     /// filter's replicated border makes them disagree between overlapping images.
     pub margin: usize,
+    /// With `intrinsics`, also accumulate the derivatives with respect to cx, cy (off: only f and
+    /// the distortion terms, a shorter kernel; their entries in [`DirectionSums`] stay zero).
+    pub principal_point: bool,
     /// With `intrinsics`, also accumulate derivatives with respect to these of k1, k2 (this takes
     /// the distorted path even when k1 = k2 = 0; a lens with distortion always takes it).
     pub distortion: RadialTerms,
     /// Huber threshold δ on |e| (band-passed luminance units): terms beyond it count
-    /// `2δ|e| − δ²` instead of `e²` and get weight `δ/|e|` in the gradient and Hessian (one IRLS
-    /// step per evaluation). `f32::INFINITY` = plain least squares.
+    /// `2δ|e| − δ²` instead of `e²`: their gradient term is `δ·sign(e)` instead of `e`, and they
+    /// add nothing to the Gauss–Newton Hessian. `f32::INFINITY` = plain least squares.
     pub huber_delta: f32,
 }
 
@@ -49,6 +52,7 @@ impl Default for TermOptions {
         Self {
             stride: 1,
             intrinsics: true,
+            principal_point: true,
             margin: 0,
             distortion: RadialTerms::None,
             huber_delta: f32::INFINITY,
@@ -355,7 +359,13 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
 /// closed forms of `warp_point`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize, const L: usize>(
+fn accumulate_group<
+    const INT: bool,
+    const DIST: bool,
+    const PP: bool,
+    const NK: usize,
+    const L: usize,
+>(
     w: &Warp,
     base: Vec3,
     ry: f32,
@@ -451,15 +461,20 @@ fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize, const L:
     let j0 = gty + yn * st;
     let j1 = -(gtx + xn * st);
     let j2 = gtx * yn - gty * xn;
-    // IRLS (Huber) weight wt, 1 below δ (always, for δ = ∞), applied once to e (we = wt e) and to
-    // one factor of every product. Masked-off lanes have e = 0, weight 1 and add nothing.
+    // Huber: the gradient takes ψ(e) = we (e below δ, δ·sign e above); the Hessian the exact
+    // Gauss–Newton weight ρ″ (1 below δ, 0 above), applied to one factor of every product. (The
+    // IRLS weight δ/|e| in the Hessian too made steps too short: level 0 crawled, 11 iterations
+    // instead of 4.) Masked-off lanes have e = 0, weight 1 and add nothing.
     let hd = Vec4::splat(w.huber);
     let ae = e.abs();
     let small = ae.cmple(hd);
     *heavy += (!small & ok).bitmask().count_ones();
-    let wt = Vec4::select(small, one, hd / ae);
-    let we = wt * e;
-    let (wj0, wj1, wj2) = (wt * j0, wt * j1, wt * j2);
+    let we = Vec4::select(small, e, hd.copysign(e));
+    let (wj0, wj1, wj2) = (
+        Vec4::select(small, j0, z),
+        Vec4::select(small, j1, z),
+        Vec4::select(small, j2, z),
+    );
     a[0] += Vec4::select(small, e * e, (ae + ae - hd) * hd);
     a[1] += we * j0;
     a[2] += we * j1;
@@ -505,6 +520,8 @@ fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize, const L:
                 z,
             ]
         };
+        // Without the principal point: slots for (f, k1, k2) only (dead code for cx, cy).
+        let kv = if PP { kv } else { [kv[0], kv[3], kv[4], z, z] };
         let nk = NK;
         for c in 0..nk {
             a[E_K + c] += we * kv[c];
@@ -515,7 +532,7 @@ fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize, const L:
             }
         }
         for c in 0..nk {
-            let wk = wt * kv[c];
+            let wk = Vec4::select(small, kv[c], z);
             for d in c..nk {
                 a[k_k(NK) + tri(NK, c, d)] += wk * kv[d];
             }
@@ -526,7 +543,13 @@ fn accumulate_group<const INT: bool, const DIST: bool, const NK: usize, const L:
 
 /// All rows of one direction: the f64 totals of the [`Lanes`] slots (the first `L = nsum(NK)`),
 /// the number of terms and of down-weighted terms.
-fn accumulate_rows<const INT: bool, const DIST: bool, const NK: usize, const L: usize>(
+fn accumulate_rows<
+    const INT: bool,
+    const DIST: bool,
+    const PP: bool,
+    const NK: usize,
+    const L: usize,
+>(
     src: &GradPlane,
     dst: &GradPlane,
     w: &Warp,
@@ -562,7 +585,7 @@ fn accumulate_rows<const INT: bool, const DIST: bool, const NK: usize, const L: 
             // Lanes past the interval repeat its last pixel (in bounds) and are masked off.
             let u = |l: usize| mg + (i + l).min(i1 - 1) * stride;
             let live = BVec4A::new(true, i + 1 < i1, i + 2 < i1, i + 3 < i1);
-            row_terms += accumulate_group::<INT, DIST, NK, L>(
+            row_terms += accumulate_group::<INT, DIST, PP, NK, L>(
                 w,
                 base,
                 ry,
@@ -696,19 +719,37 @@ pub fn accumulate_direction_between(
         newton: if a_max <= 0.035 { 1 } else { 3 },
         huber: opts.huber_delta,
     };
+    let pp = opts.principal_point;
     let nk = match (opts.intrinsics, dist) {
         (false, _) => 0,
-        (true, false) => 3,
-        (true, true) => intrinsics_count(opts),
+        (true, false) if pp => 3,
+        (true, false) => 1,
+        (true, true) => intrinsics_count(opts) - if pp { 0 } else { 2 },
     };
-    let (t, count, downweighted) = match (dist, nk) {
-        (false, 0) => accumulate_rows::<false, false, 0, 10>(src, dst, &warp, mg, stride),
-        (true, 0) => accumulate_rows::<false, true, 0, 10>(src, dst, &warp, mg, stride),
-        (false, _) => accumulate_rows::<true, false, 3, 28>(src, dst, &warp, mg, stride),
-        (true, 3) => accumulate_rows::<true, true, 3, 28>(src, dst, &warp, mg, stride),
-        (true, 4) => accumulate_rows::<true, true, 4, 36>(src, dst, &warp, mg, stride),
-        (true, _) => accumulate_rows::<true, true, 5, 45>(src, dst, &warp, mg, stride),
+    let (t, count, downweighted) = match (dist, pp, nk) {
+        (false, _, 0) => accumulate_rows::<false, false, true, 0, 10>(src, dst, &warp, mg, stride),
+        (true, _, 0) => accumulate_rows::<false, true, true, 0, 10>(src, dst, &warp, mg, stride),
+        (false, true, _) => {
+            accumulate_rows::<true, false, true, 3, 28>(src, dst, &warp, mg, stride)
+        }
+        (false, false, _) => {
+            accumulate_rows::<true, false, false, 1, 15>(src, dst, &warp, mg, stride)
+        }
+        (true, true, 3) => accumulate_rows::<true, true, true, 3, 28>(src, dst, &warp, mg, stride),
+        (true, true, 4) => accumulate_rows::<true, true, true, 4, 36>(src, dst, &warp, mg, stride),
+        (true, true, _) => accumulate_rows::<true, true, true, 5, 45>(src, dst, &warp, mg, stride),
+        (true, false, 1) => {
+            accumulate_rows::<true, true, false, 1, 15>(src, dst, &warp, mg, stride)
+        }
+        (true, false, 2) => {
+            accumulate_rows::<true, true, false, 2, 21>(src, dst, &warp, mg, stride)
+        }
+        (true, false, _) => {
+            accumulate_rows::<true, true, false, 3, 28>(src, dst, &warp, mg, stride)
+        }
     };
+    // Slot c of the kernel's intrinsics → index in N_INTRINSICS order.
+    let full = |c: usize| if pp { c } else { [0, 3, 4][c] };
     // Undo the factoring: j = 2f j̃ (camera-b frame), k_c = −σ_c k̃_c.
     let jf = 2.0 * kl.f;
     let ks = intrinsics_scale(level).map(|v| -v);
@@ -733,11 +774,13 @@ pub fn accumulate_direction_between(
     };
     let (jk, kk) = (j_k(nk), k_k(nk));
     for c in 0..nk {
-        out.g_int[c] = t[E_K + c] * ks[c];
-        out.h_rot_int[c] =
-            rt * (DVec3::new(t[jk + c], t[jk + nk + c], t[jk + 2 * nk + c]) * (jf * ks[c]));
+        let fc = full(c);
+        out.g_int[fc] = t[E_K + c] * ks[fc];
+        out.h_rot_int[fc] =
+            rt * (DVec3::new(t[jk + c], t[jk + nk + c], t[jk + 2 * nk + c]) * (jf * ks[fc]));
         for d in 0..nk {
-            out.h_int[c][d] = t[kk + tri(nk, c.min(d), c.max(d))] * ks[c] * ks[d];
+            let fd = full(d);
+            out.h_int[fc][fd] = t[kk + tri(nk, c.min(d), c.max(d))] * ks[fc] * ks[fd];
         }
     }
     out
@@ -809,25 +852,27 @@ pub fn accumulate_direction_reference(
             let (xn, yn) = (wp.n.x, wp.n.y);
             let st = gt.x * xn + gt.y * yn;
             let j = DVec3::new(gt.y + yn * st, -gt.x - xn * st, gt.x * yn - gt.y * xn) * (2.0 * f);
-            // Huber: ρ = e² below δ, 2δ|e| − δ² above, IRLS weight δ/|e|.
+            // Huber: ρ = e² below δ, 2δ|e| − δ² above; ψ = ρ′/2 in the gradient, the
+            // Gauss–Newton weight ρ″/2 (1 or 0) in the Hessian.
             let delta = opts.huber_delta as f64;
-            let (rho, wt) = if e.abs() <= delta {
-                (e * e, 1.0)
+            let (rho, psi, hw) = if e.abs() <= delta {
+                (e * e, e, 1.0)
             } else {
                 local.downweighted += 1;
-                ((2.0 * e.abs() - delta) * delta, delta / e.abs())
+                ((2.0 * e.abs() - delta) * delta, delta.copysign(e), 0.0)
             };
             local.sse += rho;
             local.count += 1;
-            local.g_rot += j * (wt * e);
-            local.h_rot += outer(j, j) * wt;
+            local.g_rot += j * psi;
+            local.h_rot += outer(j, j) * hw;
             if opts.intrinsics {
                 let kv: [f64; NI] = std::array::from_fn(|c| -g.dot(wp.dp[c]) * sigma[c]);
-                for c in 0..nk {
-                    local.h_rot_int[c] += j * (wt * kv[c]);
-                    local.g_int[c] += wt * e * kv[c];
-                    for d in 0..nk {
-                        local.h_int[c][d] += wt * kv[c] * kv[d];
+                let wanted = |c: usize| opts.principal_point || !(c == 1 || c == 2);
+                for c in (0..nk).filter(|&c| wanted(c)) {
+                    local.h_rot_int[c] += j * (hw * kv[c]);
+                    local.g_int[c] += psi * kv[c];
+                    for d in (0..nk).filter(|&d| wanted(d)) {
+                        local.h_int[c][d] += hw * kv[c] * kv[d];
                     }
                 }
             }
@@ -992,6 +1037,7 @@ mod tests {
     const ALL: TermOptions = TermOptions {
         stride: 1,
         intrinsics: true,
+        principal_point: true,
         margin: 0,
         distortion: RadialTerms::K1K2,
         huber_delta: f32::INFINITY,
@@ -1262,17 +1308,20 @@ mod tests {
             let plain =
                 accumulate_direction(&pa[level], &pb[level], qa, qb, &k, level, &plain_opts);
             let rms = (plain.sse / plain.count as f64).sqrt() as f32;
-            for (stride, margin, intrinsics, huber_delta) in [
-                (1, 0, true, f32::INFINITY),
-                (1, 3, true, f32::INFINITY),
-                (2, 0, false, f32::INFINITY),
-                (3, 2, true, f32::INFINITY),
-                (1, 0, true, rms),
-                (2, 1, false, rms),
+            for (stride, margin, intrinsics, principal_point, huber_delta) in [
+                (1, 0, true, true, f32::INFINITY),
+                (1, 3, true, true, f32::INFINITY),
+                (2, 0, false, true, f32::INFINITY),
+                (3, 2, true, true, f32::INFINITY),
+                (1, 0, true, true, rms),
+                (2, 1, false, true, rms),
+                (1, 0, true, false, f32::INFINITY),
+                (2, 1, true, false, rms),
             ] {
                 let opts = TermOptions {
                     stride,
                     intrinsics,
+                    principal_point,
                     margin,
                     distortion,
                     huber_delta,
@@ -1303,8 +1352,9 @@ mod tests {
                             3
                         };
                         for c in 0..NI {
-                            assert_eq!(fast.h_int[c][c] > 0.0, c < nk, "{what} {c}");
-                            assert_eq!(slow.h_int[c][c] > 0.0, c < nk, "{what} {c}");
+                            let on = c < nk && (principal_point || !(c == 1 || c == 2));
+                            assert_eq!(fast.h_int[c][c] > 0.0, on, "{what} {c}");
+                            assert_eq!(slow.h_int[c][c] > 0.0, on, "{what} {c}");
                         }
                     }
                 }
