@@ -16,9 +16,9 @@ use crate::filter::band_pass;
 use crate::formats::CameraSet;
 use crate::image::Plane;
 use crate::photometric::{
-    compensate_plane, estimate, PhotometricModel, PhotometricOptions, WorkingImage,
+    compensate_plane, estimate, inv_half_diag2, PhotometricModel, PhotometricOptions, WorkingImage,
 };
-use crate::pyramid::{build_all, resolve_levels, BandPass, Pyramid};
+use crate::pyramid::{build_all, resolve_levels, scale_field, BandPass, Pyramid, ScaleField};
 use crate::rotation::{retract, Quat};
 use crate::solver::{Layout, NormalEquations};
 
@@ -332,8 +332,6 @@ pub struct Aligner {
     terms: u64,
     done: bool,
     template: CameraSet,
-    /// Raw luminance (kept to rebuild the pyramids when the photometric model changes).
-    lumas: Vec<Plane>,
     photo: PhotometricModel,
     /// Reduced luminance the photometric model is estimated from.
     working: Vec<WorkingImage>,
@@ -439,7 +437,6 @@ impl Aligner {
             terms: 0,
             done: false,
             template,
-            lumas,
             photo,
             working,
             fine_prepared: false,
@@ -474,8 +471,10 @@ impl Aligner {
         }
     }
 
-    /// Re-estimates the photometric model at the current cameras and rebuilds the pyramids when it
-    /// changed noticeably (> 0.2 % in a gain or in the vignetting at the corners).
+    /// Re-estimates the photometric model at the current cameras and, when it changed noticeably
+    /// (> 0.2 % in a gain or in the vignetting at the corners), rescales the pyramids by old / new
+    /// compensation (exact for the gains; the vignetting ratio is smooth, see
+    /// [`Pyramid::scale_by`]) instead of filtering every photo again.
     fn refine_photometric(&mut self) -> Result<()> {
         if !self.opts.photometric {
             return Ok(());
@@ -501,14 +500,34 @@ impl Aligner {
             / crate::photometric::vignetting_factor(&self.photo.vignetting, 1.0))
         .ln()
         .abs();
-        self.photo = m;
         if dg > 2e-3 || dv > 2e-3 {
-            // Free the old pyramids first: two sets at once would double the peak memory.
-            self.pyramids = Vec::new();
-            self.pyramids =
-                build_compensated(&self.lumas, &self.photo, self.levels, self.opts.band_pass);
+            let (old, new) = (self.photo.vignetting, m.vignetting);
+            // r = V_old / V_new, shared by the photos of one size.
+            let mut fields: Vec<((usize, usize), ScaleField)> = Vec::new();
+            for i in 0..self.pyramids.len() {
+                let size = self.sizes[i];
+                if !fields.iter().any(|(s, _)| *s == size) {
+                    let (w, h) = size;
+                    let inv = inv_half_diag2(w, h);
+                    let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+                    let p = |b: &[f64; 3], s: f64| s * (b[0] + s * (b[1] + s * b[2]));
+                    let dp = |b: &[f64; 3], s: f64| b[0] + s * (2.0 * b[1] + s * 3.0 * b[2]);
+                    let field = scale_field(&self.pyramids[i], |x, y| {
+                        let (dx, dy) = (x - cx, y - cy);
+                        let s = (dx * dx + dy * dy) * inv;
+                        let r = (p(&old, s) - p(&new, s)).exp();
+                        let ds = r * (dp(&old, s) - dp(&new, s)) * 2.0 * inv;
+                        (r, ds * dx, ds * dy)
+                    });
+                    fields.push((size, field));
+                }
+                let field = &fields.iter().find(|(s, _)| *s == size).expect("added").1;
+                let gain = self.photo.luma_gain(i) / m.luma_gain(i);
+                self.pyramids[i].scale_by(gain as f32, field);
+            }
             self.eval = None;
         }
+        self.photo = m;
         Ok(())
     }
 
@@ -546,6 +565,7 @@ impl Aligner {
         TermOptions {
             stride: if level == 0 { self.opts.stride } else { 1 },
             intrinsics: self.opts.intrinsics != IntrinsicsMode::Fixed,
+            principal_point: self.opts.refine_principal_point,
             margin: self.opts.margin,
             huber_delta: self.huber_delta,
             distortion: self.distortion,
@@ -622,11 +642,6 @@ impl Aligner {
                     continue;
                 }
             };
-            // When the Gauss–Newton model promises (almost) nothing, the level has converged:
-            // don't spend an evaluation pass to find that out.
-            if ne.predicted_decrease(&x) < 1e-3 * self.opts.tolerance * next.sse {
-                break;
-            }
             let mut q = self.q.clone();
             let mut max_step = 0.0f64;
             for (i, v) in layout.rot_var.iter().enumerate() {
@@ -643,6 +658,15 @@ impl Aligner {
                     *p += x[v];
                 }
             }
+            // When the step moves no pixel by `step_tolerance_px`, or the Gauss–Newton model
+            // promises (almost) nothing, the level has converged: don't spend an evaluation pass
+            // (or four, with rising damping) to find that out.
+            let step_px = self.step_pixels(max_step, &k);
+            if step_px < self.opts.step_tolerance_px
+                || ne.predicted_decrease(&x) < 1e-3 * self.opts.tolerance * next.sse
+            {
+                break;
+            }
             let full = &self.pyramids[0].levels[0];
             if !(k.f.is_finite() && k.f > 0.0)
                 || k.validate_for_size(full.width, full.height).is_err()
@@ -658,6 +682,11 @@ impl Aligner {
                 result = (true, (old - new) / old.max(1e-300), max_step.to_degrees());
                 next = trial;
                 mu = (mu * 0.3).max(1e-10);
+                break;
+            }
+            // A step this small that still fails is at the objective's noise floor: more damping
+            // would only shorten it further.
+            if step_px < self.opts.step_tolerance_px {
                 break;
             }
             mu *= 10.0;
@@ -691,8 +720,9 @@ impl Aligner {
         }
         if !self.fine_prepared && self.level() <= self.opts.finest_level + 1 && self.stage > 0 {
             self.fine_prepared = true;
-            self.refine_photometric()?;
+            // (Freeze first: the photometric samples then warp through a pinhole lens.)
             self.freeze_negligible_distortion();
+            self.refine_photometric()?;
         }
         self.ensure_evaluation()?;
         let (accepted, rel, step_deg) = self.iterate()?;
@@ -702,11 +732,7 @@ impl Aligner {
         self.iter_in_level += 1;
         self.total_iters += 1;
         let level = self.level();
-        let tol = if level == self.opts.finest_level {
-            self.opts.tolerance * 0.1
-        } else {
-            self.opts.tolerance
-        };
+        let tol = self.level_tolerance();
         // Converged when the objective stalls AND no image still moves by more than `step_tolerance`
         // pixels of this level (weakly textured images move while the total barely changes).
         let step_px = step_deg.to_radians() * self.k.at_level(level).f;
@@ -729,6 +755,31 @@ impl Aligner {
         Ok(p)
     }
 
+    /// How far a step (largest rotation `rot_rad`, intrinsics `self.k` → `k`) moves any pixel of
+    /// the current level, at most: rotation × f plus the intrinsics' displacement at the corner.
+    fn step_pixels(&self, rot_rad: f64, k: &Intrinsics) -> f64 {
+        let (w, h) = self
+            .sizes
+            .iter()
+            .fold((0, 0), |(a, b), &(w, h)| (a.max(w), b.max(h)));
+        let old = &self.k;
+        let r2 = old.corner_radius2(w as f64, h as f64);
+        let r = r2.sqrt();
+        let int = (k.f - old.f).abs() * r * old.radial_factor(r2)
+            + (k.cx - old.cx).abs().max((k.cy - old.cy).abs())
+            + old.f * r * ((k.k1 - old.k1).abs() * r2 + (k.k2 - old.k2).abs() * r2 * r2);
+        (rot_rad * old.f + int) * 0.5f64.powi(self.level() as i32)
+    }
+
+    /// The relative decrease that ends the current level (the finest level asks for a tenth).
+    fn level_tolerance(&self) -> f64 {
+        if self.level() == self.opts.finest_level {
+            self.opts.tolerance * 0.1
+        } else {
+            self.opts.tolerance
+        }
+    }
+
     /// The Huber δ for the current level: `huber` × the robust σ of the residuals at the current
     /// cameras (a strided sample of every pair, both directions).
     fn robust_delta(&self) -> f32 {
@@ -738,7 +789,9 @@ impl Aligner {
         let level = self.level();
         let pyr = &self.pyramids;
         let w = pyr[0].levels[level].width;
-        let stride = (w / 80).max(1);
+        // ~40 samples across a photo: ~1e5 over a 28-photo set, plenty for a median.
+        // ~40 samples across a photo, ~1e5 over a 28-photo set: plenty for a median.
+        let stride = (w / 40).max(1);
         let mut abs: Vec<f32> = Vec::new();
         for &[a, b] in &self.pairs {
             for (i, j) in [(a, b), (b, a)] {
@@ -1032,7 +1085,7 @@ fn photo_options(o: &AlignOptions, n: usize) -> PhotometricOptions {
 }
 
 /// Pyramids of the luminance divided by each image's gain and the vignetting (from a compensated
-/// copy; the identity model builds from `lumas` directly).
+/// copy; the identity model builds from `lumas` directly). `V(ρ)` is computed once per photo size.
 fn build_compensated(
     lumas: &[Plane],
     m: &PhotometricModel,
@@ -1042,13 +1095,32 @@ fn build_compensated(
     if m.is_identity() {
         return build_all(lumas, levels, bp);
     }
+    let mut maps: Vec<Plane> = Vec::new();
     let copies: Vec<Plane> = lumas
         .iter()
         .enumerate()
         .map(|(i, p)| {
-            let mut p = p.clone();
-            compensate_plane(&mut p, m.luma_gain(i), &m.vignetting);
-            p
+            let map = match maps
+                .iter()
+                .position(|q| (q.width, q.height) == (p.width, p.height))
+            {
+                Some(j) => &maps[j],
+                None => {
+                    let mut v = Plane::new(p.width, p.height, 1.0);
+                    compensate_plane(&mut v, 1.0, &m.vignetting);
+                    maps.push(v);
+                    maps.last().expect("pushed")
+                }
+            };
+            let g_inv = 1.0 / m.luma_gain(i).max(1e-6);
+            let data = p.data.iter().zip(&map.data);
+            Plane {
+                width: p.width,
+                height: p.height,
+                data: data
+                    .map(|(&l, &v)| (l as f64 * g_inv * v as f64) as f32)
+                    .collect(),
+            }
         })
         .collect();
     build_all(&copies, levels, bp)

@@ -353,47 +353,76 @@ pub fn estimate(
         let mut rhs = vec![0.0f64; dim];
         let mut heavy = 0usize;
         let mut total = 0usize;
+        // Every sample's row is (+1 at γ_a, −1 at γ_b, Δφ at β): accumulate z = (1, Δφ) and the
+        // target per run of samples of one direction (they come grouped), then spread each run's
+        // small sums into the system once.
+        let nz = 1 + nb;
+        let mut run = [[[0.0f64; 1 + VIGNETTING_TERMS]; 2 + VIGNETTING_TERMS]; 3];
+        let mut flush = |run: &mut [[[f64; 4]; 5]; 3], va: Option<usize>, vb: Option<usize>| {
+            for (c, r) in run.iter_mut().enumerate().take(nc) {
+                // Unknown index and sign of z's entry 0 (the gains), entries 1.. are β.
+                let gi = [
+                    va.map(|v| (v * nc + c, 1.0)),
+                    vb.map(|v| (v * nc + c, -1.0)),
+                ];
+                let sum = |p: usize, q: usize| r[p.max(q)][p.min(q)];
+                for (ip, sp) in gi.iter().flatten() {
+                    rhs[*ip] += sp * r[nz][0];
+                    for (iq, sq) in gi.iter().flatten() {
+                        a[*ip][*iq] += sp * sq * sum(0, 0);
+                    }
+                    for t in 0..nb {
+                        a[*ip][n_gamma + t] += sp * sum(0, 1 + t);
+                        a[n_gamma + t][*ip] += sp * sum(0, 1 + t);
+                    }
+                }
+                for t in 0..nb {
+                    rhs[n_gamma + t] += r[nz][1 + t];
+                    for u in 0..nb {
+                        a[n_gamma + t][n_gamma + u] += sum(1 + t, 1 + u);
+                    }
+                }
+                *r = [[0.0; 4]; 5];
+            }
+        };
+        let mut cur: Option<(u32, u32)> = None;
         for s in &samples {
+            if cur != Some((s.a, s.b)) {
+                if let Some((pa, pb)) = cur {
+                    flush(&mut run, var[pa as usize], var[pb as usize]);
+                }
+                cur = Some((s.a, s.b));
+            }
             let (va, vb) = (var[s.a as usize], var[s.b as usize]);
-            for c in 0..nc {
+            let vig: f64 = (0..3).map(|t| beta[t] * s.dphi[t] as f64).sum();
+            let z = [1.0, s.dphi[0] as f64, s.dphi[1] as f64, s.dphi[2] as f64];
+            for (c, r) in run.iter_mut().enumerate().take(nc) {
                 // residual r = d − (γ_a − γ_b) − β·Δφ; unknown coefficients x: (+1, −1, Δφ).
                 let ga = va.map_or(0.0, |v| gamma[v * nc + c]);
                 let gb = vb.map_or(0.0, |v| gamma[v * nc + c]);
-                let vig: f64 = (0..3).map(|t| beta[t] * s.dphi[t] as f64).sum();
                 let d = s.d[c] as f64;
-                let r = d - (ga - gb) - vig;
-                let w = if r.abs() <= delta[c] {
+                let res = d - (ga - gb) - vig;
+                let w = if res.abs() <= delta[c] {
                     1.0
                 } else {
                     heavy += 1;
-                    delta[c] / r.abs()
+                    delta[c] / res.abs()
                 };
                 total += 1;
-                // Target: d − β_fixed·Δφ when β is held.
+                // Target: d − β_fixed·Δφ when β is held. Row nz holds Σ w y z; rows 0..nz the
+                // lower triangle of Σ w z zᵀ.
                 let y = if nb == 0 { d - vig } else { d };
-                let mut idx = [(0usize, 0.0f64); 2 + VIGNETTING_TERMS];
-                let mut m = 0;
-                if let Some(v) = va {
-                    idx[m] = (v * nc + c, 1.0);
-                    m += 1;
-                }
-                if let Some(v) = vb {
-                    idx[m] = (v * nc + c, -1.0);
-                    m += 1;
-                }
-                for t in 0..nb {
-                    idx[m] = (n_gamma + t, s.dphi[t] as f64);
-                    m += 1;
-                }
-                for p in 0..m {
-                    let (ip, xp) = idx[p];
-                    rhs[ip] += w * xp * y;
-                    for q in 0..m {
-                        let (iq, xq) = idx[q];
-                        a[ip][iq] += w * xp * xq;
+                for p in 0..nz {
+                    let wz = w * z[p];
+                    r[nz][p] += wz * y;
+                    for q in 0..=p {
+                        r[p][q] += wz * z[q];
                     }
                 }
             }
+        }
+        if let Some((pa, pb)) = cur {
+            flush(&mut run, var[pa as usize], var[pb as usize]);
         }
         // Weak priors: gains towards 1 (one sample's weight per 1000 of the mean per image), β
         // towards 0, so an image with no usable overlap keeps 1 and the system stays definite.

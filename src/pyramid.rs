@@ -58,6 +58,59 @@ impl Pyramid {
     }
 }
 
+/// A smooth factor `r` sampled on every level of a `w × h` pyramid, with its derivatives in level
+/// pixels: `[r, ∂r/∂u, ∂r/∂v]` per pixel (see [`Pyramid::scale_by`]).
+pub type ScaleField = Vec<Vec<[f32; 3]>>;
+
+/// [`ScaleField`] of `ratio(x, y) = (r, ∂r/∂x, ∂r/∂y)`, given in full-resolution pixels (level-`l`
+/// pixel `u` is centred at `2ˡ(u + ½) − ½`), for pyramids like `like`.
+pub fn scale_field(like: &Pyramid, ratio: impl Fn(f64, f64) -> (f64, f64, f64)) -> ScaleField {
+    like.levels
+        .iter()
+        .enumerate()
+        .map(|(l, lev)| {
+            let s = (1u64 << l) as f64;
+            let mut out = Vec::with_capacity(lev.data.len());
+            for v in 0..lev.height {
+                for u in 0..lev.width {
+                    let (r, rx, ry) = ratio(s * (u as f64 + 0.5) - 0.5, s * (v as f64 + 0.5) - 0.5);
+                    out.push([r as f32, (rx * s) as f32, (ry * s) as f32]);
+                }
+            }
+            out
+        })
+        .collect()
+}
+
+impl Pyramid {
+    /// Multiplies every level's band-passed luminance by `gain · r`, the gradients by the product
+    /// rule. Exact for a constant factor (the band-pass is linear); for a factor as smooth as a
+    /// change of vignetting (a few per cent from centre to corner) it equals rebuilding the
+    /// pyramid from the luminance times that factor to far below the residuals, at a fraction of
+    /// the cost. `field` must come from [`scale_field`] for a pyramid of this size.
+    ///
+    /// # Panics
+    /// When `field` does not match the levels' sizes.
+    pub fn scale_by(&mut self, gain: f32, field: &ScaleField) {
+        assert_eq!(field.len(), self.levels.len());
+        for (lev, f) in self.levels.iter_mut().zip(field) {
+            assert_eq!(lev.data.len(), f.len());
+            for (t, &[r, rx, ry]) in lev.data.iter_mut().zip(f) {
+                let b = t[0];
+                *t = [
+                    gain * (r * b),
+                    gain * (r * t[1] + b * rx),
+                    gain * (r * t[2] + b * ry),
+                    0.0,
+                ];
+            }
+        }
+        for t in &mut self.texture {
+            *t *= gain as f64;
+        }
+    }
+}
+
 /// Pyramids of every plane (in parallel natively, under the `parallel` feature).
 pub fn build_all(lumas: &[Plane], n_levels: usize, bp: BandPass) -> Vec<Pyramid> {
     let build = |p: &Plane| Pyramid::build(p, n_levels, bp);
