@@ -4,7 +4,10 @@
 // (gauge-invariant, all pairs) and focal error against truth.json.
 //
 //   node scripts/bench-web.mjs DIR [--init | --grid ROWS --hfov DEG] [--out cameras.json] [--width N]
-//                              [--screenshot RESULT.png]   (the page's result section)
+//                              [--workers auto|N] [--screenshot RESULT.png]   (the page's result section)
+//
+// --workers: the page's Options → Workers (default 1 here, so the single-worker figure is the
+// default; 'auto' or N splits the alignment over N workers).
 //
 // DIR holds img_*.png (or .jpg), truth.json and, for --init, init.json (what synth.py or
 // `spheremosaic synth` write). --init starts from DIR/init.json (same start as the native
@@ -39,6 +42,7 @@ try {
   await page.setInputFiles('#files', files);
   await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 120_000 });
   if (opt('--width')) await page.selectOption('#pano-width', opt('--width'));
+  await page.evaluate((v) => { document.getElementById('workers').value = v; }, opt('--workers', '1'));
   if (useInit) {
     await page.evaluate((t) => window.spheremosaic.setInit(t), readFileSync(join(dir, 'init.json'), 'utf8'));
   } else {
@@ -59,6 +63,7 @@ try {
     render_ms: Math.round(timings.render_ms),
     setup_ms: Math.round(timings.setup_ms),
     steps: timings.steps,
+    workers: timings.workers,
     rot_rms_deg: err.rms,
     rot_max_deg: err.max,
     focal_rel_err: Math.abs(cams.intrinsics.f - truth.intrinsics.f) / truth.intrinsics.f,

@@ -10,7 +10,9 @@ use crate::adjacency::{
 };
 use crate::camera::{Intrinsics, RadialTerms};
 use crate::coarse::{coarse_align, CoarseOptions, CoarseReport};
-use crate::correlation::{accumulate_pair_between, residuals_direction, PairSystem, TermOptions};
+use crate::correlation::{
+    accumulate_pair_between, residuals_direction, DirectionSums, PairSystem, TermOptions,
+};
 use crate::error::{Error, Result};
 use crate::filter::band_pass;
 use crate::formats::CameraSet;
@@ -310,6 +312,20 @@ pub fn check_input_with(
     })
 }
 
+/// The other replicas of a split alignment (see [`Aligner::set_split`]).
+pub trait Exchange {
+    /// Sends this replica's pair systems (flattened, see [`DirectionSums::to_flat`]) and returns
+    /// every replica's, in replica order (this one's included). Blocks until all have sent.
+    fn exchange(&mut self, mine: Vec<f64>) -> Result<Vec<Vec<f64>>>;
+}
+
+/// This replica's share of the pair evaluations: `index` of `count`.
+struct Split {
+    index: usize,
+    count: usize,
+    exchange: Box<dyn Exchange>,
+}
+
 /// A resumable alignment. Call [`Aligner::step`] until it reports `done`, or [`Aligner::run`].
 pub struct Aligner {
     names: Vec<String>,
@@ -346,9 +362,36 @@ pub struct Aligner {
     /// where a lens found distortion-free (< 0.05 px at the corners) is fixed at k = 0, so the
     /// costly iterations run the pinhole kernel (half the cost per term).
     distortion: RadialTerms,
+    split: Option<Split>,
 }
 
 impl Aligner {
+    /// Splits every evaluation pass over `count` replicas of this alignment (e.g. Web Workers,
+    /// each with its own wasm instance): this one, replica `index`, accumulates pairs `index`,
+    /// `index + count`, … and `exchange` swaps the sums with the others. Every replica must be
+    /// built from the same photos, cameras and options and stepped in lock-step; since each then
+    /// combines the same sums in the same order, all take the same steps and reach the same
+    /// cameras, bit for bit. Everything but the pair sums (the photometric model, the Huber scale,
+    /// the solve) runs on every replica.
+    pub fn set_split(
+        &mut self,
+        index: usize,
+        count: usize,
+        exchange: Box<dyn Exchange>,
+    ) -> Result<()> {
+        if count == 0 || index >= count {
+            return Err(Error::BadOption(format!(
+                "replica {index} of {count} does not exist; use 0 ≤ index < count"
+            )));
+        }
+        self.split = Some(Split {
+            index,
+            count,
+            exchange,
+        });
+        Ok(())
+    }
+
     /// Prepares an alignment of `lumas` (luminance planes, in the order of `cams.images`) from the
     /// initial cameras. Errors on inconsistent input (see [`Error`]).
     pub fn new(lumas: Vec<Plane>, cams: &CameraSet, opts: AlignOptions) -> Result<Self> {
@@ -442,6 +485,7 @@ impl Aligner {
             fine_prepared: false,
             huber_delta: f32::INFINITY,
             sizes: cams.sizes(),
+            split: None,
         })
     }
 
@@ -572,7 +616,7 @@ impl Aligner {
         }
     }
 
-    fn evaluate(&mut self, q: &[Quat], k: &Intrinsics) -> Evaluation {
+    fn evaluate(&mut self, q: &[Quat], k: &Intrinsics) -> Result<Evaluation> {
         let level = self.level();
         let opts = self.term_options(level);
         let pyr = &self.pyramids;
@@ -592,17 +636,54 @@ impl Aligner {
                 &opts,
             )
         };
+        let (index, count) = self.split.as_ref().map_or((0, 1), |s| (s.index, s.count));
+        let mine: Vec<[usize; 2]> = self
+            .pairs
+            .iter()
+            .copied()
+            .skip(index)
+            .step_by(count)
+            .collect();
         #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
-        let pairs: Vec<PairSystem> = {
+        let mine: Vec<PairSystem> = {
             use rayon::prelude::*;
-            self.pairs.par_iter().map(one).collect()
+            mine.par_iter().map(one).collect()
         };
         #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
-        let pairs: Vec<PairSystem> = self.pairs.iter().map(one).collect();
+        let mine: Vec<PairSystem> = mine.iter().map(one).collect();
+        let pairs = match &mut self.split {
+            None => mine,
+            Some(split) => {
+                let mut flat = Vec::with_capacity(mine.len() * 2 * DirectionSums::FLAT_LEN);
+                for p in &mine {
+                    p.ab.to_flat(&mut flat);
+                    p.ba.to_flat(&mut flat);
+                }
+                let all = split.exchange.exchange(flat)?;
+                let n = DirectionSums::FLAT_LEN;
+                let bad = || {
+                    Error::Diverged("a replica of the split alignment sent malformed sums".into())
+                };
+                if all.len() != count {
+                    return Err(bad());
+                }
+                // Pair p was evaluated by replica p mod count, as its (p div count)-th.
+                (0..self.pairs.len())
+                    .map(|p| {
+                        let x = all[p % count].get((p / count) * 2 * n..(p / count + 1) * 2 * n);
+                        let x = x.ok_or_else(bad)?;
+                        Ok(PairSystem {
+                            ab: DirectionSums::from_flat(&x[..n]).ok_or_else(bad)?,
+                            ba: DirectionSums::from_flat(&x[n..]).ok_or_else(bad)?,
+                        })
+                    })
+                    .collect::<Result<Vec<_>>>()?
+            }
+        };
         let sse = pairs.iter().map(|p| p.sse()).sum();
         let count = pairs.iter().map(|p| p.count()).sum();
         self.terms += count;
-        Evaluation { pairs, sse, count }
+        Ok(Evaluation { pairs, sse, count })
     }
 
     fn intrinsics_mask(&self) -> [bool; 5] {
@@ -674,7 +755,7 @@ impl Aligner {
                 mu *= 10.0;
                 continue;
             }
-            let trial = self.evaluate(&q, &k);
+            let trial = self.evaluate(&q, &k)?;
             let (old, new) = (next.objective(), trial.objective());
             if new.is_finite() && new < old {
                 self.q = q;
@@ -824,7 +905,7 @@ impl Aligner {
         if self.eval.is_none() {
             self.huber_delta = self.robust_delta();
             let (q, k) = (self.q.clone(), self.k);
-            let e = self.evaluate(&q, &k);
+            let e = self.evaluate(&q, &k)?;
             if e.count == 0 {
                 return Err(Error::Diverged(
                     "no pixel of any pair overlaps at the current rotations; check the grid and field of view".into(),

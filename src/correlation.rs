@@ -88,6 +88,49 @@ pub struct DirectionSums {
 }
 
 impl DirectionSums {
+    /// Number of f64 in [`DirectionSums::to_flat`].
+    pub const FLAT_LEN: usize = 3 + 9 + 3 + 3 * NI + NI * NI + NI;
+
+    /// Appends every field as f64 (counts are exact below 2⁵³), for sending to another replica.
+    pub fn to_flat(&self, out: &mut Vec<f64>) {
+        out.extend([self.sse, self.count as f64, self.downweighted as f64]);
+        out.extend(self.h_rot.to_cols_array());
+        out.extend(self.g_rot.to_array());
+        for v in &self.h_rot_int {
+            out.extend(v.to_array());
+        }
+        for r in &self.h_int {
+            out.extend(r);
+        }
+        out.extend(self.g_int);
+    }
+
+    /// The inverse of [`DirectionSums::to_flat`]; `None` when `x` is shorter than
+    /// [`DirectionSums::FLAT_LEN`].
+    pub fn from_flat(x: &[f64]) -> Option<Self> {
+        if x.len() < Self::FLAT_LEN {
+            return None;
+        }
+        let mut it = x.iter().copied();
+        let mut next = || it.next().unwrap_or(0.0);
+        let mut s = DirectionSums {
+            sse: next(),
+            count: next() as u64,
+            downweighted: next() as u64,
+            ..Default::default()
+        };
+        s.h_rot = DMat3::from_cols_array(&std::array::from_fn(|_| next()));
+        s.g_rot = DVec3::from_array(std::array::from_fn(|_| next()));
+        for v in &mut s.h_rot_int {
+            *v = DVec3::from_array(std::array::from_fn(|_| next()));
+        }
+        for r in &mut s.h_int {
+            *r = std::array::from_fn(|_| next());
+        }
+        s.g_int = std::array::from_fn(|_| next());
+        Some(s)
+    }
+
     fn add(&mut self, o: &DirectionSums) {
         self.sse += o.sse;
         self.count += o.count;

@@ -19,7 +19,7 @@ use serde::Deserialize;
 use wasm_bindgen::prelude::*;
 
 use crate::adjacency::Grid;
-use crate::align::{AlignOptions, Aligner, IntrinsicsMode};
+use crate::align::{AlignOptions, Aligner, Exchange, IntrinsicsMode};
 use crate::camera::{Intrinsics, RadialTerms};
 use crate::error::Error;
 use crate::formats::{CameraEntry, CameraSet};
@@ -111,6 +111,30 @@ pub struct Mosaic {
     init: Option<CameraSet>,
     opts: AlignOptions,
     aligner: Option<Aligner>,
+    split: Option<(usize, usize, js_sys::Function)>,
+}
+
+/// [`Exchange`] through a JS function `(Float64Array) → Float64Array[]` (one per replica), which
+/// the page's workers implement with a `SharedArrayBuffer` and `Atomics.wait`.
+struct JsExchange(js_sys::Function);
+
+impl Exchange for JsExchange {
+    fn exchange(&mut self, mine: Vec<f64>) -> crate::Result<Vec<Vec<f64>>> {
+        let arg = js_sys::Float64Array::from(mine.as_slice());
+        let ret = self.0.call1(&JsValue::NULL, &arg).map_err(|e| {
+            let text = e
+                .dyn_ref::<js_sys::Error>()
+                .map(|e| String::from(e.message()))
+                .or_else(|| e.as_string())
+                .unwrap_or_else(|| format!("{e:?}"));
+            Error::Diverged(text)
+        })?;
+        let all = js_sys::Array::from(&ret);
+        Ok(all
+            .iter()
+            .map(|v| js_sys::Float64Array::new(&v).to_vec())
+            .collect())
+    }
 }
 
 impl Default for Mosaic {
@@ -130,6 +154,7 @@ impl Mosaic {
             init: None,
             opts: AlignOptions::default(),
             aligner: None,
+            split: None,
         }
     }
 
@@ -316,7 +341,33 @@ impl Mosaic {
             .as_ref()
             .ok_or_else(|| bad("no initial cameras: describe the capture grid (setGrid) or give a cameras.json (setInit)"))?;
         let lumas = self.images.iter().map(RgbaImage::luminance).collect();
-        self.aligner = Some(Aligner::new(lumas, init, self.opts.clone()).map_err(js)?);
+        let mut al = Aligner::new(lumas, init, self.opts.clone()).map_err(js)?;
+        if let Some((index, count, f)) = &self.split {
+            al.set_split(*index, *count, Box::new(JsExchange(f.clone())))
+                .map_err(js)?;
+        }
+        self.aligner = Some(al);
+        Ok(())
+    }
+
+    /// Makes this mosaic replica `index` of `count` of one alignment split over Web Workers (see
+    /// `Aligner::set_split`): it evaluates every `count`-th pair and calls
+    /// `exchange(Float64Array) → Float64Array[]` to swap sums with the other replicas, which must
+    /// be given the same photos, cameras and options and stepped in lock-step.
+    #[wasm_bindgen(js_name = setSplit)]
+    pub fn set_split(
+        &mut self,
+        index: usize,
+        count: usize,
+        exchange: js_sys::Function,
+    ) -> Result<(), JsError> {
+        if count == 0 || index >= count {
+            return Err(bad(format!(
+                "worker {index} of {count} does not exist; use 0 ≤ index < count"
+            )));
+        }
+        self.split = Some((index, count, exchange));
+        self.aligner = None;
         Ok(())
     }
 

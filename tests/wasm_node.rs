@@ -208,3 +208,48 @@ fn gpano_xmp_goes_into_the_jpeg() {
     assert!(err(add_gpano_xmp(&jpeg, 4096, 4097, 800, 0, 0)).contains("does not fit"));
     assert!(err(add_gpano_xmp(&[1, 2, 3, 4], 64, 64, 32, 0, 0)).contains("not a JPEG"));
 }
+
+/// The page's multi-worker split goes through `Mosaic::setSplit` and a JS exchange function: here a
+/// single replica whose exchange hands its own sums back gives the unsplit cameras exactly, and an
+/// exchange that throws (a helper worker gone) is an error, not a trap.
+#[wasm_bindgen_test]
+fn split_exchange_through_js_gives_the_same_cameras_and_reports_failures() {
+    let s = ok(synth_sample("0:6", 80.0, 160, 120, 2));
+    let mosaic = |exchange: Option<js_sys::Function>| {
+        let mut m = Mosaic::new();
+        for im in js_sys::Array::from(&get(&s, "images")).iter() {
+            let name = get(&im, "name").as_string().unwrap();
+            let w = get(&im, "width").as_f64().unwrap() as usize;
+            let h = get(&im, "height").as_f64().unwrap() as usize;
+            ok(m.add_image(
+                name,
+                w,
+                h,
+                js_sys::Uint8Array::from(get(&im, "rgba")).to_vec(),
+            ));
+        }
+        ok(m.set_init(&get(&s, "init").as_string().unwrap()));
+        if let Some(f) = exchange {
+            ok(m.set_split(0, 1, f));
+        }
+        m
+    };
+    let run = |m: &mut Mosaic| -> Result<String, JsError> {
+        for _ in 0..1000 {
+            if get(&m.step()?, "done").as_bool() == Some(true) {
+                break;
+            }
+        }
+        m.cameras_json()
+    };
+    let whole = ok(run(&mut mosaic(None)));
+    let echo = js_sys::Function::new_with_args("x", "return [x];");
+    assert_eq!(ok(run(&mut mosaic(Some(echo)))), whole);
+    let gone = js_sys::Function::new_with_args("x", "throw new Error('helper worker gone');");
+    let e = err(run(&mut mosaic(Some(gone))));
+    assert!(e.contains("helper worker gone"), "{e}");
+    assert!(
+        err(mosaic(None).set_split(1, 1, js_sys::Function::new_no_args("")))
+            .contains("does not exist")
+    );
+}

@@ -20,7 +20,7 @@ const el = {
   drop: $('drop'), files: $('files'), sample: $('sample'), thumbs: $('thumbs'), count: $('photo-count'),
   preset: $('preset'), grid: $('grid'), hfov: $('hfov'), hfovSource: $('hfov-source'),
   rows: $('grid-rows').querySelector('tbody'), addRow: $('add-row'), gridSummary: $('grid-summary'),
-  preview: $('grid-preview'), alignMax: $('align-max'), panoWidth: $('pano-width'),
+  preview: $('grid-preview'), alignMax: $('align-max'), panoWidth: $('pano-width'), workers: $('workers'),
   stitch: $('stitch'), cancel: $('cancel'), progress: $('progress'), status: $('status'), error: $('error'),
   viewer: $('viewer'), fullscreen: $('fullscreen'), flat: $('flat'),
   dlJpeg: $('dl-jpeg'), dlPng: $('dl-png'), dlJson: $('dl-json'), info: $('result-info'),
@@ -696,7 +696,7 @@ async function runStitch() {
     images.push(out);
   }
   const pw = el.panoWidth.value === 'auto' ? 'auto' : Math.min(MAX_PANO_WIDTH, Number(el.panoWidth.value));
-  const job = { type: 'stitch', images, panoWidth: pw };
+  const job = { type: 'stitch', images, panoWidth: pw, workers: el.workers.value };
   if (app.init) {
     job.init = scaleInit(app.init, aw / w, ah / h, images.map((im) => [im.width, im.height]));
     status(`aligning ${images.length} photos at ${aw}×${ah} from ${app.initLabel}…`);

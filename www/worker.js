@@ -11,7 +11,12 @@
 //         → {type: 'phase', phase: 'rendering', width, height}
 //         → {type: 'done', cameras: cameras.json string, pano: {width, height, rgba: ArrayBuffer},
 //            timings: {setup_ms, align_ms, render_ms, steps}}
+//      workers?: 'auto' | N   (split the alignment over N workers; 'auto': up to 2 when the page is
+//      cross-origin isolated, which SharedArrayBuffer needs; otherwise 1)
 //     {type: 'cancel'}  → the running stitch stops before its next step → {type: 'cancelled'}
+//   worker → helper worker (spawned by a stitch with workers > 1; same file):
+//     {type: 'replica', index, count, sab, images, grid?, init?, options?}  → aligns in lock-step,
+//     swapping pair sums through `sab` (see splitExchange), then closes itself
 //     {type: 'gpano', id, jpeg: ArrayBuffer, crop: {fullWidth, width, height, left, top}}
 //         → {type: 'gpano', id, jpeg: ArrayBuffer | error}   (adds the GPano XMP 360° metadata)
 //   worker → page on any failure: {type: 'error', message, restart?}  (plain words, from the core's
@@ -77,7 +82,8 @@ self.onmessage = async (ev) => {
   busy = true;
   cancelled = false;
   try {
-    if (msg.type === 'sample') await sample(msg);
+    if (msg.type === 'replica') replica(msg);
+    else if (msg.type === 'sample') await sample(msg);
     else if (msg.type === 'stitch') await stitch(msg);
     else throw new Error(`unknown message ${msg.type}`);
   } catch (e) {
@@ -107,17 +113,127 @@ async function sample({ grid, hfov, width, height, seed }) {
   postMessage({ type: 'sample', images, truth: s.truth, init: s.init, grid, hfov }, images.map((i) => i.rgba));
 }
 
+/** How many workers share the alignment: `msg.workers`, or 'auto' (2 on a multi-core device). */
+function workerCount(msg) {
+  const isolated = self.crossOriginIsolated && typeof SharedArrayBuffer === 'function';
+  if (!isolated || msg.images.length < 4) return 1;
+  const cores = navigator.hardwareConcurrency || 1;
+  const n = msg.workers === undefined || msg.workers === 'auto' ? Math.min(cores, 2) : Number(msg.workers);
+  return Math.max(1, Math.min(8, Math.floor(n) || 1));
+}
+
+/**
+ * The exchange of a split alignment (Rust `Aligner::set_split`): replica `index` of `count` writes
+ * its pair sums into its slot of `sab`, waits until all have written, and returns everyone's.
+ * Slots alternate between two banks by round, so a replica that is already one round ahead cannot
+ * overwrite a slot another still reads. ctrl: [arrived, round, failed].
+ */
+function splitExchange(sab, index, count) {
+  const ctrl = new Int32Array(sab, 0, 4);
+  const lens = new Int32Array(sab, 16, 2 * count);
+  const head = 16 + 8 * Math.ceil((8 * count) / 8);
+  const slot = Math.floor((sab.byteLength - head) / 8 / (2 * count));
+  const data = new Float64Array(sab, head, 2 * count * slot);
+  let round = 0;
+  return (mine) => {
+    const bank = round & 1;
+    if (mine.length > slot) throw new Error('the split alignment has more pairs than its shared buffer holds; use one worker');
+    data.set(mine, (bank * count + index) * slot);
+    lens[bank * count + index] = mine.length;
+    if (Atomics.add(ctrl, 0, 1) === count - 1) {
+      Atomics.store(ctrl, 0, 0);
+      Atomics.add(ctrl, 1, 1);
+      Atomics.notify(ctrl, 1);
+    } else {
+      const t0 = Date.now();
+      while (Atomics.load(ctrl, 1) === round) {
+        Atomics.wait(ctrl, 1, round, 200);
+        if (Atomics.load(ctrl, 2) !== 0) {
+          throw new Error('a helper worker of the split alignment failed (out of memory?); try Options → Workers: 1');
+        }
+        if (Date.now() - t0 > 300000) throw new Error('another worker of the split alignment stopped responding');
+      }
+    }
+    round++;
+    const out = [];
+    for (let r = 0; r < count; r++) {
+      const at = (bank * count + r) * slot;
+      out.push(data.slice(at, at + lens[bank * count + r]));
+    }
+    return out;
+  };
+}
+
+/** A shared buffer for `count` replicas of an alignment of `n` photos (pairs ≤ 16 per photo). */
+function splitBuffer(n, count) {
+  const pairs = Math.min((n * (n - 1)) / 2, 16 * n);
+  const slot = Math.ceil(pairs / count) * 2 * 60; // DirectionSums::FLAT_LEN = 60 f64 per direction
+  return new SharedArrayBuffer(16 + 8 * count + 8 * 2 * count * slot);
+}
+
+function newMosaic(msg) {
+  const m = new Mosaic();
+  for (const im of msg.images) {
+    const i = m.addImage(im.name, im.width, im.height, new Uint8Array(im.rgba));
+    if (im.render) m.setRenderImage(i, im.render.width, im.render.height, new Uint8Array(im.render.rgba));
+  }
+  if (msg.options) m.setOptions(msg.options);
+  if (msg.init) m.setInit(msg.init);
+  else m.setGrid(msg.grid.text, msg.grid.hfov);
+  return m;
+}
+
+/** A helper worker: one replica of a split alignment, stepped until done (no render). */
+function replica(msg) {
+  const ctrl = new Int32Array(msg.sab, 0, 4);
+  let m;
+  try {
+    postMessage({ type: 'replica-started' });
+    m = newMosaic(msg);
+    m.setSplit(msg.index, msg.count, splitExchange(msg.sab, msg.index, msg.count));
+    while (!m.step().done);
+  } catch (e) {
+    Atomics.store(ctrl, 2, 1);
+    Atomics.notify(ctrl, 1);
+    postMessage({ type: 'error', message: message(e) });
+  } finally {
+    m?.free();
+    close();
+  }
+}
+
 async function stitch(msg) {
   const t0 = performance.now();
-  const m = new Mosaic();
-  try {
-    for (const im of msg.images) {
-      const i = m.addImage(im.name, im.width, im.height, new Uint8Array(im.rgba));
-      if (im.render) m.setRenderImage(i, im.render.width, im.render.height, new Uint8Array(im.render.rgba));
+  const count = workerCount(msg);
+  const helpers = [];
+  let sab = null;
+  if (count > 1) {
+    sab = splitBuffer(msg.images.length, count);
+    // Each helper gets its own copy of the photos (alignment size only) and builds its own pyramids.
+    const images = msg.images.map(({ name, width, height, rgba }) => ({ name, width, height, rgba }));
+    for (let index = 1; index < count; index++) {
+      const w = new Worker(new URL(import.meta.url), { type: 'module' });
+      w.postMessage({ type: 'replica', index, count, sab, images, grid: msg.grid, init: msg.init, options: msg.options });
+      helpers.push(w);
     }
-    if (msg.options) m.setOptions(msg.options);
-    if (msg.init) m.setInit(msg.init);
-    else m.setGrid(msg.grid.text, msg.grid.hfov);
+    // A nested worker cannot finish loading while its parent blocks in Atomics.wait: wait until
+    // every helper runs before the first exchange.
+    await Promise.all(
+      helpers.map(
+        (w) =>
+          new Promise((ok, fail) => {
+            w.onmessage = (ev) => {
+              if (ev.data.type === 'replica-started') ok();
+              else if (ev.data.type === 'error') fail(new Error(ev.data.message));
+            };
+            w.onerror = (ev) => fail(new Error(`a helper worker could not start: ${ev.message || 'unknown error'}`));
+          }),
+      ),
+    );
+  }
+  const m = newMosaic(msg);
+  try {
+    if (sab) m.setSplit(0, count, splitExchange(sab, 0, count));
     m.start();
     const t1 = performance.now();
     let steps = 0;
@@ -150,11 +266,12 @@ async function stitch(msg) {
         type: 'done',
         cameras,
         pano: { width, height, rgba: out.buffer },
-        timings: { setup_ms: t1 - t0, align_ms: t2 - t1, render_ms: t3 - t2, steps },
+        timings: { setup_ms: t1 - t0, align_ms: t2 - t1, render_ms: t3 - t2, steps, workers: count },
       },
       [out.buffer],
     );
   } finally {
+    for (const w of helpers) w.terminate();
     m.free();
   }
 }

@@ -135,6 +135,10 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
   console.log(`e2e figures: ${JSON.stringify(figures)}`);
   writeFileSync(join(work, 'figures.json'), JSON.stringify(figures, null, 2));
   assert.ok(err.rms < MAX_DEG, `rotation RMS ${err.rms}° ≥ ${MAX_DEG}°`);
+  // Options → Workers 'auto': the alignment is split over two workers when the page is
+  // cross-origin isolated (the server sends COOP/COEP) on a multi-core machine.
+  const split = await page.evaluate(() => self.crossOriginIsolated && navigator.hardwareConcurrency >= 2);
+  assert.equal(timings.workers, split ? 2 : 1, 'workers used');
 
   // the viewer shows something: luminance varies across the canvas
   const spread = await page.evaluate(() => {
