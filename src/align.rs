@@ -20,7 +20,7 @@ use crate::image::Plane;
 use crate::photometric::{
     compensate_plane, estimate, inv_half_diag2, PhotometricModel, PhotometricOptions, WorkingImage,
 };
-use crate::pyramid::{build_all, resolve_levels, scale_field, BandPass, Pyramid, ScaleField};
+use crate::pyramid::{resolve_levels, scale_field, BandPass, Pyramid, ScaleField};
 use crate::rotation::{retract, Quat};
 use crate::solver::{Layout, NormalEquations};
 
@@ -447,7 +447,7 @@ impl Aligner {
         } else {
             PhotometricModel::identity(n)
         };
-        let pyramids = build_compensated(&lumas, &photo, levels, opts.band_pass);
+        let pyramids = build_compensated(lumas, &photo, levels, opts.band_pass);
         // Hold textureless images: their band-passed luminance carries no information.
         let texture: Vec<f64> = working
             .iter()
@@ -1165,46 +1165,41 @@ fn photo_options(o: &AlignOptions, n: usize) -> PhotometricOptions {
     }
 }
 
-/// Pyramids of the luminance divided by each image's gain and the vignetting (from a compensated
-/// copy; the identity model builds from `lumas` directly). `V(ρ)` is computed once per photo size.
+/// Pyramids of the luminance divided by each image's gain and the vignetting, consuming the
+/// planes: each is compensated in place and dropped once its pyramid is built, so the peak holds
+/// no second copy of the photos. `V(ρ)` is computed once per photo size.
 fn build_compensated(
-    lumas: &[Plane],
+    lumas: Vec<Plane>,
     m: &PhotometricModel,
     levels: usize,
     bp: BandPass,
 ) -> Vec<Pyramid> {
-    if m.is_identity() {
-        return build_all(lumas, levels, bp);
-    }
     let mut maps: Vec<Plane> = Vec::new();
-    let copies: Vec<Plane> = lumas
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let map = match maps
-                .iter()
-                .position(|q| (q.width, q.height) == (p.width, p.height))
-            {
-                Some(j) => &maps[j],
-                None => {
-                    let mut v = Plane::new(p.width, p.height, 1.0);
-                    compensate_plane(&mut v, 1.0, &m.vignetting);
-                    maps.push(v);
-                    maps.last().expect("pushed")
-                }
-            };
-            let g_inv = 1.0 / m.luma_gain(i).max(1e-6);
-            let data = p.data.iter().zip(&map.data);
-            Plane {
-                width: p.width,
-                height: p.height,
-                data: data
-                    .map(|(&l, &v)| (l as f64 * g_inv * v as f64) as f32)
-                    .collect(),
+    if !m.is_identity() {
+        for p in &lumas {
+            if !maps.iter().any(|q| (q.width, q.height) == (p.width, p.height)) {
+                let mut v = Plane::new(p.width, p.height, 1.0);
+                compensate_plane(&mut v, 1.0, &m.vignetting);
+                maps.push(v);
             }
-        })
-        .collect();
-    build_all(&copies, levels, bp)
+        }
+    }
+    let build = |(i, mut p): (usize, Plane)| {
+        if let Some(map) = maps.iter().find(|q| (q.width, q.height) == (p.width, p.height)) {
+            let g_inv = 1.0 / m.luma_gain(i).max(1e-6);
+            for (l, &v) in p.data.iter_mut().zip(&map.data) {
+                *l = (*l as f64 * g_inv * v as f64) as f32;
+            }
+        }
+        Pyramid::build(&p, levels, bp)
+    };
+    #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+    {
+        use rayon::prelude::*;
+        lumas.into_par_iter().enumerate().map(build).collect()
+    }
+    #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+    lumas.into_iter().enumerate().map(build).collect()
 }
 
 /// Smallest eigenvalue of a symmetric 3×3 matrix (closed form).

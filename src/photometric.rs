@@ -204,6 +204,10 @@ struct Sample {
     dphi: [f32; VIGNETTING_TERMS],
 }
 
+/// At most about this many candidate correspondences (half the pixels of every direction's
+/// source image, a typical overlap).
+const MAX_SAMPLES: usize = 3_000_000;
+
 /// Values outside this range (of 1) are clipped or too dark to carry a ratio.
 const VALID: (f32, f32) = (6.0 / 255.0, 247.0 / 255.0);
 
@@ -222,6 +226,16 @@ fn collect_samples(
             .for_image(w0, h0, wi.full_width, wi.full_height)
             .at_level(wi.level)
     };
+    // A budget of samples (32 B each): a 28-photo set stays whole (~2.5 M), a 100-photo set (~17 M
+    // candidates) is sampled every 3rd working pixel each way.
+    let candidates: usize = pairs
+        .iter()
+        .map(|&[i, j]| {
+            let px = |k: usize| imgs[k].channels[0].width * imgs[k].channels[0].height;
+            (px(i) + px(j)) / 2
+        })
+        .sum();
+    let step = ((candidates as f64 / MAX_SAMPLES as f64).sqrt().ceil() as usize).max(1);
     let mut out = Vec::new();
     for &[i, j] in pairs {
         for (a, b) in [(i, j), (j, i)] {
@@ -247,8 +261,8 @@ fn collect_samples(
                 ),
             );
             // Stay 2 working pixels inside both images (the blur's replicated border).
-            for v in 2..ha.saturating_sub(2) {
-                for u in 2..wa.saturating_sub(2) {
+            for v in (2..ha.saturating_sub(2)).step_by(step) {
+                for u in (2..wa.saturating_sub(2)).step_by(step) {
                     let r: DVec3 = m * ka.unproject(u as f64, v as f64);
                     let Some((x, y)) = kb.project(r) else {
                         continue;
