@@ -1177,7 +1177,10 @@ fn build_compensated(
     let mut maps: Vec<Plane> = Vec::new();
     if !m.is_identity() {
         for p in &lumas {
-            if !maps.iter().any(|q| (q.width, q.height) == (p.width, p.height)) {
+            if !maps
+                .iter()
+                .any(|q| (q.width, q.height) == (p.width, p.height))
+            {
                 let mut v = Plane::new(p.width, p.height, 1.0);
                 compensate_plane(&mut v, 1.0, &m.vignetting);
                 maps.push(v);
@@ -1185,7 +1188,10 @@ fn build_compensated(
         }
     }
     let build = |(i, mut p): (usize, Plane)| {
-        if let Some(map) = maps.iter().find(|q| (q.width, q.height) == (p.width, p.height)) {
+        if let Some(map) = maps
+            .iter()
+            .find(|q| (q.width, q.height) == (p.width, p.height))
+        {
             let g_inv = 1.0 / m.luma_gain(i).max(1e-6);
             for (l, &v) in p.data.iter_mut().zip(&map.data) {
                 *l = (*l as f64 * g_inv * v as f64) as f32;

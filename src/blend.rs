@@ -216,8 +216,14 @@ impl<'a> Warper<'a> {
 
     /// Feather-blended RGBA of one output row into `line` (`4·W` bytes), as [`crate::render`].
     pub(crate) fn feather_row(&self, y: usize, line: &mut [u8]) {
+        self.feather_span(y, 0, line);
+    }
+
+    /// Pixels `x0 ..` of row `y` (as many as `line` holds, RGBA): a window of the mosaic.
+    pub(crate) fn feather_span(&self, y: usize, x0: usize, line: &mut [u8]) {
         let lat = self.row_lat(y);
-        for x in 0..self.width {
+        for (j, px) in line.chunks_exact_mut(4).enumerate() {
+            let x = x0 + j;
             let d = self.dir(x, lat);
             let mut acc = [0.0f32; 3];
             let mut wsum = 0.0f32;
@@ -229,7 +235,6 @@ impl<'a> Warper<'a> {
                     wsum += w;
                 }
             }
-            let px = &mut line[x * 4..x * 4 + 4];
             if wsum > 0.0 {
                 for k in 0..3 {
                     px[k] = (acc[k] / wsum + 0.5).clamp(0.0, 255.0) as u8;

@@ -270,6 +270,17 @@ struct RenderArgs {
     /// vignetting the alignment estimated are compensated).
     #[arg(long)]
     no_exposure: bool,
+    /// Mosaic width at the photos' own scale (2π f: one mosaic pixel per photo pixel at the
+    /// centre), instead of --width; for 100 % crops with --region or --seam.
+    #[arg(long)]
+    native_scale: bool,
+    /// Render only this window X,Y,W,H of the mosaic (feather blend), e.g. a 100 % crop.
+    #[arg(long)]
+    region: Option<String>,
+    /// Render only a SIZE×SIZE window centred between photos I and J (0-based), where their seam
+    /// runs: I,J[,SIZE] (SIZE default 600; feather blend).
+    #[arg(long)]
+    seam: Option<String>,
 }
 
 fn main() -> ExitCode {
@@ -680,6 +691,75 @@ fn align_global(
     Ok(al.cameras())
 }
 
+/// The window `--region X,Y,W,H` or `--seam I,J[,SIZE]` asks for, if any.
+fn crop_region(
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    r: &RenderArgs,
+) -> Result<Option<[usize; 4]>> {
+    let nums = |s: &str, what: &str| -> Result<Vec<usize>> {
+        s.split(',')
+            .map(|v| v.trim().parse::<usize>())
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map_err(|_| {
+                Error::BadOption(format!(
+                    "{what} '{s}': expected whole numbers separated by commas"
+                ))
+            })
+    };
+    let (fw, fh) = spheremosaic::render::output_size(cams, opts);
+    if let Some(s) = &r.region {
+        let v = nums(s, "--region")?;
+        let [x, y, w, h] = v[..] else {
+            return Err(Error::BadOption(format!(
+                "--region '{s}': expected X,Y,W,H"
+            )));
+        };
+        return Ok(Some([x, y, w, h]));
+    }
+    let Some(s) = &r.seam else { return Ok(None) };
+    let v = nums(s, "--seam")?;
+    let (i, j, size) = match v[..] {
+        [i, j] => (i, j, 600),
+        [i, j, n] => (i, j, n),
+        _ => {
+            return Err(Error::BadOption(format!(
+                "--seam '{s}': expected I,J or I,J,SIZE"
+            )))
+        }
+    };
+    let n = cams.images.len();
+    if i >= n || j >= n || i == j {
+        return Err(Error::BadOption(format!(
+            "--seam {i},{j}: photos are numbered 0 to {}",
+            n - 1
+        )));
+    }
+    if opts.projection != Projection::Equirectangular {
+        return Err(Error::BadOption(
+            "--seam needs the equirectangular projection".into(),
+        ));
+    }
+    // The optical axes in the world frame (q is world → camera), halfway between the two photos.
+    let axis = |k: usize| {
+        spheremosaic::rotation::quat_to_mat(cams.images[k].q).transpose() * glam::DVec3::Z
+    };
+    let d = (axis(i) + axis(j)).normalize_or_zero();
+    if d == glam::DVec3::ZERO {
+        return Err(Error::BadOption(format!(
+            "photos {i} and {j} look in opposite directions"
+        )));
+    }
+    let lon = d.x.atan2(d.z);
+    let lat = (-d.y).clamp(-1.0, 1.0).asin();
+    let cx = (lon / std::f64::consts::TAU + 0.5) * fw as f64;
+    let cy = (0.5 - lat / std::f64::consts::PI) * fh as f64;
+    let (w, h) = (size.min(fw), size.min(fh));
+    let x = (cx - w as f64 / 2.0).round().clamp(0.0, (fw - w) as f64) as usize;
+    let y = (cy - h as f64 / 2.0).round().clamp(0.0, (fh - h) as f64) as usize;
+    Ok(Some([x, y, w, h]))
+}
+
 fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Path) -> Result<()> {
     let mut cams = cams.clone();
     if r.no_exposure {
@@ -709,10 +789,32 @@ fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Pa
     } else {
         r.projection.parse::<Projection>()?
     };
-    let opts = RenderOptions {
-        width: r.width,
-        projection,
+    let width = if r.native_scale {
+        let f = cams.intrinsics.f;
+        ((std::f64::consts::TAU * f / 2.0).round() as usize * 2).max(16)
+    } else {
+        r.width
     };
+    let opts = RenderOptions { width, projection };
+    if let Some(region) = crop_region(&cams, &opts, r)? {
+        if cube {
+            return Err(Error::BadOption(
+                "--region / --seam crop the equirectangular or cylindrical mosaic, not a cube map"
+                    .into(),
+            ));
+        }
+        let t = Instant::now();
+        let img = spheremosaic::render::render_region(images, &cams, &opts, region)?;
+        save_image(&img, output)?;
+        let [x, y, w, h] = region;
+        eprintln!(
+            "wrote {} ({w}×{h} at ({x}, {y}) of a {}-pixel-wide mosaic, feather) in {:.2} s",
+            output.display(),
+            opts.width,
+            t.elapsed().as_secs_f64()
+        );
+        return Ok(());
+    }
     let blend = match &r.blend {
         Some(b) => b.parse::<Blend>()?,
         None => {

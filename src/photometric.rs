@@ -236,6 +236,16 @@ fn collect_samples(
         })
         .sum();
     let step = ((candidates as f64 / MAX_SAMPLES as f64).sqrt().ceil() as usize).max(1);
+    // ln of every source pixel, once (not once per direction it takes part in).
+    let logs: Vec<Vec<Vec<f32>>> = imgs
+        .iter()
+        .map(|w| {
+            w.channels[..nc]
+                .iter()
+                .map(|p| p.data.iter().map(|v| v.ln()).collect())
+                .collect()
+        })
+        .collect();
     let mut out = Vec::new();
     for &[i, j] in pairs {
         for (a, b) in [(i, j), (j, i)] {
@@ -279,7 +289,7 @@ fn collect_samples(
                             ok = false;
                             break;
                         }
-                        d[c] = va.ln() - vb.ln();
+                        d[c] = logs[a][c][v * wa + u] - vb.ln();
                     }
                     if !ok {
                         continue;

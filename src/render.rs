@@ -150,6 +150,51 @@ pub fn render_into(
     Ok(())
 }
 
+/// The window `[x0, x0 + w) × [y0, y0 + h)` of the mosaic [`render`] would draw at `opts.width`,
+/// feather-blended: 100 % crops of seams from photos whose full mosaic would not fit in memory
+/// (a 10-Mpixel photo at its own scale needs a mosaic ~27 000 pixels wide).
+pub fn render_region(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    [x0, y0, w, h]: [usize; 4],
+) -> Result<RgbaImage> {
+    if images.len() != cams.images.len() {
+        return Err(Error::InvalidCameras(format!(
+            "{} images but {} cameras; give one camera per image",
+            images.len(),
+            cams.images.len()
+        )));
+    }
+    let (fw, fh) = output_size(cams, opts);
+    if w == 0 || h == 0 || x0 + w > fw || y0 + h > fh || w * h > 1 << 28 {
+        return Err(Error::BadOption(format!(
+            "region {w}×{h} at ({x0}, {y0}) does not fit in the {fw}×{fh} mosaic (or is too large)"
+        )));
+    }
+    let warper = crate::blend::Warper::new(images, cams, opts)?;
+    let mut out = RgbaImage {
+        width: w,
+        height: h,
+        data: vec![0; w * h * 4],
+    };
+    let row = |j: usize, line: &mut [u8]| warper.feather_span(y0 + j, x0, line);
+    #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+    {
+        use rayon::prelude::*;
+        out.data
+            .par_chunks_mut(w * 4)
+            .enumerate()
+            .for_each(|(j, l)| row(j, l));
+    }
+    #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+    out.data
+        .chunks_mut(w * 4)
+        .enumerate()
+        .for_each(|(j, l)| row(j, l));
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -221,6 +266,15 @@ mod tests {
             data: vec![0; 400],
         };
         assert!(render_into(&set.images, &set.truth, &opts, &mut small).is_err());
+        // A region equals the same window of the full feather render.
+        let full = render(&set.images, &set.truth, &opts).unwrap();
+        let crop = render_region(&set.images, &set.truth, &opts, [37, 5, 50, 9]).unwrap();
+        for j in 0..9 {
+            let a = &full.data[((5 + j) * w + 37) * 4..][..50 * 4];
+            assert_eq!(&crop.data[j * 50 * 4..][..50 * 4], a, "row {j}");
+        }
+        assert!(render_region(&set.images, &set.truth, &opts, [190, 0, 20, 5]).is_err());
+        assert!(render_region(&set.images, &set.truth, &opts, [0, 0, 0, 5]).is_err());
         assert!(render(&set.images[..2], &set.truth, &opts).is_err());
     }
 }
