@@ -742,7 +742,9 @@ impl Aligner {
             // When the step moves no pixel by `step_tolerance_px`, or the Gauss–Newton model
             // promises (almost) nothing, the level has converged: don't spend an evaluation pass
             // (or four, with rising damping) to find that out.
-            let step_px = self.step_pixels(max_step, &k);
+            // (× (1 + μ): Marquardt's damping shortens the step by about that; a short step
+            // from heavy damping is not convergence.)
+            let step_px = self.step_pixels(max_step, &k) * (1.0 + mu);
             if step_px < self.opts.step_tolerance_px
                 || ne.predicted_decrease(&x) < 1e-3 * self.opts.tolerance * next.sse
             {
