@@ -19,7 +19,8 @@
 //! 2. **Local refinement** of the best candidate: a few pairwise LM steps with
 //!    [`correlation::accumulate_pair`](crate::correlation::accumulate_pair) on the two coarsest
 //!    levels (a held, b moving).
-//! 3. **Focal length** from loop consistency: each refined pair becomes point correspondences; at a
+//! 3. **Focal length** from loop consistency (the search of step 1 is repeated at focal lengths
+//!    10 % apart over the range, the one whose pairs agree best kept, then again at its estimate): each refined pair becomes point correspondences; at a
 //!    trial focal length they give a relative rotation (a small Wahba fit), and the robust rotation
 //!    averaging leaves a loop residual. A wrong focal length makes the measured angles between
 //!    photos too small or too large, so loops (a 360° row above all) do not close; the focal length
@@ -28,7 +29,11 @@
 //!    Gauss–Newton in the tangent space (weights from the scores, Cauchy-robust), then pairs whose
 //!    measurement disagrees with the averaged rotations are rejected and the inliers re-solved.
 //!    The base image keeps its rotation (the gauge).
-//! 5. **Placement**: a textured photo none of whose pairs gives a significant peak that agrees with
+//! 5. **Resection**: each photo again, alone against its neighbours held at the averaged
+//!    rotations (first the base, re-setting the gauge when it moved), by an exhaustive search of
+//!    its rotation scored by the pooled ZNCC of all its overlaps, then LM. Pooled, the overlaps pin
+//!    a photo whose pairwise peaks are each weak or chance (the plain-sky views).
+//! 6. **Placement**: a textured photo none of whose pairs gives a significant peak that agrees with
 //!    the averaged rotations cannot be placed (it does not belong to the set, or its overlaps
 //!    have nothing in common with its neighbours'); it keeps its initial rotation and the caller
 //!    drops its pairs. Photos with little texture are not judged (they stay weakly constrained).
@@ -703,6 +708,18 @@ fn select_candidates(matches: &mut [PairMatch], rot: &[DMat3], kf: &Intrinsics) 
     }
 }
 
+/// How much of `meas` the averaged rotations explain: `Σ w c²/(r² + c²)` at c = 1°, the weight of
+/// the agreeing measurements (a search at a better focal length finds more, and stronger, peaks
+/// that agree, so this compares searches where the bounded cost, lower with fewer peaks, cannot).
+fn agreeing_weight(meas: &[Measurement], avg: &Averaged) -> f64 {
+    let c2 = 1f64.to_radians().powi(2);
+    meas.iter()
+        .zip(&avg.residual)
+        .filter(|(m, e)| m.weight > 0.0 && e.is_finite())
+        .map(|(m, e)| m.weight * c2 / (e * e + c2))
+        .sum()
+}
+
 /// Per image: the number of significant pairs, and of those that are inliers of `avg`.
 fn agreement(matches: &[PairMatch], avg: &Averaged, n: usize) -> (Vec<usize>, Vec<usize>) {
     let mut sig = vec![0usize; n];
@@ -779,6 +796,192 @@ fn best_focal(
         };
     Some(f_mid * step.powf(best))
 }
+
+/// Pooled ZNCC of image `i` at world→camera rotation `ri` against its neighbours `nb` at `rot`, on
+/// `level` (every `stride`-th pixel of i): `Σ cov / √(Σ var_i · Σ var_j)` over the overlaps, with
+/// each overlap's own means removed, so an overlap of plain sky (little variance) weighs little
+/// next to one with texture. Returns (score, terms).
+fn joint_zncc(
+    pyramids: &[Pyramid],
+    i: usize,
+    ri: DMat3,
+    nb: &[usize],
+    rot: &[DMat3],
+    kl: &Intrinsics,
+    level: usize,
+    stride: usize,
+) -> (f64, usize) {
+    let pi = &pyramids[i].levels[level];
+    let (mut cov, mut vi, mut vj, mut total) = (0.0, 0.0, 0.0, 0usize);
+    for &j in nb {
+        let pj = &pyramids[j].levels[level];
+        let m = rot[j] * ri.transpose();
+        let (mut n, mut sa, mut sb, mut saa, mut sbb, mut sab) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for v in (0..pi.height).step_by(stride) {
+            for u in (0..pi.width).step_by(stride) {
+                let Some((x, y)) = kl.project(m * kl.unproject(u as f64, v as f64)) else {
+                    continue;
+                };
+                if x < 0.0 || y < 0.0 || x > (pj.width - 1) as f64 || y > (pj.height - 1) as f64 {
+                    continue;
+                }
+                let Some(b) = pj.sample(x as f32, y as f32) else {
+                    continue;
+                };
+                let a = pi.data[v * pi.width + u][0] as f64;
+                let b = b[0] as f64;
+                n += 1;
+                sa += a;
+                sb += b;
+                saa += a * a;
+                sbb += b * b;
+                sab += a * b;
+            }
+        }
+        if n >= 8 {
+            let nf = n as f64;
+            cov += sab - sa * sb / nf;
+            vi += saa - sa * sa / nf;
+            vj += sbb - sb * sb / nf;
+            total += n;
+        }
+    }
+    let s = if vi > 0.0 && vj > 0.0 {
+        cov / (vi * vj).sqrt()
+    } else {
+        f64::NAN
+    };
+    (s, total)
+}
+
+/// Resection of image `i` against its neighbours `nb` held at `rot` (the base's misplaced
+/// neighbours, the plain-sky views whose pairwise peaks are chance): an exhaustive search of
+/// `Exp(δ) R_i` over `|δ| ≤ range` per axis on the coarsest level by [`joint_zncc`] (each overlap
+/// alone is too weak there, together they pin it), then LM on the three coarsest levels with the
+/// neighbours held. Returns the rotation and its joint ZNCC on the next finer level.
+fn resect(
+    pyramids: &[Pyramid],
+    i: usize,
+    nb: &[usize],
+    rot: &[DMat3],
+    starts: &[DMat3],
+    k: &Intrinsics,
+    range: f64,
+) -> Option<(DMat3, f64)> {
+    let level = pyramids[i].levels.len() - 1;
+    let kl = k.at_level(level);
+    // Yaw/pitch one level pixel apart, roll 2 px at the image's half-width.
+    let step = (1.0 / kl.f).max(0.5f64.to_radians());
+    let roll_step = 2.0 * step * kl.f / (0.5 * pyramids[i].levels[level].width as f64).max(1.0);
+    let n1 = (range / step).ceil() as i64;
+    let nr = (range / roll_step).ceil() as i64;
+    let mut cands = Vec::new();
+    for s in starts {
+        for a in -n1..=n1 {
+            for b in -n1..=n1 {
+                for c in -nr..=nr {
+                    let d = DVec3::new(a as f64 * step, b as f64 * step, c as f64 * roll_step);
+                    cands.push(exp_so3(d) * *s);
+                }
+            }
+        }
+    }
+    let scored: Vec<(f64, usize, DMat3)> = cands
+        .into_iter()
+        .map(|r| {
+            let (s, n) = joint_zncc(pyramids, i, r, nb, rot, &kl, level, 2);
+            (s, n, r)
+        })
+        .collect();
+    let n_max = scored.iter().map(|s| s.1).max()?;
+    let (_, _, r0) = scored
+        .iter()
+        .filter(|s| s.0.is_finite() && 2 * s.1 >= n_max)
+        .max_by(|a, b| a.0.total_cmp(&b.0))?;
+    Some(refine_image(pyramids, i, nb, rot, *r0, k, level))
+}
+
+/// LM of image `i`'s rotation from `r0` on `level` and the two finer ones, its neighbours `nb`
+/// held at `rot`; returns the rotation and its [`joint_zncc`] on the level below `level`.
+fn refine_image(
+    pyramids: &[Pyramid],
+    i: usize,
+    nb: &[usize],
+    rot: &[DMat3],
+    r0: DMat3,
+    k: &Intrinsics,
+    level: usize,
+) -> (DMat3, f64) {
+    let mut q = mat_to_quat(r0);
+    let opts = TermOptions {
+        intrinsics: false,
+        ..Default::default()
+    };
+    for l in (level.saturating_sub(2)..=level).rev() {
+        let mut mu = 1e-3;
+        let sys = |q: Quat| {
+            let (mut g, mut h, mut sse, mut cnt) = (DVec3::ZERO, DMat3::ZERO, 0.0, 0u64);
+            for &j in nb {
+                let ps = accumulate_pair(
+                    &pyramids[i].levels[l],
+                    &pyramids[j].levels[l],
+                    q,
+                    mat_to_quat(rot[j]),
+                    k,
+                    l,
+                    &opts,
+                );
+                let (g_a, _, h_aa, _, _) = ps.rotation_blocks();
+                g += g_a;
+                h += h_aa;
+                sse += ps.sse();
+                cnt += ps.count();
+            }
+            (
+                g,
+                h,
+                if cnt > 0 {
+                    sse / cnt as f64
+                } else {
+                    f64::INFINITY
+                },
+            )
+        };
+        let mut cur = sys(q);
+        for _ in 0..8 {
+            let (g, h, mse) = cur;
+            let d = DVec3::new(h.x_axis.x, h.y_axis.y, h.z_axis.z);
+            let hm = h + DMat3::from_diagonal(d * mu + DVec3::splat(1e-12));
+            if hm.determinant().abs() < 1e-300 {
+                break;
+            }
+            let theta = -(hm.inverse() * g);
+            if !theta.is_finite() {
+                break;
+            }
+            let tq = retract(q, theta);
+            let trial = sys(tq);
+            if trial.2 < mse {
+                q = tq;
+                cur = trial;
+                mu = (mu * 0.3).max(1e-8);
+                if theta.length() * k.at_level(l).f < 0.01 {
+                    break;
+                }
+            } else {
+                mu *= 10.0;
+            }
+        }
+    }
+    let r = quat_to_mat(q);
+    let check = level.saturating_sub(1);
+    let (s, _) = joint_zncc(pyramids, i, r, nb, rot, &k.at_level(check), check, 1);
+    (r, s)
+}
+
+/// Why a photo the residual check rejects is held out.
+const UNEXPLAINED: &str =
+    "nothing in it matches its neighbours at any rotation tried (not part of the scene?)";
 
 /// Runs the coarse stage (module doc) on `pairs` from rotations `q0` and intrinsics `k`. Images
 /// with `free[i] == false` (textureless, held by the caller) and their pairs are left out.
@@ -861,47 +1064,82 @@ pub fn coarse_align(
             #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
             todo.iter().filter_map(one).collect()
         };
-    // Pass 1.
+    // Pass 1, with the focal length from loop consistency (module doc, step 3).
     let todo: Vec<(usize, f64, f64)> = (0..pairs.len()).map(|e| (e, 2.0 * range, 0.0)).collect();
-    let found = search(q0, k, &todo);
-    let mut index: Vec<usize> = found.iter().map(|(e, _)| *e).collect();
-    let mut matches: Vec<PairMatch> = found.into_iter().map(|(_, m)| m).collect();
     let init: Vec<DMat3> = q0.iter().map(|&q| quat_to_mat(q)).collect();
-    // Focal length from loop consistency (module doc, step 3): 2 % steps over the range.
-    let mut f = k.f;
     let r = opts.focal_range.clamp(0.0, 1.0);
-    if r > 0.0 {
-        // Symmetric in log f: a focal length 25 % short needs +33 %.
-        let hi = ((1.0 + r).ln() / 1.02f64.ln()).floor() as i32;
-        let lo = -hi;
-        f = best_focal(
-            &matches,
-            &init,
-            k,
-            base,
-            k.f,
-            1.02,
-            (lo, hi),
-            4f64.to_radians(),
-        )
-        .unwrap_or(k.f);
-    }
-    let kf = Intrinsics { f, ..*k };
-    let avg = average_rotations(&init, &measure(&matches, &kf), base, 1f64.to_radians());
-    select_candidates(&mut matches, &avg.rotations, &kf);
-    if r > 0.0 {
-        f = best_focal(
-            &matches,
-            &init,
-            k,
-            base,
+    // One search at `fs`: its matches, the focal length their loops close best at (2 % steps over
+    // ±`span` steps, then 1 % steps with the best candidates chosen), and how well they agree.
+    let pass = |fs: f64, span: i32| {
+        let ks = Intrinsics { f: fs, ..*k };
+        let found = search(q0, &ks, &todo);
+        let index: Vec<usize> = found.iter().map(|(e, _)| *e).collect();
+        let mut matches: Vec<PairMatch> = found.into_iter().map(|(_, m)| m).collect();
+        let mut f = fs;
+        if r > 0.0 {
+            f = best_focal(
+                &matches,
+                &init,
+                &ks,
+                base,
+                fs,
+                1.02,
+                (-span, span),
+                4f64.to_radians(),
+            )
+            .unwrap_or(fs);
+            let kf = Intrinsics { f, ..*k };
+            let avg = average_rotations(&init, &measure(&matches, &kf), base, 1f64.to_radians());
+            select_candidates(&mut matches, &avg.rotations, &kf);
+            let kf = Intrinsics { f, ..kf };
+            f = best_focal(
+                &matches,
+                &init,
+                &kf,
+                base,
+                f,
+                1.01,
+                (-6, 6),
+                1f64.to_radians(),
+            )
+            .unwrap_or(f);
+        }
+        let kf = Intrinsics { f, ..*k };
+        let avg = average_rotations(&init, &measure(&matches, &kf), base, 1f64.to_radians());
+        (
+            agreeing_weight(&measure(&matches, &kf), &avg),
             f,
-            1.01,
-            (-6, 6),
-            1f64.to_radians(),
+            index,
+            matches,
         )
-        .unwrap_or(f);
-    }
+    };
+    // The search and refinement are done at a focal length, and a wrong one (beyond ~5 %) both
+    // weakens the peaks and biases the measured angles (the warp is right only near the overlap's
+    // centre), so the loops close at a focal length between the searched one and the truth. Hence
+    // searches at focal lengths 10 % apart over the range, the one whose pairs agree best kept,
+    // then a search again at its estimate.
+    let (index, mut matches, f) = if r > 0.0 {
+        let j = ((1.0 + r).ln() / 1.1f64.ln()).round() as i32;
+        let best = (-j..=j)
+            .map(|s| pass(k.f * 1.1f64.powi(s), 5))
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|p| p.1)
+            .unwrap_or(k.f);
+        // Each search nearer the truth moves the estimate nearer it: again while it moves > 1.5 %.
+        let (mut fs, mut p) = (best, pass(best, 3));
+        for _ in 0..2 {
+            if (p.1 / fs).ln().abs() < 0.015 {
+                break;
+            }
+            fs = p.1;
+            p = pass(fs, 3);
+        }
+        (p.2, p.3, p.1)
+    } else {
+        let (_, f, index, matches) = pass(k.f, 0);
+        (index, matches, f)
+    };
+    let mut index = index;
     let kf = Intrinsics { f, ..*k };
     let avg = average_rotations(&init, &measure(&matches, &kf), base, 1f64.to_radians());
     let (sig, agree) = agreement(&matches, &avg, n);
@@ -939,7 +1177,7 @@ pub fn coarse_align(
     }
     let meas = measure(&matches, &kf);
     let avg = average_rotations(&init1, &meas, base, 1f64.to_radians());
-    // Placement (module doc, step 5).
+    // Placement (module doc, step 6).
     let tex_i: Vec<f64> = (0..n).map(|i| pyramids[i].texture[level]).collect();
     let mut tex = tex_i.clone();
     tex.sort_by(f64::total_cmp);
@@ -1012,6 +1250,7 @@ pub fn coarse_align(
         })
         .collect();
     let avg2 = average_rotations(&init1, &meas, base, 1f64.to_radians());
+    let mut unplaced = unplaced;
     let mut rotations: Vec<Quat> = (0..n)
         .map(|i| {
             if unplaced[i].is_some() || !usable(i) {
@@ -1025,56 +1264,159 @@ pub fn coarse_align(
             }
         })
         .collect();
-    // The residual check: at the placed rotations, band-passed luminance of a photo that belongs
-    // explains its neighbours' (normalised SSD `Σe² / (n (σ_a² + σ_b²))` well below 1); one
-    // of another scene leaves them unexplained in every pair (≈ 1, or at least several times the
-    // others' best), whatever its peaks said.
-    let mut unplaced = unplaced;
-    let check = level.saturating_sub(1);
-    let opts_t = TermOptions {
-        intrinsics: false,
-        ..Default::default()
+    // Resection (module doc, step 5): the base first (a wrong pair of the base can put every other
+    // photo off by a common rotation; then the gauge is re-set), then every other photo, twice.
+    let weak_only = |u: &Option<String>| u.as_deref().is_some_and(|s| s.starts_with("too little"));
+    let neighbours = |i: usize, unplaced: &[Option<String>]| -> Vec<usize> {
+        pairs
+            .iter()
+            .filter_map(|&[a, b]| (a == i).then_some(b).or((b == i).then_some(a)))
+            .filter(|&j| usable(j) && unplaced[j].is_none())
+            .collect()
     };
-    let mut best_nssd = vec![f64::INFINITY; n];
-    for &[a, b] in pairs {
-        if !(usable(a) && usable(b)) || unplaced[a].is_some() || unplaced[b].is_some() {
-            continue;
-        }
-        let (pa, pb) = (&pyramids[a], &pyramids[b]);
-        let ps = accumulate_pair(
-            &pa.levels[check],
-            &pb.levels[check],
-            rotations[a],
-            rotations[b],
-            &kf,
-            check,
-            &opts_t,
-        );
-        let var = pa.texture[check].powi(2) + pb.texture[check].powi(2);
-        if ps.count() > 0 && var > 0.0 {
-            let nssd = ps.sse() / (ps.count() as f64 * var);
-            best_nssd[a] = best_nssd[a].min(nssd);
-            best_nssd[b] = best_nssd[b].min(nssd);
-        }
-    }
-    let mut finite: Vec<f64> = best_nssd
-        .iter()
-        .copied()
-        .filter(|v| v.is_finite())
-        .collect();
-    finite.sort_by(f64::total_cmp);
-    let median_nssd = finite.get(finite.len() / 2).copied().unwrap_or(0.0);
-    for i in 0..n {
-        let weak = tex_i[i] < 0.5 * median_tex;
-        let unexplained =
-            best_nssd[i] > 0.8 || (best_nssd[i] > 0.1 && best_nssd[i] > 4.0 * median_nssd);
-        if i != base && usable(i) && unplaced[i].is_none() && !weak && unexplained {
-            unplaced[i] = Some(
-                "nothing in it matches its neighbours at any rotation tried (not part of the scene?)"
-                    .to_string(),
-            );
+    let check = level.saturating_sub(1);
+    let kc = kf.at_level(check);
+    let rot_start: Vec<DMat3> = rotations.iter().map(|&q| quat_to_mat(q)).collect();
+    let unplaced_start = unplaced.clone();
+    let mut held: Vec<usize> = Vec::new();
+    for round in 0..2 {
+        let mut rot: Vec<DMat3> = rot_start.clone();
+        unplaced.clone_from(&unplaced_start);
+        for &i in &held {
+            unplaced[i] = Some(UNEXPLAINED.to_string());
             rotations[i] = q0[i];
         }
+        let slack = range + 2f64.to_radians();
+        {
+            let nb = neighbours(base, &unplaced);
+            let (old, _) = joint_zncc(pyramids, base, rot[base], &nb, &rot, &kc, check, 1);
+            // Every other photo may be off by up to twice the range relative to the base.
+            let wide = 2.0 * range + 2f64.to_radians();
+            if let Some((r0, s)) = resect(pyramids, base, &nb, &rot, &[rot[base]], &kf, wide) {
+                if s > old + 0.02 {
+                    let gauge = r0.transpose() * rot[base];
+                    for (i, r) in rot.iter_mut().enumerate() {
+                        if unplaced[i].is_none() || weak_only(&unplaced[i]) {
+                            *r *= gauge;
+                        }
+                    }
+                    rot[base] = init[base];
+                }
+            }
+        }
+        for _ in 0..2 {
+            let todo: Vec<usize> = (0..n)
+                .filter(|&i| {
+                    i != base && usable(i) && (unplaced[i].is_none() || weak_only(&unplaced[i]))
+                })
+                .collect();
+            let one = |&i: &usize| {
+                let nb = neighbours(i, &unplaced);
+                let (old, _) = joint_zncc(pyramids, i, rot[i], &nb, &rot, &kc, check, 1);
+                // From where the averaging put it and from where it started (the averaging can move a
+                // photo of chance peaks further off).
+                let start = init[i] * init[base].transpose() * rot[base];
+                let starts =
+                    if crate::rotation::angle_of(start * rot[i].transpose()) > 2f64.to_radians() {
+                        vec![rot[i], start]
+                    } else {
+                        vec![rot[i]]
+                    };
+                // A weakly textured photo's own rotation is no better than a guess: any finite score.
+                let floor = if weak_only(&unplaced[i]) { -1.0 } else { 0.3 };
+                resect(pyramids, i, &nb, &rot, &starts, &kf, slack)
+                    .filter(|(_, s)| *s > old.max(floor) || (old.is_nan() && *s > floor))
+                    .map(|(r, s)| (i, r, s))
+            };
+            #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+            let found: Vec<(usize, DMat3, f64)> = {
+                use rayon::prelude::*;
+                todo.par_iter().filter_map(one).collect()
+            };
+            #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+            let found: Vec<(usize, DMat3, f64)> = todo.iter().filter_map(one).collect();
+            for (i, r, s) in found {
+                rot[i] = r;
+                if weak_only(&unplaced[i]) && s > 0.5 {
+                    unplaced[i] = None;
+                }
+            }
+        }
+        for (q, r) in rotations.iter_mut().zip(&rot) {
+            *q = mat_to_quat(*r);
+        }
+        // The residual check: at the placed rotations, band-passed luminance of a photo that belongs
+        // explains its neighbours' (normalised SSD `Σe² / (n (σ_a² + σ_b²))` well below 1); one
+        // of another scene leaves them unexplained in every pair (≈ 1, or at least several times the
+        // others' best), whatever its peaks said.
+        let opts_t = TermOptions {
+            intrinsics: false,
+            ..Default::default()
+        };
+        let mut best_nssd = vec![f64::INFINITY; n];
+        for &[a, b] in pairs {
+            if !(usable(a) && usable(b)) || unplaced[a].is_some() || unplaced[b].is_some() {
+                continue;
+            }
+            let (pa, pb) = (&pyramids[a], &pyramids[b]);
+            let ps = accumulate_pair(
+                &pa.levels[check],
+                &pb.levels[check],
+                rotations[a],
+                rotations[b],
+                &kf,
+                check,
+                &opts_t,
+            );
+            let var = pa.texture[check].powi(2) + pb.texture[check].powi(2);
+            if ps.count() > 0 && var > 0.0 {
+                let nssd = ps.sse() / (ps.count() as f64 * var);
+                best_nssd[a] = best_nssd[a].min(nssd);
+                best_nssd[b] = best_nssd[b].min(nssd);
+            }
+        }
+        let mut finite: Vec<f64> = best_nssd
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .collect();
+        finite.sort_by(f64::total_cmp);
+        let median_nssd = finite.get(finite.len() / 2).copied().unwrap_or(0.0);
+        let flagged: Vec<usize> = (0..n)
+            .filter(|&i| {
+                let weak = tex_i[i] < 0.5 * median_tex;
+                let unexplained =
+                    best_nssd[i] > 0.8 || (best_nssd[i] > 0.1 && best_nssd[i] > 4.0 * median_nssd);
+                i != base && usable(i) && unplaced[i].is_none() && !weak && unexplained
+            })
+            .collect();
+        // A photo of another scene, still in while its neighbours are resected, pulls them off too:
+        // the first round holds out only the clearly unexplained (or the worst) and tries again.
+        let clear: Vec<usize> = flagged
+            .iter()
+            .copied()
+            .filter(|&i| best_nssd[i] > 0.8)
+            .collect();
+        let worst = flagged
+            .iter()
+            .copied()
+            .max_by(|&a, &b| best_nssd[a].total_cmp(&best_nssd[b]));
+        if round == 0 && !flagged.is_empty() {
+            held = if clear.is_empty() {
+                worst.into_iter().collect()
+            } else {
+                clear
+            };
+            continue;
+        }
+        for i in flagged {
+            unplaced[i] = Some(UNEXPLAINED.to_string());
+            rotations[i] = q0[i];
+        }
+        break;
+    }
+    for &i in &held {
+        rotations[i] = q0[i];
     }
     #[cfg(not(target_arch = "wasm32"))]
     let wall_s = t0.elapsed().as_secs_f64();
