@@ -1279,12 +1279,30 @@ pub fn coarse_align(
     let rot_start: Vec<DMat3> = rotations.iter().map(|&q| quat_to_mat(q)).collect();
     let unplaced_start = unplaced.clone();
     let mut held: Vec<usize> = Vec::new();
-    for round in 0..2 {
+    for round in 0..3 {
         let mut rot: Vec<DMat3> = rot_start.clone();
         unplaced.clone_from(&unplaced_start);
         for &i in &held {
             unplaced[i] = Some(UNEXPLAINED.to_string());
-            rotations[i] = q0[i];
+        }
+        if !held.is_empty() {
+            // Re-averaged without the held photos, so they cannot pull their neighbours.
+            let meas_h: Vec<Measurement> = meas
+                .iter()
+                .map(|m| {
+                    if held.contains(&m.a) || held.contains(&m.b) {
+                        Measurement { weight: 0.0, ..*m }
+                    } else {
+                        *m
+                    }
+                })
+                .collect();
+            let avg_h = average_rotations(&init1, &meas_h, base, 1f64.to_radians());
+            for i in 0..n {
+                if !held.contains(&i) && rot_start[i] != init[i] {
+                    rot[i] = avg_h.rotations[i];
+                }
+            }
         }
         let slack = range + 2f64.to_radians();
         {
@@ -1307,7 +1325,9 @@ pub fn coarse_align(
         for _ in 0..2 {
             let todo: Vec<usize> = (0..n)
                 .filter(|&i| {
-                    i != base && usable(i) && (unplaced[i].is_none() || weak_only(&unplaced[i]))
+                    i != base
+                        && usable(i)
+                        && (unplaced[i].is_none() || weak_only(&unplaced[i]) || held.contains(&i))
                 })
                 .collect();
             let one = |&i: &usize| {
@@ -1344,6 +1364,10 @@ pub fn coarse_align(
         }
         for (q, r) in rotations.iter_mut().zip(&rot) {
             *q = mat_to_quat(*r);
+        }
+        // The held photos, resected against the others alone, are judged again.
+        for &i in &held {
+            unplaced[i] = None;
         }
         // The residual check: at the placed rotations, band-passed luminance of a photo that belongs
         // explains its neighbours' (normalised SSD `Σe² / (n (σ_a² + σ_b²))` well below 1); one
@@ -1391,22 +1415,10 @@ pub fn coarse_align(
             })
             .collect();
         // A photo of another scene, still in while its neighbours are resected, pulls them off too:
-        // the first round holds out only the clearly unexplained (or the worst) and tries again.
-        let clear: Vec<usize> = flagged
-            .iter()
-            .copied()
-            .filter(|&i| best_nssd[i] > 0.8)
-            .collect();
-        let worst = flagged
-            .iter()
-            .copied()
-            .max_by(|&a, &b| best_nssd[a].total_cmp(&best_nssd[b]));
-        if round == 0 && !flagged.is_empty() {
-            held = if clear.is_empty() {
-                worst.into_iter().collect()
-            } else {
-                clear
-            };
+        // up to two rounds hold out every unexplained photo, re-average and resect the others
+        // without them, resect the held ones against those, and judge them again.
+        if round < 2 && !flagged.is_empty() {
+            held = flagged;
             continue;
         }
         for i in flagged {

@@ -85,7 +85,6 @@ fn with_stranger(set: &SynthSet, i: usize) -> Vec<Plane> {
 }
 
 #[test]
-#[ignore = "known failure: img_004, img_008, img_014 are also held out (false positives of the placement checks)"]
 fn a_photo_of_another_scene_is_reported_and_the_others_align() {
     // Two rows, so that every loop but the stranger's own stays closed without it.
     let grid = Grid::parse("-20:10,20:10:18").unwrap();
@@ -114,7 +113,6 @@ fn a_photo_of_another_scene_is_reported_and_the_others_align() {
 }
 
 #[test]
-#[ignore = "known failure: its neighbour img_004 is also held out"]
 fn a_photo_of_another_scene_is_reported_from_10_degrees() {
     // A ring: without the stranger it is an open chain, so only the report is checked.
     let grid = Grid::parse("0:12").unwrap();
