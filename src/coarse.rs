@@ -1585,4 +1585,35 @@ mod tests {
         let fit = fit_relative(&corr, &k, DMat3::IDENTITY);
         assert!(crate::rotation::angle_of(fit.transpose() * m) < 1e-9);
     }
+
+    #[test]
+    fn resection_recovers_a_photo_8_degrees_off_from_its_neighbours() {
+        use crate::adjacency::Grid;
+        use crate::pyramid::BandPass;
+        use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+        let opts = SynthOptions {
+            width: 320,
+            height: 240,
+            hfov_deg: 60.0,
+            ..Default::default()
+        };
+        let grid = Grid::parse("0:12").unwrap();
+        let set = synth_set(&ProceduralScene { seed: 4 }, &grid, &opts).unwrap();
+        let pyr: Vec<Pyramid> = set
+            .images
+            .iter()
+            .map(|im| Pyramid::build(&im.luminance(), 4, BandPass::default()))
+            .collect();
+        let truth: Vec<DMat3> = set.truth.images.iter().map(|e| quat_to_mat(e.q)).collect();
+        let k = set.truth.intrinsics;
+        let mut rot = truth.clone();
+        rot[5] = axis_angle(DVec3::new(0.3, -1.0, 0.4).normalize(), 8f64.to_radians()) * truth[5];
+        let (at_truth, _) = joint_zncc(&pyr, 5, truth[5], &[4, 6], &rot, &k.at_level(2), 2, 1);
+        let (at_start, _) = joint_zncc(&pyr, 5, rot[5], &[4, 6], &rot, &k.at_level(2), 2, 1);
+        assert!(at_truth > 0.9 && at_start < 0.5, "{at_truth} {at_start}");
+        let (r, s) = resect(&pyr, 5, &[4, 6], &rot, &[rot[5]], &k, 10f64.to_radians()).unwrap();
+        let err = crate::rotation::angle_of(r * truth[5].transpose()).to_degrees();
+        assert!(err < 0.1, "{err}°");
+        assert!(s > 0.9, "{s}");
+    }
 }

@@ -56,8 +56,7 @@ fn align(
 #[test]
 fn a_ring_converges_from_10_degrees_and_25_percent_focal_error() {
     let grid = Grid::parse("0:12").unwrap();
-    // Seed 1 fails (a single loop with a wrong pair measurement; see README, Basin).
-    for seed in [2, 3, 4] {
+    for seed in [1, 2, 3, 4] {
         let scene = ProceduralScene { seed };
         let set = synth_set(&scene, &grid, &options(10.0, 25.0, seed)).unwrap();
         let (rms, f_err, unplaced, _) = align(&set, lumas(&set), 10.0);
