@@ -1343,9 +1343,19 @@ pub fn coarse_align(
                         vec![rot[i]]
                     };
                 // A weakly textured photo's own rotation is no better than a guess: any finite score.
-                let floor = if weak_only(&unplaced[i]) { -1.0 } else { 0.3 };
+                // A textured one needs a clear gain: its pooled score can be dominated by the
+                // horizon, an edge that matches as well shifted along itself (a view of a ridge,
+                // measured, moved 8° off from 1° for a gain of 0.02–0.04; true corrections gain
+                // 0.15 and more).
+                let (floor, margin) = if weak_only(&unplaced[i]) {
+                    (-1.0, 0.0)
+                } else if tex_i[i] < 0.5 * median_tex {
+                    (0.3, 0.0)
+                } else {
+                    (0.3, 0.05)
+                };
                 resect(pyramids, i, &nb, &rot, &starts, &kf, slack)
-                    .filter(|(_, s)| *s > old.max(floor) || (old.is_nan() && *s > floor))
+                    .filter(|(_, s)| *s > (old + margin).max(floor) || (old.is_nan() && *s > floor))
                     .map(|(r, s)| (i, r, s))
             };
             #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
@@ -1357,7 +1367,8 @@ pub fn coarse_align(
             let found: Vec<(usize, DMat3, f64)> = todo.iter().filter_map(one).collect();
             for (i, r, s) in found {
                 rot[i] = r;
-                if weak_only(&unplaced[i]) && s > 0.5 {
+                // Chance peaks of plain sky reach a pooled ZNCC of ~0.25 (measured on Jordan Pond).
+                if weak_only(&unplaced[i]) && s > 0.35 {
                     unplaced[i] = None;
                 }
             }
