@@ -4,8 +4,12 @@ and focal error, align with spheremosaic, and score against the truth.
 
 usage: basin.py SET_DIR [--rot 2,5,8,10] [--fpct 5,10,15,20] [--seeds 3] [--extra "ALIGN FLAGS"]
                 [--bin target/release/spheremosaic]
-SET_DIR holds img_###.png and truth.json (as ../shared/bench/synth.py writes them). Needs numpy
-(run with the bench venv's python: P=$(../shared/bench/setup.sh | tail -1)).
+       basin.py --sets DIR [DIR ...] [--extra "ALIGN FLAGS"]
+SET_DIR holds img_###.png and truth.json (as ../shared/bench/synth.py writes them). With --sets,
+each DIR's own init.json is the start (synth.py --init-rot-deg R --init-f-pct F --seed S, one
+seed per DIR) and one line per DIR is printed: rotation RMS over all pairs, focal error, the photos
+reported as not placed, success (RMS below --ok-deg and none unplaced). Needs numpy (run with the
+bench venv's python: P=$(../shared/bench/setup.sh | tail -1)).
 """
 import argparse, json, math, os, subprocess, sys, tempfile, time
 
@@ -18,7 +22,8 @@ from score import score  # noqa: E402
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("set_dir")
+    ap.add_argument("set_dir", nargs="?")
+    ap.add_argument("--sets", nargs="+", help="score each set from its own init.json")
     ap.add_argument("--rot", default="2,5,8,10")
     ap.add_argument("--fpct", default="0,5,10,15,20")
     ap.add_argument("--seeds", type=int, default=3)
@@ -26,6 +31,10 @@ def main():
     ap.add_argument("--extra", default="", help="more align flags, e.g. '--focal-sweep 0.25'")
     ap.add_argument("--ok-deg", type=float, default=0.02, help="success: rotation RMS below this")
     a = ap.parse_args()
+    if a.sets:
+        return score_sets(a)
+    if not a.set_dir:
+        ap.error("give SET_DIR or --sets")
     truth = load_cameras(os.path.join(a.set_dir, "truth.json"))
     tmp = tempfile.mkdtemp()
     print("| init rotation (deg) | init focal (%) | converged | median rot RMS (deg) | median focal err (%) | median time (s) |")
@@ -55,6 +64,29 @@ def main():
             print("| %.0f | ±%.0f | %d/%d | %.4f | %+.4f | %.1f |" % (
                 rot, fp, ok, a.seeds, float(np.median(rms)), float(np.median(ferr)) if ferr else float("nan"),
                 float(np.median(secs))), flush=True)
+
+
+def score_sets(a):
+    tmp = tempfile.mkdtemp()
+    ok = 0
+    for d in a.sets:
+        out = os.path.join(tmp, "out.json")
+        t = time.time()
+        r = subprocess.run([a.bin, "align", d, "--init", os.path.join(d, "init.json"), "-o", out, "-q"]
+                           + a.extra.split(), capture_output=True, text=True)
+        secs = time.time() - t
+        if r.returncode != 0:
+            print("%s: failed: %s" % (d, r.stderr.strip()[-200:]), flush=True)
+            continue
+        with open(out) as fh:
+            unplaced = json.load(fh).get("unplaced", [])
+        s, _ = score(load_cameras(os.path.join(d, "truth.json")), load_cameras(out))
+        rms = s["rot_err_deg"]["all_pairs"]["rms"]
+        good = rms <= a.ok_deg and not unplaced
+        ok += good
+        print("%s: rot RMS %.4f deg, focal %+.4f %%, unplaced %s, %s, %.1f s" % (
+            d, rms, 100 * s["focal_rel_err"], unplaced or "none", "ok" if good else "FAIL", secs), flush=True)
+    print("converged: %d/%d" % (ok, len(a.sets)))
 
 
 if __name__ == "__main__":
