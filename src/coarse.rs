@@ -801,6 +801,7 @@ fn best_focal(
 /// `level` (every `stride`-th pixel of i): `Σ cov / √(Σ var_i · Σ var_j)` over the overlaps, with
 /// each overlap's own means removed, so an overlap of plain sky (little variance) weighs little
 /// next to one with texture. Returns (score, terms).
+#[allow(clippy::too_many_arguments)]
 fn joint_zncc(
     pyramids: &[Pyramid],
     i: usize,
