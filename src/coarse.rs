@@ -19,12 +19,13 @@
 //! 2. **Local refinement** of the best candidate: a few pairwise LM steps with
 //!    [`correlation::accumulate_pair`](crate::correlation::accumulate_pair) on the two coarsest
 //!    levels (a held, b moving).
-//! 3. **Focal length** from loop consistency (the search of step 1 is repeated at focal lengths
-//!    10 % apart over the range, the one whose pairs agree best kept, then again at its estimate): each refined pair becomes point correspondences; at a
+//! 3. **Focal length** from loop consistency: each refined pair becomes point correspondences; at a
 //!    trial focal length they give a relative rotation (a small Wahba fit), and the robust rotation
 //!    averaging leaves a loop residual. A wrong focal length makes the measured angles between
 //!    photos too small or too large, so loops (a 360° row above all) do not close; the focal length
-//!    with the least residual wins (2 % steps, then a parabola).
+//!    with the least residual wins (2 % steps, then a parabola). Steps 1–3 run at focal lengths
+//!    10 % apart over the range (a search 25 % off biases the loops too); the one whose pairs agree
+//!    best is kept and searched again at its estimate.
 //! 4. **Rotation averaging**: a maximum-weight spanning tree from the base image, then iterative
 //!    Gauss–Newton in the tangent space (weights from the scores, Cauchy-robust), then pairs whose
 //!    measurement disagrees with the averaged rotations are rejected and the inliers re-solved.
@@ -37,6 +38,9 @@
 //!    the averaged rotations cannot be placed (it does not belong to the set, or its overlaps
 //!    have nothing in common with its neighbours'); it keeps its initial rotation and the caller
 //!    drops its pairs. Photos with little texture are not judged (they stay weakly constrained).
+//!    Last, a residual check at the placed rotations rejects a photo whose band-passed luminance
+//!    explains none of its neighbours'; up to two more rounds of resection without the rejected
+//!    photos judge them again (a stranger still in pulls its neighbours off, which then fail too).
 
 use glam::{DMat3, DQuat, DVec3};
 
