@@ -18,7 +18,7 @@ use crate::filter::band_pass;
 use crate::formats::CameraSet;
 use crate::image::Plane;
 use crate::photometric::{
-    compensate_plane, estimate, inv_half_diag2, PhotometricModel, PhotometricOptions, WorkingImage,
+    estimate, inv_half_diag2, vignetting_factor, PhotometricModel, PhotometricOptions, WorkingImage,
 };
 use crate::pyramid::{resolve_levels, scale_field, BandPass, Pyramid, ScaleField};
 use crate::rotation::{retract, Quat};
@@ -107,8 +107,8 @@ pub struct AlignOptions {
     pub refine_distortion: RadialTerms,
     /// Largest initial rotation error per photo the coarse pairwise search covers, degrees
     /// (0 = no search; see [`crate::coarse`]). Off by default: it keeps the 2° / 5 % Jordan Pond
-    /// accuracy but on two-row procedural sets its placement checks still hold out photos that
-    /// belong (see README, Basin).
+    /// accuracy but costs seconds there, and from 10° / ±25 % it converges on 3 of 10 Jordan
+    /// Pond seeds (see README, Basin).
     pub search_range_deg: f64,
     /// Relative uncertainty of the focal length the coarse stage searches, `f/(1+r) … f(1+r)`
     /// (0 = trust f).
@@ -1176,27 +1176,40 @@ fn build_compensated(
     levels: usize,
     bp: BandPass,
 ) -> Vec<Pyramid> {
-    let mut maps: Vec<Plane> = Vec::new();
-    if !m.is_identity() {
+    // V(ρ) per pixel in f64, once per size; the division below is `compensate_plane`'s, so the
+    // planes are bit for bit what it gives (the coarse search's decisions are that sensitive).
+    let mut maps: Vec<((usize, usize), Vec<f64>)> = Vec::new();
+    let vig = m.vignetting.iter().any(|&b| b != 0.0);
+    if !m.is_identity() && vig {
         for p in &lumas {
-            if !maps
-                .iter()
-                .any(|q| (q.width, q.height) == (p.width, p.height))
-            {
-                let mut v = Plane::new(p.width, p.height, 1.0);
-                compensate_plane(&mut v, 1.0, &m.vignetting);
-                maps.push(v);
+            let (w, h) = (p.width, p.height);
+            if !maps.iter().any(|(s, _)| *s == (w, h)) {
+                let inv = inv_half_diag2(w, h);
+                let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+                let mut map = Vec::with_capacity(w * h);
+                for v in 0..h {
+                    let dy2 = (v as f64 - cy).powi(2);
+                    map.extend((0..w).map(|u| {
+                        vignetting_factor(&m.vignetting, ((u as f64 - cx).powi(2) + dy2) * inv)
+                    }));
+                }
+                maps.push(((w, h), map));
             }
         }
     }
     let build = |(i, mut p): (usize, Plane)| {
-        if let Some(map) = maps
-            .iter()
-            .find(|q| (q.width, q.height) == (p.width, p.height))
-        {
+        if !m.is_identity() {
             let g_inv = 1.0 / m.luma_gain(i).max(1e-6);
-            for (l, &v) in p.data.iter_mut().zip(&map.data) {
-                *l = (*l as f64 * g_inv * v as f64) as f32;
+            match maps.iter().find(|(s, _)| *s == (p.width, p.height)) {
+                Some((_, map)) => {
+                    for (l, &v) in p.data.iter_mut().zip(map) {
+                        *l = (*l as f64 * (g_inv / v)) as f32;
+                    }
+                }
+                None => p
+                    .data
+                    .iter_mut()
+                    .for_each(|l| *l = (*l as f64 * g_inv) as f32),
             }
         }
         Pyramid::build(&p, levels, bp)
