@@ -207,32 +207,33 @@ async function stitch(msg) {
   const count = workerCount(msg);
   const helpers = [];
   let sab = null;
-  if (count > 1) {
-    sab = splitBuffer(msg.images.length, count);
-    // Each helper gets its own copy of the photos (alignment size only) and builds its own pyramids.
-    const images = msg.images.map(({ name, width, height, rgba }) => ({ name, width, height, rgba }));
-    for (let index = 1; index < count; index++) {
-      const w = new Worker(new URL(import.meta.url), { type: 'module' });
-      w.postMessage({ type: 'replica', index, count, sab, images, grid: msg.grid, init: msg.init, options: msg.options });
-      helpers.push(w);
-    }
-    // A nested worker cannot finish loading while its parent blocks in Atomics.wait: wait until
-    // every helper runs before the first exchange.
-    await Promise.all(
-      helpers.map(
-        (w) =>
-          new Promise((ok, fail) => {
-            w.onmessage = (ev) => {
-              if (ev.data.type === 'replica-started') ok();
-              else if (ev.data.type === 'error') fail(new Error(ev.data.message));
-            };
-            w.onerror = (ev) => fail(new Error(`a helper worker could not start: ${ev.message || 'unknown error'}`));
-          }),
-      ),
-    );
-  }
-  const m = newMosaic(msg);
+  let m;
   try {
+    if (count > 1) {
+      sab = splitBuffer(msg.images.length, count);
+      // Each helper gets its own copy of the photos (alignment size only) and builds its own pyramids.
+      const images = msg.images.map(({ name, width, height, rgba }) => ({ name, width, height, rgba }));
+      for (let index = 1; index < count; index++) {
+        const w = new Worker(new URL(import.meta.url), { type: 'module' });
+        w.postMessage({ type: 'replica', index, count, sab, images, grid: msg.grid, init: msg.init, options: msg.options });
+        helpers.push(w);
+      }
+      // A nested worker cannot finish loading while its parent blocks in Atomics.wait: wait until
+      // every helper runs before the first exchange.
+      await Promise.all(
+        helpers.map(
+          (w) =>
+            new Promise((ok, fail) => {
+              w.onmessage = (ev) => {
+                if (ev.data.type === 'replica-started') ok();
+                else if (ev.data.type === 'error') fail(new Error(ev.data.message));
+              };
+              w.onerror = (ev) => fail(new Error(`a helper worker could not start: ${ev.message || 'unknown error'}`));
+            }),
+        ),
+      );
+    }
+    m = newMosaic(msg);
     if (sab) m.setSplit(0, count, splitExchange(sab, 0, count));
     m.start();
     const t1 = performance.now();
@@ -272,6 +273,6 @@ async function stitch(msg) {
     );
   } finally {
     for (const w of helpers) w.terminate();
-    m.free();
+    m?.free();
   }
 }
