@@ -11,8 +11,8 @@
 //         → {type: 'phase', phase: 'rendering', width, height}
 //         → {type: 'done', cameras: cameras.json string, pano: {width, height, rgba: ArrayBuffer},
 //            timings: {setup_ms, align_ms, render_ms, steps}}
-//      workers?: 'auto' | N   (split the alignment over N workers; 'auto': up to 2 when the page is
-//      cross-origin isolated, which SharedArrayBuffer needs; otherwise 1)
+//      workers?: 'auto' | N   (split the alignment over N workers when the page is cross-origin
+//      isolated, which SharedArrayBuffer needs, otherwise 1; 'auto': 2 with ≥ 4 cores, else 1)
 //     {type: 'cancel'}  → the running stitch stops before its next step → {type: 'cancelled'}
 //   worker → helper worker (spawned by a stitch with workers > 1; same file):
 //     {type: 'replica', index, count, sab, images, grid?, init?, options?}  → aligns in lock-step,
@@ -113,12 +113,15 @@ async function sample({ grid, hfov, width, height, seed }) {
   postMessage({ type: 'sample', images, truth: s.truth, init: s.init, grid, hfov }, images.map((i) => i.rgba));
 }
 
-/** How many workers share the alignment: `msg.workers`, or 'auto' (2 on a multi-core device). */
+/**
+ * How many workers share the alignment: `msg.workers`, or 'auto': 2 with 4 or more cores (on 2
+ * cores the second worker's setup costs what its share of the steps saves, docs/performance.md).
+ */
 function workerCount(msg) {
   const isolated = self.crossOriginIsolated && typeof SharedArrayBuffer === 'function';
   if (!isolated || msg.images.length < 4) return 1;
   const cores = navigator.hardwareConcurrency || 1;
-  const n = msg.workers === undefined || msg.workers === 'auto' ? Math.min(cores, 2) : Number(msg.workers);
+  const n = msg.workers === undefined || msg.workers === 'auto' ? (cores >= 4 ? 2 : 1) : Number(msg.workers);
   return Math.max(1, Math.min(8, Math.floor(n) || 1));
 }
 

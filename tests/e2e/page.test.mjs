@@ -116,6 +116,8 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
   assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), files.map((f) => f.split('/').pop()));
 
   await page.evaluate(([g, h]) => window.spheremosaic.setGrid(g, h), [GRID, HFOV_GUESS]);
+  // Options → Workers: 2, so the split over Web Workers is what this test stitches with.
+  await page.evaluate(() => { document.getElementById('workers').value = '2'; });
   const t0 = Date.now();
   const cams = await page.evaluate(() => window.spheremosaic.stitch());
   const stitchMs = Date.now() - t0;
@@ -135,10 +137,9 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
   console.log(`e2e figures: ${JSON.stringify(figures)}`);
   writeFileSync(join(work, 'figures.json'), JSON.stringify(figures, null, 2));
   assert.ok(err.rms < MAX_DEG, `rotation RMS ${err.rms}° ≥ ${MAX_DEG}°`);
-  // Options → Workers 'auto': the alignment is split over two workers when the page is
-  // cross-origin isolated (the server sends COOP/COEP) on a multi-core machine.
-  const split = await page.evaluate(() => self.crossOriginIsolated && navigator.hardwareConcurrency >= 2);
-  assert.equal(timings.workers, split ? 2 : 1, 'workers used');
+  // The split needs the page cross-origin isolated (the server sends COOP/COEP).
+  assert.equal(await page.evaluate(() => self.crossOriginIsolated), true, 'page not cross-origin isolated');
+  assert.equal(timings.workers, 2, 'workers used');
 
   // the viewer shows something: luminance varies across the canvas
   const spread = await page.evaluate(() => {
