@@ -18,7 +18,7 @@ use crate::filter::band_pass;
 use crate::formats::CameraSet;
 use crate::image::Plane;
 use crate::photometric::{
-    estimate, inv_half_diag2, vignetting_factor, PhotometricModel, PhotometricOptions, WorkingImage,
+    estimate, inv_half_diag2, vignetting_map, PhotometricModel, PhotometricOptions, WorkingImage,
 };
 use crate::pyramid::{resolve_levels, scale_field, BandPass, Pyramid, ScaleField};
 use crate::rotation::{retract, Quat};
@@ -1176,24 +1176,15 @@ fn build_compensated(
     levels: usize,
     bp: BandPass,
 ) -> Vec<Pyramid> {
-    // V(ρ) per pixel in f64, once per size; the division below is `compensate_plane`'s, so the
-    // planes are bit for bit what it gives (the coarse search's decisions are that sensitive).
+    // V(ρ) once per size; the division below is `compensate_plane`'s, so the planes are bit for
+    // bit what it gives (the coarse search's decisions are that sensitive).
     let mut maps: Vec<((usize, usize), Vec<f64>)> = Vec::new();
     let vig = m.vignetting.iter().any(|&b| b != 0.0);
     if !m.is_identity() && vig {
         for p in &lumas {
             let (w, h) = (p.width, p.height);
             if !maps.iter().any(|(s, _)| *s == (w, h)) {
-                let inv = inv_half_diag2(w, h);
-                let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
-                let mut map = Vec::with_capacity(w * h);
-                for v in 0..h {
-                    let dy2 = (v as f64 - cy).powi(2);
-                    map.extend((0..w).map(|u| {
-                        vignetting_factor(&m.vignetting, ((u as f64 - cx).powi(2) + dy2) * inv)
-                    }));
-                }
-                maps.push(((w, h), map));
+                maps.push(((w, h), vignetting_map(w, h, &m.vignetting)));
             }
         }
     }

@@ -97,23 +97,31 @@ pub fn inv_half_diag2(w: usize, h: usize) -> f64 {
 /// Divides `plane` (an image of `full_w × full_h` pixels, possibly shown at a reduced size) by
 /// `gain · V(ρ)` in place: the compensated luminance the objective compares.
 pub fn compensate_plane(plane: &mut Plane, gain: f64, beta: &[f64; VIGNETTING_TERMS]) {
-    let (w, h) = (plane.width, plane.height);
+    let g_inv = 1.0 / gain.max(1e-6);
+    if beta.iter().all(|&b| b == 0.0) {
+        plane
+            .data
+            .iter_mut()
+            .for_each(|p| *p = (*p as f64 * g_inv) as f32);
+        return;
+    }
+    let map = vignetting_map(plane.width, plane.height, beta);
+    for (p, v) in plane.data.iter_mut().zip(map) {
+        *p = (*p as f64 * (g_inv / v)) as f32;
+    }
+}
+
+/// `V(ρ)` at every pixel of a `w × h` image, row-major: what [`compensate_plane`] divides by, for
+/// callers that compensate many photos of one size.
+pub fn vignetting_map(w: usize, h: usize, beta: &[f64; VIGNETTING_TERMS]) -> Vec<f64> {
     let inv = inv_half_diag2(w, h);
     let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
-    let g_inv = 1.0 / gain.max(1e-6);
-    let vig = beta.iter().any(|&b| b != 0.0);
+    let mut map = Vec::with_capacity(w * h);
     for v in 0..h {
         let dy2 = (v as f64 - cy).powi(2);
-        let row = &mut plane.data[v * w..(v + 1) * w];
-        for (u, p) in row.iter_mut().enumerate() {
-            let s = if vig {
-                g_inv / vignetting_factor(beta, ((u as f64 - cx).powi(2) + dy2) * inv)
-            } else {
-                g_inv
-            };
-            *p = (*p as f64 * s) as f32;
-        }
+        map.extend((0..w).map(|u| vignetting_factor(beta, ((u as f64 - cx).powi(2) + dy2) * inv)));
     }
+    map
 }
 
 /// Estimation settings.
