@@ -248,7 +248,11 @@ impl<'a> Warper<'a> {
 }
 
 /// Runs `f(y, row)` over the rows of `data` (row length `row_len`), in parallel when enabled.
-fn for_rows<T: Send>(data: &mut [T], row_len: usize, f: impl Fn(usize, &mut [T]) + Sync + Send) {
+pub(crate) fn for_rows<T: Send>(
+    data: &mut [T],
+    row_len: usize,
+    f: impl Fn(usize, &mut [T]) + Sync + Send,
+) {
     #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
     {
         use rayon::prelude::*;

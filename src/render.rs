@@ -133,20 +133,7 @@ pub fn render_into(
     }
     // The per-pixel projection and feather weights live in one place, shared with the blends.
     let warper = crate::blend::Warper::new(images, cams, opts)?;
-    let row = |y: usize, line: &mut [u8]| warper.feather_row(y, line);
-    #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
-    {
-        use rayon::prelude::*;
-        out.data
-            .par_chunks_mut(w * 4)
-            .enumerate()
-            .for_each(|(y, l)| row(y, l));
-    }
-    #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
-    out.data
-        .chunks_mut(w * 4)
-        .enumerate()
-        .for_each(|(y, l)| row(y, l));
+    crate::blend::for_rows(&mut out.data, w * 4, |y, line| warper.feather_row(y, line));
     Ok(())
 }
 
@@ -178,20 +165,9 @@ pub fn render_region(
         height: h,
         data: vec![0; w * h * 4],
     };
-    let row = |j: usize, line: &mut [u8]| warper.feather_span(y0 + j, x0, line);
-    #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
-    {
-        use rayon::prelude::*;
-        out.data
-            .par_chunks_mut(w * 4)
-            .enumerate()
-            .for_each(|(j, l)| row(j, l));
-    }
-    #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
-    out.data
-        .chunks_mut(w * 4)
-        .enumerate()
-        .for_each(|(j, l)| row(j, l));
+    crate::blend::for_rows(&mut out.data, w * 4, |j, line| {
+        warper.feather_span(y0 + j, x0, line)
+    });
     Ok(out)
 }
 
