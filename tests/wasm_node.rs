@@ -57,19 +57,25 @@ fn core_aligns_in_wasm_and_agrees_with_native() {
     assert!(dfn < 1e-5, "wasm and native focal disagree by {dfn}");
 }
 
-#[wasm_bindgen_test]
-fn mosaic_binding_stitches_the_sample() {
-    let s = ok(synth_sample("0:8", 70.0, 192, 144, 3));
-    let images = js_sys::Array::from(&get(&s, "images"));
-    assert_eq!(images.length(), 8);
+/// A `Mosaic` holding every photo of a `synthSample` result, added as the page adds them.
+fn mosaic_of(sample: &JsValue) -> Mosaic {
     let mut m = Mosaic::new();
-    for im in images.iter() {
+    for im in js_sys::Array::from(&get(sample, "images")).iter() {
         let name = get(&im, "name").as_string().unwrap();
         let w = get(&im, "width").as_f64().unwrap() as usize;
         let h = get(&im, "height").as_f64().unwrap() as usize;
         let rgba = js_sys::Uint8Array::from(get(&im, "rgba")).to_vec();
         ok(m.add_image(name, w, h, rgba));
     }
+    m
+}
+
+#[wasm_bindgen_test]
+fn mosaic_binding_stitches_the_sample() {
+    let s = ok(synth_sample("0:8", 70.0, 192, 144, 3));
+    assert_eq!(js_sys::Array::from(&get(&s, "images")).length(), 8);
+    let mut m = mosaic_of(&s);
+    assert_eq!(m.length(), 8);
     let truth = CameraSet::from_json_str(&get(&s, "truth").as_string().unwrap()).unwrap();
     ok(m.set_grid("0:8", 66.0)); // a rough guess of the field of view, as a user would give
     let mut last = JsValue::NULL;
@@ -216,18 +222,7 @@ fn gpano_xmp_goes_into_the_jpeg() {
 fn split_exchange_through_js_gives_the_same_cameras_and_reports_failures() {
     let s = ok(synth_sample("0:6", 80.0, 160, 120, 2));
     let mosaic = |exchange: Option<js_sys::Function>| {
-        let mut m = Mosaic::new();
-        for im in js_sys::Array::from(&get(&s, "images")).iter() {
-            let name = get(&im, "name").as_string().unwrap();
-            let w = get(&im, "width").as_f64().unwrap() as usize;
-            let h = get(&im, "height").as_f64().unwrap() as usize;
-            ok(m.add_image(
-                name,
-                w,
-                h,
-                js_sys::Uint8Array::from(get(&im, "rgba")).to_vec(),
-            ));
-        }
+        let mut m = mosaic_of(&s);
         ok(m.set_init(&get(&s, "init").as_string().unwrap()));
         if let Some(f) = exchange {
             ok(m.set_split(0, 1, f));
