@@ -500,10 +500,7 @@ impl Aligner {
         if self.distortion == RadialTerms::None {
             return;
         }
-        let (w, h) = self
-            .sizes
-            .iter()
-            .fold((0, 0), |a, s| (a.0.max(s.0), a.1.max(s.1)));
+        let (w, h) = self.largest_size();
         let r = (w as f64 / 2.0).hypot(h as f64 / 2.0) / self.k.f;
         let r2 = r * r;
         let disp = self.k.f * r * (self.k.k1 * r2 + self.k.k2 * r2 * r2).abs();
@@ -838,13 +835,17 @@ impl Aligner {
         Ok(p)
     }
 
+    /// The largest width and the largest height among the photos (full resolution).
+    fn largest_size(&self) -> (usize, usize) {
+        self.sizes
+            .iter()
+            .fold((0, 0), |(a, b), &(w, h)| (a.max(w), b.max(h)))
+    }
+
     /// How far a step (largest rotation `rot_rad`, intrinsics `self.k` → `k`) moves any pixel of
     /// the current level, at most: rotation × f plus the intrinsics' displacement at the corner.
     fn step_pixels(&self, rot_rad: f64, k: &Intrinsics) -> f64 {
-        let (w, h) = self
-            .sizes
-            .iter()
-            .fold((0, 0), |(a, b), &(w, h)| (a.max(w), b.max(h)));
+        let (w, h) = self.largest_size();
         let old = &self.k;
         let r2 = old.corner_radius2(w as f64, h as f64);
         let r = r2.sqrt();
