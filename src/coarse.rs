@@ -542,6 +542,18 @@ fn search_pair(
         .collect()
 }
 
+/// The Marquardt step `−(H + μ diag H)⁻¹ g` of one rotation (a tiny ridge keeps a rank-deficient
+/// H solvable); `None` when it is singular or not finite.
+fn damped_step(h: DMat3, g: DVec3, mu: f64) -> Option<DVec3> {
+    let d = DVec3::new(h.x_axis.x, h.y_axis.y, h.z_axis.z);
+    let hm = h + DMat3::from_diagonal(d * mu + DVec3::splat(1e-12));
+    if hm.determinant().abs() < 1e-300 {
+        return None;
+    }
+    let theta = -(hm.inverse() * g);
+    theta.is_finite().then_some(theta)
+}
+
 /// A few pairwise LM steps on `levels` (coarse to fine), a held, b moving from `m ≈ R_b R_aᵀ`.
 fn refine_pair(
     pa: &Pyramid,
@@ -568,15 +580,9 @@ fn refine_pair(
             }
             let mse = cur.sse() / cur.count() as f64;
             let (_, g_b, _, _, h_bb) = cur.rotation_blocks();
-            let d = DVec3::new(h_bb.x_axis.x, h_bb.y_axis.y, h_bb.z_axis.z);
-            let hm = h_bb + DMat3::from_diagonal(d * mu + DVec3::splat(1e-12));
-            if hm.determinant().abs() < 1e-300 {
+            let Some(theta) = damped_step(h_bb, g_b, mu) else {
                 break;
-            }
-            let theta = -(hm.inverse() * g_b);
-            if !theta.is_finite() {
-                break;
-            }
+            };
             let trial_q = retract(qb, theta);
             let trial = accumulate_pair(ga, gb, qa, trial_q, k, l, &opts);
             if trial.count() > 0 && trial.sse() / (trial.count() as f64) < mse {
@@ -955,15 +961,9 @@ fn refine_image(
         let mut cur = sys(q);
         for _ in 0..8 {
             let (g, h, mse) = cur;
-            let d = DVec3::new(h.x_axis.x, h.y_axis.y, h.z_axis.z);
-            let hm = h + DMat3::from_diagonal(d * mu + DVec3::splat(1e-12));
-            if hm.determinant().abs() < 1e-300 {
+            let Some(theta) = damped_step(h, g, mu) else {
                 break;
-            }
-            let theta = -(hm.inverse() * g);
-            if !theta.is_finite() {
-                break;
-            }
+            };
             let tq = retract(q, theta);
             let trial = sys(tq);
             if trial.2 < mse {

@@ -83,17 +83,21 @@ fn with_stranger(set: &SynthSet, i: usize) -> Vec<Plane> {
     l
 }
 
+/// Every photo's `unplaced_reason` (for the failure message).
+fn reasons(cams: &spheremosaic::formats::CameraSet) -> Vec<Option<&serde_json::Value>> {
+    cams.images
+        .iter()
+        .map(|e| e.extra.get("unplaced_reason"))
+        .collect()
+}
+
 #[test]
 fn a_photo_of_another_scene_is_reported_and_the_others_align() {
     // Two rows, so that every loop but the stranger's own stays closed without it.
     let grid = Grid::parse("-20:10,20:10:18").unwrap();
     let set = synth_set(&ProceduralScene { seed: 7 }, &grid, &options(2.0, 5.0, 7)).unwrap();
     let (_, _, unplaced, cams) = align(&set, with_stranger(&set, 5), 3.0);
-    let why: Vec<_> = cams
-        .images
-        .iter()
-        .map(|e| e.extra.get("unplaced_reason"))
-        .collect();
+    let why = reasons(&cams);
     assert_eq!(unplaced, vec!["img_005.png".to_string()], "{why:?}");
     assert_eq!(
         cams.images[5].extra.get("placed"),
@@ -117,10 +121,6 @@ fn a_photo_of_another_scene_is_reported_from_10_degrees() {
     let grid = Grid::parse("0:12").unwrap();
     let set = synth_set(&ProceduralScene { seed: 3 }, &grid, &options(10.0, 25.0, 3)).unwrap();
     let (_, _, unplaced, cams) = align(&set, with_stranger(&set, 5), 10.0);
-    let why: Vec<_> = cams
-        .images
-        .iter()
-        .map(|e| e.extra.get("unplaced_reason"))
-        .collect();
+    let why = reasons(&cams);
     assert_eq!(unplaced, vec!["img_005.png".to_string()], "{why:?}");
 }
