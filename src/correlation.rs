@@ -354,6 +354,29 @@ fn row_span(
 /// displacement `|U(n_d) − n_d|`, sampled at 65 radii and widened (t by 1e-4 relative, the
 /// displacement by 2 % + 1e-6); `None` when some radius has no ray.
 fn radial_bounds(k: &Intrinsics, r2max: f64) -> Option<(f64, f64, f64)> {
+    // Every direction of a pass asks with the same lens and sizes: remember the last few answers
+    // (128 Newton undistortions per direction were a twentieth of a wasm pass).
+    type Key = [u64; 4];
+    type Bounds = Option<(f64, f64, f64)>;
+    thread_local! {
+        static SEEN: std::cell::RefCell<Vec<(Key, Bounds)>> =
+            const { std::cell::RefCell::new(Vec::new()) };
+    }
+    let key = [k.f, k.k1, k.k2, r2max].map(f64::to_bits);
+    if let Some(hit) = SEEN.with_borrow(|s| s.iter().find(|(k, _)| *k == key).map(|e| e.1)) {
+        return hit;
+    }
+    let b = radial_bounds_uncached(k, r2max);
+    SEEN.with_borrow_mut(|s| {
+        if s.len() >= 8 {
+            s.remove(0);
+        }
+        s.push((key, b));
+    });
+    b
+}
+
+fn radial_bounds_uncached(k: &Intrinsics, r2max: f64) -> Option<(f64, f64, f64)> {
     let rmax = r2max.max(0.0).sqrt();
     let (mut t_lo, mut t_hi, mut disp) = (1.0f64, 1.0f64, 0.0f64);
     for i in 1..=64 {
@@ -371,8 +394,18 @@ fn radial_bounds(k: &Intrinsics, r2max: f64) -> Option<(f64, f64, f64)> {
 #[inline(always)]
 fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
     let (dw, dh) = (dst.width, dst.height);
-    let qx = px.max(0.0).min((dw - 1) as f32);
-    let qy = py.max(0.0).min((dh - 1) as f32);
+    // Comparisons, not `f32::max`/`min`: those are calls to fmaxf/fminf in wasm (their NaN rule
+    // is not the instruction's), a tenth of the kernel's time there.
+    let clamp = |p: f32, hi: f32| {
+        let p = if p > 0.0 { p } else { 0.0 };
+        if p < hi {
+            p
+        } else {
+            hi
+        }
+    };
+    let qx = clamp(px, (dw - 1) as f32);
+    let qy = clamp(py, (dh - 1) as f32);
     // Via i32 (qx, qy ∈ [0, 2³¹)): the cheaper conversion natively and in wasm.
     let (x0, y0) = (
         (qx as i32 as usize).min(dw - 2),

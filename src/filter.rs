@@ -1,7 +1,7 @@
 //! Separable Gaussian blur, band-pass difference of Gaussians, Sobel gradients and 2× decimation.
 //! Borders replicate the edge pixel.
 
-use crate::image::Plane;
+use crate::image::{GradPlane, Plane};
 
 /// Normalised 1-D Gaussian kernel of radius `ceil(3σ)` (sums to 1).
 pub fn gaussian_kernel(sigma: f32) -> Vec<f32> {
@@ -26,6 +26,15 @@ pub fn gaussian_blur(src: &Plane, sigma: f32) -> Plane {
 /// # Panics
 /// When `dst` differs in size from `src`.
 pub fn gaussian_blur_into(src: &Plane, sigma: f32, dst: &mut Plane) {
+    gaussian_blur_with(src, sigma, &mut Vec::new(), dst);
+}
+
+/// [`gaussian_blur_into`] with a caller's scratch buffer for the horizontal pass (resized as
+/// needed), so a pyramid's filters allocate nothing per level.
+///
+/// # Panics
+/// When `dst` differs in size from `src`.
+pub fn gaussian_blur_with(src: &Plane, sigma: f32, tmp: &mut Vec<f32>, dst: &mut Plane) {
     assert_eq!((src.width, src.height), (dst.width, dst.height));
     let k = gaussian_kernel(sigma);
     let r = k.len() / 2;
@@ -35,7 +44,8 @@ pub fn gaussian_blur_into(src: &Plane, sigma: f32, dst: &mut Plane) {
     }
     // Horizontal pass over a row padded with its replicated edge pixels, one tap at a time over the
     // whole row (contiguous slices, so it vectorises; each output sums its taps in kernel order).
-    let mut tmp = vec![0.0f32; src.data.len()];
+    tmp.clear();
+    tmp.resize(src.data.len(), 0.0);
     let mut pad = vec![0.0f32; w + 2 * r];
     for (row, out) in src.data.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
         pad[..r].fill(row[0]);
@@ -66,13 +76,43 @@ pub fn gaussian_blur_into(src: &Plane, sigma: f32, dst: &mut Plane) {
 /// shading (textureless regions give no spurious gradient) and pixel noise, while staying smooth
 /// so the derivatives are meaningful. Its DC response is exactly zero.
 pub fn band_pass(src: &Plane, sigma_fine: f32, sigma_coarse: f32) -> Plane {
-    let mut out = gaussian_blur(src, sigma_fine);
-    let coarse = gaussian_blur(src, sigma_coarse);
-    out.data
+    let mut out = Plane::new(src.width, src.height, 0.0);
+    band_pass_with(
+        src,
+        sigma_fine,
+        sigma_coarse,
+        &mut BandPassScratch::default(),
+        &mut out,
+    );
+    out
+}
+
+/// Buffers [`band_pass_with`] reuses from call to call.
+#[derive(Default)]
+pub struct BandPassScratch {
+    pub(crate) tmp: Vec<f32>,
+    coarse: Plane,
+}
+
+/// [`band_pass`] into a caller's plane of the same size, with reusable buffers.
+///
+/// # Panics
+/// When `dst` differs in size from `src`.
+pub fn band_pass_with(
+    src: &Plane,
+    sigma_fine: f32,
+    sigma_coarse: f32,
+    scratch: &mut BandPassScratch,
+    dst: &mut Plane,
+) {
+    let BandPassScratch { tmp, coarse } = scratch;
+    coarse.resize(src.width, src.height);
+    gaussian_blur_with(src, sigma_fine, tmp, dst);
+    gaussian_blur_with(src, sigma_coarse, tmp, coarse);
+    dst.data
         .iter_mut()
         .zip(&coarse.data)
         .for_each(|(a, b)| *a -= b);
-    out
 }
 
 /// Sobel derivatives `(∂/∂u, ∂/∂v)` normalised by 1/8, so a unit ramp has gradient 1 (y down).
@@ -107,18 +147,71 @@ pub fn sobel(src: &Plane) -> (Plane, Plane) {
     (gx, gy)
 }
 
+/// `src` with its [`sobel`] derivatives, interleaved: equal to
+/// `GradPlane::new(src, &gx, &gy)` for `(gx, gy) = sobel(src)`, without the two gradient planes.
+pub fn gradient_plane(src: &Plane) -> GradPlane {
+    let (w, h) = (src.width, src.height);
+    // Filled by pushes, not zeroed first: a zeroed buffer of this size is fresh memory whose
+    // page faults cost more than the filter.
+    let mut data = Vec::with_capacity(w * h);
+    let d = &src.data;
+    for y in (0..h).filter(|_| w > 0) {
+        let (ra, rb, rc) = (y.saturating_sub(1) * w, y * w, (y + 1).min(h - 1) * w);
+        let (up, mid, dn) = (&d[ra..ra + w], &d[rb..rb + w], &d[rc..rc + w]);
+        // Same expression and order as `sobel`, so the results are bit-identical.
+        let g = |x0: usize, x: usize, x1: usize| {
+            let (a, b, c) = (up[x0], up[x], up[x1]);
+            let (dd, f) = (mid[x0], mid[x1]);
+            let (g, hh, i) = (dn[x0], dn[x], dn[x1]);
+            [
+                mid[x],
+                ((c + 2.0 * f + i) - (a + 2.0 * dd + g)) / 8.0,
+                ((g + 2.0 * hh + i) - (a + 2.0 * b + c)) / 8.0,
+                0.0,
+            ]
+        };
+        data.push(g(0, 0, 1.min(w - 1)));
+        // Interior: three-wide windows of the rows, no index clamps.
+        let inner = up.windows(3).zip(mid.windows(3)).zip(dn.windows(3));
+        data.extend(inner.map(|((u, m), n)| {
+            [
+                m[1],
+                ((u[2] + 2.0 * m[2] + n[2]) - (u[0] + 2.0 * m[0] + n[0])) / 8.0,
+                ((n[0] + 2.0 * n[1] + n[2]) - (u[0] + 2.0 * u[1] + u[2])) / 8.0,
+                0.0,
+            ]
+        }));
+        if w > 1 {
+            data.push(g(w - 2, w - 1, w - 1));
+        }
+    }
+    GradPlane {
+        width: w,
+        height: h,
+        data,
+    }
+}
+
 /// Halves the resolution by averaging 2×2 blocks (pixel k of the result is centred at full-resolution
 /// 2k + ½, which is what [`crate::camera::Intrinsics::at_level`] assumes). An odd last row/column is
 /// dropped.
 pub fn downsample2(src: &Plane) -> Plane {
     let (w, h) = (src.width / 2, src.height / 2);
-    Plane::from_fn(w, h, |u, v| {
-        let i = 2 * v * src.width + 2 * u;
-        0.25 * (src.data[i]
-            + src.data[i + 1]
-            + src.data[i + src.width]
-            + src.data[i + src.width + 1])
-    })
+    let mut data = Vec::with_capacity(w * h);
+    for v in 0..h {
+        let top = &src.data[2 * v * src.width..][..2 * w];
+        let bot = &src.data[(2 * v + 1) * src.width..][..2 * w];
+        data.extend(
+            top.chunks_exact(2)
+                .zip(bot.chunks_exact(2))
+                .map(|(t, b)| 0.25 * (t[0] + t[1] + b[0] + b[1])),
+        );
+    }
+    Plane {
+        width: w,
+        height: h,
+        data,
+    }
 }
 
 #[cfg(test)]
@@ -194,7 +287,8 @@ mod tests {
 
     #[test]
     fn fast_filters_equal_the_straightforward_ones() {
-        for (w, h) in [(37, 23), (1, 5), (6, 1), (2, 2), (64, 48)] {
+        let mut scratch = BandPassScratch::default();
+        for (w, h) in [(37, 23), (1, 5), (6, 1), (2, 2), (64, 48), (0, 3), (3, 0)] {
             let p = Plane::from_fn(w, h, |u, v| {
                 ((u * 7 + v * 13) % 17) as f32 * 0.1 + u as f32 * 0.01
             });
@@ -206,7 +300,24 @@ mod tests {
                 );
             }
             let ((gx, gy), (rx, ry)) = (sobel(&p), sobel_reference(&p));
+            assert_eq!(
+                gradient_plane(&p).data,
+                GradPlane::new(&p, &rx, &ry).data,
+                "{w}×{h}"
+            );
             assert_eq!((gx.data, gy.data), (rx.data, ry.data), "{w}×{h}");
+            // The band-pass with buffers reused from the other sizes.
+            let mut out = Plane::new(w, h, 0.0);
+            for _ in 0..2 {
+                band_pass_with(&p, 0.5, 4.0, &mut scratch, &mut out);
+                let coarse = blur_reference(&p, 4.0);
+                let mut want = blur_reference(&p, 0.5);
+                want.data
+                    .iter_mut()
+                    .zip(&coarse.data)
+                    .for_each(|(a, b)| *a -= b);
+                assert_eq!(out.data, want.data);
+            }
         }
     }
 

@@ -7,7 +7,7 @@
 use crate::error::{Error, Result};
 
 /// A single-channel f32 image, row-major.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Plane {
     pub width: usize,
     pub height: usize,
@@ -22,6 +22,14 @@ impl Plane {
             height,
             data: vec![value; width * height],
         }
+    }
+
+    /// Makes this a `width × height` plane, keeping the buffer (values unspecified): for planes a
+    /// filter overwrites.
+    pub fn resize(&mut self, width: usize, height: usize) {
+        self.width = width;
+        self.height = height;
+        self.data.resize(width * height, 0.0);
     }
 
     /// A plane with `f(u, v)` at each pixel.

@@ -254,7 +254,9 @@ fn collect_samples(
                 .collect()
         })
         .collect();
-    let mut out = Vec::new();
+    // Typically a fifth to a half of the candidates of both directions land in the other image:
+    // reserve for half (no copies as the vector grows).
+    let mut out = Vec::with_capacity(candidates / (step * step));
     for &[i, j] in pairs {
         for (a, b) in [(i, j), (j, i)] {
             let (ia, ib) = (&imgs[a], &imgs[b]);
@@ -279,8 +281,21 @@ fn collect_samples(
                 ),
             );
             // Stay 2 working pixels inside both images (the blur's replicated border).
+            let (u_lo, u_hi) = (2, wa.saturating_sub(2));
             for v in (2..ha.saturating_sub(2)).step_by(step) {
-                for u in (2..wa.saturating_sub(2)).step_by(step) {
+                let (u0, u1) = if ka.has_distortion() || kb.has_distortion() {
+                    (u_lo, u_hi)
+                } else {
+                    match pinhole_span(&m, &ka, &kb, v as f64, (wb, hb)) {
+                        // The first pixel of the row's grid at or after lo, as the full loop has it.
+                        Some((lo, hi)) => (
+                            u_lo + lo.saturating_sub(u_lo).div_ceil(step) * step,
+                            hi.min(u_hi),
+                        ),
+                        None => continue,
+                    }
+                };
+                for u in (u0.max(u_lo)..u1).step_by(step) {
                     let r: DVec3 = m * ka.unproject(u as f64, v as f64);
                     let Some((x, y)) = kb.project(r) else {
                         continue;
@@ -325,6 +340,56 @@ fn collect_samples(
         }
     }
     out
+}
+
+/// One sample's `w z zᵀ` (lower triangle, rows 0..NZ) and `w y z` (row NZ) into a run's sums; NZ
+/// a constant so the loops unroll (the estimate's inner loop).
+#[inline(always)]
+fn add_sample<const NZ: usize>(r: &mut [[f64; 4]; 5], w: f64, y: f64, z: &[f64; 4]) {
+    for p in 0..NZ {
+        let wz = w * z[p];
+        r[NZ][p] += wz * y;
+        for q in 0..=p {
+            r[p][q] += wz * z[q];
+        }
+    }
+}
+
+/// For a pinhole pair: the source pixels `[lo, hi)` of row `v` that can project into the target
+/// window `[2, w_b − 3] × [2, h_b − 3]` in front of it, or `None`. The ray `m K_a⁻¹ (u, v, 1)` is
+/// affine in u, so each condition (`r_z > 0` and the four window sides, each `α·r ≥ 0`) holds on a
+/// half-line; their intersection is widened by a pixel and the per-pixel test still decides.
+fn pinhole_span(
+    m: &glam::DMat3,
+    ka: &Intrinsics,
+    kb: &Intrinsics,
+    v: f64,
+    (wb, hb): (usize, usize),
+) -> Option<(usize, usize)> {
+    let base = *m * DVec3::new(-ka.cx / ka.f, (v - ka.cy) / ka.f, 1.0);
+    let q = m.x_axis / ka.f;
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    let (x0, x1, y0, y1) = (2.0, (wb as f64) - 3.0, 2.0, (hb as f64) - 3.0);
+    let conds = [
+        DVec3::Z,
+        DVec3::new(kb.f, 0.0, kb.cx - x0),
+        DVec3::new(-kb.f, 0.0, x1 - kb.cx),
+        DVec3::new(0.0, kb.f, kb.cy - y0),
+        DVec3::new(0.0, -kb.f, y1 - kb.cy),
+    ];
+    for alpha in conds {
+        // α·(base + u q) ≥ 0.
+        let (a, b) = (alpha.dot(base), alpha.dot(q));
+        if b > 0.0 {
+            lo = lo.max(-a / b);
+        } else if b < 0.0 {
+            hi = hi.min(-a / b);
+        } else if a < 0.0 {
+            return None;
+        }
+    }
+    let (lo, hi) = ((lo - 1.0).floor().max(0.0), (hi + 2.0).floor());
+    (lo < hi).then(|| (lo as usize, hi.min(1e9) as usize))
 }
 
 /// Estimates gains (per channel of `imgs`: 1 for luminance, 3 for RGB) and, if enabled, the
@@ -380,6 +445,8 @@ pub fn estimate(
     let mut gamma = vec![0.0f64; n_gamma];
     let mut beta = fixed_beta;
     let mut delta = [f64::INFINITY; 3];
+    // Residuals of the samples, `nc` per sample, at the estimate of the last pass.
+    let mut resid: Vec<f64> = Vec::new();
     for pass in 0..opts.passes.max(1) {
         let mut a = vec![vec![0.0f64; dim]; dim];
         let mut rhs = vec![0.0f64; dim];
@@ -418,22 +485,20 @@ pub fn estimate(
             }
         };
         let mut cur: Option<(u32, u32)> = None;
-        for s in &samples {
+        for (k, s) in samples.iter().enumerate() {
             if cur != Some((s.a, s.b)) {
                 if let Some((pa, pb)) = cur {
                     flush(&mut run, var[pa as usize], var[pb as usize]);
                 }
                 cur = Some((s.a, s.b));
             }
-            let (va, vb) = (var[s.a as usize], var[s.b as usize]);
             let vig: f64 = (0..3).map(|t| beta[t] * s.dphi[t] as f64).sum();
             let z = [1.0, s.dphi[0] as f64, s.dphi[1] as f64, s.dphi[2] as f64];
             for (c, r) in run.iter_mut().enumerate().take(nc) {
-                // residual r = d − (γ_a − γ_b) − β·Δφ; unknown coefficients x: (+1, −1, Δφ).
-                let ga = va.map_or(0.0, |v| gamma[v * nc + c]);
-                let gb = vb.map_or(0.0, |v| gamma[v * nc + c]);
+                // residual r = d − (γ_a − γ_b) − β·Δφ (from the last pass; none in the first,
+                // where δ = ∞); unknown coefficients x: (+1, −1, Δφ).
                 let d = s.d[c] as f64;
-                let res = d - (ga - gb) - vig;
+                let res = if pass == 0 { 0.0 } else { resid[k * nc + c] };
                 let w = if res.abs() <= delta[c] {
                     1.0
                 } else {
@@ -444,12 +509,9 @@ pub fn estimate(
                 // Target: d − β_fixed·Δφ when β is held. Row nz holds Σ w y z; rows 0..nz the
                 // lower triangle of Σ w z zᵀ.
                 let y = if nb == 0 { d - vig } else { d };
-                for p in 0..nz {
-                    let wz = w * z[p];
-                    r[nz][p] += wz * y;
-                    for q in 0..=p {
-                        r[p][q] += wz * z[q];
-                    }
+                match nz {
+                    1 => add_sample::<1>(r, w, y, &z),
+                    _ => add_sample::<{ 1 + VIGNETTING_TERMS }>(r, w, y, &z),
                 }
             }
         }
@@ -476,22 +538,33 @@ pub fn estimate(
         } else {
             heavy as f64 / total.max(1) as f64
         };
-        // Huber scale from the residuals' median absolute deviation, per channel.
-        for c in 0..nc {
-            let mut res: Vec<f32> = samples
+        if pass + 1 == opts.passes.max(1) {
+            break;
+        }
+
+        // The residuals at the new estimate (the next pass's weights) and, per channel, the Huber
+        // scale from their median absolute deviation.
+        resid.clear();
+        for s in &samples {
+            let vig: f64 = (0..3).map(|t| beta[t] * s.dphi[t] as f64).sum();
+            for c in 0..nc {
+                let ga = var[s.a as usize].map_or(0.0, |v| gamma[v * nc + c]);
+                let gb = var[s.b as usize].map_or(0.0, |v| gamma[v * nc + c]);
+                resid.push(s.d[c] as f64 - (ga - gb) - vig);
+            }
+        }
+        for (c, dc) in delta.iter_mut().enumerate().take(nc) {
+            let mut res: Vec<f32> = resid[c..]
                 .iter()
-                .map(|s| {
-                    let ga = var[s.a as usize].map_or(0.0, |v| gamma[v * nc + c]);
-                    let gb = var[s.b as usize].map_or(0.0, |v| gamma[v * nc + c]);
-                    let vig: f64 = (0..3).map(|t| beta[t] * s.dphi[t] as f64).sum();
-                    (s.d[c] as f64 - (ga - gb) - vig).abs() as f32
-                })
+                .step_by(nc)
+                .map(|r| r.abs() as f32)
                 .collect();
             let mid = res.len() / 2;
             let (_, med, _) = res.select_nth_unstable_by(mid, f32::total_cmp);
-            delta[c] = (1.345 * 1.4826 * *med as f64).max(1e-4);
+            *dc = (1.345 * 1.4826 * *med as f64).max(1e-4);
         }
     }
+
     for i in 0..n {
         if let Some(v) = var[i] {
             let mut g = [0.0; 3];

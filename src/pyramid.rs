@@ -1,7 +1,10 @@
 //! Coarse-to-fine pyramid of band-pass-filtered luminance with Sobel gradients.
 
-use crate::filter::{band_pass, downsample2, gaussian_blur, sobel};
+use crate::filter::{
+    band_pass_with, downsample2, gaussian_blur_with, gradient_plane, BandPassScratch,
+};
 use crate::image::{GradPlane, Plane};
+use glam::Vec4;
 
 /// Band-pass filter settings, in pixels of each pyramid level.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -36,11 +39,15 @@ impl Pyramid {
     pub fn build(luma: &Plane, n_levels: usize, bp: BandPass) -> Self {
         let mut levels = Vec::with_capacity(n_levels);
         let mut texture = Vec::with_capacity(n_levels);
+        let mut scratch = BandPassScratch::default();
+        let (mut band, mut smooth) = (Plane::default(), Plane::default());
         let mut cur = luma.clone();
         for l in 0..n_levels.max(1) {
             if l > 0 {
                 // Anti-alias lightly, then average 2×2 blocks.
-                cur = downsample2(&gaussian_blur(&cur, 0.6));
+                smooth.resize(cur.width, cur.height);
+                gaussian_blur_with(&cur, 0.6, &mut scratch.tmp, &mut smooth);
+                cur = downsample2(&smooth);
             }
             // Coarse levels are there for the basin of convergence: keep them smooth (σ ≥ 1);
             // only the finest level uses the sharper σ_fine, which sets the final precision.
@@ -49,10 +56,10 @@ impl Pyramid {
             } else {
                 bp.sigma_fine.max(1.0)
             };
-            let band = band_pass(&cur, fine, bp.sigma_coarse);
+            band.resize(cur.width, cur.height);
+            band_pass_with(&cur, fine, bp.sigma_coarse, &mut scratch, &mut band);
             texture.push(band.mean_std().1);
-            let (gx, gy) = sobel(&band);
-            levels.push(GradPlane::new(&band, &gx, &gy));
+            levels.push(gradient_plane(&band));
         }
         Self { levels, texture }
     }
@@ -95,14 +102,11 @@ impl Pyramid {
         assert_eq!(field.len(), self.levels.len());
         for (lev, f) in self.levels.iter_mut().zip(field) {
             assert_eq!(lev.data.len(), f.len());
+            // As Vec4s: [g r b, g (r t₁ + b r_x), g (r t₂ + b r_y), 0] (lane 0 adds b·0).
             for (t, &[r, rx, ry]) in lev.data.iter_mut().zip(f) {
-                let b = t[0];
-                *t = [
-                    gain * (r * b),
-                    gain * (r * t[1] + b * rx),
-                    gain * (r * t[2] + b * ry),
-                    0.0,
-                ];
+                let v = Vec4::from_array(*t);
+                let d = Vec4::new(0.0, rx, ry, 0.0) * v.x;
+                *t = ((Vec4::new(r, r, r, 0.0) * v + d) * gain).to_array();
             }
         }
         for t in &mut self.texture {
