@@ -81,6 +81,9 @@ pub struct AlignOptions {
     /// A level has converged only once the largest rotation step moves pixels by less than this
     /// (in pixels of that level).
     pub step_tolerance_px: f64,
+    /// Trust radius: no step turns a photo by more than this many degrees (more damping instead,
+    /// see `Aligner::solve_within_trust_radius`; 0 = no limit).
+    pub max_step_deg: f64,
     /// Relative half-range of the coarse focal-length sweep (0 = off; see `Aligner::sweep_focal`).
     /// Off by default: on a 360° ring it widens the focal basin from ~5 % to 20 %, but on sets
     /// with sky-only views the coarse objective can prefer a wrong focal length.
@@ -132,6 +135,7 @@ impl Default for AlignOptions {
             initial_damping: 1e-4,
             margin: 0,
             step_tolerance_px: 0.01,
+            max_step_deg: 3.0,
             focal_sweep: 0.0,
             photometric: true,
             vignetting: true,
@@ -713,12 +717,9 @@ impl Aligner {
         let mut result = (false, 0.0, 0.0);
         let mut next = cur;
         for _ in 0..4 {
-            let x = match ne.solve(mu) {
-                Ok(x) => x,
-                Err(_) => {
-                    mu *= 10.0;
-                    continue;
-                }
+            let Some(x) = self.solve_within_trust_radius(&ne, &layout, &mut mu) else {
+                mu *= 10.0;
+                continue;
             };
             let mut q = self.q.clone();
             let mut max_step = 0.0f64;
@@ -778,6 +779,45 @@ impl Aligner {
         }
         self.eval = Some(next);
         Ok(result)
+    }
+
+    /// The damped step `(H + μ D) x = −g`, with μ raised (×10, at most 8 times) while it would
+    /// turn some photo by more than `max_step_deg`; then shortened to that as a last resort.
+    /// Damping, unlike shortening, curbs mostly the weakly determined directions: on Jordan Pond
+    /// the coarse levels otherwise let the sky view jump 10° per iteration down a nearly flat
+    /// valley (whether it came back depended on 1e-7 details of the photometric estimate).
+    /// `None` when the system cannot be solved.
+    fn solve_within_trust_radius(
+        &self,
+        ne: &NormalEquations,
+        layout: &Layout,
+        mu: &mut f64,
+    ) -> Option<Vec<f64>> {
+        let cap = self.opts.max_step_deg.to_radians();
+        let longest = |x: &[f64]| {
+            layout
+                .rot_var
+                .iter()
+                .flatten()
+                .map(|&v| 2.0 * DVec3::new(x[v], x[v + 1], x[v + 2]).length())
+                .fold(0.0f64, f64::max)
+        };
+        let mut x = ne.solve(*mu).ok()?;
+        if cap <= 0.0 {
+            return Some(x);
+        }
+        for _ in 0..8 {
+            if longest(&x) <= cap {
+                return Some(x);
+            }
+            *mu *= 10.0;
+            x = ne.solve(*mu).ok()?;
+        }
+        let l = longest(&x);
+        if l > cap {
+            x.iter_mut().for_each(|v| *v *= cap / l);
+        }
+        Some(x)
     }
 
     /// Runs one LM iteration (a rotation step and, per the intrinsics mode, an intrinsics step) and
