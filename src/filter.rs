@@ -42,8 +42,9 @@ pub fn gaussian_blur_with(src: &Plane, sigma: f32, tmp: &mut Vec<f32>, dst: &mut
     if w == 0 || h == 0 {
         return;
     }
-    // Horizontal pass over a row padded with its replicated edge pixels, one tap at a time over the
-    // whole row (contiguous slices, so it vectorises; each output sums its taps in kernel order).
+    // Horizontal pass over a row padded with its replicated edge pixels, one tap pair at a time over
+    // the whole row (contiguous slices, so it vectorises). The kernel is symmetric: taps i and
+    // 2r − i share one multiplication.
     tmp.clear();
     tmp.resize(src.data.len(), 0.0);
     let mut pad = vec![0.0f32; w + 2 * r];
@@ -51,22 +52,29 @@ pub fn gaussian_blur_with(src: &Plane, sigma: f32, tmp: &mut Vec<f32>, dst: &mut
         pad[..r].fill(row[0]);
         pad[r..r + w].copy_from_slice(row);
         pad[r + w..].fill(row[w - 1]);
-        for (i, kv) in k.iter().enumerate() {
-            for (o, s) in out.iter_mut().zip(&pad[i..i + w]) {
-                *o += kv * s;
+        for (o, s) in out.iter_mut().zip(&pad[r..r + w]) {
+            *o = k[r] * s;
+        }
+        for (i, kv) in k[..r].iter().enumerate() {
+            let (a, b) = (&pad[i..i + w], &pad[2 * r - i..2 * r - i + w]);
+            for ((o, x), y) in out.iter_mut().zip(a).zip(b) {
+                *o += kv * (x + y);
             }
         }
     }
-    let r = r as isize;
     let h = h as isize;
     for y in 0..h {
         let out = &mut dst.data[(y as usize) * w..(y as usize + 1) * w];
-        out.iter_mut().for_each(|v| *v = 0.0);
-        for (i, kv) in k.iter().enumerate() {
-            let yy = (y + i as isize - r).clamp(0, h - 1) as usize;
-            let row = &tmp[yy * w..(yy + 1) * w];
-            for (o, s) in out.iter_mut().zip(row) {
-                *o += kv * s;
+        for (o, s) in out.iter_mut().zip(&tmp[y as usize * w..]) {
+            *o = k[r] * s;
+        }
+        for (i, kv) in k[..r].iter().enumerate() {
+            let d = (r - i) as isize;
+            let ya = (y - d).clamp(0, h - 1) as usize;
+            let yb = (y + d).clamp(0, h - 1) as usize;
+            let (a, b) = (&tmp[ya * w..(ya + 1) * w], &tmp[yb * w..(yb + 1) * w]);
+            for ((o, x), z) in out.iter_mut().zip(a).zip(b) {
+                *o += kv * (x + z);
             }
         }
     }
@@ -241,7 +249,7 @@ mod tests {
         assert!(sd > 0.2, "period-8 sine should pass, std {sd}");
     }
 
-    /// The straightforward clamped-index versions the fast ones replaced.
+    /// The straightforward clamped-index versions of the filters.
     fn blur_reference(src: &Plane, sigma: f32) -> Plane {
         let k = gaussian_kernel(sigma);
         let r = (k.len() / 2) as isize;
@@ -285,6 +293,15 @@ mod tests {
         )
     }
 
+    /// Equal up to f32 rounding (the fast blur pairs symmetric taps: another summation order).
+    fn assert_close(a: &Plane, b: &Plane) {
+        assert_eq!((a.width, a.height), (b.width, b.height));
+        let scale = b.data.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+        for (x, y) in a.data.iter().zip(&b.data) {
+            assert!((x - y).abs() <= 2e-6 * scale, "{x} vs {y}");
+        }
+    }
+
     #[test]
     fn fast_filters_equal_the_straightforward_ones() {
         let mut scratch = BandPassScratch::default();
@@ -294,10 +311,7 @@ mod tests {
             });
             for sigma in [0.5, 1.0, 4.0] {
                 // Wider than the image too (radius 12 on a 6-pixel row).
-                assert_eq!(
-                    gaussian_blur(&p, sigma).data,
-                    blur_reference(&p, sigma).data
-                );
+                assert_close(&gaussian_blur(&p, sigma), &blur_reference(&p, sigma));
             }
             let ((gx, gy), (rx, ry)) = (sobel(&p), sobel_reference(&p));
             assert_eq!(
@@ -316,7 +330,7 @@ mod tests {
                     .iter_mut()
                     .zip(&coarse.data)
                     .for_each(|(a, b)| *a -= b);
-                assert_eq!(out.data, want.data);
+                assert_close(&out, &want);
             }
         }
     }

@@ -213,8 +213,9 @@ struct Sample {
 }
 
 /// At most about this many candidate correspondences (half the pixels of every direction's
-/// source image, a typical overlap).
-const MAX_SAMPLES: usize = 3_000_000;
+/// source image, a typical overlap). A few thousand per photo pin down ~30 unknowns; more only
+/// cost time (the estimate runs twice per alignment and was a sixth of it in wasm).
+const MAX_SAMPLES: usize = 1_000_000;
 
 /// Values outside this range (of 1) are clipped or too dark to carry a ratio.
 const VALID: (f32, f32) = (6.0 / 255.0, 247.0 / 255.0);
@@ -234,8 +235,9 @@ fn collect_samples(
             .for_image(w0, h0, wi.full_width, wi.full_height)
             .at_level(wi.level)
     };
-    // A budget of samples (32 B each): a 28-photo set stays whole (~2.5 M), a 100-photo set (~17 M
-    // candidates) is sampled every 3rd working pixel each way.
+    // A budget of samples (32 B each): a 12-photo ring stays whole (~0.4 M candidates), a
+    // 28-photo set (~2.4 M) is sampled every 2nd working pixel each way, a 100-photo set (~17 M)
+    // every 5th.
     let candidates: usize = pairs
         .iter()
         .map(|&[i, j]| {
