@@ -55,11 +55,8 @@ pub fn gaussian_blur_with(src: &Plane, sigma: f32, tmp: &mut Vec<f32>, dst: &mut
         for (o, s) in out.iter_mut().zip(&pad[r..r + w]) {
             *o = k[r] * s;
         }
-        for (i, kv) in k[..r].iter().enumerate() {
-            let (a, b) = (&pad[i..i + w], &pad[2 * r - i..2 * r - i + w]);
-            for ((o, x), y) in out.iter_mut().zip(a).zip(b) {
-                *o += kv * (x + y);
-            }
+        for (i, &kv) in k[..r].iter().enumerate() {
+            add_pair(out, kv, &pad[i..i + w], &pad[2 * r - i..2 * r - i + w]);
         }
     }
     let h = h as isize;
@@ -72,11 +69,25 @@ pub fn gaussian_blur_with(src: &Plane, sigma: f32, tmp: &mut Vec<f32>, dst: &mut
             let d = (r - i) as isize;
             let ya = (y - d).clamp(0, h - 1) as usize;
             let yb = (y + d).clamp(0, h - 1) as usize;
-            let (a, b) = (&tmp[ya * w..(ya + 1) * w], &tmp[yb * w..(yb + 1) * w]);
-            for ((o, x), z) in out.iter_mut().zip(a).zip(b) {
-                *o += kv * (x + z);
-            }
+            add_pair(
+                out,
+                *kv,
+                &tmp[ya * w..(ya + 1) * w],
+                &tmp[yb * w..(yb + 1) * w],
+            );
         }
+    }
+}
+
+/// `out += k (a + b)`, elementwise over equal lengths (indexed: a zip of three slices did not
+/// vectorise and was slower than two separate taps).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn add_pair(out: &mut [f32], k: f32, a: &[f32], b: &[f32]) {
+    let n = out.len();
+    let (a, b) = (&a[..n], &b[..n]);
+    for x in 0..n {
+        out[x] += k * (a[x] + b[x]);
     }
 }
 
