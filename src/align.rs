@@ -913,9 +913,9 @@ impl Aligner {
         let level = self.level();
         let pyr = &self.pyramids;
         let w = pyr[0].levels[level].width;
-        // ~40 samples across a photo: ~1e5 over a 28-photo set, plenty for a median.
-        // ~40 samples across a photo, ~1e5 over a 28-photo set: plenty for a median.
-        let stride = (w / 40).max(1);
+        // ~20 samples across a photo: ~1.5e4 in the overlaps of a 28-photo set, plenty for a
+        // median (each is an f64 warp with Newton undistortion: 40 across were 4 % of wasm time).
+        let stride = (w / 20).max(1);
         let mut abs: Vec<f32> = Vec::new();
         for &[a, b] in &self.pairs {
             for (i, j) in [(a, b), (b, a)] {
