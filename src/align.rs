@@ -81,8 +81,9 @@ pub struct AlignOptions {
     /// A level has converged only once the largest rotation step moves pixels by less than this
     /// (in pixels of that level).
     pub step_tolerance_px: f64,
-    /// Trust radius: no step turns a photo by more than this many degrees (more damping instead,
-    /// see `Aligner::solve_within_trust_radius`; 0 = no limit).
+    /// Trust radius: no step turns a photo by more than this many degrees, or the search range
+    /// when that is larger (more damping instead, see `Aligner::solve_within_trust_radius`;
+    /// 0 = no limit).
     pub max_step_deg: f64,
     /// Relative half-range of the coarse focal-length sweep (0 = off; see `Aligner::sweep_focal`).
     /// Off by default: on a 360° ring it widens the focal basin from ~5 % to 20 %, but on sets
@@ -427,6 +428,12 @@ impl Aligner {
                 opts.search_range_deg
             )));
         }
+        if opts.max_step_deg.is_nan() || opts.max_step_deg < 0.0 {
+            return Err(Error::BadOption(format!(
+                "largest step {}° must be 0 (no limit) or more",
+                opts.max_step_deg
+            )));
+        }
         if !(0.0..=1.0).contains(&opts.fov_uncertainty) {
             return Err(Error::BadOption(format!(
                 "field-of-view uncertainty {} must be between 0 (trust it) and 1 (a factor of 2)",
@@ -717,7 +724,7 @@ impl Aligner {
         let mut result = (false, 0.0, 0.0);
         let mut next = cur;
         for _ in 0..4 {
-            let Some(x) = self.solve_within_trust_radius(&ne, &layout, &mut mu) else {
+            let Some((x, mu_step)) = self.solve_within_trust_radius(&ne, &layout, mu) else {
                 mu *= 10.0;
                 continue;
             };
@@ -742,7 +749,7 @@ impl Aligner {
             // (or four, with rising damping) to find that out.
             // (× (1 + μ): Marquardt's damping shortens the step by about that; a short step
             // from heavy damping is not convergence.)
-            let step_px = self.step_pixels(max_step, &k) * (1.0 + mu);
+            let step_px = self.step_pixels(max_step, &k) * (1.0 + mu_step);
             if step_px < self.opts.step_tolerance_px
                 || ne.predicted_decrease(&x) < 1e-3 * self.opts.tolerance * next.sse
             {
@@ -781,19 +788,24 @@ impl Aligner {
         Ok(result)
     }
 
-    /// The damped step `(H + μ D) x = −g`, with μ raised (×10, at most 8 times) while it would
-    /// turn some photo by more than `max_step_deg`; then shortened to that as a last resort.
-    /// Damping, unlike shortening, curbs mostly the weakly determined directions: on Jordan Pond
-    /// the coarse levels otherwise let the sky view jump 10° per iteration down a nearly flat
-    /// valley (whether it came back depended on 1e-7 details of the photometric estimate).
-    /// `None` when the system cannot be solved.
+    /// The damped step `(H + μ D) x = −g`, and the damping it took: μ raised (×10, at most 8
+    /// times) while the step would turn some photo by more than the trust radius, then shortened
+    /// to it as a last resort. Damping, unlike shortening, curbs mostly the weakly determined
+    /// directions: on Jordan Pond the coarse levels otherwise let the sky view jump 10° per
+    /// iteration down a nearly flat valley (whether it came back depended on 1e-7 details of the
+    /// photometric estimate). The raised μ is for this step only: kept, it would shrink the next
+    /// steps until the level looked converged. `None` when the system cannot be solved.
     fn solve_within_trust_radius(
         &self,
         ne: &NormalEquations,
         layout: &Layout,
-        mu: &mut f64,
-    ) -> Option<Vec<f64>> {
-        let cap = self.opts.max_step_deg.to_radians();
+        mut mu: f64,
+    ) -> Option<(Vec<f64>, f64)> {
+        // After the coarse search a photo may still be off by up to its range: let it move so far.
+        let cap = match self.opts.max_step_deg {
+            m if m > 0.0 => m.max(self.opts.search_range_deg).to_radians(),
+            _ => 0.0,
+        };
         let longest = |x: &[f64]| {
             layout
                 .rot_var
@@ -802,22 +814,22 @@ impl Aligner {
                 .map(|&v| 2.0 * DVec3::new(x[v], x[v + 1], x[v + 2]).length())
                 .fold(0.0f64, f64::max)
         };
-        let mut x = ne.solve(*mu).ok()?;
+        let mut x = ne.solve(mu).ok()?;
         if cap <= 0.0 {
-            return Some(x);
+            return Some((x, mu));
         }
         for _ in 0..8 {
             if longest(&x) <= cap {
-                return Some(x);
+                return Some((x, mu));
             }
-            *mu *= 10.0;
-            x = ne.solve(*mu).ok()?;
+            mu *= 10.0;
+            x = ne.solve(mu).ok()?;
         }
         let l = longest(&x);
         if l > cap {
             x.iter_mut().for_each(|v| *v *= cap / l);
         }
-        Some(x)
+        Some((x, mu))
     }
 
     /// Runs one LM iteration (a rotation step and, per the intrinsics mode, an intrinsics step) and

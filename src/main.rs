@@ -218,6 +218,10 @@ struct AlignArgs {
     /// (0 = off, the default).
     #[arg(long, default_value_t = 0.0)]
     search_range: f64,
+    /// Trust radius: no optimisation step turns a photo by more than this many degrees, or the
+    /// search range when that is larger (more damping instead; 0 = no limit).
+    #[arg(long, default_value_t = 3.0)]
+    max_step: f64,
     /// How uncertain the field of view is: the coarse search tries focal lengths from f/(1+R)
     /// to f·(1+R) (0.35 covers ±25 %; 0 = trust it).
     #[arg(long, default_value_t = 0.35)]
@@ -632,6 +636,7 @@ fn align_global(
         refine_distortion: a.distortion.parse()?,
         search_range_deg: a.search_range,
         fov_uncertainty: a.fov_uncertain,
+        max_step_deg: a.max_step,
         ..Default::default()
     };
     let mut al = Aligner::new(lumas, init, opts)?;

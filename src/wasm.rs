@@ -72,7 +72,7 @@ pub fn version() -> String {
     env!("CARGO_PKG_VERSION").to_string()
 }
 
-const OPTION_KEYS: [&str; 16] = [
+const OPTION_KEYS: [&str; 17] = [
     "levels",
     "min_level_side",
     "finest_level",
@@ -89,6 +89,7 @@ const OPTION_KEYS: [&str; 16] = [
     "refine_distortion",
     "search_range_deg",
     "fov_uncertainty",
+    "max_step_deg",
 ];
 
 /// Options settable from JS (all optional; snake_case keys as in [`AlignOptions`]).
@@ -111,6 +112,7 @@ struct WebOptions {
     refine_distortion: Option<String>,
     search_range_deg: Option<f64>,
     fov_uncertainty: Option<f64>,
+    max_step_deg: Option<f64>,
 }
 
 /// One stitching job: photos, initial cameras, a resumable alignment and the render.
@@ -337,6 +339,7 @@ impl Mosaic {
         }
         d.search_range_deg = o.search_range_deg.unwrap_or(d.search_range_deg);
         d.fov_uncertainty = o.fov_uncertainty.unwrap_or(d.fov_uncertainty);
+        d.max_step_deg = o.max_step_deg.unwrap_or(d.max_step_deg);
         self.aligner = None;
         Ok(())
     }

@@ -87,3 +87,52 @@ fn a_textureless_image_does_not_diverge_and_is_reported() {
         .enumerate()
         .all(|(i, e)| i == 4 || e.extra.get("weakly_constrained").is_none()));
 }
+
+#[test]
+fn no_step_turns_a_photo_beyond_the_trust_radius() {
+    // Start 3° off with a 1° trust radius: every step is capped, yet the ring still converges.
+    let grid = Grid::parse("0:12").unwrap();
+    let o = SynthOptions {
+        width: 320,
+        height: 240,
+        hfov_deg: 60.0,
+        init_rot_deg: 3.0,
+        seed: 3,
+        ..Default::default()
+    };
+    let set = synth_set(&ProceduralScene { seed: 3 }, &grid, &o).unwrap();
+    let opts = AlignOptions {
+        max_step_deg: 1.0,
+        ..AlignOptions::default()
+    };
+    let mut al = Aligner::new(lumas(&set), &set.init, opts).unwrap();
+    let mut largest = 0.0f64;
+    al.run(|p| {
+        largest = largest.max(p.step_deg);
+        true
+    })
+    .unwrap();
+    let (rms, _) = pairwise_rotation_error_deg(al.rotations(), &set.truth.rotations());
+    assert!(largest <= 1.0 + 1e-9, "a step of {largest}°");
+    assert!(rms <= 0.02, "rotation RMS {rms}°");
+    // Unlimited, the first coarse steps are longer than 1°, so the test above can fail.
+    let mut al = Aligner::new(lumas(&set), &set.init, AlignOptions::default()).unwrap();
+    let mut first = 0.0f64;
+    al.run(|p| {
+        first = first.max(p.step_deg);
+        true
+    })
+    .unwrap();
+    assert!(
+        first > 1.0,
+        "the unlimited run's longest step is only {first}°"
+    );
+    let bad = AlignOptions {
+        max_step_deg: -1.0,
+        ..AlignOptions::default()
+    };
+    let e = Aligner::new(lumas(&set), &set.init, bad)
+        .err()
+        .expect("rejected");
+    assert!(e.to_string().contains("largest step"), "{e}");
+}

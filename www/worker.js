@@ -12,7 +12,8 @@
 //         → {type: 'done', cameras: cameras.json string, pano: {width, height, rgba: ArrayBuffer},
 //            timings: {setup_ms, align_ms, render_ms, steps}}
 //      workers?: 'auto' | N   (split the alignment over N workers when the page is cross-origin
-//      isolated, which SharedArrayBuffer needs, otherwise 1; 'auto': 2 with ≥ 4 cores, else 1)
+//      isolated, which SharedArrayBuffer needs, otherwise 1; 'auto': 2 on multi-core devices
+//      for sets up to 12 M pixels, else 1)
 //     {type: 'cancel'}  → the running stitch stops before its next step → {type: 'cancelled'}
 //   worker → helper worker (spawned by a stitch with workers > 1; same file):
 //     {type: 'replica', index, count, sab, images, grid?, init?, options?}  → aligns in lock-step,
@@ -114,14 +115,18 @@ async function sample({ grid, hfov, width, height, seed }) {
 }
 
 /**
- * How many workers share the alignment: `msg.workers`, or 'auto': 2 with 4 or more cores (on 2
- * cores the second worker's setup costs what its share of the steps saves, docs/performance.md).
+ * How many workers share the alignment: `msg.workers`, or 'auto' (see below; on the 2-core VM two
+ * workers align the 28-photo set in 1.3–1.5 s against 1.5–2.1 s for one, docs/performance.md).
  */
 function workerCount(msg) {
   const isolated = self.crossOriginIsolated && typeof SharedArrayBuffer === 'function';
   if (!isolated || msg.images.length < 4) return 1;
   const cores = navigator.hardwareConcurrency || 1;
-  const n = msg.workers === undefined || msg.workers === 'auto' ? (cores >= 4 ? 2 : 1) : Number(msg.workers);
+  // auto: two workers on any multi-core device, but only for sets of up to 12 M pixels (28
+  // photos of 640×480 are 8.6 M): every worker holds its own pyramids (~35 bytes per pixel).
+  const pixels = msg.images.reduce((s, im) => s + im.width * im.height, 0);
+  const auto = cores >= 2 && pixels <= 12e6 ? 2 : 1;
+  const n = msg.workers === undefined || msg.workers === 'auto' ? auto : Number(msg.workers);
   return Math.max(1, Math.min(8, Math.floor(n) || 1));
 }
 

@@ -15,7 +15,7 @@ import assert from 'node:assert/strict';
 import { spawnSync } from 'node:child_process';
 import { existsSync, mkdtempSync, readdirSync, readFileSync, writeFileSync, mkdirSync } from 'node:fs';
 import { tmpdir } from 'node:os';
-import { join, resolve } from 'node:path';
+import { dirname, join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 import { startServer } from '../../scripts/serve.mjs';
@@ -198,8 +198,10 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
   assert.ok(differs(s1, await signature()), 'the wheel did not zoom');
   await page.mouse.wheel(0, -300);
   await page.waitForTimeout(100);
-  mkdirSync(join(ROOT, 'docs'), { recursive: true });
-  await page.screenshot({ path: join(ROOT, 'docs', 'screenshot.png'), fullPage: true });
+  // The README's screenshot only on request, so a test run leaves the working tree clean.
+  const shot = process.env.SPHEREMOSAIC_E2E_SCREENSHOT ? join(ROOT, 'docs', 'screenshot.png') : join(work, 'screenshot.png');
+  mkdirSync(dirname(shot), { recursive: true });
+  await page.screenshot({ path: shot, fullPage: true });
   await context.close();
 });
 
