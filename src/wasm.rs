@@ -38,10 +38,16 @@ fn bad(msg: impl Into<String>) -> JsError {
 
 /// Grows the wasm memory once by about what an alignment of `pixels` photo pixels will hold
 /// (pyramids of 16-byte texels over 4/3 of the photo, and its luminance), so the
-/// allocator does not call `memory.grow` for each of the ~150 planes it builds (a twentieth of
-/// the set-up time in V8). The block is freed at once and stays with the allocator.
+/// allocator does not call `memory.grow` for each of the ~150 planes it builds (a quarter of
+/// the set-up time in V8). The block is freed at once and stays with the allocator. Only when
+/// the memory is smaller than that: after an earlier stitch the freed memory serves, and a
+/// second block would only add to the module's size (wasm memory never shrinks).
 fn reserve_memory(pixels: usize) {
     let bytes = pixels.saturating_mul(24);
+    #[cfg(target_arch = "wasm32")]
+    if core::arch::wasm32::memory_size(0).saturating_mul(65536) >= bytes {
+        return;
+    }
     let mut v: Vec<u8> = Vec::new();
     // A failed reservation is no error: the alignment will grow the memory as it goes.
     let _ = v.try_reserve_exact(bytes);
