@@ -9,18 +9,25 @@ fn lumas(set: &spheremosaic::synth::SynthSet) -> Vec<Plane> {
     set.images.iter().map(|i| i.luminance()).collect()
 }
 
-#[test]
-fn procedural_row_is_recovered_to_hundredths_of_a_degree() {
+/// A 12-photo 320×240 ring of the procedural scene (seed 3), 60° views.
+fn ring(o: SynthOptions) -> spheremosaic::synth::SynthSet {
     let grid = Grid::parse("0:12").unwrap();
     let o = SynthOptions {
         width: 320,
         height: 240,
         hfov_deg: 60.0,
-        roll_jitter_deg: 3.0,
         seed: 3,
-        ..Default::default()
+        ..o
     };
-    let set = synth_set(&ProceduralScene { seed: 3 }, &grid, &o).unwrap();
+    synth_set(&ProceduralScene { seed: 3 }, &grid, &o).unwrap()
+}
+
+#[test]
+fn procedural_row_is_recovered_to_hundredths_of_a_degree() {
+    let set = ring(SynthOptions {
+        roll_jitter_deg: 3.0,
+        ..Default::default()
+    });
     let truth = set.truth.rotations();
     let (init_rms, _) = pairwise_rotation_error_deg(&set.init.rotations(), &truth);
     let t = std::time::Instant::now();
@@ -91,16 +98,10 @@ fn a_textureless_image_does_not_diverge_and_is_reported() {
 #[test]
 fn no_step_turns_a_photo_beyond_the_trust_radius() {
     // Start 3° off with a 1° trust radius: every step is capped, yet the ring still converges.
-    let grid = Grid::parse("0:12").unwrap();
-    let o = SynthOptions {
-        width: 320,
-        height: 240,
-        hfov_deg: 60.0,
+    let set = ring(SynthOptions {
         init_rot_deg: 3.0,
-        seed: 3,
         ..Default::default()
-    };
-    let set = synth_set(&ProceduralScene { seed: 3 }, &grid, &o).unwrap();
+    });
     let opts = AlignOptions {
         max_step_deg: 1.0,
         ..AlignOptions::default()
