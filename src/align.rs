@@ -729,14 +729,12 @@ impl Aligner {
                 continue;
             };
             let mut q = self.q.clone();
-            let mut max_step = 0.0f64;
             for (i, v) in layout.rot_var.iter().enumerate() {
                 if let Some(v) = *v {
-                    let t = DVec3::new(x[v], x[v + 1], x[v + 2]);
-                    max_step = max_step.max(2.0 * t.length());
-                    q[i] = retract(q[i], t);
+                    q[i] = retract(q[i], DVec3::new(x[v], x[v + 1], x[v + 2]));
                 }
             }
+            let max_step = longest_turn(&layout, &x);
             let mut k = self.k;
             let params = [&mut k.f, &mut k.cx, &mut k.cy, &mut k.k1, &mut k.k2];
             for (c, p) in params.into_iter().enumerate() {
@@ -806,14 +804,7 @@ impl Aligner {
             m if m > 0.0 => m.max(self.opts.search_range_deg).to_radians(),
             _ => 0.0,
         };
-        let longest = |x: &[f64]| {
-            layout
-                .rot_var
-                .iter()
-                .flatten()
-                .map(|&v| 2.0 * DVec3::new(x[v], x[v + 1], x[v + 2]).length())
-                .fold(0.0f64, f64::max)
-        };
+        let longest = |x: &[f64]| longest_turn(layout, x);
         let mut x = ne.solve(mu).ok()?;
         if cap <= 0.0 {
             return Some((x, mu));
@@ -1210,6 +1201,17 @@ impl Aligner {
         }
         out
     }
+}
+
+/// The largest rotation, in radians, that the step `x` (tangent increments, see
+/// [`crate::rotation::retract`]) gives any photo.
+fn longest_turn(layout: &Layout, x: &[f64]) -> f64 {
+    layout
+        .rot_var
+        .iter()
+        .flatten()
+        .map(|&v| 2.0 * DVec3::new(x[v], x[v + 1], x[v + 2]).length())
+        .fold(0.0f64, f64::max)
 }
 
 fn photo_options(o: &AlignOptions, n: usize) -> PhotometricOptions {

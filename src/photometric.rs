@@ -297,7 +297,7 @@ fn collect_samples(
                         None => continue,
                     }
                 };
-                for u in (u0.max(u_lo)..u1).step_by(step) {
+                for u in (u0..u1).step_by(step) {
                     let r: DVec3 = m * ka.unproject(u as f64, v as f64);
                     let Some((x, y)) = kb.project(r) else {
                         continue;

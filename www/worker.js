@@ -116,7 +116,7 @@ async function sample({ grid, hfov, width, height, seed }) {
 
 /**
  * How many workers share the alignment: `msg.workers`, or 'auto' (see below; on the 2-core VM two
- * workers align the 28-photo set in 1.3–1.5 s against 1.5–2.1 s for one, docs/performance.md).
+ * workers align the 28-photo set in 1.33–1.74 s against 1.39–2.33 s for one, docs/performance.md).
  */
 function workerCount(msg) {
   const isolated = self.crossOriginIsolated && typeof SharedArrayBuffer === 'function';
