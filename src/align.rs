@@ -9,7 +9,7 @@ use crate::adjacency::{
     check_connected, from_view_overlap_sized, overlap_fraction_sized, validate_pairs,
 };
 use crate::camera::{Intrinsics, RadialTerms};
-use crate::coarse::{coarse_align, CoarseOptions, CoarseReport};
+use crate::coarse::{coarse_align, revisit, CoarseOptions, CoarseReport};
 use crate::correlation::{
     accumulate_pair_between, residuals_direction, DirectionSums, PairSystem, TermOptions,
 };
@@ -21,7 +21,7 @@ use crate::photometric::{
     estimate, inv_half_diag2, vignetting_map, PhotometricModel, PhotometricOptions, WorkingImage,
 };
 use crate::pyramid::{resolve_levels, scale_field, BandPass, Pyramid, ScaleField};
-use crate::rotation::{retract, Quat};
+use crate::rotation::{mat_to_quat, quat_to_mat, retract, Quat};
 use crate::solver::{Layout, NormalEquations};
 
 /// How the shared intrinsics are refined.
@@ -171,6 +171,8 @@ pub struct Progress {
     pub terms: u64,
     /// True once the finest level has converged.
     pub done: bool,
+    /// 1, or 2 in the second coarse-to-fine pass after a coarse search.
+    pub pass: u8,
 }
 
 /// Per-image statistics at the end.
@@ -368,6 +370,8 @@ pub struct Aligner {
     /// costly iterations run the pinhole kernel (half the cost per term).
     distortion: RadialTerms,
     split: Option<Split>,
+    /// Whether the second pass after a coarse search runs (see [`Aligner::start_second_pass`]).
+    second_pass: bool,
 }
 
 impl Aligner {
@@ -497,6 +501,7 @@ impl Aligner {
             huber_delta: f32::INFINITY,
             sizes: cams.sizes(),
             split: None,
+            second_pass: false,
         })
     }
 
@@ -799,8 +804,10 @@ impl Aligner {
         layout: &Layout,
         mut mu: f64,
     ) -> Option<(Vec<f64>, f64)> {
-        // After the coarse search a photo may still be off by up to its range: let it move so far.
+        // After the coarse search a photo may still be off by up to its range: let it move so far
+        // (in the first pass; the second starts from the revisited, accurate rotations).
         let cap = match self.opts.max_step_deg {
+            m if m > 0.0 && self.second_pass => m.to_radians(),
             m if m > 0.0 => m.max(self.opts.search_range_deg).to_radians(),
             _ => 0.0,
         };
@@ -864,6 +871,9 @@ impl Aligner {
             || self.iter_in_level >= self.opts.max_iterations;
         let p = self.progress(step_deg, accepted);
         if converged {
+            if level == self.opts.finest_level && !self.second_pass && self.start_second_pass()? {
+                return Ok(p);
+            }
             if level == self.opts.finest_level {
                 self.done = true;
                 return Ok(Progress { done: true, ..p });
@@ -1055,6 +1065,75 @@ impl Aligner {
         self.coarse = Some(r);
     }
 
+    /// After the first pass with a coarse search: revisits the photos it may have left in a wrong
+    /// place ([`crate::coarse::revisit`]; the held-out weak ones come back), then restarts the
+    /// schedule at the coarsest level for the second pass, whose trust radius is the plain
+    /// `max_step_deg` (the search's errors are corrected by now) — if the revisit moved a photo.
+    /// Measured on Jordan Pond from 10° / ±25 %: a group of photos tied 15° off by one wrong pair
+    /// comes back in this pass, as do the sky views. Returns whether the second pass starts.
+    fn start_second_pass(&mut self) -> Result<bool> {
+        let Some(c) = &mut self.coarse else {
+            return Ok(false);
+        };
+        let base = self.opts.base_image;
+        // (The coarse stage judges free photos only, and clears `free` of those it holds out.)
+        let usable: Vec<bool> = (0..self.q.len())
+            .map(|i| self.free[i] || i == base || c.unplaced[i].is_some())
+            .collect();
+        let all = self.template.adjacency.clone().unwrap_or_default();
+        let init: Vec<DMat3> = self
+            .template
+            .images
+            .iter()
+            .map(|e| quat_to_mat(e.q))
+            .collect();
+        let before: Vec<DMat3> = self.q.iter().map(|&q| quat_to_mat(q)).collect();
+        let mut rot = before.clone();
+        let check = (self.opts.finest_level + 1).min(self.levels - 1);
+        let r = revisit(
+            &self.pyramids,
+            &all,
+            &mut rot,
+            &init,
+            &self.k,
+            &usable,
+            &mut c.unplaced,
+            base,
+            check,
+            self.opts.search_range_deg.to_radians(),
+        );
+        for &i in &r.admitted {
+            self.free[i] = true;
+        }
+        // Nothing moved (0.05° is ~0.3 px of a 640-px photo): the first pass stands.
+        let moved = rot
+            .iter()
+            .zip(&before)
+            .any(|(a, b)| crate::rotation::angle_of(*a * b.transpose()) > 0.05f64.to_radians());
+        let admitted = !r.admitted.is_empty();
+        c.revisited = r;
+        if !moved && !admitted {
+            return Ok(false);
+        }
+        self.q = rot.into_iter().map(mat_to_quat).collect();
+        let out = &c.unplaced;
+        self.pairs = all
+            .into_iter()
+            .filter(|&[a, b]| out[a].is_none() && out[b].is_none())
+            .collect();
+        // Gains of the photos back in: estimated without their pairs in the first pass.
+        self.refine_photometric()?;
+        self.second_pass = true;
+        self.stage = 0;
+        self.iter_in_level = 0;
+        self.eval = None;
+        // The two finest levels are prepared again: the photometric model with the photos back.
+        self.fine_prepared = false;
+        self.mu_rot = self.opts.initial_damping;
+        self.mu_int = self.opts.initial_damping;
+        Ok(true)
+    }
+
     /// The coarse stage's findings, once it has run.
     pub fn coarse_report(&self) -> Option<&CoarseReport> {
         self.coarse.as_ref()
@@ -1073,6 +1152,7 @@ impl Aligner {
             accepted,
             terms: self.terms,
             done: self.done,
+            pass: 1 + self.second_pass as u8,
         }
     }
 
@@ -1162,6 +1242,8 @@ impl Aligner {
             .collect();
         out.extra.insert("unplaced".into(), Value::Array(unplaced));
         if let Some(c) = &self.coarse {
+            let names =
+                |v: &[usize]| -> Vec<String> { v.iter().map(|&i| self.names[i].clone()).collect() };
             out.extra.insert(
                 "coarse_search".into(),
                 serde_json::json!({
@@ -1170,6 +1252,11 @@ impl Aligner {
                     "pairs_consistent": c.pairs_consistent,
                     "focal": c.focal,
                     "wall_s": c.wall_s,
+                    "revisit": {
+                        "admitted": names(&c.revisited.admitted),
+                        "resected": names(&c.revisited.resected),
+                        "weak": names(&c.revisited.weak),
+                    },
                 }),
             );
         }

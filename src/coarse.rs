@@ -41,6 +41,13 @@
 //!    Last, a residual check at the placed rotations rejects a photo whose band-passed luminance
 //!    explains none of its neighbours'; up to two more rounds of resection without the rejected
 //!    photos judge them again (a stranger still in pulls its neighbours off, which then fail too).
+//! 7. **Revisit** ([`revisit`]), after the fine alignment of the placed photos: a textured photo
+//!    none of whose overlaps its neighbours explain (it sits in a wrong minimum) is resected again
+//!    against them, now accurate; a weakly textured one (plain sky) is placed by LM of the fine
+//!    objective alone against them from several starts, and goes where most starts end (the
+//!    correct minimum has the widest basin once the neighbours are right: on Jordan Pond the sky
+//!    view comes back from 12° off, which its correlation peaks cannot do). Then the caller runs
+//!    the coarse-to-fine schedule once more with every photo.
 
 use glam::{DMat3, DQuat, DVec3};
 
@@ -126,6 +133,8 @@ pub struct CoarseReport {
     pub pairs_consistent: usize,
     /// Wall seconds of the stage (0 in wasm, which has no clock here).
     pub wall_s: f64,
+    /// What the revisit after the first pass changed (empty until then).
+    pub revisited: Revisit,
 }
 
 /// `Exp(φ)`: rotation of angle |φ| about φ.
@@ -812,7 +821,7 @@ fn best_focal(
 /// each overlap's own means removed, so an overlap of plain sky (little variance) weighs little
 /// next to one with texture. Returns (score, terms).
 #[allow(clippy::too_many_arguments)]
-fn joint_zncc(
+pub(crate) fn joint_zncc(
     pyramids: &[Pyramid],
     i: usize,
     ri: DMat3,
@@ -870,7 +879,7 @@ fn joint_zncc(
 /// `Exp(δ) R_i` over `|δ| ≤ range` per axis on the coarsest level by [`joint_zncc`] (each overlap
 /// alone is too weak there, together they pin it), then LM on the three coarsest levels with the
 /// neighbours held. Returns the rotation and its joint ZNCC on the next finer level.
-fn resect(
+pub(crate) fn resect(
     pyramids: &[Pyramid],
     i: usize,
     nb: &[usize],
@@ -912,6 +921,34 @@ fn resect(
     Some(refine_image(pyramids, i, nb, rot, *r0, k, level))
 }
 
+/// Gradient, Gauss–Newton Hessian (tangent space of image `i` at `q`), Σe² and term count of
+/// image `i`'s pairs with `nb` held at `rot`, on level `l`.
+fn held_system(
+    pyramids: &[Pyramid],
+    i: usize,
+    nb: &[usize],
+    rot: &[DMat3],
+    q: Quat,
+    k: &Intrinsics,
+    l: usize,
+) -> (DVec3, DMat3, f64, u64) {
+    let opts = TermOptions {
+        intrinsics: false,
+        ..Default::default()
+    };
+    let (mut g, mut h, mut sse, mut cnt) = (DVec3::ZERO, DMat3::ZERO, 0.0, 0u64);
+    for &j in nb {
+        let (pi, pj) = (&pyramids[i].levels[l], &pyramids[j].levels[l]);
+        let ps = accumulate_pair(pi, pj, q, mat_to_quat(rot[j]), k, l, &opts);
+        let (g_a, _, h_aa, _, _) = ps.rotation_blocks();
+        g += g_a;
+        h += h_aa;
+        sse += ps.sse();
+        cnt += ps.count();
+    }
+    (g, h, sse, cnt)
+}
+
 /// LM of image `i`'s rotation from `r0` on `level` and the two finer ones, its neighbours `nb`
 /// held at `rot`; returns the rotation and its [`joint_zncc`] on the level below `level`.
 fn refine_image(
@@ -924,30 +961,10 @@ fn refine_image(
     level: usize,
 ) -> (DMat3, f64) {
     let mut q = mat_to_quat(r0);
-    let opts = TermOptions {
-        intrinsics: false,
-        ..Default::default()
-    };
     for l in (level.saturating_sub(2)..=level).rev() {
         let mut mu = 1e-3;
         let sys = |q: Quat| {
-            let (mut g, mut h, mut sse, mut cnt) = (DVec3::ZERO, DMat3::ZERO, 0.0, 0u64);
-            for &j in nb {
-                let ps = accumulate_pair(
-                    &pyramids[i].levels[l],
-                    &pyramids[j].levels[l],
-                    q,
-                    mat_to_quat(rot[j]),
-                    k,
-                    l,
-                    &opts,
-                );
-                let (g_a, _, h_aa, _, _) = ps.rotation_blocks();
-                g += g_a;
-                h += h_aa;
-                sse += ps.sse();
-                cnt += ps.count();
-            }
+            let (g, h, sse, cnt) = held_system(pyramids, i, nb, rot, q, k, l);
             (
                 g,
                 h,
@@ -983,6 +1000,261 @@ fn refine_image(
     let (s, _) = joint_zncc(pyramids, i, r, nb, rot, &k.at_level(check), check, 1);
     (r, s)
 }
+
+/// What [`revisit`] changed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Revisit {
+    /// Held-out photos placed after all (their reasons cleared).
+    pub admitted: Vec<usize>,
+    /// Textured photos in a wrong minimum, resected again.
+    pub resected: Vec<usize>,
+    /// Weakly textured photos placed again.
+    pub weak: Vec<usize>,
+}
+
+/// Step 7 of the module doc. `rot` holds the fine alignment's rotations (world → camera), `init`
+/// the initial ones (their relative rotations predict a photo's place from its neighbours'),
+/// `usable[i]` whether photo i may take part (free before the coarse stage, or the base),
+/// `unplaced` the coarse stage's
+/// reasons (cleared for the photos placed now). `check` is the level whose residuals judge the
+/// textured photos, `range` (radians) the search range. Rotations are updated in place.
+#[allow(clippy::too_many_arguments)]
+pub fn revisit(
+    pyramids: &[Pyramid],
+    pairs: &[[usize; 2]],
+    rot: &mut [DMat3],
+    init: &[DMat3],
+    k: &Intrinsics,
+    usable: &[bool],
+    unplaced: &mut [Option<String>],
+    base: usize,
+    check: usize,
+    range: f64,
+) -> Revisit {
+    let n = rot.len();
+    let top = pyramids[0].levels.len() - 1;
+    let mut out = Revisit::default();
+    let held_weak: Vec<bool> = unplaced
+        .iter()
+        .map(|u| u.as_deref() == Some(TOO_WEAK))
+        .collect();
+    let mut in_use: Vec<bool> = (0..n).map(|i| usable[i] && unplaced[i].is_none()).collect();
+    let neighbours = |i: usize, ok: &dyn Fn(usize) -> bool| -> Vec<usize> {
+        pairs
+            .iter()
+            .filter_map(|&[a, b]| (a == i).then_some(b).or((b == i).then_some(a)))
+            .filter(|&j| ok(j))
+            .collect()
+    };
+    // Where each neighbour's initial relative rotation puts photo i, averaged.
+    let predict = |i: usize, nb: &[usize], rot: &[DMat3]| {
+        let mut sum = DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0);
+        for &j in nb {
+            let q = DQuat::from_mat3(&(init[i] * init[j].transpose() * rot[j]));
+            sum += if sum.dot(q) < 0.0 { -q } else { q };
+        }
+        DMat3::from_quat(sum.normalize())
+    };
+    // A photo that belongs explains some neighbour's band-passed luminance (normalised SSD
+    // `Σe² / (n (σ_a² + σ_b²))`, see [`unexplained`]); one in a wrong minimum, or of another
+    // scene, none.
+    let opts = TermOptions {
+        intrinsics: false,
+        ..Default::default()
+    };
+    let best_nssd = |i: usize, nb: &[usize], rot: &[DMat3]| {
+        nb.iter()
+            .filter_map(|&j| {
+                let (pa, pb) = (&pyramids[i], &pyramids[j]);
+                let (qa, qb) = (mat_to_quat(rot[i]), mat_to_quat(rot[j]));
+                let ps = accumulate_pair(
+                    &pa.levels[check],
+                    &pb.levels[check],
+                    qa,
+                    qb,
+                    k,
+                    check,
+                    &opts,
+                );
+                let var = pa.texture[check].powi(2) + pb.texture[check].powi(2);
+                (ps.count() > 0 && var > 0.0).then(|| ps.sse() / (ps.count() as f64 * var))
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut bests: Vec<f64> = (0..n)
+        .filter(|&i| in_use[i])
+        .map(|i| best_nssd(i, &neighbours(i, &|j| in_use[j]), rot))
+        .filter(|v| v.is_finite())
+        .collect();
+    bests.sort_by(f64::total_cmp);
+    let median_nssd = bests.get(bests.len() / 2).copied().unwrap_or(0.0);
+    let kc = k.at_level(top.saturating_sub(1));
+    let slack = range + 2f64.to_radians();
+    // Textured photos held out as not belonging: a second look from the prediction.
+    for i in 0..n {
+        if i == base || !usable[i] || unplaced[i].is_none() || held_weak[i] {
+            continue;
+        }
+        let nb = neighbours(i, &|j| in_use[j]);
+        if nb.is_empty() {
+            continue;
+        }
+        let starts = [predict(i, &nb, rot), rot[i]];
+        if let Some((r, _)) = resect(pyramids, i, &nb, rot, &starts, k, slack) {
+            let mut trial = rot.to_vec();
+            trial[i] = r;
+            if !unexplained(best_nssd(i, &nb, &trial), median_nssd) {
+                rot[i] = r;
+                unplaced[i] = None;
+                in_use[i] = true;
+                out.admitted.push(i);
+            }
+        }
+    }
+    // Placed textured photos that explain no neighbour: in a wrong minimum.
+    let lost: Vec<usize> = (0..n)
+        .filter(|&i| {
+            i != base && in_use[i] && !out.admitted.contains(&i) && {
+                let nb = neighbours(i, &|j| in_use[j]);
+                let s = best_nssd(i, &nb, rot);
+                s.is_finite() && unexplained(s, median_nssd)
+            }
+        })
+        .collect();
+    for &i in &lost {
+        let nb = neighbours(i, &|j| in_use[j] && !lost.contains(&j));
+        let lv = top.saturating_sub(1);
+        let (old, _) = joint_zncc(pyramids, i, rot[i], &nb, rot, &kc, lv, 1);
+        if let Some((r, s)) = resect(pyramids, i, &nb, rot, &[rot[i]], k, slack) {
+            if s > old || old.is_nan() {
+                rot[i] = r;
+                out.resected.push(i);
+            }
+        }
+    }
+    // Weak photos: held out, or placed with less than half the median texture.
+    let mut tex: Vec<f64> = pyramids.iter().map(|p| p.texture[top]).collect();
+    tex.sort_by(f64::total_cmp);
+    let median_tex = tex[n / 2];
+    let mut weak: Vec<usize> = (0..n)
+        .filter(|&i| {
+            i != base
+                && usable[i]
+                && (held_weak[i] || (in_use[i] && pyramids[i].texture[top] < 0.5 * median_tex))
+        })
+        .collect();
+    // The most textured first: each placed one then helps place the next (two sky views that
+    // overlap each other, both off, can hold each other there).
+    weak.sort_by(|&a, &b| pyramids[b].texture[top].total_cmp(&pyramids[a].texture[top]));
+    let levels: Vec<usize> = (top.saturating_sub(1)..=top).rev().collect();
+    let near =
+        |a: &DMat3, b: &DMat3| crate::rotation::angle_of(*a * b.transpose()) < 1.5f64.to_radians();
+    for (w, &i) in weak.iter().enumerate() {
+        let nb = neighbours(i, &|j| in_use[j] && !weak[w..].contains(&j));
+        if nb.is_empty() {
+            continue;
+        }
+        let pred = predict(i, &nb, rot);
+        // A photo is off by at most the range, its neighbours too: an end further from the
+        // prediction is a wrong minimum.
+        let plausible = |r: &DMat3| {
+            crate::rotation::angle_of(*r * pred.transpose()) < 2.0 * range + 2f64.to_radians()
+        };
+        let mut bases = vec![pred];
+        if !held_weak[i] && plausible(&rot[i]) {
+            bases.push(rot[i]);
+        }
+        // Each base, and 5° off it about the camera's x and y axes.
+        let d = 5f64.to_radians();
+        let offsets = [DVec3::ZERO, DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y];
+        let ends: Vec<(f64, DMat3)> = bases
+            .iter()
+            .flat_map(|b| offsets.iter().map(move |o| exp_so3(*o * d) * *b))
+            .filter_map(|start| {
+                let (r, sse, cnt) = place_alone(pyramids, i, &nb, rot, start, k, &levels);
+                (cnt > 0 && plausible(&r)).then(|| (sse / cnt as f64, r))
+            })
+            .collect();
+        // The end most starts reach; the lower mean squared difference breaks a tie.
+        let best = ends
+            .iter()
+            .map(|(m, r)| (ends.iter().filter(|(_, o)| near(r, o)).count(), *m, *r))
+            .max_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)));
+        if let Some((_, _, r)) = best {
+            // On down one more level, so the next weak photo is placed against an accurate one.
+            let finer = [top.saturating_sub(2)];
+            rot[i] = place_alone(pyramids, i, &nb, rot, r, k, &finer).0;
+            out.weak.push(i);
+            if held_weak[i] {
+                unplaced[i] = None;
+                in_use[i] = true;
+                out.admitted.push(i);
+            }
+        }
+    }
+    out
+}
+
+/// Image `i` placed alone by LM against its neighbours `nb` held at `rot`, from `start` on each
+/// of `levels` (coarse to fine) in turn, no step turning it more than 3° (the fine alignment's
+/// trust radius). Returns the rotation and, on the last level, the sum of squared differences
+/// and the number of terms.
+fn place_alone(
+    pyramids: &[Pyramid],
+    i: usize,
+    nb: &[usize],
+    rot: &[DMat3],
+    start: DMat3,
+    k: &Intrinsics,
+    levels: &[usize],
+) -> (DMat3, f64, u64) {
+    let max_step = 3f64.to_radians();
+    let mut q = mat_to_quat(start);
+    let mut last = (0.0, 0u64);
+    for &l in levels {
+        let mut mu = 1e-3;
+        let sys = |q: Quat| held_system(pyramids, i, nb, rot, q, k, l);
+        let mut cur = sys(q);
+        for _ in 0..30 {
+            let (g, h, sse, _) = cur;
+            let Some(mut theta) = damped_step(h, g, mu) else {
+                break;
+            };
+            // θ is half the rotation angle (R ← R (I + 2[θ]×)).
+            let turn = 2.0 * theta.length();
+            if turn > max_step {
+                theta *= max_step / turn;
+            }
+            let tq = retract(q, theta);
+            let trial = sys(tq);
+            if trial.3 > 0 && trial.2 < sse {
+                q = tq;
+                cur = trial;
+                mu = (mu * 0.3).max(1e-8);
+                if theta.length() * k.at_level(l).f < 0.01 {
+                    break;
+                }
+            } else {
+                mu *= 10.0;
+                if mu > 1e8 {
+                    break;
+                }
+            }
+        }
+        last = (cur.2, cur.3);
+    }
+    (quat_to_mat(q), last.0, last.1)
+}
+
+/// Whether a photo whose best pair has normalised SSD `nssd` leaves its neighbours unexplained,
+/// when the median photo's best is `median` (a photo that belongs: well below 0.1).
+fn unexplained(nssd: f64, median: f64) -> bool {
+    nssd > 0.8 || (nssd > 0.1 && nssd > 4.0 * median)
+}
+
+/// Why a weakly textured photo is held out of the first pass (its pairwise peaks are chance);
+/// [`revisit`] places it once its neighbours are aligned.
+pub const TOO_WEAK: &str = "too little texture to place it from so far off; give a closer start";
 
 /// Why a photo the residual check rejects is held out.
 const UNEXPLAINED: &str =
@@ -1230,10 +1502,7 @@ pub fn coarse_align(
                 return None;
             }
             if weak {
-                return large.then(|| {
-                    "too little texture to place it from so far off; give a closer start"
-                        .to_string()
-                });
+                return large.then(|| TOO_WEAK.to_string());
             }
             Some(if sig[i] == 0 {
                 "no overlap matches a neighbour (no correlation peak above the noise)".to_string()
@@ -1271,7 +1540,7 @@ pub fn coarse_align(
         .collect();
     // Resection (module doc, step 5): the base first (a wrong pair of the base can put every other
     // photo off by a common rotation; then the gauge is re-set), then every other photo, twice.
-    let weak_only = |u: &Option<String>| u.as_deref().is_some_and(|s| s.starts_with("too little"));
+    let weak_only = |u: &Option<String>| u.as_deref() == Some(TOO_WEAK);
     let neighbours = |i: usize, unplaced: &[Option<String>]| -> Vec<usize> {
         pairs
             .iter()
@@ -1425,9 +1694,11 @@ pub fn coarse_align(
         let flagged: Vec<usize> = (0..n)
             .filter(|&i| {
                 let weak = tex_i[i] < 0.5 * median_tex;
-                let unexplained =
-                    best_nssd[i] > 0.8 || (best_nssd[i] > 0.1 && best_nssd[i] > 4.0 * median_nssd);
-                i != base && usable(i) && unplaced[i].is_none() && !weak && unexplained
+                i != base
+                    && usable(i)
+                    && unplaced[i].is_none()
+                    && !weak
+                    && unexplained(best_nssd[i], median_nssd)
             })
             .collect();
         // A photo of another scene, still in while its neighbours are resected, pulls them off too:
@@ -1462,6 +1733,7 @@ pub fn coarse_align(
             .filter(|(p, &ok)| ok && p.is_significant())
             .count(),
         wall_s,
+        revisited: Revisit::default(),
     }
 }
 

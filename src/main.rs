@@ -680,6 +680,26 @@ fn align_global(
             "coarse search: {} pairs, {} with a clear match, {} consistent; f {:.2}; {:.2} s",
             c.pairs_searched, c.pairs_significant, c.pairs_consistent, c.focal, c.wall_s
         );
+        let names: Vec<String> = al.image_stats().into_iter().map(|s| s.name).collect();
+        let list = |v: &[usize]| {
+            v.iter()
+                .map(|&i| names[i].as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let r = &c.revisited;
+        for (what, v) in [
+            ("placed after all", &r.admitted),
+            ("resected from a wrong minimum", &r.resected),
+            (
+                "weakly textured, placed against their aligned neighbours",
+                &r.weak,
+            ),
+        ] {
+            if !v.is_empty() {
+                eprintln!("second pass: {what}: {}", list(v));
+            }
+        }
     }
     let unplaced: Vec<String> = al
         .image_stats()

@@ -124,3 +124,63 @@ fn a_photo_of_another_scene_is_reported_from_10_degrees() {
     let why = reasons(&cams);
     assert_eq!(unplaced, vec!["img_005.png".to_string()], "{why:?}");
 }
+
+/// The revisit after the first pass ([`spheremosaic::coarse::revisit`]), on a ring aligned at the
+/// truth but for three photos: one in a wrong minimum 8° off, one held out as not belonging and
+/// one held out as too weak, both 8° off. All three come back to within a fraction of a degree;
+/// the others do not move.
+#[test]
+fn the_revisit_brings_back_a_lost_and_two_held_out_photos() {
+    use spheremosaic::coarse::{revisit, TOO_WEAK};
+    use spheremosaic::pyramid::{auto_levels, build_all, BandPass};
+    use spheremosaic::rotation::{angle_of, mat_to_quat, quat_to_mat};
+    let grid = Grid::parse("-20:10,20:10:18").unwrap();
+    let set = synth_set(&ProceduralScene { seed: 5 }, &grid, &options(0.0, 0.0, 5)).unwrap();
+    let (w, h) = (set.images[0].width, set.images[0].height);
+    let pyr = build_all(&lumas(&set), auto_levels(w, h, 24), BandPass::default());
+    let pairs = set.truth.adjacency.clone().unwrap();
+    let truth: Vec<glam::DMat3> = set.truth.images.iter().map(|e| quat_to_mat(e.q)).collect();
+    let off = |i: usize, axis: glam::DVec3| {
+        glam::DMat3::from_axis_angle(axis.normalize(), 8f64.to_radians()) * truth[i]
+    };
+    let mut rot = truth.clone();
+    let (lost, strange, weak) = (3, 7, 14);
+    rot[lost] = off(lost, glam::DVec3::new(1.0, 0.5, 0.0));
+    rot[strange] = off(strange, glam::DVec3::new(0.0, 1.0, 0.3));
+    rot[weak] = off(weak, glam::DVec3::new(-1.0, 0.2, 0.0));
+    let mut unplaced: Vec<Option<String>> = vec![None; 20];
+    unplaced[strange] = Some("nothing in it matches".into());
+    unplaced[weak] = Some(TOO_WEAK.into());
+    let usable = vec![true; 20];
+    let r = revisit(
+        &pyr,
+        &pairs,
+        &mut rot,
+        &truth,
+        &set.truth.intrinsics,
+        &usable,
+        &mut unplaced,
+        0,
+        1,
+        10f64.to_radians(),
+    );
+    assert_eq!(r.resected, vec![lost], "{r:?}");
+    assert!(
+        r.admitted.contains(&strange) && r.admitted.contains(&weak),
+        "{r:?}"
+    );
+    assert!(unplaced.iter().all(Option::is_none), "{unplaced:?}");
+    for (i, (a, t)) in rot.iter().zip(&truth).enumerate() {
+        let err = angle_of(*a * t.transpose()).to_degrees();
+        let tol = if [lost, strange, weak].contains(&i) {
+            0.5
+        } else {
+            0.0
+        };
+        assert!(
+            err <= tol,
+            "photo {i}: {err}° off (q {:?})",
+            mat_to_quat(*a)
+        );
+    }
+}

@@ -20,7 +20,7 @@ const el = {
   drop: $('drop'), files: $('files'), sample: $('sample'), thumbs: $('thumbs'), count: $('photo-count'),
   preset: $('preset'), grid: $('grid'), hfov: $('hfov'), hfovSource: $('hfov-source'),
   rows: $('grid-rows').querySelector('tbody'), addRow: $('add-row'), gridSummary: $('grid-summary'),
-  preview: $('grid-preview'), alignMax: $('align-max'), panoWidth: $('pano-width'), workers: $('workers'),
+  preview: $('grid-preview'), alignMax: $('align-max'), gridAccuracy: $('grid-accuracy'), panoWidth: $('pano-width'), workers: $('workers'),
   stitch: $('stitch'), cancel: $('cancel'), progress: $('progress'), status: $('status'), error: $('error'),
   viewer: $('viewer'), fullscreen: $('fullscreen'), flat: $('flat'),
   dlJpeg: $('dl-jpeg'), dlPng: $('dl-png'), dlJson: $('dl-json'), info: $('result-info'),
@@ -45,6 +45,7 @@ const app = {
   version: null,
   pending: null, // {resolve, reject} of the running stitch()
   sampleWaiter: null,
+  searchOn: false, // the running stitch searches every overlap first (grid accuracy "rough")
 };
 
 // ---------------------------------------------------------------- state, errors, status
@@ -104,8 +105,11 @@ function onWorkerMessage(ev) {
       const levels = Math.max(1, m.levels || 1);
       const lvlDone = Math.min(levels - 1, Math.max(0, levels - 1 - (m.level ?? 0)));
       const frac = (lvlDone + Math.min(1, (m.iteration || 0) / 25)) / levels;
-      el.progress.value = m.done ? 1 : Math.min(0.99, frac);
-      status(`level ${lvlDone + 1}/${levels} · iteration ${m.iteration} · objective ${fmt(m.objective)} · step ${fmt(m.step_deg)}° · f ${fmt(m.focal)} px`);
+      // With the search, a second pass may follow the first: each gets half the bar.
+      const f = m.pass === 2 ? 0.5 + frac / 2 : app.searchOn ? frac / 2 : frac;
+      el.progress.value = m.done ? 1 : Math.min(0.99, f);
+      const pass = m.pass === 2 ? 'second pass · ' : '';
+      status(`${pass}level ${lvlDone + 1}/${levels} · iteration ${m.iteration} · objective ${fmt(m.objective)} · step ${fmt(m.step_deg)}° · f ${fmt(m.focal)} px`);
       break;
     }
     case 'phase':
@@ -697,6 +701,9 @@ async function runStitch() {
   }
   const pw = el.panoWidth.value === 'auto' ? 'auto' : Math.min(MAX_PANO_WIDTH, Number(el.panoWidth.value));
   const job = { type: 'stitch', images, panoWidth: pw, workers: el.workers.value };
+  const range = Number(el.gridAccuracy.value) || 0;
+  if (range > 0) job.options = { search_range_deg: range };
+  app.searchOn = range > 0;
   if (app.init) {
     job.init = scaleInit(app.init, aw / w, ah / h, images.map((im) => [im.width, im.height]));
     status(`aligning ${images.length} photos at ${aw}×${ah} from ${app.initLabel}…`);

@@ -205,6 +205,23 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
   await context.close();
 });
 
+test('"rough" grid accuracy stitches from a field of view 20 % off', { timeout: TIMEOUT }, async () => {
+  // 20 % is beyond the plain alignment's basin (~5 %): the option's coarse search must do it.
+  const { context, page } = await openPage();
+  await page.setInputFiles('#files', pngs());
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 60_000 });
+  await page.evaluate(([g, h]) => window.spheremosaic.setGrid(g, h), [GRID, HFOV * 0.8]);
+  await page.selectOption('#grid-accuracy', '10');
+  const cams = await page.evaluate(() => window.spheremosaic.stitch());
+  const truth = JSON.parse(readFileSync(join(dataDir, 'truth.json'), 'utf8'));
+  const err = rotationRms(cams, truth);
+  const fErr = Math.abs(cams.intrinsics.f / truth.intrinsics.f - 1);
+  console.log(`e2e rough grid: rot RMS ${err.rms}°, focal error ${(100 * fErr).toFixed(3)} %`);
+  assert.ok(err.rms < MAX_DEG, `rotation RMS ${err.rms}° ≥ ${MAX_DEG}°`);
+  assert.ok(fErr < 0.005, `focal error ${fErr}`);
+  await context.close();
+});
+
 test('a JPEG with EXIF pre-fills the field of view', { timeout: 60_000 }, async () => {
   const { context, page } = await openPage();
   // a real JPEG made by the browser, with an EXIF segment (35 mm-equivalent 24 mm) spliced in
