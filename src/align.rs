@@ -372,6 +372,8 @@ pub struct Aligner {
     split: Option<Split>,
     /// Whether the second pass after a coarse search runs (see [`Aligner::start_second_pass`]).
     second_pass: bool,
+    /// The first pass's cameras, while the second runs: whichever explains the photos better wins.
+    first_pass: Option<(Vec<Quat>, Intrinsics)>,
 }
 
 impl Aligner {
@@ -502,6 +504,7 @@ impl Aligner {
             sizes: cams.sizes(),
             split: None,
             second_pass: false,
+            first_pass: None,
         })
     }
 
@@ -875,6 +878,9 @@ impl Aligner {
                 return Ok(p);
             }
             if level == self.opts.finest_level {
+                self.keep_the_better_pass()?;
+            }
+            if level == self.opts.finest_level {
                 self.done = true;
                 return Ok(Progress { done: true, ..p });
             }
@@ -1087,6 +1093,7 @@ impl Aligner {
             .iter()
             .map(|e| quat_to_mat(e.q))
             .collect();
+        let first = (self.q.clone(), self.k);
         let before: Vec<DMat3> = self.q.iter().map(|&q| quat_to_mat(q)).collect();
         let mut rot = before.clone();
         let check = (self.opts.finest_level + 1).min(self.levels - 1);
@@ -1123,6 +1130,7 @@ impl Aligner {
             .collect();
         // Gains of the photos back in: estimated without their pairs in the first pass.
         self.refine_photometric()?;
+        self.first_pass = Some(first);
         self.second_pass = true;
         self.stage = 0;
         self.iter_in_level = 0;
@@ -1132,6 +1140,28 @@ impl Aligner {
         self.mu_rot = self.opts.initial_damping;
         self.mu_int = self.opts.initial_damping;
         Ok(true)
+    }
+
+    /// At the end of the second pass: the first pass's cameras are evaluated on the same terms
+    /// (pairs, pyramids, Huber δ) and kept when they explain the photos better. Moving a sky view
+    /// that was right to where the coarse levels' single-photo LM ends (2–4° off on the 2° / 5 %
+    /// Jordan Pond set with gains, vignetting and noise) can leave the second pass in a worse
+    /// minimum (measured: 4.6° off), which the objective shows.
+    fn keep_the_better_pass(&mut self) -> Result<()> {
+        let Some((q1, k1)) = self.first_pass.take() else {
+            return Ok(());
+        };
+        let e1 = self.evaluate(&q1, &k1)?;
+        let now = self.eval.as_ref().map_or(f64::INFINITY, |e| e.objective());
+        if e1.objective() < now {
+            self.q = q1;
+            self.k = k1;
+            self.eval = Some(e1);
+            if let Some(c) = &mut self.coarse {
+                c.revisited.first_pass_kept = true;
+            }
+        }
+        Ok(())
     }
 
     /// The coarse stage's findings, once it has run.
@@ -1256,6 +1286,7 @@ impl Aligner {
                         "admitted": names(&c.revisited.admitted),
                         "resected": names(&c.revisited.resected),
                         "weak": names(&c.revisited.weak),
+                        "first_pass_kept": c.revisited.first_pass_kept,
                     },
                 }),
             );

@@ -1010,6 +1010,9 @@ pub struct Revisit {
     pub resected: Vec<usize>,
     /// Weakly textured photos placed again.
     pub weak: Vec<usize>,
+    /// Whether the first pass's cameras explained the photos better than the second's, and were
+    /// kept (set by the aligner at the end).
+    pub first_pass_kept: bool,
 }
 
 /// Step 7 of the module doc. `rot` holds the fine alignment's rotations (world → camera), `init`

@@ -700,6 +700,11 @@ fn align_global(
                 eprintln!("second pass: {what}: {}", list(v));
             }
         }
+        if r.first_pass_kept {
+            eprintln!(
+                "second pass: it explained the photos less well; the first pass's cameras are kept"
+            );
+        }
     }
     let unplaced: Vec<String> = al
         .image_stats()
