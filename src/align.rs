@@ -879,8 +879,6 @@ impl Aligner {
             }
             if level == self.opts.finest_level {
                 self.keep_the_better_pass()?;
-            }
-            if level == self.opts.finest_level {
                 self.done = true;
                 return Ok(Progress { done: true, ..p });
             }
@@ -1130,7 +1128,8 @@ impl Aligner {
             .collect();
         // Gains of the photos back in: estimated without their pairs in the first pass.
         self.refine_photometric()?;
-        self.first_pass = Some(first);
+        // (A photo back in was held at its start by the first pass: that pass cannot win then.)
+        self.first_pass = (!admitted).then_some(first);
         self.second_pass = true;
         self.stage = 0;
         self.iter_in_level = 0;
