@@ -41,13 +41,15 @@
 //!    Last, a residual check at the placed rotations rejects a photo whose band-passed luminance
 //!    explains none of its neighbours'; up to two more rounds of resection without the rejected
 //!    photos judge them again (a stranger still in pulls its neighbours off, which then fail too).
-//! 7. **Revisit** ([`revisit`]), after the fine alignment of the placed photos: a textured photo
+//! 7. **Revisit** ([`revisit`]), after the fine alignment of the placed photos: a held-out
+//!    photo that, resected against them, now explains a neighbour comes back; a textured photo
 //!    none of whose overlaps its neighbours explain (it sits in a wrong minimum) is resected again
 //!    against them, now accurate; a weakly textured one (plain sky) is placed by LM of the fine
 //!    objective alone against them from several starts, and goes where most starts end (the
 //!    correct minimum has the widest basin once the neighbours are right: on Jordan Pond the sky
 //!    view comes back from 12° off, which its correlation peaks cannot do). Then the caller runs
-//!    the coarse-to-fine schedule once more with every photo.
+//!    the coarse-to-fine schedule once more, if a photo moved, and keeps whichever pass explains
+//!    the photos better.
 
 use glam::{DMat3, DQuat, DVec3};
 
