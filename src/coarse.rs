@@ -1067,28 +1067,41 @@ pub fn revisit(
         intrinsics: false,
         ..Default::default()
     };
-    let best_nssd = |i: usize, nb: &[usize], rot: &[DMat3]| {
-        nb.iter()
-            .filter_map(|&j| {
-                let (pa, pb) = (&pyramids[i], &pyramids[j]);
-                let (qa, qb) = (mat_to_quat(rot[i]), mat_to_quat(rot[j]));
-                let ps = accumulate_pair(
-                    &pa.levels[check],
-                    &pb.levels[check],
-                    qa,
-                    qb,
-                    k,
-                    check,
-                    &opts,
-                );
-                let var = pa.texture[check].powi(2) + pb.texture[check].powi(2);
-                (ps.count() > 0 && var > 0.0).then(|| ps.sse() / (ps.count() as f64 * var))
-            })
+    let pair_nssd = |a: usize, b: usize, rot: &[DMat3]| {
+        let (pa, pb) = (&pyramids[a], &pyramids[b]);
+        let (qa, qb) = (mat_to_quat(rot[a]), mat_to_quat(rot[b]));
+        let ps = accumulate_pair(
+            &pa.levels[check],
+            &pb.levels[check],
+            qa,
+            qb,
+            k,
+            check,
+            &opts,
+        );
+        let var = pa.texture[check].powi(2) + pb.texture[check].powi(2);
+        (ps.count() > 0 && var > 0.0).then(|| ps.sse() / (ps.count() as f64 * var))
+    };
+    // Per pair of photos in use, once (the pair is symmetric: either side gives the same value).
+    let mut nssd: Vec<Option<f64>> = pairs
+        .iter()
+        .map(|&[a, b]| {
+            (in_use[a] && in_use[b])
+                .then(|| pair_nssd(a, b, rot))
+                .flatten()
+        })
+        .collect();
+    let best_of = |i: usize, nssd: &[Option<f64>]| {
+        pairs
+            .iter()
+            .zip(nssd)
+            .filter(|(&[a, b], _)| a == i || b == i)
+            .filter_map(|(_, v)| *v)
             .fold(f64::INFINITY, f64::min)
     };
     let mut bests: Vec<f64> = (0..n)
         .filter(|&i| in_use[i])
-        .map(|i| best_nssd(i, &neighbours(i, &|j| in_use[j]), rot))
+        .map(|i| best_of(i, &nssd))
         .filter(|v| v.is_finite())
         .collect();
     bests.sort_by(f64::total_cmp);
@@ -1108,11 +1121,24 @@ pub fn revisit(
         if let Some((r, _)) = resect(pyramids, i, &nb, rot, &starts, k, slack) {
             let mut trial = rot.to_vec();
             trial[i] = r;
-            if !unexplained(best_nssd(i, &nb, &trial), median_nssd) {
+            let mine: Vec<(usize, Option<f64>)> = pairs
+                .iter()
+                .enumerate()
+                .filter(|(_, &[a, b])| (a == i && in_use[b]) || (b == i && in_use[a]))
+                .map(|(e, &[a, b])| (e, pair_nssd(a, b, &trial)))
+                .collect();
+            let best = mine
+                .iter()
+                .filter_map(|m| m.1)
+                .fold(f64::INFINITY, f64::min);
+            if !unexplained(best, median_nssd) {
                 rot[i] = r;
                 unplaced[i] = None;
                 in_use[i] = true;
                 out.admitted.push(i);
+                for (e, v) in mine {
+                    nssd[e] = v;
+                }
             }
         }
     }
@@ -1120,8 +1146,7 @@ pub fn revisit(
     let lost: Vec<usize> = (0..n)
         .filter(|&i| {
             i != base && in_use[i] && !out.admitted.contains(&i) && {
-                let nb = neighbours(i, &|j| in_use[j]);
-                let s = best_nssd(i, &nb, rot);
+                let s = best_of(i, &nssd);
                 s.is_finite() && unexplained(s, median_nssd)
             }
         })
