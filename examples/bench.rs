@@ -362,9 +362,10 @@ fn synthetic_system(n: usize) -> (Layout, Vec<[usize; 2]>, Vec<PairSystem>) {
             count: 1000,
             h_rot: a * a.transpose() * 1e4 + DMat3::IDENTITY * 1e3,
             g_rot: DVec3::new(rnd(), rnd(), rnd()) * 100.0,
-            h_rot_int: [DVec3::new(rnd(), rnd(), rnd()) * 10.0; 5],
+            h_rot_int: [DVec3::new(rnd(), rnd(), rnd()) * 10.0; 6],
             h_int: std::array::from_fn(|c| std::array::from_fn(|d| if c == d { 1e3 } else { 0.0 })),
-            g_int: [rnd(), rnd(), rnd(), rnd(), rnd()],
+            // (The sixth column, a per-photo focal length's, unused.)
+            g_int: std::array::from_fn(|c| if c < 5 { rnd() } else { 0.0 }),
             ..Default::default()
         }
     };

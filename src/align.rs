@@ -11,7 +11,7 @@ use crate::adjacency::{
 use crate::camera::{Intrinsics, RadialTerms};
 use crate::coarse::{coarse_align, revisit, CoarseOptions, CoarseReport};
 use crate::correlation::{
-    accumulate_pair_between, residuals_direction, DirectionSums, PairSystem, TermOptions,
+    accumulate_pair_between, residuals_direction_between, DirectionSums, PairSystem, TermOptions,
 };
 use crate::error::{Error, Result};
 use crate::filter::band_pass;
@@ -22,7 +22,7 @@ use crate::photometric::{
 };
 use crate::pyramid::{resolve_levels, scale_field, BandPass, Pyramid, ScaleField};
 use crate::rotation::{mat_to_quat, quat_to_mat, retract, Quat};
-use crate::solver::{Layout, NormalEquations};
+use crate::solver::{Focals, Layout, NormalEquations};
 
 /// How the shared intrinsics are refined.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -117,6 +117,11 @@ pub struct AlignOptions {
     /// Relative uncertainty of the focal length the coarse stage searches, `f/(1+r) … f(1+r)`
     /// (0 = trust f).
     pub fov_uncertainty: f64,
+    /// A focal length per photo, `f_i = z_i f` (the base photo's z = 1), refined on the two finest
+    /// levels with the rotations: for a zoom lens that moved, or focus breathing, between shots.
+    /// Off by default: one camera has one focal length, and each z is one more way for a photo to
+    /// fit noise. Needs the intrinsics refined and the principal point fixed.
+    pub per_photo_focal: bool,
 }
 
 impl Default for AlignOptions {
@@ -144,6 +149,7 @@ impl Default for AlignOptions {
             refine_distortion: RadialTerms::K1,
             search_range_deg: 0.0,
             fov_uncertainty: 0.35,
+            per_photo_focal: false,
         }
     }
 }
@@ -171,7 +177,8 @@ pub struct Progress {
     pub terms: u64,
     /// True once the finest level has converged.
     pub done: bool,
-    /// 1, or 2 in the second coarse-to-fine pass after a coarse search.
+    /// 1, or 2 in the second coarse-to-fine pass after a coarse search (or the pass that frees
+    /// the per-photo focal lengths after one).
     pub pass: u8,
 }
 
@@ -373,7 +380,12 @@ pub struct Aligner {
     /// Whether the second pass after a coarse search runs (see [`Aligner::start_second_pass`]).
     second_pass: bool,
     /// The first pass's cameras, while the second runs: whichever explains the photos better wins.
-    first_pass: Option<(Vec<Quat>, Intrinsics)>,
+    first_pass: Option<(Vec<Quat>, Intrinsics, Vec<f64>)>,
+    /// Per-photo focal lengths `f_i = zoom[i] · k.f` (all 1 unless `opts.per_photo_focal`).
+    zoom: Vec<f64>,
+    /// Whether the pass that frees the per-photo focal lengths runs (see
+    /// [`Aligner::start_focal_pass`]).
+    focal_pass: bool,
 }
 
 impl Aligner {
@@ -440,6 +452,15 @@ impl Aligner {
                 opts.max_step_deg
             )));
         }
+        if opts.per_photo_focal
+            && (opts.intrinsics == IntrinsicsMode::Fixed || opts.refine_principal_point)
+        {
+            return Err(Error::BadOption(
+                "per-photo focal lengths are refined with the intrinsics and a fixed principal \
+                 point: use intrinsics joint or alternate, without principal-point refinement"
+                    .into(),
+            ));
+        }
         if !(0.0..=1.0).contains(&opts.fov_uncertainty) {
             return Err(Error::BadOption(format!(
                 "field-of-view uncertainty {} must be between 0 (trust it) and 1 (a factor of 2)",
@@ -449,6 +470,15 @@ impl Aligner {
         let n = lumas.len();
         let k = cams.intrinsics;
         let q = cams.rotations();
+        // A start with per-photo focal lengths (e.g. a peer's cameras) keeps them.
+        let zoom: Vec<f64> = cams
+            .images
+            .iter()
+            .map(|e| match e.focal() {
+                Some(f) if opts.per_photo_focal => f / k.f,
+                _ => 1.0,
+            })
+            .collect();
         let names = cams.names();
         let levels = resolve_levels(opts.levels, w, h, opts.min_level_side, opts.finest_level)?;
         let mut template = cams.clone();
@@ -505,7 +535,53 @@ impl Aligner {
             split: None,
             second_pass: false,
             first_pass: None,
+            zoom,
+            focal_pass: false,
         })
+    }
+
+    /// Whether the per-photo focal lengths are refined now: on the two finest levels of the last
+    /// pass. (After a coarse search, not in the first pass: the revisit judges the photos with
+    /// one shared focal length.)
+    fn zoom_refined(&self) -> bool {
+        self.opts.per_photo_focal
+            && self.opts.intrinsics != IntrinsicsMode::Fixed
+            && self.level() <= self.opts.finest_level + 1
+            && (self.coarse.is_none() || self.second_pass || self.focal_pass)
+    }
+
+    /// After a coarse search that needed no second pass, with per-photo focal lengths: the two
+    /// finest levels again, now with each photo's focal length free. Returns whether it starts.
+    fn start_focal_pass(&mut self) -> bool {
+        // (At the finest level: refined already unless it is the first pass after a search.)
+        if !self.opts.per_photo_focal
+            || self.opts.intrinsics == IntrinsicsMode::Fixed
+            || self.zoom_refined()
+        {
+            return false;
+        }
+        self.focal_pass = true;
+        self.stage = self.levels - 1 - (self.opts.finest_level + 1).min(self.levels - 1);
+        self.iter_in_level = 0;
+        self.eval = None;
+        true
+    }
+
+    /// Per-photo focal lengths, `f_i / f` (all 1 unless [`AlignOptions::per_photo_focal`]).
+    pub fn zooms(&self) -> &[f64] {
+        &self.zoom
+    }
+
+    /// `template` at cameras `q`, `k`, `zoom`: rotations, shared intrinsics, and each photo's own
+    /// focal length when they differ.
+    fn camera_set(&self, q: &[Quat], k: &Intrinsics, zoom: &[f64]) -> CameraSet {
+        let mut cams = self.template.clone();
+        cams.intrinsics = *k;
+        for ((e, q), z) in cams.images.iter_mut().zip(q).zip(zoom) {
+            e.q = *q;
+            e.set_focal(self.opts.per_photo_focal.then_some(k.f * z));
+        }
+        cams
     }
 
     /// The photometric model in use.
@@ -539,11 +615,7 @@ impl Aligner {
         if !self.opts.photometric {
             return Ok(());
         }
-        let mut cams = self.template.clone();
-        cams.intrinsics = self.k;
-        for (e, q) in cams.images.iter_mut().zip(&self.q) {
-            e.q = *q;
-        }
+        let cams = self.camera_set(&self.q, &self.k, &self.zoom);
         let m = estimate(
             &self.working,
             &cams,
@@ -629,18 +701,18 @@ impl Aligner {
             margin: self.opts.margin,
             huber_delta: self.huber_delta,
             distortion: self.distortion,
+            zoom: self.zoom_refined(),
         }
     }
 
-    fn evaluate(&mut self, q: &[Quat], k: &Intrinsics) -> Result<Evaluation> {
+    fn evaluate(&mut self, q: &[Quat], k: &Intrinsics, zoom: &[f64]) -> Result<Evaluation> {
         let level = self.level();
         let opts = self.term_options(level);
         let pyr = &self.pyramids;
         let sizes = &self.sizes;
-        let (w0, h0) = sizes[0];
+        let k_of = |i: usize| photo_intrinsics(k, zoom, sizes, i);
         let one = |&[a, b]: &[usize; 2]| {
-            let ka = k.for_image(w0, h0, sizes[a].0, sizes[a].1);
-            let kb = k.for_image(w0, h0, sizes[b].0, sizes[b].1);
+            let (ka, kb) = (k_of(a), k_of(b));
             accumulate_pair_between(
                 &pyr[a].levels[level],
                 &pyr[b].levels[level],
@@ -722,12 +794,22 @@ impl Aligner {
         } else {
             [false; 5]
         };
-        let layout = Layout::new(&free, imask);
+        // Per-photo focal lengths go with the intrinsics, for the photos whose rotation is free.
+        let zoom_free: Vec<bool> = if int && self.zoom_refined() {
+            self.free.clone()
+        } else {
+            Vec::new()
+        };
+        let layout = Layout::with_zoom(&free, imask, &zoom_free);
         if layout.dim == 0 {
             return Ok((false, 0.0, 0.0));
         }
         let cur = self.eval.take().expect("evaluation present");
-        let ne = NormalEquations::assemble(layout.clone(), &self.pairs, &cur.pairs);
+        let focals = Focals {
+            f: self.k.f,
+            zoom: &self.zoom,
+        };
+        let ne = NormalEquations::assemble_with(layout.clone(), &self.pairs, &cur.pairs, &focals);
         let mut mu = if rot { self.mu_rot } else { self.mu_int };
         let mut result = (false, 0.0, 0.0);
         let mut next = cur;
@@ -750,29 +832,40 @@ impl Aligner {
                     *p += x[v];
                 }
             }
+            let mut zoom = self.zoom.clone();
+            let mut max_dz: f64 = 0.0;
+            for (z, v) in zoom.iter_mut().zip(&layout.zoom_var) {
+                if let Some(v) = *v {
+                    *z *= x[v].exp();
+                    max_dz = max_dz.max(x[v].abs());
+                }
+            }
             // When the step moves no pixel by `step_tolerance_px`, or the Gauss–Newton model
             // promises (almost) nothing, the level has converged: don't spend an evaluation pass
             // (or four, with rising damping) to find that out.
             // (× (1 + μ): Marquardt's damping shortens the step by about that; a short step
             // from heavy damping is not convergence.)
-            let step_px = self.step_pixels(max_step, &k) * (1.0 + mu_step);
+            let step_px = self.step_pixels(max_step, &k, max_dz) * (1.0 + mu_step);
             if step_px < self.opts.step_tolerance_px
                 || ne.predicted_decrease(&x) < 1e-3 * self.opts.tolerance * next.sse
             {
                 break;
             }
             let full = &self.pyramids[0].levels[0];
+            // (A photo's focal length more than 30 % from the others' is no zoom but a runaway.)
             if !(k.f.is_finite() && k.f > 0.0)
                 || k.validate_for_size(full.width, full.height).is_err()
+                || !zoom.iter().all(|z| z.ln().abs() < 0.3)
             {
                 mu *= 10.0;
                 continue;
             }
-            let trial = self.evaluate(&q, &k)?;
+            let trial = self.evaluate(&q, &k, &zoom)?;
             let (old, new) = (next.objective(), trial.objective());
             if new.is_finite() && new < old {
                 self.q = q;
                 self.k = k;
+                self.zoom = zoom;
                 result = (true, (old - new) / old.max(1e-300), max_step.to_degrees());
                 next = trial;
                 mu = (mu * 0.3).max(1e-10);
@@ -874,7 +967,14 @@ impl Aligner {
             || self.iter_in_level >= self.opts.max_iterations;
         let p = self.progress(step_deg, accepted);
         if converged {
-            if level == self.opts.finest_level && !self.second_pass && self.start_second_pass()? {
+            if level == self.opts.finest_level
+                && !self.second_pass
+                && !self.focal_pass
+                && self.start_second_pass()?
+            {
+                return Ok(p);
+            }
+            if level == self.opts.finest_level && self.start_focal_pass() {
                 return Ok(p);
             }
             if level == self.opts.finest_level {
@@ -899,14 +999,15 @@ impl Aligner {
             .fold((0, 0), |(a, b), &(w, h)| (a.max(w), b.max(h)))
     }
 
-    /// How far a step (largest rotation `rot_rad`, intrinsics `self.k` → `k`) moves any pixel of
-    /// the current level, at most: rotation × f plus the intrinsics' displacement at the corner.
-    fn step_pixels(&self, rot_rad: f64, k: &Intrinsics) -> f64 {
+    /// How far a step (largest rotation `rot_rad`, intrinsics `self.k` → `k`, largest per-photo
+    /// `|Δ ln z|` `dz`) moves any pixel of the current level, at most: rotation × f plus the
+    /// intrinsics' displacement at the corner.
+    fn step_pixels(&self, rot_rad: f64, k: &Intrinsics, dz: f64) -> f64 {
         let (w, h) = self.largest_size();
         let old = &self.k;
         let r2 = old.corner_radius2(w as f64, h as f64);
         let r = r2.sqrt();
-        let int = (k.f - old.f).abs() * r * old.radial_factor(r2)
+        let int = ((k.f - old.f).abs() + dz * old.f) * r * old.radial_factor(r2)
             + (k.cx - old.cx).abs().max((k.cy - old.cy).abs())
             + old.f * r * ((k.k1 - old.k1).abs() * r2 + (k.k2 - old.k2).abs() * r2 * r2);
         (rot_rad * old.f + int) * 0.5f64.powi(self.level() as i32)
@@ -933,15 +1034,17 @@ impl Aligner {
         // ~20 samples across a photo: ~1.5e4 in the overlaps of a 28-photo set, plenty for a
         // median (each is an f64 warp with Newton undistortion: 40 across were 4 % of wasm time).
         let stride = (w / 20).max(1);
+        let k_of = |i: usize| photo_intrinsics(&self.k, &self.zoom, &self.sizes, i);
         let mut abs: Vec<f32> = Vec::new();
         for &[a, b] in &self.pairs {
             for (i, j) in [(a, b), (b, a)] {
-                let r = residuals_direction(
+                let r = residuals_direction_between(
                     &pyr[i].levels[level],
                     &pyr[j].levels[level],
                     self.q[i],
                     self.q[j],
-                    &self.k,
+                    &k_of(i),
+                    &k_of(j),
                     level,
                     stride,
                 );
@@ -964,8 +1067,8 @@ impl Aligner {
     fn ensure_evaluation(&mut self) -> Result<()> {
         if self.eval.is_none() {
             self.huber_delta = self.robust_delta();
-            let (q, k) = (self.q.clone(), self.k);
-            let e = self.evaluate(&q, &k)?;
+            let (q, k, z) = (self.q.clone(), self.k, self.zoom.clone());
+            let e = self.evaluate(&q, &k, &z)?;
             if e.count == 0 {
                 return Err(Error::Diverged(
                     "no pixel of any pair overlaps at the current rotations; check the grid and field of view".into(),
@@ -1091,7 +1194,7 @@ impl Aligner {
             .iter()
             .map(|e| quat_to_mat(e.q))
             .collect();
-        let first = (self.q.clone(), self.k);
+        let first = (self.q.clone(), self.k, self.zoom.clone());
         let before: Vec<DMat3> = self.q.iter().map(|&q| quat_to_mat(q)).collect();
         let mut rot = before.clone();
         let check = (self.opts.finest_level + 1).min(self.levels - 1);
@@ -1147,14 +1250,15 @@ impl Aligner {
     /// Jordan Pond set with gains, vignetting and noise) can leave the second pass in a worse
     /// minimum (measured: 4.6° off), which the objective shows.
     fn keep_the_better_pass(&mut self) -> Result<()> {
-        let Some((q1, k1)) = self.first_pass.take() else {
+        let Some((q1, k1, z1)) = self.first_pass.take() else {
             return Ok(());
         };
-        let e1 = self.evaluate(&q1, &k1)?;
+        let e1 = self.evaluate(&q1, &k1, &z1)?;
         let now = self.eval.as_ref().map_or(f64::INFINITY, |e| e.objective());
         if e1.objective() < now {
             self.q = q1;
             self.k = k1;
+            self.zoom = z1;
             self.eval = Some(e1);
             if let Some(c) = &mut self.coarse {
                 c.revisited.first_pass_kept = true;
@@ -1181,7 +1285,7 @@ impl Aligner {
             accepted,
             terms: self.terms,
             done: self.done,
-            pass: 1 + self.second_pass as u8,
+            pass: 1 + (self.second_pass || self.focal_pass) as u8,
         }
     }
 
@@ -1246,10 +1350,22 @@ impl Aligner {
 
     /// The cameras now, in `cameras.json` form with per-image statistics and run figures.
     pub fn cameras(&self) -> CameraSet {
-        let mut out = self.template.clone();
-        out.intrinsics = self.k;
-        for ((e, q), s) in out.images.iter_mut().zip(&self.q).zip(self.image_stats()) {
-            e.q = *q;
+        // Per-photo focal lengths are reported around their geometric mean over the placed photos
+        // (the shared f then is a typical one; the mosaic is the same).
+        let mut k = self.k;
+        let mut zoom = self.zoom.clone();
+        if self.opts.per_photo_focal {
+            let stats = self.image_stats();
+            let placed: Vec<f64> = (0..zoom.len())
+                .filter(|&i| stats[i].placed)
+                .map(|i| zoom[i].ln())
+                .collect();
+            let mean = (placed.iter().sum::<f64>() / placed.len().max(1) as f64).exp();
+            k.f *= mean;
+            zoom.iter_mut().for_each(|z| *z /= mean);
+        }
+        let mut out = self.camera_set(&self.q, &k, &zoom);
+        for (e, s) in out.images.iter_mut().zip(self.image_stats()) {
             e.extra
                 .insert("residual_rms".into(), Value::from(s.residual_rms));
             e.extra
@@ -1317,6 +1433,21 @@ impl Aligner {
             );
         }
         out
+    }
+}
+
+/// Photo `i`'s intrinsics: the shared `k` for its size (`sizes`, the first is `k`'s) with its own
+/// focal length `zoom[i] · f`.
+fn photo_intrinsics(
+    k: &Intrinsics,
+    zoom: &[f64],
+    sizes: &[(usize, usize)],
+    i: usize,
+) -> Intrinsics {
+    let (w0, h0) = sizes[0];
+    Intrinsics {
+        f: k.f * zoom[i],
+        ..k.for_image(w0, h0, sizes[i].0, sizes[i].1)
     }
 }
 

@@ -347,8 +347,12 @@ pub struct WarpPoint {
     pub n: DVec2,
     /// `J_D(n')`: the rotation derivatives of p are those of the pinhole warp times `f J_D`.
     pub jd: DMat2,
-    /// `∂p/∂(f, cx, cy, k1, k2)` (same K on both sides, the level's values).
+    /// `∂p/∂(f, cx, cy, k1, k2)` (same K on both sides, the level's values). With two focal
+    /// lengths ([`warp_point_between`]) the f entry is along both scaled together, per unit of
+    /// the target's: `(f_a/f_b) ∂p/∂f_a + ∂p/∂f_b`.
     pub dp: [DVec2; 5],
+    /// `∂p/∂ln f_b = f_b D(n')`: the target's focal length alone (per-photo focal lengths).
+    pub dp_ln_fb: DVec2,
 }
 
 /// The warp `p = f D(π(M (U((x − c)/f), 1))) + c` of source pixel `(u, v)` under `M = R_b R_aᵀ` and
@@ -360,31 +364,48 @@ pub struct WarpPoint {
 /// `∂D/∂k2 = n r⁴`, and `J_D⁻¹ = (I − β n nᵀ/Λ)/L` (Sherman–Morrison, `Λ = L + β r²`), so the f and
 /// k terms are radial: `J_D⁻¹ n = n/Λ`. Then `dr = M (dn_u, 0)`, `dn' = J_π dr` and
 /// `dp = f J_D(n') dn' + (D(n') df, dc, f n' r'² dk1, f n' r'⁴ dk2)`.
+#[inline]
 pub fn warp_point(k: &Intrinsics, m: DMat3, u: f64, v: f64) -> Option<WarpPoint> {
-    let nd = DVec2::new((u - k.cx) / k.f, (v - k.cy) / k.f);
-    let nu = k.undistort(nd)?;
+    warp_point_between(k, k, m, u, v)
+}
+
+/// [`warp_point`] from a source camera `ka` to a target camera `kb` that share the lens (k1, k2)
+/// but may differ in focal length and principal point (photos of different sizes, per-photo
+/// focal lengths): the source side uses `f_a`, `c_a`, the target side `f_b`, `c_b`; a principal
+/// point step moves both by the same amount, a focal step scales both by the same factor (see
+/// [`WarpPoint::dp`]).
+pub fn warp_point_between(
+    ka: &Intrinsics,
+    kb: &Intrinsics,
+    m: DMat3,
+    u: f64,
+    v: f64,
+) -> Option<WarpPoint> {
+    let nd = DVec2::new((u - ka.cx) / ka.f, (v - ka.cy) / ka.f);
+    let nu = ka.undistort(nd)?;
     let r = m * DVec3::new(nu.x, nu.y, 1.0);
     if r.z <= 1e-9 {
         return None;
     }
     let n = DVec2::new(r.x / r.z, r.y / r.z);
     let rn2 = n.length_squared();
-    if k.has_distortion() && rn2 >= k.fold_radius2() {
+    if kb.has_distortion() && rn2 >= kb.fold_radius2() {
         return None;
     }
-    let lp = k.radial_factor(rn2);
-    let jd = k.distort_jacobian(n);
-    let p = n * (k.f * lp) + DVec2::new(k.cx, k.cy);
+    let lp = kb.radial_factor(rn2);
+    let jd = kb.distort_jacobian(n);
+    let p = n * (kb.f * lp) + DVec2::new(kb.cx, kb.cy);
     // Source side.
     let ru2 = nu.length_squared();
-    let lu = k.radial_factor(ru2);
-    let bu = 2.0 * k.k1 + 4.0 * k.k2 * ru2;
+    let lu = ka.radial_factor(ru2);
+    let bu = 2.0 * ka.k1 + 4.0 * ka.k2 * ru2;
     let lam = lu + bu * ru2;
     let g_inv = |w: DVec2| (w - nu * (bu * nu.dot(w) / lam)) / lu;
     let dnu = [
-        -nu * (lu / lam) / k.f,
-        -g_inv(DVec2::X) / k.f,
-        -g_inv(DVec2::Y) / k.f,
+        // (f_a/f_b) ∂n_u/∂f_a.
+        -nu * (lu / lam) / kb.f,
+        -g_inv(DVec2::X) / ka.f,
+        -g_inv(DVec2::Y) / ka.f,
         -nu * (ru2 / lam),
         -nu * (ru2 * ru2 / lam),
     ];
@@ -392,17 +413,24 @@ pub fn warp_point(k: &Intrinsics, m: DMat3, u: f64, v: f64) -> Option<WarpPoint>
         n * lp,
         DVec2::X,
         DVec2::Y,
-        n * (k.f * rn2),
-        n * (k.f * rn2 * rn2),
+        n * (kb.f * rn2),
+        n * (kb.f * rn2 * rn2),
     ];
     let iz = 1.0 / r.z;
     let mut dp = [DVec2::ZERO; 5];
     for c in 0..5 {
         let dr = m.x_axis * dnu[c].x + m.y_axis * dnu[c].y;
         let dn = DVec2::new(dr.x - n.x * dr.z, dr.y - n.y * dr.z) * iz;
-        dp[c] = jd * dn * k.f + direct[c];
+        dp[c] = jd * dn * kb.f + direct[c];
     }
-    Some(WarpPoint { p, r, n, jd, dp })
+    Some(WarpPoint {
+        p,
+        r,
+        n,
+        jd,
+        dp,
+        dp_ln_fb: n * (lp * kb.f),
+    })
 }
 
 /// Derivatives of the warped pixel `p = π(K M K⁻¹ x)` with respect to the shared `f, cx, cy`
@@ -622,6 +650,53 @@ mod tests {
                     assert!(
                         (fd - an).length() < 1e-5 * (1.0 + an.length()),
                         "{fd} vs {an}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn warp_between_two_focal_lengths_matches_finite_differences() {
+        let qi = crate::rotation::normalize([0.99, 0.02, 0.1, -0.03]).unwrap();
+        let qj = crate::rotation::normalize([0.97, -0.01, -0.2, 0.05]).unwrap();
+        let m = quat_to_mat(qj) * quat_to_mat(qi).transpose();
+        for lens in [distorted(), Intrinsics::new(500.0, 321.0, 237.5)] {
+            let ka = Intrinsics {
+                f: lens.f * 1.04,
+                cx: lens.cx - 12.0,
+                cy: lens.cy + 7.0,
+                ..lens
+            };
+            let kb = lens;
+            let warp2 = |ka: &Intrinsics, kb: &Intrinsics, u: f64, v: f64| {
+                let (a, b) = kb.project(m * ka.unproject(u, v)).unwrap();
+                DVec2::new(a, b)
+            };
+            for (u, v) in [(10.0, 20.0), (600.0, 400.0), (320.0, 240.0), (150.0, 420.0)] {
+                let w = warp_point_between(&ka, &kb, m, u, v).unwrap();
+                assert!((w.p - warp2(&ka, &kb, u, v)).length() < 1e-9);
+                // 0..5: the shared parameters (f scaling both per unit of f_b); 5: ln f_b alone.
+                for n in 0..6 {
+                    let h = if n < 3 { 1e-4 } else { 1e-6 };
+                    let bump = |s: f64| {
+                        let (mut a, mut b) = (ka, kb);
+                        match n {
+                            0 => (a.f *= 1.0 + s / kb.f, b.f += s),
+                            1 => (a.cx += s, b.cx += s),
+                            2 => (a.cy += s, b.cy += s),
+                            3 => (a.k1 += s, b.k1 += s),
+                            4 => (a.k2 += s, b.k2 += s),
+                            _ => ((), b.f *= s.exp()),
+                        };
+                        warp2(&a, &b, u, v)
+                    };
+                    let fd = (bump(h) - bump(-h)) / (2.0 * h);
+                    let d = if n < 5 { w.dp[n] } else { w.dp_ln_fb };
+                    assert!(
+                        (fd - d).length() < 1e-6 * (1.0 + fd.length()),
+                        "k1 {} param {n} at ({u}, {v}): {d} vs {fd}",
+                        lens.k1
                     );
                 }
             }

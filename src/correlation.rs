@@ -21,7 +21,7 @@
 
 use glam::{BVec4A, DMat3, DVec3, Mat4, Vec3, Vec4};
 
-use crate::camera::{warp_point, Intrinsics, RadialTerms};
+use crate::camera::{warp_point_between, Intrinsics, RadialTerms};
 use crate::image::GradPlane;
 use crate::rotation::{quat_to_mat, tangent_basis, Quat};
 
@@ -41,6 +41,10 @@ pub struct TermOptions {
     /// With `intrinsics`, also accumulate derivatives with respect to these of k1, k2 (this takes
     /// the distorted path even when k1 = k2 = 0; a lens with distortion always takes it).
     pub distortion: RadialTerms,
+    /// With `intrinsics` and without `principal_point`, also accumulate the derivative with
+    /// respect to the target's focal length alone, `∂e/∂ln f_b` (column [`LN_FB`]), for per-photo
+    /// focal lengths.
+    pub zoom: bool,
     /// Huber threshold δ on |e| (band-passed luminance units): terms beyond it count
     /// `2δ|e| − δ²` instead of `e²`: their gradient term is `δ·sign(e)` instead of `e`, and they
     /// add nothing to the Gauss–Newton Hessian. `f32::INFINITY` = plain least squares.
@@ -55,18 +59,26 @@ impl Default for TermOptions {
             principal_point: true,
             margin: 0,
             distortion: RadialTerms::None,
+            zoom: false,
             huber_delta: f32::INFINITY,
         }
     }
 }
 
-/// Number of shared intrinsics in the sums. Index order everywhere: f, cx, cy, k1, k2.
+/// Number of shared intrinsics. Index order everywhere: f, cx, cy, k1, k2.
 pub const N_INTRINSICS: usize = 5;
-const NI: usize = N_INTRINSICS;
+/// The intrinsics columns of the sums: the shared ones, then [`LN_FB`].
+pub const N_COLUMNS: usize = N_INTRINSICS + 1;
+/// Column of `∂e/∂ln f_b`, the target photo's own focal length ([`TermOptions::zoom`]).
+pub const LN_FB: usize = N_INTRINSICS;
+const NI: usize = N_COLUMNS;
 
 /// Sums over the terms of one direction, in the WORLD frame. Intrinsics in the order of
-/// [`N_INTRINSICS`] (derivatives with respect to the full-resolution values); k1, k2 entries are
-/// zero unless [`TermOptions::distortion`] asks for them.
+/// [`N_COLUMNS`] (derivatives with respect to the full-resolution values); k1, k2 entries are
+/// zero unless [`TermOptions::distortion`] asks for them, [`LN_FB`] unless [`TermOptions::zoom`]
+/// does. When the two photos' focal lengths differ, the f column is along both scaled together,
+/// per unit of the target's (see [`crate::camera::WarpPoint::dp`]): for one shared f with
+/// `f_i = z_i f`, `∂e/∂f = z_b` × that column.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DirectionSums {
     /// Σ e² (Σ of the Huber cost `ρ(e)`, scaled so ρ = e² below δ, when robust).
@@ -79,7 +91,7 @@ pub struct DirectionSums {
     pub h_rot: DMat3,
     /// Σ e j.
     pub g_rot: DVec3,
-    /// Σ j kᵀ with k = ∂e/∂(f, cx, cy, k1, k2): column c is Σ j k_c.
+    /// Σ j kᵀ with k = ∂e/∂(f, cx, cy, k1, k2, ln f_b): column c is Σ j k_c.
     pub h_rot_int: [DVec3; NI],
     /// Σ k kᵀ.
     pub h_int: [[f64; NI]; NI],
@@ -254,8 +266,11 @@ struct Warp {
     m1: Vec3,
     m2: Vec3,
     m3: Vec3,
+    /// Focal length of the target, and the inverse of the source's (per-photo focal lengths;
+    /// equal otherwise); `src_ratio = f_b / f_a` scales the source side's principal-point terms.
     f: f32,
-    inv_f: f32,
+    inv_sf: f32,
+    src_ratio: f32,
     /// Principal point of the target (`cx`, `cy`) and of the source (`scx`, `scy`): photos of
     /// different sizes share f and the principal point's offset from their own centre.
     cx: f32,
@@ -286,7 +301,7 @@ struct Warp {
     huber: f32,
 }
 
-/// The source pixels `u = u_min + i·stride`, `i < count`, of row `v` (`ry = (v − scy)/f`) that can
+/// The source pixels `u = u_min + i·stride`, `i < count`, of row `v` (`ry = (v − scy)/f_a`) that can
 /// land in the target window: `[i0, i1)`, or `None`.
 ///
 /// Pinhole: a row of the source is a line, and the homography maps it to a line: each condition
@@ -313,8 +328,9 @@ fn row_span(
     }
     let (m1, m2, m3) = (w.m1.as_dvec3(), w.m2.as_dvec3(), w.m3.as_dvec3());
     let (f, cx, cy) = (w.f as f64, w.cx as f64, w.cy as f64);
-    let p = m2 * ry as f64 - m1 * (w.scx as f64 / f);
-    let q = m1 / f;
+    let isf = w.inv_sf as f64;
+    let p = m2 * ry as f64 - m1 * (w.scx as f64 * isf);
+    let q = m1 * isf;
     let (t_lo, t_hi) = (w.t_lo, w.t_hi);
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
     let mut cond = |alpha: DVec3, eps: f64| {
@@ -421,7 +437,7 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
     top + (bot - top) * fy
 }
 
-/// Four grid pixels `us` (as f32: `uf`) of one source row (`base = m2 ry + m3`, `ry = (v − scy)/f`;
+/// Four grid pixels `us` (as f32: `uf`) of one source row (`base = m2 ry + m3`, `ry = (v − scy)/f_a`;
 /// `live`: which of them exist): warps them together, tests them against the window without
 /// branches, samples the target and adds their terms to the lane sums (invalid lanes are zeroed by
 /// a select, so NaN/∞ from rays behind b cannot leak). Returns the number of valid terms.
@@ -432,13 +448,14 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
 /// steps: one when `|a| + |b| ≤ 0.035` over the image (relative error ≤ 5e-8, e.g. k1 = −0.05 at
 /// the corner of a 60° view: 5e-9), three otherwise (≤ 6e-6 up to |a| = 0.16); the rotation
 /// derivatives use `g̃ = J_D(n')ᵀ g` in place of the target gradient g, the intrinsics ones the
-/// closed forms of `warp_point`.
+/// closed forms of `warp_point` (`ZOOM`: the last slot is `∂e/∂ln f_b`'s, `g·D(n')`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn accumulate_group<
     const INT: bool,
     const DIST: bool,
     const PP: bool,
+    const ZOOM: bool,
     const NK: usize,
     const L: usize,
 >(
@@ -455,7 +472,7 @@ fn accumulate_group<
 ) -> u32 {
     let one = Vec4::ONE;
     let z = Vec4::ZERO;
-    let xd = (uf - Vec4::splat(w.scx)) * w.inv_f;
+    let xd = (uf - Vec4::splat(w.scx)) * w.inv_sf;
     // Undistorted source coordinates (xu, yu) = t (xd, yd), and the ray r = M (xu, yu, 1).
     let (xu, yu, tt, rd2, r_x, r_y, r_z) = if DIST {
         let yd = Vec4::splat(ry);
@@ -580,24 +597,37 @@ fn accumulate_group<
             // q = R_n / (r_z Λ_u) with R_n = n_u·(T(m1), T(m2)); 1/L_u = t.
             let q = iz * (xu * t1 + yu * t2) / lam;
             let tb = tt * bu * q;
+            let (rho, ps) = (Vec4::splat(w.src_ratio), lp * s);
             [
-                lp * s - lu * q,
-                gx - iz * tt * t1 + tb * xu,
-                gy - iz * tt * t2 + tb * yu,
+                ps - lu * q,
+                gx + rho * (tb * xu - iz * tt * t1),
+                gy + rho * (tb * yu - iz * tt * t2),
                 (s * rn2 - ru2 * q) * w.f,
                 (s * rn2 * rn2 - ru2 * ru2 * q) * w.f,
+                ps,
             ]
         } else {
+            let rho = Vec4::splat(w.src_ratio);
             [
                 s + iz * tv(w.m3),
-                gx - iz * tv(w.m1),
-                gy - iz * tv(w.m2),
+                gx - rho * iz * tv(w.m1),
+                gy - rho * iz * tv(w.m2),
                 z,
                 z,
+                s,
             ]
         };
-        // Without the principal point: slots for (f, k1, k2) only (dead code for cx, cy).
-        let kv = if PP { kv } else { [kv[0], kv[3], kv[4], z, z] };
+        // Without the principal point: slots for (f, k1, k2) only (dead code for cx, cy); the
+        // zoom's slot is the last.
+        let zt = kv[LN_FB];
+        let mut kv = if PP {
+            kv
+        } else {
+            [kv[0], kv[3], kv[4], z, z, z]
+        };
+        if ZOOM {
+            kv[NK - 1] = zt;
+        }
         let nk = NK;
         for c in 0..nk {
             a[E_K + c] += we * kv[c];
@@ -623,6 +653,7 @@ fn accumulate_rows<
     const INT: bool,
     const DIST: bool,
     const PP: bool,
+    const ZOOM: bool,
     const NK: usize,
     const L: usize,
 >(
@@ -639,7 +670,7 @@ fn accumulate_rows<
     let (sw, sh) = (src.width, src.height);
     let n_u = (sw - 2 * mg).div_ceil(stride);
     for v in (mg..sh - mg).step_by(stride) {
-        let ry = (v as f32 - w.scy) / w.f;
+        let ry = (v as f32 - w.scy) * w.inv_sf;
         let base = w.m2 * ry + w.m3;
         let Some((i0, i1)) = row_span(w, ry, mg, n_u, stride) else {
             continue;
@@ -661,7 +692,7 @@ fn accumulate_rows<
             // Lanes past the interval repeat its last pixel (in bounds) and are masked off.
             let u = |l: usize| mg + (i + l).min(i1 - 1) * stride;
             let live = BVec4A::new(true, i + 1 < i1, i + 2 < i1, i + 3 < i1);
-            row_terms += accumulate_group::<INT, DIST, PP, NK, L>(
+            row_terms += accumulate_group::<INT, DIST, PP, ZOOM, NK, L>(
                 w,
                 base,
                 ry,
@@ -686,6 +717,9 @@ fn accumulate_rows<
     (tot, count, heavy as u64)
 }
 
+/// One instantiation of [`accumulate_rows`].
+type RowsFn = fn(&GradPlane, &GradPlane, &Warp, usize, usize) -> ([f64; NSUM], u64, u64);
+
 /// Whether a pass takes the distorted path: the lens has distortion, or its derivatives are wanted.
 fn distorted_path(k: &Intrinsics, opts: &TermOptions) -> bool {
     k.has_distortion() || (opts.intrinsics && opts.distortion != RadialTerms::None)
@@ -701,10 +735,11 @@ fn intrinsics_count(opts: &TermOptions) -> usize {
     }
 }
 
-/// `σ_c` of [`Lanes`]: ∂e/∂(full-resolution intrinsic c) = −σ_c k̃_c.
-fn intrinsics_scale(level: usize) -> [f64; NI] {
+/// `σ_c` of [`Lanes`]: ∂e/∂(full-resolution intrinsic c) = −σ_c k̃_c (for ln f_b, σ = f_b at
+/// the level: `k̃ = g·D(n')` in level pixels).
+fn intrinsics_scale(level: usize, f_b_level: f64) -> [f64; NI] {
     let s = 0.5f64.powi(level as i32);
-    [s, s, s, 1.0, 1.0]
+    [s, s, s, 1.0, 1.0, f_b_level]
 }
 
 /// Accumulates one direction: source plane `src` (image a), target `dst` (image b), rotations `qa`,
@@ -728,10 +763,10 @@ pub fn accumulate_direction(
     accumulate_direction_between(src, dst, qa, qb, k, k, level, opts)
 }
 
-/// [`accumulate_direction`] for photos of different sizes: `ka`, `kb` are the two images'
-/// full-resolution intrinsics (see [`Intrinsics::for_image`]: one lens, the same f and
-/// distortion, principal points at the same offset from each centre, so the derivatives with
-/// respect to the shared intrinsics are those of one camera).
+/// [`accumulate_direction`] for photos of different sizes or focal lengths: `ka`, `kb` are the two
+/// images' full-resolution intrinsics (one lens: the same distortion; principal points at the
+/// same offset from each centre, see [`Intrinsics::for_image`]; focal lengths may differ, see
+/// [`DirectionSums`] for what the f column then means).
 #[allow(clippy::too_many_arguments)]
 pub fn accumulate_direction_between(
     src: &GradPlane,
@@ -776,7 +811,8 @@ pub fn accumulate_direction_between(
         m2: m.y_axis.as_vec3(),
         m3: m.z_axis.as_vec3(),
         f: kl.f as f32,
-        inv_f: (1.0 / kl.f) as f32,
+        inv_sf: (1.0 / ksrc.f) as f32,
+        src_ratio: (kl.f / ksrc.f) as f32,
         cx: kl.cx as f32,
         cy: kl.cy as f32,
         scx: ksrc.cx as f32,
@@ -796,39 +832,40 @@ pub fn accumulate_direction_between(
         huber: opts.huber_delta,
     };
     let pp = opts.principal_point;
+    // The zoom column is not combined with the principal point (no kernel instantiation for it).
+    let zoom = opts.intrinsics && opts.zoom && !pp;
     let nk = match (opts.intrinsics, dist) {
         (false, _) => 0,
         (true, false) if pp => 3,
         (true, false) => 1,
         (true, true) => intrinsics_count(opts) - if pp { 0 } else { 2 },
+    } + zoom as usize;
+    let run = |f: RowsFn| f(src, dst, &warp, mg, stride);
+    let (t, count, downweighted) = match (dist, pp, zoom, nk) {
+        (false, _, _, 0) => run(accumulate_rows::<false, false, true, false, 0, 10>),
+        (true, _, _, 0) => run(accumulate_rows::<false, true, true, false, 0, 10>),
+        (false, true, _, _) => run(accumulate_rows::<true, false, true, false, 3, 28>),
+        (false, false, false, _) => run(accumulate_rows::<true, false, false, false, 1, 15>),
+        (false, false, true, _) => run(accumulate_rows::<true, false, false, true, 2, 21>),
+        (true, true, _, 3) => run(accumulate_rows::<true, true, true, false, 3, 28>),
+        (true, true, _, 4) => run(accumulate_rows::<true, true, true, false, 4, 36>),
+        (true, true, _, _) => run(accumulate_rows::<true, true, true, false, 5, 45>),
+        (true, false, false, 1) => run(accumulate_rows::<true, true, false, false, 1, 15>),
+        (true, false, false, 2) => run(accumulate_rows::<true, true, false, false, 2, 21>),
+        (true, false, false, _) => run(accumulate_rows::<true, true, false, false, 3, 28>),
+        (true, false, true, 2) => run(accumulate_rows::<true, true, false, true, 2, 21>),
+        (true, false, true, 3) => run(accumulate_rows::<true, true, false, true, 3, 28>),
+        (true, false, true, _) => run(accumulate_rows::<true, true, false, true, 4, 36>),
     };
-    let (t, count, downweighted) = match (dist, pp, nk) {
-        (false, _, 0) => accumulate_rows::<false, false, true, 0, 10>(src, dst, &warp, mg, stride),
-        (true, _, 0) => accumulate_rows::<false, true, true, 0, 10>(src, dst, &warp, mg, stride),
-        (false, true, _) => {
-            accumulate_rows::<true, false, true, 3, 28>(src, dst, &warp, mg, stride)
-        }
-        (false, false, _) => {
-            accumulate_rows::<true, false, false, 1, 15>(src, dst, &warp, mg, stride)
-        }
-        (true, true, 3) => accumulate_rows::<true, true, true, 3, 28>(src, dst, &warp, mg, stride),
-        (true, true, 4) => accumulate_rows::<true, true, true, 4, 36>(src, dst, &warp, mg, stride),
-        (true, true, _) => accumulate_rows::<true, true, true, 5, 45>(src, dst, &warp, mg, stride),
-        (true, false, 1) => {
-            accumulate_rows::<true, true, false, 1, 15>(src, dst, &warp, mg, stride)
-        }
-        (true, false, 2) => {
-            accumulate_rows::<true, true, false, 2, 21>(src, dst, &warp, mg, stride)
-        }
-        (true, false, _) => {
-            accumulate_rows::<true, true, false, 3, 28>(src, dst, &warp, mg, stride)
-        }
+    // Slot c of the kernel's intrinsics → column in N_COLUMNS order.
+    let full = |c: usize| match c {
+        _ if zoom && c + 1 == nk => LN_FB,
+        _ if pp => c,
+        _ => [0, 3, 4][c],
     };
-    // Slot c of the kernel's intrinsics → index in N_INTRINSICS order.
-    let full = |c: usize| if pp { c } else { [0, 3, 4][c] };
     // Undo the factoring: j = 2f j̃ (camera-b frame), k_c = −σ_c k̃_c.
     let jf = 2.0 * kl.f;
-    let ks = intrinsics_scale(level).map(|v| -v);
+    let ks = intrinsics_scale(level, kl.f).map(|v| -v);
     let sym = |a: f64, b: f64, c: f64, d: f64, e: f64, f: f64| {
         DMat3::from_cols(
             DVec3::new(a, b, c),
@@ -882,16 +919,14 @@ pub fn accumulate_direction_reference(
     let rb = quat_to_mat(qb);
     let m = rb * quat_to_mat(qa).transpose();
     let kl = k.at_level(level);
-    // The source's pixel (u, v) under its own principal point is (u + du, v + dv) under the
-    // target's (same f and lens), so one camera's warp serves both.
     let ksrc = ka.at_level(level);
-    let (du, dv) = (kl.cx - ksrc.cx, kl.cy - ksrc.cy);
-    let sigma = intrinsics_scale(level);
+    let sigma = intrinsics_scale(level, kl.f);
     let nk = if distorted_path(k, opts) {
         intrinsics_count(opts)
     } else {
         3
     };
+    let zoom = opts.zoom && !opts.principal_point;
     let mut local = DirectionSums::default();
     let f = kl.f;
     let stride = opts.stride.max(1);
@@ -908,7 +943,7 @@ pub fn accumulate_direction_reference(
     for v in (mg..h - mg).step_by(stride) {
         let row = &src.data[v * w..(v + 1) * w];
         for u in (mg..w - mg).step_by(stride) {
-            let Some(wp) = warp_point(&kl, m, u as f64 + du, v as f64 + dv) else {
+            let Some(wp) = warp_point_between(&ksrc, &kl, m, u as f64, v as f64) else {
                 continue;
             };
             if wp.r.z <= 1e-6 {
@@ -942,12 +977,22 @@ pub fn accumulate_direction_reference(
             local.g_rot += j * psi;
             local.h_rot += outer(j, j) * hw;
             if opts.intrinsics {
-                let kv: [f64; NI] = std::array::from_fn(|c| -g.dot(wp.dp[c]) * sigma[c]);
-                let wanted = |c: usize| opts.principal_point || !(c == 1 || c == 2);
-                for c in (0..nk).filter(|&c| wanted(c)) {
+                let kv: [f64; NI] = std::array::from_fn(|c| {
+                    let dp = if c == LN_FB {
+                        wp.dp_ln_fb / kl.f
+                    } else {
+                        wp.dp[c]
+                    };
+                    -g.dot(dp) * sigma[c]
+                });
+                let wanted = |c: usize| {
+                    (c < nk && (opts.principal_point || !(c == 1 || c == 2)))
+                        || (c == LN_FB && zoom)
+                };
+                for c in (0..NI).filter(|&c| wanted(c)) {
                     local.h_rot_int[c] += j * (hw * kv[c]);
                     local.g_int[c] += psi * kv[c];
-                    for d in (0..nk).filter(|&d| wanted(d)) {
+                    for d in (0..NI).filter(|&d| wanted(d)) {
                         local.h_int[c][d] += hw * kv[c] * kv[d];
                     }
                 }
@@ -976,13 +1021,29 @@ pub fn residuals_direction(
     level: usize,
     stride: usize,
 ) -> Vec<Option<f32>> {
+    residuals_direction_between(src, dst, qa, qb, k, k, level, stride)
+}
+
+/// [`residuals_direction`] for two cameras (sizes or focal lengths differ, see
+/// [`accumulate_direction_between`]).
+#[allow(clippy::too_many_arguments)]
+pub fn residuals_direction_between(
+    src: &GradPlane,
+    dst: &GradPlane,
+    qa: Quat,
+    qb: Quat,
+    ka: &Intrinsics,
+    kb: &Intrinsics,
+    level: usize,
+    stride: usize,
+) -> Vec<Option<f32>> {
     let m = quat_to_mat(qb) * quat_to_mat(qa).transpose();
-    let kl = k.at_level(level);
+    let (ksrc, kl) = (ka.at_level(level), kb.at_level(level));
     let stride = stride.max(1);
     let mut out = Vec::new();
     for v in (0..src.height).step_by(stride) {
         for u in (0..src.width).step_by(stride) {
-            let r = m * kl.unproject(u as f64, v as f64);
+            let r = m * ksrc.unproject(u as f64, v as f64);
             let e = kl
                 .project(r)
                 .and_then(|(x, y)| dst.sample(x as f32, y as f32));
@@ -1116,6 +1177,7 @@ mod tests {
         principal_point: true,
         margin: 0,
         distortion: RadialTerms::K1K2,
+        zoom: false,
         huber_delta: f32::INFINITY,
     };
 
@@ -1229,7 +1291,7 @@ mod tests {
 
     fn intrinsics_fd(k1: f64, k2: f64) {
         let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
-        let n = if k.has_distortion() { NI } else { 3 };
+        let n = if k.has_distortion() { N_INTRINSICS } else { 3 };
         for level in [0usize, 1] {
             // The same level-`level` camera for every level, so the support stays inside.
             let s = 2f64.powi(level as i32);
@@ -1400,6 +1462,7 @@ mod tests {
                     principal_point,
                     margin,
                     distortion,
+                    zoom: false,
                     huber_delta,
                 };
                 for (s, d, q1, q2) in [(&pa, &pb, qa, qb), (&pb, &pa, qb, qa)] {
@@ -1550,6 +1613,122 @@ mod tests {
             assert_sums_close(&fast, &slow, "sideways");
         } else {
             assert_eq!(fast.count, 0);
+        }
+    }
+
+    #[test]
+    fn per_photo_focal_gradient_matches_finite_differences() {
+        for (k1, k2) in LENSES {
+            per_photo_focal_fd(k1, k2);
+        }
+    }
+
+    /// The target's own focal length (column [`LN_FB`]) and the f column when the two focal
+    /// lengths differ (both scaled together, per unit of f_b), at two levels.
+    fn per_photo_focal_fd(k1: f64, k2: f64) {
+        let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
+        let opts = TermOptions {
+            principal_point: false,
+            zoom: true,
+            distortion: if k1 != 0.0 {
+                RadialTerms::K1K2
+            } else {
+                RadialTerms::None
+            },
+            ..ALL
+        };
+        for level in [0usize, 1] {
+            let s = 2f64.powi(level as i32);
+            let kb = Intrinsics {
+                f: k.f * s,
+                cx: (k.cx + 0.5) * s - 0.5,
+                cy: (k.cy + 0.5) * s - 0.5,
+                ..k
+            };
+            let ka = Intrinsics {
+                f: kb.f * 1.04,
+                ..kb
+            };
+            let sse = |ka: &Intrinsics, kb: &Intrinsics| {
+                accumulate_direction_between(&pa, &pb, qa, qb, ka, kb, level, &opts).sse
+            };
+            let sums = accumulate_direction_between(&pa, &pb, qa, qb, &ka, &kb, level, &opts);
+            assert_eq!(sums.count, 160 * 120);
+            let h = 1e-4f64;
+            let fd = (sse(
+                &ka,
+                &Intrinsics {
+                    f: kb.f * h.exp(),
+                    ..kb
+                },
+            ) - sse(
+                &ka,
+                &Intrinsics {
+                    f: kb.f * (-h).exp(),
+                    ..kb
+                },
+            )) / (2.0 * h);
+            let an = 2.0 * sums.g_int[LN_FB];
+            assert!(
+                rel_close(fd, an, 0.01),
+                "k1 {k1} level {level} ln f_b: {fd} vs {an}"
+            );
+            let t = 2e-2;
+            let both = |t: f64| {
+                let a = Intrinsics {
+                    f: ka.f * (1.0 + t / kb.f),
+                    ..ka
+                };
+                sse(&a, &Intrinsics { f: kb.f + t, ..kb })
+            };
+            let fd = (both(t) - both(-t)) / (2.0 * t);
+            let an = 2.0 * sums.g_int[0];
+            assert!(
+                rel_close(fd, an, 0.01),
+                "k1 {k1} level {level} f: {fd} vs {an}"
+            );
+        }
+    }
+
+    #[test]
+    fn fast_path_equals_the_reference_for_two_focal_lengths() {
+        let (pa, pb, qa, qb, k) = scene_pair_lens(-0.05, 0.0);
+        let (k, kl) = (Intrinsics { k1: 0.0, ..k }, k);
+        for lens in [k, kl] {
+            // The second photo zoomed in by 3 % (its true focal length is the estimate's).
+            let kb = Intrinsics {
+                f: lens.f * 1.03,
+                ..lens
+            };
+            for distortion in [RadialTerms::None, RadialTerms::K1, RadialTerms::K1K2] {
+                for principal_point in [false, true] {
+                    let opts = TermOptions {
+                        principal_point,
+                        zoom: true,
+                        distortion,
+                        ..ALL
+                    };
+                    for level in [0usize, 1] {
+                        for (s, d, q1, q2, ka, kb) in [
+                            (&pa, &pb, qa, qb, &lens, &kb),
+                            (&pb, &pa, qb, qa, &kb, &lens),
+                        ] {
+                            let (s, d) = (&s[level], &d[level]);
+                            let fast =
+                                accumulate_direction_between(s, d, q1, q2, ka, kb, level, &opts);
+                            let slow =
+                                accumulate_direction_reference(s, d, q1, q2, ka, kb, level, &opts);
+                            let what = format!(
+                                "k1 {} {distortion:?} pp {principal_point} level {level}",
+                                lens.k1
+                            );
+                            assert!(slow.count > 1000, "{what}: {}", slow.count);
+                            assert_sums_close(&fast, &slow, &what);
+                            assert_eq!(fast.h_int[LN_FB][LN_FB] > 0.0, !principal_point, "{what}");
+                        }
+                    }
+                }
+            }
         }
     }
 }

@@ -5,7 +5,9 @@
 //! Optional photometric fields ([`crate::photometric`]): per image `"gain": [r, g, b]`, and
 //! `"vignetting": [β₁, β₂, β₃]` at the top level. `cx`, `cy` are for the first image's size; an image
 //! of another size has its principal point at the same offset from its own centre
-//! ([`Intrinsics::for_image`]).
+//! ([`Intrinsics::for_image`]). An entry may carry its own `"f"` (per-photo focal length, ours with
+//! `--focal per-photo`, or a peer's such as OpenCV's) and `"cx"`, `"cy"`, which then override the
+//! shared ones for that photo ([`CameraSet::intrinsics_of`]).
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -38,6 +40,25 @@ impl CameraEntry {
     /// Stores the gain per channel.
     pub fn set_gain(&mut self, g: [f64; 3]) {
         self.extra.insert("gain".into(), Value::from(g.to_vec()));
+    }
+
+    /// The photo's own focal length (`"f"`), if it has one.
+    pub fn focal(&self) -> Option<f64> {
+        self.extra
+            .get("f")
+            .and_then(Value::as_f64)
+            .filter(|f| f.is_finite() && *f > 0.0)
+    }
+
+    /// Sets the photo's own focal length (`None`: the shared one applies), and drops an own
+    /// principal point (ours is always the shared one).
+    pub fn set_focal(&mut self, f: Option<f64>) {
+        self.extra.remove("cx");
+        self.extra.remove("cy");
+        match f {
+            Some(f) => self.extra.insert("f".into(), Value::from(f)),
+            None => self.extra.remove("f"),
+        };
     }
 }
 
@@ -116,15 +137,34 @@ impl CameraSet {
         self.images.iter().map(|e| (e.width, e.height)).collect()
     }
 
-    /// The intrinsics of image `i` (principal point for its own size, see
-    /// [`Intrinsics::for_image`]).
+    /// The intrinsics of image `i`: the shared ones with the principal point for its own size (see
+    /// [`Intrinsics::for_image`]), or the entry's own `"f"`, `"cx"`, `"cy"` where it has them.
     ///
     /// # Panics
     /// When `i` is out of range.
     pub fn intrinsics_of(&self, i: usize) -> Intrinsics {
         let (e0, e) = (&self.images[0], &self.images[i]);
-        self.intrinsics
-            .for_image(e0.width, e0.height, e.width, e.height)
+        let mut k = self
+            .intrinsics
+            .for_image(e0.width, e0.height, e.width, e.height);
+        if let Some(f) = e.focal() {
+            k.f = f;
+        }
+        let get = |key: &str| e.extra.get(key).and_then(Value::as_f64);
+        if let (Some(cx), Some(cy)) = (get("cx"), get("cy")) {
+            if cx.is_finite() && cy.is_finite() {
+                k.cx = cx;
+                k.cy = cy;
+            }
+        }
+        k
+    }
+
+    /// Whether some photo has its own focal length or principal point.
+    pub fn has_per_photo_intrinsics(&self) -> bool {
+        self.images
+            .iter()
+            .any(|e| e.focal().is_some() || e.extra.contains_key("cx"))
     }
 
     /// Image names in order.

@@ -194,6 +194,10 @@ struct AlignArgs {
     /// Also refine the principal point cx, cy (kept as given by default).
     #[arg(long)]
     refine_principal_point: bool,
+    /// shared (one focal length, one camera: the default) or per-photo (each photo's own, refined
+    /// on the two finest levels: a zoom lens that moved between shots).
+    #[arg(long, default_value = "shared")]
+    focal: String,
     /// Sampling stride on the full-resolution level.
     #[arg(long, default_value_t = 1)]
     stride: usize,
@@ -637,6 +641,15 @@ fn align_global(
         search_range_deg: a.search_range,
         fov_uncertainty: a.fov_uncertain,
         max_step_deg: a.max_step,
+        per_photo_focal: match a.focal.as_str() {
+            "shared" => false,
+            "per-photo" => true,
+            other => {
+                return Err(Error::BadOption(format!(
+                    "focal '{other}': use shared or per-photo"
+                )))
+            }
+        },
         ..Default::default()
     };
     let mut al = Aligner::new(lumas, init, opts)?;
@@ -718,7 +731,17 @@ fn align_global(
             unplaced.join("; ")
         );
     }
-    Ok(al.cameras())
+    let cams = al.cameras();
+    if a.focal == "per-photo" {
+        let f: Vec<String> = cams
+            .images
+            .iter()
+            .enumerate()
+            .map(|(i, e)| format!("{} {:.1}", e.name, cams.intrinsics_of(i).f))
+            .collect();
+        eprintln!("per-photo focal lengths: {}", f.join(", "));
+    }
+    Ok(cams)
 }
 
 /// The window `--region X,Y,W,H` or `--seam I,J[,SIZE]` asks for, if any.

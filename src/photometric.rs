@@ -231,9 +231,14 @@ fn collect_samples(
     let (w0, h0) = (cams.images[0].width, cams.images[0].height);
     let k_of = |i: usize| -> Intrinsics {
         let wi = &imgs[i];
-        cams.intrinsics
-            .for_image(w0, h0, wi.full_width, wi.full_height)
-            .at_level(wi.level)
+        // (The photo's own focal length, when it has one.)
+        Intrinsics {
+            f: cams.intrinsics_of(i).f,
+            ..cams
+                .intrinsics
+                .for_image(w0, h0, wi.full_width, wi.full_height)
+        }
+        .at_level(wi.level)
     };
     // A budget of samples (32 B each): a 12-photo ring stays whole (~0.4 M candidates), a
     // 28-photo set (~2.4 M) is sampled every 2nd working pixel each way, a 100-photo set (~17 M)

@@ -70,7 +70,9 @@ pub fn to_pto(cams: &CameraSet, pano_width: usize, image_dir: &str) -> Result<St
         }
         let (y, p, r) = to_yaw_pitch_roll(e.q);
         let _ = write!(s, "i w{} h{} f0", e.width, e.height);
-        if i == 0 {
+        // A photo with its own focal length (`--focal per-photo`) gets its own lens values.
+        if i == 0 || e.focal().is_some() {
+            let k = if i == 0 { k } else { cams.intrinsics_of(i) };
             let (a, b, c, u) = brown_to_hugin(&k, e.width, e.height)?;
             let v = Intrinsics { f: k.f * u, ..k }.hfov_deg(e.width);
             let d = k.cx - (e.width as f64 - 1.0) / 2.0;
@@ -361,6 +363,21 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
         w0,
         h0,
     )?;
+    // Photos with a field of view of their own (not linked to image 0's): their own focal length.
+    for i in 1..images.len() {
+        let vi = get(i, "v")?.unwrap_or(v);
+        if vi != v && vi.is_finite() {
+            let num_i = |key: &str| Ok::<f64, Error>(get(i, key)?.unwrap_or(0.0));
+            let ki = hugin_to_brown(
+                vi,
+                [num_i("a")?, num_i("b")?, num_i("c")?],
+                [num_i("d")?, num_i("e")?],
+                images[i].width,
+                images[i].height,
+            )?;
+            images[i].set_focal(Some(ki.f));
+        }
+    }
     let mut set = CameraSet {
         intrinsics: k,
         images,
@@ -412,6 +429,20 @@ mod tests {
             let ang = crate::rotation::angle_of(m).to_degrees();
             assert!(ang < 1e-9, "{ang}°");
         }
+    }
+
+    #[test]
+    fn per_photo_focal_lengths_round_trip() {
+        let mut s = set();
+        s.intrinsics.k1 = -0.05;
+        let f1 = s.intrinsics.f * 1.013;
+        s.images[1].set_focal(Some(f1));
+        let back = from_pto(&to_pto(&s, 4000, "").unwrap()).unwrap();
+        assert_eq!(back.images[0].focal(), None);
+        assert_eq!(back.images[2].focal(), None);
+        let f = back.intrinsics_of(1).f;
+        assert!((f / f1 - 1.0).abs() < 1e-9, "{f} vs {f1}");
+        assert!((back.intrinsics_of(1).k1 + 0.05).abs() < 1e-9);
     }
 
     #[test]

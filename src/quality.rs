@@ -38,22 +38,6 @@ pub struct OverlapResidual {
     pub working_side: usize,
 }
 
-/// The intrinsics of image `i`: its own `f`, `cx`, `cy` when the entry has them (peers such as
-/// OpenCV estimate one focal length per photo), else the shared ones (for its size).
-fn intrinsics_of(cams: &CameraSet, i: usize) -> Intrinsics {
-    let e = &cams.images[i];
-    let mut k = cams.intrinsics_of(i);
-    let get = |key: &str| e.extra.get(key).and_then(|v| v.as_f64());
-    if let Some(f) = get("f").filter(|f| f.is_finite() && *f > 0.0) {
-        k.f = f;
-    }
-    if let (Some(cx), Some(cy)) = (get("cx"), get("cy")) {
-        k.cx = cx;
-        k.cy = cy;
-    }
-    k
-}
-
 /// Measures the residual of `cams` over the overlaps of `images` (full size, in `cams` order),
 /// compared at a working size whose longer side is at most `max_side`.
 pub fn overlap_residual(
@@ -104,7 +88,7 @@ pub fn overlap_residual(
     let bands: Vec<Plane> = planes.iter().map(|p| band_pass(p, 1.0, 4.0)).collect();
     let rots: Vec<_> = cams.images.iter().map(|e| quat_to_mat(e.q)).collect();
     let ks: Vec<Intrinsics> = (0..n)
-        .map(|i| intrinsics_of(cams, i).at_level(working[i].level))
+        .map(|i| cams.intrinsics_of(i).at_level(working[i].level))
         .collect();
     let mut lum = Vec::new();
     let mut band = Vec::new();

@@ -50,13 +50,14 @@ impl Default for RenderOptions {
 
 /// Highest |tan(latitude)| of any photo corner, capped at 75° (for the cylindrical height).
 pub(crate) fn covered_tan_lat(cams: &CameraSet) -> f64 {
-    let k = cams.intrinsics;
     let mut t: f64 = 0.1;
-    for e in cams
+    for (i, e) in cams
         .images
         .iter()
-        .filter(|e| e.extra.get("placed") != Some(&serde_json::Value::Bool(false)))
+        .enumerate()
+        .filter(|(_, e)| e.extra.get("placed") != Some(&serde_json::Value::Bool(false)))
     {
+        let k = cams.intrinsics_of(i);
         let rt = quat_to_mat(e.q).transpose();
         for (u, v) in [
             (0.0, 0.0),

@@ -1,7 +1,8 @@
 //! The block-sparse Levenberg–Marquardt step.
 //!
 //! Unknowns: a tangent step θ_i ∈ ℝ³ per free image (see [`crate::rotation`]) and, optionally, the
-//! shared intrinsics (f, cx, cy, k1, k2 in the order of [`N_INTRINSICS`]). The seed's constrained system
+//! shared intrinsics (f, cx, cy, k1, k2 in the order of [`N_INTRINSICS`]) and per-photo focal
+//! lengths `f_i = z_i f` as steps of `ζ_i = ln z_i` (the base photo's z held: gauge). The seed's constrained system
 //! `[[H, Q], [Qᵀ, 0]] [ΔQ; Λ] = −[G; 0]` (Lagrange multipliers keeping `q_i · δq_i = 0`) is solved in
 //! its documented equivalent tangent-space form: with `δq_i = B_i θ_i`, `Bᵢ` an orthonormal basis of
 //! the tangent space at `q_i`, it reduces to `Bᵀ H B θ = −Bᵀ G`, the same step in a smaller,
@@ -15,7 +16,7 @@
 
 use glam::{DMat3, DVec3};
 
-use crate::correlation::{PairSystem, N_INTRINSICS};
+use crate::correlation::{DirectionSums, PairSystem, LN_FB, N_COLUMNS, N_INTRINSICS};
 use crate::error::{Error, Result};
 
 /// Above this many unknowns the solve switches from dense Cholesky to preconditioned CG.
@@ -28,12 +29,20 @@ pub struct Layout {
     pub rot_var: Vec<Option<usize>>,
     /// Index of each of f, cx, cy, k1, k2, `None` when held fixed.
     pub int_var: [Option<usize>; N_INTRINSICS],
+    /// Index of each image's `ζ_i` (per-photo focal length), `None` when held; empty when no
+    /// photo's is free.
+    pub zoom_var: Vec<Option<usize>>,
     pub dim: usize,
 }
 
 impl Layout {
     /// Free rotations for images with `free[i]`, and intrinsics with `intrinsics[c]`.
     pub fn new(free: &[bool], intrinsics: [bool; N_INTRINSICS]) -> Self {
+        Self::with_zoom(free, intrinsics, &[])
+    }
+
+    /// [`Layout::new`] plus a free focal length `f_i = z_i f` for each image with `zoom[i]`.
+    pub fn with_zoom(free: &[bool], intrinsics: [bool; N_INTRINSICS], zoom: &[bool]) -> Self {
         let mut dim = 0;
         let rot_var = free
             .iter()
@@ -44,18 +53,72 @@ impl Layout {
                 })
             })
             .collect();
-        let int_var = intrinsics.map(|on| {
+        let mut one = |on: bool| {
             on.then(|| {
                 dim += 1;
                 dim - 1
             })
-        });
+        };
+        let int_var = intrinsics.map(&mut one);
+        let zoom_var: Vec<Option<usize>> = if zoom.iter().any(|&z| z) {
+            zoom.iter().map(|&z| one(z)).collect()
+        } else {
+            Vec::new()
+        };
         Self {
             rot_var,
             int_var,
+            zoom_var,
             dim,
         }
     }
+
+    /// The unknown of each global slot: the shared intrinsics, then each image's ζ.
+    fn global_vars(&self) -> Vec<Option<usize>> {
+        self.int_var.iter().chain(&self.zoom_var).copied().collect()
+    }
+}
+
+/// Focal lengths of the evaluation the sums came from: the shared f and each photo's `z_i`
+/// (`f_i = z_i f`; empty = all 1).
+#[derive(Clone, Copy, Debug)]
+pub struct Focals<'a> {
+    pub f: f64,
+    pub zoom: &'a [f64],
+}
+
+impl Focals<'_> {
+    fn z(&self, i: usize) -> f64 {
+        self.zoom.get(i).copied().unwrap_or(1.0)
+    }
+}
+
+/// One direction's derivatives with respect to the global slots, as combinations of the sums'
+/// [`N_COLUMNS`] columns: `(slot, coefficients)`. f: `∂e/∂f = z_t` × column f (see
+/// [`DirectionSums`]); ζ_t: column [`LN_FB`]; ζ_s: `f_t` × column f − column ln f_b (since
+/// `f ∂e/∂f = ∂e/∂ζ_s + ∂e/∂ζ_t`).
+fn global_columns(
+    target: usize,
+    source: usize,
+    focals: &Focals,
+    zoom: bool,
+) -> Vec<(usize, [f64; N_COLUMNS])> {
+    let unit = |c: usize, v: f64| {
+        let mut a = [0.0; N_COLUMNS];
+        a[c] = v;
+        a
+    };
+    let zt = focals.z(target);
+    let mut out: Vec<(usize, [f64; N_COLUMNS])> = (0..N_INTRINSICS)
+        .map(|c| (c, unit(c, if c == 0 { zt } else { 1.0 })))
+        .collect();
+    if zoom {
+        out.push((N_INTRINSICS + target, unit(LN_FB, 1.0)));
+        let mut s = unit(0, focals.f * zt);
+        s[LN_FB] = -1.0;
+        out.push((N_INTRINSICS + source, s));
+    }
+    out
 }
 
 /// The assembled normal equations `A x = −g` (A = JᵀJ, g = Jᵀe), block-sparse.
@@ -66,25 +129,41 @@ pub struct NormalEquations {
     diag: Vec<DMat3>,
     /// Off-diagonal blocks `(i, j, A_ij)` with i < j, both free.
     off: Vec<(usize, usize, DMat3)>,
-    /// Rotation–intrinsics coupling per image: column c = A_{θ_i, int_c}.
-    border: Vec<[DVec3; N_INTRINSICS]>,
-    /// Intrinsics block.
-    corner: [[f64; N_INTRINSICS]; N_INTRINSICS],
+    /// The unknown of each global slot (shared intrinsics, then per-photo ζ), see [`Layout`].
+    glob_var: Vec<Option<usize>>,
+    /// Rotation–global coupling per image: entry x = A_{θ_i, slot x}.
+    border: Vec<Vec<DVec3>>,
+    /// Globals block.
+    corner: Vec<Vec<f64>>,
     g_rot: Vec<DVec3>,
-    g_int: [f64; N_INTRINSICS],
+    g_glob: Vec<f64>,
 }
 
 impl NormalEquations {
-    /// Sums the pairs' contributions.
+    /// Sums the pairs' contributions (every photo at the shared focal length).
     pub fn assemble(layout: Layout, pairs: &[[usize; 2]], systems: &[PairSystem]) -> Self {
+        Self::assemble_with(layout, pairs, systems, &Focals { f: 1.0, zoom: &[] })
+    }
+
+    /// [`NormalEquations::assemble`] for sums evaluated at per-photo focal lengths `focals`.
+    pub fn assemble_with(
+        layout: Layout,
+        pairs: &[[usize; 2]],
+        systems: &[PairSystem],
+        focals: &Focals,
+    ) -> Self {
         let n = layout.rot_var.len();
+        let glob_var = layout.global_vars();
+        let ng = glob_var.len();
+        let zoom = ng > N_INTRINSICS;
         let mut s = Self {
             diag: vec![DMat3::ZERO; n],
             off: Vec::with_capacity(pairs.len()),
-            border: vec![[DVec3::ZERO; N_INTRINSICS]; n],
-            corner: [[0.0; N_INTRINSICS]; N_INTRINSICS],
+            border: vec![vec![DVec3::ZERO; ng]; n],
+            corner: vec![vec![0.0; ng]; ng],
             g_rot: vec![DVec3::ZERO; n],
-            g_int: [0.0; N_INTRINSICS],
+            g_glob: vec![0.0; ng],
+            glob_var,
             layout,
         };
         for (&[a, b], sys) in pairs.iter().zip(systems) {
@@ -98,17 +177,34 @@ impl NormalEquations {
             }
             // Direction a→b: ∂e/∂θ_b = j, ∂e/∂θ_a = −j; b→a: the reverse.
             for (dir, target, source) in [(&sys.ab, b, a), (&sys.ba, a, b)] {
-                for c in 0..N_INTRINSICS {
-                    s.border[target][c] += dir.h_rot_int[c];
-                    s.border[source][c] -= dir.h_rot_int[c];
-                    s.g_int[c] += dir.g_int[c];
-                    for d in 0..N_INTRINSICS {
-                        s.corner[c][d] += dir.h_int[c][d];
-                    }
-                }
+                s.add_globals(dir, target, source, focals, zoom);
             }
         }
         s
+    }
+
+    /// One direction's global rows: its columns combined per [`global_columns`].
+    fn add_globals(
+        &mut self,
+        dir: &DirectionSums,
+        target: usize,
+        source: usize,
+        focals: &Focals,
+        zoom: bool,
+    ) {
+        let cols = global_columns(target, source, focals, zoom);
+        let comb = |w: &[f64; N_COLUMNS], x: &dyn Fn(usize) -> f64| {
+            (0..N_COLUMNS).map(|c| w[c] * x(c)).sum::<f64>()
+        };
+        for (x, wx) in &cols {
+            let hr = (0..N_COLUMNS).fold(DVec3::ZERO, |acc, c| acc + dir.h_rot_int[c] * wx[c]);
+            self.border[target][*x] += hr;
+            self.border[source][*x] -= hr;
+            self.g_glob[*x] += comb(wx, &|c| dir.g_int[c]);
+            for (y, wy) in &cols {
+                self.corner[*x][*y] += comb(wx, &|c| comb(wy, &|d| dir.h_int[c][d]));
+            }
+        }
     }
 
     /// The reduced gradient restricted to the free unknowns.
@@ -119,9 +215,9 @@ impl NormalEquations {
                 g[v..v + 3].copy_from_slice(&self.g_rot[i].to_array());
             }
         }
-        for (c, v) in self.layout.int_var.iter().enumerate() {
+        for (c, v) in self.glob_var.iter().enumerate() {
             if let Some(v) = *v {
-                g[v] = self.g_int[c];
+                g[v] = self.g_glob[c];
             }
         }
         g
@@ -145,7 +241,7 @@ impl NormalEquations {
         for (i, v) in lay.rot_var.iter().enumerate() {
             if let Some(v) = *v {
                 add3(y, v, self.diag[i] * v3(x, v));
-                for (c, iv) in lay.int_var.iter().enumerate() {
+                for (c, iv) in self.glob_var.iter().enumerate() {
                     if let Some(iv) = *iv {
                         add3(y, v, self.border[i][c] * x[iv]);
                         y[iv] += self.border[i][c].dot(v3(x, v));
@@ -158,8 +254,8 @@ impl NormalEquations {
             add3(y, va, m * v3(x, vb));
             add3(y, vb, m.transpose() * v3(x, va));
         }
-        for (c, iv) in lay.int_var.iter().enumerate() {
-            for (d, jv) in lay.int_var.iter().enumerate() {
+        for (c, iv) in self.glob_var.iter().enumerate() {
+            for (d, jv) in self.glob_var.iter().enumerate() {
                 if let (Some(iv), Some(jv)) = (iv, jv) {
                     y[*iv] += self.corner[c][d] * x[*jv];
                 }
@@ -177,7 +273,7 @@ impl NormalEquations {
                 }
             }
         }
-        for (c, v) in self.layout.int_var.iter().enumerate() {
+        for (c, v) in self.glob_var.iter().enumerate() {
             if let Some(v) = *v {
                 d[v] = self.corner[c][c];
             }
@@ -509,5 +605,93 @@ mod tests {
         let x1 = ne.solve(10.0).unwrap();
         assert!(norm(&x1) < norm(&x0));
         assert!(ne.predicted_decrease(&x0) > 0.0);
+    }
+
+    #[test]
+    fn per_photo_focal_gradient_matches_finite_differences() {
+        use crate::camera::RadialTerms;
+        use crate::correlation::{accumulate_direction_between, DirectionSums};
+        // A small view a inside a large view b, so no term enters or leaves under the bumps; the
+        // planes are smooth with analytic gradients, so the check is of the chain, not a filter.
+        let smooth = |w: usize, h: usize, ph: f32| {
+            let f = |u: f32, v: f32| (u * 0.03 + ph).sin() * (v * 0.02).cos();
+            let fu = |u: f32, v: f32| 0.03 * (u * 0.03 + ph).cos() * (v * 0.02).cos();
+            let fv = |u: f32, v: f32| -0.02 * (u * 0.03 + ph).sin() * (v * 0.02).sin();
+            let p =
+                |g: &dyn Fn(f32, f32) -> f32| Plane::from_fn(w, h, |u, v| g(u as f32, v as f32));
+            GradPlane::new(&p(&f), &p(&fu), &p(&fv))
+        };
+        let (pa, pb) = (smooth(160, 120, 0.0), smooth(480, 360, 1.3));
+        let qa = from_yaw_pitch_roll(0.05, 0.02, 0.01);
+        let qb = from_yaw_pitch_roll(0.05 - 0.45, 0.02 + 0.4, 0.03);
+        let f = 150.0;
+        let zoom = [1.04, 0.98];
+        let opts = TermOptions {
+            principal_point: false,
+            zoom: true,
+            distortion: RadialTerms::K1,
+            ..TermOptions::default()
+        };
+        let lens = Intrinsics {
+            k1: -0.05,
+            ..Intrinsics::new(f, 80.3, 59.1)
+        };
+        let sums = |f: f64, z: [f64; 2]| {
+            let ka = Intrinsics {
+                f: f * z[0],
+                ..lens
+            };
+            let kb = Intrinsics {
+                f: f * z[1],
+                ..lens
+            };
+            let kb = kb.for_image(160, 120, 480, 360);
+            PairSystem {
+                ab: accumulate_direction_between(&pa, &pb, qa, qb, &ka, &kb, 0, &opts),
+                ba: DirectionSums::default(),
+            }
+        };
+        let sys = sums(f, zoom);
+        assert_eq!(sys.ab.count, 160 * 120);
+        let layout = Layout::with_zoom(
+            &[false, false],
+            [true, false, false, true, false],
+            &[true, true],
+        );
+        let ne = NormalEquations::assemble_with(
+            layout.clone(),
+            &[[0, 1]],
+            &[sys],
+            &Focals { f, zoom: &zoom },
+        );
+        let g = ne.gradient();
+        let sse = |f: f64, z: [f64; 2]| sums(f, z).sse();
+        let h = 1e-4;
+        let checks = [
+            (
+                "f",
+                layout.int_var[0],
+                (sse(f + h * f, zoom) - sse(f - h * f, zoom)) / (2.0 * h * f),
+            ),
+            (
+                "ζ_a (source)",
+                layout.zoom_var[0],
+                (sse(f, [zoom[0] * h.exp(), zoom[1]]) - sse(f, [zoom[0] * (-h).exp(), zoom[1]]))
+                    / (2.0 * h),
+            ),
+            (
+                "ζ_b (target)",
+                layout.zoom_var[1],
+                (sse(f, [zoom[0], zoom[1] * h.exp()]) - sse(f, [zoom[0], zoom[1] * (-h).exp()]))
+                    / (2.0 * h),
+            ),
+        ];
+        for (what, var, fd) in checks {
+            let an = 2.0 * g[var.unwrap()];
+            assert!(
+                (fd - an).abs() < 0.01 * fd.abs().max(an.abs()),
+                "{what}: fd {fd} vs {an}"
+            );
+        }
     }
 }

@@ -78,7 +78,7 @@ pub fn version() -> String {
     env!("CARGO_PKG_VERSION").to_string()
 }
 
-const OPTION_KEYS: [&str; 17] = [
+const OPTION_KEYS: [&str; 18] = [
     "levels",
     "min_level_side",
     "finest_level",
@@ -96,6 +96,7 @@ const OPTION_KEYS: [&str; 17] = [
     "search_range_deg",
     "fov_uncertainty",
     "max_step_deg",
+    "per_photo_focal",
 ];
 
 /// Options settable from JS (all optional; snake_case keys as in [`AlignOptions`]).
@@ -119,6 +120,7 @@ struct WebOptions {
     search_range_deg: Option<f64>,
     fov_uncertainty: Option<f64>,
     max_step_deg: Option<f64>,
+    per_photo_focal: Option<bool>,
 }
 
 /// One stitching job: photos, initial cameras, a resumable alignment and the render.
@@ -346,6 +348,7 @@ impl Mosaic {
         d.search_range_deg = o.search_range_deg.unwrap_or(d.search_range_deg);
         d.fov_uncertainty = o.fov_uncertainty.unwrap_or(d.fov_uncertainty);
         d.max_step_deg = o.max_step_deg.unwrap_or(d.max_step_deg);
+        d.per_photo_focal = o.per_photo_focal.unwrap_or(d.per_photo_focal);
         self.aligner = None;
         Ok(())
     }

@@ -173,6 +173,12 @@ fn bad_inputs_are_errors_not_traps() {
     assert!(err(m.set_options(o)).contains("no_such_option"));
     // flat images: a clear error or a finite result, never a trap
     ok(m.set_grid("0:2", 90.0));
+    // per-photo focal lengths with a refined principal point: refused in words, at the start
+    let o = js_sys::JSON::parse(r#"{"per_photo_focal": true, "refine_principal_point": true}"#);
+    ok(m.set_options(o.unwrap()));
+    assert!(err(m.step()).contains("per-photo"));
+    let o = js_sys::JSON::parse(r#"{"per_photo_focal": false, "refine_principal_point": false}"#);
+    ok(m.set_options(o.unwrap()));
     for _ in 0..200 {
         match m.step() {
             Ok(p) if get(&p, "done").as_bool() == Some(true) => break,

@@ -20,7 +20,7 @@ const el = {
   drop: $('drop'), files: $('files'), sample: $('sample'), thumbs: $('thumbs'), count: $('photo-count'),
   preset: $('preset'), grid: $('grid'), hfov: $('hfov'), hfovSource: $('hfov-source'),
   rows: $('grid-rows').querySelector('tbody'), addRow: $('add-row'), gridSummary: $('grid-summary'),
-  preview: $('grid-preview'), alignMax: $('align-max'), gridAccuracy: $('grid-accuracy'), panoWidth: $('pano-width'), workers: $('workers'),
+  preview: $('grid-preview'), alignMax: $('align-max'), gridAccuracy: $('grid-accuracy'), focalMode: $('focal-mode'), panoWidth: $('pano-width'), workers: $('workers'),
   stitch: $('stitch'), cancel: $('cancel'), progress: $('progress'), status: $('status'), error: $('error'),
   viewer: $('viewer'), fullscreen: $('fullscreen'), flat: $('flat'),
   dlJpeg: $('dl-jpeg'), dlPng: $('dl-png'), dlJson: $('dl-json'), info: $('result-info'),
@@ -702,7 +702,10 @@ async function runStitch() {
   const pw = el.panoWidth.value === 'auto' ? 'auto' : Math.min(MAX_PANO_WIDTH, Number(el.panoWidth.value));
   const job = { type: 'stitch', images, panoWidth: pw, workers: el.workers.value };
   const range = Number(el.gridAccuracy.value) || 0;
-  if (range > 0) job.options = { search_range_deg: range };
+  const options = {};
+  if (range > 0) options.search_range_deg = range;
+  if (el.focalMode.value === 'per-photo') options.per_photo_focal = true;
+  if (Object.keys(options).length) job.options = options;
   app.searchOn = range > 0;
   if (app.init) {
     job.init = scaleInit(app.init, aw / w, ah / h, images.map((im) => [im.width, im.height]));
