@@ -418,6 +418,16 @@ impl Aligner {
     /// Prepares an alignment of `lumas` (luminance planes, in the order of `cams.images`) from the
     /// initial cameras. Errors on inconsistent input (see [`Error`]).
     pub fn new(lumas: Vec<Plane>, cams: &CameraSet, opts: AlignOptions) -> Result<Self> {
+        // (Options first: their errors do not depend on the photos.)
+        if opts.per_photo_focal
+            && (opts.intrinsics == IntrinsicsMode::Fixed || opts.refine_principal_point)
+        {
+            return Err(Error::BadOption(
+                "per-photo focal lengths are refined with the intrinsics and a fixed principal \
+                 point: use intrinsics joint or alternate, without principal-point refinement"
+                    .into(),
+            ));
+        }
         let CheckedInput {
             cams,
             pairs,
@@ -451,15 +461,6 @@ impl Aligner {
                 "largest step {}° must be 0 (no limit) or more",
                 opts.max_step_deg
             )));
-        }
-        if opts.per_photo_focal
-            && (opts.intrinsics == IntrinsicsMode::Fixed || opts.refine_principal_point)
-        {
-            return Err(Error::BadOption(
-                "per-photo focal lengths are refined with the intrinsics and a fixed principal \
-                 point: use intrinsics joint or alternate, without principal-point refinement"
-                    .into(),
-            ));
         }
         if !(0.0..=1.0).contains(&opts.fov_uncertainty) {
             return Err(Error::BadOption(format!(

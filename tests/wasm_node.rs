@@ -176,7 +176,8 @@ fn bad_inputs_are_errors_not_traps() {
     // per-photo focal lengths with a refined principal point: refused in words, at the start
     let o = js_sys::JSON::parse(r#"{"per_photo_focal": true, "refine_principal_point": true}"#);
     ok(m.set_options(o.unwrap()));
-    assert!(err(m.step()).contains("per-photo"));
+    let e = err(m.step());
+    assert!(e.contains("per-photo"), "{e}");
     let o = js_sys::JSON::parse(r#"{"per_photo_focal": false, "refine_principal_point": false}"#);
     ok(m.set_options(o.unwrap()));
     for _ in 0..200 {

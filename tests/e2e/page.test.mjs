@@ -222,6 +222,25 @@ test('"rough" grid accuracy stitches from a field of view 20 % off', { timeout: 
   await context.close();
 });
 
+test('"each photo its own" focal length gives every photo an f in cameras.json', { timeout: TIMEOUT }, async () => {
+  // The set has one true f: each photo's own must come out at it, and the rotations as good.
+  const { context, page } = await openPage();
+  await page.setInputFiles('#files', pngs());
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 60_000 });
+  await page.evaluate(([g, h]) => window.spheremosaic.setGrid(g, h), [GRID, HFOV_GUESS]);
+  // (The choice is under Stitch → Options, closed at first.)
+  await page.click('#run-section details > summary');
+  await page.selectOption('#focal-mode', 'per-photo');
+  const cams = await page.evaluate(() => window.spheremosaic.stitch());
+  const truth = JSON.parse(readFileSync(join(dataDir, 'truth.json'), 'utf8'));
+  const err = rotationRms(cams, truth);
+  const fErr = cams.images.map((im) => Math.abs(im.f / truth.intrinsics.f - 1));
+  console.log(`e2e per-photo focal: rot RMS ${err.rms}°, worst focal error ${(100 * Math.max(...fErr)).toFixed(3)} %`);
+  assert.ok(err.rms < MAX_DEG, `rotation RMS ${err.rms}° ≥ ${MAX_DEG}°`);
+  assert.ok(fErr.every((e) => e < 0.005), `focal errors ${fErr}`);
+  await context.close();
+});
+
 test('a JPEG with EXIF pre-fills the field of view', { timeout: 60_000 }, async () => {
   const { context, page } = await openPage();
   // a real JPEG made by the browser, with an EXIF segment (35 mm-equivalent 24 mm) spliced in
