@@ -266,9 +266,10 @@ struct Warp {
     m1: Vec3,
     m2: Vec3,
     m3: Vec3,
-    /// Focal length of the target, and the inverse of the source's (per-photo focal lengths;
+    /// Focal length of the target, and the source's and its inverse (per-photo focal lengths;
     /// equal otherwise); `src_ratio = f_b / f_a` scales the source side's principal-point terms.
     f: f32,
+    sf: f32,
     inv_sf: f32,
     src_ratio: f32,
     /// Principal point of the target (`cx`, `cy`) and of the source (`scx`, `scy`): photos of
@@ -328,9 +329,9 @@ fn row_span(
     }
     let (m1, m2, m3) = (w.m1.as_dvec3(), w.m2.as_dvec3(), w.m3.as_dvec3());
     let (f, cx, cy) = (w.f as f64, w.cx as f64, w.cy as f64);
-    let isf = w.inv_sf as f64;
-    let p = m2 * ry as f64 - m1 * (w.scx as f64 * isf);
-    let q = m1 * isf;
+    let sf = w.sf as f64;
+    let p = m2 * ry as f64 - m1 * (w.scx as f64 / sf);
+    let q = m1 / sf;
     let (t_lo, t_hi) = (w.t_lo, w.t_hi);
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
     let mut cond = |alpha: DVec3, eps: f64| {
@@ -600,8 +601,8 @@ fn accumulate_group<
             let (rho, ps) = (Vec4::splat(w.src_ratio), lp * s);
             [
                 ps - lu * q,
-                gx + rho * (tb * xu - iz * tt * t1),
-                gy + rho * (tb * yu - iz * tt * t2),
+                gx - rho * (iz * tt * t1) + rho * (tb * xu),
+                gy - rho * (iz * tt * t2) + rho * (tb * yu),
                 (s * rn2 - ru2 * q) * w.f,
                 (s * rn2 * rn2 - ru2 * ru2 * q) * w.f,
                 ps,
@@ -670,7 +671,7 @@ fn accumulate_rows<
     let (sw, sh) = (src.width, src.height);
     let n_u = (sw - 2 * mg).div_ceil(stride);
     for v in (mg..sh - mg).step_by(stride) {
-        let ry = (v as f32 - w.scy) * w.inv_sf;
+        let ry = (v as f32 - w.scy) / w.sf;
         let base = w.m2 * ry + w.m3;
         let Some((i0, i1)) = row_span(w, ry, mg, n_u, stride) else {
             continue;
@@ -811,6 +812,7 @@ pub fn accumulate_direction_between(
         m2: m.y_axis.as_vec3(),
         m3: m.z_axis.as_vec3(),
         f: kl.f as f32,
+        sf: ksrc.f as f32,
         inv_sf: (1.0 / ksrc.f) as f32,
         src_ratio: (kl.f / ksrc.f) as f32,
         cx: kl.cx as f32,
