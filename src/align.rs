@@ -1353,10 +1353,10 @@ impl Aligner {
     pub fn cameras(&self) -> CameraSet {
         // Per-photo focal lengths are reported around their geometric mean over the placed photos
         // (the shared f then is a typical one; the mosaic is the same).
+        let stats = self.image_stats();
         let mut k = self.k;
         let mut zoom = self.zoom.clone();
         if self.opts.per_photo_focal {
-            let stats = self.image_stats();
             let placed: Vec<f64> = (0..zoom.len())
                 .filter(|&i| stats[i].placed)
                 .map(|i| zoom[i].ln())
@@ -1366,7 +1366,7 @@ impl Aligner {
             zoom.iter_mut().for_each(|z| *z /= mean);
         }
         let mut out = self.camera_set(&self.q, &k, &zoom);
-        for (e, s) in out.images.iter_mut().zip(self.image_stats()) {
+        for (e, s) in out.images.iter_mut().zip(stats) {
             e.extra
                 .insert("residual_rms".into(), Value::from(s.residual_rms));
             e.extra

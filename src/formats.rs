@@ -160,13 +160,6 @@ impl CameraSet {
         k
     }
 
-    /// Whether some photo has its own focal length or principal point.
-    pub fn has_per_photo_intrinsics(&self) -> bool {
-        self.images
-            .iter()
-            .any(|e| e.focal().is_some() || e.extra.contains_key("cx"))
-    }
-
     /// Image names in order.
     pub fn names(&self) -> Vec<String> {
         self.images.iter().map(|e| e.name.clone()).collect()

@@ -623,6 +623,15 @@ fn align_global(
     a: &AlignArgs,
     band_pass: BandPass,
 ) -> Result<CameraSet> {
+    let per_photo_focal = match a.focal.as_str() {
+        "shared" => false,
+        "per-photo" => true,
+        other => {
+            return Err(Error::BadOption(format!(
+                "focal '{other}': use shared or per-photo"
+            )))
+        }
+    };
     let opts = AlignOptions {
         levels: a.levels,
         max_iterations: a.iterations,
@@ -641,15 +650,7 @@ fn align_global(
         search_range_deg: a.search_range,
         fov_uncertainty: a.fov_uncertain,
         max_step_deg: a.max_step,
-        per_photo_focal: match a.focal.as_str() {
-            "shared" => false,
-            "per-photo" => true,
-            other => {
-                return Err(Error::BadOption(format!(
-                    "focal '{other}': use shared or per-photo"
-                )))
-            }
-        },
+        per_photo_focal,
         ..Default::default()
     };
     let mut al = Aligner::new(lumas, init, opts)?;
@@ -732,7 +733,7 @@ fn align_global(
         );
     }
     let cams = al.cameras();
-    if a.focal == "per-photo" {
+    if per_photo_focal {
         let f: Vec<String> = cams
             .images
             .iter()

@@ -345,36 +345,33 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
             rows[0].2
         )));
     }
-    let num = |key: &str| -> Result<f64> {
-        let v = get(0, key)?.unwrap_or(0.0);
-        if v.is_finite() {
-            Ok(v)
-        } else {
-            Err(Error::Json(format!(
-                "pto line {}: '{key}' is not finite",
-                rows[0].2
-            )))
-        }
+    // Image i's lens from its field of view `v` and its a, b, c, d, e.
+    let lens = |i: usize, v: f64, w: usize, h: usize| -> Result<Intrinsics> {
+        let num = |key: &str| -> Result<f64> {
+            let v = get(i, key)?.unwrap_or(0.0);
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(Error::Json(format!(
+                    "pto line {}: '{key}' is not finite",
+                    rows[i].2
+                )))
+            }
+        };
+        hugin_to_brown(
+            v,
+            [num("a")?, num("b")?, num("c")?],
+            [num("d")?, num("e")?],
+            w,
+            h,
+        )
     };
-    let k = hugin_to_brown(
-        v,
-        [num("a")?, num("b")?, num("c")?],
-        [num("d")?, num("e")?],
-        w0,
-        h0,
-    )?;
+    let k = lens(0, v, w0, h0)?;
     // Photos with a field of view of their own (not linked to image 0's): their own focal length.
     for i in 1..images.len() {
         let vi = get(i, "v")?.unwrap_or(v);
         if vi != v && vi.is_finite() {
-            let num_i = |key: &str| Ok::<f64, Error>(get(i, key)?.unwrap_or(0.0));
-            let ki = hugin_to_brown(
-                vi,
-                [num_i("a")?, num_i("b")?, num_i("c")?],
-                [num_i("d")?, num_i("e")?],
-                images[i].width,
-                images[i].height,
-            )?;
+            let ki = lens(i, vi, images[i].width, images[i].height)?;
             images[i].set_focal(Some(ki.f));
         }
     }
