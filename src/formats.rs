@@ -160,6 +160,47 @@ impl CameraSet {
         k
     }
 
+    /// The same cameras for the photos resampled to `sizes` (one per image, in order): each
+    /// image's focal length and principal point follow its own scale (`u' = s (u + ½) − ½` per
+    /// axis, as [`Intrinsics::scaled`]), the shared intrinsics image 0's. Lens coefficients are
+    /// on f-normalised coordinates and stay. (The page aligns reduced copies of the photos and
+    /// reports cameras in the photos' own pixels.)
+    pub fn rescaled(&self, sizes: &[(usize, usize)]) -> Result<CameraSet> {
+        if sizes.len() != self.images.len() {
+            return Err(Error::InvalidCameras(format!(
+                "{} sizes were given for {} cameras; give one size per photo",
+                sizes.len(),
+                self.images.len()
+            )));
+        }
+        let scale = |e: &CameraEntry, (w, h): (usize, usize)| {
+            (w as f64 / e.width as f64, h as f64 / e.height as f64)
+        };
+        let fix = |k: &mut Intrinsics, (sx, sy): (f64, f64)| {
+            k.f *= sx;
+            k.cx = (k.cx + 0.5) * sx - 0.5;
+            k.cy = (k.cy + 0.5) * sy - 0.5;
+        };
+        let mut out = self.clone();
+        fix(&mut out.intrinsics, scale(&self.images[0], sizes[0]));
+        for (e, &(w, h)) in out.images.iter_mut().zip(sizes) {
+            let (sx, sy) = scale(e, (w, h));
+            for (key, s) in [("f", sx), ("cx", sx), ("cy", sy)] {
+                if let Some(v) = e.extra.get(key).and_then(Value::as_f64) {
+                    let v = if key == "f" {
+                        v * s
+                    } else {
+                        (v + 0.5) * s - 0.5
+                    };
+                    e.extra.insert(key.into(), Value::from(v));
+                }
+            }
+            e.width = w;
+            e.height = h;
+        }
+        Ok(out)
+    }
+
     /// Image names in order.
     pub fn names(&self) -> Vec<String> {
         self.images.iter().map(|e| e.name.clone()).collect()
@@ -196,6 +237,20 @@ mod tests {
         assert_eq!(again.images[1].gain(), Some([0.9, 1.0, 1.2]));
         assert_eq!(again.vignetting(), Some([-0.3, 0.01, 0.0]));
         assert_eq!(again.adjacency, Some(vec![[0, 1]]));
+    }
+
+    #[test]
+    fn rescaling_there_and_back_is_the_identity() {
+        let mut set = CameraSet::from_json_str(GOOD).unwrap();
+        set.images[1].extra.insert("f".into(), Value::from(510.0));
+        let small = set.rescaled(&[(320, 240), (320, 240)]).unwrap();
+        assert_eq!(small.intrinsics.f, 250.0);
+        assert_eq!(small.intrinsics.cx, 159.5);
+        assert_eq!(small.images[1].focal(), Some(255.0));
+        assert_eq!(small.images[0].width, 320);
+        let back = small.rescaled(&[(640, 480), (640, 480)]).unwrap();
+        assert_eq!(back, set);
+        assert!(set.rescaled(&[(320, 240)]).is_err());
     }
 
     #[test]

@@ -6,10 +6,12 @@
 //! const m = new Mosaic();
 //! m.addImage(name, width, height, rgbaUint8Array);      // once per photo, in capture order
 //! m.setRenderImage(i, w, h, rgba);                       // optional: a larger copy for the render
+//! m.setPhotoSize(i, fileWidth, fileHeight);              // optional: cameras.json in the photos' own pixels
 //! m.setGrid("-30:8,0:12,30:8", 60);  // or m.setInit(camerasJsonText)
 //! m.setOptions({ max_iterations: 30 });                  // optional
 //! for (;;) { const p = m.step(); if (p.done) break; }    // cancel = stop calling step()
-//! const json = m.camerasJson();                          // cameras.json text (alignment pixels)
+//! const json = m.camerasJson();                          // cameras.json text
+//! parseGrid("0:6:0:20");                                 // [{pitch, count, yaw0, step}], as the CLI parses it
 //! const out = new Uint8Array(w * (w / 2) * 4); m.renderEquirect(w, out);  // or suggestedPanoWidth()
 //! ```
 //! Every failure is a JS `Error` whose message is the core's plain-words [`Error`] text; bad input
@@ -133,6 +135,12 @@ pub struct Mosaic {
     opts: AlignOptions,
     aligner: Option<Aligner>,
     split: Option<(usize, usize, js_sys::Function)>,
+    /// Each photo's own size (its file's pixels), when the page aligns reduced copies: cameras
+    /// given to `setInit` and returned by `camerasJson` are then in those pixels.
+    photo_sizes: Vec<Option<(usize, usize)>>,
+    /// Whether `init` came from a cameras.json (`setInit`; in the photos' own pixels when their
+    /// sizes are known) rather than from the grid (always in the pixels of the copies added).
+    init_from_file: bool,
 }
 
 /// [`Exchange`] through a JS function `(Float64Array) → Float64Array[]` (one per replica), which
@@ -176,6 +184,8 @@ impl Mosaic {
             opts: AlignOptions::default(),
             aligner: None,
             split: None,
+            photo_sizes: Vec::new(),
+            init_from_file: false,
         }
     }
 
@@ -195,6 +205,7 @@ impl Mosaic {
         self.images.push(img);
         self.names.push(name);
         self.render_images.push(None);
+        self.photo_sizes.push(None);
         self.aligner = None;
         Ok(self.images.len() - 1)
     }
@@ -244,6 +255,32 @@ impl Mosaic {
         Ok(())
     }
 
+    /// Tells the mosaic photo `index`'s own size (the pixels of its file) when the copy added is
+    /// reduced: once every photo has one, the cameras given to [`Mosaic::set_init`] and returned
+    /// by [`Mosaic::cameras_json`] are in the photos' own pixels (the core rescales them).
+    #[wasm_bindgen(js_name = setPhotoSize)]
+    pub fn set_photo_size(
+        &mut self,
+        index: usize,
+        width: usize,
+        height: usize,
+    ) -> Result<(), JsError> {
+        let Some(slot) = self.photo_sizes.get_mut(index) else {
+            return Err(bad(format!(
+                "there is no photo number {index} (there are {})",
+                self.images.len()
+            )));
+        };
+        if width < 8 || height < 8 || width > 1 << 20 || height > 1 << 20 {
+            return Err(bad(format!(
+                "photo size {width}×{height} must be between 8 and 1048576 pixels a side"
+            )));
+        }
+        *slot = Some((width, height));
+        self.aligner = None;
+        Ok(())
+    }
+
     /// Initial cameras from a capture grid (same grammar as the CLI's `--grid`) and the approximate
     /// horizontal field of view in degrees. Adjacency comes from the view overlap.
     #[wasm_bindgen(js_name = setGrid)]
@@ -279,6 +316,7 @@ impl Mosaic {
             adjacency: None,
             extra: Default::default(),
         });
+        self.init_from_file = false;
         self.aligner = None;
         Ok(())
     }
@@ -296,6 +334,7 @@ impl Mosaic {
             ))));
         }
         self.init = Some(cams);
+        self.init_from_file = true;
         self.aligner = None;
         Ok(())
     }
@@ -363,9 +402,10 @@ impl Mosaic {
             .init
             .as_ref()
             .ok_or_else(|| bad("no initial cameras: describe the capture grid (setGrid) or give a cameras.json (setInit)"))?;
+        let init = self.init_in_alignment_pixels(init)?;
         reserve_memory(self.images.iter().map(|i| i.width * i.height).sum());
         let lumas = self.images.iter().map(RgbaImage::luminance).collect();
-        let mut al = Aligner::new(lumas, init, self.opts.clone()).map_err(js)?;
+        let mut al = Aligner::new(lumas, &init, self.opts.clone()).map_err(js)?;
         if let Some((index, count, f)) = &self.split {
             al.set_split(*index, *count, Box::new(JsExchange(f.clone())))
                 .map_err(js)?;
@@ -415,10 +455,11 @@ impl Mosaic {
         self.aligner.as_ref().is_some_and(Aligner::is_done)
     }
 
+    /// The cameras now, in the pixels of the copies added.
     fn current(&self) -> Result<CameraSet, JsError> {
         match (&self.aligner, &self.init) {
             (Some(a), _) => Ok(a.cameras()),
-            (None, Some(c)) => Ok(c.clone()),
+            (None, Some(c)) => self.init_in_alignment_pixels(c),
             _ => Err(bad("no cameras yet: call setGrid or setInit first")),
         }
     }
@@ -427,7 +468,12 @@ impl Mosaic {
     /// photos as added.
     #[wasm_bindgen(js_name = camerasJson)]
     pub fn cameras_json(&self) -> Result<String, JsError> {
-        Ok(self.current()?.to_json_string())
+        let cams = self.current()?;
+        let cams = match self.own_sizes() {
+            Some(sizes) => cams.rescaled(&sizes).map_err(js)?,
+            None => cams,
+        };
+        Ok(cams.to_json_string())
     }
 
     /// A mosaic width that keeps the photos' resolution: about 2π·f of the render images, rounded
@@ -490,6 +536,23 @@ impl Mosaic {
 }
 
 impl Mosaic {
+    /// Every photo's own size, once all were given ([`Mosaic::set_photo_size`]).
+    fn own_sizes(&self) -> Option<Vec<(usize, usize)>> {
+        (!self.photo_sizes.is_empty())
+            .then(|| self.photo_sizes.iter().copied().collect::<Option<Vec<_>>>())
+            .flatten()
+    }
+
+    /// The initial cameras `cams` in the pixels of the copies added (a cameras.json is in the
+    /// photos' own pixels once their sizes were given).
+    fn init_in_alignment_pixels(&self, cams: &CameraSet) -> Result<CameraSet, JsError> {
+        if !self.init_from_file || self.own_sizes().is_none() {
+            return Ok(cams.clone());
+        }
+        let sizes: Vec<(usize, usize)> = self.images.iter().map(|i| (i.width, i.height)).collect();
+        cams.rescaled(&sizes).map_err(js)
+    }
+
     /// Whether every photo has a render copy.
     fn has_render_copies(&self) -> bool {
         !self.render_images.is_empty() && self.render_images.iter().all(Option::is_some)
@@ -510,6 +573,32 @@ impl Mosaic {
         };
         Ok(cams.intrinsics.f * s)
     }
+}
+
+/// Parses a capture grid (the CLI's `--grid` grammar, `"PITCH:COUNT[:YAW0[:STEP]],..."`) into
+/// rows `[{pitch, count, yaw0, step}]` (`step` absent unless given), or throws the CLI's error.
+#[wasm_bindgen(js_name = parseGrid)]
+pub fn parse_grid(text: &str) -> Result<JsValue, JsError> {
+    #[derive(serde::Serialize)]
+    struct Row {
+        pitch: f64,
+        count: usize,
+        yaw0: f64,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        step: Option<f64>,
+    }
+    let grid = Grid::parse(text).map_err(js)?;
+    let rows: Vec<Row> = grid
+        .rows
+        .iter()
+        .map(|r| Row {
+            pitch: r.pitch_deg,
+            count: r.count,
+            yaw0: r.yaw0_deg,
+            step: r.yaw_step_deg,
+        })
+        .collect();
+    serde_wasm_bindgen::to_value(&rows).map_err(|e| bad(e.to_string()))
 }
 
 /// The built-in sample: `grid` rows of `width`×`height` views (horizontal field of view
