@@ -5,12 +5,12 @@
 //! them is quick); their cameras are exact. Prints wall times and the peak RSS (VmHWM).
 use std::time::Instant;
 
-use spheremosaic::adjacency::Grid;
-use spheremosaic::blend::render_tiled_rgb;
-use spheremosaic::image::RgbaImage;
-use spheremosaic::render::{Projection, RenderOptions};
+use spheremosaic::formats::xmp::{encode_rgb_jpeg_with_gpano, GPano};
+use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::imaging::image::RgbaImage;
+use spheremosaic::output::blend::render_tiled_rgb;
+use spheremosaic::output::render::{Projection, RenderOptions};
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions};
-use spheremosaic::xmp::{encode_rgb_jpeg_with_gpano, GPano};
 
 fn vm(key: &str) -> String {
     std::fs::read_to_string("/proc/self/status")

@@ -16,28 +16,18 @@
 // Index loops read best in the matrix code here.
 #![allow(clippy::needless_range_loop)]
 
-pub mod adjacency;
 pub mod align;
-pub mod blend;
-pub mod camera;
-pub mod coarse;
+pub mod cameras;
 pub mod correlation;
-pub mod cubemap;
 pub mod error;
-pub mod filter;
 pub mod formats;
-pub mod image;
-pub mod local;
-pub mod loops;
+pub mod geometry;
+pub mod graph;
+pub mod imaging;
+pub mod init;
+pub mod output;
 pub mod photometric;
-pub mod pto;
-pub mod pyramid;
-pub mod quality;
-pub mod render;
-pub mod rotation;
-pub mod solver;
 pub mod synth;
-pub mod xmp;
 
 #[cfg(target_arch = "wasm32")]
 pub mod wasm;

@@ -7,12 +7,12 @@
 
 use glam::DVec3;
 
-use crate::adjacency::{from_view_overlap, Grid};
-use crate::camera::Intrinsics;
+use crate::cameras::{CameraEntry, CameraSet};
 use crate::error::{Error, Result};
-use crate::formats::{CameraEntry, CameraSet};
-use crate::image::RgbaImage;
-use crate::rotation::{axis_angle, mat_to_quat, quat_to_mat, Quat};
+use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::{axis_angle, mat_to_quat, quat_to_mat, Quat};
+use crate::graph::adjacency::{from_view_overlap, Grid};
+use crate::imaging::image::RgbaImage;
 
 /// Something that has a colour (0–255 RGB) in every world direction.
 pub trait Scene: Sync {
@@ -188,7 +188,7 @@ pub struct SynthOptions {
     pub vignette: f64,
     /// Gaussian noise σ in 8-bit levels, as `synth.py --noise`.
     pub noise: f64,
-    /// True radial distortion of the lens (see [`crate::camera`]); the initial cameras get 0.
+    /// True radial distortion of the lens (see [`crate::geometry::camera`]); the initial cameras get 0.
     pub radial_k1: f64,
     pub radial_k2: f64,
 }
@@ -295,7 +295,11 @@ pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<Syn
         .into_iter()
         .map(|(y, p)| {
             let roll = (2.0 * rng.uniform() - 1.0) * o.roll_jitter_deg;
-            crate::rotation::from_yaw_pitch_roll(y.to_radians(), p.to_radians(), roll.to_radians())
+            crate::geometry::rotation::from_yaw_pitch_roll(
+                y.to_radians(),
+                p.to_radians(),
+                roll.to_radians(),
+            )
         })
         .collect();
     let mut images: Vec<RgbaImage> = truth_q
@@ -373,7 +377,7 @@ pub fn pairwise_rotation_error_deg(est: &[Quat], truth: &[Quat]) -> (f64, f64) {
         for j in i + 1..est.len() {
             let re = quat_to_mat(est[j]) * quat_to_mat(est[i]).transpose();
             let rt = quat_to_mat(truth[j]) * quat_to_mat(truth[i]).transpose();
-            let a = crate::rotation::angle_of(re.transpose() * rt).to_degrees();
+            let a = crate::geometry::rotation::angle_of(re.transpose() * rt).to_degrees();
             sum += a * a;
             max = max.max(a);
             n += 1;
@@ -393,7 +397,7 @@ mod tests {
         for (y, p) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.5), (3.0, -1.5)] {
             let img = render_view(
                 &scene,
-                crate::rotation::from_yaw_pitch_roll(y, p, 0.0),
+                crate::geometry::rotation::from_yaw_pitch_roll(y, p, 0.0),
                 &k,
                 64,
                 48,
@@ -417,7 +421,7 @@ mod tests {
         let set = synth_set(&scene, &grid, &o).unwrap();
         for (a, b) in set.init.images.iter().zip(&set.truth.images) {
             let d = quat_to_mat(a.q) * quat_to_mat(b.q).transpose();
-            assert!((crate::rotation::angle_of(d).to_degrees() - 2.0).abs() < 1e-9);
+            assert!((crate::geometry::rotation::angle_of(d).to_degrees() - 2.0).abs() < 1e-9);
         }
         assert!((set.init.intrinsics.f / set.truth.intrinsics.f - 1.0).abs() - 0.05 < 1e-12);
     }

@@ -3,10 +3,10 @@
 use std::process::Command;
 
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::camera::Intrinsics;
-use spheremosaic::formats::{CameraEntry, CameraSet};
-use spheremosaic::image::Plane;
-use spheremosaic::rotation::from_yaw_pitch_roll;
+use spheremosaic::cameras::{CameraEntry, CameraSet};
+use spheremosaic::geometry::camera::Intrinsics;
+use spheremosaic::geometry::rotation::from_yaw_pitch_roll;
+use spheremosaic::imaging::image::Plane;
 use spheremosaic::Error;
 
 fn cams(n: usize, yaw_step_deg: f64) -> CameraSet {

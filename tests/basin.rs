@@ -1,10 +1,10 @@
-//! The wide basin of the coarse pairwise search (`spheremosaic::coarse`), and photos that cannot be
+//! The wide basin of the coarse pairwise search (`spheremosaic::init::coarse`), and photos that cannot be
 //! placed. Synthetic scenes only (`spheremosaic::synth`).
 
-use spheremosaic::adjacency::Grid;
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::camera::Intrinsics;
-use spheremosaic::image::Plane;
+use spheremosaic::geometry::camera::Intrinsics;
+use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::imaging::image::Plane;
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, render_view, synth_set, ProceduralScene, SynthOptions, SynthSet,
 };
@@ -32,7 +32,7 @@ fn align(
     set: &SynthSet,
     l: Vec<Plane>,
     search_range_deg: f64,
-) -> (f64, f64, Vec<String>, spheremosaic::formats::CameraSet) {
+) -> (f64, f64, Vec<String>, spheremosaic::cameras::CameraSet) {
     let opts = AlignOptions {
         search_range_deg,
         ..Default::default()
@@ -84,7 +84,7 @@ fn with_stranger(set: &SynthSet, i: usize) -> Vec<Plane> {
 }
 
 /// Every photo's `unplaced_reason` (for the failure message).
-fn reasons(cams: &spheremosaic::formats::CameraSet) -> Vec<Option<&serde_json::Value>> {
+fn reasons(cams: &spheremosaic::cameras::CameraSet) -> Vec<Option<&serde_json::Value>> {
     cams.images
         .iter()
         .map(|e| e.extra.get("unplaced_reason"))
@@ -125,15 +125,15 @@ fn a_photo_of_another_scene_is_reported_from_10_degrees() {
     assert_eq!(unplaced, vec!["img_005.png".to_string()], "{why:?}");
 }
 
-/// The revisit after the first pass ([`spheremosaic::coarse::revisit`]), on a ring aligned at the
+/// The revisit after the first pass ([`spheremosaic::init::coarse::revisit`]), on a ring aligned at the
 /// truth but for three photos: one in a wrong minimum 8° off, one held out as not belonging and
 /// one held out as too weak, both 8° off. All three come back to within a fraction of a degree;
 /// the others do not move.
 #[test]
 fn the_revisit_brings_back_a_lost_and_two_held_out_photos() {
-    use spheremosaic::coarse::{revisit, TOO_WEAK};
-    use spheremosaic::pyramid::{auto_levels, build_all, BandPass};
-    use spheremosaic::rotation::{angle_of, mat_to_quat, quat_to_mat};
+    use spheremosaic::geometry::rotation::{angle_of, mat_to_quat, quat_to_mat};
+    use spheremosaic::imaging::pyramid::{auto_levels, build_all, BandPass};
+    use spheremosaic::init::coarse::{revisit, TOO_WEAK};
     let grid = Grid::parse("-20:10,20:10:18").unwrap();
     let set = synth_set(&ProceduralScene { seed: 5 }, &grid, &options(0.0, 0.0, 5)).unwrap();
     let (w, h) = (set.images[0].width, set.images[0].height);

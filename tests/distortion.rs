@@ -2,11 +2,11 @@
 //! k1 refined from 0, and rendering undistorts the photos.
 
 use glam::{DVec2, DVec3};
-use spheremosaic::adjacency::Grid;
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::camera::{Intrinsics, RadialTerms};
-use spheremosaic::image::Plane;
-use spheremosaic::render::{render, Projection, RenderOptions};
+use spheremosaic::geometry::camera::{Intrinsics, RadialTerms};
+use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::imaging::image::Plane;
+use spheremosaic::output::render::{render, Projection, RenderOptions};
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, synth_set, ProceduralScene, Scene, SynthOptions,
 };
@@ -76,7 +76,11 @@ fn undistort_of_distort_is_the_identity() {
 }
 
 /// Mean absolute error along the horizon between a mosaic and the scene.
-fn horizon_error(out: &spheremosaic::image::RgbaImage, scene: &dyn Scene, rows: &[usize]) -> f32 {
+fn horizon_error(
+    out: &spheremosaic::imaging::image::RgbaImage,
+    scene: &dyn Scene,
+    rows: &[usize],
+) -> f32 {
     let (w, h) = (out.width, out.height);
     let (mut err, mut n) = (0.0, 0);
     for &y in rows {
@@ -135,7 +139,7 @@ fn rendering_undistorts_the_photos() {
 
 #[test]
 fn cameras_json_without_k_loads_and_a_folding_lens_is_an_error() {
-    use spheremosaic::formats::CameraSet;
+    use spheremosaic::cameras::CameraSet;
     let json = |intr: &str| {
         format!(
             r#"{{"intrinsics": {intr}, "images": [{{"name": "a.png", "width": 640, "height": 480, "q": [1, 0, 0, 0]}}]}}"#

@@ -1,11 +1,11 @@
 //! The global method against the local (pairwise) baseline on a small procedural 360° row: both
 //! methods run here, so the advantage is measured, not assumed.
 
-use spheremosaic::adjacency::Grid;
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::image::Plane;
-use spheremosaic::local::{align_local, LocalOptions};
-use spheremosaic::loops::{loop_closures, relative_from_absolute, summary};
+use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::loops::{loop_closures, relative_from_absolute, summary};
+use spheremosaic::imaging::image::Plane;
+use spheremosaic::init::local::{align_local, LocalOptions};
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
 
 #[test]

@@ -1,8 +1,8 @@
 //! Photos of different sizes from one camera (a portrait shot among landscape ones): shared focal
 //! length, each principal point at the same offset from its own image's centre.
 
-use spheremosaic::adjacency::Grid;
 use spheremosaic::align::{AlignOptions, Aligner};
+use spheremosaic::graph::adjacency::Grid;
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, render_view, synth_set, ProceduralScene, SynthOptions,
 };

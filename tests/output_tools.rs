@@ -6,12 +6,12 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use spheremosaic::adjacency::Grid;
-use spheremosaic::formats::CameraSet;
-use spheremosaic::image::RgbaImage;
-use spheremosaic::render::{render, Projection, RenderOptions};
+use spheremosaic::cameras::CameraSet;
+use spheremosaic::formats::{pto, xmp};
+use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::imaging::image::RgbaImage;
+use spheremosaic::output::render::{render, Projection, RenderOptions};
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions};
-use spheremosaic::{pto, xmp};
 
 fn tool(name: &str) -> bool {
     let found = Command::new("sh")
@@ -246,8 +246,8 @@ fn hugin_written_projects_import_to_the_same_rotations() {
     if !tool("pano_modify") {
         return;
     }
-    use spheremosaic::cubemap::{estimate_up, rotate_world};
-    use spheremosaic::rotation::{angle_of, quat_to_mat};
+    use spheremosaic::geometry::rotation::{angle_of, quat_to_mat};
+    use spheremosaic::output::cubemap::{estimate_up, rotate_world};
     let s = small_set();
     let tilt = glam::DMat3::from_axis_angle(glam::DVec3::new(0.8, 0.0, 0.6), 0.15);
     let tilted = rotate_world(&s.truth, tilt);

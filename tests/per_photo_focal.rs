@@ -1,8 +1,8 @@
 //! Per-photo focal lengths (`AlignOptions::per_photo_focal`): a zoom lens that moved between shots.
 
-use spheremosaic::adjacency::Grid;
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::camera::Intrinsics;
+use spheremosaic::geometry::camera::Intrinsics;
+use spheremosaic::graph::adjacency::Grid;
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, render_view, synth_set, ProceduralScene, SynthOptions, SynthSet,
 };

@@ -2,8 +2,8 @@
 //! `../shared/bench/synth.py --gain-sigma 0.15 --vignette 0.3 --noise 2` makes them) are
 //! estimated, and the rotations stay as accurate as on clean photos.
 
-use spheremosaic::adjacency::Grid;
 use spheremosaic::align::{AlignOptions, Aligner};
+use spheremosaic::graph::adjacency::Grid;
 use spheremosaic::photometric::vignetting_factor;
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
 

@@ -4,10 +4,10 @@
 
 use std::sync::{Arc, Barrier, Mutex};
 
-use spheremosaic::adjacency::Grid;
 use spheremosaic::align::{AlignOptions, Aligner, Exchange};
-use spheremosaic::formats::CameraSet;
-use spheremosaic::image::Plane;
+use spheremosaic::cameras::CameraSet;
+use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::imaging::image::Plane;
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions, SynthSet};
 use spheremosaic::Result;
 

@@ -5,7 +5,7 @@
 
 mod wasm_support;
 
-use spheremosaic::formats::CameraSet;
+use spheremosaic::cameras::CameraSet;
 use spheremosaic::synth::pairwise_rotation_error_deg;
 use spheremosaic::wasm::Mosaic;
 use wasm_bindgen::prelude::*;

@@ -8,7 +8,7 @@
 
 mod wasm_support;
 
-use spheremosaic::formats::CameraSet;
+use spheremosaic::cameras::CameraSet;
 use spheremosaic::synth::pairwise_rotation_error_deg;
 use spheremosaic::wasm::{add_gpano_xmp, synth_sample, Mosaic};
 use wasm_bindgen::prelude::*;
@@ -102,7 +102,7 @@ fn mosaic_binding_stitches_the_sample() {
 
 #[wasm_bindgen_test]
 fn mosaic_binding_aligns_a_portrait_photo_among_landscape_ones() {
-    use spheremosaic::adjacency::Grid;
+    use spheremosaic::graph::adjacency::Grid;
     use spheremosaic::synth::{render_view, synth_set, ProceduralScene, SynthOptions};
     let scene = ProceduralScene { seed: 9 };
     let o = SynthOptions {
@@ -206,8 +206,10 @@ fn bad_inputs_are_errors_not_traps() {
 fn gpano_xmp_goes_into_the_jpeg() {
     let jpeg = [0xFF, 0xD8, 0xFF, 0xD9];
     let out = ok(add_gpano_xmp(&jpeg, 4096, 4096, 800, 0, 624));
-    let back = spheremosaic::xmp::parse_gpano(&spheremosaic::xmp::read_xmp(&out).expect("xmp"))
-        .expect("gpano");
+    let back = spheremosaic::formats::xmp::parse_gpano(
+        &spheremosaic::formats::xmp::read_xmp(&out).expect("xmp"),
+    )
+    .expect("gpano");
     assert_eq!(
         (
             back.full_width,

@@ -5,9 +5,9 @@
 //! `scripts/test-web.sh` runs first; the wasm tests compile it in and compare.
 #![allow(dead_code)]
 
-use spheremosaic::adjacency::Grid;
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::formats::CameraSet;
+use spheremosaic::cameras::CameraSet;
+use spheremosaic::graph::adjacency::Grid;
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions, SynthSet};
 
 /// Where the native result for [`sample`] goes (relative to the crate root; git-ignored).

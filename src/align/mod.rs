@@ -5,24 +5,24 @@ use glam::{DMat3, DVec3};
 use serde::Serialize;
 use serde_json::Value;
 
-use crate::adjacency::{
-    check_connected, from_view_overlap_sized, overlap_fraction_sized, validate_pairs,
-};
-use crate::camera::{Intrinsics, RadialTerms};
-use crate::coarse::{coarse_align, revisit, CoarseOptions, CoarseReport};
+use crate::cameras::CameraSet;
+use crate::correlation::solver::{Focals, Layout, NormalEquations};
 use crate::correlation::{
     accumulate_pair_between, residuals_direction_between, DirectionSums, PairSystem, TermOptions,
 };
 use crate::error::{Error, Result};
-use crate::filter::band_pass;
-use crate::formats::CameraSet;
-use crate::image::Plane;
+use crate::geometry::camera::{Intrinsics, RadialTerms};
+use crate::geometry::rotation::{mat_to_quat, quat_to_mat, retract, Quat};
+use crate::graph::adjacency::{
+    check_connected, from_view_overlap_sized, overlap_fraction_sized, validate_pairs,
+};
+use crate::imaging::filter::band_pass;
+use crate::imaging::image::Plane;
+use crate::imaging::pyramid::{resolve_levels, scale_field, BandPass, Pyramid, ScaleField};
+use crate::init::coarse::{coarse_align, revisit, CoarseOptions, CoarseReport};
 use crate::photometric::{
     estimate, inv_half_diag2, vignetting_map, PhotometricModel, PhotometricOptions, WorkingImage,
 };
-use crate::pyramid::{resolve_levels, scale_field, BandPass, Pyramid, ScaleField};
-use crate::rotation::{mat_to_quat, quat_to_mat, retract, Quat};
-use crate::solver::{Focals, Layout, NormalEquations};
 
 /// How the shared intrinsics are refined.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -101,7 +101,7 @@ pub struct AlignOptions {
     /// 0 = plain least squares.
     pub huber: f64,
     /// Radial distortion coefficients refined with the other intrinsics (model in
-    /// [`crate::camera`]; only when `intrinsics` is not `Fixed`). Default k1, because real lenses
+    /// [`crate::geometry::camera`]; only when `intrinsics` is not `Fixed`). Default k1, because real lenses
     /// distort and ignoring it is costly: on Jordan Pond (28 × 640×480, 60°) shot through
     /// k1 = −0.05, refining k1 from 0 gives 0.0014° RMS and k1 = −0.04999, leaving it out 0.19° and
     /// −1.1 % focal. k2 is off: it adds nothing there (k2 ≈ 7e-6, same RMS) and on pinhole data it
@@ -110,7 +110,7 @@ pub struct AlignOptions {
     /// 0.0036° RMS; `RadialTerms::None` is the pinhole path exactly as before.
     pub refine_distortion: RadialTerms,
     /// Largest initial rotation error per photo the coarse pairwise search covers, degrees
-    /// (0 = no search; see [`crate::coarse`]). Off by default: it keeps the 2° / 5 % Jordan Pond
+    /// (0 = no search; see [`crate::init::coarse`]). Off by default: it keeps the 2° / 5 % Jordan Pond
     /// accuracy but costs seconds there, and from 10° / ±25 % it converges on 3 of 10 Jordan
     /// Pond seeds (see README, Basin).
     pub search_range_deg: f64,
@@ -299,8 +299,9 @@ pub fn check_input_with(
     // Optical axes further apart than the view's diagonal (plus the slack) cannot overlap.
     let diagonal = 2.0 * ((w as f64).hypot(h as f64) / (2.0 * k.f)).atan();
     for &[a, b] in &pairs {
-        let apart = crate::rotation::angle_of(
-            crate::rotation::quat_to_mat(q[b]) * crate::rotation::quat_to_mat(q[a]).transpose(),
+        let apart = crate::geometry::rotation::angle_of(
+            crate::geometry::rotation::quat_to_mat(q[b])
+                * crate::geometry::rotation::quat_to_mat(q[a]).transpose(),
         );
         let (ka, kb) = (cams.intrinsics_of(a), cams.intrinsics_of(b));
         let no_overlap = if slack > 0.0 {
@@ -1140,7 +1141,7 @@ impl Aligner {
         Ok(())
     }
 
-    /// The wide basin ([`crate::coarse`]): new starting rotations and focal length, and the
+    /// The wide basin ([`crate::init::coarse`]): new starting rotations and focal length, and the
     /// images that cannot be placed are held out (their pairs dropped).
     fn coarse_stage(&mut self) {
         let fit_f = self.opts.refine_focal && self.opts.intrinsics != IntrinsicsMode::Fixed;
@@ -1174,7 +1175,7 @@ impl Aligner {
     }
 
     /// After the first pass with a coarse search: revisits the photos it may have left in a wrong
-    /// place ([`crate::coarse::revisit`]; the held-out weak ones come back), then restarts the
+    /// place ([`crate::init::coarse::revisit`]; the held-out weak ones come back), then restarts the
     /// schedule at the coarsest level for the second pass, whose trust radius is the plain
     /// `max_step_deg` (the search's errors are corrected by now) — if the revisit moved a photo.
     /// Measured on Jordan Pond from 10° / ±25 %: a group of photos tied 15° off by one wrong pair
@@ -1215,10 +1216,9 @@ impl Aligner {
             self.free[i] = true;
         }
         // Nothing moved (0.05° is ~0.3 px of a 640-px photo): the first pass stands.
-        let moved = rot
-            .iter()
-            .zip(&before)
-            .any(|(a, b)| crate::rotation::angle_of(*a * b.transpose()) > 0.05f64.to_radians());
+        let moved = rot.iter().zip(&before).any(|(a, b)| {
+            crate::geometry::rotation::angle_of(*a * b.transpose()) > 0.05f64.to_radians()
+        });
         let admitted = !r.admitted.is_empty();
         c.revisited = r;
         if !moved && !admitted {
@@ -1453,7 +1453,7 @@ fn photo_intrinsics(
 }
 
 /// The largest rotation, in radians, that the step `x` (tangent increments, see
-/// [`crate::rotation::retract`]) gives any photo.
+/// [`crate::geometry::rotation::retract`]) gives any photo.
 fn longest_turn(layout: &Layout, x: &[f64]) -> f64 {
     layout
         .rot_var
@@ -1543,7 +1543,7 @@ mod tests {
     fn min_eigenvalue_of_known_matrices() {
         let m = DMat3::from_diagonal(DVec3::new(3.0, 1.0, 2.0));
         assert!((min_eigenvalue(m) - 1.0).abs() < 1e-12);
-        let r = crate::rotation::axis_angle(DVec3::new(1.0, 2.0, 3.0), 0.7);
+        let r = crate::geometry::rotation::axis_angle(DVec3::new(1.0, 2.0, 3.0), 0.7);
         assert!((min_eigenvalue(r * m * r.transpose()) - 1.0).abs() < 1e-9);
     }
 }

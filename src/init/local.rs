@@ -6,7 +6,7 @@
 //! initialised from `K R_b R_aᵀ K⁻¹` of the initial cameras. The residual is one-directional,
 //! `e(x) = L_b(W(x)) − L_a(x)` over the pixels x of `a` whose warp lands inside `b`.
 //!
-//! **Lens distortion** (k1, k2 of [`crate::camera::Intrinsics`]) is ignored here: a homography is a
+//! **Lens distortion** (k1, k2 of [`crate::geometry::camera::Intrinsics`]) is ignored here: a homography is a
 //! pinhole-to-pinhole map, and this baseline is kept as it was measured. Use the global method for
 //! photos through a distorting lens.
 //!
@@ -25,7 +25,7 @@
 //!
 //! **Chaining:** absolute rotations follow a breadth-first spanning tree from the base image
 //! (`R_b = R_ab R_a` along each tree edge); the base keeps its initial rotation. Pairs not in the tree
-//! are estimated but unused — which is exactly where the loop fails to close ([`crate::loops`]).
+//! are estimated but unused — which is exactly where the loop fails to close ([`crate::graph::loops`]).
 //!
 //! **Failed pairs** do not abort the run. A pair is left out when its initial rotation cannot be
 //! parametrised (near 90°), when fewer than [`MIN_TERMS`] pixels overlap on every level, when the fit
@@ -45,13 +45,13 @@ use glam::{DMat3, DVec3};
 use serde_json::Value;
 
 use crate::align::{check_input, CheckedInput};
-use crate::camera::Intrinsics;
+use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
-use crate::formats::CameraSet;
-use crate::image::{GradPlane, Plane};
-use crate::loops::bfs_tree;
-use crate::pyramid::{resolve_levels, BandPass, Pyramid};
-use crate::rotation::{angle_of, mat_to_quat, quat_to_mat};
+use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::{angle_of, mat_to_quat, quat_to_mat};
+use crate::graph::loops::bfs_tree;
+use crate::imaging::image::{GradPlane, Plane};
+use crate::imaging::pyramid::{resolve_levels, BandPass, Pyramid};
 
 /// Settings of the local method. Defaults mirror [`crate::align::AlignOptions`] where they overlap.
 #[derive(Clone, Debug, PartialEq)]
@@ -577,7 +577,7 @@ pub fn align_local(
             ),
         }
     }
-    let pyr = crate::pyramid::build_all(&lumas, levels, opts.band_pass);
+    let pyr = crate::imaging::pyramid::build_all(&lumas, levels, opts.band_pass);
     let register =
         |(p, g): &([usize; 2], [f64; 8])| register_pair(&pyr[p[0]], &pyr[p[1]], &k0, *g, opts);
     #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
@@ -768,7 +768,7 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rotation::axis_angle;
+    use crate::geometry::rotation::axis_angle;
 
     #[test]
     fn warp_jacobian_matches_finite_differences() {
@@ -824,7 +824,7 @@ mod tests {
             .map(|v| v.abs())
             .fold(0.0, f64::max);
         assert!(orth < 1e-12 && (x.determinant() - 1.0).abs() < 1e-12);
-        assert!(crate::rotation::angle_of(x.transpose() * r) < 3e-3);
+        assert!(crate::geometry::rotation::angle_of(x.transpose() * r) < 3e-3);
         assert!(nearest_rotation(-DMat3::IDENTITY).is_err());
         assert!(nearest_rotation(DMat3::ZERO).is_err());
     }
@@ -857,7 +857,7 @@ mod tests {
             .collect();
         let got = chain_rotations(4, &pairs, &rel, 0, truth[0]);
         for (g, t) in got.iter().zip(&truth) {
-            assert!(crate::rotation::angle_of(g.transpose() * *t) < 1e-9);
+            assert!(crate::geometry::rotation::angle_of(g.transpose() * *t) < 1e-9);
         }
     }
 }

@@ -13,17 +13,19 @@ use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 
-use spheremosaic::adjacency::Grid;
 use spheremosaic::align::{AlignOptions, Aligner, IntrinsicsMode};
-use spheremosaic::blend::{render_blended, Blend};
-use spheremosaic::camera::Intrinsics;
-use spheremosaic::formats::{CameraEntry, CameraSet};
-use spheremosaic::image::RgbaImage;
-use spheremosaic::local::{align_local, LocalOptions};
-use spheremosaic::pyramid::BandPass;
-use spheremosaic::render::{Projection, RenderOptions};
+use spheremosaic::cameras::{CameraEntry, CameraSet};
+use spheremosaic::formats::xmp;
+use spheremosaic::geometry::camera::Intrinsics;
+use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::loops;
+use spheremosaic::imaging::image::RgbaImage;
+use spheremosaic::imaging::pyramid::BandPass;
+use spheremosaic::init::local::{align_local, LocalOptions};
+use spheremosaic::output::blend::{render_blended, Blend};
+use spheremosaic::output::cubemap;
+use spheremosaic::output::render::{Projection, RenderOptions};
 use spheremosaic::synth::{synth_set, EquirectScene, ProceduralScene, Scene, SynthOptions};
-use spheremosaic::{cubemap, loops, xmp};
 use spheremosaic::{Error, Result};
 
 #[derive(Parser)]
@@ -354,11 +356,11 @@ fn run(cli: Cli) -> Result<()> {
                 width,
                 projection: Projection::Equirectangular,
             };
-            let (_, _, labels) = spheremosaic::blend::seam_labels(&images, &cams, &opts)?;
+            let (_, _, labels) = spheremosaic::output::blend::seam_labels(&images, &cams, &opts)?;
             let mut out = serde_json::Map::new();
             for (name, b) in [("feather", Blend::Feather), ("multiband", Blend::MultiBand)] {
                 let pano = render_blended(&images, &cams, &opts, b)?;
-                let v = spheremosaic::quality::seam_visibility(&pano, &labels)?;
+                let v = spheremosaic::output::quality::seam_visibility(&pano, &labels)?;
                 out.insert(name.into(), serde_json::to_value(&v).unwrap_or_default());
                 if let Some(p) = &save {
                     let stem = p.to_string_lossy();
@@ -375,7 +377,7 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let cams = read_cameras(&cameras)?;
             let images = load_named(&cams, &images_dir)?;
-            let r = spheremosaic::quality::overlap_residual(&images, &cams, max_side)?;
+            let r = spheremosaic::output::quality::overlap_residual(&images, &cams, max_side)?;
             println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
             Ok(())
         }
@@ -427,7 +429,8 @@ fn run(cli: Cli) -> Result<()> {
             output,
         } => {
             let cams = read_cameras(&cameras)?;
-            let text = spheremosaic::pto::to_pto(&cams, width, &images_dir.to_string_lossy())?;
+            let text =
+                spheremosaic::formats::pto::to_pto(&cams, width, &images_dir.to_string_lossy())?;
             write_text(&output, &text)?;
             eprintln!("wrote {}", output.display());
             Ok(())
@@ -618,7 +621,7 @@ fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result
 }
 
 fn align_global(
-    lumas: Vec<spheremosaic::image::Plane>,
+    lumas: Vec<spheremosaic::imaging::image::Plane>,
     init: &CameraSet,
     a: &AlignArgs,
     band_pass: BandPass,
@@ -761,7 +764,7 @@ fn crop_region(
                 ))
             })
     };
-    let (fw, fh) = spheremosaic::render::output_size(cams, opts);
+    let (fw, fh) = spheremosaic::output::render::output_size(cams, opts);
     if let Some(s) = &r.region {
         let v = nums(s, "--region")?;
         let [x, y, w, h] = v[..] else {
@@ -796,7 +799,7 @@ fn crop_region(
     }
     // The optical axes in the world frame (q is world → camera), halfway between the two photos.
     let axis = |k: usize| {
-        spheremosaic::rotation::quat_to_mat(cams.images[k].q).transpose() * glam::DVec3::Z
+        spheremosaic::geometry::rotation::quat_to_mat(cams.images[k].q).transpose() * glam::DVec3::Z
     };
     let d = (axis(i) + axis(j)).normalize_or_zero();
     if d == glam::DVec3::ZERO {
@@ -858,7 +861,7 @@ fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Pa
             ));
         }
         let t = Instant::now();
-        let img = spheremosaic::render::render_region(images, &cams, &opts, region)?;
+        let img = spheremosaic::output::render::render_region(images, &cams, &opts, region)?;
         save_image(&img, output)?;
         let [x, y, w, h] = region;
         eprintln!(
@@ -872,7 +875,7 @@ fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Pa
     let blend = match &r.blend {
         Some(b) => b.parse::<Blend>()?,
         None => {
-            let (w, h) = spheremosaic::render::output_size(&cams, &opts);
+            let (w, h) = spheremosaic::output::render::output_size(&cams, &opts);
             if w * h <= 1 << 25 {
                 Blend::MultiBand
             } else {
@@ -1052,7 +1055,7 @@ fn read_cameras(p: &Path) -> Result<CameraSet> {
         .and_then(|x| x.to_str())
         .is_some_and(|x| x.eq_ignore_ascii_case("pto"))
     {
-        return spheremosaic::pto::from_pto(&text);
+        return spheremosaic::formats::pto::from_pto(&text);
     }
     CameraSet::from_json_str(&text)
 }

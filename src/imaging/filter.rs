@@ -1,7 +1,7 @@
 //! Separable Gaussian blur, band-pass difference of Gaussians, Sobel gradients and 2× decimation.
 //! Borders replicate the edge pixel.
 
-use crate::image::{GradPlane, Plane};
+use crate::imaging::image::{GradPlane, Plane};
 
 /// Normalised 1-D Gaussian kernel of radius `ceil(3σ)` (sums to 1).
 pub fn gaussian_kernel(sigma: f32) -> Vec<f32> {
@@ -212,7 +212,7 @@ pub fn gradient_plane(src: &Plane) -> GradPlane {
 }
 
 /// Halves the resolution by averaging 2×2 blocks (pixel k of the result is centred at full-resolution
-/// 2k + ½, which is what [`crate::camera::Intrinsics::at_level`] assumes). An odd last row/column is
+/// 2k + ½, which is what [`crate::geometry::camera::Intrinsics::at_level`] assumes). An odd last row/column is
 /// dropped.
 pub fn downsample2(src: &Plane) -> Plane {
     let (w, h) = (src.width / 2, src.height / 2);

@@ -1,6 +1,6 @@
 //! The block-sparse Levenberg–Marquardt step.
 //!
-//! Unknowns: a tangent step θ_i ∈ ℝ³ per free image (see [`crate::rotation`]) and, optionally, the
+//! Unknowns: a tangent step θ_i ∈ ℝ³ per free image (see [`crate::geometry::rotation`]) and, optionally, the
 //! shared intrinsics (f, cx, cy, k1, k2 in the order of [`N_INTRINSICS`]) and per-photo focal
 //! lengths `f_i = z_i f` as steps of `ζ_i = ln z_i` (the base photo's z held: gauge). The seed's constrained system
 //! `[[H, Q], [Qᵀ, 0]] [ΔQ; Λ] = −[G; 0]` (Lagrange multipliers keeping `q_i · δq_i = 0`) is solved in
@@ -499,11 +499,11 @@ pub fn kkt_step(h: &[Vec<f64>], g: &[f64], qs: &[[f64; 4]]) -> Result<Vec<f64>> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::Intrinsics;
     use crate::correlation::{accumulate_pair, TermOptions};
-    use crate::filter::sobel;
-    use crate::image::{GradPlane, Plane};
-    use crate::rotation::{from_yaw_pitch_roll, tangent_basis};
+    use crate::geometry::camera::Intrinsics;
+    use crate::geometry::rotation::{from_yaw_pitch_roll, tangent_basis};
+    use crate::imaging::filter::sobel;
+    use crate::imaging::image::{GradPlane, Plane};
 
     fn textured(w: usize, h: usize, seed: u32) -> GradPlane {
         let p = Plane::from_fn(w, h, |u, v| {
@@ -609,8 +609,8 @@ mod tests {
 
     #[test]
     fn per_photo_focal_gradient_matches_finite_differences() {
-        use crate::camera::RadialTerms;
         use crate::correlation::{accumulate_direction_between, DirectionSums};
+        use crate::geometry::camera::RadialTerms;
         // A small view a inside a large view b, so no term enters or leaves under the bumps; the
         // planes are smooth with analytic gradients, so the check is of the chain, not a filter.
         let smooth = |w: usize, h: usize, ph: f32| {

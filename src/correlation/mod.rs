@@ -4,7 +4,7 @@
 //! inside image b (and in front of it) gives one term `e = L_a(x) − L_b(p)` of band-passed
 //! luminance, L_b sampled bilinearly together with its Sobel gradient.
 //!
-//! Rotation derivatives use the tangent parametrisation of [`crate::rotation`]: a step θ rotates
+//! Rotation derivatives use the tangent parametrisation of [`crate::geometry::rotation`]: a step θ rotates
 //! a camera by `R ← R (I + 2[θ]×)`, a rotation about a WORLD axis. Because e depends on the two
 //! rotations only through `R_b R_aᵀ`, `∂e/∂θ_a = −∂e/∂θ_b`, so one 3-vector per term is enough:
 //! `∂e/∂θ_b = R_bᵀ j'` with `j' = 2 f (g_y + ȳ s, −g_x − x̄ s, g_x ȳ − g_y x̄)`, where
@@ -12,18 +12,20 @@
 //! The quaternion-space blocks of the seed (`G = Σ e ∂e/∂q`, 4×4 `H`) follow as `B θ`-blocks,
 //! [`PairSystem::quaternion_blocks`]; the derivative of e along q itself is zero (R(s q) = s² R(q)).
 //!
-//! **Lens distortion** ([`crate::camera`]): the warp becomes
+//! **Lens distortion** ([`crate::geometry::camera`]): the warp becomes
 //! `n_d = (x − c)/f → n_u = U(n_d) → r = R_b R_aᵀ (n_u, 1) → n' = (r_x, r_y)/r_z → p = f D(n') + c`.
 //! Since `∂p/∂θ = f J_D(n') ∂n'/∂θ`, the rotation formula above holds with `g̃ = J_D(n')ᵀ g` in place
 //! of g (and `s̃ = g̃·n'`); the intrinsics derivatives (f, cx, cy, k1, k2, the source side through U
-//! included) are those of [`crate::camera::warp_point`]. Without distortion the pass runs the
+//! included) are those of [`crate::geometry::camera::warp_point`]. Without distortion the pass runs the
 //! pinhole instantiation of the loop unchanged.
+
+pub mod solver;
 
 use glam::{BVec4A, DMat3, DVec3, Mat4, Vec3, Vec4};
 
-use crate::camera::{warp_point_between, Intrinsics, RadialTerms};
-use crate::image::GradPlane;
-use crate::rotation::{quat_to_mat, tangent_basis, Quat};
+use crate::geometry::camera::{warp_point_between, Intrinsics, RadialTerms};
+use crate::geometry::rotation::{quat_to_mat, tangent_basis, Quat};
+use crate::imaging::image::GradPlane;
 
 /// Which derivatives a pass accumulates.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -77,7 +79,7 @@ const NI: usize = N_COLUMNS;
 /// [`N_COLUMNS`] (derivatives with respect to the full-resolution values); k1, k2 entries are
 /// zero unless [`TermOptions::distortion`] asks for them, [`LN_FB`] unless [`TermOptions::zoom`]
 /// does. When the two photos' focal lengths differ, the f column is along both scaled together,
-/// per unit of the target's (see [`crate::camera::WarpPoint::dp`]): for one shared f with
+/// per unit of the target's (see [`crate::geometry::camera::WarpPoint::dp`]): for one shared f with
 /// `f_i = z_i f`, `∂e/∂f = z_b` × that column.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DirectionSums {
@@ -443,7 +445,7 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
 /// branches, samples the target and adds their terms to the lane sums (invalid lanes are zeroed by
 /// a select, so NaN/∞ from rays behind b cannot leak). Returns the number of valid terms.
 ///
-/// `DIST` is the distorted model of [`crate::camera::warp_point`]: the source ray is undistorted
+/// `DIST` is the distorted model of [`crate::geometry::camera::warp_point`]: the source ray is undistorted
 /// by Newton's method on `t = |n_u| / |n_d|` (`t (1 + a t² + b t⁴) = 1`, `a = k1 |n_d|²`,
 /// `b = k2 |n_d|⁴`) from the series `t₀ = 1 − a + 3a² − b` (no division) with [`Warp::newton`]
 /// steps: one when `|a| + |b| ≤ 0.035` over the image (relative error ≤ 5e-8, e.g. k1 = −0.05 at
@@ -902,7 +904,7 @@ pub fn accumulate_direction_between(
 }
 
 /// The straightforward per-pixel form of [`accumulate_direction`] (f64 warp and derivatives from
-/// [`crate::camera::warp_point`], f64 sums of every term, one bounds test and one bilinear sample
+/// [`crate::geometry::camera::warp_point`], f64 sums of every term, one bounds test and one bilinear sample
 /// per source pixel): kept as the reference the fast path is tested against, and for the
 /// benchmark's before/after ratio. The arguments of [`accumulate_direction_between`], the same
 /// results (up to float rounding).
@@ -1108,8 +1110,8 @@ pub fn sum_directions<'a>(parts: impl IntoIterator<Item = &'a DirectionSums>) ->
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::image::Plane;
-    use crate::rotation::{from_yaw_pitch_roll, normalize};
+    use crate::geometry::rotation::{from_yaw_pitch_roll, normalize};
+    use crate::imaging::image::Plane;
 
     /// A smooth image with exact analytic gradient, so finite differences of the objective test the
     /// Jacobian chain and not the gradient filter.
@@ -1236,7 +1238,7 @@ mod tests {
     }
 
     fn tangent_fd(k1: f64, k2: f64) {
-        use crate::rotation::retract;
+        use crate::geometry::rotation::retract;
         let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
         let sys = one_way(&pa, &pb, qa, qb, &k, 0);
         let (g_a, g_b, _, _, h_bb) = sys.rotation_blocks();
@@ -1349,7 +1351,7 @@ mod tests {
         k1: f64,
         k2: f64,
     ) -> (Vec<GradPlane>, Vec<GradPlane>, Quat, Quat, Intrinsics) {
-        use crate::pyramid::{BandPass, Pyramid};
+        use crate::imaging::pyramid::{BandPass, Pyramid};
         use crate::synth::{render_view, ProceduralScene};
         let scene = ProceduralScene { seed: 3 };
         let k = Intrinsics {
@@ -1364,7 +1366,7 @@ mod tests {
             Pyramid::build(&img.luminance(), 2, BandPass::default()).levels
         };
         // Rotations slightly off the truth, as during an alignment.
-        let qb_est = crate::rotation::retract(qb, DVec3::new(0.004, -0.003, 0.002));
+        let qb_est = crate::geometry::rotation::retract(qb, DVec3::new(0.004, -0.003, 0.002));
         let k_est = Intrinsics {
             f: k.f * 1.03,
             k1: if k1 != 0.0 { k1 + 0.01 } else { 0.0 },
@@ -1505,7 +1507,7 @@ mod tests {
 
     #[test]
     fn huber_gradient_matches_finite_differences() {
-        use crate::rotation::retract;
+        use crate::geometry::rotation::retract;
         let (pa, pb, qa, qb, k) = setup();
         let plain = one_way(&pa, &pb, qa, qb, &k, 0);
         // The Huber cost Σρ has gradient 2 Σ w e ∂e/∂θ (dρ/de = 2 w e), for a fixed δ.
@@ -1549,7 +1551,7 @@ mod tests {
     }
 
     fn different_sizes(scene: &crate::synth::ProceduralScene, k1: f64, distortion: RadialTerms) {
-        use crate::pyramid::{BandPass, Pyramid};
+        use crate::imaging::pyramid::{BandPass, Pyramid};
         use crate::synth::render_view;
         let mut k = Intrinsics::from_hfov(60.0, 200, 150).unwrap();
         k.cx += 3.0;

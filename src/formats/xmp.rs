@@ -8,7 +8,7 @@
 //! (full height = full width / 2), so viewers place it at its true longitude and latitude.
 
 use crate::error::{Error, Result};
-use crate::image::RgbaImage;
+use crate::imaging::image::RgbaImage;
 
 /// The XMP namespace header of an APP1 segment.
 pub const XMP_HEADER: &[u8] = b"http://ns.adobe.com/xap/1.0/\0";

@@ -53,11 +53,11 @@
 
 use glam::{DMat3, DQuat, DVec3};
 
-use crate::camera::Intrinsics;
 use crate::correlation::{accumulate_pair, TermOptions};
-use crate::image::GradPlane;
-use crate::pyramid::Pyramid;
-use crate::rotation::{mat_to_quat, quat_to_mat, retract, Quat};
+use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::{mat_to_quat, quat_to_mat, retract, Quat};
+use crate::imaging::image::GradPlane;
+use crate::imaging::pyramid::Pyramid;
 
 /// Settings of the coarse stage.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -300,7 +300,7 @@ fn average_from(
 }
 
 /// One Gauss–Newton step: with `R_i ← R_i Exp(φ_i)` (a world-axis rotation, as
-/// [`crate::rotation::retract`]) the residual `log(R_bᵀ M R_a)` moves by `φ_a − φ_b`, so the step
+/// [`crate::geometry::rotation::retract`]) the residual `log(R_bᵀ M R_a)` moves by `φ_a − φ_b`, so the step
 /// solves the weighted graph Laplacian `L φ = −Σ w r (e_a − e_b)`, the same scalar system for the
 /// three components (base and unreached images held). Preconditioned conjugate gradients.
 fn tangent_step(
@@ -1177,8 +1177,9 @@ pub fn revisit(
     // overlap each other, both off, can hold each other there).
     weak.sort_by(|&a, &b| pyramids[b].texture[top].total_cmp(&pyramids[a].texture[top]));
     let levels: Vec<usize> = (top.saturating_sub(1)..=top).rev().collect();
-    let near =
-        |a: &DMat3, b: &DMat3| crate::rotation::angle_of(*a * b.transpose()) < 1.5f64.to_radians();
+    let near = |a: &DMat3, b: &DMat3| {
+        crate::geometry::rotation::angle_of(*a * b.transpose()) < 1.5f64.to_radians()
+    };
     for (w, &i) in weak.iter().enumerate() {
         let nb = neighbours(i, &|j| in_use[j] && !weak[w..].contains(&j));
         if nb.is_empty() {
@@ -1188,7 +1189,8 @@ pub fn revisit(
         // A photo is off by at most the range, its neighbours too: an end further from the
         // prediction is a wrong minimum.
         let plausible = |r: &DMat3| {
-            crate::rotation::angle_of(*r * pred.transpose()) < 2.0 * range + 2f64.to_radians()
+            crate::geometry::rotation::angle_of(*r * pred.transpose())
+                < 2.0 * range + 2f64.to_radians()
         };
         let mut bases = vec![pred];
         if !held_weak[i] && plausible(&rot[i]) {
@@ -1327,8 +1329,9 @@ pub fn coarse_align(
                     return None;
                 }
                 let (pa, pb) = (&pyramids[a], &pyramids[b]);
-                let apart =
-                    crate::rotation::angle_of(quat_to_mat(q[b]) * quat_to_mat(q[a]).transpose());
+                let apart = crate::geometry::rotation::angle_of(
+                    quat_to_mat(q[b]) * quat_to_mat(q[a]).transpose(),
+                );
                 let found = search_pair(
                     &pa.levels[level],
                     &pb.levels[level],
@@ -1344,8 +1347,8 @@ pub fn coarse_align(
                     .map(|(m0, zncc)| {
                         let m = refine_pair(pa, pb, q[a], m0, kk, &refine_levels);
                         // The refinement is local: one that runs away (to a sliver of overlap) is undone.
-                        let moved =
-                            crate::rotation::angle_of(m.transpose() * m0) * kk.at_level(level).f;
+                        let moved = crate::geometry::rotation::angle_of(m.transpose() * m0)
+                            * kk.at_level(level).f;
                         let m = if moved < 8.0 { m } else { m0 };
                         Candidate {
                             relative: m,
@@ -1493,7 +1496,7 @@ pub fn coarse_align(
     // How far the placed images moved from their start (with the base held): the initial error.
     let mut moves: Vec<f64> = (0..n)
         .filter(|&i| i != base && consensus(sig[i], agree[i]))
-        .map(|i| crate::rotation::angle_of(avg.rotations[i] * init[i].transpose()))
+        .map(|i| crate::geometry::rotation::angle_of(avg.rotations[i] * init[i].transpose()))
         .collect();
     moves.sort_by(f64::total_cmp);
     let moved = moves.get(moves.len() / 2).copied().unwrap_or(0.0);
@@ -1512,7 +1515,7 @@ pub fn coarse_align(
         }
     }
     let jumped = |i: usize| {
-        crate::rotation::angle_of(avg.rotations[i] * init[i].transpose())
+        crate::geometry::rotation::angle_of(avg.rotations[i] * init[i].transpose())
             > 2.0 * moved + 2f64.to_radians()
     };
     let unplaced: Vec<Option<String>> = (0..n)
@@ -1640,12 +1643,13 @@ pub fn coarse_align(
                 // From where the averaging put it and from where it started (the averaging can move a
                 // photo of chance peaks further off).
                 let start = init[i] * init[base].transpose() * rot[base];
-                let starts =
-                    if crate::rotation::angle_of(start * rot[i].transpose()) > 2f64.to_radians() {
-                        vec![rot[i], start]
-                    } else {
-                        vec![rot[i]]
-                    };
+                let starts = if crate::geometry::rotation::angle_of(start * rot[i].transpose())
+                    > 2f64.to_radians()
+                {
+                    vec![rot[i], start]
+                } else {
+                    vec![rot[i]]
+                };
                 // A weakly textured photo's own rotation is no better than a guess: any finite score.
                 // A textured one needs a clear gain: its pooled score can be dominated by the
                 // horizon, an edge that matches as well shifted along itself (a view of a ridge,
@@ -1770,7 +1774,7 @@ pub fn coarse_align(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rotation::axis_angle;
+    use crate::geometry::rotation::axis_angle;
     use crate::synth::Rng;
 
     fn random_rotations(n: usize, seed: u64) -> Vec<DMat3> {
@@ -1797,7 +1801,7 @@ mod tests {
     fn max_err_deg(est: &[DMat3], truth: &[DMat3]) -> f64 {
         est.iter()
             .zip(truth)
-            .map(|(e, t)| crate::rotation::angle_of(e.transpose() * *t).to_degrees())
+            .map(|(e, t)| crate::geometry::rotation::angle_of(e.transpose() * *t).to_degrees())
             .fold(0.0, f64::max)
     }
 
@@ -1901,13 +1905,13 @@ mod tests {
         let corr = correspondences(m, &k, 320, 240);
         assert!(corr.len() > 10);
         let fit = fit_relative(&corr, &k, DMat3::IDENTITY);
-        assert!(crate::rotation::angle_of(fit.transpose() * m) < 1e-9);
+        assert!(crate::geometry::rotation::angle_of(fit.transpose() * m) < 1e-9);
     }
 
     #[test]
     fn resection_recovers_a_photo_8_degrees_off_from_its_neighbours() {
-        use crate::adjacency::Grid;
-        use crate::pyramid::BandPass;
+        use crate::graph::adjacency::Grid;
+        use crate::imaging::pyramid::BandPass;
         use crate::synth::{synth_set, ProceduralScene, SynthOptions};
         let opts = SynthOptions {
             width: 320,
@@ -1930,7 +1934,7 @@ mod tests {
         let (at_start, _) = joint_zncc(&pyr, 5, rot[5], &[4, 6], &rot, &k.at_level(2), 2, 1);
         assert!(at_truth > 0.9 && at_start < 0.5, "{at_truth} {at_start}");
         let (r, s) = resect(&pyr, 5, &[4, 6], &rot, &[rot[5]], &k, 10f64.to_radians()).unwrap();
-        let err = crate::rotation::angle_of(r * truth[5].transpose()).to_degrees();
+        let err = crate::geometry::rotation::angle_of(r * truth[5].transpose()).to_degrees();
         assert!(err < 0.1, "{err}°");
         assert!(s > 0.9, "{s}");
     }

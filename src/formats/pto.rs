@@ -6,14 +6,14 @@
 //! `C = R_y(y) R_x(p) R_z(r)` in our world frame (x right, y down, z forward) — verified against
 //! `pano_trafo` in `../shared/bench/README.md` "Convention facts". Our quaternion is world→camera, so
 //! `R(q) = Cᵀ`: import is `q = from_yaw_pitch_roll(y°, p°, r°)` and export is
-//! `(y, p, r) = to_yaw_pitch_roll(q)` (both in [`crate::rotation`], radians there, degrees in the file).
+//! `(y, p, r) = to_yaw_pitch_roll(q)` (both in [`crate::geometry::rotation`], radians there, degrees in the file).
 //! The horizontal field of view is `v = 2 atan(W / 2f_h)`; the principal point is
 //! `((W−1)/2 + d, (H−1)/2 + e)`.
 //!
 //! **Lens distortion.** Hugin maps the ideal (rectilinear) radius r to the source radius
 //! `r_src = r (a r³ + b r² + c r + δ)`, `δ = 1 − a − b − c`, both in units of `R = min(W, H)/2`
 //! pixels, the ideal image having focal `f_h` (from `v`). Because δ ≠ 1 keeps `r = 1` fixed, Hugin's
-//! centre focal is `δ f_h`, not `f_h`. Our Brown model (see [`crate::camera`]) with `s = R/f`,
+//! centre focal is `δ f_h`, not `f_h`. Our Brown model (see [`crate::geometry::camera`]) with `s = R/f`,
 //! `κ1 = k1 s²`, `κ2 = k2 s⁴` reads `r_src = (r/u)(1 + κ1 r²/u² + κ2 r⁴/u⁴)` with `f_h = u f`,
 //! where `u` is fixed by Hugin's constraint `r_src(1) = 1`: `u⁵ − u⁴ − κ1 u² − κ2 = 0` (Newton from
 //! 1). With `k2 = 0` this is exact: `a = c = 0`, `b = κ1/u³` (≈ `k1 s²` to first order), `δ = 1/u`.
@@ -27,10 +27,10 @@
 
 use std::fmt::Write as _;
 
-use crate::camera::Intrinsics;
+use crate::cameras::{CameraEntry, CameraSet};
 use crate::error::{Error, Result};
-use crate::formats::{CameraEntry, CameraSet};
-use crate::rotation::{from_yaw_pitch_roll, to_yaw_pitch_roll};
+use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::{from_yaw_pitch_roll, to_yaw_pitch_roll};
 
 /// The lens variables shared through `=0` links in an exported project.
 const LENS_VARS: [&str; 12] = [
@@ -152,7 +152,7 @@ fn brown_to_hugin(k: &Intrinsics, w: usize, h: usize) -> Result<(f64, f64, f64, 
             }
         }
     }
-    let x = crate::solver::cholesky_solve(ata, &atb)?;
+    let x = crate::correlation::solver::cholesky_solve(ata, &atb)?;
     Ok((x[0], x[1], x[2], u))
 }
 
@@ -388,7 +388,7 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rotation::quat_to_mat;
+    use crate::geometry::rotation::quat_to_mat;
 
     fn set() -> CameraSet {
         let k = Intrinsics::from_hfov(63.0, 640, 480).unwrap();
@@ -423,7 +423,7 @@ mod tests {
         assert!((back.intrinsics.f - s.intrinsics.f).abs() < 1e-6);
         for (a, b) in s.images.iter().zip(&back.images) {
             let m = quat_to_mat(a.q).transpose() * quat_to_mat(b.q);
-            let ang = crate::rotation::angle_of(m).to_degrees();
+            let ang = crate::geometry::rotation::angle_of(m).to_degrees();
             assert!(ang < 1e-9, "{ang}°");
         }
     }
@@ -457,8 +457,10 @@ mod tests {
         ]) {
             let (y2, p2, r2) = to_yaw_pitch_roll(e.q);
             let want = from_yaw_pitch_roll(y.to_radians(), p.to_radians(), r.to_radians());
-            let ang = crate::rotation::angle_of(quat_to_mat(e.q).transpose() * quat_to_mat(want))
-                .to_degrees();
+            let ang = crate::geometry::rotation::angle_of(
+                quat_to_mat(e.q).transpose() * quat_to_mat(want),
+            )
+            .to_degrees();
             assert!(ang < 1e-6, "{ang}");
             assert!((y2.to_degrees() - y).abs() < 1e-6, "{y2}");
             assert!((p2.to_degrees() - p).abs() < 1e-6);

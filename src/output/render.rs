@@ -1,15 +1,15 @@
 //! Rendering the mosaic: equirectangular or cylindrical, feather blending, transparent where no
 //! photo covers.
 //!
-//! Output frame: the world frame of [`crate::rotation`] (x right, y down, z forward = longitude 0),
+//! Output frame: the world frame of [`crate::geometry::rotation`] (x right, y down, z forward = longitude 0),
 //! i.e. the base image's camera at yaw/pitch/roll 0. Equirectangular pixel (x, y) of a W×H output
 //! looks along `lon = ((x+½)/W − ½)·2π` (to the right positive), `lat = (½ − (y+½)/H)·π` (up positive).
 //! Cylindrical: same longitudes, rows linear in `tan(lat)` over the covered latitude range.
 
+use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
-use crate::formats::CameraSet;
-use crate::image::RgbaImage;
-use crate::rotation::quat_to_mat;
+use crate::geometry::rotation::quat_to_mat;
+use crate::imaging::image::RgbaImage;
 
 /// Output projection.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -133,8 +133,8 @@ pub fn render_into(
         )));
     }
     // The per-pixel projection and feather weights live in one place, shared with the blends.
-    let warper = crate::blend::Warper::new(images, cams, opts)?;
-    crate::blend::for_rows(&mut out.data, w * 4, |y, line| warper.feather_row(y, line));
+    let warper = crate::output::blend::Warper::new(images, cams, opts)?;
+    crate::output::blend::for_rows(&mut out.data, w * 4, |y, line| warper.feather_row(y, line));
     Ok(())
 }
 
@@ -160,13 +160,13 @@ pub fn render_region(
             "region {w}×{h} at ({x0}, {y0}) does not fit in the {fw}×{fh} mosaic (or is too large)"
         )));
     }
-    let warper = crate::blend::Warper::new(images, cams, opts)?;
+    let warper = crate::output::blend::Warper::new(images, cams, opts)?;
     let mut out = RgbaImage {
         width: w,
         height: h,
         data: vec![0; w * h * 4],
     };
-    crate::blend::for_rows(&mut out.data, w * 4, |j, line| {
+    crate::output::blend::for_rows(&mut out.data, w * 4, |j, line| {
         warper.feather_span(y0 + j, x0, line)
     });
     Ok(out)
@@ -175,7 +175,7 @@ pub fn render_region(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::adjacency::Grid;
+    use crate::graph::adjacency::Grid;
     use crate::synth::{synth_set, ProceduralScene, Scene, SynthOptions};
 
     #[test]

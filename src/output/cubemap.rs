@@ -7,10 +7,10 @@
 
 use glam::{DMat3, DVec3};
 
+use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
-use crate::formats::CameraSet;
-use crate::image::RgbaImage;
-use crate::rotation::{from_yaw_pitch_roll, mat_to_quat, quat_to_mat};
+use crate::geometry::rotation::{from_yaw_pitch_roll, mat_to_quat, quat_to_mat};
+use crate::imaging::image::RgbaImage;
 
 /// Applies the world rotation `m` (new world ray = `m` · old world ray) to every camera.
 pub fn rotate_world(cams: &CameraSet, m: DMat3) -> CameraSet {
@@ -23,7 +23,7 @@ pub fn rotate_world(cams: &CameraSet, m: DMat3) -> CameraSet {
 
 /// Re-centres the output: the new panorama centre (longitude 0, latitude 0) looks where a camera
 /// at `yaw`, `pitch` (radians, right and up positive) looked, rolled by `roll` (clockwise), in the
-/// conventions of [`crate::rotation::from_yaw_pitch_roll`]. `rotate_output(c, 0, 0, 0)` is `c`.
+/// conventions of [`crate::geometry::rotation::from_yaw_pitch_roll`]. `rotate_output(c, 0, 0, 0)` is `c`.
 pub fn rotate_output(cams: &CameraSet, yaw: f64, pitch: f64, roll: f64) -> CameraSet {
     rotate_world(cams, quat_to_mat(from_yaw_pitch_roll(yaw, pitch, roll)))
 }
@@ -140,7 +140,7 @@ pub fn face_direction(face: usize, a: f64, b: f64) -> DVec3 {
     .normalize()
 }
 
-/// Resamples a full equirectangular mosaic (`W × W/2`, the frame of [`crate::render`]) into six
+/// Resamples a full equirectangular mosaic (`W × W/2`, the frame of [`crate::output::render`]) into six
 /// `size × size` cube faces in [`FACE_NAMES`] order (bilinear, wrapping at ±180°; transparent where
 /// the mosaic is). Render the mosaic with `W ≥ 4·size` to keep the faces sharp.
 pub fn equirect_to_cubemap(pano: &RgbaImage, size: usize) -> Result<Vec<RgbaImage>> {
@@ -204,9 +204,9 @@ pub fn equirect_to_cubemap(pano: &RgbaImage, size: usize) -> Result<Vec<RgbaImag
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::adjacency::Grid;
-    use crate::render::{render, Projection, RenderOptions};
-    use crate::rotation::angle_of;
+    use crate::geometry::rotation::angle_of;
+    use crate::graph::adjacency::Grid;
+    use crate::output::render::{render, Projection, RenderOptions};
     use crate::synth::{synth_set, ProceduralScene, Scene, SynthOptions};
 
     fn set(roll_jitter: f64) -> crate::synth::SynthSet {

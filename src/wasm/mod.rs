@@ -20,15 +20,15 @@
 use serde::Deserialize;
 use wasm_bindgen::prelude::*;
 
-use crate::adjacency::Grid;
 use crate::align::{AlignOptions, Aligner, Exchange, IntrinsicsMode};
-use crate::camera::{Intrinsics, RadialTerms};
+use crate::cameras::{CameraEntry, CameraSet};
 use crate::error::Error;
-use crate::formats::{CameraEntry, CameraSet};
-use crate::image::RgbaImage;
-use crate::render::{render, Projection, RenderOptions};
+use crate::formats::xmp::{gpano_packet, insert_xmp, GPano};
+use crate::geometry::camera::{Intrinsics, RadialTerms};
+use crate::graph::adjacency::Grid;
+use crate::imaging::image::RgbaImage;
+use crate::output::render::{render, Projection, RenderOptions};
 use crate::synth::{synth_set, ProceduralScene, SynthOptions};
-use crate::xmp::{gpano_packet, insert_xmp, GPano};
 
 fn js(e: Error) -> JsError {
     JsError::new(&e.to_string())
@@ -653,7 +653,7 @@ pub fn synth_sample(
     Ok(out.into())
 }
 
-/// Adds Google's GPano XMP (as the CLI writes it, see [`crate::xmp`]) to a JPEG of an
+/// Adds Google's GPano XMP (as the CLI writes it, see [`crate::formats::xmp`]) to a JPEG of an
 /// equirectangular mosaic, so photo sites and panorama viewers show it as a sphere. The JPEG holds
 /// the `cropped_width × cropped_height` part of a `full_width × full_width/2` sphere whose top-left
 /// corner is at (`cropped_left`, `cropped_top`).

@@ -457,7 +457,7 @@ pub fn warp_intrinsics_jacobian(m1: DVec3, m2: DVec3, m3: DVec3, r: DVec3) -> [[
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rotation::{quat_to_mat, Quat};
+    use crate::geometry::rotation::{quat_to_mat, Quat};
 
     fn warp(k: &Intrinsics, qi: Quat, qj: Quat, u: f64, v: f64) -> (f64, f64) {
         let m = quat_to_mat(qj) * quat_to_mat(qi).transpose();
@@ -467,8 +467,8 @@ mod tests {
     #[test]
     fn intrinsics_jacobian_matches_finite_differences() {
         let k = Intrinsics::new(500.0, 321.0, 237.5);
-        let qi = crate::rotation::normalize([0.99, 0.02, 0.1, -0.03]).unwrap();
-        let qj = crate::rotation::normalize([0.97, -0.01, -0.2, 0.05]).unwrap();
+        let qi = crate::geometry::rotation::normalize([0.99, 0.02, 0.1, -0.03]).unwrap();
+        let qj = crate::geometry::rotation::normalize([0.97, -0.01, -0.2, 0.05]).unwrap();
         let m = quat_to_mat(qj) * quat_to_mat(qi).transpose();
         for (u, v) in [(10.0, 20.0), (600.0, 400.0), (320.0, 240.0)] {
             let a = k.unproject(u, v);
@@ -595,8 +595,8 @@ mod tests {
 
     #[test]
     fn distorted_warp_jacobian_matches_finite_differences() {
-        let qi = crate::rotation::normalize([0.99, 0.02, 0.1, -0.03]).unwrap();
-        let qj = crate::rotation::normalize([0.97, -0.01, -0.2, 0.05]).unwrap();
+        let qi = crate::geometry::rotation::normalize([0.99, 0.02, 0.1, -0.03]).unwrap();
+        let qj = crate::geometry::rotation::normalize([0.97, -0.01, -0.2, 0.05]).unwrap();
         let m = quat_to_mat(qj) * quat_to_mat(qi).transpose();
         for k in [distorted(), Intrinsics::new(500.0, 321.0, 237.5)] {
             for (u, v) in [(10.0, 20.0), (600.0, 400.0), (320.0, 240.0), (150.0, 420.0)] {
@@ -635,8 +635,8 @@ mod tests {
                 for axis in 0..3 {
                     let mut t = DVec3::ZERO;
                     t[axis] = 1e-6;
-                    let rp = crate::rotation::axis_angle(t.normalize(), 1e-6);
-                    let rm = crate::rotation::axis_angle(t.normalize(), -1e-6);
+                    let rp = crate::geometry::rotation::axis_angle(t.normalize(), 1e-6);
+                    let rm = crate::geometry::rotation::axis_angle(t.normalize(), -1e-6);
                     let nu = k.unproject(u, v);
                     let proj = |r: DMat3| {
                         let (a, b) = k.project(r * m * nu).unwrap();
@@ -658,8 +658,8 @@ mod tests {
 
     #[test]
     fn warp_between_two_focal_lengths_matches_finite_differences() {
-        let qi = crate::rotation::normalize([0.99, 0.02, 0.1, -0.03]).unwrap();
-        let qj = crate::rotation::normalize([0.97, -0.01, -0.2, 0.05]).unwrap();
+        let qi = crate::geometry::rotation::normalize([0.99, 0.02, 0.1, -0.03]).unwrap();
+        let qj = crate::geometry::rotation::normalize([0.97, -0.01, -0.2, 0.05]).unwrap();
         let m = quat_to_mat(qj) * quat_to_mat(qi).transpose();
         for lens in [distorted(), Intrinsics::new(500.0, 321.0, 237.5)] {
             let ka = Intrinsics {

@@ -13,13 +13,13 @@
 
 use glam::DVec3;
 
-use crate::camera::Intrinsics;
+use crate::cameras::CameraSet;
+use crate::correlation::solver::cholesky_solve;
 use crate::error::{Error, Result};
-use crate::filter::{downsample2, gaussian_blur};
-use crate::formats::CameraSet;
-use crate::image::{Plane, RgbaImage};
-use crate::rotation::quat_to_mat;
-use crate::solver::cholesky_solve;
+use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::quat_to_mat;
+use crate::imaging::filter::{downsample2, gaussian_blur};
+use crate::imaging::image::{Plane, RgbaImage};
 
 /// Number of vignetting coefficients (β₁, β₂, β₃).
 pub const VIGNETTING_TERMS: usize = 3;
@@ -597,7 +597,7 @@ pub fn estimate_colour(images: &[RgbaImage], cams: &CameraSet) -> Result<CameraS
             cams.images.len()
         )));
     }
-    let pairs = crate::adjacency::pairs_of(cams)?;
+    let pairs = crate::graph::adjacency::pairs_of(cams)?;
     // Describe the cameras at the size of the images given (render copies may be larger).
     let s = images[0].width as f64 / cams.images[0].width as f64;
     let mut scaled = cams.clone();

@@ -2,9 +2,9 @@
 
 use glam::DVec3;
 
-use crate::camera::Intrinsics;
 use crate::error::{Error, Result};
-use crate::rotation::{from_yaw_pitch_roll, quat_to_mat, Quat};
+use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::{from_yaw_pitch_roll, quat_to_mat, Quat};
 
 /// One row of a capture grid: photos at one pitch, evenly spaced in yaw.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -125,7 +125,7 @@ impl Grid {
 
 /// The adjacent pairs of a camera set: its explicit `adjacency` (validated), or those whose views
 /// overlap by more than 10 % at its rotations.
-pub fn pairs_of(cams: &crate::formats::CameraSet) -> Result<Vec<[usize; 2]>> {
+pub fn pairs_of(cams: &crate::cameras::CameraSet) -> Result<Vec<[usize; 2]>> {
     match &cams.adjacency {
         Some(p) => validate_pairs(p, cams.images.len()),
         None => Ok(from_view_overlap_sized(

@@ -13,15 +13,15 @@
 use glam::DVec3;
 use serde::Serialize;
 
-use crate::camera::Intrinsics;
+use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
-use crate::filter::band_pass;
-use crate::formats::CameraSet;
-use crate::image::{Plane, RgbaImage};
+use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::quat_to_mat;
+use crate::imaging::filter::band_pass;
+use crate::imaging::image::{Plane, RgbaImage};
 use crate::photometric::{
     compensate_plane, estimate, PhotometricModel, PhotometricOptions, WorkingImage,
 };
-use crate::rotation::quat_to_mat;
 
 /// Residual statistics of one camera set.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -60,7 +60,7 @@ pub fn overlap_residual(
             )));
         }
     }
-    let pairs = crate::adjacency::pairs_of(cams)?;
+    let pairs = crate::graph::adjacency::pairs_of(cams)?;
     let working: Vec<WorkingImage> = images
         .iter()
         .map(|img| WorkingImage::new(vec![img.luminance()], max_side))
@@ -150,7 +150,7 @@ pub struct SeamVisibility {
     pub seam_pixels: usize,
 }
 
-/// [`SeamVisibility`] of `pano` with the seam `labels` (as [`crate::blend::seam_labels`] gives,
+/// [`SeamVisibility`] of `pano` with the seam `labels` (as [`crate::output::blend::seam_labels`] gives,
 /// same size): seam pixels are those whose right or lower neighbour belongs to another photo.
 pub fn seam_visibility(pano: &RgbaImage, labels: &[u32]) -> Result<SeamVisibility> {
     let (w, h) = (pano.width, pano.height);
@@ -217,13 +217,13 @@ fn robust_rms(e: &mut [f32]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::adjacency::Grid;
+    use crate::graph::adjacency::Grid;
     use crate::synth::{synth_set, ProceduralScene, SynthOptions};
 
     #[test]
     fn an_exposure_step_at_the_seams_is_visible_and_the_gains_remove_it() {
-        use crate::blend::{render_blended, seam_labels, Blend};
-        use crate::render::RenderOptions;
+        use crate::output::blend::{render_blended, seam_labels, Blend};
+        use crate::output::render::RenderOptions;
         let o = SynthOptions {
             width: 160,
             height: 120,

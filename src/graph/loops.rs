@@ -11,12 +11,12 @@
 //! the rotation composed along the tree path from a to b; the figure is the mean distance between the
 //! two, over the samples whose direct image lands inside `b`.
 //!
-//! Relative rotations follow [`crate::rotation`]: `R_ab = R_b R_aᵀ` maps a ray of camera a to camera b.
+//! Relative rotations follow [`crate::geometry::rotation`]: `R_ab = R_b R_aᵀ` maps a ray of camera a to camera b.
 
 use glam::DMat3;
 
-use crate::camera::Intrinsics;
-use crate::rotation::{angle_of, quat_to_mat, Quat};
+use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::{angle_of, quat_to_mat, Quat};
 
 /// A breadth-first spanning tree of the pair graph.
 #[derive(Clone, Debug, PartialEq)]
@@ -244,7 +244,7 @@ pub fn summary(closures: &[LoopClosure]) -> (usize, f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rotation::{axis_angle, from_yaw_pitch_roll};
+    use crate::geometry::rotation::{axis_angle, from_yaw_pitch_roll};
     use glam::DVec3;
 
     fn ring(n: usize) -> Vec<[usize; 2]> {

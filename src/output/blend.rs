@@ -1,7 +1,7 @@
-//! Blending the mosaic: feather (as [`crate::render`]) or multi-band (Burt–Adelson Laplacian
+//! Blending the mosaic: feather (as [`crate::output::render`]) or multi-band (Burt–Adelson Laplacian
 //! pyramids), and a tiled feather render with bounded memory for very large outputs.
 //!
-//! Output frame and pixel grid are those of [`crate::render`]: equirectangular pixel (x, y) of a
+//! Output frame and pixel grid are those of [`crate::output::render`]: equirectangular pixel (x, y) of a
 //! W×H output looks along `lon = ((x+½)/W − ½)·2π`, `lat = (½ − (y+½)/H)·π`; cylindrical rows are
 //! linear in `tan(lat)`. Both are full 360° in longitude, so every pyramid filter wraps at ±180°
 //! (columns modulo W) and clamps at the top and bottom rows.
@@ -19,11 +19,11 @@
 
 use glam::{Mat3, Vec3};
 
+use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
-use crate::formats::CameraSet;
-use crate::image::RgbaImage;
-use crate::render::{covered_tan_lat, output_size, Projection, RenderOptions};
-use crate::rotation::quat_to_mat;
+use crate::geometry::rotation::quat_to_mat;
+use crate::imaging::image::RgbaImage;
+use crate::output::render::{covered_tan_lat, output_size, Projection, RenderOptions};
 
 /// How overlapping photos are combined.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -72,7 +72,7 @@ struct View<'a> {
     gain_inv: [f32; 3],
     vignetting: Option<[f64; 3]>,
     inv_half_diag2: f32,
-    /// Radial distortion (see [`crate::camera`]): applied after projection, so a photo taken
+    /// Radial distortion (see [`crate::geometry::camera`]): applied after projection, so a photo taken
     /// through a distorting lens lands straight; `fold2` bounds the rays that project.
     k1: f32,
     k2: f32,
@@ -214,7 +214,7 @@ impl<'a> Warper<'a> {
         Some(([c[0] * s[0], c[1] * s[1], c[2] * s[2]], wgt))
     }
 
-    /// Feather-blended RGBA of one output row into `line` (`4·W` bytes), as [`crate::render`].
+    /// Feather-blended RGBA of one output row into `line` (`4·W` bytes), as [`crate::output::render`].
     pub(crate) fn feather_row(&self, y: usize, line: &mut [u8]) {
         self.feather_span(y, 0, line);
     }
@@ -267,7 +267,7 @@ pub(crate) fn for_rows<T: Send>(
 }
 
 /// Renders the mosaic of `images` (same order as `cams.images`) with the chosen blend. Size and
-/// projection follow [`crate::render::output_size`]; uncovered pixels are transparent.
+/// projection follow [`crate::output::render::output_size`]; uncovered pixels are transparent.
 pub fn render_blended(
     images: &[RgbaImage],
     cams: &CameraSet,
@@ -282,7 +282,7 @@ pub fn render_blended(
         )));
     }
     match blend {
-        Blend::Feather => crate::render::render(images, cams, opts),
+        Blend::Feather => crate::output::render::render(images, cams, opts),
         Blend::MultiBand => multiband(&Warper::new(images, cams, opts)?, 0),
     }
 }
@@ -865,7 +865,7 @@ fn multiband(wp: &Warper, levels: usize) -> Result<RgbaImage> {
 /// Tiled feather render with bounded memory: renders `tile_rows` output rows at a time into a reused
 /// RGBA8 buffer and hands each band to `sink(first_row, rgba_rows)`. Besides the input photos, the
 /// only allocation is that one band (`4·W·tile_rows` bytes): no full-size float copy. Returns the
-/// output size. Pixel for pixel the same as [`crate::render::render`] (feather).
+/// output size. Pixel for pixel the same as [`crate::output::render::render`] (feather).
 pub fn render_tiled(
     images: &[RgbaImage],
     cams: &CameraSet,
@@ -900,7 +900,7 @@ pub struct RgbMosaic {
 }
 
 /// [`render_tiled`] into one packed RGB8 buffer (`3·W·H` bytes, uncovered pixels black), ready for
-/// [`crate::xmp::encode_rgb_jpeg_with_gpano`]; also returns the covered row range `[top, bottom)`
+/// [`crate::formats::xmp::encode_rgb_jpeg_with_gpano`]; also returns the covered row range `[top, bottom)`
 /// for cropping a partial sphere.
 pub fn render_tiled_rgb(
     images: &[RgbaImage],
@@ -1208,9 +1208,9 @@ mod tests {
         }
         Ok(out)
     }
-    use crate::camera::Intrinsics;
-    use crate::formats::CameraEntry;
-    use crate::rotation::from_yaw_pitch_roll;
+    use crate::cameras::CameraEntry;
+    use crate::geometry::camera::Intrinsics;
+    use crate::geometry::rotation::from_yaw_pitch_roll;
     use crate::synth::{render_view, Scene};
 
     /// A flat grey world, so the only change across the seam is the exposure step.
@@ -1318,7 +1318,7 @@ mod tests {
     #[test]
     fn tiled_render_matches_the_full_render_and_multiband_wraps() {
         let scene = crate::synth::ProceduralScene { seed: 4 };
-        let grid = crate::adjacency::Grid::parse("0:6").unwrap();
+        let grid = crate::graph::adjacency::Grid::parse("0:6").unwrap();
         let o = crate::synth::SynthOptions {
             width: 64,
             height: 48,
@@ -1331,7 +1331,7 @@ mod tests {
             width: 200,
             projection: Projection::Equirectangular,
         };
-        let full = crate::render::render(&set.images, &set.truth, &opts).unwrap();
+        let full = crate::output::render::render(&set.images, &set.truth, &opts).unwrap();
         let mut tiled = vec![0u8; full.data.len()];
         let mut calls = 0;
         let (w, h) = render_tiled(&set.images, &set.truth, &opts, 7, &mut |y0, band| {
@@ -1373,7 +1373,7 @@ mod tests {
     #[test]
     fn windowed_multiband_equals_the_full_plane_reference() {
         let scene = crate::synth::ProceduralScene { seed: 9 };
-        let grid = crate::adjacency::Grid::parse("0:6:15,55:4,90:1").unwrap();
+        let grid = crate::graph::adjacency::Grid::parse("0:6:15,55:4,90:1").unwrap();
         let o = crate::synth::SynthOptions {
             width: 64,
             height: 48,

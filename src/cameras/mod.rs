@@ -1,6 +1,6 @@
 //! `cameras.json`, the interchange file (input and output):
 //! `{"intrinsics": {"f", "cx", "cy"}, "images": [{"name", "width", "height", "q": [w, x, y, z]}],
-//!   "adjacency": [[i, j], ...]}`. `q` follows [`crate::rotation`] (world → camera). Unknown fields
+//!   "adjacency": [[i, j], ...]}`. `q` follows [`crate::geometry::rotation`] (world → camera). Unknown fields
 //! are kept in `extra` and written back; output adds per-image and run statistics there.
 //! Optional photometric fields ([`crate::photometric`]): per image `"gain": [r, g, b]`, and
 //! `"vignetting": [β₁, β₂, β₃]` at the top level. `cx`, `cy` are for the first image's size; an image
@@ -12,9 +12,9 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
-use crate::camera::Intrinsics;
 use crate::error::{Error, Result};
-use crate::rotation::{normalize, Quat};
+use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::{normalize, Quat};
 
 /// One photo's entry.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -1,9 +1,9 @@
 //! Coarse-to-fine pyramid of band-pass-filtered luminance with Sobel gradients.
 
-use crate::filter::{
+use crate::imaging::filter::{
     band_pass_with, downsample2, gaussian_blur_with, gradient_plane, BandPassScratch,
 };
-use crate::image::{GradPlane, Plane};
+use crate::imaging::image::{GradPlane, Plane};
 use glam::Vec4;
 
 /// Band-pass filter settings, in pixels of each pyramid level.

@@ -1,7 +1,7 @@
 //! Image planes: f32 luminance planes, RGBA8 images, and the interleaved value+gradient plane the
 //! correlation samples.
 //!
-//! Pixel `(u, v)` is the centre of column u, row v (see [`crate::camera`]); bilinear sampling is
+//! Pixel `(u, v)` is the centre of column u, row v (see [`crate::geometry::camera`]); bilinear sampling is
 //! valid for `0 ≤ u ≤ W−1`, `0 ≤ v ≤ H−1`.
 
 use crate::error::{Error, Result};

@@ -1,0 +1,2 @@
+pub mod pto;
+pub mod xmp;

@@ -1,0 +1,2 @@
+pub mod adjacency;
+pub mod loops;

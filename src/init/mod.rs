@@ -1,0 +1,2 @@
+pub mod coarse;
+pub mod local;

@@ -1,0 +1,4 @@
+pub mod blend;
+pub mod cubemap;
+pub mod quality;
+pub mod render;
