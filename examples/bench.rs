@@ -26,7 +26,7 @@ use spheremosaic::align::{AlignOptions, Aligner};
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::correlation::solver::{Layout, NormalEquations};
 use spheremosaic::correlation::{accumulate_pair, DirectionSums, PairSystem, TermOptions};
-use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::grid::Grid;
 use spheremosaic::imaging::image::{Plane, RgbaImage};
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
 

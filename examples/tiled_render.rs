@@ -5,11 +5,12 @@
 //! them is quick); their cameras are exact. Prints wall times and the peak RSS (VmHWM).
 use std::time::Instant;
 
-use spheremosaic::formats::xmp::{encode_rgb_jpeg_with_gpano, GPano};
-use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::formats::xmp::GPano;
+use spheremosaic::graph::grid::Grid;
 use spheremosaic::imaging::image::RgbaImage;
-use spheremosaic::output::blend::render_tiled_rgb;
-use spheremosaic::output::render::{Projection, RenderOptions};
+use spheremosaic::output::projection::{Projection, RenderOptions};
+use spheremosaic::output::tiled::render_tiled_rgb;
+use spheremosaic::pipeline::codec::encode_rgb_jpeg_with_gpano;
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions};
 
 fn vm(key: &str) -> String {

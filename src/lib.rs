@@ -27,6 +27,7 @@ pub mod imaging;
 pub mod init;
 pub mod output;
 pub mod photometric;
+pub mod pipeline;
 pub mod synth;
 
 #[cfg(target_arch = "wasm32")]

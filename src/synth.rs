@@ -11,7 +11,8 @@ use crate::cameras::{CameraEntry, CameraSet};
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::{axis_angle, mat_to_quat, quat_to_mat, Quat};
-use crate::graph::adjacency::{from_view_overlap, Grid};
+use crate::graph::adjacency::from_view_overlap;
+use crate::graph::grid::Grid;
 use crate::imaging::image::RgbaImage;
 
 /// Something that has a colour (0–255 RGB) in every world direction.
@@ -319,28 +320,19 @@ pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<Syn
         })
         .collect();
     let adjacency = from_view_overlap(&truth_q, &k, o.width, o.height, 0.1);
-    let entry = |i: usize, q: Quat| CameraEntry {
-        name: format!("img_{i:03}.png"),
-        width: o.width,
-        height: o.height,
-        q,
-        extra: Default::default(),
-    };
+    let entry =
+        |i: usize, q: Quat| CameraEntry::new(format!("img_{i:03}.png"), o.width, o.height, q);
+    let truth_images = truth_q
+        .iter()
+        .enumerate()
+        .map(|(i, &q)| CameraEntry {
+            gain: (o.gain_sigma != 0.0).then_some([gains[i]; 3]),
+            ..entry(i, q)
+        })
+        .collect();
     let truth = CameraSet {
-        intrinsics: k,
-        images: truth_q
-            .iter()
-            .enumerate()
-            .map(|(i, &q)| {
-                let mut e = entry(i, q);
-                if o.gain_sigma != 0.0 {
-                    e.set_gain([gains[i]; 3]);
-                }
-                e
-            })
-            .collect(),
         adjacency: Some(adjacency.clone()),
-        extra: Default::default(),
+        ..CameraSet::new(k, truth_images)
     };
     let sign = if rng.uniform() < 0.5 { 1.0 } else { -1.0 };
     let init_images = truth_q
@@ -351,15 +343,10 @@ pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<Syn
             entry(i, mat_to_quat(err * quat_to_mat(q)))
         })
         .collect();
+    let init_k = Intrinsics::centred(k.f * (1.0 + sign * o.init_f_pct / 100.0), o.width, o.height);
     let init = CameraSet {
-        intrinsics: Intrinsics::centred(
-            k.f * (1.0 + sign * o.init_f_pct / 100.0),
-            o.width,
-            o.height,
-        ),
-        images: init_images,
         adjacency: Some(adjacency),
-        extra: Default::default(),
+        ..CameraSet::new(init_k, init_images)
     };
     Ok(SynthSet {
         images,

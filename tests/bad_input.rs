@@ -10,20 +10,13 @@ use spheremosaic::imaging::image::Plane;
 use spheremosaic::Error;
 
 fn cams(n: usize, yaw_step_deg: f64) -> CameraSet {
-    CameraSet {
-        intrinsics: Intrinsics::from_hfov(60.0, 64, 48).unwrap(),
-        images: (0..n)
-            .map(|i| CameraEntry {
-                name: format!("img_{i}.png"),
-                width: 64,
-                height: 48,
-                q: from_yaw_pitch_roll((i as f64 * yaw_step_deg).to_radians(), 0.0, 0.0),
-                extra: Default::default(),
-            })
-            .collect(),
-        adjacency: None,
-        extra: Default::default(),
-    }
+    let images = (0..n)
+        .map(|i| {
+            let q = from_yaw_pitch_roll((i as f64 * yaw_step_deg).to_radians(), 0.0, 0.0);
+            CameraEntry::new(format!("img_{i}.png"), 64, 48, q)
+        })
+        .collect();
+    CameraSet::new(Intrinsics::from_hfov(60.0, 64, 48).unwrap(), images)
 }
 
 fn planes(n: usize) -> Vec<Plane> {
@@ -113,10 +106,7 @@ fn quaternions_zero_rejected_non_unit_normalised() {
         1,
     );
     let set = CameraSet::from_json_str(&text).unwrap();
-    assert_eq!(
-        set.images[0].extra.get("normalised"),
-        Some(&serde_json::Value::Bool(true))
-    );
+    assert!(set.images[0].normalised);
     assert!((set.images[0].q.iter().map(|v| v * v).sum::<f64>() - 1.0).abs() < 1e-12);
 }
 

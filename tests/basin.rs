@@ -3,7 +3,7 @@
 
 use spheremosaic::align::{AlignOptions, Aligner};
 use spheremosaic::geometry::camera::Intrinsics;
-use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::grid::Grid;
 use spheremosaic::imaging::image::Plane;
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, render_view, synth_set, ProceduralScene, SynthOptions, SynthSet,
@@ -84,11 +84,8 @@ fn with_stranger(set: &SynthSet, i: usize) -> Vec<Plane> {
 }
 
 /// Every photo's `unplaced_reason` (for the failure message).
-fn reasons(cams: &spheremosaic::cameras::CameraSet) -> Vec<Option<&serde_json::Value>> {
-    cams.images
-        .iter()
-        .map(|e| e.extra.get("unplaced_reason"))
-        .collect()
+fn reasons(cams: &spheremosaic::cameras::CameraSet) -> Vec<Option<&str>> {
+    cams.images.iter().map(|e| e.placement.reason()).collect()
 }
 
 #[test]
@@ -99,15 +96,12 @@ fn a_photo_of_another_scene_is_reported_and_the_others_align() {
     let (_, _, unplaced, cams) = align(&set, with_stranger(&set, 5), 3.0);
     let why = reasons(&cams);
     assert_eq!(unplaced, vec!["img_005.png".to_string()], "{why:?}");
-    assert_eq!(
-        cams.images[5].extra.get("placed"),
-        Some(&serde_json::Value::Bool(false))
-    );
-    assert!(cams.images[5].extra.contains_key("unplaced_reason"));
-    assert_eq!(
-        cams.extra.get("unplaced"),
-        Some(&serde_json::json!(["img_005.png"]))
-    );
+    assert!(!cams.images[5].is_placed());
+    assert!(cams.images[5].placement.reason().is_some());
+    assert_eq!(cams.unplaced(), vec!["img_005.png".to_string()]);
+    let json: serde_json::Value = serde_json::from_str(&cams.to_json_string()).unwrap();
+    assert_eq!(json["images"][5]["placed"], false);
+    assert_eq!(json["unplaced"], serde_json::json!(["img_005.png"]));
     let keep: Vec<usize> = (0..20).filter(|&i| i != 5).collect();
     let est: Vec<_> = keep.iter().map(|&i| cams.images[i].q).collect();
     let tru: Vec<_> = keep.iter().map(|&i| set.truth.images[i].q).collect();

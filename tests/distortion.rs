@@ -4,9 +4,10 @@
 use glam::{DVec2, DVec3};
 use spheremosaic::align::{AlignOptions, Aligner};
 use spheremosaic::geometry::camera::{Intrinsics, RadialTerms};
-use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::grid::Grid;
 use spheremosaic::imaging::image::Plane;
-use spheremosaic::output::render::{render, Projection, RenderOptions};
+use spheremosaic::output::feather::render;
+use spheremosaic::output::projection::{Projection, RenderOptions};
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, synth_set, ProceduralScene, Scene, SynthOptions,
 };

@@ -1,7 +1,7 @@
 //! End-to-end: a procedural 360° row is recovered from perturbed initial cameras.
 
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::grid::Grid;
 use spheremosaic::imaging::image::Plane;
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
 
@@ -77,10 +77,7 @@ fn a_textureless_image_does_not_diverge_and_is_reported() {
     let cams = al.cameras();
     let flat = &cams.images[4];
     assert!(flat.q.iter().all(|v| v.is_finite()));
-    assert_eq!(
-        flat.extra.get("weakly_constrained"),
-        Some(&serde_json::Value::Bool(true))
-    );
+    assert!(flat.stats.as_ref().unwrap().weakly_constrained);
     // It keeps its initial rotation; the others are still recovered.
     assert_eq!(flat.q, set.init.images[4].q);
     let keep: Vec<usize> = (0..12).filter(|&i| i != 4).collect();
@@ -92,7 +89,7 @@ fn a_textureless_image_does_not_diverge_and_is_reported() {
         .images
         .iter()
         .enumerate()
-        .all(|(i, e)| i == 4 || e.extra.get("weakly_constrained").is_none()));
+        .all(|(i, e)| i == 4 || !e.stats.as_ref().unwrap().weakly_constrained));
 }
 
 #[test]

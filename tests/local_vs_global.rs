@@ -2,7 +2,7 @@
 //! methods run here, so the advantage is measured, not assumed.
 
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::grid::Grid;
 use spheremosaic::graph::loops::{loop_closures, relative_from_absolute, summary};
 use spheremosaic::imaging::image::Plane;
 use spheremosaic::init::local::{align_local, LocalOptions};
@@ -63,7 +63,10 @@ fn global_beats_local_on_a_procedural_row() {
         100.0 * (global.intrinsics.f / f_true - 1.0),
         t.elapsed()
     );
-    assert_eq!(local.cameras.extra["method"], "local");
+    assert_eq!(
+        local.cameras.report.method,
+        Some(spheremosaic::cameras::Method::Local)
+    );
     assert!(local.failed.is_empty(), "failed pairs {:?}", local.failed);
     assert_eq!(l_loops.0, 1, "a 360° row has one independent loop");
     assert!(

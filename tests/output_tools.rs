@@ -8,9 +8,10 @@ use std::process::Command;
 
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::formats::{pto, xmp};
-use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::grid::Grid;
 use spheremosaic::imaging::image::RgbaImage;
-use spheremosaic::output::render::{render, Projection, RenderOptions};
+use spheremosaic::output::feather::render;
+use spheremosaic::output::projection::{Projection, RenderOptions};
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions};
 
 fn tool(name: &str) -> bool {
@@ -75,7 +76,7 @@ fn exiftool_reads_gpano_from_exported_jpeg() {
     .unwrap();
     let dir = tmpdir("xmp");
     let path = dir.join("pano.jpg");
-    let g = xmp::write_equirect_jpeg(&path, &pano, 12.0, 90).unwrap();
+    let g = spheremosaic::pipeline::codec::write_equirect_jpeg(&path, &pano, 12.0, 90).unwrap();
     assert_eq!((g.full_width, g.full_height), (256, 128));
     assert!(g.cropped_height < 128 && g.cropped_top > 0, "{g:?}");
     assert_eq!(g.cropped_width % 2, 0);

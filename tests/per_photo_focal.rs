@@ -2,7 +2,7 @@
 
 use spheremosaic::align::{AlignOptions, Aligner};
 use spheremosaic::geometry::camera::Intrinsics;
-use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::grid::Grid;
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, render_view, synth_set, ProceduralScene, SynthOptions, SynthSet,
 };
@@ -79,8 +79,8 @@ fn per_photo_focal_lengths_are_recovered_and_beat_one_shared_focal_length() {
         .sum::<f64>()
         / ZOOM.len() as f64;
     assert!((mean.exp() / cams.intrinsics.f - 1.0).abs() < 1e-9);
-    assert!(cams.images.iter().all(|e| e.focal().is_some()));
-    assert!(shared.cameras().images.iter().all(|e| e.focal().is_none()));
+    assert!(cams.images.iter().all(|e| e.focal.is_some()));
+    assert!(shared.cameras().images.iter().all(|e| e.focal.is_none()));
 }
 
 /// After a coarse search the focal lengths are freed only once the revisit has judged the photos

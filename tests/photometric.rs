@@ -3,7 +3,7 @@
 //! estimated, and the rotations stay as accurate as on clean photos.
 
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::grid::Grid;
 use spheremosaic::photometric::vignetting_factor;
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
 
@@ -33,13 +33,13 @@ fn gains_vignetting_and_noise_are_compensated() {
     let (al, rms) = run(&set, AlignOptions::default());
     let f_err = al.intrinsics().f / set.truth.intrinsics.f - 1.0;
     let m = al.photometric();
-    let g0 = set.truth.images[0].gain().unwrap()[0];
+    let g0 = set.truth.images[0].gain.unwrap()[0];
     let gain_err = set
         .truth
         .images
         .iter()
         .zip(&m.gains)
-        .map(|(t, g)| (g[1] / (t.gain().unwrap()[1] / g0)).ln().abs())
+        .map(|(t, g)| (g[1] / (t.gain.unwrap()[1] / g0)).ln().abs())
         .fold(0.0, f64::max);
     let corner = vignetting_factor(&m.vignetting, 1.0);
     eprintln!(

@@ -6,7 +6,7 @@ use std::sync::{Arc, Barrier, Mutex};
 
 use spheremosaic::align::{AlignOptions, Aligner, Exchange};
 use spheremosaic::cameras::CameraSet;
-use spheremosaic::graph::adjacency::Grid;
+use spheremosaic::graph::grid::Grid;
 use spheremosaic::imaging::image::Plane;
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions, SynthSet};
 use spheremosaic::Result;
@@ -54,7 +54,7 @@ fn align(s: &SynthSet, split: Option<(usize, usize, Box<dyn Exchange>)>) -> (Cam
         al.set_split(i, n, ex).unwrap();
     }
     al.run(|_| true).unwrap();
-    let terms = al.cameras().extra["terms_evaluated"].as_u64().unwrap();
+    let terms = al.cameras().report.terms_evaluated.unwrap();
     (al.cameras(), terms)
 }
 

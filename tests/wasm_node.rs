@@ -102,7 +102,7 @@ fn mosaic_binding_stitches_the_sample() {
 
 #[wasm_bindgen_test]
 fn mosaic_binding_aligns_a_portrait_photo_among_landscape_ones() {
-    use spheremosaic::graph::adjacency::Grid;
+    use spheremosaic::graph::grid::Grid;
     use spheremosaic::synth::{render_view, synth_set, ProceduralScene, SynthOptions};
     let scene = ProceduralScene { seed: 9 };
     let o = SynthOptions {
@@ -173,11 +173,14 @@ fn bad_inputs_are_errors_not_traps() {
     assert!(err(m.set_options(o)).contains("no_such_option"));
     // flat images: a clear error or a finite result, never a trap
     ok(m.set_grid("0:2", 90.0));
-    // per-photo focal lengths with a refined principal point: refused in words, at the start
+    // per-photo focal lengths with a refined principal point: refused in words, when set
     let o = js_sys::JSON::parse(r#"{"per_photo_focal": true, "refine_principal_point": true}"#);
-    ok(m.set_options(o.unwrap()));
-    let e = err(m.step());
+    let e = err(m.set_options(o.unwrap()));
     assert!(e.contains("per-photo"), "{e}");
+    // a NaN becomes null in JSON: refused, as the command line refuses it
+    let o = js_sys::Object::new();
+    js_sys::Reflect::set(&o, &"tolerance".into(), &f64::NAN.into()).unwrap();
+    assert!(err(m.set_options(o.into())).contains("tolerance"));
     let o = js_sys::JSON::parse(r#"{"per_photo_focal": false, "refine_principal_point": false}"#);
     ok(m.set_options(o.unwrap()));
     for _ in 0..200 {

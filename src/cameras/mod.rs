@@ -1,99 +1,147 @@
-//! `cameras.json`, the interchange file (input and output):
-//! `{"intrinsics": {"f", "cx", "cy"}, "images": [{"name", "width", "height", "q": [w, x, y, z]}],
-//!   "adjacency": [[i, j], ...]}`. `q` follows [`crate::geometry::rotation`] (world → camera). Unknown fields
-//! are kept in `extra` and written back; output adds per-image and run statistics there.
-//! Optional photometric fields ([`crate::photometric`]): per image `"gain": [r, g, b]`, and
-//! `"vignetting": [β₁, β₂, β₃]` at the top level. `cx`, `cy` are for the first image's size; an image
-//! of another size has its principal point at the same offset from its own centre
-//! ([`Intrinsics::for_image`]). An entry may carry its own `"f"` (per-photo focal length, ours with
-//! `--focal per-photo`, or a peer's such as OpenCV's) and `"cx"`, `"cy"`, which then override the
-//! shared ones for that photo ([`CameraSet::intrinsics_of`]).
+//! The camera model of a capture, as every stage reads and writes it: one [`CameraEntry`] per
+//! photo (name, size, world→camera rotation, its own focal length or principal point where it has
+//! one, exposure gain, whether it was placed, and its figures after an alignment), the shared
+//! [`Intrinsics`] and lens, the shared vignetting, the pair graph, and the [`AlignReport`] of the
+//! alignment that produced it. `cameras.json` is its serialisation ([`crate::formats`]).
+//!
+//! Conventions: `q` follows [`crate::geometry::rotation`] (world → camera). The shared intrinsics
+//! are for image 0's size; an image of another size has its principal point at the same offset
+//! from its own centre ([`Intrinsics::for_image`]); an entry's own focal length (a zoom that moved,
+//! or a peer's per-photo estimate) and principal point override the shared ones
+//! ([`CameraSet::intrinsics_of`]).
 
-use serde::{Deserialize, Serialize};
+mod input;
+mod report;
+
+pub use input::{check_input, check_input_with, CheckedInput};
+pub use report::{
+    AlignReport, CoarseSummary, FailedPair, LocalSummary, LoopReport, Method, PhotoStats,
+    RevisitSummary,
+};
+
 use serde_json::{Map, Value};
 
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::{normalize, Quat};
+use crate::graph::adjacency::{from_view_overlap_sized, validate_pairs};
 
-/// One photo's entry.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Whether a photo is part of the mosaic.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum Placement {
+    #[default]
+    Placed,
+    /// Left out (not part of the scene, no texture, …): renders skip it; the reason in words.
+    Unplaced(String),
+}
+
+impl Placement {
+    /// Whether the photo takes part.
+    pub fn is_placed(&self) -> bool {
+        matches!(self, Placement::Placed)
+    }
+
+    /// Why it was left out.
+    pub fn reason(&self) -> Option<&str> {
+        match self {
+            Placement::Placed => None,
+            Placement::Unplaced(why) => Some(why),
+        }
+    }
+}
+
+/// One photo's camera.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct CameraEntry {
     pub name: String,
     pub width: usize,
     pub height: usize,
+    /// World → camera rotation.
     pub q: Quat,
-    #[serde(flatten)]
-    pub extra: Map<String, Value>,
+    /// The photo's own focal length (`"f"`), overriding the shared one.
+    pub focal: Option<f64>,
+    /// The photo's own principal point (`"cx"`, `"cy"`), overriding the shared one.
+    pub principal_point: Option<[f64; 2]>,
+    /// Exposure gain per channel (`"gain"`) from the photometric model.
+    pub gain: Option<[f64; 3]>,
+    pub placement: Placement,
+    /// The alignment's figures for this photo.
+    pub stats: Option<PhotoStats>,
+    /// The file's quaternion was not of unit length and was normalised (`"normalised": true`).
+    pub normalised: bool,
+    /// Keys of a file read that this version does not know: written back as they were, never
+    /// read (tools that share the format, such as the benchmark harness, keep their own notes).
+    pub unknown: Map<String, Value>,
 }
 
 impl CameraEntry {
-    /// The photometric gain per channel, if estimated (`"gain"`, a number or `[r, g, b]`).
-    pub fn gain(&self) -> Option<[f64; 3]> {
-        match self.extra.get("gain")? {
-            Value::Number(n) => n.as_f64().map(|g| [g; 3]),
-            v => serde_json::from_value::<[f64; 3]>(v.clone()).ok(),
+    /// A photo of `width × height` named `name` at rotation `q`, nothing else known.
+    pub fn new(name: impl Into<String>, width: usize, height: usize, q: Quat) -> Self {
+        Self {
+            name: name.into(),
+            width,
+            height,
+            q,
+            ..Default::default()
         }
-        .filter(|g| g.iter().all(|v| v.is_finite() && *v > 0.0))
-    }
-
-    /// Stores the gain per channel.
-    pub fn set_gain(&mut self, g: [f64; 3]) {
-        self.extra.insert("gain".into(), Value::from(g.to_vec()));
-    }
-
-    /// The photo's own focal length (`"f"`), if it has one.
-    pub fn focal(&self) -> Option<f64> {
-        self.extra
-            .get("f")
-            .and_then(Value::as_f64)
-            .filter(|f| f.is_finite() && *f > 0.0)
     }
 
     /// Sets the photo's own focal length (`None`: the shared one applies), and drops an own
     /// principal point (ours is always the shared one).
     pub fn set_focal(&mut self, f: Option<f64>) {
-        self.extra.remove("cx");
-        self.extra.remove("cy");
-        match f {
-            Some(f) => self.extra.insert("f".into(), Value::from(f)),
-            None => self.extra.remove("f"),
-        };
+        self.principal_point = None;
+        self.focal = f;
+    }
+
+    /// Whether the photo takes part in the mosaic.
+    pub fn is_placed(&self) -> bool {
+        self.placement.is_placed()
     }
 }
 
 /// The whole camera set.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct CameraSet {
     pub intrinsics: Intrinsics,
     pub images: Vec<CameraEntry>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Adjacent pairs `[i, j]`; `None`: derived from the view overlap at the rotations.
     pub adjacency: Option<Vec<[usize; 2]>>,
-    #[serde(flatten)]
-    pub extra: Map<String, Value>,
+    /// Shared radial vignetting `[β₁, β₂, β₃]` ([`crate::photometric`]).
+    pub vignetting: Option<[f64; 3]>,
+    /// What the alignment that produced these cameras found (empty before one).
+    pub report: AlignReport,
+    /// Top-level keys of a file read that this version does not know (see
+    /// [`CameraEntry::unknown`]).
+    pub unknown: Map<String, Value>,
 }
 
 impl CameraSet {
-    /// Parses and validates (see [`CameraSet::validate`]). Syntax errors give line and column.
-    pub fn from_json_str(text: &str) -> Result<Self> {
-        let mut set: CameraSet =
-            serde_json::from_str(text).map_err(|e| Error::Json(e.to_string()))?;
-        set.validate()?;
-        Ok(set)
+    /// A set of `images` with intrinsics `k`, nothing else known.
+    pub fn new(intrinsics: Intrinsics, images: Vec<CameraEntry>) -> Self {
+        Self {
+            intrinsics,
+            images,
+            adjacency: None,
+            vignetting: None,
+            report: AlignReport::default(),
+            unknown: Map::new(),
+        }
     }
 
-    /// Pretty JSON.
-    pub fn to_json_string(&self) -> String {
-        // Serialising plain structs and JSON values cannot fail.
-        serde_json::to_string_pretty(self).unwrap_or_default()
-    }
-
-    /// Checks intrinsics and image sizes; normalises non-unit quaternions (noting it in the entry's
-    /// `"normalised": true`) and rejects zero or non-finite ones.
+    /// Checks intrinsics, image sizes and every number a photo carries; normalises non-unit
+    /// quaternions (noting it in [`CameraEntry::normalised`]) and rejects zero or non-finite ones.
     pub fn validate(&mut self) -> Result<()> {
         self.intrinsics.validate()?;
         if self.images.is_empty() {
             return Err(Error::TooFewImages(0));
+        }
+        if let Some(b) = self.vignetting {
+            if !b.iter().all(|v| v.is_finite() && v.abs() <= 10.0) {
+                return Err(Error::InvalidCameras(format!(
+                    "vignetting {b:?} is not a plausible lens falloff; each coefficient must be \
+                     between −10 and 10 (or remove the field)"
+                )));
+            }
         }
         for e in &mut self.images {
             if e.width < 8 || e.height < 8 {
@@ -103,6 +151,33 @@ impl CameraSet {
                 )));
             }
             self.intrinsics.validate_for_size(e.width, e.height)?;
+            if let Some(f) = e.focal {
+                let shared = self.intrinsics.f;
+                if !(f.is_finite() && f > 0.0 && (f / shared).ln().abs() < 3.0) {
+                    return Err(Error::InvalidCameras(format!(
+                        "image '{}' has its own focal length {f}, which is not within a factor \
+                         of 20 of the shared one ({shared}); fix or remove its \"f\"",
+                        e.name
+                    )));
+                }
+            }
+            if let Some(p) = e.principal_point {
+                if !p.iter().all(|v| v.is_finite()) {
+                    return Err(Error::InvalidCameras(format!(
+                        "image '{}' has a principal point that is not finite",
+                        e.name
+                    )));
+                }
+            }
+            if let Some(g) = e.gain {
+                if !g.iter().all(|v| v.is_finite() && *v > 1e-3 && *v < 1e3) {
+                    return Err(Error::InvalidCameras(format!(
+                        "image '{}' has gain {g:?}; a gain must be a positive factor between \
+                         0.001 and 1000 (or remove the field)",
+                        e.name
+                    )));
+                }
+            }
             let n = e.q.iter().map(|v| v * v).sum::<f64>().sqrt();
             let q = normalize(e.q).ok_or_else(|| {
                 Error::InvalidCameras(format!(
@@ -113,23 +188,21 @@ impl CameraSet {
             })?;
             if (n - 1.0).abs() > 1e-6 {
                 e.q = q;
-                e.extra.insert("normalised".into(), Value::Bool(true));
+                e.normalised = true;
             }
         }
         Ok(())
     }
 
-    /// The shared vignetting coefficients, if estimated (`"vignetting"`).
-    pub fn vignetting(&self) -> Option<[f64; 3]> {
-        serde_json::from_value::<[f64; 3]>(self.extra.get("vignetting")?.clone())
-            .ok()
-            .filter(|b| b.iter().all(|v| v.is_finite()))
-    }
-
-    /// Stores the vignetting coefficients.
-    pub fn set_vignetting(&mut self, b: [f64; 3]) {
-        self.extra
-            .insert("vignetting".into(), Value::from(b.to_vec()));
+    /// Errors unless the set has one camera for each of `n` photos (in the same order).
+    pub fn check_count(&self, n: usize) -> Result<()> {
+        if self.images.len() == n {
+            return Ok(());
+        }
+        Err(Error::InvalidCameras(format!(
+            "{n} images but {} cameras; give one camera per image",
+            self.images.len()
+        )))
     }
 
     /// `(width, height)` of every image, in order.
@@ -138,7 +211,8 @@ impl CameraSet {
     }
 
     /// The intrinsics of image `i`: the shared ones with the principal point for its own size (see
-    /// [`Intrinsics::for_image`]), or the entry's own `"f"`, `"cx"`, `"cy"` where it has them.
+    /// [`Intrinsics::for_image`]), or the entry's own focal length and principal point where it
+    /// has them.
     ///
     /// # Panics
     /// When `i` is out of range.
@@ -147,11 +221,10 @@ impl CameraSet {
         let mut k = self
             .intrinsics
             .for_image(e0.width, e0.height, e.width, e.height);
-        if let Some(f) = e.focal() {
+        if let Some(f) = e.focal.filter(|f| f.is_finite() && *f > 0.0) {
             k.f = f;
         }
-        let get = |key: &str| e.extra.get(key).and_then(Value::as_f64);
-        if let (Some(cx), Some(cy)) = (get("cx"), get("cy")) {
+        if let Some([cx, cy]) = e.principal_point {
             if cx.is_finite() && cy.is_finite() {
                 k.cx = cx;
                 k.cy = cy;
@@ -176,25 +249,16 @@ impl CameraSet {
         let scale = |e: &CameraEntry, (w, h): (usize, usize)| {
             (w as f64 / e.width as f64, h as f64 / e.height as f64)
         };
-        let fix = |k: &mut Intrinsics, (sx, sy): (f64, f64)| {
-            k.f *= sx;
-            k.cx = (k.cx + 0.5) * sx - 0.5;
-            k.cy = (k.cy + 0.5) * sy - 0.5;
-        };
+        let pixel = |v: f64, s: f64| (v + 0.5) * s - 0.5;
         let mut out = self.clone();
-        fix(&mut out.intrinsics, scale(&self.images[0], sizes[0]));
+        let (sx, sy) = scale(&self.images[0], sizes[0]);
+        out.intrinsics.f *= sx;
+        out.intrinsics.cx = pixel(out.intrinsics.cx, sx);
+        out.intrinsics.cy = pixel(out.intrinsics.cy, sy);
         for (e, &(w, h)) in out.images.iter_mut().zip(sizes) {
             let (sx, sy) = scale(e, (w, h));
-            for (key, s) in [("f", sx), ("cx", sx), ("cy", sy)] {
-                if let Some(v) = e.extra.get(key).and_then(Value::as_f64) {
-                    let v = if key == "f" {
-                        v * s
-                    } else {
-                        (v + 0.5) * s - 0.5
-                    };
-                    e.extra.insert(key.into(), Value::from(v));
-                }
-            }
+            e.focal = e.focal.map(|f| f * sx);
+            e.principal_point = e.principal_point.map(|[x, y]| [pixel(x, sx), pixel(y, sy)]);
             e.width = w;
             e.height = h;
         }
@@ -210,43 +274,61 @@ impl CameraSet {
     pub fn rotations(&self) -> Vec<Quat> {
         self.images.iter().map(|e| e.q).collect()
     }
+
+    /// The adjacent pairs: the explicit `adjacency` (validated), or those whose views overlap by
+    /// more than 10 % at the rotations.
+    pub fn pairs(&self) -> Result<Vec<[usize; 2]>> {
+        match &self.adjacency {
+            Some(p) => validate_pairs(p, self.images.len()),
+            None => Ok(from_view_overlap_sized(
+                &self.rotations(),
+                &self.intrinsics,
+                &self.sizes(),
+                0.1,
+            )),
+        }
+    }
+
+    /// The names of the photos left out of the mosaic.
+    pub fn unplaced(&self) -> Vec<String> {
+        self.images
+            .iter()
+            .filter(|e| !e.is_placed())
+            .map(|e| e.name.clone())
+            .collect()
+    }
+
+    /// The same set without exposure compensation (gains and vignetting removed): a render then
+    /// keeps the photos' own exposure and colour.
+    pub fn without_exposure(&self) -> CameraSet {
+        let mut out = self.clone();
+        out.vignetting = None;
+        for e in &mut out.images {
+            e.gain = None;
+        }
+        out
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    const GOOD: &str = r#"{"intrinsics": {"f": 500, "cx": 319.5, "cy": 239.5},
-        "images": [{"name": "a.png", "width": 640, "height": 480, "q": [2, 0, 0, 0], "gain": 1.1},
-                   {"name": "b.png", "width": 640, "height": 480, "q": [1, 0, 0.1, 0]}],
-        "adjacency": [[0, 1]], "wall_s": 3.5}"#;
-
-    #[test]
-    fn parses_normalises_and_keeps_extra_fields() {
-        let set = CameraSet::from_json_str(GOOD).unwrap();
-        assert_eq!(set.images[0].q, [1.0, 0.0, 0.0, 0.0]);
-        assert_eq!(set.images[0].extra["normalised"], Value::Bool(true));
-        assert_eq!(set.images[0].extra["gain"], 1.1);
-        assert_eq!(set.extra["wall_s"], 3.5);
-        assert_eq!(set.images[0].gain(), Some([1.1; 3]));
-        assert_eq!(set.images[1].gain(), None);
-        let mut again = CameraSet::from_json_str(&set.to_json_string()).unwrap();
-        again.images[1].set_gain([0.9, 1.0, 1.2]);
-        again.set_vignetting([-0.3, 0.01, 0.0]);
-        let again = CameraSet::from_json_str(&again.to_json_string()).unwrap();
-        assert_eq!(again.images[1].gain(), Some([0.9, 1.0, 1.2]));
-        assert_eq!(again.vignetting(), Some([-0.3, 0.01, 0.0]));
-        assert_eq!(again.adjacency, Some(vec![[0, 1]]));
+    fn set() -> CameraSet {
+        let mut a = CameraEntry::new("a.png", 640, 480, [1.0, 0.0, 0.0, 0.0]);
+        a.gain = Some([1.1; 3]);
+        let mut b = CameraEntry::new("b.png", 640, 480, [0.6, 0.0, 0.8, 0.0]);
+        b.focal = Some(510.0);
+        CameraSet::new(Intrinsics::new(500.0, 319.5, 239.5), vec![a, b])
     }
 
     #[test]
     fn rescaling_there_and_back_is_the_identity() {
-        let mut set = CameraSet::from_json_str(GOOD).unwrap();
-        set.images[1].extra.insert("f".into(), Value::from(510.0));
+        let set = set();
         let small = set.rescaled(&[(320, 240), (320, 240)]).unwrap();
         assert_eq!(small.intrinsics.f, 250.0);
         assert_eq!(small.intrinsics.cx, 159.5);
-        assert_eq!(small.images[1].focal(), Some(255.0));
+        assert_eq!(small.images[1].focal, Some(255.0));
         assert_eq!(small.images[0].width, 320);
         let back = small.rescaled(&[(640, 480), (640, 480)]).unwrap();
         assert_eq!(back, set);
@@ -254,15 +336,27 @@ mod tests {
     }
 
     #[test]
-    fn bad_json_says_where() {
-        let err = CameraSet::from_json_str("{\"intrinsics\": {\"f\": 1,\n \"cx\": }").unwrap_err();
-        assert!(err.to_string().contains("line 2"), "{err}");
-        let zero_q = GOOD.replace("[2, 0, 0, 0]", "[0, 0, 0, 0]");
-        assert!(CameraSet::from_json_str(&zero_q)
+    fn validation_normalises_and_refuses_absurd_numbers() {
+        let mut s = set();
+        s.images[0].q = [2.0, 0.0, 0.0, 0.0];
+        s.validate().unwrap();
+        assert_eq!(s.images[0].q, [1.0, 0.0, 0.0, 0.0]);
+        assert!(s.images[0].normalised && !s.images[1].normalised);
+        for bad in [
+            |s: &mut CameraSet| s.images[0].q = [0.0; 4],
+            |s: &mut CameraSet| s.images[1].focal = Some(1e-9),
+            |s: &mut CameraSet| s.images[1].gain = Some([f64::NAN, 1.0, 1.0]),
+            |s: &mut CameraSet| s.vignetting = Some([1e300, 0.0, 0.0]),
+            |s: &mut CameraSet| s.images[0].width = 4,
+        ] {
+            let mut s = set();
+            bad(&mut s);
+            assert!(s.validate().is_err());
+        }
+        assert!(set()
+            .check_count(3)
             .unwrap_err()
             .to_string()
-            .contains("a.png"));
-        let neg_f = GOOD.replace("\"f\": 500", "\"f\": -5");
-        assert!(CameraSet::from_json_str(&neg_f).is_err());
+            .contains("3 images but 2"));
     }
 }

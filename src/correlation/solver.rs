@@ -18,6 +18,7 @@ use glam::{DMat3, DVec3};
 
 use crate::correlation::{DirectionSums, PairSystem, LN_FB, N_COLUMNS, N_INTRINSICS};
 use crate::error::{Error, Result};
+use crate::geometry::linalg::cholesky_solve;
 
 /// Above this many unknowns the solve switches from dense Cholesky to preconditioned CG.
 pub const DENSE_MAX_DIM: usize = 600;
@@ -415,45 +416,6 @@ impl NormalEquations {
         let xax: f64 = x.iter().zip(&ax).map(|(a, b)| a * b).sum();
         -(2.0 * gx + xax)
     }
-}
-
-/// Dense Cholesky solve of a symmetric positive-definite system.
-pub fn cholesky_solve(mut a: Vec<Vec<f64>>, b: &[f64]) -> Result<Vec<f64>> {
-    let n = b.len();
-    for j in 0..n {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= a[j][k] * a[j][k];
-        }
-        if d <= 0.0 || !d.is_finite() {
-            return Err(Error::Diverged(
-                "the normal equations are not positive definite".into(),
-            ));
-        }
-        let d = d.sqrt();
-        a[j][j] = d;
-        for i in j + 1..n {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= a[i][k] * a[j][k];
-            }
-            a[i][j] = s / d;
-        }
-    }
-    let mut y = b.to_vec();
-    for i in 0..n {
-        for k in 0..i {
-            y[i] -= a[i][k] * y[k];
-        }
-        y[i] /= a[i][i];
-    }
-    for i in (0..n).rev() {
-        for k in i + 1..n {
-            y[i] -= a[k][i] * y[k];
-        }
-        y[i] /= a[i][i];
-    }
-    Ok(y)
 }
 
 /// The seed's Lagrange form for the rotations alone: given quaternion-space `H` (4n×4n), `G` (4n)

@@ -1,2 +1,3 @@
+pub mod cameras_json;
 pub mod pto;
 pub mod xmp;

@@ -71,7 +71,7 @@ pub fn to_pto(cams: &CameraSet, pano_width: usize, image_dir: &str) -> Result<St
         let (y, p, r) = to_yaw_pitch_roll(e.q);
         let _ = write!(s, "i w{} h{} f0", e.width, e.height);
         // A photo with its own focal length (`--focal per-photo`) gets its own lens values.
-        if i == 0 || e.focal().is_some() {
+        if i == 0 || e.focal.is_some() {
             let k = if i == 0 { k } else { cams.intrinsics_of(i) };
             let (a, b, c, u) = brown_to_hugin(&k, e.width, e.height)?;
             let v = Intrinsics { f: k.f * u, ..k }.hfov_deg(e.width);
@@ -152,7 +152,7 @@ fn brown_to_hugin(k: &Intrinsics, w: usize, h: usize) -> Result<(f64, f64, f64, 
             }
         }
     }
-    let x = crate::correlation::solver::cholesky_solve(ata, &atb)?;
+    let x = crate::geometry::linalg::cholesky_solve(ata, &atb)?;
     Ok((x[0], x[1], x[2], u))
 }
 
@@ -320,17 +320,12 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
         };
         let q = from_yaw_pitch_roll(angle("y")?, angle("p")?, angle("r")?);
         let short = name.rsplit(['/', '\\']).next().unwrap_or(name).to_string();
-        images.push(CameraEntry {
-            name: if short.is_empty() {
-                format!("img_{i:03}")
-            } else {
-                short
-            },
-            width: w as usize,
-            height: h as usize,
-            q,
-            extra: Default::default(),
-        });
+        let name = if short.is_empty() {
+            format!("img_{i:03}")
+        } else {
+            short
+        };
+        images.push(CameraEntry::new(name, w as usize, h as usize, q));
     }
     let (w0, h0) = (images[0].width, images[0].height);
     let v = get(0, "v")?.ok_or_else(|| {
@@ -375,12 +370,7 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
             images[i].set_focal(Some(ki.f));
         }
     }
-    let mut set = CameraSet {
-        intrinsics: k,
-        images,
-        adjacency: None,
-        extra: Default::default(),
-    };
+    let mut set = CameraSet::new(k, images);
     set.validate()?;
     Ok(set)
 }
@@ -395,20 +385,12 @@ mod tests {
         let images = [(10.0, -20.0, 3.0), (-170.0, 45.0, -7.5), (95.0, 0.0, 0.0)]
             .iter()
             .enumerate()
-            .map(|(i, &(y, p, r)): (usize, &(f64, f64, f64))| CameraEntry {
-                name: format!("dir with space/img_{i}.png"),
-                width: 640,
-                height: 480,
-                q: from_yaw_pitch_roll(y.to_radians(), p.to_radians(), r.to_radians()),
-                extra: Default::default(),
+            .map(|(i, &(y, p, r)): (usize, &(f64, f64, f64))| {
+                let q = from_yaw_pitch_roll(y.to_radians(), p.to_radians(), r.to_radians());
+                CameraEntry::new(format!("dir with space/img_{i}.png"), 640, 480, q)
             })
             .collect();
-        CameraSet {
-            intrinsics: k,
-            images,
-            adjacency: None,
-            extra: Default::default(),
-        }
+        CameraSet::new(k, images)
     }
 
     #[test]
@@ -435,8 +417,8 @@ mod tests {
         let f1 = s.intrinsics.f * 1.013;
         s.images[1].set_focal(Some(f1));
         let back = from_pto(&to_pto(&s, 4000, "").unwrap()).unwrap();
-        assert_eq!(back.images[0].focal(), None);
-        assert_eq!(back.images[2].focal(), None);
+        assert_eq!(back.images[0].focal, None);
+        assert_eq!(back.images[2].focal, None);
         let f = back.intrinsics_of(1).f;
         assert!((f / f1 - 1.0).abs() < 1e-9, "{f} vs {f1}");
         assert!((back.intrinsics_of(1).k1 + 0.05).abs() < 1e-9);

@@ -210,72 +210,6 @@ pub fn crop_to_coverage(pano: &RgbaImage, pose_heading_deg: f64) -> (RgbaImage, 
     )
 }
 
-/// Encodes RGBA as a baseline JPEG (alpha dropped: uncovered pixels become black) and inserts the
-/// GPano XMP for `g`. Native only (the `image` crate's encoder).
-#[cfg(not(target_arch = "wasm32"))]
-pub fn encode_jpeg_with_gpano(img: &RgbaImage, g: &GPano, quality: u8) -> Result<Vec<u8>> {
-    let rgb: Vec<u8> = img
-        .data
-        .chunks_exact(4)
-        .flat_map(|p| [p[0], p[1], p[2]])
-        .collect();
-    encode_rgb_jpeg_with_gpano(&rgb, img.width, img.height, g, quality)
-}
-
-/// [`encode_jpeg_with_gpano`] from a packed RGB8 buffer (`3·w·h` bytes), so large mosaics need no
-/// RGBA copy.
-#[cfg(not(target_arch = "wasm32"))]
-pub fn encode_rgb_jpeg_with_gpano(
-    rgb: &[u8],
-    width: usize,
-    height: usize,
-    g: &GPano,
-    quality: u8,
-) -> Result<Vec<u8>> {
-    if rgb.len() != width * height * 3 || width == 0 || height == 0 {
-        return Err(Error::BadOption(format!(
-            "RGB buffer has {} bytes but {width}×{height}×3 were expected",
-            rgb.len()
-        )));
-    }
-    if width > 65535 || height > 65535 {
-        return Err(Error::BadOption(format!(
-            "{width}×{height} exceeds JPEG's 65535-pixel limit per side; render smaller or use PNG"
-        )));
-    }
-    let mut jpeg = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality.clamp(1, 100))
-        .encode(
-            rgb,
-            width as u32,
-            height as u32,
-            image::ExtendedColorType::Rgb8,
-        )
-        .map_err(|e| Error::BadOption(format!("JPEG encoding failed: {e}")))?;
-    insert_xmp(&jpeg, &gpano_packet(g))
-}
-
-/// Crops `pano` (a full equirectangular sphere) to its coverage and writes it to `path` as a JPEG
-/// with GPano XMP. Returns the GPano fields written.
-#[cfg(not(target_arch = "wasm32"))]
-pub fn write_equirect_jpeg(
-    path: &std::path::Path,
-    pano: &RgbaImage,
-    pose_heading_deg: f64,
-    quality: u8,
-) -> Result<GPano> {
-    if pano.width != 2 * pano.height {
-        return Err(Error::BadOption(format!(
-            "a full equirectangular sphere is 2:1 but this mosaic is {}×{}",
-            pano.width, pano.height
-        )));
-    }
-    let (crop, g) = crop_to_coverage(pano, pose_heading_deg);
-    let bytes = encode_jpeg_with_gpano(&crop, &g, quality)?;
-    std::fs::write(path, bytes).map_err(|e| Error::io(path, e))?;
-    Ok(g)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -321,20 +255,5 @@ mod tests {
         assert!((back.pose_heading_deg - 10.0).abs() < 1e-9);
         assert!(insert_xmp(b"not a jpeg", "x").is_err());
         assert!(read_xmp(b"\xFF\xD8\xFF").is_none());
-    }
-
-    #[cfg(not(target_arch = "wasm32"))]
-    #[test]
-    fn jpeg_carries_the_segment_after_soi_and_still_decodes() {
-        let (c, g) = crop_to_coverage(&partial_pano(), 0.0);
-        let bytes = encode_jpeg_with_gpano(&c, &g, 90).unwrap();
-        // SOI, then JFIF APP0, then our APP1.
-        let app0 = 4 + ((bytes[4] as usize) << 8 | bytes[5] as usize);
-        assert_eq!(&bytes[2..4], &[0xFF, 0xE0]);
-        assert_eq!(&bytes[app0..app0 + 2], &[0xFF, 0xE1]);
-        let back = parse_gpano(&read_xmp(&bytes).unwrap()).unwrap();
-        assert_eq!(back, g);
-        let dec = image::load_from_memory(&bytes).unwrap();
-        assert_eq!((dec.width(), dec.height()), (36, 12));
     }
 }

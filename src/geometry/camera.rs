@@ -305,7 +305,8 @@ impl Intrinsics {
 }
 
 /// Which radial distortion coefficients an alignment refines (the others keep their given values).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase", try_from = "String")]
 pub enum RadialTerms {
     None,
     K1,
@@ -320,6 +321,23 @@ impl RadialTerms {
             Self::K1 => [true, false],
             Self::K1K2 => [true, true],
         }
+    }
+}
+
+impl std::fmt::Display for RadialTerms {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::None => "none",
+            Self::K1 => "k1",
+            Self::K1K2 => "k1k2",
+        })
+    }
+}
+
+impl TryFrom<String> for RadialTerms {
+    type Error = Error;
+    fn try_from(s: String) -> Result<Self> {
+        s.parse()
     }
 }
 

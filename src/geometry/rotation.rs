@@ -145,6 +145,31 @@ pub fn axis_angle(axis: DVec3, angle: f64) -> DMat3 {
     DMat3::from_axis_angle(axis.normalize(), angle)
 }
 
+/// `Exp(φ)`: rotation of angle |φ| about φ.
+pub fn exp_so3(phi: DVec3) -> DMat3 {
+    let a = phi.length();
+    if a < 1e-15 {
+        DMat3::IDENTITY
+    } else {
+        DMat3::from_axis_angle(phi / a, a)
+    }
+}
+
+/// `log(R)`: the rotation vector (angle in [0, π]).
+pub fn log_so3(m: DMat3) -> DVec3 {
+    let mut q = DQuat::from_mat3(&m).normalize();
+    if q.w < 0.0 {
+        q = -q;
+    }
+    let v = DVec3::new(q.x, q.y, q.z);
+    let s = v.length();
+    if s < 1e-12 {
+        2.0 * v
+    } else {
+        v * (2.0 * s.atan2(q.w) / s)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

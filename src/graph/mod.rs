@@ -1,2 +1,3 @@
 pub mod adjacency;
+pub mod grid;
 pub mod loops;

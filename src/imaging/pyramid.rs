@@ -7,7 +7,8 @@ use crate::imaging::image::{GradPlane, Plane};
 use glam::Vec4;
 
 /// Band-pass filter settings, in pixels of each pyramid level.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct BandPass {
     /// σ of the fine Gaussian (removes pixel noise) on the full-resolution level; coarser levels
     /// use at least 1.
@@ -16,13 +17,17 @@ pub struct BandPass {
     pub sigma_coarse: f32,
 }
 
+impl BandPass {
+    /// σ_fine 0.5 measured best on Jordan Pond (0.0033° vs 0.0064° at 1.0; see README).
+    pub const DEFAULT: Self = Self {
+        sigma_fine: 0.5,
+        sigma_coarse: 4.0,
+    };
+}
+
 impl Default for BandPass {
     fn default() -> Self {
-        // σ_fine 0.5 measured best on Jordan Pond (0.0033° vs 0.0064° at 1.0; see README).
-        Self {
-            sigma_fine: 0.5,
-            sigma_coarse: 4.0,
-        }
+        Self::DEFAULT
     }
 }
 

@@ -33,19 +33,19 @@
 //! [`LocalOptions::max_objective_ratio`] × the median over the pairs, when `K⁻¹ M K` is degenerate or mirrored (det ≤ 0: no rotation), or when the
 //! extracted rotation is more than [`LocalOptions::max_rotation_change_deg`] away from the initial
 //! cameras' (a fit that slid over sky or water, whose residual is small for any warp). Failed pairs
-//! are listed in [`LocalResult::failed`] and, by image names, in the output's `extra["failed_pairs"]`;
+//! are listed in [`LocalResult::failed`] and, by image names, in the output's `failed_pairs`;
 //! the output adjacency holds only the pairs that were used (so `fits`, `relative` and
 //! `cameras.adjacency` stay index-aligned). The spanning tree is built over the remaining graph. An
 //! image it no longer reaches **keeps its initial rotation** and is marked (per image
-//! `extra["unreachable"] = true` and `"weakly_constrained" = true`; `extra["unreachable_images"]` lists
+//! `"unreachable": true` and `"weakly_constrained": true`; `"unreachable_images"` lists
 //! the names): keeping it, rather than dropping it, keeps image indices stable for callers that pair
 //! the output with the input photos (rendering, loop figures).
 
 use glam::{DMat3, DVec3};
-use serde_json::Value;
 
-use crate::align::{check_input, CheckedInput};
-use crate::cameras::CameraSet;
+use crate::cameras::{
+    check_input, AlignReport, CameraSet, CheckedInput, LocalSummary, Method, PhotoStats,
+};
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::{angle_of, mat_to_quat, quat_to_mat};
@@ -127,14 +127,14 @@ pub struct PairFit {
 pub struct FailedPair {
     /// `[a, b]` as in the input adjacency.
     pub pair: [usize; 2],
-    /// Why, in words (also written to `extra["failed_pairs"]`).
+    /// Why, in words (also in the report's `failed_pairs`).
     pub reason: String,
 }
 
 /// Output of [`align_local`].
 #[derive(Clone, Debug)]
 pub struct LocalResult {
-    /// `cameras.json` form; `extra["method"] = "local"`. Its adjacency holds only the pairs used.
+    /// The cameras, with the local method's report. Its adjacency holds only the pairs used.
     pub cameras: CameraSet,
     /// Per used pair (in `cameras.adjacency` order) the registration.
     pub fits: Vec<PairFit>,
@@ -536,113 +536,30 @@ pub fn align_local(
     cams: &CameraSet,
     opts: &LocalOptions,
 ) -> Result<LocalResult> {
+    let sizes: Vec<(usize, usize)> = lumas.iter().map(|p| (p.width, p.height)).collect();
     let CheckedInput {
         cams,
         pairs,
         width: w,
         height: h,
         uniform,
-    } = check_input(
-        &lumas,
-        cams,
-        opts.base_image,
-        opts.max_iterations,
-        opts.stride,
-    )?;
+    } = check_input(&sizes, cams, opts.base_image)?;
     if !uniform {
         return Err(Error::BadOption(
-            "the local method needs photos of one size; use the global method for mixed              portrait and landscape shots"
+            "the local method needs photos of one size; use the global method for mixed \
+             portrait and landscape shots"
                 .into(),
         ));
     }
     let n = lumas.len();
     let k0 = cams.intrinsics;
-    let q = cams.rotations();
-    let names = cams.names();
+    let rots: Vec<DMat3> = cams.rotations().iter().map(|&q| quat_to_mat(q)).collect();
     let levels = resolve_levels(opts.levels, w, h, opts.min_level_side, opts.finest_level)?;
-    let rots: Vec<DMat3> = q.iter().map(|&q| quat_to_mat(q)).collect();
     let mut failed: Vec<FailedPair> = Vec::new();
-    let fail = |failed: &mut Vec<FailedPair>, pair: [usize; 2], reason: String| {
-        failed.push(FailedPair { pair, reason });
-    };
-    // Pairs whose initial rotation can be parametrised (G₂₂ safely positive).
-    let mut todo: Vec<([usize; 2], [f64; 8])> = Vec::with_capacity(pairs.len());
-    for &[a, b] in &pairs {
-        match mat_to_params(rots[b] * rots[a].transpose()) {
-            Some(g) => todo.push(([a, b], g)),
-            None => fail(
-                &mut failed,
-                [a, b],
-                "the initial cameras are about 90° apart (no homography between them)".into(),
-            ),
-        }
-    }
+    let todo = parametrisable_pairs(&pairs, &rots, &mut failed);
     let pyr = crate::imaging::pyramid::build_all(&lumas, levels, opts.band_pass);
-    let register =
-        |(p, g): &([usize; 2], [f64; 8])| register_pair(&pyr[p[0]], &pyr[p[1]], &k0, *g, opts);
-    #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
-    let results: Vec<PairOutcome> = {
-        use rayon::prelude::*;
-        todo.par_iter().map(register).collect()
-    };
-    #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
-    let results: Vec<PairOutcome> = todo.iter().map(register).collect();
-    let km = k_matrix(&k0);
-    let kmi = km.inverse();
-    let mut fits = Vec::with_capacity(todo.len());
-    for (&(pair, _), (g, obj, cnt, signal, it)) in todo.iter().zip(results) {
-        if cnt < MIN_TERMS || !obj.is_finite() {
-            fail(
-                &mut failed,
-                pair,
-                "the images do not overlap on any pyramid level".into(),
-            );
-        } else if g.iter().any(|v| !v.is_finite()) {
-            fail(
-                &mut failed,
-                pair,
-                "the fit produced non-finite values".into(),
-            );
-        } else {
-            fits.push(PairFit {
-                pair,
-                homography: km * params_to_mat(&g) * kmi,
-                objective: obj,
-                terms: cnt,
-                signal,
-                iterations: it,
-            });
-        }
-    }
-    // Robustness: the residual relative to the signal, `ε = mean e² / mean ½(L_a² + L_b²)`
-    // (= 2(1 − ρ) for the correlation ρ of equally strong signals; 2 for unrelated ones), much larger
-    // than the typical pair's means the fit has locked onto the wrong structure, or onto none (sky,
-    // water, where any warp leaves a small absolute residual).
-    let norm = |f: &PairFit| {
-        if f.signal > 0.0 {
-            f.objective / f.signal
-        } else {
-            f64::INFINITY
-        }
-    };
-    if let Some(m) = median(fits.iter().map(norm).collect()) {
-        let limit = opts.max_objective_ratio * m;
-        fits.retain(|f| {
-            let e = norm(f);
-            let keep = e <= limit;
-            if !keep {
-                failed.push(FailedPair {
-                    pair: f.pair,
-                    reason: format!(
-                        "normalised residual {e:.3} is {:.1}× the median over the pairs \
-                         ({m:.3}): the fit did not register (texture-poor or mismatched overlap)",
-                        e / m
-                    ),
-                });
-            }
-            keep
-        });
-    }
+    let mut fits = register_pairs(&pyr, &todo, &k0, opts, &mut failed);
+    reject_unregistered(&mut fits, opts.max_objective_ratio, &mut failed);
     let homs: Vec<DMat3> = fits.iter().map(|f| f.homography).collect();
     let focal_estimate = estimate_focal(&homs, k0.cx, k0.cy);
     let mut k = k0;
@@ -659,7 +576,165 @@ pub fn align_local(
             }
         }
     }
-    let kf = k_matrix(&k);
+    let relative = extract_rotations(&mut fits, &k, &rots, opts, &mut failed);
+    failed.sort_by_key(|f| f.pair);
+    let used: Vec<[usize; 2]> = fits.iter().map(|f| f.pair).collect();
+    let abs = chain_rotations(n, &used, &relative, opts.base_image, rots[opts.base_image]);
+    let tree = bfs_tree(n, &used, opts.base_image);
+    let unreachable: Vec<usize> = (0..n).filter(|&i| tree.depth[i] == usize::MAX).collect();
+    let iterations = fits.iter().map(|f| f.iterations).sum::<usize>();
+    let mut out = cams.clone();
+    out.intrinsics = k;
+    out.adjacency = Some(used);
+    for (e, r) in out.images.iter_mut().zip(&abs) {
+        e.q = mat_to_quat(*r);
+    }
+    let names = cams.names();
+    for &i in &unreachable {
+        let e = &mut out.images[i];
+        e.q = cams.images[i].q;
+        e.stats = Some(PhotoStats {
+            weakly_constrained: true,
+            unreachable: true,
+            ..Default::default()
+        });
+    }
+    out.report = AlignReport {
+        method: Some(Method::Local),
+        levels: Some(levels),
+        iterations: Some(iterations),
+        local: Some(LocalSummary {
+            focal_estimate,
+            failed_pairs: failed
+                .iter()
+                .map(|f| crate::cameras::FailedPair {
+                    images: [names[f.pair[0]].clone(), names[f.pair[1]].clone()],
+                    reason: f.reason.clone(),
+                })
+                .collect(),
+            unreachable_images: unreachable.iter().map(|&i| names[i].clone()).collect(),
+        }),
+        ..AlignReport::default()
+    };
+    Ok(LocalResult {
+        cameras: out,
+        fits,
+        relative,
+        focal_estimate,
+        failed,
+        unreachable,
+    })
+}
+
+/// The pairs whose initial rotation can be parametrised (G₂₂ safely positive), with their
+/// starting parameters; the others fail.
+fn parametrisable_pairs(
+    pairs: &[[usize; 2]],
+    rots: &[DMat3],
+    failed: &mut Vec<FailedPair>,
+) -> Vec<([usize; 2], [f64; 8])> {
+    let mut todo = Vec::with_capacity(pairs.len());
+    for &[a, b] in pairs {
+        match mat_to_params(rots[b] * rots[a].transpose()) {
+            Some(g) => todo.push(([a, b], g)),
+            None => failed.push(FailedPair {
+                pair: [a, b],
+                reason: "the initial cameras are about 90° apart (no homography between them)"
+                    .into(),
+            }),
+        }
+    }
+    todo
+}
+
+/// Registers every pair of `todo` (in parallel natively); pairs that do not overlap or give
+/// non-finite values fail.
+fn register_pairs(
+    pyr: &[Pyramid],
+    todo: &[([usize; 2], [f64; 8])],
+    k0: &Intrinsics,
+    opts: &LocalOptions,
+    failed: &mut Vec<FailedPair>,
+) -> Vec<PairFit> {
+    let register =
+        |(p, g): &([usize; 2], [f64; 8])| register_pair(&pyr[p[0]], &pyr[p[1]], k0, *g, opts);
+    #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+    let results: Vec<PairOutcome> = {
+        use rayon::prelude::*;
+        todo.par_iter().map(register).collect()
+    };
+    #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+    let results: Vec<PairOutcome> = todo.iter().map(register).collect();
+    let km = k_matrix(k0);
+    let kmi = km.inverse();
+    let mut fits = Vec::with_capacity(todo.len());
+    for (&(pair, _), (g, obj, cnt, signal, it)) in todo.iter().zip(results) {
+        let reason = if cnt < MIN_TERMS || !obj.is_finite() {
+            "the images do not overlap on any pyramid level"
+        } else if g.iter().any(|v| !v.is_finite()) {
+            "the fit produced non-finite values"
+        } else {
+            fits.push(PairFit {
+                pair,
+                homography: km * params_to_mat(&g) * kmi,
+                objective: obj,
+                terms: cnt,
+                signal,
+                iterations: it,
+            });
+            continue;
+        };
+        failed.push(FailedPair {
+            pair,
+            reason: reason.into(),
+        });
+    }
+    fits
+}
+
+/// Robustness: the residual relative to the signal, `ε = mean e² / mean ½(L_a² + L_b²)`
+/// (= 2(1 − ρ) for the correlation ρ of equally strong signals; 2 for unrelated ones), much larger
+/// than the typical pair's (`max_ratio` × the median) means the fit has locked onto the wrong
+/// structure, or onto none (sky, water, where any warp leaves a small absolute residual).
+fn reject_unregistered(fits: &mut Vec<PairFit>, max_ratio: f64, failed: &mut Vec<FailedPair>) {
+    let norm = |f: &PairFit| {
+        if f.signal > 0.0 {
+            f.objective / f.signal
+        } else {
+            f64::INFINITY
+        }
+    };
+    let Some(m) = median(fits.iter().map(norm).collect()) else {
+        return;
+    };
+    let limit = max_ratio * m;
+    fits.retain(|f| {
+        let e = norm(f);
+        let keep = e <= limit;
+        if !keep {
+            failed.push(FailedPair {
+                pair: f.pair,
+                reason: format!(
+                    "normalised residual {e:.3} is {:.1}× the median over the pairs \
+                     ({m:.3}): the fit did not register (texture-poor or mismatched overlap)",
+                    e / m
+                ),
+            });
+        }
+        keep
+    });
+}
+
+/// The relative rotation of every fit at intrinsics `k` (closed form, [`nearest_rotation`]); fits
+/// that give no rotation, or one too far from the initial cameras' (`rots`), fail.
+fn extract_rotations(
+    fits: &mut Vec<PairFit>,
+    k: &Intrinsics,
+    rots: &[DMat3],
+    opts: &LocalOptions,
+    failed: &mut Vec<FailedPair>,
+) -> Vec<DMat3> {
+    let kf = k_matrix(k);
     let kfi = kf.inverse();
     let mut relative = Vec::with_capacity(fits.len());
     fits.retain(|f| match nearest_rotation(kfi * f.homography * kf) {
@@ -691,63 +766,7 @@ pub fn align_local(
             false
         }
     });
-    failed.sort_by_key(|f| f.pair);
-    let used: Vec<[usize; 2]> = fits.iter().map(|f| f.pair).collect();
-    let abs = chain_rotations(n, &used, &relative, opts.base_image, rots[opts.base_image]);
-    let tree = bfs_tree(n, &used, opts.base_image);
-    let unreachable: Vec<usize> = (0..n).filter(|&i| tree.depth[i] == usize::MAX).collect();
-    let mut out = cams.clone();
-    out.intrinsics = k;
-    out.adjacency = Some(used);
-    for (e, r) in out.images.iter_mut().zip(&abs) {
-        e.q = mat_to_quat(*r);
-    }
-    for &i in &unreachable {
-        out.images[i].q = cams.images[i].q;
-        let e = &mut out.images[i].extra;
-        e.insert("unreachable".into(), Value::Bool(true));
-        e.insert("weakly_constrained".into(), Value::Bool(true));
-    }
-    out.extra.insert("method".into(), Value::from("local"));
-    out.extra.insert("levels".into(), Value::from(levels));
-    out.extra.insert(
-        "iterations".into(),
-        Value::from(fits.iter().map(|f| f.iterations).sum::<usize>()),
-    );
-    if let Some(f) = focal_estimate {
-        out.extra.insert("focal_estimate".into(), Value::from(f));
-    }
-    out.extra.insert(
-        "failed_pairs".into(),
-        Value::Array(
-            failed
-                .iter()
-                .map(|f| {
-                    serde_json::json!({
-                        "images": [names[f.pair[0]], names[f.pair[1]]],
-                        "reason": f.reason,
-                    })
-                })
-                .collect(),
-        ),
-    );
-    out.extra.insert(
-        "unreachable_images".into(),
-        Value::Array(
-            unreachable
-                .iter()
-                .map(|&i| Value::from(names[i].clone()))
-                .collect(),
-        ),
-    );
-    Ok(LocalResult {
-        cameras: out,
-        fits,
-        relative,
-        focal_estimate,
-        failed,
-        unreachable,
-    })
+    relative
 }
 
 /// Median of finite values (`None` when there are none).

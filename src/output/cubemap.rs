@@ -9,6 +9,7 @@ use glam::{DMat3, DVec3};
 
 use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
+use crate::geometry::linalg::sym_eigen;
 use crate::geometry::rotation::{from_yaw_pitch_roll, mat_to_quat, quat_to_mat};
 use crate::imaging::image::RgbaImage;
 
@@ -26,49 +27,6 @@ pub fn rotate_world(cams: &CameraSet, m: DMat3) -> CameraSet {
 /// conventions of [`crate::geometry::rotation::from_yaw_pitch_roll`]. `rotate_output(c, 0, 0, 0)` is `c`.
 pub fn rotate_output(cams: &CameraSet, yaw: f64, pitch: f64, roll: f64) -> CameraSet {
     rotate_world(cams, quat_to_mat(from_yaw_pitch_roll(yaw, pitch, roll)))
-}
-
-/// Eigen-decomposition of a symmetric 3×3 matrix by cyclic Jacobi rotations: `(values, vectors)`
-/// with `vectors[k]` the unit eigenvector of `values[k]`, sorted by increasing value.
-fn sym_eigen(a: [[f64; 3]; 3]) -> ([f64; 3], [DVec3; 3]) {
-    let mut a = a;
-    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    for _ in 0..50 {
-        let off = a[0][1].powi(2) + a[0][2].powi(2) + a[1][2].powi(2);
-        if off < 1e-30 {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q].abs() < 1e-300 {
-                continue;
-            }
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let t = if theta == 0.0 { 1.0 } else { t };
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            for k in 0..3 {
-                let (akp, akq) = (a[k][p], a[k][q]);
-                a[k][p] = c * akp - s * akq;
-                a[k][q] = s * akp + c * akq;
-            }
-            for k in 0..3 {
-                let (apk, aqk) = (a[p][k], a[q][k]);
-                a[p][k] = c * apk - s * aqk;
-                a[q][k] = s * apk + c * aqk;
-            }
-            for row in v.iter_mut() {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
-    }
-    let mut idx = [0, 1, 2];
-    idx.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
-    let vals = idx.map(|i| a[i][i]);
-    let vecs = idx.map(|i| DVec3::new(v[0][i], v[1][i], v[2][i]).normalize());
-    (vals, vecs)
 }
 
 /// The world "up" direction estimated from the cameras (unit, in world coordinates): the smallest
@@ -205,8 +163,9 @@ pub fn equirect_to_cubemap(pano: &RgbaImage, size: usize) -> Result<Vec<RgbaImag
 mod tests {
     use super::*;
     use crate::geometry::rotation::angle_of;
-    use crate::graph::adjacency::Grid;
-    use crate::output::render::{render, Projection, RenderOptions};
+    use crate::graph::grid::Grid;
+    use crate::output::feather::render;
+    use crate::output::projection::{Projection, RenderOptions};
     use crate::synth::{synth_set, ProceduralScene, Scene, SynthOptions};
 
     fn set(roll_jitter: f64) -> crate::synth::SynthSet {

@@ -1,4 +1,8 @@
 pub mod blend;
 pub mod cubemap;
+pub mod feather;
+pub mod multiband;
+pub mod projection;
 pub mod quality;
-pub mod render;
+pub mod tiled;
+pub mod warp;

@@ -46,12 +46,10 @@ pub fn overlap_residual(
     max_side: usize,
 ) -> Result<OverlapResidual> {
     let n = images.len();
-    if n < 2 || n != cams.images.len() {
-        return Err(Error::InvalidCameras(format!(
-            "{n} images but {} cameras; give one camera per image (at least 2)",
-            cams.images.len()
-        )));
+    if n < 2 {
+        return Err(Error::TooFewImages(n));
     }
+    cams.check_count(n)?;
     for (img, e) in images.iter().zip(&cams.images) {
         if (img.width, img.height) != (e.width, e.height) {
             return Err(Error::InvalidCameras(format!(
@@ -60,7 +58,7 @@ pub fn overlap_residual(
             )));
         }
     }
-    let pairs = crate::graph::adjacency::pairs_of(cams)?;
+    let pairs = cams.pairs()?;
     let working: Vec<WorkingImage> = images
         .iter()
         .map(|img| WorkingImage::new(vec![img.luminance()], max_side))
@@ -150,7 +148,7 @@ pub struct SeamVisibility {
     pub seam_pixels: usize,
 }
 
-/// [`SeamVisibility`] of `pano` with the seam `labels` (as [`crate::output::blend::seam_labels`] gives,
+/// [`SeamVisibility`] of `pano` with the seam `labels` (as [`crate::output::multiband::seam_labels`] gives,
 /// same size): seam pixels are those whose right or lower neighbour belongs to another photo.
 pub fn seam_visibility(pano: &RgbaImage, labels: &[u32]) -> Result<SeamVisibility> {
     let (w, h) = (pano.width, pano.height);
@@ -217,13 +215,14 @@ fn robust_rms(e: &mut [f32]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::graph::adjacency::Grid;
+    use crate::graph::grid::Grid;
     use crate::synth::{synth_set, ProceduralScene, SynthOptions};
 
     #[test]
     fn an_exposure_step_at_the_seams_is_visible_and_the_gains_remove_it() {
-        use crate::output::blend::{render_blended, seam_labels, Blend};
-        use crate::output::render::RenderOptions;
+        use crate::output::blend::{render_blended, Blend};
+        use crate::output::multiband::seam_labels;
+        use crate::output::projection::RenderOptions;
         let o = SynthOptions {
             width: 160,
             height: 120,
@@ -259,7 +258,7 @@ mod tests {
         // The photometric model's gains, as the alignment stores them.
         let mut compensated = set.truth.clone();
         for e in compensated.images.iter_mut().step_by(2) {
-            e.set_gain([0.75; 3]);
+            e.gain = Some([0.75; 3]);
         }
         let mut steps = Vec::new();
         for b in [Blend::Feather, Blend::MultiBand] {
@@ -305,9 +304,7 @@ mod tests {
         );
         // Per-image focal lengths (as peers write them) are honoured.
         let mut odd = set.truth.clone();
-        odd.images[3]
-            .extra
-            .insert("f".into(), (set.truth.intrinsics.f * 1.05).into());
+        odd.images[3].focal = Some(set.truth.intrinsics.f * 1.05);
         let worse = overlap_residual(&set.images, &odd, 240).unwrap();
         assert!(worse.band_robust_rms > good.band_robust_rms, "{worse:?}");
     }

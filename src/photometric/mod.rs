@@ -14,9 +14,9 @@
 use glam::DVec3;
 
 use crate::cameras::CameraSet;
-use crate::correlation::solver::cholesky_solve;
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
+use crate::geometry::linalg::cholesky_solve;
 use crate::geometry::rotation::quat_to_mat;
 use crate::imaging::filter::{downsample2, gaussian_blur};
 use crate::imaging::image::{Plane, RgbaImage};
@@ -58,11 +58,11 @@ impl PhotometricModel {
     pub fn from_cameras(cams: &CameraSet) -> Self {
         let mut m = Self::identity(cams.images.len());
         for (g, e) in m.gains.iter_mut().zip(&cams.images) {
-            if let Some(v) = e.gain() {
+            if let Some(v) = e.gain {
                 *g = v;
             }
         }
-        if let Some(v) = cams.vignetting() {
+        if let Some(v) = cams.vignetting {
             m.vignetting = v;
         }
         m
@@ -71,9 +71,9 @@ impl PhotometricModel {
     /// Writes the model into a camera set.
     pub fn store(&self, cams: &mut CameraSet) {
         for (e, g) in cams.images.iter_mut().zip(&self.gains) {
-            e.set_gain(*g);
+            e.gain = Some(*g);
         }
-        cams.set_vignetting(self.vignetting);
+        cams.vignetting = Some(self.vignetting);
     }
 
     /// Whether the model changes anything.
@@ -408,12 +408,7 @@ pub fn estimate(
     opts: &PhotometricOptions,
 ) -> Result<PhotometricModel> {
     let n = imgs.len();
-    if n != cams.images.len() {
-        return Err(Error::InvalidCameras(format!(
-            "{n} images but {} cameras; give one camera per image",
-            cams.images.len()
-        )));
-    }
+    cams.check_count(n)?;
     if opts.base_image >= n {
         return Err(Error::BadOption(format!(
             "base image {} does not exist (there are {n})",
@@ -590,14 +585,8 @@ pub fn estimate(
 /// (the same compensation the alignment used), written into a copy of `cams`. Pairs are `cams`'
 /// adjacency, or derived from view overlap.
 pub fn estimate_colour(images: &[RgbaImage], cams: &CameraSet) -> Result<CameraSet> {
-    if images.len() != cams.images.len() {
-        return Err(Error::InvalidCameras(format!(
-            "{} images but {} cameras; give one camera per image",
-            images.len(),
-            cams.images.len()
-        )));
-    }
-    let pairs = crate::graph::adjacency::pairs_of(cams)?;
+    cams.check_count(images.len())?;
+    let pairs = cams.pairs()?;
     // Describe the cameras at the size of the images given (render copies may be larger).
     let s = images[0].width as f64 / cams.images[0].width as f64;
     let mut scaled = cams.clone();
@@ -609,15 +598,10 @@ pub fn estimate_colour(images: &[RgbaImage], cams: &CameraSet) -> Result<CameraS
         .iter()
         .map(|img| WorkingImage::from_rgba(img, PHOTO_MAX_SIDE))
         .collect();
-    let base = cams
-        .extra
-        .get("base_image")
-        .and_then(|v| v.as_u64())
-        .unwrap_or(0) as usize;
     let opts = PhotometricOptions {
         vignetting: false,
-        fixed_vignetting: cams.vignetting().unwrap_or([0.0; VIGNETTING_TERMS]),
-        base_image: base.min(images.len() - 1),
+        fixed_vignetting: cams.vignetting.unwrap_or([0.0; VIGNETTING_TERMS]),
+        base_image: 0,
         ..Default::default()
     };
     let m = estimate(&working, &scaled, &pairs, &opts)?;

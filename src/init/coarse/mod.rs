@@ -55,7 +55,7 @@ use glam::{DMat3, DQuat, DVec3};
 
 use crate::correlation::{accumulate_pair, TermOptions};
 use crate::geometry::camera::Intrinsics;
-use crate::geometry::rotation::{mat_to_quat, quat_to_mat, retract, Quat};
+use crate::geometry::rotation::{exp_so3, log_so3, mat_to_quat, quat_to_mat, retract, Quat};
 use crate::imaging::image::GradPlane;
 use crate::imaging::pyramid::Pyramid;
 
@@ -137,31 +137,6 @@ pub struct CoarseReport {
     pub wall_s: f64,
     /// What the revisit after the first pass changed (empty until then).
     pub revisited: Revisit,
-}
-
-/// `Exp(φ)`: rotation of angle |φ| about φ.
-fn exp_so3(phi: DVec3) -> DMat3 {
-    let a = phi.length();
-    if a < 1e-15 {
-        DMat3::IDENTITY
-    } else {
-        DMat3::from_axis_angle(phi / a, a)
-    }
-}
-
-/// `log(R)`: the rotation vector (angle in [0, π]).
-fn log_so3(m: DMat3) -> DVec3 {
-    let mut q = DQuat::from_mat3(&m).normalize();
-    if q.w < 0.0 {
-        q = -q;
-    }
-    let v = DVec3::new(q.x, q.y, q.z);
-    let s = v.length();
-    if s < 1e-12 {
-        2.0 * v
-    } else {
-        v * (2.0 * s.atan2(q.w) / s)
-    }
 }
 
 /// Robust rotation averaging (module doc, step 4) of `meas`; `base` is held. It starts once from
@@ -1910,7 +1885,7 @@ mod tests {
 
     #[test]
     fn resection_recovers_a_photo_8_degrees_off_from_its_neighbours() {
-        use crate::graph::adjacency::Grid;
+        use crate::graph::grid::Grid;
         use crate::imaging::pyramid::BandPass;
         use crate::synth::{synth_set, ProceduralScene, SynthOptions};
         let opts = SynthOptions {

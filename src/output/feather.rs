@@ -1,95 +1,11 @@
-//! Rendering the mosaic: equirectangular or cylindrical, feather blending, transparent where no
-//! photo covers.
-//!
-//! Output frame: the world frame of [`crate::geometry::rotation`] (x right, y down, z forward = longitude 0),
-//! i.e. the base image's camera at yaw/pitch/roll 0. Equirectangular pixel (x, y) of a W×H output
-//! looks along `lon = ((x+½)/W − ½)·2π` (to the right positive), `lat = (½ − (y+½)/H)·π` (up positive).
-//! Cylindrical: same longitudes, rows linear in `tan(lat)` over the covered latitude range.
+//! Feather blending: the weighted average of the photos, weights falling linearly to 0 at each
+//! photo's border; transparent where no photo covers. The whole mosaic, into a caller's buffer, or
+//! one window of it (a 100 % crop).
 
 use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
-use crate::geometry::rotation::quat_to_mat;
 use crate::imaging::image::RgbaImage;
-
-/// Output projection.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Projection {
-    Equirectangular,
-    Cylindrical,
-}
-
-impl std::str::FromStr for Projection {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "equirect" | "equirectangular" => Ok(Self::Equirectangular),
-            "cylindrical" | "cylinder" => Ok(Self::Cylindrical),
-            _ => Err(Error::BadOption(format!(
-                "projection '{s}': use equirect or cylindrical"
-            ))),
-        }
-    }
-}
-
-/// Rendering settings.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RenderOptions {
-    /// Output width in pixels (height follows from the projection).
-    pub width: usize,
-    pub projection: Projection,
-}
-
-impl Default for RenderOptions {
-    fn default() -> Self {
-        Self {
-            width: 2048,
-            projection: Projection::Equirectangular,
-        }
-    }
-}
-
-/// Highest |tan(latitude)| of any photo corner, capped at 75° (for the cylindrical height).
-pub(crate) fn covered_tan_lat(cams: &CameraSet) -> f64 {
-    let mut t: f64 = 0.1;
-    for (i, e) in cams
-        .images
-        .iter()
-        .enumerate()
-        .filter(|(_, e)| e.extra.get("placed") != Some(&serde_json::Value::Bool(false)))
-    {
-        let k = cams.intrinsics_of(i);
-        let rt = quat_to_mat(e.q).transpose();
-        for (u, v) in [
-            (0.0, 0.0),
-            (e.width as f64, 0.0),
-            (0.0, e.height as f64),
-            (e.width as f64, e.height as f64),
-            (e.width as f64 / 2.0, 0.0),
-            (e.width as f64 / 2.0, e.height as f64),
-        ] {
-            let d = rt * k.unproject(u, v);
-            t = t.max(d.y.abs() / d.x.hypot(d.z).max(1e-9));
-        }
-    }
-    t.min(75f64.to_radians().tan())
-}
-
-/// Output size for `opts` (equirectangular: W × W/2).
-pub fn output_size(cams: &CameraSet, opts: &RenderOptions) -> (usize, usize) {
-    let w = opts.width.max(2);
-    match opts.projection {
-        Projection::Equirectangular => (w, (w / 2).max(1)),
-        Projection::Cylindrical => {
-            let t = covered_tan_lat(cams);
-            (
-                w,
-                ((w as f64 / std::f64::consts::TAU) * 2.0 * t)
-                    .round()
-                    .max(1.0) as usize,
-            )
-        }
-    }
-}
+use crate::output::projection::{output_size, RenderOptions};
 
 /// Renders the mosaic of `images` (same order as `cams.images`).
 pub fn render(images: &[RgbaImage], cams: &CameraSet, opts: &RenderOptions) -> Result<RgbaImage> {
@@ -110,13 +26,7 @@ pub fn render_into(
     opts: &RenderOptions,
     out: &mut RgbaImage,
 ) -> Result<()> {
-    if images.len() != cams.images.len() {
-        return Err(Error::InvalidCameras(format!(
-            "{} images but {} cameras; give one camera per image",
-            images.len(),
-            cams.images.len()
-        )));
-    }
+    cams.check_count(images.len())?;
     let (w, h) = output_size(cams, opts);
     if (out.width, out.height) != (w, h) || out.data.len() != w * h * 4 {
         return Err(Error::BadOption(format!(
@@ -133,8 +43,8 @@ pub fn render_into(
         )));
     }
     // The per-pixel projection and feather weights live in one place, shared with the blends.
-    let warper = crate::output::blend::Warper::new(images, cams, opts)?;
-    crate::output::blend::for_rows(&mut out.data, w * 4, |y, line| warper.feather_row(y, line));
+    let warper = crate::output::warp::Warper::new(images, cams, opts)?;
+    crate::output::warp::for_rows(&mut out.data, w * 4, |y, line| warper.feather_row(y, line));
     Ok(())
 }
 
@@ -147,26 +57,20 @@ pub fn render_region(
     opts: &RenderOptions,
     [x0, y0, w, h]: [usize; 4],
 ) -> Result<RgbaImage> {
-    if images.len() != cams.images.len() {
-        return Err(Error::InvalidCameras(format!(
-            "{} images but {} cameras; give one camera per image",
-            images.len(),
-            cams.images.len()
-        )));
-    }
+    cams.check_count(images.len())?;
     let (fw, fh) = output_size(cams, opts);
     if w == 0 || h == 0 || x0 + w > fw || y0 + h > fh || w * h > 1 << 28 {
         return Err(Error::BadOption(format!(
             "region {w}×{h} at ({x0}, {y0}) does not fit in the {fw}×{fh} mosaic (or is too large)"
         )));
     }
-    let warper = crate::output::blend::Warper::new(images, cams, opts)?;
+    let warper = crate::output::warp::Warper::new(images, cams, opts)?;
     let mut out = RgbaImage {
         width: w,
         height: h,
         data: vec![0; w * h * 4],
     };
-    crate::output::blend::for_rows(&mut out.data, w * 4, |j, line| {
+    crate::output::warp::for_rows(&mut out.data, w * 4, |j, line| {
         warper.feather_span(y0 + j, x0, line)
     });
     Ok(out)
@@ -175,7 +79,8 @@ pub fn render_region(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::graph::adjacency::Grid;
+    use crate::graph::grid::Grid;
+    use crate::output::projection::Projection;
     use crate::synth::{synth_set, ProceduralScene, Scene, SynthOptions};
 
     #[test]

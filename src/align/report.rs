@@ -1,0 +1,131 @@
+use super::*;
+
+impl Aligner {
+    /// Per-image statistics at the current rotations (from the last evaluation).
+    pub fn image_stats(&self) -> Vec<ImageStats> {
+        let n = self.q.len();
+        let mut sse = vec![0.0; n];
+        let mut cnt = vec![0u64; n];
+        let mut info = vec![DMat3::ZERO; n];
+        if let Some(e) = &self.eval {
+            for (&[a, b], s) in self.pairs.iter().zip(&e.pairs) {
+                for i in [a, b] {
+                    sse[i] += s.sse();
+                    cnt[i] += s.count();
+                }
+                let (_, _, h_aa, _, h_bb) = s.rotation_blocks();
+                info[a] += h_aa;
+                info[b] += h_bb;
+            }
+        }
+        let min_eig: Vec<f64> = info.iter().map(|m| min_eigenvalue(*m)).collect();
+        let mut sorted = min_eig.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[n / 2];
+        (0..n)
+            .map(|i| ImageStats {
+                name: self.names[i].clone(),
+                residual_rms: if cnt[i] > 0 {
+                    (sse[i] / cnt[i] as f64).sqrt()
+                } else {
+                    0.0
+                },
+                overlap_terms: cnt[i],
+                weakly_constrained: min_eig[i] < 0.01 * median
+                    || (!self.free[i] && i != self.opts.base_image),
+                held_fixed: !self.free[i],
+                placed: self.unplaced_reason(i).is_none(),
+                unplaced_reason: self.unplaced_reason(i),
+            })
+            .collect()
+    }
+
+    /// Why image `i` is not placed: the coarse stage's reason, or no texture at all.
+    pub(super) fn unplaced_reason(&self, i: usize) -> Option<String> {
+        if let Some(Some(why)) = self.coarse.as_ref().map(|c| &c.unplaced[i]) {
+            return Some(why.clone());
+        }
+        (!self.free[i] && i != self.opts.base_image)
+            .then(|| "no texture: nothing to align it by".to_string())
+    }
+
+    /// The cameras now, with each photo's figures and the run's report.
+    pub fn cameras(&self) -> CameraSet {
+        // Per-photo focal lengths are reported around their geometric mean over the placed photos
+        // (the shared f then is a typical one; the mosaic is the same).
+        let stats = self.image_stats();
+        let mut k = self.k;
+        let mut zoom = self.zoom.clone();
+        if self.opts.per_photo_focal {
+            let placed: Vec<f64> = (0..zoom.len())
+                .filter(|&i| stats[i].placed)
+                .map(|i| zoom[i].ln())
+                .collect();
+            let mean = (placed.iter().sum::<f64>() / placed.len().max(1) as f64).exp();
+            k.f *= mean;
+            zoom.iter_mut().for_each(|z| *z /= mean);
+        }
+        let mut out = self.camera_set(&self.q, &k, &zoom);
+        for (e, s) in out.images.iter_mut().zip(stats) {
+            e.stats = Some(PhotoStats {
+                residual_rms: s.residual_rms,
+                overlap_terms: s.overlap_terms,
+                weakly_constrained: s.weakly_constrained,
+                unreachable: false,
+            });
+            if let Some(why) = s.unplaced_reason {
+                e.placement = Placement::Unplaced(why);
+            }
+        }
+        if self.opts.photometric {
+            self.photo.store(&mut out);
+        }
+        out.report = self.report();
+        out
+    }
+
+    /// The run's figures (loop closure and wall time are the caller's: see
+    /// [`crate::pipeline`]).
+    fn report(&self) -> AlignReport {
+        let names =
+            |v: &[usize]| -> Vec<String> { v.iter().map(|&i| self.names[i].clone()).collect() };
+        let coarse = self.coarse.as_ref().map(|c| CoarseSummary {
+            pairs_searched: c.pairs_searched,
+            pairs_significant: c.pairs_significant,
+            pairs_consistent: c.pairs_consistent,
+            focal: c.focal,
+            wall_s: c.wall_s,
+            revisit: RevisitSummary {
+                admitted: names(&c.revisited.admitted),
+                resected: names(&c.revisited.resected),
+                weak: names(&c.revisited.weak),
+                first_pass_kept: c.revisited.first_pass_kept,
+            },
+        });
+        let (objective, robust_downweighted) = match &self.eval {
+            Some(e) => {
+                let heavy: u64 = e
+                    .pairs
+                    .iter()
+                    .map(|p| p.ab.downweighted + p.ba.downweighted)
+                    .sum();
+                (
+                    Some(e.objective()),
+                    Some(heavy as f64 / e.count.max(1) as f64),
+                )
+            }
+            None => (None, None),
+        };
+        AlignReport {
+            method: Some(Method::Global),
+            iterations: Some(self.total_iters),
+            levels: Some(self.levels),
+            terms_evaluated: Some(self.terms),
+            objective,
+            robust_downweighted,
+            photometric_downweighted: self.opts.photometric.then_some(self.photo.downweighted),
+            coarse,
+            ..AlignReport::default()
+        }
+    }
+}

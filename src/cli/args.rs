@@ -1,0 +1,370 @@
+//! The command line's arguments, and their translation into the pipeline's settings. Defaults are
+//! the core's ([`AlignOptions::DEFAULT`]), shown by `--help`; every value is checked once, by the
+//! core ([`AlignOptions::validate`]).
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+use spheremosaic::align::{AlignOptions, IntrinsicsMode};
+use spheremosaic::cameras::Method;
+use spheremosaic::geometry::camera::RadialTerms;
+use spheremosaic::imaging::pyramid::BandPass;
+use spheremosaic::output::blend::Blend;
+use spheremosaic::pipeline::{OutputWidth, RenderSettings};
+use spheremosaic::{Error, Result};
+
+const D: AlignOptions = AlignOptions::DEFAULT;
+
+#[derive(Parser)]
+#[command(
+    name = "spheremosaic",
+    version,
+    about = "360° panorama stitcher: global dense correlation with quaternions"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+pub enum Cmd {
+    /// Refine rotations and intrinsics; write cameras.json.
+    Align {
+        #[command(flatten)]
+        input: InputArgs,
+        #[command(flatten)]
+        align: AlignArgs,
+        /// Output cameras.json.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Render a mosaic from cameras.json and the images it names.
+    Render {
+        cameras: PathBuf,
+        images_dir: PathBuf,
+        #[command(flatten)]
+        render: RenderArgs,
+        /// Output image (.png or .jpg).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Align and render in one go.
+    Stitch {
+        #[command(flatten)]
+        input: InputArgs,
+        #[command(flatten)]
+        align: AlignArgs,
+        #[command(flatten)]
+        render: RenderArgs,
+        /// Output mosaic (.png or .jpg).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Also write the cameras here.
+        #[arg(long)]
+        cameras_out: Option<PathBuf>,
+    },
+    /// Render perspective views with exact truth (truth.json, init.json) from a procedural scene or
+    /// an equirectangular panorama.
+    Synth(SynthArgs),
+    /// Export a Hugin project (.pto) for cameras.json; Hugin's `nona` renders it.
+    Pto {
+        cameras: PathBuf,
+        images_dir: PathBuf,
+        /// Panorama width in the project's p line.
+        #[arg(long, default_value_t = 4096)]
+        width: usize,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Measure how well cameras.json explains the photos: robust RMS of the exposure-compensated
+    /// luminance difference over every overlap (works for any tool's cameras, e.g. OpenCV's).
+    Residual {
+        cameras: PathBuf,
+        images_dir: PathBuf,
+        /// Compare at this longer side (pixels) or less.
+        #[arg(long, default_value_t = 1024)]
+        max_side: usize,
+    },
+    /// Seam visibility of the mosaic, feather vs multi-band: mean luminance gradient on the seam
+    /// lines minus elsewhere (exposure compensated as `render` does); optionally saves both.
+    Seams {
+        cameras: PathBuf,
+        images_dir: PathBuf,
+        #[arg(long, default_value_t = 4096)]
+        width: usize,
+        /// Also write OUT_feather.png and OUT_multiband.png.
+        #[arg(long)]
+        save: Option<PathBuf>,
+    },
+    /// Synthesise the procedural sample, stitch it and report the accuracy (the headless demo).
+    Demo {
+        /// Where the sample, cameras and mosaic go.
+        #[arg(default_value = "out/demo")]
+        outdir: PathBuf,
+    },
+}
+
+#[derive(Args)]
+pub struct SynthArgs {
+    pub outdir: PathBuf,
+    /// Equirectangular panorama to sample (default: the built-in procedural scene).
+    #[arg(long)]
+    pub equirect: Option<PathBuf>,
+    #[arg(long, default_value = "0:12")]
+    pub grid: String,
+    #[arg(long, default_value_t = 60.0)]
+    pub hfov: f64,
+    #[arg(long, default_value_t = 640)]
+    pub width: usize,
+    #[arg(long, default_value_t = 480)]
+    pub height: usize,
+    #[arg(long, default_value_t = 2.0)]
+    pub init_rot_deg: f64,
+    #[arg(long, default_value_t = 5.0)]
+    pub init_f_pct: f64,
+    #[arg(long, default_value_t = 0.0)]
+    pub roll_jitter: f64,
+    /// True radial distortion k1 of the lens (negative = barrel; as synth.py --radial).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub radial: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Per-image gain exp(σ N(0,1)).
+    #[arg(long, default_value_t = 0.0)]
+    pub gain_sigma: f64,
+    /// Vignetting 1 − k ρ² (ρ = 1 at the corners).
+    #[arg(long, default_value_t = 0.0)]
+    pub vignette: f64,
+    /// Gaussian noise σ, 8-bit levels.
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+}
+
+#[derive(Args)]
+pub struct InputArgs {
+    /// Photos (files), or one directory holding the files cameras.json names.
+    #[arg(required = true)]
+    pub images: Vec<PathBuf>,
+    /// Initial cameras (cameras.json, or a Hugin .pto project).
+    #[arg(long, conflicts_with = "grid")]
+    pub init: Option<PathBuf>,
+    /// Capture grid "PITCH:COUNT[:YAW0[:STEP]],..." (rows in order; photos numbered row by row).
+    #[arg(long, requires = "hfov")]
+    pub grid: Option<String>,
+    /// Approximate horizontal field of view, degrees (with --grid).
+    #[arg(long)]
+    pub hfov: Option<f64>,
+}
+
+/// `--focal`: one focal length for all photos, or one each.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FocalMode {
+    Shared,
+    PerPhoto,
+}
+
+#[derive(Args)]
+pub struct AlignArgs {
+    /// global (all rotations at once, the default) or local (pairwise homographies chained from
+    /// the base image: the baseline the global method is compared with).
+    #[arg(long, default_value_t = Method::Global)]
+    pub method: Method,
+    /// Pyramid levels (default: automatic).
+    #[arg(long)]
+    pub levels: Option<usize>,
+    /// Maximum LM iterations per level.
+    #[arg(long, default_value_t = D.max_iterations)]
+    pub iterations: usize,
+    /// Relative objective change that ends a level.
+    #[arg(long, default_value_t = D.tolerance)]
+    pub tolerance: f64,
+    /// Band-pass fine σ (pixels per level).
+    #[arg(long, default_value_t = BandPass::DEFAULT.sigma_fine)]
+    pub sigma_fine: f32,
+    /// Band-pass coarse σ (pixels per level).
+    #[arg(long, default_value_t = BandPass::DEFAULT.sigma_coarse)]
+    pub sigma_coarse: f32,
+    /// How to refine f, cx, cy: joint, alternate (the seed's schedule) or fixed.
+    #[arg(long, default_value_t = D.intrinsics)]
+    pub intrinsics: IntrinsicsMode,
+    /// Keep the focal length as given.
+    #[arg(long)]
+    pub fix_focal: bool,
+    /// Also refine the principal point cx, cy (kept as given by default).
+    #[arg(long)]
+    pub refine_principal_point: bool,
+    /// shared (one focal length, one camera: the default) or per-photo (each photo's own, refined
+    /// on the two finest levels: a zoom lens that moved between shots).
+    #[arg(long, value_enum, default_value_t = FocalMode::Shared)]
+    pub focal: FocalMode,
+    /// Sampling stride on the full-resolution level.
+    #[arg(long, default_value_t = D.stride)]
+    pub stride: usize,
+    /// Try focal lengths over ±this fraction on the coarsest level and keep the best (e.g. 0.25
+    /// when the field of view is only roughly known; 0 = off).
+    #[arg(long, default_value_t = D.focal_sweep)]
+    pub focal_sweep: f64,
+    /// Don't estimate per-image gains and vignetting (compare raw luminance).
+    #[arg(long)]
+    pub no_photometric: bool,
+    /// Estimate gains but no vignetting.
+    #[arg(long)]
+    pub no_vignetting: bool,
+    /// Huber threshold in robust σ of the residuals (0 = plain least squares).
+    #[arg(long, default_value_t = D.huber)]
+    pub huber: f64,
+    /// Radial distortion coefficients to refine: none, k1 or k1k2 (see the README).
+    #[arg(long, default_value_t = D.refine_distortion)]
+    pub distortion: RadialTerms,
+    /// Coarse pairwise search before the alignment (a wider basin; finds photos that do not
+    /// belong): the largest initial rotation error per photo it covers, degrees, e.g. 10
+    /// (0 = off, the default).
+    #[arg(long, default_value_t = D.search_range_deg)]
+    pub search_range: f64,
+    /// Trust radius: no optimisation step turns a photo by more than this many degrees, or the
+    /// search range when that is larger (more damping instead; 0 = no limit).
+    #[arg(long, default_value_t = D.max_step_deg)]
+    pub max_step: f64,
+    /// How uncertain the field of view is: the coarse search tries focal lengths from f/(1+R)
+    /// to f·(1+R) (0.35 covers ±25 %; 0 = trust it).
+    #[arg(long, default_value_t = D.fov_uncertainty)]
+    pub fov_uncertain: f64,
+    /// The image that defines the world frame.
+    #[arg(long, default_value_t = D.base_image)]
+    pub base: usize,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Print every iteration.
+    #[arg(long, short)]
+    pub verbose: bool,
+}
+
+impl AlignArgs {
+    /// The command line's defaults (one source of truth for `demo`).
+    pub fn defaults() -> Self {
+        #[derive(Parser)]
+        struct Only {
+            #[command(flatten)]
+            a: AlignArgs,
+        }
+        Only::parse_from(["spheremosaic"]).a
+    }
+
+    /// The core's options for these arguments (validated by the core when the alignment starts).
+    pub fn options(&self) -> AlignOptions {
+        AlignOptions {
+            levels: self.levels,
+            max_iterations: self.iterations,
+            tolerance: self.tolerance,
+            band_pass: BandPass {
+                sigma_fine: self.sigma_fine,
+                sigma_coarse: self.sigma_coarse,
+            },
+            intrinsics: self.intrinsics,
+            refine_focal: !self.fix_focal,
+            refine_principal_point: self.refine_principal_point,
+            stride: self.stride,
+            base_image: self.base,
+            focal_sweep: self.focal_sweep,
+            photometric: !self.no_photometric,
+            vignetting: !self.no_vignetting,
+            huber: self.huber,
+            refine_distortion: self.distortion,
+            search_range_deg: self.search_range,
+            fov_uncertainty: self.fov_uncertain,
+            max_step_deg: self.max_step,
+            per_photo_focal: self.focal == FocalMode::PerPhoto,
+            ..AlignOptions::DEFAULT
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    /// Output width in pixels (cube map: the face size is width / 4).
+    #[arg(long, default_value_t = 4096)]
+    pub width: usize,
+    /// equirect, cylindrical or cubemap (six faces NAME_front.png … next to the output).
+    #[arg(long, default_value = "equirect")]
+    pub projection: String,
+    /// multiband (Burt–Adelson, default while the output fits) or feather (fast, any size).
+    #[arg(long)]
+    pub blend: Option<Blend>,
+    /// Level the horizon automatically (up from the photos' x axes).
+    #[arg(long)]
+    pub level: bool,
+    /// Turn the output: yaw (right), pitch (up), roll, degrees; applied after --level.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub yaw: f64,
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub pitch: f64,
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub roll: f64,
+    /// Keep the photos' own exposure and colour (by default gains per channel and the
+    /// vignetting the alignment estimated are compensated).
+    #[arg(long)]
+    pub no_exposure: bool,
+    /// Mosaic width at the photos' own scale (2π f: one mosaic pixel per photo pixel at the
+    /// centre), instead of --width; for 100 % crops with --region or --seam.
+    #[arg(long)]
+    pub native_scale: bool,
+    /// Render only this window X,Y,W,H of the mosaic (feather blend), e.g. a 100 % crop.
+    #[arg(long)]
+    pub region: Option<String>,
+    /// Render only a SIZE×SIZE window centred between photos I and J (0-based), where their seam
+    /// runs: I,J[,SIZE] (SIZE default 600; feather blend).
+    #[arg(long)]
+    pub seam: Option<String>,
+}
+
+impl RenderArgs {
+    /// The command line's defaults.
+    pub fn defaults() -> Self {
+        #[derive(Parser)]
+        struct Only {
+            #[command(flatten)]
+            r: RenderArgs,
+        }
+        Only::parse_from(["spheremosaic"]).r
+    }
+
+    /// Whether the output is a cube map (six faces rendered from the equirectangular mosaic).
+    pub fn cube(&self) -> bool {
+        self.projection == "cubemap"
+    }
+
+    /// The pipeline's render settings for these arguments.
+    pub fn settings(&self) -> Result<RenderSettings> {
+        let projection = if self.cube() {
+            spheremosaic::output::projection::Projection::Equirectangular
+        } else {
+            self.projection.parse()?
+        };
+        Ok(RenderSettings {
+            width: if self.native_scale {
+                OutputWidth::Native
+            } else {
+                OutputWidth::Pixels(self.width)
+            },
+            projection,
+            blend: self.blend,
+            exposure: !self.no_exposure,
+            level: self.level,
+            turn_deg: [self.yaw, self.pitch, self.roll],
+        })
+    }
+}
+
+/// Comma-separated whole numbers of `--region` / `--seam`.
+pub fn numbers(s: &str, what: &str) -> Result<Vec<usize>> {
+    s.split(',')
+        .map(|v| v.trim().parse::<usize>())
+        .collect::<std::result::Result<Vec<_>, _>>()
+        .map_err(|_| {
+            Error::BadOption(format!(
+                "{what} '{s}': expected whole numbers separated by commas"
+            ))
+        })
+}

@@ -1,0 +1,357 @@
+//! One function per command: read the input, run the pipeline, write and print the result.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+use spheremosaic::align::Progress;
+use spheremosaic::cameras::CameraSet;
+use spheremosaic::formats::pto::to_pto;
+use spheremosaic::graph::grid::Grid;
+use spheremosaic::imaging::image::RgbaImage;
+use spheremosaic::output::blend::{render_blended, Blend};
+use spheremosaic::output::cubemap::{equirect_to_cubemap, FACE_NAMES};
+use spheremosaic::output::feather::render_region;
+use spheremosaic::output::multiband::seam_labels;
+use spheremosaic::output::projection::{output_size, Projection, RenderOptions};
+use spheremosaic::output::quality::{overlap_residual, seam_visibility};
+use spheremosaic::photometric::estimate_colour;
+use spheremosaic::pipeline::codec::{load_image, save_image, write_equirect_jpeg, write_file};
+use spheremosaic::pipeline::{self, plan_render, seam_window};
+use spheremosaic::synth::{
+    pairwise_rotation_error_deg, synth_set, EquirectScene, ProceduralScene, Scene, SynthOptions,
+    SynthSet,
+};
+use spheremosaic::{Error, Result};
+
+use crate::args::{numbers, AlignArgs, InputArgs, RenderArgs, SynthArgs};
+use crate::input::{load_input, load_named, read_cameras};
+
+/// `align`: photos and starting cameras → cameras.json.
+pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<()> {
+    let (images, init) = load_input(input)?;
+    let cams = align_images(&images, &init, a)?;
+    write_text(output, &cams.to_json_string())?;
+    eprintln!("wrote {}", output.display());
+    Ok(())
+}
+
+/// `render`: cameras.json and its photos → a mosaic.
+pub fn render(cameras: &Path, dir: &Path, r: &RenderArgs, output: &Path) -> Result<()> {
+    let cams = read_cameras(cameras)?;
+    let images = load_named(&cams, dir)?;
+    render_to(&images, &cams, r, output)
+}
+
+/// `stitch`: `align` then `render`.
+pub fn stitch(
+    input: &InputArgs,
+    a: &AlignArgs,
+    r: &RenderArgs,
+    output: &Path,
+    cameras_out: Option<&Path>,
+) -> Result<()> {
+    let (images, init) = load_input(input)?;
+    let cams = align_images(&images, &init, a)?;
+    if let Some(p) = cameras_out {
+        write_text(p, &cams.to_json_string())?;
+    }
+    render_to(&images, &cams, r, output)
+}
+
+/// `seams`: seam visibility of the feather and multi-band mosaics.
+pub fn seams(cameras: &Path, dir: &Path, width: usize, save: Option<&Path>) -> Result<()> {
+    let mut cams = read_cameras(cameras)?;
+    let images = load_named(&cams, dir)?;
+    if cams.vignetting.is_some() {
+        cams = estimate_colour(&images, &cams)?;
+    }
+    let opts = RenderOptions {
+        width,
+        projection: Projection::Equirectangular,
+    };
+    let (_, _, labels) = seam_labels(&images, &cams, &opts)?;
+    let mut out = serde_json::Map::new();
+    for (name, b) in [("feather", Blend::Feather), ("multiband", Blend::MultiBand)] {
+        let pano = render_blended(&images, &cams, &opts, b)?;
+        let v = seam_visibility(&pano, &labels)?;
+        out.insert(name.into(), serde_json::to_value(&v).unwrap_or_default());
+        if let Some(p) = save {
+            let stem = p.to_string_lossy();
+            save_image(&pano, Path::new(&format!("{stem}_{name}.png")))?;
+        }
+    }
+    println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
+    Ok(())
+}
+
+/// `residual`: how well any camera set explains its photos.
+pub fn residual(cameras: &Path, dir: &Path, max_side: usize) -> Result<()> {
+    let cams = read_cameras(cameras)?;
+    let images = load_named(&cams, dir)?;
+    let r = overlap_residual(&images, &cams, max_side)?;
+    println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
+    Ok(())
+}
+
+/// `synth`: a synthetic capture with exact truth.
+pub fn synth(a: &SynthArgs) -> Result<()> {
+    let o = SynthOptions {
+        width: a.width,
+        height: a.height,
+        hfov_deg: a.hfov,
+        roll_jitter_deg: a.roll_jitter,
+        init_rot_deg: a.init_rot_deg,
+        init_f_pct: a.init_f_pct,
+        supersample: 2,
+        seed: a.seed,
+        gain_sigma: a.gain_sigma,
+        vignette: a.vignette,
+        noise: a.noise,
+        radial_k1: a.radial,
+        ..Default::default()
+    };
+    let grid = Grid::parse(&a.grid)?;
+    let scene: Box<dyn Scene> = match &a.equirect {
+        Some(p) => Box::new(EquirectScene {
+            image: load_image(p)?,
+        }),
+        None => Box::new(ProceduralScene { seed: a.seed }),
+    };
+    write_synth(scene.as_ref(), &grid, &o, &a.outdir)?;
+    Ok(())
+}
+
+/// `pto`: a Hugin project for cameras.json.
+pub fn pto(cameras: &Path, dir: &Path, width: usize, output: &Path) -> Result<()> {
+    let cams = read_cameras(cameras)?;
+    let text = to_pto(&cams, width, &dir.to_string_lossy())?;
+    write_text(output, &text)?;
+    eprintln!("wrote {}", output.display());
+    Ok(())
+}
+
+fn write_synth(
+    scene: &dyn Scene,
+    grid: &Grid,
+    o: &SynthOptions,
+    outdir: &Path,
+) -> Result<SynthSet> {
+    let set = synth_set(scene, grid, o)?;
+    std::fs::create_dir_all(outdir).map_err(|e| Error::io(outdir, e))?;
+    for (img, e) in set.images.iter().zip(&set.truth.images) {
+        save_image(img, &outdir.join(&e.name))?;
+    }
+    write_text(&outdir.join("truth.json"), &set.truth.to_json_string())?;
+    write_text(&outdir.join("init.json"), &set.init.to_json_string())?;
+    eprintln!(
+        "{} images, {} adjacent pairs, f = {:.2} → {}",
+        set.images.len(),
+        set.truth.adjacency.as_ref().map_or(0, |a| a.len()),
+        set.truth.intrinsics.f,
+        outdir.display()
+    );
+    Ok(set)
+}
+
+/// `demo`: the procedural sample synthesised, stitched and scored.
+pub fn demo(outdir: &Path) -> Result<()> {
+    let grid = Grid::parse("-30:8,0:12,30:8")?;
+    let o = SynthOptions {
+        width: 640,
+        height: 480,
+        hfov_deg: 60.0,
+        roll_jitter_deg: 2.0,
+        seed: 1,
+        ..Default::default()
+    };
+    eprintln!("synthesising the procedural sample (28 × 640×480, init off by 2° and 5 %) …");
+    let set = write_synth(
+        &ProceduralScene { seed: 1 },
+        &grid,
+        &o,
+        &outdir.join("sample"),
+    )?;
+    let t = Instant::now();
+    let cams = align_images(&set.images, &set.init, &AlignArgs::defaults())?;
+    let secs = t.elapsed().as_secs_f64();
+    let (init_rms, _) = pairwise_rotation_error_deg(&set.init.rotations(), &set.truth.rotations());
+    let (rms, max) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
+    let f_err = 100.0 * (cams.intrinsics.f / set.truth.intrinsics.f - 1.0);
+    write_text(&outdir.join("cameras.json"), &cams.to_json_string())?;
+    render_to(
+        &set.images,
+        &cams,
+        &RenderArgs::defaults(),
+        &outdir.join("mosaic.jpg"),
+    )?;
+    println!(
+        "aligned 28 photos in {secs:.2} s: rotation RMS over all pairs {init_rms:.3}° → {rms:.4}° (max {max:.4}°), focal error {f_err:+.4} %"
+    );
+    println!("mosaic: {}", outdir.join("mosaic.jpg").display());
+    Ok(())
+}
+
+/// Aligns by the pipeline with a progress line (Ctrl-C cancels), then prints its notes.
+fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result<CameraSet> {
+    let options = a.options();
+    options.validate()?;
+    let lumas: Vec<_> = images.iter().map(|i| i.luminance()).collect();
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let c = cancel.clone();
+        // A second handler registration fails harmlessly (stitch after align in one process).
+        let _ = ctrlc::set_handler(move || c.store(true, Ordering::SeqCst));
+    }
+    let bar = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new_spinner()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {elapsed} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+    );
+    if a.method == spheremosaic::cameras::Method::Local {
+        eprintln!("local method: registering every adjacent pair …");
+    }
+    let cams = pipeline::align(lumas, init, a.method, &options, |p: &Progress| {
+        let line = format!(
+            "level {}/{} iteration {} objective {:.4e} step {:.4}° f {:.2} μ {:.0e}{}",
+            p.levels - p.level,
+            p.levels,
+            p.iteration,
+            p.objective,
+            p.step_deg,
+            p.focal,
+            p.damping,
+            if p.accepted { "" } else { " (rejected)" }
+        );
+        if a.verbose {
+            bar.suspend(|| eprintln!("{line}"));
+        }
+        bar.set_message(line);
+        bar.tick();
+        !cancel.load(Ordering::SeqCst)
+    })?;
+    bar.finish_and_clear();
+    for line in pipeline::notes(&cams) {
+        eprintln!("{line}");
+    }
+    eprintln!(
+        "aligned {} images in {:.2} s ({} method), f = {:.2}",
+        cams.images.len(),
+        cams.report.wall_s.unwrap_or(0.0),
+        a.method,
+        cams.intrinsics.f
+    );
+    Ok(cams)
+}
+
+/// The window `--region X,Y,W,H` or `--seam I,J[,SIZE]` asks for, if any.
+fn crop_region(
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    r: &RenderArgs,
+) -> Result<Option<[usize; 4]>> {
+    if let Some(s) = &r.region {
+        let v = numbers(s, "--region")?;
+        let [x, y, w, h] = v[..] else {
+            return Err(Error::BadOption(format!(
+                "--region '{s}': expected X,Y,W,H"
+            )));
+        };
+        return Ok(Some([x, y, w, h]));
+    }
+    let Some(s) = &r.seam else { return Ok(None) };
+    let v = numbers(s, "--seam")?;
+    let (i, j, size) = match v[..] {
+        [i, j] => (i, j, 600),
+        [i, j, n] => (i, j, n),
+        _ => {
+            return Err(Error::BadOption(format!(
+                "--seam '{s}': expected I,J or I,J,SIZE"
+            )))
+        }
+    };
+    seam_window(cams, opts, i, j, size).map(Some)
+}
+
+/// Renders `cams` per the render arguments and writes the mosaic (or its six cube faces, or a
+/// window of it).
+fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Path) -> Result<()> {
+    let plan = plan_render(cams, images, &r.settings()?)?;
+    if let Some(tilt) = plan.levelled_deg {
+        eprintln!("levelled the horizon (tilt {tilt:.2}°)");
+    }
+    let (cams, opts) = (&plan.cams, &plan.options);
+    if let Some(region) = crop_region(cams, opts, r)? {
+        if r.cube() {
+            return Err(Error::BadOption(
+                "--region / --seam crop the equirectangular or cylindrical mosaic, not a cube map"
+                    .into(),
+            ));
+        }
+        let t = Instant::now();
+        let img = render_region(images, cams, opts, region)?;
+        save_image(&img, output)?;
+        let [x, y, w, h] = region;
+        eprintln!(
+            "wrote {} ({w}×{h} at ({x}, {y}) of a {}-pixel-wide mosaic, feather) in {:.2} s",
+            output.display(),
+            opts.width,
+            t.elapsed().as_secs_f64()
+        );
+        return Ok(());
+    }
+    for note in &plan.notes {
+        eprintln!("{note}");
+    }
+    let t = Instant::now();
+    let pano = render_blended(images, cams, opts, plan.blend)?;
+    let ext = output
+        .extension()
+        .and_then(|x| x.to_str())
+        .map(str::to_ascii_lowercase);
+    if r.cube() {
+        let faces = equirect_to_cubemap(&pano, (r.width / 4).max(8))?;
+        let stem = output
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "cube".into());
+        for (face, name) in faces.iter().zip(FACE_NAMES) {
+            let p =
+                output.with_file_name(format!("{stem}_{name}.{}", ext.as_deref().unwrap_or("png")));
+            save_image(face, &p)?;
+        }
+        eprintln!(
+            "rendered six {0}×{0} cube faces in {1:.2} s → {stem}_*.png",
+            r.width / 4,
+            t.elapsed().as_secs_f64()
+        );
+        return Ok(());
+    }
+    if opts.projection == Projection::Equirectangular
+        && matches!(ext.as_deref(), Some("jpg" | "jpeg"))
+    {
+        // 360° viewers and photo sites recognise the sphere from GPano XMP.
+        write_equirect_jpeg(output, &pano, 0.0, 92)?;
+    } else {
+        save_image(&pano, output)?;
+    }
+    let (w, h) = output_size(cams, opts);
+    eprintln!(
+        "rendered {w}×{h} ({:?}) in {:.2} s → {}",
+        plan.blend,
+        t.elapsed().as_secs_f64(),
+        output.display()
+    );
+    Ok(())
+}
+
+fn write_text(p: &Path, text: &str) -> Result<()> {
+    write_file(p, text.as_bytes())
+}

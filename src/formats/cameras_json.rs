@@ -1,0 +1,399 @@
+//! `cameras.json`, the interchange file (input and output), as a serialisation of
+//! [`CameraSet`]:
+//! `{"intrinsics": {"f", "cx", "cy", "k1"?, "k2"?}, "images": [{"name", "width", "height",
+//! "q": [w, x, y, z]}], "adjacency"?: [[i, j], ...]}`. `q` follows [`crate::geometry::rotation`]
+//! (world → camera); `cx`, `cy` are for the first image's size.
+//!
+//! Optional per image: `"f"`, `"cx"`, `"cy"` (its own intrinsics), `"gain"` (a number or
+//! `[r, g, b]`), `"placed": false` with `"unplaced_reason"`, `"residual_rms"`, `"overlap_terms"`,
+//! `"weakly_constrained"`, `"unreachable"`, `"normalised"`. Optional at the top: `"vignetting"`,
+//! and an alignment's report ([`AlignReport`]): `"method"`, `"iterations"`, `"levels"`,
+//! `"terms_evaluated"`, `"objective"`, `"robust_downweighted"`, `"photometric_downweighted"`,
+//! `"wall_s"`, `"unplaced"`, `"loops"`, `"loop_gap_deg_max"`, `"loop_gap_px_max"`,
+//! `"coarse_search"`, `"focal_estimate"`, `"failed_pairs"`, `"unreachable_images"`. Keys this
+//! version does not know are kept and written back as they were.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+use crate::cameras::{
+    AlignReport, CameraEntry, CameraSet, CoarseSummary, FailedPair, LocalSummary, LoopReport,
+    Method, PhotoStats, Placement, RevisitSummary,
+};
+use crate::error::{Error, Result};
+use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::Quat;
+
+impl CameraSet {
+    /// Parses and validates (see [`CameraSet::validate`]). Syntax errors give line and column.
+    pub fn from_json_str(text: &str) -> Result<Self> {
+        let file: FileSet = serde_json::from_str(text).map_err(|e| Error::Json(e.to_string()))?;
+        let mut set = CameraSet::try_from(file)?;
+        set.validate()?;
+        Ok(set)
+    }
+
+    /// Pretty JSON.
+    pub fn to_json_string(&self) -> String {
+        // Serialising plain structs and JSON values cannot fail.
+        serde_json::to_string_pretty(&FileSet::from(self)).unwrap_or_default()
+    }
+}
+
+/// A gain as written: one factor for all channels, or one per channel.
+#[derive(Serialize, Deserialize)]
+#[serde(untagged)]
+enum Gain {
+    One(f64),
+    Rgb([f64; 3]),
+}
+
+#[derive(Serialize, Deserialize)]
+struct FileEntry {
+    name: String,
+    width: usize,
+    height: usize,
+    q: Quat,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    f: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    cx: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    cy: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    gain: Option<Gain>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    placed: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    unplaced_reason: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    residual_rms: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    overlap_terms: Option<u64>,
+    #[serde(default, skip_serializing_if = "is_false")]
+    weakly_constrained: bool,
+    #[serde(default, skip_serializing_if = "is_false")]
+    unreachable: bool,
+    #[serde(default, skip_serializing_if = "is_false")]
+    normalised: bool,
+    #[serde(flatten)]
+    unknown: Map<String, Value>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct FileRevisit {
+    admitted: Vec<String>,
+    resected: Vec<String>,
+    weak: Vec<String>,
+    first_pass_kept: bool,
+}
+
+#[derive(Serialize, Deserialize)]
+struct FileCoarse {
+    pairs_searched: usize,
+    pairs_significant: usize,
+    pairs_consistent: usize,
+    focal: f64,
+    wall_s: f64,
+    revisit: FileRevisit,
+}
+
+#[derive(Serialize, Deserialize)]
+struct FileFailedPair {
+    images: [String; 2],
+    reason: String,
+}
+
+#[derive(Serialize, Deserialize)]
+struct FileSet {
+    intrinsics: Intrinsics,
+    images: Vec<FileEntry>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    adjacency: Option<Vec<[usize; 2]>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    vignetting: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    method: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    iterations: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    levels: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    terms_evaluated: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    objective: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    robust_downweighted: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    photometric_downweighted: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    wall_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    unplaced: Option<Vec<String>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    loops: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    loop_gap_deg_max: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    loop_gap_px_max: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    coarse_search: Option<FileCoarse>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    focal_estimate: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    failed_pairs: Option<Vec<FileFailedPair>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    unreachable_images: Option<Vec<String>>,
+    #[serde(flatten)]
+    unknown: Map<String, Value>,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+impl TryFrom<FileEntry> for CameraEntry {
+    type Error = Error;
+    fn try_from(e: FileEntry) -> Result<Self> {
+        let principal_point = match (e.cx, e.cy) {
+            (Some(x), Some(y)) => Some([x, y]),
+            (None, None) => None,
+            _ => {
+                return Err(Error::InvalidCameras(format!(
+                    "image '{}' gives only one of \"cx\" and \"cy\"; give both or neither",
+                    e.name
+                )))
+            }
+        };
+        let placement = match (e.placed, e.unplaced_reason) {
+            (Some(false), why) => {
+                Placement::Unplaced(why.unwrap_or_else(|| "left out by the cameras file".into()))
+            }
+            _ => Placement::Placed,
+        };
+        let stats = (e.residual_rms.is_some() || e.overlap_terms.is_some()).then(|| PhotoStats {
+            residual_rms: e.residual_rms.unwrap_or(0.0),
+            overlap_terms: e.overlap_terms.unwrap_or(0),
+            weakly_constrained: e.weakly_constrained,
+            unreachable: e.unreachable,
+        });
+        Ok(CameraEntry {
+            name: e.name,
+            width: e.width,
+            height: e.height,
+            q: e.q,
+            focal: e.f,
+            principal_point,
+            gain: e.gain.map(|g| match g {
+                Gain::One(v) => [v; 3],
+                Gain::Rgb(v) => v,
+            }),
+            placement,
+            stats,
+            normalised: e.normalised,
+            unknown: e.unknown,
+        })
+    }
+}
+
+impl From<&CameraEntry> for FileEntry {
+    fn from(e: &CameraEntry) -> Self {
+        let s = e.stats.as_ref();
+        FileEntry {
+            name: e.name.clone(),
+            width: e.width,
+            height: e.height,
+            q: e.q,
+            f: e.focal,
+            cx: e.principal_point.map(|p| p[0]),
+            cy: e.principal_point.map(|p| p[1]),
+            gain: e.gain.map(Gain::Rgb),
+            placed: (!e.is_placed()).then_some(false),
+            unplaced_reason: e.placement.reason().map(str::to_string),
+            residual_rms: s.map(|s| s.residual_rms),
+            overlap_terms: s.map(|s| s.overlap_terms),
+            weakly_constrained: s.is_some_and(|s| s.weakly_constrained),
+            unreachable: s.is_some_and(|s| s.unreachable),
+            normalised: e.normalised,
+            unknown: e.unknown.clone(),
+        }
+    }
+}
+
+impl TryFrom<FileSet> for CameraSet {
+    type Error = Error;
+    fn try_from(f: FileSet) -> Result<Self> {
+        let images = f
+            .images
+            .into_iter()
+            .map(CameraEntry::try_from)
+            .collect::<Result<Vec<_>>>()?;
+        let loops = f.loops.map(|count| LoopReport {
+            count,
+            gap_deg_max: f.loop_gap_deg_max.unwrap_or(0.0),
+            gap_px_max: f.loop_gap_px_max.unwrap_or(0.0),
+        });
+        let coarse = f.coarse_search.map(|c| CoarseSummary {
+            pairs_searched: c.pairs_searched,
+            pairs_significant: c.pairs_significant,
+            pairs_consistent: c.pairs_consistent,
+            focal: c.focal,
+            wall_s: c.wall_s,
+            revisit: RevisitSummary {
+                admitted: c.revisit.admitted,
+                resected: c.revisit.resected,
+                weak: c.revisit.weak,
+                first_pass_kept: c.revisit.first_pass_kept,
+            },
+        });
+        let local =
+            (f.failed_pairs.is_some() || f.unreachable_images.is_some()).then(|| LocalSummary {
+                focal_estimate: f.focal_estimate,
+                failed_pairs: f
+                    .failed_pairs
+                    .unwrap_or_default()
+                    .into_iter()
+                    .map(|p| FailedPair {
+                        images: p.images,
+                        reason: p.reason,
+                    })
+                    .collect(),
+                unreachable_images: f.unreachable_images.unwrap_or_default(),
+            });
+        // A method this version does not know is kept as an unknown key.
+        let mut unknown = f.unknown;
+        let method = match f.method.as_deref().map(str::parse::<Method>) {
+            Some(Ok(m)) => Some(m),
+            Some(Err(_)) => {
+                unknown.insert("method".into(), Value::from(f.method));
+                None
+            }
+            None => None,
+        };
+        Ok(CameraSet {
+            intrinsics: f.intrinsics,
+            images,
+            adjacency: f.adjacency,
+            vignetting: f.vignetting,
+            report: AlignReport {
+                method,
+                iterations: f.iterations,
+                levels: f.levels,
+                terms_evaluated: f.terms_evaluated,
+                objective: f.objective,
+                robust_downweighted: f.robust_downweighted,
+                photometric_downweighted: f.photometric_downweighted,
+                wall_s: f.wall_s,
+                loops,
+                coarse,
+                local,
+            },
+            unknown,
+        })
+    }
+}
+
+impl From<&CameraSet> for FileSet {
+    fn from(s: &CameraSet) -> Self {
+        let r = &s.report;
+        let local = r.local.as_ref();
+        FileSet {
+            intrinsics: s.intrinsics,
+            images: s.images.iter().map(FileEntry::from).collect(),
+            adjacency: s.adjacency.clone(),
+            vignetting: s.vignetting,
+            method: r.method.map(|m| m.name().to_string()),
+            iterations: r.iterations,
+            levels: r.levels,
+            terms_evaluated: r.terms_evaluated,
+            objective: r.objective,
+            robust_downweighted: r.robust_downweighted,
+            photometric_downweighted: r.photometric_downweighted,
+            wall_s: r.wall_s,
+            unplaced: (r.method == Some(Method::Global)).then(|| s.unplaced()),
+            loops: r.loops.map(|l| l.count),
+            loop_gap_deg_max: r.loops.map(|l| l.gap_deg_max),
+            loop_gap_px_max: r.loops.map(|l| l.gap_px_max),
+            coarse_search: r.coarse.as_ref().map(|c| FileCoarse {
+                pairs_searched: c.pairs_searched,
+                pairs_significant: c.pairs_significant,
+                pairs_consistent: c.pairs_consistent,
+                focal: c.focal,
+                wall_s: c.wall_s,
+                revisit: FileRevisit {
+                    admitted: c.revisit.admitted.clone(),
+                    resected: c.revisit.resected.clone(),
+                    weak: c.revisit.weak.clone(),
+                    first_pass_kept: c.revisit.first_pass_kept,
+                },
+            }),
+            focal_estimate: local.and_then(|l| l.focal_estimate),
+            failed_pairs: local.map(|l| {
+                l.failed_pairs
+                    .iter()
+                    .map(|p| FileFailedPair {
+                        images: p.images.clone(),
+                        reason: p.reason.clone(),
+                    })
+                    .collect()
+            }),
+            unreachable_images: local.map(|l| l.unreachable_images.clone()),
+            unknown: s.unknown.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"{"intrinsics": {"f": 500, "cx": 319.5, "cy": 239.5},
+        "images": [{"name": "a.png", "width": 640, "height": 480, "q": [2, 0, 0, 0], "gain": 1.1,
+                    "note": "kept"},
+                   {"name": "b.png", "width": 640, "height": 480, "q": [0.6, 0, 0.8, 0]}],
+        "adjacency": [[0, 1]], "wall_s": 3.5, "synth": {"seed": 3}}"#;
+
+    #[test]
+    fn parses_normalises_and_keeps_unknown_fields() {
+        let set = CameraSet::from_json_str(GOOD).unwrap();
+        assert_eq!(set.images[0].q, [1.0, 0.0, 0.0, 0.0]);
+        assert!(set.images[0].normalised);
+        assert_eq!(set.images[0].gain, Some([1.1; 3]));
+        assert_eq!(set.images[1].gain, None);
+        assert_eq!(set.report.wall_s, Some(3.5));
+        assert_eq!(set.unknown["synth"]["seed"], 3);
+        assert_eq!(set.images[0].unknown["note"], "kept");
+        let mut again = CameraSet::from_json_str(&set.to_json_string()).unwrap();
+        assert_eq!(again, set);
+        again.images[1].gain = Some([0.9, 1.0, 1.2]);
+        again.images[1].placement = Placement::Unplaced("not part of the scene".into());
+        again.vignetting = Some([-0.3, 0.01, 0.0]);
+        again.report.method = Some(Method::Global);
+        again.report.loops = Some(LoopReport {
+            count: 2,
+            gap_deg_max: 0.0,
+            gap_px_max: 0.0,
+        });
+        let text = again.to_json_string();
+        let json: Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(json["images"][1]["placed"], false);
+        assert_eq!(json["unplaced"][0], "b.png");
+        assert_eq!(json["loops"], 2);
+        assert_eq!(CameraSet::from_json_str(&text).unwrap(), again);
+    }
+
+    #[test]
+    fn bad_json_says_where() {
+        let err = CameraSet::from_json_str("{\"intrinsics\": {\"f\": 1,\n \"cx\": }").unwrap_err();
+        assert!(err.to_string().contains("line 2"), "{err}");
+        let zero_q = GOOD.replace("[2, 0, 0, 0]", "[0, 0, 0, 0]");
+        assert!(CameraSet::from_json_str(&zero_q)
+            .unwrap_err()
+            .to_string()
+            .contains("a.png"));
+        let neg_f = GOOD.replace("\"f\": 500", "\"f\": -5");
+        assert!(CameraSet::from_json_str(&neg_f).is_err());
+        let one_cx = GOOD.replace("\"gain\": 1.1", "\"cx\": 3");
+        assert!(CameraSet::from_json_str(&one_cx).is_err());
+    }
+}

@@ -1,0 +1,236 @@
+//! Reading and writing image files for the native front ends (the `image` crate's PNG and JPEG
+//! codecs; the page decodes with the browser's own). Photos load upright by their EXIF
+//! orientation, within stated limits so a hostile file cannot exhaust memory; equirectangular
+//! JPEGs carry GPano XMP ([`crate::formats::xmp`]).
+
+use std::io::Read;
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::formats::xmp::{crop_to_coverage, gpano_packet, insert_xmp, GPano};
+use crate::imaging::image::RgbaImage;
+
+/// The largest photo side, in pixels, decoded.
+pub const MAX_PHOTO_SIDE: u32 = 32_768;
+/// The most pixels a photo may have (a 200-Mpixel medium-format frame fits).
+pub const MAX_PHOTO_PIXELS: u64 = 250_000_000;
+/// The largest photo file read, bytes.
+pub const MAX_FILE_BYTES: u64 = 1 << 30;
+
+/// Decodes a PNG or JPEG file, upright by its EXIF orientation (as a viewer shows it, so a
+/// portrait shot from a phone is portrait here too). Only regular files are read, at most
+/// [`MAX_FILE_BYTES`], and images beyond [`MAX_PHOTO_SIDE`] / [`MAX_PHOTO_PIXELS`] are refused
+/// before their pixels are allocated.
+pub fn load_image(p: &Path) -> Result<RgbaImage> {
+    let bytes = read_file(p, MAX_FILE_BYTES)?;
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    decode_image(&name, &bytes).map_err(|e| match e {
+        Error::BadImage { reason, .. } => Error::io(p, reason),
+        other => other,
+    })
+}
+
+/// Decodes PNG or JPEG bytes (see [`load_image`]); `name` names the photo in errors.
+pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
+    use image::ImageDecoder;
+    let bad = |reason: String| Error::BadImage {
+        name: name.to_string(),
+        reason,
+    };
+    let err = |e: image::ImageError| match e {
+        image::ImageError::Limits(_) => bad(format!(
+            "it is larger than this tool decodes ({MAX_PHOTO_SIDE} pixels a side, \
+             {} megapixels); reduce it first",
+            MAX_PHOTO_PIXELS / 1_000_000
+        )),
+        other => bad(format!("not a readable PNG or JPEG image ({other})")),
+    };
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| bad(e.to_string()))?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_PHOTO_SIDE);
+    limits.max_image_height = Some(MAX_PHOTO_SIDE);
+    // RGBA8 of the largest photo, plus the decoder's own buffers.
+    limits.max_alloc = Some(MAX_PHOTO_PIXELS * 4 + (256 << 20));
+    reader.limits(limits);
+    let mut decoder = reader.into_decoder().map_err(err)?;
+    let (w, h) = decoder.dimensions();
+    if w as u64 * h as u64 > MAX_PHOTO_PIXELS {
+        return Err(err(image::ImageError::Limits(
+            image::error::LimitError::from_kind(image::error::LimitErrorKind::DimensionError),
+        )));
+    }
+    let orientation = decoder
+        .orientation()
+        .unwrap_or(image::metadata::Orientation::NoTransforms);
+    let mut img = image::DynamicImage::from_decoder(decoder).map_err(err)?;
+    img.apply_orientation(orientation);
+    let rgba = img.into_rgba8();
+    RgbaImage::from_raw(
+        name,
+        rgba.width() as usize,
+        rgba.height() as usize,
+        rgba.into_raw(),
+    )
+}
+
+/// Reads a regular file of at most `cap` bytes (a FIFO or a device is refused: it could block or
+/// never end).
+pub fn read_file(p: &Path, cap: u64) -> Result<Vec<u8>> {
+    let meta = std::fs::metadata(p).map_err(|e| Error::io(p, e))?;
+    if !meta.is_file() {
+        return Err(Error::io(p, "not a regular file"));
+    }
+    if meta.len() > cap {
+        return Err(Error::io(
+            p,
+            format!("the file is {} bytes; at most {cap} are read", meta.len()),
+        ));
+    }
+    let mut buf = Vec::with_capacity(meta.len() as usize);
+    std::fs::File::open(p)
+        .and_then(|f| f.take(cap + 1).read_to_end(&mut buf))
+        .map_err(|e| Error::io(p, e))?;
+    if buf.len() as u64 > cap {
+        return Err(Error::io(p, format!("the file grew beyond {cap} bytes")));
+    }
+    Ok(buf)
+}
+
+/// Writes a PNG or JPEG (by the extension), creating the folder.
+pub fn save_image(img: &RgbaImage, p: &Path) -> Result<()> {
+    let ext = p
+        .extension()
+        .and_then(|x| x.to_str())
+        .map(str::to_ascii_lowercase);
+    let jpeg = match ext.as_deref() {
+        Some("jpg" | "jpeg") => true,
+        Some("png") => false,
+        _ => {
+            return Err(Error::BadOption(format!(
+                "output '{}' must end in .png or .jpg",
+                p.display()
+            )))
+        }
+    };
+    let buf = image::RgbaImage::from_raw(img.width as u32, img.height as u32, img.data.clone())
+        .ok_or_else(|| Error::io(p, "internal: image buffer size mismatch"))?;
+    let mut bytes = Vec::new();
+    let mut out = std::io::Cursor::new(&mut bytes);
+    let res = if jpeg {
+        image::DynamicImage::ImageRgba8(buf)
+            .to_rgb8()
+            .write_to(&mut out, image::ImageFormat::Jpeg)
+    } else {
+        buf.write_to(&mut out, image::ImageFormat::Png)
+    };
+    res.map_err(|e| Error::io(p, format!("could not encode the image: {e}")))?;
+    write_file(p, &bytes)
+}
+
+/// Writes `bytes` to `p`, creating the folder.
+pub fn write_file(p: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    std::fs::write(p, bytes).map_err(|e| Error::io(p, e))
+}
+
+/// Encodes RGBA as a baseline JPEG (alpha dropped: uncovered pixels become black) and inserts the
+/// GPano XMP for `g`.
+pub fn encode_jpeg_with_gpano(img: &RgbaImage, g: &GPano, quality: u8) -> Result<Vec<u8>> {
+    let rgb: Vec<u8> = img
+        .data
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    encode_rgb_jpeg_with_gpano(&rgb, img.width, img.height, g, quality)
+}
+
+/// [`encode_jpeg_with_gpano`] from a packed RGB8 buffer (`3·w·h` bytes), so large mosaics need no
+/// RGBA copy.
+pub fn encode_rgb_jpeg_with_gpano(
+    rgb: &[u8],
+    width: usize,
+    height: usize,
+    g: &GPano,
+    quality: u8,
+) -> Result<Vec<u8>> {
+    if rgb.len() != width * height * 3 || width == 0 || height == 0 {
+        return Err(Error::BadOption(format!(
+            "RGB buffer has {} bytes but {width}×{height}×3 were expected",
+            rgb.len()
+        )));
+    }
+    if width > 65535 || height > 65535 {
+        return Err(Error::BadOption(format!(
+            "{width}×{height} exceeds JPEG's 65535-pixel limit per side; render smaller or use PNG"
+        )));
+    }
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality.clamp(1, 100))
+        .encode(
+            rgb,
+            width as u32,
+            height as u32,
+            image::ExtendedColorType::Rgb8,
+        )
+        .map_err(|e| Error::BadOption(format!("JPEG encoding failed: {e}")))?;
+    insert_xmp(&jpeg, &gpano_packet(g))
+}
+
+/// Crops `pano` (a full equirectangular sphere) to its coverage and writes it to `path` as a JPEG
+/// with GPano XMP. Returns the GPano fields written.
+pub fn write_equirect_jpeg(
+    path: &std::path::Path,
+    pano: &RgbaImage,
+    pose_heading_deg: f64,
+    quality: u8,
+) -> Result<GPano> {
+    if pano.width != 2 * pano.height {
+        return Err(Error::BadOption(format!(
+            "a full equirectangular sphere is 2:1 but this mosaic is {}×{}",
+            pano.width, pano.height
+        )));
+    }
+    let (crop, g) = crop_to_coverage(pano, pose_heading_deg);
+    let bytes = encode_jpeg_with_gpano(&crop, &g, quality)?;
+    write_file(path, &bytes)?;
+    Ok(g)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::formats::xmp::{parse_gpano, read_xmp};
+
+    #[test]
+    fn jpeg_carries_the_segment_after_soi_and_still_decodes() {
+        let (w, h) = (64, 32);
+        let mut data = vec![0u8; w * h * 4];
+        for y in 10..22 {
+            for x in 4..40 {
+                data[(y * w + x) * 4..][..4].copy_from_slice(&[180, (x * 5) as u8, 60, 255]);
+            }
+        }
+        let pano = RgbaImage {
+            width: w,
+            height: h,
+            data,
+        };
+        let (c, g) = crop_to_coverage(&pano, 0.0);
+        let bytes = encode_jpeg_with_gpano(&c, &g, 90).unwrap();
+        // SOI, then JFIF APP0, then our APP1.
+        let app0 = 4 + ((bytes[4] as usize) << 8 | bytes[5] as usize);
+        assert_eq!(&bytes[2..4], &[0xFF, 0xE0]);
+        assert_eq!(&bytes[app0..app0 + 2], &[0xFF, 0xE1]);
+        let back = parse_gpano(&read_xmp(&bytes).unwrap()).unwrap();
+        assert_eq!(back, g);
+        let dec = decode_image("pano.jpg", &bytes).unwrap();
+        assert_eq!((dec.width, dec.height), (36, 12));
+    }
+}

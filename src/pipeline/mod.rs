@@ -1,0 +1,17 @@
+//! The pipeline both front ends run (the native CLI in `src/cli/` and the wasm module in
+//! `src/wasm/`), so they cannot drift apart: starting cameras from a capture grid, one set of
+//! alignment options with one validation, the alignment run with its report (loop closure
+//! included), plain-words notes on the result, and the preparation of a render (exposure
+//! compensation, levelling, output width). The front ends keep only argument handling, I/O and
+//! printing. Natively, [`codec`] reads and writes the image files.
+
+mod align;
+mod render;
+mod start;
+
+#[cfg(all(feature = "codec", not(target_arch = "wasm32")))]
+pub mod codec;
+
+pub use align::{align, local_options, notes, with_loops, Alignment};
+pub use render::{native_width, plan_render, seam_window, OutputWidth, RenderPlan, RenderSettings};
+pub use start::cameras_from_grid;

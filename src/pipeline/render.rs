@@ -1,0 +1,180 @@
+//! Preparing a render, for both front ends: exposure compensation (the colour gains estimated
+//! once at the photos given), the horizon levelled and the output turned, the output width (the
+//! photos' own detail, `2π f`, or a given one), and the blend (multi-band while it fits in
+//! memory).
+
+use crate::cameras::CameraSet;
+use crate::error::{Error, Result};
+use crate::geometry::rotation::quat_to_mat;
+use crate::imaging::image::RgbaImage;
+use crate::output::blend::Blend;
+use crate::output::cubemap::{level_horizon, rotate_output};
+use crate::output::projection::{output_size, Projection, RenderOptions};
+use crate::photometric::estimate_colour;
+
+/// How wide the mosaic is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum OutputWidth {
+    /// This many pixels.
+    Pixels(usize),
+    /// The photos' own scale: `2π f` (one mosaic pixel per photo pixel at the centre).
+    Native,
+}
+
+/// What a render should do with the cameras.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderSettings {
+    pub width: OutputWidth,
+    pub projection: Projection,
+    /// `None`: multi-band while the output fits its memory bound, feather beyond.
+    pub blend: Option<Blend>,
+    /// Compensate the gains and vignetting the alignment estimated (off: the photos' own
+    /// exposure and colour).
+    pub exposure: bool,
+    /// Level the horizon (up from the photos' x axes).
+    pub level: bool,
+    /// Turn the output by yaw (right), pitch (up), roll, degrees, after levelling.
+    pub turn_deg: [f64; 3],
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self {
+            width: OutputWidth::Pixels(4096),
+            projection: Projection::Equirectangular,
+            blend: None,
+            exposure: true,
+            level: false,
+            turn_deg: [0.0; 3],
+        }
+    }
+}
+
+/// A render ready to run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderPlan {
+    /// The cameras as rendered (compensated, levelled, turned).
+    pub cams: CameraSet,
+    pub options: RenderOptions,
+    pub blend: Blend,
+    /// The tilt levelling removed, degrees.
+    pub levelled_deg: Option<f64>,
+    /// What the user should know (e.g. a large output falls back to feather blending).
+    pub notes: Vec<String>,
+}
+
+/// The largest output multi-band blends (about 30 bytes per pixel; 8192×4096).
+const MULTIBAND_MAX_PIXELS: usize = 1 << 25;
+
+/// The mosaic width that keeps the photos' detail at focal length `f` (pixels): `2π f`, rounded
+/// up to a multiple of 16.
+pub fn native_width(f: f64) -> usize {
+    ((std::f64::consts::TAU * f / 16.0).ceil().max(1.0) as usize) * 16
+}
+
+/// Prepares the render of `cams`; `images` (in `cams` order, any size proportional to the
+/// cameras') are the photos the colour gains are estimated from.
+pub fn plan_render(
+    cams: &CameraSet,
+    images: &[RgbaImage],
+    s: &RenderSettings,
+) -> Result<RenderPlan> {
+    let mut cams = if !s.exposure {
+        cams.without_exposure()
+    } else if cams.vignetting.is_some() {
+        estimate_colour(images, cams)?
+    } else {
+        cams.clone()
+    };
+    let mut levelled_deg = None;
+    if s.level {
+        let (levelled, tilt) = level_horizon(&cams)?;
+        levelled_deg = Some(tilt.to_degrees());
+        cams = levelled;
+    }
+    let [yaw, pitch, roll] = s.turn_deg;
+    if !(yaw.is_finite() && pitch.is_finite() && roll.is_finite()) {
+        return Err(Error::BadOption(format!(
+            "the output turn ({yaw}°, {pitch}°, {roll}°) must be finite degrees"
+        )));
+    }
+    if yaw != 0.0 || pitch != 0.0 || roll != 0.0 {
+        cams = rotate_output(
+            &cams,
+            yaw.to_radians(),
+            pitch.to_radians(),
+            roll.to_radians(),
+        );
+    }
+    let width = match s.width {
+        OutputWidth::Pixels(w) => w,
+        OutputWidth::Native => native_width(cams.intrinsics.f),
+    };
+    let options = RenderOptions {
+        width,
+        projection: s.projection,
+    };
+    let mut notes = Vec::new();
+    let blend = match s.blend {
+        Some(b) => b,
+        None => {
+            let (w, h) = output_size(&cams, &options);
+            if w * h <= MULTIBAND_MAX_PIXELS {
+                Blend::MultiBand
+            } else {
+                notes.push(format!(
+                    "note: {w}×{h} is large; using feather blending (--blend multiband works up \
+                     to 8192×4096)"
+                ));
+                Blend::Feather
+            }
+        }
+    };
+    Ok(RenderPlan {
+        cams,
+        options,
+        blend,
+        levelled_deg,
+        notes,
+    })
+}
+
+/// The `size × size` window of the equirectangular mosaic (`opts`) centred between photos `i`
+/// and `j` (0-based), where their seam runs: `[x, y, w, h]`.
+pub fn seam_window(
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    i: usize,
+    j: usize,
+    size: usize,
+) -> Result<[usize; 4]> {
+    let n = cams.images.len();
+    if i >= n || j >= n || i == j {
+        return Err(Error::BadOption(format!(
+            "seam {i},{j}: give two different photos numbered 0 to {}",
+            n.saturating_sub(1)
+        )));
+    }
+    if opts.projection != Projection::Equirectangular {
+        return Err(Error::BadOption(
+            "a seam window needs the equirectangular projection".into(),
+        ));
+    }
+    let (fw, fh) = output_size(cams, opts);
+    // The optical axes in the world frame (q is world → camera), halfway between the two photos.
+    let axis = |k: usize| quat_to_mat(cams.images[k].q).transpose() * glam::DVec3::Z;
+    let d = (axis(i) + axis(j)).normalize_or_zero();
+    if d == glam::DVec3::ZERO {
+        return Err(Error::BadOption(format!(
+            "photos {i} and {j} look in opposite directions"
+        )));
+    }
+    let lon = d.x.atan2(d.z);
+    let lat = (-d.y).clamp(-1.0, 1.0).asin();
+    let cx = (lon / std::f64::consts::TAU + 0.5) * fw as f64;
+    let cy = (0.5 - lat / std::f64::consts::PI) * fh as f64;
+    let (w, h) = (size.min(fw), size.min(fh));
+    let x = (cx - w as f64 / 2.0).round().clamp(0.0, (fw - w) as f64) as usize;
+    let y = (cy - h as f64 / 2.0).round().clamp(0.0, (fh - h) as f64) as usize;
+    Ok([x, y, w, h])
+}

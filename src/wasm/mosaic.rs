@@ -1,0 +1,446 @@
+//! [`Mosaic`]: one stitching job for the page's worker — photos, starting cameras, options, the
+//! resumable alignment and the render — over the shared [`crate::pipeline`].
+
+use wasm_bindgen::prelude::*;
+
+use super::{bad, js};
+use crate::align::{AlignOptions, Exchange};
+use crate::cameras::CameraSet;
+use crate::error::Error;
+use crate::graph::grid::Grid;
+use crate::imaging::image::RgbaImage;
+use crate::output::blend::{render_blended, Blend};
+use crate::output::projection::Projection;
+use crate::pipeline::{
+    cameras_from_grid, native_width, plan_render, Alignment, OutputWidth, RenderSettings,
+};
+
+/// Grows the wasm memory once by about what an alignment of `pixels` photo pixels will hold
+/// (pyramids of 16-byte texels over 4/3 of the photo, and its luminance), so the
+/// allocator does not call `memory.grow` for each of the ~150 planes it builds (a quarter of
+/// the set-up time in V8). The block is freed at once and stays with the allocator. Only when
+/// the memory is smaller than that: after an earlier stitch the freed memory serves, and a
+/// second block would only add to the module's size (wasm memory never shrinks).
+fn reserve_memory(pixels: usize) {
+    let bytes = pixels.saturating_mul(24);
+    #[cfg(target_arch = "wasm32")]
+    if core::arch::wasm32::memory_size(0).saturating_mul(65536) >= bytes {
+        return;
+    }
+    let mut v: Vec<u8> = Vec::new();
+    // A failed reservation is no error: the alignment will grow the memory as it goes.
+    let _ = v.try_reserve_exact(bytes);
+}
+
+/// Checks `width*height*4 == len` without overflowing 32-bit `usize`.
+fn check_rgba(name: &str, width: usize, height: usize, len: usize) -> Result<(), JsError> {
+    match width.checked_mul(height).and_then(|p| p.checked_mul(4)) {
+        Some(n) if n == len => Ok(()),
+        _ => Err(js(Error::BadImage {
+            name: name.into(),
+            reason: format!(
+                "{width}×{height} RGBA needs width×height×4 bytes, but {len} were given"
+            ),
+        })),
+    }
+}
+
+/// Milliseconds of the page's clock.
+fn now_ms() -> f64 {
+    js_sys::Date::now()
+}
+
+/// One stitching job: photos, initial cameras, a resumable alignment and the render.
+#[wasm_bindgen]
+pub struct Mosaic {
+    images: Vec<RgbaImage>,
+    names: Vec<String>,
+    render_images: Vec<Option<RgbaImage>>,
+    /// Each photo's own size (its file's pixels), when the page aligns reduced copies: cameras
+    /// given to `setInit` and returned by `camerasJson` are then in those pixels.
+    photo_sizes: Vec<Option<(usize, usize)>>,
+    init: Option<CameraSet>,
+    /// Whether `init` came from a cameras.json (`setInit`; in the photos' own pixels when their
+    /// sizes are known) rather than from the grid (always in the pixels of the copies added).
+    init_from_file: bool,
+    opts: AlignOptions,
+    run: Option<Alignment>,
+    split: Option<(usize, usize, js_sys::Function)>,
+    /// When the alignment started and ended (the page's clock), for the report's wall time.
+    started_ms: f64,
+    wall_s: Option<f64>,
+}
+
+/// [`Exchange`] through a JS function `(Float64Array) → Float64Array[]` (one per replica), which
+/// the page's workers implement with a `SharedArrayBuffer` and `Atomics.wait`.
+struct JsExchange(js_sys::Function);
+
+impl Exchange for JsExchange {
+    fn exchange(&mut self, mine: Vec<f64>) -> crate::Result<Vec<Vec<f64>>> {
+        let arg = js_sys::Float64Array::from(mine.as_slice());
+        let ret = self.0.call1(&JsValue::NULL, &arg).map_err(|e| {
+            let text = e
+                .dyn_ref::<js_sys::Error>()
+                .map(|e| String::from(e.message()))
+                .or_else(|| e.as_string())
+                .unwrap_or_else(|| format!("{e:?}"));
+            Error::Diverged(text)
+        })?;
+        let all = js_sys::Array::from(&ret);
+        Ok(all
+            .iter()
+            .map(|v| js_sys::Float64Array::new(&v).to_vec())
+            .collect())
+    }
+}
+
+impl Default for Mosaic {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[wasm_bindgen]
+impl Mosaic {
+    #[wasm_bindgen(constructor)]
+    pub fn new() -> Mosaic {
+        Mosaic {
+            images: Vec::new(),
+            names: Vec::new(),
+            render_images: Vec::new(),
+            photo_sizes: Vec::new(),
+            init: None,
+            init_from_file: false,
+            opts: AlignOptions::default(),
+            run: None,
+            split: None,
+            started_ms: 0.0,
+            wall_s: None,
+        }
+    }
+
+    /// Adds a photo (RGBA, row-major, `width*height*4` bytes) at the alignment resolution; returns
+    /// its index. Photos may differ in size (portrait and landscape shots of one camera) when all
+    /// are scaled by the same factor.
+    #[wasm_bindgen(js_name = addImage)]
+    pub fn add_image(
+        &mut self,
+        name: String,
+        width: usize,
+        height: usize,
+        rgba: Vec<u8>,
+    ) -> Result<usize, JsError> {
+        check_rgba(&name, width, height, rgba.len())?;
+        let img = RgbaImage::from_raw(&name, width, height, rgba).map_err(js)?;
+        self.images.push(img);
+        self.names.push(name);
+        self.render_images.push(None);
+        self.photo_sizes.push(None);
+        self.run = None;
+        Ok(self.images.len() - 1)
+    }
+
+    /// Number of photos added.
+    #[wasm_bindgen(getter)]
+    pub fn length(&self) -> usize {
+        self.images.len()
+    }
+
+    /// Gives photo `index` a larger copy (same aspect ratio) used only by
+    /// [`Mosaic::render_equirect`]. Photos of different sizes each get their own.
+    #[wasm_bindgen(js_name = setRenderImage)]
+    pub fn set_render_image(
+        &mut self,
+        index: usize,
+        width: usize,
+        height: usize,
+        rgba: Vec<u8>,
+    ) -> Result<(), JsError> {
+        let Some(a) = self.images.get(index) else {
+            return Err(bad(format!(
+                "there is no photo number {index} (there are {})",
+                self.images.len()
+            )));
+        };
+        let name = &self.names[index];
+        check_rgba(name, width, height, rgba.len())?;
+        let img = RgbaImage::from_raw(name, width, height, rgba).map_err(js)?;
+        let (ra, rr) = (
+            a.width as f64 / a.height as f64,
+            width as f64 / height as f64,
+        );
+        if (ra - rr).abs() > 0.01 * ra {
+            return Err(bad(format!(
+                "the larger copy of '{name}' is {width}×{height}, not the shape of the {}×{} photo",
+                a.width, a.height
+            )));
+        }
+        self.render_images[index] = Some(img);
+        Ok(())
+    }
+
+    /// Tells the mosaic photo `index`'s own size (the pixels of its file) when the copy added is
+    /// reduced: once every photo has one, the cameras given to [`Mosaic::set_init`] and returned
+    /// by [`Mosaic::cameras_json`] are in the photos' own pixels (the core rescales them).
+    #[wasm_bindgen(js_name = setPhotoSize)]
+    pub fn set_photo_size(
+        &mut self,
+        index: usize,
+        width: usize,
+        height: usize,
+    ) -> Result<(), JsError> {
+        let Some(slot) = self.photo_sizes.get_mut(index) else {
+            return Err(bad(format!(
+                "there is no photo number {index} (there are {})",
+                self.images.len()
+            )));
+        };
+        if width < 8 || height < 8 || width > 1 << 20 || height > 1 << 20 {
+            return Err(bad(format!(
+                "photo size {width}×{height} must be between 8 and 1048576 pixels a side"
+            )));
+        }
+        *slot = Some((width, height));
+        self.run = None;
+        Ok(())
+    }
+
+    /// Initial cameras from a capture grid (same grammar as the CLI's `--grid`) and the approximate
+    /// horizontal field of view in degrees. Adjacency comes from the view overlap.
+    #[wasm_bindgen(js_name = setGrid)]
+    pub fn set_grid(&mut self, rows: &str, hfov_deg: f64) -> Result<(), JsError> {
+        let grid = Grid::parse(rows).map_err(js)?;
+        let photos: Vec<(String, usize, usize)> = self
+            .names
+            .iter()
+            .zip(&self.images)
+            .map(|(n, i)| (n.clone(), i.width, i.height))
+            .collect();
+        self.init = Some(cameras_from_grid(&grid, hfov_deg, &photos).map_err(js)?);
+        self.init_from_file = false;
+        self.run = None;
+        Ok(())
+    }
+
+    /// Initial cameras from a `cameras.json` text (one entry per photo, in the same order; in the
+    /// photos' own pixels once [`Mosaic::set_photo_size`] gave them, else in the copies').
+    #[wasm_bindgen(js_name = setInit)]
+    pub fn set_init(&mut self, json: &str) -> Result<(), JsError> {
+        let cams = CameraSet::from_json_str(json).map_err(js)?;
+        cams.check_count(self.images.len()).map_err(js)?;
+        self.init = Some(cams);
+        self.init_from_file = true;
+        self.run = None;
+        Ok(())
+    }
+
+    /// Alignment options, e.g. `{max_iterations: 30, intrinsics: "joint"}`: the keys and values of
+    /// the core's `AlignOptions` (unknown keys are refused), applied over the options set so far
+    /// and checked together.
+    #[wasm_bindgen(js_name = setOptions)]
+    pub fn set_options(&mut self, options: JsValue) -> Result<(), JsError> {
+        let invalid = |e: String| bad(format!("invalid option: {e}"));
+        if !options.is_object() {
+            return Err(invalid("give the options as an object".into()));
+        }
+        // Through JSON text, so serde sees every key (and refuses NaN, which JSON has not).
+        let text = js_sys::JSON::stringify(&options)
+            .ok()
+            .and_then(|s| s.as_string())
+            .ok_or_else(|| invalid("the options cannot be read as JSON".into()))?;
+        let given: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| invalid(e.to_string()))?;
+        let mut merged = serde_json::to_value(&self.opts).map_err(|e| invalid(e.to_string()))?;
+        if let (Some(m), Some(g)) = (merged.as_object_mut(), given.as_object()) {
+            for (k, v) in g {
+                m.insert(k.clone(), v.clone());
+            }
+        }
+        let o: AlignOptions = serde_json::from_value(merged).map_err(|e| invalid(e.to_string()))?;
+        o.validate().map_err(js)?;
+        self.opts = o;
+        self.run = None;
+        Ok(())
+    }
+
+    /// Prepares the alignment (filters, pyramids, pairs); [`Mosaic::step`] calls it if needed.
+    pub fn start(&mut self) -> Result<(), JsError> {
+        let init = self
+            .init
+            .as_ref()
+            .ok_or_else(|| bad("no initial cameras: describe the capture grid (setGrid) or give a cameras.json (setInit)"))?;
+        let init = self.init_in_alignment_pixels(init)?;
+        self.started_ms = now_ms();
+        self.wall_s = None;
+        reserve_memory(self.images.iter().map(|i| i.width * i.height).sum());
+        let lumas = self.images.iter().map(RgbaImage::luminance).collect();
+        let mut run = Alignment::new(lumas, &init, self.opts.clone()).map_err(js)?;
+        if let Some((index, count, f)) = &self.split {
+            run.set_split(*index, *count, Box::new(JsExchange(f.clone())))
+                .map_err(js)?;
+        }
+        self.run = Some(run);
+        Ok(())
+    }
+
+    /// Makes this mosaic replica `index` of `count` of one alignment split over Web Workers (see
+    /// `Aligner::set_split`): it evaluates every `count`-th pair and calls
+    /// `exchange(Float64Array) → Float64Array[]` to swap sums with the other replicas, which must
+    /// be given the same photos, cameras and options and stepped in lock-step.
+    #[wasm_bindgen(js_name = setSplit)]
+    pub fn set_split(
+        &mut self,
+        index: usize,
+        count: usize,
+        exchange: js_sys::Function,
+    ) -> Result<(), JsError> {
+        if count == 0 || index >= count {
+            return Err(bad(format!(
+                "worker {index} of {count} does not exist; use 0 ≤ index < count"
+            )));
+        }
+        self.split = Some((index, count, exchange));
+        self.run = None;
+        Ok(())
+    }
+
+    /// One Levenberg–Marquardt iteration; returns the progress
+    /// `{level, levels, iteration, total_iterations, objective, step_deg, focal, damping, accepted, terms, done, pass}`.
+    pub fn step(&mut self) -> Result<JsValue, JsError> {
+        if self.run.is_none() {
+            self.start()?;
+        }
+        let run = self
+            .run
+            .as_mut()
+            .ok_or_else(|| bad("the alignment is not started"))?;
+        let p = run.step().map_err(js)?;
+        if p.done && self.wall_s.is_none() {
+            self.wall_s = Some((now_ms() - self.started_ms) / 1000.0);
+        }
+        serde_wasm_bindgen::to_value(&p).map_err(|e| bad(e.to_string()))
+    }
+
+    /// Whether the alignment has converged.
+    #[wasm_bindgen(getter)]
+    pub fn done(&self) -> bool {
+        self.run.as_ref().is_some_and(Alignment::is_done)
+    }
+
+    /// The cameras now (after alignment: the result, with the report the CLI writes: per photo
+    /// figures, loop closure, coarse search), as `cameras.json` text.
+    #[wasm_bindgen(js_name = camerasJson)]
+    pub fn cameras_json(&self) -> Result<String, JsError> {
+        let mut cams = self.current()?;
+        if self.run.is_some() {
+            cams.report.wall_s = self.wall_s;
+        }
+        let cams = match self.own_sizes() {
+            Some(sizes) => cams.rescaled(&sizes).map_err(js)?,
+            None => cams,
+        };
+        Ok(cams.to_json_string())
+    }
+
+    /// A mosaic width that keeps the photos' resolution: about 2π·f of the render images, rounded
+    /// up to a multiple of 16, clamped to 512–8192.
+    #[wasm_bindgen(js_name = suggestedPanoWidth)]
+    pub fn suggested_pano_width(&self) -> Result<usize, JsError> {
+        Ok(native_width(self.render_focal()?).clamp(512, 8192))
+    }
+
+    /// Renders the equirectangular mosaic (`width` × `width/2`, RGBA, transparent where no photo
+    /// covers) into `out`, a `Uint8Array` of `width * width/2 * 4` bytes. Uses the render copies
+    /// when every photo has one (the core scales the intrinsics to their size).
+    #[wasm_bindgen(js_name = renderEquirect)]
+    pub fn render_equirect(
+        &mut self,
+        width: usize,
+        out: &js_sys::Uint8Array,
+    ) -> Result<(), JsError> {
+        if width < 4 || !width.is_multiple_of(2) || width > 16384 {
+            return Err(bad(format!(
+                "mosaic width {width} must be even and between 4 and 16384"
+            )));
+        }
+        let need = width * (width / 2) * 4;
+        if out.length() as usize != need {
+            return Err(bad(format!(
+                "the output buffer has {} bytes; a {width}×{} mosaic needs {need}",
+                out.length(),
+                width / 2
+            )));
+        }
+        let settings = RenderSettings {
+            width: OutputWidth::Pixels(width),
+            projection: Projection::Equirectangular,
+            blend: Some(Blend::Feather),
+            ..RenderSettings::default()
+        };
+        // Colour gains from the (small) alignment copies; the render uses the same model.
+        let plan = plan_render(&self.current()?, &self.images, &settings).map_err(js)?;
+        let pano = if self.has_render_copies() {
+            // Move the copies out (no clone of possibly hundreds of MB), render, put them back.
+            let big: Vec<RgbaImage> = self
+                .render_images
+                .iter_mut()
+                .filter_map(Option::take)
+                .collect();
+            let r = render_blended(&big, &plan.cams, &plan.options, plan.blend);
+            self.render_images = big.into_iter().map(Some).collect();
+            r
+        } else {
+            render_blended(&self.images, &plan.cams, &plan.options, plan.blend)
+        }
+        .map_err(js)?;
+        out.copy_from(&pano.data);
+        Ok(())
+    }
+}
+
+impl Mosaic {
+    /// The cameras now, in the pixels of the copies added.
+    fn current(&self) -> Result<CameraSet, JsError> {
+        match (&self.run, &self.init) {
+            (Some(r), _) => Ok(r.cameras()),
+            (None, Some(c)) => self.init_in_alignment_pixels(c),
+            _ => Err(bad("no cameras yet: call setGrid or setInit first")),
+        }
+    }
+
+    /// Every photo's own size, once all were given ([`Mosaic::set_photo_size`]).
+    fn own_sizes(&self) -> Option<Vec<(usize, usize)>> {
+        (!self.photo_sizes.is_empty())
+            .then(|| self.photo_sizes.iter().copied().collect::<Option<Vec<_>>>())
+            .flatten()
+    }
+
+    /// The initial cameras `cams` in the pixels of the copies added (a cameras.json is in the
+    /// photos' own pixels once their sizes were given).
+    fn init_in_alignment_pixels(&self, cams: &CameraSet) -> Result<CameraSet, JsError> {
+        if !self.init_from_file || self.own_sizes().is_none() {
+            return Ok(cams.clone());
+        }
+        let sizes: Vec<(usize, usize)> = self.images.iter().map(|i| (i.width, i.height)).collect();
+        cams.rescaled(&sizes).map_err(js)
+    }
+
+    /// Whether every photo has a render copy.
+    fn has_render_copies(&self) -> bool {
+        !self.render_images.is_empty() && self.render_images.iter().all(Option::is_some)
+    }
+
+    /// Focal length in the pixels of the images the render will use.
+    fn render_focal(&self) -> Result<f64, JsError> {
+        let cams = self.current()?;
+        let first = self
+            .images
+            .first()
+            .ok_or_else(|| js(Error::TooFewImages(0)))?;
+        let s = match self.render_images.first() {
+            Some(Some(big)) if self.has_render_copies() => big.width as f64 / first.width as f64,
+            _ => 1.0,
+        };
+        Ok(cams.intrinsics.f * s)
+    }
+}
