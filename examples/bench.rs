@@ -24,10 +24,10 @@ use glam::{DMat3, DVec3};
 use serde_json::{json, Value};
 use spheremosaic::align::{AlignOptions, Aligner};
 use spheremosaic::cameras::CameraSet;
-use spheremosaic::correlation::solver::{Layout, NormalEquations};
 use spheremosaic::correlation::{accumulate_pair, DirectionSums, PairSystem, TermOptions};
-use spheremosaic::graph::grid::Grid;
-use spheremosaic::imaging::image::{Plane, RgbaImage};
+use spheremosaic::correlation::{Layout, NormalEquations};
+use spheremosaic::graph::Grid;
+use spheremosaic::imaging::{Plane, RgbaImage};
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
 
 struct SetSpec {
@@ -187,7 +187,7 @@ fn align_once(lumas: Vec<Plane>, init: &CameraSet, truth: &CameraSet) -> Value {
 /// distortion `k1` when non-zero: the distorted path, k derivatives included with `intrinsics`);
 /// returns (wall seconds, terms, this thread's CPU seconds) of one pass.
 fn kernel_pass(
-    pyr: &[Vec<spheremosaic::imaging::image::GradPlane>],
+    pyr: &[Vec<spheremosaic::imaging::GradPlane>],
     cams: &CameraSet,
     pairs: &[[usize; 2]],
     level: usize,
@@ -196,16 +196,16 @@ fn kernel_pass(
     k1: f64,
 ) -> (f64, u64, f64) {
     let q = cams.rotations();
-    let k = spheremosaic::geometry::camera::Intrinsics {
+    let k = spheremosaic::geometry::Intrinsics {
         k1,
         ..cams.intrinsics
     };
     let opts = TermOptions {
         intrinsics,
         distortion: if k1 != 0.0 {
-            spheremosaic::geometry::camera::RadialTerms::K1
+            spheremosaic::geometry::RadialTerms::K1
         } else {
-            spheremosaic::geometry::camera::RadialTerms::None
+            spheremosaic::geometry::RadialTerms::None
         },
         ..TermOptions::default()
     };
@@ -242,13 +242,10 @@ fn child(name: &str, runs: usize) -> Value {
 
     // Kernel: ns per term at level 0 and 1, one thread and rayon, at the true cameras.
     let opts = AlignOptions::default();
-    let levels =
-        spheremosaic::imaging::pyramid::auto_levels(s.width, s.height, opts.min_level_side);
+    let levels = spheremosaic::imaging::auto_levels(s.width, s.height, opts.min_level_side);
     let pyr: Vec<Vec<_>> = lumas
         .iter()
-        .map(|l| {
-            spheremosaic::imaging::pyramid::Pyramid::build(l, levels.min(2), opts.band_pass).levels
-        })
+        .map(|l| spheremosaic::imaging::Pyramid::build(l, levels.min(2), opts.band_pass).levels)
         .collect();
     let pairs = truth.adjacency.clone().expect("adjacency");
     let mut kernel = serde_json::Map::new();
@@ -407,7 +404,7 @@ fn solve_bench(sizes: &[usize], pair_pass_s: f64) -> Vec<Value> {
                 "images": n,
                 "pairs": pairs.len(),
                 "unknowns": layout.dim,
-                "method": if layout.dim <= spheremosaic::correlation::solver::DENSE_MAX_DIM { "dense Cholesky" } else { "block-Jacobi PCG" },
+                "method": if layout.dim <= spheremosaic::correlation::DENSE_MAX_DIM { "dense Cholesky" } else { "block-Jacobi PCG" },
                 "assemble_s": a,
                 "solve_s": s,
                 "level0_eval_1t_s": iter_s,
@@ -459,10 +456,7 @@ fn main() {
         let o = AlignOptions::default();
         let pyr: Vec<Vec<_>> = images
             .iter()
-            .map(|i| {
-                spheremosaic::imaging::pyramid::Pyramid::build(&i.luminance(), 1, o.band_pass)
-                    .levels
-            })
+            .map(|i| spheremosaic::imaging::Pyramid::build(&i.luminance(), 1, o.band_pass).levels)
             .collect();
         let pairs = truth.adjacency.clone().expect("adjacency");
         // Pinhole and through a k1 = −0.05 lens (the distorted path), joint and rotations only.

@@ -16,14 +16,14 @@ use glam::{DMat3, DVec3};
 use spheremosaic::align::{AlignOptions, Aligner};
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::geometry::rotation::{mat_to_quat, quat_to_mat};
-use spheremosaic::graph::grid::Grid;
-use spheremosaic::graph::loops::{loop_closures, relative_from_absolute, summary, LoopClosure};
-use spheremosaic::imaging::image::{Plane, RgbaImage};
+use spheremosaic::graph::Grid;
+use spheremosaic::graph::{loop_closures, relative_from_absolute, summary, LoopClosure};
+use spheremosaic::imaging::{Plane, RgbaImage};
 use spheremosaic::init::local::{
     align_local, chain_rotations, rotations_from_homographies, LocalOptions,
 };
-use spheremosaic::output::feather::render;
 use spheremosaic::output::projection::{Projection, RenderOptions};
+use spheremosaic::output::render;
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
 use spheremosaic::{Error, Result};
 

@@ -6,10 +6,10 @@
 use std::time::Instant;
 
 use spheremosaic::formats::xmp::GPano;
-use spheremosaic::graph::grid::Grid;
-use spheremosaic::imaging::image::RgbaImage;
+use spheremosaic::graph::Grid;
+use spheremosaic::imaging::RgbaImage;
 use spheremosaic::output::projection::{Projection, RenderOptions};
-use spheremosaic::output::tiled::render_tiled_rgb;
+use spheremosaic::output::render_tiled_rgb;
 use spheremosaic::pipeline::codec::encode_rgb_jpeg_with_gpano;
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions};
 

@@ -4,9 +4,9 @@ use std::process::Command;
 
 use spheremosaic::align::{AlignOptions, Aligner};
 use spheremosaic::cameras::{CameraEntry, CameraSet};
-use spheremosaic::geometry::camera::Intrinsics;
 use spheremosaic::geometry::rotation::from_yaw_pitch_roll;
-use spheremosaic::imaging::image::Plane;
+use spheremosaic::geometry::Intrinsics;
+use spheremosaic::imaging::Plane;
 use spheremosaic::Error;
 
 fn cams(n: usize, yaw_step_deg: f64) -> CameraSet {

@@ -2,9 +2,9 @@
 //! placed. Synthetic scenes only (`spheremosaic::synth`).
 
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::geometry::camera::Intrinsics;
-use spheremosaic::graph::grid::Grid;
-use spheremosaic::imaging::image::Plane;
+use spheremosaic::geometry::Intrinsics;
+use spheremosaic::graph::Grid;
+use spheremosaic::imaging::Plane;
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, render_view, synth_set, ProceduralScene, SynthOptions, SynthSet,
 };
@@ -126,8 +126,8 @@ fn a_photo_of_another_scene_is_reported_from_10_degrees() {
 #[test]
 fn the_revisit_brings_back_a_lost_and_two_held_out_photos() {
     use spheremosaic::geometry::rotation::{angle_of, mat_to_quat, quat_to_mat};
-    use spheremosaic::imaging::pyramid::{auto_levels, build_all, BandPass};
-    use spheremosaic::init::coarse::{revisit, TOO_WEAK};
+    use spheremosaic::imaging::{auto_levels, build_all, BandPass};
+    use spheremosaic::init::coarse::{revisit, RevisitInput, TOO_WEAK};
     let grid = Grid::parse("-20:10,20:10:18").unwrap();
     let set = synth_set(&ProceduralScene { seed: 5 }, &grid, &options(0.0, 0.0, 5)).unwrap();
     let (w, h) = (set.images[0].width, set.images[0].height);
@@ -146,18 +146,17 @@ fn the_revisit_brings_back_a_lost_and_two_held_out_photos() {
     unplaced[strange] = Some("nothing in it matches".into());
     unplaced[weak] = Some(TOO_WEAK.into());
     let usable = vec![true; 20];
-    let r = revisit(
-        &pyr,
-        &pairs,
-        &mut rot,
-        &truth,
-        &set.truth.intrinsics,
-        &usable,
-        &mut unplaced,
-        0,
-        1,
-        10f64.to_radians(),
-    );
+    let input = RevisitInput {
+        pyramids: &pyr,
+        pairs: &pairs,
+        init: &truth,
+        k: &set.truth.intrinsics,
+        usable: &usable,
+        base: 0,
+        check: 1,
+        range: 10f64.to_radians(),
+    };
+    let r = revisit(&input, &mut rot, &mut unplaced);
     assert_eq!(r.resected, vec![lost], "{r:?}");
     assert!(
         r.admitted.contains(&strange) && r.admitted.contains(&weak),

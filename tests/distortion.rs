@@ -3,11 +3,11 @@
 
 use glam::{DVec2, DVec3};
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::geometry::camera::{Intrinsics, RadialTerms};
-use spheremosaic::graph::grid::Grid;
-use spheremosaic::imaging::image::Plane;
-use spheremosaic::output::feather::render;
+use spheremosaic::geometry::{Intrinsics, RadialTerms};
+use spheremosaic::graph::Grid;
+use spheremosaic::imaging::Plane;
 use spheremosaic::output::projection::{Projection, RenderOptions};
+use spheremosaic::output::render;
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, synth_set, ProceduralScene, Scene, SynthOptions,
 };
@@ -77,11 +77,7 @@ fn undistort_of_distort_is_the_identity() {
 }
 
 /// Mean absolute error along the horizon between a mosaic and the scene.
-fn horizon_error(
-    out: &spheremosaic::imaging::image::RgbaImage,
-    scene: &dyn Scene,
-    rows: &[usize],
-) -> f32 {
+fn horizon_error(out: &spheremosaic::imaging::RgbaImage, scene: &dyn Scene, rows: &[usize]) -> f32 {
     let (w, h) = (out.width, out.height);
     let (mut err, mut n) = (0.0, 0);
     for &y in rows {

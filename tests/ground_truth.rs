@@ -1,8 +1,8 @@
 //! End-to-end: a procedural 360° row is recovered from perturbed initial cameras.
 
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::graph::grid::Grid;
-use spheremosaic::imaging::image::Plane;
+use spheremosaic::graph::Grid;
+use spheremosaic::imaging::Plane;
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
 
 fn lumas(set: &spheremosaic::synth::SynthSet) -> Vec<Plane> {

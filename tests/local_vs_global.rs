@@ -2,9 +2,9 @@
 //! methods run here, so the advantage is measured, not assumed.
 
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::graph::grid::Grid;
-use spheremosaic::graph::loops::{loop_closures, relative_from_absolute, summary};
-use spheremosaic::imaging::image::Plane;
+use spheremosaic::graph::Grid;
+use spheremosaic::graph::{loop_closures, relative_from_absolute, summary};
+use spheremosaic::imaging::Plane;
 use spheremosaic::init::local::{align_local, LocalOptions};
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
 

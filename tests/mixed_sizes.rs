@@ -2,7 +2,7 @@
 //! length, each principal point at the same offset from its own image's centre.
 
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::graph::grid::Grid;
+use spheremosaic::graph::Grid;
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, render_view, synth_set, ProceduralScene, SynthOptions,
 };

@@ -8,10 +8,10 @@ use std::process::Command;
 
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::formats::{pto, xmp};
-use spheremosaic::graph::grid::Grid;
-use spheremosaic::imaging::image::RgbaImage;
-use spheremosaic::output::feather::render;
+use spheremosaic::graph::Grid;
+use spheremosaic::imaging::RgbaImage;
 use spheremosaic::output::projection::{Projection, RenderOptions};
+use spheremosaic::output::render;
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions};
 
 fn tool(name: &str) -> bool {
@@ -248,7 +248,7 @@ fn hugin_written_projects_import_to_the_same_rotations() {
         return;
     }
     use spheremosaic::geometry::rotation::{angle_of, quat_to_mat};
-    use spheremosaic::output::cubemap::{estimate_up, rotate_world};
+    use spheremosaic::output::{estimate_up, rotate_world};
     let s = small_set();
     let tilt = glam::DMat3::from_axis_angle(glam::DVec3::new(0.8, 0.0, 0.6), 0.15);
     let tilted = rotate_world(&s.truth, tilt);

@@ -1,8 +1,8 @@
 //! Per-photo focal lengths (`AlignOptions::per_photo_focal`): a zoom lens that moved between shots.
 
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::geometry::camera::Intrinsics;
-use spheremosaic::graph::grid::Grid;
+use spheremosaic::geometry::Intrinsics;
+use spheremosaic::graph::Grid;
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, render_view, synth_set, ProceduralScene, SynthOptions, SynthSet,
 };

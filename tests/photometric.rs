@@ -3,7 +3,7 @@
 //! estimated, and the rotations stay as accurate as on clean photos.
 
 use spheremosaic::align::{AlignOptions, Aligner};
-use spheremosaic::graph::grid::Grid;
+use spheremosaic::graph::Grid;
 use spheremosaic::photometric::vignetting_factor;
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
 

@@ -6,8 +6,8 @@ use std::sync::{Arc, Barrier, Mutex};
 
 use spheremosaic::align::{AlignOptions, Aligner, Exchange};
 use spheremosaic::cameras::CameraSet;
-use spheremosaic::graph::grid::Grid;
-use spheremosaic::imaging::image::Plane;
+use spheremosaic::graph::Grid;
+use spheremosaic::imaging::Plane;
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions, SynthSet};
 use spheremosaic::Result;
 

@@ -102,7 +102,7 @@ fn mosaic_binding_stitches_the_sample() {
 
 #[wasm_bindgen_test]
 fn mosaic_binding_aligns_a_portrait_photo_among_landscape_ones() {
-    use spheremosaic::graph::grid::Grid;
+    use spheremosaic::graph::Grid;
     use spheremosaic::synth::{render_view, synth_set, ProceduralScene, SynthOptions};
     let scene = ProceduralScene { seed: 9 };
     let o = SynthOptions {

@@ -171,18 +171,17 @@ impl Aligner {
         let before: Vec<DMat3> = self.q.iter().map(|&q| quat_to_mat(q)).collect();
         let mut rot = before.clone();
         let check = (self.opts.finest_level + 1).min(self.levels - 1);
-        let r = revisit(
-            &self.pyramids,
-            &all,
-            &mut rot,
-            &init,
-            &self.k,
-            &usable,
-            &mut c.unplaced,
+        let input = RevisitInput {
+            pyramids: &self.pyramids,
+            pairs: &all,
+            init: &init,
+            k: &self.k,
+            usable: &usable,
             base,
             check,
-            self.opts.search_range_deg.to_radians(),
-        );
+            range: self.opts.search_range_deg.to_radians(),
+        };
+        let r = revisit(&input, &mut rot, &mut c.unplaced);
         for &i in &r.admitted {
             self.free[i] = true;
         }

@@ -8,9 +8,9 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use spheremosaic::align::{AlignOptions, IntrinsicsMode};
 use spheremosaic::cameras::Method;
-use spheremosaic::geometry::camera::RadialTerms;
-use spheremosaic::imaging::pyramid::BandPass;
-use spheremosaic::output::blend::Blend;
+use spheremosaic::geometry::RadialTerms;
+use spheremosaic::imaging::BandPass;
+use spheremosaic::output::Blend;
 use spheremosaic::pipeline::{OutputWidth, RenderSettings};
 use spheremosaic::{Error, Result};
 

@@ -3,8 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use spheremosaic::cameras::CameraSet;
-use spheremosaic::graph::grid::Grid;
-use spheremosaic::imaging::image::RgbaImage;
+use spheremosaic::graph::Grid;
+use spheremosaic::imaging::RgbaImage;
 use spheremosaic::pipeline::cameras_from_grid;
 use spheremosaic::pipeline::codec::{load_image, read_file};
 use spheremosaic::{Error, Result};

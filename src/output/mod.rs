@@ -1,8 +1,24 @@
-pub mod blend;
-pub mod cubemap;
-pub mod feather;
-pub mod multiband;
+//! The mosaic: output projections ([`Projection`], frame in [`projection`]'s doc), the per-pixel
+//! warp every blend shares, feather and multi-band blending, bounded-memory tiled renders, cube
+//! maps and horizon levelling, and the quality figures of a camera set (overlap residual, seam
+//! visibility).
+
+pub(crate) mod blend;
+pub(crate) mod cubemap;
+pub(crate) mod feather;
+pub(crate) mod multiband;
 pub mod projection;
-pub mod quality;
-pub mod tiled;
-pub mod warp;
+pub(crate) mod quality;
+pub(crate) mod tiled;
+pub(crate) mod warp;
+
+pub use blend::{render_blended, Blend};
+pub use cubemap::{
+    equirect_to_cubemap, estimate_up, face_direction, level_horizon, rotate_output, rotate_world,
+    FACE_NAMES,
+};
+pub use feather::{render, render_into, render_region};
+pub use multiband::seam_labels;
+pub use projection::{output_size, Projection, RenderOptions};
+pub use quality::{overlap_residual, seam_visibility, OverlapResidual, SeamVisibility};
+pub use tiled::{render_tiled, render_tiled_rgb, RgbMosaic};

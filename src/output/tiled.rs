@@ -44,7 +44,7 @@ pub struct RgbMosaic {
 }
 
 /// [`render_tiled`] into one packed RGB8 buffer (`3·W·H` bytes, uncovered pixels black), ready for
-/// [`crate::formats::xmp::encode_rgb_jpeg_with_gpano`]; also returns the covered row range `[top, bottom)`
+/// `pipeline::codec::encode_rgb_jpeg_with_gpano`; also returns the covered row range `[top, bottom)`
 /// for cropping a partial sphere.
 pub fn render_tiled_rgb(
     images: &[RgbaImage],

@@ -428,79 +428,120 @@ pub fn estimate(
     if samples.len() < 50 {
         return Ok(model);
     }
-    // Unknowns: γ_{i,c} (i ≠ base) at (var(i))·nc + c, then β (if estimated).
-    let var: Vec<Option<usize>> = {
+    let u = Unknowns::new(n, nc, opts);
+    let mut gamma = vec![0.0f64; u.n_gamma];
+    let mut beta = opts.fixed_vignetting;
+    let mut delta = [f64::INFINITY; 3];
+    // Residuals of the samples, `nc` per sample, at the estimate of the last pass.
+    let mut resid: Vec<f64> = Vec::new();
+    for pass in 0..opts.passes.max(1) {
+        let first = pass == 0;
+        let (mut a, rhs, heavy, total) =
+            u.normal_equations(&samples, &beta, (!first).then_some(&resid[..]), &delta);
+        u.add_priors(&mut a, samples.len());
+        let x = cholesky_solve(a, &rhs)?;
+        gamma.copy_from_slice(&x[..u.n_gamma]);
+        if u.nb > 0 {
+            beta.copy_from_slice(&x[u.n_gamma..]);
+        }
+        model.downweighted = if first {
+            0.0
+        } else {
+            heavy as f64 / total.max(1) as f64
+        };
+        if pass + 1 == opts.passes.max(1) {
+            break;
+        }
+        // The residuals at the new estimate (the next pass's weights) and, per channel, the Huber
+        // scale from their median absolute deviation.
+        resid = u.residuals(&samples, &gamma, &beta);
+        delta = u.huber_scales(&resid);
+    }
+    for i in 0..n {
+        if let Some(v) = u.var[i] {
+            let mut g = [0.0; 3];
+            for (k, gk) in g.iter_mut().enumerate() {
+                *gk = gamma[v * nc + k.min(nc - 1)].exp();
+            }
+            model.gains[i] = g;
+        }
+    }
+    model.vignetting = beta;
+    Ok(model)
+}
+
+/// The unknowns of the photometric fit: the log gain γ_{i,c} of every photo but the base at
+/// `var[i]·nc + c`, then (if estimated) the `nb` vignetting coefficients β.
+struct Unknowns {
+    var: Vec<Option<usize>>,
+    nc: usize,
+    nb: usize,
+    n_gamma: usize,
+    n: usize,
+}
+
+/// Per channel, the sums of one run of samples: rows 0..nz the lower triangle of Σ w z zᵀ, row nz
+/// Σ w y z, with z = (1, Δφ).
+type RunSums = [[[f64; 1 + VIGNETTING_TERMS]; 2 + VIGNETTING_TERMS]; 3];
+
+impl Unknowns {
+    fn new(n: usize, nc: usize, opts: &PhotometricOptions) -> Self {
         let mut k = 0;
-        (0..n)
+        let var = (0..n)
             .map(|i| {
                 (i != opts.base_image).then(|| {
                     k += 1;
                     k - 1
                 })
             })
-            .collect()
-    };
-    let n_gamma = (n - 1) * nc;
-    let nb = if opts.vignetting { VIGNETTING_TERMS } else { 0 };
-    let dim = n_gamma + nb;
-    let fixed_beta = opts.fixed_vignetting;
-    let mut gamma = vec![0.0f64; n_gamma];
-    let mut beta = fixed_beta;
-    let mut delta = [f64::INFINITY; 3];
-    // Residuals of the samples, `nc` per sample, at the estimate of the last pass.
-    let mut resid: Vec<f64> = Vec::new();
-    for pass in 0..opts.passes.max(1) {
+            .collect();
+        Self {
+            var,
+            nc,
+            nb: if opts.vignetting { VIGNETTING_TERMS } else { 0 },
+            n_gamma: (n - 1) * nc,
+            n,
+        }
+    }
+
+    fn dim(&self) -> usize {
+        self.n_gamma + self.nb
+    }
+
+    /// The IRLS normal equations `(A, b)` at vignetting `beta`: Huber weights from the last
+    /// pass's residuals `resid` and scales `delta` (none in the first pass, where δ = ∞). Also
+    /// counts the down-weighted terms and all terms. Every sample's row is (+1 at γ_a, −1 at
+    /// γ_b, Δφ at β): z = (1, Δφ) and the target are accumulated per run of samples of one
+    /// direction (they come grouped), then each run's small sums are spread into the system.
+    fn normal_equations(
+        &self,
+        samples: &[Sample],
+        beta: &[f64; VIGNETTING_TERMS],
+        resid: Option<&[f64]>,
+        delta: &[f64; 3],
+    ) -> (Vec<Vec<f64>>, Vec<f64>, usize, usize) {
+        let (nc, nb) = (self.nc, self.nb);
+        let dim = self.dim();
         let mut a = vec![vec![0.0f64; dim]; dim];
         let mut rhs = vec![0.0f64; dim];
-        let mut heavy = 0usize;
-        let mut total = 0usize;
-        // Every sample's row is (+1 at γ_a, −1 at γ_b, Δφ at β): accumulate z = (1, Δφ) and the
-        // target per run of samples of one direction (they come grouped), then spread each run's
-        // small sums into the system once.
+        let (mut heavy, mut total) = (0usize, 0usize);
         let nz = 1 + nb;
-        let mut run = [[[0.0f64; 1 + VIGNETTING_TERMS]; 2 + VIGNETTING_TERMS]; 3];
-        let mut flush = |run: &mut [[[f64; 4]; 5]; 3], va: Option<usize>, vb: Option<usize>| {
-            for (c, r) in run.iter_mut().enumerate().take(nc) {
-                // Unknown index and sign of z's entry 0 (the gains), entries 1.. are β.
-                let gi = [
-                    va.map(|v| (v * nc + c, 1.0)),
-                    vb.map(|v| (v * nc + c, -1.0)),
-                ];
-                let sum = |p: usize, q: usize| r[p.max(q)][p.min(q)];
-                for (ip, sp) in gi.iter().flatten() {
-                    rhs[*ip] += sp * r[nz][0];
-                    for (iq, sq) in gi.iter().flatten() {
-                        a[*ip][*iq] += sp * sq * sum(0, 0);
-                    }
-                    for t in 0..nb {
-                        a[*ip][n_gamma + t] += sp * sum(0, 1 + t);
-                        a[n_gamma + t][*ip] += sp * sum(0, 1 + t);
-                    }
-                }
-                for t in 0..nb {
-                    rhs[n_gamma + t] += r[nz][1 + t];
-                    for u in 0..nb {
-                        a[n_gamma + t][n_gamma + u] += sum(1 + t, 1 + u);
-                    }
-                }
-                *r = [[0.0; 4]; 5];
-            }
-        };
+        let mut run: RunSums = [[[0.0f64; 1 + VIGNETTING_TERMS]; 2 + VIGNETTING_TERMS]; 3];
         let mut cur: Option<(u32, u32)> = None;
         for (k, s) in samples.iter().enumerate() {
             if cur != Some((s.a, s.b)) {
                 if let Some((pa, pb)) = cur {
-                    flush(&mut run, var[pa as usize], var[pb as usize]);
+                    self.spread_run(&mut run, pa, pb, &mut a, &mut rhs);
                 }
                 cur = Some((s.a, s.b));
             }
             let vig: f64 = (0..3).map(|t| beta[t] * s.dphi[t] as f64).sum();
             let z = [1.0, s.dphi[0] as f64, s.dphi[1] as f64, s.dphi[2] as f64];
             for (c, r) in run.iter_mut().enumerate().take(nc) {
-                // residual r = d − (γ_a − γ_b) − β·Δφ (from the last pass; none in the first,
-                // where δ = ∞); unknown coefficients x: (+1, −1, Δφ).
+                // residual r = d − (γ_a − γ_b) − β·Δφ (from the last pass); unknown coefficients
+                // x: (+1, −1, Δφ).
                 let d = s.d[c] as f64;
-                let res = if pass == 0 { 0.0 } else { resid[k * nc + c] };
+                let res = resid.map_or(0.0, |r| r[k * nc + c]);
                 let w = if res.abs() <= delta[c] {
                     1.0
                 } else {
@@ -508,8 +549,7 @@ pub fn estimate(
                     delta[c] / res.abs()
                 };
                 total += 1;
-                // Target: d − β_fixed·Δφ when β is held. Row nz holds Σ w y z; rows 0..nz the
-                // lower triangle of Σ w z zᵀ.
+                // Target: d − β_fixed·Δφ when β is held.
                 let y = if nb == 0 { d - vig } else { d };
                 match nz {
                     1 => add_sample::<1>(r, w, y, &z),
@@ -518,43 +558,76 @@ pub fn estimate(
             }
         }
         if let Some((pa, pb)) = cur {
-            flush(&mut run, var[pa as usize], var[pb as usize]);
+            self.spread_run(&mut run, pa, pb, &mut a, &mut rhs);
         }
-        // Weak priors: gains towards 1 (one sample's weight per 1000 of the mean per image), β
-        // towards 0, so an image with no usable overlap keeps 1 and the system stays definite.
-        let per_image = (samples.len() * nc) as f64 / n as f64;
-        for i in 0..n_gamma {
+        (a, rhs, heavy, total)
+    }
+
+    /// Adds one run's sums (the samples of photos `pa` → `pb`) into the system and clears them.
+    fn spread_run(&self, run: &mut RunSums, pa: u32, pb: u32, a: &mut [Vec<f64>], rhs: &mut [f64]) {
+        let (nc, nb, n_gamma) = (self.nc, self.nb, self.n_gamma);
+        let nz = 1 + nb;
+        let (va, vb) = (self.var[pa as usize], self.var[pb as usize]);
+        for (c, r) in run.iter_mut().enumerate().take(nc) {
+            // Unknown index and sign of z's entry 0 (the gains), entries 1.. are β.
+            let gi = [
+                va.map(|v| (v * nc + c, 1.0)),
+                vb.map(|v| (v * nc + c, -1.0)),
+            ];
+            let sum = |p: usize, q: usize| r[p.max(q)][p.min(q)];
+            for (ip, sp) in gi.iter().flatten() {
+                rhs[*ip] += sp * r[nz][0];
+                for (iq, sq) in gi.iter().flatten() {
+                    a[*ip][*iq] += sp * sq * sum(0, 0);
+                }
+                for t in 0..nb {
+                    a[*ip][n_gamma + t] += sp * sum(0, 1 + t);
+                    a[n_gamma + t][*ip] += sp * sum(0, 1 + t);
+                }
+            }
+            for t in 0..nb {
+                rhs[n_gamma + t] += r[nz][1 + t];
+                for u in 0..nb {
+                    a[n_gamma + t][n_gamma + u] += sum(1 + t, 1 + u);
+                }
+            }
+            *r = [[0.0; 4]; 5];
+        }
+    }
+
+    /// Weak priors: gains towards 1 (one sample's weight per 1000 of the mean per image), β
+    /// towards 0, so an image with no usable overlap keeps 1 and the system stays definite.
+    fn add_priors(&self, a: &mut [Vec<f64>], samples: usize) {
+        let nc = self.nc;
+        let per_image = (samples * nc) as f64 / self.n as f64;
+        for i in 0..self.n_gamma {
             a[i][i] += 1e-3 * per_image + 1e-9;
         }
-        for t in 0..nb {
-            let i = n_gamma + t;
-            a[i][i] += 1e-6 * (samples.len() * nc) as f64 + 1e-9;
+        for t in 0..self.nb {
+            let i = self.n_gamma + t;
+            a[i][i] += 1e-6 * (samples * nc) as f64 + 1e-9;
         }
-        let x = cholesky_solve(a, &rhs)?;
-        gamma.copy_from_slice(&x[..n_gamma]);
-        if nb > 0 {
-            beta.copy_from_slice(&x[n_gamma..]);
-        }
-        model.downweighted = if pass == 0 {
-            0.0
-        } else {
-            heavy as f64 / total.max(1) as f64
-        };
-        if pass + 1 == opts.passes.max(1) {
-            break;
-        }
+    }
 
-        // The residuals at the new estimate (the next pass's weights) and, per channel, the Huber
-        // scale from their median absolute deviation.
-        resid.clear();
-        for s in &samples {
+    /// Every sample's residual per channel at the estimate `gamma`, `beta`.
+    fn residuals(&self, samples: &[Sample], gamma: &[f64], beta: &[f64; 3]) -> Vec<f64> {
+        let nc = self.nc;
+        let mut resid = Vec::with_capacity(samples.len() * nc);
+        for s in samples {
             let vig: f64 = (0..3).map(|t| beta[t] * s.dphi[t] as f64).sum();
             for c in 0..nc {
-                let ga = var[s.a as usize].map_or(0.0, |v| gamma[v * nc + c]);
-                let gb = var[s.b as usize].map_or(0.0, |v| gamma[v * nc + c]);
+                let ga = self.var[s.a as usize].map_or(0.0, |v| gamma[v * nc + c]);
+                let gb = self.var[s.b as usize].map_or(0.0, |v| gamma[v * nc + c]);
                 resid.push(s.d[c] as f64 - (ga - gb) - vig);
             }
         }
+        resid
+    }
+
+    /// Per channel, the Huber scale from the median absolute residual.
+    fn huber_scales(&self, resid: &[f64]) -> [f64; 3] {
+        let nc = self.nc;
+        let mut delta = [f64::INFINITY; 3];
         for (c, dc) in delta.iter_mut().enumerate().take(nc) {
             let mut res: Vec<f32> = resid[c..]
                 .iter()
@@ -565,19 +638,8 @@ pub fn estimate(
             let (_, med, _) = res.select_nth_unstable_by(mid, f32::total_cmp);
             *dc = (1.345 * 1.4826 * *med as f64).max(1e-4);
         }
+        delta
     }
-
-    for i in 0..n {
-        if let Some(v) = var[i] {
-            let mut g = [0.0; 3];
-            for (k, gk) in g.iter_mut().enumerate() {
-                *gk = gamma[v * nc + k.min(nc - 1)].exp();
-            }
-            model.gains[i] = g;
-        }
-    }
-    model.vignetting = beta;
-    Ok(model)
 }
 
 /// The colour version of the aligner's model, for rendering: per-channel gains of `images` (any

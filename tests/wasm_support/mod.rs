@@ -7,7 +7,7 @@
 
 use spheremosaic::align::{AlignOptions, Aligner};
 use spheremosaic::cameras::CameraSet;
-use spheremosaic::graph::grid::Grid;
+use spheremosaic::graph::Grid;
 use spheremosaic::synth::{synth_set, ProceduralScene, SynthOptions, SynthSet};
 
 /// Where the native result for [`sample`] goes (relative to the crate root; git-ignored).
