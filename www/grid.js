@@ -6,26 +6,47 @@
 // 360/COUNT unless given (a partial pan); images are numbered row by row in the order given.
 // Camera-to-world C = R_y(yaw) · R_x(pitch) (roll 0); world x right, y down, z forward.
 
+// The grammar is the core's (src/adjacency.rs `Grid::parse`), parsed here too because the editor
+// needs instant feedback on the main thread, which does not load the wasm. The two must accept
+// and refuse the same texts, with the same rows: tests/e2e/grid.test.mjs holds them equal (Rust
+// is the reference). Hence the details below, where JS would otherwise be more lenient:
+//   - rows split at ',' and fields at ':', each trimmed as Rust's str::trim does (Unicode
+//     White_Space: U+0085 is trimmed, U+FEFF is not — unlike String.prototype.trim);
+//   - empty rows are skipped ("0:8," and "0:8,,30:8" are fine), no rows at all is an error;
+//   - numbers as Rust's f64::from_str, finite only: no 0x/0o/0b, no "Infinity";
+//   - the count as Rust's usize::from_str: digits with an optional '+', so not "1e1" nor "5.".
+
+const WS = '[\\t\\n\\v\\f\\r \\u0085\\u00a0\\u1680\\u2000-\\u200a\\u2028\\u2029\\u202f\\u205f\\u3000]';
+const TRIM = new RegExp(`^${WS}+|${WS}+$`, 'g');
+const rustTrim = (s) => s.replace(TRIM, '');
+const FLOAT = /^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$/;
+const COUNT = /^\+?\d+$/;
+/** Rust's `f64::from_str` for finite values (inf and nan are refused anyway); NaN when not one. */
+const number = (s) => (FLOAT.test(s) ? Number(s) : NaN);
+
 export function parseGrid(text) {
-  const s = String(text ?? '').trim();
-  if (!s) throw new Error('The grid is empty: give rows as PITCH:COUNT, for example "0:8" or "-30:8,0:12,30:8".');
   const hint = 'rows look like PITCH:COUNT, PITCH:COUNT:YAW0 or PITCH:COUNT:YAW0:STEP in degrees, e.g. "0:8", "-30:8,0:12,30:8" or "0:6:0:20" for six photos 20° apart';
-  return s.split(',').map((tok, i) => {
-    const t = tok.trim();
-    const parts = t.split(':');
+  const tokens = String(text ?? '').split(',').map(rustTrim).filter((t) => t !== '');
+  if (!tokens.length) throw new Error('The grid is empty: give rows as PITCH:COUNT, for example "0:8" or "-30:8,0:12,30:8".');
+  return tokens.map((t, i) => {
+    const parts = t.split(':').map(rustTrim);
     const fail = (what) => {
       throw new Error(`Grid row ${i + 1} ("${t}"): ${what}; ${hint}.`);
     };
     if (parts.length < 2 || parts.length > 4) fail('it needs a pitch and a count');
-    const [pitch, count, yaw0 = 0, step] = parts.map((x) => (x.trim() === '' ? NaN : Number(x)));
+    const pitch = number(parts[0]);
     if (!Number.isFinite(pitch)) fail(`the pitch "${parts[0]}" is not a number`);
     if (pitch < -90 || pitch > 90) fail('the pitch must be between −90° and 90°');
-    if (!Number.isInteger(count) || count < 1 || count > 10000) fail(`the count "${parts[1]}" must be a whole number of photos (1 or more)`);
+    const count = COUNT.test(parts[1]) ? Number(parts[1]) : NaN;
+    if (!(count >= 1 && count <= 10000)) fail(`the count "${parts[1]}" must be a whole number of photos from 1 to 10000`);
+    const yaw0 = parts.length >= 3 ? number(parts[2]) : 0;
     if (!Number.isFinite(yaw0)) fail(`the yaw offset "${parts[2]}" is not a number`);
-    if (parts.length === 4 && !(Number.isFinite(step) && step !== 0 && Math.abs(step) <= 360)) {
+    if (parts.length < 4) return { pitch, count, yaw0 };
+    const step = number(parts[3]);
+    if (!(Number.isFinite(step) && step !== 0 && Math.abs(step) <= 360)) {
       fail(`the yaw step "${parts[3]}" must be a number of degrees between −360 and 360, not 0`);
     }
-    return parts.length === 4 ? { pitch, count, yaw0, step } : { pitch, count, yaw0 };
+    return { pitch, count, yaw0, step };
   });
 }
 
