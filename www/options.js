@@ -1,0 +1,73 @@
+// The stitch's options: Stitch → Options (align at most N px, focal length one / per photo,
+// mosaic width, workers) and the grid section's Grid accuracy; stitchOptions() reads them for a
+// job. Picking a mosaic width beyond the device's memory or the GPU's texture size shows a
+// warning with the largest width that fits.
+
+import { $, el } from './state.js';
+import { viewerMaxTexture } from './preview.js';
+
+const MAX_PANO_WIDTH = 8192;
+
+/**
+ * The options of the next stitch: {alignMax (px, longest side), panoWidth ('auto' | N),
+ * workers ('auto' | N), options (the core's alignment options, or undefined), searchOn}.
+ */
+export function stitchOptions() {
+  const range = Number(el.gridAccuracy.value) || 0;
+  const options = {};
+  if (range > 0) options.search_range_deg = range;
+  if (el.focalMode.value === 'per-photo') options.per_photo_focal = true;
+  return {
+    alignMax: Math.max(64, Number(el.alignMax.value) || 1024),
+    panoWidth: el.panoWidth.value === 'auto' ? 'auto' : Math.min(MAX_PANO_WIDTH, Number(el.panoWidth.value)),
+    workers: el.workers.value,
+    options: Object.keys(options).length ? options : undefined,
+    searchOn: range > 0,
+  };
+}
+
+// ---------------------------------------------------------------- mosaic size limits
+// Stitching a W × W/2 mosaic holds about 30 bytes per mosaic pixel in the worker (multi-band
+// pyramids, the RGBA output, the copy sent back); wasm32 can address 4 GiB, and
+// navigator.deviceMemory (GiB, rounded, capped at 8) hints at the device. The viewer's texture
+// is at most the GPU's MAX_TEXTURE_SIZE wide (a wider mosaic is shown downscaled; the download
+// keeps its full size).
+const BYTES_PER_PANO_PIXEL = 30;
+function panoLimits() {
+  const deviceBytes = (navigator.deviceMemory || 4) * 2 ** 30;
+  const budget = Math.min(2 ** 32, deviceBytes / 2);
+  // The widths the page offers; the smallest is the fallback when nothing fits.
+  const widths = [...el.panoWidth.options].map((o) => Number(o.value)).filter((w) => w > 0).sort((a, b) => a - b);
+  let fit = widths[0];
+  for (const w of widths) if (w * (w / 2) * BYTES_PER_PANO_PIXEL <= budget) fit = w;
+  return { fit, texture: viewerMaxTexture() || 2048, budget };
+}
+
+function checkPanoWidth() {
+  const box = $('pano-warning');
+  const v = el.panoWidth.value;
+  if (v === 'auto') {
+    box.hidden = true;
+    return;
+  }
+  const w = Number(v);
+  const { fit, texture, budget } = panoLimits();
+  const need = w * (w / 2) * BYTES_PER_PANO_PIXEL;
+  const gb = (b) => (b / 2 ** 30).toFixed(1);
+  const msgs = [];
+  if (w > fit) msgs.push(`A ${w}×${w / 2} mosaic needs about ${gb(need)} GB while stitching; this device can spare about ${gb(budget)} GB, so it may run out of memory.`);
+  if (w > texture) msgs.push(`This GPU shows at most ${texture} pixels across, so the viewer will show it downscaled (the download keeps ${w}).`);
+  box.hidden = msgs.length === 0;
+  box.querySelector('span').textContent = msgs.join(' ');
+  $('pano-fit').hidden = w <= fit;
+  $('pano-fit').textContent = `Use ${fit} (the largest that fits)`;
+}
+
+/** Listeners of the mosaic width and its "Use N" button. */
+export function setupOptions() {
+  el.panoWidth.addEventListener('change', checkPanoWidth);
+  $('pano-fit').addEventListener('click', () => {
+    el.panoWidth.value = String(panoLimits().fit);
+    checkPanoWidth();
+  });
+}

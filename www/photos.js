@@ -1,0 +1,246 @@
+// The photos: adding files (with a dropped cameras.json to start from) or the built-in sample,
+// the thumbnails in capture order (drag, ◀ ✕ ▶), the field of view read from EXIF, and starting
+// from a cameras.json (which puts the photos in its order). Only small copies are kept: photos
+// from files are decoded again at stitch time (stitch.js).
+
+import { parseExif, hfovFromExif } from './exif.js';
+import { app, el, setState, showError, clearError, status } from './state.js';
+import { whenReady, requestSample } from './worker-client.js';
+import { autoPreset, setGrid, showInitSummary, updateGridSummary } from './grid-editor.js';
+import { drawPreview } from './preview.js';
+
+const IMAGE_EXT = /\.(jpe?g|png|webp|gif|bmp|avif|tiff?)$/i;
+
+export async function addFiles(fileList) {
+  const files = [...fileList];
+  if (!files.length) return;
+  clearError();
+  setState('loading');
+  status(`reading ${files.length} file${files.length > 1 ? 's' : ''}…`);
+  app.truth = null;
+  const bad = [];
+  const loaded = [];
+  let initFile = null;
+  for (const file of files) {
+    if (/\.json$/i.test(file.name) || file.type === 'application/json') {
+      initFile = file; // a cameras.json to start from (instead of the grid)
+      continue;
+    }
+    try {
+      if (file.type && !file.type.startsWith('image/') && !IMAGE_EXT.test(file.name)) throw new Error('not an image');
+      const full = await createImageBitmap(file, { imageOrientation: 'from-image' }); // upright by EXIF
+      const tw = Math.min(320, full.width);
+      const bitmap = await createImageBitmap(full, { resizeWidth: tw, resizeHeight: Math.max(1, Math.round((tw * full.height) / full.width)), resizeQuality: 'high' });
+      const { width, height } = full;
+      full.close();
+      let exif = {};
+      if (/jpe?g$/i.test(file.type) || /\.jpe?g$/i.test(file.name)) {
+        exif = parseExif(await file.slice(0, 256 * 1024).arrayBuffer());
+      }
+      loaded.push({ id: app.nextId++, name: file.name, width, height, bitmap, file, exif });
+    } catch {
+      bad.push(file.name);
+    }
+  }
+  loaded.sort((a, b) => a.name.localeCompare(b.name, undefined, { numeric: true }));
+  app.images.push(...loaded);
+  afterImagesChanged();
+  if (!app.hfovFromUser) {
+    for (const im of loaded) {
+      const g = hfovFromExif(im.exif, im.width, im.height);
+      if (g) {
+        el.hfov.value = g.hfov;
+        el.hfovSource.textContent = `from ${g.source} (${im.name})`;
+        break;
+      }
+    }
+  }
+  autoPreset();
+  if (initFile) {
+    try {
+      setInit(await initFile.text(), initFile.name);
+    } catch (e) {
+      bad.length = 0;
+      showError(e.message);
+      status(app.images.length ? `${app.images.length} photos loaded.` : 'Add photos to start.');
+      return;
+    }
+  }
+  if (bad.length) {
+    const list = bad.map((n) => `“${n}”`).join(', ');
+    showError(`${bad.length === 1 ? `${list} is not an image` : `${list} are not images`} this browser can read (JPEG, PNG or WebP photos are needed); ${bad.length === 1 ? 'it was' : 'they were'} skipped.`);
+    status(app.images.length ? `${app.images.length} photos loaded.` : 'Add photos to start.');
+    return;
+  }
+  setState(app.images.length ? 'ready' : 'idle');
+  status(`${app.images.length} photos loaded. Check the grid, then Stitch.`);
+}
+
+export async function loadSample() {
+  clearError();
+  setState('loading');
+  status('synthesising the sample (a procedural 360° scene)…');
+  try {
+    await whenReady();
+    const s = await requestSample({ grid: '0:8', hfov: 70, width: 320, height: 240, seed: 1 });
+    app.images = [];
+    for (const im of s.images) {
+      const data = new ImageData(new Uint8ClampedArray(im.rgba), im.width, im.height);
+      const bitmap = await createImageBitmap(data);
+      app.images.push({ id: app.nextId++, name: im.name, width: im.width, height: im.height, bitmap, exif: {} });
+    }
+    app.truth = typeof s.truth === 'string' ? JSON.parse(s.truth) : s.truth;
+    afterImagesChanged();
+    setGrid(s.grid, s.hfov);
+    el.hfovSource.textContent = 'the sample’s nominal field of view';
+    // Start from the sample's own initial cameras (off by 2° each and 5 % in focal length), so the
+    // demo shows the optimiser at work; editing the grid or the photos switches back to the grid.
+    app.init = s.init;
+    app.initLabel = 'the sample’s perturbed initial cameras (2°, 5 %)';
+    setState('ready');
+    status(`Sample loaded: ${app.images.length} views of a procedural scene. Press Stitch.`);
+  } catch (e) {
+    showError(`The sample could not be made: ${e.message}`);
+  }
+}
+
+/** After photos were added, removed or moved: thumbnails, count, summary, preview, state. */
+export function afterImagesChanged() {
+  app.init = null;
+  renderThumbs();
+  const n = app.images.length;
+  el.count.textContent = n ? `${n} photo${n > 1 ? 's' : ''}${n ? ` · ${app.images[0].width}×${app.images[0].height}` : ''}` : '';
+  updateGridSummary();
+  drawPreview();
+  if (app.state !== 'loading' && app.state !== 'error') setState(n ? 'ready' : 'idle');
+}
+
+/**
+ * Starts the next stitch from a cameras.json (text) instead of the grid: photos are put in its
+ * order by name; its intrinsics are in the photos' own pixels. Editing the grid drops it.
+ */
+export function setInit(text, label = 'cameras.json') {
+  let cams;
+  try {
+    cams = JSON.parse(text);
+  } catch (e) {
+    throw new Error(`“${label}” is not valid JSON (${e.message}).`);
+  }
+  if (!cams || !Array.isArray(cams.images) || !cams.intrinsics) {
+    throw new Error(`“${label}” is not a cameras.json: it needs "intrinsics" and "images".`);
+  }
+  const byName = new Map(app.images.map((im) => [im.name, im]));
+  const missing = cams.images.filter((e) => !byName.has(e.name)).map((e) => e.name);
+  if (missing.length) {
+    throw new Error(`“${label}” names ${missing.length} photo${missing.length > 1 ? 's' : ''} that ${missing.length > 1 ? 'are' : 'is'} not loaded: ${missing.slice(0, 5).join(', ')}${missing.length > 5 ? ', …' : ''}.`);
+  }
+  if (cams.images.length !== app.images.length) {
+    throw new Error(`“${label}” lists ${cams.images.length} photos but ${app.images.length} are loaded.`);
+  }
+  app.images = cams.images.map((e) => byName.get(e.name));
+  afterImagesChanged(); // clears app.init
+  app.init = text;
+  app.initLabel = label;
+  showInitSummary(label);
+}
+
+// ---------------------------------------------------------------- thumbnails (reorderable)
+let dragId = null;
+
+function renderThumbs() {
+  el.thumbs.replaceChildren();
+  app.images.forEach((im, k) => {
+    const li = document.createElement('li');
+    li.draggable = true;
+    li.dataset.id = im.id;
+    const c = document.createElement('canvas');
+    c.width = 104;
+    c.height = 78;
+    const ctx = c.getContext('2d');
+    const s = Math.max(104 / im.width, 78 / im.height);
+    ctx.drawImage(im.bitmap, (104 - im.width * s) / 2, (78 - im.height * s) / 2, im.width * s, im.height * s);
+    const num = document.createElement('span');
+    num.className = 'num';
+    num.textContent = k;
+    const name = document.createElement('div');
+    name.className = 'name';
+    name.textContent = im.name;
+    name.title = `${im.name} (${im.width}×${im.height})`;
+    const moves = document.createElement('div');
+    moves.className = 'moves';
+    for (const [label, d, title] of [['◀', -1, 'earlier'], ['✕', 0, 'remove'], ['▶', 1, 'later']]) {
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.textContent = label;
+      b.title = title;
+      b.addEventListener('click', () => moveImage(im.id, d));
+      moves.append(b);
+    }
+    li.append(c, num, name, moves);
+    li.addEventListener('dragstart', (e) => {
+      dragId = im.id;
+      li.classList.add('dragging');
+      e.dataTransfer.effectAllowed = 'move';
+      e.dataTransfer.setData('text/plain', String(im.id));
+    });
+    li.addEventListener('dragend', () => {
+      dragId = null;
+      li.classList.remove('dragging');
+    });
+    li.addEventListener('dragover', (e) => {
+      if (dragId == null) return;
+      e.preventDefault();
+      li.classList.add('drop-before');
+    });
+    li.addEventListener('dragleave', () => li.classList.remove('drop-before'));
+    li.addEventListener('drop', (e) => {
+      if (dragId == null) return;
+      e.preventDefault();
+      e.stopPropagation();
+      li.classList.remove('drop-before');
+      const from = app.images.findIndex((x) => x.id === dragId);
+      const [moved] = app.images.splice(from, 1);
+      const to = app.images.findIndex((x) => x.id === im.id);
+      app.images.splice(to, 0, moved);
+      afterImagesChanged();
+    });
+    el.thumbs.append(li);
+  });
+}
+
+function moveImage(id, d) {
+  const i = app.images.findIndex((x) => x.id === id);
+  if (i < 0) return;
+  if (d === 0) app.images.splice(i, 1);
+  else {
+    const j = i + d;
+    if (j < 0 || j >= app.images.length) return;
+    [app.images[i], app.images[j]] = [app.images[j], app.images[i]];
+  }
+  afterImagesChanged();
+}
+
+/** Listeners of the file input, the drop zone (a thumbnail being dragged is not a drop) and the sample button. */
+export function setupPhotoInput() {
+  el.files.addEventListener('change', () => {
+    addFiles(el.files.files);
+    el.files.value = '';
+  });
+  for (const t of ['dragenter', 'dragover']) {
+    el.drop.addEventListener(t, (e) => {
+      if (dragId != null) return;
+      e.preventDefault();
+      el.drop.classList.add('over');
+    });
+  }
+  for (const t of ['dragleave', 'drop']) el.drop.addEventListener(t, () => el.drop.classList.remove('over'));
+  el.drop.addEventListener('drop', (e) => {
+    if (dragId != null) return;
+    e.preventDefault();
+    addFiles(e.dataTransfer.files);
+  });
+  // Dropping a file anywhere else must not navigate away from the page.
+  window.addEventListener('dragover', (e) => e.preventDefault());
+  window.addEventListener('drop', (e) => e.preventDefault());
+  el.sample.addEventListener('click', loadSample);
+}
