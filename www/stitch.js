@@ -3,6 +3,8 @@
 // progress, and on 'done' shows the result (viewer, flat preview, downloads, the info line) and
 // settles stitch()'s promise. Cancel stops the worker's loop, restarting the worker when a render
 // does not answer. workerHandlers are what startWorker() calls with the worker's messages.
+// Each photo goes with its own size, so every cameras.json (the start from setInit, the result)
+// is in the photos' own pixels: the core rescales (Mosaic.setPhotoSize), the page never does.
 
 import { formatGrid, gridCount, parseGrid, relativeRotationError } from './grid.js';
 import { app, el, setState, clearError, status, fail } from './state.js';
@@ -58,7 +60,6 @@ async function runStitch() {
   await whenReady();
   app.t0 = performance.now();
   const opt = stitchOptions();
-  const w = app.images[0].width, h = app.images[0].height;
   // One scale for every photo (one camera): the longest side of any photo becomes at most alignMax.
   const longest = Math.max(...app.images.map((im) => Math.max(im.width, im.height)));
   const sAlign = Math.min(1, opt.alignMax / longest);
@@ -66,7 +67,6 @@ async function runStitch() {
   const [aw, ah] = sized(app.images[0], sAlign);
   const pixels = app.images.reduce((n, im) => n + im.width * im.height, 0);
   const sRender = Math.min(1, Math.sqrt(RENDER_PIXEL_BUDGET / pixels));
-  app.scale = { align: aw / w, alignH: ah / h, sizes: app.images.map((im) => [im.width, im.height]) };
   const transfer = [];
   const images = [];
   for (const [k, im] of app.images.entries()) {
@@ -79,7 +79,8 @@ async function runStitch() {
     const [rw, rh] = sized(im, sRender);
     const rgba = bitmapToRGBA(src, iaw, iah);
     transfer.push(rgba);
-    const out = { name: im.name, width: iaw, height: iah, rgba };
+    // `photo`: the photo's own size, so the core takes and gives cameras.json in its pixels.
+    const out = { name: im.name, width: iaw, height: iah, rgba, photo: { width: im.width, height: im.height } };
     if (rw > iaw) {
       const r = bitmapToRGBA(src, rw, rh);
       transfer.push(r);
@@ -92,47 +93,13 @@ async function runStitch() {
   if (opt.options) job.options = opt.options;
   app.searchOn = opt.searchOn;
   if (app.init) {
-    job.init = scaleInit(app.init, aw / w, ah / h, images.map((im) => [im.width, im.height]));
+    job.init = app.init; // in the photos' own pixels, like the result
     status(`aligning ${images.length} photos at ${aw}×${ah} from ${app.initLabel}…`);
   } else {
     job.grid = { text: formatGrid(rows), hfov };
     status(`aligning ${images.length} photos at ${aw}×${ah}…`);
   }
   postStitch(job, transfer);
-}
-
-/** A cameras.json text in the photos' pixels → in alignment pixels (sx, sy = scale factors). */
-function scaleInit(text, sx, sy, sizes) {
-  const c = JSON.parse(text);
-  const fix = (o) => {
-    if (o.f != null) o.f *= sx;
-    if (o.cx != null) o.cx = sx * (o.cx + 0.5) - 0.5;
-    if (o.cy != null) o.cy = sy * (o.cy + 0.5) - 0.5;
-  };
-  if (c.intrinsics) fix(c.intrinsics);
-  c.images.forEach((im, k) => {
-    fix(im);
-    [im.width, im.height] = sizes[k] ?? sizes[0];
-  });
-  return JSON.stringify(c);
-}
-
-/** cameras.json from the worker is in alignment pixels: report it at the photos' own size. */
-function toOriginalScale(cams) {
-  const { align, alignH, sizes } = app.scale;
-  if (align === 1 && alignH === 1) return cams;
-  const out = structuredClone(cams);
-  const fix = (o) => {
-    if (o.f != null) o.f /= align;
-    if (o.cx != null) o.cx = (o.cx + 0.5) / align - 0.5;
-    if (o.cy != null) o.cy = (o.cy + 0.5) / alignH - 0.5;
-  };
-  if (out.intrinsics) fix(out.intrinsics);
-  (out.images || []).forEach((im, k) => {
-    fix(im);
-    [im.width, im.height] = sizes[k] ?? sizes[0];
-  });
-  return out;
 }
 
 function onProgress(m) {
@@ -153,7 +120,7 @@ function onPhase(m) {
 }
 
 async function onDone(m) {
-  const cams = toOriginalScale(JSON.parse(m.cameras));
+  const cams = JSON.parse(m.cameras); // in the photos' own pixels (the core rescales)
   const total = performance.now() - app.t0;
   app.timings = { ...m.timings, total_ms: total };
   const { width, height } = m.pano;

@@ -4,8 +4,12 @@
 //   page → worker
 //     {type: 'sample', grid, hfov, width, height, seed}
 //         → {type: 'sample', images: [{name, width, height, rgba: ArrayBuffer}], truth, init, grid, hfov}
-//     {type: 'stitch', images: [{name, width, height, rgba, render?: {width, height, rgba}}],
+//     {type: 'stitch', images: [{name, width, height, rgba, render?: {width, height, rgba},
+//                                photo?: {width, height}}],
 //      grid?: {text, hfov}, init?: cameras.json string, panoWidth: 'auto' | N, options?: {...}}
+//      (width × height: the copy aligned; photo: the photo's own size — when every image has
+//      one, `init` and the cameras.json of 'done' are in the photos' own pixels, and the core
+//      rescales them: Mosaic.setPhotoSize)
 //         → {type: 'progress', level, levels, iteration, total_iterations, objective, step_deg,
 //            focal, damping, accepted, terms, done}   (one per LM iteration; level 0 = full resolution)
 //         → {type: 'phase', phase: 'rendering', width, height}
@@ -184,6 +188,8 @@ function newMosaic(msg) {
   for (const im of msg.images) {
     const i = m.addImage(im.name, im.width, im.height, new Uint8Array(im.rgba));
     if (im.render) m.setRenderImage(i, im.render.width, im.render.height, new Uint8Array(im.render.rgba));
+    // Replicas too: they read the same `init`, which is then in the photos' own pixels.
+    if (im.photo) m.setPhotoSize(i, im.photo.width, im.photo.height);
   }
   if (msg.options) m.setOptions(msg.options);
   if (msg.init) m.setInit(msg.init);
@@ -220,7 +226,7 @@ async function stitch(msg) {
     if (count > 1) {
       sab = splitBuffer(msg.images.length, count);
       // Each helper gets its own copy of the photos (alignment size only) and builds its own pyramids.
-      const images = msg.images.map(({ name, width, height, rgba }) => ({ name, width, height, rgba }));
+      const images = msg.images.map(({ name, width, height, rgba, photo }) => ({ name, width, height, rgba, photo }));
       for (let index = 1; index < count; index++) {
         const w = new Worker(new URL(import.meta.url), { type: 'module' });
         w.postMessage({ type: 'replica', index, count, sab, images, grid: msg.grid, init: msg.init, options: msg.options });

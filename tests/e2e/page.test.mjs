@@ -241,6 +241,54 @@ test('"each photo its own" focal length gives every photo an f in cameras.json',
   await context.close();
 });
 
+test('photos aligned smaller than they are: cameras.json in the photos\' own pixels, both ways', { timeout: TIMEOUT }, async () => {
+  // Options → Align at most 160 px: the 320×240 photos are aligned at 160×120 (the core is told
+  // their own size), yet the cameras the page reports and downloads, and a cameras.json given to
+  // setInit, are in the photos' 320×240 pixels, where truth.json is.
+  const { context, page } = await openPage();
+  const truth = JSON.parse(readFileSync(join(dataDir, 'truth.json'), 'utf8'));
+  const { width: W, height: H } = truth.images[0];
+  await page.setInputFiles('#files', pngs());
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 60_000 });
+  await page.evaluate(() => {
+    document.getElementById('align-max').value = '160';
+    document.getElementById('workers').value = '2'; // the helper worker reads the cameras.json too
+    // every status line, to see the size the photos were aligned at
+    window.statusLines = [];
+    const s = document.getElementById('status');
+    new MutationObserver(() => window.statusLines.push(s.textContent)).observe(s, { childList: true, characterData: true, subtree: true });
+  });
+  await page.evaluate(([g, h]) => window.spheremosaic.setGrid(g, h), [GRID, HFOV_GUESS]);
+  const cams = await page.evaluate(() => window.spheremosaic.stitch());
+  const alignedAt = (await page.evaluate(() => window.statusLines)).find((l) => /^aligning/.test(l));
+  assert.match(alignedAt, new RegExp(`at ${W / 2}×${H / 2}`), 'the photos were not aligned at half their size');
+  const check = (c, what) => {
+    const err = rotationRms(c, truth);
+    const fErr = Math.abs(c.intrinsics.f / truth.intrinsics.f - 1);
+    console.log(`e2e aligned at ${W / 2}×${H / 2}, ${what}: rot RMS ${err.rms}°, f ${c.intrinsics.f} (truth ${truth.intrinsics.f}), cx ${c.intrinsics.cx}, cy ${c.intrinsics.cy}`);
+    assert.ok(err.rms < 2 * MAX_DEG, `${what}: rotation RMS ${err.rms}°`);
+    assert.ok(fErr < 0.005, `${what}: f ${c.intrinsics.f} is not in the photos' pixels (truth ${truth.intrinsics.f})`);
+    assert.ok(Math.abs(c.intrinsics.cx - truth.intrinsics.cx) < 1 && Math.abs(c.intrinsics.cy - truth.intrinsics.cy) < 1, `${what}: principal point (${c.intrinsics.cx}, ${c.intrinsics.cy})`);
+    assert.ok(c.images.every((im) => im.width === W && im.height === H), `${what}: image sizes ${c.images.map((im) => `${im.width}×${im.height}`)}`);
+  };
+  check(cams, 'from the grid');
+  const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 60_000 }), page.click('#dl-json')]);
+  const path = join(work, 'cameras-half.json');
+  await dl.saveAs(path);
+  assert.deepEqual(JSON.parse(readFileSync(path, 'utf8')), cams, 'the downloaded cameras.json is the result');
+
+  // The result back in as the start (in the photos' pixels), each photo its own focal length:
+  // the per-photo f come out in the photos' pixels too.
+  await page.evaluate((c) => window.spheremosaic.setInit(c), cams);
+  await page.click('#run-section details > summary');
+  await page.selectOption('#focal-mode', 'per-photo');
+  const again = await page.evaluate(() => window.spheremosaic.stitch());
+  check(again, 'from its own cameras.json, per-photo f');
+  const fErr = again.images.map((im) => Math.abs(im.f / truth.intrinsics.f - 1));
+  assert.ok(fErr.every((e) => e < 0.005), `per-photo f ${again.images.map((im) => im.f)}`);
+  await context.close();
+});
+
 test('a JPEG with EXIF pre-fills the field of view', { timeout: 60_000 }, async () => {
   const { context, page } = await openPage();
   // a real JPEG made by the browser, with an EXIF segment (35 mm-equivalent 24 mm) spliced in
