@@ -6,7 +6,7 @@
 // 360/COUNT unless given (a partial pan); images are numbered row by row in the order given.
 // Camera-to-world C = R_y(yaw) · R_x(pitch) (roll 0); world x right, y down, z forward.
 
-// The grammar is the core's (src/adjacency.rs `Grid::parse`), parsed here too because the editor
+// The grammar is the core's (`Grid::parse`, adjacency module), parsed here too because the editor
 // needs instant feedback on the main thread, which does not load the wasm. The two must accept
 // and refuse the same texts, with the same rows: tests/e2e/grid.test.mjs holds them equal (Rust
 // is the reference). Hence the details below, where JS would otherwise be more lenient:

@@ -1,5 +1,5 @@
 // The page's grid parser (www/grid.js `parseGrid`, run on the main thread for the editor's
-// instant feedback) against the core's own (src/adjacency.rs `Grid::parse`, exported by the wasm
+// instant feedback) against the core's own (`Grid::parse` in the adjacency module, exported by the wasm
 // module as `parseGrid`): over hand-picked edge cases and a few thousand random strings from the
 // grammar's alphabet, both must accept with equal rows ({pitch, count, yaw0, step?}, compared with
 // Object.is, so -0 ≠ 0) or both refuse. Rust is the reference.
