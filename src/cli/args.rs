@@ -10,7 +10,7 @@ use spheremosaic::align::{AlignOptions, IntrinsicsMode};
 use spheremosaic::cameras::Method;
 use spheremosaic::geometry::RadialTerms;
 use spheremosaic::imaging::BandPass;
-use spheremosaic::output::Blend;
+use spheremosaic::output::{Blend, Seams};
 use spheremosaic::pipeline::{OutputWidth, RenderSettings};
 use spheremosaic::{Error, Result};
 
@@ -87,13 +87,14 @@ pub enum Cmd {
         max_side: usize,
     },
     /// Seam visibility of the mosaic, feather vs multi-band: mean luminance gradient on the seam
-    /// lines minus elsewhere (exposure compensated as `render` does); optionally saves both.
+    /// lines minus elsewhere (exposure compensated as `render` does), multi-band with the optimal
+    /// (default) and the nearest seams, each along its own seams; optionally saves the mosaics.
     Seams {
         cameras: PathBuf,
         images_dir: PathBuf,
         #[arg(long, default_value_t = 4096)]
         width: usize,
-        /// Also write OUT_feather.png and OUT_multiband.png.
+        /// Also write OUT_feather.png, OUT_multiband.png and OUT_multiband_nearest.png.
         #[arg(long)]
         save: Option<PathBuf>,
     },
@@ -292,6 +293,10 @@ pub struct RenderArgs {
     /// multiband (Burt–Adelson, default while the output fits) or feather (fast, any size).
     #[arg(long)]
     pub blend: Option<Blend>,
+    /// Where multi-band blending switches photos: optimal (routed where the photos agree, around
+    /// moving things) or nearest (each pixel from the photo whose centre is nearest).
+    #[arg(long, default_value = "optimal")]
+    pub seams: Seams,
     /// Level the horizon automatically (up from the photos' x axes).
     #[arg(long)]
     pub level: bool,
@@ -350,6 +355,7 @@ impl RenderArgs {
             },
             projection,
             blend: self.blend,
+            seams: self.seams,
             exposure: !self.no_exposure,
             level: self.level,
             turn_deg: [self.yaw, self.pitch, self.roll],

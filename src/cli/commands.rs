@@ -14,10 +14,10 @@ use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
 use spheremosaic::output::projection::{output_size, Projection, RenderOptions};
 use spheremosaic::output::render_region;
-use spheremosaic::output::seam_labels;
 use spheremosaic::output::{equirect_to_cubemap, FACE_NAMES};
 use spheremosaic::output::{overlap_residual, seam_visibility};
-use spheremosaic::output::{render_blended, Blend};
+use spheremosaic::output::{render_with_seams, Blend};
+use spheremosaic::output::{seam_labels, seam_labels_with, Seams};
 use spheremosaic::photometric::estimate_colour;
 use spheremosaic::pipeline::codec::{load_image, save_image, write_equirect_jpeg, write_file};
 use spheremosaic::pipeline::{self, plan_render, seam_window};
@@ -62,7 +62,9 @@ pub fn stitch(
     render_to(&images, &cams, r, output)
 }
 
-/// `seams`: seam visibility of the feather and multi-band mosaics.
+/// `seams`: seam visibility of the feather and multi-band mosaics, each measured along its own
+/// seams: `multiband` with the default (optimal) seams, `multiband_nearest` with the nearest ones,
+/// `feather` along the nearest ones.
 pub fn seams(cameras: &Path, dir: &Path, width: usize, save: Option<&Path>) -> Result<()> {
     let mut cams = read_cameras(cameras)?;
     let images = load_named(&cams, dir)?;
@@ -73,11 +75,21 @@ pub fn seams(cameras: &Path, dir: &Path, width: usize, save: Option<&Path>) -> R
         width,
         projection: Projection::Equirectangular,
     };
-    let (_, _, labels) = seam_labels(&images, &cams, &opts)?;
+    let (_, _, nearest) = seam_labels(&images, &cams, &opts)?;
+    let (_, _, optimal) = seam_labels_with(&images, &cams, &opts, Seams::Optimal)?;
     let mut out = serde_json::Map::new();
-    for (name, b) in [("feather", Blend::Feather), ("multiband", Blend::MultiBand)] {
-        let pano = render_blended(&images, &cams, &opts, b)?;
-        let v = seam_visibility(&pano, &labels)?;
+    for (name, b, s, labels) in [
+        ("feather", Blend::Feather, Seams::Nearest, &nearest),
+        ("multiband", Blend::MultiBand, Seams::Optimal, &optimal),
+        (
+            "multiband_nearest",
+            Blend::MultiBand,
+            Seams::Nearest,
+            &nearest,
+        ),
+    ] {
+        let pano = render_with_seams(&images, &cams, &opts, b, s)?;
+        let v = seam_visibility(&pano, labels)?;
         out.insert(name.into(), serde_json::to_value(&v).unwrap_or_default());
         if let Some(p) = save {
             let stem = p.to_string_lossy();
@@ -311,7 +323,7 @@ fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Pa
         eprintln!("{note}");
     }
     let t = Instant::now();
-    let pano = render_blended(images, cams, opts, plan.blend)?;
+    let pano = render_with_seams(images, cams, opts, plan.blend, plan.seams)?;
     let ext = output
         .extension()
         .and_then(|x| x.to_str())
@@ -343,9 +355,12 @@ fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Pa
         save_image(&pano, output)?;
     }
     let (w, h) = output_size(cams, opts);
+    let how = match plan.blend {
+        Blend::MultiBand => format!("MultiBand, {:?} seams", plan.seams),
+        Blend::Feather => "Feather".into(),
+    };
     eprintln!(
-        "rendered {w}×{h} ({:?}) in {:.2} s → {}",
-        plan.blend,
+        "rendered {w}×{h} ({how}) in {:.2} s → {}",
         t.elapsed().as_secs_f64(),
         output.display()
     );

@@ -4,8 +4,9 @@
 use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
 use crate::imaging::image::RgbaImage;
-use crate::output::multiband::multiband;
+use crate::output::multiband::{multiband_labelled, nearest_labels, Cover};
 use crate::output::projection::{output_size, RenderOptions};
+use crate::output::seams::{optimise, Exclusion, Seams};
 use crate::output::warp::Warper;
 
 /// How overlapping photos are combined.
@@ -31,13 +32,26 @@ impl std::str::FromStr for Blend {
     }
 }
 
-/// Renders the mosaic of `images` (same order as `cams.images`) with the chosen blend. Size and
-/// projection follow [`crate::output::projection::output_size`]; uncovered pixels are transparent.
+/// Renders the mosaic of `images` (same order as `cams.images`) with the chosen blend and the
+/// default seams ([`Seams::Optimal`]). Size and projection follow
+/// [`crate::output::projection::output_size`]; uncovered pixels are transparent.
 pub fn render_blended(
     images: &[RgbaImage],
     cams: &CameraSet,
     opts: &RenderOptions,
     blend: Blend,
+) -> Result<RgbaImage> {
+    render_with_seams(images, cams, opts, blend, Seams::default())
+}
+
+/// [`render_blended`] with the seams multi-band blending switches detail at (feather blending
+/// has none: it averages wherever photos overlap).
+pub fn render_with_seams(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    blend: Blend,
+    seams: Seams,
 ) -> Result<RgbaImage> {
     let (w, h) = output_size(cams, opts);
     if blend == Blend::MultiBand && w * h > 1 << 25 {
@@ -48,6 +62,40 @@ pub fn render_blended(
     }
     match blend {
         Blend::Feather => crate::output::feather::render(images, cams, opts),
-        Blend::MultiBand => multiband(&Warper::new(images, cams, opts)?, 0),
+        Blend::MultiBand => {
+            let wp = Warper::new(images, cams, opts)?;
+            let (label, cover, exclusion) = labels(&wp, images, cams, opts, seams)?;
+            multiband_labelled(&wp, &label, exclusion.as_ref(), &cover, 0)
+        }
     }
+}
+
+/// The seam labels of `wp` (made from `images`, `cams`, `opts`) and the photos' coverage.
+fn labels(
+    wp: &Warper,
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    seams: Seams,
+) -> Result<(Vec<u32>, Cover, Option<Exclusion>)> {
+    let (mut label, cover) = nearest_labels(wp);
+    let exclusion = match seams {
+        Seams::Optimal => Some(optimise(wp, images, cams, opts, &mut label)?),
+        Seams::Nearest => None,
+    };
+    Ok((label, cover, exclusion))
+}
+
+/// The seam labels multi-band blending uses for these inputs: per output pixel the photo its
+/// detail comes from (`u32::MAX` where none covers), row-major, with the output's width and
+/// height.
+pub fn seam_labels_with(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    seams: Seams,
+) -> Result<(usize, usize, Vec<u32>)> {
+    let wp = Warper::new(images, cams, opts)?;
+    let (label, _, _) = labels(&wp, images, cams, opts, seams)?;
+    Ok((wp.width, wp.height, label))
 }

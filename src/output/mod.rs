@@ -6,13 +6,15 @@
 pub(crate) mod blend;
 pub(crate) mod cubemap;
 pub(crate) mod feather;
+pub(crate) mod maxflow;
 pub(crate) mod multiband;
 pub mod projection;
 pub(crate) mod quality;
+pub(crate) mod seams;
 pub(crate) mod tiled;
 pub(crate) mod warp;
 
-pub use blend::{render_blended, Blend};
+pub use blend::{render_blended, render_with_seams, seam_labels_with, Blend};
 pub use cubemap::{
     equirect_to_cubemap, estimate_up, face_direction, level_horizon, rotate_output, rotate_world,
     FACE_NAMES,
@@ -21,4 +23,5 @@ pub use feather::{render, render_into, render_region};
 pub use multiband::seam_labels;
 pub use projection::{output_size, Projection, RenderOptions};
 pub use quality::{overlap_residual, seam_visibility, OverlapResidual, SeamVisibility};
+pub use seams::Seams;
 pub use tiled::{render_tiled, render_tiled_rgb, RgbMosaic};

@@ -20,19 +20,20 @@ use crate::cameras::CameraSet;
 use crate::error::Result;
 use crate::imaging::image::RgbaImage;
 use crate::output::projection::RenderOptions;
+use crate::output::seams::Exclusion;
 use crate::output::warp::{for_rows, Warper};
 use glam::Vec3;
 
 /// A window of one pyramid level: columns `x0 .. x0 + xlen` (modulo the level width `w`, so a window
 /// may wrap at ±180°) and rows `y0 .. y0 + ylen` of a `w × h` plane.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct Win {
-    w: usize,
-    h: usize,
-    x0: usize,
-    xlen: usize,
-    y0: usize,
-    ylen: usize,
+pub(super) struct Win {
+    pub(super) w: usize,
+    pub(super) h: usize,
+    pub(super) x0: usize,
+    pub(super) xlen: usize,
+    pub(super) y0: usize,
+    pub(super) ylen: usize,
 }
 
 impl Win {
@@ -95,13 +96,21 @@ impl Win {
         )
     }
 
-    fn len(&self) -> usize {
+    pub(super) fn len(&self) -> usize {
         self.xlen * self.ylen
+    }
+
+    /// Whether this window and `o` (of the same plane) share a pixel.
+    pub(super) fn meets(&self, o: &Win) -> bool {
+        let rows = self.y0 < o.y0 + o.ylen && o.y0 < self.y0 + self.ylen;
+        // Columns: each arc's start lies in the other, or one is the full width.
+        let inside = |x: usize, v: &Win| (x + v.w - v.x0) % v.w < v.xlen;
+        rows && (inside(self.x0, o) || inside(o.x0, self))
     }
 
     /// Index into the window's data of plane pixel `(x, y)` (`x < w`, `y < h`), if inside.
     #[inline]
-    fn idx(&self, x: usize, y: usize) -> Option<usize> {
+    pub(super) fn idx(&self, x: usize, y: usize) -> Option<usize> {
         let dx = if x >= self.x0 {
             x - self.x0
         } else {
@@ -113,7 +122,7 @@ impl Win {
 
     /// Plane column of window column `i`.
     #[inline]
-    fn col(&self, i: usize) -> usize {
+    pub(super) fn col(&self, i: usize) -> usize {
         let x = self.x0 + i;
         if x >= self.w {
             x - self.w
@@ -238,14 +247,14 @@ fn auto_levels(h: usize) -> usize {
 
 /// Per photo, which output columns (a bit set) and which rows it covers.
 #[derive(Clone)]
-pub(super) struct Cover {
+pub(crate) struct Cover {
     words: usize,
     cols: Vec<u64>,
     rows: Vec<(usize, usize)>,
 }
 
 impl Cover {
-    fn new(n: usize, w: usize) -> Self {
+    pub(super) fn new(n: usize, w: usize) -> Self {
         let words = w.div_ceil(64);
         Self {
             words,
@@ -255,7 +264,7 @@ impl Cover {
     }
 
     #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
-    fn merge(mut self, o: Cover) -> Cover {
+    pub(super) fn merge(mut self, o: Cover) -> Cover {
         for (a, b) in self.cols.iter_mut().zip(&o.cols) {
             *a |= b;
         }
@@ -268,28 +277,13 @@ impl Cover {
     /// Photo `i`'s level-0 window: its covered rows and the shortest arc of columns holding all its
     /// covered columns (the complement of the longest uncovered run, circularly). `None` when the
     /// photo covers nothing.
-    fn window(&self, i: usize, w: usize, h: usize) -> Option<Win> {
+    pub(super) fn window(&self, i: usize, w: usize, h: usize) -> Option<Win> {
         let (ya, yb) = self.rows[i];
         if ya > yb {
             return None;
         }
         let bits = &self.cols[i * self.words..(i + 1) * self.words];
-        let covered = |x: usize| bits[x / 64] >> (x % 64) & 1 == 1;
-        // Longest circular run of uncovered columns: scan from a covered column.
-        let start = (0..w).find(|&x| covered(x))?;
-        let (mut best_len, mut best_end, mut run) = (0, start, 0);
-        for k in 1..=w {
-            let x = (start + k) % w;
-            if covered(x) {
-                if run > best_len {
-                    best_len = run;
-                    best_end = x;
-                }
-                run = 0;
-            } else {
-                run += 1;
-            }
-        }
+        let (best_len, best_end) = longest_gap(w, |x| bits[x / 64] >> (x % 64) & 1 == 1)?;
         // The arc starts at the covered column ending the longest gap and has w − gap columns.
         let lo = best_end as isize;
         let hi = lo + (w - best_len) as isize - 1;
@@ -297,10 +291,30 @@ impl Cover {
     }
 }
 
+/// The longest circular run of columns `0..w` that are not `covered`: its length and the covered
+/// column that ends it; `None` when no column is covered.
+pub(super) fn longest_gap(w: usize, covered: impl Fn(usize) -> bool) -> Option<(usize, usize)> {
+    let start = (0..w).find(|&x| covered(x))?;
+    let (mut best_len, mut best_end, mut run) = (0, start, 0);
+    for k in 1..=w {
+        let x = (start + k) % w;
+        if covered(x) {
+            if run > best_len {
+                best_len = run;
+                best_end = x;
+            }
+            run = 0;
+        } else {
+            run += 1;
+        }
+    }
+    Some((best_len, best_end))
+}
+
 impl Warper<'_> {
     /// Feather weight of photo `i` in direction `d` (as [`Self::sample`], without the colour).
     #[inline]
-    fn weight(&self, i: usize, d: Vec3) -> Option<f32> {
+    pub(super) fn weight(&self, i: usize, d: Vec3) -> Option<f32> {
         let v = &self.views[i];
         let (u, vv) = v.pixel(d)?;
         let (iw, ih) = ((v.img.width - 1) as f32, (v.img.height - 1) as f32);
@@ -308,7 +322,7 @@ impl Warper<'_> {
     }
 
     /// Seam labels of row `y` into `line`, and the photos' coverage into `cover`.
-    fn label_row(&self, y: usize, line: &mut [u32], cover: &mut Cover) {
+    pub(super) fn label_row(&self, y: usize, line: &mut [u32], cover: &mut Cover) {
         let lat = self.row_lat(y);
         for (x, l) in line.iter_mut().enumerate() {
             let d = self.dir(x, lat);
@@ -351,6 +365,7 @@ pub fn seam_labels(
 fn photo_bands(
     wp: &Warper,
     label: &[u32],
+    exclusion: Option<&Exclusion>,
     i: usize,
     win0: Win,
     levels: usize,
@@ -359,40 +374,81 @@ fn photo_bands(
     // Level 0 over the window: colour with validity in channel 3; the seam mask separately.
     let mut p0 = WinBuf::<4>::zeros(win0);
     let mut s0 = WinBuf::<1>::zeros(win0);
+    // Where this photo and the chosen one disagree (a moving thing), its colour is a hole in
+    // the pyramid (filled from around it, so no frequency of it spreads), and goes back into the
+    // finest band only; `raw` keeps it, `c0` the coverage the band weights use there.
+    let mut raw: Vec<(usize, [f32; 3])> = Vec::new();
+    let mut c0: Option<WinBuf<1>> = None;
     let mut any = false;
     for j in 0..win0.ylen {
         let y = win0.y0 + j;
         let lat = wp.row_lat(y);
         for k in 0..win0.xlen {
             let x = win0.col(k);
+            let idx = j * win0.xlen + k;
             if let Some((c, _)) = wp.sample(i, wp.dir(x, lat)) {
-                p0.d[j * win0.xlen + k] = [c[0], c[1], c[2], 1.0];
-                any = true;
+                if exclusion.is_some_and(|e| e.excludes(i, x, y)) {
+                    raw.push((idx, c));
+                    c0.get_or_insert_with(|| WinBuf::<1>::zeros(win0)).d[idx] = [1.0];
+                } else {
+                    p0.d[idx] = [c[0], c[1], c[2], 1.0];
+                    if let Some(c0) = c0.as_mut() {
+                        c0.d[idx] = [1.0];
+                    }
+                    any = true;
+                }
             }
             if label[y * w + x] == i as u32 {
-                s0.d[j * win0.xlen + k] = [1.0];
+                s0.d[idx] = [1.0];
             }
         }
     }
     if !any {
-        return None;
+        if raw.is_empty() {
+            return None;
+        }
+        // All of it disagrees (e.g. a photo of something else): no holes then.
+        for &(idx, c) in &raw {
+            p0.d[idx] = [c[0], c[1], c[2], 1.0];
+        }
+        raw.clear();
+        c0 = None;
+    }
+    if let Some(c0) = c0.as_mut() {
+        // Coverage before the first hole was found.
+        for (c, p) in c0.d.iter_mut().zip(&p0.d) {
+            if p[3] > 0.0 {
+                *c = [1.0];
+            }
+        }
     }
     let mut gp = vec![p0];
     let mut sp = vec![s0];
+    let mut cp: Vec<WinBuf<1>> = c0.into_iter().collect();
     for l in 0..levels {
         let to = gp[l].win.coarser();
         let next = gp[l].down(to);
         gp.push(next);
         let next = sp[l].down(to);
         sp.push(next);
+        if let Some(next) = cp.last().map(|c| c.down(to)) {
+            cp.push(next);
+        }
     }
-    // Band weights, then normalise the colours (holes get weight 0 and are filled below).
-    let weights: Vec<Vec<f32>> = gp
-        .iter()
-        .zip(&sp)
-        .map(|(g, s)| g.d.iter().zip(&s.d).map(|(g, s)| s[0] * g[3]).collect())
-        .collect();
+    // Band weights G_l(seam)·G_l(coverage), then normalise the colours (holes are filled below).
+    let weights: Vec<Vec<f32>> = if cp.is_empty() {
+        gp.iter()
+            .zip(&sp)
+            .map(|(g, s)| g.d.iter().zip(&s.d).map(|(g, s)| s[0] * g[3]).collect())
+            .collect()
+    } else {
+        cp.iter()
+            .zip(&sp)
+            .map(|(c, s)| c.d.iter().zip(&s.d).map(|(c, s)| s[0] * c[0]).collect())
+            .collect()
+    };
     drop(sp);
+    drop(cp);
     for g in gp.iter_mut() {
         for p in g.d.iter_mut() {
             if p[3] > 1e-4 {
@@ -441,6 +497,9 @@ fn photo_bands(
         }
         fine.outside = coarse.outside;
     }
+    for &(idx, c) in &raw {
+        gp[0].d[idx] = [c[0], c[1], c[2], 1.0];
+    }
     // Weighted Laplacian bands, in place from the finest level (each reads only the next coarser).
     for l in 0..=levels {
         let (cur, rest) = gp[l..].split_first_mut()?;
@@ -478,11 +537,17 @@ fn photo_bands(
 /// hole-filled ones), so the result is the same. Photos are processed in parallel (a batch per
 /// thread count) and added to the full-size accumulator in photo order, so the output is
 /// deterministic.
+#[cfg(test)]
 pub(crate) fn multiband(wp: &Warper, levels: usize) -> Result<RgbaImage> {
+    let (label, cover) = nearest_labels(wp);
+    multiband_labelled(wp, &label, None, &cover, levels)
+}
+
+/// The nearest seam labels of `wp`'s mosaic (the photo with the largest feather weight,
+/// `u32::MAX` where none covers) and every photo's coverage, rows in parallel.
+pub(crate) fn nearest_labels(wp: &Warper) -> (Vec<u32>, Cover) {
     let (w, h) = (wp.width, wp.height);
     let n = wp.views.len();
-    let levels = if levels == 0 { auto_levels(h) } else { levels };
-    // Seam labels: the photo with the largest feather weight (u32::MAX where none covers).
     let mut label = vec![u32::MAX; w * h];
     #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
     let cover = {
@@ -507,6 +572,23 @@ pub(crate) fn multiband(wp: &Warper, levels: usize) -> Result<RgbaImage> {
         }
         c
     };
+    (label, cover)
+}
+
+/// [`multiband`] across the seams `label` (one photo per output pixel, `u32::MAX` where none
+/// covers; each pixel's photo must cover it), with the coverage `cover` of [`nearest_labels`].
+/// With `exclusion` ([`crate::output::seams::optimise`]), a photo is left out wherever it
+/// disagrees with the photo the seams chose, so the seams alone decide what is shown there.
+pub(crate) fn multiband_labelled(
+    wp: &Warper,
+    label: &[u32],
+    exclusion: Option<&Exclusion>,
+    cover: &Cover,
+    levels: usize,
+) -> Result<RgbaImage> {
+    let (w, h) = (wp.width, wp.height);
+    let n = wp.views.len();
+    let levels = if levels == 0 { auto_levels(h) } else { levels };
     // Accumulated bands: rgb·weight and weight.
     let mut acc: Vec<WinBuf<4>> = Vec::with_capacity(levels + 1);
     {
@@ -524,7 +606,7 @@ pub(crate) fn multiband(wp: &Warper, levels: usize) -> Result<RgbaImage> {
     #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
     let batch = 1;
     for chunk in jobs.chunks(batch) {
-        let run = |&(i, win): &(usize, Win)| photo_bands(wp, &label, i, win, levels);
+        let run = |&(i, win): &(usize, Win)| photo_bands(wp, label, exclusion, i, win, levels);
         #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
         let bands: Vec<Option<Vec<WinBuf<4>>>> = {
             use rayon::prelude::*;
@@ -586,7 +668,7 @@ pub(crate) fn multiband(wp: &Warper, levels: usize) -> Result<RgbaImage> {
         height: h,
         data: vec![0; w * h * 4],
     };
-    for (i, (p, &l)) in acc[0].d.iter().zip(&label).enumerate() {
+    for (i, (p, &l)) in acc[0].d.iter().zip(label).enumerate() {
         if l != u32::MAX {
             let o = &mut out.data[i * 4..i * 4 + 4];
             for k in 0..3 {

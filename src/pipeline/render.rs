@@ -10,6 +10,7 @@ use crate::imaging::image::RgbaImage;
 use crate::output::blend::Blend;
 use crate::output::cubemap::{level_horizon, rotate_output};
 use crate::output::projection::{output_size, Projection, RenderOptions};
+use crate::output::seams::Seams;
 use crate::photometric::estimate_colour;
 
 /// How wide the mosaic is.
@@ -28,6 +29,8 @@ pub struct RenderSettings {
     pub projection: Projection,
     /// `None`: multi-band while the output fits its memory bound, feather beyond.
     pub blend: Option<Blend>,
+    /// Where multi-band blending switches photos (optimal: around moving things).
+    pub seams: Seams,
     /// Compensate the gains and vignetting the alignment estimated (off: the photos' own
     /// exposure and colour).
     pub exposure: bool,
@@ -43,6 +46,7 @@ impl Default for RenderSettings {
             width: OutputWidth::Pixels(4096),
             projection: Projection::Equirectangular,
             blend: None,
+            seams: Seams::default(),
             exposure: true,
             level: false,
             turn_deg: [0.0; 3],
@@ -57,6 +61,7 @@ pub struct RenderPlan {
     pub cams: CameraSet,
     pub options: RenderOptions,
     pub blend: Blend,
+    pub seams: Seams,
     /// The tilt levelling removed, degrees.
     pub levelled_deg: Option<f64>,
     /// What the user should know (e.g. a large output falls back to feather blending).
@@ -134,6 +139,7 @@ pub fn plan_render(
         cams,
         options,
         blend,
+        seams: s.seams,
         levelled_deg,
         notes,
     })

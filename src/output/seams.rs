@@ -1,0 +1,691 @@
+//! Seam finding: which photo each mosaic pixel takes its detail from, for multi-band blending.
+//!
+//! [`Seams::Nearest`]: the photo whose centre is nearest (the largest feather weight), as before.
+//! [`Seams::Optimal`]: seams routed where the photos agree and away from where they differ (a
+//! moving thing, parallax), so nothing is cut in two, doubled or ghosted. A labelling `l(p)` of
+//! the mosaic's pixels minimises
+//!
+//! `E(l) = Σ_p D_p(l_p) + Σ_{p~q, l_p ≠ l_q} V(p, q)`
+//!
+//! over 4-neighbours (columns wrap at ±180°). `V` is the seam's cost where it runs between `p` and
+//! `q`: `1 + ‖X(p) − Y(p)‖ + ‖X(q) − Y(q)‖ + ½‖∇X − ∇Y‖` for the two photos `X`, `Y` it separates,
+//! on the exposure-compensated colours (0–255) the render uses, so a seam costs little where the
+//! photos agree and much across a mover; where only one photo covers a point the seam pays a fixed
+//! [`BORDER`] (a seam on a photo's edge leaves no room to blend). `D` is a weak prior for the
+//! nearest photo (`PRIOR · w_other / (w_self + w_other)` in feather weights), which only decides
+//! where the photos agree everywhere. A pixel may only take a photo that covers it.
+//!
+//! Method (after OpenCV's GraphCutSeamFinder and Boykov–Veksler–Zabih α-β swaps): start from the
+//! nearest labels on a working mosaic at most [`WORK_WIDTH`] wide (photos box-filtered to its
+//! scale), then for every pair of overlapping photos solve the binary choice between them over
+//! the pixels either now holds and both cover, as a minimum cut ([`crate::output::maxflow`]); two
+//! sweeps over the pairs. The labels are then taken to the full output and refined there: the same
+//! swap, at full resolution, on a band of `s + 1` pixels each side of every seam (`s` the working
+//! scale), every other pixel fixed. Costs are integers (quantised ×[`Q`]) and the order of the
+//! pairs is fixed, so the labels are the same natively and in wasm. Memory: the working planes
+//! (16 bytes per working pixel per photo covering it) and the bands; nothing full-size besides the
+//! label map the blend needs anyway.
+
+use std::collections::HashMap;
+
+use crate::cameras::CameraSet;
+use crate::error::{Error, Result};
+use crate::imaging::image::RgbaImage;
+use crate::output::maxflow::Graph;
+use crate::output::multiband::{longest_gap, nearest_labels, Cover, Win};
+use crate::output::projection::RenderOptions;
+use crate::output::warp::Warper;
+
+/// Where multi-band blending switches from one photo's detail to another's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Seams {
+    /// Routed where the photos agree, around moving things (graph cut).
+    #[default]
+    Optimal,
+    /// Each pixel from the photo whose centre is nearest.
+    Nearest,
+}
+
+impl std::str::FromStr for Seams {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "optimal" => Ok(Self::Optimal),
+            "nearest" => Ok(Self::Nearest),
+            _ => Err(Error::BadOption(format!(
+                "seams '{s}': use optimal or nearest"
+            ))),
+        }
+    }
+}
+
+/// The working mosaic is at most this wide (a power-of-two fraction of the output).
+pub(crate) const WORK_WIDTH: usize = 1024;
+/// Sweeps of α-β swaps over all pairs at the working scale.
+const SWEEPS: usize = 1;
+/// The nearest-photo prior at a photo's border, in 8-bit levels per pixel.
+const PRIOR: f32 = 2.0;
+/// Seam cost at a point only one of the two photos covers.
+const BORDER: f32 = 30.0;
+/// Weight of the gradient difference.
+const GRAD: f32 = 0.5;
+/// Seam cost per pixel of length.
+const LENGTH: f32 = 1.0;
+/// Quantisation of the costs (units per 8-bit level).
+const Q: f32 = 2.0;
+/// No photo.
+const NONE: u32 = u32::MAX;
+/// Colour difference (8-bit levels) above which two photos disagree at a pixel.
+const HOT: f32 = 40.0;
+/// How much stronger one photo's edges must be along a disagreement's outline for it to hold
+/// the moving thing.
+const OUTLINE_RATIO: f32 = 1.5;
+/// Data cost per pixel (8-bit levels) of showing a moving thing where the other photo shows what
+/// is behind it.
+const HIDE: f32 = 10.0;
+
+/// Colour (compensated, 0–255) and feather weight of one photo at one mosaic pixel.
+type Px = ([f32; 3], f32);
+
+#[inline]
+fn dist3(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    let (r, g, b_) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    (r * r + g * g + b_ * b_).sqrt()
+}
+
+/// `V` for a seam between `p` (photo X) and `q` (photo Y): both photos' colours at both pixels.
+fn seam_cost(xp: Option<&Px>, yp: Option<&Px>, xq: Option<&Px>, yq: Option<&Px>) -> f32 {
+    let e = |a: Option<&Px>, b: Option<&Px>| match (a, b) {
+        (Some(a), Some(b)) => dist3(&a.0, &b.0),
+        _ => BORDER,
+    };
+    let mut v = LENGTH + e(xp, yp) + e(xq, yq);
+    if let (Some(xp), Some(yp), Some(xq), Some(yq)) = (xp, yp, xq, yq) {
+        let d = |k: usize| (xq.0[k] - xp.0[k]) - (yq.0[k] - yp.0[k]);
+        v += GRAD * (d(0) * d(0) + d(1) * d(1) + d(2) * d(2)).sqrt();
+    }
+    v
+}
+
+#[inline]
+fn quantise(v: f32) -> i64 {
+    (v * Q).round() as i64
+}
+
+/// The 4-neighbours of pixel `p` on a `w × h` grid whose columns wrap.
+#[inline]
+fn neighbours(p: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    let (x, y) = (p % w, p / w);
+    let left = y * w + if x == 0 { w - 1 } else { x - 1 };
+    let right = y * w + if x + 1 == w { 0 } else { x + 1 };
+    let up = (y > 0).then(|| p - w);
+    let down = (y + 1 < h).then(|| p + w);
+    [Some(left), Some(right), up, down]
+        .into_iter()
+        .flatten()
+        .filter(move |&q| q != p)
+}
+
+/// One α-β swap between photos `a` and `b` over `cand` (sorted pixel indices of a `w × h` label
+/// map, each labelled `a` or `b`): the pixels both photos cover choose between them by a minimum
+/// cut; the others stay. `px(i, p)` is photo `i` at pixel `p`. `dense`, when given, is a
+/// `w × h` scratch map (all [`NONE`]) for finding nodes by pixel; otherwise they are searched.
+/// With `hide`, moving things are hidden where the other photo shows what is behind them
+/// ([`hide_costs`]). Returns how many labels changed.
+fn swap(
+    (w, h): (usize, usize),
+    label: &mut [u32],
+    (a, b): (u32, u32),
+    cand: &[u32],
+    hide: bool,
+    mut dense: Option<&mut [u32]>,
+    px: &mut impl FnMut(u32, usize) -> Option<Px>,
+) -> usize {
+    let mut nodes = Vec::new();
+    let mut pa = Vec::new();
+    let mut pb = Vec::new();
+    for &p in cand {
+        if let (Some(x), Some(y)) = (px(a, p as usize), px(b, p as usize)) {
+            nodes.push(p);
+            pa.push(x);
+            pb.push(y);
+        }
+    }
+    if nodes.is_empty() {
+        return 0;
+    }
+    if let Some(d) = dense.as_deref_mut() {
+        for (k, &p) in nodes.iter().enumerate() {
+            d[p as usize] = k as u32;
+        }
+    }
+    let find = |q: usize| -> Option<usize> {
+        match dense.as_deref() {
+            Some(d) => (d[q] != NONE).then_some(d[q] as usize),
+            None => nodes.binary_search(&(q as u32)).ok(),
+        }
+    };
+    let extra = if hide {
+        hide_costs((w, h), (a, b), &nodes, &find, &pa, &pb, px)
+    } else {
+        Vec::new()
+    };
+    let mut g = Graph::new(nodes.len());
+    for k in 0..nodes.len() {
+        let p = nodes[k] as usize;
+        let (wa, wb) = (pa[k].1, pb[k].1);
+        let mut cost_a = PRIOR * wb / (wa + wb);
+        let mut cost_b = PRIOR * wa / (wa + wb);
+        if let Some(&(ea, eb)) = extra.get(k) {
+            cost_a += ea;
+            cost_b += eb;
+        }
+        for q in neighbours(p, w, h) {
+            if let Some(m) = find(q) {
+                if m > k {
+                    let c = quantise(seam_cost(
+                        Some(&pa[k]),
+                        Some(&pb[k]),
+                        Some(&pa[m]),
+                        Some(&pb[m]),
+                    ))
+                    .clamp(1, i32::MAX as i64) as i32;
+                    g.add_edge(k, m, c, c);
+                }
+                continue;
+            }
+            let c = label[q];
+            if c == NONE {
+                continue;
+            }
+            let (cp, cq) = (px(c, p), px(c, q));
+            if c != a {
+                cost_a += seam_cost(Some(&pa[k]), cp.as_ref(), px(a, q).as_ref(), cq.as_ref());
+            }
+            if c != b {
+                cost_b += seam_cost(Some(&pb[k]), cp.as_ref(), px(b, q).as_ref(), cq.as_ref());
+            }
+        }
+        // Source side = photo a: it pays cost_a ("to sink"), the sink side pays cost_b.
+        g.add_terminal(k, quantise(cost_b), quantise(cost_a));
+    }
+    let (_, side) = g.solve();
+    if let Some(d) = dense {
+        for &p in &nodes {
+            d[p as usize] = NONE;
+        }
+    }
+    let mut changed = 0;
+    for (k, &p) in nodes.iter().enumerate() {
+        let l = if side[k] { a } else { b };
+        if label[p as usize] != l {
+            label[p as usize] = l;
+            changed += 1;
+        }
+    }
+    changed
+}
+
+/// Extra data costs `(for a, for b)` per node that hide moving things: each 4-connected region
+/// where photos `a` and `b` disagree by more than [`HOT`] is outlined by an edge in the photo that
+/// shows the moving thing there and not in the one that shows what is behind it; showing the
+/// former costs [`HIDE`] per pixel. A region outlined in both (parallax, two overlapping
+/// positions of one mover) gets no preference.
+fn hide_costs(
+    (w, h): (usize, usize),
+    (a, b): (u32, u32),
+    nodes: &[u32],
+    find: &impl Fn(usize) -> Option<usize>,
+    pa: &[Px],
+    pb: &[Px],
+    px: &mut impl FnMut(u32, usize) -> Option<Px>,
+) -> Vec<(f32, f32)> {
+    let n = nodes.len();
+    let hot: Vec<bool> = (0..n).map(|k| dist3(&pa[k].0, &pb[k].0) > HOT).collect();
+    let mut extra = vec![(0.0f32, 0.0f32); n];
+    let mut seen = vec![false; n];
+    let mut stack = Vec::new();
+    let mut comp = Vec::new();
+    for k0 in 0..n {
+        if !hot[k0] || seen[k0] {
+            continue;
+        }
+        seen[k0] = true;
+        stack.push(k0);
+        comp.clear();
+        while let Some(k) = stack.pop() {
+            comp.push(k);
+            for q in neighbours(nodes[k] as usize, w, h) {
+                if let Some(m) = find(q) {
+                    if hot[m] && !seen[m] {
+                        seen[m] = true;
+                        stack.push(m);
+                    }
+                }
+            }
+        }
+        if comp.len() < 4 {
+            continue;
+        }
+        // Edge strength of each photo along the region's outline (its pixels with a neighbour
+        // outside it).
+        let (mut ga, mut gb, mut count) = (0.0f32, 0.0f32, 0usize);
+        for &k in &comp {
+            let p = nodes[k] as usize;
+            let outline = neighbours(p, w, h).any(|q| find(q).is_none_or(|m| !hot[m]));
+            if outline {
+                ga += gradient(a, p, (w, h), px);
+                gb += gradient(b, p, (w, h), px);
+                count += 1;
+            }
+        }
+        if count == 0 {
+            continue;
+        }
+        let cost = if ga > OUTLINE_RATIO * gb {
+            (HIDE, 0.0)
+        } else if gb > OUTLINE_RATIO * ga {
+            (0.0, HIDE)
+        } else {
+            continue;
+        };
+        for &k in &comp {
+            extra[k] = cost;
+        }
+    }
+    extra
+}
+
+/// Gradient magnitude (central differences over RGB) of photo `i` at pixel `p`.
+fn gradient(
+    i: u32,
+    p: usize,
+    (w, h): (usize, usize),
+    px: &mut impl FnMut(u32, usize) -> Option<Px>,
+) -> f32 {
+    let (x, y) = (p % w, p / w);
+    let Some(c) = px(i, p) else { return 0.0 };
+    let at = |q: usize, px: &mut dyn FnMut(u32, usize) -> Option<Px>| px(i, q).map_or(c.0, |v| v.0);
+    let left = at(y * w + (x + w - 1) % w, px);
+    let right = at(y * w + (x + 1) % w, px);
+    let up = at(if y > 0 { p - w } else { p }, px);
+    let down = at(if y + 1 < h { p + w } else { p }, px);
+    let mut g = 0.0;
+    for k in 0..3 {
+        let (gx, gy) = (0.5 * (right[k] - left[k]), 0.5 * (down[k] - up[k]));
+        g += gx * gx + gy * gy;
+    }
+    g.sqrt()
+}
+
+/// The photos box-filtered by the largest power of two (dividing their size) that keeps them at
+/// least as fine as a mosaic `work_width` wide.
+fn downscaled(images: &[RgbaImage], cams: &CameraSet, work_width: usize) -> Vec<RgbaImage> {
+    images
+        .iter()
+        .enumerate()
+        .map(|(i, img)| {
+            let e = &cams.images[i];
+            let f = cams.intrinsics_of(i).f * img.width as f64 / e.width.max(1) as f64;
+            let ratio = std::f64::consts::TAU * f / work_width as f64;
+            let mut d = 1usize;
+            while (2 * d) as f64 <= ratio
+                && d < 64
+                && img.width.is_multiple_of(2 * d)
+                && img.height.is_multiple_of(2 * d)
+                && img.width / (2 * d) >= 2
+                && img.height / (2 * d) >= 2
+            {
+                d *= 2;
+            }
+            box_filter(img, d)
+        })
+        .collect()
+}
+
+/// `img` averaged over `d × d` blocks (`d` divides its size).
+fn box_filter(img: &RgbaImage, d: usize) -> RgbaImage {
+    if d == 1 {
+        return img.clone();
+    }
+    let (w, h) = (img.width / d, img.height / d);
+    let mut data = vec![0u8; w * h * 4];
+    let n = (d * d) as u32;
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = [0u32; 4];
+            for yy in y * d..(y + 1) * d {
+                let row = &img.data[(yy * img.width + x * d) * 4..][..d * 4];
+                for p in row.chunks_exact(4) {
+                    for c in 0..4 {
+                        acc[c] += p[c] as u32;
+                    }
+                }
+            }
+            for c in 0..4 {
+                data[(y * w + x) * 4 + c] = ((acc[c] + n / 2) / n) as u8;
+            }
+        }
+    }
+    RgbaImage {
+        width: w,
+        height: h,
+        data,
+    }
+}
+
+/// Each photo's compensated colour and feather weight over its window of a mosaic (weight 0
+/// where it does not cover).
+struct Planes {
+    wins: Vec<Option<Win>>,
+    data: Vec<Vec<[f32; 4]>>,
+    width: usize,
+}
+
+impl Planes {
+    fn new(wp: &Warper, cover: &Cover) -> Self {
+        let (w, h) = (wp.width, wp.height);
+        let wins: Vec<Option<Win>> = (0..wp.views.len()).map(|i| cover.window(i, w, h)).collect();
+        let plane = |i: usize| -> Vec<[f32; 4]> {
+            let Some(win) = wins[i] else {
+                return Vec::new();
+            };
+            let mut d = vec![[0.0f32; 4]; win.len()];
+            for j in 0..win.ylen {
+                let lat = wp.row_lat(win.y0 + j);
+                for k in 0..win.xlen {
+                    if let Some((c, wt)) = wp.sample(i, wp.dir(win.col(k), lat)) {
+                        d[j * win.xlen + k] = [c[0], c[1], c[2], wt];
+                    }
+                }
+            }
+            d
+        };
+        #[cfg(all(feature = "parallel", not(target_arch = "wasm32")))]
+        let data = {
+            use rayon::prelude::*;
+            (0..wp.views.len()).into_par_iter().map(plane).collect()
+        };
+        #[cfg(not(all(feature = "parallel", not(target_arch = "wasm32"))))]
+        let data = (0..wp.views.len()).map(plane).collect();
+        Self {
+            wins,
+            data,
+            width: w,
+        }
+    }
+
+    #[inline]
+    fn get(&self, i: u32, p: usize) -> Option<Px> {
+        let win = self.wins[i as usize]?;
+        let v = self.data[i as usize][win.idx(p % self.width, p / self.width)?];
+        (v[3] > 0.0).then_some(([v[0], v[1], v[2]], v[3]))
+    }
+}
+
+/// Whether colour `c` agrees with `k` (the chosen photo's) at a pixel: closer than 60 levels, or
+/// than 35 % of its luminance (an exposure difference the gains left is no disagreement).
+#[inline]
+fn agree(c: &[f32; 3], k: &[f32; 3]) -> bool {
+    let luma = 0.299 * k[0] + 0.587 * k[1] + 0.114 * k[2];
+    dist3(c, k) <= 60f32.max(0.35 * luma)
+}
+
+/// Where photos disagree with the photo the seams chose (a moving thing shown or hidden), for
+/// that photo and the chosen one, found at the working scale and grown by one working pixel:
+/// multi-band blending keeps such pixels out of every photo's coarser bands, so a moving thing
+/// carries no low frequency into its surroundings (see [`crate::output::multiband`]).
+pub(crate) struct Exclusion {
+    work: (usize, usize),
+    full: (usize, usize),
+    wins: Vec<Option<Win>>,
+    masks: Vec<Vec<bool>>,
+}
+
+impl Exclusion {
+    fn new(planes: &Planes, label: &[u32], (w, h): (usize, usize), full: (usize, usize)) -> Self {
+        let n = planes.wins.len();
+        let mut masks: Vec<Vec<bool>> = planes
+            .wins
+            .iter()
+            .map(|win| vec![false; win.map_or(0, |v| v.len())])
+            .collect();
+        // Photo i disagrees with the chosen photo l at p: both are marked there.
+        for i in 0..n {
+            let Some(win) = planes.wins[i] else { continue };
+            for j in 0..win.ylen {
+                for k in 0..win.xlen {
+                    let p = (win.y0 + j) * w + win.col(k);
+                    let l = label[p];
+                    if l == NONE || l == i as u32 {
+                        continue;
+                    }
+                    let (Some(c), Some(o)) = (planes.get(i as u32, p), planes.get(l, p)) else {
+                        continue;
+                    };
+                    if !agree(&c.0, &o.0) {
+                        masks[i][j * win.xlen + k] = true;
+                        if let Some(m) = planes.wins[l as usize].and_then(|v| v.idx(p % w, p / w)) {
+                            masks[l as usize][m] = true;
+                        }
+                    }
+                }
+            }
+        }
+        // Grown by one pixel (the moving thing's blurred rim).
+        for (m, win) in masks.iter_mut().zip(&planes.wins) {
+            let Some(win) = win else { continue };
+            let orig = m.clone();
+            for j in 0..win.ylen {
+                for k in 0..win.xlen {
+                    if orig[j * win.xlen + k] {
+                        for jj in j.saturating_sub(1)..(j + 2).min(win.ylen) {
+                            for kk in k.saturating_sub(1)..(k + 2).min(win.xlen) {
+                                m[jj * win.xlen + kk] = true;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Self {
+            work: (w, h),
+            full,
+            wins: planes.wins.clone(),
+            masks,
+        }
+    }
+
+    /// Whether photo `i` is left out at full-size pixel `(x, y)`.
+    #[inline]
+    pub(crate) fn excludes(&self, i: usize, x: usize, y: usize) -> bool {
+        let ((cw, ch), (w, h)) = (self.work, self.full);
+        let cx = ((2 * x + 1) * cw / (2 * w)).min(cw - 1);
+        let cy = ((2 * y + 1) * ch / (2 * h)).min(ch - 1);
+        self.wins[i]
+            .and_then(|win| win.idx(cx, cy))
+            .is_some_and(|k| self.masks[i][k])
+    }
+}
+
+/// Optimal labels of the working mosaic `ws` (see the module doc), with where each photo
+/// disagrees with them.
+fn working_labels(ws: &Warper, full: (usize, usize)) -> (Vec<u32>, Exclusion) {
+    let (w, h) = (ws.width, ws.height);
+    let (mut label, cover) = nearest_labels(ws);
+    let planes = Planes::new(ws, &cover);
+    let n = ws.views.len();
+    // Pairs that share a covered pixel, in a fixed order.
+    let mut pairs = Vec::new();
+    for a in 0..n {
+        let Some(wa) = planes.wins[a] else { continue };
+        for b in a + 1..n {
+            let Some(wb) = planes.wins[b] else { continue };
+            if !wa.meets(&wb) {
+                continue;
+            }
+            let shared = (0..wa.len()).any(|k| {
+                let (x, y) = (wa.col(k % wa.xlen), wa.y0 + k / wa.xlen);
+                let p = y * w + x;
+                planes.get(a as u32, p).is_some() && planes.get(b as u32, p).is_some()
+            });
+            if shared {
+                pairs.push((a as u32, b as u32));
+            }
+        }
+    }
+    let mut px = |i: u32, p: usize| planes.get(i, p);
+    let mut dense = vec![NONE; w * h];
+    for _ in 0..SWEEPS {
+        let mut changed = 0;
+        for &(a, b) in &pairs {
+            let wa = planes.wins[a as usize].expect("a window");
+            let mut cand: Vec<u32> = (0..wa.len())
+                .map(|k| (wa.y0 + k / wa.xlen) * w + wa.col(k % wa.xlen))
+                .filter(|&p| label[p] == a || label[p] == b)
+                .map(|p| p as u32)
+                .collect();
+            cand.sort_unstable();
+            changed += swap(
+                (w, h),
+                &mut label,
+                (a, b),
+                &cand,
+                true,
+                Some(&mut dense),
+                &mut px,
+            );
+        }
+        if changed == 0 {
+            break;
+        }
+    }
+    let exclusion = Exclusion::new(&planes, &label, (w, h), full);
+    (label, exclusion)
+}
+
+/// Replaces the nearest labels `label` of the full mosaic `wp` (as [`nearest_labels`] gives them) by
+/// optimal ones. `images` and `cams` are what `wp` was made from. Returns where each photo
+/// disagrees with the chosen ones, for the blend.
+pub(crate) fn optimise(
+    wp: &Warper,
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    label: &mut [u32],
+) -> Result<Exclusion> {
+    let (w, h) = (wp.width, wp.height);
+    let s = (w / WORK_WIDTH).max(1).next_power_of_two();
+    let work = RenderOptions {
+        width: w.div_ceil(s),
+        projection: opts.projection,
+    };
+    let small = downscaled(images, cams, work.width);
+    let ws = Warper::new(&small, cams, &work)?;
+    let (coarse, exclusion) = working_labels(&ws, (w, h));
+    let (cw, ch) = (ws.width, ws.height);
+    // Up to the full size, where the working label's photo covers the pixel.
+    for y in 0..h {
+        let cy = ((2 * y + 1) * ch / (2 * h)).min(ch - 1);
+        let lat = wp.row_lat(y);
+        for x in 0..w {
+            let cx = ((2 * x + 1) * cw / (2 * w)).min(cw - 1);
+            let l = coarse[cy * cw + cx];
+            let p = y * w + x;
+            if l != NONE && l != label[p] && wp.weight(l as usize, wp.dir(x, lat)).is_some() {
+                label[p] = l;
+            }
+        }
+    }
+    if s > 1 {
+        refine(wp, label, s + 1);
+    }
+    Ok(exclusion)
+}
+
+/// The full-resolution swap on a band of `radius` pixels about every seam.
+fn refine(wp: &Warper, label: &mut [u32], radius: usize) {
+    let (w, h) = (wp.width, wp.height);
+    // Seam pixels per pair of photos.
+    let mut seams: HashMap<(u32, u32), Vec<u32>> = HashMap::new();
+    for y in 0..h {
+        for x in 0..w {
+            let p = y * w + x;
+            let l = label[p];
+            if l == NONE {
+                continue;
+            }
+            let right = y * w + (x + 1) % w;
+            for q in [Some(right), (y + 1 < h).then_some(p + w)]
+                .into_iter()
+                .flatten()
+            {
+                let m = label[q];
+                if m != NONE && m != l {
+                    let e = seams.entry((l.min(m), l.max(m))).or_default();
+                    e.push(p as u32);
+                    e.push(q as u32);
+                }
+            }
+        }
+    }
+    let mut pairs: Vec<(u32, u32)> = seams.keys().copied().collect();
+    pairs.sort_unstable();
+
+    // Each node's two photos are sampled once; only the fixed pixels next to the band are
+    // sampled again, a few times each.
+    let mut px = |i: u32, p: usize| wp.sample(i as usize, wp.dir(p % w, wp.row_lat(p / w)));
+    for (a, b) in pairs {
+        let cand = band(&seams[&(a, b)], (w, h), radius, label, (a, b));
+        swap((w, h), label, (a, b), &cand, false, None, &mut px);
+    }
+}
+
+/// The pixels labelled `a` or `b` within `radius` (Chebyshev) of the seam pixels `seam`, sorted.
+fn band(
+    seam: &[u32],
+    (w, h): (usize, usize),
+    radius: usize,
+    label: &[u32],
+    (a, b): (u32, u32),
+) -> Vec<u32> {
+    // A local bitmap over the seam's bounding box, columns from `x0` (wrapping).
+    let mut cols = vec![false; w];
+    let (mut ya, mut yb) = (h, 0);
+    for &p in seam {
+        cols[p as usize % w] = true;
+        ya = ya.min(p as usize / w);
+        yb = yb.max(p as usize / w);
+    }
+    let (best_len, best_end) = longest_gap(w, |x| cols[x]).unwrap_or((0, 0));
+    let span = (w - best_len + 2 * radius).min(w);
+    let x0 = (best_end + w - radius.min(w)) % w;
+    let y0 = ya.saturating_sub(radius);
+    let y1 = (yb + radius).min(h - 1);
+    let bh = y1 - y0 + 1;
+    let mut mark = vec![false; span * bh];
+    for &p in seam {
+        let (x, y) = (p as usize % w, p as usize / w);
+        let bx = (x + w - x0) % w;
+        for yy in y.saturating_sub(radius).max(y0)..=(y + radius).min(y1) {
+            let row = &mut mark[(yy - y0) * span..][..span];
+            let lo = bx.saturating_sub(radius);
+            let hi = (bx + radius).min(span - 1);
+            row[lo..=hi].iter_mut().for_each(|m| *m = true);
+        }
+    }
+    let mut out = Vec::new();
+    for by in 0..bh {
+        for bx in 0..span {
+            if mark[by * span + bx] {
+                let p = (y0 + by) * w + (x0 + bx) % w;
+                if label[p] == a || label[p] == b {
+                    out.push(p as u32);
+                }
+            }
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
+}
