@@ -689,3 +689,97 @@ fn band(
     out.dedup();
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::grid::Grid;
+    use crate::output::blend::{render_with_seams, Blend};
+    use crate::output::projection::Projection;
+    use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+
+    /// A magenta disc painted into photo 0 where its nearest seam with photo 1 runs (a person in
+    /// one shot only). Per pixel of the mosaic, how far it moved from the plain mosaic toward
+    /// magenta, as `bench/ghosts.py` measures: `(partial, shown)` pixel counts (0.15–0.85 and
+    /// above 0.5) over the disc's neighbourhood.
+    fn mover_in_the_seam(seams: Seams) -> (usize, usize, usize) {
+        let o = SynthOptions {
+            width: 96,
+            height: 72,
+            hfov_deg: 90.0,
+            supersample: 1,
+            ..Default::default()
+        };
+        let set = synth_set(
+            &ProceduralScene { seed: 3 },
+            &Grid::parse("0:6").unwrap(),
+            &o,
+        )
+        .unwrap();
+        let mut moved = set.images.clone();
+        // Photo 0 looks at yaw 0 with f = 48: yaw 30° (the nearest seam) is column 47.5 + 48·tan 30°.
+        let (cx, cy, r) = (75.2f32, 35.5f32, 6.5f32);
+        let img = &mut moved[0];
+        for y in 0..img.height {
+            for x in 0..img.width {
+                if (x as f32 - cx).hypot(y as f32 - cy) <= r {
+                    img.data[(y * img.width + x) * 4..][..3].copy_from_slice(&[255, 0, 255]);
+                }
+            }
+        }
+        let opts = RenderOptions {
+            width: 720,
+            projection: Projection::Equirectangular,
+        };
+        let plain =
+            render_with_seams(&set.images, &set.truth, &opts, Blend::MultiBand, seams).unwrap();
+        let mosaic = render_with_seams(&moved, &set.truth, &opts, Blend::MultiBand, seams).unwrap();
+        let (mut partial, mut shown, mut seen) = (0, 0, 0);
+        for (a, b) in plain.data.chunks_exact(4).zip(mosaic.data.chunks_exact(4)) {
+            let m = [255.0 - a[0] as f32, -(a[1] as f32), 255.0 - a[2] as f32];
+            let d = [0, 1, 2].map(|k| b[k] as f32 - a[k] as f32);
+            let mm = m[0] * m[0] + m[1] * m[1] + m[2] * m[2];
+            if mm < 80.0 * 80.0 || (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) < 12.0 * 12.0 {
+                continue;
+            }
+            seen += 1;
+            let alpha = (d[0] * m[0] + d[1] * m[1] + d[2] * m[2]) / mm;
+            if alpha > 0.15 && alpha < 0.85 {
+                partial += 1;
+            }
+            if alpha > 0.5 {
+                shown += 1;
+            }
+        }
+        (partial, shown, seen)
+    }
+
+    #[test]
+    fn the_optimal_seam_goes_around_a_mover_the_nearest_one_cuts() {
+        // The disc covers about π·(6.5 · 720/(2π·48))² ≈ 760 mosaic pixels.
+        let disc = 760;
+        let (partial, shown, seen) = mover_in_the_seam(Seams::Nearest);
+        eprintln!("nearest: {partial} partial, {shown} shown of {seen}");
+        assert!(
+            shown > disc / 10 && shown < disc * 8 / 10,
+            "the nearest seam should cut the disc: {shown} shown"
+        );
+        let (partial, shown, seen) = mover_in_the_seam(Seams::Optimal);
+        eprintln!("optimal: {partial} partial, {shown} shown of {seen}");
+        // Photo 1 shows what is behind the disc: it is hidden, with no ghost of it.
+        assert!(shown < disc / 20, "{shown} shown");
+        assert!(partial < disc / 20, "{partial} partial");
+    }
+
+    #[test]
+    fn seams_parse_from_the_command_line_words() {
+        assert_eq!("optimal".parse::<Seams>().unwrap(), Seams::Optimal);
+        assert_eq!("nearest".parse::<Seams>().unwrap(), Seams::Nearest);
+        assert!("best"
+            .parse::<Seams>()
+            .unwrap_err()
+            .to_string()
+            .contains("optimal"));
+        assert_eq!(Seams::default(), Seams::Optimal);
+    }
+}
