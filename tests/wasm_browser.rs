@@ -57,3 +57,26 @@ fn errors_are_js_errors_in_the_browser() {
     let e = m.set_grid("0:", 60.0).map_err(msg).unwrap_err();
     assert!(e.contains("grid"), "{e}");
 }
+
+/// The page's seams are the native CLI's, in the browser too (see `wasm_node.rs`).
+#[wasm_bindgen_test]
+fn seams_in_the_browser_are_the_native_seams() {
+    let set = wasm_support::sample();
+    let native = CameraSet::from_json_str(wasm_support::NATIVE_RESULT).unwrap();
+    let bytes = wasm_support::seam_bytes(&set, &native);
+    let want = wasm_support::NATIVE_SEAMS;
+    assert_eq!(bytes.len(), want.len());
+    let n = bytes.len() / 8;
+    assert!(
+        bytes[..n * 4] == want[..n * 4],
+        "the seam labels differ from native"
+    );
+    let d: Vec<i32> = (n * 4..bytes.len())
+        .map(|i| (bytes[i] as i32 - want[i] as i32).abs())
+        .filter(|&d| d > 0)
+        .collect();
+    assert!(
+        d.len() <= 16 && d.iter().all(|&d| d <= 1),
+        "mosaic bytes differ: {d:?}"
+    );
+}

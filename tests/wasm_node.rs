@@ -57,6 +57,31 @@ fn core_aligns_in_wasm_and_agrees_with_native() {
     assert!(dfn < 1e-5, "wasm and native focal disagree by {dfn}");
 }
 
+/// The page's seams are the native CLI's: the same label map and mosaic, byte for byte, for a
+/// sample with a mover in a seam (written by `wasm_parity_native.rs`).
+#[wasm_bindgen_test]
+fn seams_in_wasm_are_the_native_seams() {
+    let set = wasm_support::sample();
+    let native = CameraSet::from_json_str(wasm_support::NATIVE_RESULT).expect("fixture");
+    let bytes = wasm_support::seam_bytes(&set, &native);
+    let want = wasm_support::NATIVE_SEAMS;
+    assert_eq!(bytes.len(), want.len());
+    let n = bytes.len() / 8;
+    assert!(
+        bytes[..n * 4] == want[..n * 4],
+        "the seam labels differ from native"
+    );
+    // The mosaic itself may differ by a level where wasm's libm rounds a sine differently.
+    let d: Vec<i32> = (n * 4..bytes.len())
+        .map(|i| (bytes[i] as i32 - want[i] as i32).abs())
+        .filter(|&d| d > 0)
+        .collect();
+    assert!(
+        d.len() <= 16 && d.iter().all(|&d| d <= 1),
+        "mosaic bytes differ: {d:?}"
+    );
+}
+
 /// A `Mosaic` holding every photo of a `synthSample` result, added as the page adds them.
 fn mosaic_of(sample: &JsValue) -> Mosaic {
     let mut m = Mosaic::new();
@@ -93,7 +118,7 @@ fn mosaic_binding_stitches_the_sample() {
     let width = ok(m.suggested_pano_width());
     assert!(width >= 512 && width.is_multiple_of(16));
     let buf = js_sys::Uint8Array::new_with_length(512 * 256 * 4);
-    ok(m.render_equirect(512, &buf));
+    ok(m.render_equirect(512, &buf, JsValue::UNDEFINED));
     let out = buf.to_vec();
     let covered = out.chunks_exact(4).filter(|p| p[3] > 0).count();
     // one row at hfov 66–70° covers a ±27° band: about 30 % of the sphere's rows
@@ -131,7 +156,7 @@ fn mosaic_binding_aligns_a_portrait_photo_among_landscape_ones() {
     let (rms, max) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
     assert!(rms < 0.05, "rotation RMS {rms}° (max {max}°)");
     let buf = js_sys::Uint8Array::new_with_length(512 * 256 * 4);
-    ok(m.render_equirect(512, &buf));
+    ok(m.render_equirect(512, &buf, JsValue::UNDEFINED));
 }
 
 #[wasm_bindgen_test]
@@ -195,8 +220,17 @@ fn bad_inputs_are_errors_not_traps() {
     }
     // render buffer of the wrong size, odd width
     let small = js_sys::Uint8Array::new_with_length(8);
-    assert!(err(m.render_equirect(64, &small)).contains("needs"));
-    assert!(err(m.render_equirect(63, &small)).contains("even"));
+    assert!(err(m.render_equirect(64, &small, JsValue::UNDEFINED)).contains("needs"));
+    assert!(err(m.render_equirect(63, &small, JsValue::UNDEFINED)).contains("even"));
+    let opts = |k: &str, v: &str| {
+        let o = js_sys::Object::new();
+        js_sys::Reflect::set(&o, &k.into(), &v.into()).unwrap();
+        JsValue::from(o)
+    };
+    let buf = js_sys::Uint8Array::new_with_length(64 * 32 * 4);
+    assert!(err(m.render_equirect(64, &buf, opts("seams", "best"))).contains("optimal or nearest"));
+    assert!(err(m.render_equirect(64, &buf, opts("blend", "x"))).contains("multiband or feather"));
+    assert!(err(m.render_equirect(64, &buf, opts("colour", "x"))).contains("render options"));
     // render copy of the wrong shape, for a photo that does not exist
     assert!(err(m.set_render_image(0, 16, 16, vec![0; 16 * 16 * 4])).contains("shape"));
     assert!(err(m.set_render_image(5, 16, 12, vec![0; 16 * 12 * 4])).contains("no photo number 5"));

@@ -1,5 +1,5 @@
 // The stitch's options: Stitch → Options (align at most N px, focal length one / per photo,
-// mosaic width, workers) and the grid section's Grid accuracy; stitchOptions() reads them for a
+// mosaic width, blending, workers) and the grid section's Grid accuracy; stitchOptions() reads them for a
 // job. Picking a mosaic width beyond the device's memory or the GPU's texture size shows a
 // warning with the largest width that fits.
 
@@ -10,7 +10,8 @@ const MAX_PANO_WIDTH = 8192;
 
 /**
  * The options of the next stitch: {alignMax (px, longest side), panoWidth ('auto' | N),
- * workers ('auto' | N), options (the core's alignment options, or undefined), searchOn}.
+ * workers ('auto' | N), options (the core's alignment options, or undefined), searchOn,
+ * render (renderEquirect's {blend, seams})}.
  */
 export function stitchOptions() {
   const range = Number(el.gridAccuracy.value) || 0;
@@ -23,7 +24,14 @@ export function stitchOptions() {
     workers: el.workers.value,
     options: Object.keys(options).length ? options : undefined,
     searchOn: range > 0,
+    render: renderChoice(),
   };
+}
+
+/** The Blending select as renderEquirect's options: multi-band with optimal or nearest seams, or feather. */
+function renderChoice() {
+  const v = $('blend-mode')?.value || 'optimal';
+  return v === 'feather' ? { blend: 'feather' } : { blend: 'multiband', seams: v };
 }
 
 // ---------------------------------------------------------------- mosaic size limits

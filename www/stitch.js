@@ -89,7 +89,7 @@ async function runStitch() {
     if (im.file) src.close();
     images.push(out);
   }
-  const job = { type: 'stitch', images, panoWidth: opt.panoWidth, workers: opt.workers };
+  const job = { type: 'stitch', images, panoWidth: opt.panoWidth, workers: opt.workers, render: opt.render };
   if (opt.options) job.options = opt.options;
   app.searchOn = opt.searchOn;
   if (app.init) {

@@ -6,7 +6,8 @@
 //         → {type: 'sample', images: [{name, width, height, rgba: ArrayBuffer}], truth, init, grid, hfov}
 //     {type: 'stitch', images: [{name, width, height, rgba, render?: {width, height, rgba},
 //                                photo?: {width, height}}],
-//      grid?: {text, hfov}, init?: cameras.json string, panoWidth: 'auto' | N, options?: {...}}
+//      grid?: {text, hfov}, init?: cameras.json string, panoWidth: 'auto' | N, options?: {...},
+//      render?: {blend?: 'multiband' | 'feather', seams?: 'optimal' | 'nearest'}}
 //      (width × height: the copy aligned; photo: the photo's own size — when every image has
 //      one, `init` and the cameras.json of 'done' are in the photos' own pixels, and the core
 //      rescales them: Mosaic.setPhotoSize)
@@ -274,7 +275,7 @@ async function stitch(msg) {
       return;
     }
     const out = new Uint8Array(width * height * 4);
-    m.renderEquirect(width, out); // copies the mosaic out of wasm memory into `out`
+    m.renderEquirect(width, out, msg.render); // copies the mosaic out of wasm memory into `out`
     const t3 = performance.now();
     postMessage(
       {

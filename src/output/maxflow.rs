@@ -432,4 +432,77 @@ mod tests {
             }
         }
     }
+
+    /// A seam-like graph: a `w × h` grid whose left column is tied to the source and right column
+    /// to the sink, with smooth random costs and a cheap winding valley (as a seam's).
+    fn seam_graph(
+        w: usize,
+        h: usize,
+        seed: u64,
+    ) -> (Vec<(usize, usize, i32)>, Vec<(usize, i64, i64)>) {
+        let mut rng = Lcg(seed);
+        let valley = |y: usize| (w / 2) as f64 + (w / 4) as f64 * (y as f64 / 17.0).sin();
+        let mut edges = Vec::new();
+        let mut terms = Vec::new();
+        for y in 0..h {
+            terms.push((y * w, 1 << 20, 0));
+            terms.push((y * w + w - 1, 0, 1 << 20));
+            for x in 0..w {
+                let c = |xx: f64| 2 + ((xx - valley(y)).abs() * 3.0) as i32 + rng.next(5) as i32;
+                if x + 1 < w {
+                    edges.push((y * w + x, y * w + x + 1, c(x as f64 + 0.5)));
+                }
+                if y + 1 < h {
+                    edges.push((y * w + x, (y + 1) * w + x, c(x as f64)));
+                }
+            }
+        }
+        (edges, terms)
+    }
+
+    /// Boykov–Kolmogorov against petgraph's Dinic on seam-sized graphs: the same cut value, and the
+    /// times (`cargo test --release --lib maxflow -- --ignored --nocapture`; docs/output.md).
+    #[test]
+    #[ignore]
+    fn bk_against_petgraph_dinics() {
+        use petgraph::graph::{DiGraph, NodeIndex};
+        for (w, h) in [(85, 130), (170, 260)] {
+            let (edges, terms) = seam_graph(w, h, 3);
+            let t = std::time::Instant::now();
+            let mut g = Graph::new(w * h);
+            for &(i, s, k) in &terms {
+                g.add_terminal(i, s, k);
+            }
+            for &(i, j, c) in &edges {
+                g.add_edge(i, j, c, c);
+            }
+            let (bk, _) = g.solve();
+            let t_bk = t.elapsed().as_secs_f64();
+            let t = std::time::Instant::now();
+            let mut pg = DiGraph::<(), i64>::new();
+            let nodes: Vec<NodeIndex> = (0..w * h + 2).map(|_| pg.add_node(())).collect();
+            let (src, snk) = (nodes[w * h], nodes[w * h + 1]);
+            for &(i, s, k) in &terms {
+                if s > 0 {
+                    pg.add_edge(src, nodes[i], s);
+                }
+                if k > 0 {
+                    pg.add_edge(nodes[i], snk, k);
+                }
+            }
+            for &(i, j, c) in &edges {
+                pg.add_edge(nodes[i], nodes[j], c as i64);
+                pg.add_edge(nodes[j], nodes[i], c as i64);
+            }
+            let (dinic, _) = petgraph::algo::dinics(&pg, src, snk);
+            let t_pg = t.elapsed().as_secs_f64();
+            eprintln!(
+                "{w}×{h} grid: cut {bk}; Boykov–Kolmogorov {:.2} ms, petgraph dinics {:.2} ms (×{:.1})",
+                t_bk * 1e3,
+                t_pg * 1e3,
+                t_pg / t_bk
+            );
+            assert_eq!(bk, dinic);
+        }
+    }
 }

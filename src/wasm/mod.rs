@@ -13,6 +13,7 @@
 //! for (;;) { const p = m.step(); if (p.done) break; }    // cancel = stop calling step()
 //! const json = m.camerasJson();                          // cameras.json text (with its report)
 //! const out = new Uint8Array(w * (w / 2) * 4); m.renderEquirect(w, out);  // or suggestedPanoWidth()
+//! m.renderEquirect(w, out, { blend: 'multiband', seams: 'nearest' });  // default: multiband, optimal
 //! parseGrid("0:6:0:20");                                 // [{pitch, count, yaw0, step}], as the CLI parses it
 //! ```
 //! Every failure is a JS `Error` whose message is the core's plain-words [`Error`] text; bad input

@@ -9,7 +9,7 @@ use crate::cameras::CameraSet;
 use crate::error::Error;
 use crate::graph::grid::Grid;
 use crate::imaging::image::RgbaImage;
-use crate::output::blend::{render_blended, Blend};
+use crate::output::blend::render_with_seams;
 use crate::output::projection::Projection;
 use crate::pipeline::{
     cameras_from_grid, native_width, plan_render, Alignment, OutputWidth, RenderSettings,
@@ -43,6 +43,14 @@ fn check_rgba(name: &str, width: usize, height: usize, len: usize) -> Result<(),
             ),
         })),
     }
+}
+
+/// The render choices `renderEquirect` takes.
+#[derive(serde::Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RenderChoice {
+    blend: Option<String>,
+    seams: Option<String>,
 }
 
 /// Milliseconds of the page's clock.
@@ -351,13 +359,35 @@ impl Mosaic {
 
     /// Renders the equirectangular mosaic (`width` × `width/2`, RGBA, transparent where no photo
     /// covers) into `out`, a `Uint8Array` of `width * width/2 * 4` bytes. Uses the render copies
-    /// when every photo has one (the core scales the intrinsics to their size).
+    /// when every photo has one (the core scales the intrinsics to their size). `options`
+    /// (optional) is `{blend: "multiband" | "feather", seams: "optimal" | "nearest"}`; by default,
+    /// as the CLI: multi-band with optimal seams while the mosaic fits the multi-band bound
+    /// (8192×4096), feather beyond.
     #[wasm_bindgen(js_name = renderEquirect)]
     pub fn render_equirect(
         &mut self,
         width: usize,
         out: &js_sys::Uint8Array,
+        options: JsValue,
     ) -> Result<(), JsError> {
+        let choice: RenderChoice = if options.is_undefined() || options.is_null() {
+            RenderChoice::default()
+        } else {
+            serde_wasm_bindgen::from_value(options)
+                .map_err(|e| bad(format!("render options: {e} (use blend and seams)")))?
+        };
+        let blend = choice
+            .blend
+            .as_deref()
+            .map(str::parse)
+            .transpose()
+            .map_err(js)?;
+        let seams = choice
+            .seams
+            .as_deref()
+            .map(str::parse)
+            .transpose()
+            .map_err(js)?;
         if width < 4 || !width.is_multiple_of(2) || width > 16384 {
             return Err(bad(format!(
                 "mosaic width {width} must be even and between 4 and 16384"
@@ -374,7 +404,8 @@ impl Mosaic {
         let settings = RenderSettings {
             width: OutputWidth::Pixels(width),
             projection: Projection::Equirectangular,
-            blend: Some(Blend::Feather),
+            blend,
+            seams: seams.unwrap_or_default(),
             ..RenderSettings::default()
         };
         // Colour gains from the (small) alignment copies; the render uses the same model.
@@ -386,11 +417,17 @@ impl Mosaic {
                 .iter_mut()
                 .filter_map(Option::take)
                 .collect();
-            let r = render_blended(&big, &plan.cams, &plan.options, plan.blend);
+            let r = render_with_seams(&big, &plan.cams, &plan.options, plan.blend, plan.seams);
             self.render_images = big.into_iter().map(Some).collect();
             r
         } else {
-            render_blended(&self.images, &plan.cams, &plan.options, plan.blend)
+            render_with_seams(
+                &self.images,
+                &plan.cams,
+                &plan.options,
+                plan.blend,
+                plan.seams,
+            )
         }
         .map_err(js)?;
         out.copy_from(&pano.data);
