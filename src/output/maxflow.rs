@@ -448,7 +448,8 @@ mod tests {
             terms.push((y * w, 1 << 20, 0));
             terms.push((y * w + w - 1, 0, 1 << 20));
             for x in 0..w {
-                let c = |xx: f64| 2 + ((xx - valley(y)).abs() * 3.0) as i32 + rng.next(5) as i32;
+                let mut c =
+                    |xx: f64| 2 + ((xx - valley(y)).abs() * 3.0) as i32 + rng.next(5) as i32;
                 if x + 1 < w {
                     edges.push((y * w + x, y * w + x + 1, c(x as f64 + 0.5)));
                 }
@@ -479,20 +480,20 @@ mod tests {
             let (bk, _) = g.solve();
             let t_bk = t.elapsed().as_secs_f64();
             let t = std::time::Instant::now();
-            let mut pg = DiGraph::<(), i64>::new();
+            let mut pg = DiGraph::<(), u64>::new();
             let nodes: Vec<NodeIndex> = (0..w * h + 2).map(|_| pg.add_node(())).collect();
             let (src, snk) = (nodes[w * h], nodes[w * h + 1]);
             for &(i, s, k) in &terms {
                 if s > 0 {
-                    pg.add_edge(src, nodes[i], s);
+                    pg.add_edge(src, nodes[i], s as u64);
                 }
                 if k > 0 {
-                    pg.add_edge(nodes[i], snk, k);
+                    pg.add_edge(nodes[i], snk, k as u64);
                 }
             }
             for &(i, j, c) in &edges {
-                pg.add_edge(nodes[i], nodes[j], c as i64);
-                pg.add_edge(nodes[j], nodes[i], c as i64);
+                pg.add_edge(nodes[i], nodes[j], c as u64);
+                pg.add_edge(nodes[j], nodes[i], c as u64);
             }
             let (dinic, _) = petgraph::algo::dinics(&pg, src, snk);
             let t_pg = t.elapsed().as_secs_f64();
@@ -502,7 +503,7 @@ mod tests {
                 t_pg * 1e3,
                 t_pg / t_bk
             );
-            assert_eq!(bk, dinic);
+            assert_eq!(bk as u64, dinic);
         }
     }
 }
