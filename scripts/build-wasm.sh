@@ -1,10 +1,14 @@
 #!/usr/bin/env bash
-# Builds pkg/ (the wasm module + its JS glue) for the web page.
+# Builds pkg/ (the wasm module + its JS glue) for the web page, and with --node pkg-node/: the same
+# module with the native PNG/JPEG codecs compiled in (cargo feature wasm-codec), for the JS
+# library and CLI in Node (js/node.mjs, js/cli.mjs).
 #   1. rustup target wasm32-unknown-unknown, wasm-bindgen-cli (pinned to Cargo.toml's wasm-bindgen),
 #      npm packages (binaryen's wasm-opt) — each installed only if missing;
 #   2. cargo build --release --target wasm32-unknown-unknown --lib  (SIMD128 via .cargo/config.toml);
-#   3. wasm-bindgen --target web --out-dir pkg;
-#   4. wasm-opt -O3 (npm binaryen; Debian's is too old for this output).
+#   3. wasm-bindgen --target web --out-dir pkg (or pkg-node);
+#   4. wasm-opt -O3 (npm binaryen; Debian's is too old for this output);
+#   5. (the page only) pkg/precache.js: the service worker's file list and version, a hash of
+#      every file it caches (scripts/precache.mjs), so a new build is a new version.
 # Honours CARGO_TARGET_DIR. Prints the .wasm sizes (raw and gzip).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,6 +17,14 @@ WBG_VERSION=0.2.130
 export PATH="$HOME/.cargo/bin:$PATH"
 
 log() { printf '\033[1m[build-wasm]\033[0m %s\n' "$*" >&2; }
+
+# The default features are the native ones (rayon, the CLI and its codecs): left out here.
+OUT=pkg
+FEATURES=(--no-default-features)
+if [[ "${1:-}" == "--node" ]]; then
+  OUT=pkg-node
+  FEATURES=(--no-default-features --features wasm-codec)
+fi
 
 if ! rustup target list --installed 2>/dev/null | grep -qx wasm32-unknown-unknown; then
   log "adding rust target wasm32-unknown-unknown"
@@ -31,17 +43,17 @@ if [[ ! -x node_modules/.bin/wasm-opt ]]; then
 fi
 
 TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
-log "cargo build --release --target wasm32-unknown-unknown --lib"
-cargo build --release --target wasm32-unknown-unknown --lib
+log "cargo build --release --target wasm32-unknown-unknown --lib ${FEATURES[*]:-}"
+cargo build --release --target wasm32-unknown-unknown --lib "${FEATURES[@]}"
 RAW="$TARGET_DIR/wasm32-unknown-unknown/release/spheremosaic.wasm"
 [[ -f "$RAW" ]] || { echo "build-wasm: $RAW not found" >&2; exit 1; }
 
-log "wasm-bindgen --target web --out-dir pkg"
-rm -rf pkg
-wasm-bindgen --target web --out-dir pkg "$RAW"
+log "wasm-bindgen --target web --out-dir $OUT"
+rm -rf "$OUT"
+wasm-bindgen --target web --out-dir "$OUT" "$RAW"
 
 log "wasm-opt -O3 (binaryen $(node_modules/.bin/wasm-opt --version | awk '{print $3}'))"
-WASM=pkg/spheremosaic_bg.wasm
+WASM=$OUT/spheremosaic_bg.wasm
 node_modules/.bin/wasm-opt -O3 \
   --enable-simd --enable-bulk-memory --enable-nontrapping-float-to-int \
   --enable-sign-ext --enable-mutable-globals --enable-multivalue --enable-reference-types \
@@ -50,4 +62,7 @@ mv "$WASM.opt" "$WASM"
 
 raw=$(stat -c %s "$WASM")
 gz=$(gzip -9 -c "$WASM" | wc -c)
-log "pkg/ ready: $WASM $((raw / 1024)) KiB, gzip -9 $((gz / 1024)) KiB"
+if [[ "$OUT" == pkg ]]; then
+  node scripts/precache.mjs --write pkg/precache.js
+fi
+log "$OUT/ ready: $WASM $((raw / 1024)) KiB, gzip -9 $((gz / 1024)) KiB"

@@ -1,17 +1,23 @@
 #!/usr/bin/env node
-// Tiny static server for the spheremosaic page: serves www/ at / and pkg/ at /pkg/,
-// on 127.0.0.1 only, with a strict Content-Security-Policy (no request may leave the
-// page's origin) and the right MIME type for .wasm (needed by WebAssembly.instantiateStreaming).
+// Tiny static server for the spheremosaic page: serves www/ at /, the JS library js/ at /js/ and
+// the wasm build pkg/ at /pkg/, on 127.0.0.1 only, with a strict Content-Security-Policy (no
+// request may leave the page's origin), COOP/COEP (so the page is cross-origin isolated and may
+// split the alignment over workers sharing memory) and the right MIME type for .wasm (needed by
+// WebAssembly.instantiateStreaming). The service worker (www/sw.js) caches these responses with
+// their headers, so the page is just as isolated offline. /pkg/precache.js (the service worker's
+// file list and version) is computed on each request from the files as they are now.
 //
 //   PORT=8080 node scripts/serve.mjs        (PORT=0 picks a free port; the URL is printed)
 import { createServer } from 'node:http';
 import { readFile, stat } from 'node:fs/promises';
 import { extname, join, normalize, resolve, sep } from 'node:path';
 import { fileURLToPath } from 'node:url';
+import { precacheScript } from './precache.mjs';
 
 const root = resolve(fileURLToPath(new URL('..', import.meta.url)));
 const mounts = [
   ['/pkg/', join(root, 'pkg')],
+  ['/js/', join(root, 'js')],
   ['/', join(root, 'www')],
 ];
 
@@ -21,6 +27,7 @@ const MIME = {
   '.mjs': 'text/javascript; charset=utf-8',
   '.css': 'text/css; charset=utf-8',
   '.json': 'application/json; charset=utf-8',
+  '.webmanifest': 'application/manifest+json; charset=utf-8',
   '.wasm': 'application/wasm',
   '.png': 'image/png',
   '.jpg': 'image/jpeg',
@@ -98,6 +105,12 @@ export function startServer(port = 8080, host = '127.0.0.1') {
         res.end('bad request');
         return;
       }
+      if (path === '/pkg/precache.js') {
+        const body = Buffer.from(precacheScript(root));
+        res.writeHead(200, headers(MIME['.js'], body.length));
+        res.end(req.method === 'HEAD' ? undefined : body);
+        return;
+      }
       const file = await resolveFile(path);
       if (!file) {
         const body = Buffer.from(`not found: ${path}\n`);
@@ -124,6 +137,6 @@ if (process.argv[1] && resolve(process.argv[1]) === fileURLToPath(import.meta.ur
   const port = Number(process.env.PORT ?? 8080);
   const server = await startServer(Number.isFinite(port) ? port : 8080);
   const { port: actual } = server.address();
-  console.log(`spheremosaic: serving www/ and pkg/ at http://127.0.0.1:${actual}/  (Ctrl-C to stop)`);
+  console.log(`spheremosaic: serving the page at http://127.0.0.1:${actual}/  (Ctrl-C to stop)`);
   for (const sig of ['SIGINT', 'SIGTERM']) process.on(sig, () => server.close(() => process.exit(0)));
 }

@@ -2,13 +2,16 @@
 // This file wires the modules together and defines the automation hooks; each module says at its
 // top what it owns:
 //   state.js          the app state, the page's elements, body[data-state], error and status lines
-//   worker-client.js  the worker: starting it, its message protocol, promises for its replies
+//   worker-client.js  the page's stitcher: the library's browser backend (js/browser.mjs, its worker js/worker.mjs)
 //   photos.js         adding files / the sample, thumbnails and order, EXIF field of view, cameras.json start
 //   grid-editor.js    the rows text and table, presets, the summary line
 //   preview.js        the grid preview, the flat preview and the spherical viewer's image
 //   options.js        Stitch → Options and grid accuracy, the mosaic-size warning
-//   stitch.js         a stitch: preparing the photos, the job, progress, the result, cancel
+//   stitch.js         a stitch through the library: progress, the result, cancel
 //   downloads.js      JPEG (with GPano XMP), PNG and cameras.json links
+//   offline.js        the service worker (sw.js: offline after one visit, installable), updates
+//   words.js          errors in a photographer's words
+//   boot.js           (a classic script) the message when the page is opened as a file
 //   grid.js, exif.js, viewer.js  the grid grammar and maths, the EXIF reader, the viewer
 //
 // Automation hooks (for tests and scripts):
@@ -18,23 +21,32 @@
 //   window.spheremosaic.result                       cameras object (cameras.json) after 'done', else null
 //   window.spheremosaic.error                        message after 'error', else null
 //   window.spheremosaic.setInit(cameras)             start from a cameras.json (text/object) instead
-//   extras: loadSample(), cancel(), timings, images (names in order), truth (for the sample), version
+//   extras: loadSample(), cancel(), timings, images (names in order), truth (for the sample), version,
+//           offlineReady (Promise → true once the service worker keeps the page for offline use)
 
 import { parseGrid } from './grid.js';
-import { app, el, setState, showError } from './state.js';
+import { app, el, setState, showError, workAtRisk } from './state.js';
+import { setupOffline, offlineReady } from './offline.js';
 import { startWorker } from './worker-client.js';
 import { loadSample, setInit, setupPhotoInput } from './photos.js';
 import { renderRowsTable, setGrid, setupGridEditor, updateGridSummary } from './grid-editor.js';
 import { drawPreview, setupViewer } from './preview.js';
 import { setupOptions } from './options.js';
-import { cancel, stitch, workerHandlers } from './stitch.js';
+import { cancel, stitch } from './stitch.js';
 
+setupOffline();
 setupViewer();
 setupOptions();
 setupPhotoInput();
 setupGridEditor();
 el.stitch.addEventListener('click', () => stitch().catch(() => {}));
 el.cancel.addEventListener('click', cancel);
+// Leaving (or reloading) while a stitch runs or the chosen photos are loaded asks first.
+window.addEventListener('beforeunload', (e) => {
+  if (!workAtRisk()) return;
+  e.preventDefault();
+  e.returnValue = '';
+});
 
 window.spheremosaic = {
   setGrid(rowsText, hfovDeg) {
@@ -54,9 +66,10 @@ window.spheremosaic = {
   get truth() { return app.truth; },
   get version() { return app.version; },
   get images() { return app.images.map((i) => i.name); },
+  get offlineReady() { return offlineReady; },
 };
 
-const ready = startWorker({ ...workerHandlers, ready: (version) => { app.version = version; } });
+const ready = startWorker((version) => { app.version = version; });
 renderRowsTable(parseGrid(el.grid.value));
 updateGridSummary();
 drawPreview();

@@ -5,6 +5,7 @@
 
 import { el, showError } from './state.js';
 import { withGpano } from './worker-client.js';
+import { coverage } from './preview.js';
 
 const urls = [];
 
@@ -58,28 +59,4 @@ export function setDownloads(full, pano, cams) {
       if (a.href) a.click();
     };
   }
-}
-
-/** Bounding box of the covered (alpha > 0) pixels, widened to even sizes (as the CLI crops). */
-function coverage({ width: w, height: h, data }) {
-  let x0 = w, x1 = 0, y0 = h, y1 = 0;
-  for (let y = 0; y < h; y++) {
-    const row = y * w * 4;
-    let first = -1, last = -1;
-    for (let x = 0; x < w; x++) {
-      if (data[row + x * 4 + 3] > 0) {
-        if (first < 0) first = x;
-        last = x;
-      }
-    }
-    if (first < 0) continue;
-    x0 = Math.min(x0, first);
-    x1 = Math.max(x1, last + 1);
-    y0 = Math.min(y0, y);
-    y1 = y + 1;
-  }
-  if (x0 >= x1) return { fullWidth: w, width: w, height: h, left: 0, top: 0 };
-  if ((x1 - x0) % 2) (x1 < w ? x1++ : x0--);
-  if ((y1 - y0) % 2) (y1 < h ? y1++ : y0--);
-  return { fullWidth: w, width: x1 - x0, height: y1 - y0, left: x0, top: y0 };
 }

@@ -1,9 +1,9 @@
 // The capture-grid editor: the Rows text box and the rows table (kept in step both ways), the
 // presets, Add row / remove, the field-of-view box, and the summary line ("3 rows, 28 positions —
-// matches the 28 photos"). Any edit drops a cameras.json start (app.init) and redraws the preview.
+// matches the 28 photos; neighbours overlap by at least 30 %", or the gaps the preview shows). Any edit drops a cameras.json start (app.init) and redraws the preview.
 // Parsing is grid.js's parseGrid, the core's grammar (tests/e2e/grid.test.mjs holds them equal).
 
-import { parseGrid, formatGrid, gridCount, presetRows } from './grid.js';
+import { parseGrid, formatGrid, gridCount, gridOverlaps, presetRows } from './grid.js';
 import { app, el, currentRows } from './state.js';
 import { drawPreview } from './preview.js';
 
@@ -34,7 +34,11 @@ export function renderRowsTable(rows) {
       inp.type = 'number';
       inp.step = step;
       inp.value = r[key] ?? '';
-      if (key === 'step') inp.placeholder = 'full turn';
+      if (key === 'step') {
+        inp.placeholder = 'full turn';
+        inp.className = 'step';
+      }
+      inp.setAttribute('aria-label', `row ${i + 1} ${{ pitch: 'pitch', count: 'count', yaw0: 'yaw of its first photo', step: 'yaw step' }[key]}`);
       inp.addEventListener('input', () => {
         app.init = null;
         const cur = currentRows() || rows;
@@ -53,7 +57,10 @@ export function renderRowsTable(rows) {
     const del = document.createElement('td');
     const b = document.createElement('button');
     b.type = 'button';
-    b.textContent = 'remove';
+    b.textContent = '✕';
+    b.className = 'remove';
+    b.title = `remove row ${i + 1}`;
+    b.setAttribute('aria-label', `remove row ${i + 1}`);
     b.addEventListener('click', () => {
       const cur = currentRows() || rows;
       cur.splice(i, 1);
@@ -92,8 +99,34 @@ export function updateGridSummary() {
     return;
   }
   const c = gridCount(rows);
-  el.gridSummary.textContent = `${rows.length} row${rows.length > 1 ? 's' : ''}, ${c} position${c > 1 ? 's' : ''}` +
-    (n ? (c === n ? ` — matches the ${n} photos.` : ` — but there are ${n} photos.`) : '.');
+  const plural = (k, w) => `${k} ${w}${k === 1 ? '' : 's'}`;
+  let text = `${plural(rows.length, 'row')}, ${plural(c, 'position')}`;
+  if (n) text += c === n ? ` — matches the ${plural(n, 'photo')}` : ` — but there ${n === 1 ? 'is' : 'are'} ${plural(n, 'photo')}`;
+  text += overlapWords(rows);
+  el.gridSummary.textContent = `${text}.`;
+}
+
+/** What the grid preview shows about the overlaps, in words: gaps, thin overlaps, or how much. */
+function overlapWords(rows) {
+  const hfov = Number(el.hfov.value);
+  if (!(hfov > 0 && hfov < 180)) return '';
+  const im = app.images[0];
+  const o = gridOverlaps(rows, hfov, im ? im.height / im.width : 0.75);
+  const pct = (f) => `${Math.round(100 * f)} %`;
+  const gaps = o.rows.filter((r) => r.least <= 0);
+  const apart = o.between.filter((b) => b.most <= 0);
+  const thin = o.rows.filter((r) => r.least > 0 && r.least < 0.1);
+  const rowName = (k) => (o.rows.length > 1 || apart.length ? `row ${k + 1}` : 'the row');
+  const words = [];
+  if (gaps.length) {
+    words.push(`but at ${hfov}° neighbours in ${gaps.map((g) => rowName(g.row)).join(', ')} do not overlap (photos ${gaps[0].pair.join(' and ')}: a gap the preview shows in black) — add photos to the row, or check the field of view`);
+  }
+  if (apart.length) words.push(`rows ${apart.map((b) => b.rows.map((r) => r + 1).join(' and ')).join(', ')} do not overlap — add a row between them, or check the pitches`);
+  if (thin.length) words.push(`neighbours in ${thin.map((g) => rowName(g.row)).join(', ')} overlap by only ${pct(Math.min(...thin.map((g) => g.least)))} (about a third is best)`);
+  if (words.length) return `; ${words.join('; ')}`;
+  if (!o.rows.length) return '';
+  const least = Math.min(...o.rows.map((r) => r.least));
+  return `; neighbours overlap by at least ${pct(least)}`;
 }
 
 /** The summary line while the next stitch starts from a cameras.json instead of the grid. */
@@ -115,6 +148,7 @@ export function setupGridEditor() {
     app.init = null;
     app.hfovFromUser = true;
     el.hfovSource.textContent = '';
+    updateGridSummary();
     drawPreview();
   });
   el.preset.addEventListener('change', () => {

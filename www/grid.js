@@ -175,3 +175,52 @@ export function relativeRotationError(est, truth) {
   const rms = Math.sqrt(pairs.reduce((s, a) => s + a * a, 0) / Math.max(1, pairs.length));
   return { n: pairs.length, rms, max: Math.max(0, ...pairs), missing: truth.images.length - T.length };
 }
+
+/** The fraction (0…1) of photo `a`'s frame that photo `b` also sees (poses from gridPoses; t, tv: tan of the half fields of view). */
+export function overlapFraction(a, b, t, tv) {
+  const N = 12, M = 9;
+  let inside = 0;
+  for (let i = 0; i < N; i++) {
+    for (let j = 0; j < M; j++) {
+      const d = mulVec(a.C, [-t + (2 * t * (i + 0.5)) / N, -tv + (2 * tv * (j + 0.5)) / M, 1]);
+      // camera b's coordinates: Cᵀ d
+      const x = b.C[0][0] * d[0] + b.C[1][0] * d[1] + b.C[2][0] * d[2];
+      const y = b.C[0][1] * d[0] + b.C[1][1] * d[1] + b.C[2][1] * d[2];
+      const z = b.C[0][2] * d[0] + b.C[1][2] * d[1] + b.C[2][2] * d[2];
+      if (z > 0 && Math.abs(x / z) < t && Math.abs(y / z) < tv) inside++;
+    }
+  }
+  return inside / (N * M);
+}
+
+/**
+ * How the grid's photos overlap at a field of view `hfovDeg` (across the frame) and frame aspect
+ * `aspect` (height / width): for each row, the least overlap between neighbours (the last and
+ * the first too when the row closes a full turn), and for each pair of consecutive rows the most.
+ * → {rows: [{row, least, pair: [i, j]}], between: [{rows: [r, r + 1], most}]} (photo numbers from 0).
+ */
+export function gridOverlaps(rows, hfovDeg, aspect) {
+  const t = Math.tan((hfovDeg * Math.PI) / 360);
+  const tv = t * aspect;
+  const poses = gridPoses(rows);
+  const out = { rows: [], between: [] };
+  let first = 0;
+  const starts = rows.map((r) => { const s = first; first += r.count; return s; });
+  rows.forEach((r, k) => {
+    const s = starts[k];
+    const closes = r.count > 2 && Math.abs(rowStep(r) * r.count - 360) < 1e-6;
+    let least = Infinity, pair = null;
+    for (let i = 0; i < r.count - 1 + (closes ? 1 : 0); i++) {
+      const a = s + i, b = s + ((i + 1) % r.count);
+      const f = Math.min(overlapFraction(poses[a], poses[b], t, tv), overlapFraction(poses[b], poses[a], t, tv));
+      if (f < least) { least = f; pair = [a, b]; }
+    }
+    if (pair) out.rows.push({ row: k, least, pair });
+    if (k > 0) {
+      let most = 0;
+      for (let i = starts[k - 1]; i < s; i++) for (let j = s; j < s + r.count; j++) most = Math.max(most, overlapFraction(poses[i], poses[j], t, tv));
+      out.between.push({ rows: [k - 1, k], most });
+    }
+  });
+  return out;
+}

@@ -11,6 +11,30 @@ import { drawPreview } from './preview.js';
 
 const IMAGE_EXT = /\.(jpe?g|png|webp|gif|bmp|avif|tiff?)$/i;
 
+/** "1 photo", "3 photos". */
+export const photos = (n) => `${n} photo${n === 1 ? '' : 's'}`;
+
+/** The hex SHA-256 of a file's bytes: the same photo chosen twice is found even under another name. */
+async function digest(file) {
+  const h = await crypto.subtle.digest('SHA-256', await file.arrayBuffer());
+  return Array.from(new Uint8Array(h), (b) => b.toString(16).padStart(2, '0')).join('');
+}
+
+/** Why `file` (hash `hash`) cannot join the photos, in words, or null. */
+function duplicateOf(file, hash, more) {
+  const all = [...app.images, ...more];
+  const same = all.find((im) => im.hash === hash);
+  if (same) {
+    return same.name === file.name
+      ? `“${file.name}” is already in the list (the same photo chosen twice)`
+      : `“${file.name}” is the same photo as “${same.name}”, already in the list`;
+  }
+  if (all.some((im) => im.name === file.name)) {
+    return `another photo is already named “${file.name}” (photos are told apart by their file names: rename one)`;
+  }
+  return null;
+}
+
 export async function addFiles(fileList) {
   const files = [...fileList];
   if (!files.length) return;
@@ -19,6 +43,7 @@ export async function addFiles(fileList) {
   status(`reading ${files.length} file${files.length > 1 ? 's' : ''}…`);
   app.truth = null;
   const bad = [];
+  const dupes = [];
   const loaded = [];
   let initFile = null;
   for (const file of files) {
@@ -28,6 +53,12 @@ export async function addFiles(fileList) {
     }
     try {
       if (file.type && !file.type.startsWith('image/') && !IMAGE_EXT.test(file.name)) throw new Error('not an image');
+      const hash = await digest(file);
+      const why = duplicateOf(file, hash, loaded);
+      if (why) {
+        dupes.push(why);
+        continue;
+      }
       const full = await createImageBitmap(file, { imageOrientation: 'from-image' }); // upright by EXIF
       const tw = Math.min(320, full.width);
       const bitmap = await createImageBitmap(full, { resizeWidth: tw, resizeHeight: Math.max(1, Math.round((tw * full.height) / full.width)), resizeQuality: 'high' });
@@ -37,7 +68,7 @@ export async function addFiles(fileList) {
       if (/jpe?g$/i.test(file.type) || /\.jpe?g$/i.test(file.name)) {
         exif = parseExif(await file.slice(0, 256 * 1024).arrayBuffer());
       }
-      loaded.push({ id: app.nextId++, name: file.name, width, height, bitmap, file, exif });
+      loaded.push({ id: app.nextId++, name: file.name, width, height, bitmap, file, exif, hash });
     } catch {
       bad.push(file.name);
     }
@@ -62,18 +93,21 @@ export async function addFiles(fileList) {
     } catch (e) {
       bad.length = 0;
       showError(e.message);
-      status(app.images.length ? `${app.images.length} photos loaded.` : 'Add photos to start.');
+      status(app.images.length ? `${photos(app.images.length)} loaded.` : 'Add photos to start.');
       return;
     }
   }
-  if (bad.length) {
+  if (bad.length || dupes.length) {
     const list = bad.map((n) => `“${n}”`).join(', ');
-    showError(`${bad.length === 1 ? `${list} is not an image` : `${list} are not images`} this browser can read (JPEG, PNG or WebP photos are needed); ${bad.length === 1 ? 'it was' : 'they were'} skipped.`);
-    status(app.images.length ? `${app.images.length} photos loaded.` : 'Add photos to start.');
+    const words = [];
+    if (bad.length) words.push(`${bad.length === 1 ? `${list} is not an image` : `${list} are not images`} this browser can read (JPEG, PNG or WebP photos are needed); ${bad.length === 1 ? 'it was' : 'they were'} skipped.`);
+    for (const d of dupes) words.push(`${d[0].toUpperCase()}${d.slice(1)}; it was skipped.`);
+    showError(words.join('\n'));
+    status(app.images.length ? `${photos(app.images.length)} loaded.` : 'Add photos to start.');
     return;
   }
   setState(app.images.length ? 'ready' : 'idle');
-  status(`${app.images.length} photos loaded. Check the grid, then Stitch.`);
+  status(`${photos(app.images.length)} loaded. Check the grid, then Stitch.`);
 }
 
 export async function loadSample() {
@@ -85,9 +119,10 @@ export async function loadSample() {
     const s = await requestSample({ grid: '0:8', hfov: 70, width: 320, height: 240, seed: 1 });
     app.images = [];
     for (const im of s.images) {
-      const data = new ImageData(new Uint8ClampedArray(im.rgba), im.width, im.height);
+      const data = new ImageData(new Uint8ClampedArray(im.rgba).slice(), im.width, im.height);
       const bitmap = await createImageBitmap(data);
-      app.images.push({ id: app.nextId++, name: im.name, width: im.width, height: im.height, bitmap, exif: {} });
+      // (the pixels too: the library aligns from them)
+      app.images.push({ id: app.nextId++, name: im.name, width: im.width, height: im.height, bitmap, rgba: im.rgba, exif: {} });
     }
     app.truth = typeof s.truth === 'string' ? JSON.parse(s.truth) : s.truth;
     afterImagesChanged();
@@ -109,7 +144,7 @@ export function afterImagesChanged() {
   app.init = null;
   renderThumbs();
   const n = app.images.length;
-  el.count.textContent = n ? `${n} photo${n > 1 ? 's' : ''}${n ? ` · ${app.images[0].width}×${app.images[0].height}` : ''}` : '';
+  el.count.textContent = n ? `${photos(n)} · ${app.images[0].width}×${app.images[0].height}` : '';
   updateGridSummary();
   drawPreview();
   if (app.state !== 'loading' && app.state !== 'error') setState(n ? 'ready' : 'idle');
@@ -135,7 +170,7 @@ export function setInit(text, label = 'cameras.json') {
     throw new Error(`“${label}” names ${missing.length} photo${missing.length > 1 ? 's' : ''} that ${missing.length > 1 ? 'are' : 'is'} not loaded: ${missing.slice(0, 5).join(', ')}${missing.length > 5 ? ', …' : ''}.`);
   }
   if (cams.images.length !== app.images.length) {
-    throw new Error(`“${label}” lists ${cams.images.length} photos but ${app.images.length} are loaded.`);
+    throw new Error(`“${label}” lists ${photos(cams.images.length)} but ${photos(app.images.length)} ${app.images.length === 1 ? 'is' : 'are'} loaded.`);
   }
   app.images = cams.images.map((e) => byName.get(e.name));
   afterImagesChanged(); // clears app.init

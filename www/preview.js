@@ -22,17 +22,45 @@ export function viewerMaxTexture() {
 }
 
 /**
- * Shows a stitched mosaic: `full` (an OffscreenCanvas of it) scaled into the flat preview, and
- * `pano` ({width, height, data}) in the viewer.
+ * Shows a stitched mosaic: `full` (an OffscreenCanvas of it) in the flat preview, cropped to the
+ * part the photos cover (a partial pan is not a thin strip in a black sphere; #flat's data-crop
+ * says which part), and `pano` ({width, height, data}) in the viewer.
  */
 export function showMosaic(full, pano) {
+  const crop = coverage(pano);
   const fctx = el.flat.getContext('2d');
-  el.flat.height = Math.round(el.flat.width / 2);
+  el.flat.width = 960;
+  el.flat.height = Math.max(16, Math.round((960 * crop.height) / crop.width));
+  el.flat.dataset.crop = `${crop.left},${crop.top},${crop.width},${crop.height}`;
   fctx.fillStyle = '#05080a';
   fctx.fillRect(0, 0, el.flat.width, el.flat.height);
   fctx.imageSmoothingQuality = 'high';
-  fctx.drawImage(full, 0, 0, el.flat.width, el.flat.height);
+  fctx.drawImage(full, crop.left, crop.top, crop.width, crop.height, 0, 0, el.flat.width, el.flat.height);
   viewer.setImage(pano);
+}
+
+/** Bounding box of the covered (alpha > 0) pixels, widened to even sizes (as the CLI crops). */
+export function coverage({ width: w, height: h, data }) {
+  let x0 = w, x1 = 0, y0 = h, y1 = 0;
+  for (let y = 0; y < h; y++) {
+    const row = y * w * 4;
+    let first = -1, last = -1;
+    for (let x = 0; x < w; x++) {
+      if (data[row + x * 4 + 3] > 0) {
+        if (first < 0) first = x;
+        last = x;
+      }
+    }
+    if (first < 0) continue;
+    x0 = Math.min(x0, first);
+    x1 = Math.max(x1, last + 1);
+    y0 = Math.min(y0, y);
+    y1 = y + 1;
+  }
+  if (x0 >= x1) return { fullWidth: w, width: w, height: h, left: 0, top: 0 };
+  if ((x1 - x0) % 2) (x1 < w ? x1++ : x0--);
+  if ((y1 - y0) % 2) (y1 < h ? y1++ : y0--);
+  return { fullWidth: w, width: x1 - x0, height: y1 - y0, left: x0, top: y0 };
 }
 
 function imageAspect() {

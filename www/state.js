@@ -8,6 +8,7 @@
 //   done       a result is shown  error      a message is shown (the page stays usable)
 
 import { parseGrid } from './grid.js';
+import { plainWords } from './words.js';
 
 export const $ = (id) => document.getElementById(id);
 
@@ -19,6 +20,7 @@ export const el = {
   stitch: $('stitch'), cancel: $('cancel'), progress: $('progress'), status: $('status'), error: $('error'),
   viewer: $('viewer'), fullscreen: $('fullscreen'), flat: $('flat'),
   dlJpeg: $('dl-jpeg'), dlPng: $('dl-png'), dlJson: $('dl-json'), info: $('result-info'),
+  resultSection: $('result-section'), resultView: $('result-view'), resultEmpty: $('result-empty'),
 };
 
 export const app = {
@@ -51,6 +53,7 @@ export function setState(s) {
 }
 
 export function showError(msg) {
+  msg = plainWords(msg);
   app.error = msg;
   el.error.textContent = msg;
   el.error.hidden = false;
@@ -69,11 +72,17 @@ export function status(text) {
 
 /** Stops the running stitch (if any) with an error shown on the page; stitch() rejects with it. */
 export function fail(msg) {
+  msg = plainWords(msg);
   showError(msg);
   status('Stopped.');
   el.progress.value = 0;
   app.pending?.reject(new Error(msg));
   app.pending = null;
+}
+
+/** Whether leaving the page now would lose work: a stitch running, or photos the user chose. */
+export function workAtRisk() {
+  return ['loading', 'aligning', 'rendering'].includes(app.state) || app.images.some((im) => im.file);
 }
 
 /** The rows of the grid text box, or null while it does not parse. */

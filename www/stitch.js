@@ -1,30 +1,19 @@
-// A stitch, from the page's side: checks the photos and the grid, decodes each photo again at
-// the alignment size (and a larger copy for the render), sends the job to the worker, shows its
-// progress, and on 'done' shows the result (viewer, flat preview, downloads, the info line) and
-// settles stitch()'s promise. Cancel stops the worker's loop, restarting the worker when a render
-// does not answer. workerHandlers are what startWorker() calls with the worker's messages.
+// A stitch, from the page's side: checks the photos and the grid, then aligns and renders
+// through the library (js/browser.mjs: the photos decoded again at the alignment size and as
+// larger copies for the render, the worker's job, its progress), shows the progress, and on
+// success the result (viewer, flat preview, downloads, the info line with the field of view
+// found), scrolled into view, and settles stitch()'s promise. Cancel aborts the library's call.
 // Each photo goes with its own size, so every cameras.json (the start from setInit, the result)
 // is in the photos' own pixels: the core rescales (Mosaic.setPhotoSize), the page never does.
 
 import { formatGrid, gridCount, parseGrid, relativeRotationError } from './grid.js';
 import { app, el, setState, clearError, status, fail } from './state.js';
-import { whenReady, postStitch, postCancel, restartWorker } from './worker-client.js';
+import { whenReady, stitcher } from './worker-client.js';
 import { stitchOptions } from './options.js';
 import { showMosaic } from './preview.js';
 import { setDownloads } from './downloads.js';
 
-// Total pixels kept for the final render (RGBA bytes = 4×): enough for 28 × 12 MP photos at ~1/4.
-const RENDER_PIXEL_BUDGET = 48e6;
-
 const fmt = (x) => (x == null || !Number.isFinite(x) ? '—' : Math.abs(x) >= 1e4 || Math.abs(x) < 1e-3 ? x.toExponential(3) : x.toPrecision(4));
-
-function bitmapToRGBA(bitmap, width, height) {
-  const c = new OffscreenCanvas(width, height);
-  const ctx = c.getContext('2d', { willReadFrequently: true });
-  ctx.imageSmoothingQuality = 'high';
-  ctx.drawImage(bitmap, 0, 0, width, height);
-  return ctx.getImageData(0, 0, width, height).data.buffer;
-}
 
 function validate() {
   const n = app.images.length;
@@ -44,12 +33,24 @@ function validate() {
 export function stitch() {
   if (app.pending) return Promise.reject(new Error('A stitch is already running.'));
   return new Promise((resolve, reject) => {
-    app.pending = { resolve, reject };
-    runStitch().catch((e) => fail(e.message));
+    const pending = { resolve, reject, abort: new AbortController() };
+    app.pending = pending;
+    runStitch(pending.abort.signal).catch((e) => {
+      if (app.pending !== pending) return;
+      if (e.name === 'AbortError') onCancelled();
+      else fail(e.message);
+    });
   });
 }
 
-async function runStitch() {
+/** The photos as the library takes them: the files (decoded again there), or the sample's pixels. */
+function libraryPhotos() {
+  return app.images.map((im) => (im.file
+    ? { name: im.name, data: im.file, width: im.width, height: im.height }
+    : { name: im.name, width: im.width, height: im.height, rgba: im.rgba }));
+}
+
+async function runStitch(signal) {
   clearError();
   app.result = null;
   app.timings = null;
@@ -60,77 +61,50 @@ async function runStitch() {
   await whenReady();
   app.t0 = performance.now();
   const opt = stitchOptions();
-  // One scale for every photo (one camera): the longest side of any photo becomes at most alignMax.
-  const longest = Math.max(...app.images.map((im) => Math.max(im.width, im.height)));
-  const sAlign = Math.min(1, opt.alignMax / longest);
-  const sized = (im, sc) => [Math.max(8, Math.round(im.width * sc)), Math.max(8, Math.round(im.height * sc))];
-  const [aw, ah] = sized(app.images[0], sAlign);
-  const pixels = app.images.reduce((n, im) => n + im.width * im.height, 0);
-  const sRender = Math.min(1, Math.sqrt(RENDER_PIXEL_BUDGET / pixels));
-  const transfer = [];
-  const images = [];
-  for (const [k, im] of app.images.entries()) {
-    status(`preparing photo ${k + 1} of ${app.images.length}…`);
-    // Photos from files are decoded again here (the page keeps only small copies); the sample's
-    // bitmaps are full size already.
-    const src = im.file ? await createImageBitmap(im.file, { imageOrientation: 'from-image' }) : im.bitmap;
-    if (src.width !== im.width || src.height !== im.height) throw new Error(`“${im.name}” changed size since it was loaded; add it again.`);
-    const [iaw, iah] = sized(im, sAlign);
-    const [rw, rh] = sized(im, sRender);
-    const rgba = bitmapToRGBA(src, iaw, iah);
-    transfer.push(rgba);
-    // `photo`: the photo's own size, so the core takes and gives cameras.json in its pixels.
-    const out = { name: im.name, width: iaw, height: iah, rgba, photo: { width: im.width, height: im.height } };
-    if (rw > iaw) {
-      const r = bitmapToRGBA(src, rw, rh);
-      transfer.push(r);
-      out.render = { width: rw, height: rh, rgba: r };
-    }
-    if (im.file) src.close();
-    images.push(out);
-  }
-  const job = { type: 'stitch', images, panoWidth: opt.panoWidth, workers: opt.workers };
-  if (opt.options) job.options = opt.options;
   app.searchOn = opt.searchOn;
-  if (app.init) {
-    job.init = app.init; // in the photos' own pixels, like the result
-    status(`aligning ${images.length} photos at ${aw}×${ah} from ${app.initLabel}…`);
-  } else {
-    job.grid = { text: formatGrid(rows), hfov };
-    status(`aligning ${images.length} photos at ${aw}×${ah}…`);
+  const start = app.init ? { init: app.init } : { grid: formatGrid(rows), hfov };
+  const from = app.init ? ` from ${app.initLabel}` : '';
+  const job = await stitcher.align(libraryPhotos(), {
+    ...start,
+    options: opt.options,
+    workers: opt.workers,
+    alignMaxSide: opt.alignMax,
+    signal,
+    onProgress: (p) => onProgress(p, from),
+  });
+  const pano = await job.render({ width: opt.panoWidth, signal });
+  await onDone(job, pano);
+}
+
+function onProgress(p, from) {
+  if (p.phase === 'preparing') status(`preparing photo ${p.index + 1} of ${p.count}…`);
+  else if (p.phase === 'starting') status(`aligning ${p.count} photos at ${p.width}×${p.height}${from}…`);
+  else if (p.phase === 'rendering') {
+    setState('rendering');
+    status(`rendering the ${p.width}×${p.height} mosaic…`);
+  } else if (p.phase === 'aligning') {
+    el.progress.value = p.fraction;
+    const levels = Math.max(1, p.levels || 1);
+    const lvlDone = Math.min(levels - 1, Math.max(0, levels - 1 - (p.level ?? 0)));
+    const pass = p.pass === 2 ? 'second pass · ' : '';
+    status(`${pass}level ${lvlDone + 1}/${levels} · iteration ${p.iteration} · objective ${fmt(p.objective)} · step ${fmt(p.step_deg)}° · f ${fmt(p.focal)} px`);
   }
-  postStitch(job, transfer);
 }
 
-function onProgress(m) {
-  // level counts down to 0 (full resolution); stage counts up from the coarsest
-  const levels = Math.max(1, m.levels || 1);
-  const lvlDone = Math.min(levels - 1, Math.max(0, levels - 1 - (m.level ?? 0)));
-  const frac = (lvlDone + Math.min(1, (m.iteration || 0) / 25)) / levels;
-  // With the search, a second pass may follow the first: each gets half the bar.
-  const f = m.pass === 2 ? 0.5 + frac / 2 : app.searchOn ? frac / 2 : frac;
-  el.progress.value = m.done ? 1 : Math.min(0.99, f);
-  const pass = m.pass === 2 ? 'second pass · ' : '';
-  status(`${pass}level ${lvlDone + 1}/${levels} · iteration ${m.iteration} · objective ${fmt(m.objective)} · step ${fmt(m.step_deg)}° · f ${fmt(m.focal)} px`);
-}
-
-function onPhase(m) {
-  setState('rendering');
-  status(`rendering the ${m.width}×${m.height} mosaic…`);
-}
-
-async function onDone(m) {
-  const cams = JSON.parse(m.cameras); // in the photos' own pixels (the core rescales)
+async function onDone(job, p) {
+  const cams = job.cameras; // in the photos' own pixels (the core rescales)
   const total = performance.now() - app.t0;
-  app.timings = { ...m.timings, total_ms: total };
-  const { width, height } = m.pano;
-  const data = new Uint8ClampedArray(m.pano.rgba);
+  app.timings = { ...job.timings, render_ms: p.render_ms, total_ms: total };
+  const { width, height } = p;
+  const data = new Uint8ClampedArray(p.rgba.buffer, p.rgba.byteOffset, p.rgba.byteLength);
   const pano = { width, height, data };
   const full = new OffscreenCanvas(width, height);
   full.getContext('2d').putImageData(new ImageData(data, width, height), 0, 0);
   showMosaic(full, pano);
   setDownloads(full, pano, cams);
-  let info = `Mosaic ${width}×${height}. Stitch took ${(total / 1000).toFixed(2)} s (alignment ${(m.timings.align_ms / 1000).toFixed(2)} s in ${m.timings.steps} steps, rendering ${(m.timings.render_ms / 1000).toFixed(2)} s).`;
+  el.resultEmpty.hidden = true;
+  el.resultView.hidden = false;
+  let info = `${foundFov(cams)} Mosaic ${width}×${height}. Stitch took ${(total / 1000).toFixed(2)} s (alignment ${(job.timings.align_ms / 1000).toFixed(2)} s in ${job.steps} steps, rendering ${(p.render_ms / 1000).toFixed(2)} s).`;
   const weak = (cams.images || []).filter((im) => im.weakly_constrained).map((im) => im.name);
   if (weak.length) {
     info += ` Little texture constrains ${weak.length === 1 ? 'the rotation of' : 'the rotations of'} ${weak.join(', ')} (plain sky or walls in the overlaps): check ${weak.length === 1 ? 'it' : 'them'} in the viewer.`;
@@ -145,8 +119,27 @@ async function onDone(m) {
   status(`done in ${(total / 1000).toFixed(2)} s.`);
   app.result = cams;
   setState('done');
+  el.resultSection.scrollIntoView({ behavior: 'smooth', block: 'start' });
   app.pending?.resolve(cams);
   app.pending = null;
+}
+
+/**
+ * The field of view the alignment found, across the photos' longer side (as the grid's is given),
+ * and against the one given: "Field of view found: 70.0° … (f = 228.5 px; you gave 67.2°)."
+ */
+export function foundFov(cams) {
+  const deg = (f, im) => (2 * Math.atan(Math.max(im.width, im.height) / 2 / f) * 180) / Math.PI;
+  const ims = cams.images || [];
+  if (!ims.length || !cams.intrinsics) return '';
+  const given = Number(el.hfov.value);
+  const you = !app.init && given > 0 ? `; you gave ${given}°` : '';
+  if (ims.some((im) => im.f)) {
+    const v = ims.map((im) => deg(im.f ?? cams.intrinsics.f, im));
+    return `Field of view found: ${Math.min(...v).toFixed(1)}–${Math.max(...v).toFixed(1)}° across the longer side, each photo its own${you}.`;
+  }
+  const f = cams.intrinsics.f;
+  return `Field of view found: ${deg(f, ims[0]).toFixed(1)}° across the longer side (f = ${f.toFixed(1)} px${you}).`;
 }
 
 function onCancelled() {
@@ -157,26 +150,10 @@ function onCancelled() {
   app.pending = null;
 }
 
+/** Stops the running stitch (before the next iteration; a render under way restarts the worker). */
 export function cancel() {
-  if (app.state === 'aligning' || app.state === 'rendering') {
-    postCancel();
+  if ((app.state === 'aligning' || app.state === 'rendering') && app.pending) {
     status('cancelling…');
-    // Rendering is one long wasm call: if the worker does not answer soon, restart it.
-    const pending = app.pending;
-    setTimeout(() => {
-      if (app.pending && app.pending === pending && (app.state === 'aligning' || app.state === 'rendering')) {
-        restartWorker();
-        onCancelled();
-      }
-    }, 1500);
+    app.pending.abort.abort();
   }
 }
-
-/** The handlers of a stitch's worker messages, for startWorker(). */
-export const workerHandlers = {
-  progress: onProgress,
-  phase: onPhase,
-  done: (m) => onDone(m).catch((e) => fail(`Showing the result failed: ${e.message}`)),
-  cancelled: onCancelled,
-  error: fail,
-};

@@ -107,18 +107,33 @@ pub fn save_image(img: &RgbaImage, p: &Path) -> Result<()> {
         .extension()
         .and_then(|x| x.to_str())
         .map(str::to_ascii_lowercase);
-    let jpeg = match ext.as_deref() {
-        Some("jpg" | "jpeg") => true,
-        Some("png") => false,
+    let Some(ext @ ("png" | "jpg" | "jpeg")) = ext.as_deref() else {
+        return Err(Error::BadOption(format!(
+            "output '{}' must end in .png or .jpg",
+            p.display()
+        )));
+    };
+    let bytes = encode_image(img, ext).map_err(|e| match e {
+        Error::BadOption(reason) => Error::io(p, reason),
+        other => other,
+    })?;
+    write_file(p, &bytes)
+}
+
+/// Encodes `img` as `ext` says (`png`, or `jpg`/`jpeg`: alpha dropped), as [`save_image`] writes
+/// it.
+pub fn encode_image(img: &RgbaImage, ext: &str) -> Result<Vec<u8>> {
+    let jpeg = match ext {
+        "jpg" | "jpeg" => true,
+        "png" => false,
         _ => {
             return Err(Error::BadOption(format!(
-                "output '{}' must end in .png or .jpg",
-                p.display()
+                "image format '{ext}': use png or jpg"
             )))
         }
     };
     let buf = image::RgbaImage::from_raw(img.width as u32, img.height as u32, img.data.clone())
-        .ok_or_else(|| Error::io(p, "internal: image buffer size mismatch"))?;
+        .ok_or_else(|| Error::BadOption("internal: image buffer size mismatch".into()))?;
     let mut bytes = Vec::new();
     let mut out = std::io::Cursor::new(&mut bytes);
     let res = if jpeg {
@@ -128,8 +143,8 @@ pub fn save_image(img: &RgbaImage, p: &Path) -> Result<()> {
     } else {
         buf.write_to(&mut out, image::ImageFormat::Png)
     };
-    res.map_err(|e| Error::io(p, format!("could not encode the image: {e}")))?;
-    write_file(p, &bytes)
+    res.map_err(|e| Error::BadOption(format!("could not encode the image: {e}")))?;
+    Ok(bytes)
 }
 
 /// Writes `bytes` to `p`, creating the folder.
@@ -191,6 +206,17 @@ pub fn write_equirect_jpeg(
     pose_heading_deg: f64,
     quality: u8,
 ) -> Result<GPano> {
+    let (bytes, g) = equirect_jpeg(pano, pose_heading_deg, quality)?;
+    write_file(path, &bytes)?;
+    Ok(g)
+}
+
+/// The JPEG [`write_equirect_jpeg`] writes, and its GPano fields.
+pub fn equirect_jpeg(
+    pano: &RgbaImage,
+    pose_heading_deg: f64,
+    quality: u8,
+) -> Result<(Vec<u8>, GPano)> {
     if pano.width != 2 * pano.height {
         return Err(Error::BadOption(format!(
             "a full equirectangular sphere is 2:1 but this mosaic is {}×{}",
@@ -198,9 +224,7 @@ pub fn write_equirect_jpeg(
         )));
     }
     let (crop, g) = crop_to_coverage(pano, pose_heading_deg);
-    let bytes = encode_jpeg_with_gpano(&crop, &g, quality)?;
-    write_file(path, &bytes)?;
-    Ok(g)
+    Ok((encode_jpeg_with_gpano(&crop, &g, quality)?, g))
 }
 
 #[cfg(test)]

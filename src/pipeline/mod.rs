@@ -3,13 +3,17 @@
 //! alignment options with one validation, the alignment run with its report (loop closure
 //! included), plain-words notes on the result, and the preparation of a render (exposure
 //! compensation, levelling, output width). The front ends keep only argument handling, I/O and
-//! printing. Natively, [`codec`] reads and writes the image files.
+//! printing. Natively (and in the Node build of the wasm module), [`codec`] reads and writes the
+//! image files.
 
 mod align;
 mod render;
 mod start;
 
-#[cfg(all(feature = "codec", not(target_arch = "wasm32")))]
+#[cfg(any(
+    all(feature = "codec", not(target_arch = "wasm32")),
+    all(feature = "wasm-codec", target_arch = "wasm32")
+))]
 pub mod codec;
 
 pub use align::{align, local_options, notes, with_loops, Alignment};

@@ -13,16 +13,25 @@
 //! for (;;) { const p = m.step(); if (p.done) break; }    // cancel = stop calling step()
 //! const json = m.camerasJson();                          // cameras.json text (with its report)
 //! const out = new Uint8Array(w * (w / 2) * 4); m.renderEquirect(w, out);  // or suggestedPanoWidth()
+//! const r = m.render({ width: 4096, blend: "multiband" });  // the CLI's render: r.images[0].rgba
 //! parseGrid("0:6:0:20");                                 // [{pitch, count, yaw0, step}], as the CLI parses it
 //! ```
+//! The Node build (feature `wasm-codec`, `scripts/build-node.sh` → `pkg-node/`) adds the native
+//! codecs: `m.addEncodedImage(name, fileBytes)`, `decodeImage(name, bytes)`,
+//! `encodeImage(w, h, rgba, "png" | "jpg")`, `equirectJpeg(w, h, rgba)` (cropped, with GPano).
+//!
 //! Every failure is a JS `Error` whose message is the core's plain-words [`Error`] text; bad input
 //! never traps. A panic (a bug) is reported on the console by `console_error_panic_hook`.
 
+#[cfg(feature = "wasm-codec")]
+mod codec;
 mod mosaic;
 mod tools;
 
+#[cfg(feature = "wasm-codec")]
+pub use codec::{decode_image, encode_image, equirect_jpeg_bytes};
 pub use mosaic::Mosaic;
-pub use tools::{add_gpano_xmp, parse_grid, synth_sample};
+pub use tools::{add_gpano_xmp, cameras_from_pto, parse_grid, synth_sample};
 
 use wasm_bindgen::prelude::*;
 

@@ -11,8 +11,10 @@ use crate::graph::grid::Grid;
 use crate::imaging::image::RgbaImage;
 use crate::output::blend::{render_blended, Blend};
 use crate::output::projection::Projection;
+use crate::output::{equirect_to_cubemap, render_region, FACE_NAMES};
 use crate::pipeline::{
-    cameras_from_grid, native_width, plan_render, Alignment, OutputWidth, RenderSettings,
+    cameras_from_grid, native_width, plan_render, seam_window, Alignment, OutputWidth,
+    RenderSettings,
 };
 
 /// Grows the wasm memory once by about what an alignment of `pixels` photo pixels will hold
@@ -132,12 +134,7 @@ impl Mosaic {
     ) -> Result<usize, JsError> {
         check_rgba(&name, width, height, rgba.len())?;
         let img = RgbaImage::from_raw(&name, width, height, rgba).map_err(js)?;
-        self.images.push(img);
-        self.names.push(name);
-        self.render_images.push(None);
-        self.photo_sizes.push(None);
-        self.run = None;
-        Ok(self.images.len() - 1)
+        Ok(self.push_image(name, img))
     }
 
     /// Number of photos added.
@@ -342,6 +339,12 @@ impl Mosaic {
         Ok(cams.to_json_string())
     }
 
+    /// What the user should know about the cameras now, in plain words (as the CLI prints them
+    /// after `align`): photos left out, weak constraints, loop closure, the coarse search.
+    pub fn notes(&self) -> Result<Vec<String>, JsError> {
+        Ok(crate::pipeline::notes(&self.current()?))
+    }
+
     /// A mosaic width that keeps the photos' resolution: about 2π·f of the render images, rounded
     /// up to a multiple of 16, clamped to 512–8192.
     #[wasm_bindgen(js_name = suggestedPanoWidth)]
@@ -379,22 +382,102 @@ impl Mosaic {
         };
         // Colour gains from the (small) alignment copies; the render uses the same model.
         let plan = plan_render(&self.current()?, &self.images, &settings).map_err(js)?;
-        let pano = if self.has_render_copies() {
-            // Move the copies out (no clone of possibly hundreds of MB), render, put them back.
-            let big: Vec<RgbaImage> = self
-                .render_images
-                .iter_mut()
-                .filter_map(Option::take)
-                .collect();
-            let r = render_blended(&big, &plan.cams, &plan.options, plan.blend);
-            self.render_images = big.into_iter().map(Some).collect();
-            r
-        } else {
-            render_blended(&self.images, &plan.cams, &plan.options, plan.blend)
-        }
-        .map_err(js)?;
+        let pano = self
+            .with_render_images(|images| {
+                render_blended(images, &plan.cams, &plan.options, plan.blend)
+            })
+            .map_err(js)?;
         out.copy_from(&pano.data);
         Ok(())
+    }
+
+    /// Renders the mosaic as the native CLI's `render` does, from `settings` (all optional):
+    /// `{width: 4096, native_scale: false, projection: "equirect" | "cylindrical" | "cubemap",
+    /// blend: "multiband" | "feather" (default: multi-band while it fits), exposure: true,
+    /// level: false, yaw, pitch, roll (degrees), region: [x, y, w, h], seam: [i, j, size?]}`.
+    /// Returns `{images: [{name, width, height, rgba: Uint8Array}], width, blend, levelled_deg,
+    /// notes}`: one image, or the six cube faces (`name` front, right, …) for a cube map.
+    pub fn render(&mut self, settings: JsValue) -> Result<JsValue, JsError> {
+        let s: JsRender = if settings.is_undefined() || settings.is_null() {
+            JsRender::default()
+        } else {
+            serde_wasm_bindgen::from_value(settings)
+                .map_err(|e| bad(format!("invalid render setting: {e}")))?
+        };
+        let cube = s.projection == "cubemap";
+        let rs = RenderSettings {
+            width: if s.native_scale {
+                OutputWidth::Native
+            } else {
+                OutputWidth::Pixels(s.width)
+            },
+            projection: if cube {
+                Projection::Equirectangular
+            } else {
+                s.projection.parse().map_err(js)?
+            },
+            blend: s.blend.as_deref().map(str::parse).transpose().map_err(js)?,
+            exposure: s.exposure,
+            level: s.level,
+            turn_deg: [s.yaw, s.pitch, s.roll],
+        };
+        let plan = plan_render(&self.current()?, &self.images, &rs).map_err(js)?;
+        let region = match (&s.region, &s.seam) {
+            (Some(r), _) => Some(*r),
+            (None, Some(v)) => {
+                let (i, j, size) = match v[..] {
+                    [i, j] => (i, j, 600),
+                    [i, j, n] => (i, j, n),
+                    _ => return Err(bad("seam: give [i, j] or [i, j, size]")),
+                };
+                Some(seam_window(&plan.cams, &plan.options, i, j, size).map_err(js)?)
+            }
+            (None, None) => None,
+        };
+        if cube && region.is_some() {
+            return Err(bad(
+                "a region or seam crops the equirectangular or cylindrical mosaic, not a cube map",
+            ));
+        }
+        let blend = if region.is_some() {
+            Blend::Feather
+        } else {
+            plan.blend
+        };
+        let pano = self
+            .with_render_images(|images| match region {
+                Some(r) => render_region(images, &plan.cams, &plan.options, r),
+                None => render_blended(images, &plan.cams, &plan.options, blend),
+            })
+            .map_err(js)?;
+        let out = js_sys::Array::new();
+        if cube {
+            let faces = equirect_to_cubemap(&pano, (s.width / 4).max(8)).map_err(js)?;
+            for (face, name) in faces.iter().zip(FACE_NAMES) {
+                out.push(&image_object(name, face)?);
+            }
+        } else {
+            out.push(&image_object("mosaic", &pano)?);
+        }
+        let result = js_sys::Object::new();
+        let notes: js_sys::Array = plan.notes.iter().map(|n| JsValue::from_str(n)).collect();
+        set(&result, "images", out.into())?;
+        set(&result, "width", JsValue::from(plan.options.width as u32))?;
+        set(
+            &result,
+            "blend",
+            JsValue::from_str(match blend {
+                Blend::Feather => "feather",
+                Blend::MultiBand => "multiband",
+            }),
+        )?;
+        set(
+            &result,
+            "levelled_deg",
+            plan.levelled_deg.map_or(JsValue::NULL, JsValue::from),
+        )?;
+        set(&result, "notes", notes.into())?;
+        Ok(result.into())
     }
 }
 
@@ -425,6 +508,32 @@ impl Mosaic {
         cams.rescaled(&sizes).map_err(js)
     }
 
+    /// Runs `f` on the images a render uses: the render copies when every photo has one (moved
+    /// out and back, so possibly hundreds of MB are not cloned), else the photos added.
+    fn with_render_images<T>(&mut self, f: impl FnOnce(&[RgbaImage]) -> T) -> T {
+        if !self.has_render_copies() {
+            return f(&self.images);
+        }
+        let big: Vec<RgbaImage> = self
+            .render_images
+            .iter_mut()
+            .filter_map(Option::take)
+            .collect();
+        let r = f(&big);
+        self.render_images = big.into_iter().map(Some).collect();
+        r
+    }
+
+    /// Adds a decoded photo (see [`Mosaic::add_image`]).
+    pub(super) fn push_image(&mut self, name: String, img: RgbaImage) -> usize {
+        self.images.push(img);
+        self.names.push(name);
+        self.render_images.push(None);
+        self.photo_sizes.push(None);
+        self.run = None;
+        self.images.len() - 1
+    }
+
     /// Whether every photo has a render copy.
     fn has_render_copies(&self) -> bool {
         !self.render_images.is_empty() && self.render_images.iter().all(Option::is_some)
@@ -443,4 +552,60 @@ impl Mosaic {
         };
         Ok(cams.intrinsics.f * s)
     }
+}
+
+/// The render settings of [`Mosaic::render`], with the native CLI's defaults.
+#[derive(serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct JsRender {
+    width: usize,
+    native_scale: bool,
+    projection: String,
+    blend: Option<String>,
+    exposure: bool,
+    level: bool,
+    yaw: f64,
+    pitch: f64,
+    roll: f64,
+    region: Option<[usize; 4]>,
+    seam: Option<Vec<usize>>,
+}
+
+impl Default for JsRender {
+    fn default() -> Self {
+        Self {
+            width: 4096,
+            native_scale: false,
+            projection: "equirect".into(),
+            blend: None,
+            exposure: true,
+            level: false,
+            yaw: 0.0,
+            pitch: 0.0,
+            roll: 0.0,
+            region: None,
+            seam: None,
+        }
+    }
+}
+
+/// `obj[key] = value`.
+pub(super) fn set(obj: &js_sys::Object, key: &str, value: JsValue) -> Result<(), JsError> {
+    js_sys::Reflect::set(obj, &JsValue::from_str(key), &value)
+        .map(|_| ())
+        .map_err(|_| bad(format!("cannot set '{key}' on the result")))
+}
+
+/// `{name, width, height, rgba: Uint8Array}` of an image.
+pub(super) fn image_object(name: &str, img: &RgbaImage) -> Result<JsValue, JsError> {
+    let o = js_sys::Object::new();
+    set(&o, "name", JsValue::from_str(name))?;
+    set(&o, "width", JsValue::from(img.width as u32))?;
+    set(&o, "height", JsValue::from(img.height as u32))?;
+    set(
+        &o,
+        "rgba",
+        js_sys::Uint8Array::from(img.data.as_slice()).into(),
+    )?;
+    Ok(o.into())
 }

@@ -34,6 +34,14 @@ pub fn parse_grid(text: &str) -> Result<JsValue, JsError> {
     serde_wasm_bindgen::to_value(&rows).map_err(|e| bad(e.to_string()))
 }
 
+/// A Hugin project (`.pto` text) as cameras.json text, as the CLI's `--init project.pto` reads it.
+#[wasm_bindgen(js_name = camerasFromPto)]
+pub fn cameras_from_pto(text: &str) -> Result<String, JsError> {
+    Ok(crate::formats::pto::from_pto(text)
+        .map_err(js)?
+        .to_json_string())
+}
+
 /// The built-in sample: `grid` rows of `width`×`height` views (horizontal field of view
 /// `hfov_deg`) of the procedural 360° scene, with ±2° roll on the truth. Returns
 /// `{images: [{name, width, height, rgba: Uint8Array}], truth: cameras.json text, init: text}`;

@@ -1,37 +1,50 @@
-// The optimiser's Web Worker: owns the wasm module so the page never freezes.
+// The library's browser backend (js/browser.mjs starts it; the page uses it through the
+// library): a module Web Worker that owns the wasm module, so the page never freezes.
 //
 // Protocol (all messages are plain objects; pixel buffers are transferred, not copied):
 //   page → worker
 //     {type: 'sample', grid, hfov, width, height, seed}
 //         → {type: 'sample', images: [{name, width, height, rgba: ArrayBuffer}], truth, init, grid, hfov}
-//     {type: 'stitch', images: [{name, width, height, rgba, render?: {width, height, rgba},
-//                                photo?: {width, height}}],
-//      grid?: {text, hfov}, init?: cameras.json string, panoWidth: 'auto' | N, options?: {...}}
-//      (width × height: the copy aligned; photo: the photo's own size — when every image has
-//      one, `init` and the cameras.json of 'done' are in the photos' own pixels, and the core
-//      rescales them: Mosaic.setPhotoSize)
-//         → {type: 'progress', level, levels, iteration, total_iterations, objective, step_deg,
-//            focal, damping, accepted, terms, done}   (one per LM iteration; level 0 = full resolution)
+//     {type: 'align', images: [{name, width, height, rgba, render?: {width, height, rgba},
+//                               photo?: {width, height}}],
+//      start: {grid, hfov} | {init: cameras.json text} | {automatic: {hfov?}}, options?: {...},
+//      workers?: 'auto' | N}
+//      (width × height: the copy aligned; render: a larger copy for the render; photo: the photo's
+//      own size — when every image has one, `init` and the cameras.json of 'aligned' are in the
+//      photos' own pixels, and the core rescales them: Mosaic.setPhotoSize)
+//         → {type: 'progress', phase: 'aligning', fraction, level, levels, iteration,
+//            total_iterations, objective, step_deg, focal, damping, accepted, terms, done, pass}
+//            (one per LM iteration; level 0 = full resolution)
+//         → {type: 'aligned', cameras: cameras.json text, notes: [...], timings: {setup_ms,
+//            align_ms, steps, workers}}   (the worker keeps the job for 'render' until the next)
+//      workers: split the alignment over N workers when the page is cross-origin isolated, which
+//      SharedArrayBuffer needs, otherwise 1; 'auto': 2 on multi-core devices for sets up to
+//      12 M pixels, else 1
+//     {type: 'render', settings: {width: 'auto' | N, blend, projection, …}}  (the last 'align' job)
 //         → {type: 'phase', phase: 'rendering', width, height}
-//         → {type: 'done', cameras: cameras.json string, pano: {width, height, rgba: ArrayBuffer},
-//            timings: {setup_ms, align_ms, render_ms, steps}}
-//      workers?: 'auto' | N   (split the alignment over N workers when the page is cross-origin
-//      isolated, which SharedArrayBuffer needs, otherwise 1; 'auto': 2 on multi-core devices
-//      for sets up to 12 M pixels, else 1)
-//     {type: 'cancel'}  → the running stitch stops before its next step → {type: 'cancelled'}
-//   worker → helper worker (spawned by a stitch with workers > 1; same file):
-//     {type: 'replica', index, count, sab, images, grid?, init?, options?}  → aligns in lock-step,
-//     swapping pair sums through `sab` (see splitExchange), then closes itself
+//         → {type: 'rendered', pano: {width, height, rgba: ArrayBuffer}, blend, notes, render_ms}
+//     {type: 'free'}  → drops the last job
+//     {type: 'cancel'}  → the running alignment stops before its next step → {type: 'cancelled'}
 //     {type: 'gpano', id, jpeg: ArrayBuffer, crop: {fullWidth, width, height, left, top}}
 //         → {type: 'gpano', id, jpeg: ArrayBuffer | error}   (adds the GPano XMP 360° metadata)
+//   worker → helper worker (spawned by an alignment with workers > 1; same file):
+//     {type: 'replica', index, count, sab, images, start, options?}  → aligns in lock-step,
+//     swapping pair sums through `sab` (see splitExchange), then closes itself
 //   worker → page on any failure: {type: 'error', message, restart?}  (plain words, from the core's
 //     errors; restart: true after a trap, when the page should replace this worker)
-//   worker → page once loaded: {type: 'ready', version, simd} or {type: 'error', message, fatal: true}
+//   worker → page once loaded: {type: 'ready', version} or {type: 'error', message, fatal: true}
 
-import init, { Mosaic, addGpanoXmp, synthSample, version } from './pkg/spheremosaic.js';
+import init, { Mosaic, addGpanoXmp, synthSample, version } from '../pkg/spheremosaic.js';
+import { applyStart, runAlignment, renderSettings } from './job.mjs';
 
 let cancelled = false;
 let busy = false;
+let job = null; // the last aligned Mosaic, kept for 'render'
+
+function dropJob() {
+  job?.free();
+  job = null;
+}
 
 const ready = init()
   .then(() => {
@@ -64,6 +77,10 @@ self.onmessage = async (ev) => {
     cancelled = true;
     return;
   }
+  if (msg.type === 'free') {
+    if (!busy) dropJob();
+    return;
+  }
   try {
     await ready;
   } catch {
@@ -89,7 +106,8 @@ self.onmessage = async (ev) => {
   try {
     if (msg.type === 'replica') replica(msg);
     else if (msg.type === 'sample') await sample(msg);
-    else if (msg.type === 'stitch') await stitch(msg);
+    else if (msg.type === 'align') await alignJob(msg);
+    else if (msg.type === 'render') await render(msg);
     else throw new Error(`unknown message ${msg.type}`);
   } catch (e) {
     if (e instanceof WebAssembly.RuntimeError || e instanceof RangeError) {
@@ -192,8 +210,7 @@ function newMosaic(msg) {
     if (im.photo) m.setPhotoSize(i, im.photo.width, im.photo.height);
   }
   if (msg.options) m.setOptions(msg.options);
-  if (msg.init) m.setInit(msg.init);
-  else m.setGrid(msg.grid.text, msg.grid.hfov);
+  applyStart(m, msg.start);
   return m;
 }
 
@@ -205,6 +222,7 @@ function replica(msg) {
     postMessage({ type: 'replica-started' });
     m = newMosaic(msg);
     m.setSplit(msg.index, msg.count, splitExchange(msg.sab, msg.index, msg.count));
+    m.start();
     while (!m.step().done);
   } catch (e) {
     Atomics.store(ctrl, 2, 1);
@@ -216,7 +234,8 @@ function replica(msg) {
   }
 }
 
-async function stitch(msg) {
+async function alignJob(msg) {
+  dropJob();
   const t0 = performance.now();
   const count = workerCount(msg);
   const helpers = [];
@@ -229,7 +248,7 @@ async function stitch(msg) {
       const images = msg.images.map(({ name, width, height, rgba, photo }) => ({ name, width, height, rgba, photo }));
       for (let index = 1; index < count; index++) {
         const w = new Worker(new URL(import.meta.url), { type: 'module' });
-        w.postMessage({ type: 'replica', index, count, sab, images, grid: msg.grid, init: msg.init, options: msg.options });
+        w.postMessage({ type: 'replica', index, count, sab, images, start: msg.start, options: msg.options });
         helpers.push(w);
       }
       // A nested worker cannot finish loading while its parent blocks in Atomics.wait: wait until
@@ -251,42 +270,57 @@ async function stitch(msg) {
     if (sab) m.setSplit(0, count, splitExchange(sab, 0, count));
     m.start();
     const t1 = performance.now();
-    let steps = 0;
-    for (;;) {
-      const p = m.step();
-      steps++;
-      postMessage({ type: 'progress', ...p });
-      if (p.done) break;
-      await yieldToEvents();
-      if (cancelled) {
-        postMessage({ type: 'cancelled' });
-        return;
-      }
-    }
-    const t2 = performance.now();
-    const cameras = m.camerasJson();
-    const width = msg.panoWidth === 'auto' || !msg.panoWidth ? m.suggestedPanoWidth() : Number(msg.panoWidth);
-    const height = width / 2;
-    postMessage({ type: 'phase', phase: 'rendering', width, height });
-    await yieldToEvents();
-    if (cancelled) {
+    let steps;
+    try {
+      steps = await runAlignment(m, {
+        onProgress: (p) => postMessage({ type: 'progress', ...p }),
+        pause: yieldToEvents,
+        aborted: () => cancelled,
+        searchOn: msg.options?.search_range_deg > 0,
+      });
+    } catch (e) {
+      if (e.name !== 'AbortError') throw e;
       postMessage({ type: 'cancelled' });
       return;
     }
-    const out = new Uint8Array(width * height * 4);
-    m.renderEquirect(width, out); // copies the mosaic out of wasm memory into `out`
-    const t3 = performance.now();
-    postMessage(
-      {
-        type: 'done',
-        cameras,
-        pano: { width, height, rgba: out.buffer },
-        timings: { setup_ms: t1 - t0, align_ms: t2 - t1, render_ms: t3 - t2, steps, workers: count },
-      },
-      [out.buffer],
-    );
+    const t2 = performance.now();
+    postMessage({
+      type: 'aligned',
+      cameras: m.camerasJson(),
+      notes: m.notes(),
+      timings: { setup_ms: t1 - t0, align_ms: t2 - t1, steps, workers: count },
+    });
+    job = m;
+    m = null;
   } finally {
     for (const w of helpers) w.terminate();
     m?.free();
   }
+}
+
+async function render(msg) {
+  if (!job) throw new Error('There is nothing to render yet: stitch the photos first.');
+  const t0 = performance.now();
+  const s = renderSettings(msg.settings);
+  if (msg.settings?.width === 'auto' || (s.width === undefined && !s.native_scale)) s.width = job.suggestedPanoWidth();
+  s.blend ??= 'feather';
+  postMessage({ type: 'phase', phase: 'rendering', width: s.width, height: s.width / 2 });
+  await yieldToEvents();
+  if (cancelled) {
+    postMessage({ type: 'cancelled' });
+    return;
+  }
+  const r = job.render(s);
+  const img = r.images[0];
+  const rgba = img.rgba.buffer.byteLength === img.rgba.byteLength ? img.rgba.buffer : img.rgba.slice().buffer;
+  postMessage(
+    {
+      type: 'rendered',
+      pano: { width: img.width, height: img.height, rgba },
+      blend: r.blend,
+      notes: r.notes,
+      render_ms: performance.now() - t0,
+    },
+    [rgba],
+  );
 }

@@ -1,0 +1,304 @@
+#!/usr/bin/env node
+// spheremosaic's command line for Node (no Rust needed): align, render and stitch with the native
+// CLI's arguments, over the JS library (js/node.mjs; the wasm core with the native codecs).
+//
+//   node js/cli.mjs align IMAGES... (--init cameras.json|project.pto | --grid ROWS --hfov DEG) -o cameras.json
+//   node js/cli.mjs render cameras.json IMAGES_DIR -o pano.jpg [--width 4096]
+//   node js/cli.mjs stitch IMAGES... (--init ... | --grid ... --hfov ...) -o pano.jpg [--cameras-out cams.json]
+//
+// Same flags and defaults as `spheremosaic align|render|stitch --help`; the alignment runs at the
+// photos' full size on one thread, so the cameras agree with the native CLI's (to 1e-6° on the
+// test sets). Exit status 0 on success, 1 on any error (printed in plain words), 2 on bad usage.
+import { realpathSync } from 'node:fs';
+import { readFile, writeFile, mkdir } from 'node:fs/promises';
+import { basename, dirname, extname, join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { parseArgs } from 'node:util';
+import { align, core, encodeImage, readPhotos, renderCameras } from './node.mjs';
+
+const USAGE = `spheremosaic (Node) — 360° panoramas from overlapping photos taken from one point
+
+usage:
+  node js/cli.mjs align IMAGES... (--init cameras.json|project.pto | --grid "PITCH:COUNT[:YAW0[:STEP]],..." --hfov DEG) -o cameras.json [options]
+  node js/cli.mjs render cameras.json IMAGES_DIR -o pano.jpg|pano.png [render options]
+  node js/cli.mjs stitch IMAGES... (--init ... | --grid ... --hfov ...) -o pano.jpg [--cameras-out cams.json] [options]
+
+IMAGES are files, or one folder (with --grid: its PNG/JPEG files in name order, numbered row by
+row; with --init: the files the cameras name).
+
+alignment options (defaults as the native CLI's):
+  --levels N  --iterations N (30)  --tolerance X (1e-5)  --sigma-fine PX (0.5)  --sigma-coarse PX (4)
+  --intrinsics joint|alternate|fixed  --fix-focal  --focal shared|per-photo  --refine-principal-point
+  --distortion k1|none|k1k2  --stride N  --focal-sweep X  --no-photometric  --no-vignetting
+  --huber X (1.345)  --search-range DEG  --max-step DEG  --fov-uncertain X  --base N  -q|--quiet  -v|--verbose
+render options:
+  --width N (4096)  --native-scale  --projection equirect|cylindrical|cubemap  --blend multiband|feather
+  --level  --yaw D --pitch D --roll D  --no-exposure  --region X,Y,W,H  --seam I,J[,SIZE]
+`;
+
+const ALIGN_FLAGS = {
+  method: { type: 'string' },
+  levels: { type: 'string' },
+  iterations: { type: 'string' },
+  tolerance: { type: 'string' },
+  'sigma-fine': { type: 'string' },
+  'sigma-coarse': { type: 'string' },
+  intrinsics: { type: 'string' },
+  'fix-focal': { type: 'boolean' },
+  'refine-principal-point': { type: 'boolean' },
+  focal: { type: 'string' },
+  stride: { type: 'string' },
+  'focal-sweep': { type: 'string' },
+  'no-photometric': { type: 'boolean' },
+  'no-vignetting': { type: 'boolean' },
+  huber: { type: 'string' },
+  distortion: { type: 'string' },
+  'search-range': { type: 'string' },
+  'max-step': { type: 'string' },
+  'fov-uncertain': { type: 'string' },
+  base: { type: 'string' },
+  quiet: { type: 'boolean', short: 'q' },
+  verbose: { type: 'boolean', short: 'v' },
+};
+const INPUT_FLAGS = { init: { type: 'string' }, grid: { type: 'string' }, hfov: { type: 'string' } };
+const RENDER_FLAGS = {
+  width: { type: 'string' },
+  projection: { type: 'string' },
+  blend: { type: 'string' },
+  level: { type: 'boolean' },
+  yaw: { type: 'string' },
+  pitch: { type: 'string' },
+  roll: { type: 'string' },
+  'no-exposure': { type: 'boolean' },
+  'native-scale': { type: 'boolean' },
+  region: { type: 'string' },
+  seam: { type: 'string' },
+};
+const OUT = { output: { type: 'string', short: 'o' }, help: { type: 'boolean', short: 'h' } };
+
+class UsageError extends Error {}
+
+const num = (v, flag) => {
+  const x = Number(v);
+  if (v === undefined || v === '' || !Number.isFinite(x)) throw new UsageError(`--${flag} '${v}': expected a number`);
+  return x;
+};
+const whole = (v, flag) => {
+  const x = num(v, flag);
+  if (!Number.isInteger(x) || x < 0) throw new UsageError(`--${flag} '${v}': expected a whole number`);
+  return x;
+};
+const list = (v, flag) => v.split(',').map((s) => whole(s.trim(), flag));
+
+/** The core's alignment options (AlignOptions keys) for the flags given; the core checks them. */
+export function alignOptions(f) {
+  const o = {};
+  if (f.method !== undefined && f.method !== 'global') {
+    throw new UsageError(f.method === 'local' ? '--method local (the pairwise baseline) is in the native CLI only; this one runs the global method' : `--method '${f.method}': use global`);
+  }
+  if (f.levels !== undefined) o.levels = whole(f.levels, 'levels');
+  if (f.iterations !== undefined) o.max_iterations = whole(f.iterations, 'iterations');
+  if (f.tolerance !== undefined) o.tolerance = num(f.tolerance, 'tolerance');
+  if (f['sigma-fine'] !== undefined || f['sigma-coarse'] !== undefined) {
+    o.band_pass = {};
+    if (f['sigma-fine'] !== undefined) o.band_pass.sigma_fine = num(f['sigma-fine'], 'sigma-fine');
+    if (f['sigma-coarse'] !== undefined) o.band_pass.sigma_coarse = num(f['sigma-coarse'], 'sigma-coarse');
+  }
+  if (f.intrinsics !== undefined) o.intrinsics = f.intrinsics;
+  if (f['fix-focal']) o.refine_focal = false;
+  if (f['refine-principal-point']) o.refine_principal_point = true;
+  if (f.focal !== undefined) {
+    if (!['shared', 'per-photo'].includes(f.focal)) throw new UsageError(`--focal '${f.focal}': use shared or per-photo`);
+    o.per_photo_focal = f.focal === 'per-photo';
+  }
+  if (f.stride !== undefined) o.stride = whole(f.stride, 'stride');
+  if (f['focal-sweep'] !== undefined) o.focal_sweep = num(f['focal-sweep'], 'focal-sweep');
+  if (f['no-photometric']) o.photometric = false;
+  if (f['no-vignetting']) o.vignetting = false;
+  if (f.huber !== undefined) o.huber = num(f.huber, 'huber');
+  if (f.distortion !== undefined) o.refine_distortion = f.distortion;
+  if (f['search-range'] !== undefined) o.search_range_deg = num(f['search-range'], 'search-range');
+  if (f['max-step'] !== undefined) o.max_step_deg = num(f['max-step'], 'max-step');
+  if (f['fov-uncertain'] !== undefined) o.fov_uncertainty = num(f['fov-uncertain'], 'fov-uncertain');
+  if (f.base !== undefined) o.base_image = whole(f.base, 'base');
+  return o;
+}
+
+/** The library's render settings for the flags given (the native CLI's defaults otherwise). */
+export function renderOptions(f) {
+  const s = { width: f.width === undefined ? 4096 : whole(f.width, 'width') };
+  if (f['native-scale']) s.width = 'native';
+  if (f.projection !== undefined) s.projection = f.projection;
+  if (f.blend !== undefined) s.blend = f.blend;
+  if (f.level) s.level = true;
+  for (const k of ['yaw', 'pitch', 'roll']) if (f[k] !== undefined) s[k] = num(f[k], k);
+  if (f['no-exposure']) s.exposure = false;
+  if (f.region !== undefined) {
+    const v = list(f.region, 'region');
+    if (v.length !== 4) throw new UsageError(`--region '${f.region}': expected X,Y,W,H`);
+    s.region = v;
+  }
+  if (f.seam !== undefined) {
+    const v = list(f.seam, 'seam');
+    if (v.length !== 2 && v.length !== 3) throw new UsageError(`--seam '${f.seam}': expected I,J or I,J,SIZE`);
+    s.seam = v;
+  }
+  return s;
+}
+
+async function readText(path, what) {
+  try {
+    return await readFile(path, 'utf8');
+  } catch (e) {
+    throw new Error(`could not read '${path}' (${what}): ${e.code === 'ENOENT' ? 'no such file' : e.message}`);
+  }
+}
+
+/** cameras.json text, or a Hugin project when the file ends in .pto (as the native CLI reads). */
+async function readCameras(path) {
+  const text = await readText(path, 'the cameras');
+  return /\.pto$/i.test(path) ? (await core()).camerasFromPto(text) : text;
+}
+
+/** The photos and the start the input flags describe. */
+async function input(positionals, f) {
+  if (!positionals.length) throw new UsageError('give the photos: files, or one folder');
+  if (f.init !== undefined && f.grid !== undefined) throw new UsageError('give either --init or --grid, not both');
+  if (f.init !== undefined) {
+    const init = await readCameras(f.init);
+    let names;
+    try {
+      names = JSON.parse(init).images.map((e) => e.name);
+    } catch {
+      names = undefined; // the core says what is wrong with it
+    }
+    return { photos: await readPhotos(positionals, names), start: { init } };
+  }
+  if (f.grid === undefined || f.hfov === undefined) {
+    throw new UsageError('give the initial cameras: --init cameras.json, or --grid "0:12" with --hfov DEG');
+  }
+  return { photos: await readPhotos(positionals), start: { grid: f.grid, hfov: num(f.hfov, 'hfov') } };
+}
+
+/** A progress line on stderr (one line, rewritten, on a terminal; every iteration with -v). */
+function progress(f) {
+  if (f.quiet) return undefined;
+  const tty = process.stderr.isTTY;
+  return (p) => {
+    if (p.phase !== 'aligning') return;
+    const line = `level ${p.levels - p.level}/${p.levels} iteration ${p.iteration} objective ${p.objective.toExponential(4)} step ${p.step_deg.toFixed(4)}° f ${p.focal.toFixed(2)}${p.accepted ? '' : ' (rejected)'}`;
+    if (f.verbose) process.stderr.write(`${tty ? '\r\x1b[K' : ''}${line}\n`);
+    else if (tty) process.stderr.write(`\r\x1b[K${line}`);
+  };
+}
+
+async function alignCommand(positionals, f, signal) {
+  const { photos, start } = await input(positionals, f);
+  const t0 = performance.now();
+  const job = await align(photos, { ...start, options: alignOptions(f), onProgress: progress(f), signal });
+  if (!f.quiet && process.stderr.isTTY) process.stderr.write('\r\x1b[K');
+  for (const n of job.notes) console.error(n);
+  console.error(`aligned ${job.cameras.images.length} images in ${((performance.now() - t0) / 1000).toFixed(2)} s (global method), f = ${job.cameras.intrinsics.f.toFixed(2)}`);
+  return job;
+}
+
+async function write(path, bytes) {
+  const dir = dirname(path);
+  if (dir && dir !== '.') await mkdir(dir, { recursive: true });
+  await writeFile(path, bytes);
+}
+
+/** Writes a render as the native CLI does: by the extension; a JPEG sphere with GPano; cube faces. */
+async function writeRender(img, output, s) {
+  const ext = extname(output).slice(1).toLowerCase();
+  if (!['png', 'jpg', 'jpeg'].includes(ext)) throw new UsageError(`output '${output}' must end in .png or .jpg`);
+  if (img.faces) {
+    const stem = basename(output, extname(output));
+    for (const face of img.faces) await write(join(dirname(output), `${stem}_${face.name}.${ext}`), await encodeImage(face, ext));
+    console.error(`rendered six ${img.faces[0].width}×${img.faces[0].height} cube faces → ${stem}_*.${ext}`);
+    return;
+  }
+  // A window (--region/--seam) is not a full sphere: no GPano, as natively.
+  const window = s.region !== undefined || s.seam !== undefined;
+  await write(output, await encodeImage(img, ext, { gpano: !window && (s.projection ?? 'equirect') === 'equirect' }));
+  for (const n of img.notes) console.error(n);
+  if (img.levelledDeg != null) console.error(`levelled the horizon (tilt ${img.levelledDeg.toFixed(2)}°)`);
+  console.error(`rendered ${img.width}×${img.height} (${img.blend}) → ${output}`);
+}
+
+export async function main(argv, signal) {
+  const [cmd, ...rest] = argv;
+  const spec = {
+    align: { ...INPUT_FLAGS, ...ALIGN_FLAGS, ...OUT },
+    render: { ...RENDER_FLAGS, ...OUT },
+    stitch: { ...INPUT_FLAGS, ...ALIGN_FLAGS, ...RENDER_FLAGS, ...OUT, 'cameras-out': { type: 'string' } },
+  }[cmd];
+  if (!spec) {
+    if (cmd === undefined || cmd === '--help' || cmd === '-h' || cmd === 'help') {
+      process.stdout.write(USAGE);
+      return 0;
+    }
+    throw new UsageError(`unknown command '${cmd}': use align, render or stitch (the native CLI has the others)`);
+  }
+  let parsed;
+  try {
+    parsed = parseArgs({ args: rest, options: spec, allowPositionals: true, strict: true });
+  } catch (e) {
+    throw new UsageError(e.message);
+  }
+  const { values: f, positionals } = parsed;
+  if (f.help) {
+    process.stdout.write(USAGE);
+    return 0;
+  }
+  if (!f.output) throw new UsageError('give the output file with -o');
+  if (cmd === 'align') {
+    const job = await alignCommand(positionals, f, signal);
+    await write(f.output, job.camerasJson);
+    job.close();
+    console.error(`wrote ${f.output}`);
+  } else if (cmd === 'render') {
+    if (positionals.length !== 2) throw new UsageError('render takes cameras.json and the folder of its photos');
+    const [camerasPath, dir] = positionals;
+    const cameras = await readCameras(camerasPath);
+    let names;
+    try {
+      names = JSON.parse(cameras).images.map((e) => e.name);
+    } catch (e) {
+      throw new Error(`'${camerasPath}' is not a cameras.json: ${e.message}`);
+    }
+    const s = renderOptions(f);
+    await writeRender(await renderCameras(cameras, await readPhotos([dir], names), s), f.output, s);
+  } else {
+    const s = renderOptions(f);
+    const job = await alignCommand(positionals, f, signal);
+    if (f['cameras-out']) await write(f['cameras-out'], job.camerasJson);
+    const img = await job.render(s);
+    job.close();
+    await writeRender(img, f.output, s);
+  }
+  return 0;
+}
+
+const isMain = () => {
+  try {
+    return realpathSync(process.argv[1]) === fileURLToPath(import.meta.url);
+  } catch {
+    return false;
+  }
+};
+if (process.argv[1] && isMain()) {
+  const ac = new AbortController();
+  process.once('SIGINT', () => ac.abort());
+  try {
+    process.exitCode = await main(process.argv.slice(2), ac.signal);
+  } catch (e) {
+    if (e instanceof UsageError) {
+      console.error(`error: ${e.message}\n\n${USAGE}`);
+      process.exitCode = 2;
+    } else {
+      console.error(`error: ${e.message}`);
+      process.exitCode = 1;
+    }
+  }
+}

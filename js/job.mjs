@@ -1,0 +1,124 @@
+// What one stitching job is, the same for every backend of the library (Node in-process, the
+// browser's Web Worker): checking the photos and the start, giving them to a wasm `Mosaic`, and
+// stepping its alignment with progress and cancellation. No I/O and no environment here: the
+// backends (js/node.mjs, js/worker.mjs) bring the photos' pixels and the module.
+
+/** An Error whose name is 'AbortError' (what fetch and friends reject with when aborted). */
+export function abortError(signal) {
+  if (signal?.reason instanceof Error) return signal.reason;
+  const e = new Error('The stitch was cancelled.');
+  e.name = 'AbortError';
+  return e;
+}
+
+/**
+ * Checks a list of photos before any work: at least two, each with a non-empty name, names unique
+ * (cameras.json names every photo), each either file bytes (`data`) or decoded pixels
+ * (`width`, `height`, `rgba` of width × height × 4 bytes). Throws in plain words.
+ */
+export function checkPhotos(photos) {
+  if (!Array.isArray(photos) || photos.length === 0) throw new Error('No photos were given: give two or more overlapping photos.');
+  if (photos.length < 2) throw new Error('One photo is not a panorama: give at least two overlapping photos.');
+  const seen = new Map();
+  photos.forEach((p, i) => {
+    const name = p?.name;
+    if (typeof name !== 'string' || !name) throw new Error(`Photo ${i + 1} has no name: give each photo its file name.`);
+    if (seen.has(name)) throw new Error(`Two photos are named “${name}” (numbers ${seen.get(name) + 1} and ${i + 1}): each photo needs its own name (the same photo given twice?).`);
+    seen.set(name, i);
+    const hasPixels = p.rgba != null;
+    if (!hasPixels && p.data == null && p.bitmap == null) throw new Error(`“${name}” has neither file bytes (data) nor pixels (width, height, rgba).`);
+    if (hasPixels) {
+      const { width: w, height: h } = p;
+      if (!(Number.isInteger(w) && Number.isInteger(h) && w > 0 && h > 0)) throw new Error(`“${name}”: give its width and height in pixels with its RGBA pixels.`);
+      const n = p.rgba.byteLength;
+      if (n !== w * h * 4) throw new Error(`“${name}” is ${w}×${h}, which needs ${w * h * 4} bytes of RGBA, but ${n} were given.`);
+    }
+  });
+}
+
+/**
+ * How the alignment starts, from the library's options: `init` (a cameras.json, text or object),
+ * else `grid` with `hfov` (the CLI's --grid and --hfov), else automatic placement with `hfov` as
+ * a hint. → {init} | {grid, hfov} | {automatic: {hfov?}} (plain data, so it can go to a worker).
+ */
+export function startOf(o = {}) {
+  if (o.init != null) return { init: typeof o.init === 'string' ? o.init : JSON.stringify(o.init) };
+  if (o.grid != null) {
+    if (typeof o.grid !== 'string') throw new Error('The grid is text in the CLI’s --grid form, e.g. "-30:8,0:12,30:8".');
+    const hfov = Number(o.hfov);
+    if (!(hfov > 0 && hfov < 180)) throw new Error('With a grid, give the field of view across a photo’s longer side (hfov), in degrees between 0 and 180.');
+    return { grid: o.grid, hfov };
+  }
+  const hints = {};
+  if (o.hfov != null) hints.hfov = Number(o.hfov);
+  return { automatic: hints };
+}
+
+/**
+ * Automatic placement (no grid, no cameras.json; issue #16): the one point where the library
+ * asks the wasm module to place the photos by itself. Until the module has `setAutomatic`, this
+ * refuses in plain words rather than guess.
+ */
+export function setAutomatic(m, hints) {
+  if (typeof m.setAutomatic !== 'function') {
+    throw new Error('Automatic placement (no grid) is not available in this version yet: describe how the photos were taken with a grid (rows of pitch:count, e.g. "0:8") and the field of view, or start from a cameras.json.');
+  }
+  m.setAutomatic(hints);
+}
+
+/** Gives `m` its starting cameras (see startOf). */
+export function applyStart(m, start) {
+  if (start.init != null) m.setInit(start.init);
+  else if (start.grid != null) m.setGrid(start.grid, start.hfov);
+  else setAutomatic(m, start.automatic ?? {});
+}
+
+/** A rough 0…1 of an alignment's progress, from one step's report (levels count down to 0). */
+export function progressFraction(p, searchOn = false) {
+  if (p.done) return 1;
+  const levels = Math.max(1, p.levels || 1);
+  const lvlDone = Math.min(levels - 1, Math.max(0, levels - 1 - (p.level ?? 0)));
+  const frac = (lvlDone + Math.min(1, (p.iteration || 0) / 25)) / levels;
+  // With the coarse search a second pass may follow the first: each gets half.
+  const f = p.pass === 2 ? 0.5 + frac / 2 : searchOn ? frac / 2 : frac;
+  return Math.min(0.99, f);
+}
+
+/**
+ * Steps `m`'s alignment until it has converged: `onProgress({phase: 'aligning', fraction, level,
+ * levels, iteration, objective, step_deg, focal, pass, done, …})` after every Levenberg–Marquardt
+ * iteration, `pause()` (a Promise) between iterations so cancellation is seen, and
+ * `aborted()` → true stops with an AbortError. Returns the number of steps. (`m.start()` first
+ * prepares the filters and pyramids, so that time can be told apart; the first step does it
+ * otherwise.)
+ */
+export async function runAlignment(m, { onProgress, pause, aborted, signal, searchOn = false } = {}) {
+  let steps = 0;
+  for (;;) {
+    const p = m.step();
+    steps++;
+    onProgress?.({ phase: 'aligning', fraction: progressFraction(p, searchOn), ...p });
+    if (p.done) return steps;
+    if (pause) await pause();
+    if (aborted?.() || signal?.aborted) throw abortError(signal);
+  }
+}
+
+/** The core's render settings from the library's (camelCase or the core's own keys). */
+export function renderSettings(o = {}) {
+  const s = {};
+  const put = (k, v) => { if (v !== undefined) s[k] = v; };
+  if (o.width === 'native') put('native_scale', true);
+  else if (o.width !== undefined && o.width !== 'auto') put('width', Number(o.width));
+  put('native_scale', o.nativeScale ?? o.native_scale ?? s.native_scale);
+  put('projection', o.projection);
+  put('blend', o.blend);
+  put('exposure', o.exposure);
+  put('level', o.level);
+  put('yaw', o.yaw);
+  put('pitch', o.pitch);
+  put('roll', o.roll);
+  put('region', o.region);
+  put('seam', o.seam);
+  return s;
+}

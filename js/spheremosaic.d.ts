@@ -1,0 +1,142 @@
+// Types of the spheremosaic JS library: js/node.mjs in Node, js/browser.mjs in browsers (the
+// package's "exports" pick one). Both take photos and options and give back the cameras and a
+// render function; the cameras object is the cameras.json the native CLI writes.
+
+/** A photo: a PNG or JPEG file's bytes, or decoded RGBA pixels. `name` (unique) is its file name. */
+export type Photo =
+  | { name: string; data: Uint8Array | ArrayBuffer | Blob; width?: number; height?: number }
+  | { name: string; width: number; height: number; rgba: Uint8Array | Uint8ClampedArray | ArrayBuffer }
+  /** Browser only: an image the browser has decoded. */
+  | { name: string; bitmap: ImageBitmap; width?: number; height?: number };
+
+/** The core's alignment options (the native CLI's flags, by their cameras.json / AlignOptions names). */
+export interface CoreOptions {
+  levels?: number | null;
+  max_iterations?: number;
+  tolerance?: number;
+  band_pass?: { sigma_fine?: number; sigma_coarse?: number };
+  intrinsics?: 'joint' | 'alternate' | 'fixed';
+  refine_focal?: boolean;
+  refine_principal_point?: boolean;
+  per_photo_focal?: boolean;
+  stride?: number;
+  focal_sweep?: number;
+  photometric?: boolean;
+  vignetting?: boolean;
+  huber?: number;
+  refine_distortion?: 'none' | 'k1' | 'k1k2';
+  /** The coarse pairwise search: the largest initial error per photo it covers, degrees (e.g. 10). */
+  search_range_deg?: number;
+  max_step_deg?: number;
+  fov_uncertainty?: number;
+  base_image?: number;
+  [key: string]: unknown;
+}
+
+/** One step of the work, for a progress bar. */
+export type Progress =
+  | { phase: 'preparing'; index: number; count: number }
+  /** Browser: the photos go to the worker, aligned at width × height (the first photo's). */
+  | { phase: 'starting'; count: number; width: number; height: number }
+  | {
+      phase: 'aligning';
+      /** 0…1, a rough share of the work done. */
+      fraction: number;
+      level: number;
+      levels: number;
+      iteration: number;
+      total_iterations: number;
+      objective: number;
+      step_deg: number;
+      focal: number;
+      damping: number;
+      accepted: boolean;
+      terms: number;
+      done: boolean;
+      pass: number;
+    }
+  | { phase: 'rendering'; width: number; height: number };
+
+export interface AlignOptions {
+  /** Capture grid, the CLI's --grid: "PITCH:COUNT[:YAW0[:STEP]],...", photos numbered row by row. */
+  grid?: string;
+  /** Field of view across a photo's longer side, degrees (with `grid`; a hint otherwise). */
+  hfov?: number;
+  /** Start from a cameras.json (text or object) instead of a grid. */
+  init?: string | Cameras;
+  // Neither `grid` nor `init`: automatic placement (not available yet: rejects in words).
+  options?: CoreOptions;
+  onProgress?: (p: Progress) => void;
+  signal?: AbortSignal;
+  /** Browser only: align copies at most this many pixels on their longer side (default 1024). */
+  alignMaxSide?: number;
+  /** Browser only: split the alignment over this many Web Workers ('auto': 2 on multi-core devices). */
+  workers?: number | 'auto';
+}
+
+export interface RenderOptions {
+  /** Pixels (default 4096 in Node, 'auto' in the browser), 'auto' (2π·f, 512–8192) or 'native' (2π·f). */
+  width?: number | 'auto' | 'native';
+  projection?: 'equirect' | 'cylindrical' | 'cubemap';
+  /** Default: multi-band while it fits in memory (Node), feather (browser). */
+  blend?: 'multiband' | 'feather';
+  /** Compensate the exposure and vignetting the alignment found (default true). */
+  exposure?: boolean;
+  level?: boolean;
+  yaw?: number;
+  pitch?: number;
+  roll?: number;
+  /** Only this window [x, y, w, h] of the mosaic (feather). */
+  region?: [number, number, number, number];
+  /** Only a window centred on the seam of photos i and j: [i, j] or [i, j, size]. */
+  seam?: [number, number] | [number, number, number];
+  signal?: AbortSignal;
+}
+
+export interface Image {
+  width: number;
+  height: number;
+  rgba: Uint8Array;
+}
+
+export interface Mosaic extends Image {
+  projection: 'equirect' | 'cylindrical' | 'cubemap';
+  blend: 'multiband' | 'feather';
+  notes: string[];
+  levelledDeg: number | null;
+  /** A cube map's six faces (front, right, back, left, up, down). */
+  faces?: (Image & { name: string })[];
+}
+
+/** cameras.json: shared intrinsics, one entry per photo (q maps a world ray to the camera's), the report. */
+export interface Cameras {
+  intrinsics: { f: number; cx: number; cy: number; k1?: number; k2?: number };
+  images: { name: string; width: number; height: number; q: [number, number, number, number]; f?: number; placed?: boolean; weakly_constrained?: boolean; [key: string]: unknown }[];
+  adjacency?: [number, number][];
+  [key: string]: unknown;
+}
+
+export interface Alignment {
+  cameras: Cameras;
+  /** The cameras.json text, exactly as the native CLI writes it. */
+  camerasJson: string;
+  /** What the user should know, in plain words (photos left out, weak constraints, loops). */
+  notes: string[];
+  steps: number;
+  render(options?: RenderOptions): Promise<Mosaic>;
+  /** Frees the photos and the alignment (the render function stops working). */
+  close(): void;
+}
+
+/** Aligns the photos; rejects with a plain-words Error (an AbortError when `signal` aborts). */
+export function align(photos: Photo[], options?: AlignOptions): Promise<Alignment>;
+
+/** Node: photos from files, or one folder's PNG/JPEG files in name order (or those `names` lists). */
+export function readPhotos(paths: string | string[], names?: string[]): Promise<{ name: string; data: Uint8Array }[]>;
+/** Node: decodes a PNG or JPEG (upright by EXIF) as the native CLI does. */
+export function decodeImage(data: Uint8Array | ArrayBuffer, name?: string): Promise<Image & { name: string }>;
+/** Node: PNG or JPEG bytes; a 2:1 equirectangular mosaic as JPEG is cropped and carries GPano XMP. */
+export function encodeImage(img: Image & { projection?: string }, format?: 'png' | 'jpg' | 'jpeg', options?: { gpano?: boolean }): Promise<Uint8Array>;
+/** Node: renders given cameras (a cameras.json) from its photos, as `spheremosaic render`. */
+export function renderCameras(cameras: string | Cameras, photos: Photo[], options?: RenderOptions): Promise<Mosaic>;
+export function version(): Promise<string>;

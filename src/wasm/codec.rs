@@ -1,0 +1,68 @@
+//! The Node build's image files (feature `wasm-codec`): the native CLI's own decoder and encoders
+//! ([`crate::pipeline::codec`]), so a photo decodes to the same pixels, upright by the same EXIF
+//! rule and within the same limits as natively, and a mosaic JPEG is cropped and tagged with
+//! GPano exactly as the CLI writes it.
+
+use wasm_bindgen::prelude::*;
+
+use super::js;
+use super::mosaic::{image_object, set, Mosaic};
+use crate::imaging::image::RgbaImage;
+use crate::pipeline::codec::{decode_image as decode, encode_image as encode, equirect_jpeg};
+
+/// Decodes a PNG or JPEG file's bytes (upright by EXIF orientation) → `{name, width, height,
+/// rgba: Uint8Array}`; `name` names the photo in errors.
+#[wasm_bindgen(js_name = decodeImage)]
+pub fn decode_image(name: &str, bytes: &[u8]) -> Result<JsValue, JsError> {
+    image_object(name, &decode(name, bytes).map_err(js)?)
+}
+
+/// Encodes RGBA pixels as `format` (`png`, or `jpg`: alpha dropped), as the CLI writes an image.
+#[wasm_bindgen(js_name = encodeImage)]
+pub fn encode_image(
+    width: usize,
+    height: usize,
+    rgba: Vec<u8>,
+    format: &str,
+) -> Result<Vec<u8>, JsError> {
+    let img = RgbaImage::from_raw("image", width, height, rgba).map_err(js)?;
+    encode(&img, format).map_err(js)
+}
+
+/// A full 2:1 equirectangular mosaic as the CLI's JPEG: cropped to the covered part, quality 92,
+/// with GPano XMP → `{jpeg: Uint8Array, crop: {fullWidth, fullHeight, width, height, left, top}}`.
+#[wasm_bindgen(js_name = equirectJpeg)]
+pub fn equirect_jpeg_bytes(width: usize, height: usize, rgba: Vec<u8>) -> Result<JsValue, JsError> {
+    let img = RgbaImage::from_raw("mosaic", width, height, rgba).map_err(js)?;
+    let (bytes, g) = equirect_jpeg(&img, 0.0, 92).map_err(js)?;
+    let crop = js_sys::Object::new();
+    for (k, v) in [
+        ("fullWidth", g.full_width),
+        ("fullHeight", g.full_height),
+        ("width", g.cropped_width),
+        ("height", g.cropped_height),
+        ("left", g.cropped_left),
+        ("top", g.cropped_top),
+    ] {
+        set(&crop, k, JsValue::from(v as u32))?;
+    }
+    let out = js_sys::Object::new();
+    set(
+        &out,
+        "jpeg",
+        js_sys::Uint8Array::from(bytes.as_slice()).into(),
+    )?;
+    set(&out, "crop", crop.into())?;
+    Ok(out.into())
+}
+
+#[wasm_bindgen]
+impl Mosaic {
+    /// Adds a photo from its PNG or JPEG file's bytes, decoded inside the module (no copy of its
+    /// pixels through JS); returns its index.
+    #[wasm_bindgen(js_name = addEncodedImage)]
+    pub fn add_encoded_image(&mut self, name: String, bytes: &[u8]) -> Result<usize, JsError> {
+        let img = decode(&name, bytes).map_err(js)?;
+        Ok(self.push_image(name, img))
+    }
+}

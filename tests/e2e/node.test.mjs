@@ -1,0 +1,157 @@
+// The JS library in Node (js/node.mjs) and the Node CLI (js/cli.mjs) against the native CLI:
+// the same synthetic set aligned by `spheremosaic align` and by `node js/cli.mjs align` gives the
+// same cameras (every rotation within 0.001°, f within 1e-5), from a grid and from init.json;
+// `node js/cli.mjs stitch` writes a JPEG cropped to the covered band with GPano XMP (read back by
+// exiftool when installed); the library takes decoded pixels, reports progress, stops on an
+// AbortSignal, refuses automatic placement in words until the core has it, and its errors are
+// the core's plain words.
+//
+//   node --test tests/e2e/node.test.mjs      (needs pkg-node/: npm run build; cargo for the set)
+import { test, before } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawnSync } from 'node:child_process';
+import { existsSync, mkdtempSync, readFileSync, readdirSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join, resolve } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const ROOT = resolve(fileURLToPath(new URL('../..', import.meta.url)));
+const CLI = join(ROOT, 'js', 'cli.mjs');
+let work, set, native;
+let lib;
+
+function run(cmd, args, opts = {}) {
+  const r = spawnSync(cmd, args, { cwd: ROOT, encoding: 'utf8', ...opts });
+  return { code: r.status, out: r.stdout, err: r.stderr };
+}
+
+/** The native CLI (built once by cargo). */
+function nativeCli(args) {
+  const r = run('cargo', ['run', '--release', '--quiet', '--', ...args]);
+  assert.equal(r.code, 0, `spheremosaic ${args.join(' ')}: ${r.err}`);
+}
+
+const angleDeg = (a, b) => {
+  const n = (q) => Math.hypot(...q);
+  const d = Math.abs(a.reduce((s, x, i) => s + x * b[i], 0)) / (n(a) * n(b));
+  return (2 * Math.acos(Math.min(1, d)) * 180) / Math.PI;
+};
+
+function sameCameras(js, nat, what) {
+  assert.equal(js.images.length, nat.images.length, what);
+  const worst = Math.max(...js.images.map((im, i) => {
+    assert.equal(im.name, nat.images[i].name, what);
+    return angleDeg(im.q, nat.images[i].q);
+  }));
+  console.log(`${what}: worst rotation difference ${worst.toExponential(2)}°, f ${js.intrinsics.f} vs ${nat.intrinsics.f}`);
+  assert.ok(worst < 0.001, `${what}: a rotation differs by ${worst}°`);
+  assert.ok(Math.abs(js.intrinsics.f / nat.intrinsics.f - 1) < 1e-5, `${what}: f ${js.intrinsics.f} vs ${nat.intrinsics.f}`);
+}
+
+before(async () => {
+  assert.ok(existsSync(join(ROOT, 'pkg-node', 'spheremosaic_bg.wasm')), 'pkg-node/ is missing: run `npm run build` first');
+  work = mkdtempSync(join(tmpdir(), 'spheremosaic-node-'));
+  set = join(work, 'set');
+  nativeCli(['synth', set, '--grid', '0:8', '--hfov', '70', '--width', '320', '--height', '240', '--roll-jitter', '2', '--seed', '5']);
+  native = join(work, 'native.json');
+  nativeCli(['align', set, '--grid', '0:8', '--hfov', '67', '-q', '-o', native]);
+  lib = await import(join(ROOT, 'js', 'node.mjs'));
+});
+
+test('node js/cli.mjs align gives the native CLI’s cameras (grid, and init.json)', { timeout: 300_000 }, () => {
+  const out = join(work, 'node.json');
+  const r = run('node', [CLI, 'align', set, '--grid', '0:8', '--hfov', '67', '-o', out]);
+  assert.equal(r.code, 0, r.err);
+  assert.match(r.err, /aligned 8 images in .* s \(global method\), f = /);
+  sameCameras(JSON.parse(readFileSync(out, 'utf8')), JSON.parse(readFileSync(native, 'utf8')), 'from the grid');
+
+  // From init.json, files given one by one, with options the native CLI takes too.
+  const nat2 = join(work, 'native-init.json');
+  const args = ['--init', join(set, 'init.json'), '--distortion', 'none', '--iterations', '20', '--sigma-fine', '0.7', '-q'];
+  const files = readdirSync(set).filter((f) => f.endsWith('.png')).map((f) => join(set, f));
+  nativeCli(['align', ...files, ...args, '-o', nat2]);
+  const out2 = join(work, 'node-init.json');
+  const r2 = run('node', [CLI, 'align', ...files, ...args, '-o', out2]);
+  assert.equal(r2.code, 0, r2.err);
+  sameCameras(JSON.parse(readFileSync(out2, 'utf8')), JSON.parse(readFileSync(nat2, 'utf8')), 'from init.json');
+});
+
+test('node js/cli.mjs stitch writes a JPEG of the covered band with GPano; render from cameras.json', { timeout: 300_000 }, () => {
+  const jpg = join(work, 'pano.jpg');
+  const cams = join(work, 'stitch-cams.json');
+  const r = run('node', [CLI, 'stitch', set, '--grid', '0:8', '--hfov', '67', '--width', '1024', '-q', '-o', jpg, '--cameras-out', cams]);
+  assert.equal(r.code, 0, r.err);
+  const bytes = readFileSync(jpg);
+  assert.deepEqual([...bytes.subarray(0, 3)], [0xff, 0xd8, 0xff], 'a JPEG');
+  const text = bytes.toString('latin1');
+  const num = (k) => Number(text.match(new RegExp(`<GPano:${k}>(\\d+)<`))?.[1]);
+  assert.match(text, /<GPano:ProjectionType>equirectangular<\/GPano:ProjectionType>/);
+  assert.equal(num('FullPanoWidthPixels'), 1024);
+  assert.equal(num('FullPanoHeightPixels'), 512);
+  assert.ok(num('CroppedAreaImageHeightPixels') < 512 && num('CroppedAreaTopPixels') > 0, 'one row: the JPEG is the covered band');
+  const x = run('exiftool', ['-j', '-XMP-GPano:all', '-ImageWidth', '-ImageHeight', jpg]);
+  if (x.code === 0) {
+    const [e] = JSON.parse(x.out);
+    assert.equal(e.ProjectionType, 'equirectangular');
+    assert.equal(e.CroppedAreaImageWidthPixels, e.ImageWidth);
+    assert.equal(e.CroppedAreaImageHeightPixels, e.ImageHeight);
+  }
+  sameCameras(JSON.parse(readFileSync(cams, 'utf8')), JSON.parse(readFileSync(native, 'utf8')), 'stitch --cameras-out');
+
+  // render: cameras.json + the folder → PNG (the full 2:1 sphere) and a cylindrical JPEG (no GPano)
+  const png = join(work, 'pano.png');
+  const r2 = run('node', [CLI, 'render', cams, set, '--width', '512', '--blend', 'feather', '-o', png]);
+  assert.equal(r2.code, 0, r2.err);
+  const p = readFileSync(png);
+  assert.equal(p.subarray(1, 4).toString('latin1'), 'PNG');
+  assert.deepEqual([p.readUInt32BE(16), p.readUInt32BE(20)], [512, 256]);
+  const cyl = join(work, 'cyl.jpg');
+  const r3 = run('node', [CLI, 'render', cams, set, '--width', '512', '--projection', 'cylindrical', '-o', cyl]);
+  assert.equal(r3.code, 0, r3.err);
+  assert.doesNotMatch(readFileSync(cyl).toString('latin1'), /GPano:ProjectionType/);
+});
+
+test('the Node CLI says what is wrong, in words, with a non-zero exit', { timeout: 120_000 }, () => {
+  const bad = (args, re, code = 1) => {
+    const r = run('node', [CLI, ...args]);
+    assert.equal(r.code, code, `${args.join(' ')}: exit ${r.code}\n${r.err}`);
+    assert.match(r.err, re);
+  };
+  bad(['align', set, '-o', join(work, 'x.json')], /--init cameras\.json, or --grid/, 2);
+  bad(['align', set, '--grid', '0:7', '--hfov', '70', '-o', join(work, 'x.json')], /grid describes 7 photos but 8 were given/);
+  bad(['align', set, '--grid', 'zero', '--hfov', '70', '-o', join(work, 'x.json')], /grid 'zero' is invalid/);
+  bad(['align', set, '--grid', '0:8', '--hfov', '70', '--huber', 'lots', '-o', join(work, 'x.json')], /--huber 'lots': expected a number/, 2);
+  bad(['align', set, '--grid', '0:8', '--hfov', '70', '--method', 'local', '-o', join(work, 'x.json')], /native CLI only/, 2);
+  bad(['align', join(set, 'truth.json'), join(set, 'img_000.png'), '--grid', '0:2', '--hfov', '70', '-o', join(work, 'x.json')], /truth\.json.*not a readable PNG or JPEG/);
+  bad(['frobnicate'], /unknown command 'frobnicate'/, 2);
+});
+
+test('the library: decoded pixels in, progress out, AbortSignal, and no automatic placement yet', { timeout: 300_000 }, async () => {
+  const photos = await lib.readPhotos([set]);
+  assert.equal(photos.length, 8);
+  const decoded = await Promise.all(photos.map(async (p) => ({ name: p.name, ...(await lib.decodeImage(p.data, p.name)) })));
+  assert.deepEqual([decoded[0].width, decoded[0].height, decoded[0].rgba.length], [320, 240, 320 * 240 * 4]);
+  const seen = [];
+  const job = await lib.align(decoded, { grid: '0:8', hfov: 67, onProgress: (p) => seen.push(p.phase) });
+  assert.ok(seen.includes('aligning') && seen.filter((s) => s === 'aligning').length === job.steps);
+  sameCameras(job.cameras, JSON.parse(readFileSync(native, 'utf8')), 'the library from decoded pixels');
+  const pano = await job.render({ width: 512 });
+  assert.deepEqual([pano.width, pano.height, pano.rgba.length], [512, 256, 512 * 256 * 4]);
+  const jpeg = await lib.encodeImage(pano, 'jpg');
+  assert.match(Buffer.from(jpeg).toString('latin1'), /GPano:CroppedAreaTopPixels/);
+  job.close();
+
+  // Aborted after the second iteration: rejects with an AbortError, no cameras.
+  const ac = new AbortController();
+  let steps = 0;
+  await assert.rejects(
+    lib.align(photos, { grid: '0:8', hfov: 67, signal: ac.signal, onProgress: (p) => { if (p.phase === 'aligning' && ++steps === 2) ac.abort(); } }),
+    (e) => e.name === 'AbortError',
+  );
+  assert.equal(steps, 2);
+
+  // Neither a grid nor cameras: automatic placement, which the core does not offer yet.
+  await assert.rejects(lib.align(photos, { hfov: 67 }), /Automatic placement \(no grid\) is not available/);
+  await assert.rejects(lib.align(photos.slice(0, 1), { grid: '0:1', hfov: 67 }), /One photo is not a panorama/);
+  await assert.rejects(lib.align([photos[0], { ...photos[0] }], { grid: '0:2', hfov: 67 }), /Two photos are named “img_000\.png”/);
+});
