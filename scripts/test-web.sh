@@ -3,7 +3,9 @@
 #   0. the native reference the wasm tests compare with (tests/wasm_parity_native.rs)
 #   1. wasm-bindgen-test in Node           (tests/wasm_node.rs)
 #   2. wasm-bindgen-test in headless Chromium via chromedriver + webdriver.json (tests/wasm_browser.rs)
-#   3. the end-to-end test of the page in headless Chromium with playwright-core (tests/e2e/)
+#   3. the end-to-end tests (tests/e2e/): the page in headless Chromium with playwright-core
+#      (online, offline, on a phone-sized screen), the page's modules, and the Node library and
+#      CLI (js/) against the native CLI
 # Needs the tools from scripts/setup-web.sh; builds pkg/ (npm run build) when it is missing.
 # Honours CARGO_TARGET_DIR. Set SKIP_WASM_TESTS=1 or SKIP_E2E=1 to run only one half.
 set -euo pipefail
@@ -32,10 +34,14 @@ fi
 
 if [[ -z "${SKIP_E2E:-}" ]]; then
   if [[ ! -f pkg/spheremosaic_bg.wasm || ! -f pkg/spheremosaic.js ]]; then
-    log "pkg/ missing: npm run build"
-    npm run build
+    log "pkg/ missing: npm run build:web"
+    npm run build:web
   fi
-  log "end-to-end test of the page (playwright-core, /usr/bin/chromium)"
+  if [[ ! -f pkg-node/spheremosaic_bg.wasm || ! -f pkg-node/spheremosaic.js ]]; then
+    log "pkg-node/ missing: npm run build:node"
+    npm run build:node
+  fi
+  log "end-to-end tests: the page (playwright-core, /usr/bin/chromium), the Node library and CLI"
   node --test --test-reporter=spec tests/e2e/
 fi
 log "all web tests passed"

@@ -123,7 +123,7 @@ function overlapWords(rows) {
   }
   if (apart.length) words.push(`rows ${apart.map((b) => b.rows.map((r) => r + 1).join(' and ')).join(', ')} do not overlap — add a row between them, or check the pitches`);
   if (thin.length) words.push(`neighbours in ${thin.map((g) => rowName(g.row)).join(', ')} overlap by only ${pct(Math.min(...thin.map((g) => g.least)))} (about a third is best)`);
-  if (words.length) return `; ${words.join('; ')}`;
+  if (words.length) return `${gaps.length ? ',' : ';'} ${words.join('; ')}`;
   if (!o.rows.length) return '';
   const least = Math.min(...o.rows.map((r) => r.least));
   return `; neighbours overlap by at least ${pct(least)}`;

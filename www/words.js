@@ -12,7 +12,7 @@ const RULES = [
   [/\bthe larger copy of '([^']+)'/g, 'the full-size version of “$1”'],
   [/\brender cop(?:y|ies)\b/g, 'full-size version'],
   // the split over workers
-  [/\ba helper worker could not start: [^.;]*/g, 'a helper of the stitcher could not start'],
+  [/\ba helper worker could not start: [^.;]*/g, 'a helper of the stitcher could not start: set Stitch → Options → Workers to 1, or reload the page'],
   [/\ba helper worker of the split alignment failed \(out of memory\?\); try Options → Workers: 1/g, 'a helper of the stitcher stopped (out of memory?): set Stitch → Options → Workers to 1 and try again'],
   [/\bthe split alignment has more pairs than its shared buffer holds; use one worker/g, 'these photos overlap in too many pairs to share the work: set Stitch → Options → Workers to 1'],
   [/\banother worker of the split alignment stopped responding/g, 'a helper of the stitcher stopped responding: set Stitch → Options → Workers to 1, or reload the page'],

@@ -31,7 +31,9 @@ mod tools;
 #[cfg(feature = "wasm-codec")]
 pub use codec::{decode_image, encode_image, equirect_jpeg_bytes};
 pub use mosaic::Mosaic;
-pub use tools::{add_gpano_xmp, cameras_from_pto, parse_grid, synth_sample};
+#[cfg(feature = "wasm-codec")]
+pub use tools::cameras_from_pto;
+pub use tools::{add_gpano_xmp, parse_grid, synth_sample};
 
 use wasm_bindgen::prelude::*;
 

@@ -401,8 +401,12 @@ impl Mosaic {
         let s: JsRender = if settings.is_undefined() || settings.is_null() {
             JsRender::default()
         } else {
-            serde_wasm_bindgen::from_value(settings)
-                .map_err(|e| bad(format!("invalid render setting: {e}")))?
+            // Through JSON text, as setOptions (no second deserialiser in the module).
+            let text = js_sys::JSON::stringify(&settings)
+                .ok()
+                .and_then(|s| s.as_string())
+                .ok_or_else(|| bad("invalid render setting: give the settings as an object"))?;
+            serde_json::from_str(&text).map_err(|e| bad(format!("invalid render setting: {e}")))?
         };
         let cube = s.projection == "cubemap";
         let rs = RenderSettings {

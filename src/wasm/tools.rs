@@ -34,7 +34,9 @@ pub fn parse_grid(text: &str) -> Result<JsValue, JsError> {
     serde_wasm_bindgen::to_value(&rows).map_err(|e| bad(e.to_string()))
 }
 
-/// A Hugin project (`.pto` text) as cameras.json text, as the CLI's `--init project.pto` reads it.
+/// A Hugin project (`.pto` text) as cameras.json text, as the CLI's `--init project.pto` reads it
+/// (the Node build only: the page does not read projects).
+#[cfg(feature = "wasm-codec")]
 #[wasm_bindgen(js_name = camerasFromPto)]
 pub fn cameras_from_pto(text: &str) -> Result<String, JsError> {
     Ok(crate::formats::pto::from_pto(text)

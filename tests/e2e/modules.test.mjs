@@ -3,7 +3,8 @@ import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { parseExif, hfovFromExif } from '../../www/exif.js';
 import { jpegWithExif } from './lib.mjs';
-import { parseGrid, formatGrid, gridCount, presetRows, gridPoses, rayToLonLat, mulVec, relativeRotationError } from '../../www/grid.js';
+import { parseGrid, formatGrid, gridCount, presetRows, gridPoses, gridOverlaps, rayToLonLat, mulVec, relativeRotationError } from '../../www/grid.js';
+import { plainWords } from '../../www/words.js';
 
 test('EXIF: 35 mm-equivalent focal length gives the field of view by the diagonal', () => {
   for (const le of [true, false]) {
@@ -107,4 +108,28 @@ test('serve.mjs: 127.0.0.1 only, strict CSP, wasm MIME, no path traversal', asyn
   } finally {
     server.close();
   }
+});
+
+test('grid overlaps: neighbours in a row, the closing pair, rows apart', () => {
+  // 8 × 70° in a full turn: steps of 45°, about 1 − 45/70 ≈ 36 % in common
+  const ring = gridOverlaps(parseGrid('0:8'), 70, 0.75);
+  assert.equal(ring.rows.length, 1);
+  assert.ok(ring.rows[0].least > 0.3 && ring.rows[0].least < 0.42, JSON.stringify(ring));
+  // 6 × 50°: 60° steps leave gaps, the closing pair (5, 0) included
+  assert.equal(gridOverlaps(parseGrid('0:6'), 50, 0.75).rows[0].least, 0);
+  // a partial pan does not close: only its inner neighbours count
+  const pan = gridOverlaps(parseGrid('0:3:0:40'), 60, 0.75);
+  assert.ok(pan.rows[0].least > 0.2 && pan.rows[0].pair[1] !== 0, JSON.stringify(pan));
+  // two rows 80° apart at 64° vertical field of view do not meet; 60° apart they do
+  assert.equal(gridOverlaps(parseGrid('-40:3,40:3'), 80, 0.75).between[0].most, 0);
+  assert.ok(gridOverlaps(parseGrid('-30:8,30:8'), 80, 0.75).between[0].most > 0);
+});
+
+test('plainWords: the stitcher\'s jargon becomes the page\'s words', () => {
+  assert.equal(plainWords('the larger copy of \'a.jpg\' is 10×10, not the shape of the 8×6 photo'), 'The full-size version of “a.jpg” is 10×10, not the shape of the 8×6 photo');
+  assert.equal(plainWords('no initial cameras: describe the capture grid (setGrid) or give a cameras.json (setInit)'), 'No initial cameras: describe the capture grid (section 2) or drop a cameras.json with the photos');
+  assert.match(plainWords('a helper worker could not start: unknown error'), /^A helper of the stitcher could not start/);
+  assert.match(plainWords('a helper worker of the split alignment failed (out of memory?); try Options → Workers: 1'), /Workers to 1/);
+  // what is already plain stays as it is
+  assert.equal(plainWords('The grid describes 8 photo positions, but there are 3 photos.'), 'The grid describes 8 photo positions, but there are 3 photos.');
 });

@@ -83,8 +83,8 @@ after(async () => {
   await new Promise((r) => (server ? server.close(r) : r()));
 });
 
-async function openPage(initScript) {
-  const context = await browser.newContext({ viewport: { width: 1280, height: 900 }, deviceScaleFactor: 1 });
+async function openPage(initScript, viewport = { width: 1280, height: 900 }) {
+  const context = await browser.newContext({ viewport, deviceScaleFactor: 1 });
   if (initScript) await context.addInitScript(initScript);
   await context.route((url) => !url.href.startsWith(`${origin}/`), (route) => {
     outside.push(route.request().url());
@@ -140,6 +140,23 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
   // The split needs the page cross-origin isolated (the server sends COOP/COEP).
   assert.equal(await page.evaluate(() => self.crossOriginIsolated), true, 'page not cross-origin isolated');
   assert.equal(timings.workers, 2, 'workers used');
+
+  // The field of view found is shown (across the longer side, as given), next to the one given.
+  const info = await page.textContent('#result-info');
+  const found = Number(info.match(/Field of view found: ([\d.]+)° across the longer side \(f = [\d.]+ px; you gave ([\d.]+)°\)/)?.[1]);
+  assert.ok(Math.abs(found - HFOV) < 0.5, `field of view shown: ${info}`);
+  // The result is scrolled into view.
+  await page.waitForFunction(() => {
+    const r = document.getElementById('result-section').getBoundingClientRect();
+    return r.top > -2 && r.top < 40;
+  }, null, { timeout: 10_000 });
+  // The flat preview shows the covered band, not the whole sphere: one row of 240-px-high photos
+  // at 70° covers about a third of the sphere's height.
+  const flat = await page.evaluate(() => {
+    const c = document.getElementById('flat');
+    return { w: c.width, h: c.height, crop: c.dataset.crop.split(',').map(Number) };
+  });
+  assert.ok(flat.crop[1] > 0 && flat.w / flat.h > 2.5, `flat preview not cropped: ${JSON.stringify(flat)}`);
 
   // the viewer shows something: luminance varies across the canvas
   const spread = await page.evaluate(() => {
@@ -391,7 +408,7 @@ test('a mosaic size beyond the device is flagged, with the largest that fits off
   await context.close();
 });
 
-test('"Try the sample" works offline', { timeout: TIMEOUT }, async () => {
+test('"Try the sample": cancel, then stitch', { timeout: TIMEOUT }, async () => {
   const { context, page } = await openPage();
   await page.click('#sample');
   await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 120_000 });
@@ -409,6 +426,138 @@ test('"Try the sample" works offline', { timeout: TIMEOUT }, async () => {
   const t = await page.evaluate(() => window.spheremosaic.timings);
   console.log(`sample figures: ${JSON.stringify(t)}`);
   assert.ok(t.truth_rms_deg < MAX_DEG, `sample rotation RMS ${t.truth_rms_deg}°`);
+  await context.close();
+});
+
+test('offline: after one visit the page reloads with no network, and stitches the sample with the default workers', { timeout: TIMEOUT }, async () => {
+  const { context, page } = await openPage();
+  // The service worker has cached the page, the library, its workers and the wasm module.
+  assert.equal(await page.evaluate(() => window.spheremosaic.offlineReady), true);
+  await page.waitForFunction(() => navigator.serviceWorker.controller !== null, null, { timeout: 30_000 });
+  assert.match(await page.textContent('#offline-status'), /Ready to work offline/);
+  await context.setOffline(true);
+  try {
+    await page.reload({ waitUntil: 'load' });
+    await page.waitForFunction(() => window.spheremosaic && window.spheremosaic.version, null, { timeout: 60_000 });
+    assert.equal(await page.evaluate(() => navigator.onLine), false);
+    // still locked down and cross-origin isolated: the cached responses keep their headers
+    assert.equal(await page.evaluate(() => self.crossOriginIsolated), true, 'not cross-origin isolated offline');
+    await page.click('#sample');
+    await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 120_000 });
+    await page.click('#stitch');
+    await page.waitForFunction(() => ['done', 'error'].includes(document.body.dataset.state), null, { timeout: TIMEOUT });
+    assert.equal(await page.evaluate(() => document.body.dataset.state), 'done', await page.evaluate(() => window.spheremosaic.error));
+    const t = await page.evaluate(() => window.spheremosaic.timings);
+    console.log(`offline sample: ${JSON.stringify(t)}`);
+    assert.equal(t.workers, 2, 'the default on this 2-core machine: two workers (the helper started offline too)');
+    assert.ok(t.truth_rms_deg < MAX_DEG, `sample rotation RMS ${t.truth_rms_deg}°`);
+  } finally {
+    await context.setOffline(false);
+    await context.close();
+  }
+});
+
+test('opened as a file, the page says how to open it', { timeout: 60_000 }, async () => {
+  const context = await browser.newContext();
+  const page = await context.newPage();
+  await page.goto(`file://${join(ROOT, 'www', 'index.html')}`, { waitUntil: 'load' });
+  await page.waitForFunction(() => !document.getElementById('file-warning').hidden, null, { timeout: 10_000 });
+  const text = await page.textContent('#file-warning');
+  assert.match(text, /cannot run opened as a file/);
+  assert.match(text, /npm run serve/);
+  assert.match(text, /http:\/\/127\.0\.0\.1:8080\//);
+  await context.close();
+});
+
+test('a phone screen (390 px): nothing scrolls sideways, the grid table fits, "full turn" is not clipped', { timeout: TIMEOUT }, async () => {
+  const { context, page } = await openPage(undefined, { width: 390, height: 844 });
+  const sideways = () => page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+  assert.equal(await sideways(), 0, 'the empty page scrolls sideways');
+  // The empty result (viewer and flat preview) does not take half the first screen.
+  assert.equal(await page.isVisible('#viewer'), false);
+  assert.equal(await page.isVisible('#flat'), false);
+  const empty = await page.evaluate(() => document.getElementById('result-section').getBoundingClientRect().height);
+  assert.ok(empty < 0.2 * 844, `the empty result section is ${empty} px high`);
+  await page.click('#sample');
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 120_000 });
+  await page.evaluate(() => window.spheremosaic.setGrid('-30:3,0:3:0:40,30:2', 70));
+  assert.equal(await page.locator('#grid-rows tbody tr').count(), 3);
+  assert.equal(await sideways(), 0, 'the grid table scrolls sideways');
+  const table = await page.evaluate(() => document.getElementById('grid-rows').getBoundingClientRect().right);
+  assert.ok(table <= 390, `the grid table ends at ${table} px`);
+  // every placeholder fits its box
+  const clipped = await page.evaluate(() => [...document.querySelectorAll('#grid-rows input')].filter((i) => {
+    const st = getComputedStyle(i);
+    const ctx = document.createElement('canvas').getContext('2d');
+    ctx.font = `${st.fontStyle} ${st.fontWeight} ${st.fontSize} ${st.fontFamily}`;
+    const room = i.clientWidth - parseFloat(st.paddingLeft) - parseFloat(st.paddingRight);
+    return ctx.measureText(i.placeholder || i.value).width > room;
+  }).map((i) => `${i.getAttribute('aria-label')}: ${i.placeholder || i.value}`));
+  assert.deepEqual(clipped, []);
+  await page.evaluate(() => window.spheremosaic.setGrid('0:8', 70));
+  await page.evaluate(() => window.spheremosaic.stitch());
+  assert.equal(await page.isVisible('#viewer'), true);
+  assert.equal(await sideways(), 0, 'the result scrolls sideways');
+  await context.close();
+});
+
+test('the same photo twice is refused in words; "1 photo"; the grid summary tells gaps', { timeout: TIMEOUT }, async () => {
+  const { context, page } = await openPage();
+  const files = pngs();
+  await page.setInputFiles('#files', files.slice(0, 1));
+  await page.waitForFunction(() => document.body.dataset.state === 'ready');
+  assert.match(await page.textContent('#status'), /^1 photo loaded\./);
+  assert.match(await page.textContent('#photo-count'), /^1 photo ·/);
+  await page.setInputFiles('#files', files.slice(0, 3));
+  await page.waitForFunction(() => ['ready', 'error'].includes(document.body.dataset.state));
+  assert.match(await page.evaluate(() => window.spheremosaic.error), /“img_000\.png” is already in the list \(the same photo chosen twice\); it was skipped/);
+  assert.equal((await page.evaluate(() => window.spheremosaic.images)).length, 3);
+  // the same bytes under another name
+  const copy = join(work, 'copy-of-first.png');
+  writeFileSync(copy, readFileSync(files[0]));
+  await page.setInputFiles('#files', [copy]);
+  await page.waitForFunction(() => document.body.dataset.state === 'error');
+  assert.match(await page.evaluate(() => window.spheremosaic.error), /“copy-of-first\.png” is the same photo as “img_000\.png”/);
+  assert.equal((await page.evaluate(() => window.spheremosaic.images)).length, 3);
+
+  // Six photos in a row of 50° leave gaps: the summary says so instead of "matches".
+  await page.setInputFiles('#files', files.slice(3, 6));
+  await page.waitForFunction(() => document.body.dataset.state === 'ready');
+  await page.evaluate(() => window.spheremosaic.setGrid('0:6', 50));
+  assert.match(await page.textContent('#grid-summary'), /matches the 6 photos, but at 50° neighbours in the row do not overlap/);
+  await page.evaluate(() => window.spheremosaic.setGrid('0:6', 80));
+  assert.match(await page.textContent('#grid-summary'), /matches the 6 photos; neighbours overlap by at least \d+ %/);
+  await page.evaluate(() => window.spheremosaic.setGrid('-40:3,40:3', 80));
+  assert.match(await page.textContent('#grid-summary'), /rows 1 and 2 do not overlap/);
+  await context.close();
+});
+
+test('leaving with photos loaded asks first; an empty page does not', { timeout: 120_000 }, async () => {
+  const { context, page } = await openPage();
+  const dialogs = [];
+  page.on('dialog', (d) => { dialogs.push(d.type()); d.accept(); });
+  await page.click('h1'); // the browser asks only after the user has touched the page
+  await page.reload({ waitUntil: 'load' });
+  assert.deepEqual(dialogs, []);
+  await page.waitForFunction(() => window.spheremosaic && window.spheremosaic.version);
+  await page.setInputFiles('#files', pngs().slice(0, 2));
+  await page.waitForFunction(() => document.body.dataset.state === 'ready');
+  await page.click('h1');
+  await page.reload({ waitUntil: 'load' });
+  assert.deepEqual(dialogs, ['beforeunload']);
+  await context.close();
+});
+
+test('errors speak of photos and settings, not of the stitcher\'s machinery', { timeout: TIMEOUT }, async () => {
+  const { context, page } = await openPage();
+  await page.setInputFiles('#files', pngs());
+  await page.waitForFunction(() => document.body.dataset.state === 'ready');
+  // 8 photos of 70° said to be 20° wide: the core finds no overlaps
+  await page.evaluate(() => window.spheremosaic.setGrid('0:8', 20));
+  const msg = await page.evaluate(() => window.spheremosaic.stitch().then(() => null, (e) => e.message));
+  assert.match(msg, /separate groups with no overlap/);
+  assert.doesNotMatch(msg, /setGrid|setInit|render cop|replica|split alignment|wasm|Mosaic/);
+  assert.equal(await page.textContent('#error'), msg);
   await context.close();
 });
 
