@@ -104,8 +104,12 @@ export async function runAlignment(m, { onProgress, pause, aborted, signal, sear
   }
 }
 
-/** The core's render settings from the library's (camelCase or the core's own keys). */
+const RENDER_KEYS = new Set(['width', 'nativeScale', 'native_scale', 'projection', 'blend', 'exposure', 'level', 'yaw', 'pitch', 'roll', 'region', 'seam', 'signal']);
+
+/** The core's render settings from the library's (camelCase or the core's own keys); unknown keys are refused. */
 export function renderSettings(o = {}) {
+  const unknown = Object.keys(o).filter((k) => !RENDER_KEYS.has(k));
+  if (unknown.length) throw new Error(`Unknown render setting${unknown.length > 1 ? 's' : ''} ${unknown.map((k) => `“${k}”`).join(', ')}: use ${[...RENDER_KEYS].filter((k) => !k.includes('_')).join(', ')}.`);
   const s = {};
   const put = (k, v) => { if (v !== undefined) s[k] = v; };
   if (o.width === 'native') put('native_scale', true);

@@ -61,6 +61,7 @@ try {
     stitch_ms: stitchMs,
     align_ms: Math.round(timings.align_ms),
     render_ms: Math.round(timings.render_ms),
+    prepare_ms: Math.round(timings.prepare_ms),
     setup_ms: Math.round(timings.setup_ms),
     steps: timings.steps,
     workers: timings.workers,

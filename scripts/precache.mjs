@@ -26,9 +26,13 @@ function files(root) {
   ];
 }
 
-/** {version, files} for the service worker; `files` are URLs relative to its scope ('./' is the page). */
-export function precacheManifest(root = ROOT) {
+/**
+ * {version, files} for the service worker; `files` are URLs relative to its scope ('./' is the
+ * page). `salt` goes into the version too (the e2e test makes a new version with it).
+ */
+export function precacheManifest(root = ROOT, salt = '') {
   const h = createHash('sha256');
+  h.update(salt);
   const urls = ['./'];
   for (const { url, file } of files(root)) {
     h.update(`${url}\0`);
@@ -40,8 +44,8 @@ export function precacheManifest(root = ROOT) {
 }
 
 /** The text of pkg/precache.js (a classic script: the service worker importScripts() it). */
-export function precacheScript(root = ROOT) {
-  return `// Written by scripts/precache.mjs: what the service worker (www/sw.js) caches, and its version.\nself.SPHEREMOSAIC_PRECACHE = ${JSON.stringify(precacheManifest(root))};\n`;
+export function precacheScript(root = ROOT, salt = '') {
+  return `// Written by scripts/precache.mjs: what the service worker (www/sw.js) caches, and its version.\nself.SPHEREMOSAIC_PRECACHE = ${JSON.stringify(precacheManifest(root, salt))};\n`;
 }
 
 if (process.argv[1] && resolve(process.argv[1]) === fileURLToPath(import.meta.url)) {

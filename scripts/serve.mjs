@@ -5,7 +5,8 @@
 // split the alignment over workers sharing memory) and the right MIME type for .wasm (needed by
 // WebAssembly.instantiateStreaming). The service worker (www/sw.js) caches these responses with
 // their headers, so the page is just as isolated offline. /pkg/precache.js (the service worker's
-// file list and version) is computed on each request from the files as they are now.
+// file list and version) is computed on each request from the files as they are now (and
+// `server.precacheSalt`, which the e2e test sets to stand for a new build).
 //
 //   PORT=8080 node scripts/serve.mjs        (PORT=0 picks a free port; the URL is printed)
 import { createServer } from 'node:http';
@@ -106,7 +107,7 @@ export function startServer(port = 8080, host = '127.0.0.1') {
         return;
       }
       if (path === '/pkg/precache.js') {
-        const body = Buffer.from(precacheScript(root));
+        const body = Buffer.from(precacheScript(root, server.precacheSalt ?? ''));
         res.writeHead(200, headers(MIME['.js'], body.length));
         res.end(req.method === 'HEAD' ? undefined : body);
         return;

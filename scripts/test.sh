@@ -10,12 +10,13 @@ log() { printf '\033[1m[test]\033[0m %s\n' "$*" >&2; }
 bash scripts/setup.sh
 log "cargo fmt --check"
 cargo fmt --all -- --check
-log "cargo clippy (native, wasm32)"
+log "cargo clippy (native, wasm32, wasm32 with the Node build's codecs)"
 cargo clippy --all-targets -- -D warnings
 cargo clippy --target wasm32-unknown-unknown --lib -- -D warnings
+cargo clippy --target wasm32-unknown-unknown --lib --no-default-features --features wasm-codec -- -D warnings
 log "native tests"
 SPHEREMOSAIC_REQUIRE_TOOLS=1 cargo test --release
-log "wasm build"
+log "wasm builds (the page's pkg/, Node's pkg-node/)"
 npm run build
 log "web tests"
 bash scripts/test-web.sh

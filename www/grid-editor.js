@@ -116,13 +116,14 @@ function overlapWords(rows) {
   const gaps = o.rows.filter((r) => r.least <= 0);
   const apart = o.between.filter((b) => b.most <= 0);
   const thin = o.rows.filter((r) => r.least > 0 && r.least < 0.1);
-  const rowName = (k) => (o.rows.length > 1 || apart.length ? `row ${k + 1}` : 'the row');
+  const and = (v) => (v.length > 1 ? `${v.slice(0, -1).join(', ')} and ${v[v.length - 1]}` : `${v[0]}`);
+  const rowNames = (list) => (o.rows.length > 1 || apart.length ? `row${list.length > 1 ? 's' : ''} ${and(list.map((g) => g.row + 1))}` : 'the row');
   const words = [];
   if (gaps.length) {
-    words.push(`but at ${hfov}° neighbours in ${gaps.map((g) => rowName(g.row)).join(', ')} do not overlap (photos ${gaps[0].pair.join(' and ')}: a gap the preview shows in black) — add photos to the row, or check the field of view`);
+    words.push(`but at ${hfov}° neighbours in ${rowNames(gaps)} do not overlap (photos ${gaps[0].pair.join(' and ')}: a gap the preview shows in black) — add photos to ${gaps.length > 1 ? 'those rows' : 'the row'}, or check the field of view`);
   }
   if (apart.length) words.push(`rows ${apart.map((b) => b.rows.map((r) => r + 1).join(' and ')).join(', ')} do not overlap — add a row between them, or check the pitches`);
-  if (thin.length) words.push(`neighbours in ${thin.map((g) => rowName(g.row)).join(', ')} overlap by only ${pct(Math.min(...thin.map((g) => g.least)))} (about a third is best)`);
+  if (thin.length) words.push(`neighbours in ${rowNames(thin)} overlap by only ${pct(Math.min(...thin.map((g) => g.least)))} (about a third is best)`);
   if (words.length) return `${gaps.length ? ',' : ';'} ${words.join('; ')}`;
   if (!o.rows.length) return '';
   const least = Math.min(...o.rows.map((r) => r.least));

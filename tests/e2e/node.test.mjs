@@ -139,6 +139,14 @@ test('the library: decoded pixels in, progress out, AbortSignal, and no automati
   assert.deepEqual([pano.width, pano.height, pano.rgba.length], [512, 256, 512 * 256 * 4]);
   const jpeg = await lib.encodeImage(pano, 'jpg');
   assert.match(Buffer.from(jpeg).toString('latin1'), /GPano:CroppedAreaTopPixels/);
+  const cube = await job.render({ width: 512, projection: 'cubemap' });
+  assert.deepEqual(cube.faces.map((f) => `${f.name} ${f.width}×${f.height}`), ['front', 'right', 'back', 'left', 'up', 'down'].map((n) => `${n} 128×128`));
+  const seam = await job.render({ width: 1024, seam: [0, 1, 64] });
+  assert.deepEqual([seam.width, seam.height, seam.blend], [64, 64, 'feather']);
+  // bad settings are refused in words, by the library or the core
+  await assert.rejects(job.render({ widht: 512 }), /Unknown render setting “widht”/);
+  await assert.rejects(job.render({ width: 512, blend: 'smooth' }), /blend 'smooth': use multiband or feather/);
+  await assert.rejects(job.render({ width: 512, projection: 'cubemap', region: [0, 0, 8, 8] }), /not a cube map/);
   job.close();
 
   // Aborted after the second iteration: rejects with an AbortError, no cameras.

@@ -457,6 +457,27 @@ test('offline: after one visit the page reloads with no network, and stitches th
   }
 });
 
+test('a new build is installed in the background and offered; reloading into it drops the old cache', { timeout: 120_000 }, async () => {
+  const { context, page } = await openPage();
+  await page.waitForFunction(() => navigator.serviceWorker.controller !== null, null, { timeout: 30_000 });
+  const before = await page.evaluate(() => caches.keys());
+  assert.equal(before.length, 1);
+  assert.equal(await page.isVisible('#update'), false);
+  server.precacheSalt = 'a new build'; // pkg/precache.js now names another version
+  try {
+    await page.evaluate(() => navigator.serviceWorker.getRegistration().then((r) => r.update()));
+    await page.waitForSelector('#update', { state: 'visible', timeout: 60_000 });
+    assert.match(await page.textContent('#update'), /A new version of the page is ready/);
+    await Promise.all([page.waitForEvent('load', { timeout: 60_000 }), page.click('#update-reload')]);
+    await page.waitForFunction(() => window.spheremosaic && window.spheremosaic.version, null, { timeout: 60_000 });
+    await page.waitForFunction((old) => caches.keys().then((k) => k.length === 1 && k[0] !== old), before[0], { timeout: 30_000 });
+    assert.equal(await page.isVisible('#update'), false);
+  } finally {
+    delete server.precacheSalt;
+    await context.close();
+  }
+});
+
 test('opened as a file, the page says how to open it', { timeout: 60_000 }, async () => {
   const context = await browser.newContext();
   const page = await context.newPage();
