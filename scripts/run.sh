@@ -9,5 +9,5 @@ if [[ "${1:-}" == "--headless" ]]; then
   exec cargo run --release -- demo "${2:-out/demo}"
 fi
 bash scripts/setup-web.sh
-npm run build
+npm run build:web
 exec env PORT="${PORT:-8080}" npm run serve

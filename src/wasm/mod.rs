@@ -2,7 +2,7 @@
 //! [`crate::pipeline`] for the page's Web Worker, plus the free functions in [`tools`]
 //! ([`synth_sample`] for the page's "Try the sample" button, [`parse_grid`], [`add_gpano_xmp`]).
 //!
-//! JS usage (see `www/worker.js`):
+//! JS usage (see `js/worker.mjs` and `js/node.mjs`, the JS library's two backends):
 //! ```js
 //! const m = new Mosaic();
 //! m.addImage(name, width, height, rgbaUint8Array);      // once per photo, in capture order

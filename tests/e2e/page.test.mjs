@@ -3,6 +3,11 @@
 // made by the native CLI's `synth`, stitches, checks the rotations against truth.json
 // (gauge-invariant: relative rotations R_j R_iᵀ), checks the viewer is not blank, saves
 // docs/screenshot.png, checks the plain-words errors, and asserts no request left 127.0.0.1.
+// Then what a new user meets: offline after one visit (the service worker; the issue's
+// acceptance: load, go offline, reload, "Try the sample", stitch with the default workers), an
+// update offered and taken, file://, a 390-px phone screen, duplicate photos, "1 photo", the
+// grid summary's gaps, the field of view found, the result in view, the cropped flat preview,
+// the beforeunload prompt, errors without the stitcher's jargon.
 //
 //   node --test tests/e2e/           (needs pkg/: npm run build)
 // Env: SPHEREMOSAIC_E2E_DATA=DIR  use an existing synth folder (img_*.png, truth.json) instead of
