@@ -253,7 +253,26 @@ impl Mosaic {
                 m.insert(k.clone(), v.clone());
             }
         }
-        let o: AlignOptions = serde_json::from_value(merged).map_err(|e| invalid(e.to_string()))?;
+        let o: AlignOptions = serde_json::from_value(merged).map_err(|e| {
+            // A NaN or an infinity reaches JSON as null: name the option, as serde cannot.
+            let nulls: Vec<&str> = given
+                .as_object()
+                .map(|g| {
+                    g.iter()
+                        .filter(|(_, v)| v.is_null())
+                        .map(|(k, _)| k.as_str())
+                        .collect()
+                })
+                .unwrap_or_default();
+            if nulls.is_empty() {
+                invalid(e.to_string())
+            } else {
+                invalid(format!(
+                    "{} must be a finite number, not NaN or null ({e})",
+                    nulls.join(", ")
+                ))
+            }
+        })?;
         o.validate().map_err(js)?;
         self.opts = o;
         self.run = None;
@@ -262,6 +281,10 @@ impl Mosaic {
 
     /// Prepares the alignment (filters, pyramids, pairs); [`Mosaic::step`] calls it if needed.
     pub fn start(&mut self) -> Result<(), JsError> {
+        // Too few photos first: no grid can make a panorama of one.
+        if self.images.len() < 2 {
+            return Err(js(Error::TooFewImages(self.images.len())));
+        }
         let init = self
             .init
             .as_ref()
