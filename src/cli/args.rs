@@ -214,7 +214,7 @@ pub struct AlignArgs {
     /// Huber threshold in robust σ of the residuals (0 = plain least squares).
     #[arg(long, default_value_t = D.huber)]
     pub huber: f64,
-    /// Radial distortion coefficients to refine: none, k1 or k1k2 (see the README).
+    /// Radial distortion coefficients to refine: none, k1 or k1k2 (see docs/accuracy.md).
     #[arg(long, default_value_t = D.refine_distortion)]
     pub distortion: RadialTerms,
     /// Coarse pairwise search before the alignment (a wider basin; finds photos that do not

@@ -18,7 +18,7 @@ pub struct BandPass {
 }
 
 impl BandPass {
-    /// σ_fine 0.5 measured best on Jordan Pond (0.0033° vs 0.0064° at 1.0; see README).
+    /// σ_fine 0.5 measured best on Jordan Pond (0.0033° vs 0.0064° at 1.0; see docs/accuracy.md).
     pub const DEFAULT: Self = Self {
         sigma_fine: 0.5,
         sigma_coarse: 4.0,
