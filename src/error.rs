@@ -65,6 +65,13 @@ pub enum Error {
     /// The optimisation produced non-finite values or could not make progress.
     #[error("alignment failed: {0}")]
     Diverged(String),
+    /// No two photos could be placed together from the photos alone.
+    #[error(
+        "no two photos could be placed together: {0}; check that they overlap (about a third of \
+         each photo) and were taken by turning the camera about one point, or describe the \
+         capture grid"
+    )]
+    NotPlaced(String),
     /// The caller cancelled.
     #[error("cancelled")]
     Cancelled,

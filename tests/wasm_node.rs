@@ -247,7 +247,13 @@ fn split_exchange_through_js_gives_the_same_cameras_and_reports_failures() {
                 break;
             }
         }
-        m.cameras_json()
+        // (Everything but the wall time, which the two runs measure separately.)
+        let mut v: serde_json::Value =
+            serde_json::from_str(&m.cameras_json()?).map_err(|e| JsError::new(&e.to_string()))?;
+        if let Some(o) = v.as_object_mut() {
+            o.remove("wall_s");
+        }
+        Ok(v.to_string())
     };
     let whole = ok(run(&mut mosaic(None)));
     let echo = js_sys::Function::new_with_args("x", "return [x];");

@@ -24,6 +24,7 @@ use crate::photometric::{
     estimate, inv_half_diag2, vignetting_map, PhotometricModel, PhotometricOptions, WorkingImage,
 };
 
+mod confidence;
 mod evaluate;
 mod lm;
 mod options;
@@ -31,6 +32,7 @@ mod passes;
 mod report;
 mod schedule;
 
+pub use confidence::Confidence;
 pub use options::{AlignOptions, IntrinsicsMode};
 
 /// What one iteration did.
@@ -144,6 +146,8 @@ pub struct Aligner {
     split: Option<Split>,
     /// Per-photo focal lengths `f_i = zoom[i] · k.f` (all 1 unless `opts.per_photo_focal`).
     zoom: Vec<f64>,
+    /// Photos the start left out (an earlier stage's reason): held, and reported unplaced.
+    held_out: Vec<Option<String>>,
 }
 
 /// The cameras at one moment: rotations, shared intrinsics, per-photo focal-length factors.

@@ -42,6 +42,9 @@ impl Aligner {
 
     /// Why image `i` is not placed: the coarse stage's reason, or no texture at all.
     pub(super) fn unplaced_reason(&self, i: usize) -> Option<String> {
+        if let Some(why) = &self.held_out[i] {
+            return Some(why.clone());
+        }
         if let Some(Some(why)) = self.coarse.as_ref().map(|c| &c.unplaced[i]) {
             return Some(why.clone());
         }
@@ -66,12 +69,16 @@ impl Aligner {
             zoom.iter_mut().for_each(|z| *z /= mean);
         }
         let mut out = self.camera_set(&self.q, &k, &zoom);
-        for (e, s) in out.images.iter_mut().zip(stats) {
+        // At the solution: how firmly each photo is held.
+        let conf = self.is_done().then(|| self.confidence()).flatten();
+        let sigma = |i: usize| conf.as_ref().and_then(|c| c.rotation_sigma_deg[i]);
+        for (i, (e, s)) in out.images.iter_mut().zip(stats).enumerate() {
             e.stats = Some(PhotoStats {
                 residual_rms: s.residual_rms,
                 overlap_terms: s.overlap_terms,
                 weakly_constrained: s.weakly_constrained,
                 unreachable: false,
+                rotation_sigma_deg: sigma(i),
             });
             if let Some(why) = s.unplaced_reason {
                 e.placement = Placement::Unplaced(why);
@@ -81,6 +88,10 @@ impl Aligner {
             self.photo.store(&mut out);
         }
         out.report = self.report();
+        if let Some(c) = &conf {
+            out.report.focal_sigma_px = c.focal_sigma_px;
+            out.report.residual_correlation_area = Some(c.correlation_area);
+        }
         out
     }
 
@@ -125,6 +136,7 @@ impl Aligner {
             robust_downweighted,
             photometric_downweighted: self.opts.photometric.then_some(self.photo.downweighted),
             coarse,
+            placement: self.template.report.placement.clone(),
             ..AlignReport::default()
         }
     }

@@ -90,10 +90,22 @@ impl Aligner {
         let mut tex = texture.clone();
         tex.sort_by(f64::total_cmp);
         let median = tex[n / 2];
+        // (Photos the start left out stay out.)
+        let held_out: Vec<Option<String>> = cams
+            .images
+            .iter()
+            .map(|e| e.placement.reason().map(str::to_string))
+            .collect();
         let free: Vec<bool> = (0..n)
-            .map(|i| i != opts.base_image && texture[i] > 1e-3 * median && texture[i] > 1e-7)
+            .map(|i| {
+                i != opts.base_image
+                    && texture[i] > 1e-3 * median
+                    && texture[i] > 1e-7
+                    && held_out[i].is_none()
+            })
             .collect();
         Ok(Self {
+            held_out,
             distortion: opts.refine_distortion,
             names,
             pyramids,

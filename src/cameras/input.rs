@@ -9,6 +9,31 @@ use crate::graph::adjacency::{
     check_connected, from_view_overlap_sized, overlap_fraction_sized, validate_pairs,
 };
 
+/// [`check_connected`] over the photos with `active[i]` only.
+fn check_connected_among(pairs: &[[usize; 2]], names: &[String], active: &[bool]) -> Result<()> {
+    let index: Vec<Option<usize>> = {
+        let mut k = 0;
+        active
+            .iter()
+            .map(|&a| {
+                a.then(|| {
+                    k += 1;
+                    k - 1
+                })
+            })
+            .collect()
+    };
+    let compact: Vec<[usize; 2]> = pairs
+        .iter()
+        .filter_map(|&[a, b]| Some([index[a]?, index[b]?]))
+        .collect();
+    let kept: Vec<String> = (0..names.len())
+        .filter(|&i| active[i])
+        .map(|i| names[i].clone())
+        .collect();
+    check_connected(&compact, &kept)
+}
+
 /// Validated input shared by the global and local methods.
 pub struct CheckedInput {
     /// The cameras, validated (quaternions normalised).
@@ -64,14 +89,26 @@ pub fn check_input_with(
             "base image {base_image} does not exist (there are {n})"
         )));
     }
+    // Photos the start left out (an earlier stage's judgement) take no part: no pairs, and the
+    // others need only be connected among themselves.
+    let placed: Vec<bool> = cams.images.iter().map(|e| e.is_placed()).collect();
+    if !placed[base_image] {
+        return Err(Error::BadOption(format!(
+            "the base image '{}' is not placed; choose a placed photo as the base",
+            cams.images[base_image].name
+        )));
+    }
     let k = cams.intrinsics;
     let q = cams.rotations();
     let names = cams.names();
-    let pairs = match &cams.adjacency {
+    let pairs: Vec<[usize; 2]> = match &cams.adjacency {
         Some(p) => validate_pairs(p, n)?,
         None => from_view_overlap_sized(&q, &k, sizes, 0.1),
-    };
-    check_connected(&pairs, &names)?;
+    }
+    .into_iter()
+    .filter(|&[a, b]| placed[a] && placed[b])
+    .collect();
+    check_connected_among(&pairs, &names, &placed)?;
     // Optical axes further apart than the view's diagonal (plus the slack) cannot overlap.
     let diagonal = 2.0 * ((w as f64).hypot(h as f64) / (2.0 * k.f)).atan();
     for &[a, b] in &pairs {

@@ -16,7 +16,7 @@ mod report;
 pub use input::{check_input, check_input_with, CheckedInput};
 pub use report::{
     AlignReport, CoarseSummary, FailedPair, LocalSummary, LoopReport, Method, PhotoStats,
-    RevisitSummary,
+    PlacementSummary, RevisitSummary,
 };
 
 use serde_json::{Map, Value};

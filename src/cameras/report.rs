@@ -52,6 +52,9 @@ pub struct PhotoStats {
     pub weakly_constrained: bool,
     /// No registered pair reaches it (the local method): it keeps its initial rotation.
     pub unreachable: bool,
+    /// The RMS rotation error (degrees) the alignment's curvature allows, gauge = the base photo
+    /// ([`crate::align::Confidence`]); `None` for the base and held photos.
+    pub rotation_sigma_deg: Option<f64>,
 }
 
 /// Loop closure: how far the relative rotations composed around each independent cycle of the
@@ -102,6 +105,22 @@ pub struct LocalSummary {
     pub unreachable_images: Vec<String>,
 }
 
+/// How the photos were placed from the photos alone ([`crate::init::auto`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PlacementSummary {
+    /// The focal length found (pixels of photo 0's size).
+    pub focal: f64,
+    /// Where the field of view came from: EXIF tags, "given", or "found from the photos".
+    pub fov_source: String,
+    /// Pairs with a consistent homography, and those kept in the solution.
+    pub pairs_matched: usize,
+    pub pairs_kept: usize,
+    /// The photo whose camera frame the placement used as the world frame.
+    pub root: usize,
+    /// Wall seconds of the placement (0 in wasm).
+    pub wall_s: f64,
+}
+
 /// The run's figures (every field `None` or empty before an alignment).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct AlignReport {
@@ -119,7 +138,12 @@ pub struct AlignReport {
     pub photometric_downweighted: Option<f64>,
     /// Wall seconds of the alignment.
     pub wall_s: Option<f64>,
+    /// σ of the shared focal length, pixels ([`crate::align::Confidence`]).
+    pub focal_sigma_px: Option<f64>,
+    /// The residuals' correlation area (pixels) the σ are scaled by.
+    pub residual_correlation_area: Option<f64>,
     pub loops: Option<LoopReport>,
     pub coarse: Option<CoarseSummary>,
     pub local: Option<LocalSummary>,
+    pub placement: Option<PlacementSummary>,
 }

@@ -150,9 +150,11 @@ pub struct InputArgs {
     #[arg(long, conflicts_with = "grid")]
     pub init: Option<PathBuf>,
     /// Capture grid "PITCH:COUNT[:YAW0[:STEP]],..." (rows in order; photos numbered row by row).
+    /// Without --grid and --init the photos are placed from the photos alone, in any order.
     #[arg(long, requires = "hfov")]
     pub grid: Option<String>,
-    /// Approximate horizontal field of view, degrees (with --grid).
+    /// Approximate horizontal field of view across the longer side, degrees (with --grid; alone,
+    /// a hint for placing the photos by themselves, which otherwise read it from EXIF or find it).
     #[arg(long)]
     pub hfov: Option<f64>,
 }
@@ -194,10 +196,11 @@ pub struct AlignArgs {
     /// Also refine the principal point cx, cy (kept as given by default).
     #[arg(long)]
     pub refine_principal_point: bool,
-    /// shared (one focal length, one camera: the default) or per-photo (each photo's own, refined
-    /// on the two finest levels: a zoom lens that moved between shots).
-    #[arg(long, value_enum, default_value_t = FocalMode::Shared)]
-    pub focal: FocalMode,
+    /// shared (one focal length, one camera) or per-photo (each photo's own, refined on the two
+    /// finest levels: a zoom lens that moved between shots). Default: shared, or per-photo when
+    /// the photos placed by themselves show one at another zoom.
+    #[arg(long, value_enum)]
+    pub focal: Option<FocalMode>,
     /// Sampling stride on the full-resolution level.
     #[arg(long, default_value_t = D.stride)]
     pub stride: usize,
@@ -275,7 +278,7 @@ impl AlignArgs {
             search_range_deg: self.search_range,
             fov_uncertainty: self.fov_uncertain,
             max_step_deg: self.max_step,
-            per_photo_focal: self.focal == FocalMode::PerPhoto,
+            per_photo_focal: self.focal == Some(FocalMode::PerPhoto),
             ..AlignOptions::DEFAULT
         }
     }

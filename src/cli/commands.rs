@@ -20,7 +20,7 @@ use spheremosaic::output::{overlap_residual, seam_visibility};
 use spheremosaic::output::{render_blended, Blend};
 use spheremosaic::photometric::estimate_colour;
 use spheremosaic::pipeline::codec::{load_image, save_image, write_equirect_jpeg, write_file};
-use spheremosaic::pipeline::{self, plan_render, seam_window};
+use spheremosaic::pipeline::{self, cameras_from_photos, plan_render, seam_window};
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, synth_set, EquirectScene, ProceduralScene, Scene, SynthOptions,
     SynthSet,
@@ -28,12 +28,12 @@ use spheremosaic::synth::{
 use spheremosaic::{Error, Result};
 
 use crate::args::{numbers, AlignArgs, InputArgs, RenderArgs, SynthArgs};
-use crate::input::{load_input, load_named, read_cameras};
+use crate::input::{load_input, load_named, read_cameras, Start};
 
 /// `align`: photos and starting cameras → cameras.json.
 pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<()> {
-    let (images, init) = load_input(input)?;
-    let cams = align_images(&images, &init, a)?;
+    let (images, start) = load_input(input)?;
+    let cams = align_images(&images, &start, a)?;
     write_text(output, &cams.to_json_string())?;
     eprintln!("wrote {}", output.display());
     Ok(())
@@ -54,8 +54,8 @@ pub fn stitch(
     output: &Path,
     cameras_out: Option<&Path>,
 ) -> Result<()> {
-    let (images, init) = load_input(input)?;
-    let cams = align_images(&images, &init, a)?;
+    let (images, start) = load_input(input)?;
+    let cams = align_images(&images, &start, a)?;
     if let Some(p) = cameras_out {
         write_text(p, &cams.to_json_string())?;
     }
@@ -176,7 +176,8 @@ pub fn demo(outdir: &Path) -> Result<()> {
         &outdir.join("sample"),
     )?;
     let t = Instant::now();
-    let cams = align_images(&set.images, &set.init, &AlignArgs::defaults())?;
+    let start = Start::Cameras(Box::new(set.init.clone()));
+    let cams = align_images(&set.images, &start, &AlignArgs::defaults())?;
     let secs = t.elapsed().as_secs_f64();
     let (init_rms, _) = pairwise_rotation_error_deg(&set.init.rotations(), &set.truth.rotations());
     let (rms, max) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
@@ -195,9 +196,10 @@ pub fn demo(outdir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Aligns by the pipeline with a progress line (Ctrl-C cancels), then prints its notes.
-fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result<CameraSet> {
-    let options = a.options();
+/// Aligns by the pipeline with a progress line (Ctrl-C cancels), then prints its notes; from
+/// the photos alone, places them first.
+fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<CameraSet> {
+    let mut options = a.options();
     options.validate()?;
     let lumas: Vec<_> = images.iter().map(|i| i.luminance()).collect();
     let cancel = Arc::new(AtomicBool::new(false));
@@ -215,6 +217,31 @@ fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result
         ProgressStyle::with_template("{spinner} {elapsed} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_spinner()),
     );
+    let placed;
+    let init = match start {
+        Start::Cameras(c) => c,
+        Start::Photos { names, hint } => {
+            placed = cameras_from_photos(&lumas, names, hint, |p| {
+                bar.set_message(format!(
+                    "placing the photos: {:?} {}/{}",
+                    p.stage, p.done, p.total
+                ));
+                bar.tick();
+                !cancel.load(Ordering::SeqCst)
+            })?;
+            bar.suspend(|| print_placement(&placed));
+            // A photo at another zoom: its own focal length, unless the user chose one.
+            if a.focal.is_none() && placed.images.iter().any(|e| e.focal.is_some()) {
+                options.per_photo_focal = true;
+            }
+            if !placed.images[options.base_image].is_placed() {
+                if let Some(p) = &placed.report.placement {
+                    options.base_image = p.root;
+                }
+            }
+            &placed
+        }
+    };
     if a.method == spheremosaic::cameras::Method::Local {
         eprintln!("local method: registering every adjacent pair …");
     }
@@ -249,6 +276,31 @@ fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result
         cams.intrinsics.f
     );
     Ok(cams)
+}
+
+/// What placing the photos by themselves found and left out.
+fn print_placement(cams: &CameraSet) {
+    let n = cams.images.len();
+    let placed = cams.images.iter().filter(|e| e.is_placed()).count();
+    if let Some(p) = &cams.report.placement {
+        eprintln!(
+            "placed {placed} of {n} photos from the photos alone in {:.2} s: focal length {:.1} px \
+             (horizontal field of view {:.1}°, {}), {} overlapping pairs",
+            p.wall_s,
+            p.focal,
+            cams.intrinsics.hfov_deg(cams.images[0].width.max(cams.images[0].height)),
+            p.fov_source,
+            p.pairs_kept
+        );
+    }
+    for e in &cams.images {
+        if let Some(why) = e.placement.reason() {
+            eprintln!("left out: {}: {why}", e.name);
+        }
+        if let Some(f) = e.focal {
+            eprintln!("own focal length: {}: {f:.1} px (another zoom)", e.name);
+        }
+    }
 }
 
 /// The window `--region X,Y,W,H` or `--seam I,J[,SIZE]` asks for, if any.

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
-use spheremosaic::pipeline::cameras_from_grid;
 use spheremosaic::pipeline::codec::{load_image, read_file};
+use spheremosaic::pipeline::{cameras_from_grid, FovHint};
 use spheremosaic::{Error, Result};
 
 use crate::args::InputArgs;
@@ -14,8 +14,36 @@ use crate::args::InputArgs;
 /// The largest cameras.json or .pto read.
 const MAX_CAMERAS_BYTES: u64 = 64 << 20;
 
-/// Loads the photos and the initial cameras from `--init` or `--grid` + `--hfov`.
-pub fn load_input(a: &InputArgs) -> Result<(Vec<RgbaImage>, CameraSet)> {
+/// Where the alignment starts.
+pub enum Start {
+    /// From these cameras (`--init`, or `--grid` with `--hfov`).
+    Cameras(Box<CameraSet>),
+    /// From the photos alone (neither given): these names, this field-of-view hint.
+    Photos { names: Vec<String>, hint: FovHint },
+}
+
+/// Loads the photos and where the alignment starts: `--init`, `--grid` + `--hfov`, or — with
+/// neither — the photos alone (any order; `--hfov`, else EXIF, as a hint).
+pub fn load_input(a: &InputArgs) -> Result<(Vec<RgbaImage>, Start)> {
+    if a.init.is_none() && a.grid.is_none() {
+        let paths = photo_paths(&a.images)?;
+        let images = paths
+            .iter()
+            .map(|p| load_image(p))
+            .collect::<Result<Vec<_>>>()?;
+        let names = paths.iter().map(|p| file_name(p)).collect();
+        let hint = match a.hfov {
+            Some(hfov_deg) => FovHint::Given { hfov_deg },
+            None => FovHint::Unknown,
+        };
+        return Ok((images, Start::Photos { names, hint }));
+    }
+    let (images, cams) = load_cameras(a)?;
+    Ok((images, Start::Cameras(Box::new(cams))))
+}
+
+/// `--init` or `--grid` + `--hfov`.
+fn load_cameras(a: &InputArgs) -> Result<(Vec<RgbaImage>, CameraSet)> {
     if let Some(init) = &a.init {
         let cams = read_cameras(init)?;
         let paths: Vec<PathBuf> = if a.images.len() == 1 && a.images[0].is_dir() {

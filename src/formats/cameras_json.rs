@@ -18,7 +18,7 @@ use serde_json::{Map, Value};
 
 use crate::cameras::{
     AlignReport, CameraEntry, CameraSet, CoarseSummary, FailedPair, LocalSummary, LoopReport,
-    Method, PhotoStats, Placement, RevisitSummary,
+    Method, PhotoStats, Placement, PlacementSummary, RevisitSummary,
 };
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
@@ -70,6 +70,8 @@ struct FileEntry {
     residual_rms: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     overlap_terms: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    rotation_sigma_deg: Option<f64>,
     #[serde(default, skip_serializing_if = "is_false")]
     weakly_constrained: bool,
     #[serde(default, skip_serializing_if = "is_false")]
@@ -96,6 +98,16 @@ struct FileCoarse {
     focal: f64,
     wall_s: f64,
     revisit: FileRevisit,
+}
+
+#[derive(Serialize, Deserialize)]
+struct FilePlacement {
+    focal: f64,
+    fov_source: String,
+    pairs_matched: usize,
+    pairs_kept: usize,
+    root: usize,
+    wall_s: f64,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -129,6 +141,10 @@ struct FileSet {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     wall_s: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    focal_sigma_px: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    residual_correlation_area: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     unplaced: Option<Vec<String>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     loops: Option<usize>,
@@ -136,6 +152,8 @@ struct FileSet {
     loop_gap_deg_max: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     loop_gap_px_max: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    placement: Option<FilePlacement>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     coarse_search: Option<FileCoarse>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -176,6 +194,7 @@ impl TryFrom<FileEntry> for CameraEntry {
             overlap_terms: e.overlap_terms.unwrap_or(0),
             weakly_constrained: e.weakly_constrained,
             unreachable: e.unreachable,
+            rotation_sigma_deg: e.rotation_sigma_deg,
         });
         Ok(CameraEntry {
             name: e.name,
@@ -212,6 +231,7 @@ impl From<&CameraEntry> for FileEntry {
             unplaced_reason: e.placement.reason().map(str::to_string),
             residual_rms: s.map(|s| s.residual_rms),
             overlap_terms: s.map(|s| s.overlap_terms),
+            rotation_sigma_deg: s.and_then(|s| s.rotation_sigma_deg),
             weakly_constrained: s.is_some_and(|s| s.weakly_constrained),
             unreachable: s.is_some_and(|s| s.unreachable),
             normalised: e.normalised,
@@ -284,9 +304,19 @@ impl TryFrom<FileSet> for CameraSet {
                 robust_downweighted: f.robust_downweighted,
                 photometric_downweighted: f.photometric_downweighted,
                 wall_s: f.wall_s,
+                focal_sigma_px: f.focal_sigma_px,
+                residual_correlation_area: f.residual_correlation_area,
                 loops,
                 coarse,
                 local,
+                placement: f.placement.map(|p| PlacementSummary {
+                    focal: p.focal,
+                    fov_source: p.fov_source,
+                    pairs_matched: p.pairs_matched,
+                    pairs_kept: p.pairs_kept,
+                    root: p.root,
+                    wall_s: p.wall_s,
+                }),
             },
             unknown,
         })
@@ -310,10 +340,20 @@ impl From<&CameraSet> for FileSet {
             robust_downweighted: r.robust_downweighted,
             photometric_downweighted: r.photometric_downweighted,
             wall_s: r.wall_s,
+            focal_sigma_px: r.focal_sigma_px,
+            residual_correlation_area: r.residual_correlation_area,
             unplaced: (r.method == Some(Method::Global)).then(|| s.unplaced()),
             loops: r.loops.map(|l| l.count),
             loop_gap_deg_max: r.loops.map(|l| l.gap_deg_max),
             loop_gap_px_max: r.loops.map(|l| l.gap_px_max),
+            placement: r.placement.as_ref().map(|p| FilePlacement {
+                focal: p.focal,
+                fov_source: p.fov_source.clone(),
+                pairs_matched: p.pairs_matched,
+                pairs_kept: p.pairs_kept,
+                root: p.root,
+                wall_s: p.wall_s,
+            }),
             coarse_search: r.coarse.as_ref().map(|c| FileCoarse {
                 pairs_searched: c.pairs_searched,
                 pairs_significant: c.pairs_significant,

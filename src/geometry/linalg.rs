@@ -6,43 +6,62 @@ use glam::{DMat3, DVec3};
 
 use crate::error::{Error, Result};
 
-/// Dense Cholesky solve of a symmetric positive-definite system.
-pub fn cholesky_solve(mut a: Vec<Vec<f64>>, b: &[f64]) -> Result<Vec<f64>> {
-    let n = b.len();
-    for j in 0..n {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= a[j][k] * a[j][k];
-        }
-        if d <= 0.0 || !d.is_finite() {
-            return Err(Error::Diverged(
-                "the normal equations are not positive definite".into(),
-            ));
-        }
-        let d = d.sqrt();
-        a[j][j] = d;
-        for i in j + 1..n {
-            let mut s = a[i][j];
+/// The Cholesky factor `L` (`A = L Lᵀ`) of a symmetric positive-definite matrix, kept to solve
+/// many right-hand sides (the covariance blocks of an alignment).
+pub struct Cholesky {
+    l: Vec<Vec<f64>>,
+}
+
+impl Cholesky {
+    /// Factors `a` (its lower triangle is read); errors when it is not positive definite.
+    pub fn new(mut a: Vec<Vec<f64>>) -> Result<Self> {
+        let n = a.len();
+        for j in 0..n {
+            let mut d = a[j][j];
             for k in 0..j {
-                s -= a[i][k] * a[j][k];
+                d -= a[j][k] * a[j][k];
             }
-            a[i][j] = s / d;
+            if d <= 0.0 || !d.is_finite() {
+                return Err(Error::Diverged(
+                    "the normal equations are not positive definite".into(),
+                ));
+            }
+            let d = d.sqrt();
+            a[j][j] = d;
+            for i in j + 1..n {
+                let mut s = a[i][j];
+                for k in 0..j {
+                    s -= a[i][k] * a[j][k];
+                }
+                a[i][j] = s / d;
+            }
         }
+        Ok(Self { l: a })
     }
-    let mut y = b.to_vec();
-    for i in 0..n {
-        for k in 0..i {
-            y[i] -= a[i][k] * y[k];
+
+    /// `x` with `A x = b`.
+    pub fn solve(&self, b: &[f64]) -> Vec<f64> {
+        let (a, n) = (&self.l, b.len());
+        let mut y = b.to_vec();
+        for i in 0..n {
+            for k in 0..i {
+                y[i] -= a[i][k] * y[k];
+            }
+            y[i] /= a[i][i];
         }
-        y[i] /= a[i][i];
-    }
-    for i in (0..n).rev() {
-        for k in i + 1..n {
-            y[i] -= a[k][i] * y[k];
+        for i in (0..n).rev() {
+            for k in i + 1..n {
+                y[i] -= a[k][i] * y[k];
+            }
+            y[i] /= a[i][i];
         }
-        y[i] /= a[i][i];
+        y
     }
-    Ok(y)
+}
+
+/// Dense Cholesky solve of a symmetric positive-definite system.
+pub fn cholesky_solve(a: Vec<Vec<f64>>, b: &[f64]) -> Result<Vec<f64>> {
+    Ok(Cholesky::new(a)?.solve(b))
 }
 
 /// Smallest eigenvalue of a symmetric 3×3 matrix (closed form).

@@ -14,4 +14,4 @@ pub mod codec;
 
 pub use align::{align, local_options, notes, with_loops, Alignment};
 pub use render::{native_width, plan_render, seam_window, OutputWidth, RenderPlan, RenderSettings};
-pub use start::cameras_from_grid;
+pub use start::{cameras_from_grid, cameras_from_photos, FovHint};

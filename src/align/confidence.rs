@@ -1,0 +1,140 @@
+//! How firmly the photos are held at the solution: each photo's rotation σ and the focal length's
+//! σ from the Gauss–Newton Hessian of the last evaluation (the gauge fixed by holding the base
+//! photo), scaled by the residual variance per term and by the residuals' correlation area —
+//! neighbouring band-passed residuals are not independent, so a naive `σ² (JᵀJ)⁻¹` would be too
+//! confident by about the number of pixels over which they stay correlated.
+
+use super::evaluate::photo_intrinsics;
+use super::*;
+use crate::geometry::linalg::Cholesky;
+
+/// Above this many unknowns the covariance is not computed (a dense factorisation of the
+/// Hessian: ~0.3 s at 1500 unknowns, 500 photos).
+const MAX_DIM: usize = 1500;
+
+/// Lags (pixels of the finest level) over which the residuals' autocorrelation is summed.
+const LAG: i64 = 5;
+
+/// The confidence figures of an alignment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Confidence {
+    /// Per photo, the RMS rotation error in degrees the curvature allows (`None` for the base
+    /// photo, which is the gauge, and for photos held fixed).
+    pub rotation_sigma_deg: Vec<Option<f64>>,
+    /// σ of the shared focal length, pixels, when it is refined.
+    pub focal_sigma_px: Option<f64>,
+    /// The residuals' correlation area (pixels) the variances are scaled by.
+    pub correlation_area: f64,
+}
+
+impl Aligner {
+    /// The confidence at the current cameras (after [`Aligner::step`] reported `done`: at the
+    /// solution), or `None` before an evaluation or for more than 500 photos.
+    pub fn confidence(&self) -> Option<Confidence> {
+        let e = self.eval.as_ref()?;
+        let imask = if self.opts.intrinsics != IntrinsicsMode::Fixed {
+            self.intrinsics_mask()
+        } else {
+            [false; 5]
+        };
+        let zoom_free: Vec<bool> = if self.zoom_refined() {
+            self.free.clone()
+        } else {
+            Vec::new()
+        };
+        let layout = Layout::with_zoom(&self.free, imask, &zoom_free);
+        if layout.dim == 0 || layout.dim > MAX_DIM || e.count == 0 {
+            return None;
+        }
+        let focals = Focals {
+            f: self.k.f,
+            zoom: &self.zoom,
+        };
+        let ne = NormalEquations::assemble_with(layout.clone(), &self.pairs, &e.pairs, &focals);
+        let chol = Cholesky::new(ne.to_dense(0.0)).ok()?;
+        let area = self.correlation_area();
+        let s2 = e.objective() * area;
+        let variance = |v: usize| {
+            let mut unit = vec![0.0; layout.dim];
+            unit[v] = 1.0;
+            chol.solve(&unit)[v].max(0.0)
+        };
+        let rotation_sigma_deg = layout
+            .rot_var
+            .iter()
+            .map(|v| {
+                v.map(|v| {
+                    let trace: f64 = (0..3).map(|k| variance(v + k)).sum();
+                    // θ is half the rotation angle (R ← R (I + 2[θ]×)).
+                    (2.0 * (s2 * trace).sqrt()).to_degrees()
+                })
+            })
+            .collect();
+        let focal_sigma_px = layout.int_var[0].map(|v| (s2 * variance(v)).sqrt());
+        Some(Confidence {
+            rotation_sigma_deg,
+            focal_sigma_px,
+            correlation_area: area,
+        })
+    }
+
+    /// The residuals' correlation area on the finest level evaluated: `Σ ρ(dx, dy)` over lags up
+    /// to [`LAG`] pixels, from bands of rows of up to 16 pair directions (at least 1).
+    fn correlation_area(&self) -> f64 {
+        let level = self.level();
+        let n_dirs = 2 * self.pairs.len();
+        let every = (n_dirs / 16).max(1);
+        let (mut num, mut den) = (vec![0.0f64; ((2 * LAG + 1) * (LAG + 1)) as usize], 0.0f64);
+        for d in (0..n_dirs).step_by(every) {
+            let [a, b] = self.pairs[d / 2];
+            let (s, t) = if d % 2 == 0 { (a, b) } else { (b, a) };
+            let (src, dst) = (
+                &self.pyramids[s].levels[level],
+                &self.pyramids[t].levels[level],
+            );
+            let ks = photo_intrinsics(&self.k, &self.zoom, &self.sizes, s);
+            let kt = photo_intrinsics(&self.k, &self.zoom, &self.sizes, t);
+            let r = residuals_direction_between(src, dst, self.q[s], self.q[t], &ks, &kt, level, 1);
+            let (w, h) = (src.width as i64, src.height as i64);
+            let at = |u: i64, v: i64| -> Option<f64> {
+                (u >= 0 && v >= 0 && u < w && v < h)
+                    .then(|| r[(v * w + u) as usize])
+                    .flatten()
+                    .map(|x| x as f64)
+            };
+            // Three bands of 12 rows (¼, ½, ¾ of the height).
+            for band in 1..4 {
+                let v0 = h * band / 4;
+                for v in v0..(v0 + 12).min(h) {
+                    for u in 0..w {
+                        let Some(x) = at(u, v) else { continue };
+                        den += x * x;
+                        for dy in 0..=LAG {
+                            for dx in -LAG..=LAG {
+                                if let Some(y) = at(u + dx, v + dy) {
+                                    num[(dy * (2 * LAG + 1) + dx + LAG) as usize] += x * y;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if den <= 0.0 {
+            return 1.0;
+        }
+        // ρ(dx, dy) = ρ(−dx, −dy): the half-plane dy > 0 (and dx > 0 at dy = 0) counts twice.
+        let mut area = 0.0;
+        for dy in 0..=LAG {
+            for dx in -LAG..=LAG {
+                let rho = num[(dy * (2 * LAG + 1) + dx + LAG) as usize] / den;
+                area += match (dy, dx) {
+                    (0, 0) => rho,
+                    (0, x) if x < 0 => 0.0,
+                    _ => 2.0 * rho,
+                };
+            }
+        }
+        area.max(1.0)
+    }
+}
