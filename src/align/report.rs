@@ -80,9 +80,10 @@ impl Aligner {
                 unreachable: false,
                 rotation_sigma_deg: sigma(i),
             });
-            if let Some(why) = s.unplaced_reason {
-                e.placement = Placement::Unplaced(why);
-            }
+            e.placement = match s.unplaced_reason {
+                Some(why) => Placement::Unplaced(why),
+                None => Placement::Placed,
+            };
         }
         if self.opts.photometric {
             self.photo.store(&mut out);

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
-use spheremosaic::pipeline::codec::{load_image, read_file};
+use spheremosaic::pipeline::codec::{load_image, load_photo, read_file};
 use spheremosaic::pipeline::{cameras_from_grid, FovHint};
 use spheremosaic::{Error, Result};
 
@@ -27,19 +27,41 @@ pub enum Start {
 pub fn load_input(a: &InputArgs) -> Result<(Vec<RgbaImage>, Start)> {
     if a.init.is_none() && a.grid.is_none() {
         let paths = photo_paths(&a.images)?;
-        let images = paths
+        let (images, focals): (Vec<RgbaImage>, Vec<Option<(f64, String)>>) = paths
             .iter()
-            .map(|p| load_image(p))
-            .collect::<Result<Vec<_>>>()?;
+            .map(|p| load_photo(p))
+            .collect::<Result<Vec<_>>>()?
+            .into_iter()
+            .unzip();
         let names = paths.iter().map(|p| file_name(p)).collect();
         let hint = match a.hfov {
             Some(hfov_deg) => FovHint::Given { hfov_deg },
-            None => FovHint::Unknown,
+            None => exif_hint(&images, &focals),
         };
         return Ok((images, Start::Photos { names, hint }));
     }
     let (images, cams) = load_cameras(a)?;
     Ok((images, Start::Cameras(Box::new(cams))))
+}
+
+/// The focal length of photo 0 from the photos' EXIF (the median over those that have it, each
+/// scaled to photo 0's longer side), or nothing known.
+fn exif_hint(images: &[RgbaImage], focals: &[Option<(f64, String)>]) -> FovHint {
+    let long = |i: usize| images[i].width.max(images[i].height) as f64;
+    let mut known: Vec<(f64, &str)> = focals
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| f.as_ref().map(|(f, s)| (f * long(0) / long(i), s.as_str())))
+        .collect();
+    if known.is_empty() {
+        return FovHint::Unknown;
+    }
+    known.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (focal_px, source) = known[known.len() / 2];
+    FovHint::Exif {
+        focal_px,
+        source: source.to_string(),
+    }
 }
 
 /// `--init` or `--grid` + `--hfov`.

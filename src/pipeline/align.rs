@@ -189,7 +189,7 @@ pub fn notes(cams: &CameraSet) -> Vec<String> {
     let flagged = |f: fn(&crate::cameras::PhotoStats) -> bool| -> Vec<&str> {
         cams.images
             .iter()
-            .filter(|e| e.stats.as_ref().is_some_and(f))
+            .filter(|e| e.is_placed() && e.stats.as_ref().is_some_and(f))
             .map(|e| e.name.as_str())
             .collect()
     };

@@ -33,6 +33,21 @@ pub fn load_image(p: &Path) -> Result<RgbaImage> {
     })
 }
 
+/// [`load_image`], and the focal length its EXIF gives ([`exif_focal_px`]).
+pub fn load_photo(p: &Path) -> Result<(RgbaImage, Option<(f64, String)>)> {
+    let bytes = read_file(p, MAX_FILE_BYTES)?;
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let img = decode_image(&name, &bytes).map_err(|e| match e {
+        Error::BadImage { reason, .. } => Error::io(p, reason),
+        other => other,
+    })?;
+    let focal = exif_focal_px(&bytes, img.width, img.height);
+    Ok((img, focal))
+}
+
 /// Decodes PNG or JPEG bytes (see [`load_image`]); `name` names the photo in errors.
 pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
     use image::ImageDecoder;
@@ -76,6 +91,52 @@ pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
         rgba.height() as usize,
         rgba.into_raw(),
     )
+}
+
+/// The focal length in pixels of a photo of `width × height` (as decoded, upright) from its
+/// EXIF, and which tags gave it: the focal length with the focal-plane resolution (pixels per
+/// unit on the sensor, scaled to the decoded size), else the 35 mm-equivalent focal length (by
+/// the diagonal, whatever the orientation). `None` when the file has neither (as after many
+/// edits) — the field of view is then found from the photos. As the page's `exif.js` reads it.
+pub fn exif_focal_px(bytes: &[u8], width: usize, height: usize) -> Option<(f64, String)> {
+    use exif::{In, Tag, Value};
+    let e = exif::Reader::new()
+        .read_from_container(&mut std::io::Cursor::new(bytes))
+        .ok()?;
+    let num = |t: Tag| -> Option<f64> {
+        match &e.get_field(t, In::PRIMARY)?.value {
+            Value::Rational(v) => v.first().map(|r| r.to_f64()),
+            Value::Short(v) => v.first().map(|&x| x as f64),
+            Value::Long(v) => v.first().map(|&x| x as f64),
+            _ => None,
+        }
+        .filter(|v| v.is_finite() && *v > 0.0)
+    };
+    let long = width.max(height) as f64;
+    if let (Some(mm), Some(res)) = (num(Tag::FocalLength), num(Tag::FocalPlaneXResolution)) {
+        let unit_mm = match num(Tag::FocalPlaneResolutionUnit).map(|u| u as u32) {
+            None | Some(2) => Some(25.4),
+            Some(3) => Some(10.0),
+            Some(4) => Some(1.0),
+            Some(5) => Some(0.001),
+            _ => None,
+        };
+        if let Some(unit_mm) = unit_mm {
+            let mut f = mm * res / unit_mm;
+            let exif_long = num(Tag::PixelXDimension)
+                .unwrap_or(0.0)
+                .max(num(Tag::PixelYDimension).unwrap_or(0.0));
+            if exif_long > 0.0 {
+                f *= long / exif_long;
+            }
+            if f.is_finite() && f > 0.0 {
+                return Some((f, format!("EXIF focal length {mm} mm and sensor size")));
+            }
+        }
+    }
+    let f35 = num(Tag::FocalLengthIn35mmFilm)?;
+    let f = f35 * (width as f64).hypot(height as f64) / 36f64.hypot(24.0);
+    Some((f, format!("EXIF 35 mm-equivalent focal length {f35} mm")))
 }
 
 /// Reads a regular file of at most `cap` bytes (a FIFO or a device is refused: it could block or
