@@ -247,7 +247,13 @@ fn split_exchange_through_js_gives_the_same_cameras_and_reports_failures() {
                 break;
             }
         }
-        m.cameras_json()
+        // (Everything but the wall time, which the two runs measure separately.)
+        let mut v: serde_json::Value =
+            serde_json::from_str(&m.cameras_json()?).map_err(|e| JsError::new(&e.to_string()))?;
+        if let Some(o) = v.as_object_mut() {
+            o.remove("wall_s");
+        }
+        Ok(v.to_string())
     };
     // The same cameras.json but for the run's wall time.
     let without_wall = |json: String| {
