@@ -29,9 +29,15 @@ pub enum Error {
     /// A file that could not be read or decoded.
     #[error("could not read '{path}': {reason}")]
     Io { path: String, reason: String },
+    /// A file that could not be written.
+    #[error("could not write '{path}': {reason}")]
+    Write { path: String, reason: String },
     /// JSON that does not parse or does not fit the cameras.json schema.
     #[error("cameras.json is not valid: {0}")]
     Json(String),
+    /// A Hugin project that does not parse or describes no usable cameras.
+    #[error("the .pto project is not valid: {0}")]
+    Pto(String),
     /// A camera set that parses but makes no sense.
     #[error("invalid cameras: {0}")]
     InvalidCameras(String),
@@ -75,6 +81,59 @@ impl Error {
         Error::Io {
             path: path.as_ref().display().to_string(),
             reason: reason.to_string(),
+        }
+    }
+
+    /// [`Error::Write`] for `path`.
+    pub fn write(path: impl AsRef<std::path::Path>, reason: impl std::fmt::Display) -> Self {
+        Error::Write {
+            path: path.as_ref().display().to_string(),
+            reason: reason.to_string(),
+        }
+    }
+}
+
+/// A number as an error message shows it: plain when it reads well, else in scientific notation
+/// (`1e-300`, not three hundred zeros): six significant digits, scientific notation below 0.001
+/// and from 1e7.
+pub fn num(v: f64) -> String {
+    let a = v.abs();
+    if !v.is_finite() || v == 0.0 {
+        return format!("{v}");
+    }
+    if (1e-3..1e7).contains(&a) {
+        // Six significant digits, trailing zeros dropped.
+        let decimals = (5 - a.log10().floor() as i32).max(0) as usize;
+        let s = format!("{v:.decimals$}");
+        return if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        };
+    }
+    let s = format!("{v:.5e}");
+    match s.split_once('e') {
+        Some((m, e)) => format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.')),
+        None => s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn numbers_in_messages_stay_short() {
+        for (v, want) in [
+            (1e-300, "1e-300"),
+            (119.96443256633763, "119.964"),
+            (18334.533089, "18334.5"),
+            (0.349068, "0.349068"),
+            (-1.0, "-1"),
+            (1e308, "1e308"),
+            (4.694484e7, "4.69448e7"),
+            (f64::NAN, "NaN"),
+            (0.0, "0"),
+        ] {
+            assert_eq!(super::num(v), want);
         }
     }
 }

@@ -194,6 +194,64 @@ pub struct SynthOptions {
     pub radial_k2: f64,
 }
 
+/// The largest synthetic photo side, and the most pixels of a whole synthetic set.
+pub const MAX_SYNTH_SIDE: usize = 8192;
+pub const MAX_SYNTH_SET_PIXELS: usize = 1 << 30;
+
+impl SynthOptions {
+    /// Checks every setting for a set of `count` photos (sizes bounded so a typo cannot ask for
+    /// terabytes; every number finite and in a range that makes a picture).
+    pub fn validate(&self, count: usize) -> Result<()> {
+        let bad = |m: String| Err(Error::BadOption(m));
+        let side = 8..=MAX_SYNTH_SIDE;
+        if !side.contains(&self.width) || !side.contains(&self.height) {
+            return bad(format!(
+                "synthetic photos of {}×{}: each side must be 8 to {MAX_SYNTH_SIDE} pixels",
+                self.width, self.height
+            ));
+        }
+        let total = (self.width * self.height).saturating_mul(count);
+        if total > MAX_SYNTH_SET_PIXELS {
+            return bad(format!(
+                "{count} photos of {}×{} are {} megapixels; a synthetic set holds at most {}",
+                self.width,
+                self.height,
+                total >> 20,
+                MAX_SYNTH_SET_PIXELS >> 20
+            ));
+        }
+        if !(1..=8).contains(&self.supersample) {
+            return bad(format!("supersampling {} must be 1 to 8", self.supersample));
+        }
+        let within = |v: f64, lo: f64, hi: f64| v.is_finite() && (lo..=hi).contains(&v);
+        for (what, v, lo, hi) in [
+            ("roll jitter (degrees)", self.roll_jitter_deg, 0.0, 180.0),
+            (
+                "initial rotation error (degrees)",
+                self.init_rot_deg,
+                0.0,
+                180.0,
+            ),
+            ("initial focal error (%)", self.init_f_pct, -90.0, 900.0),
+            ("gain σ", self.gain_sigma, 0.0, 5.0),
+            ("vignetting", self.vignette, -1.0, 1.0),
+            ("noise σ (levels)", self.noise, 0.0, 255.0),
+            ("radial k1", self.radial_k1, -10.0, 10.0),
+            ("radial k2", self.radial_k2, -10.0, 10.0),
+        ] {
+            if !within(v, lo, hi) {
+                return bad(format!(
+                    "{what} {} must be between {} and {}",
+                    crate::error::num(v),
+                    crate::error::num(lo),
+                    crate::error::num(hi)
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for SynthOptions {
     fn default() -> Self {
         Self {
@@ -279,6 +337,7 @@ fn perturb_photometry(img: &mut RgbaImage, gain: f64, vignette: f64, noise: f64,
 /// Renders a grid capture of `scene` with exact truth and perturbed initial cameras
 /// (names `img_000.png`, …; adjacency as `synth.py` defines it: mean overlap > 10 %).
 pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<SynthSet> {
+    o.validate(grid.count())?;
     let k = Intrinsics {
         k1: o.radial_k1,
         k2: o.radial_k2,

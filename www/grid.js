@@ -41,10 +41,11 @@ export function parseGrid(text) {
     if (!(count >= 1 && count <= 10000)) fail(`the count "${parts[1]}" must be a whole number of photos from 1 to 10000`);
     const yaw0 = parts.length >= 3 ? number(parts[2]) : 0;
     if (!Number.isFinite(yaw0)) fail(`the yaw offset "${parts[2]}" is not a number`);
+    if (yaw0 < -360 || yaw0 > 360) fail('the yaw offset must be between −360° and 360°');
     if (parts.length < 4) return { pitch, count, yaw0 };
     const step = number(parts[3]);
-    if (!(Number.isFinite(step) && step !== 0 && Math.abs(step) <= 360)) {
-      fail(`the yaw step "${parts[3]}" must be a number of degrees between −360 and 360, not 0`);
+    if (!(Number.isFinite(step) && Math.abs(step) >= 0.1 && Math.abs(step) <= 360)) {
+      fail(`the yaw step "${parts[3]}" must be a number of degrees between −360 and 360, at least 0.1 either way`);
     }
     return { pitch, count, yaw0, step };
   });

@@ -19,11 +19,18 @@ export async function addFiles(fileList) {
   status(`reading ${files.length} file${files.length > 1 ? 's' : ''}…`);
   app.truth = null;
   const bad = [];
+  const dup = [];
   const loaded = [];
   let initFile = null;
   for (const file of files) {
     if (/\.json$/i.test(file.name) || file.type === 'application/json') {
       initFile = file; // a cameras.json to start from (instead of the grid)
+      continue;
+    }
+    // The same photo twice would be pulled to two places of the grid (the core refuses
+    // duplicate names too): a name already loaded is skipped and reported.
+    if (app.images.some((im) => im.name === file.name) || loaded.some((im) => im.name === file.name)) {
+      dup.push(file.name);
       continue;
     }
     try {
@@ -66,9 +73,13 @@ export async function addFiles(fileList) {
       return;
     }
   }
-  if (bad.length) {
+  if (bad.length || dup.length) {
     const list = bad.map((n) => `“${n}”`).join(', ');
-    showError(`${bad.length === 1 ? `${list} is not an image` : `${list} are not images`} this browser can read (JPEG, PNG or WebP photos are needed); ${bad.length === 1 ? 'it was' : 'they were'} skipped.`);
+    const dups = dup.map((n) => `“${n}”`).join(', ');
+    showError([
+      bad.length ? `${bad.length === 1 ? `${list} is not an image` : `${list} are not images`} this browser can read (JPEG, PNG or WebP photos are needed); ${bad.length === 1 ? 'it was' : 'they were'} skipped.` : '',
+      dup.length ? `${dups} ${dup.length === 1 ? 'was' : 'were'} already added and ${dup.length === 1 ? 'was' : 'were'} skipped (each photo once).` : '',
+    ].filter(Boolean).join(' '));
     status(app.images.length ? `${app.images.length} photos loaded.` : 'Add photos to start.');
     return;
   }

@@ -72,7 +72,9 @@ impl Aligner {
                 (0..self.pairs.len())
                     .map(|p| {
                         let x = all[p % count].get((p / count) * 2 * n..(p / count + 1) * 2 * n);
-                        let x = x.ok_or_else(bad)?;
+                        let x = x
+                            .filter(|x| x.iter().all(|v| v.is_finite()))
+                            .ok_or_else(bad)?;
                         Ok(PairSystem {
                             ab: DirectionSums::from_flat(&x[..n]).ok_or_else(bad)?,
                             ba: DirectionSums::from_flat(&x[n..]).ok_or_else(bad)?,

@@ -21,10 +21,59 @@ pub use report::{
 
 use serde_json::{Map, Value};
 
-use crate::error::{Error, Result};
+use crate::error::{num, Error, Result};
 use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::{normalize, Quat};
 use crate::graph::adjacency::{from_view_overlap_sized, validate_pairs};
+
+/// The largest photo side a camera set describes (the decoder reads up to 32768; the page may
+/// give reduced copies of larger photos through their own sizes).
+pub const MAX_SIDE: usize = 1 << 20;
+
+/// Checks the photos' names: each once (two entries of one photo would pull it to two places),
+/// and each a path inside the folder the cameras are read against — relative, with no `..`
+/// component — so a cameras.json cannot make a tool read, or a `.pto` point at, files outside
+/// it. (The rule, for both front ends: `docs/limits.md`.)
+pub fn check_names(images: &[CameraEntry]) -> Result<()> {
+    let mut seen = std::collections::HashMap::new();
+    for (i, e) in images.iter().enumerate() {
+        if let Some(j) = seen.insert(e.name.as_str(), i) {
+            return Err(Error::InvalidCameras(format!(
+                "images {j} and {i} are both named '{}'; each photo may appear once: remove the \
+                 duplicate (or rename one of two different photos)",
+                e.name
+            )));
+        }
+        if let Some(why) = name_escapes(&e.name) {
+            return Err(Error::InvalidCameras(format!(
+                "image name '{}' {why}; a name is a file name (or a path below the images \
+                 folder) relative to that folder: copy the photo into it",
+                e.name
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Why `name` does not stay inside the images folder, if it does not.
+fn name_escapes(name: &str) -> Option<&'static str> {
+    if name.is_empty() {
+        return Some("is empty");
+    }
+    if name.contains('\0') {
+        return Some("contains a NUL character");
+    }
+    // Both separators, whatever the platform: a cameras.json travels between systems.
+    let absolute = name.starts_with(['/', '\\'])
+        || name.as_bytes().get(1) == Some(&b':') && name.as_bytes()[0].is_ascii_alphabetic();
+    if absolute {
+        return Some("is an absolute path");
+    }
+    if name.split(['/', '\\']).any(|c| c == "..") {
+        return Some("leaves the images folder (a '..' component)");
+    }
+    None
+}
 
 /// Whether a photo is part of the mosaic.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -143,10 +192,11 @@ impl CameraSet {
                 )));
             }
         }
+        check_names(&self.images)?;
         for e in &mut self.images {
-            if e.width < 8 || e.height < 8 {
+            if !((8..=MAX_SIDE).contains(&e.width) && (8..=MAX_SIDE).contains(&e.height)) {
                 return Err(Error::InvalidCameras(format!(
-                    "image '{}' has size {}×{}; width and height must be at least 8",
+                    "image '{}' has size {}×{}; width and height must be 8 to {MAX_SIDE}",
                     e.name, e.width, e.height
                 )));
             }
@@ -155,9 +205,11 @@ impl CameraSet {
                 let shared = self.intrinsics.f;
                 if !(f.is_finite() && f > 0.0 && (f / shared).ln().abs() < 3.0) {
                     return Err(Error::InvalidCameras(format!(
-                        "image '{}' has its own focal length {f}, which is not within a factor \
-                         of 20 of the shared one ({shared}); fix or remove its \"f\"",
-                        e.name
+                        "image '{}' has its own focal length {}, which is not within a factor \
+                         of 20 of the shared one ({}); fix or remove its \"f\"",
+                        e.name,
+                        num(f),
+                        num(shared)
                     )));
                 }
             }

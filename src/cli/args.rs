@@ -335,6 +335,29 @@ impl RenderArgs {
         self.projection == "cubemap"
     }
 
+    /// Checks, before any work, the output path and format and the width (a whole mosaic's bound
+    /// unless a window of it is asked for).
+    pub fn check(&self, output: &std::path::Path) -> Result<()> {
+        spheremosaic::pipeline::codec::check_output(output, true)?;
+        if self.cube() && (self.region.is_some() || self.seam.is_some()) {
+            return Err(Error::BadOption(
+                "--region / --seam crop the equirectangular or cylindrical mosaic, not a cube map"
+                    .into(),
+            ));
+        }
+        let windowed = self.region.is_some() || self.seam.is_some();
+        if !self.native_scale {
+            spheremosaic::output::RenderOptions::check_width(self.width, windowed)?;
+        }
+        let [yaw, pitch, roll] = [self.yaw, self.pitch, self.roll];
+        if !(yaw.is_finite() && pitch.is_finite() && roll.is_finite()) {
+            return Err(Error::BadOption(format!(
+                "--yaw {yaw} --pitch {pitch} --roll {roll}: the output turn must be finite degrees"
+            )));
+        }
+        self.settings().map(|_| ())
+    }
+
     /// The pipeline's render settings for these arguments.
     pub fn settings(&self) -> Result<RenderSettings> {
         let projection = if self.cube() {

@@ -19,7 +19,9 @@ use spheremosaic::output::{equirect_to_cubemap, FACE_NAMES};
 use spheremosaic::output::{overlap_residual, seam_visibility};
 use spheremosaic::output::{render_blended, Blend};
 use spheremosaic::photometric::estimate_colour;
-use spheremosaic::pipeline::codec::{load_image, save_image, write_equirect_jpeg, write_file};
+use spheremosaic::pipeline::codec::{
+    check_output, load_image, save_image, write_equirect_jpeg, write_file,
+};
 use spheremosaic::pipeline::{self, plan_render, seam_window};
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, synth_set, EquirectScene, ProceduralScene, Scene, SynthOptions,
@@ -32,6 +34,8 @@ use crate::input::{load_input, load_named, read_cameras};
 
 /// `align`: photos and starting cameras → cameras.json.
 pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<()> {
+    a.options().validate()?;
+    check_output(output, false)?;
     let (images, init) = load_input(input)?;
     let cams = align_images(&images, &init, a)?;
     write_text(output, &cams.to_json_string())?;
@@ -41,6 +45,7 @@ pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<()> {
 
 /// `render`: cameras.json and its photos → a mosaic.
 pub fn render(cameras: &Path, dir: &Path, r: &RenderArgs, output: &Path) -> Result<()> {
+    r.check(output)?;
     let cams = read_cameras(cameras)?;
     let images = load_named(&cams, dir)?;
     render_to(&images, &cams, r, output)
@@ -54,6 +59,11 @@ pub fn stitch(
     output: &Path,
     cameras_out: Option<&Path>,
 ) -> Result<()> {
+    a.options().validate()?;
+    r.check(output)?;
+    if let Some(p) = cameras_out {
+        check_output(p, false)?;
+    }
     let (images, init) = load_input(input)?;
     let cams = align_images(&images, &init, a)?;
     if let Some(p) = cameras_out {
@@ -64,6 +74,19 @@ pub fn stitch(
 
 /// `seams`: seam visibility of the feather and multi-band mosaics.
 pub fn seams(cameras: &Path, dir: &Path, width: usize, save: Option<&Path>) -> Result<()> {
+    // Both blends of the whole mosaic: multi-band's bound.
+    RenderOptions::check_width(width, false)?;
+    if width > MULTIBAND_MAX_WIDTH {
+        return Err(Error::BadOption(format!(
+            "seams --width {width}: at most {MULTIBAND_MAX_WIDTH} (both blends are rendered whole)"
+        )));
+    }
+    let save_path = |name: &str| save.map(|p| format!("{}_{name}.png", p.to_string_lossy()));
+    for name in ["feather", "multiband"] {
+        if let Some(p) = save_path(name) {
+            check_output(Path::new(&p), true)?;
+        }
+    }
     let mut cams = read_cameras(cameras)?;
     let images = load_named(&cams, dir)?;
     if cams.vignetting.is_some() {
@@ -79,9 +102,8 @@ pub fn seams(cameras: &Path, dir: &Path, width: usize, save: Option<&Path>) -> R
         let pano = render_blended(&images, &cams, &opts, b)?;
         let v = seam_visibility(&pano, &labels)?;
         out.insert(name.into(), serde_json::to_value(&v).unwrap_or_default());
-        if let Some(p) = save {
-            let stem = p.to_string_lossy();
-            save_image(&pano, Path::new(&format!("{stem}_{name}.png")))?;
+        if let Some(p) = save_path(name) {
+            save_image(&pano, Path::new(&p))?;
         }
     }
     println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
@@ -96,6 +118,9 @@ pub fn residual(cameras: &Path, dir: &Path, max_side: usize) -> Result<()> {
     println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
     Ok(())
 }
+
+/// The widest mosaic `seams` renders (multi-band, whole).
+const MULTIBAND_MAX_WIDTH: usize = 8192;
 
 /// `synth`: a synthetic capture with exact truth.
 pub fn synth(a: &SynthArgs) -> Result<()> {
@@ -115,6 +140,7 @@ pub fn synth(a: &SynthArgs) -> Result<()> {
         ..Default::default()
     };
     let grid = Grid::parse(&a.grid)?;
+    o.validate(grid.count())?;
     let scene: Box<dyn Scene> = match &a.equirect {
         Some(p) => Box::new(EquirectScene {
             image: load_image(p)?,
@@ -127,6 +153,8 @@ pub fn synth(a: &SynthArgs) -> Result<()> {
 
 /// `pto`: a Hugin project for cameras.json.
 pub fn pto(cameras: &Path, dir: &Path, width: usize, output: &Path) -> Result<()> {
+    RenderOptions::check_width(width, true)?;
+    check_output(output, false)?;
     let cams = read_cameras(cameras)?;
     let text = to_pto(&cams, width, &dir.to_string_lossy())?;
     write_text(output, &text)?;

@@ -365,40 +365,7 @@ impl NormalEquations {
                 y[k] += (dd[k] - d[k]) * x[k];
             }
         };
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-        let mut x = vec![0.0; n];
-        let mut r = b.to_vec();
-        let mut z = vec![0.0; n];
-        apply_pre(&r, &mut z);
-        let mut p = z.clone();
-        let mut rz = dot(&r, &z);
-        let b_norm = dot(b, b).sqrt().max(1e-300);
-        let mut ap = vec![0.0; n];
-        for _ in 0..(10 * n).max(100) {
-            matvec(&p, &mut ap);
-            let pap = dot(&p, &ap);
-            if pap <= 0.0 || !pap.is_finite() {
-                return Err(Error::Diverged(
-                    "the normal equations are not positive definite".into(),
-                ));
-            }
-            let alpha = rz / pap;
-            for k in 0..n {
-                x[k] += alpha * p[k];
-                r[k] -= alpha * ap[k];
-            }
-            if dot(&r, &r).sqrt() < 1e-10 * b_norm {
-                break;
-            }
-            apply_pre(&r, &mut z);
-            let rz_new = dot(&r, &z);
-            let beta = rz_new / rz;
-            rz = rz_new;
-            for k in 0..n {
-                p[k] = z[k] + beta * p[k];
-            }
-        }
-        Ok(x)
+        crate::geometry::linalg::pcg(b, 1e-10, matvec, apply_pre)
     }
 
     /// Solves with PCG even when small (tests, benchmarks).

@@ -32,6 +32,9 @@ use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::{from_yaw_pitch_roll, to_yaw_pitch_roll};
 
+/// The largest image side read from a project (as cameras.json, [`crate::cameras::MAX_SIDE`]).
+use crate::cameras::MAX_SIDE;
+
 /// The lens variables shared through `=0` links in an exported project.
 const LENS_VARS: [&str; 12] = [
     "v", "Ra", "Rb", "Rc", "Rd", "Re", "a", "b", "c", "d", "e", "g",
@@ -44,6 +47,12 @@ pub fn to_pto(cams: &CameraSet, pano_width: usize, image_dir: &str) -> Result<St
     if cams.images.is_empty() {
         return Err(Error::TooFewImages(0));
     }
+    if image_dir.contains(|c: char| c == '"' || c.is_control()) {
+        return Err(Error::BadOption(format!(
+            "the images folder {image_dir:?} contains a double quote or a control character, \
+             which a .pto cannot hold; move the photos to a plainer path"
+        )));
+    }
     let w = pano_width.max(2) & !1;
     let mut s = String::new();
     let _ = writeln!(s, "# hugin project file written by spheremosaic");
@@ -53,9 +62,12 @@ pub fn to_pto(cams: &CameraSet, pano_width: usize, image_dir: &str) -> Result<St
     let k = cams.intrinsics;
     let first = &cams.images[0];
     for (i, e) in cams.images.iter().enumerate() {
-        if e.name.contains('"') {
+        // A .pto is lines of `key"value"` fields: a quote would end the name early and a line
+        // break start a new line of the project (another image, say).
+        if e.name.contains(|c: char| c == '"' || c.is_control()) {
             return Err(Error::InvalidCameras(format!(
-                "image name '{}' contains a double quote, which a .pto cannot hold",
+                "image name {:?} contains a double quote or a control character (such as a \
+                 line break), which a .pto cannot hold; rename the photo",
                 e.name
             )));
         }
@@ -228,7 +240,7 @@ fn parse_i_line(line: &str, lineno: usize) -> Result<(String, Vars)> {
     if let Some(i) = line.find("n\"") {
         let after = &line[i + 2..];
         let end = after.find('"').ok_or_else(|| {
-            Error::Json(format!(
+            Error::Pto(format!(
                 "pto line {lineno}: unterminated n\"...\" file name"
             ))
         })?;
@@ -241,9 +253,18 @@ fn parse_i_line(line: &str, lineno: usize) -> Result<(String, Vars)> {
     }
     let mut vars = Vec::new();
     for tok in rest.split_whitespace().skip(1) {
-        let split = tok
-            .find(|c: char| !c.is_ascii_alphabetic())
-            .unwrap_or(tok.len());
+        // Hugin's lower-case variables are one letter, so `ynan` and `yinf` are y = NaN and
+        // y = ∞ (refused later), not an unknown variable `ynan`.
+        let one_letter = tok.starts_with(|c: char| c.is_ascii_lowercase())
+            && tok.len() > 1
+            && tok.is_char_boundary(1)
+            && tok[1..].parse::<f64>().is_ok();
+        let split = if one_letter {
+            1
+        } else {
+            tok.find(|c: char| !c.is_ascii_alphabetic())
+                .unwrap_or(tok.len())
+        };
         let (key, val) = tok.split_at(split);
         if key.is_empty() || val.is_empty() {
             continue;
@@ -282,7 +303,7 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
                 Some((_, Val::Num(v))) => return Ok(Some(*v)),
                 Some((_, Val::Link(j))) => {
                     if *j >= rows.len() {
-                        return Err(Error::Json(format!(
+                        return Err(Error::Pto(format!(
                             "pto line {}: '{key}={j}' links to image {j}, but there are only {} images",
                             rows[i].2,
                             rows.len()
@@ -292,7 +313,7 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
                 }
             }
         }
-        Err(Error::Json(format!(
+        Err(Error::Pto(format!(
             "pto line {}: the '{key}' links form a cycle",
             rows[i].2
         )))
@@ -301,19 +322,23 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
     for (i, (name, _, line)) in rows.iter().enumerate() {
         let need = |key: &str| -> Result<f64> {
             get(i, key)?
-                .ok_or_else(|| Error::Json(format!("pto line {line}: image has no '{key}' value")))
+                .ok_or_else(|| Error::Pto(format!("pto line {line}: image has no '{key}' value")))
         };
         let (w, h) = (need("w")?, need("h")?);
-        if !(w >= 8.0 && h >= 8.0 && w.fract() == 0.0 && h.fract() == 0.0) {
-            return Err(Error::Json(format!(
-                "pto line {line}: image size {w}×{h} must be whole numbers of at least 8"
+        let side = 8.0..=MAX_SIDE as f64;
+        if !(side.contains(&w) && side.contains(&h) && w.fract() == 0.0 && h.fract() == 0.0) {
+            return Err(Error::Pto(format!(
+                "pto line {line}: image size {}×{} must be whole numbers from 8 to {MAX_SIDE}",
+                crate::error::num(w),
+                crate::error::num(h)
             )));
         }
         let angle = |key: &str| -> Result<f64> {
             let v = get(i, key)?.unwrap_or(0.0);
-            if !v.is_finite() {
-                return Err(Error::Json(format!(
-                    "pto line {line}: '{key}' is not finite"
+            if !(v.is_finite() && v.abs() <= 360.0) {
+                return Err(Error::Pto(format!(
+                    "pto line {line}: '{key}' = {} is not an angle of −360° to 360°",
+                    crate::error::num(v)
                 )));
             }
             Ok(v.to_radians())
@@ -329,13 +354,13 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
     }
     let (w0, h0) = (images[0].width, images[0].height);
     let v = get(0, "v")?.ok_or_else(|| {
-        Error::Json(format!(
+        Error::Pto(format!(
             "pto line {}: image 0 has no field of view 'v'",
             rows[0].2
         ))
     })?;
     if get(0, "f")?.unwrap_or(0.0) != 0.0 {
-        return Err(Error::Json(format!(
+        return Err(Error::Pto(format!(
             "pto line {}: only rectilinear images (f0) are supported",
             rows[0].2
         )));
@@ -347,7 +372,7 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
             if v.is_finite() {
                 Ok(v)
             } else {
-                Err(Error::Json(format!(
+                Err(Error::Pto(format!(
                     "pto line {}: '{key}' is not finite",
                     rows[i].2
                 )))

@@ -16,7 +16,7 @@
 use glam::{DMat2, DMat3, DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
+use crate::error::{num, Error, Result};
 
 /// Shared internal calibration: focal length and principal point in full-resolution pixels, and the
 /// radial distortion coefficients (see the module doc; 0 = pinhole, the default when absent).
@@ -105,35 +105,78 @@ impl Intrinsics {
         if !(self.f.is_finite() && self.f > 0.0) {
             return Err(Error::InvalidIntrinsics(format!(
                 "focal length f = {} must be a positive number of pixels (f = W / (2 tan(hfov/2)))",
-                self.f
+                num(self.f)
             )));
         }
         if !(self.cx.is_finite() && self.cy.is_finite()) {
             return Err(Error::InvalidIntrinsics(format!(
                 "principal point ({}, {}) must be finite",
-                self.cx, self.cy
+                num(self.cx),
+                num(self.cy)
             )));
         }
         if !(self.k1.is_finite() && self.k2.is_finite()) {
             return Err(Error::InvalidIntrinsics(format!(
                 "distortion k1 = {}, k2 = {} must be finite",
-                self.k1, self.k2
+                num(self.k1),
+                num(self.k2)
             )));
         }
         Ok(())
     }
 
-    /// Checks that every pixel of a `width × height` image has a ray: the image corners lie inside
-    /// the radius where the distortion polynomial folds back (see the module doc).
+    /// Checks the values for a `width × height` image: a focal length whose field of view across
+    /// the longer side is 0.5–179.5° (a wider or narrower one is a typo or a unit mix-up), a
+    /// principal point within one image size of the image, a distortion that moves the corners
+    /// by less than their own radius, and a ray for every pixel: the corners lie inside the
+    /// radius where the distortion polynomial folds back (see the module doc).
     pub fn validate_for_size(&self, width: usize, height: usize) -> Result<()> {
         self.validate()?;
+        let long = width.max(height) as f64;
+        let fov = 2.0 * (long / (2.0 * self.f)).atan().to_degrees();
+        if !(0.5..=179.5).contains(&fov) {
+            return Err(Error::InvalidIntrinsics(format!(
+                "focal length f = {} px gives a {width}×{height} photo a {}° field of view; \
+                 give f = W / (2 tan(fov/2)) for a field of view of 0.5° to 179.5° \
+                 ({} to {} px here)",
+                num(self.f),
+                num(fov),
+                num(long / (2.0 * 89.75f64.to_radians().tan())),
+                num(long / (2.0 * 0.25f64.to_radians().tan()))
+            )));
+        }
+        let (w, h) = (width as f64, height as f64);
+        if !((-w..=2.0 * w).contains(&self.cx) && (-h..=2.0 * h).contains(&self.cy)) {
+            return Err(Error::InvalidIntrinsics(format!(
+                "principal point ({}, {}) is far outside the {width}×{height} photo; it is near \
+                 the centre ({}, {}) for most cameras",
+                num(self.cx),
+                num(self.cy),
+                (w - 1.0) / 2.0,
+                (h - 1.0) / 2.0
+            )));
+        }
+        let r2 = self.corner_radius2(w - 1.0, h - 1.0);
         let lim = self.max_distorted_radius2();
-        let r2 = self.corner_radius2(width as f64 - 1.0, height as f64 - 1.0);
         if r2 >= lim {
             return Err(Error::InvalidIntrinsics(format!(
                 "distortion k1 = {}, k2 = {} folds back inside the {width}×{height} image (f = {}): \
                  the corners would have no ray; use smaller coefficients",
-                self.k1, self.k2, self.f
+                num(self.k1),
+                num(self.k2),
+                num(self.f)
+            )));
+        }
+        let shift = self.k1 * r2 + self.k2 * r2 * r2;
+        if shift.abs() > 1.0 {
+            return Err(Error::InvalidIntrinsics(format!(
+                "distortion k1 = {}, k2 = {} moves the corners of the {width}×{height} photo \
+                 (f = {}) by {} % of their distance from the centre; real lenses stay well \
+                 under 100 %: use smaller coefficients",
+                num(self.k1),
+                num(self.k2),
+                num(self.f),
+                num(100.0 * shift)
             )));
         }
         Ok(())

@@ -1,6 +1,8 @@
-//! The small dense linear algebra the rest rests on: a Cholesky solve (the solver's dense path,
-//! the photometric and lens fits), the smallest eigenvalue of a symmetric 3×3 matrix (how well a
-//! photo's rotation is held), and a 3×3 symmetric eigen-decomposition (the horizon's up direction).
+//! The linear algebra the rest rests on: a dense Cholesky solve (the solver's dense path, the lens
+//! fits), preconditioned conjugate gradients (the solver's path for many photos) and a symmetric
+//! system that is dense when small and sparse beyond (the photometric gains), the smallest
+//! eigenvalue of a symmetric 3×3 matrix (how well a photo's rotation is held), and a 3×3
+//! symmetric eigen-decomposition (the horizon's up direction).
 
 use glam::{DMat3, DVec3};
 
@@ -43,6 +45,125 @@ pub fn cholesky_solve(mut a: Vec<Vec<f64>>, b: &[f64]) -> Result<Vec<f64>> {
         y[i] /= a[i][i];
     }
     Ok(y)
+}
+
+/// Up to this many unknowns a [`SymmetricSystem`] is dense and solved by Cholesky.
+pub const DENSE_MAX_DIM: usize = 600;
+
+/// A symmetric positive-definite system assembled entry by entry. Up to [`DENSE_MAX_DIM`]
+/// unknowns it is a dense matrix solved by [`cholesky_solve`]; beyond, its non-zero entries are
+/// kept by row and it is solved by Jacobi-preconditioned conjugate gradients, so a system whose
+/// rows couple a few neighbours each (the photometric gains of thousands of photos) costs memory
+/// and time in proportion to its non-zeros, not `n²` and `n³`.
+pub enum SymmetricSystem {
+    Dense(Vec<Vec<f64>>),
+    Sparse(Vec<std::collections::BTreeMap<usize, f64>>),
+}
+
+impl SymmetricSystem {
+    /// A zero system of `dim` unknowns.
+    pub fn zeros(dim: usize) -> Self {
+        if dim <= DENSE_MAX_DIM {
+            Self::Dense(vec![vec![0.0; dim]; dim])
+        } else {
+            Self::Sparse(vec![Default::default(); dim])
+        }
+    }
+
+    /// Adds `v` to entry (i, j) (the caller adds (j, i) too).
+    #[inline]
+    pub fn add(&mut self, i: usize, j: usize, v: f64) {
+        match self {
+            Self::Dense(a) => a[i][j] += v,
+            Self::Sparse(rows) => *rows[i].entry(j).or_insert(0.0) += v,
+        }
+    }
+
+    /// Solves `A x = b`.
+    pub fn solve(self, b: &[f64]) -> Result<Vec<f64>> {
+        match self {
+            Self::Dense(a) => cholesky_solve(a, b),
+            Self::Sparse(rows) => sparse_pcg(&rows, b),
+        }
+    }
+}
+
+/// Conjugate gradients with the diagonal as preconditioner, to a relative residual of 1e-13.
+fn sparse_pcg(rows: &[std::collections::BTreeMap<usize, f64>], b: &[f64]) -> Result<Vec<f64>> {
+    let csr: Vec<Vec<(usize, f64)>> = rows
+        .iter()
+        .map(|r| r.iter().map(|(&j, &v)| (j, v)).collect())
+        .collect();
+    let diag: Vec<f64> = rows
+        .iter()
+        .enumerate()
+        .map(|(i, r)| r.get(&i).copied().unwrap_or(0.0))
+        .collect();
+    if !diag.iter().all(|d| d.is_finite() && *d > 0.0) {
+        return Err(not_definite());
+    }
+    let matvec = |x: &[f64], y: &mut [f64]| {
+        for (yi, row) in y.iter_mut().zip(&csr) {
+            *yi = row.iter().map(|&(j, v)| v * x[j]).sum();
+        }
+    };
+    let jacobi = |r: &[f64], z: &mut [f64]| {
+        for ((z, r), d) in z.iter_mut().zip(r).zip(&diag) {
+            *z = r / d;
+        }
+    };
+    pcg(b, 1e-13, matvec, jacobi)
+}
+
+fn not_definite() -> Error {
+    Error::Diverged("the normal equations are not positive definite".into())
+}
+
+/// Preconditioned conjugate gradients for `A x = b` (A symmetric positive definite, given by
+/// `matvec(x, y)`: y = A x; `precond(r, z)`: z ≈ A⁻¹ r), from x = 0 until the residual is below
+/// `tol` relative to `b`, at most `max(10 n, 100)` iterations.
+pub fn pcg(
+    b: &[f64],
+    tol: f64,
+    matvec: impl Fn(&[f64], &mut [f64]),
+    precond: impl Fn(&[f64], &mut [f64]),
+) -> Result<Vec<f64>> {
+    let n = b.len();
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let mut x = vec![0.0; n];
+    if b.iter().all(|v| *v == 0.0) {
+        return Ok(x);
+    }
+    let mut r = b.to_vec();
+    let mut z = vec![0.0; n];
+    precond(&r, &mut z);
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    let b_norm = dot(b, b).sqrt().max(1e-300);
+    let mut ap = vec![0.0; n];
+    for _ in 0..(10 * n).max(100) {
+        matvec(&p, &mut ap);
+        let pap = dot(&p, &ap);
+        if pap <= 0.0 || !pap.is_finite() {
+            return Err(not_definite());
+        }
+        let alpha = rz / pap;
+        for k in 0..n {
+            x[k] += alpha * p[k];
+            r[k] -= alpha * ap[k];
+        }
+        if dot(&r, &r).sqrt() < tol * b_norm {
+            break;
+        }
+        precond(&r, &mut z);
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        for k in 0..n {
+            p[k] = z[k] + beta * p[k];
+        }
+    }
+    Ok(x)
 }
 
 /// Smallest eigenvalue of a symmetric 3×3 matrix (closed form).

@@ -71,10 +71,18 @@ pub fn from_dquat(q: DQuat) -> Quat {
 /// Normalises `q`; `None` when it is zero or not finite.
 pub fn normalize(q: Quat) -> Option<Quat> {
     let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-    if !n.is_finite() || n < 1e-12 {
+    if n.is_finite() && n >= 1e-12 {
+        return Some([q[0] / n, q[1] / n, q[2] / n, q[3] / n]);
+    }
+    // Components so large or small that their squares overflow or underflow (1e200, 1e-200):
+    // scaled by the largest first, still a rotation.
+    let m = q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(m.is_finite() && m > 0.0) || q.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    Some([q[0] / n, q[1] / n, q[2] / n, q[3] / n])
+    let s = q.map(|v| v / m);
+    let n = s.iter().map(|v| v * v).sum::<f64>().sqrt();
+    Some(s.map(|v| v / n))
 }
 
 /// Rotation matrix (orthonormal) → unit quaternion with `w ≥ 0`.

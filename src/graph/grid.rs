@@ -1,10 +1,15 @@
 //! Capture grids: rows of photos at one pitch, evenly spaced in yaw — the grammar of the CLI's
 //! `--grid` and the page's grid editor, `"PITCH:COUNT[:YAW0[:STEP]],..."` in degrees (pitch up
 //! positive, yaw to the right positive; image k of a row has yaw `YAW0 + k·STEP`, STEP 360/COUNT
-//! unless given; images numbered row by row in the order the rows are given).
+//! unless given; images numbered row by row in the order the rows are given). YAW0 is within
+//! ±360°, a STEP at least [`MIN_YAW_STEP_DEG`] and at most 360° either way.
 
 use crate::error::{Error, Result};
 use crate::geometry::rotation::{from_yaw_pitch_roll, Quat};
+
+/// The smallest yaw step between neighbouring photos of a row, degrees (a smaller one is a typo:
+/// no two photos of a capture are that close).
+pub const MIN_YAW_STEP_DEG: f64 = 0.1;
 
 /// One row of a capture grid: photos at one pitch, evenly spaced in yaw.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,11 +80,19 @@ impl Grid {
             } else {
                 0.0
             };
+            if !(-360.0..=360.0).contains(&yaw0_deg) {
+                return Err(bad(format!(
+                    "yaw offset {} in row '{tok}' must be between −360 and 360",
+                    crate::error::num(yaw0_deg)
+                )));
+            }
             let yaw_step_deg = if parts.len() == 4 {
                 let st = num(parts[3], "yaw step")?;
-                if !(st.abs() > 0.0 && st.abs() <= 360.0) {
+                if !(st.abs() >= MIN_YAW_STEP_DEG && st.abs() <= 360.0) {
                     return Err(bad(format!(
-                        "yaw step {st} in row '{tok}' must be between −360 and 360 and not 0"
+                        "yaw step {} in row '{tok}' must be between −360 and 360, at least \
+                         {MIN_YAW_STEP_DEG} either way",
+                        crate::error::num(st)
                     )));
                 }
                 Some(st)
@@ -137,6 +150,7 @@ mod tests {
         assert_eq!(yp[27], (315.0, 30.0));
         // A partial pan: six photos 20° apart from −50°.
         let pan = Grid::parse("0:6:-50:20").unwrap().yaw_pitch_deg();
+        assert!(Grid::parse("0:8:-360:0.1").is_ok());
         assert_eq!((pan[0], pan[5]), ((-50.0, 0.0), (50.0, 0.0)));
         for bad in [
             "",
@@ -148,6 +162,10 @@ mod tests {
             "0:3:1:0",
             "0:3:1:2:5",
             "0:3:0:400",
+            "0:8:1e308",
+            "0:8:361",
+            "0:8:0:1e-300",
+            "0:8:0:-0.05",
         ] {
             assert!(Grid::parse(bad).is_err(), "{bad:?} should fail");
         }

@@ -5,7 +5,7 @@ use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
 use crate::imaging::image::RgbaImage;
 use crate::output::multiband::multiband;
-use crate::output::projection::{output_size, RenderOptions};
+use crate::output::projection::{output_size, RenderOptions, MAX_OUTPUT_PIXELS};
 use crate::output::warp::Warper;
 
 /// How overlapping photos are combined.
@@ -39,7 +39,15 @@ pub fn render_blended(
     opts: &RenderOptions,
     blend: Blend,
 ) -> Result<RgbaImage> {
+    RenderOptions::check_width(opts.width, false)?;
     let (w, h) = output_size(cams, opts);
+    if w * h > MAX_OUTPUT_PIXELS {
+        return Err(Error::BadOption(format!(
+            "a {w}×{h} mosaic is more than the {} megapixels rendered whole; render a smaller \
+             width, or windows of it (--region)",
+            MAX_OUTPUT_PIXELS >> 20
+        )));
+    }
     if blend == Blend::MultiBand && w * h > 1 << 25 {
         return Err(Error::BadOption(format!(
             "{w}×{h} is too large for multi-band blending (about 30 bytes per pixel, limit 33 \

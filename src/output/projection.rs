@@ -47,6 +47,41 @@ impl Default for RenderOptions {
     }
 }
 
+/// The narrowest mosaic rendered, pixels (narrower is no picture: `--width 1` used to give 2×1).
+pub const MIN_OUTPUT_WIDTH: usize = 16;
+/// The widest mosaic rendered whole: 32768 × 16384 equirectangular, 2 GiB of RGBA.
+pub const MAX_OUTPUT_WIDTH: usize = 32_768;
+/// The most pixels of a mosaic rendered whole (32768 × 16384).
+pub const MAX_OUTPUT_PIXELS: usize = MAX_OUTPUT_WIDTH * MAX_OUTPUT_WIDTH / 2;
+/// The widest mosaic a window (`--region`, `--seam`, a `.pto`'s p line) may be a part of: only the
+/// window is allocated.
+pub const MAX_WINDOWED_WIDTH: usize = 1 << 20;
+
+impl RenderOptions {
+    /// Checks the width: even (an equirectangular mosaic is exactly 2:1), at least
+    /// [`MIN_OUTPUT_WIDTH`], at most [`MAX_OUTPUT_WIDTH`] for a whole mosaic, or
+    /// [`MAX_WINDOWED_WIDTH`] when only a `windowed` part of it is rendered.
+    pub fn check_width(width: usize, windowed: bool) -> Result<()> {
+        let max = if windowed {
+            MAX_WINDOWED_WIDTH
+        } else {
+            MAX_OUTPUT_WIDTH
+        };
+        if width < MIN_OUTPUT_WIDTH || width > max || !width.is_multiple_of(2) {
+            return Err(Error::BadOption(format!(
+                "output width {width} must be an even number of pixels from {MIN_OUTPUT_WIDTH} \
+                 to {max}{}",
+                if windowed {
+                    ""
+                } else {
+                    " (a larger mosaic: render windows of it with --region)"
+                }
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// Highest |tan(latitude)| of any photo corner, capped at 75° (for the cylindrical height).
 pub(crate) fn covered_tan_lat(cams: &CameraSet) -> f64 {
     let mut t: f64 = 0.1;

@@ -5,9 +5,10 @@
 //! `ρ = |x − centre| / half-diagonal` (0 at the image centre, 1 at its corners, so the same
 //! coefficients fit every image size) and `V(ρ) = exp(β₁ρ² + β₂ρ⁴ + β₃ρ⁶)` (1 at the centre).
 //! In the log domain this is linear, `log O_a(x) − log O_b(p) = γ_a − γ_b + β·(φ(ρ_a) − φ(ρ_b))`
-//! with `γ = log g` and `φ(ρ) = (ρ², ρ⁴, ρ⁶)`, so the estimate is one small linear least-squares
-//! problem, made robust by IRLS with Huber weights (moving water and clouds). The base image's gains
-//! are 1 (gauge); a weak prior pulls gains towards 1 so an image with little overlap keeps 1.
+//! with `γ = log g` and `φ(ρ) = (ρ², ρ⁴, ρ⁶)`, so the estimate is one linear least-squares
+//! problem (sparse: a photo's gains meet only its neighbours', see [`SymmetricSystem`]), made
+//! robust by IRLS with Huber weights (moving water and clouds). The base image's gains are 1
+//! (gauge); a weak prior pulls gains towards 1 so an image with little overlap keeps 1.
 //! There is no additive bias: the band-pass filter of the objective removes offsets anyway, and
 //! JPEGs rarely have a black-level offset worth modelling.
 
@@ -16,7 +17,7 @@ use glam::DVec3;
 use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
-use crate::geometry::linalg::cholesky_solve;
+use crate::geometry::linalg::SymmetricSystem;
 use crate::geometry::rotation::quat_to_mat;
 use crate::imaging::filter::{downsample2, gaussian_blur};
 use crate::imaging::image::{Plane, RgbaImage};
@@ -439,7 +440,7 @@ pub fn estimate(
         let (mut a, rhs, heavy, total) =
             u.normal_equations(&samples, &beta, (!first).then_some(&resid[..]), &delta);
         u.add_priors(&mut a, samples.len());
-        let x = cholesky_solve(a, &rhs)?;
+        let x = a.solve(&rhs)?;
         gamma.copy_from_slice(&x[..u.n_gamma]);
         if u.nb > 0 {
             beta.copy_from_slice(&x[u.n_gamma..]);
@@ -519,10 +520,10 @@ impl Unknowns {
         beta: &[f64; VIGNETTING_TERMS],
         resid: Option<&[f64]>,
         delta: &[f64; 3],
-    ) -> (Vec<Vec<f64>>, Vec<f64>, usize, usize) {
+    ) -> (SymmetricSystem, Vec<f64>, usize, usize) {
         let (nc, nb) = (self.nc, self.nb);
         let dim = self.dim();
-        let mut a = vec![vec![0.0f64; dim]; dim];
+        let mut a = SymmetricSystem::zeros(dim);
         let mut rhs = vec![0.0f64; dim];
         let (mut heavy, mut total) = (0usize, 0usize);
         let nz = 1 + nb;
@@ -564,7 +565,14 @@ impl Unknowns {
     }
 
     /// Adds one run's sums (the samples of photos `pa` → `pb`) into the system and clears them.
-    fn spread_run(&self, run: &mut RunSums, pa: u32, pb: u32, a: &mut [Vec<f64>], rhs: &mut [f64]) {
+    fn spread_run(
+        &self,
+        run: &mut RunSums,
+        pa: u32,
+        pb: u32,
+        a: &mut SymmetricSystem,
+        rhs: &mut [f64],
+    ) {
         let (nc, nb, n_gamma) = (self.nc, self.nb, self.n_gamma);
         let nz = 1 + nb;
         let (va, vb) = (self.var[pa as usize], self.var[pb as usize]);
@@ -578,17 +586,17 @@ impl Unknowns {
             for (ip, sp) in gi.iter().flatten() {
                 rhs[*ip] += sp * r[nz][0];
                 for (iq, sq) in gi.iter().flatten() {
-                    a[*ip][*iq] += sp * sq * sum(0, 0);
+                    a.add(*ip, *iq, sp * sq * sum(0, 0));
                 }
                 for t in 0..nb {
-                    a[*ip][n_gamma + t] += sp * sum(0, 1 + t);
-                    a[n_gamma + t][*ip] += sp * sum(0, 1 + t);
+                    a.add(*ip, n_gamma + t, sp * sum(0, 1 + t));
+                    a.add(n_gamma + t, *ip, sp * sum(0, 1 + t));
                 }
             }
             for t in 0..nb {
                 rhs[n_gamma + t] += r[nz][1 + t];
                 for u in 0..nb {
-                    a[n_gamma + t][n_gamma + u] += sum(1 + t, 1 + u);
+                    a.add(n_gamma + t, n_gamma + u, sum(1 + t, 1 + u));
                 }
             }
             *r = [[0.0; 4]; 5];
@@ -597,15 +605,15 @@ impl Unknowns {
 
     /// Weak priors: gains towards 1 (one sample's weight per 1000 of the mean per image), β
     /// towards 0, so an image with no usable overlap keeps 1 and the system stays definite.
-    fn add_priors(&self, a: &mut [Vec<f64>], samples: usize) {
+    fn add_priors(&self, a: &mut SymmetricSystem, samples: usize) {
         let nc = self.nc;
         let per_image = (samples * nc) as f64 / self.n as f64;
         for i in 0..self.n_gamma {
-            a[i][i] += 1e-3 * per_image + 1e-9;
+            a.add(i, i, 1e-3 * per_image + 1e-9);
         }
         for t in 0..self.nb {
             let i = self.n_gamma + t;
-            a[i][i] += 1e-6 * (samples * nc) as f64 + 1e-9;
+            a.add(i, i, 1e-6 * (samples * nc) as f64 + 1e-9);
         }
     }
 

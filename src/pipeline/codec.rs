@@ -33,35 +33,45 @@ pub fn load_image(p: &Path) -> Result<RgbaImage> {
     })
 }
 
-/// Decodes PNG or JPEG bytes (see [`load_image`]); `name` names the photo in errors.
+/// Decodes PNG or JPEG bytes (see [`load_image`]); `name` names the photo in errors. A JPEG
+/// whose data ends before its end-of-image marker (a copy cut short) is refused: the decoder
+/// would fill the missing rows with grey, which then joins the alignment.
 pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
     use image::ImageDecoder;
     let bad = |reason: String| Error::BadImage {
         name: name.to_string(),
         reason,
     };
-    let err = |e: image::ImageError| match e {
-        image::ImageError::Limits(_) => bad(format!(
-            "it is larger than this tool decodes ({MAX_PHOTO_SIDE} pixels a side, \
-             {} megapixels); reduce it first",
+    let too_large = |what: String| {
+        bad(format!(
+            "{what}; this tool decodes at most {MAX_PHOTO_SIDE} pixels a side and {} \
+             megapixels: reduce the photo first",
             MAX_PHOTO_PIXELS / 1_000_000
-        )),
+        ))
+    };
+    let err = |e: image::ImageError| match e {
+        image::ImageError::Limits(_) => too_large("decoding it needs more memory".into()),
         other => bad(format!("not a readable PNG or JPEG image ({other})")),
     };
     let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| bad(e.to_string()))?;
+    let jpeg = reader.format() == Some(image::ImageFormat::Jpeg);
+    // The sides are checked below (the message gives them); the allocation cap holds meanwhile.
     let mut limits = image::Limits::default();
-    limits.max_image_width = Some(MAX_PHOTO_SIDE);
-    limits.max_image_height = Some(MAX_PHOTO_SIDE);
     // RGBA8 of the largest photo, plus the decoder's own buffers.
     limits.max_alloc = Some(MAX_PHOTO_PIXELS * 4 + (256 << 20));
     reader.limits(limits);
     let mut decoder = reader.into_decoder().map_err(err)?;
     let (w, h) = decoder.dimensions();
-    if w as u64 * h as u64 > MAX_PHOTO_PIXELS {
-        return Err(err(image::ImageError::Limits(
-            image::error::LimitError::from_kind(image::error::LimitErrorKind::DimensionError),
+    if w > MAX_PHOTO_SIDE || h > MAX_PHOTO_SIDE || w as u64 * h as u64 > MAX_PHOTO_PIXELS {
+        return Err(too_large(format!("it is {w}×{h} pixels")));
+    }
+    if jpeg && !jpeg_is_complete(bytes) {
+        return Err(bad(format!(
+            "the JPEG ends before its end-of-image marker ({} bytes: the file was cut short, \
+             e.g. by an interrupted copy); copy the photo again or leave it out",
+            bytes.len()
         )));
     }
     let orientation = decoder
@@ -78,12 +88,43 @@ pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
     )
 }
 
+/// Whether a JPEG stream has an end-of-image marker (`FF D9`) after its first scan: walks the
+/// marker segments from SOI to the first SOS by their lengths (so an EXIF thumbnail's own EOI does
+/// not count), then looks for EOI in the entropy-coded data, where a `FF` byte is always
+/// stuffed (`FF 00`) or a marker. A file cut anywhere after its headers has none.
+pub fn jpeg_is_complete(bytes: &[u8]) -> bool {
+    let mut i = 2; // after SOI
+    while i + 4 <= bytes.len() {
+        if bytes[i] != 0xFF {
+            return false;
+        }
+        let marker = bytes[i + 1];
+        if marker == 0xFF {
+            i += 1; // fill byte
+            continue;
+        }
+        if marker == 0xD9 {
+            return false; // EOI before any scan
+        }
+        let len = u16::from_be_bytes([bytes[i + 2], bytes[i + 3]]) as usize;
+        if marker == 0xDA {
+            let scan = (i + 2 + len).min(bytes.len());
+            return bytes[scan..].windows(2).any(|m| m == [0xFF, 0xD9]);
+        }
+        i += 2 + len;
+    }
+    false
+}
+
 /// Reads a regular file of at most `cap` bytes (a FIFO or a device is refused: it could block or
 /// never end).
 pub fn read_file(p: &Path, cap: u64) -> Result<Vec<u8>> {
     let meta = std::fs::metadata(p).map_err(|e| Error::io(p, e))?;
     if !meta.is_file() {
-        return Err(Error::io(p, "not a regular file"));
+        return Err(Error::io(
+            p,
+            "not a regular file (a folder, FIFO or device); give a file",
+        ));
     }
     if meta.len() > cap {
         return Err(Error::io(
@@ -101,24 +142,62 @@ pub fn read_file(p: &Path, cap: u64) -> Result<Vec<u8>> {
     Ok(buf)
 }
 
-/// Writes a PNG or JPEG (by the extension), creating the folder.
-pub fn save_image(img: &RgbaImage, p: &Path) -> Result<()> {
+/// The image formats an output path may name: `Ok(true)` for JPEG (`.jpg`, `.jpeg`), `Ok(false)`
+/// for PNG, else an error naming the path.
+pub fn image_format_is_jpeg(p: &Path) -> Result<bool> {
     let ext = p
         .extension()
         .and_then(|x| x.to_str())
         .map(str::to_ascii_lowercase);
-    let jpeg = match ext.as_deref() {
-        Some("jpg" | "jpeg") => true,
-        Some("png") => false,
-        _ => {
-            return Err(Error::BadOption(format!(
-                "output '{}' must end in .png or .jpg",
-                p.display()
-            )))
-        }
-    };
+    match ext.as_deref() {
+        Some("jpg" | "jpeg") => Ok(true),
+        Some("png") => Ok(false),
+        _ => Err(Error::BadOption(format!(
+            "output '{}' must end in .png or .jpg (.jpeg)",
+            p.display()
+        ))),
+    }
+}
+
+/// Checks, before any work, that `p` can be written: an image format by its extension when
+/// `image`, and a folder that exists (or can be made) where a file can be created (a probe file
+/// is made and removed). The write itself goes through [`write_file`].
+pub fn check_output(p: &Path, image: bool) -> Result<()> {
+    if image {
+        image_format_is_jpeg(p)?;
+    }
+    if p.is_dir() {
+        return Err(Error::write(p, "it is a folder; give a file name"));
+    }
+    let dir = folder_of(p);
+    std::fs::create_dir_all(dir).map_err(|e| Error::write(p, e))?;
+    let probe = temp_path(p);
+    std::fs::File::create(&probe).map_err(|e| Error::write(p, e))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// The folder `p` goes in (`.` for a bare file name).
+fn folder_of(p: &Path) -> &Path {
+    p.parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
+/// A hidden name beside `p` for writing it whole before the rename.
+fn temp_path(p: &Path) -> std::path::PathBuf {
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    folder_of(p).join(format!(".{name}.{}.part", std::process::id()))
+}
+
+/// Writes a PNG or JPEG (by the extension), creating the folder.
+pub fn save_image(img: &RgbaImage, p: &Path) -> Result<()> {
+    let jpeg = image_format_is_jpeg(p)?;
     let buf = image::RgbaImage::from_raw(img.width as u32, img.height as u32, img.data.clone())
-        .ok_or_else(|| Error::io(p, "internal: image buffer size mismatch"))?;
+        .ok_or_else(|| Error::write(p, "internal: image buffer size mismatch"))?;
     let mut bytes = Vec::new();
     let mut out = std::io::Cursor::new(&mut bytes);
     let res = if jpeg {
@@ -128,16 +207,22 @@ pub fn save_image(img: &RgbaImage, p: &Path) -> Result<()> {
     } else {
         buf.write_to(&mut out, image::ImageFormat::Png)
     };
-    res.map_err(|e| Error::io(p, format!("could not encode the image: {e}")))?;
+    res.map_err(|e| Error::write(p, format!("could not encode the image: {e}")))?;
     write_file(p, &bytes)
 }
 
-/// Writes `bytes` to `p`, creating the folder.
+/// Writes `bytes` to `p`, creating the folder: into a temporary file beside it, then renamed, so
+/// an interrupted run never leaves a partial file under the real name.
 pub fn write_file(p: &Path, bytes: &[u8]) -> Result<()> {
-    if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let dir = folder_of(p);
+    std::fs::create_dir_all(dir).map_err(|e| Error::write(p, e))?;
+    let tmp = temp_path(p);
+    let res = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, p));
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::write(p, e));
     }
-    std::fs::write(p, bytes).map_err(|e| Error::io(p, e))
+    Ok(())
 }
 
 /// Encodes RGBA as a baseline JPEG (alpha dropped: uncovered pixels become black) and inserts the

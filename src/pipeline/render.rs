@@ -110,6 +110,8 @@ pub fn plan_render(
         OutputWidth::Pixels(w) => w,
         OutputWidth::Native => native_width(cams.intrinsics.f),
     };
+    // A whole mosaic is bounded again when it is rendered (`render_blended`).
+    RenderOptions::check_width(width, true)?;
     let options = RenderOptions {
         width,
         projection: s.projection,
@@ -149,9 +151,15 @@ pub fn seam_window(
     size: usize,
 ) -> Result<[usize; 4]> {
     let n = cams.images.len();
-    if i >= n || j >= n || i == j {
+    if i == j {
         return Err(Error::BadOption(format!(
-            "seam {i},{j}: give two different photos numbered 0 to {}",
+            "seam {i},{j} names photo {i} twice; a seam is between two different photos"
+        )));
+    }
+    if i >= n || j >= n {
+        return Err(Error::BadOption(format!(
+            "seam {i},{j}: there is no photo {}; the photos are numbered 0 to {}",
+            i.max(j),
             n.saturating_sub(1)
         )));
     }

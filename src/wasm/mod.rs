@@ -16,13 +16,17 @@
 //! parseGrid("0:6:0:20");                                 // [{pitch, count, yaw0, step}], as the CLI parses it
 //! ```
 //! Every failure is a JS `Error` whose message is the core's plain-words [`Error`] text; bad input
-//! never traps. A panic (a bug) is reported on the console by `console_error_panic_hook`.
+//! never traps: every exported function takes its arguments as `JsValue`s and checks their types
+//! and ranges (`args`), since wasm-bindgen's own conversions would coerce or trap. A panic (a bug) is reported on the console by `console_error_panic_hook`.
 
+mod args;
 mod mosaic;
 mod tools;
 
 pub use mosaic::Mosaic;
-pub use tools::{add_gpano_xmp, parse_grid, synth_sample};
+pub use tools::{
+    add_gpano_xmp, add_gpano_xmp_js, parse_grid, parse_grid_js, synth_sample, synth_sample_js,
+};
 
 use wasm_bindgen::prelude::*;
 

@@ -3,7 +3,11 @@
 
 use wasm_bindgen::prelude::*;
 
-use super::{bad, js};
+use super::{args, bad, js};
+
+/// The largest photo side the page may add (its copies are reduced; the photos' own sizes go to
+/// `setPhotoSize`).
+const JS_MAX_SIDE: usize = 1 << 16;
 use crate::align::{AlignOptions, Exchange};
 use crate::cameras::CameraSet;
 use crate::error::Error;
@@ -86,11 +90,29 @@ impl Exchange for JsExchange {
                 .unwrap_or_else(|| format!("{e:?}"));
             Error::Diverged(text)
         })?;
-        let all = js_sys::Array::from(&ret);
-        Ok(all
+        let malformed = || {
+            Error::Diverged(
+                "the exchange function of the split alignment must return an array of one \
+                 Float64Array of finite sums per worker"
+                    .into(),
+            )
+        };
+        if !js_sys::Array::is_array(&ret) {
+            return Err(malformed());
+        }
+        js_sys::Array::from(&ret)
             .iter()
-            .map(|v| js_sys::Float64Array::new(&v).to_vec())
-            .collect())
+            .map(|v| {
+                let a = v
+                    .dyn_into::<js_sys::Float64Array>()
+                    .map_err(|_| malformed())?
+                    .to_vec();
+                a.iter()
+                    .all(|x| x.is_finite())
+                    .then_some(a)
+                    .ok_or_else(malformed)
+            })
+            .collect()
     }
 }
 
@@ -119,119 +141,107 @@ impl Mosaic {
         }
     }
 
-    /// Adds a photo (RGBA, row-major, `width*height*4` bytes) at the alignment resolution; returns
-    /// its index. Photos may differ in size (portrait and landscape shots of one camera) when all
-    /// are scaled by the same factor.
+    /// `addImage(name, width, height, rgba)`: [`Mosaic::add_image`] with each argument checked
+    /// (a string; whole numbers of pixels; a `Uint8Array`, `Uint8ClampedArray` or
+    /// `ArrayBuffer`), so a wrong type is an error, not a trap or a silent coercion.
     #[wasm_bindgen(js_name = addImage)]
-    pub fn add_image(
+    pub fn add_image_js(
         &mut self,
-        name: String,
-        width: usize,
-        height: usize,
-        rgba: Vec<u8>,
+        name: JsValue,
+        width: JsValue,
+        height: JsValue,
+        rgba: JsValue,
     ) -> Result<usize, JsError> {
-        check_rgba(&name, width, height, rgba.len())?;
-        let img = RgbaImage::from_raw(&name, width, height, rgba).map_err(js)?;
-        self.images.push(img);
-        self.names.push(name);
-        self.render_images.push(None);
-        self.photo_sizes.push(None);
-        self.run = None;
-        Ok(self.images.len() - 1)
+        let name = args::string(&name, "addImage: the photo's name")?;
+        let w = args::whole(&width, &format!("the width of '{name}'"), 1, JS_MAX_SIDE)?;
+        let h = args::whole(&height, &format!("the height of '{name}'"), 1, JS_MAX_SIDE)?;
+        let rgba = args::bytes(&rgba, &format!("the pixels of '{name}'"))?;
+        self.add_image(name, w, h, rgba)
+    }
+
+    /// `setRenderImage(index, width, height, rgba)`: [`Mosaic::set_render_image`], checked.
+    #[wasm_bindgen(js_name = setRenderImage)]
+    pub fn set_render_image_js(
+        &mut self,
+        index: JsValue,
+        width: JsValue,
+        height: JsValue,
+        rgba: JsValue,
+    ) -> Result<(), JsError> {
+        let i = args::whole(
+            &index,
+            "setRenderImage: the photo number",
+            0,
+            u32::MAX as usize,
+        )?;
+        let w = args::whole(&width, "setRenderImage: the width", 1, JS_MAX_SIDE)?;
+        let h = args::whole(&height, "setRenderImage: the height", 1, JS_MAX_SIDE)?;
+        let rgba = args::bytes(&rgba, "setRenderImage: the pixels")?;
+        self.set_render_image(i, w, h, rgba)
+    }
+
+    /// `setPhotoSize(index, width, height)`: [`Mosaic::set_photo_size`], checked.
+    #[wasm_bindgen(js_name = setPhotoSize)]
+    pub fn set_photo_size_js(
+        &mut self,
+        index: JsValue,
+        width: JsValue,
+        height: JsValue,
+    ) -> Result<(), JsError> {
+        let i = args::whole(
+            &index,
+            "setPhotoSize: the photo number",
+            0,
+            u32::MAX as usize,
+        )?;
+        let w = args::whole(&width, "setPhotoSize: the width", 1, u32::MAX as usize)?;
+        let h = args::whole(&height, "setPhotoSize: the height", 1, u32::MAX as usize)?;
+        self.set_photo_size(i, w, h)
+    }
+
+    /// `setGrid(rows, hfovDeg)`: [`Mosaic::set_grid`], checked (rows a string, the field of view
+    /// a number).
+    #[wasm_bindgen(js_name = setGrid)]
+    pub fn set_grid_js(&mut self, rows: JsValue, hfov_deg: JsValue) -> Result<(), JsError> {
+        let rows = args::string(&rows, "setGrid: the grid rows")?;
+        let hfov = args::number(&hfov_deg, "setGrid: the field of view (degrees)")?;
+        self.set_grid(&rows, hfov)
+    }
+
+    /// `setInit(json)`: [`Mosaic::set_init`] with the cameras.json text (a string).
+    #[wasm_bindgen(js_name = setInit)]
+    pub fn set_init_js(&mut self, json: JsValue) -> Result<(), JsError> {
+        let json = args::string(&json, "setInit: the cameras.json text")?;
+        self.set_init(&json)
+    }
+
+    /// `setSplit(index, count, exchange)`: [`Mosaic::set_split`], checked.
+    #[wasm_bindgen(js_name = setSplit)]
+    pub fn set_split_js(
+        &mut self,
+        index: JsValue,
+        count: JsValue,
+        exchange: JsValue,
+    ) -> Result<(), JsError> {
+        let i = args::whole(&index, "setSplit: the worker number", 0, 63)?;
+        let n = args::whole(&count, "setSplit: the number of workers", 1, 64)?;
+        let f = args::function(&exchange, "setSplit: the exchange")?;
+        self.set_split(i, n, f)
+    }
+
+    /// `renderEquirect(width, out)`: [`Mosaic::render_equirect`], checked (a whole, even width;
+    /// `out` a `Uint8Array`).
+    #[wasm_bindgen(js_name = renderEquirect)]
+    pub fn render_equirect_js(&mut self, width: JsValue, out: JsValue) -> Result<(), JsError> {
+        let w = args::whole(&width, "renderEquirect: the mosaic width", 0, 1 << 20)?;
+        let out = args::out_bytes(&out, "renderEquirect: the output buffer")?;
+        self.render_equirect(w, &out)
     }
 
     /// Number of photos added.
     #[wasm_bindgen(getter)]
     pub fn length(&self) -> usize {
         self.images.len()
-    }
-
-    /// Gives photo `index` a larger copy (same aspect ratio) used only by
-    /// [`Mosaic::render_equirect`]. Photos of different sizes each get their own.
-    #[wasm_bindgen(js_name = setRenderImage)]
-    pub fn set_render_image(
-        &mut self,
-        index: usize,
-        width: usize,
-        height: usize,
-        rgba: Vec<u8>,
-    ) -> Result<(), JsError> {
-        let Some(a) = self.images.get(index) else {
-            return Err(bad(format!(
-                "there is no photo number {index} (there are {})",
-                self.images.len()
-            )));
-        };
-        let name = &self.names[index];
-        check_rgba(name, width, height, rgba.len())?;
-        let img = RgbaImage::from_raw(name, width, height, rgba).map_err(js)?;
-        let (ra, rr) = (
-            a.width as f64 / a.height as f64,
-            width as f64 / height as f64,
-        );
-        if (ra - rr).abs() > 0.01 * ra {
-            return Err(bad(format!(
-                "the larger copy of '{name}' is {width}×{height}, not the shape of the {}×{} photo",
-                a.width, a.height
-            )));
-        }
-        self.render_images[index] = Some(img);
-        Ok(())
-    }
-
-    /// Tells the mosaic photo `index`'s own size (the pixels of its file) when the copy added is
-    /// reduced: once every photo has one, the cameras given to [`Mosaic::set_init`] and returned
-    /// by [`Mosaic::cameras_json`] are in the photos' own pixels (the core rescales them).
-    #[wasm_bindgen(js_name = setPhotoSize)]
-    pub fn set_photo_size(
-        &mut self,
-        index: usize,
-        width: usize,
-        height: usize,
-    ) -> Result<(), JsError> {
-        let Some(slot) = self.photo_sizes.get_mut(index) else {
-            return Err(bad(format!(
-                "there is no photo number {index} (there are {})",
-                self.images.len()
-            )));
-        };
-        if width < 8 || height < 8 || width > 1 << 20 || height > 1 << 20 {
-            return Err(bad(format!(
-                "photo size {width}×{height} must be between 8 and 1048576 pixels a side"
-            )));
-        }
-        *slot = Some((width, height));
-        self.run = None;
-        Ok(())
-    }
-
-    /// Initial cameras from a capture grid (same grammar as the CLI's `--grid`) and the approximate
-    /// horizontal field of view in degrees. Adjacency comes from the view overlap.
-    #[wasm_bindgen(js_name = setGrid)]
-    pub fn set_grid(&mut self, rows: &str, hfov_deg: f64) -> Result<(), JsError> {
-        let grid = Grid::parse(rows).map_err(js)?;
-        let photos: Vec<(String, usize, usize)> = self
-            .names
-            .iter()
-            .zip(&self.images)
-            .map(|(n, i)| (n.clone(), i.width, i.height))
-            .collect();
-        self.init = Some(cameras_from_grid(&grid, hfov_deg, &photos).map_err(js)?);
-        self.init_from_file = false;
-        self.run = None;
-        Ok(())
-    }
-
-    /// Initial cameras from a `cameras.json` text (one entry per photo, in the same order; in the
-    /// photos' own pixels once [`Mosaic::set_photo_size`] gave them, else in the copies').
-    #[wasm_bindgen(js_name = setInit)]
-    pub fn set_init(&mut self, json: &str) -> Result<(), JsError> {
-        let cams = CameraSet::from_json_str(json).map_err(js)?;
-        cams.check_count(self.images.len()).map_err(js)?;
-        self.init = Some(cams);
-        self.init_from_file = true;
-        self.run = None;
-        Ok(())
     }
 
     /// Alignment options, e.g. `{max_iterations: 30, intrinsics: "joint"}`: the keys and values of
@@ -242,6 +252,18 @@ impl Mosaic {
         let invalid = |e: String| bad(format!("invalid option: {e}"));
         if !options.is_object() {
             return Err(invalid("give the options as an object".into()));
+        }
+        // JSON would turn NaN and ±Infinity into null: name them instead.
+        let obj: &js_sys::Object = options.unchecked_ref();
+        for key in js_sys::Object::keys(obj).iter() {
+            let v = js_sys::Reflect::get(obj, &key).unwrap_or(JsValue::UNDEFINED);
+            if v.as_f64().is_some_and(|x| !x.is_finite()) {
+                return Err(invalid(format!(
+                    "{} is {}; give a finite number",
+                    key.as_string().unwrap_or_default(),
+                    v.as_f64().unwrap_or(f64::NAN)
+                )));
+            }
         }
         // Through JSON text, so serde sees every key (and refuses NaN, which JSON has not).
         let text = js_sys::JSON::stringify(&options)
@@ -280,27 +302,6 @@ impl Mosaic {
                 .map_err(js)?;
         }
         self.run = Some(run);
-        Ok(())
-    }
-
-    /// Makes this mosaic replica `index` of `count` of one alignment split over Web Workers (see
-    /// `Aligner::set_split`): it evaluates every `count`-th pair and calls
-    /// `exchange(Float64Array) → Float64Array[]` to swap sums with the other replicas, which must
-    /// be given the same photos, cameras and options and stepped in lock-step.
-    #[wasm_bindgen(js_name = setSplit)]
-    pub fn set_split(
-        &mut self,
-        index: usize,
-        count: usize,
-        exchange: js_sys::Function,
-    ) -> Result<(), JsError> {
-        if count == 0 || index >= count {
-            return Err(bad(format!(
-                "worker {index} of {count} does not exist; use 0 ≤ index < count"
-            )));
-        }
-        self.split = Some((index, count, exchange));
-        self.run = None;
         Ok(())
     }
 
@@ -348,11 +349,137 @@ impl Mosaic {
     pub fn suggested_pano_width(&self) -> Result<usize, JsError> {
         Ok(native_width(self.render_focal()?).clamp(512, 8192))
     }
+}
+
+/// The typed methods behind the JS ones (Rust callers and tests use these).
+impl Mosaic {
+    /// Adds a photo (RGBA, row-major, `width*height*4` bytes) at the alignment resolution; returns
+    /// its index. Photos may differ in size (portrait and landscape shots of one camera) when all
+    /// are scaled by the same factor. (JS: `addImage`, see [`Mosaic::add_image_js`].)
+    pub fn add_image(
+        &mut self,
+        name: String,
+        width: usize,
+        height: usize,
+        rgba: Vec<u8>,
+    ) -> Result<usize, JsError> {
+        check_rgba(&name, width, height, rgba.len())?;
+        let img = RgbaImage::from_raw(&name, width, height, rgba).map_err(js)?;
+        self.images.push(img);
+        self.names.push(name);
+        self.render_images.push(None);
+        self.photo_sizes.push(None);
+        self.run = None;
+        Ok(self.images.len() - 1)
+    }
+
+    /// Gives photo `index` a larger copy (same aspect ratio) used only by
+    /// [`Mosaic::render_equirect`]. Photos of different sizes each get their own.
+    pub fn set_render_image(
+        &mut self,
+        index: usize,
+        width: usize,
+        height: usize,
+        rgba: Vec<u8>,
+    ) -> Result<(), JsError> {
+        let Some(a) = self.images.get(index) else {
+            return Err(bad(format!(
+                "there is no photo number {index} (there are {})",
+                self.images.len()
+            )));
+        };
+        let name = &self.names[index];
+        check_rgba(name, width, height, rgba.len())?;
+        let img = RgbaImage::from_raw(name, width, height, rgba).map_err(js)?;
+        let (ra, rr) = (
+            a.width as f64 / a.height as f64,
+            width as f64 / height as f64,
+        );
+        if (ra - rr).abs() > 0.01 * ra {
+            return Err(bad(format!(
+                "the larger copy of '{name}' is {width}×{height}, not the shape of the {}×{} photo",
+                a.width, a.height
+            )));
+        }
+        self.render_images[index] = Some(img);
+        Ok(())
+    }
+
+    /// Tells the mosaic photo `index`'s own size (the pixels of its file) when the copy added is
+    /// reduced: once every photo has one, the cameras given to [`Mosaic::set_init`] and returned
+    /// by [`Mosaic::cameras_json`] are in the photos' own pixels (the core rescales them).
+    pub fn set_photo_size(
+        &mut self,
+        index: usize,
+        width: usize,
+        height: usize,
+    ) -> Result<(), JsError> {
+        let Some(slot) = self.photo_sizes.get_mut(index) else {
+            return Err(bad(format!(
+                "there is no photo number {index} (there are {})",
+                self.images.len()
+            )));
+        };
+        if width < 8 || height < 8 || width > 1 << 20 || height > 1 << 20 {
+            return Err(bad(format!(
+                "photo size {width}×{height} must be between 8 and 1048576 pixels a side"
+            )));
+        }
+        *slot = Some((width, height));
+        self.run = None;
+        Ok(())
+    }
+
+    /// Initial cameras from a capture grid (same grammar as the CLI's `--grid`) and the approximate
+    /// horizontal field of view in degrees. Adjacency comes from the view overlap.
+    pub fn set_grid(&mut self, rows: &str, hfov_deg: f64) -> Result<(), JsError> {
+        let grid = Grid::parse(rows).map_err(js)?;
+        let photos: Vec<(String, usize, usize)> = self
+            .names
+            .iter()
+            .zip(&self.images)
+            .map(|(n, i)| (n.clone(), i.width, i.height))
+            .collect();
+        self.init = Some(cameras_from_grid(&grid, hfov_deg, &photos).map_err(js)?);
+        self.init_from_file = false;
+        self.run = None;
+        Ok(())
+    }
+
+    /// Initial cameras from a `cameras.json` text (one entry per photo, in the same order; in the
+    /// photos' own pixels once [`Mosaic::set_photo_size`] gave them, else in the copies').
+    pub fn set_init(&mut self, json: &str) -> Result<(), JsError> {
+        let cams = CameraSet::from_json_str(json).map_err(js)?;
+        cams.check_count(self.images.len()).map_err(js)?;
+        self.init = Some(cams);
+        self.init_from_file = true;
+        self.run = None;
+        Ok(())
+    }
+
+    /// Makes this mosaic replica `index` of `count` of one alignment split over Web Workers (see
+    /// `Aligner::set_split`): it evaluates every `count`-th pair and calls
+    /// `exchange(Float64Array) → Float64Array[]` to swap sums with the other replicas, which must
+    /// be given the same photos, cameras and options and stepped in lock-step.
+    pub fn set_split(
+        &mut self,
+        index: usize,
+        count: usize,
+        exchange: js_sys::Function,
+    ) -> Result<(), JsError> {
+        if count == 0 || index >= count {
+            return Err(bad(format!(
+                "worker {index} of {count} does not exist; use 0 ≤ index < count"
+            )));
+        }
+        self.split = Some((index, count, exchange));
+        self.run = None;
+        Ok(())
+    }
 
     /// Renders the equirectangular mosaic (`width` × `width/2`, RGBA, transparent where no photo
     /// covers) into `out`, a `Uint8Array` of `width * width/2 * 4` bytes. Uses the render copies
     /// when every photo has one (the core scales the intrinsics to their size).
-    #[wasm_bindgen(js_name = renderEquirect)]
     pub fn render_equirect(
         &mut self,
         width: usize,

@@ -3,14 +3,13 @@
 
 use wasm_bindgen::prelude::*;
 
-use super::{bad, js};
+use super::{args, bad, js};
 use crate::formats::xmp::{gpano_packet, insert_xmp, GPano};
 use crate::graph::grid::Grid;
 use crate::synth::{synth_set, ProceduralScene, SynthOptions};
 
 /// Parses a capture grid (the CLI's `--grid` grammar, `"PITCH:COUNT[:YAW0[:STEP]],..."`) into
 /// rows `[{pitch, count, yaw0, step}]` (`step` absent unless given), or throws the CLI's error.
-#[wasm_bindgen(js_name = parseGrid)]
 pub fn parse_grid(text: &str) -> Result<JsValue, JsError> {
     #[derive(serde::Serialize)]
     struct Row {
@@ -38,7 +37,6 @@ pub fn parse_grid(text: &str) -> Result<JsValue, JsError> {
 /// `hfov_deg`) of the procedural 360° scene, with ±2° roll on the truth. Returns
 /// `{images: [{name, width, height, rgba: Uint8Array}], truth: cameras.json text, init: text}`;
 /// `init` is off by 2° per image and 5 % in focal length.
-#[wasm_bindgen(js_name = synthSample)]
 pub fn synth_sample(
     grid: &str,
     hfov_deg: f64,
@@ -90,7 +88,6 @@ pub fn synth_sample(
 /// equirectangular mosaic, so photo sites and panorama viewers show it as a sphere. The JPEG holds
 /// the `cropped_width × cropped_height` part of a `full_width × full_width/2` sphere whose top-left
 /// corner is at (`cropped_left`, `cropped_top`).
-#[wasm_bindgen(js_name = addGpanoXmp)]
 pub fn add_gpano_xmp(
     jpeg: &[u8],
     full_width: usize,
@@ -123,4 +120,50 @@ pub fn add_gpano_xmp(
         pose_heading_deg: 0.0,
     };
     insert_xmp(jpeg, &gpano_packet(&g)).map_err(js)
+}
+
+/// `parseGrid(text)`: [`parse_grid`], the text checked to be a string.
+#[wasm_bindgen(js_name = parseGrid)]
+pub fn parse_grid_js(text: JsValue) -> Result<JsValue, JsError> {
+    parse_grid(&args::string(&text, "parseGrid: the grid text")?)
+}
+
+/// `synthSample(grid, hfovDeg, width, height, seed)`: [`synth_sample`], each argument checked.
+#[wasm_bindgen(js_name = synthSample)]
+pub fn synth_sample_js(
+    grid: JsValue,
+    hfov_deg: JsValue,
+    width: JsValue,
+    height: JsValue,
+    seed: JsValue,
+) -> Result<JsValue, JsError> {
+    synth_sample(
+        &args::string(&grid, "synthSample: the grid")?,
+        args::number(&hfov_deg, "synthSample: the field of view")?,
+        args::whole(&width, "synthSample: the width", 8, 4096)?,
+        args::whole(&height, "synthSample: the height", 8, 4096)?,
+        args::whole(&seed, "synthSample: the seed", 0, u32::MAX as usize)? as u32,
+    )
+}
+
+/// `addGpanoXmp(jpeg, fullWidth, croppedWidth, croppedHeight, croppedLeft, croppedTop)`:
+/// [`add_gpano_xmp`], each argument checked.
+#[wasm_bindgen(js_name = addGpanoXmp)]
+pub fn add_gpano_xmp_js(
+    jpeg: JsValue,
+    full_width: JsValue,
+    cropped_width: JsValue,
+    cropped_height: JsValue,
+    cropped_left: JsValue,
+    cropped_top: JsValue,
+) -> Result<Vec<u8>, JsError> {
+    let px = |v: &JsValue, what: &str| args::whole(v, &format!("addGpanoXmp: {what}"), 0, 1 << 20);
+    add_gpano_xmp(
+        &args::bytes(&jpeg, "addGpanoXmp: the JPEG")?,
+        px(&full_width, "the full width")?,
+        px(&cropped_width, "the cropped width")?,
+        px(&cropped_height, "the cropped height")?,
+        px(&cropped_left, "the cropped left edge")?,
+        px(&cropped_top, "the cropped top edge")?,
+    )
 }

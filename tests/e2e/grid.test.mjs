@@ -60,7 +60,7 @@ const EDGE = [
   // signs and number syntax
   ['+5:3', true], ['0:+5', true], ['-0:3', true], ['0:3:-0', true], ['0:3:+0', true],
   ['5.:3', true], ['.5:3', true], ['-.5:3', true], ['1e1:3', true], ['1E1:3', true], ['1e-400:3', true],
-  ['1.e1:3', true], ['0:3:1e2', true], ['0:3:-1e3', true], ['0:3:12345678901234567890', true],
+  ['1.e1:3', true], ['0:3:1e2', true], ['0:3:-1e3', false], ['0:3:12345678901234567890', false],
   ['0:3:0.1000000000000000055511151231257827', true], ['0:00003', true], ['007:3', true],
   ['0x10:3', false], ['0:0x10', false], ['0b1:2', false], ['0o7:2', false], ['0:3:0x1', false],
   ['.:3', false], ['+:3', false], ['-:3', false], ['e1:3', false], ['1e:3', false], ['1e+:3', false],
@@ -79,6 +79,10 @@ const EDGE = [
   ['0:6:0:20', true], ['0:6:-50:20', true], ['0:3:0:360', true], ['0:3:0:-360', true], ['0:3:0:-0.5', true],
   ['0:3:0:0', false], ['0:3:0:-0', false], ['0:3:0:361', false], ['0:3:0:-361', false], ['0:3:0:360.0000001', false],
   ['0:3:0:', false], ['0:3::20', false], ['0:3:x:20', false], ['0:4:0:400', false],
+  // absurd but finite numbers (issue 19): yaw offsets within ±360°, steps of at least 0.1°
+  ['0:3:360', true], ['0:3:-360', true], ['0:3:360.0000001', false], ['0:8:1e308', false], ['0:8:-1e308', false],
+  ['0:3:0:0.1', true], ['0:3:0:-0.1', true], ['0:3:0:0.0999', false], ['0:3:0:1e-300', false], ['0:3:0:-1e-300', false],
+  ['0:3:360:360', true], ['0:3:-360:-0.1', true],
   // field counts
   ['0', false], ['0:8:', false], ['1:2:3:4:5', false], ['1:2:3:4:', false], ['::', false], [':8', false],
   ['0:8:0:20:', false], ['0:8,1:2:3:4:5', false], ['zero:8', false], ['zero:eight', false],

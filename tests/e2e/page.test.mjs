@@ -355,6 +355,12 @@ test('plain-words errors, and the page stays usable', { timeout: 120_000 }, asyn
   const mismatch = await page.evaluate(() => window.spheremosaic.stitch().then(() => null, (e) => e.message));
   assert.match(mismatch, /grid describes 8 photo positions, but there are 3 photos/);
 
+  // the same photo dropped twice is kept once, and the page says so (issue 19)
+  await page.setInputFiles('#files', files.slice(1, 2));
+  await page.waitForFunction(() => /already added/.test(window.spheremosaic.error ?? ''), null, { timeout: 30_000 });
+  assert.match(await page.evaluate(() => window.spheremosaic.error), new RegExp(names[1].replace('.', '\\.')));
+  assert.equal((await page.evaluate(() => window.spheremosaic.images)).length, 3);
+
   // a cameras.json that is not JSON, dropped with the photos
   const badJson = join(work, 'cameras.json');
   writeFileSync(badJson, '{"intrinsics": {"f": 1,\n');
