@@ -10,7 +10,9 @@ mod wasm_support;
 
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::synth::pairwise_rotation_error_deg;
-use spheremosaic::wasm::{add_gpano_xmp, synth_sample, Mosaic};
+use spheremosaic::wasm::{
+    add_gpano_xmp, add_gpano_xmp_js, parse_grid_js, synth_sample, synth_sample_js, Mosaic,
+};
 use wasm_bindgen::prelude::*;
 use wasm_bindgen_test::*;
 
@@ -205,6 +207,83 @@ fn bad_inputs_are_errors_not_traps() {
     assert!(err(synth_sample("0:8", 500.0, 64, 48, 1)).contains("field of view"));
 }
 
+/// Issue 19: the functions the page calls, given JS values of the wrong type or out of range,
+/// throw a plain-words error naming the argument (they used to trap with "memory access out of
+/// bounds", or coerce 2³² + 16, 16.9 and "16" to 16 silently).
+#[wasm_bindgen_test]
+fn js_arguments_of_the_wrong_type_or_range_are_errors_not_traps() {
+    let n = |x: f64| JsValue::from(x);
+    let s = |x: &str| JsValue::from_str(x);
+    let px = |len: usize| JsValue::from(js_sys::Uint8Array::new_with_length(len as u32));
+    let mut m = Mosaic::new();
+    let e = err(m.add_image_js(n(42.0), n(16.0), n(12.0), px(16 * 12 * 4)));
+    assert!(e.contains("name") && e.contains("42"), "{e}");
+    let e = err(m.add_image_js(s("a.png"), n(16.0), n(12.0), JsValue::NULL));
+    assert!(e.contains("pixels of 'a.png'") && e.contains("null"), "{e}");
+    for w in [
+        n(4294967296.0 + 16.0),
+        n(16.9),
+        s("16"),
+        n(f64::NAN),
+        n(-16.0),
+        JsValue::UNDEFINED,
+    ] {
+        let e = err(m.add_image_js(s("a.png"), w.clone(), n(12.0), px(16 * 12 * 4)));
+        assert!(
+            e.contains("width of 'a.png'") && e.contains("whole number"),
+            "{w:?}: {e}"
+        );
+    }
+    assert_eq!(m.length(), 0);
+    // A Uint8ClampedArray (ImageData's) and an ArrayBuffer are bytes too.
+    let clamped = js_sys::Uint8ClampedArray::new_with_length(16 * 12 * 4);
+    ok(m.add_image_js(s("a.png"), n(16.0), n(12.0), clamped.into()));
+    let buf = js_sys::ArrayBuffer::new(16 * 12 * 4);
+    ok(m.add_image_js(s("b.png"), n(16.0), n(12.0), buf.into()));
+    let e = err(m.set_init_js(js_sys::Object::new().into()));
+    assert!(
+        e.contains("cameras.json text") && e.contains("object"),
+        "{e}"
+    );
+    let e = err(m.set_grid_js(n(8.0), n(70.0)));
+    assert!(e.contains("grid rows"), "{e}");
+    let e = err(m.set_grid_js(s("0:2"), s("70")));
+    assert!(e.contains("field of view"), "{e}");
+    ok(m.set_grid_js(s("0:2"), n(90.0)));
+    assert!(err(m.set_photo_size_js(n(0.0), n(1e10), n(8.0))).contains("width"));
+    assert!(err(m.set_render_image_js(n(0.5), n(16.0), n(12.0), px(768))).contains("photo number"));
+    let e = err(m.set_split_js(n(0.0), n(1.0), n(3.0)));
+    assert!(e.contains("exchange") && e.contains("function"), "{e}");
+    let e = err(m.render_equirect_js(n(64.0), js_sys::Array::new().into()));
+    assert!(e.contains("Uint8Array"), "{e}");
+    let e = err(m.render_equirect_js(n(64.5), px(64 * 32 * 4)));
+    assert!(e.contains("mosaic width"), "{e}");
+    // Infinite or NaN options are named (JSON would have turned them into null).
+    let o = js_sys::Object::new();
+    js_sys::Reflect::set(&o, &"huber".into(), &f64::INFINITY.into()).unwrap();
+    let e = err(m.set_options(o.into()));
+    assert!(e.contains("huber") && e.contains("finite"), "{e}");
+    // The free functions.
+    assert!(err(parse_grid_js(n(8.0))).contains("grid text"));
+    assert!(err(synth_sample_js(
+        s("0:8"),
+        n(70.0),
+        n(192.5),
+        n(144.0),
+        n(1.0)
+    ))
+    .contains("width"));
+    assert!(err(add_gpano_xmp_js(
+        JsValue::NULL,
+        n(64.0),
+        n(64.0),
+        n(32.0),
+        n(0.0),
+        n(0.0)
+    ))
+    .contains("JPEG"));
+}
+
 #[wasm_bindgen_test]
 fn gpano_xmp_goes_into_the_jpeg() {
     let jpeg = [0xFF, 0xD8, 0xFF, 0xD9];
@@ -252,6 +331,18 @@ fn split_exchange_through_js_gives_the_same_cameras_and_reports_failures() {
     let whole = ok(run(&mut mosaic(None)));
     let echo = js_sys::Function::new_with_args("x", "return [x];");
     assert_eq!(ok(run(&mut mosaic(Some(echo)))), whole);
+    // An exchange returning nonsense (NaN, NaN sums, not arrays) is an error, not a "done" with
+    // objective null.
+    for body in [
+        "return NaN;",
+        "return [x.map(() => NaN)];",
+        "return [Array.from(x)];",
+        "return [x, x];",
+    ] {
+        let f = js_sys::Function::new_with_args("x", body);
+        let e = err(run(&mut mosaic(Some(f))));
+        assert!(e.contains("split alignment"), "{body}: {e}");
+    }
     let gone = js_sys::Function::new_with_args("x", "throw new Error('helper worker gone');");
     let e = err(run(&mut mosaic(Some(gone))));
     assert!(e.contains("helper worker gone"), "{e}");

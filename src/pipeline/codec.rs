@@ -17,6 +17,29 @@ pub const MAX_PHOTO_PIXELS: u64 = 250_000_000;
 /// The largest photo file read, bytes.
 pub const MAX_FILE_BYTES: u64 = 1 << 30;
 
+/// How large a photo [`decode_image_within`] decodes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DecodeLimits {
+    /// The largest side, pixels.
+    pub max_side: u32,
+    /// The most pixels.
+    pub max_pixels: u64,
+}
+
+impl DecodeLimits {
+    /// [`MAX_PHOTO_SIDE`] and [`MAX_PHOTO_PIXELS`].
+    pub const DEFAULT: Self = Self {
+        max_side: MAX_PHOTO_SIDE,
+        max_pixels: MAX_PHOTO_PIXELS,
+    };
+
+    /// The most bytes the decoder itself may allocate: the RGBA8 of the largest photo, plus its
+    /// own buffers (at most 256 MiB).
+    pub fn max_alloc(&self) -> u64 {
+        self.max_pixels * 4 + (self.max_pixels * 4).clamp(16 << 20, 256 << 20)
+    }
+}
+
 /// Decodes a PNG or JPEG file, upright by its EXIF orientation (as a viewer shows it, so a
 /// portrait shot from a phone is portrait here too). Only regular files are read, at most
 /// [`MAX_FILE_BYTES`], and images beyond [`MAX_PHOTO_SIDE`] / [`MAX_PHOTO_PIXELS`] are refused
@@ -33,10 +56,17 @@ pub fn load_image(p: &Path) -> Result<RgbaImage> {
     })
 }
 
-/// Decodes PNG or JPEG bytes (see [`load_image`]); `name` names the photo in errors. A JPEG
-/// whose data ends before its end-of-image marker (a copy cut short) is refused: the decoder
-/// would fill the missing rows with grey, which then joins the alignment.
+/// Decodes PNG or JPEG bytes (see [`load_image`]); `name` names the photo in errors.
 pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
+    decode_image_within(name, bytes, DecodeLimits::DEFAULT)
+}
+
+/// [`decode_image`] within `limits`: a photo beyond them is refused from its header, before its
+/// pixels are allocated, and the decoder's allocations are capped at [`DecodeLimits::max_alloc`]
+/// whatever the header says. A JPEG whose data ends before its end-of-image marker (a copy cut
+/// short) is refused: the decoder would fill the missing rows with grey, which would then join
+/// the alignment.
+pub fn decode_image_within(name: &str, bytes: &[u8], limits: DecodeLimits) -> Result<RgbaImage> {
     use image::ImageDecoder;
     let bad = |reason: String| Error::BadImage {
         name: name.to_string(),
@@ -44,9 +74,10 @@ pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
     };
     let too_large = |what: String| {
         bad(format!(
-            "{what}; this tool decodes at most {MAX_PHOTO_SIDE} pixels a side and {} \
-             megapixels: reduce the photo first",
-            MAX_PHOTO_PIXELS / 1_000_000
+            "{what}; this tool decodes at most {} pixels a side and {} megapixels: reduce the \
+             photo first",
+            limits.max_side,
+            crate::error::num(limits.max_pixels as f64 / 1e6)
         ))
     };
     let err = |e: image::ImageError| match e {
@@ -58,13 +89,12 @@ pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
         .map_err(|e| bad(e.to_string()))?;
     let jpeg = reader.format() == Some(image::ImageFormat::Jpeg);
     // The sides are checked below (the message gives them); the allocation cap holds meanwhile.
-    let mut limits = image::Limits::default();
-    // RGBA8 of the largest photo, plus the decoder's own buffers.
-    limits.max_alloc = Some(MAX_PHOTO_PIXELS * 4 + (256 << 20));
-    reader.limits(limits);
+    let mut cap = image::Limits::default();
+    cap.max_alloc = Some(limits.max_alloc());
+    reader.limits(cap);
     let mut decoder = reader.into_decoder().map_err(err)?;
     let (w, h) = decoder.dimensions();
-    if w > MAX_PHOTO_SIDE || h > MAX_PHOTO_SIDE || w as u64 * h as u64 > MAX_PHOTO_PIXELS {
+    if w > limits.max_side || h > limits.max_side || w as u64 * h as u64 > limits.max_pixels {
         return Err(too_large(format!("it is {w}×{h} pixels")));
     }
     if jpeg && !jpeg_is_complete(bytes) {

@@ -13,6 +13,7 @@ import { existsSync, readFileSync } from 'node:fs';
 import { join, resolve } from 'node:path';
 import { fileURLToPath, pathToFileURL } from 'node:url';
 import { parseGrid as jsParse } from '../../www/grid.js';
+import { rng } from './lib.mjs';
 
 const ROOT = resolve(fileURLToPath(new URL('../..', import.meta.url)));
 const SEED = Number(process.env.SPHEREMOSAIC_GRID_SEED || 15);
@@ -100,18 +101,6 @@ test('grid: hand-picked edge cases, JS and Rust agree', () => {
   }
   console.log(`grid corpus: ${EDGE.length} hand-picked cases`);
 });
-
-/** mulberry32: a small seeded generator, so a failure can be replayed (SPHEREMOSAIC_GRID_SEED). */
-function rng(seed) {
-  let a = seed >>> 0;
-  return () => {
-    a = (a + 0x6d2b79f5) >>> 0;
-    let t = a;
-    t = Math.imul(t ^ (t >>> 15), t | 1);
-    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
-    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
-  };
-}
 
 test('grid: random strings from the grammar\'s alphabet, JS and Rust agree', () => {
   const r = rng(SEED);

@@ -91,3 +91,15 @@ export function jpegWithExif(tags, littleEndian = true) {
   return out.buffer;
 }
 
+
+/** mulberry32: a small seeded generator, so a failure of a random corpus can be replayed. */
+export function rng(seed) {
+  let a = seed >>> 0;
+  return () => {
+    a = (a + 0x6d2b79f5) >>> 0;
+    let t = a;
+    t = Math.imul(t ^ (t >>> 15), t | 1);
+    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
+    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
+  };
+}
