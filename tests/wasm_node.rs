@@ -165,7 +165,7 @@ fn bad_inputs_are_errors_not_traps() {
     // malformed or inconsistent cameras.json
     assert!(err(m.set_init("{\"intrinsics\": {\"f\": 1,\n \"cx\": }")).contains("line 2"));
     let one = r#"{"intrinsics":{"f":10,"cx":7.5,"cy":5.5},"images":[{"name":"a.png","width":16,"height":12,"q":[1,0,0,0]}]}"#;
-    assert!(err(m.set_init(one)).contains("1 images but 2"));
+    assert!(err(m.set_init(one)).contains("2 images but 1 cameras"));
     let zero_q = r#"{"intrinsics":{"f":10,"cx":7.5,"cy":5.5},"images":[{"name":"a.png","width":16,"height":12,"q":[0,0,0,0]},{"name":"b.png","width":16,"height":12,"q":[1,0,0,0]}]}"#;
     assert!(err(m.set_init(zero_q)).contains("a.png"));
     // bad options
@@ -328,9 +328,15 @@ fn split_exchange_through_js_gives_the_same_cameras_and_reports_failures() {
         }
         m.cameras_json()
     };
-    let whole = ok(run(&mut mosaic(None)));
+    // The cameras, without the wall time (which differs from run to run).
+    let timeless = |json: String| {
+        let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+        v.as_object_mut().unwrap().remove("wall_s");
+        v
+    };
+    let whole = timeless(ok(run(&mut mosaic(None))));
     let echo = js_sys::Function::new_with_args("x", "return [x];");
-    assert_eq!(ok(run(&mut mosaic(Some(echo)))), whole);
+    assert_eq!(timeless(ok(run(&mut mosaic(Some(echo))))), whole);
     // An exchange returning nonsense (NaN, NaN sums, not arrays) is an error, not a "done" with
     // objective null.
     for body in [

@@ -75,12 +75,12 @@ pub fn stitch(
 /// `seams`: seam visibility of the feather and multi-band mosaics.
 pub fn seams(cameras: &Path, dir: &Path, width: usize, save: Option<&Path>) -> Result<()> {
     // Both blends of the whole mosaic: multi-band's bound.
-    RenderOptions::check_width(width, false)?;
     if width > MULTIBAND_MAX_WIDTH {
         return Err(Error::BadOption(format!(
             "seams --width {width}: at most {MULTIBAND_MAX_WIDTH} (both blends are rendered whole)"
         )));
     }
+    RenderOptions::check_width(width, false)?;
     let save_path = |name: &str| save.map(|p| format!("{}_{name}.png", p.to_string_lossy()));
     for name in ["feather", "multiband"] {
         if let Some(p) = save_path(name) {

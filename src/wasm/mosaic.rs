@@ -287,6 +287,9 @@ impl Mosaic {
 
     /// Prepares the alignment (filters, pyramids, pairs); [`Mosaic::step`] calls it if needed.
     pub fn start(&mut self) -> Result<(), JsError> {
+        if self.images.len() < 2 {
+            return Err(js(Error::TooFewImages(self.images.len())));
+        }
         let init = self
             .init
             .as_ref()
