@@ -12,6 +12,11 @@
 //! `"wall_s"`, `"unplaced"`, `"loops"`, `"loop_gap_deg_max"`, `"loop_gap_px_max"`,
 //! `"coarse_search"`, `"focal_estimate"`, `"failed_pairs"`, `"unreachable_images"`. Keys this
 //! version does not know are kept and written back as they were.
+//!
+//! Every number is checked where it enters ([`CameraSet::validate`]): finite and plausible for the
+//! photo (focal length, principal point, lens, gains, vignetting). A `"name"` is a path relative
+//! to the images folder and stays inside it (no `..`, not absolute), each photo once
+//! ([`crate::cameras::check_names`]; the rule is in `docs/limits.md`).
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
