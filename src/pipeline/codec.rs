@@ -17,20 +17,35 @@ pub const MAX_PHOTO_PIXELS: u64 = 250_000_000;
 /// The largest photo file read, bytes.
 pub const MAX_FILE_BYTES: u64 = 1 << 30;
 
+/// How large a photo [`decode_image_within`] decodes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DecodeLimits {
+    /// The largest side, pixels.
+    pub max_side: u32,
+    /// The most pixels.
+    pub max_pixels: u64,
+}
+
+impl DecodeLimits {
+    /// [`MAX_PHOTO_SIDE`] and [`MAX_PHOTO_PIXELS`].
+    pub const DEFAULT: Self = Self {
+        max_side: MAX_PHOTO_SIDE,
+        max_pixels: MAX_PHOTO_PIXELS,
+    };
+
+    /// The most bytes the decoder itself may allocate: the RGBA8 of the largest photo, plus its
+    /// own buffers (at most 256 MiB).
+    pub fn max_alloc(&self) -> u64 {
+        self.max_pixels * 4 + (self.max_pixels * 4).clamp(16 << 20, 256 << 20)
+    }
+}
+
 /// Decodes a PNG or JPEG file, upright by its EXIF orientation (as a viewer shows it, so a
 /// portrait shot from a phone is portrait here too). Only regular files are read, at most
 /// [`MAX_FILE_BYTES`], and images beyond [`MAX_PHOTO_SIDE`] / [`MAX_PHOTO_PIXELS`] are refused
 /// before their pixels are allocated.
 pub fn load_image(p: &Path) -> Result<RgbaImage> {
-    let bytes = read_file(p, MAX_FILE_BYTES)?;
-    let name = p
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    decode_image(&name, &bytes).map_err(|e| match e {
-        Error::BadImage { reason, .. } => Error::io(p, reason),
-        other => other,
-    })
+    load_photo(p).map(|(img, _)| img)
 }
 
 /// [`load_image`], and the focal length its EXIF gives ([`exif_focal_px`]).
@@ -50,33 +65,50 @@ pub fn load_photo(p: &Path) -> Result<(RgbaImage, Option<(f64, String)>)> {
 
 /// Decodes PNG or JPEG bytes (see [`load_image`]); `name` names the photo in errors.
 pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
+    decode_image_within(name, bytes, DecodeLimits::DEFAULT)
+}
+
+/// [`decode_image`] within `limits`: a photo beyond them is refused from its header, before its
+/// pixels are allocated, and the decoder's allocations are capped at [`DecodeLimits::max_alloc`]
+/// whatever the header says. A JPEG whose data ends before its end-of-image marker (a copy cut
+/// short) is refused: the decoder would fill the missing rows with grey, which would then join
+/// the alignment.
+pub fn decode_image_within(name: &str, bytes: &[u8], limits: DecodeLimits) -> Result<RgbaImage> {
     use image::ImageDecoder;
     let bad = |reason: String| Error::BadImage {
         name: name.to_string(),
         reason,
     };
+    let too_large = |what: String| {
+        bad(format!(
+            "{what}; this tool decodes at most {} pixels a side and {} megapixels: reduce the \
+             photo first",
+            limits.max_side,
+            crate::error::num(limits.max_pixels as f64 / 1e6)
+        ))
+    };
     let err = |e: image::ImageError| match e {
-        image::ImageError::Limits(_) => bad(format!(
-            "it is larger than this tool decodes ({MAX_PHOTO_SIDE} pixels a side, \
-             {} megapixels); reduce it first",
-            MAX_PHOTO_PIXELS / 1_000_000
-        )),
+        image::ImageError::Limits(_) => too_large("decoding it needs more memory".into()),
         other => bad(format!("not a readable PNG or JPEG image ({other})")),
     };
     let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| bad(e.to_string()))?;
-    let mut limits = image::Limits::default();
-    limits.max_image_width = Some(MAX_PHOTO_SIDE);
-    limits.max_image_height = Some(MAX_PHOTO_SIDE);
-    // RGBA8 of the largest photo, plus the decoder's own buffers.
-    limits.max_alloc = Some(MAX_PHOTO_PIXELS * 4 + (256 << 20));
-    reader.limits(limits);
+    let jpeg = reader.format() == Some(image::ImageFormat::Jpeg);
+    // The sides are checked below (the message gives them); the allocation cap holds meanwhile.
+    let mut cap = image::Limits::default();
+    cap.max_alloc = Some(limits.max_alloc());
+    reader.limits(cap);
     let mut decoder = reader.into_decoder().map_err(err)?;
     let (w, h) = decoder.dimensions();
-    if w as u64 * h as u64 > MAX_PHOTO_PIXELS {
-        return Err(err(image::ImageError::Limits(
-            image::error::LimitError::from_kind(image::error::LimitErrorKind::DimensionError),
+    if w > limits.max_side || h > limits.max_side || w as u64 * h as u64 > limits.max_pixels {
+        return Err(too_large(format!("it is {w}×{h} pixels")));
+    }
+    if jpeg && !jpeg_is_complete(bytes) {
+        return Err(bad(format!(
+            "the JPEG ends before its end-of-image marker ({} bytes: the file was cut short, \
+             e.g. by an interrupted copy); copy the photo again or leave it out",
+            bytes.len()
         )));
     }
     let orientation = decoder
@@ -139,12 +171,43 @@ pub fn exif_focal_px(bytes: &[u8], width: usize, height: usize) -> Option<(f64, 
     Some((f, format!("EXIF 35 mm-equivalent focal length {f35} mm")))
 }
 
+/// Whether a JPEG stream has an end-of-image marker (`FF D9`) after its first scan: walks the
+/// marker segments from SOI to the first SOS by their lengths (so an EXIF thumbnail's own EOI does
+/// not count), then looks for EOI in the entropy-coded data, where a `FF` byte is always
+/// stuffed (`FF 00`) or a marker. A file cut anywhere after its headers has none.
+pub fn jpeg_is_complete(bytes: &[u8]) -> bool {
+    let mut i = 2; // after SOI
+    while i + 4 <= bytes.len() {
+        if bytes[i] != 0xFF {
+            return false;
+        }
+        let marker = bytes[i + 1];
+        if marker == 0xFF {
+            i += 1; // fill byte
+            continue;
+        }
+        if marker == 0xD9 {
+            return false; // EOI before any scan
+        }
+        let len = u16::from_be_bytes([bytes[i + 2], bytes[i + 3]]) as usize;
+        if marker == 0xDA {
+            let scan = (i + 2 + len).min(bytes.len());
+            return bytes[scan..].windows(2).any(|m| m == [0xFF, 0xD9]);
+        }
+        i += 2 + len;
+    }
+    false
+}
+
 /// Reads a regular file of at most `cap` bytes (a FIFO or a device is refused: it could block or
 /// never end).
 pub fn read_file(p: &Path, cap: u64) -> Result<Vec<u8>> {
     let meta = std::fs::metadata(p).map_err(|e| Error::io(p, e))?;
     if !meta.is_file() {
-        return Err(Error::io(p, "not a regular file"));
+        return Err(Error::io(
+            p,
+            "not a regular file (a folder, FIFO or device); give a file",
+        ));
     }
     if meta.len() > cap {
         return Err(Error::io(
@@ -162,20 +225,66 @@ pub fn read_file(p: &Path, cap: u64) -> Result<Vec<u8>> {
     Ok(buf)
 }
 
-/// Writes a PNG or JPEG (by the extension), creating the folder.
-pub fn save_image(img: &RgbaImage, p: &Path) -> Result<()> {
+/// The image formats an output path may name: `Ok(true)` for JPEG (`.jpg`, `.jpeg`), `Ok(false)`
+/// for PNG, else an error naming the path.
+pub fn image_format_is_jpeg(p: &Path) -> Result<bool> {
     let ext = p
         .extension()
         .and_then(|x| x.to_str())
         .map(str::to_ascii_lowercase);
-    let Some(ext @ ("png" | "jpg" | "jpeg")) = ext.as_deref() else {
-        return Err(Error::BadOption(format!(
-            "output '{}' must end in .png or .jpg",
+    match ext.as_deref() {
+        Some("jpg" | "jpeg") => Ok(true),
+        Some("png") => Ok(false),
+        _ => Err(Error::BadOption(format!(
+            "output '{}' must end in .png or .jpg (.jpeg)",
             p.display()
-        )));
+        ))),
+    }
+}
+
+/// Checks, before any work, that `p` can be written: an image format by its extension when
+/// `image`, and a folder that exists (or can be made) where a file can be created (a probe file
+/// is made and removed). The write itself goes through [`write_file`].
+pub fn check_output(p: &Path, image: bool) -> Result<()> {
+    if image {
+        image_format_is_jpeg(p)?;
+    }
+    if p.is_dir() {
+        return Err(Error::write(p, "it is a folder; give a file name"));
+    }
+    let dir = folder_of(p);
+    std::fs::create_dir_all(dir).map_err(|e| Error::write(p, e))?;
+    let probe = temp_path(p);
+    std::fs::File::create(&probe).map_err(|e| Error::write(p, e))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// The folder `p` goes in (`.` for a bare file name).
+fn folder_of(p: &Path) -> &Path {
+    p.parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
+/// A hidden name beside `p` for writing it whole before the rename.
+fn temp_path(p: &Path) -> std::path::PathBuf {
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    folder_of(p).join(format!(".{name}.{}.part", std::process::id()))
+}
+
+/// Writes a PNG or JPEG (by the extension), creating the folder.
+pub fn save_image(img: &RgbaImage, p: &Path) -> Result<()> {
+    let ext = if image_format_is_jpeg(p)? {
+        "jpg"
+    } else {
+        "png"
     };
     let bytes = encode_image(img, ext).map_err(|e| match e {
-        Error::BadOption(reason) => Error::io(p, reason),
+        Error::BadOption(reason) => Error::write(p, reason),
         other => other,
     })?;
     write_file(p, &bytes)
@@ -208,12 +317,18 @@ pub fn encode_image(img: &RgbaImage, ext: &str) -> Result<Vec<u8>> {
     Ok(bytes)
 }
 
-/// Writes `bytes` to `p`, creating the folder.
+/// Writes `bytes` to `p`, creating the folder: into a temporary file beside it, then renamed, so
+/// an interrupted run never leaves a partial file under the real name.
 pub fn write_file(p: &Path, bytes: &[u8]) -> Result<()> {
-    if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let dir = folder_of(p);
+    std::fs::create_dir_all(dir).map_err(|e| Error::write(p, e))?;
+    let tmp = temp_path(p);
+    let res = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, p));
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::write(p, e));
     }
-    std::fs::write(p, bytes).map_err(|e| Error::io(p, e))
+    Ok(())
 }
 
 /// Encodes RGBA as a baseline JPEG (alpha dropped: uncovered pixels become black) and inserts the

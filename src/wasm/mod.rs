@@ -21,8 +21,10 @@
 //! `encodeImage(w, h, rgba, "png" | "jpg")`, `equirectJpeg(w, h, rgba)` (cropped, with GPano).
 //!
 //! Every failure is a JS `Error` whose message is the core's plain-words [`Error`] text; bad input
-//! never traps. A panic (a bug) is reported on the console by `console_error_panic_hook`.
+//! never traps: every exported function takes its arguments as `JsValue`s and checks their types
+//! and ranges (`args`), since wasm-bindgen's own conversions would coerce or trap. A panic (a bug) is reported on the console by `console_error_panic_hook`.
 
+mod args;
 #[cfg(feature = "wasm-codec")]
 mod codec;
 mod mosaic;
@@ -33,7 +35,9 @@ pub use codec::{decode_image, encode_image, equirect_jpeg_bytes};
 pub use mosaic::Mosaic;
 #[cfg(feature = "wasm-codec")]
 pub use tools::cameras_from_pto;
-pub use tools::{add_gpano_xmp, parse_grid, synth_sample};
+pub use tools::{
+    add_gpano_xmp, add_gpano_xmp_js, parse_grid, parse_grid_js, synth_sample, synth_sample_js,
+};
 
 use wasm_bindgen::prelude::*;
 

@@ -321,7 +321,7 @@ mod tests {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "codec"))]
 mod bench {
     use super::*;
 
