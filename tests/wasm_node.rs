@@ -10,7 +10,9 @@ mod wasm_support;
 
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::synth::pairwise_rotation_error_deg;
-use spheremosaic::wasm::{add_gpano_xmp, synth_sample, Mosaic};
+use spheremosaic::wasm::{
+    add_gpano_xmp, add_gpano_xmp_js, parse_grid_js, synth_sample, synth_sample_js, Mosaic,
+};
 use wasm_bindgen::prelude::*;
 use wasm_bindgen_test::*;
 
@@ -118,7 +120,7 @@ fn mosaic_binding_stitches_the_sample() {
     let width = ok(m.suggested_pano_width());
     assert!(width >= 512 && width.is_multiple_of(16));
     let buf = js_sys::Uint8Array::new_with_length(512 * 256 * 4);
-    ok(m.render_equirect(512, &buf, JsValue::UNDEFINED));
+    ok(m.render_equirect(512, &buf));
     let out = buf.to_vec();
     let covered = out.chunks_exact(4).filter(|p| p[3] > 0).count();
     // one row at hfov 66–70° covers a ±27° band: about 30 % of the sphere's rows
@@ -156,7 +158,7 @@ fn mosaic_binding_aligns_a_portrait_photo_among_landscape_ones() {
     let (rms, max) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
     assert!(rms < 0.05, "rotation RMS {rms}° (max {max}°)");
     let buf = js_sys::Uint8Array::new_with_length(512 * 256 * 4);
-    ok(m.render_equirect(512, &buf, JsValue::UNDEFINED));
+    ok(m.render_equirect(512, &buf));
 }
 
 #[wasm_bindgen_test]
@@ -188,7 +190,7 @@ fn bad_inputs_are_errors_not_traps() {
     // malformed or inconsistent cameras.json
     assert!(err(m.set_init("{\"intrinsics\": {\"f\": 1,\n \"cx\": }")).contains("line 2"));
     let one = r#"{"intrinsics":{"f":10,"cx":7.5,"cy":5.5},"images":[{"name":"a.png","width":16,"height":12,"q":[1,0,0,0]}]}"#;
-    assert!(err(m.set_init(one)).contains("1 images but 2"));
+    assert!(err(m.set_init(one)).contains("2 images but 1 cameras"));
     let zero_q = r#"{"intrinsics":{"f":10,"cx":7.5,"cy":5.5},"images":[{"name":"a.png","width":16,"height":12,"q":[0,0,0,0]},{"name":"b.png","width":16,"height":12,"q":[1,0,0,0]}]}"#;
     assert!(err(m.set_init(zero_q)).contains("a.png"));
     // bad options
@@ -220,23 +222,99 @@ fn bad_inputs_are_errors_not_traps() {
     }
     // render buffer of the wrong size, odd width
     let small = js_sys::Uint8Array::new_with_length(8);
-    assert!(err(m.render_equirect(64, &small, JsValue::UNDEFINED)).contains("needs"));
-    assert!(err(m.render_equirect(63, &small, JsValue::UNDEFINED)).contains("even"));
+    assert!(err(m.render_equirect(64, &small)).contains("needs"));
+    assert!(err(m.render_equirect(63, &small)).contains("even"));
     let opts = |k: &str, v: &str| {
         let o = js_sys::Object::new();
         js_sys::Reflect::set(&o, &k.into(), &v.into()).unwrap();
         JsValue::from(o)
     };
-    let buf = js_sys::Uint8Array::new_with_length(64 * 32 * 4);
-    assert!(err(m.render_equirect(64, &buf, opts("seams", "best"))).contains("optimal or nearest"));
-    assert!(err(m.render_equirect(64, &buf, opts("blend", "x"))).contains("multiband or feather"));
-    assert!(err(m.render_equirect(64, &buf, opts("colour", "x"))).contains("render options"));
+    assert!(err(m.render(opts("seams", "best"))).contains("optimal or nearest"));
+    assert!(err(m.render(opts("blend", "x"))).contains("multiband or feather"));
+    assert!(err(m.render(opts("colour", "x"))).contains("invalid render setting"));
     // render copy of the wrong shape, for a photo that does not exist
     assert!(err(m.set_render_image(0, 16, 16, vec![0; 16 * 16 * 4])).contains("shape"));
     assert!(err(m.set_render_image(5, 16, 12, vec![0; 16 * 12 * 4])).contains("no photo number 5"));
     // the sample generator refuses silly sizes
     assert!(err(synth_sample("0:8", 70.0, 100_000, 100_000, 1)).contains("limited"));
     assert!(err(synth_sample("0:8", 500.0, 64, 48, 1)).contains("field of view"));
+}
+
+/// Issue 19: the functions the page calls, given JS values of the wrong type or out of range,
+/// throw a plain-words error naming the argument (they used to trap with "memory access out of
+/// bounds", or coerce 2³² + 16, 16.9 and "16" to 16 silently).
+#[wasm_bindgen_test]
+fn js_arguments_of_the_wrong_type_or_range_are_errors_not_traps() {
+    let n = |x: f64| JsValue::from(x);
+    let s = |x: &str| JsValue::from_str(x);
+    let px = |len: usize| JsValue::from(js_sys::Uint8Array::new_with_length(len as u32));
+    let mut m = Mosaic::new();
+    let e = err(m.add_image_js(n(42.0), n(16.0), n(12.0), px(16 * 12 * 4)));
+    assert!(e.contains("name") && e.contains("42"), "{e}");
+    let e = err(m.add_image_js(s("a.png"), n(16.0), n(12.0), JsValue::NULL));
+    assert!(e.contains("pixels of 'a.png'") && e.contains("null"), "{e}");
+    for w in [
+        n(4294967296.0 + 16.0),
+        n(16.9),
+        s("16"),
+        n(f64::NAN),
+        n(-16.0),
+        JsValue::UNDEFINED,
+    ] {
+        let e = err(m.add_image_js(s("a.png"), w.clone(), n(12.0), px(16 * 12 * 4)));
+        assert!(
+            e.contains("width of 'a.png'") && e.contains("whole number"),
+            "{w:?}: {e}"
+        );
+    }
+    assert_eq!(m.length(), 0);
+    // A Uint8ClampedArray (ImageData's) and an ArrayBuffer are bytes too.
+    let clamped = js_sys::Uint8ClampedArray::new_with_length(16 * 12 * 4);
+    ok(m.add_image_js(s("a.png"), n(16.0), n(12.0), clamped.into()));
+    let buf = js_sys::ArrayBuffer::new(16 * 12 * 4);
+    ok(m.add_image_js(s("b.png"), n(16.0), n(12.0), buf.into()));
+    let e = err(m.set_init_js(js_sys::Object::new().into()));
+    assert!(
+        e.contains("cameras.json text") && e.contains("object"),
+        "{e}"
+    );
+    let e = err(m.set_grid_js(n(8.0), n(70.0)));
+    assert!(e.contains("grid rows"), "{e}");
+    let e = err(m.set_grid_js(s("0:2"), s("70")));
+    assert!(e.contains("field of view"), "{e}");
+    ok(m.set_grid_js(s("0:2"), n(90.0)));
+    assert!(err(m.set_photo_size_js(n(0.0), n(1e10), n(8.0))).contains("width"));
+    assert!(err(m.set_render_image_js(n(0.5), n(16.0), n(12.0), px(768))).contains("photo number"));
+    let e = err(m.set_split_js(n(0.0), n(1.0), n(3.0)));
+    assert!(e.contains("exchange") && e.contains("function"), "{e}");
+    let e = err(m.render_equirect_js(n(64.0), js_sys::Array::new().into()));
+    assert!(e.contains("Uint8Array"), "{e}");
+    let e = err(m.render_equirect_js(n(64.5), px(64 * 32 * 4)));
+    assert!(e.contains("mosaic width"), "{e}");
+    // Infinite or NaN options are named (JSON would have turned them into null).
+    let o = js_sys::Object::new();
+    js_sys::Reflect::set(&o, &"huber".into(), &f64::INFINITY.into()).unwrap();
+    let e = err(m.set_options(o.into()));
+    assert!(e.contains("huber") && e.contains("finite"), "{e}");
+    // The free functions.
+    assert!(err(parse_grid_js(n(8.0))).contains("grid text"));
+    assert!(err(synth_sample_js(
+        s("0:8"),
+        n(70.0),
+        n(192.5),
+        n(144.0),
+        n(1.0)
+    ))
+    .contains("width"));
+    assert!(err(add_gpano_xmp_js(
+        JsValue::NULL,
+        n(64.0),
+        n(64.0),
+        n(32.0),
+        n(0.0),
+        n(0.0)
+    ))
+    .contains("JPEG"));
 }
 
 #[wasm_bindgen_test]
@@ -281,11 +359,35 @@ fn split_exchange_through_js_gives_the_same_cameras_and_reports_failures() {
                 break;
             }
         }
-        m.cameras_json()
+        // (Everything but the wall time, which the two runs measure separately.)
+        let mut v: serde_json::Value =
+            serde_json::from_str(&m.cameras_json()?).map_err(|e| JsError::new(&e.to_string()))?;
+        if let Some(o) = v.as_object_mut() {
+            o.remove("wall_s");
+        }
+        Ok(v.to_string())
     };
-    let whole = ok(run(&mut mosaic(None)));
+    // The cameras, without the wall time (which differs from run to run).
+    let timeless = |json: String| {
+        let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+        v.as_object_mut().unwrap().remove("wall_s");
+        v
+    };
+    let whole = timeless(ok(run(&mut mosaic(None))));
     let echo = js_sys::Function::new_with_args("x", "return [x];");
-    assert_eq!(ok(run(&mut mosaic(Some(echo)))), whole);
+    assert_eq!(timeless(ok(run(&mut mosaic(Some(echo))))), whole);
+    // An exchange returning nonsense (NaN, NaN sums, not arrays) is an error, not a "done" with
+    // objective null.
+    for body in [
+        "return NaN;",
+        "return [x.map(() => NaN)];",
+        "return [Array.from(x)];",
+        "return [x, x];",
+    ] {
+        let f = js_sys::Function::new_with_args("x", body);
+        let e = err(run(&mut mosaic(Some(f))));
+        assert!(e.contains("split alignment"), "{body}: {e}");
+    }
     let gone = js_sys::Function::new_with_args("x", "throw new Error('helper worker gone');");
     let e = err(run(&mut mosaic(Some(gone))));
     assert!(e.contains("helper worker gone"), "{e}");

@@ -41,7 +41,7 @@ fn native_seams_of_the_parity_sample() {
         .count();
     eprintln!("{magenta} magenta pixels");
     assert!(
-        magenta < 10 || magenta > 300,
+        !(10..=300).contains(&magenta),
         "{magenta} magenta pixels: a cut disc"
     );
     if std::env::var_os("SPHEREMOSAIC_WRITE_PARITY").is_some() {

@@ -11,7 +11,7 @@ const MAX_PANO_WIDTH = 8192;
 /**
  * The options of the next stitch: {alignMax (px, longest side), panoWidth ('auto' | N),
  * workers ('auto' | N), options (the core's alignment options, or undefined), searchOn,
- * render (renderEquirect's {blend, seams})}.
+ * render (the render settings {blend, seams})}.
  */
 export function stitchOptions() {
   const range = Number(el.gridAccuracy.value) || 0;
@@ -28,7 +28,7 @@ export function stitchOptions() {
   };
 }
 
-/** The Blending select as renderEquirect's options: multi-band with optimal or nearest seams, or feather. */
+/** The Blending select as render settings: multi-band with optimal or nearest seams, or feather. */
 function renderChoice() {
   const v = $('blend-mode')?.value || 'optimal';
   return v === 'feather' ? { blend: 'feather' } : { blend: 'multiband', seams: v };

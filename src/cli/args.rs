@@ -151,9 +151,11 @@ pub struct InputArgs {
     #[arg(long, conflicts_with = "grid")]
     pub init: Option<PathBuf>,
     /// Capture grid "PITCH:COUNT[:YAW0[:STEP]],..." (rows in order; photos numbered row by row).
+    /// Without --grid and --init the photos are placed from the photos alone, in any order.
     #[arg(long, requires = "hfov")]
     pub grid: Option<String>,
-    /// Approximate horizontal field of view, degrees (with --grid).
+    /// Approximate horizontal field of view across the longer side, degrees (with --grid; alone,
+    /// a hint for placing the photos by themselves, which otherwise read it from EXIF or find it).
     #[arg(long)]
     pub hfov: Option<f64>,
 }
@@ -195,10 +197,11 @@ pub struct AlignArgs {
     /// Also refine the principal point cx, cy (kept as given by default).
     #[arg(long)]
     pub refine_principal_point: bool,
-    /// shared (one focal length, one camera: the default) or per-photo (each photo's own, refined
-    /// on the two finest levels: a zoom lens that moved between shots).
-    #[arg(long, value_enum, default_value_t = FocalMode::Shared)]
-    pub focal: FocalMode,
+    /// shared (one focal length, one camera) or per-photo (each photo's own, refined on the two
+    /// finest levels: a zoom lens that moved between shots). Default: shared, or per-photo when
+    /// the photos placed by themselves show one at another zoom.
+    #[arg(long, value_enum)]
+    pub focal: Option<FocalMode>,
     /// Sampling stride on the full-resolution level.
     #[arg(long, default_value_t = D.stride)]
     pub stride: usize,
@@ -215,7 +218,7 @@ pub struct AlignArgs {
     /// Huber threshold in robust σ of the residuals (0 = plain least squares).
     #[arg(long, default_value_t = D.huber)]
     pub huber: f64,
-    /// Radial distortion coefficients to refine: none, k1 or k1k2 (see the README).
+    /// Radial distortion coefficients to refine: none, k1 or k1k2 (see docs/accuracy.md).
     #[arg(long, default_value_t = D.refine_distortion)]
     pub distortion: RadialTerms,
     /// Coarse pairwise search before the alignment (a wider basin; finds photos that do not
@@ -276,7 +279,7 @@ impl AlignArgs {
             search_range_deg: self.search_range,
             fov_uncertainty: self.fov_uncertain,
             max_step_deg: self.max_step,
-            per_photo_focal: self.focal == FocalMode::PerPhoto,
+            per_photo_focal: self.focal == Some(FocalMode::PerPhoto),
             ..AlignOptions::DEFAULT
         }
     }
@@ -338,6 +341,29 @@ impl RenderArgs {
     /// Whether the output is a cube map (six faces rendered from the equirectangular mosaic).
     pub fn cube(&self) -> bool {
         self.projection == "cubemap"
+    }
+
+    /// Checks, before any work, the output path and format and the width (a whole mosaic's bound
+    /// unless a window of it is asked for).
+    pub fn check(&self, output: &std::path::Path) -> Result<()> {
+        spheremosaic::pipeline::codec::check_output(output, true)?;
+        if self.cube() && (self.region.is_some() || self.seam.is_some()) {
+            return Err(Error::BadOption(
+                "--region / --seam crop the equirectangular or cylindrical mosaic, not a cube map"
+                    .into(),
+            ));
+        }
+        let windowed = self.region.is_some() || self.seam.is_some();
+        if !self.native_scale {
+            spheremosaic::output::RenderOptions::check_width(self.width, windowed)?;
+        }
+        let [yaw, pitch, roll] = [self.yaw, self.pitch, self.roll];
+        if !(yaw.is_finite() && pitch.is_finite() && roll.is_finite()) {
+            return Err(Error::BadOption(format!(
+                "--yaw {yaw} --pitch {pitch} --roll {roll}: the output turn must be finite degrees"
+            )));
+        }
+        self.settings().map(|_| ())
     }
 
     /// The pipeline's render settings for these arguments.

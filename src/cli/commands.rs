@@ -19,8 +19,10 @@ use spheremosaic::output::{overlap_residual, seam_visibility};
 use spheremosaic::output::{render_with_seams, Blend};
 use spheremosaic::output::{seam_labels, seam_labels_with, Seams};
 use spheremosaic::photometric::estimate_colour;
-use spheremosaic::pipeline::codec::{load_image, save_image, write_equirect_jpeg, write_file};
-use spheremosaic::pipeline::{self, plan_render, seam_window};
+use spheremosaic::pipeline::codec::{
+    check_output, load_image, save_image, write_equirect_jpeg, write_file,
+};
+use spheremosaic::pipeline::{self, cameras_from_photos, plan_render, seam_window};
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, synth_set, EquirectScene, ProceduralScene, Scene, SynthOptions,
     SynthSet,
@@ -28,12 +30,14 @@ use spheremosaic::synth::{
 use spheremosaic::{Error, Result};
 
 use crate::args::{numbers, AlignArgs, InputArgs, RenderArgs, SynthArgs};
-use crate::input::{load_input, load_named, read_cameras};
+use crate::input::{load_input, load_named, read_cameras, Start};
 
 /// `align`: photos and starting cameras → cameras.json.
 pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<()> {
-    let (images, init) = load_input(input)?;
-    let cams = align_images(&images, &init, a)?;
+    a.options().validate()?;
+    check_output(output, false)?;
+    let (images, start) = load_input(input)?;
+    let cams = align_images(&images, &start, a)?;
     write_text(output, &cams.to_json_string())?;
     eprintln!("wrote {}", output.display());
     Ok(())
@@ -41,6 +45,7 @@ pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<()> {
 
 /// `render`: cameras.json and its photos → a mosaic.
 pub fn render(cameras: &Path, dir: &Path, r: &RenderArgs, output: &Path) -> Result<()> {
+    r.check(output)?;
     let cams = read_cameras(cameras)?;
     let images = load_named(&cams, dir)?;
     render_to(&images, &cams, r, output)
@@ -54,8 +59,13 @@ pub fn stitch(
     output: &Path,
     cameras_out: Option<&Path>,
 ) -> Result<()> {
-    let (images, init) = load_input(input)?;
-    let cams = align_images(&images, &init, a)?;
+    a.options().validate()?;
+    r.check(output)?;
+    if let Some(p) = cameras_out {
+        check_output(p, false)?;
+    }
+    let (images, start) = load_input(input)?;
+    let cams = align_images(&images, &start, a)?;
     if let Some(p) = cameras_out {
         write_text(p, &cams.to_json_string())?;
     }
@@ -66,6 +76,19 @@ pub fn stitch(
 /// seams: `multiband` with the default (optimal) seams, `multiband_nearest` with the nearest ones,
 /// `feather` along the nearest ones.
 pub fn seams(cameras: &Path, dir: &Path, width: usize, save: Option<&Path>) -> Result<()> {
+    // Both blends of the whole mosaic: multi-band's bound.
+    if width > MULTIBAND_MAX_WIDTH {
+        return Err(Error::BadOption(format!(
+            "seams --width {width}: at most {MULTIBAND_MAX_WIDTH} (both blends are rendered whole)"
+        )));
+    }
+    RenderOptions::check_width(width, false)?;
+    let save_path = |name: &str| save.map(|p| format!("{}_{name}.png", p.to_string_lossy()));
+    for name in ["feather", "multiband"] {
+        if let Some(p) = save_path(name) {
+            check_output(Path::new(&p), true)?;
+        }
+    }
     let mut cams = read_cameras(cameras)?;
     let images = load_named(&cams, dir)?;
     if cams.vignetting.is_some() {
@@ -91,9 +114,8 @@ pub fn seams(cameras: &Path, dir: &Path, width: usize, save: Option<&Path>) -> R
         let pano = render_with_seams(&images, &cams, &opts, b, s)?;
         let v = seam_visibility(&pano, labels)?;
         out.insert(name.into(), serde_json::to_value(&v).unwrap_or_default());
-        if let Some(p) = save {
-            let stem = p.to_string_lossy();
-            save_image(&pano, Path::new(&format!("{stem}_{name}.png")))?;
+        if let Some(p) = save_path(name) {
+            save_image(&pano, Path::new(&p))?;
         }
     }
     println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
@@ -108,6 +130,9 @@ pub fn residual(cameras: &Path, dir: &Path, max_side: usize) -> Result<()> {
     println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
     Ok(())
 }
+
+/// The widest mosaic `seams` renders (multi-band, whole).
+const MULTIBAND_MAX_WIDTH: usize = 8192;
 
 /// `synth`: a synthetic capture with exact truth.
 pub fn synth(a: &SynthArgs) -> Result<()> {
@@ -127,6 +152,7 @@ pub fn synth(a: &SynthArgs) -> Result<()> {
         ..Default::default()
     };
     let grid = Grid::parse(&a.grid)?;
+    o.validate(grid.count())?;
     let scene: Box<dyn Scene> = match &a.equirect {
         Some(p) => Box::new(EquirectScene {
             image: load_image(p)?,
@@ -139,6 +165,8 @@ pub fn synth(a: &SynthArgs) -> Result<()> {
 
 /// `pto`: a Hugin project for cameras.json.
 pub fn pto(cameras: &Path, dir: &Path, width: usize, output: &Path) -> Result<()> {
+    RenderOptions::check_width(width, true)?;
+    check_output(output, false)?;
     let cams = read_cameras(cameras)?;
     let text = to_pto(&cams, width, &dir.to_string_lossy())?;
     write_text(output, &text)?;
@@ -188,7 +216,8 @@ pub fn demo(outdir: &Path) -> Result<()> {
         &outdir.join("sample"),
     )?;
     let t = Instant::now();
-    let cams = align_images(&set.images, &set.init, &AlignArgs::defaults())?;
+    let start = Start::Cameras(Box::new(set.init.clone()));
+    let cams = align_images(&set.images, &start, &AlignArgs::defaults())?;
     let secs = t.elapsed().as_secs_f64();
     let (init_rms, _) = pairwise_rotation_error_deg(&set.init.rotations(), &set.truth.rotations());
     let (rms, max) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
@@ -207,9 +236,10 @@ pub fn demo(outdir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Aligns by the pipeline with a progress line (Ctrl-C cancels), then prints its notes.
-fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result<CameraSet> {
-    let options = a.options();
+/// Aligns by the pipeline with a progress line (Ctrl-C cancels), then prints its notes; from
+/// the photos alone, places them first.
+fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<CameraSet> {
+    let mut options = a.options();
     options.validate()?;
     let lumas: Vec<_> = images.iter().map(|i| i.luminance()).collect();
     let cancel = Arc::new(AtomicBool::new(false));
@@ -227,6 +257,31 @@ fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result
         ProgressStyle::with_template("{spinner} {elapsed} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_spinner()),
     );
+    let placed;
+    let init = match start {
+        Start::Cameras(c) => c,
+        Start::Photos { names, hint } => {
+            placed = cameras_from_photos(&lumas, names, hint, |p| {
+                bar.set_message(format!(
+                    "placing the photos: {:?} {}/{}",
+                    p.stage, p.done, p.total
+                ));
+                bar.tick();
+                !cancel.load(Ordering::SeqCst)
+            })?;
+            bar.suspend(|| print_placement(&placed));
+            // A photo at another zoom: its own focal length, unless the user chose one.
+            if a.focal.is_none() && placed.images.iter().any(|e| e.focal.is_some()) {
+                options.per_photo_focal = true;
+            }
+            if !placed.images[options.base_image].is_placed() {
+                if let Some(p) = &placed.report.placement {
+                    options.base_image = p.root;
+                }
+            }
+            &placed
+        }
+    };
     if a.method == spheremosaic::cameras::Method::Local {
         eprintln!("local method: registering every adjacent pair …");
     }
@@ -261,6 +316,31 @@ fn align_images(images: &[RgbaImage], init: &CameraSet, a: &AlignArgs) -> Result
         cams.intrinsics.f
     );
     Ok(cams)
+}
+
+/// What placing the photos by themselves found and left out.
+fn print_placement(cams: &CameraSet) {
+    let n = cams.images.len();
+    let placed = cams.images.iter().filter(|e| e.is_placed()).count();
+    if let Some(p) = &cams.report.placement {
+        eprintln!(
+            "placed {placed} of {n} photos from the photos alone in {:.2} s: focal length {:.1} px \
+             (horizontal field of view {:.1}°, {}), {} overlapping pairs",
+            p.wall_s,
+            p.focal,
+            cams.intrinsics.hfov_deg(cams.images[0].width.max(cams.images[0].height)),
+            p.fov_source,
+            p.pairs_kept
+        );
+    }
+    for e in &cams.images {
+        if let Some(why) = e.placement.reason() {
+            eprintln!("left out: {}: {why}", e.name);
+        }
+        if let Some(f) = e.focal {
+            eprintln!("own focal length: {}: {f:.1} px (another zoom)", e.name);
+        }
+    }
 }
 
 /// The window `--region X,Y,W,H` or `--seam I,J[,SIZE]` asks for, if any.

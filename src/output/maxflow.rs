@@ -433,13 +433,12 @@ mod tests {
         }
     }
 
+    /// A graph's edges `(from, to, capacity)` and terminal links `(node, source, sink)`.
+    type SeamGraph = (Vec<(usize, usize, i32)>, Vec<(usize, i64, i64)>);
+
     /// A seam-like graph: a `w × h` grid whose left column is tied to the source and right column
     /// to the sink, with smooth random costs and a cheap winding valley (as a seam's).
-    fn seam_graph(
-        w: usize,
-        h: usize,
-        seed: u64,
-    ) -> (Vec<(usize, usize, i32)>, Vec<(usize, i64, i64)>) {
+    fn seam_graph(w: usize, h: usize, seed: u64) -> SeamGraph {
         let mut rng = Lcg(seed);
         let valley = |y: usize| (w / 2) as f64 + (w / 4) as f64 * (y as f64 / 17.0).sin();
         let mut edges = Vec::new();

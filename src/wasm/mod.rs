@@ -2,7 +2,7 @@
 //! [`crate::pipeline`] for the page's Web Worker, plus the free functions in [`tools`]
 //! ([`synth_sample`] for the page's "Try the sample" button, [`parse_grid`], [`add_gpano_xmp`]).
 //!
-//! JS usage (see `www/worker.js`):
+//! JS usage (see `js/worker.mjs` and `js/node.mjs`, the JS library's two backends):
 //! ```js
 //! const m = new Mosaic();
 //! m.addImage(name, width, height, rgbaUint8Array);      // once per photo, in capture order
@@ -13,17 +13,31 @@
 //! for (;;) { const p = m.step(); if (p.done) break; }    // cancel = stop calling step()
 //! const json = m.camerasJson();                          // cameras.json text (with its report)
 //! const out = new Uint8Array(w * (w / 2) * 4); m.renderEquirect(w, out);  // or suggestedPanoWidth()
-//! m.renderEquirect(w, out, { blend: 'multiband', seams: 'nearest' });  // default: multiband, optimal
+//! const r = m.render({ width: 4096, blend: "multiband" });  // the CLI's render: r.images[0].rgba
 //! parseGrid("0:6:0:20");                                 // [{pitch, count, yaw0, step}], as the CLI parses it
 //! ```
+//! The Node build (feature `wasm-codec`, `scripts/build-node.sh` → `pkg-node/`) adds the native
+//! codecs: `m.addEncodedImage(name, fileBytes)`, `decodeImage(name, bytes)`,
+//! `encodeImage(w, h, rgba, "png" | "jpg")`, `equirectJpeg(w, h, rgba)` (cropped, with GPano).
+//!
 //! Every failure is a JS `Error` whose message is the core's plain-words [`Error`] text; bad input
-//! never traps. A panic (a bug) is reported on the console by `console_error_panic_hook`.
+//! never traps: every exported function takes its arguments as `JsValue`s and checks their types
+//! and ranges (`args`), since wasm-bindgen's own conversions would coerce or trap. A panic (a bug) is reported on the console by `console_error_panic_hook`.
 
+mod args;
+#[cfg(feature = "wasm-codec")]
+mod codec;
 mod mosaic;
 mod tools;
 
+#[cfg(feature = "wasm-codec")]
+pub use codec::{decode_image, encode_image, equirect_jpeg_bytes};
 pub use mosaic::Mosaic;
-pub use tools::{add_gpano_xmp, parse_grid, synth_sample};
+#[cfg(feature = "wasm-codec")]
+pub use tools::cameras_from_pto;
+pub use tools::{
+    add_gpano_xmp, add_gpano_xmp_js, parse_grid, parse_grid_js, synth_sample, synth_sample_js,
+};
 
 use wasm_bindgen::prelude::*;
 

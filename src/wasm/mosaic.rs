@@ -3,16 +3,22 @@
 
 use wasm_bindgen::prelude::*;
 
-use super::{bad, js};
+use super::{args, bad, js};
+
+/// The largest photo side the page may add (its copies are reduced; the photos' own sizes go to
+/// `setPhotoSize`).
+const JS_MAX_SIDE: usize = 1 << 16;
 use crate::align::{AlignOptions, Exchange};
 use crate::cameras::CameraSet;
 use crate::error::Error;
 use crate::graph::grid::Grid;
 use crate::imaging::image::RgbaImage;
-use crate::output::blend::render_with_seams;
+use crate::output::blend::{render_with_seams, Blend};
 use crate::output::projection::Projection;
+use crate::output::{equirect_to_cubemap, render_region, FACE_NAMES};
 use crate::pipeline::{
-    cameras_from_grid, native_width, plan_render, Alignment, OutputWidth, RenderSettings,
+    cameras_from_grid, native_width, plan_render, seam_window, Alignment, OutputWidth,
+    RenderSettings,
 };
 
 /// Grows the wasm memory once by about what an alignment of `pixels` photo pixels will hold
@@ -43,14 +49,6 @@ fn check_rgba(name: &str, width: usize, height: usize, len: usize) -> Result<(),
             ),
         })),
     }
-}
-
-/// The render choices `renderEquirect` takes.
-#[derive(serde::Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct RenderChoice {
-    blend: Option<String>,
-    seams: Option<String>,
 }
 
 /// Milliseconds of the page's clock.
@@ -94,11 +92,29 @@ impl Exchange for JsExchange {
                 .unwrap_or_else(|| format!("{e:?}"));
             Error::Diverged(text)
         })?;
-        let all = js_sys::Array::from(&ret);
-        Ok(all
+        let malformed = || {
+            Error::Diverged(
+                "the exchange function of the split alignment must return an array of one \
+                 Float64Array of finite sums per worker"
+                    .into(),
+            )
+        };
+        if !js_sys::Array::is_array(&ret) {
+            return Err(malformed());
+        }
+        js_sys::Array::from(&ret)
             .iter()
-            .map(|v| js_sys::Float64Array::new(&v).to_vec())
-            .collect())
+            .map(|v| {
+                let a = v
+                    .dyn_into::<js_sys::Float64Array>()
+                    .map_err(|_| malformed())?
+                    .to_vec();
+                a.iter()
+                    .all(|x| x.is_finite())
+                    .then_some(a)
+                    .ok_or_else(malformed)
+            })
+            .collect()
     }
 }
 
@@ -127,119 +143,107 @@ impl Mosaic {
         }
     }
 
-    /// Adds a photo (RGBA, row-major, `width*height*4` bytes) at the alignment resolution; returns
-    /// its index. Photos may differ in size (portrait and landscape shots of one camera) when all
-    /// are scaled by the same factor.
+    /// `addImage(name, width, height, rgba)`: [`Mosaic::add_image`] with each argument checked
+    /// (a string; whole numbers of pixels; a `Uint8Array`, `Uint8ClampedArray` or
+    /// `ArrayBuffer`), so a wrong type is an error, not a trap or a silent coercion.
     #[wasm_bindgen(js_name = addImage)]
-    pub fn add_image(
+    pub fn add_image_js(
         &mut self,
-        name: String,
-        width: usize,
-        height: usize,
-        rgba: Vec<u8>,
+        name: JsValue,
+        width: JsValue,
+        height: JsValue,
+        rgba: JsValue,
     ) -> Result<usize, JsError> {
-        check_rgba(&name, width, height, rgba.len())?;
-        let img = RgbaImage::from_raw(&name, width, height, rgba).map_err(js)?;
-        self.images.push(img);
-        self.names.push(name);
-        self.render_images.push(None);
-        self.photo_sizes.push(None);
-        self.run = None;
-        Ok(self.images.len() - 1)
+        let name = args::string(&name, "addImage: the photo's name")?;
+        let w = args::whole(&width, &format!("the width of '{name}'"), 1, JS_MAX_SIDE)?;
+        let h = args::whole(&height, &format!("the height of '{name}'"), 1, JS_MAX_SIDE)?;
+        let rgba = args::bytes(&rgba, &format!("the pixels of '{name}'"))?;
+        self.add_image(name, w, h, rgba)
+    }
+
+    /// `setRenderImage(index, width, height, rgba)`: [`Mosaic::set_render_image`], checked.
+    #[wasm_bindgen(js_name = setRenderImage)]
+    pub fn set_render_image_js(
+        &mut self,
+        index: JsValue,
+        width: JsValue,
+        height: JsValue,
+        rgba: JsValue,
+    ) -> Result<(), JsError> {
+        let i = args::whole(
+            &index,
+            "setRenderImage: the photo number",
+            0,
+            u32::MAX as usize,
+        )?;
+        let w = args::whole(&width, "setRenderImage: the width", 1, JS_MAX_SIDE)?;
+        let h = args::whole(&height, "setRenderImage: the height", 1, JS_MAX_SIDE)?;
+        let rgba = args::bytes(&rgba, "setRenderImage: the pixels")?;
+        self.set_render_image(i, w, h, rgba)
+    }
+
+    /// `setPhotoSize(index, width, height)`: [`Mosaic::set_photo_size`], checked.
+    #[wasm_bindgen(js_name = setPhotoSize)]
+    pub fn set_photo_size_js(
+        &mut self,
+        index: JsValue,
+        width: JsValue,
+        height: JsValue,
+    ) -> Result<(), JsError> {
+        let i = args::whole(
+            &index,
+            "setPhotoSize: the photo number",
+            0,
+            u32::MAX as usize,
+        )?;
+        let w = args::whole(&width, "setPhotoSize: the width", 1, u32::MAX as usize)?;
+        let h = args::whole(&height, "setPhotoSize: the height", 1, u32::MAX as usize)?;
+        self.set_photo_size(i, w, h)
+    }
+
+    /// `setGrid(rows, hfovDeg)`: [`Mosaic::set_grid`], checked (rows a string, the field of view
+    /// a number).
+    #[wasm_bindgen(js_name = setGrid)]
+    pub fn set_grid_js(&mut self, rows: JsValue, hfov_deg: JsValue) -> Result<(), JsError> {
+        let rows = args::string(&rows, "setGrid: the grid rows")?;
+        let hfov = args::number(&hfov_deg, "setGrid: the field of view (degrees)")?;
+        self.set_grid(&rows, hfov)
+    }
+
+    /// `setInit(json)`: [`Mosaic::set_init`] with the cameras.json text (a string).
+    #[wasm_bindgen(js_name = setInit)]
+    pub fn set_init_js(&mut self, json: JsValue) -> Result<(), JsError> {
+        let json = args::string(&json, "setInit: the cameras.json text")?;
+        self.set_init(&json)
+    }
+
+    /// `setSplit(index, count, exchange)`: [`Mosaic::set_split`], checked.
+    #[wasm_bindgen(js_name = setSplit)]
+    pub fn set_split_js(
+        &mut self,
+        index: JsValue,
+        count: JsValue,
+        exchange: JsValue,
+    ) -> Result<(), JsError> {
+        let i = args::whole(&index, "setSplit: the worker number", 0, 63)?;
+        let n = args::whole(&count, "setSplit: the number of workers", 1, 64)?;
+        let f = args::function(&exchange, "setSplit: the exchange")?;
+        self.set_split(i, n, f)
+    }
+
+    /// `renderEquirect(width, out)`: [`Mosaic::render_equirect`], checked (a whole, even width;
+    /// `out` a `Uint8Array`).
+    #[wasm_bindgen(js_name = renderEquirect)]
+    pub fn render_equirect_js(&mut self, width: JsValue, out: JsValue) -> Result<(), JsError> {
+        let w = args::whole(&width, "renderEquirect: the mosaic width", 0, 1 << 20)?;
+        let out = args::out_bytes(&out, "renderEquirect: the output buffer")?;
+        self.render_equirect(w, &out)
     }
 
     /// Number of photos added.
     #[wasm_bindgen(getter)]
     pub fn length(&self) -> usize {
         self.images.len()
-    }
-
-    /// Gives photo `index` a larger copy (same aspect ratio) used only by
-    /// [`Mosaic::render_equirect`]. Photos of different sizes each get their own.
-    #[wasm_bindgen(js_name = setRenderImage)]
-    pub fn set_render_image(
-        &mut self,
-        index: usize,
-        width: usize,
-        height: usize,
-        rgba: Vec<u8>,
-    ) -> Result<(), JsError> {
-        let Some(a) = self.images.get(index) else {
-            return Err(bad(format!(
-                "there is no photo number {index} (there are {})",
-                self.images.len()
-            )));
-        };
-        let name = &self.names[index];
-        check_rgba(name, width, height, rgba.len())?;
-        let img = RgbaImage::from_raw(name, width, height, rgba).map_err(js)?;
-        let (ra, rr) = (
-            a.width as f64 / a.height as f64,
-            width as f64 / height as f64,
-        );
-        if (ra - rr).abs() > 0.01 * ra {
-            return Err(bad(format!(
-                "the larger copy of '{name}' is {width}×{height}, not the shape of the {}×{} photo",
-                a.width, a.height
-            )));
-        }
-        self.render_images[index] = Some(img);
-        Ok(())
-    }
-
-    /// Tells the mosaic photo `index`'s own size (the pixels of its file) when the copy added is
-    /// reduced: once every photo has one, the cameras given to [`Mosaic::set_init`] and returned
-    /// by [`Mosaic::cameras_json`] are in the photos' own pixels (the core rescales them).
-    #[wasm_bindgen(js_name = setPhotoSize)]
-    pub fn set_photo_size(
-        &mut self,
-        index: usize,
-        width: usize,
-        height: usize,
-    ) -> Result<(), JsError> {
-        let Some(slot) = self.photo_sizes.get_mut(index) else {
-            return Err(bad(format!(
-                "there is no photo number {index} (there are {})",
-                self.images.len()
-            )));
-        };
-        if width < 8 || height < 8 || width > 1 << 20 || height > 1 << 20 {
-            return Err(bad(format!(
-                "photo size {width}×{height} must be between 8 and 1048576 pixels a side"
-            )));
-        }
-        *slot = Some((width, height));
-        self.run = None;
-        Ok(())
-    }
-
-    /// Initial cameras from a capture grid (same grammar as the CLI's `--grid`) and the approximate
-    /// horizontal field of view in degrees. Adjacency comes from the view overlap.
-    #[wasm_bindgen(js_name = setGrid)]
-    pub fn set_grid(&mut self, rows: &str, hfov_deg: f64) -> Result<(), JsError> {
-        let grid = Grid::parse(rows).map_err(js)?;
-        let photos: Vec<(String, usize, usize)> = self
-            .names
-            .iter()
-            .zip(&self.images)
-            .map(|(n, i)| (n.clone(), i.width, i.height))
-            .collect();
-        self.init = Some(cameras_from_grid(&grid, hfov_deg, &photos).map_err(js)?);
-        self.init_from_file = false;
-        self.run = None;
-        Ok(())
-    }
-
-    /// Initial cameras from a `cameras.json` text (one entry per photo, in the same order; in the
-    /// photos' own pixels once [`Mosaic::set_photo_size`] gave them, else in the copies').
-    #[wasm_bindgen(js_name = setInit)]
-    pub fn set_init(&mut self, json: &str) -> Result<(), JsError> {
-        let cams = CameraSet::from_json_str(json).map_err(js)?;
-        cams.check_count(self.images.len()).map_err(js)?;
-        self.init = Some(cams);
-        self.init_from_file = true;
-        self.run = None;
-        Ok(())
     }
 
     /// Alignment options, e.g. `{max_iterations: 30, intrinsics: "joint"}`: the keys and values of
@@ -250,6 +254,18 @@ impl Mosaic {
         let invalid = |e: String| bad(format!("invalid option: {e}"));
         if !options.is_object() {
             return Err(invalid("give the options as an object".into()));
+        }
+        // JSON would turn NaN and ±Infinity into null: name them instead.
+        let obj: &js_sys::Object = options.unchecked_ref();
+        for key in js_sys::Object::keys(obj).iter() {
+            let v = js_sys::Reflect::get(obj, &key).unwrap_or(JsValue::UNDEFINED);
+            if v.as_f64().is_some_and(|x| !x.is_finite()) {
+                return Err(invalid(format!(
+                    "{} is {}; give a finite number",
+                    key.as_string().unwrap_or_default(),
+                    v.as_f64().unwrap_or(f64::NAN)
+                )));
+            }
         }
         // Through JSON text, so serde sees every key (and refuses NaN, which JSON has not).
         let text = js_sys::JSON::stringify(&options)
@@ -264,7 +280,26 @@ impl Mosaic {
                 m.insert(k.clone(), v.clone());
             }
         }
-        let o: AlignOptions = serde_json::from_value(merged).map_err(|e| invalid(e.to_string()))?;
+        let o: AlignOptions = serde_json::from_value(merged).map_err(|e| {
+            // A NaN or an infinity reaches JSON as null: name the option, as serde cannot.
+            let nulls: Vec<&str> = given
+                .as_object()
+                .map(|g| {
+                    g.iter()
+                        .filter(|(_, v)| v.is_null())
+                        .map(|(k, _)| k.as_str())
+                        .collect()
+                })
+                .unwrap_or_default();
+            if nulls.is_empty() {
+                invalid(e.to_string())
+            } else {
+                invalid(format!(
+                    "{} must be a finite number, not NaN or null ({e})",
+                    nulls.join(", ")
+                ))
+            }
+        })?;
         o.validate().map_err(js)?;
         self.opts = o;
         self.run = None;
@@ -273,6 +308,10 @@ impl Mosaic {
 
     /// Prepares the alignment (filters, pyramids, pairs); [`Mosaic::step`] calls it if needed.
     pub fn start(&mut self) -> Result<(), JsError> {
+        // Too few photos first: no grid can make a panorama of one.
+        if self.images.len() < 2 {
+            return Err(js(Error::TooFewImages(self.images.len())));
+        }
         let init = self
             .init
             .as_ref()
@@ -288,27 +327,6 @@ impl Mosaic {
                 .map_err(js)?;
         }
         self.run = Some(run);
-        Ok(())
-    }
-
-    /// Makes this mosaic replica `index` of `count` of one alignment split over Web Workers (see
-    /// `Aligner::set_split`): it evaluates every `count`-th pair and calls
-    /// `exchange(Float64Array) → Float64Array[]` to swap sums with the other replicas, which must
-    /// be given the same photos, cameras and options and stepped in lock-step.
-    #[wasm_bindgen(js_name = setSplit)]
-    pub fn set_split(
-        &mut self,
-        index: usize,
-        count: usize,
-        exchange: js_sys::Function,
-    ) -> Result<(), JsError> {
-        if count == 0 || index >= count {
-            return Err(bad(format!(
-                "worker {index} of {count} does not exist; use 0 ≤ index < count"
-            )));
-        }
-        self.split = Some((index, count, exchange));
-        self.run = None;
         Ok(())
     }
 
@@ -350,6 +368,12 @@ impl Mosaic {
         Ok(cams.to_json_string())
     }
 
+    /// What the user should know about the cameras now, in plain words (as the CLI prints them
+    /// after `align`): photos left out, weak constraints, loop closure, the coarse search.
+    pub fn notes(&self) -> Result<Vec<String>, JsError> {
+        Ok(crate::pipeline::notes(&self.current()?))
+    }
+
     /// A mosaic width that keeps the photos' resolution: about 2π·f of the render images, rounded
     /// up to a multiple of 16, clamped to 512–8192.
     #[wasm_bindgen(js_name = suggestedPanoWidth)]
@@ -357,37 +381,237 @@ impl Mosaic {
         Ok(native_width(self.render_focal()?).clamp(512, 8192))
     }
 
+    /// Renders the mosaic as the native CLI's `render` does, from `settings` (all optional):
+    /// `{width: 4096, native_scale: false, projection: "equirect" | "cylindrical" | "cubemap",
+    /// blend: "multiband" | "feather" (default: multi-band while it fits), seams: "optimal" | "nearest"
+    /// (where multi-band switches photos; default optimal, around moving things), exposure: true,
+    /// level: false, yaw, pitch, roll (degrees), region: [x, y, w, h], seam: [i, j, size?]}`.
+    /// Returns `{images: [{name, width, height, rgba: Uint8Array}], width, blend, levelled_deg,
+    /// notes}`: one image, or the six cube faces (`name` front, right, …) for a cube map.
+    pub fn render(&mut self, settings: JsValue) -> Result<JsValue, JsError> {
+        let s: JsRender = if settings.is_undefined() || settings.is_null() {
+            JsRender::default()
+        } else {
+            // Through JSON text, as setOptions (no second deserialiser in the module).
+            let text = js_sys::JSON::stringify(&settings)
+                .ok()
+                .and_then(|s| s.as_string())
+                .ok_or_else(|| bad("invalid render setting: give the settings as an object"))?;
+            serde_json::from_str(&text).map_err(|e| bad(format!("invalid render setting: {e}")))?
+        };
+        let cube = s.projection == "cubemap";
+        let rs = RenderSettings {
+            width: if s.native_scale {
+                OutputWidth::Native
+            } else {
+                OutputWidth::Pixels(s.width)
+            },
+            projection: if cube {
+                Projection::Equirectangular
+            } else {
+                s.projection.parse().map_err(js)?
+            },
+            blend: s.blend.as_deref().map(str::parse).transpose().map_err(js)?,
+            seams: s
+                .seams
+                .as_deref()
+                .map(str::parse)
+                .transpose()
+                .map_err(js)?
+                .unwrap_or_default(),
+            exposure: s.exposure,
+            level: s.level,
+            turn_deg: [s.yaw, s.pitch, s.roll],
+        };
+        let plan = plan_render(&self.current()?, &self.images, &rs).map_err(js)?;
+        let region = match (&s.region, &s.seam) {
+            (Some(r), _) => Some(*r),
+            (None, Some(v)) => {
+                let (i, j, size) = match v[..] {
+                    [i, j] => (i, j, 600),
+                    [i, j, n] => (i, j, n),
+                    _ => return Err(bad("seam: give [i, j] or [i, j, size]")),
+                };
+                Some(seam_window(&plan.cams, &plan.options, i, j, size).map_err(js)?)
+            }
+            (None, None) => None,
+        };
+        if cube && region.is_some() {
+            return Err(bad(
+                "a region or seam crops the equirectangular or cylindrical mosaic, not a cube map",
+            ));
+        }
+        let blend = if region.is_some() {
+            Blend::Feather
+        } else {
+            plan.blend
+        };
+        let pano = self
+            .with_render_images(|images| match region {
+                Some(r) => render_region(images, &plan.cams, &plan.options, r),
+                None => render_with_seams(images, &plan.cams, &plan.options, blend, plan.seams),
+            })
+            .map_err(js)?;
+        let out = js_sys::Array::new();
+        if cube {
+            let faces = equirect_to_cubemap(&pano, (s.width / 4).max(8)).map_err(js)?;
+            for (face, name) in faces.iter().zip(FACE_NAMES) {
+                out.push(&image_object(name, face)?);
+            }
+        } else {
+            out.push(&image_object("mosaic", &pano)?);
+        }
+        let result = js_sys::Object::new();
+        let notes: js_sys::Array = plan.notes.iter().map(|n| JsValue::from_str(n)).collect();
+        set(&result, "images", out.into())?;
+        set(&result, "width", JsValue::from(plan.options.width as u32))?;
+        set(
+            &result,
+            "blend",
+            JsValue::from_str(match blend {
+                Blend::Feather => "feather",
+                Blend::MultiBand => "multiband",
+            }),
+        )?;
+        set(
+            &result,
+            "levelled_deg",
+            plan.levelled_deg.map_or(JsValue::NULL, JsValue::from),
+        )?;
+        set(&result, "notes", notes.into())?;
+        Ok(result.into())
+    }
+}
+
+/// The typed methods behind the JS ones (Rust callers and tests use these).
+impl Mosaic {
+    /// Adds a photo (RGBA, row-major, `width*height*4` bytes) at the alignment resolution; returns
+    /// its index. Photos may differ in size (portrait and landscape shots of one camera) when all
+    /// are scaled by the same factor. (JS: `addImage`, see [`Mosaic::add_image_js`].)
+    pub fn add_image(
+        &mut self,
+        name: String,
+        width: usize,
+        height: usize,
+        rgba: Vec<u8>,
+    ) -> Result<usize, JsError> {
+        check_rgba(&name, width, height, rgba.len())?;
+        let img = RgbaImage::from_raw(&name, width, height, rgba).map_err(js)?;
+        Ok(self.push_image(name, img))
+    }
+
+    /// Gives photo `index` a larger copy (same aspect ratio) used only by
+    /// [`Mosaic::render_equirect`]. Photos of different sizes each get their own.
+    pub fn set_render_image(
+        &mut self,
+        index: usize,
+        width: usize,
+        height: usize,
+        rgba: Vec<u8>,
+    ) -> Result<(), JsError> {
+        let Some(a) = self.images.get(index) else {
+            return Err(bad(format!(
+                "there is no photo number {index} (there are {})",
+                self.images.len()
+            )));
+        };
+        let name = &self.names[index];
+        check_rgba(name, width, height, rgba.len())?;
+        let img = RgbaImage::from_raw(name, width, height, rgba).map_err(js)?;
+        let (ra, rr) = (
+            a.width as f64 / a.height as f64,
+            width as f64 / height as f64,
+        );
+        if (ra - rr).abs() > 0.01 * ra {
+            return Err(bad(format!(
+                "the larger copy of '{name}' is {width}×{height}, not the shape of the {}×{} photo",
+                a.width, a.height
+            )));
+        }
+        self.render_images[index] = Some(img);
+        Ok(())
+    }
+
+    /// Tells the mosaic photo `index`'s own size (the pixels of its file) when the copy added is
+    /// reduced: once every photo has one, the cameras given to [`Mosaic::set_init`] and returned
+    /// by [`Mosaic::cameras_json`] are in the photos' own pixels (the core rescales them).
+    pub fn set_photo_size(
+        &mut self,
+        index: usize,
+        width: usize,
+        height: usize,
+    ) -> Result<(), JsError> {
+        let Some(slot) = self.photo_sizes.get_mut(index) else {
+            return Err(bad(format!(
+                "there is no photo number {index} (there are {})",
+                self.images.len()
+            )));
+        };
+        if width < 8 || height < 8 || width > 1 << 20 || height > 1 << 20 {
+            return Err(bad(format!(
+                "photo size {width}×{height} must be between 8 and 1048576 pixels a side"
+            )));
+        }
+        *slot = Some((width, height));
+        self.run = None;
+        Ok(())
+    }
+
+    /// Initial cameras from a capture grid (same grammar as the CLI's `--grid`) and the approximate
+    /// horizontal field of view in degrees. Adjacency comes from the view overlap.
+    pub fn set_grid(&mut self, rows: &str, hfov_deg: f64) -> Result<(), JsError> {
+        let grid = Grid::parse(rows).map_err(js)?;
+        let photos: Vec<(String, usize, usize)> = self
+            .names
+            .iter()
+            .zip(&self.images)
+            .map(|(n, i)| (n.clone(), i.width, i.height))
+            .collect();
+        self.init = Some(cameras_from_grid(&grid, hfov_deg, &photos).map_err(js)?);
+        self.init_from_file = false;
+        self.run = None;
+        Ok(())
+    }
+
+    /// Initial cameras from a `cameras.json` text (one entry per photo, in the same order; in the
+    /// photos' own pixels once [`Mosaic::set_photo_size`] gave them, else in the copies').
+    pub fn set_init(&mut self, json: &str) -> Result<(), JsError> {
+        let cams = CameraSet::from_json_str(json).map_err(js)?;
+        cams.check_count(self.images.len()).map_err(js)?;
+        self.init = Some(cams);
+        self.init_from_file = true;
+        self.run = None;
+        Ok(())
+    }
+
+    /// Makes this mosaic replica `index` of `count` of one alignment split over Web Workers (see
+    /// `Aligner::set_split`): it evaluates every `count`-th pair and calls
+    /// `exchange(Float64Array) → Float64Array[]` to swap sums with the other replicas, which must
+    /// be given the same photos, cameras and options and stepped in lock-step.
+    pub fn set_split(
+        &mut self,
+        index: usize,
+        count: usize,
+        exchange: js_sys::Function,
+    ) -> Result<(), JsError> {
+        if count == 0 || index >= count {
+            return Err(bad(format!(
+                "worker {index} of {count} does not exist; use 0 ≤ index < count"
+            )));
+        }
+        self.split = Some((index, count, exchange));
+        self.run = None;
+        Ok(())
+    }
+
     /// Renders the equirectangular mosaic (`width` × `width/2`, RGBA, transparent where no photo
     /// covers) into `out`, a `Uint8Array` of `width * width/2 * 4` bytes. Uses the render copies
-    /// when every photo has one (the core scales the intrinsics to their size). `options`
-    /// (optional) is `{blend: "multiband" | "feather", seams: "optimal" | "nearest"}`; by default,
-    /// as the CLI: multi-band with optimal seams while the mosaic fits the multi-band bound
-    /// (8192×4096), feather beyond.
-    #[wasm_bindgen(js_name = renderEquirect)]
+    /// when every photo has one (the core scales the intrinsics to their size).
     pub fn render_equirect(
         &mut self,
         width: usize,
         out: &js_sys::Uint8Array,
-        options: JsValue,
     ) -> Result<(), JsError> {
-        let choice: RenderChoice = if options.is_undefined() || options.is_null() {
-            RenderChoice::default()
-        } else {
-            serde_wasm_bindgen::from_value(options)
-                .map_err(|e| bad(format!("render options: {e} (use blend and seams)")))?
-        };
-        let blend = choice
-            .blend
-            .as_deref()
-            .map(str::parse)
-            .transpose()
-            .map_err(js)?;
-        let seams = choice
-            .seams
-            .as_deref()
-            .map(str::parse)
-            .transpose()
-            .map_err(js)?;
         if width < 4 || !width.is_multiple_of(2) || width > 16384 {
             return Err(bad(format!(
                 "mosaic width {width} must be even and between 4 and 16384"
@@ -404,32 +628,16 @@ impl Mosaic {
         let settings = RenderSettings {
             width: OutputWidth::Pixels(width),
             projection: Projection::Equirectangular,
-            blend,
-            seams: seams.unwrap_or_default(),
+            blend: Some(Blend::Feather),
             ..RenderSettings::default()
         };
         // Colour gains from the (small) alignment copies; the render uses the same model.
         let plan = plan_render(&self.current()?, &self.images, &settings).map_err(js)?;
-        let pano = if self.has_render_copies() {
-            // Move the copies out (no clone of possibly hundreds of MB), render, put them back.
-            let big: Vec<RgbaImage> = self
-                .render_images
-                .iter_mut()
-                .filter_map(Option::take)
-                .collect();
-            let r = render_with_seams(&big, &plan.cams, &plan.options, plan.blend, plan.seams);
-            self.render_images = big.into_iter().map(Some).collect();
-            r
-        } else {
-            render_with_seams(
-                &self.images,
-                &plan.cams,
-                &plan.options,
-                plan.blend,
-                plan.seams,
-            )
-        }
-        .map_err(js)?;
+        let pano = self
+            .with_render_images(|images| {
+                render_with_seams(images, &plan.cams, &plan.options, plan.blend, plan.seams)
+            })
+            .map_err(js)?;
         out.copy_from(&pano.data);
         Ok(())
     }
@@ -462,6 +670,32 @@ impl Mosaic {
         cams.rescaled(&sizes).map_err(js)
     }
 
+    /// Runs `f` on the images a render uses: the render copies when every photo has one (moved
+    /// out and back, so possibly hundreds of MB are not cloned), else the photos added.
+    fn with_render_images<T>(&mut self, f: impl FnOnce(&[RgbaImage]) -> T) -> T {
+        if !self.has_render_copies() {
+            return f(&self.images);
+        }
+        let big: Vec<RgbaImage> = self
+            .render_images
+            .iter_mut()
+            .filter_map(Option::take)
+            .collect();
+        let r = f(&big);
+        self.render_images = big.into_iter().map(Some).collect();
+        r
+    }
+
+    /// Adds a decoded photo (see [`Mosaic::add_image`]).
+    pub(super) fn push_image(&mut self, name: String, img: RgbaImage) -> usize {
+        self.images.push(img);
+        self.names.push(name);
+        self.render_images.push(None);
+        self.photo_sizes.push(None);
+        self.run = None;
+        self.images.len() - 1
+    }
+
     /// Whether every photo has a render copy.
     fn has_render_copies(&self) -> bool {
         !self.render_images.is_empty() && self.render_images.iter().all(Option::is_some)
@@ -480,4 +714,62 @@ impl Mosaic {
         };
         Ok(cams.intrinsics.f * s)
     }
+}
+
+/// The render settings of [`Mosaic::render`], with the native CLI's defaults.
+#[derive(serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct JsRender {
+    width: usize,
+    native_scale: bool,
+    projection: String,
+    blend: Option<String>,
+    seams: Option<String>,
+    exposure: bool,
+    level: bool,
+    yaw: f64,
+    pitch: f64,
+    roll: f64,
+    region: Option<[usize; 4]>,
+    seam: Option<Vec<usize>>,
+}
+
+impl Default for JsRender {
+    fn default() -> Self {
+        Self {
+            width: 4096,
+            native_scale: false,
+            projection: "equirect".into(),
+            blend: None,
+            seams: None,
+            exposure: true,
+            level: false,
+            yaw: 0.0,
+            pitch: 0.0,
+            roll: 0.0,
+            region: None,
+            seam: None,
+        }
+    }
+}
+
+/// `obj[key] = value`.
+pub(super) fn set(obj: &js_sys::Object, key: &str, value: JsValue) -> Result<(), JsError> {
+    js_sys::Reflect::set(obj, &JsValue::from_str(key), &value)
+        .map(|_| ())
+        .map_err(|_| bad(format!("cannot set '{key}' on the result")))
+}
+
+/// `{name, width, height, rgba: Uint8Array}` of an image.
+pub(super) fn image_object(name: &str, img: &RgbaImage) -> Result<JsValue, JsError> {
+    let o = js_sys::Object::new();
+    set(&o, "name", JsValue::from_str(name))?;
+    set(&o, "width", JsValue::from(img.width as u32))?;
+    set(&o, "height", JsValue::from(img.height as u32))?;
+    set(
+        &o,
+        "rgba",
+        js_sys::Uint8Array::from(img.data.as_slice()).into(),
+    )?;
+    Ok(o.into())
 }

@@ -13,6 +13,7 @@ import { existsSync, readFileSync } from 'node:fs';
 import { join, resolve } from 'node:path';
 import { fileURLToPath, pathToFileURL } from 'node:url';
 import { parseGrid as jsParse } from '../../www/grid.js';
+import { rng } from './lib.mjs';
 
 const ROOT = resolve(fileURLToPath(new URL('../..', import.meta.url)));
 const SEED = Number(process.env.SPHEREMOSAIC_GRID_SEED || 15);
@@ -60,7 +61,7 @@ const EDGE = [
   // signs and number syntax
   ['+5:3', true], ['0:+5', true], ['-0:3', true], ['0:3:-0', true], ['0:3:+0', true],
   ['5.:3', true], ['.5:3', true], ['-.5:3', true], ['1e1:3', true], ['1E1:3', true], ['1e-400:3', true],
-  ['1.e1:3', true], ['0:3:1e2', true], ['0:3:-1e3', true], ['0:3:12345678901234567890', true],
+  ['1.e1:3', true], ['0:3:1e2', true], ['0:3:-1e3', false], ['0:3:12345678901234567890', false],
   ['0:3:0.1000000000000000055511151231257827', true], ['0:00003', true], ['007:3', true],
   ['0x10:3', false], ['0:0x10', false], ['0b1:2', false], ['0o7:2', false], ['0:3:0x1', false],
   ['.:3', false], ['+:3', false], ['-:3', false], ['e1:3', false], ['1e:3', false], ['1e+:3', false],
@@ -79,6 +80,10 @@ const EDGE = [
   ['0:6:0:20', true], ['0:6:-50:20', true], ['0:3:0:360', true], ['0:3:0:-360', true], ['0:3:0:-0.5', true],
   ['0:3:0:0', false], ['0:3:0:-0', false], ['0:3:0:361', false], ['0:3:0:-361', false], ['0:3:0:360.0000001', false],
   ['0:3:0:', false], ['0:3::20', false], ['0:3:x:20', false], ['0:4:0:400', false],
+  // absurd but finite numbers (issue 19): yaw offsets within ±360°, steps of at least 0.1°
+  ['0:3:360', true], ['0:3:-360', true], ['0:3:360.0000001', false], ['0:8:1e308', false], ['0:8:-1e308', false],
+  ['0:3:0:0.1', true], ['0:3:0:-0.1', true], ['0:3:0:0.0999', false], ['0:3:0:1e-300', false], ['0:3:0:-1e-300', false],
+  ['0:3:360:360', true], ['0:3:-360:-0.1', true],
   // field counts
   ['0', false], ['0:8:', false], ['1:2:3:4:5', false], ['1:2:3:4:', false], ['::', false], [':8', false],
   ['0:8:0:20:', false], ['0:8,1:2:3:4:5', false], ['zero:8', false], ['zero:eight', false],
@@ -96,18 +101,6 @@ test('grid: hand-picked edge cases, JS and Rust agree', () => {
   }
   console.log(`grid corpus: ${EDGE.length} hand-picked cases`);
 });
-
-/** mulberry32: a small seeded generator, so a failure can be replayed (SPHEREMOSAIC_GRID_SEED). */
-function rng(seed) {
-  let a = seed >>> 0;
-  return () => {
-    a = (a + 0x6d2b79f5) >>> 0;
-    let t = a;
-    t = Math.imul(t ^ (t >>> 15), t | 1);
-    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
-    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
-  };
-}
 
 test('grid: random strings from the grammar\'s alphabet, JS and Rust agree', () => {
   const r = rng(SEED);
