@@ -431,6 +431,49 @@ fn agree(c: &[f32; 3], k: &[f32; 3]) -> bool {
     dist3(c, k) <= 60f32.max(0.35 * luma)
 }
 
+/// Half-size (working pixels) of the box over which a difference between two photos counts as
+/// smooth: several times a moving thing's radius at the working scale, far less than a sky.
+const SMOOTH_RADIUS: usize = 12;
+
+/// The mean difference (photo − chosen photo) over the `(2r + 1)²` box about each pixel of a
+/// `w × h` window, over the pixels where both are known (a summed-area table).
+fn local_mean_difference(
+    pix: &[Option<([f32; 3], [f32; 3], u32)>],
+    w: usize,
+    h: usize,
+    r: usize,
+) -> Vec<[f32; 3]> {
+    let stride = w + 1;
+    let mut sat = vec![[0.0f64; 4]; stride * (h + 1)];
+    for j in 0..h {
+        let mut row = [0.0f64; 4];
+        for k in 0..w {
+            if let Some((c, o, _)) = pix[j * w + k] {
+                for ch in 0..3 {
+                    row[ch] += (c[ch] - o[ch]) as f64;
+                }
+                row[3] += 1.0;
+            }
+            let above = sat[j * stride + k + 1];
+            sat[(j + 1) * stride + k + 1] = std::array::from_fn(|ch| above[ch] + row[ch]);
+        }
+    }
+    let mut out = vec![[0.0f32; 3]; w * h];
+    for j in 0..h {
+        let (y0, y1) = (j.saturating_sub(r), (j + r + 1).min(h));
+        for k in 0..w {
+            let (x0, x1) = (k.saturating_sub(r), (k + r + 1).min(w));
+            let s = |y: usize, x: usize| sat[y * stride + x];
+            let (a, b, c, d) = (s(y1, x1), s(y0, x1), s(y1, x0), s(y0, x0));
+            let sum: [f64; 4] = std::array::from_fn(|ch| a[ch] - b[ch] - c[ch] + d[ch]);
+            if sum[3] > 0.0 {
+                out[j * w + k] = std::array::from_fn(|ch| (sum[ch] / sum[3]) as f32);
+            }
+        }
+    }
+    out
+}
+
 /// Where photos disagree with the photo the seams chose (a moving thing shown or hidden), for
 /// that photo and the chosen one, found at the working scale and grown by one working pixel:
 /// multi-band blending keeps such pixels out of every photo's coarser bands, so a moving thing
@@ -450,23 +493,39 @@ impl Exclusion {
             .iter()
             .map(|win| vec![false; win.map_or(0, |v| v.len())])
             .collect();
-        // Photo i disagrees with the chosen photo l at p: both are marked there.
+        // Photo i disagrees with the chosen photo l at p, beyond the smooth difference about p
+        // (an exposure or vignetting mismatch the gains left, which multi-band blends away):
+        // both are marked there.
         for i in 0..n {
             let Some(win) = planes.wins[i] else { continue };
-            for j in 0..win.ylen {
-                for k in 0..win.xlen {
+            let (xl, yl) = (win.xlen, win.ylen);
+            // (photo i's colour, the chosen photo's colour, the chosen photo) where they differ.
+            let mut pix: Vec<Option<([f32; 3], [f32; 3], u32)>> = vec![None; xl * yl];
+            for j in 0..yl {
+                for k in 0..xl {
                     let p = (win.y0 + j) * w + win.col(k);
                     let l = label[p];
                     if l == NONE || l == i as u32 {
                         continue;
                     }
-                    let (Some(c), Some(o)) = (planes.get(i as u32, p), planes.get(l, p)) else {
+                    if let (Some(c), Some(o)) = (planes.get(i as u32, p), planes.get(l, p)) {
+                        pix[j * xl + k] = Some((c.0, o.0, l));
+                    }
+                }
+            }
+            let smooth = local_mean_difference(&pix, xl, yl, SMOOTH_RADIUS);
+            for j in 0..yl {
+                for k in 0..xl {
+                    let Some((c, o, l)) = pix[j * xl + k] else {
                         continue;
                     };
-                    if !agree(&c.0, &o.0) {
-                        masks[i][j * win.xlen + k] = true;
-                        if let Some(m) = planes.wins[l as usize].and_then(|v| v.idx(p % w, p / w)) {
-                            masks[l as usize][m] = true;
+                    let m = smooth[j * xl + k];
+                    let detrended = [c[0] - m[0], c[1] - m[1], c[2] - m[2]];
+                    if !agree(&detrended, &o) {
+                        masks[i][j * xl + k] = true;
+                        let p = (win.y0 + j) * w + win.col(k);
+                        if let Some(q) = planes.wins[l as usize].and_then(|v| v.idx(p % w, p / w)) {
+                            masks[l as usize][q] = true;
                         }
                     }
                 }
@@ -769,6 +828,77 @@ mod tests {
         // Photo 1 shows what is behind the disc: it is hidden, with no ghost of it.
         assert!(shown < disc / 20, "{shown} shown");
         assert!(partial < disc / 20, "{partial} partial");
+    }
+
+    /// The working pixels the seams keep out of the coarser bands ([`Exclusion`]) when photo 1 of
+    /// the six-photo ring is changed by `change` (its pixels, its size).
+    fn excluded_pixels(change: impl Fn(&mut [u8], usize, usize)) -> usize {
+        let o = SynthOptions {
+            width: 320,
+            height: 240,
+            hfov_deg: 90.0,
+            supersample: 1,
+            ..Default::default()
+        };
+        let set = synth_set(
+            &ProceduralScene { seed: 3 },
+            &Grid::parse("0:6").unwrap(),
+            &o,
+        )
+        .unwrap();
+        let mut images = set.images.clone();
+        let (w, h) = (images[1].width, images[1].height);
+        change(&mut images[1].data, w, h);
+        let opts = RenderOptions {
+            width: 720,
+            projection: Projection::Equirectangular,
+        };
+        let wp = Warper::new(&images, &set.truth, &opts).unwrap();
+        let (mut label, _) = nearest_labels(&wp);
+        let ex = optimise(&wp, &images, &set.truth, &opts, &mut label).unwrap();
+        ex.masks
+            .iter()
+            .map(|m| m.iter().filter(|&&b| b).count())
+            .sum()
+    }
+
+    #[test]
+    fn a_smooth_exposure_mismatch_is_not_kept_out_of_the_low_bands_but_a_mover_is() {
+        // Brightened from ×1 at the centre to ×1.7 at the left and right edges: a mismatch the
+        // gains do not model, which multi-band must blend away (no step in the sky).
+        let ramp = excluded_pixels(|px, w, h| {
+            for y in 0..h {
+                for x in 0..w {
+                    let g = 1.0 + 1.4 * (x as f32 / (w - 1) as f32 - 0.5).abs();
+                    for v in &mut px[(y * w + x) * 4..][..3] {
+                        *v = (*v as f32 * g).min(255.0) as u8;
+                    }
+                }
+            }
+        });
+        // A magenta disc of radius 20 near photo 1's left edge, in the overlap with photo 0.
+        let disc = excluded_pixels(|px, w, _| {
+            for y in 100..141usize {
+                for x in 20..61usize {
+                    if (x as f32 - 40.0).hypot(y as f32 - 120.0) <= 20.0 {
+                        px[(y * w + x) * 4..][..3].copy_from_slice(&[255, 0, 255]);
+                    }
+                }
+            }
+        });
+        // Unchanged, resampling leaves some disagreement at the scene's sharp edges already.
+        let none = excluded_pixels(|_, _, _| {});
+        eprintln!("excluded: none {none}, ramp {ramp}, disc {disc}");
+        // Measured: none 5472, ramp 8506 (21908 when the smooth difference is not taken out
+        // first), disc 7192.
+        assert!(
+            ramp < none + 5000,
+            "a smooth mismatch was kept out of the low bands: {ramp} pixels against {none}"
+        );
+        assert!(
+            disc > none + 400,
+            "a mover was not kept out of the low bands: {disc} pixels against {none}"
+        );
     }
 
     #[test]
