@@ -431,18 +431,16 @@ fn agree(c: &[f32; 3], k: &[f32; 3]) -> bool {
     dist3(c, k) <= 60f32.max(0.35 * luma)
 }
 
+/// A photo's colour, the chosen photo's colour and the chosen photo, at one working pixel.
+type Pair = ([f32; 3], [f32; 3], u32);
+
 /// Half-size (working pixels) of the box over which a difference between two photos counts as
 /// smooth: several times a moving thing's radius at the working scale, far less than a sky.
 const SMOOTH_RADIUS: usize = 12;
 
 /// The mean difference (photo − chosen photo) over the `(2r + 1)²` box about each pixel of a
 /// `w × h` window, over the pixels where both are known (a summed-area table).
-fn local_mean_difference(
-    pix: &[Option<([f32; 3], [f32; 3], u32)>],
-    w: usize,
-    h: usize,
-    r: usize,
-) -> Vec<[f32; 3]> {
+fn local_mean_difference(pix: &[Option<Pair>], w: usize, h: usize, r: usize) -> Vec<[f32; 3]> {
     let stride = w + 1;
     let mut sat = vec![[0.0f64; 4]; stride * (h + 1)];
     for j in 0..h {
@@ -500,7 +498,7 @@ impl Exclusion {
             let Some(win) = planes.wins[i] else { continue };
             let (xl, yl) = (win.xlen, win.ylen);
             // (photo i's colour, the chosen photo's colour, the chosen photo) where they differ.
-            let mut pix: Vec<Option<([f32; 3], [f32; 3], u32)>> = vec![None; xl * yl];
+            let mut pix: Vec<Option<Pair>> = vec![None; xl * yl];
             for j in 0..yl {
                 for k in 0..xl {
                     let p = (win.y0 + j) * w + win.col(k);
