@@ -127,6 +127,70 @@ fn mosaic_binding_stitches_the_sample() {
     assert!(covered > 512 * 256 / 5, "only {covered} pixels covered");
 }
 
+/// The live preview and the disagreement map: the preview covers what the mosaic covers and
+/// changes as the cameras converge; the map is finite only where photos overlap, and the aligned
+/// cameras disagree less than the starting ones; bad widths are errors in words.
+#[wasm_bindgen_test]
+fn preview_and_disagreement_follow_the_alignment() {
+    let s = ok(synth_sample("0:8", 70.0, 192, 144, 3));
+    let mut m = mosaic_of(&s);
+    ok(m.set_init(&get(&s, "init").as_string().unwrap()));
+    let frame = |m: &mut Mosaic| {
+        let buf = js_sys::Uint8Array::new_with_length(256 * 128 * 4);
+        ok(m.render_preview(256, &buf));
+        buf.to_vec()
+    };
+    let mean = |d: &spheremosaic::output::Disagreement| {
+        let f: Vec<f64> = d
+            .values
+            .iter()
+            .filter(|v| v.is_finite())
+            .map(|&v| v as f64)
+            .collect();
+        (f.len(), f.iter().sum::<f64>() / f.len() as f64)
+    };
+    let before = frame(&mut m);
+    let (n0, d0) = mean(&ok(m.disagreement(256)));
+    while !m.done() {
+        ok(m.step());
+    }
+    let after = frame(&mut m);
+    let covered = after.chunks_exact(4).filter(|p| p[3] > 0).count();
+    assert!(covered > 256 * 128 / 5, "only {covered} pixels covered");
+    let changed = before
+        .iter()
+        .zip(&after)
+        .filter(|(a, b)| a.abs_diff(**b) > 8)
+        .count();
+    assert!(
+        changed > 1000,
+        "the preview did not change: {changed} bytes"
+    );
+    let map = ok(m.disagreement(256));
+    assert_eq!(
+        (map.width, map.height, map.values.len()),
+        (256, 128, 256 * 128)
+    );
+    let (n1, d1) = mean(&map);
+    assert!(n0 > 1000 && n1 > 1000 && n1 < 256 * 128 / 2, "{n0} {n1}");
+    assert!(d1 < 0.5 * d0, "aligned {d1} vs start {d0}");
+    // Through the JS wrapper: a Float32Array.
+    let o = ok(m.disagreement_js(JsValue::from(128.0)));
+    assert_eq!(
+        js_sys::Float32Array::from(get(&o, "values")).length(),
+        128 * 64
+    );
+    assert!(get(&o, "typical").as_f64().unwrap() > 0.0);
+    let e = err(m.disagreement_js(JsValue::from(127.0)));
+    assert!(e.contains("even"), "{e}");
+    let e = err(m.disagreement_js(JsValue::from_str("256")));
+    assert!(e.contains("map width") && e.contains("whole number"), "{e}");
+    let e = err(m.render_preview_js(JsValue::from(64.0), js_sys::Array::new().into()));
+    assert!(e.contains("Uint8Array"), "{e}");
+    let buf = js_sys::Uint8Array::new_with_length(10);
+    assert!(err(m.render_preview(64, &buf)).contains("64×32"));
+}
+
 #[wasm_bindgen_test]
 fn mosaic_binding_aligns_a_portrait_photo_among_landscape_ones() {
     use spheremosaic::graph::Grid;

@@ -1,10 +1,11 @@
 //! The mosaic: output projections ([`Projection`], frame in [`projection`]'s doc), the per-pixel
 //! warp every blend shares, feather and multi-band blending, bounded-memory tiled renders, cube
 //! maps and horizon levelling, and the quality figures of a camera set (overlap residual, seam
-//! visibility).
+//! visibility, where the photos disagree).
 
 pub(crate) mod blend;
 pub(crate) mod cubemap;
+pub(crate) mod disagreement;
 pub(crate) mod feather;
 pub(crate) mod maxflow;
 pub(crate) mod multiband;
@@ -19,6 +20,7 @@ pub use cubemap::{
     equirect_to_cubemap, estimate_up, face_direction, level_horizon, rotate_output, rotate_world,
     FACE_NAMES,
 };
+pub use disagreement::{disagreement_map, Disagreement};
 pub use feather::{render, render_into, render_region};
 pub use multiband::seam_labels;
 pub use projection::{output_size, Projection, RenderOptions};

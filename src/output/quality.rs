@@ -10,7 +10,7 @@
 //! "Robust RMS" is `1.4826 · median |e|`, the standard deviation a Gaussian with the same median
 //! would have: moving water and clouds, which no camera set can explain, do not dominate it.
 
-use glam::DVec3;
+use glam::{DMat3, DVec3};
 use serde::Serialize;
 
 use crate::cameras::CameraSet;
@@ -45,70 +45,23 @@ pub fn overlap_residual(
     cams: &CameraSet,
     max_side: usize,
 ) -> Result<OverlapResidual> {
-    let n = images.len();
-    if n < 2 {
-        return Err(Error::TooFewImages(n));
-    }
-    cams.check_count(n)?;
-    for (img, e) in images.iter().zip(&cams.images) {
-        if (img.width, img.height) != (e.width, e.height) {
-            return Err(Error::InvalidCameras(format!(
-                "cameras say '{}' is {}×{} but the image is {}×{}",
-                e.name, e.width, e.height, img.width, img.height
-            )));
-        }
-    }
+    check_images(images, cams)?;
     let pairs = cams.pairs()?;
-    let working: Vec<WorkingImage> = images
-        .iter()
-        .map(|img| WorkingImage::new(vec![img.luminance()], max_side))
-        .collect();
-    // The photometric model at these cameras, by the code our own alignment uses.
-    let model = estimate(
-        &working,
-        cams,
-        &pairs,
-        &PhotometricOptions {
-            max_side,
-            ..Default::default()
-        },
-    )
-    .unwrap_or_else(|_| PhotometricModel::identity(n));
-    let planes: Vec<Plane> = working
-        .iter()
-        .enumerate()
-        .map(|(i, w)| {
-            let mut p = w.channels[0].clone();
-            compensate_plane(&mut p, model.luma_gain(i), &model.vignetting);
-            p
-        })
-        .collect();
-    let bands: Vec<Plane> = planes.iter().map(|p| band_pass(p, 1.0, 4.0)).collect();
-    let rots: Vec<_> = cams.images.iter().map(|e| quat_to_mat(e.q)).collect();
-    let ks: Vec<Intrinsics> = (0..n)
-        .map(|i| cams.intrinsics_of(i).at_level(working[i].level))
-        .collect();
+    let c = Compared::new(images, cams, &pairs, max_side);
+    let (planes, bands, rots, ks) = (&c.planes, &c.bands, &c.rots, &c.ks);
     let mut lum = Vec::new();
     let mut band = Vec::new();
     for &[i, j] in &pairs {
         for (a, b) in [(i, j), (j, i)] {
             let m = rots[b] * rots[a].transpose();
-            let (pa, pb) = (&planes[a], &planes[b]);
-            // 3σ of the band-pass from every border: the filters' replicated borders disagree.
-            const MG: usize = 12;
-            for v in MG..pa.height.saturating_sub(MG) {
-                for u in MG..pa.width.saturating_sub(MG) {
+            let pa = &planes[a];
+            for v in BORDER..pa.height.saturating_sub(BORDER) {
+                for u in BORDER..pa.width.saturating_sub(BORDER) {
                     let r: DVec3 = m * ks[a].unproject(u as f64, v as f64);
-                    let Some((x, y)) = ks[b].project(r) else {
+                    let Some((x, y, bb)) = c.band_at(b, r) else {
                         continue;
                     };
-                    let lim = |s: usize| (s as f64 - 1.0 - MG as f64).max(MG as f64);
-                    let lo = MG as f64;
-                    if !(x >= lo && y >= lo && x <= lim(pb.width) && y <= lim(pb.height)) {
-                        continue;
-                    }
-                    let (xf, yf) = (x as f32, y as f32);
-                    if let (Some(lb), Some(bb)) = (pb.bilinear(xf, yf), bands[b].bilinear(xf, yf)) {
+                    if let Some(lb) = planes[b].bilinear(x as f32, y as f32) {
                         lum.push((pa.get(u, v) - lb) * 255.0);
                         band.push((bands[a].get(u, v) - bb) * 255.0);
                     }
@@ -127,12 +80,107 @@ pub fn overlap_residual(
         luminance_rms: rms,
         band_robust_rms: robust_rms(&mut band),
         terms: band.len(),
-        working_side: working
-            .iter()
-            .map(|w| w.channels[0].width.max(w.channels[0].height))
-            .max()
-            .unwrap_or(0),
+        working_side: c.working_side,
     })
+}
+
+/// Checks that `images` are at least two and are the photos of `cams`, in its order and pixels.
+pub(crate) fn check_images(images: &[RgbaImage], cams: &CameraSet) -> Result<()> {
+    let n = images.len();
+    if n < 2 {
+        return Err(Error::TooFewImages(n));
+    }
+    cams.check_count(n)?;
+    for (img, e) in images.iter().zip(&cams.images) {
+        if (img.width, img.height) != (e.width, e.height) {
+            return Err(Error::InvalidCameras(format!(
+                "cameras say '{}' is {}×{} but the image is {}×{}",
+                e.name, e.width, e.height, img.width, img.height
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The photos at a working size as [`overlap_residual`] compares them: luminance with the
+/// photometric model (estimated at `cams`) divided out, its band-pass (σ 1–4 working pixels),
+/// and each photo's rotation and intrinsics at that size.
+pub(crate) struct Compared {
+    pub(crate) planes: Vec<Plane>,
+    pub(crate) bands: Vec<Plane>,
+    pub(crate) rots: Vec<DMat3>,
+    pub(crate) ks: Vec<Intrinsics>,
+    /// Longer side of the largest working image.
+    pub(crate) working_side: usize,
+}
+
+/// How far from a working image's border a comparison stays: 3σ of the band-pass, since the
+/// filters' replicated borders disagree.
+pub(crate) const BORDER: usize = 12;
+
+impl Compared {
+    /// `images` in `cams` order and in its pixels (checked by the callers); `pairs` the overlaps
+    /// the photometric model is estimated on.
+    pub(crate) fn new(
+        images: &[RgbaImage],
+        cams: &CameraSet,
+        pairs: &[[usize; 2]],
+        max_side: usize,
+    ) -> Self {
+        let n = images.len();
+        let working: Vec<WorkingImage> = images
+            .iter()
+            .map(|img| WorkingImage::new(vec![img.luminance()], max_side))
+            .collect();
+        // The photometric model at these cameras, by the code our own alignment uses.
+        let model = estimate(
+            &working,
+            cams,
+            pairs,
+            &PhotometricOptions {
+                max_side,
+                ..Default::default()
+            },
+        )
+        .unwrap_or_else(|_| PhotometricModel::identity(n));
+        let planes: Vec<Plane> = working
+            .iter()
+            .enumerate()
+            .map(|(i, w)| {
+                let mut p = w.channels[0].clone();
+                compensate_plane(&mut p, model.luma_gain(i), &model.vignetting);
+                p
+            })
+            .collect();
+        let bands = planes.iter().map(|p| band_pass(p, 1.0, 4.0)).collect();
+        Self {
+            planes,
+            bands,
+            rots: cams.images.iter().map(|e| quat_to_mat(e.q)).collect(),
+            ks: (0..n)
+                .map(|i| cams.intrinsics_of(i).at_level(working[i].level))
+                .collect(),
+            working_side: working
+                .iter()
+                .map(|w| w.channels[0].width.max(w.channels[0].height))
+                .max()
+                .unwrap_or(0),
+        }
+    }
+
+    /// The band-passed value of photo `b` at camera ray `r`, when it falls at least [`BORDER`]
+    /// pixels inside the working image.
+    pub(crate) fn band_at(&self, b: usize, r: DVec3) -> Option<(f64, f64, f32)> {
+        let (x, y) = self.ks[b].project(r)?;
+        let pb = &self.planes[b];
+        let lim = |s: usize| (s as f64 - 1.0 - BORDER as f64).max(BORDER as f64);
+        let lo = BORDER as f64;
+        if !(x >= lo && y >= lo && x <= lim(pb.width) && y <= lim(pb.height)) {
+            return None;
+        }
+        let v = self.bands[b].bilinear(x as f32, y as f32)?;
+        Some((x, y, v))
+    }
 }
 
 /// Gradient-domain seam visibility of a mosaic: the mean luminance gradient magnitude (8-bit

@@ -15,7 +15,9 @@ use crate::graph::grid::Grid;
 use crate::imaging::image::RgbaImage;
 use crate::output::blend::{render_with_seams, Blend};
 use crate::output::projection::Projection;
-use crate::output::{equirect_to_cubemap, render_region, FACE_NAMES};
+use crate::output::{
+    disagreement_map, equirect_to_cubemap, render_region, Disagreement, FACE_NAMES,
+};
 use crate::pipeline::{
     cameras_from_grid, native_width, plan_render, seam_window, Alignment, OutputWidth,
     RenderSettings,
@@ -38,6 +40,9 @@ fn reserve_memory(pixels: usize) {
     let _ = v.try_reserve_exact(bytes);
 }
 
+/// The longer side of the working copies [`Mosaic::disagreement`] compares.
+const DISAGREEMENT_SIDE: usize = 320;
+
 /// Checks `width*height*4 == len` without overflowing 32-bit `usize`.
 fn check_rgba(name: &str, width: usize, height: usize, len: usize) -> Result<(), JsError> {
     match width.checked_mul(height).and_then(|p| p.checked_mul(4)) {
@@ -49,6 +54,31 @@ fn check_rgba(name: &str, width: usize, height: usize, len: usize) -> Result<(),
             ),
         })),
     }
+}
+
+/// Checks an equirectangular `what` ("mosaic", "preview") of `width` × `width/2`: the width even
+/// and from `lo` to `hi`, `out` exactly its RGBA bytes.
+fn check_equirect_out(
+    what: &str,
+    width: usize,
+    lo: usize,
+    hi: usize,
+    out: &js_sys::Uint8Array,
+) -> Result<(), JsError> {
+    if width < lo || !width.is_multiple_of(2) || width > hi {
+        return Err(bad(format!(
+            "{what} width {width} must be even and between {lo} and {hi}"
+        )));
+    }
+    let need = width * (width / 2) * 4;
+    if out.length() as usize != need {
+        return Err(bad(format!(
+            "the output buffer has {} bytes; a {width}×{} {what} needs {need}",
+            out.length(),
+            width / 2
+        )));
+    }
+    Ok(())
 }
 
 /// Milliseconds of the page's clock.
@@ -75,6 +105,10 @@ pub struct Mosaic {
     /// When the alignment started and ended (the page's clock), for the report's wall time.
     started_ms: f64,
     wall_s: Option<f64>,
+    /// The cameras at the end of the run (with the confidence figures, which take a dense
+    /// factorisation: seconds in wasm), made once when it converges and kept until a new run
+    /// starts (`wall_s` is `None` again).
+    final_cams: Option<CameraSet>,
 }
 
 /// [`Exchange`] through a JS function `(Float64Array) → Float64Array[]` (one per replica), which
@@ -140,6 +174,7 @@ impl Mosaic {
             split: None,
             started_ms: 0.0,
             wall_s: None,
+            final_cams: None,
         }
     }
 
@@ -238,6 +273,32 @@ impl Mosaic {
         let w = args::whole(&width, "renderEquirect: the mosaic width", 0, 1 << 20)?;
         let out = args::out_bytes(&out, "renderEquirect: the output buffer")?;
         self.render_equirect(w, &out)
+    }
+
+    /// `disagreement(width)`: [`Mosaic::disagreement`], checked (a whole, even width) →
+    /// `{width, height, values: Float32Array, typical}`.
+    #[wasm_bindgen(js_name = disagreement)]
+    pub fn disagreement_js(&self, width: JsValue) -> Result<JsValue, JsError> {
+        let w = args::whole(&width, "disagreement: the map width", 16, 4096)?;
+        let d = self.disagreement(w)?;
+        let o = js_sys::Object::new();
+        set(&o, "width", JsValue::from(d.width as u32))?;
+        set(&o, "height", JsValue::from(d.height as u32))?;
+        set(
+            &o,
+            "values",
+            js_sys::Float32Array::from(d.values.as_slice()).into(),
+        )?;
+        set(&o, "typical", JsValue::from(d.typical))?;
+        Ok(o.into())
+    }
+
+    /// `renderPreview(width, out)`: [`Mosaic::render_preview`], checked as `renderEquirect`.
+    #[wasm_bindgen(js_name = renderPreview)]
+    pub fn render_preview_js(&mut self, width: JsValue, out: JsValue) -> Result<(), JsError> {
+        let w = args::whole(&width, "renderPreview: the preview width", 0, 1 << 20)?;
+        let out = args::out_bytes(&out, "renderPreview: the output buffer")?;
+        self.render_preview(w, &out)
     }
 
     /// Number of photos added.
@@ -343,6 +404,7 @@ impl Mosaic {
         let p = run.step().map_err(js)?;
         if p.done && self.wall_s.is_none() {
             self.wall_s = Some((now_ms() - self.started_ms) / 1000.0);
+            self.final_cams = Some(run.cameras());
         }
         serde_wasm_bindgen::to_value(&p).map_err(|e| bad(e.to_string()))
     }
@@ -612,19 +674,7 @@ impl Mosaic {
         width: usize,
         out: &js_sys::Uint8Array,
     ) -> Result<(), JsError> {
-        if width < 4 || !width.is_multiple_of(2) || width > 16384 {
-            return Err(bad(format!(
-                "mosaic width {width} must be even and between 4 and 16384"
-            )));
-        }
-        let need = width * (width / 2) * 4;
-        if out.length() as usize != need {
-            return Err(bad(format!(
-                "the output buffer has {} bytes; a {width}×{} mosaic needs {need}",
-                out.length(),
-                width / 2
-            )));
-        }
+        check_equirect_out("mosaic", width, 4, 16384, out)?;
         let settings = RenderSettings {
             width: OutputWidth::Pixels(width),
             projection: Projection::Equirectangular,
@@ -641,13 +691,48 @@ impl Mosaic {
         out.copy_from(&pano.data);
         Ok(())
     }
+
+    /// The live preview: the equirectangular mosaic (`width` × `width/2`, feather, RGBA into
+    /// `out`) of the cameras now, from the alignment copies, with the exposure model as the
+    /// alignment holds it so far (its gains and vignetting; no colour estimation, which
+    /// [`Mosaic::render_equirect`] runs and which costs several frames' worth), so a frame is
+    /// cheap enough to draw while the optimiser converges.
+    pub fn render_preview(
+        &mut self,
+        width: usize,
+        out: &js_sys::Uint8Array,
+    ) -> Result<(), JsError> {
+        check_equirect_out("preview", width, 16, 4096, out)?;
+        let opts = crate::output::RenderOptions {
+            width,
+            projection: Projection::Equirectangular,
+        };
+        let pano = crate::output::render(&self.images, &self.current()?, &opts).map_err(js)?;
+        out.copy_from(&pano.data);
+        Ok(())
+    }
+
+    /// Where the photos disagree at the cameras now ([`disagreement_map`]): `width` × `width/2`,
+    /// equirectangular, compared at the alignment copies' size (at most 320 px a side: the map is
+    /// a preview's overlay).
+    pub fn disagreement(&self, width: usize) -> Result<Disagreement, JsError> {
+        if !width.is_multiple_of(2) || !(16..=4096).contains(&width) {
+            return Err(bad(format!(
+                "disagreement map width {width} must be even and between 16 and 4096"
+            )));
+        }
+        disagreement_map(&self.images, &self.current()?, width, DISAGREEMENT_SIDE).map_err(js)
+    }
 }
 
 impl Mosaic {
     /// The cameras now, in the pixels of the copies added.
     fn current(&self) -> Result<CameraSet, JsError> {
         match (&self.run, &self.init) {
-            (Some(r), _) => Ok(r.cameras()),
+            (Some(r), _) => match &self.final_cams {
+                Some(c) if self.wall_s.is_some() && r.is_done() => Ok(c.clone()),
+                _ => Ok(r.cameras()),
+            },
             (None, Some(c)) => self.init_in_alignment_pixels(c),
             _ => Err(bad("no cameras yet: call setGrid or setInit first")),
         }
