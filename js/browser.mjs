@@ -71,6 +71,9 @@ export class Stitcher {
     } else if (m.type === 'cancelled') {
       this.waiter = null;
       w.reject(abortError());
+    } else if (m.type === 'preview') {
+      const { type, ...frame } = m;
+      w.onPreview?.({ ...frame, rgba: new Uint8Array(m.rgba) });
     } else if (m.type === 'progress' || m.type === 'phase') {
       w.onProgress?.(m.type === 'phase' ? { phase: m.phase, width: m.width, height: m.height } : m);
     } else if (m.type === w.answer) {
@@ -80,7 +83,7 @@ export class Stitcher {
   }
 
   /** Posts one request and waits for its `answer` message; `signal` cancels it. */
-  request(msg, transfer, answer, { onProgress, signal } = {}) {
+  request(msg, transfer, answer, { onProgress, onPreview, signal } = {}) {
     if (this.waiter) return Promise.reject(new Error('The stitcher is busy with another job.'));
     if (signal?.aborted) return Promise.reject(abortError(signal));
     return new Promise((resolve, reject) => {
@@ -93,6 +96,7 @@ export class Stitcher {
       const waiter = {
         answer,
         onProgress,
+        onPreview,
         resolve: (v) => { done(); resolve(v); },
         reject: (e) => { done(); reject(e); },
       };
@@ -119,19 +123,22 @@ export class Stitcher {
 
   /**
    * Aligns photos (see js/spheremosaic.d.ts) → {cameras, camerasJson, notes, steps, timings,
-   * render(settings), close()}. The worker keeps the job for `render` until the next align.
+   * render(settings), disagreement(width), close()}. The worker keeps the job for `render` and
+   * `disagreement` until the next align. `onPreview(frame)` asks for the live preview (frames of
+   * `preview.width`, default 384, see js/job.mjs previewer).
    */
   async align(photos, options = {}) {
     checkPhotos(photos);
     const start = startOf(options);
-    const { onProgress, signal } = options;
+    const { onProgress, onPreview, signal } = options;
     await this.ready;
     const t0 = performance.now();
     const { images, transfer } = await preparePhotos(photos, options);
     if (signal?.aborted) throw abortError(signal);
     onProgress?.({ phase: 'starting', count: images.length, width: images[0].width, height: images[0].height });
-    const job = { type: 'align', images, start, options: options.options, workers: options.workers ?? 'auto' };
-    const m = await this.request(job, transfer, 'aligned', { onProgress, signal });
+    const preview = onPreview ? { ...(options.preview ?? {}) } : null;
+    const job = { type: 'align', images, start, options: options.options, workers: options.workers ?? 'auto', preview };
+    const m = await this.request(job, transfer, 'aligned', { onProgress, onPreview, signal });
     const prepare_ms = performance.now() - t0 - m.timings.setup_ms - m.timings.align_ms;
     const stitcher = this;
     return {
@@ -154,6 +161,11 @@ export class Stitcher {
           levelledDeg: null,
           render_ms: r.render_ms,
         };
+      },
+      /** Where the photos disagree at the final cameras: {width, height, values: Float32Array, typical, ms}. */
+      async disagreement(width = 512) {
+        const r = await stitcher.request({ type: 'disagreement', width }, [], 'disagreement');
+        return { width: r.width, height: r.height, values: new Float32Array(r.values), typical: r.typical, ms: r.ms };
       },
       close: () => stitcher.worker.postMessage({ type: 'free' }),
     };

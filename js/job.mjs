@@ -84,20 +84,70 @@ export function progressFraction(p, searchOn = false) {
   return Math.min(0.99, f);
 }
 
+/** Defaults of the live preview (see previewer). */
+export const PREVIEW_DEFAULTS = Object.freeze({ width: 384, intervalMs: 1000, budget: 0.03 });
+
+/**
+ * The live preview of an alignment: the mosaic at `width` × `width/2` (feather, the cameras of
+ * the moment, the exposure model so far: `m.renderPreview`) handed to `onFrame({phase: 'preview', stage, index, width,
+ * height, rgba, level, levels, pass, iteration, render_ms})`. Stages: 'start' (the starting
+ * cameras, before the first step), 'search' (after the first step when the coarse search ran in
+ * it), 'level' (the first step of each new pyramid level or pass: the previous one has converged),
+ * 'update' (at most every `intervalMs`, and only while the previews so far took less than `budget`
+ * of the time since the start), 'final' (the result). → {start(), after(p, steps), count, ms}.
+ */
+export function previewer(m, { width = PREVIEW_DEFAULTS.width, intervalMs = PREVIEW_DEFAULTS.intervalMs, budget = PREVIEW_DEFAULTS.budget, onFrame, searchOn = false, now = () => performance.now() }) {
+  if (!(Number.isInteger(width) && width >= 16 && width % 2 === 0 && width <= 4096)) throw new Error(`The preview width must be an even whole number of pixels from 16 to 4096, not ${width}.`);
+  const t0 = now();
+  let last = null; // {level, pass, t} of the last frame
+  const pv = {
+    count: 0,
+    ms: 0,
+    frame(stage, p) {
+      const a = now();
+      const rgba = new Uint8Array(width * (width / 2) * 4);
+      m.renderPreview(width, rgba);
+      const render_ms = now() - a;
+      pv.ms += render_ms;
+      last = { level: p?.level, pass: p?.pass, t: now() };
+      onFrame({ phase: 'preview', stage, index: pv.count++, width, height: width / 2, rgba, level: p?.level ?? null, levels: p?.levels ?? null, pass: p?.pass ?? null, iteration: p?.iteration ?? 0, render_ms });
+    },
+    start() {
+      pv.frame('start', null);
+    },
+    after(p, steps) {
+      const t = now();
+      let stage = null;
+      if (p.done) stage = 'final';
+      else if (steps === 1 && searchOn) stage = 'search';
+      // The first step without a search: the coarsest level has begun, as the 'start' frame showed.
+      else if (steps === 1) Object.assign(last, { level: p.level, pass: p.pass });
+      else if (last && (p.level !== last.level || p.pass !== last.pass)) stage = 'level';
+      else if (t - last.t >= intervalMs && pv.ms < budget * (t - t0)) stage = 'update';
+      if (stage) pv.frame(stage, p);
+    },
+  };
+  return pv;
+}
+
 /**
  * Steps `m`'s alignment until it has converged: `onProgress({phase: 'aligning', fraction, level,
  * levels, iteration, objective, step_deg, focal, pass, done, …})` after every Levenberg–Marquardt
  * iteration, `pause()` (a Promise) between iterations so cancellation is seen, and
- * `aborted()` → true stops with an AbortError. Returns the number of steps. (`m.start()` first
+ * `aborted()` → true stops with an AbortError. `preview: {onFrame, width?, intervalMs?, budget?}`
+ * renders the live preview (see previewer). Returns the number of steps. (`m.start()` first
  * prepares the filters and pyramids, so that time can be told apart; the first step does it
  * otherwise.)
  */
-export async function runAlignment(m, { onProgress, pause, aborted, signal, searchOn = false } = {}) {
+export async function runAlignment(m, { onProgress, pause, aborted, signal, searchOn = false, preview = null } = {}) {
   let steps = 0;
+  const pv = preview?.onFrame ? previewer(m, { ...preview, searchOn }) : null;
+  pv?.start();
   for (;;) {
     const p = m.step();
     steps++;
     onProgress?.({ phase: 'aligning', fraction: progressFraction(p, searchOn), ...p });
+    pv?.after(p, steps);
     if (p.done) return steps;
     if (pause) await pause();
     if (aborted?.() || signal?.aborted) throw abortError(signal);

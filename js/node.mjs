@@ -99,12 +99,13 @@ function toBytes(data, name) {
 /**
  * Aligns photos ([{name, data}] file bytes, or [{name, width, height, rgba}] pixels) from a grid
  * (`{grid, hfov}`), a cameras.json (`{init}`), or neither (automatic placement, not yet
- * available). → {cameras, camerasJson, notes, steps, render(settings), close()}.
+ * available). → {cameras, camerasJson, notes, steps, render(settings), disagreement(width),
+ * close()}; `onPreview(frame)` gets the live preview (js/job.mjs previewer).
  */
 export async function align(photos, options = {}) {
   checkPhotos(photos);
   const start = startOf(options);
-  const { onProgress, signal } = options;
+  const { onProgress, onPreview, signal } = options;
   if (signal?.aborted) throw abortError(signal);
   const w = await core();
   const m = new w.Mosaic();
@@ -120,7 +121,8 @@ export async function align(photos, options = {}) {
     applyStart(m, start);
     const t0 = performance.now();
     m.start();
-    const steps = await runAlignment(m, { onProgress, signal, pause: () => tick(), searchOn: options.options?.search_range_deg > 0 });
+    const preview = onPreview ? { ...(options.preview ?? {}), onFrame: onPreview } : null;
+    const steps = await runAlignment(m, { onProgress, signal, pause: () => tick(), searchOn: options.options?.search_range_deg > 0, preview });
     const camerasJson = m.camerasJson();
     return {
       cameras: JSON.parse(camerasJson),
@@ -129,6 +131,11 @@ export async function align(photos, options = {}) {
       steps,
       alignMs: performance.now() - t0,
       render: (settings) => render(m, settings),
+      async disagreement(width = 512) {
+        const t0 = performance.now();
+        const d = m.disagreement(width);
+        return { width: d.width, height: d.height, values: d.values, typical: d.typical, ms: performance.now() - t0 };
+      },
       close: () => m.free(),
     };
   } catch (e) {

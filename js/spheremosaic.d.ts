@@ -57,6 +57,42 @@ export type Progress =
     }
   | { phase: 'rendering'; width: number; height: number };
 
+/**
+ * A frame of the live preview: the mosaic at the cameras of the moment, width × height RGBA
+ * (equirectangular, feather, transparent where no photo covers).
+ */
+export interface PreviewFrame extends Image {
+  phase: 'preview';
+  /** 'start': the starting cameras (before the first step); 'search': after the coarse search;
+   *  'level': a new pyramid level or pass began; 'update': a throttled one; 'final': the result. */
+  stage: 'start' | 'search' | 'level' | 'update' | 'final';
+  /** 0, 1, … in order. */
+  index: number;
+  level: number | null;
+  levels: number | null;
+  pass: number | null;
+  iteration: number;
+  /** What rendering this frame took, ms. */
+  render_ms: number;
+}
+
+/** Where the photos disagree at the final cameras (moving things, parallax, misalignment). */
+export interface Disagreement {
+  width: number;
+  height: number;
+  /** Row-major width × height, band-passed luminance difference in 8-bit levels; NaN where fewer than two photos overlap. */
+  values: Float32Array;
+  /** Robust RMS of the finite values: what agreement looks like in this set. */
+  typical: number;
+  ms: number;
+}
+
+/** The alignment's verdict (cameras.json "verdict", when the core writes one). */
+export interface Verdict {
+  status: 'good' | 'doubtful' | 'failed';
+  reasons: { code: string; message: string; photos?: string[]; pairs?: [string, string][] | [number, number][]; [key: string]: unknown }[];
+}
+
 export interface AlignOptions {
   /** Capture grid, the CLI's --grid: "PITCH:COUNT[:YAW0[:STEP]],...", photos numbered row by row. */
   grid?: string;
@@ -67,6 +103,10 @@ export interface AlignOptions {
   // Neither `grid` nor `init`: automatic placement (not available yet: rejects in words).
   options?: CoreOptions;
   onProgress?: (p: Progress) => void;
+  /** The live preview: frames while the optimiser converges (asked for by giving this). */
+  onPreview?: (frame: PreviewFrame) => void;
+  /** Live preview settings: width (default 384), intervalMs between throttled updates (1000), budget (0.03: the share of the time previews may take). */
+  preview?: { width?: number; intervalMs?: number; budget?: number };
   signal?: AbortSignal;
   /** Browser only: align copies at most this many pixels on their longer side (default 1024). */
   alignMaxSide?: number;
@@ -111,7 +151,9 @@ export interface Mosaic extends Image {
 /** cameras.json: shared intrinsics, one entry per photo (q maps a world ray to the camera's), the report. */
 export interface Cameras {
   intrinsics: { f: number; cx: number; cy: number; k1?: number; k2?: number };
-  images: { name: string; width: number; height: number; q: [number, number, number, number]; f?: number; placed?: boolean; weakly_constrained?: boolean; [key: string]: unknown }[];
+  images: { name: string; width: number; height: number; q: [number, number, number, number]; f?: number; placed?: boolean; weakly_constrained?: boolean; rotation_sigma_deg?: number | null; [key: string]: unknown }[];
+  focal_sigma_px?: number | null;
+  verdict?: Verdict;
   adjacency?: [number, number][];
   [key: string]: unknown;
 }
@@ -124,6 +166,8 @@ export interface Alignment {
   notes: string[];
   steps: number;
   render(options?: RenderOptions): Promise<Mosaic>;
+  /** Where the photos disagree at the final cameras, width × width/2 (default 512). */
+  disagreement(width?: number): Promise<Disagreement>;
   /** Frees the photos and the alignment (the render function stops working). */
   close(): void;
 }

@@ -8,21 +8,28 @@
 //     {type: 'align', images: [{name, width, height, rgba, render?: {width, height, rgba},
 //                               photo?: {width, height}}],
 //      start: {grid, hfov} | {init: cameras.json text} | {automatic: {hfov?}}, options?: {...},
-//      workers?: 'auto' | N}
+//      workers?: 'auto' | N, preview?: {width?, intervalMs?, budget?}}
 //      (width × height: the copy aligned; render: a larger copy for the render; photo: the photo's
 //      own size — when every image has one, `init` and the cameras.json of 'aligned' are in the
 //      photos' own pixels, and the core rescales them: Mosaic.setPhotoSize)
 //         → {type: 'progress', phase: 'aligning', fraction, level, levels, iteration,
 //            total_iterations, objective, step_deg, focal, damping, accepted, terms, done, pass}
 //            (one per LM iteration; level 0 = full resolution)
+//         → {type: 'preview', phase: 'preview', stage, index, width, height, rgba: ArrayBuffer,
+//            level, levels, pass, iteration, render_ms}   (with `preview: {width?, intervalMs?,
+//            budget?}` in the request: the live preview, js/job.mjs previewer — 'start' before
+//            the first step, then each level, throttled updates, 'final')
 //         → {type: 'aligned', cameras: cameras.json text, notes: [...], timings: {setup_ms,
-//            align_ms, steps, workers}}   (the worker keeps the job for 'render' until the next)
+//            align_ms, steps, workers, previews, preview_ms}}   (the worker keeps the job for
+//            'render' and 'disagreement' until the next)
 //      workers: split the alignment over N workers when the page is cross-origin isolated, which
 //      SharedArrayBuffer needs, otherwise 1; 'auto': 2 on multi-core devices for sets up to
 //      12 M pixels, else 1
 //     {type: 'render', settings: {width: 'auto' | N, blend, projection, …}}  (the last 'align' job)
 //         → {type: 'phase', phase: 'rendering', width, height}
 //         → {type: 'rendered', pano: {width, height, rgba: ArrayBuffer}, blend, notes, render_ms}
+//     {type: 'disagreement', width}  (the last 'align' job) → {type: 'disagreement', width, height,
+//            values: ArrayBuffer of Float32 (8-bit levels, NaN where < 2 photos), typical, ms}
 //     {type: 'free'}  → drops the last job
 //     {type: 'cancel'}  → the running alignment stops before its next step → {type: 'cancelled'}
 //     {type: 'gpano', id, jpeg: ArrayBuffer, crop: {fullWidth, width, height, left, top}}
@@ -108,6 +115,7 @@ self.onmessage = async (ev) => {
     else if (msg.type === 'sample') await sample(msg);
     else if (msg.type === 'align') await alignJob(msg);
     else if (msg.type === 'render') await render(msg);
+    else if (msg.type === 'disagreement') disagreement(msg);
     else throw new Error(`unknown message ${msg.type}`);
   } catch (e) {
     if (e instanceof WebAssembly.RuntimeError || e instanceof RangeError) {
@@ -234,8 +242,20 @@ function replica(msg) {
   }
 }
 
+/** Frames of the live preview of the running alignment: how many, and the milliseconds they took. */
+let previews = { count: 0, ms: 0 };
+
+/** Posts one live-preview frame (js/job.mjs previewer), its pixels transferred. */
+function postPreview(f) {
+  previews.count++;
+  previews.ms += f.render_ms;
+  const rgba = f.rgba.buffer;
+  postMessage({ type: 'preview', ...f, rgba }, [rgba]);
+}
+
 async function alignJob(msg) {
   dropJob();
+  previews = { count: 0, ms: 0 };
   const t0 = performance.now();
   const count = workerCount(msg);
   const helpers = [];
@@ -277,6 +297,7 @@ async function alignJob(msg) {
         pause: yieldToEvents,
         aborted: () => cancelled,
         searchOn: msg.options?.search_range_deg > 0,
+        preview: msg.preview ? { ...msg.preview, onFrame: postPreview } : null,
       });
     } catch (e) {
       if (e.name !== 'AbortError') throw e;
@@ -288,7 +309,7 @@ async function alignJob(msg) {
       type: 'aligned',
       cameras: m.camerasJson(),
       notes: m.notes(),
-      timings: { setup_ms: t1 - t0, align_ms: t2 - t1, steps, workers: count },
+      timings: { setup_ms: t1 - t0, align_ms: t2 - t1, steps, workers: count, previews: previews.count, preview_ms: previews.ms },
     });
     job = m;
     m = null;
@@ -323,4 +344,13 @@ async function render(msg) {
     },
     [rgba],
   );
+}
+
+/** Where the photos of the last job disagree (Mosaic.disagreement), values transferred. */
+function disagreement(msg) {
+  if (!job) throw new Error('There is nothing to measure yet: stitch the photos first.');
+  const t0 = performance.now();
+  const d = job.disagreement(msg.width ?? 512);
+  const values = d.values.buffer.byteLength === d.values.byteLength ? d.values.buffer : d.values.slice().buffer;
+  postMessage({ type: 'disagreement', width: d.width, height: d.height, values, typical: d.typical, ms: performance.now() - t0 }, [values]);
 }

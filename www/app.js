@@ -8,6 +8,8 @@
 //   preview.js        the grid preview, the flat preview and the spherical viewer's image
 //   options.js        Stitch → Options and grid accuracy, the mosaic-size warning
 //   stitch.js         a stitch through the library: progress, the result, cancel
+//   compare.js        the live preview, before/after, the disagreement overlay, the verdict shown
+//   verdict.js        the verdict and the photos' confidence in words (pure model + drawing)
 //   downloads.js      JPEG (with GPano XMP), PNG and cameras.json links
 //   offline.js        the service worker (sw.js: offline after one visit, installable), updates
 //   words.js          errors in a photographer's words
@@ -22,7 +24,9 @@
 //   window.spheremosaic.error                        message after 'error', else null
 //   window.spheremosaic.setInit(cameras)             start from a cameras.json (text/object) instead
 //   extras: loadSample(), cancel(), timings, images (names in order), truth (for the sample), version,
-//           offlineReady (Promise → true once the service worker keeps the page for offline use)
+//           offlineReady (Promise → true once the service worker keeps the page for offline use),
+//           verdict, previews (live-preview frames of the last stitch), showBefore(on),
+//           showDisagreement(on), explain(cameras)
 
 import { parseGrid } from './grid.js';
 import { app, el, setState, showError, workAtRisk } from './state.js';
@@ -33,12 +37,14 @@ import { renderRowsTable, setGrid, setupGridEditor, updateGridSummary } from './
 import { drawPreview, setupViewer } from './preview.js';
 import { setupOptions } from './options.js';
 import { cancel, stitch } from './stitch.js';
+import { explain, previewCount, setupCompare, showBefore, showDisagreement } from './compare.js';
 
 setupOffline();
 setupViewer();
 setupOptions();
 setupPhotoInput();
 setupGridEditor();
+setupCompare();
 el.stitch.addEventListener('click', () => stitch().catch(() => {}));
 el.cancel.addEventListener('click', cancel);
 // Leaving (or reloading) while a stitch runs or the chosen photos are loaded asks first.
@@ -67,6 +73,18 @@ window.spheremosaic = {
   get version() { return app.version; },
   get images() { return app.images.map((i) => i.name); },
   get offlineReady() { return offlineReady; },
+  /** cameras.json's "verdict" of the result ({status, reasons}), or null (none written, or no result). */
+  get verdict() { return app.result?.verdict ?? null; },
+  /** Live-preview frames seen during the last stitch. */
+  get previews() { return previewCount(); },
+  /** After a stitch: true shows the mosaic from the starting cameras, false the result; → what is shown. */
+  showBefore,
+  /** After a stitch: draws (true) or removes the "where the photos disagree" overlay; → Promise. */
+  showDisagreement,
+  /** Shows the verdict and weakly held photos of a cameras object (text or object), as after a stitch. */
+  explain(cameras) {
+    explain(typeof cameras === 'string' ? JSON.parse(cameras) : cameras);
+  },
 };
 
 const ready = startWorker((version) => { app.version = version; });

@@ -2,7 +2,7 @@
 // through the library (js/browser.mjs: the photos decoded again at the alignment size and as
 // larger copies for the render, the worker's job, its progress), shows the progress, and on
 // success the result (viewer, flat preview, downloads, the info line with the field of view
-// found), scrolled into view, and settles stitch()'s promise. Cancel aborts the library's call.
+// found; the live preview, before/after, disagreement and verdict through compare.js), scrolled into view, and settles stitch()'s promise. Cancel aborts the library's call.
 // Each photo goes with its own size, so every cameras.json (the start from setInit, the result)
 // is in the photos' own pixels: the core rescales (Mosaic.setPhotoSize), the page never does.
 
@@ -12,6 +12,7 @@ import { whenReady, stitcher } from './worker-client.js';
 import { stitchOptions } from './options.js';
 import { showMosaic } from './preview.js';
 import { setDownloads } from './downloads.js';
+import { onPreviewFrame, resetCompare, setResult } from './compare.js';
 
 const fmt = (x) => (x == null || !Number.isFinite(x) ? '—' : Math.abs(x) >= 1e4 || Math.abs(x) < 1e-3 ? x.toExponential(3) : x.toPrecision(4));
 
@@ -55,6 +56,7 @@ async function runStitch(signal) {
   app.result = null;
   app.timings = null;
   const { rows, hfov } = validate();
+  resetCompare();
   setState('aligning');
   el.progress.value = 0;
   status('preparing the photos…');
@@ -71,6 +73,7 @@ async function runStitch(signal) {
     alignMaxSide: opt.alignMax,
     signal,
     onProgress: (p) => onProgress(p, from),
+    onPreview: onPreviewFrame,
   });
   const pano = await job.render({ width: opt.panoWidth, ...opt.render, signal });
   await onDone(job, pano);
@@ -101,6 +104,7 @@ async function onDone(job, p) {
   const full = new OffscreenCanvas(width, height);
   full.getContext('2d').putImageData(new ImageData(data, width, height), 0, 0);
   showMosaic(full, pano);
+  setResult(job, full, pano);
   setDownloads(full, pano, cams);
   el.resultEmpty.hidden = true;
   el.resultView.hidden = false;

@@ -1,10 +1,13 @@
-// Unit tests of the page's pure modules (no browser): the EXIF reader and the grid helpers.
+// Unit tests of the page's pure modules (no browser): the EXIF reader, the grid helpers, the
+// verdict in words, and the library's live-preview schedule.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { parseExif, hfovFromExif } from '../../www/exif.js';
 import { jpegWithExif } from './lib.mjs';
 import { parseGrid, formatGrid, gridCount, presetRows, gridPoses, gridOverlaps, rayToLonLat, mulVec, relativeRotationError } from '../../www/grid.js';
 import { plainWords } from '../../www/words.js';
+import { verdictModel, weakPhotos, photosText } from '../../www/verdict.js';
+import { previewer, runAlignment } from '../../js/job.mjs';
 
 test('EXIF: 35 mm-equivalent focal length gives the field of view by the diagonal', () => {
   for (const le of [true, false]) {
@@ -132,4 +135,85 @@ test('plainWords: the stitcher\'s jargon becomes the page\'s words', () => {
   assert.match(plainWords('a helper worker of the split alignment failed (out of memory?); try Options → Workers: 1'), /Workers to 1/);
   // what is already plain stays as it is
   assert.equal(plainWords('The grid describes 8 photo positions, but there are 3 photos.'), 'The grid describes 8 photo positions, but there are 3 photos.');
+});
+
+const cams = (extra = {}, sigmas = [null, 0.02, 0.03, 0.025]) => ({
+  intrinsics: { f: 500, cx: 320, cy: 240 },
+  images: sigmas.map((s, i) => ({ name: `IMG_${i}.jpg`, width: 640, height: 480, q: [1, 0, 0, 0], rotation_sigma_deg: s })),
+  ...extra,
+});
+
+test('verdict: none written shows nothing; good is quiet; doubtful names the photos and pairs', () => {
+  // No verdict (the core does not write one yet) and every photo firmly held: nothing at all.
+  assert.equal(verdictModel(cams()), null);
+  assert.equal(verdictModel(null), null);
+  // An unknown status is not made into one.
+  assert.equal(verdictModel(cams({ verdict: { status: 'maybe', reasons: [] } })), null);
+  const good = verdictModel(cams({ verdict: { status: 'good', reasons: [] } }));
+  assert.equal(good.status, 'good');
+  assert.equal(good.intro, '');
+  assert.deepEqual(good.flagged, []);
+  const v = verdictModel(cams({
+    verdict: {
+      status: 'doubtful',
+      reasons: [
+        { code: 'pair_residual', message: 'Two photos do not match where they overlap.', photos: ['IMG_2.jpg'], pairs: [[1, 2]] },
+        { code: 'focal_vs_exif', message: 'The focal length is 7 % below the camera’s.', suggestion: 'Try Grid accuracy: rough.' },
+      ],
+    },
+  }));
+  assert.equal(v.status, 'doubtful');
+  assert.match(v.title, /may be wrong/);
+  assert.deepEqual(v.reasons[0].photos, ['IMG_2.jpg', 'IMG_1.jpg']);
+  assert.deepEqual(v.reasons[0].pairs, [['IMG_1.jpg', 'IMG_2.jpg']]);
+  assert.equal(photosText(v.reasons[0]), 'Photos: IMG_2.jpg and IMG_1.jpg (between IMG_1.jpg and IMG_2.jpg).');
+  assert.deepEqual(v.flagged.sort(), ['IMG_1.jpg', 'IMG_2.jpg']);
+  assert.equal(v.reasons[1].suggestion, 'Try Grid accuracy: rough.');
+  // A reason with its own suggestion: no general advice on top.
+  assert.equal(v.advice, '');
+  const failed = verdictModel(cams({ verdict: { status: 'failed', reasons: [{ code: 'x', message: 'm' }] } }));
+  assert.match(failed.title, /is wrong/);
+  assert.match(failed.advice, /rough/);
+});
+
+test('verdict: a photo much looser than the rest, or beyond 0.1°, is weakly held', () => {
+  assert.deepEqual(weakPhotos(cams()), []);
+  const w = weakPhotos(cams({}, [null, 0.02, 0.03, 0.2]));
+  assert.deepEqual(w.map((x) => x.name), ['IMG_3.jpg']);
+  // 4× the median though under 0.1°
+  assert.deepEqual(weakPhotos(cams({}, [0.01, 0.01, 0.012, 0.06])).map((x) => x.name), ['IMG_3.jpg']);
+  const m = verdictModel(cams({}, [null, 0.02, 0.03, 0.2]));
+  assert.equal(m.status, null, 'σ alone gives no status');
+  assert.match(m.weakText, /IMG_3\.jpg \(±0\.20°\)/);
+});
+
+test('live preview: a frame at the start, one per level and pass, the final; updates within the budget', async () => {
+  let clock = 0;
+  const frames = [];
+  const m = {
+    renders: 0,
+    renderPreview(w, out) { assert.equal(out.length, w * (w / 2) * 4); this.renders++; clock += 20; },
+    // levels 2, 1, 0 of pass 1, then level 0 of pass 2; each step takes 100 ms
+    plan: [[2, 1], [2, 1], [1, 1], [1, 1], [1, 1], [0, 1], [0, 1], [0, 2], [0, 2]],
+    i: 0,
+    step() {
+      clock += 100;
+      const [level, pass] = this.plan[this.i++];
+      return { level, levels: 3, pass, iteration: 1, done: this.i === this.plan.length };
+    },
+  };
+  const steps = await runAlignment(m, { preview: { width: 64, onFrame: (f) => frames.push(f), now: () => clock, intervalMs: 150, budget: 0.03 } });
+  assert.equal(steps, 9);
+  assert.deepEqual(frames.map((f) => f.stage), ['start', 'level', 'level', 'level', 'final']);
+  assert.deepEqual(frames.map((f) => f.index), [0, 1, 2, 3, 4]);
+  assert.equal(frames[0].width, 64);
+  assert.equal(frames[0].height, 32);
+  assert.equal(frames[0].rgba.length, 64 * 32 * 4);
+  // A generous budget lets throttled updates in between.
+  clock = 0;
+  m.i = 0;
+  const more = [];
+  await runAlignment(m, { preview: { width: 64, onFrame: (f) => more.push(f.stage), now: () => clock, intervalMs: 150, budget: 1 } });
+  assert.ok(more.filter((s) => s === 'update').length >= 1, more.join(' '));
+  assert.throws(() => previewer(m, { width: 63, onFrame() {} }), /even whole number/);
 });

@@ -4,7 +4,7 @@
 // `node js/cli.mjs stitch` writes a JPEG cropped to the covered band with GPano XMP (read back by
 // exiftool when installed); the library takes decoded pixels, reports progress, stops on an
 // AbortSignal, refuses automatic placement in words until the core has it, and its errors are
-// the core's plain words.
+// the core's plain words; its live preview and disagreement map.
 //
 //   node --test tests/e2e/node.test.mjs      (needs pkg-node/: npm run build; cargo for the set)
 import { test, before } from 'node:test';
@@ -132,8 +132,21 @@ test('the library: decoded pixels in, progress out, AbortSignal, and no automati
   const decoded = await Promise.all(photos.map(async (p) => ({ name: p.name, ...(await lib.decodeImage(p.data, p.name)) })));
   assert.deepEqual([decoded[0].width, decoded[0].height, decoded[0].rgba.length], [320, 240, 320 * 240 * 4]);
   const seen = [];
-  const job = await lib.align(decoded, { grid: '0:8', hfov: 67, onProgress: (p) => seen.push(p.phase) });
+  const frames = [];
+  const job = await lib.align(decoded, { grid: '0:8', hfov: 67, onProgress: (p) => seen.push(p.phase), onPreview: (f) => frames.push(f) });
   assert.ok(seen.includes('aligning') && seen.filter((s) => s === 'aligning').length === job.steps);
+  // The live preview: the start, each level, the result, at 384×192.
+  assert.ok(frames.length >= 3, `${frames.length} preview frames`);
+  assert.equal(frames[0].stage, 'start');
+  assert.equal(frames.at(-1).stage, 'final');
+  assert.deepEqual([frames[0].width, frames[0].height, frames[0].rgba.length], [384, 192, 384 * 192 * 4]);
+  assert.ok(frames.filter((f) => f.stage === 'level').length >= 1, frames.map((f) => f.stage).join(' '));
+  // Where the photos disagree: finite only where photos overlap, small where they are aligned.
+  const d = await job.disagreement(256);
+  assert.deepEqual([d.width, d.height, d.values.length], [256, 128, 256 * 128]);
+  const finite = d.values.filter((v) => Number.isFinite(v));
+  assert.ok(finite.length > 1000 && finite.length < d.values.length / 2, `${finite.length} finite values`);
+  assert.ok(d.typical > 0 && d.typical < 5, `typical disagreement ${d.typical} levels`);
   sameCameras(job.cameras, JSON.parse(readFileSync(native, 'utf8')), 'the library from decoded pixels');
   const pano = await job.render({ width: 512 });
   assert.deepEqual([pano.width, pano.height, pano.rgba.length], [512, 256, 512 * 256 * 4]);

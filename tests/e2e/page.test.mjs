@@ -7,7 +7,8 @@
 // acceptance: load, go offline, reload, "Try the sample", stitch with the default workers), an
 // update offered and taken, file://, a 390-px phone screen, duplicate photos, "1 photo", the
 // grid summary's gaps, the field of view found, the result in view, the cropped flat preview,
-// the beforeunload prompt, errors without the stitcher's jargon.
+// the beforeunload prompt, errors without the stitcher's jargon; the live preview, before/after,
+// the disagreement overlay and the verdict box.
 //
 //   node --test tests/e2e/           (needs pkg/: npm run build)
 // Env: SPHEREMOSAIC_E2E_DATA=DIR  use an existing synth folder (img_*.png, truth.json) instead of
@@ -437,6 +438,117 @@ test('"Try the sample": cancel, then stitch', { timeout: TIMEOUT }, async () => 
   const t = await page.evaluate(() => window.spheremosaic.timings);
   console.log(`sample figures: ${JSON.stringify(t)}`);
   assert.ok(t.truth_rms_deg < MAX_DEG, `sample rotation RMS ${t.truth_rms_deg}°`);
+  await context.close();
+});
+
+/** The pixels of a canvas (the viewer's WebGL one keeps its drawing buffer), as a plain array. */
+const canvasPixels = (page, sel) => page.evaluate((sel) => {
+  const c = document.querySelector(sel);
+  const o = document.createElement('canvas');
+  o.width = c.width;
+  o.height = c.height;
+  const ctx = o.getContext('2d');
+  ctx.drawImage(c, 0, 0);
+  return Array.from(ctx.getImageData(0, 0, o.width, o.height).data);
+}, sel);
+
+/** Mean absolute difference of two RGBA arrays (RGB only), 8-bit levels. */
+function meanDiff(a, b) {
+  assert.equal(a.length, b.length);
+  let s = 0;
+  for (let i = 0; i < a.length; i++) if (i % 4 !== 3) s += Math.abs(a[i] - b[i]);
+  return s / ((a.length / 4) * 3);
+}
+
+test('live preview while aligning; before/after; where the photos disagree; the verdict in words', { timeout: TIMEOUT }, async () => {
+  const { context, page } = await openPage();
+  await page.click('#sample');
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 120_000 });
+  // Count the frames shown while the optimiser runs (before 'rendering', so before 'done').
+  await page.evaluate(() => {
+    window.__seen = { frames: 0, atRendering: null, showing: new Set() };
+    const v = document.getElementById('viewer');
+    new MutationObserver(() => {
+      if (v.dataset.showing) window.__seen.showing.add(`${document.body.dataset.state}:${v.dataset.showing}`);
+    }).observe(v, { attributes: true, attributeFilter: ['data-showing'] });
+    new MutationObserver(() => {
+      const st = document.body.dataset.state;
+      if (st === 'rendering' && window.__seen.atRendering == null) window.__seen.atRendering = window.spheremosaic.previews;
+    }).observe(document.body, { attributes: true, attributeFilter: ['data-state'] });
+  });
+  await page.click('#stitch');
+  await page.waitForFunction(() => ['done', 'error'].includes(document.body.dataset.state), null, { timeout: TIMEOUT });
+  assert.equal(await page.evaluate(() => document.body.dataset.state), 'done', await page.evaluate(() => window.spheremosaic.error));
+  const seen = await page.evaluate(() => ({ atRendering: window.__seen.atRendering, showing: [...window.__seen.showing], previews: window.spheremosaic.previews, timings: window.spheremosaic.timings }));
+  console.log(`live preview: ${JSON.stringify(seen)}`);
+  assert.ok(seen.atRendering >= 3, `only ${seen.atRendering} preview frames before the render`);
+  assert.ok(seen.showing.includes('aligning:preview'), `the preview was not shown while aligning: ${seen.showing}`);
+  assert.equal(seen.timings.previews, seen.previews);
+  assert.equal(await page.isVisible('#live-note'), false, 'the live note stays after the stitch');
+
+  // Before/after: the button swaps the viewer between the starting cameras and the result.
+  await page.locator('#viewer').scrollIntoViewIfNeeded();
+  const after = await canvasPixels(page, '#viewer');
+  assert.equal(await page.getAttribute('#before-after', 'aria-pressed'), 'false');
+  await page.click('#before-after');
+  assert.equal(await page.getAttribute('#before-after', 'aria-pressed'), 'true');
+  assert.equal(await page.getAttribute('#viewer', 'data-showing'), 'before');
+  await page.waitForTimeout(100);
+  const before = await canvasPixels(page, '#viewer');
+  await page.screenshot({ path: join(work, 'before.png') });
+  await page.click('#before-after');
+  assert.equal(await page.getAttribute('#viewer', 'data-showing'), 'after');
+  await page.waitForTimeout(100);
+  const again = await canvasPixels(page, '#viewer');
+  const dBefore = meanDiff(after, before), dAgain = meanDiff(after, again);
+  console.log(`viewer: before vs after ${dBefore.toFixed(2)} levels, after vs after again ${dAgain.toFixed(2)}`);
+  assert.ok(dBefore > 2, `the before view looks like the result (${dBefore})`);
+  assert.ok(dAgain < 0.5, `the result did not come back (${dAgain})`);
+
+  // Where the photos disagree: the overlay is drawn on the flat preview, with its legend.
+  const flat = await canvasPixels(page, '#flat');
+  assert.equal(await page.isVisible('#disagree-legend'), false);
+  await page.check('#disagree');
+  await page.waitForFunction(() => document.getElementById('flat').dataset.overlay === 'disagreement', null, { timeout: 120_000 });
+  assert.equal(await page.isVisible('#disagree-legend'), true);
+  assert.match(await page.textContent('#disagree-legend'), /moved between the shots/);
+  const over = await canvasPixels(page, '#flat');
+  let coloured = 0;
+  for (let i = 0; i < flat.length; i += 4) if (Math.abs(flat[i] - over[i]) + Math.abs(flat[i + 1] - over[i + 1]) + Math.abs(flat[i + 2] - over[i + 2]) > 30) coloured++;
+  console.log(`disagreement overlay: ${coloured} of ${flat.length / 4} flat-preview pixels coloured`);
+  assert.ok(coloured > 0 && coloured < 0.2 * (flat.length / 4), `${coloured} pixels coloured on a well-aligned sample`);
+  await page.locator('#flat').screenshot({ path: join(work, 'disagreement.png') });
+  await page.uncheck('#disagree');
+  assert.equal(await page.evaluate(() => document.getElementById('flat').dataset.overlay ?? null), null);
+
+  // The verdict: the core's, when it writes one; none written shows nothing at all.
+  const v = await page.evaluate(() => window.spheremosaic.verdict);
+  if (v) assert.equal(await page.getAttribute('#verdict', 'data-status'), v.status);
+  else assert.equal(await page.isVisible('#verdict'), false, 'a verdict box without a verdict');
+  // A made-up doubtful verdict, as the core would write it: a box naming the photos, marked in the list.
+  const names = await page.evaluate(() => window.spheremosaic.images);
+  await page.evaluate(([a, b]) => {
+    const cams = structuredClone(window.spheremosaic.result);
+    cams.verdict = {
+      status: 'doubtful',
+      reasons: [{ code: 'pair_residual', message: 'These two photos do not match where they overlap.', photos: [a], pairs: [[a, b]] }],
+    };
+    cams.images[5].rotation_sigma_deg = 0.5;
+    window.spheremosaic.explain(cams);
+  }, [names[3], names[4]]);
+  assert.equal(await page.isVisible('#verdict'), true);
+  assert.equal(await page.getAttribute('#verdict', 'data-status'), 'doubtful');
+  const text = await page.textContent('#verdict');
+  assert.match(text, /may be wrong/);
+  assert.ok(text.includes(names[3]) && text.includes(names[4]), text);
+  assert.match(text, new RegExp(`Weakly held.*${names[5].replace('.', '\\.')}`));
+  assert.equal(await page.locator('#thumbs li.flagged').count(), 2);
+  assert.equal(await page.locator('#thumbs li.weak').count(), 1);
+  await page.locator('#result-section').screenshot({ path: join(work, 'verdict.png') });
+  console.log(`screenshots: ${work}/before.png, disagreement.png, verdict.png`);
+  // Nothing written again: nothing shown.
+  await page.evaluate(() => window.spheremosaic.explain({ ...window.spheremosaic.result, verdict: undefined }));
+  assert.equal(await page.getAttribute('#verdict', 'data-status'), null);
   await context.close();
 });
 

@@ -1,0 +1,170 @@
+// The result while and after it is made: the live preview (the library's preview frames, shown
+// in the viewer and the flat preview while the optimiser converges), the before/after toggle
+// (the mosaic from the starting cameras — the first preview frame — against the result), the
+// "where the photos disagree" overlay on the flat preview (the worker's Mosaic.disagreement), and
+// the verdict and weakly held photos (verdict.js).
+//
+// Marks for automation: #viewer[data-showing] and #flat[data-showing] ∈ preview | before | after,
+// #flat[data-overlay] = "disagreement" while the overlay is drawn, #verdict[data-status].
+
+import { app, $, el } from './state.js';
+import { showMosaic } from './preview.js';
+import { showVerdict, verdictModel } from './verdict.js';
+
+const ui = {
+  beforeAfter: $('before-after'), disagree: $('disagree'), legend: $('disagree-legend'),
+  live: $('live-note'), verdict: $('verdict'),
+};
+
+/** What the result section holds: the start frame, the result, the job (for the map), the map. */
+const cmp = { start: null, final: null, job: null, map: null, showing: 'after', overlay: false, previews: 0, mapRequest: null };
+
+/** An RGBA {width, height, rgba} as the OffscreenCanvas and {width, height, data} showMosaic takes. */
+function asMosaic({ width, height, rgba }) {
+  const data = rgba instanceof Uint8ClampedArray ? rgba : new Uint8ClampedArray(rgba.buffer, rgba.byteOffset, rgba.byteLength);
+  const full = new OffscreenCanvas(width, height);
+  full.getContext('2d').putImageData(new ImageData(data, width, height), 0, 0);
+  return { full, pano: { width, height, data } };
+}
+
+function show(m, showing) {
+  showMosaic(m.full, m.pano);
+  el.viewer.dataset.showing = showing;
+  el.flat.dataset.showing = showing;
+}
+
+/** A new stitch begins: forget the last one's frames, map and marks. */
+export function resetCompare() {
+  Object.assign(cmp, { start: null, final: null, job: null, map: null, showing: 'after', overlay: false, previews: 0, mapRequest: null });
+  ui.beforeAfter.disabled = true;
+  ui.beforeAfter.setAttribute('aria-pressed', 'false');
+  ui.disagree.disabled = true;
+  ui.disagree.checked = false;
+  ui.legend.hidden = true;
+  delete el.flat.dataset.overlay;
+  showVerdict(ui.verdict, null, el.thumbs, idOf);
+}
+
+const STAGES = { start: 'the starting cameras', search: 'after the search of every overlap', level: 'a level converged', update: 'converging', final: 'converged' };
+
+/** One live-preview frame (js/job.mjs previewer): shown at once while the stitch runs. */
+export function onPreviewFrame(f) {
+  cmp.previews++;
+  const m = asMosaic(f);
+  if (f.stage === 'start') cmp.start = m;
+  if (app.state !== 'aligning' && app.state !== 'rendering') return;
+  el.resultEmpty.hidden = true;
+  el.resultView.hidden = false;
+  ui.live.hidden = false;
+  const lvl = f.levels ? ` · level ${Math.max(1, f.levels - (f.level ?? 0))}/${f.levels}` : '';
+  ui.live.textContent = `Live preview (${f.width}×${f.height}): ${STAGES[f.stage] ?? f.stage}${lvl}. The photos settle into place as the alignment converges.`;
+  show(m, 'preview');
+}
+
+/** The stitch is done: `job` (the library's alignment), the result's canvas and pixels. */
+export function setResult(job, full, pano) {
+  cmp.final = { full, pano };
+  cmp.job = job;
+  cmp.showing = 'after';
+  ui.live.hidden = true;
+  el.viewer.dataset.showing = 'after';
+  el.flat.dataset.showing = 'after';
+  ui.beforeAfter.disabled = !cmp.start;
+  ui.beforeAfter.setAttribute('aria-pressed', 'false');
+  ui.disagree.disabled = typeof job?.disagreement !== 'function';
+  ui.disagree.checked = false;
+  explain(job?.cameras);
+}
+
+/** Shows the verdict and the weakly held photos of `cams` (a cameras object). */
+export function explain(cams) {
+  showVerdict(ui.verdict, verdictModel(cams), el.thumbs, idOf);
+}
+
+/** The data-id of the thumbnail of the photo named `name`. */
+function idOf(name) {
+  return app.images.find((im) => im.name === name)?.id ?? null;
+}
+
+/** Shows the mosaic from the starting cameras (`on`) or the result; returns what is shown. */
+export function showBefore(on) {
+  if (!cmp.final) return null;
+  const before = Boolean(on) && cmp.start != null;
+  cmp.showing = before ? 'before' : 'after';
+  ui.beforeAfter.setAttribute('aria-pressed', String(before));
+  ui.beforeAfter.textContent = before ? 'Show the result' : 'Before alignment';
+  show(before ? cmp.start : cmp.final, cmp.showing);
+  if (cmp.overlay && !before) drawOverlay();
+  else delete el.flat.dataset.overlay;
+  ui.legend.hidden = !(cmp.overlay && !before);
+  return cmp.showing;
+}
+
+/** Draws or removes the disagreement overlay on the flat preview (of the result). → Promise. */
+export async function showDisagreement(on) {
+  cmp.overlay = Boolean(on);
+  ui.disagree.checked = cmp.overlay;
+  if (!cmp.overlay) {
+    ui.legend.hidden = true;
+    if (cmp.final) showBefore(cmp.showing === 'before');
+    return false;
+  }
+  if (!cmp.job) return false;
+  if (!cmp.map) {
+    const job = cmp.job;
+    ui.legend.hidden = false;
+    ui.legend.dataset.busy = 'true';
+    cmp.mapRequest ??= job.disagreement(512);
+    const map = await cmp.mapRequest.finally(() => { cmp.mapRequest = null; delete ui.legend.dataset.busy; });
+    if (cmp.job !== job) return false; // a new stitch began meanwhile
+    cmp.map = map;
+  }
+  if (!cmp.overlay) return false;
+  if (cmp.showing === 'before') showBefore(false);
+  else drawOverlay();
+  ui.legend.hidden = false;
+  return true;
+}
+
+/** Heat colour of a disagreement `r` times the set's typical one: none below 3× (noise), red from 10×. */
+export function heat(r) {
+  if (!(r > 3)) return null;
+  const t = Math.min(1, (r - 3) / 7);
+  return [255, Math.round(220 - 180 * t), 0, Math.round(255 * (0.25 + 0.6 * t))];
+}
+
+/** The overlay over the flat preview, the map cropped as the flat preview is (data-crop). */
+function drawOverlay() {
+  const { width: w, height: h, values, typical } = cmp.map;
+  const img = new ImageData(w, h);
+  const scale = Math.max(typical, 0.5);
+  for (let i = 0; i < values.length; i++) {
+    const c = heat(values[i] / scale);
+    if (c) img.data.set(c, 4 * i);
+  }
+  const oc = new OffscreenCanvas(w, h);
+  oc.getContext('2d').putImageData(img, 0, 0);
+  const [left, top, cw, ch] = (el.flat.dataset.crop ?? `0,0,${cmp.final.pano.width},${cmp.final.pano.height}`).split(',').map(Number);
+  const s = w / cmp.final.pano.width;
+  const ctx = el.flat.getContext('2d');
+  ctx.imageSmoothingEnabled = true;
+  ctx.drawImage(oc, left * s, top * s, cw * s, ch * s, 0, 0, el.flat.width, el.flat.height);
+  el.flat.dataset.overlay = 'disagreement';
+}
+
+/** Live-preview frames seen in the last stitch. */
+export function previewCount() {
+  return cmp.previews;
+}
+
+/** Wires the toggle and the checkbox. */
+export function setupCompare() {
+  ui.beforeAfter.addEventListener('click', () => showBefore(cmp.showing !== 'before'));
+  ui.disagree.addEventListener('change', () => {
+    showDisagreement(ui.disagree.checked).catch((e) => {
+      ui.disagree.checked = false;
+      ui.legend.hidden = true;
+      el.info.textContent = `${el.info.textContent} (The disagreement map could not be made: ${e.message})`;
+    });
+  });
+}

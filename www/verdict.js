@@ -1,0 +1,158 @@
+// The alignment's verdict and the photos' confidence, in a photographer's words. The core writes
+// into cameras.json `"verdict": {"status": "good" | "doubtful" | "failed", "reasons": [{code,
+// message, photos: [names], pairs: [[a, b]]}]}` and per photo `"rotation_sigma_deg"` (how firmly
+// the overlaps hold its rotation). verdictModel (pure, unit-tested in tests/e2e/modules.test.mjs)
+// turns them into what the page shows; showVerdict draws it: nothing while the core writes no
+// verdict, a quiet line when it is good, a box with the reasons and the photos named otherwise;
+// the photos concerned and the weakly held ones are marked in the photo list.
+
+/** A photo is weakly held when its rotation σ exceeds this (degrees)… */
+export const WEAK_SIGMA_DEG = 0.1;
+/** …or this many times the set's median σ (one photo much looser than the rest). */
+export const WEAK_SIGMA_RATIO = 4;
+
+const TITLES = {
+  doubtful: 'This panorama may be wrong',
+  failed: 'This panorama is wrong',
+};
+
+const INTROS = {
+  doubtful: 'The stitch finished, but the photos do not fit together as well as they should. Look at the places below in the viewer before you use it.',
+  failed: 'The photos could not be fitted together: the result will show doubled or bent things.',
+};
+
+/** What to try, when a reason carries no suggestion of its own. */
+const GENERAL_ADVICE = 'Things to try: set Grid accuracy to “rough” (it searches every overlap first), check the order of the photos named (drag the thumbnails), check the field of view, or leave out a photo that does not belong to this panorama.';
+
+/** The name of photo `p` (a name, or an index into cams.images). */
+function photoName(cams, p) {
+  if (typeof p === 'number') return cams.images?.[p]?.name ?? `photo ${p + 1}`;
+  return String(p);
+}
+
+/** Photos whose rotation σ is large: [{name, index, sigma}] (see WEAK_SIGMA_DEG, WEAK_SIGMA_RATIO). */
+export function weakPhotos(cams) {
+  const ims = cams?.images ?? [];
+  const s = ims.map((im) => im.rotation_sigma_deg).filter((x) => Number.isFinite(x) && x > 0).sort((a, b) => a - b);
+  if (!s.length) return [];
+  const median = s[Math.floor(s.length / 2)];
+  const limit = Math.min(WEAK_SIGMA_DEG, WEAK_SIGMA_RATIO * median);
+  return ims
+    .map((im, index) => ({ name: im.name, index, sigma: im.rotation_sigma_deg }))
+    .filter((w) => Number.isFinite(w.sigma) && w.sigma > limit);
+}
+
+/** "0.12°" or "0.003°". */
+const deg = (x) => `${x >= 0.1 ? x.toFixed(2) : x.toPrecision(2)}°`;
+
+/**
+ * What the page shows for a result: null when cameras.json has no verdict and no weak photo;
+ * else {status: 'good' | 'doubtful' | 'failed' | null, title, intro, reasons: [{code, text,
+ * photos: [names], pairs: [[a, b]]}], advice, flagged: [names], weak: [{name, index, sigma}],
+ * weakText}.
+ */
+export function verdictModel(cams) {
+  const v = cams?.verdict;
+  const known = v && ['good', 'doubtful', 'failed'].includes(v.status);
+  const weak = weakPhotos(cams);
+  if (!known && !weak.length) return null;
+  const reasons = (known && Array.isArray(v.reasons) ? v.reasons : []).map((r) => {
+    const pairs = (Array.isArray(r?.pairs) ? r.pairs : []).filter((p) => Array.isArray(p) && p.length === 2).map(([a, b]) => [photoName(cams, a), photoName(cams, b)]);
+    const photos = [...new Set([...(Array.isArray(r?.photos) ? r.photos.map((p) => photoName(cams, p)) : []), ...pairs.flat()])];
+    return { code: String(r?.code ?? ''), text: String(r?.message ?? r?.code ?? ''), suggestion: r?.suggestion ? String(r.suggestion) : null, photos, pairs };
+  });
+  const status = known ? v.status : null;
+  const bad = status === 'doubtful' || status === 'failed';
+  const flagged = bad ? [...new Set(reasons.flatMap((r) => r.photos))] : [];
+  const weakText = weak.length
+    ? `Weakly held (the overlaps barely fix ${weak.length === 1 ? 'its' : 'their'} rotation): ${weak.map((w) => `${w.name} (±${deg(w.sigma)})`).join(', ')}. Look at ${weak.length === 1 ? 'it' : 'them'} in the viewer.`
+    : '';
+  return {
+    status,
+    title: bad ? TITLES[status] : status === 'good' ? 'The photos fit together.' : '',
+    intro: bad ? INTROS[status] : '',
+    reasons,
+    advice: bad && !reasons.some((r) => r.suggestion) ? GENERAL_ADVICE : '',
+    flagged,
+    weak,
+    weakText,
+  };
+}
+
+/** A text of photos for a reason: "Photos: a.jpg and b.jpg (between a.jpg and b.jpg)". */
+export function photosText(r) {
+  if (!r.photos.length) return '';
+  const list = r.photos.length === 1 ? r.photos[0] : `${r.photos.slice(0, -1).join(', ')} and ${r.photos.at(-1)}`;
+  const pairs = r.pairs.length ? ` (${r.pairs.map(([a, b]) => `between ${a} and ${b}`).join('; ')})` : '';
+  return `${r.photos.length === 1 ? 'Photo' : 'Photos'}: ${list}${pairs}.`;
+}
+
+/**
+ * Draws `model` (verdictModel) into `box` (an element; hidden when there is nothing to say) and
+ * marks the photo list: each `li` of `thumbs` whose photo (by `idOf(name)` → data-id) is flagged
+ * gets the class "flagged", a weakly held one "weak" (with its σ as a title).
+ */
+export function showVerdict(box, model, thumbs, idOf) {
+  box.replaceChildren();
+  box.className = 'verdict';
+  delete box.dataset.status;
+  for (const li of thumbs?.querySelectorAll('li') ?? []) {
+    li.classList.remove('flagged', 'weak');
+    li.removeAttribute('title');
+  }
+  if (!model) {
+    box.hidden = true;
+    return;
+  }
+  box.hidden = false;
+  if (model.status) box.dataset.status = model.status;
+  const bad = model.status === 'doubtful' || model.status === 'failed';
+  box.classList.add(bad ? `verdict-${model.status}` : 'verdict-quiet');
+  if (bad) box.setAttribute('role', 'alert');
+  else box.removeAttribute('role');
+  const add = (tag, text, cls) => {
+    const e = document.createElement(tag);
+    e.textContent = text;
+    if (cls) e.className = cls;
+    box.append(e);
+    return e;
+  };
+  if (model.title) add(bad ? 'h3' : 'p', model.title, bad ? '' : 'hint');
+  if (model.intro) add('p', model.intro);
+  if (bad && model.reasons.length) {
+    const ul = add('ul', '');
+    for (const r of model.reasons) {
+      const li = document.createElement('li');
+      li.dataset.code = r.code;
+      li.append(document.createTextNode(r.text));
+      const p = photosText(r);
+      if (p) {
+        const s = document.createElement('span');
+        s.className = 'photos';
+        s.textContent = ` ${p}`;
+        li.append(s);
+      }
+      if (r.suggestion) {
+        const s = document.createElement('div');
+        s.className = 'suggestion';
+        s.textContent = r.suggestion;
+        li.append(s);
+      }
+      ul.append(li);
+    }
+  }
+  if (model.advice) add('p', model.advice, 'advice');
+  if (model.weakText) add('p', model.weakText, 'weak-text');
+  for (const [names, cls] of [[model.flagged, 'flagged'], [model.weak.map((w) => w.name), 'weak']]) {
+    for (const name of names) {
+      const id = idOf(name);
+      const li = id != null && thumbs?.querySelector(`li[data-id="${id}"]`);
+      if (li) li.classList.add(cls);
+    }
+  }
+  for (const w of model.weak) {
+    const id = idOf(w.name);
+    const li = id != null && thumbs?.querySelector(`li[data-id="${id}"]`);
+    if (li) li.title = `Weakly held: its rotation is known to about ±${deg(w.sigma)}`;
+  }
+}
