@@ -79,12 +79,15 @@ export function verdictModel(cams) {
   };
 }
 
-/** A text of photos for a reason: "Photos: a.jpg and b.jpg (between a.jpg and b.jpg)". */
+/** The photos of a reason in words: "Between a.jpg and b.jpg." and the others as "Photo: c.jpg." */
 export function photosText(r) {
-  if (!r.photos.length) return '';
-  const list = r.photos.length === 1 ? r.photos[0] : `${r.photos.slice(0, -1).join(', ')} and ${r.photos.at(-1)}`;
-  const pairs = r.pairs.length ? ` (${r.pairs.map(([a, b]) => `between ${a} and ${b}`).join('; ')})` : '';
-  return `${r.photos.length === 1 ? 'Photo' : 'Photos'}: ${list}${pairs}.`;
+  const inPairs = new Set(r.pairs.flat());
+  const alone = r.photos.filter((p) => !inPairs.has(p));
+  const list = (xs) => (xs.length === 1 ? xs[0] : `${xs.slice(0, -1).join(', ')} and ${xs.at(-1)}`);
+  const parts = [];
+  if (r.pairs.length) parts.push(`Between ${r.pairs.map(([a, b]) => `${a} and ${b}`).join('; between ')}.`);
+  if (alone.length) parts.push(`${alone.length === 1 ? 'Photo' : 'Photos'}: ${list(alone)}.`);
+  return parts.join(' ');
 }
 
 /**

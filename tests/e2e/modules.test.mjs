@@ -166,7 +166,10 @@ test('verdict: none written shows nothing; good is quiet; doubtful names the pho
   assert.match(v.title, /may be wrong/);
   assert.deepEqual(v.reasons[0].photos, ['IMG_2.jpg', 'IMG_1.jpg']);
   assert.deepEqual(v.reasons[0].pairs, [['IMG_1.jpg', 'IMG_2.jpg']]);
-  assert.equal(photosText(v.reasons[0]), 'Photos: IMG_2.jpg and IMG_1.jpg (between IMG_1.jpg and IMG_2.jpg).');
+  assert.equal(photosText(v.reasons[0]), 'Between IMG_1.jpg and IMG_2.jpg.');
+  assert.equal(photosText({ photos: ['a', 'b', 'c'], pairs: [['a', 'b']] }), 'Between a and b. Photo: c.');
+  assert.equal(photosText({ photos: ['a', 'c'], pairs: [] }), 'Photos: a and c.');
+  assert.equal(photosText({ photos: [], pairs: [] }), '');
   assert.deepEqual(v.flagged.sort(), ['IMG_1.jpg', 'IMG_2.jpg']);
   assert.equal(v.reasons[1].suggestion, 'Try Grid accuracy: rough.');
   // A reason with its own suggestion: no general advice on top.
