@@ -125,7 +125,7 @@ export class Stitcher {
    * Aligns photos (see js/spheremosaic.d.ts) → {cameras, camerasJson, notes, steps, timings,
    * render(settings), disagreement(width), close()}. The worker keeps the job for `render` and
    * `disagreement` until the next align. `onPreview(frame)` asks for the live preview (frames of
-   * `preview.width`, default 384, see js/job.mjs previewer).
+   * `preview.width`, default 256, see js/job.mjs previewer).
    */
   async align(photos, options = {}) {
     checkPhotos(photos);

@@ -85,7 +85,7 @@ export function progressFraction(p, searchOn = false) {
 }
 
 /** Defaults of the live preview (see previewer). */
-export const PREVIEW_DEFAULTS = Object.freeze({ width: 384, intervalMs: 1000, budget: 0.03 });
+export const PREVIEW_DEFAULTS = Object.freeze({ width: 256, intervalMs: 1000, budget: 0.03 });
 
 /**
  * The live preview of an alignment: the mosaic at `width` × `width/2` (feather, the cameras of

@@ -105,7 +105,7 @@ export interface AlignOptions {
   onProgress?: (p: Progress) => void;
   /** The live preview: frames while the optimiser converges (asked for by giving this). */
   onPreview?: (frame: PreviewFrame) => void;
-  /** Live preview settings: width (default 384), intervalMs between throttled updates (1000), budget (0.03: the share of the time previews may take). */
+  /** Live preview settings: width (default 256), intervalMs between throttled updates (1000), budget (0.03: the share of the time previews may take). */
   preview?: { width?: number; intervalMs?: number; budget?: number };
   signal?: AbortSignal;
   /** Browser only: align copies at most this many pixels on their longer side (default 1024). */

@@ -5,7 +5,7 @@
 // worker's align_ms) and the frames as JSON. docs/web.md quotes its figures.
 //
 //   node scripts/bench-preview.mjs [--grid 0:8] [--hfov 70] [--size 320x240] [--rounds 5]
-//                                  [--width 512] [--workers 1]
+//                                  [--width N (default: the library's, 256)] [--workers 1]
 // Needs pkg/ (npm run build:web).
 import { chromium } from 'playwright-core';
 import { startServer } from './serve.mjs';
@@ -19,7 +19,7 @@ const opt = (name, dflt) => {
 const [w, h] = opt('--size', '320x240').split('x').map(Number);
 const params = { grid: opt('--grid', '0:8'), hfov: Number(opt('--hfov', 70)), width: w, height: h, seed: 1 };
 const rounds = Number(opt('--rounds', 5));
-const previewWidth = Number(opt('--width', 512));
+const previewWidth = opt('--width', null) == null ? null : Number(opt('--width'));
 const workers = opt('--workers', '1');
 
 const server = await startServer(0);
@@ -43,7 +43,7 @@ try {
         const job = await st.align(photos, {
           init: s.init,
           workers: Number(workers) || workers,
-          ...(mode === 'on' ? { onPreview: (f) => seen.push({ stage: f.stage, ms: Math.round(f.render_ms) }), preview: { width: previewWidth } } : {}),
+          ...(mode === 'on' ? { onPreview: (f) => seen.push({ stage: f.stage, width: f.width, ms: Math.round(f.render_ms) }), preview: previewWidth ? { width: previewWidth } : {} } : {}),
         });
         runs[mode].push({ align_ms: job.timings.align_ms, previews: job.timings.previews, preview_ms: job.timings.preview_ms });
         if (mode === 'on') frames = seen;
@@ -58,7 +58,7 @@ try {
   const on = med(out.runs.on.map((r) => r.align_ms));
   console.log(JSON.stringify({
     sample: params,
-    preview_width: previewWidth,
+    preview_width: out.frames?.[0]?.width,
     workers,
     rounds,
     align_ms_median: { without: Math.round(off), with: Math.round(on) },

@@ -135,11 +135,11 @@ test('the library: decoded pixels in, progress out, AbortSignal, and no automati
   const frames = [];
   const job = await lib.align(decoded, { grid: '0:8', hfov: 67, onProgress: (p) => seen.push(p.phase), onPreview: (f) => frames.push(f) });
   assert.ok(seen.includes('aligning') && seen.filter((s) => s === 'aligning').length === job.steps);
-  // The live preview: the start, each level, the result, at 384×192.
+  // The live preview: the start, each level, the result, at 256×128.
   assert.ok(frames.length >= 3, `${frames.length} preview frames`);
   assert.equal(frames[0].stage, 'start');
   assert.equal(frames.at(-1).stage, 'final');
-  assert.deepEqual([frames[0].width, frames[0].height, frames[0].rgba.length], [384, 192, 384 * 192 * 4]);
+  assert.deepEqual([frames[0].width, frames[0].height, frames[0].rgba.length], [256, 128, 256 * 128 * 4]);
   assert.ok(frames.filter((f) => f.stage === 'level').length >= 1, frames.map((f) => f.stage).join(' '));
   // Where the photos disagree: finite only where photos overlap, small where they are aligned.
   const d = await job.disagreement(256);
