@@ -307,6 +307,10 @@ impl CameraSet {
         out.intrinsics.f *= sx;
         out.intrinsics.cx = pixel(out.intrinsics.cx, sx);
         out.intrinsics.cy = pixel(out.intrinsics.cy, sy);
+        // The placement's focal length is in photo 0's pixels too.
+        if let Some(p) = &mut out.report.placement {
+            p.focal *= sx;
+        }
         for (e, &(w, h)) in out.images.iter_mut().zip(sizes) {
             let (sx, sy) = scale(e, (w, h));
             e.focal = e.focal.map(|f| f * sx);

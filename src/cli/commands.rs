@@ -24,8 +24,8 @@ use spheremosaic::pipeline::codec::{
 };
 use spheremosaic::pipeline::{self, cameras_from_photos, plan_render, seam_window};
 use spheremosaic::synth::{
-    pairwise_rotation_error_deg, synth_set, EquirectScene, ProceduralScene, Scene, SynthOptions,
-    SynthSet,
+    pairwise_rotation_error_deg, synth_set, CellScene, EquirectScene, ProceduralScene, Scene,
+    SynthOptions, SynthSet,
 };
 use spheremosaic::{Error, Result};
 
@@ -157,6 +157,7 @@ pub fn synth(a: &SynthArgs) -> Result<()> {
         Some(p) => Box::new(EquirectScene {
             image: load_image(p)?,
         }),
+        None if a.cells => Box::new(CellScene { seed: a.seed }),
         None => Box::new(ProceduralScene { seed: a.seed }),
     };
     write_synth(scene.as_ref(), &grid, &o, &a.outdir)?;
@@ -271,14 +272,7 @@ fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<Ca
             })?;
             bar.suspend(|| print_placement(&placed));
             // A photo at another zoom: its own focal length, unless the user chose one.
-            if a.focal.is_none() && placed.images.iter().any(|e| e.focal.is_some()) {
-                options.per_photo_focal = true;
-            }
-            if !placed.images[options.base_image].is_placed() {
-                if let Some(p) = &placed.report.placement {
-                    options.base_image = p.root;
-                }
-            }
+            pipeline::options_for_placed(&mut options, &placed, a.focal.is_some());
             &placed
         }
     };

@@ -6,7 +6,7 @@ use spheremosaic::cameras::CameraSet;
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
 use spheremosaic::pipeline::codec::{load_image, load_photo, read_file};
-use spheremosaic::pipeline::{cameras_from_grid, FovHint};
+use spheremosaic::pipeline::{cameras_from_grid, exif_hint, FovHint};
 use spheremosaic::{Error, Result};
 
 use crate::args::InputArgs;
@@ -36,32 +36,15 @@ pub fn load_input(a: &InputArgs) -> Result<(Vec<RgbaImage>, Start)> {
         let names = paths.iter().map(|p| file_name(p)).collect();
         let hint = match a.hfov {
             Some(hfov_deg) => FovHint::Given { hfov_deg },
-            None => exif_hint(&images, &focals),
+            None => {
+                let sizes: Vec<_> = images.iter().map(|i| (i.width, i.height)).collect();
+                exif_hint(&sizes, &focals)
+            }
         };
         return Ok((images, Start::Photos { names, hint }));
     }
     let (images, cams) = load_cameras(a)?;
     Ok((images, Start::Cameras(Box::new(cams))))
-}
-
-/// The focal length of photo 0 from the photos' EXIF (the median over those that have it, each
-/// scaled to photo 0's longer side), or nothing known.
-fn exif_hint(images: &[RgbaImage], focals: &[Option<(f64, String)>]) -> FovHint {
-    let long = |i: usize| images[i].width.max(images[i].height) as f64;
-    let mut known: Vec<(f64, &str)> = focals
-        .iter()
-        .enumerate()
-        .filter_map(|(i, f)| f.as_ref().map(|(f, s)| (f * long(0) / long(i), s.as_str())))
-        .collect();
-    if known.is_empty() {
-        return FovHint::Unknown;
-    }
-    known.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (focal_px, source) = known[known.len() / 2];
-    FovHint::Exif {
-        focal_px,
-        source: source.to_string(),
-    }
 }
 
 /// `--init` or `--grid` + `--hfov`.

@@ -1,11 +1,12 @@
 //! Starting cameras: from a capture grid, or from the photos alone ([`crate::init::auto`]).
 
+use crate::align::AlignOptions;
 use crate::cameras::{CameraEntry, CameraSet, Placement, PlacementSummary};
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
 use crate::graph::grid::Grid;
 use crate::imaging::image::Plane;
-use crate::init::auto::{self, AutoError, Hints, PhotoInput, Progress};
+use crate::init::auto::{self, AutoError, Hints, PhotoInput, Placer, Progress, Step};
 
 /// Initial cameras for photos taken on `grid` (numbered row by row) with a horizontal field of
 /// view of about `hfov_deg` across the longer side; `photos` are `(name, width, height)` in
@@ -47,6 +48,71 @@ pub enum FovHint {
     Given { hfov_deg: f64 },
 }
 
+/// The focal length of photo 0 from the photos' EXIF (`focals[i]`: photo i's focal length in
+/// its own pixels and the tags that gave it; the median over those that have it, each scaled to
+/// photo 0's longer side; `sizes` are the photos' `(width, height)`), or nothing known. The CLI
+/// and the Node build read the same tags (`codec::exif_focal_px`).
+pub fn exif_hint(sizes: &[(usize, usize)], focals: &[Option<(f64, String)>]) -> FovHint {
+    let long = |i: usize| sizes[i].0.max(sizes[i].1) as f64;
+    let mut known: Vec<(f64, &str)> = focals
+        .iter()
+        .enumerate()
+        .take(sizes.len())
+        .filter_map(|(i, f)| f.as_ref().map(|(f, s)| (f * long(0) / long(i), s.as_str())))
+        .collect();
+    if known.is_empty() {
+        return FovHint::Unknown;
+    }
+    known.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (focal_px, source) = known[known.len() / 2];
+    FovHint::Exif {
+        focal_px,
+        source: source.to_string(),
+    }
+}
+
+/// The placement's hint (field of view across photo 0's longer side, `long0` pixels) and the
+/// words saying where the field of view came from.
+fn auto_hints(hint: &FovHint, long0: f64) -> (Hints, String) {
+    let (hfov_deg, fov_source) = match hint {
+        FovHint::Unknown => (None, "found from the photos".to_string()),
+        FovHint::Exif { focal_px, source } => (
+            Some((2.0 * (long0 / (2.0 * focal_px)).atan()).to_degrees()),
+            source.clone(),
+        ),
+        FovHint::Given { hfov_deg } => (Some(*hfov_deg), "given".to_string()),
+    };
+    (Hints { hfov_deg }, fov_source)
+}
+
+/// The core's error for a placement that failed, naming the photos.
+fn placement_error(e: AutoError, names: &[String]) -> Error {
+    match e {
+        AutoError::Cancelled => Error::Cancelled,
+        AutoError::NothingPlaced(u) => Error::NotPlaced(
+            u.iter()
+                .map(|x| format!("'{}': {}", names[x.index], x.reason))
+                .collect::<Vec<_>>()
+                .join("; "),
+        ),
+        other => Error::BadOption(other.to_string()),
+    }
+}
+
+/// Checks that there is a name per photo and at least two photos.
+fn check_names(photos: usize, names: &[String]) -> Result<()> {
+    if photos != names.len() {
+        return Err(Error::InvalidCameras(format!(
+            "{photos} photos but {} names",
+            names.len()
+        )));
+    }
+    if photos < 2 {
+        return Err(Error::TooFewImages(photos));
+    }
+    Ok(())
+}
+
 /// Starting cameras for photos `lumas` (luminance, in `names` order, any order of capture, any
 /// sizes) from the photos alone: placed by [`crate::init::auto`] (features, pairs, focal length,
 /// rotations), photos that match no other left out with their reason, the pairs that overlap.
@@ -57,16 +123,7 @@ pub fn cameras_from_photos(
     hint: &FovHint,
     mut on_progress: impl FnMut(Progress) -> bool,
 ) -> Result<CameraSet> {
-    if lumas.len() != names.len() {
-        return Err(Error::InvalidCameras(format!(
-            "{} photos but {} names",
-            lumas.len(),
-            names.len()
-        )));
-    }
-    if lumas.len() < 2 {
-        return Err(Error::TooFewImages(lumas.len()));
-    }
+    check_names(lumas.len(), names)?;
     let photos: Vec<PhotoInput> = lumas
         .iter()
         .map(|p| PhotoInput {
@@ -75,41 +132,128 @@ pub fn cameras_from_photos(
             luma: &p.data,
         })
         .collect();
-    let (w0, h0) = (lumas[0].width, lumas[0].height);
-    let long0 = w0.max(h0) as f64;
-    let (hfov_deg, fov_source) = match hint {
-        FovHint::Unknown => (None, "found from the photos".to_string()),
-        FovHint::Exif { focal_px, source } => (
-            Some((2.0 * (long0 / (2.0 * focal_px)).atan()).to_degrees()),
-            source.clone(),
-        ),
-        FovHint::Given { hfov_deg } => (Some(*hfov_deg), "given".to_string()),
-    };
+    let (hints, fov_source) = auto_hints(hint, lumas[0].width.max(lumas[0].height) as f64);
     #[cfg(not(target_arch = "wasm32"))]
     let t0 = std::time::Instant::now();
-    let p = auto::place_with(
-        &photos,
-        &Hints { hfov_deg },
-        auto::Options::default(),
-        &mut on_progress,
-    )
-    .map_err(|e| match e {
-        AutoError::Cancelled => Error::Cancelled,
-        AutoError::NothingPlaced(u) => Error::NotPlaced(
-            u.iter()
-                .map(|x| format!("'{}': {}", names[x.index], x.reason))
-                .collect::<Vec<_>>()
-                .join("; "),
-        ),
-        other => Error::BadOption(other.to_string()),
-    })?;
+    let p = auto::place_with(&photos, &hints, auto::Options::default(), &mut on_progress)
+        .map_err(|e| placement_error(e, names))?;
     #[cfg(not(target_arch = "wasm32"))]
     let wall_s = t0.elapsed().as_secs_f64();
     #[cfg(target_arch = "wasm32")]
     let wall_s = 0.0;
+    let sizes: Vec<(usize, usize)> = lumas.iter().map(|l| (l.width, l.height)).collect();
+    Ok(cameras_from_placement(
+        &p, &sizes, names, fov_source, wall_s,
+    ))
+}
+
+/// [`cameras_from_photos`] step by step, owning the photos' planes, for a caller that returns
+/// between steps (the page's worker shows each step's progress and cannot hold a borrow across
+/// calls into the wasm module). Natively both run the same [`Placer`] steps, so they agree.
+pub struct PhotoPlacer {
+    /// Nothing once done.
+    placer: Option<Placer<'static>>,
+    names: Vec<String>,
+    sizes: Vec<(usize, usize)>,
+    fov_source: String,
+}
+
+/// What a [`PhotoPlacer::step`] produced.
+pub enum PlaceStep {
+    /// Working: where the placement is.
+    Working(Progress),
+    /// Done: the starting cameras (as [`cameras_from_photos`] returns them) and the planes back.
+    Done(Box<CameraSet>, Vec<Plane>),
+}
+
+impl PhotoPlacer {
+    /// Checks the photos and the hint and prepares the run.
+    pub fn new(lumas: Vec<Plane>, names: Vec<String>, hint: &FovHint) -> Result<Self> {
+        check_names(lumas.len(), &names)?;
+        let (hints, fov_source) = auto_hints(hint, lumas[0].width.max(lumas[0].height) as f64);
+        let sizes = lumas.iter().map(|l| (l.width, l.height)).collect();
+        let placer = Placer::owned(lumas, &hints, auto::Options::default())
+            .map_err(|e| placement_error(e, &names))?;
+        Ok(Self {
+            placer: Some(placer),
+            names,
+            sizes,
+            fov_source,
+        })
+    }
+
+    /// Progress of the next step.
+    pub fn progress(&self) -> Progress {
+        self.placer.as_ref().map_or(
+            Progress {
+                stage: auto::Stage::Placement,
+                done: 1,
+                total: 1,
+            },
+            Placer::progress,
+        )
+    }
+
+    /// Does the next piece of work (see [`Placer::step`]). `wall_s`: the seconds placing took so
+    /// far by the caller's clock (there is none in wasm), for the report. After `Done` the placer
+    /// is spent: a further step is an error.
+    pub fn step(&mut self, wall_s: f64) -> Result<PlaceStep> {
+        let placer = self
+            .placer
+            .as_mut()
+            .ok_or_else(|| placement_error(AutoError::Finished, &self.names))?;
+        match placer.step().map_err(|e| placement_error(e, &self.names))? {
+            Step::Working(p) => Ok(PlaceStep::Working(p)),
+            Step::Done(p) => {
+                let cams = cameras_from_placement(
+                    &p,
+                    &self.sizes,
+                    &self.names,
+                    self.fov_source.clone(),
+                    wall_s,
+                );
+                let planes = self
+                    .placer
+                    .take()
+                    .and_then(Placer::into_planes)
+                    .unwrap_or_default();
+                Ok(PlaceStep::Done(Box::new(cams), planes))
+            }
+        }
+    }
+}
+
+/// The alignment options for cameras placed from the photos alone (as the CLI and the page
+/// align them): a focal length per photo when the placement found a photo at another zoom,
+/// unless the user chose how the focal length is refined (`focal_chosen`); the base photo is the
+/// placement's root when the chosen base was left out.
+pub fn options_for_placed(options: &mut AlignOptions, placed: &CameraSet, focal_chosen: bool) {
+    if !focal_chosen && placed.images.iter().any(|e| e.focal.is_some()) {
+        options.per_photo_focal = true;
+    }
+    let base_left_out = placed
+        .images
+        .get(options.base_image)
+        .is_none_or(|e| !e.is_placed());
+    if base_left_out {
+        if let Some(p) = &placed.report.placement {
+            options.base_image = p.root;
+        }
+    }
+}
+
+/// The starting cameras of a finished placement `p` of photos of `sizes`, named `names`.
+fn cameras_from_placement(
+    p: &auto::Placement,
+    sizes: &[(usize, usize)],
+    names: &[String],
+    fov_source: String,
+    wall_s: f64,
+) -> CameraSet {
+    let (w0, h0) = sizes[0];
     let mut k = Intrinsics::centred(p.focal, w0, h0);
     k.k1 = p.k1;
-    let reasons: Vec<Option<&str>> = (0..lumas.len())
+    let reasons: Vec<Option<&str>> = (0..sizes.len())
         .map(|i| {
             p.unplaced
                 .iter()
@@ -117,10 +261,10 @@ pub fn cameras_from_photos(
                 .map(|u| u.reason.as_str())
         })
         .collect();
-    let images = lumas
+    let images = sizes
         .iter()
         .enumerate()
-        .map(|(i, l)| CameraEntry {
+        .map(|(i, &(w, h))| CameraEntry {
             focal: p.focal_per_photo[i],
             placement: match (p.placed[i], reasons[i]) {
                 (true, _) => Placement::Placed,
@@ -129,7 +273,7 @@ pub fn cameras_from_photos(
                         .to_string(),
                 ),
             },
-            ..CameraEntry::new(names[i].clone(), l.width, l.height, p.rotations[i])
+            ..CameraEntry::new(names[i].clone(), w, h, p.rotations[i])
         })
         .collect();
     let mut cams = CameraSet {
@@ -145,5 +289,5 @@ pub fn cameras_from_photos(
         root: r.root,
         wall_s,
     });
-    Ok(cams)
+    cams
 }

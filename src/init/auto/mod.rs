@@ -50,6 +50,7 @@ mod tests;
 
 use std::fmt;
 
+use crate::imaging::image::Plane;
 use descriptor::Pattern;
 use features::DetectOptions;
 use matching::MatchOptions;
@@ -291,10 +292,44 @@ impl Clock {
     }
 }
 
+/// The photos a [`Placer`] reads: borrowed from the caller ([`place`], the CLI), or owned, for a
+/// caller that keeps the placer between calls (the page's worker steps it between frames, and a
+/// borrow cannot outlive one call into the wasm module).
+enum Photos<'a> {
+    Borrowed(&'a [PhotoInput<'a>]),
+    Owned(Vec<Plane>),
+}
+
+impl Photos<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Photos::Borrowed(p) => p.len(),
+            Photos::Owned(p) => p.len(),
+        }
+    }
+
+    fn get(&self, i: usize) -> PhotoInput<'_> {
+        match self {
+            Photos::Borrowed(p) => p[i],
+            Photos::Owned(p) => PhotoInput {
+                width: p[i].width,
+                height: p[i].height,
+                luma: &p[i].data,
+            },
+        }
+    }
+
+    /// Longer side of photo i.
+    fn long_side(&self, i: usize) -> usize {
+        let p = self.get(i);
+        p.width.max(p.height)
+    }
+}
+
 /// The stepper. One [`Placer::step`] does one photo's features, one photo's matches against all
 /// later photos, or the whole placement (tens of milliseconds each at 640×480).
 pub struct Placer<'a> {
-    photos: &'a [PhotoInput<'a>],
+    photos: Photos<'a>,
     hints: Hints,
     opt: Options,
     pattern: Pattern,
@@ -331,44 +366,42 @@ impl<'a> Placer<'a> {
         hints: &Hints,
         opt: Options,
     ) -> Result<Self, AutoError> {
-        if photos.len() < 2 {
-            return Err(AutoError::TooFewPhotos(photos.len()));
+        check(photos, hints, &opt)?;
+        Ok(Self::prepared(Photos::Borrowed(photos), hints, opt))
+    }
+
+    /// As [`Placer::with_options`], owning the photos' luminance planes (0..1), which
+    /// [`Placer::into_planes`] gives back.
+    pub fn owned(
+        planes: Vec<Plane>,
+        hints: &Hints,
+        opt: Options,
+    ) -> Result<Placer<'static>, AutoError> {
+        let inputs: Vec<PhotoInput> = planes
+            .iter()
+            .map(|p| PhotoInput {
+                width: p.width,
+                height: p.height,
+                luma: &p.data,
+            })
+            .collect();
+        check(&inputs, hints, &opt)?;
+        drop(inputs);
+        Ok(Placer::prepared(Photos::Owned(planes), hints, opt))
+    }
+
+    /// The planes an owning placer ([`Placer::owned`]) was given; nothing when it borrows them.
+    pub fn into_planes(self) -> Option<Vec<Plane>> {
+        match self.photos {
+            Photos::Owned(p) => Some(p),
+            Photos::Borrowed(_) => None,
         }
-        for (i, p) in photos.iter().enumerate() {
-            if p.width == 0 || p.height == 0 {
-                return Err(AutoError::BadPhoto {
-                    index: i,
-                    reason: format!("size {}×{} is empty", p.width, p.height),
-                });
-            }
-            if p.width.checked_mul(p.height) != Some(p.luma.len()) {
-                return Err(AutoError::BadPhoto {
-                    index: i,
-                    reason: format!(
-                        "{} luminance values for a {}×{} photo (expected {})",
-                        p.luma.len(),
-                        p.width,
-                        p.height,
-                        p.width.saturating_mul(p.height)
-                    ),
-                });
-            }
-        }
-        if let Some(h) = hints.hfov_deg {
-            if !(h.is_finite() && h > 1.0 && h < 170.0) {
-                return Err(AutoError::BadHint(format!(
-                    "field of view hint {h}° must be between 1° and 170°"
-                )));
-            }
-        }
-        if opt.work_max_side < 64 {
-            return Err(AutoError::BadHint(format!(
-                "working size {} is too small (at least 64 pixels)",
-                opt.work_max_side
-            )));
-        }
+    }
+
+    /// A run over checked photos.
+    fn prepared(photos: Photos<'a>, hints: &Hints, opt: Options) -> Self {
         let n = photos.len();
-        Ok(Self {
+        Self {
             photos,
             hints: hints.clone(),
             opt,
@@ -388,7 +421,7 @@ impl<'a> Placer<'a> {
             stage: Stage::Features,
             times: StageTimes::default(),
             finished: false,
-        })
+        }
     }
 
     /// Total steps of the current stage.
@@ -409,7 +442,7 @@ impl<'a> Placer<'a> {
             Stage::Features => {
                 let i = self.next;
                 let (view, small) = solve::describe_photo(
-                    &self.photos[i],
+                    &self.photos.get(i),
                     self.work_scale(i),
                     &self.opt,
                     &self.pattern,
@@ -547,7 +580,9 @@ impl<'a> Placer<'a> {
     /// The camera's longer side: the median over the photos (a stranger of another size does not
     /// change it).
     fn long_side(&self) -> f64 {
-        let mut l: Vec<usize> = self.photos.iter().map(|p| p.width.max(p.height)).collect();
+        let mut l: Vec<usize> = (0..self.photos.len())
+            .map(|i| self.photos.long_side(i))
+            .collect();
         l.sort_unstable();
         l[l.len() / 2] as f64
     }
@@ -557,7 +592,7 @@ impl<'a> Placer<'a> {
     fn work_scale(&self, i: usize) -> f64 {
         let m = self.opt.work_max_side as f64;
         let s = (m / self.long_side()).min(1.0);
-        let l = self.photos[i].width.max(self.photos[i].height) as f64;
+        let l = self.photos.long_side(i) as f64;
         if l * s > 1.5 * m {
             m / l
         } else {
@@ -579,6 +614,47 @@ impl<'a> Placer<'a> {
             None => (f_of(150.0), f_of(15.0)),
         }
     }
+}
+
+/// Checks the photos (sizes, buffers), the hint and the working size before a run.
+fn check(photos: &[PhotoInput], hints: &Hints, opt: &Options) -> Result<(), AutoError> {
+    if photos.len() < 2 {
+        return Err(AutoError::TooFewPhotos(photos.len()));
+    }
+    for (i, p) in photos.iter().enumerate() {
+        if p.width == 0 || p.height == 0 {
+            return Err(AutoError::BadPhoto {
+                index: i,
+                reason: format!("size {}×{} is empty", p.width, p.height),
+            });
+        }
+        if p.width.checked_mul(p.height) != Some(p.luma.len()) {
+            return Err(AutoError::BadPhoto {
+                index: i,
+                reason: format!(
+                    "{} luminance values for a {}×{} photo (expected {})",
+                    p.luma.len(),
+                    p.width,
+                    p.height,
+                    p.width.saturating_mul(p.height)
+                ),
+            });
+        }
+    }
+    if let Some(h) = hints.hfov_deg {
+        if !(h.is_finite() && h > 1.0 && h < 170.0) {
+            return Err(AutoError::BadHint(format!(
+                "field of view hint {h}° must be between 1° and 170°"
+            )));
+        }
+    }
+    if opt.work_max_side < 64 {
+        return Err(AutoError::BadHint(format!(
+            "working size {} is too small (at least 64 pixels)",
+            opt.work_max_side
+        )));
+    }
+    Ok(())
 }
 
 /// Places the photos (runs a [`Placer`] to the end).
