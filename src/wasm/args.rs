@@ -79,3 +79,20 @@ pub(super) fn function(v: &JsValue, what: &str) -> Result<js_sys::Function, JsEr
         .cloned()
         .ok_or_else(|| bad(format!("{what} must be a function, got {}", kind(v))))
 }
+
+/// The own keys of an object argument (a plain object: not an array, not a function).
+pub(super) fn object_keys(v: &JsValue, what: &str) -> Result<Vec<String>, JsError> {
+    if !v.is_object() || js_sys::Array::is_array(v) || v.is_function() {
+        return Err(bad(format!("{what} must be an object, got {}", kind(v))));
+    }
+    let obj: &js_sys::Object = v.unchecked_ref();
+    Ok(js_sys::Object::keys(obj)
+        .iter()
+        .filter_map(|k| k.as_string())
+        .collect())
+}
+
+/// `obj[key]` (undefined when absent).
+pub(super) fn field(obj: &JsValue, key: &str) -> JsValue {
+    js_sys::Reflect::get(obj, &JsValue::from_str(key)).unwrap_or(JsValue::UNDEFINED)
+}

@@ -8,7 +8,9 @@ use wasm_bindgen::prelude::*;
 use super::js;
 use super::mosaic::{image_object, set, Mosaic};
 use crate::imaging::image::RgbaImage;
-use crate::pipeline::codec::{decode_image as decode, encode_image as encode, equirect_jpeg};
+use crate::pipeline::codec::{
+    decode_image as decode, encode_image as encode, equirect_jpeg, exif_focal_px,
+};
 
 /// Decodes a PNG or JPEG file's bytes (upright by EXIF orientation) → `{name, width, height,
 /// rgba: Uint8Array}`; `name` names the photo in errors.
@@ -59,10 +61,14 @@ pub fn equirect_jpeg_bytes(width: usize, height: usize, rgba: Vec<u8>) -> Result
 #[wasm_bindgen]
 impl Mosaic {
     /// Adds a photo from its PNG or JPEG file's bytes, decoded inside the module (no copy of its
-    /// pixels through JS); returns its index.
+    /// pixels through JS); returns its index. Its EXIF focal length, if any, is kept as the hint
+    /// of an automatic placement (as the native CLI reads it).
     #[wasm_bindgen(js_name = addEncodedImage)]
     pub fn add_encoded_image(&mut self, name: String, bytes: &[u8]) -> Result<usize, JsError> {
         let img = decode(&name, bytes).map_err(js)?;
-        Ok(self.push_image(name, img))
+        let focal = exif_focal_px(bytes, img.width, img.height);
+        let i = self.push_image(name, img);
+        self.set_exif_focal(i, focal);
+        Ok(i)
     }
 }

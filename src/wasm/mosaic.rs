@@ -12,13 +12,15 @@ use crate::align::{AlignOptions, Exchange};
 use crate::cameras::CameraSet;
 use crate::error::Error;
 use crate::graph::grid::Grid;
+use crate::imaging::image::Plane;
 use crate::imaging::image::RgbaImage;
+use crate::init::auto::{Progress as PlaceProgress, Stage};
 use crate::output::blend::{render_with_seams, Blend};
 use crate::output::projection::Projection;
 use crate::output::{equirect_to_cubemap, render_region, FACE_NAMES};
 use crate::pipeline::{
-    cameras_from_grid, native_width, plan_render, seam_window, Alignment, OutputWidth,
-    RenderSettings,
+    cameras_from_grid, native_width, options_for_placed, plan_render, seam_window, Alignment,
+    FovHint, OutputWidth, PhotoPlacer, PlaceStep, RenderSettings,
 };
 
 /// Grows the wasm memory once by about what an alignment of `pixels` photo pixels will hold
@@ -75,6 +77,45 @@ pub struct Mosaic {
     /// When the alignment started and ended (the page's clock), for the report's wall time.
     started_ms: f64,
     wall_s: Option<f64>,
+    /// Automatic placement ([`Mosaic::set_automatic`]): until it is done, `init` is empty.
+    automatic: Option<Automatic>,
+    /// Per photo, the focal length its file's EXIF gives (`addEncodedImage`, the Node build).
+    exif_focals: Vec<Option<(f64, String)>>,
+    /// Whether the options set chose how focal lengths are refined (`per_photo_focal`).
+    focal_chosen: bool,
+}
+
+/// An automatic placement: the hint, and the stepper while it runs.
+struct Automatic {
+    /// `None`: from the photos' EXIF when they carry it, else found.
+    hint: Option<FovHint>,
+    placer: Option<PhotoPlacer>,
+    started_ms: f64,
+    /// The luminance planes the placement used, for the alignment to reuse.
+    planes: Option<Vec<Plane>>,
+}
+
+/// Share of the whole placement before each stage and of the stage itself (measured natively on
+/// 28 × 640×480: features ~20 %, screening ~20 %, matching ~35 %, solving ~25 %), so the page's
+/// bar moves at about an even pace.
+fn placement_fraction(p: &PlaceProgress) -> f64 {
+    let (before, share) = match p.stage {
+        Stage::Features => (0.0, 0.2),
+        Stage::Screening => (0.2, 0.2),
+        Stage::Matching => (0.4, 0.35),
+        Stage::Placement => (0.75, 0.25),
+    };
+    before + share * p.done as f64 / p.total.max(1) as f64
+}
+
+/// The stage's key for the page (`www/` words it).
+fn stage_key(s: Stage) -> &'static str {
+    match s {
+        Stage::Features => "features",
+        Stage::Screening => "screening",
+        Stage::Matching => "matching",
+        Stage::Placement => "solving",
+    }
 }
 
 /// [`Exchange`] through a JS function `(Float64Array) → Float64Array[]` (one per replica), which
@@ -140,7 +181,50 @@ impl Mosaic {
             split: None,
             started_ms: 0.0,
             wall_s: None,
+            automatic: None,
+            exif_focals: Vec::new(),
+            focal_chosen: false,
         }
+    }
+
+    /// `setAutomatic(hints)`: the photos place themselves ([`Mosaic::set_automatic`]); `hints`
+    /// (optional) `{hfov?: degrees across a photo's longer side, focal_px?: photo 0's focal
+    /// length in its own pixels, from EXIF}`, each checked (unknown keys refused).
+    #[wasm_bindgen(js_name = setAutomatic)]
+    pub fn set_automatic_js(&mut self, hints: JsValue) -> Result<(), JsError> {
+        let mut hfov = None;
+        let mut focal = None;
+        if !(hints.is_undefined() || hints.is_null()) {
+            let keys = args::object_keys(&hints, "setAutomatic: the hints")?;
+            for key in keys {
+                let v = args::field(&hints, &key);
+                if v.is_undefined() || v.is_null() {
+                    continue;
+                }
+                match key.as_str() {
+                    "hfov" => {
+                        hfov = Some(args::number(&v, "setAutomatic: the field of view hint (hfov, degrees)")?)
+                    }
+                    "focal_px" => {
+                        focal = Some(args::number(&v, "setAutomatic: the focal length hint (focal_px, pixels)")?)
+                    }
+                    other => {
+                        return Err(bad(format!(
+                            "setAutomatic: unknown hint '{other}'; give hfov (degrees) or focal_px (pixels, from EXIF)"
+                        )))
+                    }
+                }
+            }
+        }
+        self.set_automatic(hfov, focal)
+    }
+
+    /// Whether an automatic placement is still to run or running: [`Mosaic::step`] then returns
+    /// placement progress (a page that splits the alignment over workers places first, then
+    /// gives the helpers `camerasJson()` through `setInit`).
+    #[wasm_bindgen(getter)]
+    pub fn placing(&self) -> bool {
+        self.automatic.is_some() && self.init.is_none()
     }
 
     /// `addImage(name, width, height, rgba)`: [`Mosaic::add_image`] with each argument checked
@@ -301,6 +385,9 @@ impl Mosaic {
             }
         })?;
         o.validate().map_err(js)?;
+        if given.get("per_photo_focal").is_some() {
+            self.focal_chosen = true;
+        }
         self.opts = o;
         self.run = None;
         Ok(())
@@ -312,16 +399,28 @@ impl Mosaic {
         if self.images.len() < 2 {
             return Err(js(Error::TooFewImages(self.images.len())));
         }
+        if self.placing() {
+            return self.start_placement();
+        }
         let init = self
             .init
             .as_ref()
-            .ok_or_else(|| bad("no initial cameras: describe the capture grid (setGrid) or give a cameras.json (setInit)"))?;
+            .ok_or_else(|| bad("no initial cameras: describe the capture grid (setGrid), give a cameras.json (setInit) or let the photos place themselves (setAutomatic)"))?;
         let init = self.init_in_alignment_pixels(init)?;
         self.started_ms = now_ms();
         self.wall_s = None;
         reserve_memory(self.images.iter().map(|i| i.width * i.height).sum());
-        let lumas = self.images.iter().map(RgbaImage::luminance).collect();
-        let mut run = Alignment::new(lumas, &init, self.opts.clone()).map_err(js)?;
+        let mut opts = self.opts.clone();
+        // Placed from the photos alone (here, or by the main worker for a helper replica): as
+        // the CLI aligns such cameras.
+        if init.report.placement.is_some() {
+            options_for_placed(&mut opts, &init, self.focal_chosen);
+        }
+        let lumas = match self.automatic.as_mut().and_then(|a| a.planes.take()) {
+            Some(p) if p.len() == self.images.len() => p,
+            _ => self.images.iter().map(RgbaImage::luminance).collect(),
+        };
+        let mut run = Alignment::new(lumas, &init, opts).map_err(js)?;
         if let Some((index, count, f)) = &self.split {
             run.set_split(*index, *count, Box::new(JsExchange(f.clone())))
                 .map_err(js)?;
@@ -332,7 +431,19 @@ impl Mosaic {
 
     /// One Levenberg–Marquardt iteration; returns the progress
     /// `{level, levels, iteration, total_iterations, objective, step_deg, focal, damping, accepted, terms, done, pass}`.
+    ///
+    /// While the photos place themselves ([`Mosaic::set_automatic`]), one placement step instead:
+    /// `{phase: "placing", stage: "features" | "screening" | "matching" | "solving" (what runs
+    /// next), step, steps (of that stage), fraction (0…1 of the placement), done: false}`, the
+    /// last with `stage: "placed", placed, photos, focal, hfov_deg`; the next call starts the
+    /// alignment. Stepwise rather than one call with a progress callback, so the worker keeps
+    /// answering messages (a cancel) between steps and the page shows each stage as the
+    /// alignment's own iterations; one step is one photo's features or matches (tens of ms at
+    /// 640×480) or the final solve.
     pub fn step(&mut self) -> Result<JsValue, JsError> {
+        if self.placing() {
+            return self.step_placement();
+        }
         if self.run.is_none() {
             self.start()?;
         }
@@ -557,6 +668,53 @@ impl Mosaic {
         Ok(())
     }
 
+    /// The photos place themselves ([`crate::pipeline::PhotoPlacer`], as the CLI's align with
+    /// neither a grid nor cameras): in any order, of any sizes, the field of view found or from
+    /// a hint — `hfov_deg` across a photo's longer side (the user's; it wins), or `focal_px`,
+    /// photo 0's focal length in its own pixels (from EXIF; in the pixels of its file once
+    /// [`Mosaic::set_photo_size`] gave them). With neither, the EXIF focal lengths of photos
+    /// added as files (`addEncodedImage`) are the hint, as natively. [`Mosaic::start`] and
+    /// [`Mosaic::step`] then place the photos before aligning; photos that match none are left
+    /// out, named with the reason in `camerasJson()` and `notes()`.
+    pub fn set_automatic(
+        &mut self,
+        hfov_deg: Option<f64>,
+        focal_px: Option<f64>,
+    ) -> Result<(), JsError> {
+        if let Some(h) = hfov_deg {
+            if !(h > 1.0 && h < 170.0) {
+                return Err(bad(format!(
+                    "setAutomatic: the field of view hint {h}° must be between 1° and 170°"
+                )));
+            }
+        }
+        if let Some(f) = focal_px {
+            if !(f > 1.0 && f < 1e7) {
+                return Err(bad(format!(
+                    "setAutomatic: the focal length hint {f} px must be between 1 and 10 000 000 pixels"
+                )));
+            }
+        }
+        let hint = match (hfov_deg, focal_px) {
+            (Some(hfov_deg), _) => Some(FovHint::Given { hfov_deg }),
+            (None, Some(focal_px)) => Some(FovHint::Exif {
+                focal_px,
+                source: "EXIF".into(),
+            }),
+            (None, None) => None,
+        };
+        self.automatic = Some(Automatic {
+            hint,
+            placer: None,
+            started_ms: 0.0,
+            planes: None,
+        });
+        self.init = None;
+        self.init_from_file = false;
+        self.run = None;
+        Ok(())
+    }
+
     /// Initial cameras from a capture grid (same grammar as the CLI's `--grid`) and the approximate
     /// horizontal field of view in degrees. Adjacency comes from the view overlap.
     pub fn set_grid(&mut self, rows: &str, hfov_deg: f64) -> Result<(), JsError> {
@@ -569,6 +727,7 @@ impl Mosaic {
             .collect();
         self.init = Some(cameras_from_grid(&grid, hfov_deg, &photos).map_err(js)?);
         self.init_from_file = false;
+        self.automatic = None;
         self.run = None;
         Ok(())
     }
@@ -580,6 +739,7 @@ impl Mosaic {
         cams.check_count(self.images.len()).map_err(js)?;
         self.init = Some(cams);
         self.init_from_file = true;
+        self.automatic = None;
         self.run = None;
         Ok(())
     }
@@ -649,8 +809,95 @@ impl Mosaic {
         match (&self.run, &self.init) {
             (Some(r), _) => Ok(r.cameras()),
             (None, Some(c)) => self.init_in_alignment_pixels(c),
-            _ => Err(bad("no cameras yet: call setGrid or setInit first")),
+            _ if self.placing() => Err(bad(
+                "no cameras yet: the photos are still being placed (step until placement is done)",
+            )),
+            _ => Err(bad(
+                "no cameras yet: call setGrid, setInit or setAutomatic first",
+            )),
         }
+    }
+
+    /// The field-of-view hint of the automatic placement, in the pixels of the copies added.
+    fn placement_hint(&self, hint: &Option<FovHint>) -> FovHint {
+        let sizes: Vec<(usize, usize)> = self.images.iter().map(|i| (i.width, i.height)).collect();
+        match hint {
+            Some(FovHint::Exif { focal_px, source }) => {
+                let (w, h) = sizes[0];
+                let (ow, oh) = self.own_sizes().map_or((w, h), |s| s[0]);
+                FovHint::Exif {
+                    focal_px: focal_px * w.max(h) as f64 / ow.max(oh) as f64,
+                    source: source.clone(),
+                }
+            }
+            Some(other) => other.clone(),
+            None => crate::pipeline::exif_hint(&sizes, &self.exif_focals),
+        }
+    }
+
+    /// Prepares the automatic placement (luminance planes, checks).
+    fn start_placement(&mut self) -> Result<(), JsError> {
+        let hint = match &self.automatic {
+            Some(a) => self.placement_hint(&a.hint),
+            None => {
+                return Err(bad(
+                    "the photos are not set to place themselves (setAutomatic)",
+                ))
+            }
+        };
+        let lumas: Vec<Plane> = self.images.iter().map(RgbaImage::luminance).collect();
+        let placer = PhotoPlacer::new(lumas, self.names.clone(), &hint).map_err(js)?;
+        if let Some(a) = &mut self.automatic {
+            a.placer = Some(placer);
+            a.started_ms = now_ms();
+            a.planes = None;
+        }
+        Ok(())
+    }
+
+    /// One step of the automatic placement → its progress object (see [`Mosaic::step`]).
+    fn step_placement(&mut self) -> Result<JsValue, JsError> {
+        if self.automatic.as_ref().is_some_and(|a| a.placer.is_none()) {
+            self.start_placement()?;
+        }
+        let Some(a) = self.automatic.as_mut() else {
+            return Err(bad(
+                "the photos are not set to place themselves (setAutomatic)",
+            ));
+        };
+        let Some(placer) = a.placer.as_mut() else {
+            return Err(bad("the placement is not started"));
+        };
+        let wall_s = (now_ms() - a.started_ms) / 1000.0;
+        let o = js_sys::Object::new();
+        set(&o, "phase", JsValue::from_str("placing"))?;
+        set(&o, "done", JsValue::FALSE)?;
+        match placer.step(wall_s).map_err(js)? {
+            PlaceStep::Working(_) => {
+                let next = placer.progress();
+                set(&o, "stage", JsValue::from_str(stage_key(next.stage)))?;
+                set(&o, "step", JsValue::from(next.done as u32))?;
+                set(&o, "steps", JsValue::from(next.total as u32))?;
+                set(&o, "fraction", JsValue::from(placement_fraction(&next)))?;
+            }
+            PlaceStep::Done(cams, planes) => {
+                a.placer = None;
+                a.planes = Some(planes);
+                let placed = cams.images.iter().filter(|e| e.is_placed()).count();
+                let k = &cams.intrinsics;
+                let long = cams.images[0].width.max(cams.images[0].height) as f64;
+                let hfov = (2.0 * (long / (2.0 * k.f)).atan()).to_degrees();
+                set(&o, "stage", JsValue::from_str("placed"))?;
+                set(&o, "fraction", JsValue::from(1.0))?;
+                set(&o, "placed", JsValue::from(placed as u32))?;
+                set(&o, "photos", JsValue::from(cams.images.len() as u32))?;
+                set(&o, "focal", JsValue::from(k.f))?;
+                set(&o, "hfov_deg", JsValue::from(hfov))?;
+                self.init = Some(*cams);
+                self.init_from_file = false;
+            }
+        }
+        Ok(o.into())
     }
 
     /// Every photo's own size, once all were given ([`Mosaic::set_photo_size`]).
@@ -692,8 +939,22 @@ impl Mosaic {
         self.names.push(name);
         self.render_images.push(None);
         self.photo_sizes.push(None);
+        self.exif_focals.push(None);
         self.run = None;
+        if let Some(a) = &mut self.automatic {
+            a.placer = None;
+            a.planes = None;
+            self.init = None;
+        }
         self.images.len() - 1
+    }
+
+    /// Photo `index`'s focal length from its file's EXIF (in its pixels), for the placement.
+    #[cfg(feature = "wasm-codec")]
+    pub(super) fn set_exif_focal(&mut self, index: usize, focal: Option<(f64, String)>) {
+        if let Some(slot) = self.exif_focals.get_mut(index) {
+            *slot = focal;
+        }
     }
 
     /// Whether every photo has a render copy.
