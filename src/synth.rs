@@ -88,6 +88,44 @@ impl Scene for ProceduralScene {
     }
 }
 
+/// A scene of piecewise-constant random cells at three scales and orientations (as the
+/// automatic placement's own tests use), so its views have corners everywhere — T- and
+/// X-junctions with random surroundings — for feature matching; the smooth [`ProceduralScene`]
+/// has too few for the automatic placement to link every pair (tests of the web and Node paths
+/// of `init::auto` use this one).
+#[derive(Clone, Debug)]
+pub struct CellScene {
+    pub seed: u64,
+}
+
+impl CellScene {
+    fn cell(p: DVec3, seed: u64) -> f64 {
+        let mut h = (p.x.floor() as i64 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ (p.y.floor() as i64 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+            ^ (p.z.floor() as i64 as u64).wrapping_mul(0x1656_67B1_9E37_79F9)
+            ^ seed.wrapping_mul(0xD6E8_FEB8_6659_FD93);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xFF51_AFD7_ED55_8CCD);
+        h ^= h >> 33;
+        (h >> 40) as f64 / (1u64 << 24) as f64
+    }
+}
+
+impl Scene for CellScene {
+    fn color(&self, d: DVec3) -> [f32; 3] {
+        let d = d.normalize();
+        let r1 = crate::geometry::rotation::exp_so3(DVec3::new(0.3, 0.7, -0.2));
+        let r2 = crate::geometry::rotation::exp_so3(DVec3::new(-0.5, 0.1, 0.9));
+        let s = self.seed;
+        let v = 0.5 * Self::cell(d * 9.0, s)
+            + 0.3 * Self::cell(r1 * d * 21.0, s + 1)
+            + 0.2 * Self::cell(r2 * d * 47.0, s + 2);
+        let tint = Self::cell(d * 4.0, s + 3) - 0.5;
+        [v * (1.0 + 0.2 * tint), v, v * (1.0 - 0.2 * tint)]
+            .map(|c| (c.clamp(0.0, 1.0) * 255.0) as f32)
+    }
+}
+
 /// An equirectangular panorama (RGBA8) as a scene, sampled bilinearly, wrapping in longitude.
 pub struct EquirectScene {
     pub image: RgbaImage,

@@ -112,6 +112,10 @@ pub struct SynthArgs {
     /// Equirectangular panorama to sample (default: the built-in procedural scene).
     #[arg(long)]
     pub equirect: Option<PathBuf>,
+    /// Sample random cells at three scales instead of the smooth procedural scene: corners
+    /// everywhere, for tests of the automatic placement.
+    #[arg(long, conflicts_with = "equirect")]
+    pub cells: bool,
     #[arg(long, default_value = "0:12")]
     pub grid: String,
     #[arg(long, default_value_t = 60.0)]
