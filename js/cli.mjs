@@ -2,9 +2,10 @@
 // spheremosaic's command line for Node (no Rust needed): align, render and stitch with the native
 // CLI's arguments, over the JS library (js/node.mjs; the wasm core with the native codecs).
 //
-//   node js/cli.mjs align IMAGES... (--init cameras.json|project.pto | --grid ROWS --hfov DEG) -o cameras.json
+//   node js/cli.mjs align IMAGES... [--init cameras.json|project.pto | --grid ROWS --hfov DEG] -o cameras.json
 //   node js/cli.mjs render cameras.json IMAGES_DIR -o pano.jpg [--width 4096]
-//   node js/cli.mjs stitch IMAGES... (--init ... | --grid ... --hfov ...) -o pano.jpg [--cameras-out cams.json]
+//   node js/cli.mjs stitch IMAGES... [--init ... | --grid ... --hfov ...] -o pano.jpg [--cameras-out cams.json]
+//   (neither --init nor --grid: the photos place themselves, --hfov or their EXIF a hint)
 //
 // Same flags and defaults as `spheremosaic align|render|stitch --help`; the alignment runs at the
 // photos' full size on one thread, so the cameras agree with the native CLI's (to 1e-6° on the
@@ -19,12 +20,13 @@ import { align, core, encodeImage, readPhotos, renderCameras } from './node.mjs'
 const USAGE = `spheremosaic (Node) — 360° panoramas from overlapping photos taken from one point
 
 usage:
-  node js/cli.mjs align IMAGES... (--init cameras.json|project.pto | --grid "PITCH:COUNT[:YAW0[:STEP]],..." --hfov DEG) -o cameras.json [options]
+  node js/cli.mjs align IMAGES... [--init cameras.json|project.pto | --grid "PITCH:COUNT[:YAW0[:STEP]],..." --hfov DEG] -o cameras.json [options]
   node js/cli.mjs render cameras.json IMAGES_DIR -o pano.jpg|pano.png [render options]
-  node js/cli.mjs stitch IMAGES... (--init ... | --grid ... --hfov ...) -o pano.jpg [--cameras-out cams.json] [options]
+  node js/cli.mjs stitch IMAGES... [--init ... | --grid ... --hfov ...] -o pano.jpg [--cameras-out cams.json] [options]
 
 IMAGES are files, or one folder (with --grid: its PNG/JPEG files in name order, numbered row by
-row; with --init: the files the cameras name).
+row; with --init: the files the cameras name). With neither --init nor --grid the photos place
+themselves (any order; --hfov DEG, else their EXIF focal length, a hint).
 
 alignment options (defaults as the native CLI's):
   --levels N  --iterations N (30)  --tolerance X (1e-5)  --sigma-fine PX (0.5)  --sigma-coarse PX (4)
@@ -174,9 +176,11 @@ async function input(positionals, f) {
     }
     return { photos: await readPhotos(positionals, names), start: { init } };
   }
-  if (f.grid === undefined || f.hfov === undefined) {
-    throw new UsageError('give the initial cameras: --init cameras.json, or --grid "0:12" with --hfov DEG');
+  if (f.grid === undefined) {
+    // Neither: automatic placement, as the native CLI (--hfov a hint, else the files' EXIF).
+    return { photos: await readPhotos(positionals), start: f.hfov === undefined ? {} : { hfov: num(f.hfov, 'hfov') } };
   }
+  if (f.hfov === undefined) throw new UsageError('with --grid, give the field of view: --hfov DEG (or leave out --grid: the photos place themselves)');
   return { photos: await readPhotos(positionals), start: { grid: f.grid, hfov: num(f.hfov, 'hfov') } };
 }
 
@@ -185,6 +189,13 @@ function progress(f) {
   if (f.quiet) return undefined;
   const tty = process.stderr.isTTY;
   return (p) => {
+    if (p.phase === 'placing') {
+      if (p.stage === 'placed') return;
+      const line = `placing the photos: ${p.stage} ${p.step}/${p.steps}`;
+      if (f.verbose) process.stderr.write(`${tty ? '\r\x1b[K' : ''}${line}\n`);
+      else if (tty) process.stderr.write(`\r\x1b[K${line}`);
+      return;
+    }
     if (p.phase !== 'aligning') return;
     const line = `level ${p.levels - p.level}/${p.levels} iteration ${p.iteration} objective ${p.objective.toExponential(4)} step ${p.step_deg.toFixed(4)}° f ${p.focal.toFixed(2)}${p.accepted ? '' : ' (rejected)'}`;
     if (f.verbose) process.stderr.write(`${tty ? '\r\x1b[K' : ''}${line}\n`);
@@ -197,9 +208,20 @@ async function alignCommand(positionals, f, signal) {
   const t0 = performance.now();
   const job = await align(photos, { ...start, options: alignOptions(f), onProgress: progress(f), signal });
   if (!f.quiet && process.stderr.isTTY) process.stderr.write('\r\x1b[K');
+  if (job.placement) printPlacement(job.placement, job.cameras);
   for (const n of job.notes) console.error(n);
   console.error(`aligned ${job.cameras.images.length} images in ${((performance.now() - t0) / 1000).toFixed(2)} s (global method), f = ${job.cameras.intrinsics.f.toFixed(2)}`);
   return job;
+}
+
+/** What placing the photos by themselves found and left out (the native CLI's lines). */
+function printPlacement(last, cams) {
+  const p = cams.placement ?? {};
+  const seconds = Number(p.wall_s ?? 0).toFixed(2);
+  console.error(`placed ${last.placed} of ${last.photos} photos from the photos alone in ${seconds} s: focal length ${Number(p.focal ?? last.focal).toFixed(1)} px (horizontal field of view ${last.hfov_deg.toFixed(1)}°, ${p.fov_source ?? 'found from the photos'}), ${p.pairs_kept ?? '?'} overlapping pairs`);
+  for (const e of cams.images) {
+    if (e.placed === false) console.error(`left out: ${e.name}: ${e.unplaced_reason ?? 'it matches none of the placed photos'}`);
+  }
 }
 
 async function write(path, bytes) {

@@ -38,8 +38,10 @@ export function checkPhotos(photos) {
 
 /**
  * How the alignment starts, from the library's options: `init` (a cameras.json, text or object),
- * else `grid` with `hfov` (the CLI's --grid and --hfov), else automatic placement with `hfov` as
- * a hint. → {init} | {grid, hfov} | {automatic: {hfov?}} (plain data, so it can go to a worker).
+ * else `grid` with `hfov` (the CLI's --grid and --hfov), else automatic placement with `hfov`
+ * (degrees across a photo's longer side) or `focalPx` (photo 0's focal length in its own pixels,
+ * from EXIF) as a hint. → {init} | {grid, hfov} | {automatic: {hfov?, focal_px?}} (plain data, so
+ * it can go to a worker).
  */
 export function startOf(o = {}) {
   if (o.init != null) return { init: typeof o.init === 'string' ? o.init : JSON.stringify(o.init) };
@@ -51,19 +53,42 @@ export function startOf(o = {}) {
   }
   const hints = {};
   if (o.hfov != null) hints.hfov = Number(o.hfov);
+  const focal = o.focalPx ?? o.focal_px;
+  if (focal != null) hints.focal_px = Number(focal);
   return { automatic: hints };
 }
 
 /**
- * Automatic placement (no grid, no cameras.json; issue #16): the one point where the library
- * asks the wasm module to place the photos by itself. Until the module has `setAutomatic`, this
- * refuses in plain words rather than guess.
+ * Automatic placement (no grid, no cameras.json; issue #16): the photos place themselves in the
+ * wasm module (`Mosaic.setAutomatic`); `hints` {hfov?, focal_px?} narrow the search. A module
+ * built before it existed is refused in plain words rather than guessed at.
  */
-export function setAutomatic(m, hints) {
+export function setAutomatic(m, hints = {}) {
   if (typeof m.setAutomatic !== 'function') {
-    throw new Error('Automatic placement (no grid) is not available in this version yet: describe how the photos were taken with a grid (rows of pitch:count, e.g. "0:8") and the field of view, or start from a cameras.json.');
+    throw new Error('Automatic placement (no grid) is not available in this build of the stitcher: describe how the photos were taken with a grid (rows of pitch:count, e.g. "0:8") and the field of view, or start from a cameras.json.');
   }
-  m.setAutomatic(hints);
+  const h = {};
+  if (hints.hfov != null) h.hfov = hints.hfov;
+  if (hints.focal_px != null) h.focal_px = hints.focal_px;
+  m.setAutomatic(h);
+}
+
+/**
+ * Places the photos when the start is automatic (`m.placing`), step by step:
+ * `onProgress({phase: 'placing', stage, step, steps, fraction, …})` after each step (the last
+ * with `stage: 'placed'`, `placed`, `photos`, `focal`, `hfov_deg`), `pause()` between steps,
+ * `aborted()` → true stops with an AbortError. Returns the last report, or null when there was
+ * nothing to place (a grid or cameras.json start).
+ */
+export async function runPlacement(m, { onProgress, pause, aborted, signal } = {}) {
+  let last = null;
+  while (m.placing) {
+    last = m.step();
+    onProgress?.(last);
+    if (pause) await pause();
+    if (aborted?.() || signal?.aborted) throw abortError(signal);
+  }
+  return last;
 }
 
 /** Gives `m` its starting cameras (see startOf). */

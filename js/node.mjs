@@ -17,7 +17,7 @@ import { readFileSync } from 'node:fs';
 import { readdir, readFile, stat } from 'node:fs/promises';
 import { basename, join } from 'node:path';
 import { setImmediate as tick } from 'node:timers/promises';
-import { abortError, applyStart, checkPhotos, renderSettings, runAlignment, startOf } from './job.mjs';
+import { abortError, applyStart, checkPhotos, renderSettings, runAlignment, runPlacement, startOf } from './job.mjs';
 
 let wasm = null;
 
@@ -98,8 +98,9 @@ function toBytes(data, name) {
 
 /**
  * Aligns photos ([{name, data}] file bytes, or [{name, width, height, rgba}] pixels) from a grid
- * (`{grid, hfov}`), a cameras.json (`{init}`), or neither (automatic placement, not yet
- * available). → {cameras, camerasJson, notes, steps, render(settings), close()}.
+ * (`{grid, hfov}`), a cameras.json (`{init}`), or neither (automatic placement: the photos place
+ * themselves, `hfov` or `focalPx` a hint). → {cameras, camerasJson, notes, steps, placement (the
+ * last placement report, or null), render(settings), close()}.
  */
 export async function align(photos, options = {}) {
   checkPhotos(photos);
@@ -119,6 +120,9 @@ export async function align(photos, options = {}) {
     if (options.options) m.setOptions(options.options);
     applyStart(m, start);
     const t0 = performance.now();
+    // Automatic start: the photos place themselves first (their files' EXIF focal length is the
+    // hint unless `hfov` or `focalPx` is given, as in the native CLI).
+    const placement = await runPlacement(m, { onProgress, signal, pause: () => tick() });
     m.start();
     const steps = await runAlignment(m, { onProgress, signal, pause: () => tick(), searchOn: options.options?.search_range_deg > 0 });
     const camerasJson = m.camerasJson();
@@ -128,6 +132,7 @@ export async function align(photos, options = {}) {
       notes: m.notes(),
       steps,
       alignMs: performance.now() - t0,
+      placement,
       render: (settings) => render(m, settings),
       close: () => m.free(),
     };

@@ -55,6 +55,25 @@ export type Progress =
       done: boolean;
       pass: number;
     }
+  /**
+   * Automatic placement (no grid, no cameras.json), one step: `stage` is what runs next
+   * ('features' | 'screening' | 'matching' | 'solving'), then 'placed' with the result.
+   */
+  | {
+      phase: 'placing';
+      stage: 'features' | 'screening' | 'matching' | 'solving' | 'placed';
+      /** 0…1 of the placement. */
+      fraction: number;
+      /** Steps of the stage done, and its steps. */
+      step?: number;
+      steps?: number;
+      done: false;
+      /** With stage 'placed': photos placed, of all; focal length (aligned pixels); field of view across the longer side. */
+      placed?: number;
+      photos?: number;
+      focal?: number;
+      hfov_deg?: number;
+    }
   | { phase: 'rendering'; width: number; height: number };
 
 export interface AlignOptions {
@@ -64,7 +83,12 @@ export interface AlignOptions {
   hfov?: number;
   /** Start from a cameras.json (text or object) instead of a grid. */
   init?: string | Cameras;
-  // Neither `grid` nor `init`: automatic placement (not available yet: rejects in words).
+  /**
+   * Neither `grid` nor `init`: the photos place themselves (any order, any sizes; photos that
+   * match none are left out, named in `notes` and cameras.json). Photo 0's focal length in its
+   * own pixels (from EXIF) narrows the search; in Node the files' EXIF is read by itself.
+   */
+  focalPx?: number;
   options?: CoreOptions;
   onProgress?: (p: Progress) => void;
   signal?: AbortSignal;
@@ -123,6 +147,8 @@ export interface Alignment {
   /** What the user should know, in plain words (photos left out, weak constraints, loops). */
   notes: string[];
   steps: number;
+  /** Node, automatic start: the last placement report (stage 'placed', placed, photos, focal, hfov_deg); else null. */
+  placement?: Extract<Progress, { phase: 'placing' }> | null;
   render(options?: RenderOptions): Promise<Mosaic>;
   /** Frees the photos and the alignment (the render function stops working). */
   close(): void;

@@ -12,11 +12,14 @@
 //      (width × height: the copy aligned; render: a larger copy for the render; photo: the photo's
 //      own size — when every image has one, `init` and the cameras.json of 'aligned' are in the
 //      photos' own pixels, and the core rescales them: Mosaic.setPhotoSize)
+//         → with start.automatic, first {type: 'progress', phase: 'placing', stage, step, steps,
+//            fraction, done: false} per placement step (the last: stage 'placed', placed, photos,
+//            focal, hfov_deg); helper workers of a split then start from the placed cameras
 //         → {type: 'progress', phase: 'aligning', fraction, level, levels, iteration,
 //            total_iterations, objective, step_deg, focal, damping, accepted, terms, done, pass}
 //            (one per LM iteration; level 0 = full resolution)
 //         → {type: 'aligned', cameras: cameras.json text, notes: [...], timings: {setup_ms,
-//            align_ms, steps, workers}}   (the worker keeps the job for 'render' until the next)
+//            align_ms, steps, workers, placing_ms}}   (the worker keeps the job for 'render' until the next)
 //      workers: split the alignment over N workers when the page is cross-origin isolated, which
 //      SharedArrayBuffer needs, otherwise 1; 'auto': 2 on multi-core devices for sets up to
 //      12 M pixels, else 1
@@ -35,7 +38,7 @@
 //   worker → page once loaded: {type: 'ready', version} or {type: 'error', message, fatal: true}
 
 import init, { Mosaic, addGpanoXmp, synthSample, version } from '../pkg/spheremosaic.js';
-import { applyStart, runAlignment, renderSettings } from './job.mjs';
+import { applyStart, runAlignment, runPlacement, renderSettings } from './job.mjs';
 
 let cancelled = false;
 let busy = false;
@@ -234,6 +237,33 @@ function replica(msg) {
   }
 }
 
+/**
+ * Starts the helper workers of a split alignment (replicas 1…count-1, each from `start`) and
+ * waits until every one runs: a nested worker cannot finish loading while its parent blocks in
+ * Atomics.wait, which the first exchange does.
+ */
+async function startHelpers(msg, start, count, sab, helpers) {
+  // Each helper gets its own copy of the photos (alignment size only) and builds its own pyramids.
+  const images = msg.images.map(({ name, width, height, rgba, photo }) => ({ name, width, height, rgba, photo }));
+  for (let index = 1; index < count; index++) {
+    const w = new Worker(new URL(import.meta.url), { type: 'module' });
+    w.postMessage({ type: 'replica', index, count, sab, images, start, options: msg.options });
+    helpers.push(w);
+  }
+  await Promise.all(
+    helpers.map(
+      (w) =>
+        new Promise((ok, fail) => {
+          w.onmessage = (ev) => {
+            if (ev.data.type === 'replica-started') ok();
+            else if (ev.data.type === 'error') fail(new Error(ev.data.message));
+          };
+          w.onerror = (ev) => fail(new Error(`a helper worker could not start: ${ev.message || 'unknown error'}`));
+        }),
+    ),
+  );
+}
+
 async function alignJob(msg) {
   dropJob();
   const t0 = performance.now();
@@ -241,33 +271,31 @@ async function alignJob(msg) {
   const helpers = [];
   let sab = null;
   let m;
+  let placingMs = 0;
   try {
+    m = newMosaic(msg);
+    let start = msg.start;
+    if (m.placing) {
+      // Automatic start: placed once, here, with progress; every replica of a split then starts
+      // from these cameras (the same cameras.json text, so they agree to the last bit).
+      try {
+        await runPlacement(m, { onProgress: (p) => postMessage({ type: 'progress', ...p }), pause: yieldToEvents, aborted: () => cancelled });
+      } catch (e) {
+        if (e.name !== 'AbortError') throw e;
+        postMessage({ type: 'cancelled' });
+        return;
+      }
+      placingMs = performance.now() - t0;
+      if (count > 1) {
+        start = { init: m.camerasJson() };
+        m.setInit(start.init);
+      }
+    }
     if (count > 1) {
       sab = splitBuffer(msg.images.length, count);
-      // Each helper gets its own copy of the photos (alignment size only) and builds its own pyramids.
-      const images = msg.images.map(({ name, width, height, rgba, photo }) => ({ name, width, height, rgba, photo }));
-      for (let index = 1; index < count; index++) {
-        const w = new Worker(new URL(import.meta.url), { type: 'module' });
-        w.postMessage({ type: 'replica', index, count, sab, images, start: msg.start, options: msg.options });
-        helpers.push(w);
-      }
-      // A nested worker cannot finish loading while its parent blocks in Atomics.wait: wait until
-      // every helper runs before the first exchange.
-      await Promise.all(
-        helpers.map(
-          (w) =>
-            new Promise((ok, fail) => {
-              w.onmessage = (ev) => {
-                if (ev.data.type === 'replica-started') ok();
-                else if (ev.data.type === 'error') fail(new Error(ev.data.message));
-              };
-              w.onerror = (ev) => fail(new Error(`a helper worker could not start: ${ev.message || 'unknown error'}`));
-            }),
-        ),
-      );
+      await startHelpers(msg, start, count, sab, helpers);
+      m.setSplit(0, count, splitExchange(sab, 0, count));
     }
-    m = newMosaic(msg);
-    if (sab) m.setSplit(0, count, splitExchange(sab, 0, count));
     m.start();
     const t1 = performance.now();
     let steps;
@@ -288,7 +316,7 @@ async function alignJob(msg) {
       type: 'aligned',
       cameras: m.camerasJson(),
       notes: m.notes(),
-      timings: { setup_ms: t1 - t0, align_ms: t2 - t1, steps, workers: count },
+      timings: { setup_ms: t1 - t0 - placingMs, align_ms: t2 - t1, steps, workers: count, placing_ms: placingMs },
     });
     job = m;
     m = null;
