@@ -4,6 +4,7 @@
 //   state.js          the app state, the page's elements, body[data-state], error and status lines
 //   worker-client.js  the page's stitcher: the library's browser backend (js/browser.mjs, its worker js/worker.mjs)
 //   photos.js         adding files / the sample, thumbnails and order, EXIF field of view, cameras.json start
+//   start.js          Automatic (default: the photos place themselves) or the capture grid; the hints
 //   grid-editor.js    the rows text and table, presets, the summary line
 //   preview.js        the grid preview, the flat preview and the spherical viewer's image
 //   options.js        Stitch → Options and grid accuracy, the mosaic-size warning
@@ -17,11 +18,15 @@
 // Automation hooks (for tests and scripts):
 //   document.body.dataset.state ∈ idle | loading | ready | aligning | rendering | done | error
 //   window.spheremosaic.setGrid(rowsText, hfovDeg)  same grammar as the CLI's --grid; throws on bad text
+//                                                    (and chooses the grid start)
+//   window.spheremosaic.setStart('automatic'|'grid') how the next stitch starts (default automatic:
+//                                                    the photos place themselves, no grid needed)
 //   window.spheremosaic.stitch()                     Promise → cameras object (rejects with an Error)
 //   window.spheremosaic.result                       cameras object (cameras.json) after 'done', else null
 //   window.spheremosaic.error                        message after 'error', else null
 //   window.spheremosaic.setInit(cameras)             start from a cameras.json (text/object) instead
 //   extras: loadSample(), cancel(), timings, images (names in order), truth (for the sample), version,
+//           start ('automatic' | 'grid'), placement (the last automatic placement's report, else null),
 //           offlineReady (Promise → true once the service worker keeps the page for offline use)
 
 import { parseGrid } from './grid.js';
@@ -33,12 +38,14 @@ import { renderRowsTable, setGrid, setupGridEditor, updateGridSummary } from './
 import { drawPreview, setupViewer } from './preview.js';
 import { setupOptions } from './options.js';
 import { cancel, stitch } from './stitch.js';
+import { setStart, setupStart } from './start.js';
 
 setupOffline();
 setupViewer();
 setupOptions();
 setupPhotoInput();
 setupGridEditor();
+setupStart();
 el.stitch.addEventListener('click', () => stitch().catch(() => {}));
 el.cancel.addEventListener('click', cancel);
 // Leaving (or reloading) while a stitch runs or the chosen photos are loaded asks first.
@@ -51,6 +58,11 @@ window.addEventListener('beforeunload', (e) => {
 window.spheremosaic = {
   setGrid(rowsText, hfovDeg) {
     setGrid(rowsText, hfovDeg);
+    setStart('grid');
+  },
+  /** 'automatic' (the photos place themselves) or 'grid' (the rows of section 2). */
+  setStart(mode) {
+    setStart(mode);
   },
   /** Start from a cameras.json (text or object) instead of the grid; photos must be loaded. */
   setInit(cameras) {
@@ -62,6 +74,8 @@ window.spheremosaic = {
   get result() { return app.result; },
   get error() { return app.error; },
   get state() { return app.state; },
+  get start() { return app.start; },
+  get placement() { return app.placement ?? null; },
   get timings() { return app.timings; },
   get truth() { return app.truth; },
   get version() { return app.version; },

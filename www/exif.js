@@ -95,7 +95,8 @@ const UNIT_MM = { 2: 25.4, 3: 10, 4: 1, 5: 0.001 };
 
 /**
  * Horizontal field of view (degrees) of an image of the given decoded size, from EXIF,
- * or null when EXIF does not tell. Returns {hfov, source}.
+ * or null when EXIF does not tell. Returns {hfov, focalPx (the focal length in pixels of that
+ * decoded size), source}.
  */
 export function hfovFromExif(exif, width, height) {
   if (!exif || !width || !height) return null;
@@ -106,13 +107,13 @@ export function hfovFromExif(exif, width, height) {
     const longExif = Math.max(exif.PixelXDimension || 0, exif.PixelYDimension || 0);
     if (longExif > 0) fpx *= Math.max(width, height) / longExif;
     if (fpx > 0 && Number.isFinite(fpx)) {
-      return { hfov: deg(2 * Math.atan(width / (2 * fpx))), source: `EXIF focal length ${exif.FocalLength} mm + sensor size` };
+      return { hfov: deg(2 * Math.atan(width / (2 * fpx))), focalPx: fpx, source: `EXIF focal length ${exif.FocalLength} mm + sensor size` };
     }
   }
   // 2. 35 mm-equivalent focal length: by the diagonal (43.27 mm), independent of orientation/aspect.
   if (exif.FocalLengthIn35mmFilm > 0) {
     const fpx = (exif.FocalLengthIn35mmFilm * Math.hypot(width, height)) / Math.hypot(36, 24);
-    return { hfov: deg(2 * Math.atan(width / (2 * fpx))), source: `EXIF 35 mm-equivalent ${exif.FocalLengthIn35mmFilm} mm` };
+    return { hfov: deg(2 * Math.atan(width / (2 * fpx))), focalPx: fpx, source: `EXIF 35 mm-equivalent ${exif.FocalLengthIn35mmFilm} mm` };
   }
   return null;
 }

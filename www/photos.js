@@ -4,6 +4,7 @@
 // from files are decoded again at stitch time (stitch.js).
 
 import { parseExif, hfovFromExif } from './exif.js';
+import { updateStartSummary } from './start.js';
 import { app, el, setState, showError, clearError, status } from './state.js';
 import { whenReady, requestSample } from './worker-client.js';
 import { autoPreset, setGrid, showInitSummary, updateGridSummary } from './grid-editor.js';
@@ -106,8 +107,9 @@ export async function addFiles(fileList) {
     status(app.images.length ? `${photos(app.images.length)} loaded.` : 'Add photos to start.');
     return;
   }
+  updateStartSummary();
   setState(app.images.length ? 'ready' : 'idle');
-  status(`${photos(app.images.length)} loaded. Check the grid, then Stitch.`);
+  status(`${photos(app.images.length)} loaded. ${app.start === 'grid' ? 'Check the grid, then Stitch.' : 'Press Stitch: they place themselves.'}`);
 }
 
 export async function loadSample() {

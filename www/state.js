@@ -30,6 +30,7 @@ export const app = {
   images: [],
   nextId: 1,
   hfovFromUser: false,
+  start: 'automatic', // 'automatic' (the photos place themselves) | 'grid' (section 2's rows); see start.js
   truth: null, // cameras object of the sample's truth
   init: null, // cameras.json text to start from instead of the grid (the sample's perturbed init)
   initLabel: null, // where `init` came from, in words

@@ -8,6 +8,8 @@
 
 import { formatGrid, gridCount, parseGrid, relativeRotationError } from './grid.js';
 import { app, el, setState, clearError, status, fail } from './state.js';
+import { automaticHints } from './start.js';
+import { leftOutWords } from './words.js';
 import { whenReady, stitcher } from './worker-client.js';
 import { stitchOptions } from './options.js';
 import { showMosaic } from './preview.js';
@@ -21,9 +23,10 @@ function validate() {
   if (n < 2) throw new Error('One photo is not a panorama: add at least two overlapping photos.');
   // Photos may differ in size (portrait and landscape shots of one camera): the core shares the
   // focal length and puts each principal point at the same offset from its photo's centre.
+  if (app.init || app.start !== 'grid') return {};
   const rows = parseGrid(el.grid.value);
   const c = gridCount(rows);
-  if (c !== n && !app.init) throw new Error(`The grid describes ${c} photo position${c > 1 ? 's' : ''}, but there ${n > 1 ? 'are' : 'is'} ${n} photo${n > 1 ? 's' : ''}. Change the rows (or add/remove photos) so the counts match.`);
+  if (c !== n) throw new Error(`The grid describes ${c} photo position${c > 1 ? 's' : ''}, but there ${n > 1 ? 'are' : 'is'} ${n} photo${n > 1 ? 's' : ''}. Change the rows (or add/remove photos) so the counts match.`);
   const hfov = Number(el.hfov.value);
   if (!(hfov > 0 && hfov < 180)) throw new Error('The horizontal field of view must be between 0 and 180 degrees.');
   return { rows, hfov };
@@ -62,11 +65,20 @@ async function runStitch(signal) {
   app.t0 = performance.now();
   const opt = stitchOptions();
   app.searchOn = opt.searchOn;
-  const start = app.init ? { init: app.init } : { grid: formatGrid(rows), hfov };
+  const auto = !app.init && app.start !== 'grid';
+  const start = app.init ? { init: app.init } : auto ? automaticHints() : { grid: formatGrid(rows), hfov };
   const from = app.init ? ` from ${app.initLabel}` : '';
+  app.placement = null;
+  // "Grid accuracy" belongs to the grid: placed photos start close enough for the aligner.
+  let options = opt.options;
+  if (auto && options?.search_range_deg) {
+    const { search_range_deg: _, ...rest } = options;
+    options = Object.keys(rest).length ? rest : undefined;
+    app.searchOn = false;
+  }
   const job = await stitcher.align(libraryPhotos(), {
     ...start,
-    options: opt.options,
+    options,
     workers: opt.workers,
     alignMaxSide: opt.alignMax,
     signal,
@@ -79,6 +91,11 @@ async function runStitch(signal) {
 function onProgress(p, from) {
   if (p.phase === 'preparing') status(`preparing photo ${p.index + 1} of ${p.count}…`);
   else if (p.phase === 'starting') status(`aligning ${p.count} photos at ${p.width}×${p.height}${from}…`);
+  else if (p.phase === 'placing') {
+    el.progress.value = p.fraction;
+    status(placingWords(p));
+    if (p.stage === 'placed') app.placement = p;
+  }
   else if (p.phase === 'rendering') {
     setState('rendering');
     status(`rendering the ${p.width}×${p.height} mosaic…`);
@@ -104,7 +121,8 @@ async function onDone(job, p) {
   setDownloads(full, pano, cams);
   el.resultEmpty.hidden = true;
   el.resultView.hidden = false;
-  let info = `${foundFov(cams)} Mosaic ${width}×${height}. Stitch took ${(total / 1000).toFixed(2)} s (alignment ${(job.timings.align_ms / 1000).toFixed(2)} s in ${job.steps} steps, rendering ${(p.render_ms / 1000).toFixed(2)} s).`;
+  let info = `${foundFov(cams)} Mosaic ${width}×${height}. Stitch took ${(total / 1000).toFixed(2)} s (${job.timings.placing_ms > 0 ? `placing the photos ${(job.timings.placing_ms / 1000).toFixed(2)} s, ` : ''}alignment ${(job.timings.align_ms / 1000).toFixed(2)} s in ${job.steps} steps, rendering ${(p.render_ms / 1000).toFixed(2)} s).`;
+  info += placementWords(cams);
   const weak = (cams.images || []).filter((im) => im.weakly_constrained).map((im) => im.name);
   if (weak.length) {
     info += ` Little texture constrains ${weak.length === 1 ? 'the rotation of' : 'the rotations of'} ${weak.join(', ')} (plain sky or walls in the overlaps): check ${weak.length === 1 ? 'it' : 'them'} in the viewer.`;
@@ -124,6 +142,36 @@ async function onDone(job, p) {
   app.pending = null;
 }
 
+/** A placement step's progress in words: what the stitcher is doing now. */
+function placingWords(p) {
+  const of = p.steps ? ` ${Math.min(p.step + 1, p.steps)} of ${p.steps}` : '';
+  switch (p.stage) {
+    case 'features': return `placing the photos: finding details in photo${of}…`;
+    case 'screening': return `placing the photos: comparing photo${of} with the others…`;
+    case 'matching': return `placing the photos: matching the overlaps of photo${of}…`;
+    case 'solving': return 'placing the photos: working out where each photo points and the field of view…';
+    case 'placed': return `placed ${p.placed} of ${p.photos} photos (field of view about ${p.hfov_deg.toFixed(1)}°); aligning…`;
+    default: return 'placing the photos…';
+  }
+}
+
+/**
+ * What automatic placement found, for the info line: " Placed automatically: 7 of 8 photos, 9
+ * overlapping pairs. Left out: “x.jpg” (it overlaps none of the other photos …)." ('' otherwise).
+ */
+export function placementWords(cams) {
+  const p = cams.placement;
+  if (!p) return '';
+  const ims = cams.images || [];
+  const names = ims.map((im) => im.name);
+  const out = ims.filter((im) => im.placed === false);
+  const placed = ims.length - out.length;
+  const source = p.fov_source === 'found from the photos' ? 'field of view found from the photos' : `field of view from ${p.fov_source}`;
+  let s = ` Placed automatically: ${placed} of ${ims.length} photos, ${p.pairs_kept} overlapping pair${p.pairs_kept === 1 ? '' : 's'} (${source}).`;
+  if (out.length) s += ` Left out of the mosaic: ${out.map((im) => `“${im.name}” (${leftOutWords(im.unplaced_reason, names)})`).join('; ')}.`;
+  return s;
+}
+
 /**
  * The field of view the alignment found, across the photos' longer side (as the grid's is given),
  * and against the one given: "Field of view found: 70.0° … (f = 228.5 px; you gave 67.2°)."
@@ -133,7 +181,7 @@ export function foundFov(cams) {
   const ims = cams.images || [];
   if (!ims.length || !cams.intrinsics) return '';
   const given = Number(el.hfov.value);
-  const you = !app.init && given > 0 ? `; you gave ${given}°` : '';
+  const you = !app.init && given > 0 && (app.start === 'grid' || app.hfovFromUser) ? `; you gave ${given}°` : '';
   if (ims.some((im) => im.f)) {
     const v = ims.map((im) => deg(im.f ?? cams.intrinsics.f, im));
     return `Field of view found: ${Math.min(...v).toFixed(1)}–${Math.max(...v).toFixed(1)}° across the longer side, each photo its own${you}.`;
