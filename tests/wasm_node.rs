@@ -396,3 +396,106 @@ fn split_exchange_through_js_gives_the_same_cameras_and_reports_failures() {
             .contains("does not exist")
     );
 }
+
+/// `setAutomatic`: photos in a shuffled order, one of them portrait, no grid and no field of view,
+/// plus a stranger of another size from another scene. `step()` reports the placement stage by
+/// stage, then aligns; the placed cameras match the truth to ≤ 0.01° (rotation RMS over all
+/// pairs) and 0.1 % focal, and the stranger is left out by name (cameras.json and notes).
+#[wasm_bindgen_test]
+fn set_automatic_places_shuffled_photos_and_leaves_out_a_stranger() {
+    use spheremosaic::graph::Grid;
+    use spheremosaic::synth::{render_view, synth_set, CellScene, SynthOptions};
+    // (Cells: corners everywhere; the smooth procedural scene has too few to link every pair.)
+    let scene = CellScene { seed: 5 };
+    let o = SynthOptions {
+        width: 320,
+        height: 240,
+        hfov_deg: 70.0,
+        roll_jitter_deg: 2.0,
+        seed: 5,
+        ..SynthOptions::default()
+    };
+    let mut set = synth_set(&scene, &Grid::parse("0:8").unwrap(), &o).unwrap();
+    let kp = set.truth.intrinsics.for_image(320, 240, 240, 320);
+    set.images[3] = render_view(&scene, set.truth.images[3].q, &kp, 240, 320, 2);
+    let other = CellScene { seed: 777 };
+    let k = set.truth.intrinsics.for_image(320, 240, 200, 150);
+    let stranger = render_view(&other, set.truth.images[0].q, &k, 200, 150, 2);
+    let order = [5, 2, 7, 0, 3, 6, 1, 4];
+    let mut m = Mosaic::new();
+    for (n, &i) in order.iter().enumerate() {
+        let img = &set.images[i];
+        ok(m.add_image(
+            set.truth.images[i].name.clone(),
+            img.width,
+            img.height,
+            img.data.clone(),
+        ));
+        if n == 3 {
+            ok(m.add_image("stranger.png".into(), 200, 150, stranger.data.clone()));
+        }
+    }
+    // Wrong hints are refused in words; nothing is a valid hint.
+    assert!(err(m.set_automatic_js(JsValue::from(3))).contains("must be an object"));
+    let bad_key = js_sys::JSON::parse(r#"{"fov": 60}"#).unwrap();
+    assert!(err(m.set_automatic_js(bad_key)).contains("unknown hint 'fov'"));
+    let bad_hfov = js_sys::JSON::parse(r#"{"hfov": 400}"#).unwrap();
+    assert!(err(m.set_automatic_js(bad_hfov)).contains("between 1° and 170°"));
+    ok(m.set_automatic_js(js_sys::Object::new().into()));
+    assert!(m.placing());
+    let mut stages = Vec::new();
+    let mut fractions = Vec::new();
+    let mut aligning = 0;
+    for _ in 0..2000 {
+        let p = ok(m.step());
+        if get(&p, "phase").as_string().as_deref() == Some("placing") {
+            stages.push(get(&p, "stage").as_string().unwrap());
+            fractions.push(get(&p, "fraction").as_f64().unwrap());
+            continue;
+        }
+        aligning += 1;
+        if get(&p, "done").as_bool() == Some(true) {
+            break;
+        }
+    }
+    assert!(m.done() && !m.placing() && aligning > 0);
+    for s in ["features", "screening", "matching", "solving", "placed"] {
+        assert!(stages.iter().any(|x| x == s), "no stage {s} in {stages:?}");
+    }
+    assert!(fractions.windows(2).all(|w| w[1] >= w[0]), "{fractions:?}");
+    assert_eq!(fractions.last(), Some(&1.0));
+    let cams = CameraSet::from_json_str(&ok(m.cameras_json())).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&ok(m.cameras_json())).unwrap();
+    assert!(
+        json["placement"]["focal"].as_f64().unwrap() > 0.0,
+        "{}",
+        json["placement"]
+    );
+    assert_eq!(json["images"][4]["name"], "stranger.png");
+    assert_eq!(json["images"][4]["placed"], false);
+    assert!(json["images"][4]["unplaced_reason"]
+        .as_str()
+        .is_some_and(|r| !r.is_empty()));
+    let notes = ok(m.notes()).join("\n");
+    assert!(notes.contains("stranger.png"), "{notes}");
+    // The placed photos against the truth, in the truth's order.
+    let mut got = Vec::new();
+    let mut want = Vec::new();
+    for (n, e) in cams.images.iter().enumerate() {
+        if e.name == "stranger.png" {
+            continue;
+        }
+        assert!(e.is_placed(), "{} was left out", e.name);
+        let i = order[if n > 4 { n - 1 } else { n }];
+        assert_eq!(e.name, set.truth.images[i].name);
+        got.push(e.q);
+        want.push(set.truth.images[i].q);
+    }
+    assert_eq!((cams.images[5].width, cams.images[5].height), (240, 320));
+    let (rms, max) = pairwise_rotation_error_deg(&got, &want);
+    let df = (cams.intrinsics.f - set.truth.intrinsics.f).abs() / set.truth.intrinsics.f;
+    assert!(
+        rms <= 0.01 && df <= 1e-3,
+        "rotation RMS {rms}° (max {max}°), focal error {df}"
+    );
+}

@@ -4,7 +4,7 @@ import assert from 'node:assert/strict';
 import { parseExif, hfovFromExif } from '../../www/exif.js';
 import { jpegWithExif } from './lib.mjs';
 import { parseGrid, formatGrid, gridCount, presetRows, gridPoses, gridOverlaps, rayToLonLat, mulVec, relativeRotationError } from '../../www/grid.js';
-import { plainWords } from '../../www/words.js';
+import { leftOutWords, plainWords } from '../../www/words.js';
 
 test('EXIF: 35 mm-equivalent focal length gives the field of view by the diagonal', () => {
   for (const le of [true, false]) {
@@ -132,4 +132,18 @@ test('plainWords: the stitcher\'s jargon becomes the page\'s words', () => {
   assert.match(plainWords('a helper worker of the split alignment failed (out of memory?); try Options → Workers: 1'), /Workers to 1/);
   // what is already plain stays as it is
   assert.equal(plainWords('The grid describes 8 photo positions, but there are 3 photos.'), 'The grid describes 8 photo positions, but there are 3 photos.');
+});
+
+test('plainWords and leftOutWords: automatic placement in the page\'s words', () => {
+  assert.equal(plainWords('no initial cameras: describe the capture grid (setGrid), give a cameras.json (setInit) or let the photos place themselves (setAutomatic)'),
+    'No initial cameras: describe the capture grid (section 2), drop a cameras.json with the photos, or choose Automatic');
+  assert.equal(plainWords('no cameras yet: call setGrid, setInit or setAutomatic first'), 'No cameras yet: choose how the stitch starts (section 2) first');
+  // the core's reasons (src/init/auto/solve.rs) → what a photographer reads
+  assert.equal(leftOutWords('no other photo shares any matching features with it'), 'it overlaps none of the other photos (taken somewhere else?)');
+  assert.match(leftOutWords('too little detail to match: 3 % of it has texture (plain sky, haze or blur)'), /too little detail/);
+  assert.match(leftOutWords('its matches with photos 1, 2 fit no camera turning about one point (at most 5 agree)'), /turned about one spot/);
+  assert.match(leftOutWords('it overlaps only photo 3, which do not connect to the largest group of photos'), /small group of photos that overlaps none of the rest/);
+  // anything else is kept, with the photos' names for their numbers
+  assert.equal(leftOutWords('something new about photo 1', ['a.jpg', 'b.jpg']), 'something new about “b.jpg”');
+  assert.equal(leftOutWords(undefined), 'it matches none of the placed photos');
 });

@@ -3,8 +3,9 @@
 // same cameras (every rotation within 0.001°, f within 1e-5), from a grid and from init.json;
 // `node js/cli.mjs stitch` writes a JPEG cropped to the covered band with GPano XMP (read back by
 // exiftool when installed); the library takes decoded pixels, reports progress, stops on an
-// AbortSignal, refuses automatic placement in words until the core has it, and its errors are
-// the core's plain words.
+// AbortSignal, and its errors are the core's plain words. With neither a grid nor cameras the
+// photos place themselves, in Node as natively: the same cameras as `spheremosaic align` without
+// --grid.
 //
 //   node --test tests/e2e/node.test.mjs      (needs pkg-node/: npm run build; cargo for the set)
 import { test, before } from 'node:test';
@@ -76,6 +77,30 @@ test('node js/cli.mjs align gives the native CLI’s cameras (grid, and init.jso
   sameCameras(JSON.parse(readFileSync(out2, 'utf8')), JSON.parse(readFileSync(nat2, 'utf8')), 'from init.json');
 });
 
+test('node js/cli.mjs align without a grid places the photos as the native CLI does', { timeout: 300_000 }, async () => {
+  // (`synth --cells`: corners everywhere, for the placement's features.)
+  const cells = join(work, 'cells');
+  nativeCli(['synth', cells, '--cells', '--grid', '0:8', '--hfov', '70', '--width', '320', '--height', '240', '--roll-jitter', '2', '--seed', '5']);
+  const nat = join(work, 'native-auto.json');
+  nativeCli(['align', cells, '-q', '-o', nat]);
+  const out = join(work, 'node-auto.json');
+  const r = run('node', [CLI, 'align', cells, '-o', out]);
+  assert.equal(r.code, 0, r.err);
+  assert.match(r.err, /placed 8 of 8 photos from the photos alone in .* s: focal length .* px \(horizontal field of view .*°, found from the photos\), \d+ overlapping pairs/);
+  const js = JSON.parse(readFileSync(out, 'utf8'));
+  const n = JSON.parse(readFileSync(nat, 'utf8'));
+  assert.ok(js.placement && n.placement, 'both carry the placement');
+  assert.equal(js.placement.pairs_kept, n.placement.pairs_kept);
+  assert.ok(Math.abs(js.placement.focal / n.placement.focal - 1) < 1e-6, `placement focal ${js.placement.focal} vs ${n.placement.focal}`);
+  sameCameras(js, n, 'automatic placement');
+  // The library: progress through the placement's stages, then the alignment.
+  const stages = new Set();
+  const job = await lib.align(await lib.readPhotos([cells]), { onProgress: (p) => p.phase === 'placing' && stages.add(p.stage) });
+  assert.deepEqual([...stages], ['features', 'screening', 'matching', 'solving', 'placed']);
+  assert.equal(job.placement.placed, 8);
+  job.close();
+});
+
 test('node js/cli.mjs stitch writes a JPEG of the covered band with GPano; render from cameras.json', { timeout: 300_000 }, () => {
   const jpg = join(work, 'pano.jpg');
   const cams = join(work, 'stitch-cams.json');
@@ -117,7 +142,7 @@ test('the Node CLI says what is wrong, in words, with a non-zero exit', { timeou
     assert.equal(r.code, code, `${args.join(' ')}: exit ${r.code}\n${r.err}`);
     assert.match(r.err, re);
   };
-  bad(['align', set, '-o', join(work, 'x.json')], /--init cameras\.json, or --grid/, 2);
+  bad(['align', set, '--grid', '0:8', '-o', join(work, 'x.json')], /with --grid, give the field of view: --hfov DEG/, 2);
   bad(['align', set, '--grid', '0:7', '--hfov', '70', '-o', join(work, 'x.json')], /grid describes 7 photos but 8 were given/);
   bad(['align', set, '--grid', 'zero', '--hfov', '70', '-o', join(work, 'x.json')], /grid 'zero' is invalid/);
   bad(['align', set, '--grid', '0:8', '--hfov', '70', '--huber', 'lots', '-o', join(work, 'x.json')], /--huber 'lots': expected a number/, 2);
@@ -126,7 +151,7 @@ test('the Node CLI says what is wrong, in words, with a non-zero exit', { timeou
   bad(['frobnicate'], /unknown command 'frobnicate'/, 2);
 });
 
-test('the library: decoded pixels in, progress out, AbortSignal, and no automatic placement yet', { timeout: 300_000 }, async () => {
+test('the library: decoded pixels in, progress out, AbortSignal', { timeout: 300_000 }, async () => {
   const photos = await lib.readPhotos([set]);
   assert.equal(photos.length, 8);
   const decoded = await Promise.all(photos.map(async (p) => ({ name: p.name, ...(await lib.decodeImage(p.data, p.name)) })));
@@ -158,8 +183,8 @@ test('the library: decoded pixels in, progress out, AbortSignal, and no automati
   );
   assert.equal(steps, 2);
 
-  // Neither a grid nor cameras: automatic placement, which the core does not offer yet.
-  await assert.rejects(lib.align(photos, { hfov: 67 }), /Automatic placement \(no grid\) is not available/);
+  // A wrong automatic hint is refused in the core's words.
+  await assert.rejects(lib.align(photos, { hfov: 400 }), /field of view hint 400° must be between 1° and 170°/);
   await assert.rejects(lib.align(photos.slice(0, 1), { grid: '0:1', hfov: 67 }), /One photo is not a panorama/);
   await assert.rejects(lib.align([photos[0], { ...photos[0] }], { grid: '0:2', hfov: 67 }), /Two photos are named “img_000\.png”/);
 });

@@ -227,6 +227,68 @@ test('stitches uploaded PNGs in the page and matches the truth', { timeout: TIME
   await context.close();
 });
 
+test('Automatic is the default: shuffled photos, one portrait, a stranger, no grid, no field of view, two workers → done, the field of view found and the stranger named', { timeout: TIMEOUT }, async () => {
+  // `synth --cells` (corners everywhere; the smooth procedural scene has too few for the
+  // placement to link every pair) under names that hide the capture order (the page sorts by
+  // name); photo 3 taken in portrait by the same camera; a photo of another scene and size. The
+  // split over two workers starts every replica from the one placement.
+  const synth = (dir, ...a) => {
+    const args = ['run', '--release', '--quiet', '--', 'synth', join(work, dir), '--cells', '--roll-jitter', '2', ...a];
+    assert.equal(spawnSync('cargo', args, { cwd: ROOT, stdio: ['ignore', 'inherit', 'inherit'] }).status, 0);
+    return join(work, dir);
+  };
+  const cells = synth('cells', '--grid', '0:8', '--hfov', '70', '--width', '320', '--height', '240', '--seed', '5');
+  const truth = JSON.parse(readFileSync(join(cells, 'truth.json'), 'utf8'));
+  // the same lens upright: the field of view across the (now shorter) width at the same f
+  const hfovPortrait = (2 * Math.atan(120 / truth.intrinsics.f) * 180) / Math.PI;
+  const portrait = synth('cells-portrait', '--grid', '0:8', '--hfov', String(hfovPortrait), '--width', '240', '--height', '320', '--seed', '5');
+  const stranger = synth('stranger', '--grid', '0:1', '--hfov', '60', '--width', '200', '--height', '150', '--seed', '777');
+  const dir = join(work, 'shuffled');
+  mkdirSync(dir, { recursive: true });
+  const order = [5, 2, 7, 0, 3, 6, 1, 4];
+  const renamed = new Map();
+  order.forEach((i, k) => {
+    const name = `shot-${String.fromCharCode(97 + k)}.png`;
+    writeFileSync(join(dir, name), readFileSync(join(i === 3 ? portrait : cells, truth.images[i].name)));
+    renamed.set(truth.images[i].name, name);
+  });
+  writeFileSync(join(dir, 'stranger.png'), readFileSync(join(stranger, 'img_000.png')));
+  const truthRenamed = { ...truth, images: truth.images.map((im) => ({ ...im, name: renamed.get(im.name) })) };
+  const { context, page } = await openPage();
+  assert.equal(await page.evaluate(() => window.spheremosaic.start), 'automatic');
+  assert.ok(await page.isHidden('#grid-details'), 'the grid editor is hidden in automatic mode');
+  await page.setInputFiles('#files', [...renamed.values(), 'stranger.png'].map((n) => join(dir, n)));
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 60_000 });
+  await page.evaluate(() => {
+    document.getElementById('workers').value = '2';
+    window.statusLines = [];
+    const s = document.getElementById('status');
+    new MutationObserver(() => window.statusLines.push(s.textContent)).observe(s, { childList: true, characterData: true, subtree: true });
+  });
+  const t0 = Date.now();
+  const cams = await page.evaluate(() => window.spheremosaic.stitch());
+  const ms = Date.now() - t0;
+  assert.equal(await page.evaluate(() => document.body.dataset.state), 'done');
+  assert.ok(cams.placement, 'cameras.json carries the placement');
+  const out = cams.images.filter((im) => im.placed === false).map((im) => im.name);
+  assert.deepEqual(out, ['stranger.png'], `only the stranger left out (placement ${JSON.stringify(cams.placement)})`);
+  assert.deepEqual([cams.images.find((im) => im.name === renamed.get(truth.images[3].name)).width, cams.images.find((im) => im.name === 'stranger.png').width], [240, 200]);
+  const lines = await page.evaluate(() => window.statusLines);
+  for (const re of [/placing the photos: finding details in photo \d+ of 9/, /placing the photos: matching/, /placed 8 of 9 photos/]) {
+    assert.ok(lines.some((l) => re.test(l)), `no status line ${re}: ${lines.slice(0, 12).join(' | ')}`);
+  }
+  const err = rotationRms(cams, truthRenamed);
+  const fErr = Math.abs(cams.intrinsics.f / truth.intrinsics.f - 1);
+  const info = await page.textContent('#result-info');
+  console.log(`e2e automatic (2 workers): ${ms} ms, rot RMS ${err.rms.toFixed(5)}°, f error ${(100 * fErr).toFixed(3)} %; ${info}`);
+  assert.ok(err.rms < MAX_DEG && fErr < 0.005, `rotation RMS ${err.rms}°, f error ${fErr}`);
+  const want = (2 * Math.atan(Math.max(cams.images[0].width, cams.images[0].height) / 2 / cams.intrinsics.f) * 180) / Math.PI;
+  assert.match(info, new RegExp(`Field of view found: ${want.toFixed(1)}° across the longer side`));
+  assert.doesNotMatch(info, /you gave/);
+  assert.match(info, /Placed automatically: 8 of 9 photos, \d+ overlapping pairs \(field of view found from the photos\)\. Left out of the mosaic: “stranger\.png” \(it overlaps none of the other photos/);
+  await context.close();
+});
+
 test('"rough" grid accuracy stitches from a field of view 20 % off', { timeout: TIMEOUT }, async () => {
   // 20 % is beyond the plain alignment's basin (~5 %): the option's coarse search must do it.
   const { context, page } = await openPage();
