@@ -123,7 +123,7 @@ async function onDone(job, p) {
   el.resultView.hidden = false;
   let info = `${foundFov(cams)} Mosaic ${width}×${height}. Stitch took ${(total / 1000).toFixed(2)} s (${job.timings.placing_ms > 0 ? `placing the photos ${(job.timings.placing_ms / 1000).toFixed(2)} s, ` : ''}alignment ${(job.timings.align_ms / 1000).toFixed(2)} s in ${job.steps} steps, rendering ${(p.render_ms / 1000).toFixed(2)} s).`;
   info += placementWords(cams);
-  const weak = (cams.images || []).filter((im) => im.weakly_constrained).map((im) => im.name);
+  const weak = (cams.images || []).filter((im) => im.weakly_constrained && im.placed !== false).map((im) => im.name);
   if (weak.length) {
     info += ` Little texture constrains ${weak.length === 1 ? 'the rotation of' : 'the rotations of'} ${weak.join(', ')} (plain sky or walls in the overlaps): check ${weak.length === 1 ? 'it' : 'them'} in the viewer.`;
   }

@@ -8,7 +8,8 @@
 //! m.addImage(name, width, height, rgbaUint8Array);      // once per photo, in capture order
 //! m.setRenderImage(i, w, h, rgba);                       // optional: a larger copy for the render
 //! m.setPhotoSize(i, fileWidth, fileHeight);              // optional: cameras.json in the photos' own pixels
-//! m.setGrid("-30:8,0:12,30:8", 60);  // or m.setInit(camerasJsonText)
+//! m.setGrid("-30:8,0:12,30:8", 60);  // or m.setInit(camerasJsonText), or m.setAutomatic({}):
+//!                                      // step() then places the photos first ({phase: "placing", …})
 //! m.setOptions({ max_iterations: 30 });                  // optional
 //! for (;;) { const p = m.step(); if (p.done) break; }    // cancel = stop calling step()
 //! const json = m.camerasJson();                          // cameras.json text (with its report)
