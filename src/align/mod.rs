@@ -28,6 +28,7 @@ mod confidence;
 mod evaluate;
 mod lm;
 mod options;
+mod pairs;
 mod passes;
 mod report;
 mod schedule;

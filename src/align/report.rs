@@ -69,8 +69,17 @@ impl Aligner {
             zoom.iter_mut().for_each(|z| *z /= mean);
         }
         let mut out = self.camera_set(&self.q, &k, &zoom);
-        // At the solution: how firmly each photo is held.
+        #[cfg(not(target_arch = "wasm32"))]
+        let t0 = std::time::Instant::now();
+        // At the solution: how firmly each photo is held, and how well each pair agrees.
         let conf = self.is_done().then(|| self.confidence()).flatten();
+        let pairs = if self.is_done() {
+            self.pair_stats()
+        } else {
+            Vec::new()
+        };
+        #[cfg(not(target_arch = "wasm32"))]
+        let check_wall_s = self.is_done().then(|| t0.elapsed().as_secs_f64());
         let sigma = |i: usize| conf.as_ref().and_then(|c| c.rotation_sigma_deg[i]);
         for (i, (e, s)) in out.images.iter_mut().zip(stats).enumerate() {
             e.stats = Some(PhotoStats {
@@ -89,6 +98,11 @@ impl Aligner {
             self.photo.store(&mut out);
         }
         out.report = self.report();
+        out.report.pairs = pairs;
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            out.report.check_wall_s = check_wall_s;
+        }
         if let Some(c) = &conf {
             out.report.focal_sigma_px = c.focal_sigma_px;
             out.report.residual_correlation_area = Some(c.correlation_area);

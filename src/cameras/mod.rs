@@ -12,12 +12,14 @@
 
 mod input;
 mod report;
+mod verdict;
 
 pub use input::{check_input, check_input_with, CheckedInput};
 pub use report::{
     AlignReport, CoarseSummary, FailedPair, LocalSummary, LoopReport, Method, PhotoStats,
     PlacementSummary, RevisitSummary,
 };
+pub use verdict::{PairStats, Reason, ReasonCode, Status, Verdict};
 
 use serde_json::{Map, Value};
 

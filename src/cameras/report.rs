@@ -146,4 +146,11 @@ pub struct AlignReport {
     pub coarse: Option<CoarseSummary>,
     pub local: Option<LocalSummary>,
     pub placement: Option<PlacementSummary>,
+    /// Wall seconds of the checks at the end (the σ and the pair figures the verdict weighs;
+    /// natively).
+    pub check_wall_s: Option<f64>,
+    /// Every adjacent pair's figures at the end (empty when not measured).
+    pub pairs: Vec<super::PairStats>,
+    /// The verdict on the cameras ([`crate::pipeline::verdict`]).
+    pub verdict: Option<super::Verdict>,
 }

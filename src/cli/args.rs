@@ -237,6 +237,10 @@ pub struct AlignArgs {
     /// The image that defines the world frame.
     #[arg(long, default_value_t = D.base_image)]
     pub base: usize,
+    /// Exit with status 3 unless the verdict on the cameras is "good" (the outputs are written
+    /// either way; see docs/cli.md).
+    #[arg(long)]
+    pub strict: bool,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,

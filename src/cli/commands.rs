@@ -31,16 +31,18 @@ use spheremosaic::{Error, Result};
 
 use crate::args::{numbers, AlignArgs, InputArgs, RenderArgs, SynthArgs};
 use crate::input::{load_input, load_named, read_cameras, Start};
+use crate::verdict;
 
-/// `align`: photos and starting cameras → cameras.json.
-pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<()> {
+/// `align`: photos and starting cameras → cameras.json; the exit code (see
+/// [`verdict::exit_code`]).
+pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<u8> {
     a.options().validate()?;
     check_output(output, false)?;
     let (images, start) = load_input(input)?;
-    let cams = align_images(&images, &start, a)?;
+    let cams = align_images(&images, &start, a, Some(input))?;
     write_text(output, &cams.to_json_string())?;
     eprintln!("wrote {}", output.display());
-    Ok(())
+    Ok(verdict::exit_code(&cams, a.strict))
 }
 
 /// `render`: cameras.json and its photos → a mosaic.
@@ -51,25 +53,26 @@ pub fn render(cameras: &Path, dir: &Path, r: &RenderArgs, output: &Path) -> Resu
     render_to(&images, &cams, r, output)
 }
 
-/// `stitch`: `align` then `render`.
+/// `stitch`: `align` then `render`; the exit code (see [`verdict::exit_code`]).
 pub fn stitch(
     input: &InputArgs,
     a: &AlignArgs,
     r: &RenderArgs,
     output: &Path,
     cameras_out: Option<&Path>,
-) -> Result<()> {
+) -> Result<u8> {
     a.options().validate()?;
     r.check(output)?;
     if let Some(p) = cameras_out {
         check_output(p, false)?;
     }
     let (images, start) = load_input(input)?;
-    let cams = align_images(&images, &start, a)?;
+    let cams = align_images(&images, &start, a, Some(input))?;
     if let Some(p) = cameras_out {
         write_text(p, &cams.to_json_string())?;
     }
-    render_to(&images, &cams, r, output)
+    render_to(&images, &cams, r, output)?;
+    Ok(verdict::exit_code(&cams, a.strict))
 }
 
 /// `seams`: seam visibility of the feather and multi-band mosaics, each measured along its own
@@ -217,7 +220,7 @@ pub fn demo(outdir: &Path) -> Result<()> {
     )?;
     let t = Instant::now();
     let start = Start::Cameras(Box::new(set.init.clone()));
-    let cams = align_images(&set.images, &start, &AlignArgs::defaults())?;
+    let cams = align_images(&set.images, &start, &AlignArgs::defaults(), None)?;
     let secs = t.elapsed().as_secs_f64();
     let (init_rms, _) = pairwise_rotation_error_deg(&set.init.rotations(), &set.truth.rotations());
     let (rms, max) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
@@ -236,9 +239,15 @@ pub fn demo(outdir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Aligns by the pipeline with a progress line (Ctrl-C cancels), then prints its notes; from
-/// the photos alone, places them first.
-fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<CameraSet> {
+/// Aligns by the pipeline with a progress line (Ctrl-C cancels), judges the cameras with the
+/// photos' EXIF (when `input` names their files) as evidence, then prints the notes and the verdict; from the photos alone,
+/// places them first.
+fn align_images(
+    images: &[RgbaImage],
+    start: &Start,
+    a: &AlignArgs,
+    input: Option<&InputArgs>,
+) -> Result<CameraSet> {
     let mut options = a.options();
     options.validate()?;
     let lumas: Vec<_> = images.iter().map(|i| i.luminance()).collect();
@@ -305,6 +314,8 @@ fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<Ca
         !cancel.load(Ordering::SeqCst)
     })?;
     bar.finish_and_clear();
+    let evidence = input.map_or_else(Default::default, |i| verdict::evidence(i, &cams));
+    let cams = pipeline::with_verdict(cams, &evidence);
     for line in pipeline::notes(&cams) {
         eprintln!("{line}");
     }

@@ -8,6 +8,7 @@
 mod args;
 mod commands;
 mod input;
+mod verdict;
 
 use std::process::ExitCode;
 
@@ -18,7 +19,7 @@ use args::{Cli, Cmd};
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE
@@ -26,7 +27,9 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cli: Cli) -> spheremosaic::Result<()> {
+/// Runs the command; its exit code (0, or 3 for `--strict` and a verdict not good).
+fn run(cli: Cli) -> spheremosaic::Result<u8> {
+    let done = |r: spheremosaic::Result<()>| r.map(|()| 0);
     match cli.cmd {
         Cmd::Align {
             input,
@@ -38,7 +41,7 @@ fn run(cli: Cli) -> spheremosaic::Result<()> {
             images_dir,
             render,
             output,
-        } => commands::render(&cameras, &images_dir, &render, &output),
+        } => done(commands::render(&cameras, &images_dir, &render, &output)),
         Cmd::Stitch {
             input,
             align,
@@ -51,19 +54,24 @@ fn run(cli: Cli) -> spheremosaic::Result<()> {
             images_dir,
             width,
             save,
-        } => commands::seams(&cameras, &images_dir, width, save.as_deref()),
+        } => done(commands::seams(
+            &cameras,
+            &images_dir,
+            width,
+            save.as_deref(),
+        )),
         Cmd::Residual {
             cameras,
             images_dir,
             max_side,
-        } => commands::residual(&cameras, &images_dir, max_side),
-        Cmd::Synth(a) => commands::synth(&a),
+        } => done(commands::residual(&cameras, &images_dir, max_side)),
+        Cmd::Synth(a) => done(commands::synth(&a)),
         Cmd::Pto {
             cameras,
             images_dir,
             width,
             output,
-        } => commands::pto(&cameras, &images_dir, width, &output),
-        Cmd::Demo { outdir } => commands::demo(&outdir),
+        } => done(commands::pto(&cameras, &images_dir, width, &output)),
+        Cmd::Demo { outdir } => done(commands::demo(&outdir)),
     }
 }

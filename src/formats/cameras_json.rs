@@ -10,8 +10,12 @@
 //! and an alignment's report ([`AlignReport`]): `"method"`, `"iterations"`, `"levels"`,
 //! `"terms_evaluated"`, `"objective"`, `"robust_downweighted"`, `"photometric_downweighted"`,
 //! `"wall_s"`, `"unplaced"`, `"loops"`, `"loop_gap_deg_max"`, `"loop_gap_px_max"`,
-//! `"coarse_search"`, `"focal_estimate"`, `"failed_pairs"`, `"unreachable_images"`. Keys this
-//! version does not know are kept and written back as they were.
+//! `"coarse_search"`, `"focal_estimate"`, `"failed_pairs"`, `"unreachable_images"`,
+//! `"check_wall_s"` (the σ and pair figures' share of `"wall_s"`), `"pair_stats"`
+//! (`[{"pair": [i, j], "terms", "nssd", "nssd_best_tiles"}]`) and `"verdict"`
+//! (`{"status": "good" | "doubtful" | "failed", "reasons": [{"code", "message", "photos":
+//! [names], "pairs": [[a, b]]}]}`, see [`crate::pipeline::verdict`]). Keys this version does not
+//! know are kept and written back as they were.
 //!
 //! Every number is checked where it enters ([`CameraSet::validate`]): finite and plausible for the
 //! photo (focal length, principal point, lens, gains, vignetting). A `"name"` is a path relative
@@ -23,7 +27,8 @@ use serde_json::{Map, Value};
 
 use crate::cameras::{
     AlignReport, CameraEntry, CameraSet, CoarseSummary, FailedPair, LocalSummary, LoopReport,
-    Method, PhotoStats, Placement, PlacementSummary, RevisitSummary,
+    Method, PairStats, PhotoStats, Placement, PlacementSummary, Reason, ReasonCode, RevisitSummary,
+    Status, Verdict,
 };
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
@@ -122,6 +127,30 @@ struct FileFailedPair {
 }
 
 #[derive(Serialize, Deserialize)]
+struct FileReason {
+    code: String,
+    message: String,
+    photos: Vec<String>,
+    pairs: Vec<[String; 2]>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct FileVerdict {
+    status: String,
+    reasons: Vec<FileReason>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct FilePairStats {
+    pair: [usize; 2],
+    terms: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    nssd: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    nssd_best_tiles: Option<f64>,
+}
+
+#[derive(Serialize, Deserialize)]
 struct FileSet {
     intrinsics: Intrinsics,
     images: Vec<FileEntry>,
@@ -167,8 +196,53 @@ struct FileSet {
     failed_pairs: Option<Vec<FileFailedPair>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     unreachable_images: Option<Vec<String>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    check_wall_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pair_stats: Vec<FilePairStats>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    verdict: Option<FileVerdict>,
     #[serde(flatten)]
     unknown: Map<String, Value>,
+}
+
+impl FileVerdict {
+    /// The verdict read (`None`, and the key kept as unknown, when it names a status or code
+    /// this version does not know).
+    fn to_verdict(&self) -> Option<Verdict> {
+        let reasons = self
+            .reasons
+            .iter()
+            .map(|r| {
+                Some(Reason {
+                    code: ReasonCode::parse(&r.code)?,
+                    message: r.message.clone(),
+                    photos: r.photos.clone(),
+                    pairs: r.pairs.clone(),
+                })
+            })
+            .collect::<Option<Vec<_>>>()?;
+        Some(Verdict {
+            status: Status::parse(&self.status)?,
+            reasons,
+        })
+    }
+
+    fn from_verdict(v: &Verdict) -> Self {
+        FileVerdict {
+            status: v.status.name().to_string(),
+            reasons: v
+                .reasons
+                .iter()
+                .map(|r| FileReason {
+                    code: r.code.name().to_string(),
+                    message: r.message.clone(),
+                    photos: r.photos.clone(),
+                    pairs: r.pairs.clone(),
+                })
+                .collect(),
+        }
+    }
 }
 
 fn is_false(b: &bool) -> bool {
@@ -285,8 +359,33 @@ impl TryFrom<FileSet> for CameraSet {
                     .collect(),
                 unreachable_images: f.unreachable_images.unwrap_or_default(),
             });
-        // A method this version does not know is kept as an unknown key.
+        // A method or verdict this version does not know is kept as an unknown key.
         let mut unknown = f.unknown;
+        let verdict = match &f.verdict {
+            Some(v) => {
+                let read = v.to_verdict();
+                if read.is_none() {
+                    unknown.insert(
+                        "verdict".into(),
+                        serde_json::to_value(v).unwrap_or_default(),
+                    );
+                }
+                read
+            }
+            None => None,
+        };
+        let n = images.len();
+        let pairs = f
+            .pair_stats
+            .into_iter()
+            .filter(|p| p.pair.iter().all(|&i| i < n))
+            .map(|p| PairStats {
+                images: p.pair,
+                terms: p.terms,
+                nssd: p.nssd,
+                nssd_best_tiles: p.nssd_best_tiles,
+            })
+            .collect();
         let method = match f.method.as_deref().map(str::parse::<Method>) {
             Some(Ok(m)) => Some(m),
             Some(Err(_)) => {
@@ -322,6 +421,9 @@ impl TryFrom<FileSet> for CameraSet {
                     root: p.root,
                     wall_s: p.wall_s,
                 }),
+                check_wall_s: f.check_wall_s,
+                pairs,
+                verdict,
             },
             unknown,
         })
@@ -383,6 +485,18 @@ impl From<&CameraSet> for FileSet {
                     .collect()
             }),
             unreachable_images: local.map(|l| l.unreachable_images.clone()),
+            check_wall_s: r.check_wall_s,
+            pair_stats: r
+                .pairs
+                .iter()
+                .map(|p| FilePairStats {
+                    pair: p.images,
+                    terms: p.terms,
+                    nssd: p.nssd,
+                    nssd_best_tiles: p.nssd_best_tiles,
+                })
+                .collect(),
+            verdict: r.verdict.as_ref().map(FileVerdict::from_verdict),
             unknown: s.unknown.clone(),
         }
     }
@@ -425,6 +539,40 @@ mod tests {
         assert_eq!(json["unplaced"][0], "b.png");
         assert_eq!(json["loops"], 2);
         assert_eq!(CameraSet::from_json_str(&text).unwrap(), again);
+    }
+
+    #[test]
+    fn verdict_and_pair_figures_round_trip_in_the_documented_shape() {
+        let mut set = CameraSet::from_json_str(GOOD).unwrap();
+        set.report.pairs = vec![PairStats {
+            images: [0, 1],
+            terms: 1200,
+            nssd: Some(0.05),
+            nssd_best_tiles: Some(0.02),
+        }];
+        set.report.verdict = Some(Verdict {
+            status: Status::Doubtful,
+            reasons: vec![Reason {
+                code: ReasonCode::PairMismatch,
+                message: "check the order".into(),
+                photos: vec!["a.png".into(), "b.png".into()],
+                pairs: vec![["a.png".into(), "b.png".into()]],
+            }],
+        });
+        let text = set.to_json_string();
+        let json: Value = serde_json::from_str(&text).unwrap();
+        let v = &json["verdict"];
+        assert_eq!(v["status"], "doubtful");
+        assert_eq!(v["reasons"][0]["code"], "pair_mismatch");
+        assert_eq!(v["reasons"][0]["pairs"][0][1], "b.png");
+        assert_eq!(v["reasons"][0]["photos"][0], "a.png");
+        assert_eq!(json["pair_stats"][0]["pair"][1], 1);
+        assert_eq!(CameraSet::from_json_str(&text).unwrap(), set);
+        // A status from a later version is kept as it was, not misread.
+        let later = text.replace("\"doubtful\"", "\"unsure\"");
+        let read = CameraSet::from_json_str(&later).unwrap();
+        assert_eq!(read.report.verdict, None);
+        assert_eq!(read.unknown["verdict"]["status"], "unsure");
     }
 
     #[test]

@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 use crate::graph::loops::{loop_closures, relative_from_absolute, summary};
 use crate::imaging::image::Plane;
 use crate::init::local::{align_local, LocalOptions};
+use crate::pipeline::verdict::{verdict_lines, with_verdict, Evidence};
 
 /// A global alignment run step by step ([`Aligner`] with the report of [`align`]).
 pub struct Alignment {
@@ -51,12 +52,18 @@ impl Alignment {
         &self.aligner
     }
 
-    /// The cameras now, with the report (loop closure included).
+    /// The cameras now, with the report (loop closure included, and once done the verdict,
+    /// without EXIF evidence: see [`with_verdict`]).
     pub fn cameras(&self) -> CameraSet {
         let cams = self.aligner.cameras();
         let pairs = cams.adjacency.clone().unwrap_or_default();
         let relative = relative_from_absolute(&cams.rotations(), &pairs);
-        with_loops(cams, &relative, self.aligner.base_image())
+        let cams = with_loops(cams, &relative, self.aligner.base_image());
+        if self.is_done() {
+            with_verdict(cams, &Evidence::default())
+        } else {
+            cams
+        }
     }
 }
 
@@ -79,7 +86,8 @@ pub fn local_options(o: &AlignOptions) -> LocalOptions {
 
 /// Aligns `lumas` from `init` by `method` to the end; `on_progress` sees every iteration of the
 /// global method and cancels by returning `false` (→ [`Error::Cancelled`]). The report carries
-/// the loop closure and, natively, the wall time.
+/// the loop closure, the verdict (without EXIF evidence: a front end that has it judges again
+/// with [`with_verdict`]) and, natively, the wall time.
 pub fn align(
     lumas: Vec<Plane>,
     init: &CameraSet,
@@ -103,7 +111,8 @@ pub fn align(
         }
         Method::Local => {
             let r = align_local(lumas, init, &local_options(options))?;
-            with_loops(r.cameras, &r.relative, options.base_image)
+            let cams = with_loops(r.cameras, &r.relative, options.base_image);
+            with_verdict(cams, &Evidence::default())
         }
     };
     #[cfg(not(target_arch = "wasm32"))]
@@ -142,7 +151,7 @@ pub fn with_loops(mut cams: CameraSet, relative: &[DMat3], base: usize) -> Camer
 
 /// What a user should read about aligned cameras, in plain words: photos left out and why,
 /// weakly held photos, what the coarse search's second look changed, per-photo focal lengths,
-/// pairs the local method could not register, and the loop closure.
+/// pairs the local method could not register, the loop closure, and last the verdict.
 pub fn notes(cams: &CameraSet) -> Vec<String> {
     let mut out = Vec::new();
     let r = &cams.report;
@@ -225,6 +234,9 @@ pub fn notes(cams: &CameraSet) -> Vec<String> {
             "{} independent loops, largest closure gap {:.2e}° ({:.2e} px)",
             l.count, l.gap_deg_max, l.gap_px_max
         ));
+    }
+    if let Some(v) = &r.verdict {
+        out.extend(verdict_lines(v));
     }
     out
 }

@@ -1,7 +1,7 @@
 //! The pipeline both front ends run (the native CLI in `src/cli/` and the wasm module in
 //! `src/wasm/`), so they cannot drift apart: starting cameras from a capture grid, one set of
 //! alignment options with one validation, the alignment run with its report (loop closure
-//! included), plain-words notes on the result, and the preparation of a render (exposure
+//! included), plain-words notes on the result, the verdict on it ([`verdict`]), and the preparation of a render (exposure
 //! compensation, levelling, output width). The front ends keep only argument handling, I/O and
 //! printing. Natively (and in the Node build of the wasm module), [`codec`] reads and writes the
 //! image files.
@@ -9,6 +9,7 @@
 mod align;
 mod render;
 mod start;
+pub mod verdict;
 
 #[cfg(any(
     all(feature = "codec", not(target_arch = "wasm32")),
@@ -19,3 +20,4 @@ pub mod codec;
 pub use align::{align, local_options, notes, with_loops, Alignment};
 pub use render::{native_width, plan_render, seam_window, OutputWidth, RenderPlan, RenderSettings};
 pub use start::{cameras_from_grid, cameras_from_photos, FovHint};
+pub use verdict::{verdict, with_verdict, Evidence};

@@ -1,0 +1,437 @@
+//! The verdict stage: after every alignment, whether its cameras can be trusted
+//! ([`crate::cameras::Verdict`]), from evidence the alignment measured — never from how long it
+//! ran or whether it converged. Each check below is one function and one reason code; the
+//! figures they read:
+//!
+//! - `nssd` of a pair ([`PairStats`]): `Σe² / Σ(a² + b²)` of the band-passed luminance over the
+//!   overlap. Photos that agree give ≈ 0 (noise, moving things), unrelated content ≈ 1 (what the
+//!   texture alone predicts). A photo whose *best* pair is above [`MISMATCH`] (or far above the
+//!   set's typical best) lines up with no neighbour: the wrong-minimum test of the coarse search's
+//!   revisit, applied to the final cameras.
+//! - `nssd_best_tiles`: the same over the best quarter of the overlap's tiles. When most pairs
+//!   fit poorly overall but well in part, the photos disagree by depth: not taken from one point.
+//! - `rotation_sigma_deg` ([`crate::align::Confidence`]): the RMS rotation error the curvature
+//!   allows; above [`SIGMA_MAX_DEG`] a photo's place cannot be vouched for.
+//! - The focal length against the EXIF one, the lens distortion at the corner, the terms per
+//!   photo against the median photo's, the loop closure (the local method's).
+//!
+//! The thresholds were set on synthetic sets with truth and the real sets
+//! (`bench/verdict.py`, `docs/accuracy.md`).
+
+use crate::cameras::{CameraSet, Method, PairStats, Reason, ReasonCode, Status, Verdict};
+
+/// A photo whose best pair's `nssd` is above this lines up with no neighbour.
+pub const MISMATCH: f64 = 0.6;
+
+/// … or above this and [`MISMATCH_FACTOR`] × the set's median best (a set whose photos all
+/// agree well shows a wrong one by contrast).
+pub const MISMATCH_FLOOR: f64 = 0.15;
+pub const MISMATCH_FACTOR: f64 = 4.0;
+
+/// A pair (of photos that each agree with another neighbour) whose `nssd` is above this, and
+/// above [`PAIR_FACTOR`] × the median pair's, disagrees: a wrong order or a wrong minimum. (Real
+/// sets with moving water have pairs at 0.2–0.4 that agree; a wrong overlap is at ≈ 1.)
+pub const PAIR_MISMATCH: f64 = 0.5;
+pub const PAIR_FACTOR: f64 = 2.0;
+
+/// A pair above this disagrees whatever the others do (unrelated content is at ≈ 1).
+pub const PAIR_UNRELATED: f64 = 0.85;
+
+/// Most pairs above this `nssd` while their best tiles fit ([`PARALLAX_TILES`]): parallax.
+pub const PARALLAX_NSSD: f64 = 0.35;
+pub const PARALLAX_TILES: f64 = 0.15;
+
+/// The focal length may differ from the EXIF one by this fraction (EXIF rounds the focal
+/// length to a millimetre, and zoom lenses report the nominal one).
+pub const FOCAL_TOLERANCE: f64 = 0.05;
+
+/// An EXIF focal length this many times longer or shorter than the one found describes the
+/// photo at another size (a reduced copy whose EXIF kept the original's sensor figures and no
+/// pixel dimensions): not evidence. A wrong fit does not change the focal length that much.
+pub const FOCAL_OTHER_SIZE: f64 = 1.4;
+
+/// Largest plausible radial displacement at the image corner, as a fraction of the radius
+/// (`|k1 r² + k2 r⁴|` at the corner: ordinary lenses stay below a few per cent).
+pub const LENS_MAX: f64 = 0.06;
+
+/// A photo with fewer terms than this fraction of the median photo's barely overlaps.
+pub const WEAK_TERMS: f64 = 0.03;
+
+/// A photo held more loosely than this (degrees, 1σ) cannot be vouched for at 0.1°.
+pub const SIGMA_MAX_DEG: f64 = 0.05;
+
+/// Largest loop closure gap of a trusted set, degrees.
+pub const LOOP_MAX_DEG: f64 = 0.5;
+
+/// What the alignment itself does not know: the EXIF focal length (pixels of photo 0's size),
+/// when the photos carry one.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Evidence {
+    pub exif_focal_px: Option<f64>,
+}
+
+/// The verdict on `cams` (an alignment's result, with its report) given `evidence`.
+pub fn verdict(cams: &CameraSet, evidence: &Evidence) -> Verdict {
+    let mut found = Vec::new();
+    let mismatched = photo_mismatches(cams, &mut found);
+    found.extend(unplaced(cams));
+    found.extend(no_evidence(cams));
+    found.extend(pair_mismatches(cams, &mismatched));
+    found.extend(parallax(cams));
+    found.extend(focal_vs_exif(cams, evidence));
+    found.extend(lens(cams));
+    found.extend(weak_overlap(cams));
+    found.extend(uncertain(cams, &mismatched));
+    found.extend(loops(cams));
+    Verdict::of(found)
+}
+
+/// `cams` with its verdict in the report.
+pub fn with_verdict(mut cams: CameraSet, evidence: &Evidence) -> CameraSet {
+    cams.report.verdict = Some(verdict(&cams, evidence));
+    cams
+}
+
+/// The verdict in plain words, one line per reason (as the CLI prints it).
+pub fn verdict_lines(v: &Verdict) -> Vec<String> {
+    let mut out = vec![format!("verdict: {}", v.status.name())];
+    out.extend(v.reasons.iter().map(|r| format!("  - {}", r.message)));
+    out
+}
+
+type Finding = (Status, Reason);
+
+fn reason(
+    code: ReasonCode,
+    message: String,
+    photos: Vec<String>,
+    pairs: Vec<[String; 2]>,
+) -> Reason {
+    Reason {
+        code,
+        message,
+        photos,
+        pairs,
+    }
+}
+
+/// "a, b and c" of photo names.
+fn listed(names: &[String]) -> String {
+    match names {
+        [] => String::new(),
+        [one] => one.clone(),
+        [init @ .., last] => format!("{} and {last}", init.join(", ")),
+    }
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied()
+}
+
+/// The pairs with figures (both photos placed, texture in the overlap).
+fn measured(cams: &CameraSet) -> impl Iterator<Item = (&PairStats, f64)> {
+    cams.report
+        .pairs
+        .iter()
+        .filter_map(|p| p.nssd.map(|v| (p, v)))
+        .filter(|(p, _)| p.images.iter().all(|&i| i < cams.images.len()))
+}
+
+/// Photos whose best pair lines up no better than unrelated content (returns their indices).
+fn photo_mismatches(cams: &CameraSet, found: &mut Vec<Finding>) -> Vec<usize> {
+    let n = cams.images.len();
+    let mut best = vec![f64::INFINITY; n];
+    for (p, v) in measured(cams) {
+        for i in p.images {
+            best[i] = best[i].min(v);
+        }
+    }
+    let typical = median(best.iter().copied().filter(|v| v.is_finite()).collect());
+    let Some(typical) = typical else {
+        return Vec::new();
+    };
+    let bad: Vec<usize> = (0..n)
+        .filter(|&i| {
+            let b = best[i];
+            b.is_finite() && (b > MISMATCH || (b > MISMATCH_FLOOR && b > MISMATCH_FACTOR * typical))
+        })
+        .collect();
+    if bad.is_empty() {
+        return bad;
+    }
+    let names: Vec<String> = bad.iter().map(|&i| cams.images[i].name.clone()).collect();
+    let placed = cams.images.iter().filter(|e| e.is_placed()).count();
+    let worst = bad.iter().map(|&i| best[i]).fold(0.0, f64::max);
+    let severity = if 2 * bad.len() >= placed {
+        Status::Failed
+    } else {
+        Status::Doubtful
+    };
+    let message = format!(
+        "{} line{} up with no neighbour (overlap residual up to {:.0} % of unrelated content's; \
+         the photos here typically {:.0} %): the alignment found a wrong fit. Check the order \
+         of the photos, or try rough grid accuracy (--search-range 10); a photo of another \
+         scene does not belong",
+        listed(&names),
+        if names.len() == 1 { "s" } else { "" },
+        100.0 * worst,
+        100.0 * typical
+    );
+    found.push((
+        severity,
+        reason(ReasonCode::PhotoMismatch, message, names, vec![]),
+    ));
+    bad
+}
+
+/// Photos the alignment left out.
+fn unplaced(cams: &CameraSet) -> Option<Finding> {
+    let out: Vec<&crate::cameras::CameraEntry> =
+        cams.images.iter().filter(|e| !e.is_placed()).collect();
+    if out.is_empty() {
+        return None;
+    }
+    let names: Vec<String> = out.iter().map(|e| e.name.clone()).collect();
+    let why: Vec<String> = out
+        .iter()
+        .map(|e| format!("{}: {}", e.name, e.placement.reason().unwrap_or("")))
+        .collect();
+    let severity = if 2 * out.len() >= cams.images.len() {
+        Status::Failed
+    } else {
+        Status::Doubtful
+    };
+    let message = format!(
+        "{} left out of the mosaic ({}). If {} belong, check the order of the photos or try \
+         rough grid accuracy; otherwise {} not seem to belong to this panorama",
+        listed(&names),
+        why.join("; "),
+        if names.len() == 1 {
+            "it should"
+        } else {
+            "they"
+        },
+        if names.len() == 1 {
+            "this photo does"
+        } else {
+            "these photos do"
+        }
+    );
+    Some((
+        severity,
+        reason(ReasonCode::Unplaced, message, names, vec![]),
+    ))
+}
+
+/// A global alignment of two or more placed photos with no pair measured.
+fn no_evidence(cams: &CameraSet) -> Option<Finding> {
+    let placed = cams.images.iter().filter(|e| e.is_placed()).count();
+    let global = cams.report.method == Some(Method::Global);
+    (global && placed >= 2 && measured(cams).next().is_none()).then(|| {
+        let message = "no overlap between the photos could be measured: nothing says the \
+                       cameras are right. Check that the photos overlap (about a third of each) \
+                       and the field of view"
+            .to_string();
+        (
+            Status::Failed,
+            reason(ReasonCode::NoEvidence, message, vec![], vec![]),
+        )
+    })
+}
+
+/// The pairs by the names of their photos, and those photos (sorted, once each).
+fn named<'a>(
+    cams: &CameraSet,
+    pairs: impl Iterator<Item = &'a PairStats>,
+) -> (Vec<[String; 2]>, Vec<String>) {
+    let name = |i: usize| cams.images[i].name.clone();
+    let pairs: Vec<[String; 2]> = pairs
+        .map(|p| [name(p.images[0]), name(p.images[1])])
+        .collect();
+    let mut photos: Vec<String> = pairs.iter().flatten().cloned().collect();
+    photos.sort();
+    photos.dedup();
+    (pairs, photos)
+}
+
+/// Pairs that disagree while both photos agree with other neighbours.
+fn pair_mismatches(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
+    let typical = median(measured(cams).map(|(_, v)| v).collect())?;
+    let limit = PAIR_MISMATCH.max(PAIR_FACTOR * typical).min(PAIR_UNRELATED);
+    let bad: Vec<(&PairStats, f64)> = measured(cams)
+        .filter(|(p, v)| *v > limit && !p.images.iter().any(|i| mismatched.contains(i)))
+        .collect();
+    if bad.is_empty() {
+        return None;
+    }
+    let (pairs, photos) = named(cams, bad.iter().map(|b| b.0));
+    let said: Vec<String> = pairs.iter().map(|[a, b]| format!("{a}–{b}")).collect();
+    let message = format!(
+        "the overlap{} of {} disagree{} (residual up to {:.0} % of unrelated content's, typical \
+         {:.0} %): check the order of these photos, or try rough grid accuracy",
+        if bad.len() == 1 { "" } else { "s" },
+        listed(&said),
+        if bad.len() == 1 { "s" } else { "" },
+        100.0 * bad.iter().map(|b| b.1).fold(0.0, f64::max),
+        100.0 * typical
+    );
+    Some((
+        Status::Doubtful,
+        reason(ReasonCode::PairMismatch, message, photos, pairs),
+    ))
+}
+
+/// Most overlaps fit poorly as a whole but well in part: the photos disagree by depth.
+fn parallax(cams: &CameraSet) -> Option<Finding> {
+    let pairs: Vec<(&PairStats, f64)> = measured(cams).collect();
+    if pairs.len() < 2 {
+        return None;
+    }
+    let split: Vec<&(&PairStats, f64)> = pairs
+        .iter()
+        .filter(|(p, v)| {
+            *v > PARALLAX_NSSD && p.nssd_best_tiles.is_some_and(|t| t < PARALLAX_TILES)
+        })
+        .collect();
+    if 2 * split.len() <= pairs.len() {
+        return None;
+    }
+    let (pair_names, photos) = named(cams, split.iter().map(|s| s.0));
+    let message = format!(
+        "{} of {} overlaps line up in part only (nearby and distant things disagree): the \
+         photos do not seem to be taken from one point. Turn the camera about the lens, without \
+         walking between shots; a flat document scanned in pieces cannot be stitched as a \
+         panorama",
+        split.len(),
+        pairs.len()
+    );
+    Some((
+        Status::Doubtful,
+        reason(ReasonCode::Parallax, message, photos, pair_names),
+    ))
+}
+
+/// The focal length against the EXIF one.
+fn focal_vs_exif(cams: &CameraSet, evidence: &Evidence) -> Option<Finding> {
+    let exif = evidence
+        .exif_focal_px
+        .filter(|f| f.is_finite() && *f > 0.0)?;
+    let f = cams.intrinsics.f;
+    let off = f / exif - 1.0;
+    let other_size = !(1.0 / FOCAL_OTHER_SIZE..FOCAL_OTHER_SIZE).contains(&(f / exif));
+    (off.abs() > FOCAL_TOLERANCE && !other_size).then(|| {
+        let message = format!(
+            "the focal length found, {f:.0} px, is {:.0} % {} than the photos' EXIF gives \
+             ({exif:.0} px): a wrong fit, or a cropped or converted photo. Try rough grid \
+             accuracy, or give the field of view",
+            100.0 * off.abs(),
+            if off < 0.0 { "shorter" } else { "longer" }
+        );
+        (
+            Status::Doubtful,
+            reason(ReasonCode::FocalVsExif, message, vec![], vec![]),
+        )
+    })
+}
+
+/// Lens distortion larger than ordinary lenses have.
+fn lens(cams: &CameraSet) -> Option<Finding> {
+    let k = &cams.intrinsics;
+    let first = cams.images.first()?;
+    let r2 =
+        ((first.width as f64 / 2.0).powi(2) + (first.height as f64 / 2.0).powi(2)) / (k.f * k.f);
+    let corner = k.k1 * r2 + k.k2 * r2 * r2;
+    (corner.abs() > LENS_MAX).then(|| {
+        let message = format!(
+            "the lens distortion found moves the corners by {:.0} % (k1 = {:.3}): more than \
+             ordinary lenses, a sign of a wrong fit. Try rough grid accuracy, or \
+             --distortion none for a lens without distortion",
+            100.0 * corner.abs(),
+            k.k1
+        );
+        (
+            Status::Doubtful,
+            reason(ReasonCode::Lens, message, vec![], vec![]),
+        )
+    })
+}
+
+/// Placed photos whose overlaps carry almost no terms.
+fn weak_overlap(cams: &CameraSet) -> Option<Finding> {
+    let terms: Vec<(String, u64)> = cams
+        .images
+        .iter()
+        .filter(|e| e.is_placed())
+        .filter_map(|e| e.stats.as_ref().map(|s| (e.name.clone(), s.overlap_terms)))
+        .collect();
+    let typical = median(terms.iter().map(|t| t.1 as f64).collect())?;
+    let names: Vec<String> = terms
+        .into_iter()
+        .filter(|t| (t.1 as f64) < WEAK_TERMS * typical)
+        .map(|t| t.0)
+        .collect();
+    (!names.is_empty()).then(|| {
+        let message = format!(
+            "{} barely overlap{} the other photos (under {:.0} % of a typical photo's overlap): \
+             {} place rests on very little. Take the photos with about a third overlapping",
+            listed(&names),
+            if names.len() == 1 { "s" } else { "" },
+            100.0 * WEAK_TERMS,
+            if names.len() == 1 { "its" } else { "their" }
+        );
+        (
+            Status::Doubtful,
+            reason(ReasonCode::WeakOverlap, message, names, vec![]),
+        )
+    })
+}
+
+/// Placed photos held too loosely to vouch for (the mismatched ones are reported already).
+fn uncertain(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
+    let loose: Vec<(String, f64)> = cams
+        .images
+        .iter()
+        .enumerate()
+        .filter(|(i, e)| e.is_placed() && !mismatched.contains(i))
+        .filter_map(|(_, e)| {
+            let s = e.stats.as_ref()?.rotation_sigma_deg?;
+            (s > SIGMA_MAX_DEG).then(|| (e.name.clone(), s))
+        })
+        .collect();
+    if loose.is_empty() {
+        return None;
+    }
+    let names: Vec<String> = loose.iter().map(|l| l.0.clone()).collect();
+    let message = format!(
+        "{} {} held loosely (rotation uncertain by up to {:.2}°): little texture in the \
+         overlaps. The mosaic may show a seam there; more overlap or a more textured view helps",
+        listed(&names),
+        if names.len() == 1 { "is" } else { "are" },
+        loose.iter().map(|l| l.1).fold(0.0, f64::max)
+    );
+    Some((
+        Status::Doubtful,
+        reason(ReasonCode::Uncertain, message, names, vec![]),
+    ))
+}
+
+/// Relative rotations that do not close around the loops (the local method's chain).
+fn loops(cams: &CameraSet) -> Option<Finding> {
+    let l = cams.report.loops?;
+    (l.gap_deg_max > LOOP_MAX_DEG).then(|| {
+        let message = format!(
+            "the pairwise rotations do not close around the loops (gap up to {:.2}°, {:.0} px): \
+             some pair is wrong. Try the global method, or check the order of the photos",
+            l.gap_deg_max, l.gap_px_max
+        );
+        (
+            Status::Doubtful,
+            reason(ReasonCode::Loops, message, vec![], vec![]),
+        )
+    })
+}
+
+#[cfg(test)]
+#[path = "verdict_tests.rs"]
+mod tests;

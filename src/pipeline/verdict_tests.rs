@@ -1,0 +1,197 @@
+//! Each reason of the verdict on constructed camera sets: a ring of photos whose pairs agree
+//! (nssd 0.05), then one thing made wrong.
+
+use super::*;
+use crate::cameras::{CameraEntry, PhotoStats, Placement};
+use crate::geometry::camera::Intrinsics;
+
+const N: usize = 8;
+
+/// A ring of `N` 640×480 photos, f 550, every neighbour pair agreeing.
+fn ring() -> CameraSet {
+    let images = (0..N)
+        .map(|i| {
+            let mut e = CameraEntry::new(format!("p{i}.jpg"), 640, 480, [1.0, 0.0, 0.0, 0.0]);
+            e.stats = Some(PhotoStats {
+                residual_rms: 0.01,
+                overlap_terms: 100_000,
+                rotation_sigma_deg: (i > 0).then_some(0.004),
+                ..PhotoStats::default()
+            });
+            e
+        })
+        .collect();
+    let mut cams = CameraSet::new(Intrinsics::new(550.0, 319.5, 239.5), images);
+    let pairs: Vec<[usize; 2]> = (0..N).map(|i| [i, (i + 1) % N]).collect();
+    cams.report.method = Some(Method::Global);
+    cams.report.pairs = pairs
+        .iter()
+        .map(|&p| PairStats {
+            images: p,
+            terms: 100_000,
+            nssd: Some(0.05),
+            nssd_best_tiles: Some(0.03),
+        })
+        .collect();
+    cams.adjacency = Some(pairs);
+    cams
+}
+
+fn judge(cams: &CameraSet) -> Verdict {
+    verdict(cams, &Evidence::default())
+}
+
+fn codes(v: &Verdict) -> Vec<ReasonCode> {
+    v.reasons.iter().map(|r| r.code).collect()
+}
+
+/// Sets the nssd of every pair photo `i` takes part in.
+fn photo_pairs(cams: &mut CameraSet, i: usize, nssd: f64, tiles: f64) {
+    for p in cams
+        .report
+        .pairs
+        .iter_mut()
+        .filter(|p| p.images.contains(&i))
+    {
+        p.nssd = Some(nssd);
+        p.nssd_best_tiles = Some(tiles);
+    }
+}
+
+#[test]
+fn agreeing_ring_is_good() {
+    let v = judge(&ring());
+    assert_eq!(v.status, Status::Good, "{v:?}");
+    assert!(v.reasons.is_empty());
+}
+
+#[test]
+fn a_photo_in_a_wrong_minimum_is_named() {
+    let mut cams = ring();
+    photo_pairs(&mut cams, 3, 0.9, 0.85);
+    let v = judge(&cams);
+    assert_eq!(v.status, Status::Doubtful);
+    assert_eq!(codes(&v), vec![ReasonCode::PhotoMismatch]);
+    assert_eq!(v.reasons[0].photos, vec!["p3.jpg".to_string()]);
+    // Contrast with the set: 0.3 is far above the typical 0.05.
+    let mut cams = ring();
+    photo_pairs(&mut cams, 5, 0.3, 0.25);
+    assert_eq!(codes(&judge(&cams)), vec![ReasonCode::PhotoMismatch]);
+}
+
+#[test]
+fn most_photos_wrong_is_failed() {
+    let mut cams = ring();
+    for i in 0..N {
+        photo_pairs(&mut cams, i, 0.97, 0.9);
+    }
+    let v = judge(&cams);
+    assert_eq!(v.status, Status::Failed);
+    assert_eq!(v.reasons[0].photos.len(), N);
+}
+
+#[test]
+fn a_stranger_left_out_does_not_belong() {
+    let mut cams = ring();
+    cams.images[6].placement = Placement::Unplaced("not part of the scene".into());
+    for p in cams
+        .report
+        .pairs
+        .iter_mut()
+        .filter(|p| p.images.contains(&6))
+    {
+        p.nssd = None;
+        p.nssd_best_tiles = None;
+    }
+    let v = judge(&cams);
+    assert_eq!(v.status, Status::Doubtful);
+    assert_eq!(codes(&v), vec![ReasonCode::Unplaced]);
+    assert_eq!(v.reasons[0].photos, vec!["p6.jpg".to_string()]);
+    assert!(v.reasons[0].message.contains("does not seem to belong"));
+}
+
+#[test]
+fn one_disagreeing_pair_names_the_pair() {
+    let mut cams = ring();
+    cams.report.pairs[2].nssd = Some(0.8);
+    let v = judge(&cams);
+    assert_eq!(codes(&v), vec![ReasonCode::PairMismatch]);
+    assert_eq!(
+        v.reasons[0].pairs,
+        vec![["p2.jpg".to_string(), "p3.jpg".to_string()]]
+    );
+    assert!(v.reasons[0].message.contains("check the order"));
+}
+
+#[test]
+fn overlaps_fitting_in_part_only_are_parallax() {
+    let mut cams = ring();
+    for p in &mut cams.report.pairs {
+        p.nssd = Some(0.45);
+        p.nssd_best_tiles = Some(0.06);
+    }
+    let v = judge(&cams);
+    assert!(codes(&v).contains(&ReasonCode::Parallax), "{v:?}");
+    assert!(v.reasons.iter().any(|r| r.message.contains("one point")));
+    // The same residual everywhere in the overlap (no part fits) is not parallax.
+    for p in &mut cams.report.pairs {
+        p.nssd_best_tiles = Some(0.4);
+    }
+    assert!(!codes(&judge(&cams)).contains(&ReasonCode::Parallax));
+}
+
+#[test]
+fn implausible_lens_is_flagged() {
+    let mut cams = ring();
+    cams.intrinsics.k1 = -0.03;
+    assert!(judge(&cams).is_good());
+    cams.intrinsics.k1 = -0.3;
+    let v = judge(&cams);
+    assert_eq!(codes(&v), vec![ReasonCode::Lens]);
+}
+
+#[test]
+fn focal_length_against_exif() {
+    let cams = ring();
+    let at = |f: f64| {
+        verdict(
+            &cams,
+            &Evidence {
+                exif_focal_px: Some(f),
+            },
+        )
+    };
+    assert!(at(560.0).is_good());
+    assert_eq!(codes(&at(600.0)), vec![ReasonCode::FocalVsExif]);
+    // EXIF of the photo at twice the size: not evidence.
+    assert!(at(1100.0).is_good());
+}
+
+#[test]
+fn photo_with_almost_no_terms_is_weak() {
+    let mut cams = ring();
+    if let Some(s) = cams.images[4].stats.as_mut() {
+        s.overlap_terms = 1000;
+    }
+    let v = judge(&cams);
+    assert_eq!(codes(&v), vec![ReasonCode::WeakOverlap]);
+    assert_eq!(v.reasons[0].photos, vec!["p4.jpg".to_string()]);
+}
+
+#[test]
+fn loosely_held_photo_is_uncertain() {
+    let mut cams = ring();
+    if let Some(s) = cams.images[2].stats.as_mut() {
+        s.rotation_sigma_deg = Some(0.2);
+    }
+    assert_eq!(codes(&judge(&cams)), vec![ReasonCode::Uncertain]);
+}
+
+#[test]
+fn nothing_measured_is_failed() {
+    let mut cams = ring();
+    cams.report.pairs.clear();
+    let v = judge(&cams);
+    assert_eq!(v.status, Status::Failed);
+    assert_eq!(codes(&v), vec![ReasonCode::NoEvidence]);
+}
