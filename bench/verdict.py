@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Calibration of the verdict and of the per-photo σ against synthetic sets with truth.
 
-usage: verdict.py [--basin SEEDS] [--handheld SEEDS] [--sets DIR] [--bin target/release/spheremosaic]
-                  [--keep DIR]
+usage: verdict.py [--basin SEEDS] [--handheld SEEDS] [--nosearch SEEDS] [--sets DIR] [--bin target/release/spheremosaic]
+                  [--keep DIR [--rejudge]]
 
 --basin 0-19: Jordan Pond 28 × 640×480 (-30:8,0:12,30:8, fov 60) from 10° / ±25 % (synth.py
   --init-rot-deg 10 --init-f-pct 25 --seed S, docs/basin.md), aligned from init.json with
@@ -10,6 +10,8 @@ usage: verdict.py [--basin SEEDS] [--handheld SEEDS] [--sets DIR] [--bin target/
 --handheld 0-9: the same panorama, hand-held (synth.py --ypr-jitter 7 --roll-jitter 3
   --gain-sigma 0.1 --vignette 0.2 --noise 2 --radial -0.03 --shuffle S --seed S), aligned from
   the photos alone (automatic placement).
+--nosearch 0-4: the basin sets aligned without the search (from 10° / ±25 % they mostly end in a
+  wrong minimum: runs the verdict must flag).
 Sets are made under --sets (kept between runs). One line per run: true rotation RMS (all pairs,
 degrees), photos unplaced, verdict and its reason codes, the photos whose true gauge-aligned error
 (the base photo's gauge, as rotation_sigma_deg) is within 3σ; then the summary the issue asks
@@ -74,12 +76,17 @@ def sigma_within(truth, est_path):
 
 
 def run(a, kind, seed, tmp):
-    d = make(kind, seed, a.sets)
+    d = make("basin" if kind == "nosearch" else kind, seed, a.sets)
     out = os.path.join(a.keep or tmp, "%s_%d.json" % (kind, seed))
     cmd = [a.bin, "align", d, "-o", out, "-q"]
-    cmd += ["--init", os.path.join(d, "init.json"), "--search-range", "10"] if kind == "basin" else []
+    if kind != "handheld":
+        cmd += ["--init", os.path.join(d, "init.json")]
+    cmd += ["--search-range", "10"] if kind == "basin" else []
     t = time.time()
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    if a.rejudge and os.path.exists(out):
+        r = subprocess.CompletedProcess(cmd, 0)
+    else:
+        r = subprocess.run(cmd, capture_output=True, text=True)
     secs = time.time() - t
     if r.returncode != 0:
         return {"run": "%s %d" % (kind, seed), "rms": float("inf"), "unplaced": [], "status": "error",
@@ -88,6 +95,8 @@ def run(a, kind, seed, tmp):
     est = json.load(open(out))
     s, _ = score(truth, load_cameras(out))
     v = est.get("verdict", {})
+    if a.rejudge:
+        v = json.loads(subprocess.run([a.bin, "verdict", out], capture_output=True, text=True).stdout)
     return {"run": "%s %d" % (kind, seed), "rms": s["rot_err_deg"]["all_pairs"]["rms"],
             "unplaced": s["unplaced"], "status": v.get("status"),
             "codes": sorted({x["code"] for x in v.get("reasons", [])}),
@@ -98,8 +107,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--basin", default="0-19")
     ap.add_argument("--handheld", default="0-9")
+    ap.add_argument("--nosearch", default="")
     ap.add_argument("--sets", default="/tmp/verdict-sets")
     ap.add_argument("--keep", help="keep each run's cameras.json here")
+    ap.add_argument("--rejudge", action="store_true",
+                    help="judge the runs kept under --keep again (spheremosaic verdict), aligning only missing ones")
     ap.add_argument("--bin", default=os.path.join(HERE, "..", "target", "release", "spheremosaic"))
     a = ap.parse_args()
     os.makedirs(a.sets, exist_ok=True)
@@ -109,7 +121,7 @@ def main():
     rows = []
     print("| run | true rot RMS (°) | unplaced | verdict | reasons | within 3σ | time (s) |")
     print("|---|---|---|---|---|---|---|")
-    for kind, spec in (("basin", a.basin), ("handheld", a.handheld)):
+    for kind, spec in (("basin", a.basin), ("handheld", a.handheld), ("nosearch", a.nosearch)):
         for seed in seeds(spec):
             r = run(a, kind, seed, tmp)
             rows.append(r)

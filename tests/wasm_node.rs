@@ -117,6 +117,17 @@ fn mosaic_binding_stitches_the_sample() {
     let cams = CameraSet::from_json_str(&ok(m.cameras_json())).unwrap();
     let (rms, _) = pairwise_rotation_error_deg(&cams.rotations(), &truth.rotations());
     assert!(rms < 0.05, "Mosaic rotation RMS {rms}°");
+    // The verdict, as the CLI writes and prints it: in camerasJson() and in notes().
+    let v = cams
+        .report
+        .verdict
+        .as_ref()
+        .expect("camerasJson carries the verdict");
+    assert_ne!(v.status, spheremosaic::cameras::Status::Failed, "{v:?}");
+    assert!(!cams.report.pairs.is_empty());
+    let notes = ok(m.notes());
+    let said = format!("verdict: {}", v.status.name());
+    assert!(notes.iter().any(|l| *l == said), "{notes:?}");
     let width = ok(m.suggested_pano_width());
     assert!(width >= 512 && width.is_multiple_of(16));
     let buf = js_sys::Uint8Array::new_with_length(512 * 256 * 4);

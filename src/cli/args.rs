@@ -98,6 +98,15 @@ pub enum Cmd {
         #[arg(long)]
         save: Option<PathBuf>,
     },
+    /// Judge a cameras.json again (as `align` does after the alignment, from the figures it
+    /// wrote: pair_stats, σ, …; without the photos, so without the EXIF check): prints the
+    /// verdict, and its JSON on stdout.
+    Verdict {
+        cameras: PathBuf,
+        /// Exit with status 3 unless the verdict is "good".
+        #[arg(long)]
+        strict: bool,
+    },
     /// Synthesise the procedural sample, stitch it and report the accuracy (the headless demo).
     Demo {
         /// Where the sample, cameras and mosaic go.

@@ -134,6 +134,24 @@ pub fn residual(cameras: &Path, dir: &Path, max_side: usize) -> Result<()> {
     Ok(())
 }
 
+/// `verdict`: judges cameras.json again from the figures it carries; the exit code (see
+/// [`verdict::exit_code`]).
+pub fn verdict(cameras: &Path, strict: bool) -> Result<u8> {
+    let cams = pipeline::with_verdict(read_cameras(cameras)?, &pipeline::Evidence::default());
+    if let Some(v) = &cams.report.verdict {
+        for line in pipeline::verdict::verdict_lines(v) {
+            eprintln!("{line}");
+        }
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&cams.to_json_string()).map_err(|e| Error::Json(e.to_string()))?;
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&json["verdict"]).unwrap_or_default()
+    );
+    Ok(verdict::exit_code(&cams, strict))
+}
+
 /// The widest mosaic `seams` renders (multi-band, whole).
 const MULTIBAND_MAX_WIDTH: usize = 8192;
 

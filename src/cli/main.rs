@@ -72,6 +72,7 @@ fn run(cli: Cli) -> spheremosaic::Result<u8> {
             width,
             output,
         } => done(commands::pto(&cameras, &images_dir, width, &output)),
+        Cmd::Verdict { cameras, strict } => commands::verdict(&cameras, strict),
         Cmd::Demo { outdir } => done(commands::demo(&outdir)),
     }
 }

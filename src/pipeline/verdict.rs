@@ -29,7 +29,8 @@ pub const MISMATCH_FLOOR: f64 = 0.15;
 pub const MISMATCH_FACTOR: f64 = 4.0;
 
 /// A pair (of photos that each agree with another neighbour) whose `nssd` is above this, and
-/// above [`PAIR_FACTOR`] × the median pair's, disagrees: a wrong order or a wrong minimum. (Real
+/// above [`PAIR_FACTOR`] × the median pair's, and whose best tiles fit no better than this
+/// either, disagrees: a wrong order or a wrong minimum. (Real
 /// sets with moving water have pairs at 0.2–0.4 that agree; a wrong overlap is at ≈ 1.)
 pub const PAIR_MISMATCH: f64 = 0.5;
 pub const PAIR_FACTOR: f64 = 2.0;
@@ -151,10 +152,20 @@ fn photo_mismatches(cams: &CameraSet, found: &mut Vec<Finding>) -> Vec<usize> {
     let Some(typical) = typical else {
         return Vec::new();
     };
+    // Where even the best tiles fit poorly (a textureless overlap's residual is noise: ≈ 1 as
+    // well, yet part of an overlap that fits says the photo is in place).
+    let mut tiles = vec![f64::INFINITY; n];
+    for (p, _) in measured(cams) {
+        for i in p.images {
+            tiles[i] = tiles[i].min(p.nssd_best_tiles.unwrap_or(f64::INFINITY));
+        }
+    }
     let bad: Vec<usize> = (0..n)
         .filter(|&i| {
             let b = best[i];
-            b.is_finite() && (b > MISMATCH || (b > MISMATCH_FLOOR && b > MISMATCH_FACTOR * typical))
+            b.is_finite()
+                && tiles[i] > MISMATCH_FLOOR
+                && (b > MISMATCH || (b > MISMATCH_FLOOR && b > MISMATCH_FACTOR * typical))
         })
         .collect();
     if bad.is_empty() {
@@ -202,21 +213,32 @@ fn unplaced(cams: &CameraSet) -> Option<Finding> {
     } else {
         Status::Doubtful
     };
+    // Photos too plain to match (sky, haze) are not strangers: say so instead.
+    let plain = out.iter().all(|e| {
+        e.placement
+            .reason()
+            .is_some_and(|r| r.contains("texture") || r.contains("detail"))
+    });
+    let (one, many) = if plain {
+        (
+            "it has too little detail to be placed: the mosaic has a gap there (include some \
+             horizon or scenery in each photo)",
+            "they have too little detail to be placed: the mosaic has gaps there (include some \
+             horizon or scenery in each photo)",
+        )
+    } else {
+        (
+            "if it belongs, check the order of the photos or try rough grid accuracy; \
+             otherwise this photo does not seem to belong to this panorama",
+            "if they belong, check the order of the photos or try rough grid accuracy; \
+             otherwise these photos do not seem to belong to this panorama",
+        )
+    };
     let message = format!(
-        "{} left out of the mosaic ({}). If {} belong, check the order of the photos or try \
-         rough grid accuracy; otherwise {} not seem to belong to this panorama",
+        "{} left out of the mosaic ({}): {}",
         listed(&names),
         why.join("; "),
-        if names.len() == 1 {
-            "it should"
-        } else {
-            "they"
-        },
-        if names.len() == 1 {
-            "this photo does"
-        } else {
-            "these photos do"
-        }
+        if names.len() == 1 { one } else { many }
     );
     Some((
         severity,
@@ -260,7 +282,11 @@ fn pair_mismatches(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
     let typical = median(measured(cams).map(|(_, v)| v).collect())?;
     let limit = PAIR_MISMATCH.max(PAIR_FACTOR * typical).min(PAIR_UNRELATED);
     let bad: Vec<(&PairStats, f64)> = measured(cams)
-        .filter(|(p, v)| *v > limit && !p.images.iter().any(|i| mismatched.contains(i)))
+        .filter(|(p, v)| {
+            *v > limit
+                && p.nssd_best_tiles.unwrap_or(f64::INFINITY) > PAIR_MISMATCH
+                && !p.images.iter().any(|i| mismatched.contains(i))
+        })
         .collect();
     if bad.is_empty() {
         return None;

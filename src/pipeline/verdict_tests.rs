@@ -114,6 +114,10 @@ fn a_stranger_left_out_does_not_belong() {
 fn one_disagreeing_pair_names_the_pair() {
     let mut cams = ring();
     cams.report.pairs[2].nssd = Some(0.8);
+    // Part of the overlap fits (the rest textureless, its residual noise): no finding.
+    cams.report.pairs[2].nssd_best_tiles = Some(0.2);
+    assert!(judge(&cams).is_good());
+    cams.report.pairs[2].nssd_best_tiles = Some(0.75);
     let v = judge(&cams);
     assert_eq!(codes(&v), vec![ReasonCode::PairMismatch]);
     assert_eq!(
