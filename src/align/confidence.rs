@@ -7,6 +7,7 @@
 use super::evaluate::photo_intrinsics;
 use super::*;
 use crate::geometry::linalg::Cholesky;
+use crate::imaging::image::GradPlane;
 
 /// Above this many unknowns the covariance is not computed (a dense factorisation of the
 /// Hessian: ~0.3 s at 1500 unknowns, 500 photos).
@@ -94,8 +95,8 @@ impl Aligner {
             );
             let ks = photo_intrinsics(&self.k, &self.zoom, &self.sizes, s);
             let kt = photo_intrinsics(&self.k, &self.zoom, &self.sizes, t);
-            let r = residuals_direction_between(src, dst, self.q[s], self.q[t], &ks, &kt, level, 1);
             let (w, h) = (src.width as i64, src.height as i64);
+            let r = band_residuals(src, dst, self.q[s], self.q[t], &ks, &kt, level);
             let at = |u: i64, v: i64| -> Option<f64> {
                 (u >= 0 && v >= 0 && u < w && v < h)
                     .then(|| r[(v * w + u) as usize])
@@ -137,4 +138,37 @@ impl Aligner {
         }
         area.max(1.0)
     }
+}
+
+/// The residuals of the direction `src → dst` (as [`residuals_direction_between`], stride 1) on
+/// the rows [`Aligner::correlation_area`] reads — its three bands and the lags below them —
+/// `None` elsewhere: warping the whole photo cost 6 % of the alignment of 28 photos, and a third
+/// of that of two 3-Mpixel ones.
+#[allow(clippy::too_many_arguments)]
+fn band_residuals(
+    src: &GradPlane,
+    dst: &GradPlane,
+    qa: Quat,
+    qb: Quat,
+    ka: &Intrinsics,
+    kb: &Intrinsics,
+    level: usize,
+) -> Vec<Option<f32>> {
+    let m = quat_to_mat(qb) * quat_to_mat(qa).transpose();
+    let (ksrc, kl) = (ka.at_level(level), kb.at_level(level));
+    let (w, h) = (src.width, src.height);
+    let mut out = vec![None; w * h];
+    for band in 1..4 {
+        let v0 = h * band / 4;
+        for v in v0..(v0 + 12 + LAG as usize).min(h) {
+            for u in 0..w {
+                let r = m * ksrc.unproject(u as f64, v as f64);
+                out[v * w + u] = kl
+                    .project(r)
+                    .and_then(|(x, y)| dst.sample(x as f32, y as f32))
+                    .map(|[lb, _, _]| src.data[v * w + u][0] - lb);
+            }
+        }
+    }
+    out
 }
