@@ -11,7 +11,7 @@ use spheremosaic::cameras::Method;
 use spheremosaic::geometry::RadialTerms;
 use spheremosaic::imaging::BandPass;
 use spheremosaic::output::{Blend, Seams};
-use spheremosaic::pipeline::{OutputWidth, RenderSettings};
+use spheremosaic::pipeline::{OutputWidth, RenderSettings, WorkingSize};
 use spheremosaic::{Error, Result};
 
 const D: AlignOptions = AlignOptions::DEFAULT;
@@ -237,6 +237,10 @@ pub struct AlignArgs {
     /// The image that defines the world frame.
     #[arg(long, default_value_t = D.base_image)]
     pub base: usize,
+    /// Align on copies whose longer side is at most this many pixels (area-reduced), or `full`
+    /// for the files' own pixels; cameras.json is in the photos' own pixels either way.
+    #[arg(long, default_value_t = WorkingSize::default())]
+    pub align_max_side: WorkingSize,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -287,9 +291,11 @@ impl AlignArgs {
 
 #[derive(Args)]
 pub struct RenderArgs {
-    /// Output width in pixels (cube map: the face size is width / 4).
-    #[arg(long, default_value_t = 4096)]
-    pub width: usize,
+    /// Output width in pixels (cube map: the face size is width / 4). By default the photos'
+    /// own detail: the full sphere 2π f wide (a multiple of 16), the JPEG cropped to the covered
+    /// area.
+    #[arg(long)]
+    pub width: Option<usize>,
     /// equirect, cylindrical or cubemap (six faces NAME_front.png … next to the output).
     #[arg(long, default_value = "equirect")]
     pub projection: String,
@@ -315,7 +321,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub no_exposure: bool,
     /// Mosaic width at the photos' own scale (2π f: one mosaic pixel per photo pixel at the
-    /// centre), instead of --width; for 100 % crops with --region or --seam.
+    /// centre), instead of --width (the default when --width is not given).
     #[arg(long)]
     pub native_scale: bool,
     /// Render only this window X,Y,W,H of the mosaic (feather blend), e.g. a 100 % crop.
@@ -354,8 +360,8 @@ impl RenderArgs {
             ));
         }
         let windowed = self.region.is_some() || self.seam.is_some();
-        if !self.native_scale {
-            spheremosaic::output::RenderOptions::check_width(self.width, windowed)?;
+        if let (false, Some(w)) = (self.native_scale, self.width) {
+            spheremosaic::output::RenderOptions::check_width(w, windowed)?;
         }
         let [yaw, pitch, roll] = [self.yaw, self.pitch, self.roll];
         if !(yaw.is_finite() && pitch.is_finite() && roll.is_finite()) {
@@ -374,10 +380,9 @@ impl RenderArgs {
             self.projection.parse()?
         };
         Ok(RenderSettings {
-            width: if self.native_scale {
-                OutputWidth::Native
-            } else {
-                OutputWidth::Pixels(self.width)
+            width: match (self.native_scale, self.width) {
+                (false, Some(w)) => OutputWidth::Pixels(w),
+                _ => OutputWidth::Native,
             },
             projection,
             blend: self.blend,

@@ -13,16 +13,20 @@ use spheremosaic::formats::pto::to_pto;
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
 use spheremosaic::output::projection::{output_size, Projection, RenderOptions};
-use spheremosaic::output::render_region;
 use spheremosaic::output::{equirect_to_cubemap, FACE_NAMES};
 use spheremosaic::output::{overlap_residual, seam_visibility};
+use spheremosaic::output::{render_region, render_tiled_covered};
 use spheremosaic::output::{render_with_seams, Blend};
 use spheremosaic::output::{seam_labels, seam_labels_with, Seams};
 use spheremosaic::photometric::estimate_colour;
 use spheremosaic::pipeline::codec::{
-    check_output, load_image, save_image, write_equirect_jpeg, write_file,
+    check_output, load_image, save_image, write_equirect_jpeg, write_equirect_strip_jpeg,
+    write_file,
 };
-use spheremosaic::pipeline::{self, cameras_from_photos, plan_render, seam_window};
+use spheremosaic::pipeline::{
+    self, cameras_from_photos, plan_render, seam_window, to_photo_pixels, to_working, FovHint,
+    WorkingPhoto, WorkingSize,
+};
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, synth_set, EquirectScene, ProceduralScene, Scene, SynthOptions,
     SynthSet,
@@ -30,14 +34,14 @@ use spheremosaic::synth::{
 use spheremosaic::{Error, Result};
 
 use crate::args::{numbers, AlignArgs, InputArgs, RenderArgs, SynthArgs};
-use crate::input::{load_input, load_named, read_cameras, Start};
+use crate::input::{file_name, load_input, load_named, load_paths, read_cameras, Input, Start};
 
 /// `align`: photos and starting cameras → cameras.json.
 pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<()> {
     a.options().validate()?;
     check_output(output, false)?;
-    let (images, start) = load_input(input)?;
-    let cams = align_images(&images, &start, a)?;
+    let inp = decode_input(input, a)?;
+    let cams = align_images(&inp.photos, &inp.start, a)?;
     write_text(output, &cams.to_json_string())?;
     eprintln!("wrote {}", output.display());
     Ok(())
@@ -47,8 +51,9 @@ pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<()> {
 pub fn render(cameras: &Path, dir: &Path, r: &RenderArgs, output: &Path) -> Result<()> {
     r.check(output)?;
     let cams = read_cameras(cameras)?;
-    let images = load_named(&cams, dir)?;
-    render_to(&images, &cams, r, output)
+    let paths: Vec<_> = cams.images.iter().map(|e| dir.join(&e.name)).collect();
+    let images = read_photos(&paths, false)?;
+    render_to(&images, &images, &cams, r, output)
 }
 
 /// `stitch`: `align` then `render`.
@@ -64,12 +69,79 @@ pub fn stitch(
     if let Some(p) = cameras_out {
         check_output(p, false)?;
     }
-    let (images, start) = load_input(input)?;
-    let cams = align_images(&images, &start, a)?;
+    let Input {
+        photos,
+        paths,
+        start,
+    } = decode_input(input, a)?;
+    let cams = align_images(&photos, &start, a)?;
     if let Some(p) = cameras_out {
         write_text(p, &cams.to_json_string())?;
     }
-    render_to(&images, &cams, r, output)
+    // The alignment's copies go; the exposure estimate keeps the small colour ones, and the
+    // render reads the files again at full size.
+    let colour: Vec<RgbaImage> = photos.into_iter().map(|p| p.colour).collect();
+    let images = read_photos(&paths, a.quiet)?;
+    render_to(&images, &colour, &cams, r, output)
+}
+
+/// The photos decoded one by one into their working copies, with a progress bar.
+fn decode_input(input: &InputArgs, a: &AlignArgs) -> Result<Input> {
+    let bar = counter(a.quiet, "decoding");
+    let inp = load_input(input, a.align_max_side, &mut |i, n, p| {
+        bar.set_length(n as u64);
+        bar.set_position(i as u64);
+        bar.set_message(file_name(p));
+    })?;
+    bar.finish_and_clear();
+    if let (WorkingSize::MaxSide(_), Some(p)) = (a.align_max_side, inp.photos.first()) {
+        let (w, h) = p.working_dims();
+        if (w, h) != (p.width, p.height) {
+            eprintln!(
+                "aligning on {w}×{h} working copies of the {}×{} photos (--align-max-side)",
+                p.width, p.height
+            );
+        }
+    }
+    Ok(inp)
+}
+
+/// The photos at `paths` at full size, for the render, with a progress bar.
+fn read_photos(paths: &[std::path::PathBuf], quiet: bool) -> Result<Vec<RgbaImage>> {
+    let bar = counter(quiet, "reading for the render");
+    let images = load_paths(paths, &mut |i, n, p| {
+        bar.set_length(n as u64);
+        bar.set_position(i as u64);
+        bar.set_message(file_name(p));
+    })?;
+    bar.finish_and_clear();
+    Ok(images)
+}
+
+/// A progress bar counting photos.
+fn counter(quiet: bool, what: &str) -> ProgressBar {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(&format!("{what} {{pos}}/{{len}} {{bar:30}} {{msg}}"))
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+/// A spinner for a phase without steps (rendering, encoding), ticking on its own.
+fn spinner(what: String) -> ProgressBar {
+    let bar = ProgressBar::new_spinner();
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {elapsed} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+    );
+    bar.set_message(what);
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
 }
 
 /// `seams`: seam visibility of the feather and multi-band mosaics, each measured along its own
@@ -217,13 +289,20 @@ pub fn demo(outdir: &Path) -> Result<()> {
     )?;
     let t = Instant::now();
     let start = Start::Cameras(Box::new(set.init.clone()));
-    let cams = align_images(&set.images, &start, &AlignArgs::defaults())?;
+    let a = AlignArgs::defaults();
+    let photos: Vec<WorkingPhoto> = set
+        .images
+        .iter()
+        .map(|i| WorkingPhoto::new(i.clone(), a.align_max_side))
+        .collect();
+    let cams = align_images(&photos, &start, &a)?;
     let secs = t.elapsed().as_secs_f64();
     let (init_rms, _) = pairwise_rotation_error_deg(&set.init.rotations(), &set.truth.rotations());
     let (rms, max) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
     let f_err = 100.0 * (cams.intrinsics.f / set.truth.intrinsics.f - 1.0);
     write_text(&outdir.join("cameras.json"), &cams.to_json_string())?;
     render_to(
+        &set.images,
         &set.images,
         &cams,
         &RenderArgs::defaults(),
@@ -236,12 +315,13 @@ pub fn demo(outdir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Aligns by the pipeline with a progress line (Ctrl-C cancels), then prints its notes; from
-/// the photos alone, places them first.
-fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<CameraSet> {
+/// Aligns the working copies `photos` by the pipeline with a progress line (Ctrl-C cancels),
+/// then prints its notes; from the photos alone, places them first (on the working copies).
+/// The cameras come back in the photos' own pixels.
+fn align_images(photos: &[WorkingPhoto], start: &Start, a: &AlignArgs) -> Result<CameraSet> {
     let mut options = a.options();
     options.validate()?;
-    let lumas: Vec<_> = images.iter().map(|i| i.luminance()).collect();
+    let lumas: Vec<_> = photos.iter().map(|p| p.luma.clone()).collect();
     let cancel = Arc::new(AtomicBool::new(false));
     {
         let c = cancel.clone();
@@ -257,11 +337,11 @@ fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<Ca
         ProgressStyle::with_template("{spinner} {elapsed} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_spinner()),
     );
-    let placed;
     let init = match start {
-        Start::Cameras(c) => c,
+        Start::Cameras(c) => to_working(c, photos)?,
         Start::Photos { names, hint } => {
-            placed = cameras_from_photos(&lumas, names, hint, |p| {
+            let hint = working_hint(hint, photos);
+            let placed = cameras_from_photos(&lumas, names, &hint, |p| {
                 bar.set_message(format!(
                     "placing the photos: {:?} {}/{}",
                     p.stage, p.done, p.total
@@ -269,7 +349,8 @@ fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<Ca
                 bar.tick();
                 !cancel.load(Ordering::SeqCst)
             })?;
-            bar.suspend(|| print_placement(&placed));
+            let shown = to_photo_pixels(&placed, photos)?;
+            bar.suspend(|| print_placement(&shown));
             // A photo at another zoom: its own focal length, unless the user chose one.
             if a.focal.is_none() && placed.images.iter().any(|e| e.focal.is_some()) {
                 options.per_photo_focal = true;
@@ -279,13 +360,13 @@ fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<Ca
                     options.base_image = p.root;
                 }
             }
-            &placed
+            placed
         }
     };
     if a.method == spheremosaic::cameras::Method::Local {
         eprintln!("local method: registering every adjacent pair …");
     }
-    let cams = pipeline::align(lumas, init, a.method, &options, |p: &Progress| {
+    let cams = pipeline::align(lumas, &init, a.method, &options, |p: &Progress| {
         let line = format!(
             "level {}/{} iteration {} objective {:.4e} step {:.4}° f {:.2} μ {:.0e}{}",
             p.levels - p.level,
@@ -305,6 +386,7 @@ fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<Ca
         !cancel.load(Ordering::SeqCst)
     })?;
     bar.finish_and_clear();
+    let cams = to_photo_pixels(&cams, photos)?;
     for line in pipeline::notes(&cams) {
         eprintln!("{line}");
     }
@@ -316,6 +398,17 @@ fn align_images(images: &[RgbaImage], start: &Start, a: &AlignArgs) -> Result<Ca
         cams.intrinsics.f
     );
     Ok(cams)
+}
+
+/// `hint` (in photo 0's own pixels) in its working copy's pixels.
+fn working_hint(hint: &FovHint, photos: &[WorkingPhoto]) -> FovHint {
+    match (hint, photos.first()) {
+        (FovHint::Exif { focal_px, source }, Some(p)) => FovHint::Exif {
+            focal_px: focal_px * p.working_dims().0 as f64 / p.width.max(1) as f64,
+            source: source.clone(),
+        },
+        _ => hint.clone(),
+    }
 }
 
 /// What placing the photos by themselves found and left out.
@@ -374,8 +467,16 @@ fn crop_region(
 
 /// Renders `cams` per the render arguments and writes the mosaic (or its six cube faces, or a
 /// window of it).
-fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Path) -> Result<()> {
-    let plan = plan_render(cams, images, &r.settings()?)?;
+/// `colour` (the photos at any size proportional to the cameras') serve the exposure estimate.
+/// A feather JPEG larger than multi-band's bound keeps only its covered rows in memory.
+fn render_to(
+    images: &[RgbaImage],
+    colour: &[RgbaImage],
+    cams: &CameraSet,
+    r: &RenderArgs,
+    output: &Path,
+) -> Result<()> {
+    let plan = plan_render(cams, colour, &r.settings()?)?;
     if let Some(tilt) = plan.levelled_deg {
         eprintln!("levelled the horizon (tilt {tilt:.2}°)");
     }
@@ -403,13 +504,42 @@ fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Pa
         eprintln!("{note}");
     }
     let t = Instant::now();
-    let pano = render_with_seams(images, cams, opts, plan.blend, plan.seams)?;
     let ext = output
         .extension()
         .and_then(|x| x.to_str())
         .map(str::to_ascii_lowercase);
+    let (w, h) = output_size(cams, opts);
+    let how = match plan.blend {
+        Blend::MultiBand => format!("MultiBand, {:?} seams", plan.seams),
+        Blend::Feather => "Feather".into(),
+    };
+    let bar = spinner(format!("rendering {w}×{h} ({how})"));
+    let jpeg = matches!(ext.as_deref(), Some("jpg" | "jpeg"));
+    if plan.blend == Blend::Feather
+        && w * h > LARGE_PIXELS
+        && opts.projection == Projection::Equirectangular
+        && jpeg
+        && !r.cube()
+    {
+        // Only the covered rows are kept (a partial sphere at the photos' own scale).
+        let (strip, top) = render_tiled_covered(images, cams, opts, 64)?;
+        bar.set_message(format!("encoding {}", output.display()));
+        let g = write_equirect_strip_jpeg(output, strip, top, h, 92)?;
+        bar.finish_and_clear();
+        eprintln!(
+            "rendered {w}×{h} ({how}; covered rows only, {}×{} written) in {:.2} s → {}",
+            g.cropped_width,
+            g.cropped_height,
+            t.elapsed().as_secs_f64(),
+            output.display()
+        );
+        return Ok(());
+    }
+    let pano = render_with_seams(images, cams, opts, plan.blend, plan.seams)?;
+    bar.set_message(format!("encoding {}", output.display()));
     if r.cube() {
-        let faces = equirect_to_cubemap(&pano, (r.width / 4).max(8))?;
+        bar.finish_and_clear();
+        let faces = equirect_to_cubemap(&pano, (opts.width / 4).max(8))?;
         let stem = output
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -421,7 +551,7 @@ fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Pa
         }
         eprintln!(
             "rendered six {0}×{0} cube faces in {1:.2} s → {stem}_*.png",
-            r.width / 4,
+            (opts.width / 4).max(8),
             t.elapsed().as_secs_f64()
         );
         return Ok(());
@@ -434,11 +564,7 @@ fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Pa
     } else {
         save_image(&pano, output)?;
     }
-    let (w, h) = output_size(cams, opts);
-    let how = match plan.blend {
-        Blend::MultiBand => format!("MultiBand, {:?} seams", plan.seams),
-        Blend::Feather => "Feather".into(),
-    };
+    bar.finish_and_clear();
     eprintln!(
         "rendered {w}×{h} ({how}) in {:.2} s → {}",
         t.elapsed().as_secs_f64(),
@@ -446,6 +572,9 @@ fn render_to(images: &[RgbaImage], cams: &CameraSet, r: &RenderArgs, output: &Pa
     );
     Ok(())
 }
+
+/// Multi-band's bound (pixels of the whole mosaic); beyond it a feather JPEG is rendered by rows.
+const LARGE_PIXELS: usize = 1 << 25;
 
 fn write_text(p: &Path, text: &str) -> Result<()> {
     write_file(p, text.as_bytes())

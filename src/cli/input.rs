@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
-use spheremosaic::pipeline::codec::{load_image, load_photo, read_file};
-use spheremosaic::pipeline::{cameras_from_grid, FovHint};
+use spheremosaic::pipeline::codec::{load_image, load_working, read_file};
+use spheremosaic::pipeline::{cameras_from_grid, FovHint, WorkingPhoto, WorkingSize};
 use spheremosaic::{Error, Result};
 
 use crate::args::InputArgs;
@@ -22,32 +22,53 @@ pub enum Start {
     Photos { names: Vec<String>, hint: FovHint },
 }
 
-/// Loads the photos and where the alignment starts: `--init`, `--grid` + `--hfov`, or — with
-/// neither — the photos alone (any order; `--hfov`, else EXIF, as a hint).
-pub fn load_input(a: &InputArgs) -> Result<(Vec<RgbaImage>, Start)> {
-    if a.init.is_none() && a.grid.is_none() {
-        let paths = photo_paths(&a.images)?;
-        let (images, focals): (Vec<RgbaImage>, Vec<Option<(f64, String)>>) = paths
-            .iter()
-            .map(|p| load_photo(p))
-            .collect::<Result<Vec<_>>>()?
-            .into_iter()
-            .unzip();
+/// The photos as the alignment sees them (reduced working copies, [`WorkingPhoto`]), their files
+/// (the render reads them again) and where the alignment starts.
+pub struct Input {
+    pub photos: Vec<WorkingPhoto>,
+    pub paths: Vec<PathBuf>,
+    pub start: Start,
+}
+
+/// Loads the photos (one at a time, each reduced to `size` before the next is read; `on_photo`
+/// sees each file before it is decoded) and where the alignment starts: `--init`, `--grid` +
+/// `--hfov`, or — with neither — the photos alone (any order; `--hfov`, else EXIF, as a hint).
+/// The starting cameras are in the photos' own pixels.
+pub fn load_input(
+    a: &InputArgs,
+    size: WorkingSize,
+    on_photo: &mut dyn FnMut(usize, usize, &Path),
+) -> Result<Input> {
+    let paths = input_paths(a)?;
+    let mut photos = Vec::with_capacity(paths.len());
+    let mut focals = Vec::with_capacity(paths.len());
+    for (i, p) in paths.iter().enumerate() {
+        on_photo(i, paths.len(), p);
+        let (photo, focal) = load_working(p, size)?;
+        photos.push(photo);
+        focals.push(focal);
+    }
+    let start = if a.init.is_none() && a.grid.is_none() {
         let names = paths.iter().map(|p| file_name(p)).collect();
         let hint = match a.hfov {
             Some(hfov_deg) => FovHint::Given { hfov_deg },
-            None => exif_hint(&images, &focals),
+            None => exif_hint(&photos, &focals),
         };
-        return Ok((images, Start::Photos { names, hint }));
-    }
-    let (images, cams) = load_cameras(a)?;
-    Ok((images, Start::Cameras(Box::new(cams))))
+        Start::Photos { names, hint }
+    } else {
+        Start::Cameras(Box::new(start_cameras(a, &paths, &photos)?))
+    };
+    Ok(Input {
+        photos,
+        paths,
+        start,
+    })
 }
 
 /// The focal length of photo 0 from the photos' EXIF (the median over those that have it, each
-/// scaled to photo 0's longer side), or nothing known.
-fn exif_hint(images: &[RgbaImage], focals: &[Option<(f64, String)>]) -> FovHint {
-    let long = |i: usize| images[i].width.max(images[i].height) as f64;
+/// scaled to photo 0's longer side), in photo 0's own pixels, or nothing known.
+fn exif_hint(photos: &[WorkingPhoto], focals: &[Option<(f64, String)>]) -> FovHint {
+    let long = |i: usize| photos[i].width.max(photos[i].height) as f64;
     let mut known: Vec<(f64, &str)> = focals
         .iter()
         .enumerate()
@@ -64,61 +85,64 @@ fn exif_hint(images: &[RgbaImage], focals: &[Option<(f64, String)>]) -> FovHint 
     }
 }
 
-/// `--init` or `--grid` + `--hfov`.
-fn load_cameras(a: &InputArgs) -> Result<(Vec<RgbaImage>, CameraSet)> {
-    if let Some(init) = &a.init {
-        let cams = read_cameras(init)?;
-        let paths: Vec<PathBuf> = if a.images.len() == 1 && a.images[0].is_dir() {
-            cams.images
-                .iter()
-                .map(|e| a.images[0].join(&e.name))
-                .collect()
-        } else {
-            // Match files to cameras by name.
-            cams.images
-                .iter()
-                .map(|e| {
-                    a.images
-                        .iter()
-                        .find(|p| {
-                            p.file_name()
-                                .is_some_and(|n| n.to_string_lossy() == e.name.as_str())
-                        })
-                        .cloned()
-                        .ok_or_else(|| {
-                            Error::InvalidCameras(format!(
-                                "cameras.json names '{}' but no such image was given",
-                                e.name
-                            ))
-                        })
-                })
-                .collect::<Result<_>>()?
-        };
-        let images = paths
+/// The photo files in the order of the starting cameras: `--init`'s by name, else as given.
+fn input_paths(a: &InputArgs) -> Result<Vec<PathBuf>> {
+    let Some(init) = &a.init else {
+        if a.grid.is_some() && a.hfov.is_none() {
+            return Err(missing_start());
+        }
+        return photo_paths(&a.images);
+    };
+    let cams = read_cameras(init)?;
+    if a.images.len() == 1 && a.images[0].is_dir() {
+        return Ok(cams
+            .images
             .iter()
-            .map(|p| load_image(p))
-            .collect::<Result<Vec<_>>>()?;
-        return Ok((images, cams));
+            .map(|e| a.images[0].join(&e.name))
+            .collect());
+    }
+    // Match files to cameras by name.
+    cams.images
+        .iter()
+        .map(|e| {
+            a.images
+                .iter()
+                .find(|p| {
+                    p.file_name()
+                        .is_some_and(|n| n.to_string_lossy() == e.name.as_str())
+                })
+                .cloned()
+                .ok_or_else(|| {
+                    Error::InvalidCameras(format!(
+                        "cameras.json names '{}' but no such image was given",
+                        e.name
+                    ))
+                })
+        })
+        .collect()
+}
+
+fn missing_start() -> Error {
+    Error::BadOption(
+        "give the initial cameras: --init cameras.json, or --grid \"0:12\" with --hfov DEG".into(),
+    )
+}
+
+/// `--init` or `--grid` + `--hfov`, in the photos' own pixels.
+fn start_cameras(a: &InputArgs, paths: &[PathBuf], photos: &[WorkingPhoto]) -> Result<CameraSet> {
+    if let Some(init) = &a.init {
+        return read_cameras(init);
     }
     let (Some(grid), Some(hfov)) = (&a.grid, a.hfov) else {
-        return Err(Error::BadOption(
-            "give the initial cameras: --init cameras.json, or --grid \"0:12\" with --hfov DEG"
-                .into(),
-        ));
+        return Err(missing_start());
     };
     let grid = Grid::parse(grid)?;
-    let paths = photo_paths(&a.images)?;
-    let images = paths
+    let sizes: Vec<(String, usize, usize)> = paths
         .iter()
-        .map(|p| load_image(p))
-        .collect::<Result<Vec<_>>>()?;
-    let photos: Vec<(String, usize, usize)> = paths
-        .iter()
-        .zip(&images)
-        .map(|(p, img)| (file_name(p), img.width, img.height))
+        .zip(photos)
+        .map(|(p, ph)| (file_name(p), ph.width, ph.height))
         .collect();
-    let cams = cameras_from_grid(&grid, hfov, &photos)?;
-    Ok((images, cams))
+    cameras_from_grid(&grid, hfov, &sizes)
 }
 
 /// The photo files: those given, or a directory's PNG and JPEG files in name order.
@@ -166,8 +190,21 @@ pub fn read_cameras(p: &Path) -> Result<CameraSet> {
 
 /// The photos `cams` names, from `dir`, in its order.
 pub fn load_named(cams: &CameraSet, dir: &Path) -> Result<Vec<RgbaImage>> {
-    cams.images
+    let paths: Vec<PathBuf> = cams.images.iter().map(|e| dir.join(&e.name)).collect();
+    load_paths(&paths, &mut |_, _, _| {})
+}
+
+/// The photos at `paths`, full size, in order (`on_photo` sees each before it is decoded).
+pub fn load_paths(
+    paths: &[PathBuf],
+    on_photo: &mut dyn FnMut(usize, usize, &Path),
+) -> Result<Vec<RgbaImage>> {
+    paths
         .iter()
-        .map(|e| load_image(&dir.join(&e.name)))
+        .enumerate()
+        .map(|(i, p)| {
+            on_photo(i, paths.len(), p);
+            load_image(p)
+        })
         .collect()
 }

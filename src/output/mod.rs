@@ -24,4 +24,4 @@ pub use multiband::seam_labels;
 pub use projection::{output_size, Projection, RenderOptions};
 pub use quality::{overlap_residual, seam_visibility, OverlapResidual, SeamVisibility};
 pub use seams::Seams;
-pub use tiled::{render_tiled, render_tiled_rgb, RgbMosaic};
+pub use tiled::{render_tiled, render_tiled_covered, render_tiled_rgb, RgbMosaic};

@@ -86,3 +86,96 @@ pub fn render_tiled_rgb(
         rows: (top.min(bottom), bottom),
     })
 }
+
+/// The covered rows of the feather mosaic ([`render_tiled`] band by band): an RGBA strip of the
+/// full width holding rows `[top, top + strip.height)`, and `top`. Uncovered rows above and below
+/// are never stored, so a partial sphere at the photos' own scale (a 28 000-pixel-wide mosaic of
+/// a pan whose covered rows are a fifth of it) needs the strip and one band, not the sphere.
+pub fn render_tiled_covered(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    tile_rows: usize,
+) -> Result<(RgbaImage, usize)> {
+    let (w, _) = output_size(cams, opts);
+    let mut data: Vec<u8> = Vec::new();
+    let (mut top, mut kept_rows, mut covered_rows) = (None, 0usize, 0usize);
+    render_tiled(images, cams, opts, tile_rows, &mut |y0, band| {
+        for (dy, line) in band.chunks_exact(w * 4).enumerate() {
+            let covered = line.chunks_exact(4).any(|p| p[3] > 0);
+            if top.is_none() && !covered {
+                continue;
+            }
+            top.get_or_insert(y0 + dy);
+            data.try_reserve(line.len()).map_err(|_| {
+                Error::BadOption(format!(
+                    "not enough memory for the covered rows of a {w}-pixel-wide mosaic; choose a \
+                     smaller --width"
+                ))
+            })?;
+            data.extend_from_slice(line);
+            kept_rows += 1;
+            if covered {
+                covered_rows = kept_rows;
+            }
+        }
+        Ok(())
+    })?;
+    data.truncate(covered_rows * w * 4);
+    let strip = RgbaImage {
+        width: w,
+        height: covered_rows,
+        data,
+    };
+    Ok((strip, top.unwrap_or(0)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::grid::Grid;
+    use crate::output::projection::Projection;
+    use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+
+    #[test]
+    fn the_covered_strip_is_the_covered_rows_of_the_whole_render() {
+        let o = SynthOptions {
+            width: 64,
+            height: 48,
+            hfov_deg: 70.0,
+            supersample: 1,
+            ..Default::default()
+        };
+        let set = synth_set(
+            &ProceduralScene { seed: 2 },
+            &Grid::parse("0:6").unwrap(),
+            &o,
+        )
+        .unwrap();
+        let opts = RenderOptions {
+            width: 256,
+            projection: Projection::Equirectangular,
+        };
+        let whole = crate::output::feather::render(&set.images, &set.truth, &opts).unwrap();
+        let (strip, top) = render_tiled_covered(&set.images, &set.truth, &opts, 7).unwrap();
+        let row_covered = |y: usize| {
+            whole.data[y * 256 * 4..(y + 1) * 256 * 4]
+                .chunks_exact(4)
+                .any(|p| p[3] > 0)
+        };
+        let first = (0..128).find(|&y| row_covered(y)).unwrap();
+        let last = (0..128).rev().find(|&y| row_covered(y)).unwrap();
+        assert!(
+            first > 0 && last < 127,
+            "a one-row pan leaves the poles uncovered"
+        );
+        assert_eq!(
+            (top, strip.height, strip.width),
+            (first, last + 1 - first, 256)
+        );
+        assert_eq!(
+            strip.data[..],
+            whole.data[first * 256 * 4..(last + 1) * 256 * 4]
+        );
+    }
+}

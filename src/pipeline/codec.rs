@@ -63,6 +63,16 @@ pub fn load_photo(p: &Path) -> Result<(RgbaImage, Option<(f64, String)>)> {
     Ok((img, focal))
 }
 
+/// [`load_photo`] reduced to the working copy the alignment runs on (the full-size pixels are
+/// dropped before the next photo is read), and the EXIF focal length in the photo's own pixels.
+pub fn load_working(
+    p: &Path,
+    size: crate::pipeline::WorkingSize,
+) -> Result<(crate::pipeline::WorkingPhoto, Option<(f64, String)>)> {
+    let (img, focal) = load_photo(p)?;
+    Ok((crate::pipeline::WorkingPhoto::new(img, size), focal))
+}
+
 /// Decodes PNG or JPEG bytes (see [`load_image`]); `name` names the photo in errors.
 pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
     decode_image_within(name, bytes, DecodeLimits::DEFAULT)
@@ -329,6 +339,25 @@ pub fn write_file(p: &Path, bytes: &[u8]) -> Result<()> {
         return Err(Error::write(p, e));
     }
     Ok(())
+}
+
+/// Writes the covered rows `strip` (rows `[top, top + strip.height)` of an equirectangular mosaic
+/// `full_height` high, as `output::render_tiled_covered` gives them) as a GPano JPEG cropped to
+/// the covered area, like [`write_equirect_jpeg`] of the whole mosaic.
+pub fn write_equirect_strip_jpeg(
+    p: &Path,
+    strip: RgbaImage,
+    top: usize,
+    full_height: usize,
+    quality: u8,
+) -> Result<GPano> {
+    let (crop, mut g) = crop_to_coverage(&strip, 0.0);
+    drop(strip);
+    g.full_height = full_height.max(g.full_height);
+    g.cropped_top += top;
+    let bytes = encode_jpeg_with_gpano(&crop, &g, quality)?;
+    write_file(p, &bytes)?;
+    Ok(g)
 }
 
 /// Encodes RGBA as a baseline JPEG (alpha dropped: uncovered pixels become black) and inserts the

@@ -3,12 +3,13 @@
 //! alignment options with one validation, the alignment run with its report (loop closure
 //! included), plain-words notes on the result, and the preparation of a render (exposure
 //! compensation, levelling, output width). The front ends keep only argument handling, I/O and
-//! printing. Natively (and in the Node build of the wasm module), [`codec`] reads and writes the
+//! printing. Photos are aligned on reduced working copies ([`WorkingSize`]). Natively (and in the Node build of the wasm module), [`codec`] reads and writes the
 //! image files.
 
 mod align;
 mod render;
 mod start;
+mod working;
 
 #[cfg(any(
     all(feature = "codec", not(target_arch = "wasm32")),
@@ -19,3 +20,4 @@ pub mod codec;
 pub use align::{align, local_options, notes, with_loops, Alignment};
 pub use render::{native_width, plan_render, seam_window, OutputWidth, RenderPlan, RenderSettings};
 pub use start::{cameras_from_grid, cameras_from_photos, FovHint};
+pub use working::{to_photo_pixels, to_working, WorkingPhoto, WorkingSize, DEFAULT_ALIGN_MAX_SIDE};

@@ -1,0 +1,257 @@
+//! The working resolution: photos of 10–24 Mpixel are aligned on reduced copies (their longer
+//! side at most [`WorkingSize::MaxSide`]), since the dense correlation's accuracy in degrees is
+//! set by the band-passed detail the copy still carries, not by the file's pixel count
+//! (docs/performance.md measures the choice). Cameras go to the aligner in the copies' pixels
+//! ([`CameraSet::rescaled`]) and come back in the photos' own pixels ([`to_photo_pixels`]), so
+//! cameras.json never shows the working scale.
+//!
+//! A [`WorkingPhoto`] keeps only the reduced luminance and a reduced colour copy (for the
+//! exposure estimate of the render): the full-size RGBA of a photo is dropped once it is reduced,
+//! and the render reads the files again.
+
+use crate::cameras::CameraSet;
+use crate::error::{Error, Result};
+use crate::imaging::image::{Plane, RgbaImage};
+use crate::init::auto::plane::resample_area;
+
+/// The longer side the CLI aligns at by default (docs/performance.md, "Working resolution").
+pub const DEFAULT_ALIGN_MAX_SIDE: usize = 1536;
+
+/// The longest side of the colour copy kept for the render's exposure estimate.
+const COLOUR_MAX_SIDE: usize = 1536;
+
+/// The resolution the alignment runs at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WorkingSize {
+    /// The files' own pixels.
+    Full,
+    /// Reduced (area filter) so the longer side is at most this many pixels; smaller photos as
+    /// they are.
+    MaxSide(usize),
+}
+
+impl Default for WorkingSize {
+    fn default() -> Self {
+        Self::MaxSide(DEFAULT_ALIGN_MAX_SIDE)
+    }
+}
+
+impl std::str::FromStr for WorkingSize {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        if s.eq_ignore_ascii_case("full") {
+            return Ok(Self::Full);
+        }
+        match s.parse::<usize>() {
+            Ok(n) if n >= 64 => Ok(Self::MaxSide(n)),
+            _ => Err(Error::BadOption(format!(
+                "align max side '{s}': give a longer side in pixels (at least 64, e.g. 1536) \
+                 or 'full'"
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for WorkingSize {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Full => write!(f, "full"),
+            Self::MaxSide(n) => write!(f, "{n}"),
+        }
+    }
+}
+
+impl WorkingSize {
+    /// The working size of a `width × height` photo: each side scaled by one factor and
+    /// rounded, never enlarged.
+    pub fn dims(&self, width: usize, height: usize) -> (usize, usize) {
+        match *self {
+            Self::Full => (width, height),
+            Self::MaxSide(m) => reduced_dims(width, height, m),
+        }
+    }
+}
+
+fn reduced_dims(width: usize, height: usize, max_side: usize) -> (usize, usize) {
+    let long = width.max(height);
+    if long <= max_side || long == 0 {
+        return (width, height);
+    }
+    let s = max_side as f64 / long as f64;
+    let side = |v: usize| ((v as f64 * s).round() as usize).max(1);
+    (side(width), side(height))
+}
+
+/// A photo as the alignment sees it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorkingPhoto {
+    /// The photo's own size (as decoded, upright).
+    pub width: usize,
+    pub height: usize,
+    /// Rec. 709 luminance at the working size.
+    pub luma: Plane,
+    /// The colours at the working size, at most [`COLOUR_MAX_SIDE`] long (the exposure estimate
+    /// takes photos proportional to the cameras).
+    pub colour: RgbaImage,
+}
+
+impl WorkingPhoto {
+    /// Reduces `img` to `size` (the full-size pixels are dropped on return).
+    pub fn new(img: RgbaImage, size: WorkingSize) -> Self {
+        let (width, height) = (img.width, img.height);
+        let (lw, lh) = size.dims(width, height);
+        let full_luma = img.luminance();
+        let luma = if (lw, lh) == (width, height) {
+            full_luma
+        } else {
+            resample_area(&full_luma.data, width, height, lw, lh)
+        };
+        let (cw, ch) = reduced_dims(lw, lh, COLOUR_MAX_SIDE);
+        let colour = reduce_rgba(img, cw, ch);
+        Self {
+            width,
+            height,
+            luma,
+            colour,
+        }
+    }
+
+    /// The working size.
+    pub fn working_dims(&self) -> (usize, usize) {
+        (self.luma.width, self.luma.height)
+    }
+}
+
+/// `img` area-filtered to `w × h`, one channel at a time (one full-size float plane at most).
+fn reduce_rgba(img: RgbaImage, w: usize, h: usize) -> RgbaImage {
+    if (w, h) == (img.width, img.height) {
+        return img;
+    }
+    let mut data = vec![0u8; w * h * 4];
+    let mut channel = vec![0f32; img.width * img.height];
+    for c in 0..4 {
+        for (v, p) in channel.iter_mut().zip(img.data.chunks_exact(4)) {
+            *v = p[c] as f32;
+        }
+        let r = resample_area(&channel, img.width, img.height, w, h);
+        for (o, v) in data.chunks_exact_mut(4).zip(&r.data) {
+            o[c] = v.round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    RgbaImage {
+        width: w,
+        height: h,
+        data,
+    }
+}
+
+/// `cams` (in the photos' own pixels, one entry per photo in order) in the working copies'
+/// pixels. An entry whose size is not its photo's is refused, naming it (as the aligner would).
+pub fn to_working(cams: &CameraSet, photos: &[WorkingPhoto]) -> Result<CameraSet> {
+    cams.check_count(photos.len())?;
+    for (e, p) in cams.images.iter().zip(photos) {
+        if (e.width, e.height) != (p.width, p.height) {
+            return Err(Error::InvalidCameras(format!(
+                "cameras say '{}' is {}×{} but the image is {}×{}",
+                e.name, e.width, e.height, p.width, p.height
+            )));
+        }
+    }
+    let sizes: Vec<(usize, usize)> = photos.iter().map(WorkingPhoto::working_dims).collect();
+    cams.rescaled(&sizes)
+}
+
+/// `cams` from the working copies' pixels back in the photos' own (`photos` in order), the
+/// report's pixel figures with them.
+pub fn to_photo_pixels(cams: &CameraSet, photos: &[WorkingPhoto]) -> Result<CameraSet> {
+    let sizes: Vec<(usize, usize)> = photos.iter().map(|p| (p.width, p.height)).collect();
+    let Some(first) = cams.images.first() else {
+        return Ok(cams.clone());
+    };
+    let s = sizes[0].0 as f64 / first.width.max(1) as f64;
+    let mut out = cams.rescaled(&sizes)?;
+    if s != 1.0 {
+        let r = &mut out.report;
+        r.focal_sigma_px = r.focal_sigma_px.map(|v| v * s);
+        if let Some(l) = r.loops.as_mut() {
+            l.gap_px_max *= s;
+        }
+        if let Some(c) = r.coarse.as_mut() {
+            c.focal *= s;
+        }
+        if let Some(p) = r.placement.as_mut() {
+            p.focal *= s;
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cameras::CameraEntry;
+    use crate::geometry::camera::Intrinsics;
+
+    fn photo(w: usize, h: usize) -> RgbaImage {
+        let data = (0..w * h * 4).map(|i| ((i / 4) % 251) as u8).collect();
+        RgbaImage {
+            width: w,
+            height: h,
+            data,
+        }
+    }
+
+    #[test]
+    fn sizes_parse_and_reduce_by_one_factor() {
+        assert_eq!("full".parse::<WorkingSize>().unwrap(), WorkingSize::Full);
+        assert_eq!(
+            "1536".parse::<WorkingSize>().unwrap(),
+            WorkingSize::MaxSide(1536)
+        );
+        assert!("12".parse::<WorkingSize>().is_err());
+        assert!("big".parse::<WorkingSize>().is_err());
+        assert_eq!(WorkingSize::MaxSide(1536).dims(3888, 2592), (1536, 1024));
+        assert_eq!(WorkingSize::MaxSide(1536).dims(2592, 3888), (1024, 1536));
+        assert_eq!(WorkingSize::MaxSide(1536).dims(640, 480), (640, 480));
+        assert_eq!(WorkingSize::Full.dims(3888, 2592), (3888, 2592));
+    }
+
+    #[test]
+    fn a_working_photo_keeps_the_mean_and_the_full_size() {
+        let img = photo(300, 200);
+        let full_mean = img.luminance().mean_std().0;
+        let p = WorkingPhoto::new(img, WorkingSize::MaxSide(150));
+        assert_eq!((p.width, p.height), (300, 200));
+        assert_eq!(p.working_dims(), (150, 100));
+        assert_eq!((p.colour.width, p.colour.height), (150, 100));
+        assert!((p.luma.mean_std().0 - full_mean).abs() < 1e-3);
+    }
+
+    #[test]
+    fn cameras_go_to_the_working_pixels_and_back() {
+        let photos: Vec<WorkingPhoto> = (0..2)
+            .map(|_| WorkingPhoto::new(photo(400, 300), WorkingSize::MaxSide(100)))
+            .collect();
+        let k = Intrinsics::centred(350.0, 400, 300);
+        let images = (0..2)
+            .map(|i| CameraEntry::new(format!("p{i}"), 400, 300, [1.0, 0.0, 0.0, 0.0]))
+            .collect();
+        let cams = CameraSet::new(k, images);
+        let mut w = to_working(&cams, &photos).unwrap();
+        w.report.focal_sigma_px = Some(0.25);
+        assert_eq!((w.images[0].width, w.images[0].height), (100, 75));
+        assert!((w.intrinsics.f - 87.5).abs() < 1e-9);
+        let back = to_photo_pixels(&w, &photos).unwrap();
+        assert!((back.intrinsics.f - 350.0).abs() < 1e-9);
+        assert!((back.intrinsics.cx - cams.intrinsics.cx).abs() < 1e-9);
+        assert_eq!(back.images[1].width, 400);
+        let mut odd = cams.clone();
+        odd.images[1].width = 401;
+        let e = to_working(&odd, &photos).unwrap_err().to_string();
+        assert!(
+            e.contains("'p1' is 401×300 but the image is 400×300"),
+            "{e}"
+        );
+        assert!((back.report.focal_sigma_px.unwrap() - 1.0).abs() < 1e-12);
+    }
+}
