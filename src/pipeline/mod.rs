@@ -3,13 +3,14 @@
 //! alignment options with one validation, the alignment run with its report (loop closure
 //! included), plain-words notes on the result, the verdict on it ([`verdict`]), and the preparation of a render (exposure
 //! compensation, levelling, output width). The front ends keep only argument handling, I/O and
-//! printing. Natively (and in the Node build of the wasm module), [`codec`] reads and writes the
+//! printing. Photos are aligned on reduced working copies ([`WorkingSize`]). Natively (and in the Node build of the wasm module), [`codec`] reads and writes the
 //! image files.
 
 mod align;
 mod render;
 mod start;
 pub mod verdict;
+mod working;
 
 #[cfg(any(
     all(feature = "codec", not(target_arch = "wasm32")),
@@ -24,3 +25,4 @@ pub use start::{
     PlaceStep,
 };
 pub use verdict::{verdict, with_verdict, Evidence};
+pub use working::{to_photo_pixels, to_working, WorkingPhoto, WorkingSize, DEFAULT_ALIGN_MAX_SIDE};
