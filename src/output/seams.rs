@@ -431,7 +431,7 @@ fn agree(c: &[f32; 3], k: &[f32; 3]) -> bool {
     dist3(c, k) <= 60f32.max(0.35 * luma)
 }
 
-/// A photo's colour, the chosen photo's colour and the chosen photo, at one working pixel.
+/// A photo's colour, another photo's colour and that photo, at one working pixel.
 type Pair = ([f32; 3], [f32; 3], u32);
 
 /// Half-size (working pixels) of the box over which a difference between two photos counts as
@@ -491,39 +491,49 @@ impl Exclusion {
             .iter()
             .map(|win| vec![false; win.map_or(0, |v| v.len())])
             .collect();
-        // Photo i disagrees with the chosen photo l at p, beyond the smooth difference about p
-        // (an exposure or vignetting mismatch the gains left, which multi-band blends away):
-        // both are marked there.
+        // Photo i disagrees with the chosen photo l at p, beyond the smooth difference between
+        // the two about p (an exposure or vignetting mismatch the gains left, which multi-band
+        // blends away): both are marked there. The smooth difference is taken over all the pixels
+        // both cover, whichever is chosen, so an island the seams carved around a moving thing
+        // does not make the thing its own trend.
         for i in 0..n {
             let Some(win) = planes.wins[i] else { continue };
             let (xl, yl) = (win.xlen, win.ylen);
-            // (photo i's colour, the chosen photo's colour, the chosen photo) where they differ.
-            let mut pix: Vec<Option<Pair>> = vec![None; xl * yl];
-            for j in 0..yl {
-                for k in 0..xl {
-                    let p = (win.y0 + j) * w + win.col(k);
-                    let l = label[p];
-                    if l == NONE || l == i as u32 {
-                        continue;
-                    }
-                    if let (Some(c), Some(o)) = (planes.get(i as u32, p), planes.get(l, p)) {
-                        pix[j * xl + k] = Some((c.0, o.0, l));
+            let at = |j: usize, k: usize| (win.y0 + j) * w + win.col(k);
+            let mut chosen: Vec<u32> = (0..yl)
+                .flat_map(|j| (0..xl).map(move |k| (j, k)))
+                .map(|(j, k)| label[at(j, k)])
+                .filter(|&l| l != NONE && l != i as u32)
+                .collect();
+            chosen.sort_unstable();
+            chosen.dedup();
+            for l in chosen {
+                // (photo i's colour, photo l's colour, l) wherever both cover.
+                let mut pix: Vec<Option<Pair>> = vec![None; xl * yl];
+                for j in 0..yl {
+                    for k in 0..xl {
+                        let p = at(j, k);
+                        if let (Some(c), Some(o)) = (planes.get(i as u32, p), planes.get(l, p)) {
+                            pix[j * xl + k] = Some((c.0, o.0, l));
+                        }
                     }
                 }
-            }
-            let smooth = local_mean_difference(&pix, xl, yl, SMOOTH_RADIUS);
-            for j in 0..yl {
-                for k in 0..xl {
-                    let Some((c, o, l)) = pix[j * xl + k] else {
-                        continue;
-                    };
-                    let m = smooth[j * xl + k];
-                    let detrended = [c[0] - m[0], c[1] - m[1], c[2] - m[2]];
-                    if !agree(&detrended, &o) {
-                        masks[i][j * xl + k] = true;
-                        let p = (win.y0 + j) * w + win.col(k);
-                        if let Some(q) = planes.wins[l as usize].and_then(|v| v.idx(p % w, p / w)) {
-                            masks[l as usize][q] = true;
+                let smooth = local_mean_difference(&pix, xl, yl, SMOOTH_RADIUS);
+                for j in 0..yl {
+                    for k in 0..xl {
+                        let p = at(j, k);
+                        let Some((c, o, _)) = pix[j * xl + k].filter(|_| label[p] == l) else {
+                            continue;
+                        };
+                        let m = smooth[j * xl + k];
+                        let detrended = [c[0] - m[0], c[1] - m[1], c[2] - m[2]];
+                        if !agree(&detrended, &o) {
+                            masks[i][j * xl + k] = true;
+                            if let Some(q) =
+                                planes.wins[l as usize].and_then(|v| v.idx(p % w, p / w))
+                            {
+                                masks[l as usize][q] = true;
+                            }
                         }
                     }
                 }
