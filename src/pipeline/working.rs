@@ -179,9 +179,7 @@ pub fn to_photo_pixels(cams: &CameraSet, photos: &[WorkingPhoto]) -> Result<Came
         if let Some(c) = r.coarse.as_mut() {
             c.focal *= s;
         }
-        if let Some(p) = r.placement.as_mut() {
-            p.focal *= s;
-        }
+        // (The placement's focal length is scaled by `rescaled` itself.)
     }
     Ok(out)
 }
@@ -239,6 +237,14 @@ mod tests {
         let cams = CameraSet::new(k, images);
         let mut w = to_working(&cams, &photos).unwrap();
         w.report.focal_sigma_px = Some(0.25);
+        w.report.placement = Some(crate::cameras::PlacementSummary {
+            focal: 87.5,
+            fov_source: "found from the photos".into(),
+            pairs_matched: 1,
+            pairs_kept: 1,
+            root: 0,
+            wall_s: 0.0,
+        });
         assert_eq!((w.images[0].width, w.images[0].height), (100, 75));
         assert!((w.intrinsics.f - 87.5).abs() < 1e-9);
         let back = to_photo_pixels(&w, &photos).unwrap();
@@ -253,5 +259,8 @@ mod tests {
             "{e}"
         );
         assert!((back.report.focal_sigma_px.unwrap() - 1.0).abs() < 1e-12);
+        // The placement's focal length comes back once, as the intrinsics do (it was scaled twice).
+        let placed = back.report.placement.as_ref().unwrap().focal;
+        assert!((placed - 350.0).abs() < 1e-9, "placement focal {placed}");
     }
 }
