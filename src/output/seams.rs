@@ -763,26 +763,31 @@ mod tests {
     use crate::graph::grid::Grid;
     use crate::output::blend::{render_with_seams, Blend};
     use crate::output::projection::Projection;
-    use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+    use crate::synth::{synth_set, ProceduralScene, SynthOptions, SynthSet};
+
+    /// Six photos of `width × height` at 90° around the procedural scene, 60° apart.
+    fn ring_set(width: usize, height: usize) -> SynthSet {
+        let o = SynthOptions {
+            width,
+            height,
+            hfov_deg: 90.0,
+            supersample: 1,
+            ..Default::default()
+        };
+        synth_set(
+            &ProceduralScene { seed: 3 },
+            &Grid::parse("0:6").unwrap(),
+            &o,
+        )
+        .unwrap()
+    }
 
     /// A magenta disc painted into photo 0 where its nearest seam with photo 1 runs (a person in
     /// one shot only). Per pixel of the mosaic, how far it moved from the plain mosaic toward
     /// magenta, as `bench/ghosts.py` measures: `(partial, shown)` pixel counts (0.15–0.85 and
     /// above 0.5) over the disc's neighbourhood.
     fn mover_in_the_seam(seams: Seams) -> (usize, usize, usize) {
-        let o = SynthOptions {
-            width: 96,
-            height: 72,
-            hfov_deg: 90.0,
-            supersample: 1,
-            ..Default::default()
-        };
-        let set = synth_set(
-            &ProceduralScene { seed: 3 },
-            &Grid::parse("0:6").unwrap(),
-            &o,
-        )
-        .unwrap();
+        let set = ring_set(96, 72);
         let mut moved = set.images.clone();
         // Photo 0 looks at yaw 0 with f = 48: yaw 30° (the nearest seam) is column 47.5 + 48·tan 30°.
         let (cx, cy, r) = (75.2f32, 35.5f32, 6.5f32);
@@ -841,19 +846,7 @@ mod tests {
     /// The working pixels the seams keep out of the coarser bands ([`Exclusion`]) when photo 1 of
     /// the six-photo ring is changed by `change` (its pixels, its size).
     fn excluded_pixels(change: impl Fn(&mut [u8], usize, usize)) -> usize {
-        let o = SynthOptions {
-            width: 320,
-            height: 240,
-            hfov_deg: 90.0,
-            supersample: 1,
-            ..Default::default()
-        };
-        let set = synth_set(
-            &ProceduralScene { seed: 3 },
-            &Grid::parse("0:6").unwrap(),
-            &o,
-        )
-        .unwrap();
+        let set = ring_set(320, 240);
         let mut images = set.images.clone();
         let (w, h) = (images[1].width, images[1].height);
         change(&mut images[1].data, w, h);

@@ -124,14 +124,7 @@ pub fn cameras_from_photos(
     mut on_progress: impl FnMut(Progress) -> bool,
 ) -> Result<CameraSet> {
     check_names(lumas.len(), names)?;
-    let photos: Vec<PhotoInput> = lumas
-        .iter()
-        .map(|p| PhotoInput {
-            width: p.width,
-            height: p.height,
-            luma: &p.data,
-        })
-        .collect();
+    let photos: Vec<PhotoInput> = lumas.iter().map(PhotoInput::from).collect();
     let (hints, fov_source) = auto_hints(hint, lumas[0].width.max(lumas[0].height) as f64);
     #[cfg(not(target_arch = "wasm32"))]
     let t0 = std::time::Instant::now();

@@ -64,6 +64,16 @@ pub struct PhotoInput<'a> {
     pub luma: &'a [f32],
 }
 
+impl<'a> From<&'a Plane> for PhotoInput<'a> {
+    fn from(p: &'a Plane) -> Self {
+        Self {
+            width: p.width,
+            height: p.height,
+            luma: &p.data,
+        }
+    }
+}
+
 /// What the user may know. Everything is optional.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Hints {
@@ -311,11 +321,7 @@ impl Photos<'_> {
     fn get(&self, i: usize) -> PhotoInput<'_> {
         match self {
             Photos::Borrowed(p) => p[i],
-            Photos::Owned(p) => PhotoInput {
-                width: p[i].width,
-                height: p[i].height,
-                luma: &p[i].data,
-            },
+            Photos::Owned(p) => PhotoInput::from(&p[i]),
         }
     }
 
@@ -377,14 +383,7 @@ impl<'a> Placer<'a> {
         hints: &Hints,
         opt: Options,
     ) -> Result<Placer<'static>, AutoError> {
-        let inputs: Vec<PhotoInput> = planes
-            .iter()
-            .map(|p| PhotoInput {
-                width: p.width,
-                height: p.height,
-                luma: &p.data,
-            })
-            .collect();
+        let inputs: Vec<PhotoInput> = planes.iter().map(PhotoInput::from).collect();
         check(&inputs, hints, &opt)?;
         drop(inputs);
         Ok(Placer::prepared(Photos::Owned(planes), hints, opt))
