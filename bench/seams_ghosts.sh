@@ -1,13 +1,15 @@
 #!/bin/bash
 # Ghost figures for issue 21: movers sets from the shared equirects, rendered from the true cameras.
 # usage (from the repo root): bench/seams_ghosts.sh BIN OUT > table.md   [MODES="multiband:optimal"]
-# then FLOOR=1 for the single-photo floor of the same sets
+# then FLOOR=1 for the single-photo floor of the same sets.
+# W=4096 SIZE="--width 1280 --height 960": the photos and the mosaic at twice the scale (a new OUT:
+# the sets are made once per OUT), where the resampled rim of a disc is half the fraction.
 set -e
 BIN=$1; OUT=$2; mkdir -p $OUT
 P=${P:-$(../shared/bench/setup.sh | tail -1)}
 B=../shared/bench
 D=../shared/data
-W=2048
+W=${W:-2048}
 echo "| set | seed | blend/seams | ghost % | movers twice | cut into a piece | render s |"
 echo "|---|---|---|---|---|---|---|"
 for eq in jordan storfors; do
@@ -17,8 +19,8 @@ for eq in jordan storfors; do
     for seed in 3 4 5; do
       S=$OUT/${eq}_${layout}_$seed
       if [ ! -d $S/static ]; then
-        $P $B/synth.py $E $S/static --grid=$G --fov $FOV --seed $seed >/dev/null 2>&1
-        $P $B/synth.py $E $S/movers --grid=$G --fov $FOV --movers 12 --seed $seed >/dev/null 2>&1
+        $P $B/synth.py $E $S/static --grid=$G --fov $FOV ${SIZE:-} --seed $seed >/dev/null 2>&1
+        $P $B/synth.py $E $S/movers --grid=$G --fov $FOV ${SIZE:-} --movers 12 --seed $seed >/dev/null 2>&1
       fi
       for mode in ${MODES:-feather:nearest multiband:nearest multiband:optimal}; do
         bl=${mode%:*}; se=${mode#*:}

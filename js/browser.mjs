@@ -123,7 +123,7 @@ export class Stitcher {
 
   /**
    * Aligns photos (see js/spheremosaic.d.ts) → {cameras, camerasJson, notes, steps, timings,
-   * render(settings), disagreement(width), close()}. The worker keeps the job for `render` and
+   * render(settings), disagreement(width), seams(width, mode), close()}. The worker keeps the job for `render` and
    * `disagreement` until the next align. `onPreview(frame)` asks for the live preview (frames of
    * `preview.width`, default 256, see js/job.mjs previewer).
    */
@@ -166,6 +166,11 @@ export class Stitcher {
       async disagreement(width = 512) {
         const r = await stitcher.request({ type: 'disagreement', width }, [], 'disagreement');
         return { width: r.width, height: r.height, values: new Float32Array(r.values), typical: r.typical, ms: r.ms };
+      },
+      /** Where multi-band blending with `mode` seams switches photos: {width, height, lines: Uint8Array (1 on a seam), ms}. */
+      async seams(width = 1024, mode = 'optimal') {
+        const r = await stitcher.request({ type: 'seams', width, mode }, [], 'seams');
+        return { width: r.width, height: r.height, lines: new Uint8Array(r.lines), ms: r.ms };
       },
       close: () => stitcher.worker.postMessage({ type: 'free' }),
     };

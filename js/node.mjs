@@ -100,7 +100,8 @@ function toBytes(data, name) {
  * Aligns photos ([{name, data}] file bytes, or [{name, width, height, rgba}] pixels) from a grid
  * (`{grid, hfov}`), a cameras.json (`{init}`), or neither (automatic placement: the photos place
  * themselves, `hfov` or `focalPx` a hint). → {cameras, camerasJson, notes, steps, placement (the
- * last placement report, or null), render(settings), disagreement(width), close()};
+ * last placement report, or null), render(settings), disagreement(width), seams(width, mode),
+ * close()};
  * `onPreview(frame)` gets the live preview (js/job.mjs previewer).
  */
 export async function align(photos, options = {}) {
@@ -140,6 +141,11 @@ export async function align(photos, options = {}) {
         const t0 = performance.now();
         const d = m.disagreement(width);
         return { width: d.width, height: d.height, values: d.values, typical: d.typical, ms: performance.now() - t0 };
+      },
+      async seams(width = 1024, mode = 'optimal') {
+        const t0 = performance.now();
+        const s = m.seams(width, mode);
+        return { width: s.width, height: s.height, lines: s.lines, ms: performance.now() - t0 };
       },
       close: () => m.free(),
     };

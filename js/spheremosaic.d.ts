@@ -96,6 +96,14 @@ export interface PreviewFrame extends Image {
 }
 
 /** Where the photos disagree at the final cameras (moving things, parallax, misalignment). */
+export interface SeamLines {
+  width: number;
+  height: number;
+  /** Row-major width × height: 1 where multi-band blending switches from one photo to another, else 0. */
+  lines: Uint8Array;
+  ms: number;
+}
+
 export interface Disagreement {
   width: number;
   height: number;
@@ -194,6 +202,8 @@ export interface Alignment {
   render(options?: RenderOptions): Promise<Mosaic>;
   /** Where the photos disagree at the final cameras, width × width/2 (default 512). */
   disagreement(width?: number): Promise<Disagreement>;
+  /** Where multi-band blending switches photos, width × width/2 (default 1024), in the frame of `disagreement`. */
+  seams(width?: number, mode?: 'optimal' | 'nearest'): Promise<SeamLines>;
   /** Frees the photos and the alignment (the render function stops working). */
   close(): void;
 }

@@ -33,6 +33,8 @@
 //         → {type: 'rendered', pano: {width, height, rgba: ArrayBuffer}, blend, notes, render_ms}
 //     {type: 'disagreement', width}  (the last 'align' job) → {type: 'disagreement', width, height,
 //            values: ArrayBuffer of Float32 (8-bit levels, NaN where < 2 photos), typical, ms}
+//     {type: 'seams', width, mode}  (the last 'align' job; mode 'optimal' | 'nearest') →
+//            {type: 'seams', width, height, lines: ArrayBuffer of Uint8 (1 on a seam), ms}
 //     {type: 'free'}  → drops the last job
 //     {type: 'cancel'}  → the running alignment stops before its next step → {type: 'cancelled'}
 //     {type: 'gpano', id, jpeg: ArrayBuffer, crop: {fullWidth, width, height, left, top}}
@@ -119,6 +121,7 @@ self.onmessage = async (ev) => {
     else if (msg.type === 'align') await alignJob(msg);
     else if (msg.type === 'render') await render(msg);
     else if (msg.type === 'disagreement') disagreement(msg);
+    else if (msg.type === 'seams') seams(msg);
     else throw new Error(`unknown message ${msg.type}`);
   } catch (e) {
     if (e instanceof WebAssembly.RuntimeError || e instanceof RangeError) {
@@ -372,6 +375,15 @@ async function render(msg) {
     },
     [rgba],
   );
+}
+
+/** Where multi-band blending switches photos in the last job's mosaic (Mosaic.seams), transferred. */
+function seams(msg) {
+  if (!job) throw new Error('There is nothing to show yet: stitch the photos first.');
+  const t0 = performance.now();
+  const s = job.seams(msg.width ?? 1024, msg.mode ?? 'optimal');
+  const lines = s.lines.buffer.byteLength === s.lines.byteLength ? s.lines.buffer : s.lines.slice().buffer;
+  postMessage({ type: 'seams', width: s.width, height: s.height, lines, ms: performance.now() - t0 }, [lines]);
 }
 
 /** Where the photos of the last job disagree (Mosaic.disagreement), values transferred. */

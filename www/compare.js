@@ -1,13 +1,16 @@
 // The result while and after it is made: the live preview (the library's preview frames, shown
 // in the viewer and the flat preview while the optimiser converges), the before/after toggle
 // (the mosaic from the starting cameras — the first preview frame — against the result), the
-// "where the photos disagree" overlay on the flat preview (the worker's Mosaic.disagreement), and
-// the verdict and weakly held photos (verdict.js).
+// "where the photos disagree" overlay on the flat preview (the worker's Mosaic.disagreement, with
+// the seams multi-band blending switches photos at, Mosaic.seams), and the verdict and weakly held
+// photos (verdict.js).
 //
 // Marks for automation: #viewer[data-showing] and #flat[data-showing] ∈ preview | before | after,
-// #flat[data-overlay] = "disagreement" while the overlay is drawn, #verdict[data-status].
+// #flat[data-overlay] = "disagreement" while the overlay is drawn, #flat[data-seams] = the seam
+// pixels drawn with it (0 for feather blending, which has no seams), #verdict[data-status].
 
 import { app, $, el } from './state.js';
+import { renderChoice } from './options.js';
 import { showMosaic } from './preview.js';
 import { showVerdict, verdictModel } from './verdict.js';
 
@@ -17,7 +20,7 @@ const ui = {
 };
 
 /** What the result section holds: the start frame, the result, the job (for the map), the map. */
-const cmp = { start: null, final: null, job: null, map: null, showing: 'after', overlay: false, previews: 0, mapRequest: null };
+const cmp = { start: null, final: null, job: null, map: null, seams: null, showing: 'after', overlay: false, previews: 0, mapRequest: null };
 
 /** An RGBA {width, height, rgba} as the OffscreenCanvas and {width, height, data} showMosaic takes. */
 function asMosaic({ width, height, rgba }) {
@@ -35,13 +38,14 @@ function show(m, showing) {
 
 /** A new stitch begins: forget the last one's frames, map and marks. */
 export function resetCompare() {
-  Object.assign(cmp, { start: null, final: null, job: null, map: null, showing: 'after', overlay: false, previews: 0, mapRequest: null });
+  Object.assign(cmp, { start: null, final: null, job: null, map: null, seams: null, showing: 'after', overlay: false, previews: 0, mapRequest: null });
   ui.beforeAfter.disabled = true;
   ui.beforeAfter.setAttribute('aria-pressed', 'false');
   ui.disagree.disabled = true;
   ui.disagree.checked = false;
   ui.legend.hidden = true;
   delete el.flat.dataset.overlay;
+  delete el.flat.dataset.seams;
   showVerdict(ui.verdict, null, el.thumbs, idOf);
 }
 
@@ -114,16 +118,24 @@ export async function showDisagreement(on) {
     const job = cmp.job;
     ui.legend.hidden = false;
     ui.legend.dataset.busy = 'true';
-    cmp.mapRequest ??= job.disagreement(512);
-    const map = await cmp.mapRequest.finally(() => { cmp.mapRequest = null; delete ui.legend.dataset.busy; });
+    cmp.mapRequest ??= mapAndSeams(job);
+    const made = await cmp.mapRequest.finally(() => { cmp.mapRequest = null; delete ui.legend.dataset.busy; });
     if (cmp.job !== job) return false; // a new stitch began meanwhile
-    cmp.map = map;
+    Object.assign(cmp, made);
   }
   if (!cmp.overlay) return false;
   if (cmp.showing === 'before') showBefore(false);
   else drawOverlay();
   ui.legend.hidden = false;
   return true;
+}
+
+/** The disagreement map and the seams of the blending chosen (none for feather) of `job`. */
+async function mapAndSeams(job) {
+  const map = await job.disagreement(512);
+  const { seams } = renderChoice();
+  const lines = seams && typeof job.seams === 'function' ? await job.seams(1024, seams) : null;
+  return { map, seams: lines };
 }
 
 /** Heat colour of a disagreement `r` times the set's typical one: none below 3× (noise), red from 10×. */
@@ -149,7 +161,26 @@ function drawOverlay() {
   const ctx = el.flat.getContext('2d');
   ctx.imageSmoothingEnabled = true;
   ctx.drawImage(oc, left * s, top * s, cw * s, ch * s, 0, 0, el.flat.width, el.flat.height);
+  el.flat.dataset.seams = String(cmp.seams ? drawSeams(ctx, cmp.seams, [left, top, cw, ch]) : 0);
   el.flat.dataset.overlay = 'disagreement';
+}
+
+/** Draws the seam lines over the flat preview (cropped as it is); → how many seam pixels. */
+function drawSeams(ctx, { width: w, height: h, lines }, [left, top, cw, ch]) {
+  const img = new ImageData(w, h);
+  let n = 0;
+  for (let i = 0; i < lines.length; i++) {
+    if (lines[i]) {
+      img.data.set([255, 255, 255, 230], 4 * i);
+      n++;
+    }
+  }
+  const oc = new OffscreenCanvas(w, h);
+  oc.getContext('2d').putImageData(img, 0, 0);
+  const s = w / cmp.final.pano.width;
+  ctx.imageSmoothingEnabled = false;
+  ctx.drawImage(oc, left * s, top * s, cw * s, ch * s, 0, 0, el.flat.width, el.flat.height);
+  return n;
 }
 
 /** Live-preview frames seen in the last stitch. */

@@ -29,7 +29,7 @@ export function stitchOptions() {
 }
 
 /** The Blending select as render settings: multi-band with optimal or nearest seams, or feather. */
-function renderChoice() {
+export function renderChoice() {
   const v = $('blend-mode')?.value || 'optimal';
   return v === 'feather' ? { blend: 'feather' } : { blend: 'multiband', seams: v };
 }

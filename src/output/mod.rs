@@ -25,5 +25,5 @@ pub use feather::{render, render_into, render_region};
 pub use multiband::seam_labels;
 pub use projection::{output_size, Projection, RenderOptions};
 pub use quality::{overlap_residual, seam_visibility, OverlapResidual, SeamVisibility};
-pub use seams::Seams;
+pub use seams::{seam_lines, Seams};
 pub use tiled::{render_tiled, render_tiled_covered, render_tiled_rgb, RgbMosaic};

@@ -59,6 +59,31 @@ impl std::str::FromStr for Seams {
     }
 }
 
+/// The seam lines of a `width × height` label map (as [`crate::output::seam_labels_with`] gives
+/// it): 1 where a pixel's photo differs from its right neighbour's (columns wrap) or the one
+/// below, both covered; 0 elsewhere. What a display draws over the mosaic.
+pub fn seam_lines(width: usize, height: usize, label: &[u32]) -> Result<Vec<u8>> {
+    if label.len() != width * height || width == 0 {
+        return Err(Error::BadOption(format!(
+            "seam lines: {} labels for a {width}×{height} mosaic",
+            label.len()
+        )));
+    }
+    let mut lines = vec![0u8; label.len()];
+    for y in 0..height {
+        for x in 0..width {
+            let p = y * width + x;
+            let l = label[p];
+            let right = label[y * width + (x + 1) % width];
+            let below = if y + 1 < height { label[p + width] } else { l };
+            if l != NONE && ((right != NONE && right != l) || (below != NONE && below != l)) {
+                lines[p] = 1;
+            }
+        }
+    }
+    Ok(lines)
+}
+
 /// The working mosaic is at most this wide (a power-of-two fraction of the output).
 pub(crate) const WORK_WIDTH: usize = 1024;
 /// Sweeps of α-β swaps over all pairs at the working scale.
@@ -73,6 +98,11 @@ const GRAD: f32 = 0.5;
 const LENGTH: f32 = 1.0;
 /// Quantisation of the costs (units per 8-bit level).
 const Q: f32 = 2.0;
+/// How far (working pixels) a seam keeps from where the photos differ.
+const MARGIN: usize = 1;
+/// The most (8-bit levels per pixel) keeping that distance may cost: far less than crossing a
+/// moving thing, so going around one stays cheaper than cutting through it.
+const MARGIN_CAP: f32 = 20.0;
 /// No photo.
 const NONE: u32 = u32::MAX;
 /// Colour difference (8-bit levels) above which two photos disagree at a pixel.
@@ -170,6 +200,14 @@ fn swap(
     } else {
         Vec::new()
     };
+    // At the working scale a seam keeps its distance from where the photos differ: what
+    // differs by a fraction of a working pixel there (an outline that moved a little) is a
+    // visible step at full size, and the refinement only looks a few pixels either side.
+    let near = if hide {
+        margin_differences(w, h, &nodes, &find, &pa, &pb)
+    } else {
+        Vec::new()
+    };
     let mut g = Graph::new(nodes.len());
     for k in 0..nodes.len() {
         let p = nodes[k] as usize;
@@ -183,13 +221,11 @@ fn swap(
         for q in neighbours(p, w, h) {
             if let Some(m) = find(q) {
                 if m > k {
-                    let c = quantise(seam_cost(
-                        Some(&pa[k]),
-                        Some(&pb[k]),
-                        Some(&pa[m]),
-                        Some(&pb[m]),
-                    ))
-                    .clamp(1, i32::MAX as i64) as i32;
+                    let mut v = seam_cost(Some(&pa[k]), Some(&pb[k]), Some(&pa[m]), Some(&pb[m]));
+                    if let (Some(&dk), Some(&dm)) = (near.get(k), near.get(m)) {
+                        v += dk + dm;
+                    }
+                    let c = quantise(v).clamp(1, i32::MAX as i64) as i32;
                     g.add_edge(k, m, c, c);
                 }
                 continue;
@@ -224,6 +260,35 @@ fn swap(
         }
     }
     changed
+}
+
+/// Per node, how much more the two photos differ within [`MARGIN`] pixels (4-connected steps
+/// over the nodes) than at the node itself, at most [`MARGIN_CAP`]: the seam's extra cost for
+/// passing there.
+fn margin_differences(
+    w: usize,
+    h: usize,
+    nodes: &[u32],
+    find: &impl Fn(usize) -> Option<usize>,
+    pa: &[Px],
+    pb: &[Px],
+) -> Vec<f32> {
+    let own: Vec<f32> = pa.iter().zip(pb).map(|(x, y)| dist3(&x.0, &y.0)).collect();
+    let mut d = own.clone();
+    for _ in 0..MARGIN {
+        let prev = d.clone();
+        for (k, &p) in nodes.iter().enumerate() {
+            for q in neighbours(p as usize, w, h) {
+                if let Some(m) = find(q) {
+                    d[k] = d[k].max(prev[m]);
+                }
+            }
+        }
+    }
+    d.iter()
+        .zip(&own)
+        .map(|(d, o)| (d - o).min(MARGIN_CAP))
+        .collect()
 }
 
 /// Extra data costs `(for a, for b)` per node that hide moving things: each 4-connected region
@@ -900,6 +965,35 @@ mod tests {
             disc > none + 400,
             "a mover was not kept out of the low bands: {disc} pixels against {none}"
         );
+    }
+
+    #[test]
+    fn a_seam_pays_to_pass_next_to_a_difference_but_less_than_to_cross_it() {
+        // A 7 × 1 strip of nodes; the photos differ by 100 levels at node 3 and by 5 at node 5.
+        let (w, h) = (7, 1);
+        let nodes: Vec<u32> = (0..7).collect();
+        let find = |q: usize| (q < 7).then_some(q);
+        let grey = |v: f32| ([v, v, v], 1.0f32);
+        let pa: Vec<Px> = (0..7).map(|_| grey(100.0)).collect();
+        let mut pb = pa.clone();
+        pb[3] = grey(100.0 + 100.0 / 3f32.sqrt());
+        pb[5] = grey(100.0 + 5.0 / 3f32.sqrt());
+        let near = margin_differences(w, h, &nodes, &find, &pa, &pb);
+        let want = [0.0, 0.0, MARGIN_CAP, 0.0, MARGIN_CAP, 0.0, 5.0];
+        for (k, (got, want)) in near.iter().zip(want).enumerate() {
+            assert!((got - want).abs() < 1e-3, "node {k}: {got} (want {want})");
+        }
+    }
+
+    #[test]
+    fn seam_lines_mark_where_the_photo_changes_and_not_the_mosaic_edge() {
+        // Photo 0 on the left, 1 on the right, nothing in the last row.
+        let (w, h) = (4, 3);
+        let label = [0, 0, 1, 1, 0, 0, 1, 1, NONE, NONE, NONE, NONE];
+        let lines = seam_lines(w, h, &label).unwrap();
+        // Columns wrap: the last column meets the first.
+        assert_eq!(lines, [0, 1, 0, 1, 0, 1, 0, 1, 0, 0, 0, 0]);
+        assert!(seam_lines(w, h, &label[..5]).is_err());
     }
 
     #[test]

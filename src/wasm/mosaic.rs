@@ -15,10 +15,11 @@ use crate::graph::grid::Grid;
 use crate::imaging::image::Plane;
 use crate::imaging::image::RgbaImage;
 use crate::init::auto::{Progress as PlaceProgress, Stage};
-use crate::output::blend::{render_with_seams, Blend};
+use crate::output::blend::{render_with_seams, seam_labels_with, Blend};
 use crate::output::projection::Projection;
 use crate::output::{
-    disagreement_map, equirect_to_cubemap, render_region, Disagreement, FACE_NAMES,
+    disagreement_map, equirect_to_cubemap, render_region, seam_lines, Disagreement, Seams,
+    FACE_NAMES,
 };
 use crate::pipeline::{
     cameras_from_grid, native_width, options_for_placed, plan_render, seam_window, Alignment,
@@ -374,6 +375,28 @@ impl Mosaic {
             js_sys::Float32Array::from(d.values.as_slice()).into(),
         )?;
         set(&o, "typical", JsValue::from(d.typical))?;
+        Ok(o.into())
+    }
+
+    /// `seams(width, mode)`: [`Mosaic::seam_lines`], checked (a whole, even width; `'optimal'`
+    /// or `'nearest'`) → `{width, height, lines: Uint8Array}`.
+    #[wasm_bindgen(js_name = seams)]
+    pub fn seams_js(&mut self, width: JsValue, mode: JsValue) -> Result<JsValue, JsError> {
+        let w = args::whole(&width, "seams: the map width", 16, 4096)?;
+        let mode = match mode.as_string() {
+            Some(m) => m.parse::<Seams>().map_err(js)?,
+            None if mode.is_undefined() => Seams::default(),
+            None => return Err(bad("seams: give the seams as 'optimal' or 'nearest'")),
+        };
+        let (width, height, lines) = self.seam_lines(w, mode)?;
+        let o = js_sys::Object::new();
+        set(&o, "width", JsValue::from(width as u32))?;
+        set(&o, "height", JsValue::from(height as u32))?;
+        set(
+            &o,
+            "lines",
+            js_sys::Uint8Array::from(lines.as_slice()).into(),
+        )?;
         Ok(o.into())
     }
 
@@ -882,6 +905,33 @@ impl Mosaic {
             )));
         }
         disagreement_map(&self.images, &self.current()?, width, DISAGREEMENT_SIDE).map_err(js)
+    }
+
+    /// Where multi-band blending with `seams` switches photos in a `width`-wide mosaic of the
+    /// cameras now: `(width, height, lines)`, lines 1 on a seam ([`seam_lines`]), in the frame of
+    /// [`Mosaic::disagreement`] (compensated exposure, not levelled or turned), from the render
+    /// copies as `render` uses them.
+    pub fn seam_lines(
+        &mut self,
+        width: usize,
+        seams: Seams,
+    ) -> Result<(usize, usize, Vec<u8>), JsError> {
+        if !width.is_multiple_of(2) || !(16..=4096).contains(&width) {
+            return Err(bad(format!(
+                "seam map width {width} must be even and between 16 and 4096"
+            )));
+        }
+        let settings = RenderSettings {
+            width: OutputWidth::Pixels(width),
+            blend: Some(Blend::MultiBand),
+            seams,
+            ..RenderSettings::default()
+        };
+        let plan = plan_render(&self.current()?, &self.images, &settings).map_err(js)?;
+        let (w, h, label) = self
+            .with_render_images(|images| seam_labels_with(images, &plan.cams, &plan.options, seams))
+            .map_err(js)?;
+        Ok((w, h, seam_lines(w, h, &label).map_err(js)?))
     }
 }
 

@@ -172,6 +172,14 @@ test('the library: decoded pixels in, progress out, AbortSignal', { timeout: 300
   const finite = d.values.filter((v) => Number.isFinite(v));
   assert.ok(finite.length > 1000 && finite.length < d.values.length / 2, `${finite.length} finite values`);
   assert.ok(d.typical > 0 && d.typical < 5, `typical disagreement ${d.typical} levels`);
+  // The seams in the same frame: thin lines, a few between each pair of the 8-photo row, and
+  // the two choices differ.
+  const opt = await job.seams(512), near = await job.seams(512, 'nearest');
+  assert.deepEqual([opt.width, opt.height, opt.lines.length], [512, 256, 512 * 256]);
+  const onSeam = (s) => s.lines.reduce((n, v) => n + v, 0);
+  assert.ok(onSeam(opt) > 8 * 20 && onSeam(opt) < 0.05 * opt.lines.length, `${onSeam(opt)} seam pixels`);
+  assert.ok(opt.lines.some((v, i) => v !== near.lines[i]), 'optimal and nearest seams are the same');
+  await assert.rejects(job.seams(512, 'best'), /seams 'best': use optimal or nearest/);
   sameCameras(job.cameras, JSON.parse(readFileSync(native, 'utf8')), 'the library from decoded pixels');
   const pano = await job.render({ width: 512 });
   assert.deepEqual([pano.width, pano.height, pano.rgba.length], [512, 256, 512 * 256 * 4]);

@@ -573,6 +573,9 @@ test('live preview while aligning; before/after; where the photos disagree; the 
   await page.check('#disagree');
   await page.waitForFunction(() => document.getElementById('flat').dataset.overlay === 'disagreement', null, { timeout: 120_000 });
   assert.equal(await page.isVisible('#disagree-legend'), true);
+  // With the seams of the blending chosen (optimal by default) drawn over it.
+  const seamPixels = Number(await page.getAttribute('#flat', 'data-seams'));
+  assert.ok(seamPixels > 100, `${seamPixels} seam pixels drawn`);
   assert.match(await page.textContent('#disagree-legend'), /moved between the shots/);
   const over = await canvasPixels(page, '#flat');
   let coloured = 0;
