@@ -6,7 +6,7 @@
 //! ```text
 //! cargo run --release --example bench -- [--quick] [--runs N] [--sets 12,28,100,12big] [--no-solve]
 //!                                         [--stride N]
-//!                                         [--export DIR [--set NAME]] [--kernel N [--set NAME]]
+//!                                         [--export DIR [--set NAME]] [--kernel N [--set NAME] [--only I]]
 //! ```
 //! Each set runs in a child process of this binary (so its peak RSS, `VmHWM`, is its own). Sets:
 //! `12` = one row `0:12`, `28` = `-30:8,0:12,30:8`, both 640×480 at hfov 60°; `100` = seven rows
@@ -184,14 +184,17 @@ fn align_once(lumas: Vec<Plane>, init: &CameraSet, truth: &CameraSet) -> Value {
 }
 
 /// The correlation kernel alone: all pairs of the set at `level`, at the true cameras (with radial
-/// distortion `k1` when non-zero: the distorted path, k derivatives included with `intrinsics`);
+/// distortion `k1` when non-zero: the distorted path, k derivatives included with `intrinsics`;
+/// `pp`: the principal point's derivatives too, which the aligner's default leaves out);
 /// returns (wall seconds, terms, this thread's CPU seconds) of one pass.
+#[allow(clippy::too_many_arguments)]
 fn kernel_pass(
     pyr: &[Vec<spheremosaic::imaging::GradPlane>],
     cams: &CameraSet,
     pairs: &[[usize; 2]],
     level: usize,
     intrinsics: bool,
+    pp: bool,
     parallel: bool,
     k1: f64,
 ) -> (f64, u64, f64) {
@@ -202,6 +205,7 @@ fn kernel_pass(
     };
     let opts = TermOptions {
         intrinsics,
+        principal_point: pp,
         distortion: if k1 != 0.0 {
             spheremosaic::geometry::RadialTerms::K1
         } else {
@@ -261,7 +265,7 @@ fn child(name: &str, runs: usize) -> Value {
         let mut cpu_ns = Vec::new();
         let mut terms = 0;
         for _ in 0..runs.max(3) {
-            let (sec, n, cpu) = kernel_pass(&pyr, &truth, &pairs, level, intr, par, k1);
+            let (sec, n, cpu) = kernel_pass(&pyr, &truth, &pairs, level, intr, true, par, k1);
             ns.push(1e9 * sec / n.max(1) as f64);
             cpu_ns.push(1e9 * cpu / n.max(1) as f64);
             terms = n;
@@ -274,7 +278,7 @@ fn child(name: &str, runs: usize) -> Value {
     let pass_s_1t = {
         let mut v = Vec::new();
         for _ in 0..3 {
-            v.push(kernel_pass(&pyr, &truth, &pairs, 0, true, false, 0.0).0);
+            v.push(kernel_pass(&pyr, &truth, &pairs, 0, true, true, false, 0.0).0);
         }
         median(&mut v)
     };
@@ -459,11 +463,25 @@ fn main() {
             .map(|i| spheremosaic::imaging::Pyramid::build(&i.luminance(), 1, o.band_pass).levels)
             .collect();
         let pairs = truth.adjacency.clone().expect("adjacency");
-        // Pinhole and through a k1 = −0.05 lens (the distorted path), joint and rotations only.
-        for (intr, k1) in [(true, 0.0), (false, 0.0), (true, -0.05), (false, -0.05)] {
+        // Pinhole and through a k1 = −0.05 lens (the distorted path): f (and k1) only, the
+        // aligner's default; with the principal point too ("joint"); rotations only.
+        let kinds = [
+            ("f only", true, false, 0.0),
+            ("joint", true, true, 0.0),
+            ("rot only", false, false, 0.0),
+            ("f, k1", true, false, -0.05),
+            ("joint", true, true, -0.05),
+            ("rot only", false, false, -0.05),
+        ];
+        // `--only N`: just the N-th of these (0-based), e.g. for a profile.
+        let only: Option<usize> = arg(&args, "--only").map(|s| s.parse().expect("--only N"));
+        for (i, (label, intr, pp, k1)) in kinds.into_iter().enumerate() {
+            if only.is_some_and(|o| o != i) {
+                continue;
+            }
             let (mut wall, mut cpu) = (Vec::new(), Vec::new());
             for _ in 0..n.parse::<usize>().expect("--kernel N") {
-                let (w, t, c) = kernel_pass(&pyr, &truth, &pairs, 0, intr, false, k1);
+                let (w, t, c) = kernel_pass(&pyr, &truth, &pairs, 0, intr, pp, false, k1);
                 wall.push(1e9 * w / t as f64);
                 cpu.push(1e9 * c / t as f64);
             }
@@ -471,7 +489,7 @@ fn main() {
             println!(
                 "kernel set {} ({}, k1 {k1}): ns/term wall min {:.2} median {:.2}; CPU min {:.2} median {:.2}",
                 s.name,
-                if intr { "joint" } else { "rot only" },
+                label,
                 min(&wall),
                 median(&mut wall),
                 min(&cpu),
