@@ -150,6 +150,9 @@ struct Warp {
     newton: usize,
     /// Huber δ (∞: least squares).
     huber: f32,
+    /// Texels from a group's first target point to where the next source row's will be (the
+    /// row below its bottom row at stride 1), for [`prefetch`].
+    ahead: usize,
 }
 
 /// The source pixels `u = u_min + i·stride`, `i < count`, of row `v` (`ry = (v − scy)/f_a`) that can
@@ -256,10 +259,11 @@ fn radial_bounds_uncached(k: &Intrinsics, r2max: f64) -> Option<(f64, f64, f64)>
     Some((t_lo * (1.0 - 1e-4), t_hi * (1.0 + 1e-4), disp * 1.02 + 1e-6))
 }
 
-/// Bilinear `[L, ∂L/∂u, ∂L/∂v, 0]` of `dst` at `(px, py)` clamped into the image (NaN → 0), so
-/// the reads are always in bounds; callers mask out the points that are not inside the window.
+/// The texel index `i0` of the cell of `dst` holding `(px, py)` clamped into the image (NaN → 0),
+/// and the fractions `(fx, fy)` within it: `i0`, `i0 + 1`, `i0 + width`, `i0 + width + 1` are
+/// always in bounds.
 #[inline(always)]
-fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
+fn cell_clamped(dst: &GradPlane, px: f32, py: f32) -> (usize, f32, f32) {
     let (dw, dh) = (dst.width, dst.height);
     // Comparisons, not `f32::max`/`min`: those are calls to fmaxf/fminf in wasm (their NaN rule
     // is not the instruction's), a tenth of the kernel's time there.
@@ -278,8 +282,15 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
         (qx as i32 as usize).min(dw - 2),
         (qy as i32 as usize).min(dh - 2),
     );
-    let (fx, fy) = (qx - x0 as f32, qy - y0 as f32);
-    let i0 = y0 * dw + x0;
+    (y0 * dw + x0, qx - x0 as f32, qy - y0 as f32)
+}
+
+/// Bilinear `[L, ∂L/∂u, ∂L/∂v, 0]` of `dst` at `(px, py)` clamped into the image (NaN → 0), so
+/// the reads are always in bounds; callers mask out the points that are not inside the window.
+#[inline(always)]
+fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
+    let dw = dst.width;
+    let (i0, fx, fy) = cell_clamped(dst, px, py);
     let quad = &dst.data[i0..i0 + dw + 2];
     let (a, b) = (Vec4::from_array(quad[0]), Vec4::from_array(quad[1]));
     let (c, d) = (Vec4::from_array(quad[dw]), Vec4::from_array(quad[dw + 1]));
@@ -288,39 +299,46 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
     top + (bot - top) * fy
 }
 
-/// Four grid pixels `us` (as f32: `uf`) of one source row (`base = m2 ry + m3`, `ry = (v − scy)/f_a`;
-/// `live`: which of them exist): warps them together, tests them against the window without
-/// branches, samples the target and adds their terms to the lane sums (invalid lanes are zeroed by
-/// a select, so NaN/∞ from rays behind b cannot leak). Returns the number of valid terms.
+/// Asks for texel `i` of `dst` to be brought into the cache (x86-64; a no-op elsewhere).
 ///
-/// `DIST` is the distorted model of [`crate::geometry::camera::warp_point`]: the source ray is undistorted
-/// by Newton's method on `t = |n_u| / |n_d|` (`t (1 + a t² + b t⁴) = 1`, `a = k1 |n_d|²`,
-/// `b = k2 |n_d|⁴`) from the series `t₀ = 1 − a + 3a² − b` (no division) with [`Warp::newton`]
-/// steps: one when `|a| + |b| ≤ 0.035` over the image (relative error ≤ 5e-8, e.g. k1 = −0.05 at
-/// the corner of a 60° view: 5e-9), three otherwise (≤ 6e-6 up to |a| = 0.16); the rotation
-/// derivatives use `g̃ = J_D(n')ᵀ g` in place of the target gradient g, the intrinsics ones the
-/// closed forms of `warp_point` (`ZOOM`: the last slot is `∂e/∂ln f_b`'s, `g·D(n')`).
+/// Each source row reads the two target rows under its warped line, and the next source row
+/// shares one of them and needs the row below: a row's worth of new cache lines, which along a
+/// tilted line the hardware prefetchers do not foresee (the window slides into a new target row
+/// every few dozen pixels), so every group waited for its own miss. Asking one source row ahead
+/// takes the wait off the kernel: ~20 % of its time natively (docs/performance.md). wasm has no
+/// prefetch instruction (loading the lines in a separate pass first was no faster).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn accumulate_group<
-    const INT: bool,
-    const DIST: bool,
-    const PP: bool,
-    const ZOOM: bool,
-    const NK: usize,
-    const L: usize,
->(
-    w: &Warp,
-    base: Vec3,
-    ry: f32,
-    row: &[[f32; 4]],
-    dst: &GradPlane,
-    uf: Vec4,
-    us: [usize; 4],
-    live: BVec4A,
-    acc: &mut Lanes<L>,
-    heavy: &mut u32,
-) -> u32 {
+fn prefetch(dst: &GradPlane, i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(t) = dst.data.get(i) {
+        use core::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: `_mm_prefetch` only hints the cache: it reads nothing into the program, cannot
+        // fault and writes nothing, and here the address is that of a live element anyway; its
+        // `sse` target feature is part of the x86-64 baseline, so the instruction exists.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(t.as_ptr().cast()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (dst, i);
+}
+
+/// Four source pixels warped together (see [`accumulate_group`]): the quantities the terms need.
+struct Warped {
+    xu: Vec4,
+    yu: Vec4,
+    tt: Vec4,
+    iz: Vec4,
+    xn: Vec4,
+    yn: Vec4,
+    rn2: Vec4,
+    lp: Vec4,
+    px: Vec4,
+    py: Vec4,
+    ok: BVec4A,
+}
+
+/// The warp and window test of four pixels of a source row (arguments as [`accumulate_group`]).
+#[inline(always)]
+fn warp_group<const DIST: bool>(w: &Warp, base: Vec3, ry: f32, uf: Vec4, live: BVec4A) -> Warped {
     let one = Vec4::ONE;
     let z = Vec4::ZERO;
     let xd = (uf - Vec4::splat(w.scx)) * w.inv_sf;
@@ -369,11 +387,75 @@ fn accumulate_group<
     if DIST {
         ok = ok & rd2.cmplt(Vec4::splat(w.src_lim2)) & rn2.cmplt(Vec4::splat(w.fold2));
     }
+    Warped {
+        xu,
+        yu,
+        tt,
+        iz,
+        xn,
+        yn,
+        rn2,
+        lp,
+        px,
+        py,
+        ok,
+    }
+}
+
+/// Four grid pixels `us` (as f32: `uf`) of one source row (`base = m2 ry + m3`, `ry = (v − scy)/f_a`;
+/// `live`: which of them exist): warps them together, tests them against the window without
+/// branches, samples the target and adds their terms to the lane sums (invalid lanes are zeroed by
+/// a select, so NaN/∞ from rays behind b cannot leak). Returns the number of valid terms.
+///
+/// `DIST` is the distorted model of [`crate::geometry::camera::warp_point`]: the source ray is undistorted
+/// by Newton's method on `t = |n_u| / |n_d|` (`t (1 + a t² + b t⁴) = 1`, `a = k1 |n_d|²`,
+/// `b = k2 |n_d|⁴`) from the series `t₀ = 1 − a + 3a² − b` (no division) with [`Warp::newton`]
+/// steps: one when `|a| + |b| ≤ 0.035` over the image (relative error ≤ 5e-8, e.g. k1 = −0.05 at
+/// the corner of a 60° view: 5e-9), three otherwise (≤ 6e-6 up to |a| = 0.16); the rotation
+/// derivatives use `g̃ = J_D(n')ᵀ g` in place of the target gradient g, the intrinsics ones the
+/// closed forms of `warp_point` (`ZOOM`: the last slot is `∂e/∂ln f_b`'s, `g·D(n')`).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn accumulate_group<
+    const INT: bool,
+    const DIST: bool,
+    const PP: bool,
+    const ZOOM: bool,
+    const NK: usize,
+    const L: usize,
+>(
+    w: &Warp,
+    base: Vec3,
+    ry: f32,
+    row: &[[f32; 4]],
+    dst: &GradPlane,
+    uf: Vec4,
+    us: [usize; 4],
+    live: BVec4A,
+    acc: &mut Lanes<L>,
+    heavy: &mut u32,
+) -> u32 {
+    let one = Vec4::ONE;
+    let z = Vec4::ZERO;
+    let Warped {
+        xu,
+        yu,
+        tt,
+        iz,
+        xn,
+        yn,
+        rn2,
+        lp,
+        px,
+        py,
+        ok,
+    } = warp_group::<DIST>(w, base, ry, uf, live);
     let bits = ok.bitmask();
     if bits == 0 {
         return 0;
     }
     let (pxa, pya) = (px.to_array(), py.to_array());
+    prefetch(dst, cell_clamped(dst, pxa[0], pya[0]).0 + w.ahead);
     let t = Mat4::from_cols(
         sample_clamped(dst, pxa[0], pya[0]),
         sample_clamped(dst, pxa[1], pya[1]),
@@ -682,6 +764,7 @@ pub fn accumulate_direction_between(
         full_rows,
         newton: if a_max <= 0.035 { 1 } else { 3 },
         huber: opts.huber_delta,
+        ahead: (1 + stride) * dst.width,
     };
     let pp = opts.principal_point;
     // The zoom column is not combined with the principal point (no kernel instantiation for it).
