@@ -305,7 +305,7 @@ fn sample_clamped(dst: &GradPlane, px: f32, py: f32) -> Vec4 {
 /// shares one of them and needs the row below: a row's worth of new cache lines, which along a
 /// tilted line the hardware prefetchers do not foresee (the window slides into a new target row
 /// every few dozen pixels), so every group waited for its own miss. Asking one source row ahead
-/// takes the wait off the kernel: ~20 % of its time natively (docs/performance.md). wasm has no
+/// takes the wait off the kernel: 20–30 % of its time natively (docs/performance.md). wasm has no
 /// prefetch instruction (loading the lines in a separate pass first was no faster).
 #[inline(always)]
 fn prefetch(dst: &GradPlane, i: usize) {
