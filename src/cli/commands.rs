@@ -42,8 +42,8 @@ use crate::verdict;
 pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<u8> {
     a.options().validate()?;
     check_output(output, false)?;
-    let inp = decode_input(input, a)?;
-    let cams = align_images(&inp.photos, &inp.start, a, Some(input))?;
+    let mut inp = decode_input(input, a, false)?;
+    let cams = align_images(&mut inp.photos, &inp.start, a, Some(input))?;
     write_text(output, &cams.to_json_string())?;
     eprintln!("wrote {}", output.display());
     Ok(verdict::exit_code(&cams, a.strict))
@@ -72,11 +72,11 @@ pub fn stitch(
         check_output(p, false)?;
     }
     let Input {
-        photos,
+        mut photos,
         paths,
         start,
-    } = decode_input(input, a)?;
-    let cams = align_images(&photos, &start, a, Some(input))?;
+    } = decode_input(input, a, true)?;
+    let cams = align_images(&mut photos, &start, a, Some(input))?;
     if let Some(p) = cameras_out {
         write_text(p, &cams.to_json_string())?;
     }
@@ -88,10 +88,11 @@ pub fn stitch(
     Ok(verdict::exit_code(&cams, a.strict))
 }
 
-/// The photos decoded one by one into their working copies, with a progress bar.
-fn decode_input(input: &InputArgs, a: &AlignArgs) -> Result<Input> {
+/// The photos decoded one by one into their working copies (with the colour copies when
+/// `keep_colour`, for a render), with a progress bar.
+fn decode_input(input: &InputArgs, a: &AlignArgs, keep_colour: bool) -> Result<Input> {
     let bar = counter(a.quiet, "decoding");
-    let inp = load_input(input, a.align_max_side, &mut |i, n, p| {
+    let inp = load_input(input, a.align_max_side, keep_colour, &mut |i, n, p| {
         bar.set_length(n as u64);
         bar.set_position(i as u64);
         bar.set_message(file_name(p));
@@ -312,12 +313,12 @@ pub fn demo(outdir: &Path) -> Result<()> {
     let t = Instant::now();
     let start = Start::Cameras(Box::new(set.init.clone()));
     let a = AlignArgs::defaults();
-    let photos: Vec<WorkingPhoto> = set
+    let mut photos: Vec<WorkingPhoto> = set
         .images
         .iter()
-        .map(|i| WorkingPhoto::new(i.clone(), a.align_max_side))
+        .map(|i| WorkingPhoto::luminance_only(i.clone(), a.align_max_side))
         .collect();
-    let cams = align_images(&photos, &start, &a, None)?;
+    let cams = align_images(&mut photos, &start, &a, None)?;
     let secs = t.elapsed().as_secs_f64();
     let (init_rms, _) = pairwise_rotation_error_deg(&set.init.rotations(), &set.truth.rotations());
     let (rms, max) = pairwise_rotation_error_deg(&cams.rotations(), &set.truth.rotations());
@@ -340,16 +341,18 @@ pub fn demo(outdir: &Path) -> Result<()> {
 /// Aligns the working copies `photos` by the pipeline with a progress line (Ctrl-C cancels),
 /// judges the cameras with the photos' EXIF (when `input` names their files) as evidence, then
 /// prints the notes and the verdict; from the photos alone, places them first (on the working
-/// copies). The cameras come back in the photos' own pixels.
+/// copies). The cameras come back in the photos' own pixels. The photos' working luminance goes
+/// to the aligner (held once, not twice: 24 × 1536×1152 planes are 170 MB); their sizes and
+/// colour copies stay.
 fn align_images(
-    photos: &[WorkingPhoto],
+    photos: &mut [WorkingPhoto],
     start: &Start,
     a: &AlignArgs,
     input: Option<&InputArgs>,
 ) -> Result<CameraSet> {
     let mut options = a.options();
     options.validate()?;
-    let lumas: Vec<_> = photos.iter().map(|p| p.luma.clone()).collect();
+    let lumas: Vec<_> = photos.iter_mut().map(WorkingPhoto::take_luma).collect();
     let cancel = Arc::new(AtomicBool::new(false));
     {
         let c = cancel.clone();

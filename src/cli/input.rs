@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
-use spheremosaic::pipeline::codec::{load_image, load_working, read_file};
+use spheremosaic::pipeline::codec::{load_image, load_working, load_working_luminance, read_file};
 use spheremosaic::pipeline::{cameras_from_grid, exif_hint, FovHint, WorkingPhoto, WorkingSize};
 use spheremosaic::{Error, Result};
 
@@ -33,10 +33,12 @@ pub struct Input {
 /// Loads the photos (one at a time, each reduced to `size` before the next is read; `on_photo`
 /// sees each file before it is decoded) and where the alignment starts: `--init`, `--grid` +
 /// `--hfov`, or — with neither — the photos alone (any order; `--hfov`, else EXIF, as a hint).
-/// The starting cameras are in the photos' own pixels.
+/// The starting cameras are in the photos' own pixels. `keep_colour`: also a reduced colour copy
+/// (the render's exposure estimate).
 pub fn load_input(
     a: &InputArgs,
     size: WorkingSize,
+    keep_colour: bool,
     on_photo: &mut dyn FnMut(usize, usize, &Path),
 ) -> Result<Input> {
     let paths = input_paths(a)?;
@@ -44,7 +46,11 @@ pub fn load_input(
     let mut focals = Vec::with_capacity(paths.len());
     for (i, p) in paths.iter().enumerate() {
         on_photo(i, paths.len(), p);
-        let (photo, focal) = load_working(p, size)?;
+        let (photo, focal) = if keep_colour {
+            load_working(p, size)?
+        } else {
+            load_working_luminance(p, size)?
+        };
         photos.push(photo);
         focals.push(focal);
     }

@@ -73,6 +73,18 @@ pub fn load_working(
     Ok((crate::pipeline::WorkingPhoto::new(img, size), focal))
 }
 
+/// [`load_working`] without the colour copy (an alignment that renders nothing).
+pub fn load_working_luminance(
+    p: &Path,
+    size: crate::pipeline::WorkingSize,
+) -> Result<(crate::pipeline::WorkingPhoto, Option<(f64, String)>)> {
+    let (img, focal) = load_photo(p)?;
+    Ok((
+        crate::pipeline::WorkingPhoto::luminance_only(img, size),
+        focal,
+    ))
+}
+
 /// Decodes PNG or JPEG bytes (see [`load_image`]); `name` names the photo in errors.
 pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbaImage> {
     decode_image_within(name, bytes, DecodeLimits::DEFAULT)

@@ -88,16 +88,31 @@ pub struct WorkingPhoto {
     /// The photo's own size (as decoded, upright).
     pub width: usize,
     pub height: usize,
-    /// Rec. 709 luminance at the working size.
+    /// Rec. 709 luminance at the working size (empty once [`WorkingPhoto::take_luma`] gave it to
+    /// the alignment).
     pub luma: Plane,
     /// The colours at the working size, at most [`COLOUR_MAX_SIDE`] long (the exposure estimate
-    /// takes photos proportional to the cameras).
+    /// takes photos proportional to the cameras); empty (0×0) when not kept
+    /// ([`WorkingPhoto::luminance_only`]).
     pub colour: RgbaImage,
+    /// The working size (kept when the luminance is taken).
+    dims: (usize, usize),
 }
 
 impl WorkingPhoto {
     /// Reduces `img` to `size` (the full-size pixels are dropped on return).
     pub fn new(img: RgbaImage, size: WorkingSize) -> Self {
+        Self::reduce(img, size, true)
+    }
+
+    /// [`WorkingPhoto::new`] without the colour copy: for an alignment that renders nothing
+    /// (24 × 1536×1152 colour copies are 170 MB, and reducing them costs a pass over every
+    /// full-size photo).
+    pub fn luminance_only(img: RgbaImage, size: WorkingSize) -> Self {
+        Self::reduce(img, size, false)
+    }
+
+    fn reduce(img: RgbaImage, size: WorkingSize, keep_colour: bool) -> Self {
         let (width, height) = (img.width, img.height);
         let (lw, lh) = size.dims(width, height);
         let full_luma = img.luminance();
@@ -106,11 +121,20 @@ impl WorkingPhoto {
         } else {
             resample_area(&full_luma.data, width, height, lw, lh)
         };
-        let (cw, ch) = reduced_dims(lw, lh, COLOUR_MAX_SIDE);
-        let colour = reduce_rgba(img, cw, ch);
+        let colour = if keep_colour {
+            let (cw, ch) = reduced_dims(lw, lh, COLOUR_MAX_SIDE);
+            reduce_rgba(img, cw, ch)
+        } else {
+            RgbaImage {
+                width: 0,
+                height: 0,
+                data: Vec::new(),
+            }
+        };
         Self {
             width,
             height,
+            dims: (luma.width, luma.height),
             luma,
             colour,
         }
@@ -118,7 +142,13 @@ impl WorkingPhoto {
 
     /// The working size.
     pub fn working_dims(&self) -> (usize, usize) {
-        (self.luma.width, self.luma.height)
+        self.dims
+    }
+
+    /// Hands the working luminance over (the aligner builds its pyramids from it and drops it),
+    /// so it is not held twice; the photo keeps its sizes.
+    pub fn take_luma(&mut self) -> Plane {
+        std::mem::take(&mut self.luma)
     }
 }
 
@@ -223,6 +253,17 @@ mod tests {
         assert_eq!(p.working_dims(), (150, 100));
         assert_eq!((p.colour.width, p.colour.height), (150, 100));
         assert!((p.luma.mean_std().0 - full_mean).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_photo_keeps_its_sizes_when_its_luminance_is_taken() {
+        let mut p = WorkingPhoto::luminance_only(photo(300, 200), WorkingSize::MaxSide(150));
+        assert_eq!((p.colour.width, p.colour.height), (0, 0));
+        let l = p.take_luma();
+        assert_eq!((l.width, l.height), (150, 100));
+        assert!(p.luma.data.is_empty());
+        assert_eq!(p.working_dims(), (150, 100));
+        assert_eq!((p.width, p.height), (300, 200));
     }
 
     #[test]
