@@ -17,6 +17,7 @@ use clap::Parser;
 use args::{Cli, Cmd};
 
 fn main() -> ExitCode {
+    return_large_blocks();
     let cli = Cli::parse();
     match run(cli) {
         Ok(code) => ExitCode::from(code),
@@ -24,6 +25,20 @@ fn main() -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Makes glibc's malloc give every block of 1 MiB or more its own mapping, returned to the
+/// system when freed. By default the threshold rises to the largest block freed so far (up to
+/// 32 MiB), after which the planes of the photos and pyramids (7–28 MB each) come from the heap,
+/// where the freed ones leave holes the next, larger ones do not fit: on 24 photos of 12 Mpixel
+/// the peak was 1133 MB with it, 945 MB with this (docs/performance.md).
+fn return_large_blocks() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets an allocator parameter (no pointers are passed or returned), and
+    // it runs first in main, before any thread could be allocating.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
     }
 }
 
