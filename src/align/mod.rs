@@ -32,6 +32,7 @@ mod pairs;
 mod passes;
 mod report;
 mod schedule;
+mod stall;
 
 pub use confidence::Confidence;
 pub use options::{AlignOptions, IntrinsicsMode};
@@ -126,6 +127,9 @@ pub struct Aligner {
     /// Where the schedule stands.
     phase: Phase,
     iter_in_level: usize,
+    /// This level's iterations so far: (relative decrease, step in level pixels), for
+    /// [`stall::crawls`].
+    recent: Vec<(f64, f64)>,
     total_iters: usize,
     mu_rot: f64,
     mu_int: f64,

@@ -119,6 +119,7 @@ impl Aligner {
             levels,
             phase: Phase::Start,
             iter_in_level: 0,
+            recent: Vec::new(),
             total_iters: 0,
             eval: None,
             coarse: None,
@@ -161,8 +162,14 @@ impl Aligner {
         // Converged when the objective stalls AND no image still moves by more than `step_tolerance`
         // pixels of this level (weakly textured images move while the total barely changes).
         let step_px = step_deg.to_radians() * self.k.at_level(level).f;
+        if self.iter_in_level == 1 {
+            self.recent.clear();
+        }
+        self.recent.push((rel, step_px));
+        // Or when it only crawls along a weakly held direction (see [`super::stall`]).
         let converged = !accepted
             || (rel < tol && step_px < self.opts.step_tolerance_px)
+            || super::stall::crawls(&self.recent, self.opts.tolerance)
             || self.iter_in_level >= self.opts.max_iterations;
         let p = self.progress(step_deg, accepted);
         if converged {

@@ -32,7 +32,7 @@ fn main() -> ExitCode {
 /// system when freed. By default the threshold rises to the largest block freed so far (up to
 /// 32 MiB), after which the planes of the photos and pyramids (7–28 MB each) come from the heap,
 /// where the freed ones leave holes the next, larger ones do not fit: on 24 photos of 12 Mpixel
-/// the peak was 1133 MB with it, 945 MB with this (docs/performance.md).
+/// the peak was 1133 MB with it, 976 MB (953 MiB) with this (docs/performance.md).
 fn return_large_blocks() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only sets an allocator parameter (no pointers are passed or returned), and
