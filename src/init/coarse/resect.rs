@@ -9,6 +9,33 @@ use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::{exp_so3, mat_to_quat, quat_to_mat, retract, Quat};
 use crate::imaging::pyramid::Pyramid;
 
+/// Image `i`'s pixels on one level as [`joint_zncc_of`] reads them: every `stride`-th pixel's
+/// ray in its camera (unprojected once: with k1 the unprojection iterates, and a resection scores
+/// thousands of rotations of the same pixels) and band-passed value.
+pub(crate) struct ZnccSamples {
+    rays: Vec<(DVec3, f64)>,
+}
+
+impl ZnccSamples {
+    pub(crate) fn new(
+        pyramids: &[Pyramid],
+        i: usize,
+        kl: &Intrinsics,
+        level: usize,
+        stride: usize,
+    ) -> Self {
+        let pi = &pyramids[i].levels[level];
+        let mut rays = Vec::new();
+        for v in (0..pi.height).step_by(stride) {
+            for u in (0..pi.width).step_by(stride) {
+                let a = pi.data[v * pi.width + u][0] as f64;
+                rays.push((kl.unproject(u as f64, v as f64), a));
+            }
+        }
+        Self { rays }
+    }
+}
+
 /// Pooled ZNCC of image `i` at world→camera rotation `ri` against its neighbours `nb` at `rot`, on
 /// `level` (every `stride`-th pixel of i): `Σ cov / √(Σ var_i · Σ var_j)` over the overlaps, with
 /// each overlap's own means removed, so an overlap of plain sky (little variance) weighs little
@@ -24,32 +51,42 @@ pub(crate) fn joint_zncc(
     level: usize,
     stride: usize,
 ) -> (f64, usize) {
-    let pi = &pyramids[i].levels[level];
+    let samples = ZnccSamples::new(pyramids, i, kl, level, stride);
+    joint_zncc_of(&samples, pyramids, ri, nb, rot, kl, level)
+}
+
+/// [`joint_zncc`] of the image whose pixels `samples` holds.
+pub(crate) fn joint_zncc_of(
+    samples: &ZnccSamples,
+    pyramids: &[Pyramid],
+    ri: DMat3,
+    nb: &[usize],
+    rot: &[DMat3],
+    kl: &Intrinsics,
+    level: usize,
+) -> (f64, usize) {
     let (mut cov, mut vi, mut vj, mut total) = (0.0, 0.0, 0.0, 0usize);
     for &j in nb {
         let pj = &pyramids[j].levels[level];
         let m = rot[j] * ri.transpose();
         let (mut n, mut sa, mut sb, mut saa, mut sbb, mut sab) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for v in (0..pi.height).step_by(stride) {
-            for u in (0..pi.width).step_by(stride) {
-                let Some((x, y)) = kl.project(m * kl.unproject(u as f64, v as f64)) else {
-                    continue;
-                };
-                if x < 0.0 || y < 0.0 || x > (pj.width - 1) as f64 || y > (pj.height - 1) as f64 {
-                    continue;
-                }
-                let Some(b) = pj.sample(x as f32, y as f32) else {
-                    continue;
-                };
-                let a = pi.data[v * pi.width + u][0] as f64;
-                let b = b[0] as f64;
-                n += 1;
-                sa += a;
-                sb += b;
-                saa += a * a;
-                sbb += b * b;
-                sab += a * b;
+        for &(ray, a) in &samples.rays {
+            let Some((x, y)) = kl.project(m * ray) else {
+                continue;
+            };
+            if x < 0.0 || y < 0.0 || x > (pj.width - 1) as f64 || y > (pj.height - 1) as f64 {
+                continue;
             }
+            let Some(b) = pj.sample(x as f32, y as f32) else {
+                continue;
+            };
+            let b = b[0] as f64;
+            n += 1;
+            sa += a;
+            sb += b;
+            saa += a * a;
+            sbb += b * b;
+            sab += a * b;
         }
         if n >= 8 {
             let nf = n as f64;
@@ -99,10 +136,11 @@ pub(crate) fn resect(
             }
         }
     }
+    let samples = ZnccSamples::new(pyramids, i, &kl, level, 2);
     let scored: Vec<(f64, usize, DMat3)> = cands
         .into_iter()
         .map(|r| {
-            let (s, n) = joint_zncc(pyramids, i, r, nb, rot, &kl, level, 2);
+            let (s, n) = joint_zncc_of(&samples, pyramids, r, nb, rot, &kl, level);
             (s, n, r)
         })
         .collect();
