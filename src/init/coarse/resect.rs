@@ -69,7 +69,7 @@ pub(crate) fn joint_zncc_of(
     for &j in nb {
         let pj = &pyramids[j].levels[level];
         let m = rot[j] * ri.transpose();
-        let (mut n, mut sa, mut sb, mut saa, mut sbb, mut sab) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut mo = Moments::default();
         for &(ray, a) in &samples.rays {
             let Some((x, y)) = kl.project(m * ray) else {
                 continue;
@@ -80,20 +80,14 @@ pub(crate) fn joint_zncc_of(
             let Some(b) = pj.sample(x as f32, y as f32) else {
                 continue;
             };
-            let b = b[0] as f64;
-            n += 1;
-            sa += a;
-            sb += b;
-            saa += a * a;
-            sbb += b * b;
-            sab += a * b;
+            mo.add(a, b[0] as f64);
         }
-        if n >= 8 {
-            let nf = n as f64;
-            cov += sab - sa * sb / nf;
-            vi += saa - sa * sa / nf;
-            vj += sbb - sb * sb / nf;
-            total += n;
+        if mo.n >= 8 {
+            let (c, a, b) = mo.centred();
+            cov += c;
+            vi += a;
+            vj += b;
+            total += mo.n;
         }
     }
     let s = if vi > 0.0 && vj > 0.0 {

@@ -118,28 +118,14 @@ pub(super) fn search_pair(
         }
         for (yi, &dy) in shifts.iter().enumerate() {
             for (xi, &dx) in shifts.iter().enumerate() {
-                let (mut n, mut sa, mut sb, mut saa, mut sbb, mut sab) =
-                    (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
+                let mut m = Moments::default();
                 for &(u, v, a) in &samples {
                     let b = canvas[((v + dy + pad) * cw + u + dx + pad) as usize];
                     if b.is_finite() {
-                        n += 1;
-                        sa += a;
-                        sb += b;
-                        saa += a * a;
-                        sbb += b * b;
-                        sab += a * b;
+                        m.add(a, b);
                     }
                 }
-                let nf = n as f64;
-                let va = nf * saa - sa * sa;
-                let vb = nf * sbb - sb * sb;
-                let z = if n >= 8 && va > 1e-12 * nf * nf && vb > 1e-12 * nf * nf {
-                    (nf * sab - sa * sb) / (va * vb).sqrt()
-                } else {
-                    f64::NAN
-                };
-                surf[(ri * ns + yi) * ns + xi] = (z, n);
+                surf[(ri * ns + yi) * ns + xi] = (m.zncc(), m.n);
             }
         }
     }
@@ -179,6 +165,59 @@ pub(super) fn search_pair(
             (m0 * DMat3::from_axis_angle(c, rolls[ri]) * t, surf[i].0)
         })
         .collect()
+}
+
+/// Sums of two samples' values, squares and product: what a ZNCC needs.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Moments {
+    pub n: usize,
+    pub sa: f64,
+    pub sb: f64,
+    pub saa: f64,
+    pub sbb: f64,
+    pub sab: f64,
+}
+
+impl Moments {
+    #[inline]
+    pub fn add(&mut self, a: f64, b: f64) {
+        self.n += 1;
+        self.sa += a;
+        self.sb += b;
+        self.saa += a * a;
+        self.sbb += b * b;
+        self.sab += a * b;
+    }
+
+    /// The ZNCC; NaN under 8 samples or without variance.
+    pub fn zncc(&self) -> f64 {
+        let Self {
+            n,
+            sa,
+            sb,
+            saa,
+            sbb,
+            sab,
+        } = *self;
+        let nf = n as f64;
+        let va = nf * saa - sa * sa;
+        let vb = nf * sbb - sb * sb;
+        if n >= 8 && va > 1e-12 * nf * nf && vb > 1e-12 * nf * nf {
+            (nf * sab - sa * sb) / (va * vb).sqrt()
+        } else {
+            f64::NAN
+        }
+    }
+
+    /// The centred sums `(Σ(a−ā)(b−b̄), Σ(a−ā)², Σ(b−b̄)²)`.
+    pub fn centred(&self) -> (f64, f64, f64) {
+        let nf = self.n as f64;
+        (
+            self.sab - self.sa * self.sb / nf,
+            self.saa - self.sa * self.sa / nf,
+            self.sbb - self.sb * self.sb / nf,
+        )
+    }
 }
 
 /// The Marquardt step `−(H + μ diag H)⁻¹ g` of one rotation (a tiny ridge keeps a rank-deficient
