@@ -9,7 +9,8 @@
 //
 // Same flags and defaults as `spheremosaic align|render|stitch --help`; the alignment runs at the
 // photos' full size on one thread, so the cameras agree with the native CLI's (to 1e-6° on the
-// test sets). Exit status 0 on success, 1 on any error (printed in plain words), 2 on bad usage.
+// test sets). Exit status 0 on success, 1 on any error (printed in plain words), 2 on bad usage,
+// 3 with --strict when the verdict on the cameras is not "good".
 import { realpathSync } from 'node:fs';
 import { readFile, writeFile, mkdir } from 'node:fs/promises';
 import { basename, dirname, extname, join } from 'node:path';
@@ -33,6 +34,7 @@ alignment options (defaults as the native CLI's):
   --intrinsics joint|alternate|fixed  --fix-focal  --focal shared|per-photo  --refine-principal-point
   --distortion k1|none|k1k2  --stride N  --focal-sweep X  --no-photometric  --no-vignetting
   --huber X (1.345)  --search-range DEG  --max-step DEG  --fov-uncertain X  --base N  -q|--quiet  -v|--verbose
+  --strict  exit with status 3 unless the verdict on the cameras is "good" (the outputs are written either way)
 render options:
   --width N (4096)  --native-scale  --projection equirect|cylindrical|cubemap  --blend multiband|feather
   --level  --yaw D --pitch D --roll D  --no-exposure  --region X,Y,W,H  --seam I,J[,SIZE]
@@ -61,6 +63,7 @@ const ALIGN_FLAGS = {
   base: { type: 'string' },
   quiet: { type: 'boolean', short: 'q' },
   verbose: { type: 'boolean', short: 'v' },
+  strict: { type: 'boolean' },
 };
 const INPUT_FLAGS = { init: { type: 'string' }, grid: { type: 'string' }, hfov: { type: 'string' } };
 const RENDER_FLAGS = {
@@ -211,7 +214,20 @@ async function alignCommand(positionals, f, signal) {
   if (job.placement) printPlacement(job.placement, job.cameras);
   for (const n of job.notes) console.error(n);
   console.error(`aligned ${job.cameras.images.length} images in ${((performance.now() - t0) / 1000).toFixed(2)} s (global method), f = ${job.cameras.intrinsics.f.toFixed(2)}`);
+  printVerdict(job.cameras.verdict);
   return job;
+}
+
+/** The verdict on the cameras, as the native CLI prints it. */
+function printVerdict(v) {
+  if (!v) return;
+  console.error(`verdict: ${v.status}`);
+  for (const r of v.reasons ?? []) console.error(`  - ${r.message}`);
+}
+
+/** The exit code: 0, or 3 with --strict unless the verdict is good (as the native CLI). */
+export function strictExit(cameras, strict) {
+  return strict && cameras.verdict?.status !== 'good' ? 3 : 0;
 }
 
 /** What placing the photos by themselves found and left out (the native CLI's lines). */
@@ -279,6 +295,7 @@ export async function main(argv, signal) {
     await write(f.output, job.camerasJson);
     job.close();
     console.error(`wrote ${f.output}`);
+    return strictExit(job.cameras, f.strict);
   } else if (cmd === 'render') {
     if (positionals.length !== 2) throw new UsageError('render takes cameras.json and the folder of its photos');
     const [camerasPath, dir] = positionals;
@@ -298,6 +315,7 @@ export async function main(argv, signal) {
     const img = await job.render(s);
     job.close();
     await writeRender(img, f.output, s);
+    return strictExit(job.cameras, f.strict);
   }
   return 0;
 }

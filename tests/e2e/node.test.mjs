@@ -151,6 +151,27 @@ test('the Node CLI says what is wrong, in words, with a non-zero exit', { timeou
   bad(['frobnicate'], /unknown command 'frobnicate'/, 2);
 });
 
+test('the Node CLI --strict exits 3 unless the verdict is good, as the native CLI', { timeout: 120_000 }, async () => {
+  const { strictExit } = await import('../../js/cli.mjs');
+  assert.equal(strictExit({ verdict: { status: 'good', reasons: [] } }, true), 0);
+  assert.equal(strictExit({ verdict: { status: 'doubtful', reasons: [] } }, true), 3);
+  assert.equal(strictExit({ verdict: { status: 'failed', reasons: [] } }, true), 3);
+  assert.equal(strictExit({}, true), 3, 'no verdict is not a good one');
+  assert.equal(strictExit({ verdict: { status: 'failed' } }, false), 0);
+  // A run: the exit code follows the verdict written, which is printed.
+  const out = join(work, 'strict.json');
+  const r = run('node', [CLI, 'align', set, '--grid', '0:8', '--hfov', '67', '--strict', '-q', '-o', out]);
+  const v = JSON.parse(readFileSync(out, 'utf8')).verdict;
+  assert.ok(v, 'the cameras carry a verdict');
+  assert.equal(r.code, v.status === 'good' ? 0 : 3, r.err);
+  assert.match(r.err, new RegExp(`verdict: ${v.status}`));
+  // A wrong start (20° steps for 45°, a fixed wrong field of view): written, said, exit 3.
+  const wrong = run('node', [CLI, 'align', set, '--grid', '0:8:0:20', '--hfov', '40', '--fix-focal', '--strict', '-q', '-o', join(work, 'wrong.json')]);
+  assert.equal(wrong.code, 3, wrong.err);
+  assert.match(wrong.err, /verdict: failed\n  - .*line up with no neighbour/);
+  assert.ok(existsSync(join(work, 'wrong.json')), 'the cameras are written either way');
+});
+
 test('the library: decoded pixels in, progress out, AbortSignal', { timeout: 300_000 }, async () => {
   const photos = await lib.readPhotos([set]);
   assert.equal(photos.length, 8);
