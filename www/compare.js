@@ -154,19 +154,13 @@ function drawOverlay() {
     const c = heat(values[i] / scale);
     if (c) img.data.set(c, 4 * i);
   }
-  const oc = new OffscreenCanvas(w, h);
-  oc.getContext('2d').putImageData(img, 0, 0);
-  const [left, top, cw, ch] = (el.flat.dataset.crop ?? `0,0,${cmp.final.pano.width},${cmp.final.pano.height}`).split(',').map(Number);
-  const s = w / cmp.final.pano.width;
-  const ctx = el.flat.getContext('2d');
-  ctx.imageSmoothingEnabled = true;
-  ctx.drawImage(oc, left * s, top * s, cw * s, ch * s, 0, 0, el.flat.width, el.flat.height);
-  el.flat.dataset.seams = String(cmp.seams ? drawSeams(ctx, cmp.seams, [left, top, cw, ch]) : 0);
+  drawOnFlat(img, true);
+  el.flat.dataset.seams = String(cmp.seams ? drawSeams(cmp.seams) : 0);
   el.flat.dataset.overlay = 'disagreement';
 }
 
-/** Draws the seam lines over the flat preview (cropped as it is); → how many seam pixels. */
-function drawSeams(ctx, { width: w, height: h, lines }, [left, top, cw, ch]) {
+/** Draws the seam lines over the flat preview; → how many seam pixels. */
+function drawSeams({ width: w, height: h, lines }) {
   const img = new ImageData(w, h);
   let n = 0;
   for (let i = 0; i < lines.length; i++) {
@@ -175,12 +169,19 @@ function drawSeams(ctx, { width: w, height: h, lines }, [left, top, cw, ch]) {
       n++;
     }
   }
-  const oc = new OffscreenCanvas(w, h);
-  oc.getContext('2d').putImageData(img, 0, 0);
-  const s = w / cmp.final.pano.width;
-  ctx.imageSmoothingEnabled = false;
-  ctx.drawImage(oc, left * s, top * s, cw * s, ch * s, 0, 0, el.flat.width, el.flat.height);
+  drawOnFlat(img, false);
   return n;
+}
+
+/** Draws `img`, an equirectangular map of the whole sphere, over the flat preview, cropped as it is (data-crop). */
+function drawOnFlat(img, smooth) {
+  const oc = new OffscreenCanvas(img.width, img.height);
+  oc.getContext('2d').putImageData(img, 0, 0);
+  const [left, top, cw, ch] = (el.flat.dataset.crop ?? `0,0,${cmp.final.pano.width},${cmp.final.pano.height}`).split(',').map(Number);
+  const s = img.width / cmp.final.pano.width;
+  const ctx = el.flat.getContext('2d');
+  ctx.imageSmoothingEnabled = smooth;
+  ctx.drawImage(oc, left * s, top * s, cw * s, ch * s, 0, 0, el.flat.width, el.flat.height);
 }
 
 /** Live-preview frames seen in the last stitch. */
