@@ -316,7 +316,7 @@ pub struct RenderArgs {
     /// equirect, cylindrical or cubemap (six faces NAME_front.png … next to the output).
     #[arg(long, default_value = "equirect")]
     pub projection: String,
-    /// multiband (Burt–Adelson, default while the output fits) or feather (fast, any size).
+    /// multiband (Burt–Adelson, the default; beyond 8192×4096 blended band by band) or feather (fast).
     #[arg(long)]
     pub blend: Option<Blend>,
     /// Where multi-band blending switches photos: optimal (routed where the photos agree, around

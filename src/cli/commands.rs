@@ -15,7 +15,9 @@ use spheremosaic::imaging::RgbaImage;
 use spheremosaic::output::projection::{output_size, Projection, RenderOptions};
 use spheremosaic::output::{equirect_to_cubemap, FACE_NAMES};
 use spheremosaic::output::{overlap_residual, seam_visibility};
-use spheremosaic::output::{render_region, render_tiled_covered};
+use spheremosaic::output::{
+    render_multiband_covered, render_region, render_tiled_covered, TILE_PIXELS,
+};
 use spheremosaic::output::{render_with_seams, Blend};
 use spheremosaic::output::{seam_labels, seam_labels_with, Seams};
 use spheremosaic::photometric::estimate_colour;
@@ -541,14 +543,14 @@ fn render_to(
     };
     let bar = spinner(format!("rendering {w}×{h} ({how})"));
     let jpeg = matches!(ext.as_deref(), Some("jpg" | "jpeg"));
-    if plan.blend == Blend::Feather
-        && w * h > LARGE_PIXELS
-        && opts.projection == Projection::Equirectangular
-        && jpeg
-        && !r.cube()
-    {
+    if w * h > LARGE_PIXELS && opts.projection == Projection::Equirectangular && jpeg && !r.cube() {
         // Only the covered rows are kept (a partial sphere at the photos' own scale).
-        let (strip, top) = render_tiled_covered(images, cams, opts, 64)?;
+        let (strip, top) = match plan.blend {
+            Blend::Feather => render_tiled_covered(images, cams, opts, 64)?,
+            Blend::MultiBand => {
+                render_multiband_covered(images, cams, opts, plan.seams, TILE_PIXELS)?
+            }
+        };
         bar.set_message(format!("encoding {}", output.display()));
         let g = write_equirect_strip_jpeg(output, strip, top, h, 92)?;
         bar.finish_and_clear();
@@ -599,7 +601,7 @@ fn render_to(
     Ok(())
 }
 
-/// Multi-band's bound (pixels of the whole mosaic); beyond it a feather JPEG is rendered by rows.
+/// Beyond this many pixels (8192×4096) a JPEG mosaic is rendered band by band, covered rows only.
 const LARGE_PIXELS: usize = 1 << 25;
 
 fn write_text(p: &Path, text: &str) -> Result<()> {

@@ -7,6 +7,7 @@ use crate::imaging::image::RgbaImage;
 use crate::output::multiband::{multiband_labelled, nearest_labels, Cover};
 use crate::output::projection::{output_size, RenderOptions, MAX_OUTPUT_PIXELS};
 use crate::output::seams::{optimise, Exclusion, Seams};
+use crate::output::tiled::{render_multiband_tiled, TILE_PIXELS};
 use crate::output::warp::Warper;
 
 /// How overlapping photos are combined.
@@ -31,6 +32,10 @@ impl std::str::FromStr for Blend {
         }
     }
 }
+
+/// The largest mosaic multi-band blends as one plane (about 30 bytes a pixel, 8192×4096); larger
+/// ones are blended in bands ([`render_multiband_tiled`]).
+pub(crate) const MULTIBAND_WHOLE_PIXELS: usize = 1 << 25;
 
 /// Renders the mosaic of `images` (same order as `cams.images`) with the chosen blend and the
 /// default seams ([`Seams::Optimal`]). Size and projection follow
@@ -62,11 +67,25 @@ pub fn render_with_seams(
             MAX_OUTPUT_PIXELS >> 20
         )));
     }
-    if blend == Blend::MultiBand && w * h > 1 << 25 {
-        return Err(Error::BadOption(format!(
-            "{w}×{h} is too large for multi-band blending (about 30 bytes per pixel, limit 33 \
-             megapixels, e.g. 8192×4096); use feather blending or render_tiled for larger outputs"
-        )));
+    if blend == Blend::MultiBand && w * h > MULTIBAND_WHOLE_PIXELS {
+        // Band by band into the whole image (4 bytes a pixel), not 30 bytes a pixel at once.
+        let mut out = RgbaImage {
+            width: w,
+            height: h,
+            data: Vec::new(),
+        };
+        out.data.try_reserve_exact(w * h * 4).map_err(|_| {
+            Error::BadOption(format!(
+                "not enough memory for a {w}×{h} mosaic ({} MB); render a smaller width",
+                (w * h * 4) >> 20
+            ))
+        })?;
+        out.data.resize(w * h * 4, 0);
+        render_multiband_tiled(images, cams, opts, seams, TILE_PIXELS, &mut |y0, rows| {
+            out.data[y0 * w * 4..][..rows.len()].copy_from_slice(rows);
+            Ok(())
+        })?;
+        return Ok(out);
     }
     match blend {
         Blend::Feather => crate::output::feather::render(images, cams, opts),

@@ -26,4 +26,7 @@ pub use multiband::seam_labels;
 pub use projection::{output_size, Projection, RenderOptions};
 pub use quality::{overlap_residual, seam_visibility, OverlapResidual, SeamVisibility};
 pub use seams::{seam_lines, Seams};
-pub use tiled::{render_tiled, render_tiled_covered, render_tiled_rgb, RgbMosaic};
+pub use tiled::{
+    render_multiband_covered, render_multiband_tiled, render_multiband_tiled_with, render_tiled,
+    render_tiled_covered, render_tiled_rgb, RgbMosaic, TILE_PIXELS,
+};

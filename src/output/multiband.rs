@@ -13,14 +13,14 @@
 //! thus blend over wide regions, high frequencies (detail) switch at the seam, without ghosting.
 //! Each photo's pyramids cover only its window in the output (see [`multiband`]); the full-size
 //! buffers are the f32 RGBA accumulator pyramid, the labels and the output (about 30 bytes per
-//! output pixel), so multi-band is limited to 2²⁵ pixels; [`render_tiled`] renders larger outputs
-//! with feather blending row band by row band.
+//! output pixel), so one plane is limited to 2²⁵ pixels; larger mosaics are blended band by band
+//! ([`crate::output::render_multiband_tiled`]).
 
 use crate::cameras::CameraSet;
 use crate::error::Result;
 use crate::imaging::image::RgbaImage;
 use crate::output::projection::RenderOptions;
-use crate::output::seams::Exclusion;
+use crate::output::seams::{Exclusion, WORK_WIDTH};
 use crate::output::warp::{for_rows, Warper};
 use glam::Vec3;
 
@@ -237,7 +237,7 @@ impl WinBuf<4> {
 }
 
 /// Number of pyramid levels below the full resolution for a `w × h` output (coarsest ≥ ~8 rows).
-fn auto_levels(h: usize) -> usize {
+pub(super) fn auto_levels(h: usize) -> usize {
     let mut l = 0;
     while (h >> (l + 1)) >= 8 && l < 8 {
         l += 1;
@@ -289,6 +289,78 @@ impl Cover {
         let hi = lo + (w - best_len) as isize - 1;
         Some(Win::from_bounds(w, h, lo, hi, ya as isize, yb as isize))
     }
+
+    /// The window holding every photo's coverage of a `w × h` plane (columns as one arc, the
+    /// complement of the longest uncovered run); `None` when nothing is covered.
+    pub(super) fn union(&self, w: usize, h: usize) -> Option<Win> {
+        let (ya, yb) = self
+            .rows
+            .iter()
+            .fold((usize::MAX, 0), |(a, b), r| (a.min(r.0), b.max(r.1)));
+        let n = self.rows.len();
+        let covered =
+            |x: usize| (0..n).any(|i| self.cols[i * self.words + x / 64] >> (x % 64) & 1 == 1);
+        let (gap, end) = longest_gap(w, covered)?;
+        let lo = end as isize;
+        Some(Win::from_bounds(
+            w,
+            h,
+            lo,
+            lo + (w - gap) as isize - 1,
+            ya as isize,
+            yb as isize,
+        ))
+    }
+}
+
+/// What a mosaic's photos cover, measured on a copy of it at most [`WORK_WIDTH`] wide, in the
+/// mosaic's pixels (one working pixel more each side): from column `x0` (wrapping at ±180°)
+/// `cols` columns, rows `[top, bottom)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Covered {
+    pub(crate) x0: usize,
+    pub(crate) cols: usize,
+    pub(crate) top: usize,
+    pub(crate) bottom: usize,
+}
+
+/// Where the photos cover the `opts` mosaic ([`Covered`]), without a full-size map; `None` when
+/// no photo covers anything.
+pub(crate) fn covered_window(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+) -> Result<Option<Covered>> {
+    let (w, h) = crate::output::projection::output_size(cams, opts);
+    let s = (w / WORK_WIDTH).max(1).next_power_of_two();
+    let small = RenderOptions {
+        width: w
+            .div_ceil(s)
+            .max(crate::output::projection::MIN_OUTPUT_WIDTH),
+        projection: opts.projection,
+    };
+    let ws = Warper::new(images, cams, &small)?;
+    let (_, cover) = nearest_labels(&ws);
+    let Some(win) = cover.union(ws.width, ws.height) else {
+        return Ok(None);
+    };
+    // Working pixel k spans mosaic pixels [k·w/cw, (k+1)·w/cw).
+    let (cw, ch) = (ws.width, ws.height);
+    if win.xlen + 2 >= cw {
+        return Ok(Some(Covered {
+            x0: 0,
+            cols: w,
+            top: win.y0.saturating_sub(1) * h / ch,
+            bottom: ((win.y0 + win.ylen + 1).min(ch) * h / ch).min(h),
+        }));
+    }
+    let lo = (win.x0 + cw - 1) % cw;
+    Ok(Some(Covered {
+        x0: lo * w / cw,
+        cols: ((win.xlen + 2) * w).div_ceil(cw).min(w),
+        top: win.y0.saturating_sub(1) * h / ch,
+        bottom: ((win.y0 + win.ylen + 1).min(ch) * h / ch).min(h),
+    }))
 }
 
 /// The longest circular run of columns `0..w` that are not `covered`: its length and the covered
@@ -387,7 +459,10 @@ fn photo_bands(
             let x = win0.col(k);
             let idx = j * win0.xlen + k;
             if let Some((c, _)) = wp.sample(i, wp.dir(x, lat)) {
-                if exclusion.is_some_and(|e| e.excludes(i, x, y)) {
+                if exclusion.is_some_and(|e| {
+                    let (gx, gy) = wp.global(x, y);
+                    e.excludes(i, gx, gy)
+                }) {
                     raw.push((idx, c));
                     c0.get_or_insert_with(|| WinBuf::<1>::zeros(win0)).d[idx] = [1.0];
                 } else {

@@ -32,7 +32,8 @@ use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
 use crate::imaging::image::RgbaImage;
 use crate::output::maxflow::Graph;
-use crate::output::multiband::{longest_gap, nearest_labels, Cover, Win};
+use crate::output::multiband::{covered_window, longest_gap, nearest_labels, Cover, Win};
+use crate::output::projection::output_size;
 use crate::output::projection::RenderOptions;
 use crate::output::warp::Warper;
 
@@ -696,6 +697,73 @@ fn working_labels(ws: &Warper, full: (usize, usize)) -> (Vec<u32>, Exclusion) {
     (label, exclusion)
 }
 
+/// The seams of a whole mosaic at the working scale: made once, then taken to the full size of
+/// the whole mosaic or of each band of it ([`WorkingSeams::apply`]).
+pub(crate) struct WorkingSeams {
+    /// Working labels, `cw × ch`.
+    label: Vec<u32>,
+    cw: usize,
+    ch: usize,
+    /// Output pixels per working pixel (a power of two).
+    s: usize,
+    /// Where each photo disagrees with the chosen ones, for the blend.
+    pub(crate) exclusion: Exclusion,
+}
+
+impl WorkingSeams {
+    /// The working seams of the `opts` mosaic of `images` (in `cams` order). The working scale
+    /// is the power of two that makes the covered columns at most [`WORK_WIDTH`] (about: a
+    /// partial pan is not made coarser because the sphere is wide).
+    pub(crate) fn new(
+        images: &[RgbaImage],
+        cams: &CameraSet,
+        opts: &RenderOptions,
+    ) -> Result<Self> {
+        let (w, h) = output_size(cams, opts);
+        let cols = covered_window(images, cams, opts)?.map_or(w, |c| c.cols);
+        let s = (cols / WORK_WIDTH).max(1).next_power_of_two();
+        let work = RenderOptions {
+            width: w.div_ceil(s),
+            projection: opts.projection,
+        };
+        let small = downscaled(images, cams, work.width);
+        let ws = Warper::new(&small, cams, &work)?;
+        let (label, exclusion) = working_labels(&ws, (w, h));
+        Ok(Self {
+            label,
+            cw: ws.width,
+            ch: ws.height,
+            s,
+            exclusion,
+        })
+    }
+
+    /// Replaces the nearest labels `label` of the plane `wp` (the whole mosaic or a window of it,
+    /// as [`nearest_labels`] gives them) by the optimal ones: the working labels, where their
+    /// photo covers the pixel, refined at full resolution about every seam.
+    pub(crate) fn apply(&self, wp: &Warper, label: &mut [u32]) {
+        let (w, h) = (wp.width, wp.height);
+        let (fw, fh) = wp.full;
+        let (cw, ch) = (self.cw, self.ch);
+        for y in 0..h {
+            let lat = wp.row_lat(y);
+            for x in 0..w {
+                let (gx, gy) = wp.global(x, y);
+                let cx = ((2 * gx + 1) * cw / (2 * fw)).min(cw - 1);
+                let cy = ((2 * gy + 1) * ch / (2 * fh)).min(ch - 1);
+                let l = self.label[cy * cw + cx];
+                let p = y * w + x;
+                if l != NONE && l != label[p] && wp.weight(l as usize, wp.dir(x, lat)).is_some() {
+                    label[p] = l;
+                }
+            }
+        }
+        if self.s > 1 {
+            refine(wp, label, self.s + 1);
+        }
+    }
+}
+
 /// Replaces the nearest labels `label` of the full mosaic `wp` (as [`nearest_labels`] gives them) by
 /// optimal ones. `images` and `cams` are what `wp` was made from. Returns where each photo
 /// disagrees with the chosen ones, for the blend.
@@ -706,33 +774,9 @@ pub(crate) fn optimise(
     opts: &RenderOptions,
     label: &mut [u32],
 ) -> Result<Exclusion> {
-    let (w, h) = (wp.width, wp.height);
-    let s = (w / WORK_WIDTH).max(1).next_power_of_two();
-    let work = RenderOptions {
-        width: w.div_ceil(s),
-        projection: opts.projection,
-    };
-    let small = downscaled(images, cams, work.width);
-    let ws = Warper::new(&small, cams, &work)?;
-    let (coarse, exclusion) = working_labels(&ws, (w, h));
-    let (cw, ch) = (ws.width, ws.height);
-    // Up to the full size, where the working label's photo covers the pixel.
-    for y in 0..h {
-        let cy = ((2 * y + 1) * ch / (2 * h)).min(ch - 1);
-        let lat = wp.row_lat(y);
-        for x in 0..w {
-            let cx = ((2 * x + 1) * cw / (2 * w)).min(cw - 1);
-            let l = coarse[cy * cw + cx];
-            let p = y * w + x;
-            if l != NONE && l != label[p] && wp.weight(l as usize, wp.dir(x, lat)).is_some() {
-                label[p] = l;
-            }
-        }
-    }
-    if s > 1 {
-        refine(wp, label, s + 1);
-    }
-    Ok(exclusion)
+    let seams = WorkingSeams::new(images, cams, opts)?;
+    seams.apply(wp, label);
+    Ok(seams.exclusion)
 }
 
 /// The full-resolution swap on a band of `radius` pixels about every seam.

@@ -1,9 +1,20 @@
-//! Very large outputs with bounded memory: feather blending row band by row band.
+//! Very large outputs with bounded memory, row band by row band: feather blending, and
+//! multi-band blending across seams.
+//!
+//! **Tiled multi-band.** The seams are found once for the whole mosaic at the working scale
+//! ([`WorkingSeams`]); then each band of rows is blended as a plane of its own
+//! ([`Warper::window`]): the band plus [`MARGIN_UNITS`] units of `2^levels` rows above and below
+//! (the reach of the coarsest levels), over the covered columns plus a margin, with the levels of
+//! the whole mosaic. Only the band's rows are kept. Bands start at multiples of `2^levels`, so
+//! every band's pyramid levels fall on the whole mosaic's pixel grid; one band covering
+//! everything is pixel for pixel the whole render.
 
 use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
 use crate::imaging::image::RgbaImage;
+use crate::output::multiband::{auto_levels, covered_window, multiband_labelled, nearest_labels};
 use crate::output::projection::{output_size, RenderOptions};
+use crate::output::seams::{Seams, WorkingSeams};
 use crate::output::warp::{for_rows, Warper};
 
 /// Tiled feather render with bounded memory: renders `tile_rows` output rows at a time into a reused
@@ -30,6 +41,113 @@ pub fn render_tiled(
         y0 += rows;
     }
     Ok((w, h))
+}
+
+/// Rows of margin above and below each band of a tiled multi-band render, in units of
+/// `2^levels` (the coarsest level's pixel).
+pub(crate) const MARGIN_UNITS: usize = 1;
+/// The pixels of each band's plane in a tiled multi-band render (about 30 bytes each): 16 M.
+pub const TILE_PIXELS: usize = 1 << 24;
+/// Columns of margin either side of the covered columns, in the same units: more than a photo's
+/// pyramid windows grow over all levels (2 coarse pixels per level), so none wraps around.
+const SIDE_UNITS: usize = 5;
+
+/// Tiled multi-band render with bounded memory: the covered rows of the mosaic in bands whose
+/// planes (band, margins and covered columns) hold about `plane_pixels` pixels, each handed to
+/// `sink(first_row, rgba_rows)` at the mosaic's full width (uncovered pixels transparent). Rows
+/// above and below the covered ones are not rendered. Returns the output size.
+pub fn render_multiband_tiled(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    seams: Seams,
+    plane_pixels: usize,
+    sink: &mut dyn FnMut(usize, &[u8]) -> Result<()>,
+) -> Result<(usize, usize)> {
+    render_multiband_tiled_with(images, cams, opts, seams, plane_pixels, MARGIN_UNITS, sink)
+}
+
+/// [`render_multiband_tiled`] with `margin` units of rows above and below each band.
+pub fn render_multiband_tiled_with(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    seams: Seams,
+    plane_pixels: usize,
+    margin: usize,
+    sink: &mut dyn FnMut(usize, &[u8]) -> Result<()>,
+) -> Result<(usize, usize)> {
+    RenderOptions::check_width(opts.width, false)?;
+    let (w, h) = output_size(cams, opts);
+    let levels = auto_levels(h);
+    let unit = 1usize << levels;
+    let Some([x0, cols, top, bottom]) = covered_extent(images, cams, opts, unit)? else {
+        return Ok((w, h));
+    };
+    let working = match seams {
+        Seams::Optimal => Some(WorkingSeams::new(images, cams, opts)?),
+        Seams::Nearest => None,
+    };
+    let m = margin * unit;
+    let rows = (plane_pixels / cols).saturating_sub(2 * m) / unit * unit;
+    let band_rows = rows.max(unit);
+    let mut line = vec![0u8; w * 4 * band_rows.min(bottom - top)];
+    let mut y0 = top;
+    while y0 < bottom {
+        let y1 = (y0 + band_rows).min(bottom);
+        // Whole units of rows, so that each level of the plane is exactly half the one below.
+        let pa = y0.saturating_sub(m);
+        let pb = (pa + (y1 + m - pa).next_multiple_of(unit)).min(h);
+        let wp = Warper::window(images, cams, opts, [x0, pa, cols, pb - pa])?;
+        let (mut label, cover) = nearest_labels(&wp);
+        if let Some(ws) = &working {
+            ws.apply(&wp, &mut label);
+        }
+        let exclusion = working.as_ref().map(|ws| &ws.exclusion);
+        let plane = multiband_labelled(&wp, &label, exclusion, &cover, levels)?;
+        drop(label);
+        let out = &mut line[..w * 4 * (y1 - y0)];
+        out.fill(0);
+        for (j, row) in out.chunks_exact_mut(w * 4).enumerate() {
+            let src = &plane.data[(y0 - pa + j) * cols * 4..][..cols * 4];
+            for (k, px) in src.chunks_exact(4).enumerate() {
+                let x = (x0 + k) % w;
+                row[x * 4..x * 4 + 4].copy_from_slice(px);
+            }
+        }
+        sink(y0, out)?;
+        y0 = y1;
+    }
+    Ok((w, h))
+}
+
+/// The part of the `opts` mosaic any photo covers ([`covered_window`]), grown by a margin and
+/// aligned to `unit` (`2^levels`): `[first column, columns, first row, end row]`, the columns
+/// wrapping at ±180° (all of them when the margins meet); `None` when no photo covers anything.
+fn covered_extent(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    unit: usize,
+) -> Result<Option<[usize; 4]>> {
+    let (w, _) = output_size(cams, opts);
+    let Some(c) = covered_window(images, cams, opts)? else {
+        return Ok(None);
+    };
+    let top = c.top / unit * unit;
+    let side = SIDE_UNITS * unit;
+    let (x0, cols) = if c.cols + 2 * side >= w {
+        (0, w)
+    } else {
+        let lo = (c.x0 + w - side) % w / unit * unit;
+        let cols = (c.cols + 2 * side + unit).next_multiple_of(unit);
+        if cols >= w {
+            (0, w)
+        } else {
+            (lo, cols)
+        }
+    };
+    Ok(Some([x0, cols, top, c.bottom.max(top + 1)]))
 }
 
 /// A packed RGB8 mosaic from [`render_tiled_rgb`].
@@ -98,9 +216,38 @@ pub fn render_tiled_covered(
     tile_rows: usize,
 ) -> Result<(RgbaImage, usize)> {
     let (w, _) = output_size(cams, opts);
+    covered_strip(w, &mut |sink| {
+        render_tiled(images, cams, opts, tile_rows, sink)
+    })
+}
+
+/// [`render_tiled_covered`] blended multi-band across `seams`, in bands of about `plane_pixels`
+/// ([`render_multiband_tiled`]).
+pub fn render_multiband_covered(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    seams: Seams,
+    plane_pixels: usize,
+) -> Result<(RgbaImage, usize)> {
+    let (w, _) = output_size(cams, opts);
+    covered_strip(w, &mut |sink| {
+        render_multiband_tiled(images, cams, opts, seams, plane_pixels, sink)
+    })
+}
+
+/// A band sink: `sink(first_row, rgba_rows)`.
+type Sink<'a> = &'a mut dyn FnMut(usize, &[u8]) -> Result<()>;
+
+/// The covered rows of the `w`-wide mosaic that `render` hands to its sink band by band, in
+/// order: the strip and its first row.
+fn covered_strip(
+    w: usize,
+    render: &mut dyn FnMut(Sink) -> Result<(usize, usize)>,
+) -> Result<(RgbaImage, usize)> {
     let mut data: Vec<u8> = Vec::new();
     let (mut top, mut kept_rows, mut covered_rows) = (None, 0usize, 0usize);
-    render_tiled(images, cams, opts, tile_rows, &mut |y0, band| {
+    render(&mut |y0, band| {
         for (dy, line) in band.chunks_exact(w * 4).enumerate() {
             let covered = line.chunks_exact(4).any(|p| p[3] > 0);
             if top.is_none() && !covered {
@@ -134,8 +281,141 @@ pub fn render_tiled_covered(
 mod tests {
     use super::*;
     use crate::graph::grid::Grid;
+    use crate::output::blend::Blend;
     use crate::output::projection::Projection;
     use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+
+    /// A ring of six photos with exposure differences (so the low frequencies matter); with
+    /// `partial`, photos 3–5 are left out, a partial pan whose columns the bands crop.
+    fn ring(partial: bool) -> (Vec<RgbaImage>, CameraSet) {
+        let o = SynthOptions {
+            width: 96,
+            height: 72,
+            hfov_deg: 90.0,
+            supersample: 1,
+            ..Default::default()
+        };
+        let mut set = synth_set(
+            &ProceduralScene { seed: 5 },
+            &Grid::parse("0:6").unwrap(),
+            &o,
+        )
+        .unwrap();
+        for (i, img) in set.images.iter_mut().enumerate() {
+            let g = [1.0, 0.8, 1.2, 0.9, 1.1, 0.85][i];
+            for p in img.data.chunks_exact_mut(4) {
+                for c in &mut p[..3] {
+                    *c = (*c as f32 * g).min(255.0) as u8;
+                }
+            }
+        }
+        if partial {
+            for e in &mut set.truth.images[3..] {
+                e.placement = crate::cameras::Placement::Unplaced("left out".into());
+            }
+        }
+        (set.images, set.truth)
+    }
+
+    fn opts(width: usize) -> RenderOptions {
+        RenderOptions {
+            width,
+            projection: Projection::Equirectangular,
+        }
+    }
+
+    /// The tiled render's bands assembled into one image.
+    fn tiled(
+        (images, cams): &(Vec<RgbaImage>, CameraSet),
+        opts: &RenderOptions,
+        seams: Seams,
+        plane_pixels: usize,
+        margin: usize,
+    ) -> (RgbaImage, Vec<usize>) {
+        let (w, h) = output_size(cams, opts);
+        let mut img = RgbaImage {
+            width: w,
+            height: h,
+            data: vec![0; w * h * 4],
+        };
+        let mut bands = Vec::new();
+        render_multiband_tiled_with(
+            images,
+            cams,
+            opts,
+            seams,
+            plane_pixels,
+            margin,
+            &mut |y0, rows| {
+                bands.push(y0);
+                img.data[y0 * w * 4..][..rows.len()].copy_from_slice(rows);
+                Ok(())
+            },
+        )
+        .unwrap();
+        (img, bands)
+    }
+
+    #[test]
+    fn one_band_with_the_whole_height_is_the_whole_multiband_render() {
+        let set = ring(false);
+        let o = opts(512);
+        for seams in [Seams::Nearest, Seams::Optimal] {
+            let whole =
+                crate::output::render_with_seams(&set.0, &set.1, &o, Blend::MultiBand, seams)
+                    .unwrap();
+            // 512 × 256 has 5 levels: 8 units of 32 rows reach both poles.
+            let (one, bands) = tiled(&set, &o, seams, usize::MAX / 2, 8);
+            assert_eq!(bands.len(), 1);
+            assert!(one.data == whole.data, "{seams:?}");
+        }
+    }
+
+    #[test]
+    fn bands_with_a_unit_of_margin_match_the_whole_render_to_a_level_or_two() {
+        for partial in [false, true] {
+            let set = ring(partial);
+            let o = opts(512);
+            let whole = crate::output::render_with_seams(
+                &set.0,
+                &set.1,
+                &o,
+                Blend::MultiBand,
+                Seams::Optimal,
+            )
+            .unwrap();
+            // Bands of one unit (32 rows): every band boundary in the covered rows.
+            let (img, bands) = tiled(&set, &o, Seams::Optimal, 1, MARGIN_UNITS);
+            assert!(bands.len() >= 3, "{bands:?}");
+            let (mut max, mut sum, mut n) = (0u8, 0u64, 0u64);
+            for (p, q) in whole.data.chunks_exact(4).zip(img.data.chunks_exact(4)) {
+                assert_eq!(p[3], q[3], "the same pixels are covered");
+                if p[3] > 0 {
+                    for k in 0..3 {
+                        let d = p[k].abs_diff(q[k]);
+                        max = max.max(d);
+                        sum += d as u64;
+                        n += 1;
+                    }
+                }
+            }
+            let mean = sum as f64 / n as f64;
+            assert!(
+                max <= 3 && mean < 0.15,
+                "partial {partial}: max {max}, mean {mean}"
+            );
+            // Without the margin the bands' edges show.
+            let (bare, _) = tiled(&set, &o, Seams::Optimal, 1, 0);
+            let worst = whole
+                .data
+                .iter()
+                .zip(&bare.data)
+                .map(|(a, b)| a.abs_diff(*b))
+                .max()
+                .unwrap();
+            assert!(worst > max, "partial {partial}: {worst} vs {max}");
+        }
+    }
 
     #[test]
     fn the_covered_strip_is_the_covered_rows_of_the_whole_render() {

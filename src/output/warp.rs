@@ -12,8 +12,14 @@ use glam::{Mat3, Vec3};
 /// Projection of each photo into the output, shared by every blender here.
 pub(crate) struct Warper<'a> {
     pub(super) views: Vec<View<'a>>,
+    /// The plane rendered: `width × height` pixels from column `x_off` (modulo the mosaic's
+    /// width, so it may wrap at ±180°) and row `y_off` of the whole `full` mosaic; the whole
+    /// mosaic unless made by [`Warper::window`].
     pub(super) width: usize,
     pub(super) height: usize,
+    pub(super) x_off: usize,
+    pub(super) y_off: usize,
+    pub(super) full: (usize, usize),
     pub(super) projection: Projection,
     pub(super) tan_max: f32,
     /// Per output column the longitude's `(sin, cos)`.
@@ -73,6 +79,18 @@ impl<'a> Warper<'a> {
         cams: &CameraSet,
         opts: &RenderOptions,
     ) -> Result<Self> {
+        let (w, h) = output_size(cams, opts);
+        Self::window(images, cams, opts, [0, 0, w, h])
+    }
+
+    /// The warper of the `[x, y, width, height]` window of the mosaic (columns wrap at ±180°;
+    /// rows within the mosaic): every blend then works on that plane as if it were the whole.
+    pub(crate) fn window(
+        images: &'a [RgbaImage],
+        cams: &CameraSet,
+        opts: &RenderOptions,
+        [x_off, y_off, width, height]: [usize; 4],
+    ) -> Result<Self> {
         cams.check_count(images.len())?;
         cams.intrinsics.validate()?;
         let vignetting = cams.vignetting.filter(|b| b.iter().any(|&v| v != 0.0));
@@ -117,26 +135,36 @@ impl<'a> Warper<'a> {
                 fold2: k.fold_radius2() as f32,
             });
         }
-        let (width, height) = output_size(cams, opts);
+        let full = output_size(cams, opts);
+        if width == 0 || height == 0 || width > full.0 || y_off + height > full.1 {
+            return Err(Error::BadOption(format!(
+                "the window {width}×{height} at ({x_off}, {y_off}) is not inside the {}×{} mosaic",
+                full.0, full.1
+            )));
+        }
         Ok(Self {
             views,
             width,
             height,
+            x_off: x_off % full.0,
+            y_off,
+            full,
             projection: opts.projection,
             tan_max: covered_tan_lat(cams) as f32,
             lon_sc: (0..width)
                 .map(|x| {
-                    let lon = ((x as f32 + 0.5) / width as f32 - 0.5) * std::f32::consts::TAU;
+                    let x = (x_off + x) % full.0;
+                    let lon = ((x as f32 + 0.5) / full.0 as f32 - 0.5) * std::f32::consts::TAU;
                     lon.sin_cos()
                 })
                 .collect(),
         })
     }
 
-    /// Latitude `(sin, cos)` of output row `y`.
+    /// Latitude `(sin, cos)` of row `y` of the plane.
     #[inline]
     pub(super) fn row_lat(&self, y: usize) -> (f32, f32) {
-        let h = self.height as f32;
+        let (y, h) = (y + self.y_off, self.full.1 as f32);
         let lat = match self.projection {
             Projection::Equirectangular => (0.5 - (y as f32 + 0.5) / h) * std::f32::consts::PI,
             Projection::Cylindrical => (self.tan_max * (1.0 - 2.0 * (y as f32 + 0.5) / h)).atan(),
@@ -144,7 +172,13 @@ impl<'a> Warper<'a> {
         lat.sin_cos()
     }
 
-    /// World direction of output pixel `(x, y)`, given the row's latitude.
+    /// The mosaic pixel of plane pixel `(x, y)`.
+    #[inline]
+    pub(super) fn global(&self, x: usize, y: usize) -> (usize, usize) {
+        ((x + self.x_off) % self.full.0, y + self.y_off)
+    }
+
+    /// World direction of plane pixel `(x, y)`, given the row's latitude.
     #[inline]
     pub(super) fn dir(&self, x: usize, (sl, cl): (f32, f32)) -> Vec3 {
         let (so, co) = self.lon_sc[x];

@@ -1,7 +1,6 @@
 //! Preparing a render, for both front ends: exposure compensation (the colour gains estimated
 //! once at the photos given), the horizon levelled and the output turned, the output width (the
-//! photos' own detail, `2π f`, or a given one), and the blend (multi-band while it fits in
-//! memory).
+//! photos' own detail, `2π f`, or a given one), and the blend.
 
 use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
@@ -27,7 +26,7 @@ pub enum OutputWidth {
 pub struct RenderSettings {
     pub width: OutputWidth,
     pub projection: Projection,
-    /// `None`: multi-band while the output fits its memory bound, feather beyond.
+    /// `None`: the default, multi-band.
     pub blend: Option<Blend>,
     /// Where multi-band blending switches photos (optimal: around moving things).
     pub seams: Seams,
@@ -64,12 +63,9 @@ pub struct RenderPlan {
     pub seams: Seams,
     /// The tilt levelling removed, degrees.
     pub levelled_deg: Option<f64>,
-    /// What the user should know (e.g. a large output falls back to feather blending).
+    /// What the user should know about the render.
     pub notes: Vec<String>,
 }
-
-/// The largest output multi-band blends (about 30 bytes per pixel; 8192×4096).
-const MULTIBAND_MAX_PIXELS: usize = 1 << 25;
 
 /// The mosaic width that keeps the photos' detail at focal length `f` (pixels): `2π f`, rounded
 /// up to a multiple of 16.
@@ -121,22 +117,9 @@ pub fn plan_render(
         width,
         projection: s.projection,
     };
-    let mut notes = Vec::new();
-    let blend = match s.blend {
-        Some(b) => b,
-        None => {
-            let (w, h) = output_size(&cams, &options);
-            if w * h <= MULTIBAND_MAX_PIXELS {
-                Blend::MultiBand
-            } else {
-                notes.push(format!(
-                    "note: {w}×{h} is large; using feather blending (--blend multiband works up \
-                     to 8192×4096)"
-                ));
-                Blend::Feather
-            }
-        }
-    };
+    // Multi-band at any size: beyond 8192×4096 it is blended band by band.
+    let blend = s.blend.unwrap_or_default();
+    let notes = Vec::new();
     Ok(RenderPlan {
         cams,
         options,
