@@ -32,7 +32,7 @@ use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
 use crate::imaging::image::RgbaImage;
 use crate::output::maxflow::Graph;
-use crate::output::multiband::{covered_window, longest_gap, nearest_labels, Cover, Win};
+use crate::output::multiband::{longest_gap, nearest_labels, Cover, Win};
 use crate::output::projection::output_size;
 use crate::output::projection::RenderOptions;
 use crate::output::warp::Warper;
@@ -711,17 +711,14 @@ pub(crate) struct WorkingSeams {
 }
 
 impl WorkingSeams {
-    /// The working seams of the `opts` mosaic of `images` (in `cams` order). The working scale
-    /// is the power of two that makes the covered columns at most [`WORK_WIDTH`] (about: a
-    /// partial pan is not made coarser because the sphere is wide).
+    /// The working seams of the `opts` mosaic of `images` (in `cams` order).
     pub(crate) fn new(
         images: &[RgbaImage],
         cams: &CameraSet,
         opts: &RenderOptions,
     ) -> Result<Self> {
         let (w, h) = output_size(cams, opts);
-        let cols = covered_window(images, cams, opts)?.map_or(w, |c| c.cols);
-        let s = (cols / WORK_WIDTH).max(1).next_power_of_two();
+        let s = (w / WORK_WIDTH).max(1).next_power_of_two();
         let work = RenderOptions {
             width: w.div_ceil(s),
             projection: opts.projection,
