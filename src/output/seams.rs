@@ -16,12 +16,13 @@
 //! where the photos agree everywhere. A pixel may only take a photo that covers it.
 //!
 //! Method (after OpenCV's GraphCutSeamFinder and Boykov–Veksler–Zabih α-β swaps): start from the
-//! nearest labels on a working mosaic at most [`WORK_WIDTH`] wide (photos box-filtered to its
-//! scale), then for every pair of overlapping photos solve the binary choice between them over
-//! the pixels either now holds and both cover, as a minimum cut ([`crate::output::maxflow`]); two
-//! sweeps over the pairs. The labels are then taken to the full output and refined there: the same
-//! swap, at full resolution, on a band of `s + 1` pixels each side of every seam (`s` the working
-//! scale), every other pixel fixed. Costs are integers (quantised ×[`Q`]) and the order of the
+//! nearest labels on a working mosaic [`WORK_WIDTH`] wide whatever the output's width (photos
+//! box-filtered to its scale), then for every pair of overlapping photos solve the binary choice
+//! between them over the pixels either now holds and both cover, as a minimum cut
+//! ([`crate::output::maxflow`]); [`SWEEPS`] sweeps over the pairs. The labels are then taken to the
+//! full output and refined there: the same swap, at full resolution, on a band of `s + 1` pixels
+//! each side of every seam (`s` output pixels per working pixel, rounded up), every other pixel
+//! fixed. One working mosaic for all widths makes the seams of every size the same. Costs are integers (quantised ×[`Q`]) and the order of the
 //! pairs is fixed, so the labels are the same natively and in wasm. Memory: the working planes
 //! (16 bytes per working pixel per photo covering it) and the bands; nothing full-size besides the
 //! label map the blend needs anyway.
@@ -85,7 +86,7 @@ pub fn seam_lines(width: usize, height: usize, label: &[u32]) -> Result<Vec<u8>>
     Ok(lines)
 }
 
-/// The working mosaic is at most this wide (a power-of-two fraction of the output).
+/// The working mosaic's width (the output's, when that is narrower).
 pub(crate) const WORK_WIDTH: usize = 1024;
 /// Sweeps of α-β swaps over all pairs at the working scale.
 const SWEEPS: usize = 1;
@@ -704,7 +705,7 @@ pub(crate) struct WorkingSeams {
     label: Vec<u32>,
     cw: usize,
     ch: usize,
-    /// Output pixels per working pixel (a power of two).
+    /// Output pixels per working pixel, rounded up.
     s: usize,
     /// Where each photo disagrees with the chosen ones, for the blend.
     pub(crate) exclusion: Exclusion,
@@ -718,11 +719,13 @@ impl WorkingSeams {
         opts: &RenderOptions,
     ) -> Result<Self> {
         let (w, h) = output_size(cams, opts);
-        let s = (w / WORK_WIDTH).max(1).next_power_of_two();
+        // The same working mosaic for every output width from 1024 up, so the seams are the
+        // same at every size (and the same as the page's overlay, drawn at 1024).
         let work = RenderOptions {
-            width: w.div_ceil(s),
+            width: w.min(WORK_WIDTH),
             projection: opts.projection,
         };
+        let s = w.div_ceil(work.width);
         let small = downscaled(images, cams, work.width);
         let ws = Warper::new(&small, cams, &work)?;
         let (label, exclusion) = working_labels(&ws, (w, h));
