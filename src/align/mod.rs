@@ -5,8 +5,8 @@ use glam::{DMat3, DVec3};
 use serde::Serialize;
 
 use crate::cameras::{
-    check_input_with, AlignReport, CameraSet, CheckedInput, CoarseSummary, Method, PhotoStats,
-    Placement, RevisitSummary,
+    check_input_with, AlignReport, CameraSet, CheckedInput, CoarseSummary, Method, PairStats,
+    PhotoStats, Placement, RevisitSummary,
 };
 use crate::correlation::solver::{Focals, Layout, NormalEquations};
 use crate::correlation::{
@@ -36,6 +36,7 @@ mod stall;
 
 pub use confidence::Confidence;
 pub use options::{AlignOptions, IntrinsicsMode};
+pub use pairs::{mismatched_photos, Mismatched, MISMATCH, MISMATCH_FACTOR, MISMATCH_FLOOR};
 
 /// What one iteration did.
 #[derive(Clone, Debug, PartialEq, Serialize)]

@@ -8,7 +8,6 @@
 
 use super::evaluate::photo_intrinsics;
 use super::*;
-use crate::cameras::PairStats;
 
 /// Samples per direction (the grid is strided to about this many; each is an f64 warp).
 const SAMPLES: usize = 20_000;
@@ -121,4 +120,61 @@ fn pair_figures(images: [usize; 2], tiles: &[Sums]) -> PairStats {
         nssd: all.ratio(),
         nssd_best_tiles: best.ratio(),
     }
+}
+
+/// A photo whose best pair's `nssd` is above this lines up with no neighbour.
+pub const MISMATCH: f64 = 0.6;
+
+/// … or above this and [`MISMATCH_FACTOR`] × the set's median best (a set whose photos all
+/// agree well shows a wrong one by contrast).
+pub const MISMATCH_FLOOR: f64 = 0.15;
+pub const MISMATCH_FACTOR: f64 = 4.0;
+
+/// The photos that line up with no neighbour ([`mismatched_photos`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mismatched {
+    /// Each photo (ascending) with its best pair's `nssd`.
+    pub photos: Vec<(usize, f64)>,
+    /// The median photo's best pair's `nssd`.
+    pub typical: f64,
+}
+
+impl Mismatched {
+    /// Whether they are half or more of the `placed` photos: then the alignment as a whole
+    /// failed (a wrong start, a wrong focal length), and leaving them out would not mend it.
+    pub fn most_of(&self, placed: usize) -> bool {
+        2 * self.photos.len() >= placed
+    }
+}
+
+/// The photos of a set of `n` whose best pair (of `pairs`, the figures at the solution) lines up
+/// no better than unrelated content — above [`MISMATCH`], or above [`MISMATCH_FLOOR`] and
+/// [`MISMATCH_FACTOR`] × the typical photo's best — while even their best tiles fit poorly (a
+/// textureless overlap's residual is noise, ≈ 1 as well, yet part of an overlap that fits says
+/// the photo is in place). The wrong-minimum test of the coarse search's revisit, applied to the
+/// final cameras: the verdict names these photos, the aligner leaves them out. `None` when no
+/// photo is mismatched (or no pair was measured).
+pub fn mismatched_photos(n: usize, pairs: &[PairStats]) -> Option<Mismatched> {
+    let mut best = vec![f64::INFINITY; n];
+    let mut tiles = vec![f64::INFINITY; n];
+    for p in pairs.iter().filter(|p| p.images.iter().all(|&i| i < n)) {
+        let Some(v) = p.nssd else { continue };
+        for i in p.images {
+            best[i] = best[i].min(v);
+            tiles[i] = tiles[i].min(p.nssd_best_tiles.unwrap_or(f64::INFINITY));
+        }
+    }
+    let mut finite: Vec<f64> = best.iter().copied().filter(|v| v.is_finite()).collect();
+    finite.sort_by(f64::total_cmp);
+    let typical = *finite.get(finite.len() / 2)?;
+    let photos: Vec<(usize, f64)> = (0..n)
+        .filter(|&i| {
+            let b = best[i];
+            b.is_finite()
+                && tiles[i] > MISMATCH_FLOOR
+                && (b > MISMATCH || (b > MISMATCH_FLOOR && b > MISMATCH_FACTOR * typical))
+        })
+        .map(|i| (i, best[i]))
+        .collect();
+    (!photos.is_empty()).then_some(Mismatched { photos, typical })
 }

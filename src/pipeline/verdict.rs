@@ -18,15 +18,10 @@
 //! The thresholds were set on synthetic sets with truth and the real sets
 //! (`bench/verdict.py`, `docs/accuracy.md`).
 
+use crate::align::mismatched_photos;
 use crate::cameras::{CameraSet, Method, PairStats, Reason, ReasonCode, Status, Verdict};
 
-/// A photo whose best pair's `nssd` is above this lines up with no neighbour.
-pub const MISMATCH: f64 = 0.6;
-
-/// … or above this and [`MISMATCH_FACTOR`] × the set's median best (a set whose photos all
-/// agree well shows a wrong one by contrast).
-pub const MISMATCH_FLOOR: f64 = 0.15;
-pub const MISMATCH_FACTOR: f64 = 4.0;
+pub use crate::align::{MISMATCH, MISMATCH_FACTOR, MISMATCH_FLOOR};
 
 /// A pair (of photos that each agree with another neighbour) whose `nssd` is above this, and
 /// above [`PAIR_FACTOR`] × the median pair's, and whose best tiles fit no better than this
@@ -139,42 +134,17 @@ fn measured(cams: &CameraSet) -> impl Iterator<Item = (&PairStats, f64)> {
         .filter(|(p, _)| p.images.iter().all(|&i| i < cams.images.len()))
 }
 
-/// Photos whose best pair lines up no better than unrelated content (returns their indices).
+/// Photos whose best pair lines up no better than unrelated content (returns their indices;
+/// the measure is [`crate::align::mismatched_photos`], the one the aligner leaves photos out by).
 fn photo_mismatches(cams: &CameraSet, found: &mut Vec<Finding>) -> Vec<usize> {
-    let n = cams.images.len();
-    let mut best = vec![f64::INFINITY; n];
-    for (p, v) in measured(cams) {
-        for i in p.images {
-            best[i] = best[i].min(v);
-        }
-    }
-    let typical = median(best.iter().copied().filter(|v| v.is_finite()).collect());
-    let Some(typical) = typical else {
+    let Some(m) = mismatched_photos(cams.images.len(), &cams.report.pairs) else {
         return Vec::new();
     };
-    // Where even the best tiles fit poorly (a textureless overlap's residual is noise: ≈ 1 as
-    // well, yet part of an overlap that fits says the photo is in place).
-    let mut tiles = vec![f64::INFINITY; n];
-    for (p, _) in measured(cams) {
-        for i in p.images {
-            tiles[i] = tiles[i].min(p.nssd_best_tiles.unwrap_or(f64::INFINITY));
-        }
-    }
-    let bad: Vec<usize> = (0..n)
-        .filter(|&i| {
-            let b = best[i];
-            b.is_finite()
-                && tiles[i] > MISMATCH_FLOOR
-                && (b > MISMATCH || (b > MISMATCH_FLOOR && b > MISMATCH_FACTOR * typical))
-        })
-        .collect();
-    if bad.is_empty() {
-        return bad;
-    }
+    let bad: Vec<usize> = m.photos.iter().map(|p| p.0).collect();
+    let (worst, typical) = (m.photos.iter().map(|p| p.1).fold(0.0, f64::max), m.typical);
     let names: Vec<String> = bad.iter().map(|&i| cams.images[i].name.clone()).collect();
     let placed = cams.images.iter().filter(|e| e.is_placed()).count();
-    let worst = bad.iter().map(|&i| best[i]).fold(0.0, f64::max);
-    let severity = if 2 * bad.len() >= placed {
+    let severity = if m.most_of(placed) {
         Status::Failed
     } else {
         Status::Doubtful
