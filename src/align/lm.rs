@@ -128,9 +128,14 @@ impl Aligner {
         mut mu: f64,
     ) -> Option<(Vec<f64>, f64)> {
         // After the coarse search a photo may still be off by up to its range: let it move so far
-        // (in the first pass; the second starts from the revisited, accurate rotations).
+        // (in the first pass; the second, and the pass without the mismatched photos, start from
+        // accurate rotations).
         let cap = match self.opts.max_step_deg {
-            m if m > 0.0 && matches!(self.pass(), Some(Pass::Second { .. })) => m.to_radians(),
+            m if m > 0.0
+                && matches!(self.pass(), Some(Pass::Second { .. } | Pass::Pruned { .. })) =>
+            {
+                m.to_radians()
+            }
             m if m > 0.0 => m.max(self.opts.search_range_deg).to_radians(),
             _ => 0.0,
         };

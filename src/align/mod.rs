@@ -62,7 +62,8 @@ pub struct Progress {
     /// True once the finest level has converged.
     pub done: bool,
     /// 1, or 2 in the second coarse-to-fine pass after a coarse search (or the pass that frees
-    /// the per-photo focal lengths after one).
+    /// the per-photo focal lengths after one); the two finest levels run again without photos
+    /// that lined up with no neighbour show the number of the pass they finish.
     pub pass: u8,
 }
 
@@ -152,8 +153,13 @@ pub struct Aligner {
     split: Option<Split>,
     /// Per-photo focal lengths `f_i = zoom[i] · k.f` (all 1 unless `opts.per_photo_focal`).
     zoom: Vec<f64>,
-    /// Photos the start left out (an earlier stage's reason): held, and reported unplaced.
+    /// Photos the start left out (an earlier stage's reason), or that the finished alignment
+    /// found lining up with no neighbour ([`Aligner::leave_out_mismatched`]): held, their pairs
+    /// dropped, and reported unplaced.
     held_out: Vec<Option<String>>,
+    /// The pair figures at the end (measured for the leave-out check, reported by
+    /// [`Aligner::cameras`]) and the seconds they took.
+    final_pairs: Option<(Vec<PairStats>, f64)>,
 }
 
 /// The cameras at one moment: rotations, shared intrinsics, per-photo focal-length factors.
@@ -176,6 +182,10 @@ enum Pass {
     /// After a coarse search that needed no second pass, the two finest levels again with each
     /// photo's focal length free ([`Aligner::start_focal_pass`]).
     Focal,
+    /// After any pass whose result had photos lining up with no neighbour: the two finest levels
+    /// again without them ([`Aligner::leave_out_mismatched`]); `shown` is the pass number the
+    /// progress keeps showing (that of the pass it finishes).
+    Pruned { shown: u8 },
 }
 
 /// Where the schedule stands: the state machine [`Aligner::step`] advances.

@@ -10,7 +10,10 @@ impl Aligner {
             && self.opts.intrinsics != IntrinsicsMode::Fixed
             && self.level() <= self.opts.finest_level + 1
             && (self.coarse.is_none()
-                || matches!(self.pass(), Some(Pass::Second { .. } | Pass::Focal)))
+                || matches!(
+                    self.pass(),
+                    Some(Pass::Second { .. } | Pass::Focal | Pass::Pruned { .. })
+                ))
     }
 
     /// After a coarse search that needed no second pass, with per-photo focal lengths: the two
@@ -251,5 +254,73 @@ impl Aligner {
             }
         }
         Ok(())
+    }
+
+    /// At the end of the last pass: photos that line up with no neighbour
+    /// ([`mismatched_photos`], the verdict's measure) are left out — held, their pairs dropped,
+    /// reported unplaced with the reason — and the two finest levels run again without them, so
+    /// the others are not pulled by their wrong overlaps (and the photometric model is fitted
+    /// without them). Not when they are half or more of the photos placed (the whole alignment
+    /// failed: the verdict says so), nor the base photo (it holds the world frame). Returns
+    /// whether that pass starts; otherwise keeps the pair figures for [`Aligner::cameras`].
+    pub(super) fn leave_out_mismatched(&mut self) -> bool {
+        #[cfg(not(target_arch = "wasm32"))]
+        let t0 = std::time::Instant::now();
+        let stats = self.pair_stats();
+        #[cfg(not(target_arch = "wasm32"))]
+        let secs = t0.elapsed().as_secs_f64();
+        #[cfg(target_arch = "wasm32")]
+        let secs = 0.0;
+        let n = self.q.len();
+        let placed = (0..n)
+            .filter(|&i| self.unplaced_reason(i).is_none())
+            .count();
+        let out: Vec<(usize, f64, f64)> = match mismatched_photos(n, &stats) {
+            Some(m) if !m.most_of(placed) => m
+                .photos
+                .iter()
+                .filter(|p| p.0 != self.opts.base_image)
+                .map(|&(i, best)| (i, best, m.typical))
+                .collect(),
+            _ => Vec::new(),
+        };
+        if out.is_empty() {
+            self.final_pairs = Some((stats, secs));
+            return false;
+        }
+        for &(i, best, typical) in &out {
+            self.held_out[i] = Some(format!(
+                "it does not line up with any overlapping photo after alignment (residual {:.0} % \
+                 of unrelated photos', here typically {:.0} %): another scene, or a wrong place",
+                100.0 * best,
+                100.0 * typical
+            ));
+            self.free[i] = false;
+        }
+        let held = &self.held_out;
+        self.pairs
+            .retain(|&[a, b]| held[a].is_none() && held[b].is_none());
+        let shown = self.pass().map_or(1, Pass::number);
+        self.phase = Phase::Level {
+            pass: Pass::Pruned { shown },
+            stage: self.levels - 1 - (self.opts.finest_level + 1).min(self.levels - 1),
+            fine_prepared: false,
+        };
+        self.iter_in_level = 0;
+        self.eval = None;
+        true
+    }
+}
+
+impl Pass {
+    /// The pass number the progress shows: 1, or 2 for the second pass after a coarse search
+    /// and the per-photo focal pass after one; a pass leaving photos out shows that of the pass
+    /// it finishes.
+    pub(super) fn number(&self) -> u8 {
+        match self {
+            Pass::First => 1,
+            Pass::Second { .. } | Pass::Focal => 2,
+            Pass::Pruned { shown } => *shown,
+        }
     }
 }

@@ -71,15 +71,18 @@ impl Aligner {
         let mut out = self.camera_set(&self.q, &k, &zoom);
         #[cfg(not(target_arch = "wasm32"))]
         let t0 = std::time::Instant::now();
-        // At the solution: how firmly each photo is held, and how well each pair agrees.
+        // At the solution: how firmly each photo is held, and how well each pair agrees (measured
+        // when the last pass ended, for the leave-out check).
         let conf = self.is_done().then(|| self.confidence()).flatten();
-        let pairs = if self.is_done() {
-            self.pair_stats()
-        } else {
-            Vec::new()
+        let (pairs, pairs_s) = match (&self.final_pairs, self.is_done()) {
+            (Some((p, s)), true) => (p.clone(), *s),
+            (None, true) => (self.pair_stats(), 0.0),
+            (_, false) => (Vec::new(), 0.0),
         };
         #[cfg(not(target_arch = "wasm32"))]
-        let check_wall_s = self.is_done().then(|| t0.elapsed().as_secs_f64());
+        let check_wall_s = self.is_done().then(|| t0.elapsed().as_secs_f64() + pairs_s);
+        #[cfg(target_arch = "wasm32")]
+        let _ = pairs_s;
         let sigma = |i: usize| conf.as_ref().and_then(|c| c.rotation_sigma_deg[i]);
         for (i, (e, s)) in out.images.iter_mut().zip(stats).enumerate() {
             e.stats = Some(PhotoStats {

@@ -106,6 +106,7 @@ impl Aligner {
             .collect();
         Ok(Self {
             held_out,
+            final_pairs: None,
             distortion: opts.refine_distortion,
             names,
             pyramids,
@@ -238,6 +239,9 @@ impl Aligner {
             return Ok(p);
         }
         self.keep_the_better_pass()?;
+        if self.leave_out_mismatched() {
+            return Ok(p);
+        }
         let pass = self.pass().cloned().unwrap_or(Pass::First);
         self.phase = Phase::Done { pass };
         Ok(Progress { done: true, ..p })
@@ -265,7 +269,7 @@ impl Aligner {
             accepted,
             terms: self.terms,
             done: self.is_done(),
-            pass: 1 + matches!(self.pass(), Some(Pass::Second { .. } | Pass::Focal)) as u8,
+            pass: self.pass().map_or(1, Pass::number),
         }
     }
 

@@ -1,0 +1,113 @@
+//! Photos that line up with no neighbour after the alignment are left out (issue 16, "just the
+//! photos"): reported unplaced by name with the reason, and the others aligned without them.
+//! Synthetic scenes only (`spheremosaic::synth`).
+
+use spheremosaic::align::AlignOptions;
+use spheremosaic::cameras::{CameraSet, Method, ReasonCode, Status};
+use spheremosaic::geometry::rotation::retract;
+use spheremosaic::graph::Grid;
+use spheremosaic::pipeline::align;
+use spheremosaic::synth::{
+    pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions, SynthSet,
+};
+use spheremosaic::RgbaImage;
+
+/// The photo made wrong.
+const ODD: usize = 3;
+
+/// A partial pan of 8 views 15° apart (hfov 60, 320×240) with its 2° / 5 % start.
+fn pan(scene: u64) -> SynthSet {
+    let o = SynthOptions {
+        width: 320,
+        height: 240,
+        hfov_deg: 60.0,
+        init_rot_deg: 2.0,
+        init_f_pct: 5.0,
+        seed: 5,
+        ..Default::default()
+    };
+    synth_set(
+        &ProceduralScene { seed: scene },
+        &Grid::parse("0:8:0:15").unwrap(),
+        &o,
+    )
+    .unwrap()
+}
+
+/// `images` aligned from `start`; the rotation RMS over the pairs of the placed photos against
+/// `truth` (degrees).
+fn aligned(images: &[RgbaImage], start: &CameraSet, truth: &CameraSet) -> (CameraSet, f64) {
+    let lumas = images.iter().map(|i| i.luminance()).collect();
+    let cams = align(
+        lumas,
+        start,
+        Method::Global,
+        &AlignOptions::default(),
+        |_| true,
+    )
+    .unwrap();
+    let placed: Vec<usize> = (0..cams.images.len())
+        .filter(|&i| cams.images[i].is_placed())
+        .collect();
+    let est: Vec<_> = placed.iter().map(|&i| cams.images[i].q).collect();
+    let tru: Vec<_> = placed.iter().map(|&i| truth.images[i].q).collect();
+    (cams, pairwise_rotation_error_deg(&est, &tru).0)
+}
+
+/// Only photo `ODD` is unplaced, for lining up with no neighbour, and the verdict names it.
+fn assert_left_out(cams: &CameraSet) {
+    for (i, e) in cams.images.iter().enumerate() {
+        assert_eq!(e.is_placed(), i != ODD, "{}: {:?}", e.name, e.placement);
+    }
+    let why = cams.images[ODD].placement.reason().unwrap();
+    assert!(why.contains("does not line up"), "{why}");
+    let v = cams.report.verdict.as_ref().unwrap();
+    assert_eq!(v.status, Status::Doubtful, "{v:?}");
+    let r = v
+        .reasons
+        .iter()
+        .find(|r| r.code == ReasonCode::Unplaced)
+        .expect("the unplaced photo in the verdict");
+    assert_eq!(r.photos, vec![cams.images[ODD].name.clone()]);
+    // (Its pairs are measured no more: nothing else is mismatched.)
+    assert!(!v
+        .reasons
+        .iter()
+        .any(|r| r.code == ReasonCode::PhotoMismatch));
+}
+
+#[test]
+fn a_correct_set_keeps_every_photo() {
+    let set = pan(5);
+    let (cams, rms) = aligned(&set.images, &set.init, &set.truth);
+    assert!(cams.images.iter().all(|e| e.is_placed()));
+    assert!(rms < 0.05, "rotation RMS {rms}°");
+    // (The end photos of a partial pan are held loosely: the verdict may say so, nothing more.)
+    let v = cams.report.verdict.as_ref().unwrap();
+    assert!(
+        v.reasons.iter().all(|r| r.code == ReasonCode::Uncertain),
+        "{v:?}"
+    );
+}
+
+#[test]
+fn a_photo_started_far_off_is_left_out() {
+    let set = pan(5);
+    let mut start = set.init.clone();
+    // About the optical axis and tilted: too far for the coarse levels to pull in.
+    let q = &mut start.images[ODD].q;
+    *q = retract(*q, glam::DVec3::new(0.05, 0.1, 0.4));
+    let (cams, rms) = aligned(&set.images, &start, &set.truth);
+    assert_left_out(&cams);
+    assert!(rms < 0.05, "the others: rotation RMS {rms}°");
+}
+
+#[test]
+fn a_photo_of_another_scene_is_left_out() {
+    let set = pan(5);
+    let mut images = set.images.clone();
+    images[ODD] = pan(77).images[ODD].clone();
+    let (cams, rms) = aligned(&images, &set.init, &set.truth);
+    assert_left_out(&cams);
+    assert!(rms < 0.05, "the others: rotation RMS {rms}°");
+}
