@@ -166,53 +166,63 @@ fn photo_mismatches(cams: &CameraSet, found: &mut Vec<Finding>) -> Vec<usize> {
     bad
 }
 
-/// Photos the alignment left out.
+/// Photos the alignment left out: those too plain to match (sky, haze: not strangers) and the
+/// others (no match, or no neighbour to line up with), each group with its advice.
 fn unplaced(cams: &CameraSet) -> Option<Finding> {
     let out: Vec<&crate::cameras::CameraEntry> =
         cams.images.iter().filter(|e| !e.is_placed()).collect();
     if out.is_empty() {
         return None;
     }
-    let names: Vec<String> = out.iter().map(|e| e.name.clone()).collect();
-    let why: Vec<String> = out
-        .iter()
-        .map(|e| format!("{}: {}", e.name, e.placement.reason().unwrap_or("")))
-        .collect();
     let severity = if 2 * out.len() >= cams.images.len() {
         Status::Failed
     } else {
         Status::Doubtful
     };
-    // Photos too plain to match (sky, haze) are not strangers: say so instead.
-    let plain = out.iter().all(|e| {
+    let is_plain = |e: &&&crate::cameras::CameraEntry| {
         e.placement
             .reason()
             .is_some_and(|r| r.contains("texture") || r.contains("detail"))
-    });
-    let (one, many) = if plain {
+    };
+    type Entries<'a> = Vec<&'a crate::cameras::CameraEntry>;
+    let (plain, other): (Entries, Entries) = out.iter().partition(is_plain);
+    let groups = [
         (
+            plain,
             "it has too little detail to be placed: the mosaic has a gap there (include some \
              horizon or scenery in each photo)",
             "they have too little detail to be placed: the mosaic has gaps there (include some \
              horizon or scenery in each photo)",
-        )
-    } else {
+        ),
         (
+            other,
             "if it belongs, check the order of the photos or try rough grid accuracy; \
              otherwise this photo does not seem to belong to this panorama",
             "if they belong, check the order of the photos or try rough grid accuracy; \
              otherwise these photos do not seem to belong to this panorama",
-        )
-    };
-    let message = format!(
-        "{} left out of the mosaic ({}): {}",
-        listed(&names),
-        why.join("; "),
-        if names.len() == 1 { one } else { many }
-    );
+        ),
+    ];
+    let parts: Vec<String> = groups
+        .iter()
+        .filter(|g| !g.0.is_empty())
+        .map(|(group, one, many)| {
+            let names: Vec<String> = group.iter().map(|e| e.name.clone()).collect();
+            let why: Vec<String> = group
+                .iter()
+                .map(|e| format!("{}: {}", e.name, e.placement.reason().unwrap_or("")))
+                .collect();
+            format!(
+                "{} left out of the mosaic ({}): {}",
+                listed(&names),
+                why.join("; "),
+                if names.len() == 1 { one } else { many }
+            )
+        })
+        .collect();
+    let names: Vec<String> = out.iter().map(|e| e.name.clone()).collect();
     Some((
         severity,
-        reason(ReasonCode::Unplaced, message, names, vec![]),
+        reason(ReasonCode::Unplaced, parts.join(". "), names, vec![]),
     ))
 }
 

@@ -58,6 +58,20 @@ fn photo_pairs(cams: &mut CameraSet, i: usize, nssd: f64, tiles: f64) {
     }
 }
 
+/// Leaves photo `i` out for `why` (its pairs unmeasured, as the aligner reports them).
+fn leave_out(cams: &mut CameraSet, i: usize, why: &str) {
+    cams.images[i].placement = Placement::Unplaced(why.into());
+    for p in cams
+        .report
+        .pairs
+        .iter_mut()
+        .filter(|p| p.images.contains(&i))
+    {
+        p.nssd = None;
+        p.nssd_best_tiles = None;
+    }
+}
+
 #[test]
 fn agreeing_ring_is_good() {
     let v = judge(&ring());
@@ -93,21 +107,39 @@ fn most_photos_wrong_is_failed() {
 #[test]
 fn a_stranger_left_out_does_not_belong() {
     let mut cams = ring();
-    cams.images[6].placement = Placement::Unplaced("not part of the scene".into());
-    for p in cams
-        .report
-        .pairs
-        .iter_mut()
-        .filter(|p| p.images.contains(&6))
-    {
-        p.nssd = None;
-        p.nssd_best_tiles = None;
-    }
+    leave_out(&mut cams, 6, "not part of the scene");
     let v = judge(&cams);
     assert_eq!(v.status, Status::Doubtful);
     assert_eq!(codes(&v), vec![ReasonCode::Unplaced]);
     assert_eq!(v.reasons[0].photos, vec!["p6.jpg".to_string()]);
     assert!(v.reasons[0].message.contains("does not seem to belong"));
+}
+
+#[test]
+fn plain_photos_and_a_stranger_left_out_get_each_their_advice() {
+    let mut cams = ring();
+    leave_out(
+        &mut cams,
+        2,
+        "too little detail to match: 0 % of it has texture",
+    );
+    leave_out(
+        &mut cams,
+        6,
+        "it does not line up with any overlapping photo after alignment",
+    );
+    let v = judge(&cams);
+    assert_eq!(codes(&v), vec![ReasonCode::Unplaced]);
+    assert_eq!(v.reasons[0].photos, vec!["p2.jpg", "p6.jpg"]);
+    let m = &v.reasons[0].message;
+    let (plain, other) = m.split_at(m.find("p6.jpg left out").expect(m));
+    assert!(
+        plain.starts_with("p2.jpg left out") && plain.contains("too little detail to be placed")
+    );
+    assert!(
+        other.contains("does not seem to belong") && !other.contains("p2.jpg"),
+        "{m}"
+    );
 }
 
 #[test]
