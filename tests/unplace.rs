@@ -15,8 +15,8 @@ use spheremosaic::RgbaImage;
 /// The photo made wrong.
 const ODD: usize = 3;
 
-/// A partial pan of 8 views 15° apart (hfov 60, 320×240) with its 2° / 5 % start.
-fn pan(scene: u64) -> SynthSet {
+/// A partial pan of views on `grid` (hfov 60, 320×240) with its 2° / 5 % start.
+fn pan_on(grid: &str, scene: u64) -> SynthSet {
     let o = SynthOptions {
         width: 320,
         height: 240,
@@ -28,10 +28,15 @@ fn pan(scene: u64) -> SynthSet {
     };
     synth_set(
         &ProceduralScene { seed: scene },
-        &Grid::parse("0:8:0:15").unwrap(),
+        &Grid::parse(grid).unwrap(),
         &o,
     )
     .unwrap()
+}
+
+/// 8 views 15° apart.
+fn pan(scene: u64) -> SynthSet {
+    pan_on("0:8:0:15", scene)
 }
 
 /// `images` aligned from `start`; the rotation RMS over the pairs of the placed photos against
@@ -110,4 +115,21 @@ fn a_photo_of_another_scene_is_left_out() {
     let (cams, rms) = aligned(&images, &set.init, &set.truth);
     assert_left_out(&cams);
     assert!(rms < 0.05, "the others: rotation RMS {rms}°");
+}
+
+#[test]
+fn a_photo_joining_two_groups_stays() {
+    // 40° apart: each photo overlaps only its two neighbours, so photo 2 alone joins 0–1 to 3–4.
+    let set = pan_on("0:5:0:40", 5);
+    let mut images = set.images.clone();
+    images[2] = pan_on("0:5:0:40", 77).images[2].clone();
+    let (cams, _) = aligned(&images, &set.init, &set.truth);
+    assert!(cams.images.iter().all(|e| e.is_placed()));
+    let v = cams.report.verdict.as_ref().unwrap();
+    let r = v
+        .reasons
+        .iter()
+        .find(|r| r.code == ReasonCode::PhotoMismatch)
+        .unwrap_or_else(|| panic!("the verdict names it: {v:?}"));
+    assert_eq!(r.photos, vec![cams.images[2].name.clone()]);
 }

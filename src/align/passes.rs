@@ -1,5 +1,6 @@
 use super::evaluate::photo_options;
 use super::*;
+use crate::graph::components;
 
 impl Aligner {
     /// Whether the per-photo focal lengths are refined now: on the two finest levels of the last
@@ -261,8 +262,9 @@ impl Aligner {
     /// reported unplaced with the reason — and the two finest levels run again without them, so
     /// the others are not pulled by their wrong overlaps (and the photometric model is fitted
     /// without them). Not when they are half or more of the photos placed (the whole alignment
-    /// failed: the verdict says so), nor the base photo (it holds the world frame). Returns
-    /// whether that pass starts; otherwise keeps the pair figures for [`Aligner::cameras`].
+    /// failed: the verdict says so), nor the base photo (it holds the world frame), nor a photo
+    /// without which the others would fall apart into groups. Returns whether that pass starts;
+    /// otherwise keeps the pair figures for [`Aligner::cameras`].
     pub(super) fn leave_out_mismatched(&mut self) -> bool {
         #[cfg(not(target_arch = "wasm32"))]
         let t0 = std::time::Instant::now();
@@ -272,10 +274,9 @@ impl Aligner {
         #[cfg(target_arch = "wasm32")]
         let secs = 0.0;
         let n = self.q.len();
-        let placed = (0..n)
-            .filter(|&i| self.unplaced_reason(i).is_none())
-            .count();
-        let out: Vec<(usize, f64, f64)> = match mismatched_photos(n, &stats) {
+        let mut kept: Vec<bool> = (0..n).map(|i| self.unplaced_reason(i).is_none()).collect();
+        let placed = kept.iter().filter(|&&k| k).count();
+        let mut candidates: Vec<(usize, f64, f64)> = match mismatched_photos(n, &stats) {
             Some(m) if !m.most_of(placed) => m
                 .photos
                 .iter()
@@ -284,6 +285,19 @@ impl Aligner {
                 .collect(),
             _ => Vec::new(),
         };
+        // Worst first, each only if the photos kept stay as connected as they were: a photo that
+        // alone joins two groups stays (without it they would share no frame; the verdict names it).
+        candidates.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let mut out = Vec::new();
+        for c in candidates {
+            let before = self.groups(&kept);
+            kept[c.0] = false;
+            if self.groups(&kept) <= before {
+                out.push(c);
+            } else {
+                kept[c.0] = true;
+            }
+        }
         if out.is_empty() {
             self.final_pairs = Some((stats, secs));
             return false;
@@ -309,6 +323,22 @@ impl Aligner {
         self.iter_in_level = 0;
         self.eval = None;
         true
+    }
+}
+
+impl Aligner {
+    /// Connected groups of the `kept` photos by the pairs in use.
+    fn groups(&self, kept: &[bool]) -> usize {
+        let pairs: Vec<[usize; 2]> = self
+            .pairs
+            .iter()
+            .copied()
+            .filter(|p| p.iter().all(|&i| kept[i]))
+            .collect();
+        components(&pairs, kept.len())
+            .iter()
+            .filter(|g| kept[g[0]])
+            .count()
     }
 }
 
