@@ -7,9 +7,9 @@
 //   node js/cli.mjs stitch IMAGES... [--init ... | --grid ... --hfov ...] -o pano.jpg [--cameras-out cams.json]
 //   (neither --init nor --grid: the photos place themselves, --hfov or their EXIF a hint)
 //
-// Same flags and defaults as `spheremosaic align|render|stitch --help`; the alignment runs at the
-// photos' full size on one thread, so the cameras agree with the native CLI's (to 1e-6° on the
-// test sets). Exit status 0 on success, 1 on any error (printed in plain words), 2 on bad usage,
+// Same flags and defaults as `spheremosaic align|render|stitch --help`: the alignment runs on
+// copies at most 1536 pixels long (--align-max-side), on one thread, and the cameras agree with
+// the native CLI's (to 1e-6° on the test sets, whose photos are smaller than that). Exit status 0 on success, 1 on any error (printed in plain words), 2 on bad usage,
 // 3 with --strict when the verdict on the cameras is not "good".
 import { realpathSync } from 'node:fs';
 import { readFile, writeFile, mkdir } from 'node:fs/promises';
@@ -34,6 +34,7 @@ alignment options (defaults as the native CLI's):
   --intrinsics joint|alternate|fixed  --fix-focal  --focal shared|per-photo  --refine-principal-point
   --distortion k1|none|k1k2  --stride N  --focal-sweep X  --no-photometric  --no-vignetting
   --huber X (1.345)  --search-range DEG  --max-step DEG  --fov-uncertain X  --base N  -q|--quiet  -v|--verbose
+  --align-max-side N|full (1536)  align on copies at most N pixels long; cameras.json stays in the photos' pixels
   --strict  exit with status 3 unless the verdict on the cameras is "good" (the outputs are written either way)
 render options:
   --width N (4096)  --native-scale  --projection equirect|cylindrical|cubemap  --blend multiband|feather
@@ -61,6 +62,7 @@ const ALIGN_FLAGS = {
   'max-step': { type: 'string' },
   'fov-uncertain': { type: 'string' },
   base: { type: 'string' },
+  'align-max-side': { type: 'string' },
   quiet: { type: 'boolean', short: 'q' },
   verbose: { type: 'boolean', short: 'v' },
   strict: { type: 'boolean' },
@@ -96,6 +98,19 @@ const whole = (v, flag) => {
 const list = (v, flag) => v.split(',').map((s) => whole(s.trim(), flag));
 
 /** The core's alignment options (AlignOptions keys) for the flags given; the core checks them. */
+/** The native CLI's default working size (`pipeline::DEFAULT_ALIGN_MAX_SIDE`). */
+export const DEFAULT_ALIGN_MAX_SIDE = 1536;
+
+/** `--align-max-side N|full` (default as the native CLI's) → the library's `alignMaxSide`. */
+export function alignMaxSide(f) {
+  const v = f['align-max-side'];
+  if (v === undefined) return DEFAULT_ALIGN_MAX_SIDE;
+  if (v === 'full') return 'full';
+  const n = Number(v);
+  if (!Number.isInteger(n) || n < 64) throw new UsageError(`--align-max-side ${v}: give a whole number of pixels, at least 64, or full`);
+  return n;
+}
+
 export function alignOptions(f) {
   const o = {};
   if (f.method !== undefined && f.method !== 'global') {
@@ -209,7 +224,7 @@ function progress(f) {
 async function alignCommand(positionals, f, signal) {
   const { photos, start } = await input(positionals, f);
   const t0 = performance.now();
-  const job = await align(photos, { ...start, options: alignOptions(f), onProgress: progress(f), signal });
+  const job = await align(photos, { ...start, options: alignOptions(f), alignMaxSide: alignMaxSide(f), onProgress: progress(f), signal });
   if (!f.quiet && process.stderr.isTTY) process.stderr.write('\r\x1b[K');
   if (job.placement) printPlacement(job.placement, job.cameras);
   for (const n of job.notes) console.error(n);

@@ -104,6 +104,13 @@ function toBytes(data, name) {
  * close()};
  * `onPreview(frame)` gets the live preview (js/job.mjs previewer).
  */
+/** `alignMaxSide` as the core takes it: a number of pixels, or undefined for the full size. */
+function alignMaxSide(v) {
+  if (v === undefined || v === null || v === 'full') return undefined;
+  if (!Number.isInteger(v) || v < 64) throw new Error(`alignMaxSide ${v}: give a whole number of pixels, at least 64, or 'full'`);
+  return v;
+}
+
 export async function align(photos, options = {}) {
   checkPhotos(photos);
   const start = startOf(options);
@@ -114,7 +121,7 @@ export async function align(photos, options = {}) {
   try {
     for (const p of photos) {
       if (p.rgba != null) m.addImage(p.name, p.width, p.height, toBytes(p.rgba, p.name));
-      else m.addEncodedImage(p.name, toBytes(p.data, p.name));
+      else m.addEncodedImage(p.name, toBytes(p.data, p.name), alignMaxSide(options.alignMaxSide));
       onProgress?.({ phase: 'preparing', index: m.length - 1, count: photos.length });
       if (signal?.aborted) throw abortError(signal);
       await tick();

@@ -140,8 +140,12 @@ export interface AlignOptions {
   /** Live preview settings: width (default 256), intervalMs between throttled updates (1000), budget (0.03: the share of the time previews may take). */
   preview?: { width?: number; intervalMs?: number; budget?: number };
   signal?: AbortSignal;
-  /** Browser only: align copies at most this many pixels on their longer side (default 1024). */
-  alignMaxSide?: number;
+  /**
+   * Align copies at most this many pixels on their longer side (area-filtered; cameras stay in
+   * the photos' pixels, and the render uses the photos). Browser: default 1024. Node: photos
+   * given as file bytes only; default 'full' (the files' own pixels).
+   */
+  alignMaxSide?: number | 'full';
   /** Browser only: split the alignment over this many Web Workers ('auto': 2 on multi-core devices). */
   workers?: number | 'auto';
 }

@@ -25,4 +25,6 @@ pub use start::{
     PlaceStep,
 };
 pub use verdict::{verdict, with_verdict, Evidence};
-pub use working::{to_photo_pixels, to_working, WorkingPhoto, WorkingSize, DEFAULT_ALIGN_MAX_SIDE};
+pub use working::{
+    to_photo_pixels, to_working, working_copy, WorkingPhoto, WorkingSize, DEFAULT_ALIGN_MAX_SIDE,
+};

@@ -157,6 +157,18 @@ fn reduce_rgba(img: RgbaImage, w: usize, h: usize) -> RgbaImage {
     if (w, h) == (img.width, img.height) {
         return img;
     }
+    area_filtered(&img, w, h)
+}
+
+/// The copy of `img` the alignment works on at `size` (area-filtered, as [`WorkingPhoto`]'s
+/// colours), or `None` when `size` keeps it whole: for a front end that hands the core both the
+/// working copy and the photo (the JS library in Node).
+pub fn working_copy(img: &RgbaImage, size: WorkingSize) -> Option<RgbaImage> {
+    let (w, h) = size.dims(img.width, img.height);
+    ((w, h) != (img.width, img.height)).then(|| area_filtered(img, w, h))
+}
+
+fn area_filtered(img: &RgbaImage, w: usize, h: usize) -> RgbaImage {
     let mut data = vec![0u8; w * h * 4];
     let mut channel = vec![0f32; img.width * img.height];
     for c in 0..4 {

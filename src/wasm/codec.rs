@@ -11,6 +11,7 @@ use crate::imaging::image::RgbaImage;
 use crate::pipeline::codec::{
     decode_image as decode, encode_image as encode, equirect_jpeg, exif_focal_px,
 };
+use crate::pipeline::{working_copy, WorkingSize};
 
 /// Decodes a PNG or JPEG file's bytes (upright by EXIF orientation) → `{name, width, height,
 /// rgba: Uint8Array}`; `name` names the photo in errors.
@@ -62,12 +63,38 @@ pub fn equirect_jpeg_bytes(width: usize, height: usize, rgba: Vec<u8>) -> Result
 impl Mosaic {
     /// Adds a photo from its PNG or JPEG file's bytes, decoded inside the module (no copy of its
     /// pixels through JS); returns its index. Its EXIF focal length, if any, is kept as the hint
-    /// of an automatic placement (as the native CLI reads it).
+    /// of an automatic placement (as the native CLI reads it). With `max_side`, the alignment
+    /// works on a copy at most that many pixels long (area-filtered, as the native CLI's
+    /// `--align-max-side`); the photo itself is kept for the render, and the cameras stay in its
+    /// pixels.
     #[wasm_bindgen(js_name = addEncodedImage)]
-    pub fn add_encoded_image(&mut self, name: String, bytes: &[u8]) -> Result<usize, JsError> {
+    pub fn add_encoded_image(
+        &mut self,
+        name: String,
+        bytes: &[u8],
+        max_side: Option<usize>,
+    ) -> Result<usize, JsError> {
         let img = decode(&name, bytes).map_err(js)?;
         let focal = exif_focal_px(bytes, img.width, img.height);
-        let i = self.push_image(name, img);
+        let size = match max_side {
+            Some(m) if m < 64 => {
+                return Err(JsError::new(&format!(
+                "align max side {m}: give at least 64 pixels (or leave it out for the full size)"
+            )))
+            }
+            Some(m) => WorkingSize::MaxSide(m),
+            None => WorkingSize::Full,
+        };
+        let i = match working_copy(&img, size) {
+            None => self.push_image(name, img),
+            Some(small) => {
+                let (w, h) = (img.width, img.height);
+                let i = self.push_image(name, small);
+                self.set_render_image(i, w, h, img.data)?;
+                self.set_photo_size(i, w, h)?;
+                i
+            }
+        };
         self.set_exif_focal(i, focal);
         Ok(i)
     }

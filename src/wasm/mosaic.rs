@@ -851,7 +851,7 @@ impl Mosaic {
 
     /// Renders the equirectangular mosaic (`width` × `width/2`, RGBA, transparent where no photo
     /// covers) into `out`, a `Uint8Array` of `width * width/2 * 4` bytes. Uses the render copies
-    /// when every photo has one (the core scales the intrinsics to their size).
+    /// (per photo, where it has one; the core scales the intrinsics to their size).
     pub fn render_equirect(
         &mut self,
         width: usize,
@@ -1052,19 +1052,33 @@ impl Mosaic {
         cams.rescaled(&sizes).map_err(js)
     }
 
-    /// Runs `f` on the images a render uses: the render copies when every photo has one (moved
-    /// out and back, so possibly hundreds of MB are not cloned), else the photos added.
+    /// Runs `f` on the images a render uses: per photo its render copy when it has one, else the
+    /// photo added (a photo smaller than the align size needs none). They are moved out and
+    /// back, so possibly hundreds of MB are not cloned.
     fn with_render_images<T>(&mut self, f: impl FnOnce(&[RgbaImage]) -> T) -> T {
-        if !self.has_render_copies() {
+        if self.render_images.iter().all(Option::is_none) {
             return f(&self.images);
         }
-        let big: Vec<RgbaImage> = self
-            .render_images
-            .iter_mut()
-            .filter_map(Option::take)
+        let empty = || RgbaImage {
+            width: 0,
+            height: 0,
+            data: Vec::new(),
+        };
+        let copied: Vec<bool> = self.render_images.iter().map(Option::is_some).collect();
+        let big: Vec<RgbaImage> = (0..self.images.len())
+            .map(|i| match self.render_images[i].take() {
+                Some(r) => r,
+                None => std::mem::replace(&mut self.images[i], empty()),
+            })
             .collect();
         let r = f(&big);
-        self.render_images = big.into_iter().map(Some).collect();
+        for (i, (img, copy)) in big.into_iter().zip(copied).enumerate() {
+            if copy {
+                self.render_images[i] = Some(img);
+            } else {
+                self.images[i] = img;
+            }
+        }
         r
     }
 
@@ -1092,11 +1106,6 @@ impl Mosaic {
         }
     }
 
-    /// Whether every photo has a render copy.
-    fn has_render_copies(&self) -> bool {
-        !self.render_images.is_empty() && self.render_images.iter().all(Option::is_some)
-    }
-
     /// Focal length in the pixels of the images the render will use.
     fn render_focal(&self) -> Result<f64, JsError> {
         let cams = self.current()?;
@@ -1105,7 +1114,7 @@ impl Mosaic {
             .first()
             .ok_or_else(|| js(Error::TooFewImages(0)))?;
         let s = match self.render_images.first() {
-            Some(Some(big)) if self.has_render_copies() => big.width as f64 / first.width as f64,
+            Some(Some(big)) => big.width as f64 / first.width as f64,
             _ => 1.0,
         };
         Ok(cams.intrinsics.f * s)

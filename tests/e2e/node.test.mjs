@@ -77,6 +77,29 @@ test('node js/cli.mjs align gives the native CLI’s cameras (grid, and init.jso
   sameCameras(JSON.parse(readFileSync(out2, 'utf8')), JSON.parse(readFileSync(nat2, 'utf8')), 'from init.json');
 });
 
+test('node js/cli.mjs align --align-max-side aligns on smaller copies, as the native CLI', { timeout: 300_000 }, () => {
+  const nat = join(work, 'native160.json');
+  nativeCli(['align', set, '--grid', '0:8', '--hfov', '67', '--align-max-side', '160', '-q', '-o', nat]);
+  const out = join(work, 'node160.json');
+  const r = run('node', [CLI, 'align', set, '--grid', '0:8', '--hfov', '67', '--align-max-side', '160', '-q', '-o', out]);
+  assert.equal(r.code, 0, r.err);
+  const js = JSON.parse(readFileSync(out, 'utf8'));
+  const n = JSON.parse(readFileSync(nat, 'utf8'));
+  // cameras.json stays in the photos' own pixels.
+  assert.deepEqual([js.images[0].width, js.images[0].height], [320, 240]);
+  // Native reduces the luminance, Node the colours (then takes their luminance): close, not equal.
+  const worst = Math.max(...js.images.map((im, i) => angleDeg(im.q, n.images[i].q)));
+  console.log(`--align-max-side 160: worst rotation difference ${worst.toExponential(2)}°, f ${js.intrinsics.f} vs ${n.intrinsics.f}`);
+  assert.ok(worst < 0.005, `a rotation differs by ${worst}°`); // 6e-4° measured
+  assert.ok(Math.abs(js.intrinsics.f / n.intrinsics.f - 1) < 1e-4, `f ${js.intrinsics.f} vs ${n.intrinsics.f}`);
+  // And not the full-size alignment's cameras: the copies were used.
+  const full = JSON.parse(readFileSync(native, 'utf8'));
+  assert.notDeepEqual(js.images.map((im) => im.q), full.images.map((im) => im.q));
+  const bad = run('node', [CLI, 'align', set, '--grid', '0:8', '--hfov', '67', '--align-max-side', '10', '-o', out]);
+  assert.equal(bad.code, 2);
+  assert.match(bad.err, /--align-max-side 10: give a whole number of pixels, at least 64, or full/);
+});
+
 test('node js/cli.mjs align without a grid places the photos as the native CLI does', { timeout: 300_000 }, async () => {
   // (`synth --cells`: corners everywhere, for the placement's features.)
   const cells = join(work, 'cells');
