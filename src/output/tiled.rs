@@ -68,7 +68,7 @@ pub fn render_multiband_tiled(
 }
 
 /// [`render_multiband_tiled`] with `margin` units of rows above and below each band.
-pub fn render_multiband_tiled_with(
+pub(crate) fn render_multiband_tiled_with(
     images: &[RgbaImage],
     cams: &CameraSet,
     opts: &RenderOptions,
