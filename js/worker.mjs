@@ -144,7 +144,7 @@ self.onmessage = async (ev) => {
 async function sample({ grid, hfov, width, height, seed }) {
   const s = synthSample(grid, hfov, width, height, seed ?? 1);
   const images = s.images.map((im) => {
-    const rgba = im.rgba.buffer.byteLength === im.rgba.byteLength ? im.rgba.buffer : im.rgba.slice().buffer;
+    const rgba = ownBuffer(im.rgba);
     return { name: im.name, width: im.width, height: im.height, rgba };
   });
   postMessage({ type: 'sample', images, truth: s.truth, init: s.init, grid, hfov }, images.map((i) => i.rgba));
@@ -213,6 +213,11 @@ function splitBuffer(n, count) {
   const pairs = Math.min((n * (n - 1)) / 2, 16 * n);
   const slot = Math.ceil(pairs / count) * 2 * 60; // DirectionSums::FLAT_LEN = 60 f64 per direction
   return new SharedArrayBuffer(16 + 8 * count + 8 * 2 * count * slot);
+}
+
+/** The typed array's own buffer, to transfer: its buffer when the view covers all of it, else a copy. */
+function ownBuffer(a) {
+  return a.buffer.byteLength === a.byteLength ? a.buffer : a.slice().buffer;
 }
 
 function newMosaic(msg) {
@@ -364,7 +369,7 @@ async function render(msg) {
   }
   const r = job.render(s);
   const img = r.images[0];
-  const rgba = img.rgba.buffer.byteLength === img.rgba.byteLength ? img.rgba.buffer : img.rgba.slice().buffer;
+  const rgba = ownBuffer(img.rgba);
   postMessage(
     {
       type: 'rendered',
@@ -382,7 +387,7 @@ function seams(msg) {
   if (!job) throw new Error('There is nothing to show yet: stitch the photos first.');
   const t0 = performance.now();
   const s = job.seams(msg.width ?? 1024, msg.mode ?? 'optimal');
-  const lines = s.lines.buffer.byteLength === s.lines.byteLength ? s.lines.buffer : s.lines.slice().buffer;
+  const lines = ownBuffer(s.lines);
   postMessage({ type: 'seams', width: s.width, height: s.height, lines, ms: performance.now() - t0 }, [lines]);
 }
 
@@ -391,6 +396,6 @@ function disagreement(msg) {
   if (!job) throw new Error('There is nothing to measure yet: stitch the photos first.');
   const t0 = performance.now();
   const d = job.disagreement(msg.width ?? 512);
-  const values = d.values.buffer.byteLength === d.values.byteLength ? d.values.buffer : d.values.slice().buffer;
+  const values = ownBuffer(d.values);
   postMessage({ type: 'disagreement', width: d.width, height: d.height, values, typical: d.typical, ms: performance.now() - t0 }, [values]);
 }

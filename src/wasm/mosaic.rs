@@ -899,11 +899,7 @@ impl Mosaic {
     /// equirectangular, compared at the alignment copies' size (at most 320 px a side: the map is
     /// a preview's overlay).
     pub fn disagreement(&self, width: usize) -> Result<Disagreement, JsError> {
-        if !width.is_multiple_of(2) || !(16..=4096).contains(&width) {
-            return Err(bad(format!(
-                "disagreement map width {width} must be even and between 16 and 4096"
-            )));
-        }
+        check_map_width("disagreement map", width)?;
         disagreement_map(&self.images, &self.current()?, width, DISAGREEMENT_SIDE).map_err(js)
     }
 
@@ -916,11 +912,7 @@ impl Mosaic {
         width: usize,
         seams: Seams,
     ) -> Result<(usize, usize, Vec<u8>), JsError> {
-        if !width.is_multiple_of(2) || !(16..=4096).contains(&width) {
-            return Err(bad(format!(
-                "seam map width {width} must be even and between 16 and 4096"
-            )));
-        }
+        check_map_width("seam map", width)?;
         let settings = RenderSettings {
             width: OutputWidth::Pixels(width),
             blend: Some(Blend::MultiBand),
@@ -1119,6 +1111,17 @@ impl Mosaic {
         };
         Ok(cams.intrinsics.f * s)
     }
+}
+
+/// The width of a map over the mosaic (`what`: the disagreement map, the seam map): even, 16 to
+/// 4096.
+fn check_map_width(what: &str, width: usize) -> Result<(), JsError> {
+    if !width.is_multiple_of(2) || !(16..=4096).contains(&width) {
+        return Err(bad(format!(
+            "{what} width {width} must be even and between 16 and 4096"
+        )));
+    }
+    Ok(())
 }
 
 /// The render settings of [`Mosaic::render`], with the native CLI's defaults.
