@@ -283,11 +283,7 @@ impl Cover {
             return None;
         }
         let bits = &self.cols[i * self.words..(i + 1) * self.words];
-        let (best_len, best_end) = longest_gap(w, |x| bits[x / 64] >> (x % 64) & 1 == 1)?;
-        // The arc starts at the covered column ending the longest gap and has w − gap columns.
-        let lo = best_end as isize;
-        let hi = lo + (w - best_len) as isize - 1;
-        Some(Win::from_bounds(w, h, lo, hi, ya as isize, yb as isize))
+        arc_window(w, h, |x| bits[x / 64] >> (x % 64) & 1 == 1, (ya, yb))
     }
 
     /// The window holding every photo's coverage of a `w × h` plane (columns as one arc, the
@@ -300,17 +296,23 @@ impl Cover {
         let n = self.rows.len();
         let covered =
             |x: usize| (0..n).any(|i| self.cols[i * self.words + x / 64] >> (x % 64) & 1 == 1);
-        let (gap, end) = longest_gap(w, covered)?;
-        let lo = end as isize;
-        Some(Win::from_bounds(
-            w,
-            h,
-            lo,
-            lo + (w - gap) as isize - 1,
-            ya as isize,
-            yb as isize,
-        ))
+        arc_window(w, h, covered, (ya, yb))
     }
+}
+
+/// The window of rows `ya..=yb` whose columns are the shortest arc holding every `covered`
+/// column of a `w × h` plane: it starts at the covered column ending the longest uncovered run
+/// and has `w − run` columns. `None` when no column is covered.
+fn arc_window(
+    w: usize,
+    h: usize,
+    covered: impl Fn(usize) -> bool,
+    (ya, yb): (usize, usize),
+) -> Option<Win> {
+    let (gap, end) = longest_gap(w, covered)?;
+    let lo = end as isize;
+    let hi = lo + (w - gap) as isize - 1;
+    Some(Win::from_bounds(w, h, lo, hi, ya as isize, yb as isize))
 }
 
 /// What a mosaic's photos cover, measured on a copy of it at most [`WORK_WIDTH`] wide, in the
@@ -346,20 +348,19 @@ pub(crate) fn covered_window(
     };
     // Working pixel k spans mosaic pixels [k·w/cw, (k+1)·w/cw).
     let (cw, ch) = (ws.width, ws.height);
-    if win.xlen + 2 >= cw {
-        return Ok(Some(Covered {
-            x0: 0,
-            cols: w,
-            top: win.y0.saturating_sub(1) * h / ch,
-            bottom: ((win.y0 + win.ylen + 1).min(ch) * h / ch).min(h),
-        }));
-    }
-    let lo = (win.x0 + cw - 1) % cw;
+    let top = win.y0.saturating_sub(1) * h / ch;
+    let bottom = ((win.y0 + win.ylen + 1).min(ch) * h / ch).min(h);
+    let (x0, cols) = if win.xlen + 2 >= cw {
+        (0, w)
+    } else {
+        let lo = (win.x0 + cw - 1) % cw;
+        (lo * w / cw, ((win.xlen + 2) * w).div_ceil(cw).min(w))
+    };
     Ok(Some(Covered {
-        x0: lo * w / cw,
-        cols: ((win.xlen + 2) * w).div_ceil(cw).min(w),
-        top: win.y0.saturating_sub(1) * h / ch,
-        bottom: ((win.y0 + win.ylen + 1).min(ch) * h / ch).min(h),
+        x0,
+        cols,
+        top,
+        bottom,
     }))
 }
 

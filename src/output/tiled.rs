@@ -108,12 +108,12 @@ pub(crate) fn render_multiband_tiled_with(
         drop(label);
         let out = &mut line[..w * 4 * (y1 - y0)];
         out.fill(0);
+        // The plane's columns start at x0 and may wrap at ±180°: at most two runs of the row.
+        let first = cols.min(w - x0);
         for (j, row) in out.chunks_exact_mut(w * 4).enumerate() {
             let src = &plane.data[(y0 - pa + j) * cols * 4..][..cols * 4];
-            for (k, px) in src.chunks_exact(4).enumerate() {
-                let x = (x0 + k) % w;
-                row[x * 4..x * 4 + 4].copy_from_slice(px);
-            }
+            row[x0 * 4..(x0 + first) * 4].copy_from_slice(&src[..first * 4]);
+            row[..(cols - first) * 4].copy_from_slice(&src[first * 4..]);
         }
         sink(y0, out)?;
         y0 = y1;
@@ -286,8 +286,9 @@ mod tests {
     use crate::synth::{synth_set, ProceduralScene, SynthOptions};
 
     /// A ring of six photos with exposure differences (so the low frequencies matter); with
-    /// `partial`, photos 3–5 are left out, a partial pan whose columns the bands crop.
-    fn ring(partial: bool) -> (Vec<RgbaImage>, CameraSet) {
+    /// the photos `left_out` unplaced, a partial pan (photos 2–4 kept: across ±180°). At these
+    /// sizes the side margins reach around the sphere, so the bands keep every column.
+    fn ring(left_out: &[usize]) -> (Vec<RgbaImage>, CameraSet) {
         let o = SynthOptions {
             width: 96,
             height: 72,
@@ -309,10 +310,8 @@ mod tests {
                 }
             }
         }
-        if partial {
-            for e in &mut set.truth.images[3..] {
-                e.placement = crate::cameras::Placement::Unplaced("left out".into());
-            }
+        for &i in left_out {
+            set.truth.images[i].placement = crate::cameras::Placement::Unplaced("left out".into());
         }
         (set.images, set.truth)
     }
@@ -358,7 +357,7 @@ mod tests {
 
     #[test]
     fn one_band_with_the_whole_height_is_the_whole_multiband_render() {
-        let set = ring(false);
+        let set = ring(&[]);
         let o = opts(512);
         for seams in [Seams::Nearest, Seams::Optimal] {
             let whole =
@@ -373,8 +372,9 @@ mod tests {
 
     #[test]
     fn bands_with_a_unit_of_margin_match_the_whole_render_to_a_level_or_two() {
-        for partial in [false, true] {
-            let set = ring(partial);
+        for left_out in [&[][..], &[3, 4, 5], &[0, 1, 5]] {
+            let partial = !left_out.is_empty();
+            let set = ring(left_out);
             let o = opts(512);
             let whole = crate::output::render_with_seams(
                 &set.0,
