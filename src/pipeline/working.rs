@@ -17,6 +17,9 @@ use crate::init::auto::plane::resample_area;
 /// The longer side the CLI aligns at by default (docs/performance.md, "Working resolution").
 pub const DEFAULT_ALIGN_MAX_SIDE: usize = 1536;
 
+/// The shortest longer side the alignment works at.
+pub const MIN_ALIGN_MAX_SIDE: usize = 64;
+
 /// The longest side of the colour copy kept for the render's exposure estimate.
 const COLOUR_MAX_SIDE: usize = 1536;
 
@@ -42,13 +45,15 @@ impl std::str::FromStr for WorkingSize {
         if s.eq_ignore_ascii_case("full") {
             return Ok(Self::Full);
         }
-        match s.parse::<usize>() {
-            Ok(n) if n >= 64 => Ok(Self::MaxSide(n)),
-            _ => Err(Error::BadOption(format!(
-                "align max side '{s}': give a longer side in pixels (at least 64, e.g. 1536) \
-                 or 'full'"
-            ))),
-        }
+        s.parse::<usize>().map_or_else(
+            |_| {
+                Err(Error::BadOption(format!(
+                    "align max side '{s}': give a longer side in pixels (at least \
+                     {MIN_ALIGN_MAX_SIDE}, e.g. 1536) or 'full'"
+                )))
+            },
+            Self::max_side,
+        )
     }
 }
 
@@ -62,6 +67,17 @@ impl std::fmt::Display for WorkingSize {
 }
 
 impl WorkingSize {
+    /// Reduced to at most `n` pixels on the longer side; refused below [`MIN_ALIGN_MAX_SIDE`].
+    pub fn max_side(n: usize) -> Result<Self> {
+        if n < MIN_ALIGN_MAX_SIDE {
+            return Err(Error::BadOption(format!(
+                "align max side {n}: give a longer side in pixels (at least \
+                 {MIN_ALIGN_MAX_SIDE}, e.g. 1536) or 'full'"
+            )));
+        }
+        Ok(Self::MaxSide(n))
+    }
+
     /// The working size of a `width × height` photo: each side scaled by one factor and
     /// rounded, never enlarged.
     pub fn dims(&self, width: usize, height: usize) -> (usize, usize) {

@@ -77,12 +77,7 @@ impl Mosaic {
         let img = decode(&name, bytes).map_err(js)?;
         let focal = exif_focal_px(bytes, img.width, img.height);
         let size = match max_side {
-            Some(m) if m < 64 => {
-                return Err(JsError::new(&format!(
-                "align max side {m}: give at least 64 pixels (or leave it out for the full size)"
-            )))
-            }
-            Some(m) => WorkingSize::MaxSide(m),
+            Some(m) => WorkingSize::max_side(m).map_err(js)?,
             None => WorkingSize::Full,
         };
         let i = match working_copy(&img, size) {
