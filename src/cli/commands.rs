@@ -13,21 +13,18 @@ use spheremosaic::formats::pto::to_pto;
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
 use spheremosaic::output::projection::{output_size, Projection, RenderOptions};
+use spheremosaic::output::render_region;
 use spheremosaic::output::{equirect_to_cubemap, FACE_NAMES};
 use spheremosaic::output::{overlap_residual, seam_visibility};
-use spheremosaic::output::{
-    render_multiband_covered, render_region, render_tiled_covered, TILE_PIXELS,
-};
 use spheremosaic::output::{render_with_seams, Blend};
 use spheremosaic::output::{seam_labels, seam_labels_with, Seams};
 use spheremosaic::photometric::estimate_colour;
 use spheremosaic::pipeline::codec::{
-    check_output, load_image, save_image, write_equirect_jpeg, write_equirect_strip_jpeg,
-    write_file,
+    check_output, load_image, save_image, write_file, write_gpano_jpeg,
 };
 use spheremosaic::pipeline::{
-    self, cameras_from_photos, plan_render, seam_window, to_photo_pixels, to_working, FovHint,
-    WorkingPhoto, WorkingSize,
+    self, cameras_from_photos, plan_render, render_covered, seam_window, to_photo_pixels,
+    to_working, FovHint, WorkingPhoto, WorkingSize,
 };
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, synth_set, CellScene, EquirectScene, ProceduralScene, Scene,
@@ -496,7 +493,7 @@ fn crop_region(
 /// Renders `cams` per the render arguments and writes the mosaic (or its six cube faces, or a
 /// window of it).
 /// `colour` (the photos at any size proportional to the cameras') serve the exposure estimate.
-/// A feather JPEG larger than multi-band's bound keeps only its covered rows in memory.
+/// An equirectangular JPEG is only the covered part ([`render_covered`]).
 fn render_to(
     images: &[RgbaImage],
     colour: &[RgbaImage],
@@ -543,19 +540,15 @@ fn render_to(
     };
     let bar = spinner(format!("rendering {w}×{h} ({how})"));
     let jpeg = matches!(ext.as_deref(), Some("jpg" | "jpeg"));
-    if w * h > LARGE_PIXELS && opts.projection == Projection::Equirectangular && jpeg && !r.cube() {
-        // Only the covered rows are kept (a partial sphere at the photos' own scale).
-        let (strip, top) = match plan.blend {
-            Blend::Feather => render_tiled_covered(images, cams, opts, 64)?,
-            Blend::MultiBand => {
-                render_multiband_covered(images, cams, opts, plan.seams, TILE_PIXELS)?
-            }
-        };
+    if opts.projection == Projection::Equirectangular && jpeg && !r.cube() {
+        // 360° viewers and photo sites recognise the sphere from GPano XMP; only the covered
+        // part is written (and, beyond 2²⁵ pixels, only the covered rows rendered).
+        let (crop, g) = render_covered(images, &plan)?;
         bar.set_message(format!("encoding {}", output.display()));
-        let g = write_equirect_strip_jpeg(output, strip, top, h, 92)?;
+        write_gpano_jpeg(output, &crop, &g, 92)?;
         bar.finish_and_clear();
         eprintln!(
-            "rendered {w}×{h} ({how}; covered rows only, {}×{} written) in {:.2} s → {}",
+            "rendered {w}×{h} ({how}; covered part {}×{} written) in {:.2} s → {}",
             g.cropped_width,
             g.cropped_height,
             t.elapsed().as_secs_f64(),
@@ -584,14 +577,7 @@ fn render_to(
         );
         return Ok(());
     }
-    if opts.projection == Projection::Equirectangular
-        && matches!(ext.as_deref(), Some("jpg" | "jpeg"))
-    {
-        // 360° viewers and photo sites recognise the sphere from GPano XMP.
-        write_equirect_jpeg(output, &pano, 0.0, 92)?;
-    } else {
-        save_image(&pano, output)?;
-    }
+    save_image(&pano, output)?;
     bar.finish_and_clear();
     eprintln!(
         "rendered {w}×{h} ({how}) in {:.2} s → {}",
@@ -600,9 +586,6 @@ fn render_to(
     );
     Ok(())
 }
-
-/// Beyond this many pixels (8192×4096) a JPEG mosaic is rendered band by band, covered rows only.
-const LARGE_PIXELS: usize = 1 << 25;
 
 fn write_text(p: &Path, text: &str) -> Result<()> {
     write_file(p, text.as_bytes())

@@ -160,20 +160,54 @@ pub fn read_xmp(jpeg: &[u8]) -> Option<String> {
 /// bounding box of its covered pixels (alpha > 0), widened to even sizes, and returns the crop with
 /// its GPano fields. A mosaic with nothing covered, or covering everything, is returned whole.
 pub fn crop_to_coverage(pano: &RgbaImage, pose_heading_deg: f64) -> (RgbaImage, GPano) {
+    let g = covered_box(pano, pose_heading_deg);
+    let (w, x0, x1) = (pano.width, g.cropped_left, g.cropped_left + g.cropped_width);
+    let mut data = Vec::with_capacity(g.cropped_width * g.cropped_height * 4);
+    for y in g.cropped_top..g.cropped_top + g.cropped_height {
+        data.extend_from_slice(&pano.data[(y * w + x0) * 4..(y * w + x1) * 4]);
+    }
+    let crop = RgbaImage {
+        width: g.cropped_width,
+        height: g.cropped_height,
+        data,
+    };
+    (crop, g)
+}
+
+/// [`crop_to_coverage`] in place: the crop's rows are moved to the front of `pano`'s buffer, so a
+/// mosaic of hundreds of MB is never held twice.
+pub fn crop_to_coverage_owned(mut pano: RgbaImage, pose_heading_deg: f64) -> (RgbaImage, GPano) {
+    let g = covered_box(&pano, pose_heading_deg);
+    let (w, cw) = (pano.width, g.cropped_width);
+    for (k, y) in (g.cropped_top..g.cropped_top + g.cropped_height).enumerate() {
+        // Row k's destination starts at or before its source: the forward copy never overwrites
+        // a row still to be moved.
+        let src = (y * w + g.cropped_left) * 4;
+        pano.data.copy_within(src..src + cw * 4, k * cw * 4);
+    }
+    pano.data.truncate(cw * g.cropped_height * 4);
+    pano.width = cw;
+    pano.height = g.cropped_height;
+    (pano, g)
+}
+
+/// The GPano fields of `pano`'s covered bounding box, widened to even sizes (the whole mosaic
+/// when nothing, or everything, is covered).
+fn covered_box(pano: &RgbaImage, pose_heading_deg: f64) -> GPano {
     let (w, h) = (pano.width, pano.height);
     let (mut x0, mut x1, mut y0, mut y1) = (w, 0, h, 0);
-    for y in 0..h {
-        for x in 0..w {
-            if pano.data[(y * w + x) * 4 + 3] > 0 {
-                x0 = x0.min(x);
-                x1 = x1.max(x + 1);
-                y0 = y0.min(y);
-                y1 = y1.max(y + 1);
-            }
-        }
+    for (y, row) in pano.data.chunks_exact(w.max(1) * 4).enumerate() {
+        let Some(first) = row.chunks_exact(4).position(|p| p[3] > 0) else {
+            continue;
+        };
+        let last = row.chunks_exact(4).rposition(|p| p[3] > 0).unwrap_or(first);
+        x0 = x0.min(first);
+        x1 = x1.max(last + 1);
+        y0 = y0.min(y);
+        y1 = y + 1;
     }
     if x0 >= x1 || y0 >= y1 {
-        return (pano.clone(), GPano::full(w, h, pose_heading_deg));
+        return GPano::full(w, h, pose_heading_deg);
     }
     let even = |a: &mut usize, b: &mut usize, n: usize| {
         if (*b - *a) % 2 == 1 {
@@ -186,28 +220,15 @@ pub fn crop_to_coverage(pano: &RgbaImage, pose_heading_deg: f64) -> (RgbaImage, 
     };
     even(&mut x0, &mut x1, w);
     even(&mut y0, &mut y1, h);
-    let (cw, ch) = (x1 - x0, y1 - y0);
-    let mut data = Vec::with_capacity(cw * ch * 4);
-    for y in y0..y1 {
-        data.extend_from_slice(&pano.data[(y * w + x0) * 4..(y * w + x1) * 4]);
-    }
-    let g = GPano {
+    GPano {
         full_width: w,
         full_height: h,
-        cropped_width: cw,
-        cropped_height: ch,
+        cropped_width: x1 - x0,
+        cropped_height: y1 - y0,
         cropped_left: x0,
         cropped_top: y0,
         pose_heading_deg,
-    };
-    (
-        RgbaImage {
-            width: cw,
-            height: ch,
-            data,
-        },
-        g,
-    )
+    }
 }
 
 #[cfg(test)]
@@ -237,6 +258,23 @@ mod tests {
         assert_eq!((g.cropped_width, g.cropped_height), (36, 12));
         assert_eq!((c.width, c.height), (36, 12));
         assert_eq!(c.data[3], 255);
+    }
+
+    #[test]
+    fn the_crop_in_place_is_the_copied_crop() {
+        let (copied, g) = crop_to_coverage(&partial_pano(), 10.0);
+        let (moved, g2) = crop_to_coverage_owned(partial_pano(), 10.0);
+        assert_eq!(g, g2);
+        assert_eq!((moved.width, moved.height), (copied.width, copied.height));
+        assert_eq!(moved.data, copied.data);
+        // Nothing covered: the whole mosaic, as the copying crop.
+        let empty = RgbaImage {
+            width: 8,
+            height: 4,
+            data: vec![0; 128],
+        };
+        let (whole, g3) = crop_to_coverage_owned(empty, 0.0);
+        assert_eq!((whole.width, whole.height, g3.cropped_width), (8, 4, 8));
     }
 
     #[test]

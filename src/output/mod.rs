@@ -27,6 +27,6 @@ pub use projection::{output_size, Projection, RenderOptions};
 pub use quality::{overlap_residual, seam_visibility, OverlapResidual, SeamVisibility};
 pub use seams::{seam_lines, Seams};
 pub use tiled::{
-    render_multiband_covered, render_multiband_tiled, render_tiled, render_tiled_covered,
-    render_tiled_rgb, RgbMosaic, TILE_PIXELS,
+    covered_cost, render_multiband_covered, render_multiband_tiled, render_tiled,
+    render_tiled_covered, render_tiled_rgb, CoveredCost, RgbMosaic, FEATHER_BAND_ROWS, TILE_PIXELS,
 };

@@ -12,7 +12,10 @@
 use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
 use crate::imaging::image::RgbaImage;
-use crate::output::multiband::{auto_levels, covered_window, multiband_labelled, nearest_labels};
+use crate::output::blend::{Blend, MULTIBAND_WHOLE_PIXELS};
+use crate::output::multiband::{
+    auto_levels, covered_window, multiband_labelled, nearest_labels, Covered,
+};
 use crate::output::projection::{output_size, RenderOptions};
 use crate::output::seams::{Seams, WorkingSeams};
 use crate::output::warp::{for_rows, Warper};
@@ -46,6 +49,8 @@ pub fn render_tiled(
 /// Rows of margin above and below each band of a tiled multi-band render, in units of
 /// `2^levels` (the coarsest level's pixel).
 pub(crate) const MARGIN_UNITS: usize = 1;
+/// Rows of each band of a tiled feather render of the covered rows.
+pub const FEATHER_BAND_ROWS: usize = 64;
 /// The pixels of each band's plane in a tiled multi-band render (about 30 bytes each): 16 M.
 pub const TILE_PIXELS: usize = 1 << 24;
 /// Columns of margin either side of the covered columns, in the same units: more than a photo's
@@ -77,6 +82,53 @@ pub(crate) fn render_multiband_tiled_with(
     margin: usize,
     sink: &mut dyn FnMut(usize, &[u8]) -> Result<()>,
 ) -> Result<(usize, usize)> {
+    let (w, _) = output_size(cams, opts);
+    let mut line = Vec::new();
+    multiband_bands(images, cams, opts, seams, plane_pixels, margin, &mut |b| {
+        sink(b.y0, b.full_width(w, &mut line))
+    })
+}
+
+/// One band of a tiled multi-band render: its rows from `y0`, `cols` columns wide from column
+/// `x0` (wrapping at ±180°), RGBA; the mosaic's other columns are uncovered.
+struct Band<'a> {
+    y0: usize,
+    x0: usize,
+    cols: usize,
+    rgba: &'a [u8],
+}
+
+impl Band<'_> {
+    /// The band's rows at the mosaic's full width `w` (uncovered pixels transparent), in `line`.
+    fn full_width<'l>(&self, w: usize, line: &'l mut Vec<u8>) -> &'l [u8] {
+        let rows = self.rgba.len() / (self.cols * 4);
+        line.clear();
+        line.resize(w * 4 * rows, 0);
+        // The plane's columns start at x0 and may wrap at ±180°: at most two runs of the row.
+        let (x0, cols) = (self.x0, self.cols);
+        let first = cols.min(w - x0);
+        for (row, src) in line
+            .chunks_exact_mut(w * 4)
+            .zip(self.rgba.chunks_exact(cols * 4))
+        {
+            row[x0 * 4..(x0 + first) * 4].copy_from_slice(&src[..first * 4]);
+            row[..(cols - first) * 4].copy_from_slice(&src[first * 4..]);
+        }
+        line
+    }
+}
+
+/// The bands of a tiled multi-band render ([`render_multiband_tiled_with`]), each handed to
+/// `sink` at its plane's columns. Returns the output size.
+fn multiband_bands(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    seams: Seams,
+    plane_pixels: usize,
+    margin: usize,
+    sink: &mut dyn FnMut(Band) -> Result<()>,
+) -> Result<(usize, usize)> {
     RenderOptions::check_width(opts.width, false)?;
     let (w, h) = output_size(cams, opts);
     let levels = auto_levels(h);
@@ -91,7 +143,6 @@ pub(crate) fn render_multiband_tiled_with(
     let m = margin * unit;
     let rows = (plane_pixels / cols).saturating_sub(2 * m) / unit * unit;
     let band_rows = rows.max(unit);
-    let mut line = vec![0u8; w * 4 * band_rows.min(bottom - top)];
     let mut y0 = top;
     while y0 < bottom {
         let y1 = (y0 + band_rows).min(bottom);
@@ -106,16 +157,12 @@ pub(crate) fn render_multiband_tiled_with(
         let exclusion = working.as_ref().map(|ws| &ws.exclusion);
         let plane = multiband_labelled(&wp, &label, exclusion, &cover, levels)?;
         drop(label);
-        let out = &mut line[..w * 4 * (y1 - y0)];
-        out.fill(0);
-        // The plane's columns start at x0 and may wrap at ±180°: at most two runs of the row.
-        let first = cols.min(w - x0);
-        for (j, row) in out.chunks_exact_mut(w * 4).enumerate() {
-            let src = &plane.data[(y0 - pa + j) * cols * 4..][..cols * 4];
-            row[x0 * 4..(x0 + first) * 4].copy_from_slice(&src[..first * 4]);
-            row[..(cols - first) * 4].copy_from_slice(&src[first * 4..]);
-        }
-        sink(y0, out)?;
+        sink(Band {
+            y0,
+            x0,
+            cols,
+            rgba: &plane.data[(y0 - pa) * cols * 4..(y1 - pa) * cols * 4],
+        })?;
         y0 = y1;
     }
     Ok((w, h))
@@ -131,9 +178,11 @@ fn covered_extent(
     unit: usize,
 ) -> Result<Option<[usize; 4]>> {
     let (w, _) = output_size(cams, opts);
-    let Some(c) = covered_window(images, cams, opts)? else {
-        return Ok(None);
-    };
+    Ok(covered_window(images, cams, opts)?.map(|c| extent_of(c, w, unit)))
+}
+
+/// [`covered_extent`] of the covered part `c` of a `w`-wide mosaic.
+fn extent_of(c: Covered, w: usize, unit: usize) -> [usize; 4] {
     let top = c.top / unit * unit;
     let side = SIDE_UNITS * unit;
     let (x0, cols) = if c.cols + 2 * side >= w {
@@ -147,7 +196,7 @@ fn covered_extent(
             (lo, cols)
         }
     };
-    Ok(Some([x0, cols, top, c.bottom.max(top + 1)]))
+    [x0, cols, top, c.bottom.max(top + 1)]
 }
 
 /// A packed RGB8 mosaic from [`render_tiled_rgb`].
@@ -216,65 +265,143 @@ pub fn render_tiled_covered(
     tile_rows: usize,
 ) -> Result<(RgbaImage, usize)> {
     let (w, _) = output_size(cams, opts);
-    covered_strip(w, &mut |sink| {
-        render_tiled(images, cams, opts, tile_rows, sink)
-    })
+    let mut strip = CoveredStrip::default();
+    render_tiled(images, cams, opts, tile_rows, &mut |y0, band| {
+        strip.push(y0, 0, w, band)
+    })?;
+    let (img, top, _) = strip.finish(w);
+    Ok((img, top))
 }
 
 /// [`render_tiled_covered`] blended multi-band across `seams`, in bands of about `plane_pixels`
-/// ([`render_multiband_tiled`]).
+/// ([`render_multiband_tiled`]); the strip holds only the bands' columns (the covered ones and a
+/// margin) unless they wrap around at ±180°. Returns the strip, its first row and its first
+/// column.
 pub fn render_multiband_covered(
     images: &[RgbaImage],
     cams: &CameraSet,
     opts: &RenderOptions,
     seams: Seams,
     plane_pixels: usize,
-) -> Result<(RgbaImage, usize)> {
+) -> Result<(RgbaImage, usize, usize)> {
     let (w, _) = output_size(cams, opts);
-    covered_strip(w, &mut |sink| {
-        render_multiband_tiled(images, cams, opts, seams, plane_pixels, sink)
-    })
+    let mut strip = CoveredStrip::default();
+    let mut line = Vec::new();
+    multiband_bands(
+        images,
+        cams,
+        opts,
+        seams,
+        plane_pixels,
+        MARGIN_UNITS,
+        &mut |b| {
+            if b.x0 + b.cols <= w {
+                strip.push(b.y0, b.x0, b.cols, b.rgba)
+            } else {
+                strip.push(b.y0, 0, w, b.full_width(w, &mut line))
+            }
+        },
+    )?;
+    Ok(strip.finish(w))
 }
 
-/// A band sink: `sink(first_row, rgba_rows)`.
-type Sink<'a> = &'a mut dyn FnMut(usize, &[u8]) -> Result<()>;
+/// The covered rows of a mosaic whose bands arrive in order, each `width` columns wide from
+/// column `x0` (the same for every band): rows before the first covered one and after the last
+/// are not kept.
+#[derive(Default)]
+struct CoveredStrip {
+    data: Vec<u8>,
+    /// First row kept, and the band's columns.
+    top: Option<usize>,
+    x0: usize,
+    width: usize,
+    kept_rows: usize,
+    covered_rows: usize,
+}
 
-/// The covered rows of the `w`-wide mosaic that `render` hands to its sink band by band, in
-/// order: the strip and its first row.
-fn covered_strip(
-    w: usize,
-    render: &mut dyn FnMut(Sink) -> Result<(usize, usize)>,
-) -> Result<(RgbaImage, usize)> {
-    let mut data: Vec<u8> = Vec::new();
-    let (mut top, mut kept_rows, mut covered_rows) = (None, 0usize, 0usize);
-    render(&mut |y0, band| {
-        for (dy, line) in band.chunks_exact(w * 4).enumerate() {
+impl CoveredStrip {
+    fn push(&mut self, y0: usize, x0: usize, width: usize, band: &[u8]) -> Result<()> {
+        for (dy, line) in band.chunks_exact(width * 4).enumerate() {
             let covered = line.chunks_exact(4).any(|p| p[3] > 0);
-            if top.is_none() && !covered {
+            if self.top.is_none() && !covered {
                 continue;
             }
-            top.get_or_insert(y0 + dy);
-            data.try_reserve(line.len()).map_err(|_| {
+            self.top.get_or_insert(y0 + dy);
+            (self.x0, self.width) = (x0, width);
+            self.data.try_reserve(line.len()).map_err(|_| {
                 Error::BadOption(format!(
-                    "not enough memory for the covered rows of a {w}-pixel-wide mosaic; choose a \
-                     smaller --width"
+                    "not enough memory for the covered rows of a mosaic {width} pixels wide; \
+                     choose a smaller --width"
                 ))
             })?;
-            data.extend_from_slice(line);
-            kept_rows += 1;
+            self.data.extend_from_slice(line);
+            self.kept_rows += 1;
             if covered {
-                covered_rows = kept_rows;
+                self.covered_rows = self.kept_rows;
             }
         }
         Ok(())
-    })?;
-    data.truncate(covered_rows * w * 4);
-    let strip = RgbaImage {
-        width: w,
-        height: covered_rows,
-        data,
+    }
+
+    /// The strip (`w` wide when nothing is covered), its first row and its first column.
+    fn finish(mut self, w: usize) -> (RgbaImage, usize, usize) {
+        let width = if self.top.is_some() { self.width } else { w };
+        self.data.truncate(self.covered_rows * width * 4);
+        let strip = RgbaImage {
+            width,
+            height: self.covered_rows,
+            data: self.data,
+        };
+        (strip, self.top.unwrap_or(0), self.x0)
+    }
+}
+
+/// What a covered render ([`render_multiband_covered`], [`render_tiled_covered`], or a whole
+/// mosaic cropped) of the `opts` mosaic holds at most, and roughly where the photos are, so that
+/// a front end can say so, or choose a smaller width, before it starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CoveredCost {
+    /// The photos' bounding box `[x, y, w, h]` in mosaic pixels, measured on a copy at most 1024
+    /// wide (so a few pixels generous); the whole width when it wraps at ±180°. `None`: nothing
+    /// is covered.
+    pub covered: Option<[usize; 4]>,
+    /// Peak bytes of the render's own buffers (not counting the photos): for multi-band about 30
+    /// a pixel of one plane (the whole mosaic up to 2²⁵ pixels, else one band), plus the covered
+    /// rows at full width, 4 bytes a pixel.
+    pub bytes: u64,
+}
+
+/// The [`CoveredCost`] of rendering `opts` with `blend`.
+pub fn covered_cost(
+    images: &[RgbaImage],
+    cams: &CameraSet,
+    opts: &RenderOptions,
+    blend: Blend,
+) -> Result<CoveredCost> {
+    let (w, h) = output_size(cams, opts);
+    let window = covered_window(images, cams, opts)?;
+    let covered = window.map(|c| {
+        let (x, cols) = if c.x0 + c.cols > w {
+            (0, w)
+        } else {
+            (c.x0, c.cols)
+        };
+        [x, c.top, cols, c.bottom - c.top]
+    });
+    let rows = covered.map_or(0, |c| c[3]) as u64;
+    let (w64, whole) = (w as u64, (w * h) as u64);
+    // A multi-band strip keeps the bands' columns (the covered ones and a margin) unless they wrap.
+    let band_cols = match window.map(|c| extent_of(c, w, 1 << auto_levels(h))) {
+        Some([x0, cols, ..]) if x0 + cols <= w => cols as u64,
+        _ => w64,
     };
-    Ok((strip, top.unwrap_or(0)))
+    let bytes = match blend {
+        Blend::MultiBand if w * h <= MULTIBAND_WHOLE_PIXELS => 30 * whole,
+        Blend::MultiBand => 30 * (TILE_PIXELS as u64).min(whole) + 4 * band_cols * rows,
+        Blend::Feather if w * h <= MULTIBAND_WHOLE_PIXELS => 4 * whole,
+        Blend::Feather => 4 * w64 * (rows + FEATHER_BAND_ROWS as u64),
+    };
+    Ok(CoveredCost { covered, bytes })
 }
 
 #[cfg(test)]
@@ -283,25 +410,13 @@ mod tests {
     use crate::graph::grid::Grid;
     use crate::output::blend::Blend;
     use crate::output::projection::Projection;
-    use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+    use crate::synth::{synth_set, ProceduralScene, SynthOptions, SynthSet};
 
     /// A ring of six photos with exposure differences (so the low frequencies matter); with
     /// the photos `left_out` unplaced, a partial pan (photos 2–4 kept: across ±180°). At these
     /// sizes the side margins reach around the sphere, so the bands keep every column.
     fn ring(left_out: &[usize]) -> (Vec<RgbaImage>, CameraSet) {
-        let o = SynthOptions {
-            width: 96,
-            height: 72,
-            hfov_deg: 90.0,
-            supersample: 1,
-            ..Default::default()
-        };
-        let mut set = synth_set(
-            &ProceduralScene { seed: 5 },
-            &Grid::parse("0:6").unwrap(),
-            &o,
-        )
-        .unwrap();
+        let mut set = views("0:6", 96, 72, 90.0, 5);
         for (i, img) in set.images.iter_mut().enumerate() {
             let g = [1.0, 0.8, 1.2, 0.9, 1.1, 0.85][i];
             for p in img.data.chunks_exact_mut(4) {
@@ -314,6 +429,18 @@ mod tests {
             set.truth.images[i].placement = crate::cameras::Placement::Unplaced("left out".into());
         }
         (set.images, set.truth)
+    }
+
+    /// `grid`'s views of the procedural scene `seed`, `width × height` at `hfov_deg`.
+    fn views(grid: &str, width: usize, height: usize, hfov_deg: f64, seed: u64) -> SynthSet {
+        let o = SynthOptions {
+            width,
+            height,
+            hfov_deg,
+            supersample: 1,
+            ..Default::default()
+        };
+        synth_set(&ProceduralScene { seed }, &Grid::parse(grid).unwrap(), &o).unwrap()
     }
 
     fn opts(width: usize) -> RenderOptions {
@@ -419,19 +546,7 @@ mod tests {
 
     #[test]
     fn the_covered_strip_is_the_covered_rows_of_the_whole_render() {
-        let o = SynthOptions {
-            width: 64,
-            height: 48,
-            hfov_deg: 70.0,
-            supersample: 1,
-            ..Default::default()
-        };
-        let set = synth_set(
-            &ProceduralScene { seed: 2 },
-            &Grid::parse("0:6").unwrap(),
-            &o,
-        )
-        .unwrap();
+        let set = views("0:6", 64, 48, 70.0, 2);
         let opts = RenderOptions {
             width: 256,
             projection: Projection::Equirectangular,
@@ -457,5 +572,43 @@ mod tests {
             strip.data[..],
             whole.data[first * 256 * 4..(last + 1) * 256 * 4]
         );
+    }
+
+    #[test]
+    fn the_multiband_strip_keeps_the_band_columns_of_the_whole_render() {
+        // Two 50° photos of a 75° pan at 2048 wide: the side margins (5 units of 2^7 pixels)
+        // leave columns uncovered on both sides, so the strip is narrower than the mosaic.
+        let set = views("0:2:0:25", 96, 72, 50.0, 4);
+        let o = opts(2048);
+        let (whole, bands) = tiled(
+            &(set.images.clone(), set.truth.clone()),
+            &o,
+            Seams::Optimal,
+            1 << 16,
+            MARGIN_UNITS,
+        );
+        assert!(bands.len() >= 2, "{bands:?}");
+        let (strip, top, left) =
+            render_multiband_covered(&set.images, &set.truth, &o, Seams::Optimal, 1 << 16).unwrap();
+        let w = whole.width;
+        assert!(
+            left > 0 && strip.width < w,
+            "{}×{} from column {left}",
+            strip.width,
+            strip.height
+        );
+        let at = |x: usize, y: usize| &whole.data[(y * w + x) * 4..][..4];
+        for y in 0..whole.height {
+            for x in 0..w {
+                let inside = (top..top + strip.height).contains(&y)
+                    && (left..left + strip.width).contains(&x);
+                if inside {
+                    let p = &strip.data[((y - top) * strip.width + x - left) * 4..][..4];
+                    assert_eq!(p, at(x, y), "({x}, {y})");
+                } else {
+                    assert_eq!(at(x, y)[3], 0, "({x}, {y}) covered outside the strip");
+                }
+            }
+        }
     }
 }

@@ -353,23 +353,11 @@ pub fn write_file(p: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
-/// Writes the covered rows `strip` (rows `[top, top + strip.height)` of an equirectangular mosaic
-/// `full_height` high, as `output::render_tiled_covered` gives them) as a GPano JPEG cropped to
-/// the covered area, like [`write_equirect_jpeg`] of the whole mosaic.
-pub fn write_equirect_strip_jpeg(
-    p: &Path,
-    strip: RgbaImage,
-    top: usize,
-    full_height: usize,
-    quality: u8,
-) -> Result<GPano> {
-    let (crop, mut g) = crop_to_coverage(&strip, 0.0);
-    drop(strip);
-    g.full_height = full_height.max(g.full_height);
-    g.cropped_top += top;
-    let bytes = encode_jpeg_with_gpano(&crop, &g, quality)?;
-    write_file(p, &bytes)?;
-    Ok(g)
+/// Writes `crop` (part of an equirectangular sphere, placed by `g`, as
+/// [`crate::pipeline::render_covered`] gives it) as a JPEG with GPano XMP.
+pub fn write_gpano_jpeg(p: &Path, crop: &RgbaImage, g: &GPano, quality: u8) -> Result<()> {
+    let bytes = encode_jpeg_with_gpano(crop, g, quality)?;
+    write_file(p, &bytes)
 }
 
 /// Encodes RGBA as a baseline JPEG (alpha dropped: uncovered pixels become black) and inserts the

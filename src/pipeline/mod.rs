@@ -19,7 +19,10 @@ mod working;
 pub mod codec;
 
 pub use align::{align, local_options, notes, with_loops, Alignment};
-pub use render::{native_width, plan_render, seam_window, OutputWidth, RenderPlan, RenderSettings};
+pub use render::{
+    covered_render_cost, native_width, plan_render, render_covered, seam_window, OutputWidth,
+    RenderPlan, RenderSettings,
+};
 pub use start::{
     cameras_from_grid, cameras_from_photos, exif_hint, options_for_placed, FovHint, PhotoPlacer,
     PlaceStep,

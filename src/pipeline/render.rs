@@ -4,12 +4,17 @@
 
 use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
+use crate::formats::xmp::{crop_to_coverage_owned, GPano};
 use crate::geometry::rotation::quat_to_mat;
 use crate::imaging::image::RgbaImage;
-use crate::output::blend::Blend;
+use crate::output::blend::{render_with_seams, Blend, MULTIBAND_WHOLE_PIXELS};
 use crate::output::cubemap::{level_horizon, rotate_output};
 use crate::output::projection::{output_size, Projection, RenderOptions};
 use crate::output::seams::Seams;
+use crate::output::{
+    covered_cost, render_multiband_covered, render_tiled_covered, CoveredCost, FEATHER_BAND_ROWS,
+    TILE_PIXELS,
+};
 use crate::photometric::estimate_colour;
 
 /// How wide the mosaic is.
@@ -128,6 +133,51 @@ pub fn plan_render(
         levelled_deg,
         notes,
     })
+}
+
+/// The equirectangular mosaic of `plan` cropped to what the photos cover, with the GPano fields
+/// placing the crop on the sphere: what a 360° JPEG holds. Up to 2²⁵ pixels the whole mosaic is
+/// rendered and cropped; beyond, only the covered rows are rendered, band by band, so the
+/// photos' own detail (a sphere of hundreds of megapixels) needs the crop's rows and one band.
+/// `images`: the photos in `plan.cams` order, at any size proportional to the cameras'.
+pub fn render_covered(images: &[RgbaImage], plan: &RenderPlan) -> Result<(RgbaImage, GPano)> {
+    let (cams, opts) = (&plan.cams, &plan.options);
+    if opts.projection != Projection::Equirectangular {
+        return Err(Error::BadOption(
+            "only an equirectangular mosaic is cropped to its covered part; render the \
+             cylindrical one whole"
+                .into(),
+        ));
+    }
+    let (w, h) = output_size(cams, opts);
+    if w * h <= MULTIBAND_WHOLE_PIXELS {
+        let pano = render_with_seams(images, cams, opts, plan.blend, plan.seams)?;
+        return Ok(crop_to_coverage_owned(pano, 0.0));
+    }
+    let (strip, top, left) = match plan.blend {
+        Blend::Feather => {
+            let (strip, top) = render_tiled_covered(images, cams, opts, FEATHER_BAND_ROWS)?;
+            (strip, top, 0)
+        }
+        Blend::MultiBand => render_multiband_covered(images, cams, opts, plan.seams, TILE_PIXELS)?,
+    };
+    let (mut crop, mut g) = crop_to_coverage_owned(strip, 0.0);
+    (g.full_width, g.full_height) = (w, h);
+    g.cropped_top += top;
+    g.cropped_left += left;
+    // The strip ends at the last covered row, so its crop may be odd: one uncovered row more
+    // makes it even, as the whole mosaic's crop is.
+    if g.cropped_height % 2 == 1 && g.cropped_top + g.cropped_height < h {
+        crop.data.resize(crop.data.len() + crop.width * 4, 0);
+        crop.height += 1;
+        g.cropped_height += 1;
+    }
+    Ok((crop, g))
+}
+
+/// What [`render_covered`] of `plan` will hold in memory and roughly where the photos are.
+pub fn covered_render_cost(images: &[RgbaImage], plan: &RenderPlan) -> Result<CoveredCost> {
+    covered_cost(images, &plan.cams, &plan.options, plan.blend)
 }
 
 /// The `size × size` window of the equirectangular mosaic (`opts`) centred between photos `i`
