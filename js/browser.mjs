@@ -6,15 +6,19 @@
 //   import { align } from './js/browser.mjs';
 //   const { cameras, render } = await align(files.map((f) => ({ name: f.name, data: f })),
 //                                          { grid: '0:8', hfov: 70, onProgress, signal });
-//   const pano = await render();     // {width, height, rgba}: the full 2:1 sphere, 2π·f wide
+//   const pano = await render();     // {width, height, rgba}: the full 2:1 sphere, 2π·f wide (≤ 8192)
+//   const part = await render({ covered: true });  // the covered part at 2π·f, its place in .crop
 //
 // Needs the page served over http(s) (module workers), and for workers > 1 cross-origin isolation
 // (COOP/COEP, as scripts/serve.mjs sends): SharedArrayBuffer.
 
 import { abortError, checkPhotos, startOf } from './job.mjs';
 
-/** Total pixels kept for the final render (RGBA bytes = 4×): 28 photos of 12 Mpixel at ~1/4. */
-const RENDER_PIXEL_BUDGET = 48e6;
+/**
+ * Total pixels kept for the final render (RGBA bytes = 4×, 256 MB): six 10-Mpixel photos whole,
+ * 28 of 12 Mpixel at ~0.44 of their side.
+ */
+const RENDER_PIXEL_BUDGET = 64e6;
 
 /** A worker and its wasm module: several jobs one after the other (the page keeps one). */
 export class Stitcher {
@@ -75,7 +79,10 @@ export class Stitcher {
       const { type, ...frame } = m;
       w.onPreview?.({ ...frame, rgba: new Uint8Array(m.rgba) });
     } else if (m.type === 'progress' || m.type === 'phase') {
-      w.onProgress?.(m.type === 'phase' ? { phase: m.phase, width: m.width, height: m.height } : m);
+      if (m.type === 'phase') {
+        const { type: _, ...phase } = m;
+        w.onProgress?.(phase);
+      } else w.onProgress?.(m);
     } else if (m.type === w.answer) {
       this.waiter = null;
       w.resolve(m);
@@ -160,6 +167,8 @@ export class Stitcher {
           notes: r.notes,
           levelledDeg: null,
           render_ms: r.render_ms,
+          wasmBytes: r.wasm_bytes,
+          ...(r.crop ? { crop: r.crop } : {}),
         };
       },
       /** Where the photos disagree at the final cameras: {width, height, values: Float32Array, typical, ms}. */

@@ -179,7 +179,7 @@ export async function runAlignment(m, { onProgress, pause, aborted, signal, sear
   }
 }
 
-const RENDER_KEYS = new Set(['width', 'nativeScale', 'native_scale', 'projection', 'blend', 'seams', 'exposure', 'level', 'yaw', 'pitch', 'roll', 'region', 'seam', 'signal']);
+const RENDER_KEYS = new Set(['width', 'nativeScale', 'native_scale', 'projection', 'blend', 'seams', 'exposure', 'level', 'yaw', 'pitch', 'roll', 'region', 'seam', 'covered', 'signal']);
 
 /** The core's render settings from the library's (camelCase or the core's own keys); unknown keys are refused. */
 export function renderSettings(o = {}) {
@@ -200,5 +200,6 @@ export function renderSettings(o = {}) {
   put('roll', o.roll);
   put('region', o.region);
   put('seam', o.seam);
+  put('covered', o.covered);
   return s;
 }

@@ -200,5 +200,6 @@ async function render(m, settings = {}) {
     levelledDeg: r.levelled_deg ?? null,
   };
   if (s.projection === 'cubemap') out.faces = r.images;
+  if (r.crop) out.crop = r.crop;
   return out;
 }

@@ -74,7 +74,13 @@ export type Progress =
       focal?: number;
       hfov_deg?: number;
     }
-  | { phase: 'rendering'; width: number; height: number };
+  | {
+      phase: 'rendering'; width: number; height: number;
+      /** Browser, covered renders: the estimate before it starts (bytes of the render, not the photos) and, when the width was reduced to fit the device, the photos' own. */
+      covered?: { left: number; top: number; width: number; height: number } | null;
+      bytes?: number;
+      nativeWidth?: number;
+    };
 
 /**
  * A frame of the live preview: the mosaic at the cameras of the moment, width × height RGBA
@@ -166,7 +172,24 @@ export interface RenderOptions {
   region?: [number, number, number, number];
   /** Only a window centred on the seam of photos i and j: [i, j] or [i, j, size]. */
   seam?: [number, number] | [number, number, number];
+  /**
+   * Only the part of the equirectangular mosaic the photos cover (as the CLI's JPEG), rendered
+   * band by band beyond 8192×4096, so the photos' own detail fits in memory; the result's `crop`
+   * places it on the sphere. The browser's 'auto' width is then 2π·f unclamped (reduced, with a
+   * note, where the estimate exceeds the device's memory).
+   */
+  covered?: boolean;
   signal?: AbortSignal;
+}
+
+/** Where a covered render sits on its sphere (the GPano fields): the sphere fullWidth × fullHeight. */
+export interface Crop {
+  fullWidth: number;
+  fullHeight: number;
+  left: number;
+  top: number;
+  width: number;
+  height: number;
 }
 
 export interface Image {
@@ -182,6 +205,11 @@ export interface Mosaic extends Image {
   levelledDeg: number | null;
   /** A cube map's six faces (front, right, back, left, up, down). */
   faces?: (Image & { name: string })[];
+  /** With `covered`: where this image sits on the sphere. */
+  crop?: Crop;
+  /** Browser: what the render took, ms, and the wasm module's memory after it, bytes. */
+  render_ms?: number;
+  wasmBytes?: number | null;
 }
 
 /** cameras.json: shared intrinsics, one entry per photo (q maps a world ray to the camera's), the report. */

@@ -28,9 +28,12 @@
 //      workers: split the alignment over N workers when the page is cross-origin isolated, which
 //      SharedArrayBuffer needs, otherwise 1; 'auto': 2 on multi-core devices for sets up to
 //      12 M pixels, else 1
-//     {type: 'render', settings: {width: 'auto' | N, blend, projection, …}}  (the last 'align' job)
-//         → {type: 'phase', phase: 'rendering', width, height}
-//         → {type: 'rendered', pano: {width, height, rgba: ArrayBuffer}, blend, notes, render_ms}
+//     {type: 'render', settings: {width: 'auto' | N, blend, projection, covered, …}}  (the last
+//      'align' job; covered: only the part the photos cover, 'auto' then 2π·f unclamped)
+//         → {type: 'phase', phase: 'rendering', width, height, covered?, bytes?, nativeWidth?}
+//            (covered: the estimate before the render; nativeWidth: 2π·f when narrowed to fit)
+//         → {type: 'rendered', pano: {width, height, rgba: ArrayBuffer}, crop: {fullWidth,
+//            fullHeight, left, top, width, height} | null, blend, notes, render_ms, wasm_bytes}
 //     {type: 'disagreement', width}  (the last 'align' job) → {type: 'disagreement', width, height,
 //            values: ArrayBuffer of Float32 (8-bit levels, NaN where < 2 photos), typical, ms}
 //     {type: 'seams', width, mode}  (the last 'align' job; mode 'optimal' | 'nearest') →
@@ -58,8 +61,10 @@ function dropJob() {
   job = null;
 }
 
+let wasmMemory = null; // the module's memory, for the render's estimate and its figure
 const ready = init()
-  .then(() => {
+  .then((wasm) => {
+    wasmMemory = wasm.memory;
     postMessage({ type: 'ready', version: version() });
   })
   .catch((e) => {
@@ -359,9 +364,21 @@ async function render(msg) {
   if (!job) throw new Error('There is nothing to render yet: stitch the photos first.');
   const t0 = performance.now();
   const s = renderSettings(msg.settings);
-  if (msg.settings?.width === 'auto' || (s.width === undefined && !s.native_scale)) s.width = job.suggestedPanoWidth();
+  const auto = msg.settings?.width === 'auto' || (s.width === undefined && !s.native_scale);
   s.blend ??= 'feather';
-  postMessage({ type: 'phase', phase: 'rendering', width: s.width, height: s.width / 2 });
+  let phase = { type: 'phase', phase: 'rendering' };
+  if (s.covered) {
+    // The photos' own detail (2π·f), unless its estimate exceeds what this device can spare.
+    if (auto) s.native_scale = true;
+    const fit = fitCovered(s);
+    Object.assign(phase, fit.phase);
+    if (fit.width !== undefined) {
+      delete s.native_scale;
+      s.width = fit.width;
+    }
+  } else if (auto) s.width = job.suggestedPanoWidth();
+  if (!phase.width) Object.assign(phase, { width: s.width, height: s.width / 2 });
+  postMessage(phase);
   await yieldToEvents();
   if (cancelled) {
     postMessage({ type: 'cancelled' });
@@ -374,12 +391,36 @@ async function render(msg) {
     {
       type: 'rendered',
       pano: { width: img.width, height: img.height, rgba },
+      crop: r.crop ?? null,
       blend: r.blend,
       notes: r.notes,
       render_ms: performance.now() - t0,
+      wasm_bytes: wasmMemory?.buffer.byteLength ?? null,
     },
     [rgba],
   );
+}
+
+/**
+ * A covered render's width and its 'rendering' phase ({width, height, covered, bytes,
+ * nativeWidth}): the width asked for (2π·f with native_scale), narrowed in steps while the core's
+ * estimate (Mosaic.renderCost) exceeds what wasm32 can still address (4 GiB) or half the
+ * device's memory (navigator.deviceMemory, GiB, capped at 8 by browsers; 4 when unknown).
+ */
+function fitCovered(s) {
+  const used = wasmMemory?.buffer.byteLength ?? 0;
+  const budget = Math.min(2 ** 32 - used - 2 ** 26, ((self.navigator?.deviceMemory || 4) * 2 ** 30) / 2);
+  let cost = job.renderCost(s);
+  const asked = cost.width;
+  let width;
+  for (let k = 0; k < 6 && cost.bytes > budget && cost.width > 1024; k++) {
+    width = Math.max(1024, Math.floor((cost.width * Math.sqrt(budget / cost.bytes) * 0.95) / 16) * 16);
+    const { native_scale: _, ...rest } = s;
+    cost = job.renderCost({ ...rest, width });
+  }
+  const phase = { width: cost.width, height: cost.height, covered: cost.covered, bytes: cost.bytes };
+  if (cost.width < asked) phase.nativeWidth = asked;
+  return { width, phase };
 }
 
 /** Where multi-band blending switches photos in the last job's mosaic (Mosaic.seams), transferred. */

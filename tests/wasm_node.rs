@@ -136,6 +136,71 @@ fn mosaic_binding_stitches_the_sample() {
     let covered = out.chunks_exact(4).filter(|p| p[3] > 0).count();
     // one row at hfov 66–70° covers a ±27° band: about 30 % of the sphere's rows
     assert!(covered > 512 * 256 / 5, "only {covered} pixels covered");
+    covered_render_is_the_whole_renders_covered_box(&mut m);
+}
+
+/// `render({covered: true})` is the whole render's covered bounding box, placed by `crop`, and
+/// `renderCost` says roughly where it is and what it holds.
+fn covered_render_is_the_whole_renders_covered_box(m: &mut Mosaic) {
+    let settings = |covered: bool| {
+        let o = js_sys::Object::new();
+        js_sys::Reflect::set(&o, &"width".into(), &512.into()).unwrap();
+        js_sys::Reflect::set(&o, &"covered".into(), &covered.into()).unwrap();
+        JsValue::from(o)
+    };
+    let pixels = |r: &JsValue| {
+        let img = js_sys::Array::from(&get(r, "images")).get(0);
+        let n = |k: &str| get(&img, k).as_f64().unwrap() as usize;
+        let rgba = js_sys::Uint8Array::new(&get(&img, "rgba")).to_vec();
+        (n("width"), n("height"), rgba)
+    };
+    let whole = ok(m.render(settings(false)));
+    assert!(get(&whole, "crop").is_null());
+    let (w, h, all) = pixels(&whole);
+    let part = ok(m.render(settings(true)));
+    let crop = get(&part, "crop");
+    let c = |k: &str| get(&crop, k).as_f64().unwrap() as usize;
+    let (cw, ch, mine) = pixels(&part);
+    assert_eq!(
+        (c("fullWidth"), c("fullHeight"), c("width"), c("height")),
+        (w, h, cw, ch)
+    );
+    let (left, top) = (c("left"), c("top"));
+    assert!(
+        top > 0 && top + ch < h,
+        "a one-row set leaves the poles out: top {top}, {ch} rows"
+    );
+    for y in 0..h {
+        for x in 0..w {
+            let p = &all[(y * w + x) * 4..][..4];
+            if (top..top + ch).contains(&y) && (left..left + cw).contains(&x) {
+                assert_eq!(
+                    p,
+                    &mine[((y - top) * cw + x - left) * 4..][..4],
+                    "({x}, {y})"
+                );
+            } else {
+                assert_eq!(p[3], 0, "({x}, {y}) is covered outside the crop");
+            }
+        }
+    }
+    let cost = ok(m.render_cost(settings(true)));
+    let covered = get(&cost, "covered");
+    let k = |k: &str| get(&covered, k).as_f64().unwrap() as usize;
+    // Measured on a copy at most 1024 wide, one working pixel more each side.
+    assert!(
+        k("top") <= top && k("top") + 2 >= top,
+        "{} vs {top}",
+        k("top")
+    );
+    assert!(
+        k("height") >= ch && k("height") <= ch + 4,
+        "{} vs {ch}",
+        k("height")
+    );
+    let bytes = get(&cost, "bytes").as_f64().unwrap();
+    assert!(bytes >= 30.0 * (w * h) as f64, "{bytes} bytes");
+    assert_eq!(get(&cost, "width").as_f64(), Some(w as f64));
 }
 
 /// The live preview and the disagreement map: the preview covers what the mosaic covers and

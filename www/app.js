@@ -30,7 +30,8 @@
 //   extras: loadSample(), cancel(), timings, images (names in order), truth (for the sample), version,
 //           start ('automatic' | 'grid'), placement (the last automatic placement's report, else null),
 //           offlineReady (Promise → true once the service worker keeps the page for offline use),
-//           verdict, previews (live-preview frames of the last stitch), showBefore(on),
+//           verdict, previews (live-preview frames of the last stitch), mosaic (the download's
+//           place on its sphere: {fullWidth, fullHeight, left, top, width, height, nativeWidth}), showBefore(on),
 //           showDisagreement(on), explain(cameras)
 
 import { parseGrid } from './grid.js';
@@ -83,6 +84,8 @@ window.spheremosaic = {
   get start() { return app.start; },
   get placement() { return app.placement ?? null; },
   get timings() { return app.timings; },
+  /** After a stitch: where the downloaded part sits on its sphere ({fullWidth, fullHeight, left, top, width, height, nativeWidth: the photos' own width when narrowed to fit, else null}). */
+  get mosaic() { return app.mosaic; },
   get truth() { return app.truth; },
   get version() { return app.version; },
   get images() { return app.images.map((i) => i.name); },

@@ -1,19 +1,20 @@
-// The result's downloads: cameras.json at once (in the photos' own pixels); the mosaic as PNG
-// (the full 2:1 sphere, uncovered parts transparent) and as JPEG (cropped to the covered part,
-// with the GPano XMP the core adds in the worker, as the CLI writes it), both encoded in the
-// background after 'done'.
+// The result's downloads: cameras.json at once (in the photos' own pixels); the mosaic as JPEG
+// (the part the photos cover, at the size rendered — the photos' own detail by default — with
+// the GPano XMP the core adds in the worker, as the CLI writes it) and as PNG (the whole 2:1
+// sphere, uncovered parts transparent, when it is at most the page's view width; else the covered
+// part, which is then what the link says), both encoded in the background after 'done'.
 
 import { el, showError } from './state.js';
 import { withGpano } from './worker-client.js';
-import { coverage } from './preview.js';
 
 const urls = [];
 
 /**
- * Download links: cameras.json at once; PNG and JPEG encoded in the background after `done`
- * (a large mosaic takes seconds); a click before that waits for its encoding.
+ * Download links for `view` (stitch.js sphereView: `part` the covered part at full size and its
+ * `crop` on the sphere, `full` the sphere as the page shows it): cameras.json at once; JPEG and
+ * PNG encoded in the background (a large mosaic takes seconds); a click before that waits.
  */
-export function setDownloads(full, pano, cams) {
+export function setDownloads(view, cams) {
   while (urls.length) URL.revokeObjectURL(urls.pop());
   const link = (a, blob) => {
     const u = URL.createObjectURL(blob);
@@ -25,20 +26,18 @@ export function setDownloads(full, pano, cams) {
     a.classList.remove('disabled');
   }
   link(el.dlJson, new Blob([JSON.stringify(cams, null, 2) + '\n'], { type: 'application/json' }));
+  const { part, crop, full } = view;
+  // JPEG has no alpha: what is left uncovered inside the part becomes black (the canvas's
+  // transparent black), as the CLI writes it.
   const jpeg = async () => {
-    // Cropped to the covered part (JPEG has no alpha: what is left uncovered becomes black), with
-    // the GPano XMP saying where the crop sits on the sphere — the same file the CLI writes.
-    const crop = coverage(pano);
-    const j = new OffscreenCanvas(crop.width, crop.height);
-    const jctx = j.getContext('2d');
-    jctx.fillStyle = '#000';
-    jctx.fillRect(0, 0, j.width, j.height);
-    jctx.drawImage(full, -crop.left, -crop.top);
-    const plain = await j.convertToBlob({ type: 'image/jpeg', quality: 0.92 });
+    const plain = await part.convertToBlob({ type: 'image/jpeg', quality: 0.92 });
     return new Blob([await withGpano(await plain.arrayBuffer(), crop)], { type: 'image/jpeg' });
   };
+  const wholeSphere = full.width === crop.fullWidth;
+  const pngLabel = wholeSphere ? 'Download PNG' : `Download PNG (the covered ${crop.width}×${crop.height})`;
+  el.dlPng.dataset.label = pngLabel;
   const pending = new Map();
-  const png = full.convertToBlob({ type: 'image/png' });
+  const png = (wholeSphere ? full : part).convertToBlob({ type: 'image/png' });
   pending.set(el.dlPng, png);
   pending.set(el.dlJpeg, png.then(jpeg)); // one after the other: less memory at once
   for (const [a, p] of pending) {

@@ -6,7 +6,7 @@
 import { $, el } from './state.js';
 import { viewerMaxTexture } from './preview.js';
 
-const MAX_PANO_WIDTH = 8192;
+const MAX_PANO_WIDTH = 16384;
 
 /**
  * The options of the next stitch: {alignMax (px, longest side), panoWidth ('auto' | N),
@@ -35,19 +35,23 @@ export function renderChoice() {
 }
 
 // ---------------------------------------------------------------- mosaic size limits
-// Stitching a W × W/2 mosaic holds about 30 bytes per mosaic pixel in the worker (multi-band
-// pyramids, the RGBA output, the copy sent back); wasm32 can address 4 GiB, and
+// Stitching a W × W/2 mosaic holds about 30 bytes per mosaic pixel in the worker up to 2²⁵
+// pixels (multi-band pyramids, the output); beyond, the core blends band by band and keeps only
+// the covered rows: about 30 bytes per pixel of one 16-Mpixel band plus 4 per pixel of the rows
+// (here, not knowing the photos yet, all of them). wasm32 can address 4 GiB, and
 // navigator.deviceMemory (GiB, rounded, capped at 8) hints at the device. The viewer's texture
 // is at most the GPU's MAX_TEXTURE_SIZE wide (a wider mosaic is shown downscaled; the download
-// keeps its full size).
-const BYTES_PER_PANO_PIXEL = 30;
+// keeps its full size). 'auto' (the photos' own detail) is checked against the photos' coverage
+// when the render starts (the worker's estimate, in the status line).
+const WHOLE_PIXELS = 2 ** 25;
+const stitchBytes = (w) => (w * (w / 2) <= WHOLE_PIXELS ? 30 * w * (w / 2) : 30 * 2 ** 24 + 4 * w * (w / 2));
 function panoLimits() {
   const deviceBytes = (navigator.deviceMemory || 4) * 2 ** 30;
   const budget = Math.min(2 ** 32, deviceBytes / 2);
   // The widths the page offers; the smallest is the fallback when nothing fits.
   const widths = [...el.panoWidth.options].map((o) => Number(o.value)).filter((w) => w > 0).sort((a, b) => a - b);
   let fit = widths[0];
-  for (const w of widths) if (w * (w / 2) * BYTES_PER_PANO_PIXEL <= budget) fit = w;
+  for (const w of widths) if (stitchBytes(w) <= budget) fit = w;
   return { fit, texture: viewerMaxTexture() || 2048, budget };
 }
 
@@ -60,7 +64,7 @@ function checkPanoWidth() {
   }
   const w = Number(v);
   const { fit, texture, budget } = panoLimits();
-  const need = w * (w / 2) * BYTES_PER_PANO_PIXEL;
+  const need = stitchBytes(w);
   const gb = (b) => (b / 2 ** 30).toFixed(1);
   const msgs = [];
   if (w > fit) msgs.push(`A ${w}×${w / 2} mosaic needs about ${gb(need)} GB while stitching; this device can spare about ${gb(budget)} GB, so it may run out of memory.`);

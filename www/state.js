@@ -37,6 +37,8 @@ export const app = {
   result: null,
   error: null,
   timings: null,
+  renderPhase: null, // the running render's 'rendering' progress (its size and memory estimate)
+  mosaic: null, // after 'done': where the downloaded part sits on its sphere ({fullWidth, fullHeight, left, top, width, height, nativeWidth})
   version: null,
   pending: null, // {resolve, reject} of the running stitch()
   searchOn: false, // the running stitch searches every overlap first (grid accuracy "rough")

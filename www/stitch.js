@@ -58,6 +58,8 @@ async function runStitch(signal) {
   clearError();
   app.result = null;
   app.timings = null;
+  app.mosaic = null;
+  app.renderPhase = null;
   const { rows, hfov } = validate();
   resetCompare();
   setState('aligning');
@@ -87,7 +89,8 @@ async function runStitch(signal) {
     onProgress: (p) => onProgress(p, from),
     onPreview: onPreviewFrame,
   });
-  const pano = await job.render({ width: opt.panoWidth, ...opt.render, signal });
+  // Only the part the photos cover, at their own detail unless a width is chosen.
+  const pano = await job.render({ width: opt.panoWidth, covered: true, ...opt.render, signal });
   await onDone(job, pano);
 }
 
@@ -100,8 +103,9 @@ function onProgress(p, from) {
     if (p.stage === 'placed') app.placement = p;
   }
   else if (p.phase === 'rendering') {
+    app.renderPhase = p;
     setState('rendering');
-    status(`rendering the ${p.width}×${p.height} mosaic…`);
+    status(renderingWords(p));
   } else if (p.phase === 'aligning') {
     el.progress.value = p.fraction;
     const levels = Math.max(1, p.levels || 1);
@@ -111,21 +115,57 @@ function onProgress(p, from) {
   }
 }
 
+/** The render's start in words, with what it will hold: "rendering the 28304×14152 mosaic (the photos' part 10798×2636, about 1.2 GB of memory)…". */
+function renderingWords(p) {
+  const c = p.covered;
+  const part = c ? `the photos' part ${c.width}×${c.height}` : '';
+  const mem = p.bytes ? `about ${gigabytes(p.bytes)} of memory` : '';
+  const paren = [part, mem].filter(Boolean).join(', ');
+  const narrowed = p.nativeWidth ? ` — narrower than the photos' ${p.nativeWidth} pixels, to fit this device's memory` : '';
+  return `rendering the ${p.width}×${p.height} mosaic${paren ? ` (${paren})` : ''}${narrowed}…`;
+}
+
+const gigabytes = (b) => (b >= 2 ** 30 ? `${(b / 2 ** 30).toFixed(1)} GB` : `${Math.max(1, Math.round(b / 2 ** 20))} MB`);
+
+/** Largest sphere the page keeps for the viewer, the flat preview and the comparisons (the viewer downscales it further to the GPU's limit). */
+const VIEW_WIDTH = 8192;
+
+/**
+ * The rendered part (p.crop places it on its sphere) as the page shows it: `sphere` (the whole
+ * 2:1 sphere, at most VIEW_WIDTH wide, transparent where uncovered: canvas and pixels) and
+ * `part` (the part at full size, for the downloads).
+ */
+function sphereView(p) {
+  const data = new Uint8ClampedArray(p.rgba.buffer, p.rgba.byteOffset, p.rgba.byteLength);
+  const c = p.crop ?? { fullWidth: p.width, fullHeight: p.height, left: 0, top: 0, width: p.width, height: p.height };
+  const part = new OffscreenCanvas(c.width, c.height);
+  part.getContext('2d').putImageData(new ImageData(data, c.width, c.height), 0, 0);
+  const width = Math.min(c.fullWidth, VIEW_WIDTH);
+  const k = width / c.fullWidth;
+  const height = Math.round(c.fullHeight * k);
+  const full = new OffscreenCanvas(width, height);
+  const ctx = full.getContext('2d', { willReadFrequently: true });
+  ctx.imageSmoothingQuality = 'high';
+  if (k === 1) ctx.putImageData(new ImageData(data, c.width, c.height), c.left, c.top);
+  else ctx.drawImage(part, c.left * k, c.top * k, c.width * k, c.height * k);
+  return { part, crop: c, full, pano: { width, height, data: ctx.getImageData(0, 0, width, height).data } };
+}
+
 async function onDone(job, p) {
   const cams = job.cameras; // in the photos' own pixels (the core rescales)
   const total = performance.now() - app.t0;
-  app.timings = { ...job.timings, render_ms: p.render_ms, total_ms: total };
-  const { width, height } = p;
-  const data = new Uint8ClampedArray(p.rgba.buffer, p.rgba.byteOffset, p.rgba.byteLength);
-  const pano = { width, height, data };
-  const full = new OffscreenCanvas(width, height);
-  full.getContext('2d').putImageData(new ImageData(data, width, height), 0, 0);
-  showMosaic(full, pano);
-  setResult(job, full, pano);
-  setDownloads(full, pano, cams);
+  app.timings = { ...job.timings, render_ms: p.render_ms, total_ms: total, wasm_bytes: p.wasmBytes ?? null };
+  const view = sphereView(p);
+  const c = view.crop;
+  app.mosaic = { ...c, nativeWidth: app.renderPhase?.nativeWidth ?? null };
+  showMosaic(view.full, view.pano);
+  setResult(job, view.full, view.pano);
+  setDownloads(view, cams);
   el.resultEmpty.hidden = true;
   el.resultView.hidden = false;
-  let info = `${foundFov(cams)} Mosaic ${width}×${height}. Stitch took ${(total / 1000).toFixed(2)} s (${job.timings.placing_ms > 0 ? `placing the photos ${(job.timings.placing_ms / 1000).toFixed(2)} s, ` : ''}alignment ${(job.timings.align_ms / 1000).toFixed(2)} s in ${job.steps} steps, rendering ${(p.render_ms / 1000).toFixed(2)} s).`;
+  const size = c.width === c.fullWidth && c.height === c.fullHeight ? `Mosaic ${c.fullWidth}×${c.fullHeight}.` : `Mosaic ${c.fullWidth}×${c.fullHeight}, of which the photos cover ${c.width}×${c.height} (the JPEG).`;
+  const narrowed = app.mosaic.nativeWidth ? ` Rendered narrower than the photos' ${app.mosaic.nativeWidth} pixels, to fit this device's memory.` : '';
+  let info = `${foundFov(cams)} ${size}${narrowed} Stitch took ${(total / 1000).toFixed(2)} s (${job.timings.placing_ms > 0 ? `placing the photos ${(job.timings.placing_ms / 1000).toFixed(2)} s, ` : ''}alignment ${(job.timings.align_ms / 1000).toFixed(2)} s in ${job.steps} steps, rendering ${(p.render_ms / 1000).toFixed(2)} s).`;
   info += placementWords(cams);
   const weak = (cams.images || []).filter((im) => im.weakly_constrained && im.placed !== false).map((im) => im.name);
   if (weak.length) {

@@ -5,6 +5,8 @@ use wasm_bindgen::prelude::*;
 
 use super::{args, bad, js};
 
+mod render;
+
 /// The largest photo side the page may add (its copies are reduced; the photos' own sizes go to
 /// `setPhotoSize`).
 const JS_MAX_SIDE: usize = 1 << 16;
@@ -17,13 +19,10 @@ use crate::imaging::image::RgbaImage;
 use crate::init::auto::{Progress as PlaceProgress, Stage};
 use crate::output::blend::{render_with_seams, seam_labels_with, Blend};
 use crate::output::projection::Projection;
-use crate::output::{
-    disagreement_map, equirect_to_cubemap, render_region, seam_lines, Disagreement, Seams,
-    FACE_NAMES,
-};
+use crate::output::{disagreement_map, seam_lines, Disagreement, Seams};
 use crate::pipeline::{
-    cameras_from_grid, native_width, options_for_placed, plan_render, seam_window, Alignment,
-    FovHint, OutputWidth, PhotoPlacer, PlaceStep, RenderSettings,
+    cameras_from_grid, native_width, options_for_placed, plan_render, Alignment, FovHint,
+    OutputWidth, PhotoPlacer, PlaceStep, RenderSettings,
 };
 
 /// Grows the wasm memory once by about what an alignment of `pixels` photo pixels will hold
@@ -576,107 +575,6 @@ impl Mosaic {
     pub fn suggested_pano_width(&self) -> Result<usize, JsError> {
         Ok(native_width(self.render_focal()?).clamp(512, 8192))
     }
-
-    /// Renders the mosaic as the native CLI's `render` does, from `settings` (all optional):
-    /// `{width: 4096, native_scale: false, projection: "equirect" | "cylindrical" | "cubemap",
-    /// blend: "multiband" | "feather" (default: multi-band while it fits), seams: "optimal" | "nearest"
-    /// (where multi-band switches photos; default optimal, around moving things), exposure: true,
-    /// level: false, yaw, pitch, roll (degrees), region: [x, y, w, h], seam: [i, j, size?]}`.
-    /// Returns `{images: [{name, width, height, rgba: Uint8Array}], width, blend, levelled_deg,
-    /// notes}`: one image, or the six cube faces (`name` front, right, …) for a cube map.
-    pub fn render(&mut self, settings: JsValue) -> Result<JsValue, JsError> {
-        let s: JsRender = if settings.is_undefined() || settings.is_null() {
-            JsRender::default()
-        } else {
-            // Through JSON text, as setOptions (no second deserialiser in the module).
-            let text = js_sys::JSON::stringify(&settings)
-                .ok()
-                .and_then(|s| s.as_string())
-                .ok_or_else(|| bad("invalid render setting: give the settings as an object"))?;
-            serde_json::from_str(&text).map_err(|e| bad(format!("invalid render setting: {e}")))?
-        };
-        let cube = s.projection == "cubemap";
-        let rs = RenderSettings {
-            width: if s.native_scale {
-                OutputWidth::Native
-            } else {
-                OutputWidth::Pixels(s.width)
-            },
-            projection: if cube {
-                Projection::Equirectangular
-            } else {
-                s.projection.parse().map_err(js)?
-            },
-            blend: s.blend.as_deref().map(str::parse).transpose().map_err(js)?,
-            seams: s
-                .seams
-                .as_deref()
-                .map(str::parse)
-                .transpose()
-                .map_err(js)?
-                .unwrap_or_default(),
-            exposure: s.exposure,
-            level: s.level,
-            turn_deg: [s.yaw, s.pitch, s.roll],
-        };
-        let plan = plan_render(&self.current()?, &self.images, &rs).map_err(js)?;
-        let region = match (&s.region, &s.seam) {
-            (Some(r), _) => Some(*r),
-            (None, Some(v)) => {
-                let (i, j, size) = match v[..] {
-                    [i, j] => (i, j, 600),
-                    [i, j, n] => (i, j, n),
-                    _ => return Err(bad("seam: give [i, j] or [i, j, size]")),
-                };
-                Some(seam_window(&plan.cams, &plan.options, i, j, size).map_err(js)?)
-            }
-            (None, None) => None,
-        };
-        if cube && region.is_some() {
-            return Err(bad(
-                "a region or seam crops the equirectangular or cylindrical mosaic, not a cube map",
-            ));
-        }
-        let blend = if region.is_some() {
-            Blend::Feather
-        } else {
-            plan.blend
-        };
-        let pano = self
-            .with_render_images(|images| match region {
-                Some(r) => render_region(images, &plan.cams, &plan.options, r),
-                None => render_with_seams(images, &plan.cams, &plan.options, blend, plan.seams),
-            })
-            .map_err(js)?;
-        let out = js_sys::Array::new();
-        if cube {
-            let faces = equirect_to_cubemap(&pano, (s.width / 4).max(8)).map_err(js)?;
-            for (face, name) in faces.iter().zip(FACE_NAMES) {
-                out.push(&image_object(name, face)?);
-            }
-        } else {
-            out.push(&image_object("mosaic", &pano)?);
-        }
-        let result = js_sys::Object::new();
-        let notes: js_sys::Array = plan.notes.iter().map(|n| JsValue::from_str(n)).collect();
-        set(&result, "images", out.into())?;
-        set(&result, "width", JsValue::from(plan.options.width as u32))?;
-        set(
-            &result,
-            "blend",
-            JsValue::from_str(match blend {
-                Blend::Feather => "feather",
-                Blend::MultiBand => "multiband",
-            }),
-        )?;
-        set(
-            &result,
-            "levelled_deg",
-            plan.levelled_deg.map_or(JsValue::NULL, JsValue::from),
-        )?;
-        set(&result, "notes", notes.into())?;
-        Ok(result.into())
-    }
 }
 
 /// The typed methods behind the JS ones (Rust callers and tests use these).
@@ -1122,43 +1020,6 @@ fn check_map_width(what: &str, width: usize) -> Result<(), JsError> {
         )));
     }
     Ok(())
-}
-
-/// The render settings of [`Mosaic::render`], with the native CLI's defaults.
-#[derive(serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct JsRender {
-    width: usize,
-    native_scale: bool,
-    projection: String,
-    blend: Option<String>,
-    seams: Option<String>,
-    exposure: bool,
-    level: bool,
-    yaw: f64,
-    pitch: f64,
-    roll: f64,
-    region: Option<[usize; 4]>,
-    seam: Option<Vec<usize>>,
-}
-
-impl Default for JsRender {
-    fn default() -> Self {
-        Self {
-            width: 4096,
-            native_scale: false,
-            projection: "equirect".into(),
-            blend: None,
-            seams: None,
-            exposure: true,
-            level: false,
-            yaw: 0.0,
-            pitch: 0.0,
-            roll: 0.0,
-            region: None,
-            seam: None,
-        }
-    }
 }
 
 /// `obj[key] = value`.

@@ -466,6 +466,55 @@ test('plain-words errors, and the page stays usable', { timeout: 120_000 }, asyn
   await context.close();
 });
 
+test('photos with more detail than 8192 pixels around: the JPEG keeps it (GPano full width ≥ 0.9 × 2π·f), the viewer shows it downscaled', { timeout: TIMEOUT }, async () => {
+  // Four 1600×1200 views at 40°, 26° apart: 2π·f ≈ 13 800 pixels, where the page used to cap the
+  // whole sphere at 8192.
+  const dir = join(work, 'detail');
+  const args = ['run', '--release', '--quiet', '--', 'synth', dir, '--grid', '0:4:0:26', '--hfov', '40',
+    '--width', '1600', '--height', '1200', '--seed', '3'];
+  const r = spawnSync('cargo', args, { cwd: ROOT, stdio: ['ignore', 'inherit', 'inherit'] });
+  assert.equal(r.status, 0, `cargo ${args.join(' ')} failed`);
+  const { context, page } = await openPage();
+  await page.setInputFiles('#files', readdirSync(dir).filter((f) => /^img_.*\.png$/.test(f)).sort().map((f) => join(dir, f)));
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 60_000 });
+  await page.evaluate(() => window.spheremosaic.setGrid('0:4:0:26', 40));
+  const statuses = [];
+  await page.exposeFunction('noteStatus', (t) => statuses.push(t));
+  await page.evaluate(() => new MutationObserver(() => window.noteStatus(document.getElementById('status').textContent))
+    .observe(document.getElementById('status'), { childList: true, characterData: true, subtree: true }));
+  const cams = await page.evaluate(() => window.spheremosaic.stitch());
+  const native = 2 * Math.PI * cams.intrinsics.f;
+  const m = await page.evaluate(() => window.spheremosaic.mosaic);
+  assert.ok(m.fullWidth >= 0.9 * native && m.fullWidth > 8192, `mosaic ${m.fullWidth} wide for 2π·f = ${native.toFixed(0)}`);
+  assert.equal(m.nativeWidth, null, 'narrowed to fit, on a machine with room');
+  // The size and memory estimate is said before the render.
+  assert.ok(statuses.some((t) => new RegExp(`rendering the ${m.fullWidth}×${m.fullHeight} mosaic \\(the photos' part \\d+×\\d+, about [\\d.]+ [MG]B of memory\\)`).test(t)), statuses.join(' | '));
+  assert.match(await page.textContent('#result-info'), new RegExp(`Mosaic ${m.fullWidth}×${m.fullHeight}, of which the photos cover ${m.width}×${m.height}`));
+  const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 120_000 }), page.click('#dl-jpeg')]);
+  const path = join(work, 'detail.jpg');
+  await dl.saveAs(path);
+  checkGpano(path);
+  const text = readFileSync(path).toString('latin1');
+  const num = (k) => Number(text.match(new RegExp(`<GPano:${k}>(\\d+)<`))[1]);
+  assert.deepEqual([num('FullPanoWidthPixels'), num('CroppedAreaLeftPixels'), num('CroppedAreaTopPixels'), num('CroppedAreaImageWidthPixels')], [m.fullWidth, m.left, m.top, m.width]);
+  // The PNG is then the covered part, and says so.
+  assert.match(await page.textContent('#dl-png'), new RegExp(`covered ${m.width}×${m.height}`));
+  // The viewer got a sphere it can show (downscaled), not a blank.
+  const std = await page.evaluate(() => {
+    const v = document.getElementById('viewer');
+    const c = document.createElement('canvas');
+    [c.width, c.height] = [v.width, v.height];
+    const ctx = c.getContext('2d');
+    ctx.drawImage(v, 0, 0);
+    const d = ctx.getImageData(0, 0, c.width, c.height).data;
+    let s = 0, s2 = 0, n = 0;
+    for (let i = 0; i < d.length; i += 16) { s += d[i + 1]; s2 += d[i + 1] * d[i + 1]; n++; }
+    return Math.sqrt(Math.max(0, s2 / n - (s / n) ** 2));
+  });
+  assert.ok(std > 8, `viewer looks blank (σ ${std})`);
+  await context.close();
+});
+
 test('a mosaic size beyond the device is flagged, with the largest that fits offered', { timeout: 60_000 }, async () => {
   // A small device: navigator.deviceMemory 0.25 GiB leaves ~128 MB for the mosaic.
   const { context, page } = await openPage(() => Object.defineProperty(navigator, 'deviceMemory', { get: () => 0.25 }));
