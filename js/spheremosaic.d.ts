@@ -80,6 +80,8 @@ export type Progress =
       covered?: { left: number; top: number; width: number; height: number } | null;
       bytes?: number;
       nativeWidth?: number;
+      /** Browser, covered renders: the fraction of the bands done (0–1), as they end. */
+      fraction?: number;
     };
 
 /**

@@ -30,8 +30,9 @@
 //      12 M pixels, else 1
 //     {type: 'render', settings: {width: 'auto' | N, blend, projection, covered, …}}  (the last
 //      'align' job; covered: only the part the photos cover, 'auto' then 2π·f unclamped)
-//         → {type: 'phase', phase: 'rendering', width, height, covered?, bytes?, nativeWidth?}
-//            (covered: the estimate before the render; nativeWidth: 2π·f when narrowed to fit)
+//         → {type: 'phase', phase: 'rendering', width, height, covered?, bytes?, nativeWidth?,
+//            fraction?}  (covered: the estimate before the render; nativeWidth: 2π·f when
+//            narrowed to fit; then again with fraction, of a covered render's bands, as they end)
 //         → {type: 'rendered', pano: {width, height, rgba: ArrayBuffer}, crop: {fullWidth,
 //            fullHeight, left, top, width, height} | null, blend, notes, render_ms, wasm_bytes}
 //     {type: 'disagreement', width}  (the last 'align' job) → {type: 'disagreement', width, height,
@@ -384,7 +385,8 @@ async function render(msg) {
     postMessage({ type: 'cancelled' });
     return;
   }
-  const r = job.render(s);
+  // The bands' progress, posted while the render runs (the page's bar and status).
+  const r = job.render(s, (fraction) => postMessage({ ...phase, fraction }));
   const img = r.images[0];
   const rgba = ownBuffer(img.rgba);
   postMessage(

@@ -154,10 +154,20 @@ fn covered_render_is_the_whole_renders_covered_box(m: &mut Mosaic) {
         let rgba = js_sys::Uint8Array::new(&get(&img, "rgba")).to_vec();
         (n("width"), n("height"), rgba)
     };
-    let whole = ok(m.render(settings(false)));
+    let whole = ok(m.render(settings(false), None));
     assert!(get(&whole, "crop").is_null());
     let (w, h, all) = pixels(&whole);
-    let part = ok(m.render(settings(true)));
+    // The progress callback sees the render end.
+    let seen = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
+    let s2 = seen.clone();
+    let cb = wasm_bindgen::closure::Closure::<dyn FnMut(f64)>::new(move |f: f64| {
+        s2.borrow_mut().push(f)
+    });
+    let part = ok(m.render(
+        settings(true),
+        Some(cb.as_ref().unchecked_ref::<js_sys::Function>().clone()),
+    ));
+    assert_eq!(seen.borrow().last(), Some(&1.0), "{:?}", seen.borrow());
     let crop = get(&part, "crop");
     let c = |k: &str| get(&crop, k).as_f64().unwrap() as usize;
     let (cw, ch, mine) = pixels(&part);
@@ -369,9 +379,9 @@ fn bad_inputs_are_errors_not_traps() {
         js_sys::Reflect::set(&o, &k.into(), &v.into()).unwrap();
         JsValue::from(o)
     };
-    assert!(err(m.render(opts("seams", "best"))).contains("optimal or nearest"));
-    assert!(err(m.render(opts("blend", "x"))).contains("multiband or feather"));
-    assert!(err(m.render(opts("colour", "x"))).contains("invalid render setting"));
+    assert!(err(m.render(opts("seams", "best"), None)).contains("optimal or nearest"));
+    assert!(err(m.render(opts("blend", "x"), None)).contains("multiband or feather"));
+    assert!(err(m.render(opts("colour", "x"), None)).contains("invalid render setting"));
     // render copy of the wrong shape, for a photo that does not exist
     assert!(err(m.set_render_image(0, 16, 16, vec![0; 16 * 16 * 4])).contains("shape"));
     assert!(err(m.set_render_image(5, 16, 12, vec![0; 16 * 12 * 4])).contains("no photo number 5"));

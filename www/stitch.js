@@ -105,6 +105,7 @@ function onProgress(p, from) {
   else if (p.phase === 'rendering') {
     app.renderPhase = p;
     setState('rendering');
+    el.progress.value = p.fraction ?? 0;
     status(renderingWords(p));
   } else if (p.phase === 'aligning') {
     el.progress.value = p.fraction;
@@ -122,7 +123,8 @@ function renderingWords(p) {
   const mem = p.bytes ? `about ${gigabytes(p.bytes)} of memory` : '';
   const paren = [part, mem].filter(Boolean).join(', ');
   const narrowed = p.nativeWidth ? ` — narrower than the photos' ${p.nativeWidth} pixels, to fit this device's memory` : '';
-  return `rendering the ${p.width}×${p.height} mosaic${paren ? ` (${paren})` : ''}${narrowed}…`;
+  const done = p.fraction != null ? ` ${Math.round(100 * p.fraction)} %` : '';
+  return `rendering the ${p.width}×${p.height} mosaic${paren ? ` (${paren})` : ''}${narrowed}…${done}`;
 }
 
 const gigabytes = (b) => (b >= 2 ** 30 ? `${(b / 2 ** 30).toFixed(1)} GB` : `${Math.max(1, Math.round(b / 2 ** 20))} MB`);

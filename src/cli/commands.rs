@@ -543,7 +543,9 @@ fn render_to(
     if opts.projection == Projection::Equirectangular && jpeg && !r.cube() {
         // 360° viewers and photo sites recognise the sphere from GPano XMP; only the covered
         // part is written (and, beyond 2²⁵ pixels, only the covered rows rendered).
-        let (crop, g) = render_covered(images, &plan)?;
+        let (crop, g) = render_covered(images, &plan, &mut |f| {
+            bar.set_message(format!("rendering {w}×{h} ({how}): {:.0} %", 100.0 * f))
+        })?;
         bar.set_message(format!("encoding {}", output.display()));
         write_gpano_jpeg(output, &crop, &g, 92)?;
         bar.finish_and_clear();

@@ -90,12 +90,14 @@ pub(crate) fn render_multiband_tiled_with(
 }
 
 /// One band of a tiled multi-band render: its rows from `y0`, `cols` columns wide from column
-/// `x0` (wrapping at ±180°), RGBA; the mosaic's other columns are uncovered.
+/// `x0` (wrapping at ±180°), RGBA; the mosaic's other columns are uncovered. `done`: the
+/// fraction of the covered rows rendered with it.
 struct Band<'a> {
     y0: usize,
     x0: usize,
     cols: usize,
     rgba: &'a [u8],
+    done: f64,
 }
 
 impl Band<'_> {
@@ -162,6 +164,7 @@ fn multiband_bands(
             x0,
             cols,
             rgba: &plane.data[(y0 - pa) * cols * 4..(y1 - pa) * cols * 4],
+            done: (y1 - top) as f64 / (bottom - top) as f64,
         })?;
         y0 = y1;
     }
@@ -258,16 +261,20 @@ pub fn render_tiled_rgb(
 /// full width holding rows `[top, top + strip.height)`, and `top`. Uncovered rows above and below
 /// are never stored, so a partial sphere at the photos' own scale (a 28 000-pixel-wide mosaic of
 /// a pan whose covered rows are a fifth of it) needs the strip and one band, not the sphere.
+/// `done(fraction)` after each band.
 pub fn render_tiled_covered(
     images: &[RgbaImage],
     cams: &CameraSet,
     opts: &RenderOptions,
     tile_rows: usize,
+    done: &mut dyn FnMut(f64),
 ) -> Result<(RgbaImage, usize)> {
-    let (w, _) = output_size(cams, opts);
+    let (w, h) = output_size(cams, opts);
     let mut strip = CoveredStrip::default();
     render_tiled(images, cams, opts, tile_rows, &mut |y0, band| {
-        strip.push(y0, 0, w, band)
+        strip.push(y0, 0, w, band)?;
+        done((y0 + band.len() / (w * 4)) as f64 / h as f64);
+        Ok(())
     })?;
     let (img, top, _) = strip.finish(w);
     Ok((img, top))
@@ -276,13 +283,14 @@ pub fn render_tiled_covered(
 /// [`render_tiled_covered`] blended multi-band across `seams`, in bands of about `plane_pixels`
 /// ([`render_multiband_tiled`]); the strip holds only the bands' columns (the covered ones and a
 /// margin) unless they wrap around at ±180°. Returns the strip, its first row and its first
-/// column.
+/// column; `done(fraction of the covered rows)` after each band.
 pub fn render_multiband_covered(
     images: &[RgbaImage],
     cams: &CameraSet,
     opts: &RenderOptions,
     seams: Seams,
     plane_pixels: usize,
+    done: &mut dyn FnMut(f64),
 ) -> Result<(RgbaImage, usize, usize)> {
     let (w, _) = output_size(cams, opts);
     let mut strip = CoveredStrip::default();
@@ -296,10 +304,12 @@ pub fn render_multiband_covered(
         MARGIN_UNITS,
         &mut |b| {
             if b.x0 + b.cols <= w {
-                strip.push(b.y0, b.x0, b.cols, b.rgba)
+                strip.push(b.y0, b.x0, b.cols, b.rgba)?;
             } else {
-                strip.push(b.y0, 0, w, b.full_width(w, &mut line))
+                strip.push(b.y0, 0, w, b.full_width(w, &mut line))?;
             }
+            done(b.done);
+            Ok(())
         },
     )?;
     Ok(strip.finish(w))
@@ -552,7 +562,8 @@ mod tests {
             projection: Projection::Equirectangular,
         };
         let whole = crate::output::feather::render(&set.images, &set.truth, &opts).unwrap();
-        let (strip, top) = render_tiled_covered(&set.images, &set.truth, &opts, 7).unwrap();
+        let (strip, top) =
+            render_tiled_covered(&set.images, &set.truth, &opts, 7, &mut |_| ()).unwrap();
         let row_covered = |y: usize| {
             whole.data[y * 256 * 4..(y + 1) * 256 * 4]
                 .chunks_exact(4)
@@ -588,8 +599,21 @@ mod tests {
             MARGIN_UNITS,
         );
         assert!(bands.len() >= 2, "{bands:?}");
-        let (strip, top, left) =
-            render_multiband_covered(&set.images, &set.truth, &o, Seams::Optimal, 1 << 16).unwrap();
+        let mut done = Vec::new();
+        let (strip, top, left) = render_multiband_covered(
+            &set.images,
+            &set.truth,
+            &o,
+            Seams::Optimal,
+            1 << 16,
+            &mut |f| done.push(f),
+        )
+        .unwrap();
+        assert_eq!(done.len(), bands.len());
+        assert!(
+            done.windows(2).all(|d| d[0] < d[1]) && done.last() == Some(&1.0),
+            "{done:?}"
+        );
         let w = whole.width;
         assert!(
             left > 0 && strip.width < w,

@@ -139,8 +139,13 @@ pub fn plan_render(
 /// placing the crop on the sphere: what a 360° JPEG holds. Up to 2²⁵ pixels the whole mosaic is
 /// rendered and cropped; beyond, only the covered rows are rendered, band by band, so the
 /// photos' own detail (a sphere of hundreds of megapixels) needs the crop's rows and one band.
-/// `images`: the photos in `plan.cams` order, at any size proportional to the cameras'.
-pub fn render_covered(images: &[RgbaImage], plan: &RenderPlan) -> Result<(RgbaImage, GPano)> {
+/// `images`: the photos in `plan.cams` order, at any size proportional to the cameras';
+/// `done(fraction)` as the bands are rendered.
+pub fn render_covered(
+    images: &[RgbaImage],
+    plan: &RenderPlan,
+    done: &mut dyn FnMut(f64),
+) -> Result<(RgbaImage, GPano)> {
     let (cams, opts) = (&plan.cams, &plan.options);
     if opts.projection != Projection::Equirectangular {
         return Err(Error::BadOption(
@@ -152,14 +157,17 @@ pub fn render_covered(images: &[RgbaImage], plan: &RenderPlan) -> Result<(RgbaIm
     let (w, h) = output_size(cams, opts);
     if w * h <= MULTIBAND_WHOLE_PIXELS {
         let pano = render_with_seams(images, cams, opts, plan.blend, plan.seams)?;
+        done(1.0);
         return Ok(crop_to_coverage_owned(pano, 0.0));
     }
     let (strip, top, left) = match plan.blend {
         Blend::Feather => {
-            let (strip, top) = render_tiled_covered(images, cams, opts, FEATHER_BAND_ROWS)?;
+            let (strip, top) = render_tiled_covered(images, cams, opts, FEATHER_BAND_ROWS, done)?;
             (strip, top, 0)
         }
-        Blend::MultiBand => render_multiband_covered(images, cams, opts, plan.seams, TILE_PIXELS)?,
+        Blend::MultiBand => {
+            render_multiband_covered(images, cams, opts, plan.seams, TILE_PIXELS, done)?
+        }
     };
     let (mut crop, mut g) = crop_to_coverage_owned(strip, 0.0);
     (g.full_width, g.full_height) = (w, h);

@@ -489,6 +489,8 @@ test('photos with more detail than 8192 pixels around: the JPEG keeps it (GPano 
   assert.equal(m.nativeWidth, null, 'narrowed to fit, on a machine with room');
   // The size and memory estimate is said before the render.
   assert.ok(statuses.some((t) => new RegExp(`rendering the ${m.fullWidth}×${m.fullHeight} mosaic \\(the photos' part \\d+×\\d+, about [\\d.]+ [MG]B of memory\\)`).test(t)), statuses.join(' | '));
+  // …and the bands' progress while it runs, to the end.
+  assert.ok(statuses.some((t) => /^rendering .*… 100 %$/.test(t)), statuses.filter((t) => t.startsWith('rendering')).join(' | '));
   assert.match(await page.textContent('#result-info'), new RegExp(`Mosaic ${m.fullWidth}×${m.fullHeight}, of which the photos cover ${m.width}×${m.height}`));
   const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 120_000 }), page.click('#dl-jpeg')]);
   const path = join(work, 'detail.jpg');

@@ -27,8 +27,13 @@ impl Mosaic {
     /// Returns `{images: [{name, width, height, rgba: Uint8Array}], width, blend, levelled_deg,
     /// notes, crop}`: one image, or the six cube faces (`name` front, right, …) for a cube map;
     /// `crop` (with `covered`) `{fullWidth, fullHeight, left, top, width, height}` places the
-    /// image on the sphere (the GPano fields), else `null`.
-    pub fn render(&mut self, settings: JsValue) -> Result<JsValue, JsError> {
+    /// image on the sphere (the GPano fields), else `null`. `onProgress(fraction)`, if given, is
+    /// called as a covered render's bands are done (a worker can post it while the call runs).
+    pub fn render(
+        &mut self,
+        settings: JsValue,
+        #[wasm_bindgen(js_name = onProgress)] on_progress: Option<js_sys::Function>,
+    ) -> Result<JsValue, JsError> {
         let s = JsRender::from_js(&settings)?;
         let plan = self.render_plan(&s)?;
         let cube = s.projection == "cubemap";
@@ -63,8 +68,14 @@ impl Mosaic {
         let out = js_sys::Array::new();
         let mut crop = JsValue::NULL;
         if s.covered {
+            let mut done = |f: f64| {
+                if let Some(cb) = &on_progress {
+                    // A throwing callback does not stop the render: progress is advisory.
+                    let _ = cb.call1(&JsValue::NULL, &JsValue::from(f));
+                }
+            };
             let (img, g) = self
-                .with_render_images(|images| render_covered(images, &plan))
+                .with_render_images(|images| render_covered(images, &plan, &mut done))
                 .map_err(js)?;
             let c = js_sys::Object::new();
             set(&c, "fullWidth", JsValue::from(g.full_width as u32))?;
