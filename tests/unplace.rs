@@ -118,6 +118,31 @@ fn a_photo_of_another_scene_is_left_out() {
 }
 
 #[test]
+fn a_plain_photo_where_the_scene_has_texture_is_left_out() {
+    // A grey card (flat grey and sensor noise, σ 2 levels) where the scene has texture: its
+    // neighbours show texture in the overlaps, it shows none — another scene. (Plain against
+    // plain, sky against sky, is not judged: `align::pairs` tests.)
+    let set = pan(5);
+    let mut images = set.images.clone();
+    let mut rng = 0x9E37_79B9_7F4A_7C15u64;
+    for p in images[ODD].data.chunks_exact_mut(4) {
+        // A sum of 4 uniforms: about normal, σ ≈ 2 levels.
+        let mut n = 0.0;
+        for _ in 0..4 {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            n += (rng >> 40) as f64 / (1u64 << 24) as f64 - 0.5;
+        }
+        let v = (150.0 + 3.46 * n).round() as u8;
+        p[..3].copy_from_slice(&[v, v, v]);
+    }
+    let (cams, rms) = aligned(&images, &set.init, &set.truth);
+    assert_left_out(&cams);
+    assert!(rms < 0.05, "the others: rotation RMS {rms}°");
+}
+
+#[test]
 fn a_photo_joining_two_groups_stays() {
     // 40° apart: each photo overlaps only its two neighbours, so photo 2 alone joins 0–1 to 3–4.
     let set = pan_on("0:5:0:40", 5);

@@ -36,7 +36,10 @@ mod stall;
 
 pub use confidence::Confidence;
 pub use options::{AlignOptions, IntrinsicsMode};
-pub use pairs::{mismatched_photos, Mismatched, MISMATCH, MISMATCH_FACTOR, MISMATCH_FLOOR};
+pub use pairs::{
+    is_plain, mismatched_photos, texture_floor, Mismatched, MISMATCH, MISMATCH_FACTOR,
+    MISMATCH_FLOOR, MISMATCH_MIN_TEXTURE,
+};
 
 /// What one iteration did.
 #[derive(Clone, Debug, PartialEq, Serialize)]

@@ -18,11 +18,12 @@ const TILES: usize = 4;
 /// A tile with fewer samples in the overlap is left out of the best-tiles figure.
 const MIN_TILE_SAMPLES: u64 = 24;
 
-/// Sums over one tile: `Σe²`, `Σ(a² + b²)`, samples.
+/// Sums over one tile: `Σe²`, `Σ(a² + b²)`, `Σa²` (the source photo's own), samples.
 #[derive(Clone, Copy, Default)]
 struct Sums {
     e2: f64,
     energy: f64,
+    own: f64,
     n: u64,
 }
 
@@ -30,7 +31,19 @@ impl Sums {
     fn add(&mut self, o: &Sums) {
         self.e2 += o.e2;
         self.energy += o.energy;
+        self.own += o.own;
         self.n += o.n;
+    }
+
+    /// The source photo's mean own energy per sample, over `tiles`.
+    fn own_texture(tiles: &[Sums]) -> f64 {
+        let mut all = Sums::default();
+        tiles.iter().for_each(|t| all.add(t));
+        if all.n > 0 {
+            all.own / all.n as f64
+        } else {
+            0.0
+        }
     }
 
     fn ratio(&self) -> Option<f64> {
@@ -62,8 +75,11 @@ impl Aligner {
                     };
                 }
                 let mut tiles = self.direction_tiles(a, b);
-                tiles.extend(self.direction_tiles(b, a));
+                let back = self.direction_tiles(b, a);
+                let texture = [Sums::own_texture(&tiles), Sums::own_texture(&back)];
+                tiles.extend(back);
                 let mut stats = pair_figures([a, b], &tiles);
+                stats.texture = Some(texture);
                 stats.terms = terms(e).unwrap_or(stats.terms);
                 stats
             })
@@ -93,6 +109,7 @@ impl Aligner {
             let tile = &mut tiles[(v * TILES / h) * TILES + u * TILES / w];
             tile.e2 += (*e as f64).powi(2);
             tile.energy += a * a + b * b;
+            tile.own += a * a;
             tile.n += 1;
         }
         tiles
@@ -119,6 +136,7 @@ fn pair_figures(images: [usize; 2], tiles: &[Sums]) -> PairStats {
         terms: all.n,
         nssd: all.ratio(),
         nssd_best_tiles: best.ratio(),
+        texture: None,
     }
 }
 
@@ -129,6 +147,15 @@ pub const MISMATCH: f64 = 0.6;
 /// agree well shows a wrong one by contrast).
 pub const MISMATCH_FLOOR: f64 = 0.15;
 pub const MISMATCH_FACTOR: f64 = 4.0;
+
+/// A photo whose overlaps all hold, on both sides, less band-passed energy per sample than this
+/// fraction of the typical photo's most textured overlap is plain on plain (sky against sky):
+/// its `nssd` is ≈ 1 in place too, so the test cannot judge it (held by the grid or its
+/// neighbours, it is weakly constrained, not mismatched). A plain photo whose partner shows
+/// texture in the overlap is judged: it sees another scene. Measured (the photo's own texture,
+/// as a fraction of the typical): plain sky in place 0.007, the least textured photos judged
+/// correctly 0.08, the photos placed wrongly 0.16 and more.
+pub const MISMATCH_MIN_TEXTURE: f64 = 0.02;
 
 /// The photos that line up with no neighbour ([`mismatched_photos`]).
 #[derive(Clone, Debug, PartialEq)]
@@ -151,30 +178,105 @@ impl Mismatched {
 /// no better than unrelated content — above [`MISMATCH`], or above [`MISMATCH_FLOOR`] and
 /// [`MISMATCH_FACTOR`] × the typical photo's best — while even their best tiles fit poorly (a
 /// textureless overlap's residual is noise, ≈ 1 as well, yet part of an overlap that fits says
-/// the photo is in place). The wrong-minimum test of the coarse search's revisit, applied to the
+/// the photo is in place), and while some overlap holds texture on either side
+/// ([`MISMATCH_MIN_TEXTURE`]: plain sky against plain sky is noise against noise, ≈ 1 in place). The wrong-minimum test of the coarse search's revisit, applied to the
 /// final cameras: the verdict names these photos, the aligner leaves them out. `None` when no
 /// photo is mismatched (or no pair was measured).
 pub fn mismatched_photos(n: usize, pairs: &[PairStats]) -> Option<Mismatched> {
     let mut best = vec![f64::INFINITY; n];
     let mut tiles = vec![f64::INFINITY; n];
+    let mut plain = vec![true; n];
+    let floor = texture_floor(n, pairs);
     for p in pairs.iter().filter(|p| p.images.iter().all(|&i| i < n)) {
         let Some(v) = p.nssd else { continue };
         for i in p.images {
             best[i] = best[i].min(v);
             tiles[i] = tiles[i].min(p.nssd_best_tiles.unwrap_or(f64::INFINITY));
+            plain[i] &= is_plain(p, floor);
         }
     }
-    let mut finite: Vec<f64> = best.iter().copied().filter(|v| v.is_finite()).collect();
-    finite.sort_by(f64::total_cmp);
-    let typical = *finite.get(finite.len() / 2)?;
+    let typical = median(best.iter().copied())?;
     let photos: Vec<(usize, f64)> = (0..n)
         .filter(|&i| {
             let b = best[i];
             b.is_finite()
+                && !plain[i]
                 && tiles[i] > MISMATCH_FLOOR
                 && (b > MISMATCH || (b > MISMATCH_FLOOR && b > MISMATCH_FACTOR * typical))
         })
         .map(|i| (i, best[i]))
         .collect();
     (!photos.is_empty()).then_some(Mismatched { photos, typical })
+}
+
+/// [`MISMATCH_MIN_TEXTURE`] × the typical photo's most textured overlap (the texture of an
+/// overlap: the larger of its two photos'), for [`is_plain`]; 0 without texture figures.
+pub fn texture_floor(n: usize, pairs: &[PairStats]) -> f64 {
+    let mut most = vec![f64::NAN; n];
+    for p in pairs.iter().filter(|p| p.images.iter().all(|&i| i < n)) {
+        if let (Some(_), Some([a, b])) = (p.nssd, p.texture) {
+            for i in p.images {
+                most[i] = most[i].max(a.max(b));
+            }
+        }
+    }
+    MISMATCH_MIN_TEXTURE * median(most.into_iter()).unwrap_or(0.0)
+}
+
+/// Whether pair `p`'s overlap is plain on both sides (below `floor`, [`texture_floor`]): noise
+/// against noise, which no residual judges. Figures without texture (an older cameras.json) are
+/// not plain.
+pub fn is_plain(p: &PairStats, floor: f64) -> bool {
+    p.texture.is_some_and(|[a, b]| a.max(b) < floor)
+}
+
+/// The median of the finite values (the upper one of an even count).
+fn median(v: impl Iterator<Item = f64>) -> Option<f64> {
+    let mut f: Vec<f64> = v.filter(|v| v.is_finite()).collect();
+    f.sort_by(f64::total_cmp);
+    f.get(f.len() / 2).copied()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A ring of `n` photos, every pair agreeing (nssd 0.02, texture 0.005 both sides), but the
+    /// pairs of photo 3 at `nssd` 1 with textures `[photo 3's, its partner's]`.
+    fn ring(n: usize, odd: [f64; 2]) -> Vec<PairStats> {
+        (0..n)
+            .map(|i| {
+                let images = [i, (i + 1) % n];
+                let three = images.iter().position(|&k| k == 3);
+                let (nssd, texture) = match three {
+                    Some(0) => (1.0, odd),
+                    Some(_) => (1.0, [odd[1], odd[0]]),
+                    None => (0.02, [0.005, 0.005]),
+                };
+                PairStats {
+                    images,
+                    terms: 1000,
+                    nssd: Some(nssd),
+                    nssd_best_tiles: Some(nssd * 0.9),
+                    texture: Some(texture),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn plain_against_plain_is_not_judged_plain_against_texture_is() {
+        // Sky in place: both sides at the noise floor (0.007 of the typical, as measured).
+        assert_eq!(mismatched_photos(8, &ring(8, [3.5e-5, 3.5e-5])), None);
+        // A grey card where the scene has texture: judged, and mismatched.
+        let m = mismatched_photos(8, &ring(8, [5e-6, 0.004])).expect("the grey card");
+        assert_eq!(m.photos.iter().map(|p| p.0).collect::<Vec<_>>(), vec![3]);
+        // Textured and wrong, as before.
+        let m = mismatched_photos(8, &ring(8, [0.004, 0.004])).expect("another scene");
+        assert_eq!(m.photos.len(), 1);
+        // Figures without texture (an older cameras.json) are judged as before.
+        let mut old = ring(8, [3.5e-5, 3.5e-5]);
+        old.iter_mut().for_each(|p| p.texture = None);
+        assert!(mismatched_photos(8, &old).is_some());
+    }
 }

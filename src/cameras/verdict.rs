@@ -144,4 +144,8 @@ pub struct PairStats {
     /// The same over the best-agreeing quarter of the overlap's tiles (texture-weighted): low
     /// when part of the overlap fits, even if the whole does not (parallax, moving things).
     pub nssd_best_tiles: Option<f64>,
+    /// Each photo's own mean band-passed energy (`a²` per sample of it in the overlap): how
+    /// much texture it brings to the two `nssd` figures (plain sky's is its noise, far below a
+    /// textured photo's).
+    pub texture: Option<[f64; 2]>,
 }

@@ -12,7 +12,7 @@
 //! `"wall_s"`, `"unplaced"`, `"loops"`, `"loop_gap_deg_max"`, `"loop_gap_px_max"`,
 //! `"coarse_search"`, `"focal_estimate"`, `"failed_pairs"`, `"unreachable_images"`,
 //! `"check_wall_s"` (the σ and pair figures' share of `"wall_s"`), `"pair_stats"`
-//! (`[{"pair": [i, j], "terms", "nssd", "nssd_best_tiles"}]`) and `"verdict"`
+//! (`[{"pair": [i, j], "terms", "nssd", "nssd_best_tiles", "texture"}]`) and `"verdict"`
 //! (`{"status": "good" | "doubtful" | "failed", "reasons": [{"code", "message", "photos":
 //! [names], "pairs": [[a, b]]}]}`, see [`crate::pipeline::verdict`]). Keys this version does not
 //! know are kept and written back as they were.
@@ -148,6 +148,8 @@ struct FilePairStats {
     nssd: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     nssd_best_tiles: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    texture: Option<[f64; 2]>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -384,6 +386,7 @@ impl TryFrom<FileSet> for CameraSet {
                 terms: p.terms,
                 nssd: p.nssd,
                 nssd_best_tiles: p.nssd_best_tiles,
+                texture: p.texture,
             })
             .collect();
         let method = match f.method.as_deref().map(str::parse::<Method>) {
@@ -494,6 +497,7 @@ impl From<&CameraSet> for FileSet {
                     terms: p.terms,
                     nssd: p.nssd,
                     nssd_best_tiles: p.nssd_best_tiles,
+                    texture: p.texture,
                 })
                 .collect(),
             verdict: r.verdict.as_ref().map(FileVerdict::from_verdict),
@@ -549,6 +553,7 @@ mod tests {
             terms: 1200,
             nssd: Some(0.05),
             nssd_best_tiles: Some(0.02),
+            texture: Some([20.0, 30.0]),
         }];
         set.report.verdict = Some(Verdict {
             status: Status::Doubtful,

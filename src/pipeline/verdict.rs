@@ -18,7 +18,7 @@
 //! The thresholds were set on synthetic sets with truth and the real sets
 //! (`bench/verdict.py`, `docs/accuracy.md`).
 
-use crate::align::mismatched_photos;
+use crate::align::{is_plain, mismatched_photos, texture_floor};
 use crate::cameras::{CameraSet, Method, PairStats, Reason, ReasonCode, Status, Verdict};
 
 pub use crate::align::{MISMATCH, MISMATCH_FACTOR, MISMATCH_FLOOR};
@@ -257,14 +257,17 @@ fn named<'a>(
     (pairs, photos)
 }
 
-/// Pairs that disagree while both photos agree with other neighbours.
+/// Pairs that disagree while both photos agree with other neighbours (plain on plain, sky
+/// against sky, is not judged: `align::is_plain`).
 fn pair_mismatches(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
     let typical = median(measured(cams).map(|(_, v)| v).collect())?;
     let limit = PAIR_MISMATCH.max(PAIR_FACTOR * typical).min(PAIR_UNRELATED);
+    let floor = texture_floor(cams.images.len(), &cams.report.pairs);
     let bad: Vec<(&PairStats, f64)> = measured(cams)
         .filter(|(p, v)| {
             *v > limit
                 && p.nssd_best_tiles.unwrap_or(f64::INFINITY) > PAIR_MISMATCH
+                && !is_plain(p, floor)
                 && !p.images.iter().any(|i| mismatched.contains(i))
         })
         .collect();

@@ -31,6 +31,7 @@ fn ring() -> CameraSet {
             terms: 100_000,
             nssd: Some(0.05),
             nssd_best_tiles: Some(0.03),
+            texture: Some([20.0, 30.0]),
         })
         .collect();
     cams.adjacency = Some(pairs);
