@@ -132,7 +132,10 @@ impl Aligner {
         // accurate rotations).
         let cap = match self.opts.max_step_deg {
             m if m > 0.0
-                && matches!(self.pass(), Some(Pass::Second { .. } | Pass::Pruned { .. })) =>
+                && matches!(
+                    self.pass(),
+                    Some(Pass::Second { .. } | Pass::Pruned { .. } | Pass::Replaced { .. })
+                ) =>
             {
                 m.to_radians()
             }

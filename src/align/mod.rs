@@ -30,6 +30,7 @@ mod lm;
 mod options;
 mod pairs;
 mod passes;
+mod replace;
 mod report;
 mod schedule;
 mod stall;
@@ -160,6 +161,9 @@ pub struct Aligner {
     /// The pair figures at the end (measured for the leave-out check, reported by
     /// [`Aligner::cameras`]) and the seconds they took.
     final_pairs: Option<(Vec<PairStats>, f64)>,
+    /// The photos left out that [`Aligner::place_left_out`] placed again, with the rotation it
+    /// put each at, once it has run.
+    relocated: Option<Vec<(usize, Quat)>>,
 }
 
 /// The cameras at one moment: rotations, shared intrinsics, per-photo focal-length factors.
@@ -186,6 +190,9 @@ enum Pass {
     /// again without them ([`Aligner::leave_out_mismatched`]); `shown` is the pass number the
     /// progress keeps showing (that of the pass it finishes).
     Pruned { shown: u8 },
+    /// At the end, with photos left out placed again by a search of the whole sphere: the two
+    /// finest levels again with them ([`Aligner::place_left_out`]).
+    Replaced { shown: u8 },
 }
 
 /// Where the schedule stands: the state machine [`Aligner::step`] advances.

@@ -13,7 +13,12 @@ impl Aligner {
             && (self.coarse.is_none()
                 || matches!(
                     self.pass(),
-                    Some(Pass::Second { .. } | Pass::Focal | Pass::Pruned { .. })
+                    Some(
+                        Pass::Second { .. }
+                            | Pass::Focal
+                            | Pass::Pruned { .. }
+                            | Pass::Replaced { .. }
+                    )
                 ))
     }
 
@@ -280,7 +285,7 @@ impl Aligner {
             Some(m) if !m.most_of(placed) => m
                 .photos
                 .iter()
-                .filter(|p| p.0 != self.opts.base_image)
+                .filter(|p| p.0 != self.opts.base_image && !self.relocated_weak(p.0))
                 .map(|&(i, best)| (i, best, m.typical))
                 .collect(),
             _ => Vec::new(),
@@ -311,6 +316,12 @@ impl Aligner {
             ));
             self.free[i] = false;
         }
+        self.start_pruned_pass();
+        true
+    }
+
+    /// The two finest levels again without the photos held out now (their pairs dropped).
+    pub(super) fn start_pruned_pass(&mut self) {
         let held = &self.held_out;
         self.pairs
             .retain(|&[a, b]| held[a].is_none() && held[b].is_none());
@@ -322,7 +333,6 @@ impl Aligner {
         };
         self.iter_in_level = 0;
         self.eval = None;
-        true
     }
 }
 
@@ -350,7 +360,7 @@ impl Pass {
         match self {
             Pass::First => 1,
             Pass::Second { .. } | Pass::Focal => 2,
-            Pass::Pruned { shown } => *shown,
+            Pass::Pruned { shown } | Pass::Replaced { shown } => *shown,
         }
     }
 }

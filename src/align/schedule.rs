@@ -107,6 +107,7 @@ impl Aligner {
         Ok(Self {
             held_out,
             final_pairs: None,
+            relocated: None,
             distortion: opts.refine_distortion,
             names,
             pyramids,
@@ -239,7 +240,7 @@ impl Aligner {
             return Ok(p);
         }
         self.keep_the_better_pass()?;
-        if self.leave_out_mismatched() {
+        if self.judge_relocated() || self.leave_out_mismatched() || self.place_left_out() {
             return Ok(p);
         }
         let pass = self.pass().cloned().unwrap_or(Pass::First);

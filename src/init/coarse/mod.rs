@@ -50,16 +50,25 @@
 //!    view comes back from 12° off, which its correlation peaks cannot do). Then the caller runs
 //!    the coarse-to-fine schedule once more, if a photo moved, and keeps whichever pass explains
 //!    the photos better.
+//! 8. **Relocation** ([`relocate`]), after the dense alignment: a photo still left out (too
+//!    little detail for the features, or lining up with no neighbour) is searched for over the
+//!    whole sphere against the aligned photos, and placed only where it lines up clearly better
+//!    than anywhere else.
 
 mod averaging;
 mod focal;
 mod placement;
+mod relocate;
 mod resect;
 mod revisit;
 mod search;
 mod stages;
 
 pub use averaging::average_rotations;
+pub use relocate::{
+    level_up, relocate, Place, RelocateInput, Relocation, SearchMaps, MARGIN, MAX_COVER, MIN_COVER,
+    MIN_ZNCC,
+};
 pub use revisit::{revisit, Revisit, RevisitInput};
 
 use focal::*;

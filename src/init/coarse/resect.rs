@@ -13,7 +13,7 @@ use crate::imaging::pyramid::Pyramid;
 /// ray in its camera (unprojected once: with k1 the unprojection iterates, and a resection scores
 /// thousands of rotations of the same pixels) and band-passed value.
 pub(crate) struct ZnccSamples {
-    rays: Vec<(DVec3, f64)>,
+    pub(crate) rays: Vec<(DVec3, f64)>,
 }
 
 impl ZnccSamples {
@@ -65,12 +65,39 @@ pub(crate) fn joint_zncc_of(
     kl: &Intrinsics,
     level: usize,
 ) -> (f64, usize) {
+    let p = pooled_zncc(samples, pyramids, ri, nb, rot, kl, level);
+    (p.score, p.terms)
+}
+
+/// What [`pooled_zncc`] measured.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Pooled {
+    /// The pooled ZNCC (NaN without variance).
+    pub score: f64,
+    /// Samples summed over the overlaps (a sample seen by two neighbours counts twice).
+    pub terms: usize,
+    /// Samples of the image that land in at least one neighbour.
+    pub covered: usize,
+}
+
+/// [`joint_zncc_of`], also counting the image's samples that land in some neighbour (how much of
+/// it the neighbours cover).
+pub(crate) fn pooled_zncc(
+    samples: &ZnccSamples,
+    pyramids: &[Pyramid],
+    ri: DMat3,
+    nb: &[usize],
+    rot: &[DMat3],
+    kl: &Intrinsics,
+    level: usize,
+) -> Pooled {
     let (mut cov, mut vi, mut vj, mut total) = (0.0, 0.0, 0.0, 0usize);
+    let mut seen = vec![false; samples.rays.len()];
     for &j in nb {
         let pj = &pyramids[j].levels[level];
         let m = rot[j] * ri.transpose();
         let mut mo = Moments::default();
-        for &(ray, a) in &samples.rays {
+        for (&(ray, a), seen) in samples.rays.iter().zip(seen.iter_mut()) {
             let Some((x, y)) = kl.project(m * ray) else {
                 continue;
             };
@@ -81,6 +108,7 @@ pub(crate) fn joint_zncc_of(
                 continue;
             };
             mo.add(a, b[0] as f64);
+            *seen = true;
         }
         if mo.n >= 8 {
             let (c, a, b) = mo.centred();
@@ -90,12 +118,23 @@ pub(crate) fn joint_zncc_of(
             total += mo.n;
         }
     }
-    let s = if vi > 0.0 && vj > 0.0 {
+    let score = if vi > 0.0 && vj > 0.0 {
         cov / (vi * vj).sqrt()
     } else {
         f64::NAN
     };
-    (s, total)
+    Pooled {
+        score,
+        terms: total,
+        covered: seen.iter().filter(|&&s| s).count(),
+    }
+}
+
+impl ZnccSamples {
+    /// The number of samples.
+    pub(crate) fn len(&self) -> usize {
+        self.rays.len()
+    }
 }
 
 /// Resection of image `i` against its neighbours `nb` held at `rot` (the base's misplaced

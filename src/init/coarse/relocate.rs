@@ -1,0 +1,456 @@
+//! A photo left out, placed again anywhere against the aligned photos (after the dense
+//! alignment; module doc, step 8).
+//!
+//! Feature matching finds nothing in a photo of plain sky with a hill top along one edge, yet
+//! dense correlation, which uses every pixel, can. The photo's rotation is searched over the
+//! whole sphere — the optical axis on a grid one coarsest-level pixel apart, yaw all around,
+//! pitch −90°…90° about the aligned photos' horizon ([`level_up`]), the roll within the aligned
+//! photos' own (hand-held: a few degrees) — scored by the ZNCC of its band-passed coarsest level
+//! against a cube map of the aligned photos' ([`SearchMaps`]), where they cover between
+//! [`MIN_COVER`] and [`MAX_COVER`] of it. The best distinct peaks are climbed on the map of the
+//! next level, the best few of those against the photos themselves on the level after
+//! ([`pooled_zncc`]); places 5° off the best are climbed too. The photo goes to the best place
+//! only when it lines up well ([`MIN_ZNCC`]) and clearly better ([`MARGIN`]) than every other
+//! place more than 1.5° from it. Otherwise it stays out: a wrong place is worse than a gap.
+//! (Measured on 10 synthetic three-row sets, the thresholds separate with little room: wrong
+//! places reached 0.72, right ones went down to 0.64; see docs/accuracy.md.)
+
+use glam::{DMat3, DVec3};
+
+use super::*;
+use crate::geometry::linalg::sym_eigen;
+use crate::geometry::rotation::{angle_of, exp_so3};
+
+/// A place must have at least this fraction of the photo's samples covered by aligned photos
+/// (a sky view of a three-row set overlaps the row below by about a fifth of its height).
+pub const MIN_COVER: f64 = 0.15;
+
+/// … and at most this fraction: a photo left out fills a gap in the mosaic (where the aligned
+/// photos already cover nearly all of it, it would add nothing, and on the sky of a three-row
+/// set a plain view correlates by chance with the plain parts of the mosaic's middle).
+pub const MAX_COVER: f64 = 0.9;
+
+/// The refined best place must line up at least this well (pooled ZNCC on the finer level).
+pub const MIN_ZNCC: f64 = 0.75;
+
+/// … and at least this much better than the best other place.
+pub const MARGIN: f64 = 0.15;
+
+/// Peaks of the sphere search refined.
+const PEAKS: usize = 24;
+
+/// Of those, climbed again on the finer level.
+const FINALISTS: usize = 6;
+
+/// Two peaks of the search closer than this are one.
+const DISTINCT_DEG: f64 = 4.0;
+
+/// The best place is probed from this far off it (degrees) …
+const PROBE_DEG: f64 = 5.0;
+
+/// … and a place further from it than this is a rival.
+const NEAR_DEG: f64 = 1.5;
+
+/// What [`relocate`] looks at: the photos' pyramids, the aligned rotations (world → camera;
+/// those of the photos not in `aligned` are ignored) and the shared intrinsics.
+pub struct RelocateInput<'a> {
+    pub pyramids: &'a [Pyramid],
+    pub rot: &'a [DMat3],
+    pub aligned: &'a [bool],
+    pub k: &'a Intrinsics,
+}
+
+/// One place tried: its rotation (world → camera) and its pooled ZNCC on the finer level.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Place {
+    pub rotation: DMat3,
+    pub zncc: f64,
+}
+
+/// What [`relocate`] found for one photo.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Relocation {
+    /// One place lines up clearly better than any other.
+    Placed {
+        best: Place,
+        runner_up: Option<Place>,
+    },
+    /// No place lines up clearly, or another lines up about as well.
+    Unclear {
+        best: Option<Place>,
+        runner_up: Option<Place>,
+    },
+}
+
+impl Relocation {
+    /// Why the photo stays out, in a photographer's words (`None` when placed).
+    pub fn reason(&self) -> Option<String> {
+        match self {
+            Relocation::Placed { .. } => None,
+            Relocation::Unclear {
+                best: Some(b),
+                runner_up: Some(r),
+            } if b.zncc >= MIN_ZNCC => Some(format!(
+                "a search of the whole sphere against the aligned photos found two places that \
+                 fit about as well (correlation {:.2} and {:.2})",
+                b.zncc, r.zncc
+            )),
+            Relocation::Unclear { best: Some(b), .. } => Some(format!(
+                "a search of the whole sphere against the aligned photos found no place where it \
+                 clearly fits (best correlation {:.2})",
+                b.zncc
+            )),
+            Relocation::Unclear { best: None, .. } => Some(
+                "a search of the whole sphere against the aligned photos found no place where \
+                 they overlap it enough"
+                    .to_string(),
+            ),
+        }
+    }
+}
+
+/// The world's up direction from the aligned cameras: the smallest eigenvector of `Σ xᵢ xᵢᵀ` of
+/// their x axes (photographers keep the camera's x axis level), signed like their up (`−y`)
+/// axes; `None` when the x axes do not determine it (all alike).
+pub fn level_up(rot: &[DMat3]) -> Option<DVec3> {
+    let mut s = [[0.0f64; 3]; 3];
+    let mut cam_up = DVec3::ZERO;
+    for r in rot {
+        let x = r.row(0);
+        cam_up -= r.row(1);
+        for (i, si) in s.iter_mut().enumerate() {
+            for (j, sij) in si.iter_mut().enumerate() {
+                *sij += x[i] * x[j];
+            }
+        }
+    }
+    let (vals, vecs) = sym_eigen(s);
+    let gap = vals[1] - vals[0];
+    if gap.is_nan() || gap <= 1e-3 * vals[2].max(1e-12) {
+        return None;
+    }
+    let up = vecs[0];
+    Some(if up.dot(cam_up) < 0.0 { -up } else { up })
+}
+
+/// The world → camera rotation looking along `d` (unit, world) with its x axis level about `up`
+/// and then rolled by `roll` radians about the optical axis; `None` straight up or down.
+fn looking(d: DVec3, up: DVec3, roll: f64) -> Option<DMat3> {
+    let x = d.cross(up);
+    if x.length() < 1e-6 {
+        return None;
+    }
+    let x = x.normalize();
+    let y = d.cross(x);
+    let (s, c) = roll.sin_cos();
+    let (xr, yr) = (c * x + s * y, c * y - s * x);
+    Some(DMat3::from_cols(xr, yr, d).transpose())
+}
+
+/// The rotations tried: optical axes `step` radians apart over the sphere about `up`, each with
+/// the rolls `rolls`.
+fn sphere_grid(up: DVec3, step: f64, rolls: &[f64]) -> Vec<DMat3> {
+    let h1 = if up.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+    let h1 = (h1 - up * h1.dot(up)).normalize();
+    let h2 = up.cross(h1);
+    let rows = (std::f64::consts::FRAC_PI_2 / step).floor() as i64;
+    let mut out = Vec::new();
+    for r in -rows..=rows {
+        let pitch = r as f64 * step;
+        let n = ((std::f64::consts::TAU * pitch.cos() / step).ceil() as i64).max(1);
+        for c in 0..n {
+            let yaw = c as f64 * std::f64::consts::TAU / n as f64;
+            let d = pitch.cos() * (yaw.cos() * h1 + yaw.sin() * h2) + pitch.sin() * up;
+            out.extend(rolls.iter().filter_map(|&ro| looking(d, up, ro)));
+        }
+    }
+    out
+}
+
+/// The aligned photos whose views can overlap photo `i` at rotation `r`: optical axes closer
+/// than the view's diagonal.
+fn overlapping(inp: &RelocateInput, i: usize, r: &DMat3, diagonal: f64) -> Vec<usize> {
+    let d = r.row(2);
+    (0..inp.rot.len())
+        .filter(|&j| j != i && inp.aligned[j] && d.dot(inp.rot[j].row(2)).acos() < diagonal)
+        .collect()
+}
+
+/// The aligned photos' band-passed luminance on one pyramid level resampled onto a cube about
+/// the world (each cell the mean of the photos that see it), so that scoring a rotation of the
+/// photo sought costs one look-up per sample, not one projection per sample and neighbour.
+struct CubeMap {
+    n: usize,
+    /// Per face, row by row: the mean value, NaN where no aligned photo sees the cell.
+    cells: Vec<f32>,
+}
+
+impl CubeMap {
+    /// Cells `cell` radians apart at the cube's faces' centres.
+    fn new(inp: &RelocateInput, level: usize, cell: f64) -> Self {
+        let n = ((2.0 / cell.tan()).ceil() as usize).max(8);
+        let kl = inp.k.at_level(level);
+        let aligned: Vec<usize> = (0..inp.rot.len()).filter(|&j| inp.aligned[j]).collect();
+        let mut cells = vec![f32::NAN; 6 * n * n];
+        for (c, out) in cells.iter_mut().enumerate() {
+            let d = Self::direction(n, c);
+            let (mut sum, mut cnt) = (0.0f64, 0u32);
+            for &j in &aligned {
+                let pj = &inp.pyramids[j].levels[level];
+                let Some((x, y)) = kl.project(inp.rot[j] * d) else {
+                    continue;
+                };
+                if x < 0.0 || y < 0.0 || x > (pj.width - 1) as f64 || y > (pj.height - 1) as f64 {
+                    continue;
+                }
+                if let Some(v) = pj.sample(x as f32, y as f32) {
+                    sum += v[0] as f64;
+                    cnt += 1;
+                }
+            }
+            if cnt > 0 {
+                *out = (sum / cnt as f64) as f32;
+            }
+        }
+        Self { n, cells }
+    }
+
+    /// The unit direction of cell `c`.
+    fn direction(n: usize, c: usize) -> DVec3 {
+        let (face, rest) = (c / (n * n), c % (n * n));
+        let u = ((rest % n) as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+        let v = ((rest / n) as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+        let s = if face % 2 == 0 { 1.0 } else { -1.0 };
+        match face / 2 {
+            0 => DVec3::new(s, u, v),
+            1 => DVec3::new(u, s, v),
+            _ => DVec3::new(u, v, s),
+        }
+        .normalize()
+    }
+
+    /// The value seen along `d` (any length), NaN where no aligned photo sees it.
+    #[inline]
+    fn at(&self, d: DVec3) -> f32 {
+        let a = d.abs();
+        let (axis, m, u, v) = if a.x >= a.y && a.x >= a.z {
+            (0, d.x, d.y, d.z)
+        } else if a.y >= a.z {
+            (1, d.y, d.x, d.z)
+        } else {
+            (2, d.z, d.x, d.y)
+        };
+        let face = 2 * axis + usize::from(m < 0.0);
+        let inv = 1.0 / m.abs();
+        let n = self.n as f64;
+        let cu = (((u * inv + 1.0) * 0.5 * n) as usize).min(self.n - 1);
+        let cv = (((v * inv + 1.0) * 0.5 * n) as usize).min(self.n - 1);
+        self.cells[(face * self.n + cv) * self.n + cu]
+    }
+
+    /// ZNCC of `samples` (rays of the photo's camera and values) at world → camera rotation `r`
+    /// against the map, and the number of samples the map covers.
+    fn zncc(&self, samples: &[(DVec3, f64)], r: &DMat3) -> (f64, usize) {
+        let rt = r.transpose();
+        let mut m = Moments::default();
+        for &(ray, a) in samples {
+            let b = self.at(rt * ray);
+            if b.is_finite() {
+                m.add(a, b as f64);
+            }
+        }
+        (m.zncc(), m.n)
+    }
+}
+
+/// The aligned photos as the search sees them: [`CubeMap`]s of the coarsest level and the one
+/// below, built once for all the photos sought (again when one is placed).
+pub struct SearchMaps {
+    top: CubeMap,
+    next: CubeMap,
+}
+
+impl SearchMaps {
+    /// Cells half a level pixel apart, so a look-up is about as sharp as a projection.
+    pub fn new(inp: &RelocateInput) -> Self {
+        let top = inp.pyramids[0].levels.len() - 1;
+        let next = top.saturating_sub(1);
+        let cell = |l: usize| 0.5 / inp.k.at_level(l).f;
+        Self {
+            top: CubeMap::new(inp, top, cell(top)),
+            next: CubeMap::new(inp, next, cell(next)),
+        }
+    }
+}
+
+/// The rotation climbed from `r0` to the nearest peak of `score`: turns about the camera's own
+/// axes by `step` (x, y) and `roll` (z) radians, the best kept, both halved when none helps,
+/// down to a quarter. Returns it and its score.
+fn climb(score: &dyn Fn(&DMat3) -> f64, r0: DMat3, step: f64, roll: f64) -> (DMat3, f64) {
+    let (mut r, mut best) = (r0, score(&r0));
+    let (mut s, mut sr) = (step, roll);
+    for _ in 0..40 {
+        if s < step / 4.0 {
+            break;
+        }
+        let moves = [
+            DVec3::X * s,
+            -DVec3::X * s,
+            DVec3::Y * s,
+            -DVec3::Y * s,
+            DVec3::Z * sr,
+            -DVec3::Z * sr,
+        ];
+        let found = moves
+            .iter()
+            .map(|m| {
+                let t = exp_so3(*m) * r;
+                (score(&t), t)
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        match found {
+            Some((v, t)) if v > best => {
+                best = v;
+                r = t;
+            }
+            _ => {
+                s *= 0.5;
+                sr *= 0.5;
+            }
+        }
+    }
+    (r, best)
+}
+
+/// The best few rotations of `scored` (score, rotation; any order) more than [`DISTINCT_DEG`]
+/// apart, best first.
+fn distinct_peaks(mut scored: Vec<(f64, DMat3)>, count: usize) -> Vec<DMat3> {
+    scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let distinct = DISTINCT_DEG.to_radians();
+    let mut peaks: Vec<DMat3> = Vec::new();
+    for (_, r) in scored {
+        if peaks
+            .iter()
+            .all(|p| angle_of(*p * r.transpose()) > distinct)
+        {
+            peaks.push(r);
+            if peaks.len() == count {
+                break;
+            }
+        }
+    }
+    peaks
+}
+
+/// The rolls searched: within the aligned photos' own about `up`, two degrees more, `step`
+/// radians apart at most.
+fn rolls_about(aligned: &[DMat3], up: DVec3, step: f64) -> Vec<f64> {
+    let roll_of = |r: &DMat3| r.row(0).dot(up).clamp(-1.0, 1.0).asin().abs();
+    let range = aligned.iter().map(roll_of).fold(0.0, f64::max) + 2f64.to_radians();
+    let nr = (range / step).ceil().max(1.0) as i64;
+    (-nr..=nr).map(|j| j as f64 * range / nr as f64).collect()
+}
+
+/// Photo `i` placed against the aligned photos (module doc; `maps` of them): the sphere
+/// search, the refinement of its best peaks, and the verdict on them.
+pub fn relocate(inp: &RelocateInput, maps: &SearchMaps, i: usize) -> Relocation {
+    let unclear = Relocation::Unclear {
+        best: None,
+        runner_up: None,
+    };
+    let aligned: Vec<DMat3> = (0..inp.rot.len())
+        .filter(|&j| inp.aligned[j])
+        .map(|j| inp.rot[j])
+        .collect();
+    let Some(up) = level_up(&aligned) else {
+        return unclear;
+    };
+    let pyramids = inp.pyramids;
+    let top = pyramids[i].levels.len() - 1;
+    let (w, h) = (pyramids[i].levels[0].width, pyramids[i].levels[0].height);
+    let diagonal = 2.0 * ((w as f64).hypot(h as f64) / (2.0 * inp.k.f)).atan();
+    // One coarsest pixel apart; the roll one at the half-width.
+    let step = 1.0 / inp.k.at_level(top).f;
+    let roll_step = 1.0 / (0.5 * pyramids[i].levels[top].width as f64).max(1.0);
+    let samples = |level: usize, stride: usize| {
+        let s = ZnccSamples::new(pyramids, i, &inp.k.at_level(level), level, stride);
+        let n = s.len() as f64;
+        let cover = (MIN_COVER * n).ceil() as usize..=(MAX_COVER * n).floor() as usize;
+        (s, cover)
+    };
+    let (s_top, c_top) = samples(top, 2);
+    let scored: Vec<(f64, DMat3)> = sphere_grid(up, step, &rolls_about(&aligned, up, roll_step))
+        .into_iter()
+        .filter_map(|r| {
+            let (z, n) = maps.top.zncc(&s_top.rays, &r);
+            (z.is_finite() && c_top.contains(&n)).then_some((z, r))
+        })
+        .collect();
+    // Each peak climbed on the map of the level below; the best few distinct ones climbed again
+    // against the photos themselves on the next, and judged there.
+    let (s_next, c_next) = samples(top.saturating_sub(1), 1);
+    let on_next = |r: &DMat3| match maps.next.zncc(&s_next.rays, r) {
+        (z, n) if z.is_finite() && c_next.contains(&n) => z,
+        _ => f64::NEG_INFINITY,
+    };
+    let climbed: Vec<(f64, DMat3)> = distinct_peaks(scored, PEAKS)
+        .into_iter()
+        .map(|r0| {
+            let (r, z) = climb(&on_next, r0, step, roll_step);
+            (z, r)
+        })
+        .filter(|p| p.0.is_finite())
+        .collect();
+    let check = top.saturating_sub(2);
+    let kc = inp.k.at_level(check);
+    let (s_check, c_check) = samples(check, 2);
+    let on_check = |r: &DMat3| {
+        let nb = overlapping(inp, i, r, diagonal);
+        match pooled_zncc(&s_check, pyramids, *r, &nb, inp.rot, &kc, check) {
+            p if p.score.is_finite() && c_check.contains(&p.covered) => p.score,
+            _ => f64::NEG_INFINITY,
+        }
+    };
+    let finish = |r0: DMat3| {
+        let (r, z) = climb(&on_check, r0, 0.5 * step, 0.5 * roll_step);
+        Place {
+            rotation: r,
+            zncc: z,
+        }
+    };
+    let mut places: Vec<Place> = distinct_peaks(climbed, FINALISTS)
+        .into_iter()
+        .map(finish)
+        .filter(|p| p.zncc.is_finite())
+        .collect();
+    places.sort_by(|a, b| b.zncc.total_cmp(&a.zncc));
+    let Some(&best) = places.first() else {
+        return unclear;
+    };
+    // Around the best, from 5° off it every way: a place a little off that fits about as well
+    // (a sky view's hill top matched in part) is as much a rival as one far away.
+    let d = PROBE_DEG.to_radians();
+    let probes = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
+        .into_iter()
+        .chain([(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)])
+        .map(|(x, y)| {
+            let r0 = exp_so3(DVec3::new(x, y, 0.0).normalize() * d) * best.rotation;
+            finish(climb(&on_next, r0, step, roll_step).0)
+        });
+    places.extend(probes.filter(|p| p.zncc.is_finite()));
+    places.sort_by(|a, b| b.zncc.total_cmp(&a.zncc));
+    let best = places[0];
+    let near = NEAR_DEG.to_radians();
+    let runner_up = places
+        .iter()
+        .find(|p| angle_of(p.rotation * best.rotation.transpose()) > near)
+        .copied();
+    if best.zncc >= MIN_ZNCC && runner_up.is_none_or(|r| best.zncc - r.zncc >= MARGIN) {
+        Relocation::Placed { best, runner_up }
+    } else {
+        Relocation::Unclear {
+            best: Some(best),
+            runner_up,
+        }
+    }
+}
