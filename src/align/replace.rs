@@ -3,7 +3,7 @@
 use super::*;
 use crate::geometry::rotation::angle_of;
 use crate::graph::adjacency::overlap_fraction_sized;
-use crate::init::coarse::{relocate, RelocateInput, Relocation, SearchMaps};
+use crate::init::coarse::{place_alone, relocate, RelocateInput, Relocation, SearchMaps};
 
 /// Pairs of a photo placed again: the aligned photos its view overlaps by this fraction (as
 /// the adjacency of a start from cameras, [`crate::cameras::check_input_with`]).
@@ -66,6 +66,7 @@ impl Aligner {
                     self.q[i] = mat_to_quat(best.rotation);
                     self.admit(i, &aligned);
                     placed.push((i, self.q[i]));
+                    self.settle(i, &rot);
                     maps = None;
                 }
                 unclear => {
@@ -176,6 +177,25 @@ impl Aligner {
             if f >= PAIR_OVERLAP {
                 self.pairs.push([i.min(j), i.max(j)]);
             }
+        }
+    }
+
+    /// Photo `i`, just placed again, refined alone by LM against the photos it is paired with
+    /// (held at `rot`) on the two finest levels: the pass with everyone then starts from where it
+    /// ends (measured: otherwise that pass takes twice the iterations of the first, the photo
+    /// crawling in at 0.05° a step).
+    fn settle(&mut self, i: usize, rot: &[DMat3]) {
+        let nb: Vec<usize> = self
+            .pairs
+            .iter()
+            .filter_map(|&[a, b]| (a == i).then_some(b).or((b == i).then_some(a)))
+            .collect();
+        let finest = self.opts.finest_level;
+        let levels = [(finest + 1).min(self.levels - 1), finest];
+        let start = quat_to_mat(self.q[i]);
+        let (r, _, cnt) = place_alone(&self.pyramids, i, &nb, rot, start, &self.k, &levels);
+        if cnt > 0 {
+            self.q[i] = mat_to_quat(r);
         }
     }
 

@@ -69,6 +69,7 @@ pub use relocate::{
     level_up, relocate, Place, RelocateInput, Relocation, SearchMaps, MARGIN, MAX_COVER, MIN_COVER,
     MIN_ZNCC,
 };
+pub(crate) use resect::place_alone;
 pub use revisit::{revisit, Revisit, RevisitInput};
 
 use focal::*;

@@ -7,11 +7,14 @@
 //! pitch −90°…90° about the aligned photos' horizon ([`level_up`]), the roll within the aligned
 //! photos' own (hand-held: a few degrees) — scored by the ZNCC of its band-passed coarsest level
 //! against a cube map of the aligned photos' ([`SearchMaps`]), where they cover between
-//! [`MIN_COVER`] and [`MAX_COVER`] of it. The best distinct peaks are climbed on the map of the
-//! next level, the best few of those against the photos themselves on the level after
-//! ([`pooled_zncc`]); places 5° off the best are climbed too. The photo goes to the best place
-//! only when it lines up well ([`MIN_ZNCC`]) and clearly better ([`MARGIN`]) than every other
-//! place more than 1.5° from it. Otherwise it stays out: a wrong place is worse than a gap.
+//! [`MIN_COVER`] and [`MAX_COVER`] of it (every fourth pixel first, the best eighth again on
+//! every second). The best distinct peaks are climbed on the map of the next level, the best few
+//! of those against the photos themselves on the level after ([`pooled_zncc`]); places 5° off
+//! the best are climbed too. The photo goes to the best place only when it lines up well
+//! ([`MIN_ZNCC`]) and clearly better ([`MARGIN`]) than every place more than 3° from it, and
+//! every place 1.5–3° from it that fits about as well (a plain view's peak is wide) leads, refined
+//! by LM on the fine objective, to where the best leads. Otherwise it stays out: a wrong place
+//! is worse than a gap.
 //! (Measured on 10 synthetic three-row sets, the thresholds separate with little room: wrong
 //! places reached 0.72, right ones went down to 0.64; see docs/accuracy.md.)
 
@@ -48,8 +51,12 @@ const DISTINCT_DEG: f64 = 4.0;
 /// The best place is probed from this far off it (degrees) …
 const PROBE_DEG: f64 = 5.0;
 
-/// … and a place further from it than this is a rival.
+/// … and a place further from it than this is a rival: within [`BROAD_DEG`] it must lead,
+/// refined by LM, to where the best leads (within [`SAME_END_DEG`]); further it must fit
+/// [`MARGIN`] worse.
 const NEAR_DEG: f64 = 1.5;
+const BROAD_DEG: f64 = 3.0;
+const SAME_END_DEG: f64 = 0.2;
 
 /// What [`relocate`] looks at: the photos' pyramids, the aligned rotations (world → camera;
 /// those of the photos not in `aligned` are ignored) and the shared intrinsics.
@@ -372,16 +379,33 @@ pub fn relocate(inp: &RelocateInput, maps: &SearchMaps, i: usize) -> Relocation 
     // One coarsest pixel apart; the roll one at the half-width.
     let step = 1.0 / inp.k.at_level(top).f;
     let roll_step = 1.0 / (0.5 * pyramids[i].levels[top].width as f64).max(1.0);
-    let samples = |level: usize, stride: usize| {
+    // (The cover's range widened by `slack` for a rough count.)
+    let sampled = |level: usize, stride: usize, slack: f64| {
         let s = ZnccSamples::new(pyramids, i, &inp.k.at_level(level), level, stride);
         let n = s.len() as f64;
-        let cover = (MIN_COVER * n).ceil() as usize..=(MAX_COVER * n).floor() as usize;
+        let cover =
+            ((MIN_COVER - slack) * n).ceil() as usize..=((MAX_COVER + slack) * n).floor() as usize;
         (s, cover)
     };
-    let (s_top, c_top) = samples(top, 2);
-    let scored: Vec<(f64, DMat3)> = sphere_grid(up, step, &rolls_about(&aligned, up, roll_step))
+    let samples = |level: usize, stride: usize| sampled(level, stride, 0.0);
+    // Every rotation on every fourth pixel first; the best eighth again on every second.
+    let (s_rough, c_rough) = sampled(top, 4, 0.05);
+    let mut rough: Vec<(f64, DMat3)> = sphere_grid(up, step, &rolls_about(&aligned, up, roll_step))
         .into_iter()
         .filter_map(|r| {
+            let (z, n) = maps.top.zncc(&s_rough.rays, &r);
+            (z.is_finite() && c_rough.contains(&n)).then_some((z, r))
+        })
+        .collect();
+    let keep = (rough.len() / 8).max(50 * PEAKS).min(rough.len());
+    if keep > 0 {
+        rough.select_nth_unstable_by(keep - 1, |a, b| b.0.total_cmp(&a.0));
+        rough.truncate(keep);
+    }
+    let (s_top, c_top) = samples(top, 2);
+    let scored: Vec<(f64, DMat3)> = rough
+        .into_iter()
+        .filter_map(|(_, r)| {
             let (z, n) = maps.top.zncc(&s_top.rays, &r);
             (z.is_finite() && c_top.contains(&n)).then_some((z, r))
         })
@@ -439,13 +463,29 @@ pub fn relocate(inp: &RelocateInput, maps: &SearchMaps, i: usize) -> Relocation 
         });
     places.extend(probes.filter(|p| p.zncc.is_finite()));
     places.sort_by(|a, b| b.zncc.total_cmp(&a.zncc));
-    let best = places[0];
-    let near = NEAR_DEG.to_radians();
-    let runner_up = places
-        .iter()
-        .find(|p| angle_of(p.rotation * best.rotation.transpose()) > near)
-        .copied();
-    if best.zncc >= MIN_ZNCC && runner_up.is_none_or(|r| best.zncc - r.zncc >= MARGIN) {
+    let mut best = places[0];
+    let apart = |p: &Place| angle_of(p.rotation * best.rotation.transpose());
+    let (near, broad) = (NEAR_DEG.to_radians(), BROAD_DEG.to_radians());
+    // A rival further than the peak is broad must fit clearly worse; one within it (a plain
+    // view's peak is wide and flat: the climbs stop on it here and there) must lead where the
+    // best leads when both are refined on the fine objective.
+    let rivals: Vec<Place> = places.iter().filter(|p| apart(p) > near).copied().collect();
+    let far = rivals.iter().find(|p| apart(p) > broad).copied();
+    let runner_up = rivals.first().copied();
+    let mut settled = best.zncc >= MIN_ZNCC && far.is_none_or(|r| best.zncc - r.zncc >= MARGIN);
+    if settled && rivals.iter().any(|r| apart(r) <= broad) {
+        let nb = overlapping(inp, i, &best.rotation, diagonal);
+        let levels = [top.saturating_sub(2), top.saturating_sub(3)];
+        let end = |r: DMat3| place_alone(pyramids, i, &nb, inp.rot, r, inp.k, &levels).0;
+        let e0 = end(best.rotation);
+        let same = SAME_END_DEG.to_radians();
+        settled = rivals
+            .iter()
+            .filter(|p| apart(p) <= broad)
+            .all(|p| angle_of(end(p.rotation) * e0.transpose()) < same);
+        best.rotation = e0;
+    }
+    if settled {
         Relocation::Placed { best, runner_up }
     } else {
         Relocation::Unclear {

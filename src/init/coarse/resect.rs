@@ -269,7 +269,7 @@ pub(super) fn refine_image(
 /// of `levels` (coarse to fine) in turn, no step turning it more than 3° (the fine alignment's
 /// trust radius). Returns the rotation and, on the last level, the sum of squared differences
 /// and the number of terms.
-pub(super) fn place_alone(
+pub(crate) fn place_alone(
     pyramids: &[Pyramid],
     i: usize,
     nb: &[usize],
