@@ -163,7 +163,7 @@ pub struct Aligner {
     final_pairs: Option<(Vec<PairStats>, f64)>,
     /// The photos left out that [`Aligner::place_left_out`] placed again, with the rotation it
     /// put each at, once it has run.
-    relocated: Option<Vec<(usize, Quat)>>,
+    relocated: Option<Vec<replace::Relocated>>,
 }
 
 /// The cameras at one moment: rotations, shared intrinsics, per-photo focal-length factors.

@@ -13,6 +13,15 @@ const PAIR_OVERLAP: f64 = 0.1;
 /// again.
 const MAX_DRIFT_DEG: f64 = 1.0;
 
+/// A photo [`Aligner::place_left_out`] placed again.
+pub(super) struct Relocated {
+    photo: usize,
+    /// Where the search put it.
+    at: Quat,
+    /// Why it had been left out.
+    why: String,
+}
+
 impl Aligner {
     /// Once, at the end of the alignment: each photo still left out (too little detail for the
     /// placement's features, no matching features, or lining up with no neighbour after
@@ -63,9 +72,14 @@ impl Aligner {
             let r = relocate(&inp, m, i);
             match r {
                 Relocation::Placed { best, .. } => {
+                    let why = self.unplaced_reason(i).unwrap_or_default();
                     self.q[i] = mat_to_quat(best.rotation);
                     self.admit(i, &aligned);
-                    placed.push((i, self.q[i]));
+                    placed.push(Relocated {
+                        photo: i,
+                        at: self.q[i],
+                        why,
+                    });
                     self.settle(i, &rot);
                     maps = None;
                 }
@@ -102,23 +116,23 @@ impl Aligner {
         if !matches!(self.pass(), Some(Pass::Replaced { .. })) {
             return false;
         }
-        let moved: Vec<(usize, f64)> = self
+        let moved: Vec<(usize, f64, String)> = self
             .relocated
             .iter()
             .flatten()
-            .map(|&(i, q)| {
-                let d = angle_of(quat_to_mat(self.q[i]) * quat_to_mat(q).transpose());
-                (i, d.to_degrees())
+            .map(|r| {
+                let d = angle_of(quat_to_mat(self.q[r.photo]) * quat_to_mat(r.at).transpose());
+                (r.photo, d.to_degrees(), r.why.clone())
             })
-            .filter(|&(_, d)| d > MAX_DRIFT_DEG)
+            .filter(|&(_, d, _)| d > MAX_DRIFT_DEG)
             .collect();
         if moved.is_empty() {
             return false;
         }
-        for &(i, d) in &moved {
+        for (i, d, why) in moved {
             self.held_out[i] = Some(format!(
-                "a search of the whole sphere against the aligned photos placed it, but the \
-                 alignment then moved it by {d:.1}°: where it belongs is not certain"
+                "{why}; a search of the whole sphere against the aligned photos placed it, but \
+                 the alignment then moved it by {d:.1}°: where it belongs is not certain"
             ));
             self.free[i] = false;
         }
@@ -133,7 +147,7 @@ impl Aligner {
         let top = self.levels - 1;
         let mut tex: Vec<f64> = self.pyramids.iter().map(|p| p.texture[top]).collect();
         tex.sort_by(f64::total_cmp);
-        self.relocated.iter().flatten().any(|&(j, _)| j == i)
+        self.relocated.iter().flatten().any(|r| r.photo == i)
             && self.pyramids[i].texture[top] < 0.5 * tex[tex.len() / 2]
     }
 
