@@ -77,6 +77,7 @@ fn a_photo_left_out_by_the_start_is_placed_again() {
         "{:?}",
         cams.images[ODD].placement
     );
+    assert_eq!(cams.report.relocated, vec![cams.images[ODD].name.clone()]);
     let all: Vec<usize> = (0..set.images.len()).collect();
     let rms = rms_of(&cams, &set.truth, &all);
     assert!(rms < 0.01, "rotation RMS {rms}°");
@@ -96,6 +97,7 @@ fn a_plain_photo_stays_left_out_with_its_reason() {
     let cams = aligned(&images, &start_without_odd(&set));
     let odd = &cams.images[ODD];
     let why = odd.placement.reason().expect("it stays out");
+    assert!(cams.report.relocated.is_empty());
     assert!(why.starts_with(WHY), "{why}");
     assert!(why.contains("search of the whole sphere"), "{why}");
     let others: Vec<usize> = (0..images.len()).filter(|&i| i != ODD).collect();

@@ -15,7 +15,7 @@ const MAX_DRIFT_DEG: f64 = 1.0;
 
 /// A photo [`Aligner::place_left_out`] placed again.
 pub(super) struct Relocated {
-    photo: usize,
+    pub(super) photo: usize,
     /// Where the search put it.
     at: Quat,
     /// Why it had been left out.

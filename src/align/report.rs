@@ -155,6 +155,13 @@ impl Aligner {
             photometric_downweighted: self.opts.photometric.then_some(self.photo.downweighted),
             coarse,
             placement: self.template.report.placement.clone(),
+            relocated: self
+                .relocated
+                .iter()
+                .flatten()
+                .filter(|r| self.unplaced_reason(r.photo).is_none())
+                .map(|r| self.names[r.photo].clone())
+                .collect(),
             ..AlignReport::default()
         }
     }

@@ -146,6 +146,9 @@ pub struct AlignReport {
     pub coarse: Option<CoarseSummary>,
     pub local: Option<LocalSummary>,
     pub placement: Option<PlacementSummary>,
+    /// The photos left out that a search of the whole sphere against the aligned ones placed
+    /// again at the end (names; `"relocated"` in cameras.json).
+    pub relocated: Vec<String>,
     /// Wall seconds of the checks at the end (the σ and the pair figures the verdict weighs;
     /// natively).
     pub check_wall_s: Option<f64>,

@@ -11,7 +11,8 @@
 //! `"terms_evaluated"`, `"objective"`, `"robust_downweighted"`, `"photometric_downweighted"`,
 //! `"wall_s"`, `"unplaced"`, `"loops"`, `"loop_gap_deg_max"`, `"loop_gap_px_max"`,
 //! `"coarse_search"`, `"focal_estimate"`, `"failed_pairs"`, `"unreachable_images"`,
-//! `"check_wall_s"` (the σ and pair figures' share of `"wall_s"`), `"pair_stats"`
+//! `"check_wall_s"` (the σ and pair figures' share of `"wall_s"`), `"relocated"` (the photos left
+//! out that a search of the whole sphere placed again, by name), `"pair_stats"`
 //! (`[{"pair": [i, j], "terms", "nssd", "nssd_best_tiles"}]`) and `"verdict"`
 //! (`{"status": "good" | "doubtful" | "failed", "reasons": [{"code", "message", "photos":
 //! [names], "pairs": [[a, b]]}]}`, see [`crate::pipeline::verdict`]). Keys this version does not
@@ -198,6 +199,8 @@ struct FileSet {
     unreachable_images: Option<Vec<String>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     check_wall_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    relocated: Vec<String>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pair_stats: Vec<FilePairStats>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -422,6 +425,7 @@ impl TryFrom<FileSet> for CameraSet {
                     wall_s: p.wall_s,
                 }),
                 check_wall_s: f.check_wall_s,
+                relocated: f.relocated,
                 pairs,
                 verdict,
             },
@@ -486,6 +490,7 @@ impl From<&CameraSet> for FileSet {
             }),
             unreachable_images: local.map(|l| l.unreachable_images.clone()),
             check_wall_s: r.check_wall_s,
+            relocated: r.relocated.clone(),
             pair_stats: r
                 .pairs
                 .iter()

@@ -179,6 +179,12 @@ pub fn notes(cams: &CameraSet) -> Vec<String> {
             );
         }
     }
+    if !r.relocated.is_empty() {
+        out.push(format!(
+            "placed after all, by a search of the whole sphere against the aligned photos: {}",
+            r.relocated.join(", ")
+        ));
+    }
     let unplaced: Vec<String> = cams
         .images
         .iter()
