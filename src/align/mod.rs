@@ -38,7 +38,7 @@ mod stall;
 pub use confidence::Confidence;
 pub use options::{AlignOptions, IntrinsicsMode};
 pub use pairs::{
-    is_plain, mismatched_photos, texture_floor, Mismatched, MISMATCH, MISMATCH_FACTOR,
+    is_plain, mismatched_photos, plain_only, texture_floor, Mismatched, MISMATCH, MISMATCH_FACTOR,
     MISMATCH_FLOOR, MISMATCH_MIN_TEXTURE,
 };
 

@@ -230,6 +230,20 @@ pub fn is_plain(p: &PairStats, floor: f64) -> bool {
     p.texture.is_some_and(|[a, b]| a.max(b) < floor)
 }
 
+/// Per photo of `n`: whether it has measured overlaps in `pairs` and all are plain on both
+/// sides ([`is_plain`]): nothing in its pixels holds it.
+pub fn plain_only(n: usize, pairs: &[PairStats]) -> Vec<bool> {
+    let floor = texture_floor(n, pairs);
+    let (mut any, mut plain) = (vec![false; n], vec![true; n]);
+    for p in pairs.iter().filter(|p| p.nssd.is_some()) {
+        for &i in p.images.iter().filter(|&&i| i < n) {
+            any[i] = true;
+            plain[i] &= is_plain(p, floor);
+        }
+    }
+    (0..n).map(|i| any[i] && plain[i]).collect()
+}
+
 /// The median of the finite values (the upper one of an even count).
 fn median(v: impl Iterator<Item = f64>) -> Option<f64> {
     let mut f: Vec<f64> = v.filter(|v| v.is_finite()).collect();

@@ -84,11 +84,13 @@ impl Aligner {
         #[cfg(target_arch = "wasm32")]
         let _ = pairs_s;
         let sigma = |i: usize| conf.as_ref().and_then(|c| c.rotation_sigma_deg[i]);
+        let plain = plain_only(self.q.len(), &pairs);
         for (i, (e, s)) in out.images.iter_mut().zip(stats).enumerate() {
             e.stats = Some(PhotoStats {
                 residual_rms: s.residual_rms,
                 overlap_terms: s.overlap_terms,
-                weakly_constrained: s.weakly_constrained,
+                // Plain sky against plain sky everywhere: its σ (noise against noise) is no hold.
+                weakly_constrained: s.weakly_constrained || plain[i],
                 unreachable: false,
                 rotation_sigma_deg: sigma(i),
             });

@@ -18,7 +18,7 @@
 //! The thresholds were set on synthetic sets with truth and the real sets
 //! (`bench/verdict.py`, `docs/accuracy.md`).
 
-use crate::align::{is_plain, mismatched_photos, texture_floor};
+use crate::align::{is_plain, mismatched_photos, plain_only, texture_floor};
 use crate::cameras::{CameraSet, Method, PairStats, Reason, ReasonCode, Status, Verdict};
 
 pub use crate::align::{MISMATCH, MISMATCH_FACTOR, MISMATCH_FLOOR};
@@ -396,28 +396,60 @@ fn weak_overlap(cams: &CameraSet) -> Option<Finding> {
     })
 }
 
-/// Placed photos held too loosely to vouch for (the mismatched ones are reported already).
+/// Placed photos held too loosely to vouch for (the mismatched ones are reported already):
+/// a large rotation σ, or overlaps that are all plain on both sides (`align::is_plain`: then
+/// the σ, from noise against noise, means nothing, and neither does the residual).
 fn uncertain(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
-    let loose: Vec<(String, f64)> = cams
-        .images
-        .iter()
-        .enumerate()
-        .filter(|(i, e)| e.is_placed() && !mismatched.contains(i))
+    let plain = plain_only(cams.images.len(), &cams.report.pairs);
+    let candidates = || {
+        cams.images
+            .iter()
+            .enumerate()
+            .filter(|(i, e)| e.is_placed() && !mismatched.contains(i))
+    };
+    let loose: Vec<(String, f64)> = candidates()
+        .filter(|(i, _)| !plain[*i])
         .filter_map(|(_, e)| {
             let s = e.stats.as_ref()?.rotation_sigma_deg?;
             (s > SIGMA_MAX_DEG).then(|| (e.name.clone(), s))
         })
         .collect();
-    if loose.is_empty() {
+    let bare: Vec<String> = candidates()
+        .filter(|(i, _)| plain[*i])
+        .map(|(_, e)| e.name.clone())
+        .collect();
+    if loose.is_empty() && bare.is_empty() {
         return None;
     }
-    let names: Vec<String> = loose.iter().map(|l| l.0.clone()).collect();
+    let is = |n: usize| if n == 1 { "is" } else { "are" };
+    let mut said = Vec::new();
+    if !loose.is_empty() {
+        let names: Vec<String> = loose.iter().map(|l| l.0.clone()).collect();
+        said.push(format!(
+            "{} {} held loosely (rotation uncertain by up to {:.2}°): little texture in the \
+             overlaps",
+            listed(&names),
+            is(names.len()),
+            loose.iter().map(|l| l.1).fold(0.0, f64::max)
+        ));
+    }
+    if !bare.is_empty() {
+        said.push(format!(
+            "{} {} held by nothing in the pixels: only plain sky (or a plain wall) in every \
+             overlap, so nothing confirms where {}",
+            listed(&bare),
+            is(bare.len()),
+            if bare.len() == 1 {
+                "it sits"
+            } else {
+                "they sit"
+            }
+        ));
+    }
+    let names: Vec<String> = loose.iter().map(|l| l.0.clone()).chain(bare).collect();
     let message = format!(
-        "{} {} held loosely (rotation uncertain by up to {:.2}°): little texture in the \
-         overlaps. The mosaic may show a seam there; more overlap or a more textured view helps",
-        listed(&names),
-        if names.len() == 1 { "is" } else { "are" },
-        loose.iter().map(|l| l.1).fold(0.0, f64::max)
+        "{}. The mosaic may show a seam there; more overlap or a more textured view helps",
+        said.join("; ")
     );
     Some((
         Status::Doubtful,

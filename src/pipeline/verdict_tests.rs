@@ -232,3 +232,20 @@ fn nothing_measured_is_failed() {
     assert_eq!(v.status, Status::Failed);
     assert_eq!(codes(&v), vec![ReasonCode::NoEvidence]);
 }
+
+#[test]
+fn a_photo_held_only_by_plain_sky_is_named_and_plain_on_texture_is_not() {
+    // p3's two overlaps are plain on both sides: it is named even with a small σ and pairs
+    // that "agree" (noise against noise).
+    let mut cams = ring();
+    for p in cams.report.pairs.iter_mut().filter(|p| p.images.contains(&3)) {
+        p.texture = Some([0.1, 0.2]);
+    }
+    let v = judge(&cams);
+    assert_eq!(codes(&v), vec![ReasonCode::Uncertain]);
+    assert_eq!(v.reasons[0].photos, vec!["p3.jpg".to_string()]);
+    assert!(v.reasons[0].message.contains("held by nothing in the pixels"));
+    // One overlap with texture on one side holds it: nothing to say.
+    cams.report.pairs[2].texture = Some([0.1, 25.0]);
+    assert_eq!(codes(&judge(&cams)), Vec::<ReasonCode>::new());
+}
