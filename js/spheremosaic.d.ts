@@ -217,8 +217,10 @@ export interface Mosaic extends Image {
 /** cameras.json: shared intrinsics, one entry per photo (q maps a world ray to the camera's), the report. */
 export interface Cameras {
   intrinsics: { f: number; cx: number; cy: number; k1?: number; k2?: number };
-  images: { name: string; width: number; height: number; q: [number, number, number, number]; f?: number; placed?: boolean; weakly_constrained?: boolean; rotation_sigma_deg?: number | null; [key: string]: unknown }[];
+  images: { name: string; width: number; height: number; q: [number, number, number, number]; f?: number; placed?: boolean; unplaced_reason?: string; weakly_constrained?: boolean; rotation_sigma_deg?: number | null; [key: string]: unknown }[];
   focal_sigma_px?: number | null;
+  /** Photos first left out that a search of the whole sphere placed again, by name. */
+  relocated?: string[];
   verdict?: Verdict;
   adjacency?: [number, number][];
   [key: string]: unknown;
