@@ -231,14 +231,17 @@ pub fn is_plain(p: &PairStats, floor: f64) -> bool {
 }
 
 /// Per photo of `n`: whether it has measured overlaps in `pairs` and all are plain on both
-/// sides ([`is_plain`]): nothing in its pixels holds it.
+/// sides ([`is_plain`]) and do not line up better than [`MISMATCH_FLOOR`]: noise against
+/// noise, nothing in its pixels holds it. (Faint sky without noise lines up — nssd 0.05–0.07
+/// on Jordan Pond's noise-free set, its place 0.009° from the truth — and holds.)
 pub fn plain_only(n: usize, pairs: &[PairStats]) -> Vec<bool> {
     let floor = texture_floor(n, pairs);
     let (mut any, mut plain) = (vec![false; n], vec![true; n]);
-    for p in pairs.iter().filter(|p| p.nssd.is_some()) {
+    for p in pairs.iter() {
+        let Some(nssd) = p.nssd else { continue };
         for &i in p.images.iter().filter(|&&i| i < n) {
             any[i] = true;
-            plain[i] &= is_plain(p, floor);
+            plain[i] &= is_plain(p, floor) && nssd > MISMATCH_FLOOR;
         }
     }
     (0..n).map(|i| any[i] && plain[i]).collect()

@@ -235,17 +235,28 @@ fn nothing_measured_is_failed() {
 
 #[test]
 fn a_photo_held_only_by_plain_sky_is_named_and_plain_on_texture_is_not() {
-    // p3's two overlaps are plain on both sides: it is named even with a small σ and pairs
-    // that "agree" (noise against noise).
+    // p3's two overlaps are plain on both sides.
     let mut cams = ring();
-    for p in cams.report.pairs.iter_mut().filter(|p| p.images.contains(&3)) {
+    for p in cams
+        .report
+        .pairs
+        .iter_mut()
+        .filter(|p| p.images.contains(&3))
+    {
         p.texture = Some([0.1, 0.2]);
     }
+    // Plain but lining up (faint texture without noise): held, nothing to say.
+    assert_eq!(codes(&judge(&cams)), Vec::<ReasonCode>::new());
+    // Plain and lining up no better than noise against noise: named, though its σ is small
+    // and its pairs are no worse than unrelated photos' typical.
+    photo_pairs(&mut cams, 3, 0.9, 0.85);
     let v = judge(&cams);
     assert_eq!(codes(&v), vec![ReasonCode::Uncertain]);
     assert_eq!(v.reasons[0].photos, vec!["p3.jpg".to_string()]);
-    assert!(v.reasons[0].message.contains("held by nothing in the pixels"));
-    // One overlap with texture on one side holds it: nothing to say.
+    assert!(v.reasons[0]
+        .message
+        .contains("held by nothing in the pixels"));
+    // Texture on the other side of one overlap, not lining up: judged, and a mismatch.
     cams.report.pairs[2].texture = Some([0.1, 25.0]);
-    assert_eq!(codes(&judge(&cams)), Vec::<ReasonCode>::new());
+    assert_eq!(codes(&judge(&cams)), vec![ReasonCode::PhotoMismatch]);
 }
