@@ -40,7 +40,10 @@ impl Aligner {
         let mut mu = if rot { self.mu_rot } else { self.mu_int };
         let mut result = (false, 0.0, 0.0);
         let mut next = cur;
-        for _ in 0..4 {
+        // Up to 8 tries (μ × 10 each): from the small μ of a converging level, 4 tries never reach
+        // a damping that shortens the step (μ ≈ 1), so a level whose Gauss–Newton step overshoots
+        // once ended there (Jordan Pond's sky view img_022 0.009° short of its place).
+        for _ in 0..8 {
             let Some((x, mu_step)) = self.solve_within_trust_radius(&ne, &layout, mu) else {
                 mu *= 10.0;
                 continue;
