@@ -3,14 +3,14 @@
 //! whose place cannot be told stays out with its reason. Synthetic scenes only
 //! (`spheremosaic::synth`).
 
+mod pan_support;
+
+use pan_support::pan_on;
 use spheremosaic::align::AlignOptions;
 use spheremosaic::cameras::{CameraSet, Method, Placement};
 use spheremosaic::geometry::rotation::retract;
-use spheremosaic::graph::Grid;
 use spheremosaic::pipeline::align;
-use spheremosaic::synth::{
-    pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions, SynthSet,
-};
+use spheremosaic::synth::{pairwise_rotation_error_deg, SynthSet};
 use spheremosaic::RgbaImage;
 
 /// The photo left out.
@@ -22,21 +22,7 @@ const WHY: &str = "too little detail to match: 1 % of it has texture (plain sky,
 /// A 360° row of 9 views 40° apart (hfov 60, 320×240: each overlaps its neighbours by a
 /// third, so one left out leaves a gap) with their 2° / 5 % start.
 fn pan() -> SynthSet {
-    let o = SynthOptions {
-        width: 320,
-        height: 240,
-        hfov_deg: 60.0,
-        init_rot_deg: 2.0,
-        init_f_pct: 5.0,
-        seed: 5,
-        ..Default::default()
-    };
-    synth_set(
-        &ProceduralScene { seed: 5 },
-        &Grid::parse("0:9:0:40").unwrap(),
-        &o,
-    )
-    .unwrap()
+    pan_on("0:9:0:40", 5)
 }
 
 /// The start with photo `ODD` left out, its rotation far from the truth (40° about a tilted

@@ -2,37 +2,18 @@
 //! photos"): reported unplaced by name with the reason, and the others aligned without them.
 //! Synthetic scenes only (`spheremosaic::synth`).
 
+mod pan_support;
+
+use pan_support::pan_on;
 use spheremosaic::align::AlignOptions;
 use spheremosaic::cameras::{CameraSet, Method, ReasonCode, Status};
 use spheremosaic::geometry::rotation::retract;
-use spheremosaic::graph::Grid;
 use spheremosaic::pipeline::align;
-use spheremosaic::synth::{
-    pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions, SynthSet,
-};
+use spheremosaic::synth::{pairwise_rotation_error_deg, SynthSet};
 use spheremosaic::RgbaImage;
 
 /// The photo made wrong.
 const ODD: usize = 3;
-
-/// A partial pan of views on `grid` (hfov 60, 320×240) with its 2° / 5 % start.
-fn pan_on(grid: &str, scene: u64) -> SynthSet {
-    let o = SynthOptions {
-        width: 320,
-        height: 240,
-        hfov_deg: 60.0,
-        init_rot_deg: 2.0,
-        init_f_pct: 5.0,
-        seed: 5,
-        ..Default::default()
-    };
-    synth_set(
-        &ProceduralScene { seed: scene },
-        &Grid::parse(grid).unwrap(),
-        &o,
-    )
-    .unwrap()
-}
 
 /// 8 views 15° apart.
 fn pan(scene: u64) -> SynthSet {

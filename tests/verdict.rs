@@ -1,26 +1,19 @@
 //! The verdict on whole alignments (`spheremosaic::pipeline::verdict`): a deliberately wrong
 //! start ends "not good", a good one "good". Synthetic scenes only (`spheremosaic::synth`).
 
+mod pan_support;
+
+use pan_support::pan_on;
 use spheremosaic::align::AlignOptions;
 use spheremosaic::cameras::{CameraSet, Method, Status};
 use spheremosaic::graph::Grid;
 use spheremosaic::pipeline::{align, cameras_from_grid};
-use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthOptions};
+use spheremosaic::synth::pairwise_rotation_error_deg;
 
 /// A partial pan of 6 views 15° apart (hfov 60, 320×240), and the aligned cameras from `init`
 /// (`None`: the synthetic 2° / 5 % start) with the true rotation RMS over all pairs (degrees).
 fn pan(init: Option<&str>) -> (CameraSet, f64) {
-    let grid = Grid::parse("0:6:0:15").unwrap();
-    let o = SynthOptions {
-        width: 320,
-        height: 240,
-        hfov_deg: 60.0,
-        init_rot_deg: 2.0,
-        init_f_pct: 5.0,
-        seed: 5,
-        ..Default::default()
-    };
-    let set = synth_set(&ProceduralScene { seed: 5 }, &grid, &o).unwrap();
+    let set = pan_on("0:6:0:15", 5);
     let start = match init {
         Some(g) => {
             let photos: Vec<(String, usize, usize)> = set
