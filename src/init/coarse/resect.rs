@@ -9,7 +9,7 @@ use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::{exp_so3, mat_to_quat, quat_to_mat, retract, Quat};
 use crate::imaging::pyramid::Pyramid;
 
-/// Image `i`'s pixels on one level as [`joint_zncc_of`] reads them: every `stride`-th pixel's
+/// Image `i`'s pixels on one level as [`pooled_zncc`] reads them: every `stride`-th pixel's
 /// ray in its camera (unprojected once: with k1 the unprojection iterates, and a resection scores
 /// thousands of rotations of the same pixels) and band-passed value.
 pub(crate) struct ZnccSamples {
@@ -52,20 +52,7 @@ pub(crate) fn joint_zncc(
     stride: usize,
 ) -> (f64, usize) {
     let samples = ZnccSamples::new(pyramids, i, kl, level, stride);
-    joint_zncc_of(&samples, pyramids, ri, nb, rot, kl, level)
-}
-
-/// [`joint_zncc`] of the image whose pixels `samples` holds.
-pub(crate) fn joint_zncc_of(
-    samples: &ZnccSamples,
-    pyramids: &[Pyramid],
-    ri: DMat3,
-    nb: &[usize],
-    rot: &[DMat3],
-    kl: &Intrinsics,
-    level: usize,
-) -> (f64, usize) {
-    let p = pooled_zncc(samples, pyramids, ri, nb, rot, kl, level);
+    let p = pooled_zncc(&samples, pyramids, ri, nb, rot, kl, level);
     (p.score, p.terms)
 }
 
@@ -80,8 +67,8 @@ pub(crate) struct Pooled {
     pub covered: usize,
 }
 
-/// [`joint_zncc_of`], also counting the image's samples that land in some neighbour (how much of
-/// it the neighbours cover).
+/// [`joint_zncc`] of the image whose pixels `samples` holds, also counting its samples that
+/// land in some neighbour (how much of it the neighbours cover).
 pub(crate) fn pooled_zncc(
     samples: &ZnccSamples,
     pyramids: &[Pyramid],
@@ -173,8 +160,8 @@ pub(crate) fn resect(
     let scored: Vec<(f64, usize, DMat3)> = cands
         .into_iter()
         .map(|r| {
-            let (s, n) = joint_zncc_of(&samples, pyramids, r, nb, rot, &kl, level);
-            (s, n, r)
+            let p = pooled_zncc(&samples, pyramids, r, nb, rot, &kl, level);
+            (p.score, p.terms, r)
         })
         .collect();
     let n_max = scored.iter().map(|s| s.1).max()?;
