@@ -178,6 +178,31 @@ pub fn log_so3(m: DMat3) -> DVec3 {
     }
 }
 
+/// The world's up direction from cameras' world → camera rotations: the smallest eigenvector of
+/// `Σ xᵢ xᵢᵀ` of their x axes `xᵢ = R_iᵀ e_x` (photographers keep the camera's x axis level),
+/// signed like their up (`−y`) axes; `None` when the x axes do not determine it (all alike:
+/// one photo, or one column of photos).
+pub fn level_up(rot: impl IntoIterator<Item = DMat3>) -> Option<DVec3> {
+    let mut s = [[0.0f64; 3]; 3];
+    let mut cam_up = DVec3::ZERO;
+    for r in rot {
+        let x = r.row(0);
+        cam_up -= r.row(1);
+        for (i, si) in s.iter_mut().enumerate() {
+            for (j, sij) in si.iter_mut().enumerate() {
+                *sij += x[i] * x[j];
+            }
+        }
+    }
+    let (vals, vecs) = crate::geometry::linalg::sym_eigen(s);
+    let gap = vals[1] - vals[0];
+    if gap.is_nan() || gap <= 1e-3 * vals[2].max(1e-12) {
+        return None;
+    }
+    let up = vecs[0];
+    Some(if up.dot(cam_up) < 0.0 { -up } else { up })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

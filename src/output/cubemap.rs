@@ -9,8 +9,7 @@ use glam::{DMat3, DVec3};
 
 use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
-use crate::geometry::linalg::sym_eigen;
-use crate::geometry::rotation::{from_yaw_pitch_roll, mat_to_quat, quat_to_mat};
+use crate::geometry::rotation::{from_yaw_pitch_roll, level_up, mat_to_quat, quat_to_mat};
 use crate::imaging::image::RgbaImage;
 
 /// Applies the world rotation `m` (new world ray = `m` · old world ray) to every camera.
@@ -29,34 +28,17 @@ pub fn rotate_output(cams: &CameraSet, yaw: f64, pitch: f64, roll: f64) -> Camer
     rotate_world(cams, quat_to_mat(from_yaw_pitch_roll(yaw, pitch, roll)))
 }
 
-/// The world "up" direction estimated from the cameras (unit, in world coordinates): the smallest
-/// eigenvector of `Σ xᵢ xᵢᵀ` of the camera x axes `xᵢ = R_iᵀ e_x` (photographers keep the camera's
-/// x axis level), signed to agree with the cameras' own up (`−y`) axes. Errors when the x axes do
-/// not determine it (fewer than two distinct ones, e.g. a single photo or one column of photos).
+/// The world "up" direction estimated from the cameras (unit, in world coordinates):
+/// [`level_up`]. Errors when the x axes do not determine it (fewer than two distinct ones, e.g. a
+/// single photo or one column of photos).
 pub fn estimate_up(cams: &CameraSet) -> Result<DVec3> {
-    let mut s = [[0.0f64; 3]; 3];
-    let mut cam_up = DVec3::ZERO;
-    for e in &cams.images {
-        let rt = quat_to_mat(e.q).transpose();
-        let x = rt * DVec3::X;
-        cam_up -= rt * DVec3::Y;
-        for i in 0..3 {
-            for j in 0..3 {
-                s[i][j] += x[i] * x[j];
-            }
-        }
-    }
-    let (vals, vecs) = sym_eigen(s);
-    let gap = vals[1] - vals[0];
-    if gap.is_nan() || gap <= 1e-3 * vals[2].max(1e-12) {
-        return Err(Error::BadOption(format!(
+    level_up(cams.images.iter().map(|e| quat_to_mat(e.q))).ok_or_else(|| {
+        Error::BadOption(format!(
             "cannot level the horizon: the {} photos' horizontal axes all point the same way; \
              level needs photos at several yaws (or give --pitch/--roll by hand)",
             cams.images.len()
-        )));
-    }
-    let up = vecs[0];
-    Ok(if up.dot(cam_up) < 0.0 { -up } else { up })
+        ))
+    })
 }
 
 /// Automatic horizon levelling: rotates the world by the smallest rotation that takes the

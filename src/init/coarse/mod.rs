@@ -66,8 +66,7 @@ mod stages;
 
 pub use averaging::average_rotations;
 pub use relocate::{
-    level_up, relocate, Place, RelocateInput, Relocation, SearchMaps, MARGIN, MAX_COVER, MIN_COVER,
-    MIN_ZNCC,
+    relocate, Place, RelocateInput, Relocation, SearchMaps, MARGIN, MAX_COVER, MIN_COVER, MIN_ZNCC,
 };
 pub(crate) use resect::place_alone;
 pub use revisit::{revisit, Revisit, RevisitInput};

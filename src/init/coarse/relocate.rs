@@ -21,8 +21,7 @@
 use glam::{DMat3, DVec3};
 
 use super::*;
-use crate::geometry::linalg::sym_eigen;
-use crate::geometry::rotation::{angle_of, exp_so3};
+use crate::geometry::rotation::{angle_of, exp_so3, level_up};
 
 /// A place must have at least this fraction of the photo's samples covered by aligned photos
 /// (a sky view of a three-row set overlaps the row below by about a fifth of its height).
@@ -114,30 +113,6 @@ impl Relocation {
             ),
         }
     }
-}
-
-/// The world's up direction from the aligned cameras: the smallest eigenvector of `Σ xᵢ xᵢᵀ` of
-/// their x axes (photographers keep the camera's x axis level), signed like their up (`−y`)
-/// axes; `None` when the x axes do not determine it (all alike).
-pub fn level_up(rot: &[DMat3]) -> Option<DVec3> {
-    let mut s = [[0.0f64; 3]; 3];
-    let mut cam_up = DVec3::ZERO;
-    for r in rot {
-        let x = r.row(0);
-        cam_up -= r.row(1);
-        for (i, si) in s.iter_mut().enumerate() {
-            for (j, sij) in si.iter_mut().enumerate() {
-                *sij += x[i] * x[j];
-            }
-        }
-    }
-    let (vals, vecs) = sym_eigen(s);
-    let gap = vals[1] - vals[0];
-    if gap.is_nan() || gap <= 1e-3 * vals[2].max(1e-12) {
-        return None;
-    }
-    let up = vecs[0];
-    Some(if up.dot(cam_up) < 0.0 { -up } else { up })
 }
 
 /// The world → camera rotation looking along `d` (unit, world) with its x axis level about `up`
@@ -369,7 +344,7 @@ pub fn relocate(inp: &RelocateInput, maps: &SearchMaps, i: usize) -> Relocation 
         .filter(|&j| inp.aligned[j])
         .map(|j| inp.rot[j])
         .collect();
-    let Some(up) = level_up(&aligned) else {
+    let Some(up) = level_up(aligned.iter().copied()) else {
         return unclear;
     };
     let pyramids = inp.pyramids;
