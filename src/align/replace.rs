@@ -39,9 +39,7 @@ impl Aligner {
         let n = self.q.len();
         let base = self.opts.base_image;
         let top = self.levels - 1;
-        let mut tex: Vec<f64> = self.pyramids.iter().map(|p| p.texture[top]).collect();
-        tex.sort_by(f64::total_cmp);
-        let median = tex[n / 2];
+        let median = self.median_top_texture();
         let mut left: Vec<usize> = (0..n)
             .filter(|&i| {
                 self.unplaced_reason(i).is_some()
@@ -144,11 +142,16 @@ impl Aligner {
     /// than half the median photo's on the coarsest level): [`mismatched_photos`] does not
     /// judge it.
     pub(super) fn relocated_weak(&self, i: usize) -> bool {
+        self.relocated.iter().flatten().any(|r| r.photo == i)
+            && self.pyramids[i].texture[self.levels - 1] < 0.5 * self.median_top_texture()
+    }
+
+    /// The median photo's texture on the coarsest level (the upper one of an even count).
+    fn median_top_texture(&self) -> f64 {
         let top = self.levels - 1;
         let mut tex: Vec<f64> = self.pyramids.iter().map(|p| p.texture[top]).collect();
         tex.sort_by(f64::total_cmp);
-        self.relocated.iter().flatten().any(|r| r.photo == i)
-            && self.pyramids[i].texture[top] < 0.5 * tex[tex.len() / 2]
+        tex[tex.len() / 2]
     }
 
     /// Photo `i`, placed again: no reason held, free, paired with the `aligned` photos it
