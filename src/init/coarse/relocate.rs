@@ -22,6 +22,7 @@ use glam::{DMat3, DVec3};
 
 use super::*;
 use crate::geometry::rotation::{angle_of, exp_so3, level_up};
+use crate::imaging::image::GradPlane;
 
 /// A place must have at least this fraction of the photo's samples covered by aligned photos
 /// (a sky view of a three-row set overlaps the row below by about a fifth of its height).
@@ -131,7 +132,7 @@ fn looking(d: DVec3, up: DVec3, roll: f64) -> Option<DMat3> {
 
 /// The rotations tried: optical axes `step` radians apart over the sphere about `up`, each with
 /// the rolls `rolls`.
-fn sphere_grid(up: DVec3, step: f64, rolls: &[f64]) -> Vec<DMat3> {
+pub(super) fn sphere_grid(up: DVec3, step: f64, rolls: &[f64]) -> Vec<DMat3> {
     let h1 = if up.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
     let h1 = (h1 - up * h1.dot(up)).normalize();
     let h2 = up.cross(h1);
@@ -161,32 +162,48 @@ fn overlapping(inp: &RelocateInput, i: usize, r: &DMat3, diagonal: f64) -> Vec<u
 /// The aligned photos' band-passed luminance on one pyramid level resampled onto a cube about
 /// the world (each cell the mean of the photos that see it), so that scoring a rotation of the
 /// photo sought costs one look-up per sample, not one projection per sample and neighbour.
-struct CubeMap {
+pub(super) struct CubeMap {
     n: usize,
     /// Per face, row by row: the mean value, NaN where no aligned photo sees the cell.
     cells: Vec<f32>,
 }
 
 impl CubeMap {
-    /// Cells `cell` radians apart at the cube's faces' centres.
+    /// Cells `cell` radians apart at the cube's faces' centres, of pyramid level `level`.
     fn new(inp: &RelocateInput, level: usize, cell: f64) -> Self {
+        let views: Vec<(DMat3, &GradPlane)> = (0..inp.rot.len())
+            .filter(|&j| inp.aligned[j])
+            .map(|j| (inp.rot[j], &inp.pyramids[j].levels[level]))
+            .collect();
+        let sizes: Vec<(DMat3, usize, usize)> =
+            views.iter().map(|(r, p)| (*r, p.width, p.height)).collect();
+        Self::of_views(&sizes, &inp.k.at_level(level), cell, |v, x, y| {
+            views[v].1.sample(x, y).map(|s| s[0])
+        })
+    }
+
+    /// Cells `cell` radians apart of `views` (world → camera rotation, width, height; all seen
+    /// through `kl`), `sample(view, x, y)` giving a view's value at a pixel position.
+    pub(super) fn of_views(
+        views: &[(DMat3, usize, usize)],
+        kl: &Intrinsics,
+        cell: f64,
+        sample: impl Fn(usize, f32, f32) -> Option<f32>,
+    ) -> Self {
         let n = ((2.0 / cell.tan()).ceil() as usize).max(8);
-        let kl = inp.k.at_level(level);
-        let aligned: Vec<usize> = (0..inp.rot.len()).filter(|&j| inp.aligned[j]).collect();
         let mut cells = vec![f32::NAN; 6 * n * n];
         for (c, out) in cells.iter_mut().enumerate() {
             let d = Self::direction(n, c);
             let (mut sum, mut cnt) = (0.0f64, 0u32);
-            for &j in &aligned {
-                let pj = &inp.pyramids[j].levels[level];
-                let Some((x, y)) = kl.project(inp.rot[j] * d) else {
+            for (v, &(r, w, h)) in views.iter().enumerate() {
+                let Some((x, y)) = kl.project(r * d) else {
                     continue;
                 };
-                if x < 0.0 || y < 0.0 || x > (pj.width - 1) as f64 || y > (pj.height - 1) as f64 {
+                if x < 0.0 || y < 0.0 || x > (w - 1) as f64 || y > (h - 1) as f64 {
                     continue;
                 }
-                if let Some(v) = pj.sample(x as f32, y as f32) {
-                    sum += v[0] as f64;
+                if let Some(s) = sample(v, x as f32, y as f32) {
+                    sum += s as f64;
                     cnt += 1;
                 }
             }
@@ -213,7 +230,7 @@ impl CubeMap {
 
     /// The value seen along `d` (any length), NaN where no aligned photo sees it.
     #[inline]
-    fn at(&self, d: DVec3) -> f32 {
+    pub(super) fn at(&self, d: DVec3) -> f32 {
         let a = d.abs();
         let (axis, m, u, v) = if a.x >= a.y && a.x >= a.z {
             (0, d.x, d.y, d.z)
@@ -268,7 +285,12 @@ impl SearchMaps {
 /// The rotation climbed from `r0` to the nearest peak of `score`: turns about the camera's own
 /// axes by `step` (x, y) and `roll` (z) radians, the best kept, both halved when none helps,
 /// down to a quarter. Returns it and its score.
-fn climb(score: &dyn Fn(&DMat3) -> f64, r0: DMat3, step: f64, roll: f64) -> (DMat3, f64) {
+pub(super) fn climb(
+    score: &dyn Fn(&DMat3) -> f64,
+    r0: DMat3,
+    step: f64,
+    roll: f64,
+) -> (DMat3, f64) {
     let (mut r, mut best) = (r0, score(&r0));
     let (mut s, mut sr) = (step, roll);
     for _ in 0..40 {
@@ -306,7 +328,7 @@ fn climb(score: &dyn Fn(&DMat3) -> f64, r0: DMat3, step: f64, roll: f64) -> (DMa
 
 /// The best few rotations of `scored` (score, rotation; any order) more than [`DISTINCT_DEG`]
 /// apart, best first.
-fn distinct_peaks(mut scored: Vec<(f64, DMat3)>, count: usize) -> Vec<DMat3> {
+pub(super) fn distinct_peaks(mut scored: Vec<(f64, DMat3)>, count: usize) -> Vec<DMat3> {
     scored.sort_by(|a, b| b.0.total_cmp(&a.0));
     let distinct = DISTINCT_DEG.to_radians();
     let mut peaks: Vec<DMat3> = Vec::new();
@@ -326,7 +348,7 @@ fn distinct_peaks(mut scored: Vec<(f64, DMat3)>, count: usize) -> Vec<DMat3> {
 
 /// The rolls searched: within the aligned photos' own about `up`, two degrees more, `step`
 /// radians apart at most.
-fn rolls_about(aligned: &[DMat3], up: DVec3, step: f64) -> Vec<f64> {
+pub(super) fn rolls_about(aligned: &[DMat3], up: DVec3, step: f64) -> Vec<f64> {
     let roll_of = |r: &DMat3| r.row(0).dot(up).clamp(-1.0, 1.0).asin().abs();
     let range = aligned.iter().map(roll_of).fold(0.0, f64::max) + 2f64.to_radians();
     let nr = (range / step).ceil().max(1.0) as i64;
