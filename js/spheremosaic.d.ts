@@ -221,6 +221,8 @@ export interface Cameras {
   focal_sigma_px?: number | null;
   /** Photos first left out that a search of the whole sphere placed again, by name. */
   relocated?: string[];
+  /** Plain photos (sky with no detail) placed by their brightness alone, approximately, by name. */
+  placed_by_shading?: string[];
   verdict?: Verdict;
   adjacency?: [number, number][];
   [key: string]: unknown;

@@ -33,6 +33,7 @@ mod passes;
 mod replace;
 mod report;
 mod schedule;
+mod shade;
 mod stall;
 
 pub use confidence::Confidence;
@@ -167,6 +168,9 @@ pub struct Aligner {
     /// The photos left out that [`Aligner::place_left_out`] placed again, with the rotation it
     /// put each at, once it has run.
     relocated: Option<Vec<replace::Relocated>>,
+    /// The plain photos [`Aligner::place_by_brightness`] placed, once it has run: placed, not
+    /// refined, reported apart.
+    shaded: Option<Vec<usize>>,
 }
 
 /// The cameras at one moment: rotations, shared intrinsics, per-photo focal-length factors.

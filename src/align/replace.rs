@@ -147,7 +147,7 @@ impl Aligner {
     }
 
     /// The median photo's texture on the coarsest level (the upper one of an even count).
-    fn median_top_texture(&self) -> f64 {
+    pub(super) fn median_top_texture(&self) -> f64 {
         let top = self.levels - 1;
         let mut tex: Vec<f64> = self.pyramids.iter().map(|p| p.texture[top]).collect();
         tex.sort_by(f64::total_cmp);
@@ -217,7 +217,7 @@ impl Aligner {
     }
 
     /// Photo `i`'s reason for staying out, replaced.
-    fn set_reason(&mut self, i: usize, why: String) {
+    pub(super) fn set_reason(&mut self, i: usize, why: String) {
         match &mut self.coarse {
             Some(c) if c.unplaced[i].is_some() && self.held_out[i].is_none() => {
                 c.unplaced[i] = Some(why)

@@ -42,6 +42,9 @@ impl Aligner {
 
     /// Why image `i` is not placed: the coarse stage's reason, or no texture at all.
     pub(super) fn unplaced_reason(&self, i: usize) -> Option<String> {
+        if self.is_shaded(i) {
+            return None;
+        }
         if let Some(why) = &self.held_out[i] {
             return Some(why.clone());
         }
@@ -163,6 +166,12 @@ impl Aligner {
                 .flatten()
                 .filter(|r| self.unplaced_reason(r.photo).is_none())
                 .map(|r| self.names[r.photo].clone())
+                .collect(),
+            placed_by_shading: self
+                .shaded
+                .iter()
+                .flatten()
+                .map(|&i| self.names[i].clone())
                 .collect(),
             ..AlignReport::default()
         }

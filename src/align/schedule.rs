@@ -108,6 +108,7 @@ impl Aligner {
             held_out,
             final_pairs: None,
             relocated: None,
+            shaded: None,
             distortion: opts.refine_distortion,
             names,
             pyramids,
@@ -243,6 +244,7 @@ impl Aligner {
         if self.judge_relocated() || self.leave_out_mismatched() || self.place_left_out() {
             return Ok(p);
         }
+        self.place_by_brightness();
         let pass = self.pass().cloned().unwrap_or(Pass::First);
         self.phase = Phase::Done { pass };
         Ok(Progress { done: true, ..p })

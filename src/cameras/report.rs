@@ -149,6 +149,9 @@ pub struct AlignReport {
     /// The photos left out that a search of the whole sphere against the aligned ones placed
     /// again at the end (names; `"relocated"` in cameras.json).
     pub relocated: Vec<String>,
+    /// Plain photos (sky with no detail) placed by their brightness alone, approximately, and
+    /// not refined by the detail (names; `"placed_by_shading"` in cameras.json).
+    pub placed_by_shading: Vec<String>,
     /// Wall seconds of the checks at the end (the σ and the pair figures the verdict weighs;
     /// natively).
     pub check_wall_s: Option<f64>,

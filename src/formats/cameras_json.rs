@@ -12,7 +12,8 @@
 //! `"wall_s"`, `"unplaced"`, `"loops"`, `"loop_gap_deg_max"`, `"loop_gap_px_max"`,
 //! `"coarse_search"`, `"focal_estimate"`, `"failed_pairs"`, `"unreachable_images"`,
 //! `"check_wall_s"` (the σ and pair figures' share of `"wall_s"`), `"relocated"` (the photos left
-//! out that a search of the whole sphere placed again, by name), `"pair_stats"`
+//! out that a search of the whole sphere placed again, by name), `"placed_by_shading"` (plain
+//! photos placed by their brightness alone, approximately, by name), `"pair_stats"`
 //! (`[{"pair": [i, j], "terms", "nssd", "nssd_best_tiles", "texture"}]`) and `"verdict"`
 //! (`{"status": "good" | "doubtful" | "failed", "reasons": [{"code", "message", "photos":
 //! [names], "pairs": [[a, b]]}]}`, see [`crate::pipeline::verdict`]). Keys this version does not
@@ -203,6 +204,8 @@ struct FileSet {
     check_wall_s: Option<f64>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     relocated: Vec<String>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    placed_by_shading: Vec<String>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pair_stats: Vec<FilePairStats>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -429,6 +432,7 @@ impl TryFrom<FileSet> for CameraSet {
                 }),
                 check_wall_s: f.check_wall_s,
                 relocated: f.relocated,
+                placed_by_shading: f.placed_by_shading,
                 pairs,
                 verdict,
             },
@@ -494,6 +498,7 @@ impl From<&CameraSet> for FileSet {
             unreachable_images: local.map(|l| l.unreachable_images.clone()),
             check_wall_s: r.check_wall_s,
             relocated: r.relocated.clone(),
+            placed_by_shading: r.placed_by_shading.clone(),
             pair_stats: r
                 .pairs
                 .iter()

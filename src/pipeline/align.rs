@@ -185,6 +185,12 @@ pub fn notes(cams: &CameraSet) -> Vec<String> {
             r.relocated.join(", ")
         ));
     }
+    if !r.placed_by_shading.is_empty() {
+        out.push(format!(
+            "placed by the brightness of the sky alone (no detail to match; approximate): {}",
+            r.placed_by_shading.join(", ")
+        ));
+    }
     let unplaced: Vec<String> = cams
         .images
         .iter()

@@ -371,7 +371,7 @@ fn weak_overlap(cams: &CameraSet) -> Option<Finding> {
     let terms: Vec<(String, u64)> = cams
         .images
         .iter()
-        .filter(|e| e.is_placed())
+        .filter(|e| e.is_placed() && !shaded(cams, e))
         .filter_map(|e| e.stats.as_ref().map(|s| (e.name.clone(), s.overlap_terms)))
         .collect();
     let typical = median(terms.iter().map(|t| t.1 as f64).collect())?;
@@ -398,7 +398,8 @@ fn weak_overlap(cams: &CameraSet) -> Option<Finding> {
 
 /// Placed photos held too loosely to vouch for (the mismatched ones are reported already):
 /// a large rotation σ, or overlaps that are all plain on both sides (`align::is_plain`: then
-/// the σ, from noise against noise, means nothing, and neither does the residual).
+/// the σ, from noise against noise, means nothing, and neither does the residual), or placed by
+/// their brightness alone (`report.placed_by_shading`).
 fn uncertain(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
     let plain = plain_only(cams.images.len(), &cams.report.pairs);
     let candidates = || {
@@ -415,10 +416,14 @@ fn uncertain(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
         })
         .collect();
     let bare: Vec<String> = candidates()
-        .filter(|(i, _)| plain[*i])
+        .filter(|(i, e)| plain[*i] && !shaded(cams, e))
         .map(|(_, e)| e.name.clone())
         .collect();
-    if loose.is_empty() && bare.is_empty() {
+    let by_brightness: Vec<String> = candidates()
+        .filter(|(_, e)| shaded(cams, e))
+        .map(|(_, e)| e.name.clone())
+        .collect();
+    if loose.is_empty() && bare.is_empty() && by_brightness.is_empty() {
         return None;
     }
     let is = |n: usize| if n == 1 { "is" } else { "are" };
@@ -446,7 +451,25 @@ fn uncertain(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
             }
         ));
     }
-    let names: Vec<String> = loose.iter().map(|l| l.0.clone()).chain(bare).collect();
+    if !by_brightness.is_empty() {
+        said.push(format!(
+            "{} {} placed by the brightness of the sky alone (no detail to match): where {} \
+             only approximate, to about a degree",
+            listed(&by_brightness),
+            is(by_brightness.len()),
+            if by_brightness.len() == 1 {
+                "it sits is"
+            } else {
+                "they sit is"
+            }
+        ));
+    }
+    let names: Vec<String> = loose
+        .iter()
+        .map(|l| l.0.clone())
+        .chain(bare)
+        .chain(by_brightness)
+        .collect();
     let message = format!(
         "{}. The mosaic may show a seam there; more overlap or a more textured view helps",
         said.join("; ")
@@ -455,6 +478,11 @@ fn uncertain(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
         Status::Doubtful,
         reason(ReasonCode::Uncertain, message, names, vec![]),
     ))
+}
+
+/// Whether photo `e` was placed by its brightness alone (`report.placed_by_shading`).
+fn shaded(cams: &CameraSet, e: &crate::cameras::CameraEntry) -> bool {
+    cams.report.placed_by_shading.contains(&e.name)
 }
 
 /// Relative rotations that do not close around the loops (the local method's chain).

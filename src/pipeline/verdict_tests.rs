@@ -260,3 +260,23 @@ fn a_photo_held_only_by_plain_sky_is_named_and_plain_on_texture_is_not() {
     cams.report.pairs[2].texture = Some([0.1, 25.0]);
     assert_eq!(codes(&judge(&cams)), vec![ReasonCode::PhotoMismatch]);
 }
+
+#[test]
+fn a_photo_placed_by_its_brightness_is_named_as_approximate_not_as_barely_overlapping() {
+    // As the aligner reports it: placed, no pairs measured, no terms, weakly constrained.
+    let mut cams = ring();
+    leave_out(&mut cams, 5, "");
+    cams.images[5].placement = Placement::Placed;
+    if let Some(s) = cams.images[5].stats.as_mut() {
+        s.overlap_terms = 0;
+        s.weakly_constrained = true;
+        s.rotation_sigma_deg = None;
+    }
+    assert_eq!(codes(&judge(&cams)), vec![ReasonCode::WeakOverlap]);
+    cams.report.placed_by_shading = vec!["p5.jpg".into()];
+    let v = judge(&cams);
+    assert_eq!(codes(&v), vec![ReasonCode::Uncertain]);
+    assert_eq!(v.status, Status::Doubtful);
+    assert_eq!(v.reasons[0].photos, vec!["p5.jpg".to_string()]);
+    assert!(v.reasons[0].message.contains("brightness of the sky alone"));
+}

@@ -54,6 +54,9 @@
 //!    little detail for the features, or lining up with no neighbour) is searched for over the
 //!    whole sphere against the aligned photos, and placed only where it lines up clearly better
 //!    than anywhere else.
+//! 9. **Shading** ([`place_by_shading`]), last: a plain photo still left out (sky with no detail)
+//!    is placed by its brightness alone, where that fits closely and clearly better than anywhere
+//!    else — approximate, and reported so.
 
 mod averaging;
 mod focal;
@@ -62,6 +65,7 @@ mod relocate;
 mod resect;
 mod revisit;
 mod search;
+mod shading;
 mod stages;
 
 pub use averaging::average_rotations;
@@ -70,6 +74,7 @@ pub use relocate::{
 };
 pub(crate) use resect::place_alone;
 pub use revisit::{revisit, Revisit, RevisitInput};
+pub use shading::{place_by_shading, ShadedPlace, Shading, ShadingInput, ShadingMap};
 
 use focal::*;
 use placement::*;
