@@ -23,7 +23,7 @@ use glam::{DMat3, DVec3};
 use super::relocate::{climb, distinct_peaks, rolls_about, sphere_grid, CubeMap};
 use super::{Moments, MAX_COVER, MIN_COVER};
 use crate::geometry::camera::Intrinsics;
-use crate::geometry::rotation::{angle_of, level_up};
+use crate::geometry::rotation::{angle_of, exp_so3, level_up};
 use crate::imaging::image::Plane;
 
 /// The best place's misfit (RMS difference / mean brightness) must be at most this. (On the
@@ -42,6 +42,9 @@ pub const GAIN_SLACK: f64 = 1.25;
 
 /// Places further apart than this (degrees) are rivals.
 pub const BROAD_DEG: f64 = 3.0;
+
+/// Climbs are started this far (degrees) around the best place, to find where its valley leads.
+const PROBE_DEG: f64 = 8.0;
 
 /// The rough search's grid of optical axes and rolls, degrees.
 const GRID_DEG: f64 = 3.0;
@@ -241,11 +244,25 @@ pub fn place_by_shading(inp: &ShadingInput, map: &ShadingMap, i: usize) -> Shadi
     let Some(&best) = places.first() else {
         return unclear;
     };
-    // Rivals: every peak climbed further than [`BROAD_DEG`] from the best, against the best on
-    // the same pixels (every fourth).
+    // Rivals: every peak climbed further than [`BROAD_DEG`] from the best, and the ends of climbs
+    // started [`PROBE_DEG`] around it every way (a brightness that changes little along the row
+    // is a long valley: they end elsewhere in it), against the best on the same pixels (every
+    // fourth).
     let broad = BROAD_DEG.to_radians();
+    let d = PROBE_DEG.to_radians();
+    let probes: Vec<(f64, DMat3)> = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
+        .into_iter()
+        .chain([(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)])
+        .map(|(x, y)| {
+            let r0 = exp_so3(DVec3::new(x, y, 0.0).normalize() * d) * best.rotation;
+            let (r, v) = climb(&score_mid, r0, grid / 2.0, grid / 2.0);
+            (v, r)
+        })
+        .filter(|p| p.0.is_finite())
+        .collect();
     let rival = climbed
         .iter()
+        .chain(&probes)
         .filter(|(_, r)| angle_of(*r * best.rotation.transpose()) > broad)
         .filter_map(|&(_, r)| place(&s_mid, &c_mid, r))
         .min_by(|a, b| a.misfit.total_cmp(&b.misfit));
