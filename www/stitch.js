@@ -169,7 +169,8 @@ async function onDone(job, p) {
   const narrowed = app.mosaic.nativeWidth ? ` Rendered narrower than the photos' ${app.mosaic.nativeWidth} pixels, to fit this device's memory.` : '';
   let info = `${foundFov(cams)} ${size}${narrowed} Stitch took ${(total / 1000).toFixed(2)} s (${job.timings.placing_ms > 0 ? `placing the photos ${(job.timings.placing_ms / 1000).toFixed(2)} s, ` : ''}alignment ${(job.timings.align_ms / 1000).toFixed(2)} s in ${job.steps} steps, rendering ${(p.render_ms / 1000).toFixed(2)} s).`;
   info += placementWords(cams);
-  const weak = (cams.images || []).filter((im) => im.weakly_constrained && im.placed !== false).map((im) => im.name);
+  const byBrightness = cams.placed_by_shading || [];
+  const weak = (cams.images || []).filter((im) => im.weakly_constrained && im.placed !== false && !byBrightness.includes(im.name)).map((im) => im.name);
   if (weak.length) {
     info += ` Little texture constrains ${weak.length === 1 ? 'the rotation of' : 'the rotations of'} ${weak.join(', ')} (plain sky or walls in the overlaps): check ${weak.length === 1 ? 'it' : 'them'} in the viewer.`;
   }
@@ -203,7 +204,8 @@ function placingWords(p) {
 
 /**
  * What automatic placement found, for the info line: " Placed automatically: 7 of 8 photos, 9
- * overlapping pairs. Left out: “x.jpg” (it overlaps none of the other photos …)." ('' otherwise).
+ * overlapping pairs. Placed by the brightness of the sky alone …: “s.jpg”. Left out: “x.jpg” (it
+ * overlaps none of the other photos …)." ('' otherwise).
  */
 export function placementWords(cams) {
   const p = cams.placement;
@@ -214,6 +216,8 @@ export function placementWords(cams) {
   const placed = ims.length - out.length;
   const source = p.fov_source === 'found from the photos' ? 'field of view found from the photos' : `field of view from ${p.fov_source}`;
   let s = ` Placed automatically: ${placed} of ${ims.length} photos, ${p.pairs_kept} overlapping pair${p.pairs_kept === 1 ? '' : 's'} (${source}).`;
+  const sky = cams.placed_by_shading || [];
+  if (sky.length) s += ` Placed by the brightness of the sky alone (no detail to match, so only to about a degree): ${sky.map((n) => `“${n}”`).join(', ')}.`;
   if (out.length) s += ` Left out of the mosaic: ${out.map((im) => `“${im.name}” (${leftOutWords(im.unplaced_reason, names)})`).join('; ')}.`;
   return s;
 }
