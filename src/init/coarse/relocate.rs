@@ -346,6 +346,33 @@ pub(super) fn distinct_peaks(mut scored: Vec<(f64, DMat3)>, count: usize) -> Vec
     peaks
 }
 
+/// The range of covered samples a place of a photo with `n` samples must have: between
+/// [`MIN_COVER`] and [`MAX_COVER`] of them, widened by `slack` for a rough count.
+pub(super) fn cover_range(n: usize, slack: f64) -> std::ops::RangeInclusive<usize> {
+    let n = n as f64;
+    ((MIN_COVER - slack) * n).ceil() as usize..=((MAX_COVER + slack) * n).floor() as usize
+}
+
+/// Keeps the best eighth of `scored` (score, rotation; higher is better), at least `min` of
+/// them, in no particular order.
+pub(super) fn keep_best_eighth(scored: &mut Vec<(f64, DMat3)>, min: usize) {
+    let keep = (scored.len() / 8).max(min).min(scored.len());
+    if keep > 0 {
+        scored.select_nth_unstable_by(keep - 1, |a, b| b.0.total_cmp(&a.0));
+        scored.truncate(keep);
+    }
+}
+
+/// Eight rotations `deg` degrees off `r` about the camera's own x and y axes and the diagonals
+/// between them: starts for climbs that find where the ground around a place leads.
+pub(super) fn around(r: DMat3, deg: f64) -> impl Iterator<Item = DMat3> {
+    let d = deg.to_radians();
+    [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
+        .into_iter()
+        .chain([(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)])
+        .map(move |(x, y)| exp_so3(DVec3::new(x, y, 0.0).normalize() * d) * r)
+}
+
 /// The rolls searched: within the aligned photos' own about `up`, two degrees more, `step`
 /// radians apart at most.
 pub(super) fn rolls_about(aligned: &[DMat3], up: DVec3, step: f64) -> Vec<f64> {
@@ -379,9 +406,7 @@ pub fn relocate(inp: &RelocateInput, maps: &SearchMaps, i: usize) -> Relocation 
     // (The cover's range widened by `slack` for a rough count.)
     let sampled = |level: usize, stride: usize, slack: f64| {
         let s = ZnccSamples::new(pyramids, i, &inp.k.at_level(level), level, stride);
-        let n = s.len() as f64;
-        let cover =
-            ((MIN_COVER - slack) * n).ceil() as usize..=((MAX_COVER + slack) * n).floor() as usize;
+        let cover = cover_range(s.len(), slack);
         (s, cover)
     };
     let samples = |level: usize, stride: usize| sampled(level, stride, 0.0);
@@ -394,11 +419,7 @@ pub fn relocate(inp: &RelocateInput, maps: &SearchMaps, i: usize) -> Relocation 
             (z.is_finite() && c_rough.contains(&n)).then_some((z, r))
         })
         .collect();
-    let keep = (rough.len() / 8).max(50 * PEAKS).min(rough.len());
-    if keep > 0 {
-        rough.select_nth_unstable_by(keep - 1, |a, b| b.0.total_cmp(&a.0));
-        rough.truncate(keep);
-    }
+    keep_best_eighth(&mut rough, 50 * PEAKS);
     let (s_top, c_top) = samples(top, 2);
     let scored: Vec<(f64, DMat3)> = rough
         .into_iter()
@@ -450,14 +471,8 @@ pub fn relocate(inp: &RelocateInput, maps: &SearchMaps, i: usize) -> Relocation 
     };
     // Around the best, from 5° off it every way: a place a little off that fits about as well
     // (a sky view's hill top matched in part) is as much a rival as one far away.
-    let d = PROBE_DEG.to_radians();
-    let probes = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
-        .into_iter()
-        .chain([(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)])
-        .map(|(x, y)| {
-            let r0 = exp_so3(DVec3::new(x, y, 0.0).normalize() * d) * best.rotation;
-            finish(climb(&on_next, r0, step, roll_step).0)
-        });
+    let probes =
+        around(best.rotation, PROBE_DEG).map(|r0| finish(climb(&on_next, r0, step, roll_step).0));
     places.extend(probes.filter(|p| p.zncc.is_finite()));
     places.sort_by(|a, b| b.zncc.total_cmp(&a.zncc));
     let mut best = places[0];

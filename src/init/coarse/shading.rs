@@ -9,21 +9,23 @@
 //! luminance — low-pass, not band-passed, the vignetting divided out — is compared with the
 //! aligned photos' (gains divided out, on a [`CubeMap`]) at rotations over the whole sphere. The
 //! best-fitting exposure gain taken out, a place's misfit is the RMS difference relative to the
-//! mean brightness, over where the aligned photos cover the view (between [`MIN_COVER`] and
-//! [`MAX_COVER`] of it: the photo fills a gap), with a gain like the aligned photos' ([`GAIN_SLACK`]).
-//! The best distinct places are climbed; the photo
-//! goes to the best only when it fits closely ([`MAX_MISFIT`]) and clearly better than every
-//! place further than [`BROAD_DEG`] from it ([`MIN_RATIO`]). Under an even overcast the
+//! mean brightness, over where the aligned photos cover the view (between
+//! [`super::MIN_COVER`] and [`super::MAX_COVER`] of it: the photo fills a gap), with a gain like
+//! the aligned photos' ([`GAIN_SLACK`]). The best distinct places are climbed; the photo goes to
+//! the best only when it fits closely ([`MAX_MISFIT`]) and clearly better than every place
+//! further than [`BROAD_DEG`] from it, or where climbs around it end ([`MIN_RATIO`]). Under an even overcast the
 //! brightness fits about as well anywhere, and the photo stays out. A place found so is good to a
 //! fraction of a degree, not to the hundredths the detail gives: the caller reports the photo as
 //! placed by its brightness alone and leaves it out of the band-passed refinement.
 
 use glam::{DMat3, DVec3};
 
-use super::relocate::{climb, distinct_peaks, rolls_about, sphere_grid, CubeMap};
-use super::{Moments, MAX_COVER, MIN_COVER};
+use super::relocate::{
+    around, climb, cover_range, distinct_peaks, keep_best_eighth, rolls_about, sphere_grid, CubeMap,
+};
+use super::Moments;
 use crate::geometry::camera::Intrinsics;
-use crate::geometry::rotation::{angle_of, exp_so3, level_up};
+use crate::geometry::rotation::{angle_of, level_up};
 use crate::imaging::image::Plane;
 
 /// The best place's misfit (RMS difference / mean brightness) must be at most this. (On the
@@ -57,8 +59,8 @@ const FINALISTS: usize = 4;
 
 /// What [`place_by_shading`] looks at: every photo's reduced luminance with the vignetting
 /// divided out (all of one size, `level` halvings of the full resolution), the aligned photos'
-/// luminance gains (`gains`, relative to the base photo's), their rotations (world → camera; those not `aligned` are ignored) and the
-/// intrinsics at full resolution.
+/// luminance gains (`gains`, relative to the base photo's), their rotations (world → camera;
+/// those not `aligned` are ignored) and the intrinsics at full resolution.
 pub struct ShadingInput<'a> {
     pub planes: &'a [Plane],
     pub gains: &'a [f64],
@@ -183,9 +185,7 @@ pub fn place_by_shading(inp: &ShadingInput, map: &ShadingMap, i: usize) -> Shadi
     // (The cover's range widened by `slack` for the rough passes.)
     let sampled = |stride: usize, slack: f64| {
         let s = samples(p, &kl, stride);
-        let n = s.len() as f64;
-        let cover =
-            ((MIN_COVER - slack) * n).ceil() as usize..=((MAX_COVER + slack) * n).floor() as usize;
+        let cover = cover_range(s.len(), slack);
         (s, cover)
     };
     let (lo, hi) = (0..inp.rot.len())
@@ -209,18 +209,14 @@ pub fn place_by_shading(inp: &ShadingInput, map: &ShadingMap, i: usize) -> Shadi
         .into_iter()
         .filter_map(|r| place(&s_rough, &c_rough, r).map(|p| (-p.misfit, r)))
         .collect();
-    let keep = (rough.len() / 8).max(50 * PEAKS).min(rough.len());
-    if keep > 0 {
-        rough.select_nth_unstable_by(keep - 1, |a, b| b.0.total_cmp(&a.0));
-        rough.truncate(keep);
-    }
+    keep_best_eighth(&mut rough, 50 * PEAKS);
     let (s_mid, c_mid) = sampled(4, 0.0);
     let scored: Vec<(f64, DMat3)> = rough
         .into_iter()
         .filter_map(|(_, r)| place(&s_mid, &c_mid, r).map(|p| (-p.misfit, r)))
         .collect();
     // Each peak climbed on every fourth pixel from half a grid step; the best few distinct ones
-    // again on every second pixel, finer.
+    // again on every pixel, finer.
     let (s_fine, c_fine) = sampled(1, 0.0);
     let score_mid = |r: &DMat3| place(&s_mid, &c_mid, *r).map_or(f64::NEG_INFINITY, |p| -p.misfit);
     let score_fine =
@@ -249,12 +245,8 @@ pub fn place_by_shading(inp: &ShadingInput, map: &ShadingMap, i: usize) -> Shadi
     // is a long valley: they end elsewhere in it), against the best on the same pixels (every
     // fourth).
     let broad = BROAD_DEG.to_radians();
-    let d = PROBE_DEG.to_radians();
-    let probes: Vec<(f64, DMat3)> = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
-        .into_iter()
-        .chain([(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)])
-        .map(|(x, y)| {
-            let r0 = exp_so3(DVec3::new(x, y, 0.0).normalize() * d) * best.rotation;
+    let probes: Vec<(f64, DMat3)> = around(best.rotation, PROBE_DEG)
+        .map(|r0| {
             let (r, v) = climb(&score_mid, r0, grid / 2.0, grid / 2.0);
             (v, r)
         })
