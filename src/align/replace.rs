@@ -56,9 +56,7 @@ impl Aligner {
         let mut maps = None;
         for i in left {
             let rot: Vec<DMat3> = self.q.iter().map(|&q| quat_to_mat(q)).collect();
-            let aligned: Vec<bool> = (0..n)
-                .map(|j| self.unplaced_reason(j).is_none() && self.sizes[j] == self.sizes[base])
-                .collect();
+            let aligned = self.aligned_of_base_size();
             let inp = RelocateInput {
                 pyramids: &self.pyramids,
                 rot: &rot,
@@ -144,6 +142,15 @@ impl Aligner {
     pub(super) fn relocated_weak(&self, i: usize) -> bool {
         self.relocated.iter().flatten().any(|r| r.photo == i)
             && self.pyramids[i].texture[self.levels - 1] < 0.5 * self.median_top_texture()
+    }
+
+    /// Per photo: whether it is placed and of the base photo's size (the photos a search for one
+    /// left out compares against).
+    pub(super) fn aligned_of_base_size(&self) -> Vec<bool> {
+        let base = self.sizes[self.opts.base_image];
+        (0..self.q.len())
+            .map(|j| self.unplaced_reason(j).is_none() && self.sizes[j] == base)
+            .collect()
     }
 
     /// The median photo's texture on the coarsest level (the upper one of an even count).

@@ -3,6 +3,7 @@
 
 use super::*;
 use crate::init::coarse::{place_by_shading, Shading, ShadingInput, ShadingMap};
+use crate::photometric::compensate_plane;
 
 impl Aligner {
     /// Once, when nothing else is left to run: each photo still left out that is plain (on the
@@ -20,10 +21,6 @@ impl Aligner {
         let base = self.opts.base_image;
         let top = self.levels - 1;
         let median = self.median_top_texture();
-        let size = (
-            self.working[base].channels[0].width,
-            self.working[base].channels[0].height,
-        );
         let mut left: Vec<usize> = (0..n)
             .filter(|&i| {
                 self.unplaced_reason(i).is_some()
@@ -31,72 +28,68 @@ impl Aligner {
                     && self.pyramids[i].texture[top] < 0.5 * median
             })
             .collect();
-        let mut shaded = Vec::new();
-        if !left.is_empty() {
-            // The reduced luminance with the vignetting divided out (every photo of the base
-            // size: the same map).
-            let vig = vignetting_map(size.0, size.1, &self.photo.vignetting);
-            let planes: Vec<Plane> = self
-                .working
-                .iter()
-                .map(|w| {
-                    let mut p = w.channels[0].clone();
-                    if (p.width, p.height) == size {
-                        for (l, &v) in p.data.iter_mut().zip(&vig) {
-                            *l = (*l as f64 / v) as f32;
-                        }
+        self.shaded = Some(Vec::new());
+        if left.is_empty() {
+            return;
+        }
+        // The reduced luminance with the vignetting divided out.
+        let planes: Vec<Plane> = self
+            .working
+            .iter()
+            .map(|w| {
+                let mut p = w.channels[0].clone();
+                compensate_plane(&mut p, 1.0, &self.photo.vignetting);
+                p
+            })
+            .collect();
+        // Most variation first: the clearest brightness to place by.
+        let spread: Vec<f64> = planes
+            .iter()
+            .map(|p| {
+                let (mean, std) = p.mean_std();
+                std / mean.max(1e-9)
+            })
+            .collect();
+        left.sort_by(|&a, &b| spread[b].total_cmp(&spread[a]));
+        let level = self.working[base].level;
+        let mut reasons: Vec<Option<String>> = vec![None; n];
+        loop {
+            let rot: Vec<DMat3> = self.q.iter().map(|&q| quat_to_mat(q)).collect();
+            let aligned = self.aligned_of_base_size();
+            let gains: Vec<f64> = (0..n).map(|j| self.photo.luma_gain(j)).collect();
+            let inp = ShadingInput {
+                planes: &planes,
+                gains: &gains,
+                rot: &rot,
+                aligned: &aligned,
+                k: &self.k,
+                level,
+            };
+            let map = ShadingMap::new(&inp);
+            let found = left.iter().enumerate().find_map(|(at, &i)| {
+                match place_by_shading(&inp, &map, i) {
+                    Shading::Placed(p) => Some((at, i, p)),
+                    unclear => {
+                        reasons[i] = unclear.reason();
+                        None
                     }
-                    p
-                })
-                .collect();
-            // Most variation first: the clearest brightness to place by.
-            let spread = |i: usize| planes[i].mean_std().1 / planes[i].mean_std().0.max(1e-9);
-            left.sort_by(|&a, &b| spread(b).total_cmp(&spread(a)));
-            let level = self.working[base].level;
-            let mut reasons: Vec<Option<String>> = vec![None; n];
-            loop {
-                let rot: Vec<DMat3> = self.q.iter().map(|&q| quat_to_mat(q)).collect();
-                let aligned: Vec<bool> = (0..n)
-                    .map(|j| self.unplaced_reason(j).is_none() && self.sizes[j] == self.sizes[base])
-                    .collect();
-                let gains: Vec<f64> = (0..n).map(|j| self.photo.luma_gain(j)).collect();
-                let inp = ShadingInput {
-                    planes: &planes,
-                    gains: &gains,
-                    rot: &rot,
-                    aligned: &aligned,
-                    k: &self.k,
-                    level,
-                };
-                let map = ShadingMap::new(&inp);
-                let found = left.iter().enumerate().find_map(|(at, &i)| {
-                    let r = place_by_shading(&inp, &map, i);
-                    match r {
-                        Shading::Placed(p) => Some((at, i, p)),
-                        unclear => {
-                            reasons[i] = unclear.reason();
-                            None
-                        }
-                    }
-                });
-                let Some((at, i, p)) = found else { break };
-                left.remove(at);
-                self.q[i] = mat_to_quat(p.rotation);
-                // The channel gains scaled to the luminance gain found (their ratios kept).
-                let g = self.photo.luma_gain(i).max(1e-9);
-                for c in self.photo.gains[i].iter_mut() {
-                    *c *= p.gain / g;
                 }
-                shaded.push(i);
-                self.shaded = Some(shaded.clone());
+            });
+            let Some((at, i, p)) = found else { break };
+            left.remove(at);
+            self.q[i] = mat_to_quat(p.rotation);
+            // The channel gains scaled to the luminance gain found (their ratios kept).
+            let g = self.photo.luma_gain(i).max(1e-9);
+            for c in self.photo.gains[i].iter_mut() {
+                *c *= p.gain / g;
             }
-            for i in left {
-                if let (Some(why), Some(extra)) = (self.unplaced_reason(i), reasons[i].take()) {
-                    self.set_reason(i, format!("{why}; placed by its brightness: {extra}"));
-                }
+            self.shaded.get_or_insert_with(Vec::new).push(i);
+        }
+        for i in left {
+            if let (Some(why), Some(extra)) = (self.unplaced_reason(i), reasons[i].take()) {
+                self.set_reason(i, format!("{why}; placed by its brightness: {extra}"));
             }
         }
-        self.shaded = Some(shaded);
     }
 
     /// Whether photo `i` was placed by [`Aligner::place_by_brightness`].
