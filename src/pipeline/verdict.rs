@@ -427,6 +427,7 @@ fn uncertain(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
         return None;
     }
     let is = |n: usize| if n == 1 { "is" } else { "are" };
+    let sits = |n: usize| if n == 1 { "it sits" } else { "they sit" };
     let mut said = Vec::new();
     if !loose.is_empty() {
         let names: Vec<String> = loose.iter().map(|l| l.0.clone()).collect();
@@ -444,24 +445,16 @@ fn uncertain(cams: &CameraSet, mismatched: &[usize]) -> Option<Finding> {
              overlap, so nothing confirms where {}",
             listed(&bare),
             is(bare.len()),
-            if bare.len() == 1 {
-                "it sits"
-            } else {
-                "they sit"
-            }
+            sits(bare.len())
         ));
     }
     if !by_brightness.is_empty() {
         said.push(format!(
-            "{} {} placed by the brightness of the sky alone (no detail to match): where {} \
+            "{} {} placed by the brightness of the sky alone (no detail to match): where {} is \
              only approximate, to about a degree",
             listed(&by_brightness),
             is(by_brightness.len()),
-            if by_brightness.len() == 1 {
-                "it sits is"
-            } else {
-                "they sit is"
-            }
+            sits(by_brightness.len())
         ));
     }
     let names: Vec<String> = loose
