@@ -48,17 +48,27 @@ cargo build --release --target wasm32-unknown-unknown --lib "${FEATURES[@]}"
 RAW="$TARGET_DIR/wasm32-unknown-unknown/release/spheremosaic.wasm"
 [[ -f "$RAW" ]] || { echo "build-wasm: $RAW not found" >&2; exit 1; }
 
-log "wasm-bindgen --target web --out-dir $OUT"
-rm -rf "$OUT"
-wasm-bindgen --target web --out-dir "$OUT" "$RAW"
-
-log "wasm-opt -O3 (binaryen $(node_modules/.bin/wasm-opt --version | awk '{print $3}'))"
 WASM=$OUT/spheremosaic_bg.wasm
-node_modules/.bin/wasm-opt -O3 \
-  --enable-simd --enable-bulk-memory --enable-nontrapping-float-to-int \
-  --enable-sign-ext --enable-mutable-globals --enable-multivalue --enable-reference-types \
-  "$WASM" -o "$WASM.opt"
-mv "$WASM.opt" "$WASM"
+# wasm-bindgen and wasm-opt -O3 take most of a minute; their output depends only on the raw module,
+# the tools' versions and this script, so an unchanged input keeps the finished $OUT/ (a second
+# `bash scripts/run.sh` serves in seconds).
+STAMP=$OUT/.build-stamp
+want=$( { sha256sum "$RAW" "$0" | cut -d' ' -f1; wasm-bindgen --version; node_modules/.bin/wasm-opt --version; } | sha256sum | cut -d' ' -f1)
+if [[ -f "$STAMP" && "$(cat "$STAMP")" == "$want" && -f "$WASM" && -f "$OUT/spheremosaic.js" ]]; then
+  log "$OUT/ is up to date with the module (wasm-bindgen and wasm-opt skipped)"
+else
+  log "wasm-bindgen --target web --out-dir $OUT"
+  rm -rf "$OUT"
+  wasm-bindgen --target web --out-dir "$OUT" "$RAW"
+
+  log "wasm-opt -O3 (binaryen $(node_modules/.bin/wasm-opt --version | awk '{print $3}'))"
+  node_modules/.bin/wasm-opt -O3 \
+    --enable-simd --enable-bulk-memory --enable-nontrapping-float-to-int \
+    --enable-sign-ext --enable-mutable-globals --enable-multivalue --enable-reference-types \
+    "$WASM" -o "$WASM.opt"
+  mv "$WASM.opt" "$WASM"
+  echo "$want" > "$STAMP"
+fi
 
 raw=$(stat -c %s "$WASM")
 gz=$(gzip -9 -c "$WASM" | wc -c)
