@@ -238,6 +238,7 @@ function printVerdict(v) {
   if (!v) return;
   console.error(`verdict: ${v.status}`);
   for (const r of v.reasons ?? []) console.error(`  - ${r.message}`);
+  for (const r of v.notes ?? []) console.error(`  note: ${r.message}`);
 }
 
 /** The exit code: 0, or 3 with --strict unless the verdict is good (as the native CLI). */

@@ -126,6 +126,8 @@ export interface Disagreement {
 export interface Verdict {
   status: 'good' | 'doubtful' | 'failed';
   reasons: { code: string; message: string; photos?: string[]; pairs?: [string, string][] | [number, number][]; [key: string]: unknown }[];
+  /** What to know that does not put the panorama in doubt (a photo of another scene, left out); same shape. */
+  notes?: { code: string; message: string; photos?: string[]; pairs?: [string, string][] | [number, number][]; [key: string]: unknown }[];
 }
 
 export interface AlignOptions {

@@ -106,20 +106,26 @@ pub struct Reason {
     pub pairs: Vec<[String; 2]>,
 }
 
-/// The verdict: the worst severity of its reasons (`Good` without any).
+/// The verdict: the worst severity of its reasons (`Good` without any), and notes: what the
+/// user should know that does not put the panorama in doubt (a photo of another scene, rightly
+/// left out), so that a good panorama is not shown under a warning.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Verdict {
     pub status: Status,
     pub reasons: Vec<Reason>,
+    pub notes: Vec<Reason>,
 }
 
 impl Verdict {
     /// A verdict of these findings, each with the status it alone implies: the worst of them.
+    /// A finding whose status is `Good` is a note.
     pub fn of(findings: Vec<(Status, Reason)>) -> Self {
-        let status = findings.iter().map(|f| f.0).max().unwrap_or(Status::Good);
+        let (notes, reasons): (Vec<_>, Vec<_>) =
+            findings.into_iter().partition(|f| f.0 == Status::Good);
         Self {
-            status,
-            reasons: findings.into_iter().map(|f| f.1).collect(),
+            status: reasons.iter().map(|f| f.0).max().unwrap_or(Status::Good),
+            reasons: reasons.into_iter().map(|f| f.1).collect(),
+            notes: notes.into_iter().map(|f| f.1).collect(),
         }
     }
 

@@ -16,7 +16,8 @@
 //! photos placed by their brightness alone, approximately, by name), `"pair_stats"`
 //! (`[{"pair": [i, j], "terms", "nssd", "nssd_best_tiles", "texture"}]`) and `"verdict"`
 //! (`{"status": "good" | "doubtful" | "failed", "reasons": [{"code", "message", "photos":
-//! [names], "pairs": [[a, b]]}]}`, see [`crate::pipeline::verdict`]). Keys this version does not
+//! [names], "pairs": [[a, b]]}], "notes"?: [the same shape]}`: notes do not put the panorama in
+//! doubt, see [`crate::pipeline::verdict`]). Keys this version does not
 //! know are kept and written back as they were.
 //!
 //! Every number is checked where it enters ([`CameraSet::validate`]): finite and plausible for the
@@ -140,6 +141,8 @@ struct FileReason {
 struct FileVerdict {
     status: String,
     reasons: Vec<FileReason>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    notes: Vec<FileReason>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -218,37 +221,40 @@ impl FileVerdict {
     /// The verdict read (`None`, and the key kept as unknown, when it names a status or code
     /// this version does not know).
     fn to_verdict(&self) -> Option<Verdict> {
-        let reasons = self
-            .reasons
-            .iter()
-            .map(|r| {
-                Some(Reason {
-                    code: ReasonCode::parse(&r.code)?,
-                    message: r.message.clone(),
-                    photos: r.photos.clone(),
-                    pairs: r.pairs.clone(),
+        let read = |list: &[FileReason]| {
+            list.iter()
+                .map(|r| {
+                    Some(Reason {
+                        code: ReasonCode::parse(&r.code)?,
+                        message: r.message.clone(),
+                        photos: r.photos.clone(),
+                        pairs: r.pairs.clone(),
+                    })
                 })
-            })
-            .collect::<Option<Vec<_>>>()?;
+                .collect::<Option<Vec<_>>>()
+        };
         Some(Verdict {
             status: Status::parse(&self.status)?,
-            reasons,
+            reasons: read(&self.reasons)?,
+            notes: read(&self.notes)?,
         })
     }
 
     fn from_verdict(v: &Verdict) -> Self {
-        FileVerdict {
-            status: v.status.name().to_string(),
-            reasons: v
-                .reasons
-                .iter()
+        let write = |list: &[Reason]| {
+            list.iter()
                 .map(|r| FileReason {
                     code: r.code.name().to_string(),
                     message: r.message.clone(),
                     photos: r.photos.clone(),
                     pairs: r.pairs.clone(),
                 })
-                .collect(),
+                .collect()
+        };
+        FileVerdict {
+            status: v.status.name().to_string(),
+            reasons: write(&v.reasons),
+            notes: write(&v.notes),
         }
     }
 }
@@ -573,6 +579,12 @@ mod tests {
                 photos: vec!["a.png".into(), "b.png".into()],
                 pairs: vec![["a.png".into(), "b.png".into()]],
             }],
+            notes: vec![Reason {
+                code: ReasonCode::Unplaced,
+                message: "x.png does not belong".into(),
+                photos: vec!["x.png".into()],
+                pairs: vec![],
+            }],
         });
         let text = set.to_json_string();
         let json: Value = serde_json::from_str(&text).unwrap();
@@ -581,6 +593,8 @@ mod tests {
         assert_eq!(v["reasons"][0]["code"], "pair_mismatch");
         assert_eq!(v["reasons"][0]["pairs"][0][1], "b.png");
         assert_eq!(v["reasons"][0]["photos"][0], "a.png");
+        assert_eq!(v["notes"][0]["code"], "unplaced");
+        assert_eq!(v["notes"][0]["photos"][0], "x.png");
         assert_eq!(json["pair_stats"][0]["pair"][1], 1);
         assert_eq!(CameraSet::from_json_str(&text).unwrap(), set);
         // A status from a later version is kept as it was, not misread.

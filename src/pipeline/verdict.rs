@@ -92,6 +92,7 @@ pub fn with_verdict(mut cams: CameraSet, evidence: &Evidence) -> CameraSet {
 pub fn verdict_lines(v: &Verdict) -> Vec<String> {
     let mut out = vec![format!("verdict: {}", v.status.name())];
     out.extend(v.reasons.iter().map(|r| format!("  - {}", r.message)));
+    out.extend(v.notes.iter().map(|r| format!("  note: {}", r.message)));
     out
 }
 
@@ -166,26 +167,55 @@ fn photo_mismatches(cams: &CameraSet, found: &mut Vec<Finding>) -> Vec<usize> {
     bad
 }
 
-/// Photos the alignment left out: those too plain to match (sky, haze: not strangers) and the
-/// others (no match, or no neighbour to line up with), each group with its advice.
-fn unplaced(cams: &CameraSet) -> Option<Finding> {
-    let out: Vec<&crate::cameras::CameraEntry> =
-        cams.images.iter().filter(|e| !e.is_placed()).collect();
+/// Photos the alignment left out: those too plain to match (sky, haze: the mosaic has a gap),
+/// strangers (nothing in them matches the others: a photo of another scene, rightly left out)
+/// and the others (no neighbour to line up with), each group with its words. Strangers are a
+/// note, not a doubt on the panorama, while most photos were placed: the placed photos' own
+/// checks say whether those fit. The technical reason stays in each photo's `unplaced_reason`.
+fn unplaced(cams: &CameraSet) -> Vec<Finding> {
+    type Entries<'a> = Vec<&'a crate::cameras::CameraEntry>;
+    let out: Entries = cams.images.iter().filter(|e| !e.is_placed()).collect();
     if out.is_empty() {
-        return None;
+        return Vec::new();
     }
     let severity = if 2 * out.len() >= cams.images.len() {
         Status::Failed
     } else {
         Status::Doubtful
     };
-    let is_plain = |e: &&&crate::cameras::CameraEntry| {
-        e.placement
-            .reason()
-            .is_some_and(|r| r.contains("texture") || r.contains("detail"))
+    let why = |e: &crate::cameras::CameraEntry| e.placement.reason().unwrap_or("").to_string();
+    let is_plain = |e: &crate::cameras::CameraEntry| {
+        let r = why(e);
+        r.contains("texture") || r.contains("detail")
     };
-    type Entries<'a> = Vec<&'a crate::cameras::CameraEntry>;
-    let (plain, other): (Entries, Entries) = out.iter().partition(is_plain);
+    // (Half the set or more left out is no stranger: the set failed, said as before.)
+    let is_stranger = |e: &crate::cameras::CameraEntry| {
+        let r = why(e);
+        severity != Status::Failed
+            && (r.starts_with("no other photo shares") || r.contains("fit no camera turning"))
+    };
+    let (plain, rest): (Entries, Entries) = out.iter().partition(|e| is_plain(e));
+    let (strangers, other): (Entries, Entries) = rest.iter().partition(|e| is_stranger(e));
+    let names = |g: &Entries| g.iter().map(|e| e.name.clone()).collect::<Vec<String>>();
+    let mut found = Vec::new();
+    if !strangers.is_empty() {
+        let n = names(&strangers);
+        let one = n.len() == 1;
+        let message = format!(
+            "{} {} not belong to this panorama and {} left out: nothing in {} matches the other              photos (if {} {} belong, take a photo that overlaps both {} and the others)",
+            listed(&n),
+            if one { "does" } else { "do" },
+            if one { "was" } else { "were" },
+            if one { "it" } else { "them" },
+            if one { "it" } else { "they" },
+            if one { "does" } else { "do" },
+            if one { "it" } else { "them" },
+        );
+        found.push((
+            Status::Good,
+            reason(ReasonCode::Unplaced, message, n, vec![]),
+        ));
+    }
     let groups = [
         (
             plain,
@@ -206,24 +236,31 @@ fn unplaced(cams: &CameraSet) -> Option<Finding> {
         .iter()
         .filter(|g| !g.0.is_empty())
         .map(|(group, one, many)| {
-            let names: Vec<String> = group.iter().map(|e| e.name.clone()).collect();
-            let why: Vec<String> = group
+            let n = names(group);
+            let whys: Vec<String> = group
                 .iter()
-                .map(|e| format!("{}: {}", e.name, e.placement.reason().unwrap_or("")))
+                .map(|e| format!("{}: {}", e.name, why(e)))
                 .collect();
             format!(
                 "{} left out of the mosaic ({}): {}",
-                listed(&names),
-                why.join("; "),
-                if names.len() == 1 { one } else { many }
+                listed(&n),
+                whys.join("; "),
+                if n.len() == 1 { one } else { many }
             )
         })
         .collect();
-    let names: Vec<String> = out.iter().map(|e| e.name.clone()).collect();
-    Some((
-        severity,
-        reason(ReasonCode::Unplaced, parts.join(". "), names, vec![]),
-    ))
+    if !parts.is_empty() {
+        let n: Vec<String> = out
+            .iter()
+            .filter(|e| is_plain(e) || !is_stranger(e))
+            .map(|e| e.name.clone())
+            .collect();
+        found.push((
+            severity,
+            reason(ReasonCode::Unplaced, parts.join(". "), n, vec![]),
+        ));
+    }
+    found
 }
 
 /// A global alignment of two or more placed photos with no pair measured.

@@ -116,6 +116,44 @@ fn a_stranger_left_out_does_not_belong() {
     assert!(v.reasons[0].message.contains("does not seem to belong"));
 }
 
+/// A photo of another scene that the placement found matches nothing: the panorama is good and
+/// the user is told, as a note, in words without the placement's counts (issue 31).
+#[test]
+fn a_stranger_that_matches_nothing_is_a_note_on_a_good_panorama() {
+    let why = "no other photo shares enough matching features with it (at most 59 candidate \
+               matches, with photo 1, and no consistent view between them)";
+    let mut cams = ring();
+    leave_out(&mut cams, 6, why);
+    let v = judge(&cams);
+    assert_eq!(v.status, Status::Good, "{v:?}");
+    assert!(v.reasons.is_empty(), "{v:?}");
+    assert_eq!(v.notes.len(), 1);
+    assert_eq!(v.notes[0].code, ReasonCode::Unplaced);
+    assert_eq!(v.notes[0].photos, vec!["p6.jpg".to_string()]);
+    let m = &v.notes[0].message;
+    assert!(
+        m.starts_with("p6.jpg does not belong to this panorama and was left out"),
+        "{m}"
+    );
+    assert!(!m.contains("59") && !m.contains("grid"), "{m}");
+    // With the placed photos in doubt the note stays a note and the doubt is said apart.
+    cams.report.pairs[2].nssd = Some(0.9);
+    cams.report.pairs[2].nssd_best_tiles = Some(0.9);
+    let v = judge(&cams);
+    assert_ne!(v.status, Status::Good);
+    assert_eq!(v.notes.len(), 1);
+    assert!(!codes(&v).contains(&ReasonCode::Unplaced), "{v:?}");
+    // Half the photos "strangers": not a note, the set failed.
+    let mut cams = ring();
+    for i in 0..N / 2 {
+        leave_out(&mut cams, i, why);
+    }
+    let v = judge(&cams);
+    assert_eq!(v.status, Status::Failed);
+    assert!(v.notes.is_empty());
+    assert_eq!(codes(&v), vec![ReasonCode::Unplaced]);
+}
+
 #[test]
 fn plain_photos_and_a_stranger_left_out_get_each_their_advice() {
     let mut cams = ring();
