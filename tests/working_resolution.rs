@@ -110,18 +110,28 @@ fn a_render_without_width_keeps_the_photos_detail() {
     let w = native_width(truth.intrinsics.f);
     assert_eq!((img.width, img.height), (w, w / 2));
     assert!(w as f64 >= std::f64::consts::TAU * truth.intrinsics.f);
-    // An explicit width is as it was.
-    let (ok, err) = cli(&[
-        "render",
-        &s("truth.json"),
-        d.to_str().unwrap(),
-        "--width",
-        "256",
-        "-o",
-        &s("w.png"),
-    ]);
-    assert!(ok, "{err}");
+    // An explicit width is as it was; `-q` as `align` takes it (issue 31; refused before).
+    let at_256 = |out: &str, quiet: bool| {
+        let (c, dir, o) = (s("truth.json"), d.to_str().unwrap(), s(out));
+        let mut args = vec![
+            "render",
+            c.as_str(),
+            dir,
+            "--width",
+            "256",
+            "-o",
+            o.as_str(),
+        ];
+        if quiet {
+            args.push("-q");
+        }
+        let (ok, err) = cli(&args);
+        assert!(ok, "{err}");
+        std::fs::read(d.join(out)).unwrap()
+    };
+    let plain = at_256("w.png", false);
     let img = load_image(&d.join("w.png")).unwrap();
     assert_eq!((img.width, img.height), (256, 128));
+    assert_eq!(at_256("q.png", true), plain, "-q changes the picture");
     std::fs::remove_dir_all(&d).ok();
 }

@@ -48,6 +48,9 @@ pub enum Cmd {
         /// Output image (.png or .jpg).
         #[arg(short, long)]
         output: PathBuf,
+        /// No progress bar (as `align -q`).
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Align and render in one go.
     Stitch {
@@ -348,6 +351,9 @@ pub struct RenderArgs {
     /// runs: I,J[,SIZE] (SIZE default 600; feather blend).
     #[arg(long)]
     pub seam: Option<String>,
+    /// No progress bar: `render -q`, or `stitch -q` (the flag is the command's, see [`Cmd`]).
+    #[arg(skip)]
+    pub quiet: bool,
 }
 
 impl RenderArgs {

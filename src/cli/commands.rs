@@ -53,7 +53,7 @@ pub fn render(cameras: &Path, dir: &Path, r: &RenderArgs, output: &Path) -> Resu
     r.check(output)?;
     let cams = read_cameras(cameras)?;
     let paths: Vec<_> = cams.images.iter().map(|e| dir.join(&e.name)).collect();
-    let images = read_photos(&paths, false)?;
+    let images = read_photos(&paths, r.quiet)?;
     render_to(&images, &images, &cams, r, output)
 }
 
@@ -136,7 +136,10 @@ fn counter(quiet: bool, what: &str) -> ProgressBar {
 }
 
 /// A spinner for a phase without steps (rendering, encoding), ticking on its own.
-fn spinner(what: String) -> ProgressBar {
+fn spinner(what: String, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
     let bar = ProgressBar::new_spinner();
     bar.set_style(
         ProgressStyle::with_template("{spinner} {elapsed} {msg}")
@@ -538,7 +541,7 @@ fn render_to(
         Blend::MultiBand => format!("MultiBand, {:?} seams", plan.seams),
         Blend::Feather => "Feather".into(),
     };
-    let bar = spinner(format!("rendering {w}×{h} ({how})"));
+    let bar = spinner(format!("rendering {w}×{h} ({how})"), r.quiet);
     let jpeg = matches!(ext.as_deref(), Some("jpg" | "jpeg"));
     if opts.projection == Projection::Equirectangular && jpeg && !r.cube() {
         // 360° viewers and photo sites recognise the sphere from GPano XMP; only the covered

@@ -54,16 +54,23 @@ fn run(cli: Cli) -> spheremosaic::Result<u8> {
         Cmd::Render {
             cameras,
             images_dir,
-            render,
+            mut render,
             output,
-        } => done(commands::render(&cameras, &images_dir, &render, &output)),
+            quiet,
+        } => {
+            render.quiet = quiet;
+            done(commands::render(&cameras, &images_dir, &render, &output))
+        }
         Cmd::Stitch {
             input,
             align,
-            render,
+            mut render,
             output,
             cameras_out,
-        } => commands::stitch(&input, &align, &render, &output, cameras_out.as_deref()),
+        } => {
+            render.quiet = align.quiet;
+            commands::stitch(&input, &align, &render, &output, cameras_out.as_deref())
+        }
         Cmd::Seams {
             cameras,
             images_dir,
