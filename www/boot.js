@@ -11,4 +11,9 @@
     '“npm run serve” (or “bash scripts/run.sh”) and open http://127.0.0.1:8080/. After that first visit it also ' +
     'works offline, and the browser can install it as an app.';
   document.body.dataset.state = 'error';
+  // Nothing here can work, so nothing may look as if it would.
+  var controls = document.querySelectorAll('main button, main input, main select');
+  for (var i = 0; i < controls.length; i++) controls[i].disabled = true;
+  var labels = document.querySelectorAll('main label.button');
+  for (var j = 0; j < labels.length; j++) labels[j].classList.add('disabled');
 })();

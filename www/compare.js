@@ -11,7 +11,7 @@
 
 import { app, $, el } from './state.js';
 import { renderChoice } from './options.js';
-import { showMosaic } from './preview.js';
+import { resetViewer, showMosaic } from './preview.js';
 import { showVerdict, verdictModel } from './verdict.js';
 
 const ui = {
@@ -20,7 +20,7 @@ const ui = {
 };
 
 /** What the result section holds: the start frame, the result, the job (for the map), the map. */
-const cmp = { start: null, final: null, job: null, map: null, seams: null, showing: 'after', overlay: false, previews: 0, mapRequest: null };
+const cmp = { start: null, final: null, job: null, map: null, seams: null, showing: 'after', overlay: false, previews: 0, mapRequest: null, scrolled: false };
 
 /** An RGBA {width, height, rgba} as the OffscreenCanvas and {width, height, data} showMosaic takes. */
 function asMosaic({ width, height, rgba }) {
@@ -38,7 +38,8 @@ function show(m, showing) {
 
 /** A new stitch begins: forget the last one's frames, map and marks. */
 export function resetCompare() {
-  Object.assign(cmp, { start: null, final: null, job: null, map: null, seams: null, showing: 'after', overlay: false, previews: 0, mapRequest: null });
+  Object.assign(cmp, { start: null, final: null, job: null, map: null, seams: null, showing: 'after', overlay: false, previews: 0, mapRequest: null, scrolled: false });
+  resetViewer();
   ui.beforeAfter.disabled = true;
   ui.beforeAfter.setAttribute('aria-pressed', 'false');
   ui.disagree.disabled = true;
@@ -59,10 +60,21 @@ export function onPreviewFrame(f) {
   if (app.state !== 'aligning' && app.state !== 'rendering') return;
   el.resultEmpty.hidden = true;
   el.resultView.hidden = false;
+  // The first frame of a stitch: bring the preview where the eye is (the progress bar stays at the bottom).
+  if (!cmp.scrolled) {
+    cmp.scrolled = true;
+    el.viewer.scrollIntoView({ block: 'center', behavior: 'smooth' });
+  }
   ui.live.hidden = false;
   const lvl = f.levels ? ` · level ${Math.max(1, f.levels - (f.level ?? 0))}/${f.levels}` : '';
   ui.live.textContent = `Live preview (${f.width}×${f.height}): ${STAGES[f.stage] ?? f.stage}${lvl}. The photos settle into place as the alignment converges.`;
   show(m, 'preview');
+}
+
+/** The stitch was cancelled: the preview stays, and says where it stopped. */
+export function previewStopped() {
+  if (ui.live.hidden) return;
+  ui.live.textContent = 'Cancelled: the preview shows where the photos were when the stitch stopped. Press Stitch to start again.';
 }
 
 /** The stitch is done: `job` (the library's alignment), the result's canvas and pixels. */
@@ -82,7 +94,7 @@ export function setResult(job, full, pano) {
 
 /** Shows the verdict and the weakly held photos of `cams` (a cameras object). */
 export function explain(cams) {
-  showVerdict(ui.verdict, verdictModel(cams), el.thumbs, idOf);
+  showVerdict(ui.verdict, verdictModel(cams, { mode: app.init ? 'init' : app.start }), el.thumbs, idOf);
 }
 
 /** The data-id of the thumbnail of the photo named `name`. */

@@ -9,6 +9,17 @@ import { withGpano } from './worker-client.js';
 
 const urls = [];
 
+/** No result: the links go (and their memory with them). */
+export function clearDownloads() {
+  while (urls.length) URL.revokeObjectURL(urls.pop());
+  for (const a of [el.dlPng, el.dlJpeg, el.dlJson]) {
+    a.removeAttribute('href');
+    a.classList.add('disabled');
+    a.onclick = null;
+    if (a.dataset.label) a.textContent = a.dataset.label;
+  }
+}
+
 /**
  * Download links for `view` (stitch.js sphereView: `part` the covered part at full size and its
  * `crop` on the sphere, `full` the sphere as the page shows it): cameras.json at once; JPEG and

@@ -9,6 +9,7 @@ import { app, el, setState, showError, clearError, status } from './state.js';
 import { whenReady, requestSample } from './worker-client.js';
 import { autoPreset, setGrid, showInitSummary, updateGridSummary } from './grid-editor.js';
 import { drawPreview } from './preview.js';
+import { clearResult } from './stitch.js';
 
 const IMAGE_EXT = /\.(jpe?g|png|webp|gif|bmp|avif|tiff?)$/i;
 
@@ -36,9 +37,69 @@ function duplicateOf(file, hash, more) {
   return null;
 }
 
+/** The grid and field of view a set starts with (the page's defaults). */
+const DEFAULT_GRID = '0:8';
+const DEFAULT_HFOV = '70';
+
+/**
+ * Starts a new set: the photos, the hints given for them (field of view, grid, a cameras.json
+ * start), the sample's truth and the result all go. How the stitch starts (Automatic or grid)
+ * is the user's habit, not the set's: it stays.
+ */
+export function newSet() {
+  if (app.pending) return; // a stitch runs: Cancel first (the button is disabled meanwhile)
+  hideSetChoice();
+  for (const im of app.images) im.bitmap?.close?.();
+  Object.assign(app, { images: [], set: null, truth: null, init: null, initLabel: null, hfovFromUser: false });
+  el.hfov.value = DEFAULT_HFOV;
+  el.hfovSource.textContent = '';
+  setGrid(DEFAULT_GRID);
+  app.hfovFromUser = false;
+  clearResult();
+  clearError();
+  afterImagesChanged();
+  updateStartSummary(); // the line under the choice: no hint any more
+  setState('idle');
+  status('Add photos to start.');
+}
+
+let choice = null; // the files waiting while the page asks whether they join the set
+
+function hideSetChoice() {
+  el.setChoice.hidden = true;
+  choice?.resolve(null);
+  choice = null;
+}
+
+/**
+ * Photos dropped while a result is shown: join these photos, or start a new set? → 'add' | 'new'
+ * (null when another drop replaced the question).
+ */
+function askAddOrNew(n) {
+  choice?.resolve(null);
+  el.setChoiceText.textContent = `You already have a panorama of ${photos(app.images.length)}. Add ${n === 1 ? 'this photo' : `these ${n} photos`} to it, or start a new panorama with ${n === 1 ? 'it' : 'them'}?`;
+  el.setChoice.hidden = false;
+  el.setChoice.scrollIntoView({ block: 'nearest' });
+  el.setNew.focus();
+  return new Promise((resolve) => { choice = { resolve }; });
+}
+
 export async function addFiles(fileList) {
   const files = [...fileList];
   if (!files.length) return;
+  if (app.pending) return; // (the inputs are disabled while a stitch runs)
+  const photosIn = files.filter((f) => !/\.json$/i.test(f.name) && f.type !== 'application/json').length;
+  // The sample is its own set: the user's photos put it away. After a result, ask.
+  if (app.set === 'sample') newSet();
+  else if (app.result && app.images.length && photosIn) {
+    const answer = await askAddOrNew(photosIn);
+    if (!answer) return;
+    el.setChoice.hidden = true;
+    choice = null;
+    if (answer === 'new') newSet();
+    else clearResult(); // the result was of the set before these photos joined it
+  }
+  app.set = 'photos';
   clearError();
   setState('loading');
   status(`reading ${files.length} file${files.length > 1 ? 's' : ''}…`);
@@ -119,7 +180,9 @@ export async function loadSample() {
   try {
     await whenReady();
     const s = await requestSample({ grid: '0:8', hfov: 70, width: 320, height: 240, seed: 1 });
-    app.images = [];
+    newSet(); // the sample is a set of its own
+    setState('loading');
+    app.set = 'sample';
     for (const im of s.images) {
       const data = new ImageData(new Uint8ClampedArray(im.rgba).slice(), im.width, im.height);
       const bitmap = await createImageBitmap(data);
@@ -141,12 +204,20 @@ export async function loadSample() {
   }
 }
 
+/** The photos' sizes in words: "2048×1536", "2048×1536 and 1536×2048", "5 sizes, up to 4000×3000". */
+export function sizesText(images) {
+  const sizes = [...new Set(images.map((im) => `${im.width}×${im.height}`))];
+  if (sizes.length <= 3) return sizes.length === 3 ? `${sizes[0]}, ${sizes[1]} and ${sizes[2]}` : sizes.join(' and ');
+  const big = images.reduce((a, b) => (b.width * b.height > a.width * a.height ? b : a));
+  return `${sizes.length} sizes, up to ${big.width}×${big.height}`;
+}
+
 /** After photos were added, removed or moved: thumbnails, count, summary, preview, state. */
 export function afterImagesChanged() {
   app.init = null;
   renderThumbs();
   const n = app.images.length;
-  el.count.textContent = n ? `${photos(n)} · ${app.images[0].width}×${app.images[0].height}` : '';
+  el.count.textContent = n ? `${photos(n)} · ${sizesText(app.images)}` : '';
   updateGridSummary();
   drawPreview();
   if (app.state !== 'loading' && app.state !== 'error') setState(n ? 'ready' : 'idle');
@@ -248,8 +319,10 @@ function renderThumbs() {
 function moveImage(id, d) {
   const i = app.images.findIndex((x) => x.id === id);
   if (i < 0) return;
-  if (d === 0) app.images.splice(i, 1);
-  else {
+  if (d === 0) {
+    app.images.splice(i, 1);
+    if (!app.images.length) return newSet(); // the last photo went: so do its set's hints and result
+  } else {
     const j = i + d;
     if (j < 0 || j >= app.images.length) return;
     [app.images[i], app.images[j]] = [app.images[j], app.images[i]];
@@ -280,4 +353,7 @@ export function setupPhotoInput() {
   window.addEventListener('dragover', (e) => e.preventDefault());
   window.addEventListener('drop', (e) => e.preventDefault());
   el.sample.addEventListener('click', loadSample);
+  el.newSet.addEventListener('click', newSet);
+  el.setAdd.addEventListener('click', () => choice?.resolve('add'));
+  el.setNew.addEventListener('click', () => choice?.resolve('new'));
 }

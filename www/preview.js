@@ -16,6 +16,11 @@ export function setupViewer() {
   return viewer;
 }
 
+/** A new stitch or set: the viewer frames its next image on the covered part again. */
+export function resetViewer() {
+  viewer?.resetView();
+}
+
 /** The widest texture the viewer shows unscaled (the GPU's MAX_TEXTURE_SIZE), if known. */
 export function viewerMaxTexture() {
   return viewer?.maxTex;

@@ -14,6 +14,7 @@ export const $ = (id) => document.getElementById(id);
 
 export const el = {
   drop: $('drop'), files: $('files'), sample: $('sample'), thumbs: $('thumbs'), count: $('photo-count'),
+  newSet: $('new-set'), setChoice: $('set-choice'), setChoiceText: $('set-choice-text'), setAdd: $('set-add'), setNew: $('set-new'),
   preset: $('preset'), grid: $('grid'), hfov: $('hfov'), hfovSource: $('hfov-source'),
   rows: $('grid-rows').querySelector('tbody'), addRow: $('add-row'), gridSummary: $('grid-summary'),
   preview: $('grid-preview'), alignMax: $('align-max'), gridAccuracy: $('grid-accuracy'), focalMode: $('focal-mode'), panoWidth: $('pano-width'), workers: $('workers'),
@@ -28,6 +29,10 @@ export const app = {
   // {id, name, width, height, bitmap (≤ 320 px, for thumbnails/preview), file (decoded again at
   // stitch time, so full-size pixels are never all held at once), exif}
   images: [],
+  // What the photos are: null (none yet), 'sample' (the built-in sample: its own set, put away when
+  // photos are added) or 'photos' (the user's). The hints (field of view, grid) and the result
+  // belong to the set: newSet() forgets them all.
+  set: null,
   nextId: 1,
   hfovFromUser: false,
   start: 'automatic', // 'automatic' (the photos place themselves) | 'grid' (section 2's rows); see start.js
@@ -53,6 +58,8 @@ export function setState(s) {
   el.cancel.disabled = !(s === 'aligning' || s === 'rendering');
   el.sample.disabled = busy;
   el.files.disabled = busy;
+  el.newSet.disabled = busy;
+  el.newSet.hidden = app.images.length === 0 && !app.result;
 }
 
 export function showError(msg) {
@@ -69,8 +76,11 @@ export function clearError() {
   el.error.textContent = '';
 }
 
-export function status(text) {
+export function status(text, details = '') {
   el.status.textContent = text;
+  // The figures behind the words (the optimiser's own), for whoever hovers or inspects.
+  if (details) el.status.title = details;
+  else el.status.removeAttribute('title');
 }
 
 /** Stops the running stitch (if any) with an error shown on the page; stitch() rejects with it. */

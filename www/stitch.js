@@ -13,8 +13,8 @@ import { leftOutWords } from './words.js';
 import { whenReady, stitcher } from './worker-client.js';
 import { stitchOptions } from './options.js';
 import { showMosaic } from './preview.js';
-import { setDownloads } from './downloads.js';
-import { onPreviewFrame, resetCompare, setResult } from './compare.js';
+import { clearDownloads, setDownloads } from './downloads.js';
+import { onPreviewFrame, previewStopped, resetCompare, setResult } from './compare.js';
 
 const fmt = (x) => (x == null || !Number.isFinite(x) ? '—' : Math.abs(x) >= 1e4 || Math.abs(x) < 1e-3 ? x.toExponential(3) : x.toPrecision(4));
 
@@ -111,15 +111,18 @@ function onProgress(p, from) {
     el.progress.value = p.fraction;
     const levels = Math.max(1, p.levels || 1);
     const lvlDone = Math.min(levels - 1, Math.max(0, levels - 1 - (p.level ?? 0)));
-    const pass = p.pass === 2 ? 'second pass · ' : '';
-    status(`${pass}level ${lvlDone + 1}/${levels} · iteration ${p.iteration} · objective ${fmt(p.objective)} · step ${fmt(p.step_deg)}° · f ${fmt(p.focal)} px`);
+    const pass = p.pass === 2 ? ', second pass' : '';
+    const moved = Number.isFinite(p.step_deg) && p.iteration > 0 ? ` · the photos moved ${p.step_deg < 0.01 ? 'less than 0.01' : fmt(p.step_deg)}° in the last step` : '';
+    status(`aligning: ${lvlDone + 1} of ${levels} levels, coarse to fine${pass}${moved}…`,
+      `level ${lvlDone + 1}/${levels} · iteration ${p.iteration} · objective ${fmt(p.objective)} · step ${fmt(p.step_deg)}° · f ${fmt(p.focal)} px`);
   }
 }
 
-/** The render's start in words, with what it will hold: "rendering the 28304×14152 mosaic (the photos' part 10798×2636, about 1.2 GB of memory)…". */
+/** The render's start in words, with what it will hold: "rendering the 28304×14152 mosaic (the photos cover about 10798×2636, about 1.2 GB of memory)…". */
 function renderingWords(p) {
   const c = p.covered;
-  const part = c ? `the photos' part ${c.width}×${c.height}` : '';
+  // (an estimate from the cameras' outlines: the final crop, said after, is the pixels covered)
+  const part = c ? `the photos cover about ${c.width}×${c.height}` : '';
   const mem = p.bytes ? `about ${gigabytes(p.bytes)} of memory` : '';
   const paren = [part, mem].filter(Boolean).join(', ');
   const narrowed = p.nativeWidth ? ` — narrower than the photos' ${p.nativeWidth} pixels, to fit this device's memory` : '';
@@ -228,20 +231,35 @@ export function placementWords(cams) {
  */
 export function foundFov(cams) {
   const deg = (f, im) => (2 * Math.atan(Math.max(im.width, im.height) / 2 / f) * 180) / Math.PI;
-  const ims = cams.images || [];
+  // over the placed photos only: a photo left out carries no focal length the alignment found
+  const ims = (cams.images || []).filter((im) => im.placed !== false);
   if (!ims.length || !cams.intrinsics) return '';
   const given = Number(el.hfov.value);
   const you = !app.init && given > 0 && (app.start === 'grid' || app.hfovFromUser) ? `; you gave ${given}°` : '';
-  if (ims.some((im) => im.f)) {
-    const v = ims.map((im) => deg(im.f ?? cams.intrinsics.f, im));
+  const v = ims.map((im) => deg(im.f ?? cams.intrinsics.f, im));
+  // Photos of one lens at other sizes carry their own f in pixels but one field of view: a range
+  // (and "each photo its own") only when the zoom really differs.
+  if (Math.max(...v) - Math.min(...v) >= 0.05) {
     return `Field of view found: ${Math.min(...v).toFixed(1)}–${Math.max(...v).toFixed(1)}° across the longer side, each photo its own${you}.`;
   }
-  const f = cams.intrinsics.f;
-  return `Field of view found: ${deg(f, ims[0]).toFixed(1)}° across the longer side (f = ${f.toFixed(1)} px${you}).`;
+  const f = ims[0].f ?? cams.intrinsics.f;
+  return `Field of view found: ${v[0].toFixed(1)}° across the longer side (f = ${f.toFixed(1)} px${you}).`;
+}
+
+/** The result goes (its set went): the viewer, the verdict, the downloads and the info line. */
+export function clearResult() {
+  Object.assign(app, { result: null, timings: null, mosaic: null, placement: null, renderPhase: null });
+  resetCompare();
+  clearDownloads();
+  el.info.textContent = '';
+  el.resultView.hidden = true;
+  el.resultEmpty.hidden = false;
+  el.progress.value = 0;
 }
 
 function onCancelled() {
   el.progress.value = 0;
+  previewStopped();
   status('Cancelled.');
   setState(app.images.length ? 'ready' : 'idle');
   app.pending?.reject(new Error('cancelled'));

@@ -21,8 +21,45 @@ const INTROS = {
   failed: 'The photos could not be fitted together: the result will show doubled or bent things.',
 };
 
-/** What to try, when a reason carries no suggestion of its own. */
+/** What to try, when a reason carries no suggestion of its own: with the capture grid shown… */
 const GENERAL_ADVICE = 'Things to try: set Grid accuracy to “rough” (it searches every overlap first), check the order of the photos named (drag the thumbnails), check the field of view, or leave out a photo that does not belong to this panorama.';
+/** …and in Automatic mode, where neither the order nor Grid accuracy is shown or matters. */
+const AUTOMATIC_ADVICE = 'Things to try: check that every photo was taken from the same spot and overlaps its neighbours by about a third, give the field of view if you know it, or leave out a photo that does not belong to this panorama.';
+
+/**
+ * The core's advice (written for the command line too) for the page: [pattern, the page's words
+ * in every mode, in Automatic mode] — Automatic hides the grid's controls, and there the photos'
+ * order does not matter.
+ */
+const ADVICE = [
+  [/\. Check the order of the photos, or try rough grid accuracy(?: \(--search-range 10\))?; a photo of another scene does not belong/g,
+    '. Check the order of the photos, or try Grid accuracy “rough”; a photo of another scene does not belong',
+    '. A photo of another scene does not belong here: leave it out'],
+  [/\bif (it|they) belongs?, check the order of the photos or try rough grid accuracy; otherwise /g, null, ''],
+  [/: check the order of these photos, or try rough grid accuracy/g, ': check the order of these photos, or try Grid accuracy “rough”', ': look at these overlaps in the viewer'],
+  [/\. Try rough grid accuracy, or --distortion none for a lens without distortion/g,
+    '. Try Grid accuracy “rough”', '. Check that all the photos were taken with the same lens'],
+  [/\s*\(--[a-z-]+(?: [^)\s]+)?\)/g, '', ''],
+];
+
+/** Parenthesised figures ("(overlap residual up to 95 % …)"): the details behind "why". */
+const FIGURES = /\s*\(([^()]*\d[^()]*)\)/g;
+
+/**
+ * A core message for the page in `mode` ('automatic' | 'grid' | 'init'): {text, figures} with the
+ * advice naming only the controls shown, and the figures taken out of the main text.
+ */
+export function forMode(message, mode = 'grid') {
+  let s = String(message ?? '');
+  for (const [re, all, auto] of ADVICE) {
+    const to = mode === 'automatic' ? auto : all;
+    if (to != null) s = s.replace(re, to);
+  }
+  const figures = [];
+  s = s.replace(FIGURES, (_, f) => { figures.push(f); return ''; });
+  s = s.replace(/\s{2,}/g, ' ').trim();
+  return { text: s, figures };
+}
 
 /** The name of photo `p` (a name, or an index into cams.images). */
 function photoName(cams, p) {
@@ -48,18 +85,31 @@ const deg = (x) => `${x >= 0.1 ? x.toFixed(2) : x.toPrecision(2)}°`;
 /**
  * What the page shows for a result: null when cameras.json has no verdict and no weak photo;
  * else {status: 'good' | 'doubtful' | 'failed' | null, title, intro, reasons: [{code, text,
- * photos: [names], pairs: [[a, b]]}], advice, flagged: [names], weak: [{name, index, sigma}],
- * weakText}.
+ * photos: [names], pairs: [[a, b]], why: [the figures behind the words]}], notes: [the same], advice, flagged:
+ * [names], weak: [{name, index, sigma}], weakText}. `mode` is how the stitch started
+ * ('automatic' | 'grid'): the words and advice name only the controls that mode shows.
  */
-export function verdictModel(cams) {
+export function verdictModel(cams, { mode = 'grid' } = {}) {
   const v = cams?.verdict;
   const known = v && ['good', 'doubtful', 'failed'].includes(v.status);
   const weak = weakPhotos(cams);
   if (!known && !weak.length) return null;
-  const reasons = (known && Array.isArray(v.reasons) ? v.reasons : []).map((r) => {
+  const item = (r) => {
     const pairs = (Array.isArray(r?.pairs) ? r.pairs : []).filter((p) => Array.isArray(p) && p.length === 2).map(([a, b]) => [photoName(cams, a), photoName(cams, b)]);
     const photos = [...new Set([...(Array.isArray(r?.photos) ? r.photos.map((p) => photoName(cams, p)) : []), ...pairs.flat()])];
-    return { code: String(r?.code ?? ''), text: String(r?.message ?? r?.code ?? ''), suggestion: r?.suggestion ? String(r.suggestion) : null, photos, pairs };
+    const { text, figures } = forMode(r?.message ?? r?.code ?? '', mode);
+    return { code: String(r?.code ?? ''), text, why: figures, suggestion: r?.suggestion ? forMode(r.suggestion, mode).text : null, photos, pairs };
+  };
+  const reasons = (known && Array.isArray(v.reasons) ? v.reasons : []).map(item);
+  // Notes (a photo of another scene, rightly left out) do not put the panorama in doubt; the
+  // placement's own words for each photo are the "why" behind them.
+  const notes = (known && Array.isArray(v.notes) ? v.notes : []).map((r) => {
+    const n = item(r);
+    const why = n.photos.map((name) => {
+      const im = (cams.images ?? []).find((e) => e.name === name);
+      return im?.unplaced_reason ? `${name}: ${im.unplaced_reason}` : null;
+    }).filter(Boolean);
+    return { ...n, why: [...why, ...n.why] };
   });
   const status = known ? v.status : null;
   const bad = status === 'doubtful' || status === 'failed';
@@ -72,7 +122,8 @@ export function verdictModel(cams) {
     title: bad ? TITLES[status] : status === 'good' ? 'The photos fit together.' : '',
     intro: bad ? INTROS[status] : '',
     reasons,
-    advice: bad && !reasons.some((r) => r.suggestion) ? GENERAL_ADVICE : '',
+    notes,
+    advice: bad && !reasons.some((r) => r.suggestion) ? (mode === 'automatic' ? AUTOMATIC_ADVICE : GENERAL_ADVICE) : '',
     flagged,
     weak,
     weakText,
@@ -88,6 +139,17 @@ export function photosText(r) {
   if (r.pairs.length) parts.push(`Between ${r.pairs.map(([a, b]) => `${a} and ${b}`).join('; between ')}.`);
   if (alone.length) parts.push(`${alone.length === 1 ? 'Photo' : 'Photos'}: ${list(alone)}.`);
   return parts.join(' ');
+}
+
+/** Appends to `parent` the figures behind its words, folded under "why". */
+function whyOf(parent, lines) {
+  if (!lines?.length) return;
+  const d = document.createElement('details');
+  d.className = 'why';
+  const s = document.createElement('summary');
+  s.textContent = 'why';
+  d.append(s, ...lines.map((w) => Object.assign(document.createElement('div'), { textContent: w })));
+  parent.append(' ', d);
 }
 
 /**
@@ -135,6 +197,7 @@ export function showVerdict(box, model, thumbs, idOf) {
         s.textContent = ` ${p}`;
         li.append(s);
       }
+      whyOf(li, r.why);
       if (r.suggestion) {
         const s = document.createElement('div');
         s.className = 'suggestion';
@@ -145,6 +208,11 @@ export function showVerdict(box, model, thumbs, idOf) {
     }
   }
   if (model.advice) add('p', model.advice, 'advice');
+  for (const n of model.notes ?? []) {
+    const p = add('p', n.text, 'verdict-note');
+    p.dataset.code = n.code;
+    whyOf(p, n.why);
+  }
   if (model.weakText) add('p', model.weakText, 'weak-text');
   for (const [names, cls] of [[model.flagged, 'flagged'], [model.weak.map((w) => w.name), 'weak']]) {
     for (const name of names) {

@@ -54,6 +54,8 @@ export class SphereViewer {
     this.hasImage = false;
     this.pointers = new Map();
     this.pending = false;
+    // Until the person moves the view, each new image re-frames it on the covered part.
+    this.userMoved = false;
     this.gl = null;
     try {
       this.gl = canvas.getContext('webgl', { preserveDrawingBuffer: true, antialias: false, premultipliedAlpha: false });
@@ -104,8 +106,12 @@ export class SphereViewer {
     this.maxTex = gl.getParameter(gl.MAX_TEXTURE_SIZE);
   }
 
-  /** Shows an equirectangular RGBA image {width, height, data: Uint8ClampedArray}. */
+  /**
+   * Shows an equirectangular RGBA image {width, height, data: Uint8ClampedArray}; until the view
+   * is moved by hand (see resetView), it opens framed on the part the photos cover.
+   */
   setImage(img) {
+    if (!this.userMoved) this.frame(coverFrame(img, this.canvas.clientWidth / Math.max(1, this.canvas.clientHeight)));
     let src = img;
     const limit = this.gl ? this.maxTex : 2048;
     if (img.width > limit) src = downscale(img, limit);
@@ -119,6 +125,19 @@ export class SphereViewer {
     }
     this.hasImage = true;
     this.draw();
+  }
+
+  /** Points the view at {yaw, pitch, vfov} (radians); the canvas' data-yaw/-pitch/-vfov say where, in degrees. */
+  frame({ yaw, pitch, vfov }) {
+    this.yaw = yaw;
+    this.pitch = clamp(pitch, -89.9 * RAD, 89.9 * RAD);
+    this.vfov = clamp(vfov, 15 * RAD, 120 * RAD);
+    this.requestDraw();
+  }
+
+  /** A new set: the next image frames the view again. */
+  resetView() {
+    this.userMoved = false;
   }
 
   resize() {
@@ -148,6 +167,10 @@ export class SphereViewer {
     const ty = Math.tan(this.vfov / 2);
     const tx = (ty * w) / h;
     const C = viewMatrix(this.yaw, this.pitch);
+    const ds = this.canvas.dataset;
+    ds.yaw = (this.yaw / RAD).toFixed(1);
+    ds.pitch = (this.pitch / RAD).toFixed(1);
+    ds.vfov = (this.vfov / RAD).toFixed(1);
     if (this.gl) {
       const gl = this.gl;
       gl.viewport(0, 0, w, h);
@@ -209,6 +232,7 @@ export class SphereViewer {
       if (!prev) return;
       const cur = { x: e.clientX, y: e.clientY };
       this.pointers.set(e.pointerId, cur);
+      this.userMoved = true;
       if (this.pointers.size >= 2) {
         const d = pinchDist();
         if (this.lastPinch > 0 && d > 0) this.zoom(this.lastPinch / d);
@@ -230,6 +254,7 @@ export class SphereViewer {
     c.addEventListener('pointercancel', end);
     c.addEventListener('wheel', (e) => {
       e.preventDefault();
+      this.userMoved = true;
       this.zoom(Math.exp(e.deltaY * 0.0015));
     }, { passive: false });
     c.addEventListener('dblclick', () => this.toggleFullscreen());
@@ -245,6 +270,7 @@ export class SphereViewer {
       };
       if (keys[e.key]) {
         e.preventDefault();
+        this.userMoved = true;
         keys[e.key]();
         this.requestDraw();
       }
@@ -261,6 +287,69 @@ export class SphereViewer {
     if (document.fullscreenElement) document.exitFullscreen?.();
     else this.canvas.requestFullscreen?.().catch(() => {});
   }
+}
+
+/**
+ * Where to look to see the covered (alpha > 0) part of an equirectangular image whole: the yaw at
+ * the middle of its longitudes (the widest uncovered gap of columns is taken as the outside, so a pan
+ * across ±180° is one part), the pitch at the middle of its latitudes, and a vertical field of view
+ * that holds both spans on a canvas of the given aspect (width / height), with a margin. A sphere
+ * covered all round keeps the usual 70° at the horizon's middle. Radians; the viewer's frames.
+ */
+export function coverFrame({ width: W, height: H, data }, aspect = 16 / 9) {
+  const cols = new Uint8Array(W);
+  let top = H, bottom = -1;
+  const ys = Math.max(1, Math.floor(H / 1024)), xs = Math.max(1, Math.floor(W / 4096));
+  for (let y = 0; y < H; y += ys) {
+    const row = y * W * 4;
+    let any = false;
+    for (let x = 0; x < W; x += xs) {
+      if (data[row + x * 4 + 3] > 0) {
+        cols[x] = 1;
+        any = true;
+      }
+    }
+    if (any) {
+      top = Math.min(top, y);
+      bottom = y + ys;
+    }
+  }
+  const home = { yaw: 0, pitch: 0, vfov: 70 * RAD };
+  if (bottom < 0) return home;
+  // The widest circular run of uncovered (sampled) columns.
+  const n = Math.ceil(W / xs);
+  let gap = 0, gapEnd = 0, run = 0;
+  for (let i = 0; i < 2 * n; i++) {
+    const k = (i % n) * xs;
+    if (cols[k]) run = 0;
+    else {
+      run += xs;
+      if (run > gap && run <= W) {
+        gap = run;
+        gapEnd = k;
+      }
+    }
+  }
+  const latTop = (0.5 - top / H) * Math.PI, latBottom = (0.5 - Math.min(H, bottom) / H) * Math.PI;
+  const latSpan = latTop - latBottom;
+  const pitch = (latTop + latBottom) / 2;
+  if (gap < W / 36) {
+    // covered all round: look at the horizon (or the middle of a cap), straight ahead
+    return { yaw: 0, pitch: latSpan > 0.9 * Math.PI ? 0 : pitch, vfov: 70 * RAD };
+  }
+  const lonSpan = ((W - gap) / W) * 2 * Math.PI;
+  // the covered run starts just after the gap's end
+  const startCol = (gapEnd + xs) % W;
+  const mid = (startCol + (W - gap) / 2) % W;
+  const yaw = (mid / W - 0.5) * 2 * Math.PI;
+  // A span seen from its middle needs 2·atan(tan(span/2)); past 180° no rectilinear view holds it.
+  const need = (span) => 2 * Math.atan(Math.tan(Math.min(span, 0.95 * Math.PI) / 2));
+  const vNeed = need(latSpan * 1.1);
+  const hNeed = need(lonSpan * 1.1);
+  const vFromH = 2 * Math.atan(Math.tan(hNeed / 2) / Math.max(0.2, aspect));
+  // Fit the whole part, but a long pan is not shrunk into a thin strip: the view grows at most to
+  // 90° (or the latitudes' own need) and the rest is a drag away.
+  return { yaw, pitch, vfov: Math.min(Math.max(vNeed, vFromH), Math.max(vNeed, 90 * RAD)) };
 }
 
 /** Box-ish downscale of an RGBA image to a given width (height = width/2 for equirect). */

@@ -234,3 +234,33 @@ test('plainWords and leftOutWords: automatic placement in the page\'s words', ()
   assert.equal(leftOutWords('something new about photo 1', ['a.jpg', 'b.jpg']), 'something new about “b.jpg”');
   assert.equal(leftOutWords(undefined), 'it matches none of the placed photos');
 });
+
+test('viewer framing: the view opens on the covered part, across ±180° too', async () => {
+  const { coverFrame } = await import('../../www/viewer.js');
+  const W = 720, H = 360; // 2 px per degree
+  const img = (cover) => {
+    const data = new Uint8ClampedArray(W * H * 4);
+    for (let y = 0; y < H; y++) for (let x = 0; x < W; x++) {
+      const lon = x / 2 - 180 + 0.25, lat = 90 - y / 2 - 0.25;
+      if (cover(lon, lat)) data[(y * W + x) * 4 + 3] = 255;
+    }
+    return { width: W, height: H, data };
+  };
+  const deg = (r) => (r * 180) / Math.PI;
+  const wrap = (a) => ((a + 540) % 360) - 180;
+  // a pan from 100° east across ±180° to 140° west, ±20° of latitude: yaw at 160° (= −200°)
+  let f = coverFrame(img((lon, lat) => (lon >= 100 || lon <= -140) && Math.abs(lat) <= 20), 16 / 9);
+  assert.ok(Math.abs(wrap(deg(f.yaw) - 160)) < 1.5, `yaw ${deg(f.yaw)}`);
+  assert.ok(Math.abs(deg(f.pitch)) < 1, `pitch ${deg(f.pitch)}`);
+  // 120° wide needs a wide view, but the 40° height alone would not
+  assert.ok(deg(f.vfov) > 44 && deg(f.vfov) < 120, `vfov ${deg(f.vfov)}`);
+  // a small patch up high: pitch at its middle, a narrow view
+  f = coverFrame(img((lon, lat) => Math.abs(lon - 30) <= 10 && lat >= 30 && lat <= 50), 4 / 3);
+  assert.ok(Math.abs(deg(f.yaw) - 30) < 1.5 && Math.abs(deg(f.pitch) - 40) < 1, `${deg(f.yaw)}, ${deg(f.pitch)}`);
+  assert.ok(deg(f.vfov) > 21 && deg(f.vfov) < 30, `vfov ${deg(f.vfov)}`);
+  // all round: straight ahead at the horizon, the usual 70°
+  f = coverFrame(img(() => true));
+  assert.deepEqual([deg(f.yaw), deg(f.pitch), Math.round(deg(f.vfov))], [0, 0, 70]);
+  // nothing covered: the same home view
+  assert.equal(Math.round(deg(coverFrame(img(() => false)).vfov)), 70);
+});

@@ -287,6 +287,20 @@ test('Automatic is the default: shuffled photos, one portrait, a stranger, no gr
   assert.match(info, new RegExp(`Field of view found: ${want.toFixed(1)}° across the longer side`));
   assert.doesNotMatch(info, /you gave/);
   assert.match(info, /Placed automatically: 8 of 9 photos, \d+ overlapping pairs \(field of view found from the photos\)\. Left out of the mosaic: “stranger\.png” \(it overlaps none of the other photos/);
+  // A stranger rightly left out is a note on a good panorama, not a warning (issue 31): no
+  // internal counts in the words (they are behind "why"), no advice for controls Automatic hides.
+  assert.equal(cams.verdict.status, 'good', JSON.stringify(cams.verdict));
+  assert.equal(await page.getAttribute('#verdict', 'data-status'), 'good');
+  const note = await page.evaluate(() => {
+    const p = document.querySelector('#verdict .verdict-note');
+    const why = p?.querySelector('details');
+    return p && { words: p.firstChild.textContent, why: why?.textContent ?? '' };
+  });
+  assert.ok(note, 'no note about the stranger');
+  assert.match(note.words, /^stranger\.png does not belong to this panorama and was left out/);
+  assert.doesNotMatch(note.words, /\d|grid accuracy|order/i);
+  assert.match(note.why, /stranger\.png: /);
+  assert.doesNotMatch(await page.textContent('#verdict'), /may be wrong|Grid accuracy/);
   await context.close();
 });
 
@@ -304,6 +318,32 @@ test('"rough" grid accuracy stitches from a field of view 20 % off', { timeout: 
   console.log(`e2e rough grid: rot RMS ${err.rms}°, focal error ${(100 * fErr).toFixed(3)} %`);
   assert.ok(err.rms < MAX_DEG, `rotation RMS ${err.rms}° ≥ ${MAX_DEG}°`);
   assert.ok(fErr < 0.005, `focal error ${fErr}`);
+  await context.close();
+});
+
+test('a partial pan: the viewer opens framed on the photos, not on the empty sphere', { timeout: TIMEOUT }, async () => {
+  // Three neighbours of the full turn cover ~160° of a ±27° band: the view must open looking at
+  // them (centre pixel and most of the middle row covered), its yaw/pitch/zoom in #viewer's data-*.
+  const { context, page } = await openPage();
+  await page.setInputFiles('#files', pngs().slice(3, 6));
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 60_000 });
+  await page.evaluate(([g, h]) => window.spheremosaic.setGrid(g, h), ['0:3:135:45', HFOV_GUESS]);
+  await page.evaluate(() => window.spheremosaic.stitch());
+  await page.locator('#viewer').scrollIntoViewIfNeeded();
+  await page.waitForTimeout(200);
+  const { width, height, view } = await page.evaluate(() => {
+    const v = document.getElementById('viewer');
+    return { width: v.width, height: v.height, view: { ...v.dataset } };
+  });
+  const row = (await canvasPixels(page, '#viewer')).slice(Math.floor(height / 2) * width * 4, (Math.floor(height / 2) + 1) * width * 4);
+  // the uncovered sphere is a grey checker of 15 and 26 (0.06, 0.10)
+  const empty = (i) => row[i] === row[i + 1] && row[i + 1] === row[i + 2] && (Math.abs(row[i] - 15) <= 1 || Math.abs(row[i] - 26) <= 1);
+  let covered = 0;
+  for (let x = 0; x < width; x++) if (!empty(x * 4)) covered++;
+  const seen = { covered: covered / width, centre: !empty(Math.floor(width / 2) * 4), ...view };
+  console.log(`e2e partial pan framing: ${JSON.stringify(seen)}`);
+  assert.ok(seen.centre && seen.covered > 0.8, `the view is not on the photos: ${JSON.stringify(seen)}`);
+  assert.ok(Number(seen.vfov) >= 15 && Number(seen.vfov) <= 90, `zoom ${seen.vfov}`);
   await context.close();
 });
 
@@ -488,7 +528,7 @@ test('photos with more detail than 8192 pixels around: the JPEG keeps it (GPano 
   assert.ok(m.fullWidth >= 0.9 * native && m.fullWidth > 8192, `mosaic ${m.fullWidth} wide for 2π·f = ${native.toFixed(0)}`);
   assert.equal(m.nativeWidth, null, 'narrowed to fit, on a machine with room');
   // The size and memory estimate is said before the render.
-  assert.ok(statuses.some((t) => new RegExp(`rendering the ${m.fullWidth}×${m.fullHeight} mosaic \\(the photos' part \\d+×\\d+, about [\\d.]+ [MG]B of memory\\)`).test(t)), statuses.join(' | '));
+  assert.ok(statuses.some((t) => new RegExp(`rendering the ${m.fullWidth}×${m.fullHeight} mosaic \\(the photos cover about \\d+×\\d+, about [\\d.]+ [MG]B of memory\\)`).test(t)), statuses.join(' | '));
   // …and the bands' progress while it runs, to the end.
   assert.ok(statuses.some((t) => /^rendering .*… 100 %$/.test(t)), statuses.filter((t) => t.startsWith('rendering')).join(' | '));
   assert.match(await page.textContent('#result-info'), new RegExp(`Mosaic ${m.fullWidth}×${m.fullHeight}, of which the photos cover ${m.width}×${m.height}`));
@@ -545,12 +585,77 @@ test('"Try the sample": cancel, then stitch', { timeout: TIMEOUT }, async () => 
   console.log(`cancel: ${how}`);
   assert.match(how, /cancelled|finished/);
   await page.waitForFunction(() => ['ready', 'done'].includes(document.body.dataset.state));
+  // The live preview's note says the stitch stopped, not that the photos settle into place.
+  if (how === 'cancelled' && await page.isVisible('#live-note')) assert.match(await page.textContent('#live-note'), /^Cancelled: /);
   await page.click('#stitch');
   await page.waitForFunction(() => ['done', 'error'].includes(document.body.dataset.state), null, { timeout: TIMEOUT });
   assert.equal(await page.evaluate(() => document.body.dataset.state), 'done', await page.evaluate(() => window.spheremosaic.error));
   const t = await page.evaluate(() => window.spheremosaic.timings);
   console.log(`sample figures: ${JSON.stringify(t)}`);
   assert.ok(t.truth_rms_deg < MAX_DEG, `sample rotation RMS ${t.truth_rms_deg}°`);
+  await context.close();
+});
+
+test('a set has a clear start: the sample is its own set, its hints and result go with it; after a result the page asks to add or start over', { timeout: TIMEOUT }, async () => {
+  const { context, page } = await openPage();
+  const ready = () => page.waitForFunction(() => ['ready', 'error'].includes(document.body.dataset.state), null, { timeout: 120_000 });
+  await page.click('#sample');
+  await ready();
+  const done = () => page.waitForFunction(() => ['done', 'error'].includes(document.body.dataset.state), null, { timeout: TIMEOUT });
+  await page.evaluate(() => window.spheremosaic.stitch());
+  await done();
+  assert.equal(await page.evaluate(() => window.spheremosaic.state), 'done');
+  assert.ok(await page.isVisible('#result-view'));
+  // Real photos after the sample: a new set of just them; the sample's 70° hint, truth and result gone.
+  const real = pngs().slice(0, 8);
+  await page.setInputFiles('#files', real);
+  await ready();
+  assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), real.map((f) => f.split('/').pop()));
+  assert.equal(await page.evaluate(() => window.spheremosaic.result), null);
+  assert.equal(await page.evaluate(() => window.spheremosaic.truth), null);
+  assert.ok(await page.isHidden('#result-view'), 'the sample\'s result stays on screen');
+  assert.doesNotMatch(await page.textContent('#auto-summary'), /you gave/, 'the sample\'s field of view stays as a hint');
+  assert.match(await page.textContent('#photo-count'), /^8 photos · 320×240$/);
+  await page.evaluate(() => window.spheremosaic.stitch());
+  await done();
+  assert.equal(await page.evaluate(() => window.spheremosaic.state), 'done', await page.evaluate(() => window.spheremosaic.error));
+  // More photos after a result: the page asks. "Add" keeps the set (and drops the old result)…
+  const synthOne = (name, seed) => {
+    const dir = join(work, `one-${seed}`);
+    const args = ['run', '--release', '--quiet', '--', 'synth', dir, '--grid', '0:1', '--hfov', '60', '--width', '200', '--height', '150', '--seed', String(seed)];
+    assert.equal(spawnSync('cargo', args, { cwd: ROOT, stdio: ['ignore', 'inherit', 'inherit'] }).status, 0);
+    writeFileSync(join(dir, name), readFileSync(join(dir, 'img_000.png')));
+    return join(dir, name);
+  };
+  await page.setInputFiles('#files', [synthOne('extra.png', 778)]);
+  await page.waitForSelector('#set-choice:not([hidden])');
+  assert.match(await page.textContent('#set-choice-text'), /panorama of 8 photos\. Add this photo to it, or start a new panorama with it\?/);
+  await page.click('#set-add');
+  await ready();
+  assert.ok(await page.isHidden('#set-choice'));
+  assert.equal(await page.evaluate(() => window.spheremosaic.images.length), 9);
+  assert.equal(await page.evaluate(() => window.spheremosaic.result), null, 'the result of the set before stays');
+  assert.ok(await page.isHidden('#result-view'));
+  await page.evaluate(() => window.spheremosaic.stitch());
+  await done();
+  // …"Start a new panorama" replaces it.
+  await page.setInputFiles('#files', [synthOne('other.png', 779)]);
+  await page.waitForSelector('#set-choice:not([hidden])');
+  await page.click('#set-new');
+  await ready();
+  assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), ['other.png']);
+  assert.equal(await page.evaluate(() => window.spheremosaic.result), null);
+  assert.ok(await page.isHidden('#result-view'));
+  // "New set" clears everything, hints included.
+  await page.evaluate(() => window.spheremosaic.setGrid('0:8', 55));
+  await page.click('#new-set');
+  assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), []);
+  assert.equal(await page.evaluate(() => document.body.dataset.state), 'idle');
+  assert.equal(await page.inputValue('#hfov'), '70');
+  assert.ok(await page.isHidden('#new-set'));
+  await page.setInputFiles('#files', real.slice(0, 2));
+  await ready();
+  assert.equal(await page.evaluate(() => window.spheremosaic.images.length), 2);
   await context.close();
 });
 
@@ -579,8 +684,12 @@ test('live preview while aligning; before/after; where the photos disagree; the 
   await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 120_000 });
   // Count the frames shown while the optimiser runs (before 'rendering', so before 'done').
   await page.evaluate(() => {
-    window.__seen = { frames: 0, atRendering: null, showing: new Set() };
+    window.__seen = { frames: 0, atRendering: null, showing: new Set(), words: new Set() };
     const v = document.getElementById('viewer');
+    const st = document.getElementById('status');
+    new MutationObserver(() => {
+      if (document.body.dataset.state === 'aligning') window.__seen.words.add(st.textContent);
+    }).observe(st, { childList: true, characterData: true, subtree: true });
     new MutationObserver(() => {
       if (v.dataset.showing) window.__seen.showing.add(`${document.body.dataset.state}:${v.dataset.showing}`);
     }).observe(v, { attributes: true, attributeFilter: ['data-showing'] });
@@ -592,7 +701,11 @@ test('live preview while aligning; before/after; where the photos disagree; the 
   await page.click('#stitch');
   await page.waitForFunction(() => ['done', 'error'].includes(document.body.dataset.state), null, { timeout: TIMEOUT });
   assert.equal(await page.evaluate(() => document.body.dataset.state), 'done', await page.evaluate(() => window.spheremosaic.error));
-  const seen = await page.evaluate(() => ({ atRendering: window.__seen.atRendering, showing: [...window.__seen.showing], previews: window.spheremosaic.previews, timings: window.spheremosaic.timings }));
+  const seen = await page.evaluate(() => ({ atRendering: window.__seen.atRendering, showing: [...window.__seen.showing], words: [...window.__seen.words], previews: window.spheremosaic.previews, timings: window.spheremosaic.timings }));
+  // The progress speaks in words ("aligning: 3 of 4 levels"), the optimiser's figures only in its tooltip.
+  const levelWords = seen.words.filter((w) => /^aligning: \d+ of \d+ levels/.test(w));
+  assert.ok(levelWords.length > 0, `no "aligning: N of M levels" while aligning: ${seen.words.slice(0, 5)}`);
+  assert.ok(seen.words.every((w) => !/objective|iteration/.test(w)), `jargon in the status: ${seen.words.find((w) => /objective|iteration/.test(w))}`);
   console.log(`live preview: ${JSON.stringify(seen)}`);
   assert.ok(seen.atRendering >= 3, `only ${seen.atRendering} preview frames before the render`);
   assert.ok(seen.showing.includes('aligning:preview'), `the preview was not shown while aligning: ${seen.showing}`);
@@ -726,6 +839,8 @@ test('opened as a file, the page says how to open it', { timeout: 60_000 }, asyn
   assert.match(text, /cannot run opened as a file/);
   assert.match(text, /npm run serve/);
   assert.match(text, /http:\/\/127\.0\.0\.1:8080\//);
+  // nothing looks usable that cannot work
+  for (const sel of ['#stitch', '#sample', '#files']) assert.ok(await page.isDisabled(sel), `${sel} looks usable under file://`);
   await context.close();
 });
 
