@@ -3,7 +3,7 @@
 // CLI's arguments, over the JS library (js/node.mjs; the wasm core with the native codecs).
 //
 //   node js/cli.mjs align IMAGES... [--init cameras.json|project.pto | --grid ROWS --hfov DEG] -o cameras.json
-//   node js/cli.mjs render cameras.json IMAGES_DIR -o pano.jpg [--width 4096]
+//   node js/cli.mjs render cameras.json IMAGES_DIR -o pano.jpg [--width N]
 //   node js/cli.mjs stitch IMAGES... [--init ... | --grid ... --hfov ...] -o pano.jpg [--cameras-out cams.json]
 //   (neither --init nor --grid: the photos place themselves, --hfov or their EXIF a hint)
 //
@@ -37,7 +37,8 @@ alignment options (defaults as the native CLI's):
   --align-max-side N|full (1536)  align on copies at most N pixels long; cameras.json stays in the photos' pixels
   --strict  exit with status 3 unless the verdict on the cameras is "good" (the outputs are written either way)
 render options:
-  --width N (4096)  --native-scale  --projection equirect|cylindrical|cubemap  --blend multiband|feather
+  --width N (default: the photos' own detail, the sphere 2π f wide; a JPEG holds the covered part)
+  --native-scale  --projection equirect|cylindrical|cubemap  --blend multiband|feather
   --level  --yaw D --pitch D --roll D  --no-exposure  --region X,Y,W,H  --seam I,J[,SIZE]
 `;
 
@@ -146,8 +147,8 @@ export function alignOptions(f) {
 
 /** The library's render settings for the flags given (the native CLI's defaults otherwise). */
 export function renderOptions(f) {
-  const s = { width: f.width === undefined ? 4096 : whole(f.width, 'width') };
-  if (f['native-scale']) s.width = 'native';
+  // As natively: without --width, the photos' own detail (2π f around).
+  const s = { width: f.width === undefined || f['native-scale'] ? 'native' : whole(f.width, 'width') };
   if (f.projection !== undefined) s.projection = f.projection;
   if (f.blend !== undefined) s.blend = f.blend;
   if (f.level) s.level = true;
@@ -229,16 +230,8 @@ async function alignCommand(positionals, f, signal) {
   if (job.placement) printPlacement(job.placement, job.cameras);
   for (const n of job.notes) console.error(n);
   console.error(`aligned ${job.cameras.images.length} images in ${((performance.now() - t0) / 1000).toFixed(2)} s (global method), f = ${job.cameras.intrinsics.f.toFixed(2)}`);
-  printVerdict(job.cameras.verdict);
+  // (the verdict is among the core's notes, where the native CLI prints it: once)
   return job;
-}
-
-/** The verdict on the cameras, as the native CLI prints it. */
-function printVerdict(v) {
-  if (!v) return;
-  console.error(`verdict: ${v.status}`);
-  for (const r of v.reasons ?? []) console.error(`  - ${r.message}`);
-  for (const r of v.notes ?? []) console.error(`  note: ${r.message}`);
 }
 
 /** The exit code: 0, or 3 with --strict unless the verdict is good (as the native CLI). */
@@ -262,6 +255,16 @@ async function write(path, bytes) {
   await writeFile(path, bytes);
 }
 
+/**
+ * The render settings for `output`: an equirectangular JPEG of the whole mosaic is rendered
+ * covered (only the part the photos cover, the whole sphere never held), as natively.
+ */
+function settingsFor(output, s) {
+  const ext = extname(output).slice(1).toLowerCase();
+  const covered = ['jpg', 'jpeg'].includes(ext) && (s.projection ?? 'equirect') === 'equirect' && s.region === undefined && s.seam === undefined;
+  return covered ? { ...s, covered: true } : s;
+}
+
 /** Writes a render as the native CLI does: by the extension; a JPEG sphere with GPano; cube faces. */
 async function writeRender(img, output, s) {
   const ext = extname(output).slice(1).toLowerCase();
@@ -277,7 +280,8 @@ async function writeRender(img, output, s) {
   await write(output, await encodeImage(img, ext, { gpano: !window && (s.projection ?? 'equirect') === 'equirect' }));
   for (const n of img.notes) console.error(n);
   if (img.levelledDeg != null) console.error(`levelled the horizon (tilt ${img.levelledDeg.toFixed(2)}°)`);
-  console.error(`rendered ${img.width}×${img.height} (${img.blend}) → ${output}`);
+  const c = img.crop;
+  console.error(c ? `rendered ${c.fullWidth}×${c.fullHeight} (${img.blend}; covered part ${c.width}×${c.height} written) → ${output}` : `rendered ${img.width}×${img.height} (${img.blend}) → ${output}`);
 }
 
 export async function main(argv, signal) {
@@ -323,12 +327,12 @@ export async function main(argv, signal) {
       throw new Error(`'${camerasPath}' is not a cameras.json: ${e.message}`);
     }
     const s = renderOptions(f);
-    await writeRender(await renderCameras(cameras, await readPhotos([dir], names), s), f.output, s);
+    await writeRender(await renderCameras(cameras, await readPhotos([dir], names), settingsFor(f.output, s)), f.output, s);
   } else {
     const s = renderOptions(f);
     const job = await alignCommand(positionals, f, signal);
     if (f['cameras-out']) await write(f['cameras-out'], job.camerasJson);
-    const img = await job.render(s);
+    const img = await job.render(settingsFor(f.output, s));
     job.close();
     await writeRender(img, f.output, s);
     return strictExit(job.cameras, f.strict);

@@ -79,11 +79,15 @@ export async function decodeImage(data, name = 'photo') {
 /**
  * Encodes an image ({width, height, rgba}) as 'png' or 'jpg'. A full 2:1 equirectangular mosaic
  * as 'jpg' is cropped to its covered part and carries GPano XMP (what the CLI writes; panorama
- * viewers and photo sites then show it as a sphere) unless `{gpano: false}`.
+ * viewers and photo sites then show it as a sphere) unless `{gpano: false}`; so does the covered
+ * part a `render({covered: true})` gives (its `crop` places it).
  */
 export async function encodeImage(img, format = 'png', { gpano = true } = {}) {
   const w = await core();
   const fmt = String(format).toLowerCase().replace(/^\./, '');
+  const jpeg = fmt === 'jpg' || fmt === 'jpeg';
+  // A covered render ({covered: true}): the part the photos cover, placed on its sphere by `crop`.
+  if (jpeg && gpano && img.crop) return w.coveredJpeg(img.width, img.height, img.rgba, img.crop.fullWidth, img.crop.left, img.crop.top);
   const full = img.width === 2 * img.height && img.projection !== 'cylindrical';
   if ((fmt === 'jpg' || fmt === 'jpeg') && gpano && full) return w.equirectJpeg(img.width, img.height, img.rgba).jpeg;
   return w.encodeImage(img.width, img.height, img.rgba, fmt);

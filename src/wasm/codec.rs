@@ -7,9 +7,11 @@ use wasm_bindgen::prelude::*;
 
 use super::js;
 use super::mosaic::{image_object, set, Mosaic};
+use crate::formats::xmp::GPano;
 use crate::imaging::image::RgbaImage;
 use crate::pipeline::codec::{
-    decode_image as decode, encode_image as encode, equirect_jpeg, exif_focal_px,
+    decode_image as decode, encode_image as encode, encode_jpeg_with_gpano, equirect_jpeg,
+    exif_focal_px,
 };
 use crate::pipeline::{working_copy, WorkingSize};
 
@@ -57,6 +59,37 @@ pub fn equirect_jpeg_bytes(width: usize, height: usize, rgba: Vec<u8>) -> Result
     )?;
     set(&out, "crop", crop.into())?;
     Ok(out.into())
+}
+
+/// The covered part of an equirectangular mosaic (a `render({covered: true})` image and its
+/// `crop`) as the CLI's JPEG: quality 92, with GPano XMP placing it on its sphere — the whole
+/// sphere never exists in memory, natively or here.
+#[wasm_bindgen(js_name = coveredJpeg)]
+pub fn covered_jpeg(
+    width: usize,
+    height: usize,
+    rgba: Vec<u8>,
+    full_width: usize,
+    left: usize,
+    top: usize,
+) -> Result<Vec<u8>, JsError> {
+    let img = RgbaImage::from_raw("mosaic", width, height, rgba).map_err(js)?;
+    let g = GPano {
+        full_width,
+        full_height: full_width / 2,
+        cropped_width: width,
+        cropped_height: height,
+        cropped_left: left,
+        cropped_top: top,
+        pose_heading_deg: 0.0,
+    };
+    if left + width > full_width || top + height > g.full_height {
+        return Err(JsError::new(&format!(
+            "coveredJpeg: a {width}×{height} part at ({left}, {top}) does not fit a sphere \
+             {full_width} wide"
+        )));
+    }
+    encode_jpeg_with_gpano(&img, &g, 92).map_err(js)
 }
 
 #[wasm_bindgen]

@@ -159,6 +159,33 @@ test('node js/cli.mjs stitch writes a JPEG of the covered band with GPano; rende
   assert.doesNotMatch(readFileSync(cyl).toString('latin1'), /GPano:ProjectionType/);
 });
 
+test('node js/cli.mjs stitch with the defaults is the native CLI\'s twin: the same JPEG size at the photos\' detail, the verdict once', { timeout: 300_000 }, async () => {
+  // (issue 31: the Node CLI rendered 4096 wide by default and printed the verdict twice)
+  const args = (out) => ['stitch', set, '--grid', '0:8', '--hfov', '67', '-o', out];
+  const nat = join(work, 'twin-native.jpg');
+  const js = join(work, 'twin-node.jpg');
+  nativeCli(args(nat));
+  const r = run('node', [CLI, ...args(js)]);
+  assert.equal(r.code, 0, r.err);
+  assert.equal(r.err.match(/^verdict: /gm)?.length, 1, `the verdict printed ${r.err.match(/^verdict: /gm)?.length ?? 0} times:\n${r.err}`);
+  const gpano = (file) => {
+    const text = readFileSync(file).toString('latin1');
+    return Object.fromEntries(['FullPanoWidthPixels', 'CroppedAreaImageWidthPixels', 'CroppedAreaImageHeightPixels', 'CroppedAreaLeftPixels', 'CroppedAreaTopPixels']
+      .map((k) => [k, Number(text.match(new RegExp(`<GPano:${k}>(\\d+)<`))?.[1])]));
+  };
+  const [a, b] = [gpano(js), gpano(nat)];
+  assert.deepEqual(a, b, 'the covered part and its place on the sphere differ from the native CLI\'s');
+  const f = JSON.parse(readFileSync(native, 'utf8')).intrinsics.f;
+  assert.ok(a.FullPanoWidthPixels >= 2 * Math.PI * f * 0.99, `full width ${a.FullPanoWidthPixels} below the photos' detail (2π f = ${(2 * Math.PI * f).toFixed(0)})`);
+  const [pa, pb] = [await lib.decodeImage(readFileSync(js)), await lib.decodeImage(readFileSync(nat))];
+  assert.deepEqual([pa.width, pa.height], [pb.width, pb.height]);
+  let sum = 0;
+  for (let i = 0; i < pa.rgba.length; i++) if (i % 4 !== 3) sum += Math.abs(pa.rgba[i] - pb.rgba[i]);
+  const mean = sum / ((pa.rgba.length / 4) * 3);
+  console.log(`Node/native stitch twin: ${pa.width}×${pa.height} of ${a.FullPanoWidthPixels}, mean difference ${mean.toFixed(3)} levels`);
+  assert.ok(mean < 0.5, `the Node CLI's mosaic differs from the native one by ${mean} levels on average`);
+});
+
 test('the Node CLI says what is wrong, in words, with a non-zero exit', { timeout: 120_000 }, () => {
   const bad = (args, re, code = 1) => {
     const r = run('node', [CLI, ...args]);
