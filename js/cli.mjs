@@ -12,10 +12,11 @@
 // the native CLI's (to 1e-6° on the test sets, whose photos are smaller than that). Exit status 0 on success, 1 on any error (printed in plain words), 2 on bad usage,
 // 3 with --strict when the verdict on the cameras is not "good".
 import { realpathSync } from 'node:fs';
-import { readFile, writeFile, mkdir } from 'node:fs/promises';
 import { basename, dirname, extname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { parseArgs } from 'node:util';
+import { checkOutput, MAX_CAMERAS_BYTES, readRegular, writeOutput } from './files.mjs';
+import { abortError } from './job.mjs';
 import { align, core, encodeImage, readPhotos, renderCameras } from './node.mjs';
 
 const USAGE = `spheremosaic (Node) — 360° panoramas from overlapping photos taken from one point
@@ -166,17 +167,15 @@ export function renderOptions(f) {
   return s;
 }
 
-async function readText(path, what) {
-  try {
-    return await readFile(path, 'utf8');
-  } catch (e) {
-    throw new Error(`could not read '${path}' (${what}): ${e.code === 'ENOENT' ? 'no such file' : e.message}`);
-  }
-}
-
-/** cameras.json text, or a Hugin project when the file ends in .pto (as the native CLI reads). */
+/** cameras.json text, or a Hugin project when the file ends in .pto (as the native CLI reads: a regular file, at most 64 MiB, UTF-8). */
 async function readCameras(path) {
-  const text = await readText(path, 'the cameras');
+  const bytes = await readRegular(path, { cap: MAX_CAMERAS_BYTES, what: 'cameras' });
+  let text;
+  try {
+    text = new TextDecoder('utf-8', { fatal: true }).decode(bytes);
+  } catch {
+    throw new Error(`Could not read “${path}” (the cameras): not UTF-8 text.`);
+  }
   return /\.pto$/i.test(path) ? (await core()).camerasFromPto(text) : text;
 }
 
@@ -255,19 +254,32 @@ function printPlacement(last, cams) {
   }
 }
 
-async function write(path, bytes) {
-  const dir = dirname(path);
-  if (dir && dir !== '.') await mkdir(dir, { recursive: true });
-  await writeFile(path, bytes);
+/** Whole or not at all (js/files.mjs): a kill or a full disk leaves the old file or the new one. */
+const write = writeOutput;
+
+const FACES = ['front', 'right', 'back', 'left', 'up', 'down'];
+/** The cube map's face files for `output` (NAME_front.jpg …), as the native CLI names them. */
+const facePath = (output, face) => join(dirname(output), `${basename(output, extname(output))}_${face}${extname(output).toLowerCase()}`);
+
+/**
+ * Every output checked before any work, as natively (`pipeline::codec::check_output`): images
+ * by their extension, no special file replaced, the folder made and writable.
+ */
+async function checkOutputs(cmd, f) {
+  const s = cmd === 'align' ? null : renderOptions(f);
+  const image = cmd !== 'align';
+  const outputs = s?.projection === 'cubemap' ? FACES.map((face) => facePath(f.output, face)) : [f.output];
+  if (image && !['.png', '.jpg', '.jpeg'].includes(extname(f.output).toLowerCase())) throw new UsageError(`output '${f.output}' must end in .png or .jpg`);
+  for (const o of outputs) await checkOutput(o, { image });
+  if (f['cameras-out']) await checkOutput(f['cameras-out']);
 }
 
 /** Writes a render as the native CLI does: by the extension; a JPEG sphere with GPano; cube faces. */
 async function writeRender(img, output, s) {
   const ext = extname(output).slice(1).toLowerCase();
-  if (!['png', 'jpg', 'jpeg'].includes(ext)) throw new UsageError(`output '${output}' must end in .png or .jpg`);
   if (img.faces) {
     const stem = basename(output, extname(output));
-    for (const face of img.faces) await write(join(dirname(output), `${stem}_${face.name}.${ext}`), await encodeImage(face, ext));
+    for (const face of img.faces) await write(facePath(output, face.name), await encodeImage(face, ext));
     console.error(`rendered six ${img.faces[0].width}×${img.faces[0].height} cube faces → ${stem}_*.${ext}`);
     return;
   }
@@ -305,6 +317,8 @@ export async function main(argv, signal) {
     return 0;
   }
   if (!f.output) throw new UsageError('give the output file with -o');
+  if (cmd === 'render' && positionals.length !== 2) throw new UsageError('render takes cameras.json and the folder of its photos');
+  await checkOutputs(cmd, f);
   if (cmd === 'align') {
     const job = await alignCommand(positionals, f, signal);
     await write(f.output, job.camerasJson);
@@ -312,7 +326,6 @@ export async function main(argv, signal) {
     console.error(`wrote ${f.output}`);
     return strictExit(job.cameras, f.strict);
   } else if (cmd === 'render') {
-    if (positionals.length !== 2) throw new UsageError('render takes cameras.json and the folder of its photos');
     const [camerasPath, dir] = positionals;
     const cameras = await readCameras(camerasPath);
     let names;
@@ -322,17 +335,40 @@ export async function main(argv, signal) {
       throw new Error(`'${camerasPath}' is not a cameras.json: ${e.message}`);
     }
     const s = renderOptions(f);
-    await writeRender(await renderCameras(cameras, await readPhotos([dir], names), s), f.output, s);
+    const photos = await readPhotos([dir], names);
+    const img = await interruptible(signal, () => renderCameras(cameras, photos, s));
+    await writeRender(img, f.output, s);
   } else {
     const s = renderOptions(f);
     const job = await alignCommand(positionals, f, signal);
     if (f['cameras-out']) await write(f['cameras-out'], job.camerasJson);
-    const img = await job.render(s);
+    const img = await interruptible(signal, () => job.render(s));
     job.close();
     await writeRender(img, f.output, s);
     return strictExit(job.cameras, f.strict);
   }
   return 0;
+}
+
+/**
+ * Runs a render (one long call into wasm, during which no signal handler can run) with Ctrl-C's
+ * default action back: the process ends at once, and nothing has been written yet (every write is
+ * whole or not at all). Only when run as the CLI (`signal` given); an abort seen after it stops
+ * before anything is written.
+ */
+async function interruptible(signal, work) {
+  if (!signal) return work();
+  if (signal.aborted) throw abortError(signal);
+  const handlers = process.listeners('SIGINT');
+  process.removeAllListeners('SIGINT');
+  let out;
+  try {
+    out = await work();
+  } finally {
+    for (const h of handlers) process.on('SIGINT', h);
+  }
+  if (signal.aborted) throw abortError(signal);
+  return out;
 }
 
 const isMain = () => {

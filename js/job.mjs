@@ -11,12 +11,75 @@ export function abortError(signal) {
   return e;
 }
 
+/** A value, in words, for "must be …, not …" (what the caller gave). */
+export function describe(v) {
+  if (v === null) return 'null';
+  if (v === undefined) return 'nothing (undefined)';
+  if (Array.isArray(v)) return 'a list';
+  if (typeof v === 'string') return `the text ${JSON.stringify(v)}`;
+  if (typeof v === 'number') return `the number ${v}`;
+  return `${/^[aeiou]/.test(typeof v) ? 'an' : 'a'} ${typeof v}`;
+}
+
+const isObject = (v) => v !== null && typeof v === 'object' && !Array.isArray(v);
+const isSignal = (v) => typeof AbortSignal !== 'undefined' && v instanceof AbortSignal;
+
+/** Throws a TypeError naming `name` unless `ok`. */
+function expect(ok, name, what, v) {
+  if (!ok) throw new TypeError(`${name} must be ${what}, not ${describe(v)}.`);
+}
+
+/** `o[key]`, when given, a finite number (NaN and ±Infinity named as such). */
+function finite(o, key, what = 'a number') {
+  const v = o[key];
+  if (v === undefined) return;
+  expect(typeof v === 'number', key, what, v);
+  if (!Number.isFinite(v)) throw new RangeError(`${key} is ${v}: give a finite number.`);
+}
+
+/** Every number in the core's options finite, named by its path (JSON would turn NaN into null). */
+function finiteDeep(v, path) {
+  if (typeof v === 'number' && !Number.isFinite(v)) throw new RangeError(`${path} is ${v}: give a finite number.`);
+  if (isObject(v)) for (const [k, x] of Object.entries(v)) finiteDeep(x, `${path}.${k}`);
+}
+
+const ALIGN_KEYS = new Set(['grid', 'hfov', 'init', 'focalPx', 'focal_px', 'options', 'onProgress', 'onPreview', 'preview', 'signal', 'alignMaxSide', 'workers']);
+
+/**
+ * Checks align()'s options against js/spheremosaic.d.ts before any work: an object of known keys,
+ * each of its type (a wrong one is an error naming the option).
+ */
+export function checkAlignOptions(o) {
+  if (o === undefined) return;
+  expect(isObject(o), 'The options', 'an object such as {grid, hfov}', o);
+  const unknown = Object.keys(o).filter((k) => !ALIGN_KEYS.has(k));
+  if (unknown.length) throw new TypeError(`Unknown option${unknown.length > 1 ? 's' : ''} ${unknown.map((k) => `“${k}”`).join(', ')}: use ${[...ALIGN_KEYS].filter((k) => !k.includes('_')).join(', ')}.`);
+  if (o.signal != null) expect(isSignal(o.signal), 'signal', 'an AbortSignal (from an AbortController)', o.signal);
+  for (const k of ['onProgress', 'onPreview']) if (o[k] != null) expect(typeof o[k] === 'function', k, 'a function', o[k]);
+  finite(o, 'hfov', 'a number of degrees');
+  finite(o, 'focalPx', 'a number of pixels');
+  finite(o, 'focal_px', 'a number of pixels');
+  if (o.grid != null) expect(typeof o.grid === 'string', 'grid', 'text in the CLI’s --grid form, e.g. "-30:8,0:12,30:8"', o.grid);
+  if (o.init != null) expect(typeof o.init === 'string' || isObject(o.init), 'init', 'a cameras.json (its text, or the object)', o.init);
+  if (o.options != null) {
+    expect(isObject(o.options), 'options', 'an object of the core’s options, e.g. {max_iterations: 30}', o.options);
+    finiteDeep(o.options, 'options');
+  }
+  if (o.preview != null) expect(isObject(o.preview), 'preview', 'an object such as {width: 256}', o.preview);
+  if (o.alignMaxSide != null) expect(typeof o.alignMaxSide === 'number' || o.alignMaxSide === 'full', 'alignMaxSide', "a number of pixels or 'full'", o.alignMaxSide);
+  if (o.workers != null) expect(typeof o.workers === 'number' || o.workers === 'auto', 'workers', "a number or 'auto'", o.workers);
+}
+
 /**
  * Checks a list of photos before any work: at least two, each with a non-empty name, names unique
  * (cameras.json names every photo), each either file bytes (`data`) or decoded pixels
  * (`width`, `height`, `rgba` of width × height × 4 bytes). Throws in plain words.
  */
 export function checkPhotos(photos) {
+  if (typeof photos === 'string') {
+    throw new TypeError(`“${photos}” is a name, not the photos: align() takes the photos themselves. Read a folder or files first (Node: align(await readPhotos(${JSON.stringify(photos)}), …); browsers: the File objects of an <input type=file>).`);
+  }
+  if (photos != null && !Array.isArray(photos)) expect(false, 'The photos', 'a list of {name, data} or {name, width, height, rgba}', photos);
   if (!Array.isArray(photos) || photos.length === 0) throw new Error('No photos were given: give two or more overlapping photos.');
   if (photos.length < 2) throw new Error('One photo is not a panorama: give at least two overlapping photos.');
   const seen = new Map();
@@ -44,6 +107,7 @@ export function checkPhotos(photos) {
  * it can go to a worker).
  */
 export function startOf(o = {}) {
+  checkAlignOptions(o);
   if (o.init != null) return { init: typeof o.init === 'string' ? o.init : JSON.stringify(o.init) };
   if (o.grid != null) {
     if (typeof o.grid !== 'string') throw new Error('The grid is text in the CLI’s --grid form, e.g. "-30:8,0:12,30:8".');
@@ -183,12 +247,13 @@ const RENDER_KEYS = new Set(['width', 'nativeScale', 'native_scale', 'projection
 
 /** The core's render settings from the library's (camelCase or the core's own keys); unknown keys are refused. */
 export function renderSettings(o = {}) {
+  checkRenderOptions(o);
   const unknown = Object.keys(o).filter((k) => !RENDER_KEYS.has(k));
   if (unknown.length) throw new Error(`Unknown render setting${unknown.length > 1 ? 's' : ''} ${unknown.map((k) => `“${k}”`).join(', ')}: use ${[...RENDER_KEYS].filter((k) => !k.includes('_')).join(', ')}.`);
   const s = {};
   const put = (k, v) => { if (v !== undefined) s[k] = v; };
   if (o.width === 'native') put('native_scale', true);
-  else if (o.width !== undefined && o.width !== 'auto') put('width', Number(o.width));
+  else if (o.width !== undefined && o.width !== 'auto') put('width', o.width);
   put('native_scale', o.nativeScale ?? o.native_scale ?? s.native_scale);
   put('projection', o.projection);
   put('blend', o.blend);
@@ -202,4 +267,20 @@ export function renderSettings(o = {}) {
   put('seam', o.seam);
   put('covered', o.covered);
   return s;
+}
+
+/** Checks render()'s settings' types against js/spheremosaic.d.ts (the core checks the values). */
+export function checkRenderOptions(o) {
+  if (o === undefined) return;
+  expect(isObject(o), 'The render settings', 'an object such as {width: 4096}', o);
+  if (o.signal != null) expect(isSignal(o.signal), 'signal', 'an AbortSignal (from an AbortController)', o.signal);
+  if (typeof o.width !== 'string' || !['auto', 'native'].includes(o.width)) finite(o, 'width', "a number of pixels, 'auto' or 'native'");
+  for (const k of ['yaw', 'pitch', 'roll']) finite(o, k, 'a number of degrees');
+  for (const k of ['exposure', 'level', 'covered', 'nativeScale', 'native_scale']) if (o[k] !== undefined) expect(typeof o[k] === 'boolean', k, 'true or false', o[k]);
+  for (const k of ['projection', 'blend', 'seams']) if (o[k] !== undefined) expect(typeof o[k] === 'string', k, 'text', o[k]);
+  for (const k of ['region', 'seam']) {
+    if (o[k] === undefined) continue;
+    expect(Array.isArray(o[k]) && o[k].every((x) => typeof x === 'number'), k, 'a list of numbers', o[k]);
+    o[k].forEach((x, i) => { if (!Number.isFinite(x)) throw new RangeError(`${k}[${i}] is ${x}: give a finite number.`); });
+  }
 }

@@ -14,10 +14,13 @@
 // (tens of milliseconds to seconds), and the loop is given back between iterations.
 
 import { readFileSync } from 'node:fs';
-import { readdir, readFile, stat } from 'node:fs/promises';
+import { readdir, stat } from 'node:fs/promises';
 import { basename, join } from 'node:path';
 import { setImmediate as tick } from 'node:timers/promises';
-import { abortError, applyStart, checkPhotos, renderSettings, runAlignment, runPlacement, startOf } from './job.mjs';
+import { Worker } from 'node:worker_threads';
+import { MAX_PHOTO_BYTES, pathInside, readRegular } from './files.mjs';
+export { checkOutput, writeOutput } from './files.mjs';
+import { abortError, applyStart, checkPhotos, describe, renderSettings, runAlignment, runPlacement, startOf } from './job.mjs';
 
 let wasm = null;
 
@@ -46,29 +49,39 @@ const IMAGE_FILE = /\.(png|jpe?g)$/i;
 /**
  * Photos from files, or from one folder (its PNG and JPEG files in name order, as the CLI takes
  * them) → [{name, data}] for align(). `names`: only these files of the folder, in this order
- * (e.g. those a cameras.json names).
+ * (e.g. those a cameras.json names; each must stay inside the folder). Only regular files are
+ * read, at most 1 GiB each, as natively (js/files.mjs).
  */
 export async function readPhotos(paths, names) {
   const list = Array.isArray(paths) ? paths : [paths];
-  let files = list;
+  if (!list.length) throw new Error('readPhotos: give the photos’ files, or one folder.');
+  list.forEach((p, i) => {
+    if (typeof p !== 'string' || !p) throw new Error(`readPhotos: path ${i + 1} must be a file or folder name (text), not ${describe(p)}.`);
+  });
+  if (names != null && !(Array.isArray(names) && names.every((n) => typeof n === 'string'))) {
+    throw new Error('readPhotos: `names` must be a list of file names (text), as a cameras.json gives them.');
+  }
+  const read = (path, name, inside) => readRegular(path, { cap: MAX_PHOTO_BYTES, inside, what: 'photo' }).then((data) => ({ name, data }));
   if (list.length === 1 && (await stat(list[0]).catch(() => null))?.isDirectory()) {
     const dir = list[0];
-    files = names ? names.map((n) => join(dir, n)) : (await readdir(dir)).filter((f) => IMAGE_FILE.test(f)).sort().map((f) => join(dir, f));
+    if (names) {
+      // Every name checked before any file is opened.
+      const files = names.map((n) => pathInside(dir, n));
+      return Promise.all(files.map((f, i) => read(f, names[i], dir)));
+    }
+    const files = (await readdir(dir)).filter((f) => IMAGE_FILE.test(f)).sort();
     if (!files.length) throw new Error(`There are no PNG or JPEG photos in ${dir}.`);
-  } else if (names) {
+    return Promise.all(files.map((f) => read(join(dir, f), f)));
+  }
+  let files = list;
+  if (names) {
     const byName = new Map(list.map((p) => [basename(p), p]));
     files = names.map((n) => {
       if (!byName.has(n)) throw new Error(`The cameras name “${n}”, but no such photo was given.`);
       return byName.get(n);
     });
   }
-  return Promise.all(files.map(async (f) => {
-    try {
-      return { name: basename(f), data: await readFile(f) };
-    } catch (e) {
-      throw new Error(`Could not read “${f}”: ${e.code === 'ENOENT' ? 'no such file' : e.message}.`);
-    }
-  }));
+  return Promise.all(files.map((f) => read(f, basename(f))));
 }
 
 /** Decodes a PNG or JPEG file's bytes, upright by EXIF → {name, width, height, rgba}. */
@@ -136,6 +149,12 @@ export async function align(photos, options = {}) {
     const preview = onPreview ? { ...(options.preview ?? {}), onFrame: onPreview } : null;
     const steps = await runAlignment(m, { onProgress, signal, pause: () => tick(), searchOn: options.options?.search_range_deg > 0, preview });
     const camerasJson = m.camerasJson();
+    let closed = false;
+    // After close() the wasm object is gone: say so rather than "null pointer passed to rust".
+    const live = (what) => {
+      if (closed) throw new Error(`${what}: this alignment was closed (close() frees it); align the photos again for a new one.`);
+      return m;
+    };
     return {
       cameras: JSON.parse(camerasJson),
       camerasJson,
@@ -143,18 +162,21 @@ export async function align(photos, options = {}) {
       steps,
       alignMs: performance.now() - t0,
       placement,
-      render: (settings) => render(m, settings),
+      render: async (settings) => render(live('render'), settings, photos),
       async disagreement(width = 512) {
         const t0 = performance.now();
-        const d = m.disagreement(width);
+        const d = live('disagreement').disagreement(width);
         return { width: d.width, height: d.height, values: d.values, typical: d.typical, ms: performance.now() - t0 };
       },
       async seams(width = 1024, mode = 'optimal') {
         const t0 = performance.now();
-        const s = m.seams(width, mode);
+        const s = live('seams').seams(width, mode);
         return { width: s.width, height: s.height, lines: s.lines, ms: performance.now() - t0 };
       },
-      close: () => m.free(),
+      close() {
+        if (!closed) m.free();
+        closed = true;
+      },
     };
   } catch (e) {
     m.free();
@@ -168,6 +190,12 @@ export async function align(photos, options = {}) {
  */
 export async function renderCameras(cameras, photos, settings = {}) {
   checkPhotos(photos);
+  const camerasJson = typeof cameras === 'string' ? cameras : JSON.stringify(cameras);
+  if (settings?.signal) {
+    const s = renderSettings(settings);
+    if (settings.signal.aborted) throw abortError(settings.signal);
+    return result(await renderInThread(camerasJson, photos, s, settings.width === 'auto', settings.signal), s);
+  }
   const w = await core();
   const m = new w.Mosaic();
   try {
@@ -176,19 +204,30 @@ export async function renderCameras(cameras, photos, settings = {}) {
       else m.addEncodedImage(p.name, toBytes(p.data, p.name));
       await tick();
     }
-    m.setInit(typeof cameras === 'string' ? cameras : JSON.stringify(cameras));
-    return await render(m, settings);
+    m.setInit(camerasJson);
+    return await render(m, settings, photos);
   } finally {
     m.free();
   }
 }
 
-async function render(m, settings = {}) {
-  if (settings.signal?.aborted) throw abortError(settings.signal);
+/**
+ * Renders `m` (see renderCameras). With a `signal` the render runs in a worker thread built from
+ * the cameras and `photos` (decoded again there), so an abort ends it at once (the thread is
+ * terminated) instead of after the one long call into wasm that a render is.
+ */
+async function render(m, settings = {}, photos) {
   const s = renderSettings(settings);
+  const signal = settings?.signal;
+  if (signal?.aborted) throw abortError(signal);
+  if (signal) return result(await renderInThread(m.camerasJson(), photos, s, settings.width === 'auto', signal), s);
   if (settings.width === 'auto') s.width = m.suggestedPanoWidth();
   await tick();
-  const r = m.render(s);
+  return result(m.render(s), s);
+}
+
+/** The library's mosaic from the core's render result. */
+function result(r, s) {
   const [first] = r.images;
   const out = {
     width: first.width,
@@ -202,4 +241,32 @@ async function render(m, settings = {}) {
   if (s.projection === 'cubemap') out.faces = r.images;
   if (r.crop) out.crop = r.crop;
   return out;
+}
+
+/** The core's render of `camerasJson` over `photos` in a worker thread (js/render-thread.mjs), ended on abort. */
+function renderInThread(camerasJson, photos, settings, auto, signal) {
+  const list = photos.map((p) => (p.rgba != null ? { name: p.name, width: p.width, height: p.height, rgba: toBytes(p.rgba, p.name) } : { name: p.name, data: toBytes(p.data, p.name) }));
+  return new Promise((resolve, reject) => {
+    const worker = new Worker(new URL('./render-thread.mjs', import.meta.url), { workerData: { camerasJson, photos: list, settings, auto } });
+    const onAbort = () => {
+      worker.terminate();
+      reject(abortError(signal));
+    };
+    signal.addEventListener('abort', onAbort, { once: true });
+    const done = () => signal.removeEventListener('abort', onAbort);
+    worker.once('message', (msg) => {
+      done();
+      worker.terminate();
+      if (msg.error) reject(new Error(msg.error));
+      else resolve(msg.result);
+    });
+    worker.once('error', (e) => {
+      done();
+      reject(e);
+    });
+    worker.once('exit', (code) => {
+      done();
+      if (!signal.aborted) reject(new Error(`The render stopped (its thread exited with status ${code}) before it was done.`));
+    });
+  });
 }

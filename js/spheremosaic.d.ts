@@ -181,6 +181,10 @@ export interface RenderOptions {
    * note, where the estimate exceeds the device's memory).
    */
   covered?: boolean;
+  /**
+   * Abort stops the render. Node: with a signal the render runs in a worker thread (the photos
+   * decoded again there), which an abort ends at once; browsers: the worker is replaced.
+   */
   signal?: AbortSignal;
 }
 
@@ -242,15 +246,26 @@ export interface Alignment {
   disagreement(width?: number): Promise<Disagreement>;
   /** Where multi-band blending switches photos, width × width/2 (default 1024), in the frame of `disagreement`. */
   seams(width?: number, mode?: 'optimal' | 'nearest'): Promise<SeamLines>;
-  /** Frees the photos and the alignment (the render function stops working). */
+  /** Frees the photos and the alignment (render, disagreement and seams then reject, saying so). */
   close(): void;
 }
 
 /** Aligns the photos; rejects with a plain-words Error (an AbortError when `signal` aborts). */
 export function align(photos: Photo[], options?: AlignOptions): Promise<Alignment>;
 
-/** Node: photos from files, or one folder's PNG/JPEG files in name order (or those `names` lists). */
+/**
+ * Node: photos from files, or one folder's PNG/JPEG files in name order (or those `names` lists,
+ * each a path that stays inside the folder). Regular files only (a FIFO, device or folder is
+ * refused at once), at most 1 GiB each, as the native CLI.
+ */
 export function readPhotos(paths: string | string[], names?: string[]): Promise<{ name: string; data: Uint8Array }[]>;
+/**
+ * Node: writes `bytes` whole or not at all (a new file beside `path`, created exclusively, fsynced,
+ * renamed over it); a `path` that is a device, FIFO, symlink or folder is refused.
+ */
+export function writeOutput(path: string, bytes: Uint8Array | string): Promise<void>;
+/** Node: checks before any work that `path` can be written (with `image`: ends in .png/.jpg/.jpeg). */
+export function checkOutput(path: string, options?: { image?: boolean }): Promise<void>;
 /** Node: decodes a PNG or JPEG (upright by EXIF) as the native CLI does. */
 export function decodeImage(data: Uint8Array | ArrayBuffer, name?: string): Promise<Image & { name: string }>;
 /** Node: PNG or JPEG bytes; a 2:1 equirectangular mosaic as JPEG is cropped and carries GPano XMP. */

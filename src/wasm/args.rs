@@ -18,8 +18,17 @@ fn kind(v: &JsValue) -> String {
         format!("the text {s:?}")
     } else if let Some(x) = v.as_f64() {
         format!("the number {x}")
+    } else if js_sys::Array::is_array(v) {
+        "an array".into()
     } else {
-        format!("a {}", v.js_typeof().as_string().unwrap_or_default())
+        // "an object", "a function", "a bigint", …
+        let t = v.js_typeof().as_string().unwrap_or_default();
+        let article = if t.starts_with(['a', 'e', 'i', 'o', 'u']) {
+            "an"
+        } else {
+            "a"
+        };
+        format!("{article} {t}")
     }
 }
 

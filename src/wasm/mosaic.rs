@@ -419,8 +419,11 @@ impl Mosaic {
     #[wasm_bindgen(js_name = setOptions)]
     pub fn set_options(&mut self, options: JsValue) -> Result<(), JsError> {
         let invalid = |e: String| bad(format!("invalid option: {e}"));
-        if !options.is_object() {
-            return Err(invalid("give the options as an object".into()));
+        if !options.is_object() || js_sys::Array::is_array(&options) || options.is_function() {
+            return Err(invalid(
+                "give the options as an object of names and values, e.g. {max_iterations: 30}"
+                    .into(),
+            ));
         }
         // JSON would turn NaN and ±Infinity into null: name them instead.
         let obj: &js_sys::Object = options.unchecked_ref();

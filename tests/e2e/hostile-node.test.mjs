@@ -1,0 +1,315 @@
+// Issue #32, the Node side: the Node CLI (js/cli.mjs) and the library (js/node.mjs, js/job.mjs,
+// js/files.mjs) under hostile inputs. Each test is one item of the issue:
+//   3  writes whole or not at all: no special file or link replaced or followed, a failing write
+//      (a file-size limit, as a full disk) and a kill -9 during the write leave the old file;
+//   4  reads inside the images folder, regular files only, within the native caps;
+//   9  every output checked before the work;
+//   12 render({signal}) stops on an abort; options of the types the d.ts says; close() then use;
+//   13 NaN named, "an array", a folder given to align().
+// The photos come from the wasm module's own sample (synthSample), so no native build is needed.
+//
+//   node --test tests/e2e/hostile-node.test.mjs      (needs pkg-node/: npm run build)
+import { test, before } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawn, spawnSync } from 'node:child_process';
+import { chmodSync, existsSync, mkdirSync, mkdtempSync, readdirSync, readFileSync, statSync, symlinkSync, truncateSync, watch, writeFileSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join, resolve } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const ROOT = resolve(fileURLToPath(new URL('../..', import.meta.url)));
+const CLI = join(ROOT, 'js', 'cli.mjs');
+let lib, files, w, sample, work, set, cams, pixels;
+
+const run = (args, opts = {}) => {
+  const t0 = performance.now();
+  const r = spawnSync('node', [CLI, ...args], { cwd: ROOT, encoding: 'utf8', timeout: 60_000, ...opts });
+  return { code: r.status, signal: r.signal, err: r.stderr, s: (performance.now() - t0) / 1000 };
+};
+const mkfifo = (p) => assert.equal(spawnSync('mkfifo', [p]).status, 0, `mkfifo ${p}`);
+const fresh = (name) => {
+  const d = join(work, name);
+  mkdirSync(d, { recursive: true });
+  return d;
+};
+/** A PNG is whole when it ends in its IEND chunk. */
+const wholePng = (b) => b.length > 12 && b.subarray(b.length - 8, b.length - 4).toString('latin1') === 'IEND';
+
+before(async () => {
+  assert.ok(existsSync(join(ROOT, 'pkg-node', 'spheremosaic_bg.wasm')), 'pkg-node/ is missing: run `npm run build` first');
+  lib = await import(join(ROOT, 'js', 'node.mjs'));
+  files = await import(join(ROOT, 'js', 'files.mjs'));
+  w = await lib.core();
+  sample = w.synthSample('0:8', 70, 320, 240, 1);
+  work = mkdtempSync(join(tmpdir(), 'spheremosaic-hostile-node-'));
+  chmodSync(work, 0o755);
+  set = fresh('set');
+  for (const im of sample.images) writeFileSync(join(set, im.name), await lib.encodeImage(im, 'png'));
+  cams = join(work, 'cameras.json');
+  writeFileSync(cams, sample.truth);
+  pixels = sample.images.map(({ name, width, height, rgba }) => ({ name, width, height, rgba }));
+});
+
+// ---- item 3: the writer ----
+
+test('3: -o naming a device, a FIFO, a symlink or a folder is refused before the work, and left as it was', { timeout: 120_000 }, () => {
+  const d = fresh('special');
+  const victim = join(d, 'victim.txt');
+  writeFileSync(victim, 'keep me');
+  symlinkSync(victim, join(d, 'link.json'));
+  mkfifo(join(d, 'fifo.json'));
+  mkdirSync(join(d, 'folder.json'));
+  for (const [out, kind] of [['/dev/full', 'a device'], [join(d, 'fifo.json'), 'a FIFO'], [join(d, 'link.json'), 'a symbolic link'], [join(d, 'folder.json'), 'a folder']]) {
+    const r = run(['align', set, '--init', cams, '-q', '-o', out], { timeout: 20_000 });
+    assert.equal(r.code, 1, `-o ${out}: exit ${r.code} ${r.signal ?? ''} ${r.err}`);
+    assert.match(r.err, new RegExp(`Will not write .*it is ${kind}.*give a new file name`), r.err);
+    assert.doesNotMatch(r.err, /aligned/, `-o ${out}: refused only after the alignment`);
+  }
+  assert.equal(readFileSync(victim, 'utf8'), 'keep me');
+  assert.ok(statSync(join(d, 'fifo.json')).isFIFO() && statSync('/dev/full').isCharacterDevice());
+  // The library's writer too: a link is not followed, a FIFO does not hang.
+  return Promise.all([
+    assert.rejects(lib.writeOutput(join(d, 'link.json'), 'x'), /symbolic link/),
+    assert.rejects(lib.writeOutput(join(d, 'fifo.json'), 'x'), /FIFO/),
+  ]).then(() => assert.equal(readFileSync(victim, 'utf8'), 'keep me'));
+});
+
+test('3: a write that fails part-way (a file-size limit, as a full disk) leaves the old file and no leftover', { timeout: 120_000 }, () => {
+  // ulimit -f: writes beyond 8 KiB fail with EFBIG after 8 KiB were written — what a disk that
+  // fills during the write does (ENOSPC), on the same code path. (A real full disk is not tested.)
+  const d = fresh('efbig');
+  const out = join(d, 'pano.png');
+  writeFileSync(out, 'the old mosaic');
+  const r = spawnSync('bash', ['-c', `ulimit -f 8; exec node "${CLI}" render "${cams}" "${set}" --width 1024 -o "${out}"`], { encoding: 'utf8', timeout: 60_000 });
+  assert.equal(r.status, 1, r.stderr);
+  assert.match(r.stderr, /Could not write .*pano\.png.*larger than this system lets a file be \(EFBIG\); nothing was replaced/, r.stderr);
+  assert.equal(readFileSync(out, 'utf8'), 'the old mosaic');
+  assert.deepEqual(readdirSync(d), ['pano.png'], 'a temporary file was left behind');
+});
+
+test('3: kill -9 during the write leaves the old file or the whole new one, and the next write removes the leftover', { timeout: 300_000 }, async () => {
+  const d = fresh('kill');
+  const out = join(d, 'pano.png');
+  const old = Buffer.from('the old mosaic');
+  let midWrite = 0;
+  for (let attempt = 0; attempt < 4 && midWrite < 1; attempt++) {
+    writeFileSync(out, old);
+    // The render ends; the moment anything under this folder changes, the writer is killed.
+    const child = spawn('node', [CLI, 'render', cams, set, '--width', '4096', '-o', out], { stdio: 'ignore' });
+    // 'change': a file's contents or mode (the probe before the work is only created and removed).
+    const watcher = watch(d, (type) => type === 'change' && child.kill('SIGKILL'));
+    await new Promise((res) => child.once('exit', res));
+    watcher.close();
+    const now = readFileSync(out);
+    assert.ok(now.equals(old) || wholePng(now), `attempt ${attempt}: ${out} is neither the old file nor a whole PNG (${now.length} bytes)`);
+    const left = readdirSync(d).filter((f) => f !== 'pano.png');
+    if (now.equals(old) && left.length) midWrite++;
+    console.log(`kill attempt ${attempt}: ${now.equals(old) ? 'old file kept' : 'new file whole'}, left over: ${left.join(', ') || 'nothing'}`);
+  }
+  assert.ok(midWrite >= 1, 'no kill landed during the write in 4 attempts (the test did not test)');
+  // The leftover is ours, of a process that is gone: the next write to the name removes it.
+  await lib.writeOutput(out, 'new');
+  assert.deepEqual(readdirSync(d), ['pano.png']);
+  assert.equal(readFileSync(out, 'utf8'), 'new');
+});
+
+test('3: the writer replaces a regular file whole and keeps its permissions', async () => {
+  const d = fresh('replace');
+  const out = join(d, 'c.json');
+  writeFileSync(out, 'old');
+  chmodSync(out, 0o640);
+  await lib.writeOutput(out, 'new');
+  assert.equal(readFileSync(out, 'utf8'), 'new');
+  assert.equal(statSync(out).mode & 0o777, 0o640);
+  assert.deepEqual(readdirSync(d), ['c.json']);
+});
+
+// ---- item 4: the reader ----
+
+test('4: names a cameras.json gives stay inside the images folder, checked on the text before anything is opened', async () => {
+  // No such folder: the escape is refused on the name alone, not by a failed open.
+  for (const name of ['../../../../proc/self/environ', '/etc/passwd', 'a/../../b.png', '..\\x.png', 'C:\\x.png', 'x\0.png', '']) {
+    await assert.rejects(lib.readPhotos([set], [name]), /leaves the images folder|absolute path|NUL|is empty/, name);
+    assert.throws(() => files.pathInside('/nonexistent/folder', name), /The cameras name a photo/, name);
+  }
+  // A link inside the folder to a file outside it is refused after the open (its real path).
+  const d = fresh('links');
+  writeFileSync(join(work, 'outside.png'), readFileSync(join(set, sample.images[0].name)));
+  symlinkSync(join(work, 'outside.png'), join(d, 'in.png'));
+  await assert.rejects(lib.readPhotos([d], ['in.png']), /a link to .*outside\.png.*outside the images folder/);
+  // Names below the folder are fine.
+  mkdirSync(join(d, 'sub'));
+  writeFileSync(join(d, 'sub', 'a.png'), 'x');
+  assert.equal((await lib.readPhotos([d], ['sub/a.png', './sub/a.png']))[0].data.length, 1);
+});
+
+test('4: property: whatever pathInside returns is inside the folder, and it refuses what the native rule refuses', () => {
+  // A seeded generator (no dependency): names made of '..', '.', '', 'a', 'b.png', separators, a drive.
+  let seed = 12345;
+  const rand = (n) => ((seed = (seed * 1103515245 + 12345) % 2 ** 31) % n);
+  const parts = ['..', '.', '', 'a', 'b.png', '...', '..a', 'C:', ' '];
+  const seps = ['/', '\\', '//'];
+  const dir = '/srv/photos/set';
+  let kept = 0;
+  for (let i = 0; i < 5000; i++) {
+    let name = rand(6) === 0 ? seps[rand(3)] : '';
+    const k = 1 + rand(5);
+    for (let j = 0; j < k; j++) name += (j ? seps[rand(3)] : '') + parts[rand(parts.length)];
+    let p = null;
+    try {
+      p = files.pathInside(dir, name);
+    } catch (e) {
+      assert.match(e.message, /The cameras name a photo/);
+    }
+    const native = files.nameEscapes(name);
+    if (p !== null) {
+      kept++;
+      assert.ok(files.isInside(dir, p), `${JSON.stringify(name)} → ${p}`);
+      assert.equal(native, null, `${JSON.stringify(name)} kept but the native rule refuses it: ${native}`);
+    } else {
+      assert.notEqual(native, null, `${JSON.stringify(name)} refused though the native rule keeps it`);
+    }
+  }
+  assert.ok(kept > 500, `only ${kept} names kept: the generator is too one-sided`);
+});
+
+test('4: a FIFO, a link to /dev/zero or a folder among the photos is refused at once, never read', { timeout: 60_000 }, async () => {
+  const d = fresh('fifo');
+  for (const im of sample.images.slice(0, 2)) writeFileSync(join(d, im.name), readFileSync(join(set, im.name)));
+  mkfifo(join(d, 'pipe.png'));
+  symlinkSync('/dev/zero', join(d, 'zero.png'));
+  const t0 = performance.now();
+  await assert.rejects(lib.readPhotos([join(d, 'pipe.png')]), /it is a FIFO \(named pipe\), not a regular file/);
+  await assert.rejects(lib.readPhotos([join(d, sample.images[0].name), join(d, 'zero.png')]), /zero\.png.*it is a device, not a regular file/);
+  await assert.rejects(lib.readPhotos([d]), /pipe\.png.*FIFO|zero\.png.*device/);
+  await assert.rejects(lib.readPhotos([d], ['pipe.png']), /FIFO/);
+  await assert.rejects(lib.readPhotos([set, d]), /is a folder, not a regular file/);
+  assert.ok(performance.now() - t0 < 5000, 'the refusals took seconds: something was read');
+  // The CLI: a FIFO named by the cameras.
+  const c = JSON.parse(sample.truth);
+  c.images[1].name = 'pipe.png';
+  writeFileSync(join(d, 'c.json'), JSON.stringify(c));
+  const r = run(['render', join(d, 'c.json'), d, '-o', join(d, 'p.png')], { timeout: 20_000 });
+  assert.equal(r.code, 1, `${r.signal ?? ''} ${r.err}`);
+  assert.match(r.err, /pipe\.png.*FIFO/);
+});
+
+test('4: the native size caps: a cameras.json over 64 MiB, a photo over 1 GiB, refused before reading', { timeout: 60_000 }, async () => {
+  const d = fresh('caps');
+  const big = join(d, 'big.json');
+  writeFileSync(big, '{"images": []}');
+  truncateSync(big, files.MAX_CAMERAS_BYTES + 1); // sparse: nothing is written
+  const r = run(['render', big, set, '-o', join(d, 'p.png')]);
+  assert.equal(r.code, 1, r.err);
+  assert.match(r.err, /big\.json.*the file is 67108865 bytes; at most 67108864 are read/);
+  const photo = join(d, 'huge.png');
+  writeFileSync(photo, '');
+  truncateSync(photo, files.MAX_PHOTO_BYTES + 1);
+  const t0 = performance.now();
+  await assert.rejects(lib.readPhotos([photo, join(set, sample.images[0].name)]), /huge\.png.*the file is 1073741825 bytes; at most 1073741824 are read/);
+  assert.ok(performance.now() - t0 < 2000, 'the 1 GiB photo was read before it was refused');
+});
+
+// ---- item 9: every check before the work ----
+
+test('9: the Node CLI checks its outputs before aligning: extension, a folder that cannot be made, a read-only folder', { timeout: 120_000 }, () => {
+  const d = fresh('early');
+  for (let [args, re] of [
+    [['stitch', set, '--init', cams, '-o', join(d, 'out.bmp')], /out\.bmp' must end in \.png or \.jpg/],
+    [['render', cams, set, '-o', join(d, 'out.bmp')], /out\.bmp' must end in \.png or \.jpg/],
+    [['align', set, '--init', cams, '-o', '/proc/nope/c.json'], /Could not write .*\/proc\/nope\/c\.json/],
+    [['stitch', set, '--init', cams, '--cameras-out', '/proc/nope/c.json', '-o', join(d, 'p.jpg')], /Could not write .*\/proc\/nope\/c\.json/],
+    [['stitch', set, '--init', cams, '--projection', 'cubemap', '-o', join(d, 'cube.png')], null],
+  ]) {
+    const code = args.at(-1).endsWith('.bmp') ? 2 : 1;
+    if (re === null) {
+      // The cube's faces are checked too: a folder where a face goes.
+      mkdirSync(join(d, 'cube_up.png'));
+      re = /cube_up\.png.*it is a folder/;
+    }
+    const r = run(args);
+    assert.equal(r.code, code, `${args.join(' ')}: ${r.err}`);
+    assert.match(r.err, re, r.err);
+    assert.doesNotMatch(r.err, /aligned|rendered/, `${args.join(' ')}: checked only after the work`);
+  }
+  // A read-only folder (as root, whom permissions do not stop, the CLI runs as nobody).
+  const ro = fresh('readonly');
+  chmodSync(ro, 0o555);
+  const asNobody = process.getuid?.() === 0 ? { uid: 65534, gid: 65534 } : {};
+  const r = run(['align', set, '--init', cams, '-o', join(ro, 'c.json')], asNobody);
+  assert.equal(r.code, 1, r.err);
+  assert.match(r.err, /Could not write .*readonly\/c\.json.*permission denied/, r.err);
+  assert.doesNotMatch(r.err, /aligned/);
+});
+
+// ---- item 12: the library's render, types and lifetime ----
+
+test('12: render({signal}) stops when aborted, and renders what render() does when not', { timeout: 300_000 }, async () => {
+  const job = await lib.align(pixels, { init: sample.truth, options: { max_iterations: 2 } });
+  try {
+    const plain = await job.render({ width: 512 });
+    const threaded = await job.render({ width: 512, signal: new AbortController().signal });
+    assert.equal(threaded.width, plain.width);
+    assert.ok(Buffer.from(threaded.rgba).equals(Buffer.from(plain.rgba)), 'the render with a signal differs from the one without');
+    let t0 = performance.now();
+    await job.render({ width: 4096 });
+    const full = performance.now() - t0;
+    const ac = new AbortController();
+    setTimeout(() => ac.abort(), 200);
+    t0 = performance.now();
+    await assert.rejects(job.render({ width: 4096, signal: ac.signal }), (e) => e.name === 'AbortError');
+    const stopped = performance.now() - t0;
+    console.log(`render 4096 wide: ${full.toFixed(0)} ms; aborted at 200 ms, rejected at ${stopped.toFixed(0)} ms`);
+    assert.ok(stopped < 200 + 500 && stopped < full, `the aborted render ran on (${stopped} ms; a whole one takes ${full} ms)`);
+    // Aborted before the call.
+    await assert.rejects(job.render({ width: 512, signal: AbortSignal.abort() }), (e) => e.name === 'AbortError');
+  } finally {
+    job.close();
+  }
+});
+
+test('12: options of the wrong type are errors naming the option', async () => {
+  const cases = [
+    [{ grid: '0:8', hfov: 70, signal: 'yes' }, /signal must be an AbortSignal.*not the text "yes"/],
+    [[3], /The options must be an object.*not a list/],
+    [{ grid: '0:8', hfov: '70' }, /hfov must be a number of degrees, not the text "70"/],
+    [{ init: sample.truth, options: [1, 2] }, /options must be an object .*not a list/],
+    [{ init: sample.truth, onProgress: 'log' }, /onProgress must be a function/],
+    [{ init: sample.truth, hfv: 70 }, /Unknown option “hfv”/],
+  ];
+  for (const [o, re] of cases) await assert.rejects(lib.align(pixels, o), re, JSON.stringify(o));
+  const job = await lib.align(pixels, { init: sample.truth, options: { max_iterations: 1 } });
+  try {
+    await assert.rejects(job.render({ width: '512' }), /width must be a number of pixels, 'auto' or 'native', not the text "512"/);
+    await assert.rejects(job.render({ width: 512, signal: {} }), /signal must be an AbortSignal/);
+    await assert.rejects(job.render({ width: 512, yaw: '10' }), /yaw must be a number of degrees/);
+    await assert.rejects(job.render([512]), /The render settings must be an object/);
+  } finally {
+    job.close();
+  }
+  // The wasm Mosaic itself: a list is not options.
+  const m = new w.Mosaic();
+  assert.throws(() => m.setOptions([1, 2]), /give the options as an object/);
+  m.free();
+});
+
+test('12: after close(), the alignment says so instead of "null pointer passed to rust"', async () => {
+  const job = await lib.align(pixels, { init: sample.truth, options: { max_iterations: 1 } });
+  job.close();
+  job.close(); // twice is harmless
+  await assert.rejects(job.render({ width: 512 }), /render: this alignment was closed \(close\(\) frees it\); align the photos again/);
+  await assert.rejects(job.disagreement(64), /disagreement: this alignment was closed/);
+  await assert.rejects(job.seams(64), /seams: this alignment was closed/);
+});
+
+// ---- item 13: messages that mislead ----
+
+test('13: NaN named as NaN with its option, "an array" not "a object", a folder given to align()', async () => {
+  await assert.rejects(lib.align(pixels, { grid: '0:8', hfov: NaN }), /hfov is NaN: give a finite number/);
+  await assert.rejects(lib.align(pixels, { init: sample.truth, options: { band_pass: { sigma_fine: NaN } } }), /options\.band_pass\.sigma_fine is NaN: give a finite number/);
+  await assert.rejects(lib.align(pixels, { init: sample.truth, options: { tolerance: Infinity } }), /options\.tolerance is Infinity/);
+  const m = new w.Mosaic();
+  assert.throws(() => m.setAutomatic([]), (e) => /an array/.test(e.message) && !/a object/.test(e.message));
+  m.free();
+  await assert.rejects(lib.align('shots/'), /“shots\/” is a name, not the photos.*readPhotos\("shots\/"\)/);
+});
