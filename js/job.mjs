@@ -32,7 +32,7 @@ function expect(ok, name, what, v) {
 /** `o[key]`, when given, a finite number (NaN and ±Infinity named as such). */
 function finite(o, key, what = 'a number') {
   const v = o[key];
-  if (v === undefined) return;
+  if (v == null) return;
   expect(typeof v === 'number', key, what, v);
   if (!Number.isFinite(v)) throw new RangeError(`${key} is ${v}: give a finite number.`);
 }

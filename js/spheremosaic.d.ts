@@ -183,7 +183,8 @@ export interface RenderOptions {
   covered?: boolean;
   /**
    * Abort stops the render. Node: with a signal the render runs in a worker thread (the photos
-   * decoded again there), which an abort ends at once; browsers: the worker is replaced.
+   * decoded again there; the alignment keeps the photos given to align() for it), which an abort
+   * ends at once; browsers: the worker is replaced.
    */
   signal?: AbortSignal;
 }
