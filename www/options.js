@@ -21,7 +21,7 @@ export function stitchOptions() {
   return {
     alignMax: Math.max(64, Number(el.alignMax.value) || 1024),
     panoWidth: el.panoWidth.value === 'auto' ? 'auto' : Math.min(MAX_PANO_WIDTH, Number(el.panoWidth.value)),
-    workers: el.workers.value,
+    workers: el.workers.value === 'auto' ? 'auto' : Number(el.workers.value),
     options: Object.keys(options).length ? options : undefined,
     searchOn: range > 0,
     render: renderChoice(),

@@ -9,10 +9,10 @@
 // The photos come from the wasm module's own sample (synthSample), so no native build is needed.
 //
 //   node --test tests/e2e/hostile-node.test.mjs      (needs pkg-node/: npm run build)
-import { test, before } from 'node:test';
+import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { spawn, spawnSync } from 'node:child_process';
-import { chmodSync, existsSync, mkdirSync, mkdtempSync, readdirSync, readFileSync, statSync, symlinkSync, truncateSync, watch, writeFileSync } from 'node:fs';
+import { chmodSync, existsSync, mkdirSync, mkdtempSync, readdirSync, readFileSync, rmSync, statSync, symlinkSync, truncateSync, watch, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -49,6 +49,8 @@ before(async () => {
   writeFileSync(cams, sample.truth);
   pixels = sample.images.map(({ name, width, height, rgba }) => ({ name, width, height, rgba }));
 });
+
+after(() => work && rmSync(work, { recursive: true, force: true }));
 
 // ---- item 3: the writer ----
 
