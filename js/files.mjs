@@ -136,7 +136,8 @@ function writeError(path, e, after = '; nothing was replaced') {
 async function refuseSpecial(path) {
   const st = await lstat(path).catch(() => null);
   if (st && !st.isFile()) {
-    throw new Error(`Will not write “${path}”: it is ${kindOf(st)}, not a regular file; give a new file name (or remove it first).`);
+    const fix = st.isSymbolicLink() ? 'give a new file name, or remove the link first' : st.isDirectory() ? 'give a new file name (a file inside that folder, say)' : 'give a new file name';
+    throw new Error(`Will not write “${path}”: it is ${kindOf(st)}, not a regular file (it is left as it is); ${fix}.`);
   }
   return st;
 }
