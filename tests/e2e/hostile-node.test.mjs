@@ -115,6 +115,23 @@ test('3: kill -9 during the write leaves the old file or the whole new one, and 
   assert.equal(readFileSync(out, 'utf8'), 'new');
 });
 
+test('12 (CLI): Ctrl-C during the Node CLI\'s render ends it at once, and nothing is written', { timeout: 120_000 }, async () => {
+  const d = fresh('sigint');
+  const out = join(d, 'pano.png');
+  const child = spawn('node', [CLI, 'render', cams, set, '--width', '8192', '-o', out], { stdio: ['ignore', 'ignore', 'pipe'] });
+  let err = '';
+  child.stderr.on('data', (b) => (err += b));
+  const t0 = performance.now();
+  setTimeout(() => child.kill('SIGINT'), 1500);
+  const [code, signal] = await new Promise((res) => child.once('exit', (c, s) => res([c, s])));
+  const s = (performance.now() - t0) / 1000;
+  console.log(`Ctrl-C at 1.5 s: ended at ${s.toFixed(2)} s (${signal ?? `exit ${code}`})`);
+  // Killed by the signal (during the render), or cancelled in words (before it).
+  assert.ok(signal === 'SIGINT' || (code === 1 && /cancelled/.test(err)), `exit ${code} ${signal}: ${err}`);
+  assert.ok(s < 4.5, `it went on for ${s} s after Ctrl-C at 1.5 s`);
+  assert.deepEqual(readdirSync(d), [], 'something was written');
+});
+
 test('3: the writer replaces a regular file whole and keeps its permissions', async () => {
   const d = fresh('replace');
   const out = join(d, 'c.json');
