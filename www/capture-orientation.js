@@ -179,6 +179,26 @@ export function quaternionForAim(yawDeg, pitchDeg, rollDeg = 0, screenAngle = 0)
   return matToQuat(deviceFromCamera(cameraFromAim(yawDeg, pitchDeg, rollDeg), screenAngle));
 }
 
+/**
+ * Target dots for a photo of fx × fy degrees (across its width and height) and an overlap (a fraction): rows of elevation a photo height less the overlap apart (0°, ±step, …) up to where
+ * the top row overlaps a single shot straight up (and down), each row as many headings as cover a
+ * full turn with the overlap at the row's edge nearest the horizon.
+ */
+export function planTargets(fx, fy, overlap = 0.35) {
+  const step = fy * (1 - overlap);
+  const pitches = [0, 90, -90];
+  // rows until the top one overlaps the shot straight up (which reaches down to 90° − fy/2)
+  for (let p = step; p - step < 90 - fy * (1 - overlap) && p < 90 - fy / 4; p += step) pitches.push(p, -p);
+  pitches.sort((a, b) => Math.abs(a) - Math.abs(b) || b - a);
+  const targets = [];
+  for (const p of pitches) {
+    const edge = Math.max(0, Math.abs(p) - fy / 2);
+    const n = Math.abs(p) >= 90 ? 1 : Math.max(3, Math.ceil((360 * Math.cos(edge * RAD)) / (fx * (1 - overlap))));
+    for (let k = 0; k < n; k++) targets.push({ yaw_deg: (360 * k) / n, pitch_deg: p, done: false });
+  }
+  return targets;
+}
+
 export function wrap360(a) {
   return ((a % 360) + 360) % 360;
 }

@@ -3,12 +3,13 @@
 // heading, elevation and roll → cameras.json's q), checked against orientations worked out by hand
 // and against the grid's own camera-to-world (www/grid.js), and by round trips.
 //
-//   node --test tests/e2e/capture.test.mjs
-import { test } from 'node:test';
+//   node --test tests/e2e/capture.test.mjs    (part 2 below: the page in headless Chromium)
+import { test, describe, before, after } from 'node:test';
 import assert from 'node:assert/strict';
+import { existsSync } from 'node:fs';
 import * as O from '../../www/capture-orientation.js';
 import { cameraToWorld as gridCameraToWorld } from '../../www/grid.js';
-import { rng } from './lib.mjs';
+import { CHROMIUM_ARGS, rng, rotationRms } from './lib.mjs';
 
 const near = (a, b, eps, what) => assert.ok(Math.abs(a - b) <= eps, `${what}: ${a} vs ${b}`);
 const nearYaw = (a, b, eps, what) => assert.ok(Math.abs(O.yawDiff(a, b)) <= eps, `${what}: ${a} vs ${b}`);
@@ -104,4 +105,278 @@ test('cameras.json q maps the world ray of the aim to the camera axis (0, 0, 1),
   }
   near(O.yawDiff(10, 350), 20, 1e-12, 'yawDiff wraps');
   near(O.yawDiff(350, 10), -20, 1e-12, 'yawDiff wraps back');
+});
+
+test('the target dots cover the whole sphere, each point seen by a photo inset by the overlap', () => {
+  const r = rng(32);
+  for (const [fx, fy] of [[51, 65], [65, 51], [30, 40], [90, 70]]) {
+    const targets = O.planTargets(fx, fy, 0.35);
+    const cams = targets.map((t) => O.transpose(O.cameraFromAim(t.yaw_deg, t.pitch_deg, 0)));
+    // inset: a point must lie 10 % of the photo inside some photo's border (so neighbours overlap)
+    const tx = Math.tan((fx * O.RAD) / 2) * 0.9, ty = Math.tan((fy * O.RAD) / 2) * 0.9;
+    let worst = 0;
+    for (let k = 0; k < 4000; k++) {
+      const z = 2 * r() - 1, a = 2 * Math.PI * r(), s = Math.sqrt(1 - z * z);
+      const ray = [s * Math.cos(a), z, s * Math.sin(a)];
+      const seen = cams.some((Ct) => {
+        const c = O.mulVec(Ct, ray);
+        return c[2] > 0 && Math.abs(c[0] / c[2]) <= tx && Math.abs(c[1] / c[2]) <= ty;
+      });
+      if (!seen) worst++;
+    }
+    assert.equal(worst, 0, `${fx}×${fy}°: ${worst} of 4000 directions in no photo (${targets.length} targets)`);
+    assert.ok(targets.length < (4 * 41253) / (fx * fy), `${fx}×${fy}°: ${targets.length} targets is too many`);
+  }
+  // the phone's default (65° across the longer side, portrait 3:4): rows 0, ±42°, the poles
+  const def = O.planTargets(51, 65, 0.35);
+  assert.deepEqual([...new Set(def.map((t) => Math.round(t.pitch_deg)))], [0, 42, -42, 90, -90]);
+});
+
+// Part 2, the page in headless Chromium (needs pkg/: npm run build): a phone-sized touch screen,
+// the camera a canvas stream drawing a procedural scene (3D value noise on the sphere, so no
+// seam) as seen from the orientation the page is told, the orientation set through the DevTools
+// protocol (DeviceOrientation.setDeviceOrientationOverride; the orientation sensors removed, so
+// the page falls back to deviceorientation). The test follows targets() like a person (hand
+// shake up to ±2°, a roll of up to ±3°), the page shoots by itself; finish() stitches, and the
+// rotations found are compared with the aims the views were drawn from.
+const ROOT = new URL('../..', import.meta.url);
+const HAS_PKG = existsSync(new URL('pkg/spheremosaic_bg.wasm', ROOT));
+const TIMEOUT = Number(process.env.SPHEREMOSAIC_E2E_TIMEOUT_MS || 600_000);
+/** The test camera: a portrait stream, its field of view across the longer side (height). */
+const CAM = { width: 300, height: 400, hfov: 60 };
+
+/** In the page before its scripts: the fake camera (getUserMedia → a canvas stream of the scene). */
+function fakeCamera({ width, height, hfov, refuse, noSensors }) {
+  if (noSensors) {
+    delete window.AbsoluteOrientationSensor;
+    delete window.RelativeOrientationSensor;
+  }
+  const state = { e: null, dirty: true };
+  window.__camera = state;
+  const listen = (ev) => {
+    if (ev.alpha == null) return;
+    state.e = [ev.alpha, ev.beta, ev.gamma];
+    state.dirty = true;
+  };
+  window.addEventListener('deviceorientation', listen);
+  window.addEventListener('deviceorientationabsolute', listen);
+  // The scene: an equirect of 3D value noise (three colour channels, five octaves), made once.
+  const EW = 2048, EH = 1024;
+  let scene = null;
+  function makeScene() {
+    const hash = (x, y, z, s) => {
+      let h = (x * 374761393 + y * 668265263 + z * 2147483647 + s * 1274126177) | 0;
+      h = Math.imul(h ^ (h >>> 13), 1274126177);
+      return ((h ^ (h >>> 16)) >>> 0) / 4294967296;
+    };
+    const sm = (t) => t * t * (3 - 2 * t);
+    const noise = (x, y, z, s) => {
+      const xi = Math.floor(x), yi = Math.floor(y), zi = Math.floor(z);
+      const u = sm(x - xi), v = sm(y - yi), w = sm(z - zi);
+      let acc = 0;
+      for (let c = 0; c < 8; c++) {
+        const dx = c & 1, dy = (c >> 1) & 1, dz = c >> 2;
+        acc += hash(xi + dx, yi + dy, zi + dz, s) * (dx ? u : 1 - u) * (dy ? v : 1 - v) * (dz ? w : 1 - w);
+      }
+      return acc;
+    };
+    scene = new Uint8ClampedArray(EW * EH * 3);
+    for (let j = 0; j < EH; j++) {
+      const lat = Math.PI / 2 - ((j + 0.5) * Math.PI) / EH;
+      for (let i = 0; i < EW; i++) {
+        const lon = ((i + 0.5) * 2 * Math.PI) / EW - Math.PI;
+        const x = Math.cos(lat) * Math.sin(lon), y = Math.sin(lat), z = Math.cos(lat) * Math.cos(lon);
+        for (let ch = 0; ch < 3; ch++) {
+          let v = 0, a = 1, f = 3, norm = 0;
+          for (let o = 0; o < 5; o++) {
+            v += a * noise(x * f + 10, y * f + 20, z * f + 30, ch * 7 + o);
+            norm += a;
+            a *= 0.62;
+            f *= 2.1;
+          }
+          scene[(j * EW + i) * 3 + ch] = 255 * Math.min(1, Math.max(0, (v / norm - 0.5) * 2.6 + 0.5));
+        }
+      }
+    }
+  }
+  const RAD = Math.PI / 180;
+  function drawView(ctx, img) {
+    const [al, be, ga] = state.e.map((d) => d * RAD);
+    const ca = Math.cos(al), sa = Math.sin(al), cb = Math.cos(be), sb = Math.sin(be), cg = Math.cos(ga), sg = Math.sin(ga);
+    // device → earth (E, N, U): Rz(α) Rx(β) Ry(γ), written out
+    const R = [
+      [ca * cg - sa * sb * sg, -sa * cb, ca * sg + sa * sb * cg],
+      [sa * cg + ca * sb * sg, ca * cb, sa * sg - ca * sb * cg],
+      [-cb * sg, sb, cb * cg],
+    ];
+    const th = -(screen.orientation?.angle || 0) * RAD; // device = Rz(−θ) · screen
+    const f = height / 2 / Math.tan((hfov * RAD) / 2);
+    const d = img.data;
+    for (let v = 0; v < height; v++) {
+      for (let u = 0; u < width; u++) {
+        // camera (x right, y down, z ahead) → screen (x right, y up, z to the viewer) → device → earth
+        const sx = (u - (width - 1) / 2) / f, sy = -(v - (height - 1) / 2) / f, sz = -1;
+        const dx = Math.cos(th) * sx - Math.sin(th) * sy, dy = Math.sin(th) * sx + Math.cos(th) * sy;
+        const E = R[0][0] * dx + R[0][1] * dy + R[0][2] * sz;
+        const N = R[1][0] * dx + R[1][1] * dy + R[1][2] * sz;
+        const U = R[2][0] * dx + R[2][1] * dy + R[2][2] * sz;
+        const lon = Math.atan2(E, N), lat = Math.atan2(U, Math.hypot(E, N));
+        // bilinear in the equirect (wrapping in longitude)
+        const fx = ((lon + Math.PI) / (2 * Math.PI)) * EW - 0.5, fy = ((Math.PI / 2 - lat) / Math.PI) * EH - 0.5;
+        const x0 = Math.floor(fx), y0 = Math.max(0, Math.min(EH - 2, Math.floor(fy)));
+        const ax = fx - x0, ay = Math.max(0, Math.min(1, fy - y0));
+        const xa = ((x0 % EW) + EW) % EW, xb = (xa + 1) % EW;
+        const k = (v * width + u) * 4;
+        for (let ch = 0; ch < 3; ch++) {
+          const p = (yy, xx) => scene[(yy * EW + xx) * 3 + ch];
+          d[k + ch] = (p(y0, xa) * (1 - ax) + p(y0, xb) * ax) * (1 - ay) + (p(y0 + 1, xa) * (1 - ax) + p(y0 + 1, xb) * ax) * ay;
+        }
+        d[k + 3] = 255;
+      }
+    }
+    ctx.putImageData(img, 0, 0);
+  }
+  const md = navigator.mediaDevices || {};
+  md.getUserMedia = async (constraints) => {
+    if (refuse) throw new DOMException('Permission denied', 'NotAllowedError');
+    if (!constraints?.video) throw new DOMException('no video asked', 'TypeError');
+    if (!scene) makeScene();
+    const canvas = document.createElement('canvas');
+    canvas.width = width;
+    canvas.height = height;
+    const ctx = canvas.getContext('2d');
+    const img = ctx.createImageData(width, height);
+    const tick = () => {
+      if (state.e && state.dirty) {
+        state.dirty = false;
+        drawView(ctx, img);
+        state.drawn = state.e.slice();
+      } else {
+        ctx.fillStyle = 'rgba(0,0,0,0)'; // a new frame for the stream, the same pixels
+        ctx.fillRect(0, 0, 1, 1);
+      }
+    };
+    tick();
+    setInterval(tick, 40);
+    return canvas.captureStream(25);
+  };
+}
+
+describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'pkg/ is missing: npm run build' }, () => {
+  let server, browser, origin;
+  before(async () => {
+    const { startServer } = await import('../../scripts/serve.mjs');
+    const { chromium } = await import('playwright-core');
+    server = await startServer(0);
+    origin = `http://127.0.0.1:${server.address().port}`;
+    browser = await chromium.launch({ executablePath: process.env.CHROMIUM || '/usr/bin/chromium', headless: true, args: CHROMIUM_ARGS });
+  });
+  after(async () => {
+    await browser?.close();
+    await new Promise((r) => (server ? server.close(r) : r()));
+  });
+
+  async function phone(opts) {
+    const context = await browser.newContext({ viewport: { width: 390, height: 844 }, deviceScaleFactor: 2, isMobile: true, hasTouch: true });
+    await context.addInitScript(fakeCamera, { ...CAM, ...opts });
+    await context.route((url) => !url.href.startsWith(`${origin}/`), (route) => route.abort());
+    const page = await context.newPage();
+    page.on('console', (m) => { if (m.type() === 'error' || process.env.SPHEREMOSAIC_E2E_VERBOSE) console.log(`[page ${m.type()}] ${m.text()}`); });
+    page.on('pageerror', (e) => console.log(`[page error] ${e.message}`));
+    await page.goto(`${origin}/`, { waitUntil: 'load' });
+    await page.waitForFunction(() => window.spheremosaic?.version, null, { timeout: 60_000 });
+    const cdp = await context.newCDPSession(page);
+    return { context, page, cdp };
+  }
+
+  const aimPhone = (cdp, yaw, pitch, roll) => cdp.send('DeviceOrientation.setDeviceOrientationOverride', O.eulerForAim(yaw, pitch, roll, 0));
+
+  test('a small capture: the page shoots by itself on each target; the stitch keeps the sensor’s rotations', { timeout: TIMEOUT }, async () => {
+    const { context, page, cdp } = await phone({ noSensors: true });
+    try {
+      const r = rng(300);
+      await aimPhone(cdp, 180, -40, 0); // away from every target: no shot before the first is aimed at
+      assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'idle');
+      // two rows, 30° apart in heading, 35° apart in elevation (about a third of a photo overlaps)
+      await page.evaluate((hfov) => window.spheremosaic.capture.start({ hfov, rows: '0:4:0:30,35:4:0:30' }), CAM.hfov);
+      assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'aiming');
+      assert.match(await page.evaluate(() => window.spheremosaic.capture.source), /^deviceorientation/);
+      const truth = { images: [] };
+      const t0 = Date.now();
+      for (;;) {
+        const targets = await page.evaluate(() => window.spheremosaic.capture.targets());
+        const k = targets.findIndex((t) => !t.done);
+        if (k < 0) break;
+        const t = targets[k];
+        // on the way there (moving: no shot), then on the dot, held still
+        const prev = truth.images.at(-1)?.aim ?? [180, -40, 0];
+        for (const s of [0.3, 0.6, 0.9]) {
+          await aimPhone(cdp, prev[0] + s * O.yawDiff(t.yaw_deg, prev[0]), prev[1] + s * (t.pitch_deg - prev[1]), 0);
+          await page.waitForTimeout(120);
+        }
+        const aim = [t.yaw_deg + 4 * (r() - 0.5), t.pitch_deg + 4 * (r() - 0.5), 6 * (r() - 0.5)];
+        await aimPhone(cdp, ...aim);
+        const count = truth.images.length;
+        await page.waitForFunction((n) => window.spheremosaic.capture.shots().length > n, count, { timeout: 10_000 });
+        const shot = (await page.evaluate(() => window.spheremosaic.capture.shots())).at(-1);
+        assert.equal(shot.name, `shot-${String(count + 1).padStart(3, '0')}.jpg`);
+        assert.equal(shot.target, k, 'the shot is of the dot aimed at');
+        nearYaw(shot.yaw_deg, aim[0], 1e-3, 'the shot’s heading is the sensor’s');
+        near(shot.pitch_deg, aim[1], 1e-3, 'the shot’s elevation is the sensor’s');
+        nearYaw(shot.roll_deg, aim[2], 1e-3, 'the shot’s roll is the sensor’s');
+        truth.images.push({ name: shot.name, aim, q: O.camerasJsonQ(O.cameraFromAim(...aim)) });
+      }
+      const captureS = (Date.now() - t0) / 1000;
+      assert.equal(truth.images.length, 8);
+      assert.match(await page.locator('#capture-count').textContent(), /^8 of 8$/);
+      const init = await page.evaluate(() => window.spheremosaic.capture.init());
+      const start = rotationRms(init, truth);
+      assert.ok(start.rms < 1e-3, `the cameras.json start is the sensor's rotations (RMS ${start.rms}°)`);
+      const t1 = Date.now();
+      const cams = await page.evaluate(() => window.spheremosaic.capture.finish());
+      const stitchS = (Date.now() - t1) / 1000;
+      assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'done');
+      assert.equal(await page.evaluate(() => document.body.dataset.state), 'done');
+      assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), truth.images.map((i) => i.name));
+      const e = rotationRms(cams, truth);
+      const fov = (2 * Math.atan(CAM.height / 2 / cams.intrinsics.f) * 180) / Math.PI;
+      console.log(`# capture of 8 shots ${captureS.toFixed(1)} s, finish → stitched ${stitchS.toFixed(1)} s; rotation RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°) over ${e.n} pairs; field of view found ${fov.toFixed(2)}° (drawn ${CAM.hfov}°); verdict ${cams.verdict?.status}`);
+      assert.ok(e.rms < 0.05, `rotation RMS ${e.rms}° against the views drawn`);
+      assert.ok(Math.abs(fov - CAM.hfov) < 0.5, `field of view ${fov}°`);
+      assert.ok(cams.images.every((im) => im.placed !== false), 'every shot placed');
+    } finally {
+      await context.close();
+    }
+  });
+
+  test('the camera refused: the page says so and offers the drop path', { timeout: 120_000 }, async () => {
+    const { context, page, cdp } = await phone({ refuse: true, noSensors: true });
+    try {
+      await aimPhone(cdp, 0, 0, 0);
+      await page.click('#capture-start');
+      await page.waitForFunction(() => document.body.dataset.captureState === 'error');
+      const msg = await page.locator('#capture-message').textContent();
+      assert.match(msg, /camera was refused/);
+      assert.match(msg, /drop them on this page/);
+      assert.ok(await page.locator('#capture-fallback').isVisible());
+      assert.ok(!(await page.locator('#capture-panel').isVisible()), 'the capture view is closed');
+      await page.click('#capture-fallback');
+      assert.equal(await page.evaluate(() => document.activeElement?.id), 'drop');
+    } finally {
+      await context.close();
+    }
+  });
+
+  test('no orientation sensor: the page says so and offers the drop path', { timeout: 120_000 }, async () => {
+    const { context, page } = await phone({ noSensors: true });
+    try {
+      const err = await page.evaluate(() => window.spheremosaic.capture.start().then(() => null, (e) => e.message));
+      assert.match(err, /no orientation sensor/);
+      assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'error');
+      assert.match(await page.locator('#capture-message').textContent(), /drop them on this page/);
+      assert.ok(await page.locator('#capture-fallback').isVisible());
+    } finally {
+      await context.close();
+    }
+  });
 });
