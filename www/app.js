@@ -12,6 +12,8 @@
 //   compare.js        the live preview, before/after, the disagreement overlay, the verdict shown
 //   verdict.js        the verdict and the photos' confidence in words (pure model + drawing)
 //   downloads.js      JPEG (with GPano XMP), PNG and cameras.json links
+//   capture.js        capture on the phone: camera, orientation sensor, target dots, the shots
+//                     handed to the stitch with their sensor rotations (capture-orientation.js: the maths)
 //   offline.js        the service worker (sw.js: offline after one visit, installable), updates
 //   words.js          errors in a photographer's words
 //   boot.js           (a classic script) the message when the page is opened as a file
@@ -33,6 +35,10 @@
 //           verdict, previews (live-preview frames of the last stitch), mosaic (the download's
 //           place on its sphere: {fullWidth, fullHeight, left, top, width, height, nativeWidth}), showBefore(on),
 //           showDisagreement(on), explain(cameras)
+//   window.spheremosaic.capture                      capture on the phone (capture.js): start(opts),
+//                                                    targets() → [{yaw_deg, pitch_deg, done}], shoot(),
+//                                                    finish() → as stitch(); body[data-capture-state] ∈
+//                                                    idle | asking | aiming | shooting | done | error
 
 import { parseGrid } from './grid.js';
 import { app, el, setState, showError, workAtRisk } from './state.js';
@@ -45,6 +51,7 @@ import { setupOptions } from './options.js';
 import { cancel, stitch } from './stitch.js';
 import { explain, previewCount, setupCompare, showBefore, showDisagreement } from './compare.js';
 import { setStart, setupStart } from './start.js';
+import { setupCapture } from './capture.js';
 
 setupOffline();
 setupViewer();
@@ -53,6 +60,7 @@ setupPhotoInput();
 setupGridEditor();
 setupCompare();
 setupStart();
+const capture = setupCapture();
 el.stitch.addEventListener('click', () => stitch().catch(() => {}));
 el.cancel.addEventListener('click', cancel);
 // Leaving (or reloading) while a stitch runs or the chosen photos are loaded asks first.
@@ -102,6 +110,8 @@ window.spheremosaic = {
   explain(cameras) {
     explain(typeof cameras === 'string' ? JSON.parse(cameras) : cameras);
   },
+  /** Capture on the phone (capture.js): start(opts), targets(), shoot(), finish(), shots(), init(), state. */
+  capture,
 };
 
 const ready = startWorker((version) => { app.version = version; });

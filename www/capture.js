@@ -1,0 +1,498 @@
+// Capture on the phone (issue 30): the rear camera's live view with target dots over the sphere,
+// the phone's orientation sensor to know where it points, an automatic shutter when the phone is
+// on a target and steady (and a manual one), then the shots and their sensor rotations handed to
+// the stitch as photos plus a cameras.json start (photos.js addFiles, stitch.js stitch: the same
+// path as dropped files). The rotation maths and its frames: capture-orientation.js.
+//
+// Sensors, in order of preference: AbsoluteOrientationSensor (the Generic Sensor API, a
+// quaternion referred to the compass), then `deviceorientationabsolute`, then `deviceorientation`
+// (iOS asks first: DeviceOrientationEvent.requestPermission() on a tap). Whichever delivers first
+// is kept for the whole capture, so every shot's rotation has the same heading reference.
+//
+// Automation hooks (window.spheremosaic.capture, documented in app.js):
+//   start(opts?)  asks for the camera and the sensor → Promise (rejects with the words shown);
+//                 opts {hfov: degrees across the photo's longer side, rows: grid text such as
+//                 "0:6" for the targets instead of those chosen from the field of view,
+//                 auto: false for the manual shutter only}
+//   targets()     [{yaw_deg, pitch_deg, done}]   yaw the compass heading, pitch the elevation
+//   shoot()       Promise → the shot {name, yaw_deg, pitch_deg, roll_deg, target} (manual shutter)
+//   finish()      Promise → the stitch's cameras object (as window.spheremosaic.stitch())
+//   shots()       [{name, yaw_deg, pitch_deg, roll_deg, target}], init() the cameras.json start
+//   body[data-capture-state] ∈ idle | asking | aiming | shooting | done | error
+
+import * as O from './capture-orientation.js';
+import { parseGrid, rowStep } from './grid.js';
+import { app, $ } from './state.js';
+import { addFiles } from './photos.js';
+import { stitch } from './stitch.js';
+
+/** A phone's main camera across the longer side of its photo (26 mm equivalent on a 4:3 sensor). */
+const DEFAULT_HFOV = 65;
+/** Neighbouring shots overlap by this fraction of a photo (the stitcher wants about a third). */
+const OVERLAP = 0.35;
+/** On target: the camera's axis within this many degrees of a target dot. */
+const AIM_TOL_DEG = 3;
+/** Steady: the axis moved less than this many degrees over STEADY_MS. */
+const STEADY_DEG = 0.6;
+const STEADY_MS = 500;
+/** No reading from any orientation source after this long: no sensor. */
+const SENSOR_WAIT_MS = 2500;
+
+const cap = {
+  state: 'idle',
+  stream: null,
+  track: null,
+  sensor: null,
+  listeners: [],
+  source: null, // 'sensor' | 'deviceorientationabsolute' | 'deviceorientation'
+  reading: null, // {R (device → earth), t}
+  still: null, // {t, axis}: when the camera's axis last moved by more than STEADY_DEG, and where to
+  hfov: DEFAULT_HFOV,
+  rowsText: null,
+  auto: true,
+  targets: [],
+  shots: [], // {name, blob, width, height, C, yaw_deg, pitch_deg, roll_deg, target}
+  busy: false,
+  raf: 0,
+  wakeLock: null,
+  imageCapture: null, // null: grab the video frame
+  error: null,
+};
+
+const el = {};
+
+function setCaptureState(s) {
+  cap.state = s;
+  document.body.dataset.captureState = s;
+}
+
+/** The screen's turn from the device's natural orientation, degrees (0, 90, 180, 270). */
+const screenAngle = () => screen.orientation?.angle ?? (typeof window.orientation === 'number' ? window.orientation : 0) ?? 0;
+
+/** The camera → world rotation now (capture-orientation.js's C), or null without a reading. */
+function cameraNow() {
+  return cap.reading ? O.cameraToWorld(cap.reading.R, screenAngle()) : null;
+}
+
+// ------------------------------------------------------------------ targets
+
+/** The photo's field of view across its width and height (degrees) from the one across its longer side. */
+function fovs(width, height) {
+  const f = Math.max(width, height) / (2 * Math.tan((cap.hfov * O.RAD) / 2));
+  return { fx: 2 * Math.atan(width / 2 / f) * O.DEG, fy: 2 * Math.atan(height / 2 / f) * O.DEG, f };
+}
+
+function makeTargets() {
+  if (cap.rowsText) {
+    cap.targets = [];
+    for (const r of parseGrid(cap.rowsText)) {
+      for (let k = 0; k < r.count; k++) cap.targets.push({ yaw_deg: O.wrap360(r.yaw0 + k * rowStep(r)), pitch_deg: r.pitch, done: false });
+    }
+    return;
+  }
+  const v = el.video;
+  const { fx, fy } = fovs(v.videoWidth || 3, v.videoHeight || 4);
+  cap.targets = O.planTargets(fx, fy, OVERLAP);
+}
+
+/** The not-done target nearest the camera's axis, with its angle, or null when all are done. */
+function nearestTarget(C) {
+  let best = null;
+  cap.targets.forEach((t, i) => {
+    if (t.done) return;
+    const d = O.offAxisDeg(C, O.rayOf(t.yaw_deg, t.pitch_deg));
+    if (!best || d < best.d) best = { i, d, t };
+  });
+  return best;
+}
+
+// ------------------------------------------------------------------ sensors
+
+function listen(target, type, fn) {
+  target.addEventListener(type, fn);
+  cap.listeners.push(() => target.removeEventListener(type, fn));
+}
+
+function onReading(source, R) {
+  if (cap.source && cap.source !== source) {
+    // a better source may take over only before the first shot (one heading reference per capture)
+    const rank = { sensor: 3, deviceorientationabsolute: 2, deviceorientation: 1 };
+    if (cap.shots.length || rank[source] <= rank[cap.source]) return;
+  }
+  cap.source = source;
+  const t = performance.now();
+  cap.reading = { R, t };
+  const C = O.cameraToWorld(R, screenAngle());
+  const axis = [C[0][2], C[1][2], C[2][2]];
+  if (!cap.still || angleDeg(axis, cap.still.axis) > STEADY_DEG) cap.still = { t, axis };
+}
+
+function onOrientationEvent(e) {
+  if (e.alpha == null && e.beta == null && e.gamma == null) return; // what a browser sends without a sensor
+  onReading(e.type === 'deviceorientationabsolute' || e.absolute ? 'deviceorientationabsolute' : 'deviceorientation', O.deviceToEarth(e.alpha ?? 0, e.beta ?? 0, e.gamma ?? 0));
+}
+
+/** Starts every orientation source there is; resolves when one delivers, rejects (words) when none does. */
+async function startOrientation() {
+  const DOE = window.DeviceOrientationEvent;
+  if (DOE && typeof DOE.requestPermission === 'function') {
+    // iOS: must be asked from a tap (start() is called from the Capture button)
+    let answer;
+    try {
+      answer = await DOE.requestPermission();
+    } catch {
+      answer = 'denied';
+    }
+    if (answer !== 'granted') throw captureError('motion-denied');
+  }
+  if ('AbsoluteOrientationSensor' in window) {
+    try {
+      const s = new window.AbsoluteOrientationSensor({ frequency: 30, referenceFrame: 'device' });
+      s.addEventListener('reading', () => { if (s.quaternion) onReading('sensor', O.quatToMat(s.quaternion)); });
+      s.addEventListener('error', () => { s.stop(); if (cap.sensor === s) cap.sensor = null; });
+      s.start();
+      cap.sensor = s;
+    } catch {
+      cap.sensor = null; // refused by a policy or not supported: the events below
+    }
+  }
+  if (DOE) {
+    listen(window, 'deviceorientationabsolute', onOrientationEvent);
+    listen(window, 'deviceorientation', onOrientationEvent);
+  }
+  const t0 = performance.now();
+  while (!cap.reading) {
+    if (performance.now() - t0 > SENSOR_WAIT_MS || cap.state !== 'asking') throw captureError('no-sensor');
+    await new Promise((r) => setTimeout(r, 50));
+  }
+}
+
+// ------------------------------------------------------------------ camera
+
+async function startCamera() {
+  if (!navigator.mediaDevices?.getUserMedia) throw captureError(window.isSecureContext ? 'no-camera' : 'insecure');
+  try {
+    cap.stream = await navigator.mediaDevices.getUserMedia({
+      audio: false,
+      video: { facingMode: { ideal: 'environment' }, width: { ideal: 1920 }, height: { ideal: 1440 } },
+    });
+  } catch (e) {
+    const kind = e?.name === 'NotAllowedError' || e?.name === 'SecurityError' ? 'camera-denied'
+      : e?.name === 'NotReadableError' || e?.name === 'AbortError' ? 'camera-busy' : 'no-camera';
+    throw captureError(kind);
+  }
+  cap.track = cap.stream.getVideoTracks()[0];
+  el.video.srcObject = cap.stream;
+  el.video.muted = true;
+  el.video.playsInline = true;
+  await el.video.play().catch(() => {});
+  const t0 = performance.now();
+  while (!el.video.videoWidth && performance.now() - t0 < 5000) await new Promise((r) => setTimeout(r, 50));
+  if (!el.video.videoWidth) throw captureError('camera-busy');
+  cap.imageCapture = 'ImageCapture' in window && cap.track ? new window.ImageCapture(cap.track) : null;
+}
+
+/** The words for what went wrong, as an Error; the fallback (drop photos) is offered beside them. */
+function captureError(kind) {
+  const drop = 'You can still make the sphere: shoot the photos with the phone’s camera app, turning on the spot, and drop them on this page.';
+  const words = {
+    insecure: 'The camera can only be used when this page is opened over HTTPS (or from this device as localhost).',
+    'no-camera': 'This device has no camera the page can use.',
+    'camera-denied': 'The camera was refused. To capture here, allow the camera for this site in the browser’s settings and press Capture again.',
+    'camera-busy': 'The camera is in use by another app or could not be started. Close the other app and press Capture again.',
+    'motion-denied': 'Access to motion and orientation was refused, so the page cannot tell where the phone points. Allow it (Settings → Safari → Motion & Orientation Access, or the site’s settings) and press Capture again.',
+    'no-sensor': 'This device reports no orientation sensor, so the page cannot tell where the phone points.',
+  }[kind];
+  const e = new Error(`${words} ${drop}`);
+  e.kind = kind;
+  return e;
+}
+
+// ------------------------------------------------------------------ the view
+
+/** Focal length of the video as shown (CSS pixels), the shown frame's centre and size. */
+function shownCamera() {
+  const v = el.video;
+  const W = el.overlay.clientWidth, H = el.overlay.clientHeight;
+  const vw = v.videoWidth || W, vh = v.videoHeight || H;
+  const s = Math.max(W / vw, H / vh); // object-fit: cover
+  return { f: fovs(vw, vh).f * s, cx: W / 2, cy: H / 2, W, H };
+}
+
+function draw() {
+  cap.raf = requestAnimationFrame(draw);
+  const c = el.overlay;
+  const dpr = window.devicePixelRatio || 1;
+  if (c.width !== Math.round(c.clientWidth * dpr) || c.height !== Math.round(c.clientHeight * dpr)) {
+    c.width = Math.round(c.clientWidth * dpr);
+    c.height = Math.round(c.clientHeight * dpr);
+  }
+  const ctx = c.getContext('2d');
+  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  ctx.clearRect(0, 0, c.width, c.height);
+  const C = cameraNow();
+  if (!C) return;
+  const cam = shownCamera();
+  const next = nearestTarget(C);
+  const Ct = O.transpose(C);
+  // the dots where they lie in the view; done ones as rings
+  cap.targets.forEach((t, i) => {
+    const d = O.mulVec(Ct, O.rayOf(t.yaw_deg, t.pitch_deg));
+    if (d[2] <= 0.05) return;
+    const x = cam.cx + (cam.f * d[0]) / d[2], y = cam.cy + (cam.f * d[1]) / d[2];
+    if (x < -40 || y < -40 || x > cam.W + 40 || y > cam.H + 40) return;
+    ctx.beginPath();
+    ctx.arc(x, y, next && next.i === i ? 18 : 10, 0, 2 * Math.PI);
+    if (t.done) {
+      ctx.strokeStyle = 'rgba(255,255,255,0.5)';
+      ctx.lineWidth = 2;
+      ctx.stroke();
+    } else {
+      ctx.fillStyle = next && next.i === i ? (next.d < AIM_TOL_DEG ? '#3ddc84' : '#ffb300') : 'rgba(255,179,0,0.55)';
+      ctx.fill();
+    }
+  });
+  // the aim: a ring in the middle
+  ctx.beginPath();
+  ctx.arc(cam.cx, cam.cy, 26, 0, 2 * Math.PI);
+  ctx.strokeStyle = '#fff';
+  ctx.lineWidth = 3;
+  ctx.stroke();
+  if (next) {
+    const d = O.mulVec(Ct, O.rayOf(next.t.yaw_deg, next.t.pitch_deg));
+    if (d[2] <= 0.05 || Math.hypot(d[0] / d[2], d[1] / d[2]) * cam.f > Math.min(cam.W, cam.H) / 2) {
+      // off the screen: an arrow from the middle towards it
+      const a = Math.atan2(d[1], d[0]);
+      const r = Math.min(cam.W, cam.H) / 2 - 30;
+      const x = cam.cx + r * Math.cos(a), y = cam.cy + r * Math.sin(a);
+      ctx.save();
+      ctx.translate(x, y);
+      ctx.rotate(a);
+      ctx.beginPath();
+      ctx.moveTo(16, 0);
+      ctx.lineTo(-10, -12);
+      ctx.lineTo(-10, 12);
+      ctx.closePath();
+      ctx.fillStyle = '#ffb300';
+      ctx.fill();
+      ctx.restore();
+    }
+  }
+  guide(C, next);
+}
+
+const angleDeg = (a, b) => Math.acos(Math.min(1, a[0] * b[0] + a[1] * b[1] + a[2] * b[2])) * O.DEG;
+
+/** Whether the axis has stayed within STEADY_DEG for STEADY_MS (a sensor may report only changes). */
+const steady = () => cap.still != null && performance.now() - cap.still.t >= STEADY_MS;
+
+function guide(C, next) {
+  const done = cap.targets.filter((t) => t.done).length;
+  el.count.textContent = `${done} of ${cap.targets.length}`;
+  el.finish.disabled = cap.shots.length < 2 || cap.busy;
+  if (!next) {
+    el.guide.textContent = 'All targets shot. Press Finish to stitch.';
+    return;
+  }
+  if (next.d < AIM_TOL_DEG) {
+    const still = steady();
+    el.guide.textContent = still ? 'Hold still…' : 'On target: hold still.';
+    if (still && cap.auto && !cap.busy && cap.state === 'aiming') shoot().catch(() => {});
+    return;
+  }
+  const aim = O.aimOf(C);
+  const dy = O.yawDiff(next.t.yaw_deg, aim.yaw_deg);
+  const dp = next.t.pitch_deg - aim.pitch_deg;
+  const turn = Math.abs(next.t.pitch_deg) >= 89.9 ? '' : Math.abs(dy) >= 2 ? `turn ${dy > 0 ? 'right' : 'left'} ${Math.round(Math.abs(dy))}°` : '';
+  const tilt = Math.abs(dp) >= 2 ? `tilt ${dp > 0 ? 'up' : 'down'} ${Math.round(Math.abs(dp))}°` : '';
+  el.guide.textContent = `${[turn, tilt].filter(Boolean).join(', ') || 'almost there'} — to the orange dot.`;
+}
+
+// ------------------------------------------------------------------ shots
+
+/** A still: ImageCapture's full-resolution photo when it gives one of the video's shape, else the video frame. */
+async function still() {
+  const v = el.video;
+  if (cap.imageCapture) {
+    try {
+      const blob = await Promise.race([cap.imageCapture.takePhoto(), new Promise((_, no) => setTimeout(() => no(new Error('timeout')), 3000))]);
+      const bmp = await createImageBitmap(blob);
+      const same = Math.abs(bmp.width / bmp.height - v.videoWidth / v.videoHeight) < 0.01;
+      const size = { width: bmp.width, height: bmp.height };
+      bmp.close();
+      if (same) return { blob, ...size };
+    } catch {
+      // a canvas or a browser without photos: the frame below from now on
+    }
+    cap.imageCapture = null;
+  }
+  const c = document.createElement('canvas');
+  c.width = v.videoWidth;
+  c.height = v.videoHeight;
+  c.getContext('2d').drawImage(v, 0, 0);
+  const blob = await new Promise((r) => c.toBlob(r, 'image/jpeg', 0.92));
+  if (!blob) throw new Error('The camera’s picture could not be saved (out of memory?).');
+  return { blob, width: c.width, height: c.height };
+}
+
+/** Takes a shot now (the manual shutter, and the automatic one when on target and steady). */
+export async function shoot() {
+  if (cap.state !== 'aiming') throw new Error('Start a capture first (the Capture button).');
+  if (cap.busy) throw new Error('A shot is being taken.');
+  const C = cameraNow();
+  if (!C) throw new Error('The phone’s orientation is not known yet.');
+  cap.busy = true;
+  setCaptureState('shooting');
+  try {
+    const next = nearestTarget(C);
+    const s = await still();
+    const target = next && next.d < AIM_TOL_DEG * 3 ? next.i : null;
+    if (target != null) cap.targets[target].done = true;
+    const aim = O.aimOf(C);
+    const shot = { name: `shot-${String(cap.shots.length + 1).padStart(3, '0')}.jpg`, ...s, C, ...aim, target };
+    cap.shots.push(shot);
+    el.flash.classList.remove('flash');
+    void el.flash.offsetWidth;
+    el.flash.classList.add('flash');
+    if (cap.still) cap.still.t = performance.now(); // steady again before the next automatic shot
+    return publicShot(shot);
+  } finally {
+    cap.busy = false;
+    if (cap.state === 'shooting') setCaptureState('aiming');
+  }
+}
+
+const publicShot = (s) => ({ name: s.name, width: s.width, height: s.height, yaw_deg: s.yaw_deg, pitch_deg: s.pitch_deg, roll_deg: s.roll_deg, target: s.target });
+
+/** cameras.json of the shots: each one's sensor rotation, the focal length from the field of view. */
+function initCameras() {
+  const first = cap.shots[0];
+  const { f } = fovs(first.width, first.height);
+  return {
+    intrinsics: { f, cx: (first.width - 1) / 2, cy: (first.height - 1) / 2 },
+    images: cap.shots.map((s) => ({ name: s.name, width: s.width, height: s.height, q: O.camerasJsonQ(s.C) })),
+    capture: { source: cap.source, hfov_deg: cap.hfov, screen_angle_deg: screenAngle() },
+  };
+}
+
+// ------------------------------------------------------------------ start / stop / finish
+
+function stopDevices() {
+  cancelAnimationFrame(cap.raf);
+  cap.raf = 0;
+  for (const off of cap.listeners.splice(0)) off();
+  try { cap.sensor?.stop(); } catch { /* already stopped */ }
+  cap.sensor = null;
+  for (const t of cap.stream?.getTracks() ?? []) t.stop();
+  cap.stream = null;
+  cap.track = null;
+  el.video.srcObject = null;
+  cap.wakeLock?.release().catch(() => {});
+  cap.wakeLock = null;
+}
+
+function showPanel(on) {
+  el.panel.hidden = !on;
+  document.documentElement.classList.toggle('capturing', on);
+}
+
+function showCaptureError(e) {
+  cap.error = e.message;
+  el.message.textContent = e.message;
+  el.message.hidden = false;
+  el.fallback.hidden = false;
+  setCaptureState('error');
+}
+
+export async function start(opts = {}) {
+  if (cap.state === 'asking' || cap.state === 'aiming' || cap.state === 'shooting') throw new Error('A capture is already running.');
+  if (['loading', 'aligning', 'rendering'].includes(app.state)) throw new Error('Wait for the stitch under way to end (or cancel it) before capturing.');
+  if (opts.rows != null) parseGrid(String(opts.rows)); // throws its words on bad text
+  const hfov = opts.hfov != null ? Number(opts.hfov) : Number(el.fov.value) || DEFAULT_HFOV;
+  if (!(hfov > 10 && hfov < 170)) throw new Error('The camera’s field of view must be between 10° and 170°.');
+  cap.hfov = hfov;
+  cap.rowsText = opts.rows != null ? String(opts.rows) : null;
+  cap.auto = opts.auto !== false;
+  cap.shots = [];
+  cap.targets = [];
+  cap.reading = null;
+  cap.source = null;
+  cap.still = null;
+  cap.error = null;
+  el.message.hidden = true;
+  el.fallback.hidden = true;
+  setCaptureState('asking');
+  showPanel(true);
+  el.guide.textContent = 'Allow the camera, and motion & orientation, when the browser asks.';
+  try {
+    await startOrientation();
+    await startCamera();
+  } catch (e) {
+    stopDevices();
+    showPanel(false);
+    showCaptureError(e);
+    throw e;
+  }
+  try {
+    cap.wakeLock = await navigator.wakeLock?.request('screen');
+  } catch {
+    cap.wakeLock = null; // the screen may dim: not a reason to stop
+  }
+  makeTargets();
+  setCaptureState('aiming');
+  draw();
+}
+
+/** Ends the capture and stitches the shots from their sensor rotations → the stitch's cameras. */
+export async function finish() {
+  if (cap.state !== 'aiming' && cap.state !== 'shooting') throw new Error('No capture is running.');
+  while (cap.busy) await new Promise((r) => setTimeout(r, 20));
+  if (cap.shots.length < 2) throw new Error('Take at least two overlapping shots before finishing.');
+  const init = initCameras();
+  stopDevices();
+  showPanel(false);
+  setCaptureState('done');
+  // The capture is a new set of photos: it replaces any loaded before.
+  app.images = [];
+  const files = cap.shots.map((s) => new File([s.blob], s.name, { type: 'image/jpeg' }));
+  files.push(new File([JSON.stringify(init, null, 1)], 'cameras.json', { type: 'application/json' }));
+  await addFiles(files);
+  if (app.state === 'error') throw new Error(app.error);
+  return stitch();
+}
+
+/** Closes the capture without stitching (the shots are dropped). */
+function close() {
+  stopDevices();
+  showPanel(false);
+  setCaptureState('idle');
+}
+
+export function setupCapture() {
+  for (const id of ['capture-start', 'capture-panel', 'capture-video', 'capture-overlay', 'capture-guide', 'capture-count',
+    'capture-shoot', 'capture-finish', 'capture-close', 'capture-message', 'capture-fallback', 'capture-fov', 'capture-flash']) {
+    el[id.replace('capture-', '')] = $(id);
+  }
+  el.start.addEventListener('click', () => start().catch(() => {}));
+  el.shoot.addEventListener('click', () => shoot().catch((e) => { el.guide.textContent = e.message; }));
+  el.finish.addEventListener('click', () => finish().catch(() => {}));
+  el.close.addEventListener('click', close);
+  el.fallback.addEventListener('click', () => {
+    el.message.hidden = true;
+    el.fallback.hidden = true;
+    $('drop').scrollIntoView({ behavior: 'smooth', block: 'center' });
+    $('drop').focus();
+  });
+  setCaptureState('idle');
+  return {
+    start,
+    targets: () => cap.targets.map((t) => ({ yaw_deg: t.yaw_deg, pitch_deg: t.pitch_deg, done: t.done })),
+    shoot,
+    finish,
+    shots: () => cap.shots.map(publicShot),
+    init: () => (cap.shots.length ? initCameras() : null),
+    get state() { return cap.state; },
+    get error() { return cap.error; },
+    get source() { return cap.source; },
+  };
+}
