@@ -132,13 +132,14 @@ test('the target dots cover the whole sphere, each point seen by a photo inset b
   assert.deepEqual([...new Set(def.map((t) => Math.round(t.pitch_deg)))], [0, 42, -42, 90, -90]);
 });
 
-// Part 2, the page in headless Chromium (needs pkg/: npm run build): a phone-sized touch screen,
-// the camera a canvas stream drawing a procedural scene (3D value noise on the sphere, so no
-// seam) as seen from the orientation the page is told, the orientation set through the DevTools
-// protocol (DeviceOrientation.setDeviceOrientationOverride; the orientation sensors removed, so
-// the page falls back to deviceorientation). The test follows targets() like a person (hand
-// shake up to ±2°, a roll of up to ±3°), the page shoots by itself; finish() stitches, and the
-// rotations found are compared with the aims the views were drawn from.
+// Part 2, the page in headless Chromium (needs pkg/: npm run build:web): a phone-sized touch
+// screen, the camera a canvas stream drawing a procedural scene (3D value noise on the sphere, so
+// no seam) as seen from the orientation the page is told, the orientation set through the DevTools
+// protocol: DeviceOrientation.setDeviceOrientationOverride with the orientation sensors removed
+// (the page falls back to deviceorientation), or Emulation.setSensorOverrideReadings for
+// AbsoluteOrientationSensor. The test follows targets() like a person (hand shake up to ±2°, a
+// roll of up to ±3°), the page shoots by itself; finish() stitches, and the rotations found are
+// compared with those the views were drawn from.
 const ROOT = new URL('../..', import.meta.url);
 const HAS_PKG = existsSync(new URL('pkg/spheremosaic_bg.wasm', ROOT));
 const TIMEOUT = Number(process.env.SPHEREMOSAIC_E2E_TIMEOUT_MS || 600_000);
@@ -151,15 +152,29 @@ function fakeCamera({ width, height, hfov, refuse, noSensors }) {
     delete window.AbsoluteOrientationSensor;
     delete window.RelativeOrientationSensor;
   }
-  const state = { e: null, dirty: true };
+  const state = { R: null, dirty: true };
   window.__camera = state;
+  const RAD = Math.PI / 180;
+  // device → earth (E, N, U): Rz(α) Rx(β) Ry(γ), written out; or the sensor's quaternion's matrix
   const listen = (ev) => {
     if (ev.alpha == null) return;
-    state.e = [ev.alpha, ev.beta, ev.gamma];
+    const [ca, sa, cb, sb, cg, sg] = [ev.alpha, ev.beta, ev.gamma].flatMap((d) => [Math.cos(d * RAD), Math.sin(d * RAD)]);
+    state.R = [
+      [ca * cg - sa * sb * sg, -sa * cb, ca * sg + sa * sb * cg],
+      [sa * cg + ca * sb * sg, ca * cb, sa * sg - ca * sb * cg],
+      [-cb * sg, sb, cb * cg],
+    ];
     state.dirty = true;
   };
-  window.addEventListener('deviceorientation', listen);
-  window.addEventListener('deviceorientationabsolute', listen);
+  const listenSensor = (q) => {
+    const [x, y, z, w] = q;
+    state.R = [
+      [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ];
+    state.dirty = true;
+  };
   // The scene: an equirect of 3D value noise (three colour channels, five octaves), made once.
   const EW = 2048, EH = 1024;
   let scene = null;
@@ -199,16 +214,8 @@ function fakeCamera({ width, height, hfov, refuse, noSensors }) {
       }
     }
   }
-  const RAD = Math.PI / 180;
   function drawView(ctx, img) {
-    const [al, be, ga] = state.e.map((d) => d * RAD);
-    const ca = Math.cos(al), sa = Math.sin(al), cb = Math.cos(be), sb = Math.sin(be), cg = Math.cos(ga), sg = Math.sin(ga);
-    // device → earth (E, N, U): Rz(α) Rx(β) Ry(γ), written out
-    const R = [
-      [ca * cg - sa * sb * sg, -sa * cb, ca * sg + sa * sb * cg],
-      [sa * cg + ca * sb * sg, ca * cb, sa * sg - ca * sb * cg],
-      [-cb * sg, sb, cb * cg],
-    ];
+    const R = state.R;
     const th = -(screen.orientation?.angle || 0) * RAD; // device = Rz(−θ) · screen
     const f = height / 2 / Math.tan((hfov * RAD) / 2);
     const d = img.data;
@@ -240,6 +247,13 @@ function fakeCamera({ width, height, hfov, refuse, noSensors }) {
   md.getUserMedia = async (constraints) => {
     if (refuse) throw new DOMException('Permission denied', 'NotAllowedError');
     if (!constraints?.video) throw new DOMException('no video asked', 'TypeError');
+    // (listening from here, after the test's override is set: a listener added before gets nothing)
+    if (noSensors) window.addEventListener('deviceorientation', listen);
+    else {
+      const s = new window.AbsoluteOrientationSensor({ frequency: 30, referenceFrame: 'device' });
+      s.addEventListener('reading', () => listenSensor(s.quaternion));
+      s.start();
+    }
     if (!scene) makeScene();
     const canvas = document.createElement('canvas');
     canvas.width = width;
@@ -247,10 +261,9 @@ function fakeCamera({ width, height, hfov, refuse, noSensors }) {
     const ctx = canvas.getContext('2d');
     const img = ctx.createImageData(width, height);
     const tick = () => {
-      if (state.e && state.dirty) {
+      if (state.R && state.dirty) {
         state.dirty = false;
         drawView(ctx, img);
-        state.drawn = state.e.slice();
       } else {
         ctx.fillStyle = 'rgba(0,0,0,0)'; // a new frame for the stream, the same pixels
         ctx.fillRect(0, 0, 1, 1);
@@ -290,43 +303,58 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
   }
 
   const aimPhone = (cdp, yaw, pitch, roll) => cdp.send('DeviceOrientation.setDeviceOrientationOverride', O.eulerForAim(yaw, pitch, roll, 0));
+  const aimSensor = (cdp, yaw, pitch, roll) => {
+    const [x, y, z, w] = O.quaternionForAim(yaw, pitch, roll, 0);
+    return cdp.send('Emulation.setSensorOverrideReadings', { type: 'absolute-orientation', reading: { quaternion: { x, y, z, w } } });
+  };
 
-  test('a small capture: the page shoots by itself on each target; the stitch keeps the sensor’s rotations', { timeout: TIMEOUT }, async () => {
+  /**
+   * Follows targets() like a person: moves towards the first dot not done in steps (too quick for
+   * a shot), then holds the phone on it, up to ±2° off with up to ±3° of roll, until the page has
+   * shot. → the truth ({images: [{name, aim, q}]}) and the capture's duration in seconds.
+   */
+  async function follow(page, aimAt, r, from) {
+    const truth = { images: [] };
+    const t0 = Date.now();
+    for (;;) {
+      const targets = await page.evaluate(() => window.spheremosaic.capture.targets());
+      const k = targets.findIndex((t) => !t.done);
+      if (k < 0) break;
+      const t = targets[k];
+      const prev = truth.images.at(-1)?.aim ?? from;
+      for (const s of [0.3, 0.6, 0.9]) {
+        await aimAt(prev[0] + s * O.yawDiff(t.yaw_deg, prev[0]), prev[1] + s * (t.pitch_deg - prev[1]), 0);
+        await page.waitForTimeout(120);
+      }
+      const aim = [t.yaw_deg + 4 * (r() - 0.5), t.pitch_deg + 4 * (r() - 0.5), 6 * (r() - 0.5)];
+      await aimAt(...aim);
+      const count = truth.images.length;
+      await page.waitForFunction((n) => window.spheremosaic.capture.shots().length > n, count, { timeout: 10_000 });
+      const shot = (await page.evaluate(() => window.spheremosaic.capture.shots())).at(-1);
+      assert.equal(shot.name, `shot-${String(count + 1).padStart(3, '0')}.jpg`);
+      assert.equal(shot.target, k, 'the shot is of the dot aimed at');
+      // Chromium rounds what the sensor reports (to 0.1°, against fingerprinting): the truth is
+      // the rotation the camera's view was drawn from, read back from the fake camera
+      nearYaw(shot.yaw_deg, aim[0], 0.2, 'the shot’s heading is the sensor’s');
+      near(shot.pitch_deg, aim[1], 0.2, 'the shot’s elevation is the sensor’s');
+      nearYaw(shot.roll_deg, aim[2], 0.2, 'the shot’s roll is the sensor’s');
+      const drawn = await page.evaluate(() => window.__camera.R);
+      truth.images.push({ name: shot.name, aim, q: O.camerasJsonQ(O.cameraToWorld(drawn, 0)) });
+    }
+    return { truth, seconds: (Date.now() - t0) / 1000 };
+  }
+
+  test('a small capture (deviceorientation): the page shoots by itself on each target; the stitch keeps the sensor’s rotations', { timeout: TIMEOUT }, async () => {
     const { context, page, cdp } = await phone({ noSensors: true });
     try {
-      const r = rng(300);
-      await aimPhone(cdp, 180, -40, 0); // away from every target: no shot before the first is aimed at
+      const from = [180, -40, 0]; // away from every target: no shot before the first is aimed at
+      await aimPhone(cdp, ...from);
       assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'idle');
       // two rows, 30° apart in heading, 35° apart in elevation (about a third of a photo overlaps)
       await page.evaluate((hfov) => window.spheremosaic.capture.start({ hfov, rows: '0:4:0:30,35:4:0:30' }), CAM.hfov);
       assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'aiming');
       assert.match(await page.evaluate(() => window.spheremosaic.capture.source), /^deviceorientation/);
-      const truth = { images: [] };
-      const t0 = Date.now();
-      for (;;) {
-        const targets = await page.evaluate(() => window.spheremosaic.capture.targets());
-        const k = targets.findIndex((t) => !t.done);
-        if (k < 0) break;
-        const t = targets[k];
-        // on the way there (moving: no shot), then on the dot, held still
-        const prev = truth.images.at(-1)?.aim ?? [180, -40, 0];
-        for (const s of [0.3, 0.6, 0.9]) {
-          await aimPhone(cdp, prev[0] + s * O.yawDiff(t.yaw_deg, prev[0]), prev[1] + s * (t.pitch_deg - prev[1]), 0);
-          await page.waitForTimeout(120);
-        }
-        const aim = [t.yaw_deg + 4 * (r() - 0.5), t.pitch_deg + 4 * (r() - 0.5), 6 * (r() - 0.5)];
-        await aimPhone(cdp, ...aim);
-        const count = truth.images.length;
-        await page.waitForFunction((n) => window.spheremosaic.capture.shots().length > n, count, { timeout: 10_000 });
-        const shot = (await page.evaluate(() => window.spheremosaic.capture.shots())).at(-1);
-        assert.equal(shot.name, `shot-${String(count + 1).padStart(3, '0')}.jpg`);
-        assert.equal(shot.target, k, 'the shot is of the dot aimed at');
-        nearYaw(shot.yaw_deg, aim[0], 1e-3, 'the shot’s heading is the sensor’s');
-        near(shot.pitch_deg, aim[1], 1e-3, 'the shot’s elevation is the sensor’s');
-        nearYaw(shot.roll_deg, aim[2], 1e-3, 'the shot’s roll is the sensor’s');
-        truth.images.push({ name: shot.name, aim, q: O.camerasJsonQ(O.cameraFromAim(...aim)) });
-      }
-      const captureS = (Date.now() - t0) / 1000;
+      const { truth, seconds: captureS } = await follow(page, (...a) => aimPhone(cdp, ...a), rng(300), from);
       assert.equal(truth.images.length, 8);
       assert.match(await page.locator('#capture-count').textContent(), /^8 of 8$/);
       const init = await page.evaluate(() => window.spheremosaic.capture.init());
@@ -344,6 +372,24 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       assert.ok(e.rms < 0.05, `rotation RMS ${e.rms}° against the views drawn`);
       assert.ok(Math.abs(fov - CAM.hfov) < 0.5, `field of view ${fov}°`);
       assert.ok(cams.images.every((im) => im.placed !== false), 'every shot placed');
+    } finally {
+      await context.close();
+    }
+  });
+
+  test('the orientation sensor (AbsoluteOrientationSensor) is preferred; each shot keeps its quaternion', { timeout: TIMEOUT }, async () => {
+    const { context, page, cdp } = await phone({});
+    try {
+      await context.grantPermissions(['accelerometer', 'gyroscope', 'magnetometer']);
+      await cdp.send('Emulation.setSensorOverrideEnabled', { enabled: true, type: 'absolute-orientation' });
+      const from = [180, -40, 0];
+      await aimSensor(cdp, ...from);
+      await page.evaluate((hfov) => window.spheremosaic.capture.start({ hfov, rows: '0:3:0:30' }), CAM.hfov);
+      assert.equal(await page.evaluate(() => window.spheremosaic.capture.source), 'sensor');
+      const { truth } = await follow(page, (...a) => aimSensor(cdp, ...a), rng(301), from);
+      assert.equal(truth.images.length, 3);
+      const start = rotationRms(await page.evaluate(() => window.spheremosaic.capture.init()), truth);
+      assert.ok(start.rms < 1e-3, `the cameras.json start is the sensor's rotations (RMS ${start.rms}°)`);
     } finally {
       await context.close();
     }
