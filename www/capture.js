@@ -67,7 +67,7 @@ function setCaptureState(s) {
 }
 
 /** The screen's turn from the device's natural orientation, degrees (0, 90, 180, 270). */
-const screenAngle = () => screen.orientation?.angle ?? (typeof window.orientation === 'number' ? window.orientation : 0) ?? 0;
+const screenAngle = () => screen.orientation?.angle ?? (typeof window.orientation === 'number' ? window.orientation : 0);
 
 /** The camera → world rotation now (capture-orientation.js's C), or null without a reading. */
 function cameraNow() {

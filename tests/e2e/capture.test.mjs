@@ -289,8 +289,8 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     await new Promise((r) => (server ? server.close(r) : r()));
   });
 
-  async function phone(opts) {
-    const context = await browser.newContext({ viewport: { width: 390, height: 844 }, deviceScaleFactor: 2, isMobile: true, hasTouch: true });
+  async function phone(opts, viewport = { width: 390, height: 844 }) {
+    const context = await browser.newContext({ viewport, deviceScaleFactor: 2, isMobile: true, hasTouch: true });
     await context.addInitScript(fakeCamera, { ...CAM, ...opts });
     await context.route((url) => !url.href.startsWith(`${origin}/`), (route) => route.abort());
     const page = await context.newPage();
@@ -302,9 +302,9 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     return { context, page, cdp };
   }
 
-  const aimPhone = (cdp, yaw, pitch, roll) => cdp.send('DeviceOrientation.setDeviceOrientationOverride', O.eulerForAim(yaw, pitch, roll, 0));
-  const aimSensor = (cdp, yaw, pitch, roll) => {
-    const [x, y, z, w] = O.quaternionForAim(yaw, pitch, roll, 0);
+  const aimPhone = (cdp, yaw, pitch, roll, theta = 0) => cdp.send('DeviceOrientation.setDeviceOrientationOverride', O.eulerForAim(yaw, pitch, roll, theta));
+  const aimSensor = (cdp, yaw, pitch, roll, theta = 0) => {
+    const [x, y, z, w] = O.quaternionForAim(yaw, pitch, roll, theta);
     return cdp.send('Emulation.setSensorOverrideReadings', { type: 'absolute-orientation', reading: { quaternion: { x, y, z, w } } });
   };
 
@@ -314,6 +314,7 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
    * shot. → the truth ({images: [{name, aim, q}]}) and the capture's duration in seconds.
    */
   async function follow(page, aimAt, r, from) {
+    const theta = await page.evaluate(() => screen.orientation?.angle ?? 0);
     const truth = { images: [] };
     const t0 = Date.now();
     for (;;) {
@@ -323,11 +324,11 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       const t = targets[k];
       const prev = truth.images.at(-1)?.aim ?? from;
       for (const s of [0.3, 0.6, 0.9]) {
-        await aimAt(prev[0] + s * O.yawDiff(t.yaw_deg, prev[0]), prev[1] + s * (t.pitch_deg - prev[1]), 0);
+        await aimAt(prev[0] + s * O.yawDiff(t.yaw_deg, prev[0]), prev[1] + s * (t.pitch_deg - prev[1]), 0, theta);
         await page.waitForTimeout(120);
       }
       const aim = [t.yaw_deg + 4 * (r() - 0.5), t.pitch_deg + 4 * (r() - 0.5), 6 * (r() - 0.5)];
-      await aimAt(...aim);
+      await aimAt(...aim, theta);
       const count = truth.images.length;
       await page.waitForFunction((n) => window.spheremosaic.capture.shots().length > n, count, { timeout: 10_000 });
       const shot = (await page.evaluate(() => window.spheremosaic.capture.shots())).at(-1);
@@ -339,39 +340,48 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       near(shot.pitch_deg, aim[1], 0.2, 'the shot’s elevation is the sensor’s');
       nearYaw(shot.roll_deg, aim[2], 0.2, 'the shot’s roll is the sensor’s');
       const drawn = await page.evaluate(() => window.__camera.R);
-      truth.images.push({ name: shot.name, aim, q: O.camerasJsonQ(O.cameraToWorld(drawn, 0)) });
+      truth.images.push({ name: shot.name, aim, q: O.camerasJsonQ(O.cameraToWorld(drawn, theta)) });
     }
     return { truth, seconds: (Date.now() - t0) / 1000 };
+  }
+
+  /**
+   * The small capture: two rows, 30° apart in heading, 35° apart in elevation (about a third of a
+   * photo overlaps), shot by the page itself as the test follows the dots; finish() stitches.
+   * Checks the shots, the cameras.json start and the stitch against the views drawn.
+   */
+  async function smallCapture(page, cdp, seed, label) {
+    const from = [180, -40, 0]; // away from every target: no shot before the first is aimed at
+    await aimPhone(cdp, ...from);
+    assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'idle');
+    await page.evaluate((hfov) => window.spheremosaic.capture.start({ hfov, rows: '0:4:0:30,35:4:0:30' }), CAM.hfov);
+    assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'aiming');
+    assert.match(await page.evaluate(() => window.spheremosaic.capture.source), /^deviceorientation/);
+    const { truth, seconds: captureS } = await follow(page, (...a) => aimPhone(cdp, ...a), rng(seed), from);
+    assert.equal(truth.images.length, 8);
+    assert.match(await page.locator('#capture-count').textContent(), /^8 of 8$/);
+    const init = await page.evaluate(() => window.spheremosaic.capture.init());
+    const start = rotationRms(init, truth);
+    assert.ok(start.rms < 1e-3, `the cameras.json start is the sensor's rotations (RMS ${start.rms}°)`);
+    const t1 = Date.now();
+    const cams = await page.evaluate(() => window.spheremosaic.capture.finish());
+    const stitchS = (Date.now() - t1) / 1000;
+    assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'done');
+    assert.equal(await page.evaluate(() => document.body.dataset.state), 'done');
+    assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), truth.images.map((i) => i.name));
+    const e = rotationRms(cams, truth);
+    const fov = (2 * Math.atan(CAM.height / 2 / cams.intrinsics.f) * 180) / Math.PI;
+    console.log(`# ${label}: capture of 8 shots ${captureS.toFixed(1)} s, finish → stitched ${stitchS.toFixed(1)} s; rotation RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°) over ${e.n} pairs; field of view found ${fov.toFixed(2)}° (drawn ${CAM.hfov}°); verdict ${cams.verdict?.status}`);
+    assert.ok(e.rms < 0.05, `rotation RMS ${e.rms}° against the views drawn`);
+    assert.ok(Math.abs(fov - CAM.hfov) < 0.5, `field of view ${fov}°`);
+    assert.ok(cams.images.every((im) => im.placed !== false), 'every shot placed');
+    assert.equal(cams.verdict?.status, 'good');
   }
 
   test('a small capture (deviceorientation): the page shoots by itself on each target; the stitch keeps the sensor’s rotations', { timeout: TIMEOUT }, async () => {
     const { context, page, cdp } = await phone({ noSensors: true });
     try {
-      const from = [180, -40, 0]; // away from every target: no shot before the first is aimed at
-      await aimPhone(cdp, ...from);
-      assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'idle');
-      // two rows, 30° apart in heading, 35° apart in elevation (about a third of a photo overlaps)
-      await page.evaluate((hfov) => window.spheremosaic.capture.start({ hfov, rows: '0:4:0:30,35:4:0:30' }), CAM.hfov);
-      assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'aiming');
-      assert.match(await page.evaluate(() => window.spheremosaic.capture.source), /^deviceorientation/);
-      const { truth, seconds: captureS } = await follow(page, (...a) => aimPhone(cdp, ...a), rng(300), from);
-      assert.equal(truth.images.length, 8);
-      assert.match(await page.locator('#capture-count').textContent(), /^8 of 8$/);
-      const init = await page.evaluate(() => window.spheremosaic.capture.init());
-      const start = rotationRms(init, truth);
-      assert.ok(start.rms < 1e-3, `the cameras.json start is the sensor's rotations (RMS ${start.rms}°)`);
-      const t1 = Date.now();
-      const cams = await page.evaluate(() => window.spheremosaic.capture.finish());
-      const stitchS = (Date.now() - t1) / 1000;
-      assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'done');
-      assert.equal(await page.evaluate(() => document.body.dataset.state), 'done');
-      assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), truth.images.map((i) => i.name));
-      const e = rotationRms(cams, truth);
-      const fov = (2 * Math.atan(CAM.height / 2 / cams.intrinsics.f) * 180) / Math.PI;
-      console.log(`# capture of 8 shots ${captureS.toFixed(1)} s, finish → stitched ${stitchS.toFixed(1)} s; rotation RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°) over ${e.n} pairs; field of view found ${fov.toFixed(2)}° (drawn ${CAM.hfov}°); verdict ${cams.verdict?.status}`);
-      assert.ok(e.rms < 0.05, `rotation RMS ${e.rms}° against the views drawn`);
-      assert.ok(Math.abs(fov - CAM.hfov) < 0.5, `field of view ${fov}°`);
-      assert.ok(cams.images.every((im) => im.placed !== false), 'every shot placed');
+      await smallCapture(page, cdp, 300, 'online');
     } finally {
       await context.close();
     }
@@ -391,6 +401,41 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       const start = rotationRms(await page.evaluate(() => window.spheremosaic.capture.init()), truth);
       assert.ok(start.rms < 1e-3, `the cameras.json start is the sensor's rotations (RMS ${start.rms}°)`);
     } finally {
+      await context.close();
+    }
+  });
+
+  test('landscape (screen turned by 90°): the shots are level and keep the sensor’s rotations', { timeout: TIMEOUT }, async () => {
+    const { context, page, cdp } = await phone({ noSensors: true, width: CAM.height, height: CAM.width }, { width: 844, height: 390 });
+    try {
+      const theta = await page.evaluate(() => screen.orientation?.angle);
+      assert.equal(theta, 90, 'a landscape phone screen is turned by 90°');
+      const from = [180, -40, 0];
+      await aimPhone(cdp, ...from, theta);
+      await page.evaluate((hfov) => window.spheremosaic.capture.start({ hfov, rows: '0:3:0:30' }), CAM.hfov);
+      const { truth } = await follow(page, (...a) => aimPhone(cdp, ...a), rng(302), from);
+      const init = await page.evaluate(() => window.spheremosaic.capture.init());
+      assert.equal(init.images[0].width, CAM.height, 'the landscape stream is wider than high');
+      const start = rotationRms(init, truth);
+      assert.ok(start.rms < 1e-3, `the cameras.json start is the rotations drawn (RMS ${start.rms}°)`);
+    } finally {
+      await context.close();
+    }
+  });
+
+  test('offline: after one visit the page captures and stitches with no network', { timeout: TIMEOUT }, async () => {
+    const { context, page, cdp } = await phone({ noSensors: true });
+    try {
+      assert.equal(await page.evaluate(() => window.spheremosaic.offlineReady), true);
+      await page.waitForFunction(() => navigator.serviceWorker.controller !== null, null, { timeout: 30_000 });
+      await context.setOffline(true);
+      await page.reload({ waitUntil: 'load' });
+      await page.waitForFunction(() => window.spheremosaic?.version, null, { timeout: 60_000 });
+      // the network is gone: what the service worker has not cached cannot be fetched
+      assert.equal(await page.evaluate(() => fetch(`/not-cached-${Date.now()}`).then(() => 'fetched', () => 'failed')), 'failed');
+      await smallCapture(page, cdp, 303, 'offline');
+    } finally {
+      await context.setOffline(false);
       await context.close();
     }
   });
