@@ -16,14 +16,18 @@
 //                 auto: false for the manual shutter only}
 //   targets()     [{yaw_deg, pitch_deg, done}]   yaw the compass heading, pitch the elevation
 //   shoot()       Promise → the shot {name, yaw_deg, pitch_deg, roll_deg, target} (manual shutter)
-//   finish()      Promise → the stitch's cameras object (as window.spheremosaic.stitch())
-//   shots()       [{name, yaw_deg, pitch_deg, roll_deg, target}], init() the cameras.json start
+//   finish(opts?) Promise → the stitch's cameras object (as window.spheremosaic.stitch());
+//                 opts {start: 'automatic' (default: the photos place themselves) | 'sensor'
+//                 (the alignment starts from the sensor's rotations)}
+//   shots()       [{name, yaw_deg, pitch_deg, roll_deg, target}], init() the cameras.json start,
+//                 sensorOff() after finish: [{name, deg}] the sensor's error per shot (from the first)
 //   body[data-capture-state] ∈ idle | asking | aiming | shooting | done | error
 
 import * as O from './capture-orientation.js';
 import { parseGrid, rowStep } from './grid.js';
-import { app, $ } from './state.js';
+import { app, el as pageEl, $ } from './state.js';
 import { addFiles } from './photos.js';
+import { setStart } from './start.js';
 import { stitch } from './stitch.js';
 
 /** A phone's main camera across the longer side of its photo (26 mm equivalent on a 4:3 sensor). */
@@ -414,6 +418,7 @@ export async function start(opts = {}) {
   cap.rowsText = opts.rows != null ? String(opts.rows) : null;
   cap.auto = opts.auto !== false;
   cap.shots = [];
+  cap.sensorOff = null;
   cap.targets = [];
   cap.reading = null;
   cap.source = null;
@@ -443,8 +448,16 @@ export async function start(opts = {}) {
   draw();
 }
 
-/** Ends the capture and stitches the shots from their sensor rotations → the stitch's cameras. */
-export async function finish() {
+/**
+ * Ends the capture and stitches the shots → the stitch's cameras. `start`: 'automatic' (default)
+ * lets the photos place themselves with the capture's field of view as the hint, so a compass that
+ * drifted or jumped near metal does not matter (docs/capture.md: 15° of drift and a 25° jump are
+ * absorbed; from the sensor they are not); 'sensor' starts the alignment from the sensor's
+ * rotations (a cameras.json dropped with the photos), for shots with too little detail to place
+ * themselves. Either way sensorOff() then tells how far the sensor was from each shot found.
+ */
+export async function finish({ start: from = 'automatic' } = {}) {
+  if (from !== 'sensor' && from !== 'automatic') throw new Error(`The capture's stitch starts from 'sensor' or 'automatic', not ${JSON.stringify(from)}.`);
   if (cap.state !== 'aiming' && cap.state !== 'shooting') throw new Error('No capture is running.');
   while (cap.busy) await new Promise((r) => setTimeout(r, 20));
   if (cap.shots.length < 2) throw new Error('Take at least two overlapping shots before finishing.');
@@ -455,10 +468,38 @@ export async function finish() {
   // The capture is a new set of photos: it replaces any loaded before.
   app.images = [];
   const files = cap.shots.map((s) => new File([s.blob], s.name, { type: 'image/jpeg' }));
-  files.push(new File([JSON.stringify(init, null, 1)], 'cameras.json', { type: 'application/json' }));
+  if (from === 'sensor') files.push(new File([JSON.stringify(init, null, 1)], 'cameras.json', { type: 'application/json' }));
   await addFiles(files);
   if (app.state === 'error') throw new Error(app.error);
-  return stitch();
+  if (from === 'automatic') {
+    pageEl.hfov.value = cap.hfov;
+    app.hfovFromUser = true; // the field of view the capture was given, as if typed
+    setStart('automatic');
+  }
+  const cams = await stitch();
+  cap.sensorOff = sensorDisagreement(cams);
+  return cams;
+}
+
+/**
+ * How far the sensor was from where the photos were found, per shot: the angle between the
+ * rotation from the first shot to this one as the sensor had it and as the stitch found it
+ * (degrees; null for a shot the stitch left out). A compass that drifted or jumped shows here.
+ */
+function sensorDisagreement(cams) {
+  const found = new Map((cams.images || []).filter((im) => im.placed !== false).map((im) => {
+    const [w, x, y, z] = im.q;
+    return [im.name, O.transpose(O.quatToMat([x, y, z, w]))]; // camera → world
+  }));
+  const ref = cap.shots.find((s) => found.has(s.name));
+  if (!ref) return [];
+  const F0 = found.get(ref.name);
+  return cap.shots.map((s) => {
+    if (!found.has(s.name)) return { name: s.name, deg: null };
+    const sensorRel = O.matMul(O.transpose(ref.C), s.C);
+    const foundRel = O.matMul(O.transpose(F0), found.get(s.name));
+    return { name: s.name, deg: O.angleBetween(sensorRel, foundRel) };
+  });
 }
 
 /** Closes the capture without stitching (the shots are dropped). */
@@ -491,6 +532,8 @@ export function setupCapture() {
     finish,
     shots: () => cap.shots.map(publicShot),
     init: () => (cap.shots.length ? initCameras() : null),
+    /** After finish(): [{name, deg}] how far the sensor's rotation of each shot was from the one found. */
+    sensorOff: () => cap.sensorOff ?? null,
     get state() { return cap.state; },
     get error() { return cap.error; },
     get source() { return cap.source; },

@@ -214,8 +214,13 @@ function fakeCamera({ width, height, hfov, refuse, noSensors }) {
       }
     }
   }
+  // a drifting compass: the test gives the true orientation here, the sensor reports another
+  state.setTrue = (R) => {
+    state.trueR = R;
+    state.dirty = true;
+  };
   function drawView(ctx, img) {
-    const R = state.R;
+    const R = state.trueR ?? state.R;
     const th = -(screen.orientation?.angle || 0) * RAD; // device = Rz(−θ) · screen
     const f = height / 2 / Math.tan((hfov * RAD) / 2);
     const d = img.data;
@@ -313,7 +318,7 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
    * a shot), then holds the phone on it, up to ±2° off with up to ±3° of roll, until the page has
    * shot. → the truth ({images: [{name, aim, q}]}) and the capture's duration in seconds.
    */
-  async function follow(page, aimAt, r, from) {
+  async function follow(page, aimAt, r, from, drift = null) {
     const theta = await page.evaluate(() => screen.orientation?.angle ?? 0);
     const truth = { images: [] };
     const t0 = Date.now();
@@ -328,8 +333,11 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
         await page.waitForTimeout(120);
       }
       const aim = [t.yaw_deg + 4 * (r() - 0.5), t.pitch_deg + 4 * (r() - 0.5), 6 * (r() - 0.5)];
-      await aimAt(...aim, theta);
       const count = truth.images.length;
+      // with a drift, the phone truly points drift° left of where the sensor says
+      const trueAim = drift ? [aim[0] - drift(count), aim[1], aim[2]] : null;
+      if (trueAim) await page.evaluate((R) => window.__camera.setTrue(R), O.deviceFromCamera(O.cameraFromAim(...trueAim), theta));
+      await aimAt(...aim, theta);
       await page.waitForFunction((n) => window.spheremosaic.capture.shots().length > n, count, { timeout: 10_000 });
       const shot = (await page.evaluate(() => window.spheremosaic.capture.shots())).at(-1);
       assert.equal(shot.name, `shot-${String(count + 1).padStart(3, '0')}.jpg`);
@@ -339,7 +347,7 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       nearYaw(shot.yaw_deg, aim[0], 0.2, 'the shot’s heading is the sensor’s');
       near(shot.pitch_deg, aim[1], 0.2, 'the shot’s elevation is the sensor’s');
       nearYaw(shot.roll_deg, aim[2], 0.2, 'the shot’s roll is the sensor’s');
-      const drawn = await page.evaluate(() => window.__camera.R);
+      const drawn = await page.evaluate(() => window.__camera.trueR ?? window.__camera.R);
       truth.images.push({ name: shot.name, aim, q: O.camerasJsonQ(O.cameraToWorld(drawn, theta)) });
     }
     return { truth, seconds: (Date.now() - t0) / 1000 };
@@ -350,7 +358,7 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
    * photo overlaps), shot by the page itself as the test follows the dots; finish() stitches.
    * Checks the shots, the cameras.json start and the stitch against the views drawn.
    */
-  async function smallCapture(page, cdp, seed, label) {
+  async function smallCapture(page, cdp, seed, label, start) {
     const from = [180, -40, 0]; // away from every target: no shot before the first is aimed at
     await aimPhone(cdp, ...from);
     assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'idle');
@@ -361,27 +369,53 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     assert.equal(truth.images.length, 8);
     assert.match(await page.locator('#capture-count').textContent(), /^8 of 8$/);
     const init = await page.evaluate(() => window.spheremosaic.capture.init());
-    const start = rotationRms(init, truth);
-    assert.ok(start.rms < 1e-3, `the cameras.json start is the sensor's rotations (RMS ${start.rms}°)`);
+    const fromSensor = rotationRms(init, truth);
+    assert.ok(fromSensor.rms < 1e-3, `the cameras.json start is the sensor's rotations (RMS ${fromSensor.rms}°)`);
     const t1 = Date.now();
-    const cams = await page.evaluate(() => window.spheremosaic.capture.finish());
+    const cams = await page.evaluate((s) => window.spheremosaic.capture.finish(s ? { start: s } : undefined), start);
     const stitchS = (Date.now() - t1) / 1000;
     assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'done');
     assert.equal(await page.evaluate(() => document.body.dataset.state), 'done');
     assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), truth.images.map((i) => i.name));
     const e = rotationRms(cams, truth);
     const fov = (2 * Math.atan(CAM.height / 2 / cams.intrinsics.f) * 180) / Math.PI;
-    console.log(`# ${label}: capture of 8 shots ${captureS.toFixed(1)} s, finish → stitched ${stitchS.toFixed(1)} s; rotation RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°) over ${e.n} pairs; field of view found ${fov.toFixed(2)}° (drawn ${CAM.hfov}°); verdict ${cams.verdict?.status}`);
+    console.log(`# ${label}, start ${start ?? 'automatic'}: capture of 8 shots ${captureS.toFixed(1)} s, finish → stitched ${stitchS.toFixed(1)} s; rotation RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°) over ${e.n} pairs; field of view found ${fov.toFixed(2)}° (drawn ${CAM.hfov}°); verdict ${cams.verdict?.status}`);
     assert.ok(e.rms < 0.05, `rotation RMS ${e.rms}° against the views drawn`);
     assert.ok(Math.abs(fov - CAM.hfov) < 0.5, `field of view ${fov}°`);
     assert.ok(cams.images.every((im) => im.placed !== false), 'every shot placed');
     assert.equal(cams.verdict?.status, 'good');
+    const off = await page.evaluate(() => window.spheremosaic.capture.sensorOff());
+    assert.ok(off.every((o) => o.deg < 0.5), `the sensor was right: ${off.map((o) => o.deg.toFixed(3))}`);
   }
 
-  test('a small capture (deviceorientation): the page shoots by itself on each target; the stitch keeps the sensor’s rotations', { timeout: TIMEOUT }, async () => {
+  test('a small capture (deviceorientation): the page shoots by itself on each target; the stitch from the sensor’s rotations keeps them', { timeout: TIMEOUT }, async () => {
     const { context, page, cdp } = await phone({ noSensors: true });
     try {
-      await smallCapture(page, cdp, 300, 'online');
+      await smallCapture(page, cdp, 300, 'online', 'sensor');
+    } finally {
+      await context.close();
+    }
+  });
+
+  test('a drifting compass (15° over the capture) that jumps by 25°: the photos place themselves', { timeout: TIMEOUT }, async () => {
+    const { context, page, cdp } = await phone({ noSensors: true });
+    const start = process.env.SPHEREMOSAIC_E2E_CAPTURE_START || 'automatic';
+    try {
+      const from = [180, -40, 0];
+      await aimPhone(cdp, ...from);
+      await page.evaluate((hfov) => window.spheremosaic.capture.start({ hfov, rows: '0:4:0:30,35:4:0:30' }), CAM.hfov);
+      const drift = (k) => (15 * k) / 7 + (k >= 5 ? 25 : 0); // shot k (0-based) of 8; the jump before shot 6
+      const { truth } = await follow(page, (...a) => aimPhone(cdp, ...a), rng(304), from, drift);
+      const sensorStart = rotationRms(await page.evaluate(() => window.spheremosaic.capture.init()), truth);
+      assert.ok(sensorStart.rms > 10, `the sensor's start is off (RMS ${sensorStart.rms}°)`);
+      const cams = await page.evaluate((s) => window.spheremosaic.capture.finish({ start: s }), start);
+      const e = rotationRms(cams, truth);
+      const off = await page.evaluate(() => window.spheremosaic.capture.sensorOff());
+      console.log(`# drift + jump, start ${start}: sensor start RMS ${sensorStart.rms.toFixed(2)}°; stitched RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°); verdict ${cams.verdict?.status}; the sensor's error per shot ${off.map((o) => o.deg?.toFixed(1)).join(', ')}°`);
+      assert.ok(cams.images.every((im) => im.placed !== false), 'every shot placed');
+      assert.ok(e.rms < 0.05, `rotation RMS ${e.rms}° against the views drawn`);
+      // the sensor's error found, shot by shot: the drift from the first shot, and the jump
+      off.forEach((o, k) => near(o.deg, drift(k) - drift(0), 0.5, `the sensor's error at ${o.name}`));
     } finally {
       await context.close();
     }
@@ -423,7 +457,7 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     }
   });
 
-  test('offline: after one visit the page captures and stitches with no network', { timeout: TIMEOUT }, async () => {
+  test('offline: after one visit the page captures and stitches (the photos placing themselves) with no network', { timeout: TIMEOUT }, async () => {
     const { context, page, cdp } = await phone({ noSensors: true });
     try {
       assert.equal(await page.evaluate(() => window.spheremosaic.offlineReady), true);
