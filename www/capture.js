@@ -26,7 +26,7 @@
 import * as O from './capture-orientation.js';
 import { parseGrid, rowStep } from './grid.js';
 import { app, el as pageEl, $ } from './state.js';
-import { addFiles } from './photos.js';
+import { addFiles, setInit } from './photos.js';
 import { setStart } from './start.js';
 import { stitch } from './stitch.js';
 
@@ -454,7 +454,8 @@ export async function start(opts = {}) {
  * drifted or jumped near metal does not matter (docs/capture.md: 15° of drift and a 25° jump are
  * absorbed; from the sensor they are not); 'sensor' starts the alignment from the sensor's
  * rotations (a cameras.json dropped with the photos), for shots with too little detail to place
- * themselves. Either way sensorOff() then tells how far the sensor was from each shot found.
+ * themselves, and what 'automatic' falls back to when the photos cannot all place themselves.
+ * Either way sensorOff() then tells how far the sensor was from each shot found.
  */
 export async function finish({ start: from = 'automatic' } = {}) {
   if (from !== 'sensor' && from !== 'automatic') throw new Error(`The capture's stitch starts from 'sensor' or 'automatic', not ${JSON.stringify(from)}.`);
@@ -471,12 +472,26 @@ export async function finish({ start: from = 'automatic' } = {}) {
   if (from === 'sensor') files.push(new File([JSON.stringify(init, null, 1)], 'cameras.json', { type: 'application/json' }));
   await addFiles(files);
   if (app.state === 'error') throw new Error(app.error);
+  cap.startUsed = from;
+  let cams = null;
   if (from === 'automatic') {
     pageEl.hfov.value = cap.hfov;
     app.hfovFromUser = true; // the field of view the capture was given, as if typed
     setStart('automatic');
+    try {
+      cams = await stitch();
+    } catch (e) {
+      if (/cancelled/.test(e.message)) throw e;
+      cams = null; // too little detail to place themselves: from the sensor below
+    }
+    // every shot placed, or else the sensor's start (which places every shot, drifted or not)
+    if (cams && cams.images.some((im) => im.placed === false)) cams = null;
+    if (!cams) {
+      cap.startUsed = 'sensor (the photos could not all place themselves)';
+      setInit(JSON.stringify(init), 'the phone’s sensor');
+    }
   }
-  const cams = await stitch();
+  if (!cams) cams = await stitch();
   cap.sensorOff = sensorDisagreement(cams);
   return cams;
 }
@@ -534,6 +549,8 @@ export function setupCapture() {
     init: () => (cap.shots.length ? initCameras() : null),
     /** After finish(): [{name, deg}] how far the sensor's rotation of each shot was from the one found. */
     sensorOff: () => cap.sensorOff ?? null,
+    /** After finish(): where the stitch started from ('automatic', 'sensor', or 'sensor (…)' after a fallback). */
+    get startUsed() { return cap.startUsed ?? null; },
     get state() { return cap.state; },
     get error() { return cap.error; },
     get source() { return cap.source; },

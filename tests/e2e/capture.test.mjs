@@ -147,7 +147,7 @@ const TIMEOUT = Number(process.env.SPHEREMOSAIC_E2E_TIMEOUT_MS || 600_000);
 const CAM = { width: 300, height: 400, hfov: 60 };
 
 /** In the page before its scripts: the fake camera (getUserMedia → a canvas stream of the scene). */
-function fakeCamera({ width, height, hfov, refuse, noSensors }) {
+function fakeCamera({ width, height, hfov, refuse, noSensors, sceneWidth = 2048 }) {
   if (noSensors) {
     delete window.AbsoluteOrientationSensor;
     delete window.RelativeOrientationSensor;
@@ -176,7 +176,7 @@ function fakeCamera({ width, height, hfov, refuse, noSensors }) {
     state.dirty = true;
   };
   // The scene: an equirect of 3D value noise (three colour channels, five octaves), made once.
-  const EW = 2048, EH = 1024;
+  const EW = sceneWidth, EH = sceneWidth / 2;
   let scene = null;
   function makeScene() {
     const hash = (x, y, z, s) => {
@@ -332,7 +332,9 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
         await aimAt(prev[0] + s * O.yawDiff(t.yaw_deg, prev[0]), prev[1] + s * (t.pitch_deg - prev[1]), 0, theta);
         await page.waitForTimeout(120);
       }
-      const aim = [t.yaw_deg + 4 * (r() - 0.5), t.pitch_deg + 4 * (r() - 0.5), 6 * (r() - 0.5)];
+      const shake = 4 * (r() - 0.5);
+      const pitch = Math.abs(t.pitch_deg) + Math.abs(shake) > 90 ? Math.sign(t.pitch_deg) * (90 - Math.abs(shake)) : t.pitch_deg + shake;
+      const aim = [t.yaw_deg + 4 * (r() - 0.5), pitch, 6 * (r() - 0.5)];
       const count = truth.images.length;
       // with a drift, the phone truly points drift° left of where the sensor says
       const trueAim = drift ? [aim[0] - drift(count), aim[1], aim[2]] : null;
@@ -344,9 +346,9 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       assert.equal(shot.target, k, 'the shot is of the dot aimed at');
       // Chromium rounds what the sensor reports (to 0.1°, against fingerprinting): the truth is
       // the rotation the camera's view was drawn from, read back from the fake camera
-      nearYaw(shot.yaw_deg, aim[0], 0.2, 'the shot’s heading is the sensor’s');
-      near(shot.pitch_deg, aim[1], 0.2, 'the shot’s elevation is the sensor’s');
-      nearYaw(shot.roll_deg, aim[2], 0.2, 'the shot’s roll is the sensor’s');
+      // (as rotations: near straight up or down the heading alone says little)
+      const off = O.angleBetween(O.cameraFromAim(shot.yaw_deg, shot.pitch_deg, shot.roll_deg), O.cameraFromAim(...aim));
+      assert.ok(off < 0.2, `${shot.name}: the shot's rotation is ${off}° from the one set`);
       const drawn = await page.evaluate(() => window.__camera.trueR ?? window.__camera.R);
       truth.images.push({ name: shot.name, aim, q: O.camerasJsonQ(O.cameraToWorld(drawn, theta)) });
     }
@@ -358,16 +360,16 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
    * photo overlaps), shot by the page itself as the test follows the dots; finish() stitches.
    * Checks the shots, the cameras.json start and the stitch against the views drawn.
    */
-  async function smallCapture(page, cdp, seed, label, start) {
+  async function smallCapture(page, cdp, seed, label, start, { cam = CAM, rows = '0:4:0:30,35:4:0:30', count = 8 } = {}) {
     const from = [180, -40, 0]; // away from every target: no shot before the first is aimed at
     await aimPhone(cdp, ...from);
     assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'idle');
-    await page.evaluate((hfov) => window.spheremosaic.capture.start({ hfov, rows: '0:4:0:30,35:4:0:30' }), CAM.hfov);
+    await page.evaluate(([hfov, r]) => window.spheremosaic.capture.start({ hfov, rows: r }), [cam.hfov, rows]);
     assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'aiming');
     assert.match(await page.evaluate(() => window.spheremosaic.capture.source), /^deviceorientation/);
     const { truth, seconds: captureS } = await follow(page, (...a) => aimPhone(cdp, ...a), rng(seed), from);
-    assert.equal(truth.images.length, 8);
-    assert.match(await page.locator('#capture-count').textContent(), /^8 of 8$/);
+    assert.equal(truth.images.length, count);
+    assert.equal(await page.locator('#capture-count').textContent(), `${count} of ${count}`);
     const init = await page.evaluate(() => window.spheremosaic.capture.init());
     const fromSensor = rotationRms(init, truth);
     assert.ok(fromSensor.rms < 1e-3, `the cameras.json start is the sensor's rotations (RMS ${fromSensor.rms}°)`);
@@ -378,10 +380,11 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     assert.equal(await page.evaluate(() => document.body.dataset.state), 'done');
     assert.deepEqual(await page.evaluate(() => window.spheremosaic.images), truth.images.map((i) => i.name));
     const e = rotationRms(cams, truth);
-    const fov = (2 * Math.atan(CAM.height / 2 / cams.intrinsics.f) * 180) / Math.PI;
-    console.log(`# ${label}, start ${start ?? 'automatic'}: capture of 8 shots ${captureS.toFixed(1)} s, finish → stitched ${stitchS.toFixed(1)} s; rotation RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°) over ${e.n} pairs; field of view found ${fov.toFixed(2)}° (drawn ${CAM.hfov}°); verdict ${cams.verdict?.status}`);
+    const fov = (2 * Math.atan(Math.max(cam.width, cam.height) / 2 / cams.intrinsics.f) * 180) / Math.PI;
+    const used = await page.evaluate(() => window.spheremosaic.capture.startUsed);
+    console.log(`# ${label}, start ${start ?? 'automatic'} (used: ${used}): capture of ${count} ${cam.width}×${cam.height} shots ${captureS.toFixed(1)} s, finish → stitched ${stitchS.toFixed(1)} s; rotation RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°) over ${e.n} pairs; field of view found ${fov.toFixed(2)}° (drawn ${cam.hfov}°); verdict ${cams.verdict?.status}`);
     assert.ok(e.rms < 0.05, `rotation RMS ${e.rms}° against the views drawn`);
-    assert.ok(Math.abs(fov - CAM.hfov) < 0.5, `field of view ${fov}°`);
+    assert.ok(Math.abs(fov - cam.hfov) < 0.5, `field of view ${fov}°`);
     assert.ok(cams.images.every((im) => im.placed !== false), 'every shot placed');
     assert.equal(cams.verdict?.status, 'good');
     const off = await page.evaluate(() => window.spheremosaic.capture.sensorOff());
@@ -392,6 +395,18 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     const { context, page, cdp } = await phone({ noSensors: true });
     try {
       await smallCapture(page, cdp, 300, 'online', 'sensor');
+    } finally {
+      await context.close();
+    }
+  });
+
+  // The issue's timing: 28 shots of 1280×960 (portrait, 65° across the longer side), from the last
+  // shot to the finished sphere. Heavy (about two minutes): only with SPHEREMOSAIC_E2E_CAPTURE_28=1.
+  test('28 shots of 1280×960: the time from the last shot to the finished sphere', { timeout: TIMEOUT, skip: process.env.SPHEREMOSAIC_E2E_CAPTURE_28 ? false : 'set SPHEREMOSAIC_E2E_CAPTURE_28=1' }, async () => {
+    const cam = { width: 960, height: 1280, hfov: 65 };
+    const { context, page, cdp } = await phone({ noSensors: true, ...cam, sceneWidth: 4096 });
+    try {
+      await smallCapture(page, cdp, 305, '28 shots', undefined, { cam, rows: '0:10,-45:8,45:8,90:1,-90:1', count: 28 });
     } finally {
       await context.close();
     }
