@@ -529,9 +529,14 @@ export function setupCapture() {
     'capture-shoot', 'capture-finish', 'capture-close', 'capture-message', 'capture-fallback', 'capture-fov', 'capture-flash']) {
     el[id.replace('capture-', '')] = $(id);
   }
-  el.start.addEventListener('click', () => start().catch(() => {}));
+  el.start.addEventListener('click', () => start().catch((e) => {
+    if (cap.state === 'error') return; // shown, with the way out
+    el.message.textContent = e.message; // refused before asking (a stitch running, a bad field of view)
+    el.message.hidden = false;
+  }));
   el.shoot.addEventListener('click', () => shoot().catch((e) => { el.guide.textContent = e.message; }));
-  el.finish.addEventListener('click', () => finish().catch(() => {}));
+  // (a stitch's own errors are shown by the page, as for dropped photos)
+  el.finish.addEventListener('click', () => finish().catch((e) => { if (!el.panel.hidden) el.guide.textContent = e.message; }));
   el.close.addEventListener('click', close);
   el.fallback.addEventListener('click', () => {
     el.message.hidden = true;

@@ -215,10 +215,12 @@ function fakeCamera({ width, height, hfov, refuse, noSensors, sceneWidth = 2048 
     }
   }
   // a drifting compass: the test gives the true orientation here, the sensor reports another
-  state.setTrue = (R) => {
+  // (→ a promise settled once that view is drawn and has had time to reach the video)
+  state.setTrue = (R) => new Promise((resolve) => {
     state.trueR = R;
     state.dirty = true;
-  };
+    state.onDrawn = resolve;
+  });
   function drawView(ctx, img) {
     const R = state.trueR ?? state.R;
     const th = -(screen.orientation?.angle || 0) * RAD; // device = Rz(−θ) · screen
@@ -269,6 +271,9 @@ function fakeCamera({ width, height, hfov, refuse, noSensors, sceneWidth = 2048 
       if (state.R && state.dirty) {
         state.dirty = false;
         drawView(ctx, img);
+        const done = state.onDrawn;
+        state.onDrawn = null;
+        if (done) setTimeout(done, 150);
       } else {
         ctx.fillStyle = 'rgba(0,0,0,0)'; // a new frame for the stream, the same pixels
         ctx.fillRect(0, 0, 1, 1);
@@ -360,19 +365,24 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
    * photo overlaps), shot by the page itself as the test follows the dots; finish() stitches.
    * Checks the shots, the cameras.json start and the stitch against the views drawn.
    */
-  async function smallCapture(page, cdp, seed, label, start, { cam = CAM, rows = '0:4:0:30,35:4:0:30', count = 8 } = {}) {
+  /**
+   * `drawFirst`: the view is drawn (from the exact orientation) before the sensor reports it, so
+   * a slow fake camera cannot lag the page's shutter; the start then differs from the truth by
+   * Chromium's rounding of the sensor (0.1°).
+   */
+  async function smallCapture(page, cdp, seed, label, start, { cam = CAM, rows = '0:4:0:30,35:4:0:30', count = 8, drawFirst = false } = {}) {
     const from = [180, -40, 0]; // away from every target: no shot before the first is aimed at
     await aimPhone(cdp, ...from);
     assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'idle');
     await page.evaluate(([hfov, r]) => window.spheremosaic.capture.start({ hfov, rows: r }), [cam.hfov, rows]);
     assert.equal(await page.evaluate(() => document.body.dataset.captureState), 'aiming');
     assert.match(await page.evaluate(() => window.spheremosaic.capture.source), /^deviceorientation/);
-    const { truth, seconds: captureS } = await follow(page, (...a) => aimPhone(cdp, ...a), rng(seed), from);
+    const { truth, seconds: captureS } = await follow(page, (...a) => aimPhone(cdp, ...a), rng(seed), from, drawFirst ? () => 0 : null);
     assert.equal(truth.images.length, count);
     assert.equal(await page.locator('#capture-count').textContent(), `${count} of ${count}`);
     const init = await page.evaluate(() => window.spheremosaic.capture.init());
     const fromSensor = rotationRms(init, truth);
-    assert.ok(fromSensor.rms < 1e-3, `the cameras.json start is the sensor's rotations (RMS ${fromSensor.rms}°)`);
+    assert.ok(fromSensor.rms < (drawFirst ? 0.1 : 1e-3), `the cameras.json start is the sensor's rotations (RMS ${fromSensor.rms}°)`);
     const t1 = Date.now();
     const cams = await page.evaluate((s) => window.spheremosaic.capture.finish(s ? { start: s } : undefined), start);
     const stitchS = (Date.now() - t1) / 1000;
@@ -401,12 +411,13 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
   });
 
   // The issue's timing: 28 shots of 1280×960 (portrait, 65° across the longer side), from the last
-  // shot to the finished sphere. Heavy (about two minutes): only with SPHEREMOSAIC_E2E_CAPTURE_28=1.
+  // shot to the finished sphere. Heavy (about four minutes): only with SPHEREMOSAIC_E2E_CAPTURE_28=1
+  // (SPHEREMOSAIC_E2E_CAPTURE_START=sensor: the stitch from the sensor's start only).
   test('28 shots of 1280×960: the time from the last shot to the finished sphere', { timeout: TIMEOUT, skip: process.env.SPHEREMOSAIC_E2E_CAPTURE_28 ? false : 'set SPHEREMOSAIC_E2E_CAPTURE_28=1' }, async () => {
     const cam = { width: 960, height: 1280, hfov: 65 };
     const { context, page, cdp } = await phone({ noSensors: true, ...cam, sceneWidth: 4096 });
     try {
-      await smallCapture(page, cdp, 305, '28 shots', undefined, { cam, rows: '0:10,-45:8,45:8,90:1,-90:1', count: 28 });
+      await smallCapture(page, cdp, 305, '28 shots', process.env.SPHEREMOSAIC_E2E_CAPTURE_START, { cam, rows: '0:10,-45:8,45:8,90:1,-90:1', count: 28, drawFirst: true });
     } finally {
       await context.close();
     }
