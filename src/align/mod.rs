@@ -18,7 +18,9 @@ use crate::geometry::linalg::min_eigenvalue;
 use crate::geometry::rotation::{mat_to_quat, quat_to_mat, retract, Quat};
 use crate::imaging::filter::band_pass;
 use crate::imaging::image::Plane;
-use crate::imaging::pyramid::{resolve_levels, scale_field, BandPass, Pyramid, ScaleField};
+use crate::imaging::pyramid::{
+    auto_levels, resolve_levels, scale_field, BandPass, Pyramid, ScaleField,
+};
 use crate::init::coarse::{coarse_align, revisit, CoarseOptions, CoarseReport, RevisitInput};
 use crate::photometric::{
     estimate, inv_half_diag2, vignetting_map, PhotometricModel, PhotometricOptions, WorkingImage,

@@ -38,7 +38,7 @@ impl Aligner {
         }
         let n = self.q.len();
         let base = self.opts.base_image;
-        let top = self.levels - 1;
+        let top = self.search_top();
         let median = self.median_top_texture();
         let mut left: Vec<usize> = (0..n)
             .filter(|&i| {
@@ -141,7 +141,7 @@ impl Aligner {
     /// judge it.
     pub(super) fn relocated_weak(&self, i: usize) -> bool {
         self.relocated.iter().flatten().any(|r| r.photo == i)
-            && self.pyramids[i].texture[self.levels - 1] < 0.5 * self.median_top_texture()
+            && self.pyramids[i].texture[self.search_top()] < 0.5 * self.median_top_texture()
     }
 
     /// Per photo: whether it is placed and of the base photo's size (the photos a search for one
@@ -155,7 +155,7 @@ impl Aligner {
 
     /// The median photo's texture on the coarsest level (the upper one of an even count).
     pub(super) fn median_top_texture(&self) -> f64 {
-        let top = self.levels - 1;
+        let top = self.search_top();
         let mut tex: Vec<f64> = self.pyramids.iter().map(|p| p.texture[top]).collect();
         tex.sort_by(f64::total_cmp);
         tex[tex.len() / 2]

@@ -81,7 +81,11 @@ impl Aligner {
         } else {
             PhotometricModel::identity(n)
         };
-        let pyramids = build_compensated(lumas, &photo, levels, opts.band_pass);
+        // The searches over the whole sphere (the coarse search, placing left-out photos again)
+        // run on the coarsest level: at least as coarse as the automatic depth even when fewer
+        // levels are aligned (`--levels 1` would search at full size, for minutes).
+        let depth = levels.max(auto_levels(w, h, opts.min_level_side));
+        let pyramids = build_compensated(lumas, &photo, depth, opts.band_pass);
         // Hold textureless images: their band-passed luminance carries no information.
         let texture: Vec<f64> = working
             .iter()
@@ -294,6 +298,12 @@ impl Aligner {
             Phase::Level { stage, .. } => self.levels - 1 - stage,
             Phase::Done { .. } => self.opts.finest_level,
         }
+    }
+
+    /// The coarsest pyramid level, where the searches over the whole sphere run (deeper than the
+    /// levels aligned when fewer were asked for than the automatic depth).
+    pub(super) fn search_top(&self) -> usize {
+        self.pyramids.first().map_or(0, |p| p.levels.len() - 1)
     }
 
     /// The photo whose rotation defines the world frame.

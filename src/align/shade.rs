@@ -19,7 +19,7 @@ impl Aligner {
         }
         let n = self.q.len();
         let base = self.opts.base_image;
-        let top = self.levels - 1;
+        let top = self.search_top();
         let median = self.median_top_texture();
         let mut left: Vec<usize> = (0..n)
             .filter(|&i| {

@@ -35,15 +35,21 @@ pub const MAX_SIDE: usize = 1 << 20;
 /// Checks the photos' names: each once (two entries of one photo would pull it to two places),
 /// and each a path inside the folder the cameras are read against — relative, with no `..`
 /// component — so a cameras.json cannot make a tool read, or a `.pto` point at, files outside
-/// it. (The rule, for both front ends: `docs/limits.md`.)
+/// it. Names are compared as paths ([`name_key`]): `./a.png`, `a.png` and `.//a.png` are one
+/// photo. (The rule, for both front ends: `docs/limits.md`.)
 pub fn check_names(images: &[CameraEntry]) -> Result<()> {
     let mut seen = std::collections::HashMap::new();
     for (i, e) in images.iter().enumerate() {
-        if let Some(j) = seen.insert(e.name.as_str(), i) {
+        if let Some(j) = seen.insert(name_key(&e.name), i) {
+            let first = &images[j].name;
+            let named = if *first == e.name {
+                format!("are both named '{first}'")
+            } else {
+                format!("name the same file: '{first}' and '{}'", e.name)
+            };
             return Err(Error::InvalidCameras(format!(
-                "images {j} and {i} are both named '{}'; each photo may appear once: remove the \
-                 duplicate (or rename one of two different photos)",
-                e.name
+                "images {j} and {i} {named}; each photo may appear once: remove the duplicate \
+                 (or rename one of two different photos)"
             )));
         }
         if let Some(why) = name_escapes(&e.name) {
@@ -55,6 +61,16 @@ pub fn check_names(images: &[CameraEntry]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// A photo's name as the path it is within the images folder: its components without the empty
+/// and `.` ones, joined by `/` (either separator splits, as in [`name_escapes`]), so two spellings
+/// of one file compare equal.
+pub fn name_key(name: &str) -> String {
+    name.split(['/', '\\'])
+        .filter(|c| !c.is_empty() && *c != ".")
+        .collect::<Vec<_>>()
+        .join("/")
 }
 
 /// Why `name` does not stay inside the images folder, if it does not.
@@ -73,6 +89,9 @@ fn name_escapes(name: &str) -> Option<&'static str> {
     }
     if name.split(['/', '\\']).any(|c| c == "..") {
         return Some("leaves the images folder (a '..' component)");
+    }
+    if name_key(name).is_empty() {
+        return Some("names no file (only '.' and separators)");
     }
     None
 }
@@ -416,5 +435,31 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("3 images but 2"));
+    }
+
+    #[test]
+    fn names_written_two_ways_are_one_photo() {
+        assert_eq!(name_key("./a.png"), "a.png");
+        assert_eq!(name_key(".//sub//./a.png"), "sub/a.png");
+        assert_eq!(name_key("sub\\a.png"), "sub/a.png");
+        let q = [1.0, 0.0, 0.0, 0.0];
+        for (a, b) in [
+            ("a.png", "./a.png"),
+            ("sub/a.png", "sub//a.png"),
+            ("a.png", "a.png"),
+        ] {
+            let images = vec![
+                CameraEntry::new(a, 64, 48, q),
+                CameraEntry::new("b.png", 64, 48, q),
+                CameraEntry::new(b, 64, 48, q),
+            ];
+            let e = check_names(&images).unwrap_err().to_string();
+            assert!(e.contains("images 0 and 2") && e.contains(b), "{e}");
+        }
+        let only_dots = vec![CameraEntry::new("./", 64, 48, q)];
+        assert!(check_names(&only_dots)
+            .unwrap_err()
+            .to_string()
+            .contains("names no file"));
     }
 }

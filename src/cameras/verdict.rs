@@ -57,11 +57,17 @@ pub enum ReasonCode {
     Loops,
     /// Nothing could be measured (no overlap, no figures).
     NoEvidence,
+    /// The photos show one view: they all point the same way, or overlaps match pixel for
+    /// pixel (copies of one photo).
+    SameView,
+    /// The field of view found from the photos is at an end of the range searched: they did not
+    /// tell it.
+    FocalAtLimit,
 }
 
 impl ReasonCode {
     /// Every code, for reading a file back.
-    pub const ALL: [ReasonCode; 10] = [
+    pub const ALL: [ReasonCode; 12] = [
         ReasonCode::Unplaced,
         ReasonCode::PhotoMismatch,
         ReasonCode::PairMismatch,
@@ -72,6 +78,8 @@ impl ReasonCode {
         ReasonCode::Uncertain,
         ReasonCode::Loops,
         ReasonCode::NoEvidence,
+        ReasonCode::SameView,
+        ReasonCode::FocalAtLimit,
     ];
 
     /// The name in `cameras.json`.
@@ -87,6 +95,8 @@ impl ReasonCode {
             ReasonCode::Uncertain => "uncertain",
             ReasonCode::Loops => "loops",
             ReasonCode::NoEvidence => "no_evidence",
+            ReasonCode::SameView => "same_view",
+            ReasonCode::FocalAtLimit => "focal_at_limit",
         }
     }
 

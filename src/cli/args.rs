@@ -370,6 +370,11 @@ impl RenderArgs {
     /// unless a window of it is asked for).
     pub fn check(&self, output: &std::path::Path) -> Result<()> {
         spheremosaic::pipeline::codec::check_output(output, true)?;
+        if self.cube() {
+            for face in cube_face_paths(output) {
+                spheremosaic::pipeline::codec::check_output(&face, true)?;
+            }
+        }
         if self.cube() && (self.region.is_some() || self.seam.is_some()) {
             return Err(Error::BadOption(
                 "--region / --seam crop the equirectangular or cylindrical mosaic, not a cube map"
@@ -409,6 +414,22 @@ impl RenderArgs {
             turn_deg: [self.yaw, self.pitch, self.roll],
         })
     }
+}
+
+/// The six files a cube map is written to: `STEM_FACE.EXT` beside `output`.
+pub fn cube_face_paths(output: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let stem = output
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "cube".into());
+    let ext = output
+        .extension()
+        .map(|x| x.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_else(|| "png".into());
+    spheremosaic::output::FACE_NAMES
+        .iter()
+        .map(|name| output.with_file_name(format!("{stem}_{name}.{ext}")))
+        .collect()
 }
 
 /// Comma-separated whole numbers of `--region` / `--seam`.

@@ -2,7 +2,6 @@
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -12,9 +11,9 @@ use spheremosaic::cameras::CameraSet;
 use spheremosaic::formats::pto::to_pto;
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
+use spheremosaic::output::equirect_to_cubemap;
 use spheremosaic::output::projection::{output_size, Projection, RenderOptions};
 use spheremosaic::output::render_region;
-use spheremosaic::output::{equirect_to_cubemap, FACE_NAMES};
 use spheremosaic::output::{overlap_residual, seam_visibility};
 use spheremosaic::output::{render_with_seams, Blend};
 use spheremosaic::output::{seam_labels, seam_labels_with, Seams};
@@ -32,7 +31,7 @@ use spheremosaic::synth::{
 };
 use spheremosaic::{Error, Result};
 
-use crate::args::{numbers, AlignArgs, InputArgs, RenderArgs, SynthArgs};
+use crate::args::{cube_face_paths, numbers, AlignArgs, InputArgs, RenderArgs, SynthArgs};
 use crate::input::{file_name, load_input, load_named, load_paths, read_cameras, Input, Start};
 use crate::verdict;
 
@@ -52,6 +51,7 @@ pub fn align(input: &InputArgs, a: &AlignArgs, output: &Path) -> Result<u8> {
 pub fn render(cameras: &Path, dir: &Path, r: &RenderArgs, output: &Path) -> Result<()> {
     r.check(output)?;
     let cams = read_cameras(cameras)?;
+    pipeline::check_renderable(&cams)?;
     let paths: Vec<_> = cams.images.iter().map(|e| dir.join(&e.name)).collect();
     let images = read_photos(&paths, false)?;
     render_to(&images, &images, &cams, r, output)
@@ -246,6 +246,7 @@ pub fn synth(a: &SynthArgs) -> Result<()> {
     };
     let grid = Grid::parse(&a.grid)?;
     o.validate(grid.count())?;
+    check_synth_folder(&a.outdir)?;
     let scene: Box<dyn Scene> = match &a.equirect {
         Some(p) => Box::new(EquirectScene {
             image: load_image(p)?,
@@ -268,6 +269,18 @@ pub fn pto(cameras: &Path, dir: &Path, width: usize, output: &Path) -> Result<()
     Ok(())
 }
 
+/// Checks, before any work, that a synthetic set can be written into `outdir`: a folder (or a
+/// new path), where its files can be created.
+fn check_synth_folder(outdir: &Path) -> Result<()> {
+    if outdir.exists() && !outdir.is_dir() {
+        return Err(Error::write(
+            outdir,
+            "it is a file, not a folder; give a folder for the photos (a new one is made)",
+        ));
+    }
+    check_output(&outdir.join("truth.json"), false)
+}
+
 fn write_synth(
     scene: &dyn Scene,
     grid: &Grid,
@@ -275,7 +288,7 @@ fn write_synth(
     outdir: &Path,
 ) -> Result<SynthSet> {
     let set = synth_set(scene, grid, o)?;
-    std::fs::create_dir_all(outdir).map_err(|e| Error::io(outdir, e))?;
+    std::fs::create_dir_all(outdir).map_err(|e| Error::write(outdir, e))?;
     for (img, e) in set.images.iter().zip(&set.truth.images) {
         save_image(img, &outdir.join(&e.name))?;
     }
@@ -302,6 +315,10 @@ pub fn demo(outdir: &Path) -> Result<()> {
         seed: 1,
         ..Default::default()
     };
+    check_synth_folder(outdir)?;
+    check_synth_folder(&outdir.join("sample"))?;
+    check_output(&outdir.join("cameras.json"), false)?;
+    check_output(&outdir.join("mosaic.jpg"), true)?;
     eprintln!("synthesising the procedural sample (28 × 640×480, init off by 2° and 5 %) …");
     let set = write_synth(
         &ProceduralScene { seed: 1 },
@@ -352,12 +369,7 @@ fn align_images(
     let mut options = a.options();
     options.validate()?;
     let lumas: Vec<_> = photos.iter_mut().map(WorkingPhoto::take_luma).collect();
-    let cancel = Arc::new(AtomicBool::new(false));
-    {
-        let c = cancel.clone();
-        // A second handler registration fails harmlessly (stitch after align in one process).
-        let _ = ctrlc::set_handler(move || c.store(true, Ordering::SeqCst));
-    }
+    let cancel = Cancellable::start();
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {
@@ -377,7 +389,7 @@ fn align_images(
                     p.stage, p.done, p.total
                 ));
                 bar.tick();
-                !cancel.load(Ordering::SeqCst)
+                !cancel.requested()
             })?;
             let shown = to_photo_pixels(&placed, photos)?;
             bar.suspend(|| print_placement(&shown));
@@ -406,7 +418,7 @@ fn align_images(
         }
         bar.set_message(line);
         bar.tick();
-        !cancel.load(Ordering::SeqCst)
+        !cancel.requested()
     })?;
     bar.finish_and_clear();
     let cams = to_photo_pixels(&cams, photos)?;
@@ -423,6 +435,46 @@ fn align_images(
         cams.intrinsics.f
     );
     Ok(cams)
+}
+
+/// Ctrl-C was pressed while a stage that stops at its next step ran ([`Cancellable`]).
+static CANCEL: AtomicBool = AtomicBool::new(false);
+/// Whether such a stage runs now (else Ctrl-C ends the process at once).
+static POLLED: AtomicBool = AtomicBool::new(false);
+
+/// A stage that Ctrl-C stops at its next step (the placement, the alignment), for as long as
+/// this lives. Outside one — decoding, the render, the write — Ctrl-C ends the process at once,
+/// with the same "cancelled" as the alignment's (outputs are written whole or not at all, see
+/// [`write_file`]); a second Ctrl-C in a stage that has not yet stopped does too.
+struct Cancellable;
+
+impl Cancellable {
+    fn start() -> Self {
+        static HANDLER: std::sync::Once = std::sync::Once::new();
+        HANDLER.call_once(|| {
+            let _ = ctrlc::set_handler(|| {
+                if POLLED.load(Ordering::SeqCst) && !CANCEL.swap(true, Ordering::SeqCst) {
+                    return;
+                }
+                eprintln!("\nerror: {}", Error::Cancelled);
+                std::process::exit(1);
+            });
+        });
+        CANCEL.store(false, Ordering::SeqCst);
+        POLLED.store(true, Ordering::SeqCst);
+        Self
+    }
+
+    /// Whether Ctrl-C asked the stage to stop.
+    fn requested(&self) -> bool {
+        CANCEL.load(Ordering::SeqCst)
+    }
+}
+
+impl Drop for Cancellable {
+    fn drop(&mut self) {
+        POLLED.store(false, Ordering::SeqCst);
+    }
 }
 
 /// `hint` (in photo 0's own pixels) in its working copy's pixels.
@@ -567,9 +619,7 @@ fn render_to(
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "cube".into());
-        for (face, name) in faces.iter().zip(FACE_NAMES) {
-            let p =
-                output.with_file_name(format!("{stem}_{name}.{}", ext.as_deref().unwrap_or("png")));
+        for (face, p) in faces.iter().zip(cube_face_paths(output)) {
             save_image(face, &p)?;
         }
         eprintln!(

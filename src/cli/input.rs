@@ -42,6 +42,7 @@ pub fn load_input(
     on_photo: &mut dyn FnMut(usize, usize, &Path),
 ) -> Result<Input> {
     let paths = input_paths(a)?;
+    check_distinct(&paths)?;
     let mut photos = Vec::with_capacity(paths.len());
     let mut focals = Vec::with_capacity(paths.len());
     for (i, p) in paths.iter().enumerate() {
@@ -55,12 +56,16 @@ pub fn load_input(
         focals.push(focal);
     }
     let start = if a.init.is_none() && a.grid.is_none() {
-        let names = paths.iter().map(|p| file_name(p)).collect();
+        let names: Vec<String> = paths.iter().map(|p| file_name(p)).collect();
         let hint = match a.hfov {
             Some(hfov_deg) => FovHint::Given { hfov_deg },
             None => {
                 let sizes: Vec<_> = photos.iter().map(|p| (p.width, p.height)).collect();
-                exif_hint(&sizes, &focals)
+                let (hint, notes) = exif_hint(&names, &sizes, &focals);
+                for note in notes {
+                    eprintln!("{note}");
+                }
+                hint
             }
         };
         Start::Photos { names, hint }
@@ -188,6 +193,7 @@ pub fn load_paths(
     paths: &[PathBuf],
     on_photo: &mut dyn FnMut(usize, usize, &Path),
 ) -> Result<Vec<RgbaImage>> {
+    check_distinct(paths)?;
     paths
         .iter()
         .enumerate()
@@ -196,4 +202,38 @@ pub fn load_paths(
             load_image(p)
         })
         .collect()
+}
+
+/// Checks that no two of `paths` are one file (one photo named twice, by a link, or in another
+/// case on a file system that folds case): it would be placed twice and another left out. Files
+/// are compared by their identity on the disk (Unix), else by their canonical paths.
+fn check_distinct(paths: &[PathBuf]) -> Result<()> {
+    let mut seen = std::collections::HashMap::new();
+    for (i, p) in paths.iter().enumerate() {
+        let Some(id) = file_identity(p) else { continue };
+        if let Some(j) = seen.insert(id, i) {
+            return Err(Error::InvalidCameras(format!(
+                "photos {j} and {i} ('{}' and '{}') are the same file; each photo may appear \
+                 once: remove the duplicate",
+                paths[j].display(),
+                p.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// What makes a file itself (missing files have none: reading them will say so).
+#[cfg(unix)]
+fn file_identity(p: &Path) -> Option<(u64, u64)> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(p).ok().map(|m| (m.dev(), m.ino()))
+}
+
+/// What makes a file itself (missing files have none: reading them will say so).
+#[cfg(not(unix))]
+fn file_identity(p: &Path) -> Option<PathBuf> {
+    std::fs::canonicalize(p)
+        .ok()
+        .map(|c| PathBuf::from(c.to_string_lossy().to_lowercase()))
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use spheremosaic::cameras::{CameraSet, Status};
 use spheremosaic::pipeline::codec::{exif_focal_px, read_file, MAX_FILE_BYTES};
-use spheremosaic::pipeline::Evidence;
+use spheremosaic::pipeline::{plausible_exif_fov, Evidence};
 
 use crate::args::InputArgs;
 use crate::input::file_name;
@@ -14,7 +14,7 @@ use crate::input::file_name;
 pub const NOT_GOOD: u8 = 3;
 
 /// What the photos' files say that the alignment does not know: the EXIF focal length, the
-/// median over the photos that have one, in pixels of photo 0's size (a file that cannot be read
+/// median over the photos that have one a lens could give, in pixels of photo 0's size (a file that cannot be read
 /// again simply gives none).
 pub fn evidence(input: &InputArgs, cams: &CameraSet) -> Evidence {
     let Some(first) = cams.images.first() else {
@@ -28,6 +28,7 @@ pub fn evidence(input: &InputArgs, cams: &CameraSet) -> Evidence {
             let path = photo_path(input, &e.name)?;
             let bytes = read_file(&path, MAX_FILE_BYTES).ok()?;
             let (f, _) = exif_focal_px(&bytes, e.width, e.height)?;
+            plausible_exif_fov(f, e.width, e.height)?;
             Some(f * long0 / e.width.max(e.height) as f64)
         })
         .collect();

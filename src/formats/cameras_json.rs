@@ -37,9 +37,11 @@ use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::Quat;
 
 impl CameraSet {
-    /// Parses and validates (see [`CameraSet::validate`]). Syntax errors give line and column.
+    /// Parses and validates (see [`CameraSet::validate`]). Syntax errors give line and column. A
+    /// leading byte-order mark (as some Windows editors save) is skipped.
     pub fn from_json_str(text: &str) -> Result<Self> {
-        let file: FileSet = serde_json::from_str(text).map_err(|e| Error::Json(e.to_string()))?;
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let file: FileSet = serde_json::from_str(text).map_err(|e| json_error(text, &e))?;
         let mut set = CameraSet::try_from(file)?;
         set.validate()?;
         Ok(set)
@@ -50,6 +52,25 @@ impl CameraSet {
         // Serialising plain structs and JSON values cannot fail.
         serde_json::to_string_pretty(&FileSet::from(self)).unwrap_or_default()
     }
+}
+
+/// The error for JSON that does not fit: serde_json's words, except for an array longer than its
+/// field (a rotation `q` of five numbers), which serde_json calls "trailing characters" as if
+/// text followed the document.
+fn json_error(text: &str, e: &serde_json::Error) -> Error {
+    let whole_document = || {
+        let mut values = serde_json::Deserializer::from_str(text).into_iter::<Value>();
+        values.next().is_some_and(|v| v.is_ok()) && values.next().is_none()
+    };
+    if e.to_string().starts_with("trailing characters") && whole_document() {
+        return Error::Json(format!(
+            "an array at line {} column {} has more numbers than its field takes (a rotation \
+             \"q\" has 4: [w, x, y, z]; a \"gain\" 3: [r, g, b]; an adjacency pair 2)",
+            e.line(),
+            e.column()
+        ));
+    }
+    Error::Json(e.to_string())
 }
 
 /// A gain as written: one factor for all channels, or one per channel.
@@ -603,5 +624,21 @@ mod tests {
         assert!(CameraSet::from_json_str(&neg_f).is_err());
         let one_cx = GOOD.replace("\"gain\": 1.1", "\"cx\": 3");
         assert!(CameraSet::from_json_str(&one_cx).is_err());
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped_and_a_long_array_is_named() {
+        assert!(CameraSet::from_json_str(&format!("\u{feff}{GOOD}")).is_ok());
+        let long = GOOD.replace("\"q\": [0.6, 0, 0.8, 0]", "\"q\": [0.6, 0, 0.8, 0, 5]");
+        let e = CameraSet::from_json_str(&long).unwrap_err().to_string();
+        assert!(
+            e.contains("more numbers than its field takes") && e.contains("line 4"),
+            "{e}"
+        );
+        // Text after the document is still called that.
+        let e = CameraSet::from_json_str(&format!("{GOOD} x"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("trailing characters"), "{e}");
     }
 }

@@ -284,10 +284,22 @@ fn parse_i_line(line: &str, lineno: usize) -> Result<(String, Vars)> {
 /// Parses a `.pto` project into a camera set: one camera per `i` line, named by the file name's last
 /// path component; intrinsics from image 0 (`v`, `d`, `e`). Errors name the line at fault.
 pub fn from_pto(text: &str) -> Result<CameraSet> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut rows: Vec<(String, Vars, usize)> = Vec::new();
     for (n, line) in text.lines().enumerate() {
         if line.starts_with("i ") {
             let (name, vars) = parse_i_line(line, n + 1)?;
+            // Every number of every photo, used below or not (a NaN left in a project is a
+            // broken one, whichever photo has it).
+            if let Some((key, Val::Num(v))) = vars
+                .iter()
+                .find(|(_, v)| matches!(v, Val::Num(x) if !x.is_finite()))
+            {
+                return Err(Error::Pto(format!(
+                    "pto line {}: '{key}' = {v} is not a number; fix or remove it in Hugin",
+                    n + 1
+                )));
+            }
             rows.push((name, vars, n + 1));
         }
     }
@@ -524,5 +536,30 @@ mod tests {
         assert!(from_pto("i w640 h480 f0 v=3 y0 p0 r0 n\"a\"\n").is_err());
         assert!(from_pto("i w640 h480 f0 v60 y0 p0 r0 n\"a\n").is_err());
         assert!(from_pto("i w640 f0 v60 y0 p0 r0 n\"a\"\n").is_err());
+    }
+
+    #[test]
+    fn a_number_that_is_not_one_is_refused_on_any_photo_line() {
+        let line = |extra: &str, y: u32| {
+            format!("i w640 h480 f0 v=0 y{y} p0 r0 {extra} n\"img_{y}.png\"\n")
+        };
+        for bad in ["vnan", "vinf", "bnan", "Eev-inf"] {
+            let text = format!(
+                "i w640 h480 f0 v60 y0 p0 r0 n\"a.png\"\n{}{}",
+                line("", 40),
+                line(bad, 80)
+            );
+            let e = from_pto(&text).unwrap_err().to_string();
+            assert!(
+                e.contains("pto line 3") && e.contains("is not a number"),
+                "{bad}: {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped() {
+        let text = "\u{feff}i w640 h480 f0 v60 y0 p0 r0 n\"a.png\"\n";
+        assert_eq!(from_pto(text).unwrap().images.len(), 1);
     }
 }

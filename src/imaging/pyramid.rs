@@ -141,6 +141,21 @@ pub fn resolve_levels(
     min_side: usize,
     finest_level: usize,
 ) -> crate::Result<usize> {
+    if let Some(n) = levels.filter(|&n| n > 1) {
+        let coarsest = |n: usize| (width >> (n - 1).min(63), height >> (n - 1).min(63));
+        let (cw, ch) = coarsest(n);
+        if cw.min(ch) < MIN_COARSEST_SIDE {
+            let most = (1..n)
+                .rev()
+                .find(|&m| coarsest(m).0.min(coarsest(m).1) >= MIN_COARSEST_SIDE)
+                .unwrap_or(1);
+            return Err(crate::Error::BadOption(format!(
+                "levels {n}: the coarsest level of the {width}×{height} photos (as aligned) would \
+                 be {cw}×{ch} pixels, too small to match anything; at most {most} levels for \
+                 photos of this size (or leave the number of levels automatic)"
+            )));
+        }
+    }
     let levels = levels
         .unwrap_or_else(|| auto_levels(width, height, min_side))
         .max(1);
@@ -151,6 +166,10 @@ pub fn resolve_levels(
     }
     Ok(levels)
 }
+
+/// The smallest side, pixels, the coarsest level of a number of levels the user chose may have
+/// (below it a photo is a few pixels that match anything, and nothing overlaps).
+pub const MIN_COARSEST_SIDE: usize = 4;
 
 /// Number of levels so that the coarsest level's smaller side is still at least `min_side` pixels.
 pub fn auto_levels(width: usize, height: usize, min_side: usize) -> usize {
@@ -176,5 +195,18 @@ mod tests {
         assert_eq!(auto_levels(640, 480, 48), 4);
         assert_eq!(auto_levels(320, 240, 48), 3);
         assert_eq!(auto_levels(40, 40, 48), 1);
+    }
+
+    #[test]
+    fn more_levels_than_the_photos_hold_say_how_many_they_do() {
+        let e = resolve_levels(Some(8), 320, 240, 24, 0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("levels 8") && e.contains("2×1 pixels") && e.contains("at most 6 levels"),
+            "{e}"
+        );
+        assert_eq!(resolve_levels(Some(6), 320, 240, 24, 0).unwrap(), 6);
+        assert_eq!(resolve_levels(Some(1), 320, 240, 24, 0).unwrap(), 1);
     }
 }

@@ -6,9 +6,12 @@
 use std::io::Read;
 use std::path::Path;
 
-use crate::error::{Error, Result};
+use crate::error::{num, Error, Result};
 use crate::formats::xmp::{crop_to_coverage, gpano_packet, insert_xmp, GPano};
 use crate::imaging::image::RgbaImage;
+
+mod write;
+pub use write::write_file;
 
 /// The largest photo side, in pixels, decoded.
 pub const MAX_PHOTO_SIDE: u32 = 32_768;
@@ -148,16 +151,16 @@ pub fn decode_image_within(name: &str, bytes: &[u8], limits: DecodeLimits) -> Re
 }
 
 /// The focal length in pixels of a photo of `width × height` (as decoded, upright) from its
-/// EXIF, and which tags gave it: the focal length with the focal-plane resolution (pixels per
-/// unit on the sensor, scaled to the decoded size), else the 35 mm-equivalent focal length (by
-/// the diagonal, whatever the orientation). `None` when the file has neither (as after many
+/// EXIF, and which tags gave it (by their EXIF names, as photo tools show them): the focal
+/// length with the focal-plane resolution (pixels per unit on the sensor, scaled to the decoded
+/// size), else the 35 mm-equivalent focal length (by the diagonal, whatever the orientation). `None` when the file has neither (as after many
 /// edits) — the field of view is then found from the photos. As the page's `exif.js` reads it.
 pub fn exif_focal_px(bytes: &[u8], width: usize, height: usize) -> Option<(f64, String)> {
     use exif::{In, Tag, Value};
     let e = exif::Reader::new()
         .read_from_container(&mut std::io::Cursor::new(bytes))
         .ok()?;
-    let num = |t: Tag| -> Option<f64> {
+    let value = |t: Tag| -> Option<f64> {
         match &e.get_field(t, In::PRIMARY)?.value {
             Value::Rational(v) => v.first().map(|r| r.to_f64()),
             Value::Short(v) => v.first().map(|&x| x as f64),
@@ -167,8 +170,8 @@ pub fn exif_focal_px(bytes: &[u8], width: usize, height: usize) -> Option<(f64, 
         .filter(|v| v.is_finite() && *v > 0.0)
     };
     let long = width.max(height) as f64;
-    if let (Some(mm), Some(res)) = (num(Tag::FocalLength), num(Tag::FocalPlaneXResolution)) {
-        let unit_mm = match num(Tag::FocalPlaneResolutionUnit).map(|u| u as u32) {
+    if let (Some(mm), Some(res)) = (value(Tag::FocalLength), value(Tag::FocalPlaneXResolution)) {
+        let unit_mm = match value(Tag::FocalPlaneResolutionUnit).map(|u| u as u32) {
             None | Some(2) => Some(25.4),
             Some(3) => Some(10.0),
             Some(4) => Some(1.0),
@@ -177,20 +180,33 @@ pub fn exif_focal_px(bytes: &[u8], width: usize, height: usize) -> Option<(f64, 
         };
         if let Some(unit_mm) = unit_mm {
             let mut f = mm * res / unit_mm;
-            let exif_long = num(Tag::PixelXDimension)
+            let exif_long = value(Tag::PixelXDimension)
                 .unwrap_or(0.0)
-                .max(num(Tag::PixelYDimension).unwrap_or(0.0));
+                .max(value(Tag::PixelYDimension).unwrap_or(0.0));
             if exif_long > 0.0 {
                 f *= long / exif_long;
             }
             if f.is_finite() && f > 0.0 {
-                return Some((f, format!("EXIF focal length {mm} mm and sensor size")));
+                // The pixel dimensions EXIF gives, when they are not the photo's: named, as a
+                // wrong one (a reduced copy's) moves the focal length with it.
+                let size = if exif_long > 0.0 && exif_long != long {
+                    format!(" for PixelXDimension {}", num(exif_long))
+                } else {
+                    String::new()
+                };
+                return Some((
+                    f,
+                    format!(
+                        "EXIF FocalLength {} mm with FocalPlaneXResolution{size}",
+                        num(mm)
+                    ),
+                ));
             }
         }
     }
-    let f35 = num(Tag::FocalLengthIn35mmFilm)?;
+    let f35 = value(Tag::FocalLengthIn35mmFilm)?;
     let f = f35 * (width as f64).hypot(height as f64) / 36f64.hypot(24.0);
-    Some((f, format!("EXIF 35 mm-equivalent focal length {f35} mm")))
+    Some((f, format!("EXIF FocalLengthIn35mmFilm {} mm", num(f35))))
 }
 
 /// Whether a JPEG stream has an end-of-image marker (`FF D9`) after its first scan: walks the
@@ -265,37 +281,13 @@ pub fn image_format_is_jpeg(p: &Path) -> Result<bool> {
 }
 
 /// Checks, before any work, that `p` can be written: an image format by its extension when
-/// `image`, and a folder that exists (or can be made) where a file can be created (a probe file
-/// is made and removed). The write itself goes through [`write_file`].
+/// `image`, a regular file or a new path, and a folder that exists (or can be made) where a file
+/// can be created ([`write::check_writable`]). The write itself goes through [`write_file`].
 pub fn check_output(p: &Path, image: bool) -> Result<()> {
     if image {
         image_format_is_jpeg(p)?;
     }
-    if p.is_dir() {
-        return Err(Error::write(p, "it is a folder; give a file name"));
-    }
-    let dir = folder_of(p);
-    std::fs::create_dir_all(dir).map_err(|e| Error::write(p, e))?;
-    let probe = temp_path(p);
-    std::fs::File::create(&probe).map_err(|e| Error::write(p, e))?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
-}
-
-/// The folder `p` goes in (`.` for a bare file name).
-fn folder_of(p: &Path) -> &Path {
-    p.parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."))
-}
-
-/// A hidden name beside `p` for writing it whole before the rename.
-fn temp_path(p: &Path) -> std::path::PathBuf {
-    let name = p
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    folder_of(p).join(format!(".{name}.{}.part", std::process::id()))
+    write::check_writable(p)
 }
 
 /// Writes a PNG or JPEG (by the extension), creating the folder.
@@ -337,20 +329,6 @@ pub fn encode_image(img: &RgbaImage, ext: &str) -> Result<Vec<u8>> {
     };
     res.map_err(|e| Error::BadOption(format!("could not encode the image: {e}")))?;
     Ok(bytes)
-}
-
-/// Writes `bytes` to `p`, creating the folder: into a temporary file beside it, then renamed, so
-/// an interrupted run never leaves a partial file under the real name.
-pub fn write_file(p: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = folder_of(p);
-    std::fs::create_dir_all(dir).map_err(|e| Error::write(p, e))?;
-    let tmp = temp_path(p);
-    let res = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, p));
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::write(p, e));
-    }
-    Ok(())
 }
 
 /// Writes `crop` (part of an equirectangular sphere, placed by `g`, as

@@ -20,12 +20,12 @@ pub mod codec;
 
 pub use align::{align, local_options, notes, with_loops, Alignment};
 pub use render::{
-    covered_render_cost, native_width, plan_render, render_covered, seam_window, OutputWidth,
-    RenderPlan, RenderSettings,
+    check_renderable, covered_render_cost, native_width, plan_render, render_covered, seam_window,
+    OutputWidth, RenderPlan, RenderSettings,
 };
 pub use start::{
-    cameras_from_grid, cameras_from_photos, exif_hint, options_for_placed, FovHint, PhotoPlacer,
-    PlaceStep,
+    cameras_from_grid, cameras_from_photos, exif_hint, options_for_placed, plausible_exif_fov,
+    FovHint, PhotoPlacer, PlaceStep,
 };
 pub use verdict::{verdict, with_verdict, Evidence};
 pub use working::{

@@ -78,6 +78,19 @@ pub fn native_width(f: f64) -> usize {
     ((std::f64::consts::TAU * f / 16.0).ceil().max(1.0) as usize) * 16
 }
 
+/// Checks that `cams` has a photo to render: a set whose photos were all left out would give a
+/// blank mosaic.
+pub fn check_renderable(cams: &CameraSet) -> Result<()> {
+    if cams.images.iter().any(|e| e.is_placed()) {
+        return Ok(());
+    }
+    Err(Error::InvalidCameras(format!(
+        "none of the {} photos is placed (each has \"placed\": false), so the mosaic would be \
+         blank; align the photos again (or set \"placed\": true on those that belong)",
+        cams.images.len()
+    )))
+}
+
 /// Prepares the render of `cams`; `images` (in `cams` order, any size proportional to the
 /// cameras') are the photos the colour gains are estimated from.
 pub fn plan_render(
@@ -85,6 +98,7 @@ pub fn plan_render(
     images: &[RgbaImage],
     s: &RenderSettings,
 ) -> Result<RenderPlan> {
+    check_renderable(cams)?;
     let mut cams = if !s.exposure {
         cams.without_exposure()
     } else if cams.vignetting.is_some() {

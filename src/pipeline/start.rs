@@ -2,7 +2,7 @@
 
 use crate::align::AlignOptions;
 use crate::cameras::{CameraEntry, CameraSet, Placement, PlacementSummary};
-use crate::error::{Error, Result};
+use crate::error::{num, Error, Result};
 use crate::geometry::camera::Intrinsics;
 use crate::graph::grid::Grid;
 use crate::imaging::image::Plane;
@@ -36,6 +36,9 @@ pub fn cameras_from_grid(
     Ok(CameraSet::new(k, images))
 }
 
+/// The placement's `fov_source` when no hint was given.
+pub const FOV_FOUND: &str = "found from the photos";
+
 /// What is known of the field of view before the photos are placed.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub enum FovHint {
@@ -48,34 +51,68 @@ pub enum FovHint {
     Given { hfov_deg: f64 },
 }
 
+/// The widest and narrowest field of view (degrees, across the longer side) an EXIF focal length
+/// may give to be a hint: the placement's own range. Outside it the EXIF is wrong (a focal length
+/// of 1e9 mm, a sensor resolution for another size, an equivalent focal length of 1 mm).
+pub const EXIF_FOV_RANGE_DEG: (f64, f64) = (1.0, 170.0);
+
+/// The field of view across the longer side (degrees) that `focal_px` gives a `width × height`
+/// photo, when it is within [`EXIF_FOV_RANGE_DEG`]; `None` for one no lens gives.
+pub fn plausible_exif_fov(focal_px: f64, width: usize, height: usize) -> Option<f64> {
+    let fov = (2.0 * (width.max(height) as f64 / (2.0 * focal_px)).atan()).to_degrees();
+    let (lo, hi) = EXIF_FOV_RANGE_DEG;
+    (focal_px.is_finite() && fov > lo && fov < hi).then_some(fov)
+}
+
 /// The focal length of photo 0 from the photos' EXIF (`focals[i]`: photo i's focal length in
 /// its own pixels and the tags that gave it; the median over those that have it, each scaled to
-/// photo 0's longer side; `sizes` are the photos' `(width, height)`), or nothing known. The CLI
-/// and the Node build read the same tags (`codec::exif_focal_px`).
-pub fn exif_hint(sizes: &[(usize, usize)], focals: &[Option<(f64, String)>]) -> FovHint {
+/// photo 0's longer side; `sizes` are the photos' `(width, height)`), or nothing known; and a
+/// note for each photo whose EXIF gives a field of view no lens has (it is left out of the
+/// median: one such photo must not stop the placement). The CLI and the Node build read the same
+/// tags (`codec::exif_focal_px`).
+pub fn exif_hint(
+    names: &[String],
+    sizes: &[(usize, usize)],
+    focals: &[Option<(f64, String)>],
+) -> (FovHint, Vec<String>) {
     let long = |i: usize| sizes[i].0.max(sizes[i].1) as f64;
-    let mut known: Vec<(f64, &str)> = focals
-        .iter()
-        .enumerate()
-        .take(sizes.len())
-        .filter_map(|(i, f)| f.as_ref().map(|(f, s)| (f * long(0) / long(i), s.as_str())))
-        .collect();
+    let mut notes = Vec::new();
+    let mut known: Vec<(f64, &str)> = Vec::new();
+    for (i, f) in focals.iter().enumerate().take(sizes.len()) {
+        let Some((f, source)) = f else { continue };
+        if plausible_exif_fov(*f, sizes[i].0, sizes[i].1).is_some() {
+            known.push((f * long(0) / long(i), source.as_str()));
+            continue;
+        }
+        let fov = (2.0 * (long(i) / (2.0 * f)).atan()).to_degrees();
+        let name = names
+            .get(i)
+            .map_or_else(|| format!("photo {i}"), Clone::clone);
+        notes.push(format!(
+            "{name}: its {source} gives a focal length of {} px, a field of view of {}° across \
+             the photo, which no lens has: that EXIF is ignored (the field of view is found from \
+             the photos, or give --hfov)",
+            num(*f),
+            num(fov)
+        ));
+    }
     if known.is_empty() {
-        return FovHint::Unknown;
+        return (FovHint::Unknown, notes);
     }
     known.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (focal_px, source) = known[known.len() / 2];
-    FovHint::Exif {
+    let hint = FovHint::Exif {
         focal_px,
         source: source.to_string(),
-    }
+    };
+    (hint, notes)
 }
 
 /// The placement's hint (field of view across photo 0's longer side, `long0` pixels) and the
 /// words saying where the field of view came from.
 fn auto_hints(hint: &FovHint, long0: f64) -> (Hints, String) {
     let (hfov_deg, fov_source) = match hint {
-        FovHint::Unknown => (None, "found from the photos".to_string()),
+        FovHint::Unknown => (None, FOV_FOUND.to_string()),
         FovHint::Exif { focal_px, source } => (
             Some((2.0 * (long0 / (2.0 * focal_px)).atan()).to_degrees()),
             source.clone(),

@@ -59,6 +59,18 @@ pub const SIGMA_MAX_DEG: f64 = 0.05;
 /// Largest loop closure gap of a trusted set, degrees.
 pub const LOOP_MAX_DEG: f64 = 0.5;
 
+/// Photos whose rotations all lie within this fraction of the field of view of one another
+/// show one view, not a panorama (copies of one photo, or no turn between shots).
+pub const SAME_VIEW_FOV: f64 = 0.02;
+
+/// An overlap whose `nssd` is below this matches pixel for pixel: two copies of one photo
+/// (different photos differ at least by their noise and the resampling, ≥ 1e-3 on every set).
+pub const IDENTICAL_NSSD: f64 = 1e-6;
+
+/// A field of view found within this fraction of an end of the range the placement searched
+/// ([`crate::init::auto::FOV_SEARCHED_DEG`]) was not found: the search ran into its end.
+pub const FOV_AT_LIMIT: f64 = 0.005;
+
 /// What the alignment itself does not know: the EXIF focal length (pixels of photo 0's size),
 /// when the photos carry one.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -79,6 +91,8 @@ pub fn verdict(cams: &CameraSet, evidence: &Evidence) -> Verdict {
     found.extend(weak_overlap(cams));
     found.extend(uncertain(cams, &mismatched));
     found.extend(loops(cams));
+    found.extend(same_view(cams));
+    found.extend(focal_at_limit(cams));
     Verdict::of(found)
 }
 
@@ -492,6 +506,87 @@ fn loops(cams: &CameraSet) -> Option<Finding> {
             reason(ReasonCode::Loops, message, vec![], vec![]),
         )
     })
+}
+
+/// The photos show one view: every placed photo points the same way (failed: nothing to stitch),
+/// or some overlaps match pixel for pixel (copies of one photo: doubtful, they add nothing).
+fn same_view(cams: &CameraSet) -> Option<Finding> {
+    let placed: Vec<usize> = (0..cams.images.len())
+        .filter(|&i| cams.images[i].is_placed())
+        .collect();
+    let &first = placed.first()?;
+    let e0 = &cams.images[first];
+    let fov = cams.intrinsics.hfov_deg(e0.width.max(e0.height));
+    let apart = |i: usize| {
+        let (a, b) = (cams.images[first].q, cams.images[i].q);
+        let dot = (a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]).abs();
+        2.0 * dot.min(1.0).acos().to_degrees()
+    };
+    let spread = placed.iter().map(|&i| apart(i)).fold(0.0, f64::max);
+    if placed.len() >= 2 && spread.is_finite() && spread <= SAME_VIEW_FOV * fov {
+        let message = format!(
+            "all {} photos point the same way (within {:.2}°): they are copies of one photo, or \
+             were taken without turning the camera. A panorama needs the camera turned between \
+             shots, each photo overlapping the next by about a third",
+            placed.len(),
+            spread
+        );
+        let names = placed
+            .iter()
+            .map(|&i| cams.images[i].name.clone())
+            .collect();
+        return Some((
+            Status::Failed,
+            reason(ReasonCode::SameView, message, names, vec![]),
+        ));
+    }
+    let copies: Vec<&PairStats> = measured(cams)
+        .filter(|(p, v)| *v < IDENTICAL_NSSD && p.texture.is_some_and(|t| t[0].min(t[1]) > 0.0))
+        .map(|(p, _)| p)
+        .collect();
+    if copies.is_empty() {
+        return None;
+    }
+    let (pairs, photos) = named(cams, copies.into_iter());
+    let said: Vec<String> = pairs.iter().map(|[a, b]| format!("{a} and {b}")).collect();
+    let message = format!(
+        "{} match pixel for pixel where they overlap: copies of one photo. Keep one of each",
+        listed(&said)
+    );
+    Some((
+        Status::Doubtful,
+        reason(ReasonCode::SameView, message, photos, pairs),
+    ))
+}
+
+/// The field of view found from the photos alone at an end of the range the placement searched:
+/// the photos did not tell it (the search stopped at its end), so neither the focal length nor
+/// the places built on it can be vouched for.
+fn focal_at_limit(cams: &CameraSet) -> Option<Finding> {
+    let p = cams.report.placement.as_ref()?;
+    if p.fov_source != crate::pipeline::start::FOV_FOUND {
+        return None;
+    }
+    let e0 = cams.images.first()?;
+    let fov = (2.0 * (e0.width.max(e0.height) as f64 / (2.0 * p.focal)).atan()).to_degrees();
+    let (narrow, wide) = crate::init::auto::FOV_SEARCHED_DEG;
+    let at = [narrow, wide]
+        .into_iter()
+        .find(|end| (fov / end - 1.0).abs() <= FOV_AT_LIMIT)?;
+    let message = format!(
+        "the field of view found from the photos, {fov:.1}°, is the end of the range searched \
+         ({narrow}°–{wide}°): the photos did not tell it, so the focal length and the places \
+         built on it are not vouched for. Give the field of view (--hfov DEG){}",
+        if at == wide {
+            ", and check that the photos are of one scene and overlap"
+        } else {
+            ""
+        }
+    );
+    Some((
+        Status::Doubtful,
+        reason(ReasonCode::FocalAtLimit, message, vec![], vec![]),
+    ))
 }
 
 #[cfg(test)]

@@ -4,14 +4,16 @@
 use super::*;
 use crate::cameras::{CameraEntry, PhotoStats, Placement};
 use crate::geometry::camera::Intrinsics;
+use crate::geometry::rotation::from_yaw_pitch_roll;
 
 const N: usize = 8;
 
-/// A ring of `N` 640×480 photos, f 550, every neighbour pair agreeing.
+/// A ring of `N` 640×480 photos 45° apart, f 550, every neighbour pair agreeing.
 fn ring() -> CameraSet {
     let images = (0..N)
         .map(|i| {
-            let mut e = CameraEntry::new(format!("p{i}.jpg"), 640, 480, [1.0, 0.0, 0.0, 0.0]);
+            let q = from_yaw_pitch_roll((i as f64 * 360.0 / N as f64).to_radians(), 0.0, 0.0);
+            let mut e = CameraEntry::new(format!("p{i}.jpg"), 640, 480, q);
             e.stats = Some(PhotoStats {
                 residual_rms: 0.01,
                 overlap_terms: 100_000,
@@ -279,4 +281,54 @@ fn a_photo_placed_by_its_brightness_is_named_as_approximate_not_as_barely_overla
     assert_eq!(v.status, Status::Doubtful);
     assert_eq!(v.reasons[0].photos, vec!["p5.jpg".to_string()]);
     assert!(v.reasons[0].message.contains("brightness of the sky alone"));
+}
+
+#[test]
+fn photos_all_pointing_one_way_are_failed() {
+    let mut cams = ring();
+    for e in &mut cams.images {
+        e.q = [1.0, 0.0, 0.0, 0.0];
+    }
+    let v = judge(&cams);
+    assert_eq!(v.status, Status::Failed);
+    assert_eq!(codes(&v), vec![ReasonCode::SameView]);
+    assert!(v.reasons[0]
+        .message
+        .contains("all 8 photos point the same way"));
+}
+
+#[test]
+fn a_pair_matching_pixel_for_pixel_is_a_copy() {
+    let mut cams = ring();
+    cams.report.pairs[2].nssd = Some(0.0);
+    let v = judge(&cams);
+    assert_eq!(v.status, Status::Doubtful);
+    assert_eq!(codes(&v), vec![ReasonCode::SameView]);
+    assert_eq!(v.reasons[0].photos, vec!["p2.jpg", "p3.jpg"]);
+    assert!(v.reasons[0].message.contains("copies of one photo"));
+}
+
+#[test]
+fn a_field_of_view_found_at_the_end_of_the_search_is_not_vouched_for() {
+    let placed = |focal: f64, source: &str| {
+        let mut cams = ring();
+        cams.report.placement = Some(crate::cameras::PlacementSummary {
+            focal,
+            fov_source: source.into(),
+            ..Default::default()
+        });
+        judge(&cams)
+    };
+    // 640 px across 150°: f = 320 / tan 75°.
+    let at_end = 320.0 / 75f64.to_radians().tan();
+    let v = placed(at_end, crate::pipeline::start::FOV_FOUND);
+    assert_eq!(codes(&v), vec![ReasonCode::FocalAtLimit]);
+    assert!(
+        v.reasons[0].message.contains("150.0°"),
+        "{}",
+        v.reasons[0].message
+    );
+    // Within the range, or from a hint (the hint sets the range): nothing to say.
+    assert!(placed(550.0, crate::pipeline::start::FOV_FOUND).is_good());
+    assert!(placed(at_end, "given").is_good());
 }

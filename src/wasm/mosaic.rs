@@ -127,6 +127,9 @@ struct Automatic {
     started_ms: f64,
     /// The luminance planes the placement used, for the alignment to reuse.
     planes: Option<Vec<Plane>>,
+    /// The photos whose EXIF focal length was ignored, no lens giving its field of view
+    /// ([`crate::pipeline::exif_hint`]), in words for `notes()`.
+    hint_notes: Vec<String>,
 }
 
 /// Share of the whole placement before each stage and of the stage itself (measured natively on
@@ -566,7 +569,11 @@ impl Mosaic {
     /// What the user should know about the cameras now, in plain words (as the CLI prints them
     /// after `align`): photos left out, weak constraints, loop closure, the coarse search.
     pub fn notes(&self) -> Result<Vec<String>, JsError> {
-        Ok(crate::pipeline::notes(&self.current()?))
+        let mut notes = crate::pipeline::notes(&self.current()?);
+        if let Some(a) = &self.automatic {
+            notes.splice(0..0, a.hint_notes.iter().cloned());
+        }
+        Ok(notes)
     }
 
     /// A mosaic width that keeps the photos' resolution: about 2π·f of the render images, rounded
@@ -671,10 +678,13 @@ impl Mosaic {
                 )));
             }
         }
+        // A focal length no lens gives the photos (a wrong EXIF tag) is not an error: the
+        // placement ignores it with a note ([`Mosaic::placement_hint`]), as natively.
         if let Some(f) = focal_px {
-            if !(f > 1.0 && f < 1e7) {
+            if !(f.is_finite() && f > 0.0) {
                 return Err(bad(format!(
-                    "setAutomatic: the focal length hint {f} px must be between 1 and 10 000 000 pixels"
+                    "setAutomatic: the focal length hint (focal_px) {f} must be a positive number \
+                     of pixels"
                 )));
             }
         }
@@ -691,6 +701,7 @@ impl Mosaic {
             placer: None,
             started_ms: 0.0,
             planes: None,
+            hint_notes: Vec::new(),
         });
         self.init = None;
         self.init_from_file = false;
@@ -843,26 +854,37 @@ impl Mosaic {
         }
     }
 
-    /// The field-of-view hint of the automatic placement, in the pixels of the copies added.
-    fn placement_hint(&self, hint: &Option<FovHint>) -> FovHint {
+    /// The field-of-view hint of the automatic placement, in the pixels of the copies added, and
+    /// the notes on EXIF focal lengths ignored.
+    fn placement_hint(&self, hint: &Option<FovHint>) -> (FovHint, Vec<String>) {
         let sizes: Vec<(usize, usize)> = self.images.iter().map(|i| (i.width, i.height)).collect();
         match hint {
             Some(FovHint::Exif { focal_px, source }) => {
                 let (w, h) = sizes[0];
                 let (ow, oh) = self.own_sizes().map_or((w, h), |s| s[0]);
-                FovHint::Exif {
-                    focal_px: focal_px * w.max(h) as f64 / ow.max(oh) as f64,
-                    source: source.clone(),
+                let focal_px = focal_px * w.max(h) as f64 / ow.max(oh) as f64;
+                if crate::pipeline::plausible_exif_fov(focal_px, w, h).is_none() {
+                    let note = format!(
+                        "the focal length hint (focal_px) gives {} a field of view no lens has: \
+                         it is ignored, and the field of view is found from the photos",
+                        self.names.first().map_or("the first photo", String::as_str)
+                    );
+                    return (FovHint::Unknown, vec![note]);
                 }
+                let hint = FovHint::Exif {
+                    focal_px,
+                    source: source.clone(),
+                };
+                (hint, Vec::new())
             }
-            Some(other) => other.clone(),
-            None => crate::pipeline::exif_hint(&sizes, &self.exif_focals),
+            Some(other) => (other.clone(), Vec::new()),
+            None => crate::pipeline::exif_hint(&self.names, &sizes, &self.exif_focals),
         }
     }
 
     /// Prepares the automatic placement (luminance planes, checks).
     fn start_placement(&mut self) -> Result<(), JsError> {
-        let hint = match &self.automatic {
+        let (hint, hint_notes) = match &self.automatic {
             Some(a) => self.placement_hint(&a.hint),
             None => {
                 return Err(bad(
@@ -876,6 +898,7 @@ impl Mosaic {
             a.placer = Some(placer);
             a.started_ms = now_ms();
             a.planes = None;
+            a.hint_notes = hint_notes;
         }
         Ok(())
     }

@@ -608,12 +608,17 @@ impl<'a> Placer<'a> {
     fn focal_range(&self) -> (f64, f64) {
         let l = self.long_side();
         let f_of = |h: f64| l / (2.0 * (h.to_radians() / 2.0).tan());
+        let (narrow, wide) = FOV_SEARCHED_DEG;
         match self.hints.hfov_deg {
             Some(h) => (f_of(h) / 1.2, f_of(h) * 1.2),
-            None => (f_of(150.0), f_of(15.0)),
+            None => (f_of(wide), f_of(narrow)),
         }
     }
 }
+
+/// The fields of view (degrees across the longer side, narrowest and widest) searched without a
+/// hint.
+pub const FOV_SEARCHED_DEG: (f64, f64) = (15.0, 150.0);
 
 /// Checks the photos (sizes, buffers), the hint and the working size before a run.
 fn check(photos: &[PhotoInput], hints: &Hints, opt: &Options) -> Result<(), AutoError> {
