@@ -29,7 +29,7 @@
 //   window.spheremosaic.result                       cameras object (cameras.json) after 'done', else null
 //   window.spheremosaic.error                        message after 'error', else null
 //   window.spheremosaic.setInit(cameras)             start from a cameras.json (text/object) instead
-//   extras: loadSample(), cancel(), timings, images (names in order), truth (for the sample), version,
+//   extras: loadSample(), newSet() (the photos, their hints and the result put away), cancel(), timings, images (names in order), truth (for the sample), version,
 //           start ('automatic' | 'grid'), placement (the last automatic placement's report, else null),
 //           offlineReady (Promise → true once the service worker keeps the page for offline use),
 //           verdict, previews (live-preview frames of the last stitch), mosaic (the download's
@@ -44,7 +44,7 @@ import { parseGrid } from './grid.js';
 import { app, el, setState, showError, workAtRisk } from './state.js';
 import { setupOffline, offlineReady } from './offline.js';
 import { startWorker } from './worker-client.js';
-import { loadSample, setInit, setupPhotoInput } from './photos.js';
+import { loadSample, newSet, setInit, setupPhotoInput } from './photos.js';
 import { renderRowsTable, setGrid, setupGridEditor, updateGridSummary } from './grid-editor.js';
 import { drawPreview, setupViewer } from './preview.js';
 import { setupOptions } from './options.js';
@@ -86,6 +86,8 @@ window.spheremosaic = {
   stitch,
   cancel,
   loadSample,
+  /** Puts the photos, the hints given for them (field of view, grid, cameras.json) and the result away. */
+  newSet,
   get result() { return app.result; },
   get error() { return app.error; },
   get state() { return app.state; },
