@@ -20,7 +20,8 @@
 //                 opts {start: 'automatic' (default: the photos place themselves) | 'sensor'
 //                 (the alignment starts from the sensor's rotations)}
 //   shots()       [{name, yaw_deg, pitch_deg, roll_deg, target}], init() the cameras.json start,
-//                 sensorOff() after finish: [{name, deg}] the sensor's error per shot (from the first)
+//                 sensorOff() after finish: [{name, deg}] the sensor's error per shot (from the first),
+//                 coverage() the fraction of the coverage map (an equirect) shot so far
 //   body[data-capture-state] ∈ idle | asking | aiming | shooting | done | error
 
 import * as O from './capture-orientation.js';
@@ -39,6 +40,8 @@ const AIM_TOL_DEG = 3;
 /** Steady: the axis moved less than this many degrees over STEADY_MS. */
 const STEADY_DEG = 0.6;
 const STEADY_MS = 500;
+/** The coverage map's size (an equirect: heading across, elevation down). */
+const MAP_W = 240, MAP_H = 120;
 /** No reading from any orientation source after this long: no sensor. */
 const SENSOR_WAIT_MS = 2500;
 
@@ -60,6 +63,7 @@ const cap = {
   raf: 0,
   wakeLock: null,
   imageCapture: null, // null: grab the video frame
+  map: null, // the coverage map: {canvas (MAP_W × MAP_H equirect of the shots so far), covered}
   error: null,
 };
 
@@ -282,6 +286,7 @@ function draw() {
       ctx.restore();
     }
   }
+  drawMap(C);
   guide(C, next);
 }
 
@@ -354,6 +359,7 @@ export async function shoot() {
     if (target != null) cap.targets[target].done = true;
     const aim = O.aimOf(C);
     const shot = { name: `shot-${String(cap.shots.length + 1).padStart(3, '0')}.jpg`, ...s, C, ...aim, target };
+    await paintShot(shot).catch(() => {}); // the map is a guide: a shot it cannot show is still taken
     cap.shots.push(shot);
     el.flash.classList.remove('flash');
     void el.flash.offsetWidth;
@@ -378,6 +384,78 @@ function initCameras() {
     capture: { source: cap.source, hfov_deg: cap.hfov, screen_angle_deg: screenAngle() },
   };
 }
+
+// ------------------------------------------------------------------ the coverage map
+
+function resetMap() {
+  const canvas = new OffscreenCanvas(MAP_W, MAP_H);
+  const ctx = canvas.getContext('2d', { willReadFrequently: true });
+  ctx.fillStyle = 'rgba(0, 0, 0, 0.55)';
+  ctx.fillRect(0, 0, MAP_W, MAP_H);
+  cap.map = { canvas, ctx, covered: new Uint8Array(MAP_W * MAP_H) };
+}
+
+/** Paints a shot's low-resolution photo where it lies on the sphere (nearest pixel, over the earlier ones). */
+async function paintShot(shot) {
+  const tw = 64, th = Math.max(1, Math.round((64 * shot.height) / shot.width));
+  const bmp = await createImageBitmap(shot.blob, { resizeWidth: tw, resizeHeight: th });
+  const small = new OffscreenCanvas(tw, th).getContext('2d');
+  small.drawImage(bmp, 0, 0);
+  bmp.close();
+  const px = small.getImageData(0, 0, tw, th).data;
+  const f = fovs(shot.width, shot.height).f * (tw / shot.width);
+  const Ct = O.transpose(shot.C);
+  const m = cap.map;
+  const img = m.ctx.getImageData(0, 0, MAP_W, MAP_H);
+  for (let j = 0; j < MAP_H; j++) {
+    const pitch = 90 - ((j + 0.5) * 180) / MAP_H;
+    for (let i = 0; i < MAP_W; i++) {
+      const c = O.mulVec(Ct, O.rayOf(((i + 0.5) * 360) / MAP_W, pitch));
+      if (c[2] <= 0) continue;
+      const u = Math.round((f * c[0]) / c[2] + (tw - 1) / 2), v = Math.round((f * c[1]) / c[2] + (th - 1) / 2);
+      if (u < 0 || v < 0 || u >= tw || v >= th) continue;
+      const k = (j * MAP_W + i) * 4, q = (v * tw + u) * 4;
+      img.data[k] = px[q];
+      img.data[k + 1] = px[q + 1];
+      img.data[k + 2] = px[q + 2];
+      img.data[k + 3] = 255;
+      m.covered[j * MAP_W + i] = 1;
+    }
+  }
+  m.ctx.putImageData(img, 0, 0);
+}
+
+/** The map on screen: the shots so far, the dots, and where the camera points now. */
+function drawMap(C) {
+  const c = el.map;
+  if (!cap.map || !c) return;
+  const dpr = window.devicePixelRatio || 1;
+  if (c.width !== Math.round(c.clientWidth * dpr)) {
+    c.width = Math.round(c.clientWidth * dpr);
+    c.height = Math.round(c.clientHeight * dpr);
+  }
+  const ctx = c.getContext('2d');
+  const sx = c.width / MAP_W, sy = c.height / MAP_H;
+  ctx.drawImage(cap.map.canvas, 0, 0, c.width, c.height);
+  const at = (yaw, pitch) => [(O.wrap360(yaw) / 360) * MAP_W * sx, ((90 - pitch) / 180) * MAP_H * sy];
+  for (const t of cap.targets) {
+    const [x, y] = at(t.yaw_deg, t.pitch_deg);
+    ctx.beginPath();
+    ctx.arc(x, y, 2.5 * dpr, 0, 2 * Math.PI);
+    ctx.fillStyle = t.done ? 'rgba(255,255,255,0.8)' : '#ffb300';
+    ctx.fill();
+  }
+  const a = O.aimOf(C);
+  const [x, y] = at(a.yaw_deg, a.pitch_deg);
+  ctx.beginPath();
+  ctx.arc(x, y, 5 * dpr, 0, 2 * Math.PI);
+  ctx.strokeStyle = '#fff';
+  ctx.lineWidth = 1.5 * dpr;
+  ctx.stroke();
+}
+
+/** The fraction of the coverage map's pixels a shot covers (an equirect's pixels, not solid angle). */
+const coverage = () => (cap.map ? cap.map.covered.reduce((s, v) => s + v, 0) / (MAP_W * MAP_H) : 0);
 
 // ------------------------------------------------------------------ start / stop / finish
 
@@ -444,6 +522,7 @@ export async function start(opts = {}) {
     cap.wakeLock = null; // the screen may dim: not a reason to stop
   }
   makeTargets();
+  resetMap();
   setCaptureState('aiming');
   draw();
 }
@@ -526,7 +605,7 @@ function close() {
 
 export function setupCapture() {
   for (const id of ['capture-start', 'capture-panel', 'capture-video', 'capture-overlay', 'capture-guide', 'capture-count',
-    'capture-shoot', 'capture-finish', 'capture-close', 'capture-message', 'capture-fallback', 'capture-fov', 'capture-flash']) {
+    'capture-shoot', 'capture-finish', 'capture-close', 'capture-message', 'capture-fallback', 'capture-fov', 'capture-flash', 'capture-map']) {
     el[id.replace('capture-', '')] = $(id);
   }
   el.start.addEventListener('click', () => start().catch((e) => {
@@ -554,6 +633,8 @@ export function setupCapture() {
     init: () => (cap.shots.length ? initCameras() : null),
     /** After finish(): [{name, deg}] how far the sensor's rotation of each shot was from the one found. */
     sensorOff: () => cap.sensorOff ?? null,
+    /** The fraction of the coverage map (an equirect) the shots so far cover. */
+    coverage,
     /** After finish(): where the stitch started from ('automatic', 'sensor', or 'sensor (…)' after a fallback). */
     get startUsed() { return cap.startUsed ?? null; },
     get state() { return cap.state; },

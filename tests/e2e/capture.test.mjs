@@ -333,15 +333,20 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       if (k < 0) break;
       const t = targets[k];
       const prev = truth.images.at(-1)?.aim ?? from;
-      for (const s of [0.3, 0.6, 0.9]) {
-        await aimAt(prev[0] + s * O.yawDiff(t.yaw_deg, prev[0]), prev[1] + s * (t.pitch_deg - prev[1]), 0, theta);
-        await page.waitForTimeout(120);
-      }
       const shake = 4 * (r() - 0.5);
       const pitch = Math.abs(t.pitch_deg) + Math.abs(shake) > 90 ? Math.sign(t.pitch_deg) * (90 - Math.abs(shake)) : t.pitch_deg + shake;
       const aim = [t.yaw_deg + 4 * (r() - 0.5), pitch, 6 * (r() - 0.5)];
       const count = truth.images.length;
-      // with a drift, the phone truly points drift° left of where the sensor says
+      const coveredBefore = await page.evaluate(() => window.spheremosaic.capture.coverage());
+      // with a drift, the phone truly points drift° left of where the sensor says (that view is
+      // drawn first: a slow fake camera must not lag the shutter)
+      // on the way there, never within 8° of the dot (no shot while moving)
+      const dist = O.offAxisDeg(O.cameraFromAim(...prev), O.rayOf(t.yaw_deg, t.pitch_deg));
+      for (const s of [0.3, 0.6, 0.9]) {
+        if ((1 - s) * dist < 8) break;
+        await aimAt(prev[0] + s * O.yawDiff(t.yaw_deg, prev[0]), prev[1] + s * (t.pitch_deg - prev[1]), 0, theta);
+        await page.waitForTimeout(120);
+      }
       const trueAim = drift ? [aim[0] - drift(count), aim[1], aim[2]] : null;
       if (trueAim) await page.evaluate((R) => window.__camera.setTrue(R), O.deviceFromCamera(O.cameraFromAim(...trueAim), theta));
       await aimAt(...aim, theta);
@@ -352,6 +357,8 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       // Chromium rounds what the sensor reports (to 0.1°, against fingerprinting): the truth is
       // the rotation the camera's view was drawn from, read back from the fake camera
       // (as rotations: near straight up or down the heading alone says little)
+      const covered = await page.evaluate(() => window.spheremosaic.capture.coverage());
+      assert.ok(covered > coveredBefore + 0.005, `the coverage map grew with ${shot.name}: ${coveredBefore} → ${covered}`);
       const off = O.angleBetween(O.cameraFromAim(shot.yaw_deg, shot.pitch_deg, shot.roll_deg), O.cameraFromAim(...aim));
       assert.ok(off < 0.2, `${shot.name}: the shot's rotation is ${off}° from the one set`);
       const drawn = await page.evaluate(() => window.__camera.trueR ?? window.__camera.R);
