@@ -275,7 +275,8 @@ async function checkOutputs(cmd, f) {
 function settingsFor(output, s) {
   const ext = extname(output).slice(1).toLowerCase();
   const covered = ['jpg', 'jpeg'].includes(ext) && (s.projection ?? 'equirect') === 'equirect' && s.region === undefined && s.seam === undefined;
-  return covered ? { ...s, covered: true } : s;
+  // (and encoded in the core: its pixels never copied out to JS and back)
+  return covered ? { ...s, covered: true, jpeg: true } : s;
 }
 
 /** Writes a render as the native CLI does: by the extension; a JPEG sphere with GPano; cube faces. */

@@ -243,7 +243,7 @@ export async function runAlignment(m, { onProgress, pause, aborted, signal, sear
   }
 }
 
-const RENDER_KEYS = new Set(['width', 'nativeScale', 'native_scale', 'projection', 'blend', 'seams', 'exposure', 'level', 'yaw', 'pitch', 'roll', 'region', 'seam', 'covered', 'signal']);
+const RENDER_KEYS = new Set(['width', 'nativeScale', 'native_scale', 'projection', 'blend', 'seams', 'exposure', 'level', 'yaw', 'pitch', 'roll', 'region', 'seam', 'covered', 'jpeg', 'signal']);
 
 /** The core's render settings from the library's (camelCase or the core's own keys); unknown keys are refused. */
 export function renderSettings(o = {}) {
@@ -266,6 +266,7 @@ export function renderSettings(o = {}) {
   put('region', o.region);
   put('seam', o.seam);
   put('covered', o.covered);
+  put('jpeg', o.jpeg);
   return s;
 }
 

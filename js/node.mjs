@@ -100,6 +100,7 @@ export async function encodeImage(img, format = 'png', { gpano = true } = {}) {
   const fmt = String(format).toLowerCase().replace(/^\./, '');
   const jpeg = fmt === 'jpg' || fmt === 'jpeg';
   // A covered render ({covered: true}): the part the photos cover, placed on its sphere by `crop`.
+  if (jpeg && img.jpeg) return img.jpeg; // (rendered with {covered: true, jpeg: true}: the CLI's file already)
   if (jpeg && gpano && img.crop) return w.coveredJpeg(img.width, img.height, img.rgba, img.crop.fullWidth, img.crop.left, img.crop.top);
   const full = img.width === 2 * img.height && img.projection !== 'cylindrical';
   if ((fmt === 'jpg' || fmt === 'jpeg') && gpano && full) return w.equirectJpeg(img.width, img.height, img.rgba).jpeg;
@@ -237,6 +238,7 @@ function result(r, s) {
     width: first.width,
     height: first.height,
     rgba: first.rgba,
+    ...(first.jpeg ? { jpeg: first.jpeg } : {}),
     projection: s.projection ?? 'equirect',
     blend: r.blend,
     notes: r.notes,

@@ -184,6 +184,12 @@ export interface RenderOptions {
    */
   covered?: boolean;
   /**
+   * Node, with `covered`: the part encoded as the CLI's JPEG (quality 92, GPano XMP) inside the
+   * core, returned as `jpeg` (no `rgba`), so its pixels are never copied out and back;
+   * `encodeImage(mosaic, 'jpg')` then returns those bytes.
+   */
+  jpeg?: boolean;
+  /**
    * Abort stops the render. Node: with a signal the render runs in a worker thread (the photos
    * decoded again there; the alignment keeps the photos given to align() for it), which an abort
    * ends at once; browsers: the worker is replaced.
@@ -208,6 +214,8 @@ export interface Image {
 }
 
 export interface Mosaic extends Image {
+  /** With `{covered: true, jpeg: true}` (Node): the file's bytes. */
+  jpeg?: Uint8Array;
   projection: 'equirect' | 'cylindrical' | 'cubemap';
   blend: 'multiband' | 'feather';
   notes: string[];

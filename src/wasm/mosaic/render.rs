@@ -21,13 +21,14 @@ impl Mosaic {
     /// blend: "multiband" | "feather" (default: multi-band while it fits), seams: "optimal" | "nearest"
     /// (where multi-band switches photos; default optimal, around moving things), exposure: true,
     /// level: false, yaw, pitch, roll (degrees), region: [x, y, w, h], seam: [i, j, size?],
-    /// covered: false}`. `native_scale`: `2π f` of the render copies. `covered`: only the part of
+    /// covered: false, jpeg: false}`. `native_scale`: `2π f` of the render copies. `covered`: only the part of
     /// the equirectangular mosaic the photos cover (as the CLI's JPEG), rendered band by band
     /// beyond 2²⁵ pixels, so the photos' own detail fits in memory.
     /// Returns `{images: [{name, width, height, rgba: Uint8Array}], width, blend, levelled_deg,
     /// notes, crop}`: one image, or the six cube faces (`name` front, right, …) for a cube map;
     /// `crop` (with `covered`) `{fullWidth, fullHeight, left, top, width, height}` places the
-    /// image on the sphere (the GPano fields), else `null`. `onProgress(fraction)`, if given, is
+    /// image on the sphere (the GPano fields), else `null`; with `jpeg` (and `covered`, Node build)
+    /// the image carries `jpeg: Uint8Array` (the CLI's file) instead of `rgba`. `onProgress(fraction)`, if given, is
     /// called as a covered render's bands are done (a worker can post it while the call runs).
     pub fn render(
         &mut self,
@@ -54,6 +55,11 @@ impl Mosaic {
                 "a region or seam crops the equirectangular or cylindrical mosaic, not a cube map",
             ));
         }
+        if s.jpeg && !s.covered {
+            return Err(bad(
+                "jpeg encodes the covered part: give covered: true with it",
+            ));
+        }
         if s.covered && (cube || region.is_some()) {
             return Err(bad(
                 "covered crops the equirectangular mosaic to the photos: not with a cube map, a \
@@ -77,6 +83,11 @@ impl Mosaic {
             let (img, g) = self
                 .with_render_images(|images| render_covered(images, &plan, &mut done))
                 .map_err(js)?;
+            if s.jpeg {
+                out.push(&covered_jpeg_object(&img, &g)?);
+            } else {
+                out.push(&image_object("mosaic", &img)?);
+            }
             let c = js_sys::Object::new();
             set(&c, "fullWidth", JsValue::from(g.full_width as u32))?;
             set(&c, "fullHeight", JsValue::from(g.full_height as u32))?;
@@ -85,7 +96,6 @@ impl Mosaic {
             set(&c, "width", JsValue::from(g.cropped_width as u32))?;
             set(&c, "height", JsValue::from(g.cropped_height as u32))?;
             crop = c.into();
-            out.push(&image_object("mosaic", &img)?);
         } else {
             let pano = self
                 .with_render_images(|images| match region {
@@ -201,6 +211,36 @@ impl Mosaic {
     }
 }
 
+/// `{name: "mosaic", width, height, jpeg: Uint8Array}`: the covered part `img`, placed by `g`,
+/// as the CLI writes it.
+#[cfg(feature = "wasm-codec")]
+fn covered_jpeg_object(
+    img: &crate::imaging::image::RgbaImage,
+    g: &crate::formats::xmp::GPano,
+) -> Result<JsValue, JsError> {
+    let bytes = crate::pipeline::codec::encode_jpeg_with_gpano(img, g, 92).map_err(js)?;
+    let o = js_sys::Object::new();
+    set(&o, "name", JsValue::from_str("mosaic"))?;
+    set(&o, "width", JsValue::from(img.width as u32))?;
+    set(&o, "height", JsValue::from(img.height as u32))?;
+    set(
+        &o,
+        "jpeg",
+        js_sys::Uint8Array::from(bytes.as_slice()).into(),
+    )?;
+    Ok(o.into())
+}
+
+#[cfg(not(feature = "wasm-codec"))]
+fn covered_jpeg_object(
+    _: &crate::imaging::image::RgbaImage,
+    _: &crate::formats::xmp::GPano,
+) -> Result<JsValue, JsError> {
+    Err(bad(
+        "jpeg: this build has no JPEG encoder (the Node build has): encode the pixels instead",
+    ))
+}
+
 /// The render settings of [`Mosaic::render`], with the native CLI's defaults.
 #[derive(serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -218,6 +258,9 @@ struct JsRender {
     region: Option<[usize; 4]>,
     seam: Option<Vec<usize>>,
     covered: bool,
+    /// With `covered`: the part as the CLI's JPEG (quality 92, GPano), encoded here, so its pixels
+    /// are never copied out to JS and back (the Node build, which has the codecs).
+    jpeg: bool,
 }
 
 impl JsRender {
@@ -251,6 +294,7 @@ impl Default for JsRender {
             region: None,
             seam: None,
             covered: false,
+            jpeg: false,
         }
     }
 }
