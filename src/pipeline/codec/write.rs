@@ -150,8 +150,11 @@ fn create_temp(p: &Path) -> Result<(PathBuf, File)> {
 pub fn check_writable(p: &Path) -> Result<()> {
     check_target(p)?;
     make_folder(p)?;
-    let (tmp, f) = create_temp(p)?;
-    drop(f);
+    // (The file is closed at the end of the block, before it is removed.)
+    let tmp = {
+        let (tmp, _file) = create_temp(p)?;
+        tmp
+    };
     let _ = std::fs::remove_file(&tmp);
     Ok(())
 }
@@ -163,14 +166,13 @@ pub fn write_file(p: &Path, bytes: &[u8]) -> Result<()> {
     make_folder(p)?;
     let dir = folder_of(p);
     remove_stale(p);
-    let (tmp, mut f) = create_temp(p)?;
-    let res = f
-        .write_all(bytes)
-        .and_then(|()| f.sync_all())
-        .and_then(|()| {
-            drop(f);
-            std::fs::rename(&tmp, p)
-        });
+    // (Written, flushed and closed in the block, then renamed.)
+    let (tmp, written) = {
+        let (tmp, mut f) = create_temp(p)?;
+        let written = f.write_all(bytes).and_then(|()| f.sync_all());
+        (tmp, written)
+    };
+    let res = written.and_then(|()| std::fs::rename(&tmp, p));
     if let Err(e) = res {
         let _ = std::fs::remove_file(&tmp);
         return Err(Error::write(p, e));
