@@ -141,11 +141,14 @@ fn cli_rejects_unreadable_and_non_image_files_and_grid_mismatch() {
     std::fs::create_dir_all(&dir).unwrap();
     let txt = dir.join("notes.png");
     std::fs::write(&txt, "this is not an image").unwrap();
+    // (Two files: one file given twice is refused first, as the same photo twice.)
+    let txt2 = dir.join("notes2.png");
+    std::fs::write(&txt2, "nor is this").unwrap();
     let out = dir.join("o.json");
     let (ok, err) = cli(&[
         "align",
         txt.to_str().unwrap(),
-        txt.to_str().unwrap(),
+        txt2.to_str().unwrap(),
         "--grid",
         "0:2",
         "--hfov",
