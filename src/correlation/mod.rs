@@ -18,6 +18,12 @@
 //! of g (and `s̃ = g̃·n'`); the intrinsics derivatives (f, cx, cy, k1, k2, the source side through U
 //! included) are those of [`crate::geometry::camera::warp_point`]. Without distortion the pass runs the
 //! pinhole instantiation of the loop unchanged.
+//!
+//! **Fisheye lenses** ([`crate::geometry::Lens`]): `r = R_b R_aᵀ ray_a(n_u)`, `n' = P(r)` through the
+//! lens, and `∂e/∂θ_b = R_bᵀ j'` with `j' = 2f (J_Pᵀ g̃) × r` (`J_P = ∂n'/∂r`; the pinhole formula
+//! above is this for `P(r) = (r_x, r_y)/r_z`). Such a pass runs [`accumulate_direction_reference`]
+//! (per pixel, f64): a fisheye's source rows are not lines in the target, so the row intervals and
+//! the f32 lanes of the fast path do not apply; the pinhole keeps the fast path.
 
 pub(crate) mod solver;
 mod sums;
@@ -711,6 +717,10 @@ pub fn accumulate_direction_between(
     level: usize,
     opts: &TermOptions,
 ) -> DirectionSums {
+    if !(ka.lens.is_rectilinear() && kb.lens.is_rectilinear()) {
+        // A fisheye's rows do not map to lines: the per-pixel f64 form, exact for every lens.
+        return accumulate_direction_reference(src, dst, qa, qb, ka, kb, level, opts);
+    }
     let k = kb;
     let rb = quat_to_mat(qb);
     let m = rb * quat_to_mat(qa).transpose();
@@ -856,6 +866,7 @@ pub fn accumulate_direction_reference(
     let kl = k.at_level(level);
     let ksrc = ka.at_level(level);
     let sigma = intrinsics_scale(level, kl.f);
+    let pinhole = ka.lens.is_rectilinear() && kb.lens.is_rectilinear();
     let nk = if distorted_path(k, opts) {
         intrinsics_count(opts)
     } else {
@@ -881,7 +892,7 @@ pub fn accumulate_direction_reference(
             let Some(wp) = warp_point_between(&ksrc, &kl, m, u as f64, v as f64) else {
                 continue;
             };
-            if wp.r.z <= 1e-6 {
+            if pinhole && wp.r.z <= 1e-6 {
                 continue;
             }
             let (px, py) = (wp.p.x as f32, wp.p.y as f32);
@@ -897,7 +908,12 @@ pub fn accumulate_direction_reference(
             let gt = wp.jd.transpose() * g;
             let (xn, yn) = (wp.n.x, wp.n.y);
             let st = gt.x * xn + gt.y * yn;
-            let j = DVec3::new(gt.y + yn * st, -gt.x - xn * st, gt.x * yn - gt.y * xn) * (2.0 * f);
+            // Any lens: j' = 2f (J_Pᵀ g̃) × r, which for the pinhole is the closed form.
+            let j = if pinhole {
+                DVec3::new(gt.y + yn * st, -gt.x - xn * st, gt.x * yn - gt.y * xn) * (2.0 * f)
+            } else {
+                (wp.jp[0] * gt.x + wp.jp[1] * gt.y).cross(wp.r) * (2.0 * f)
+            };
             // Huber: ρ = e² below δ, 2δ|e| − δ² above; ψ = ρ′/2 in the gradient, the
             // Gauss–Newton weight ρ″/2 (1 or 0) in the Hessian.
             let delta = opts.huber_delta as f64;

@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::geometry::rotation::{from_yaw_pitch_roll, normalize};
+use crate::geometry::Lens;
 use crate::imaging::image::Plane;
 
 /// A smooth image with exact analytic gradient, so finite differences of the objective test the
@@ -33,20 +34,35 @@ fn setup() -> (GradPlane, GradPlane, Quat, Quat, Intrinsics) {
 const LENSES: [(f64, f64); 2] = [(0.0, 0.0), (-0.07, 0.015)];
 
 fn setup_lens(k1: f64, k2: f64) -> (GradPlane, GradPlane, Quat, Quat, Intrinsics) {
+    setup_projection(k1, k2, Lens::Rectilinear)
+}
+
+/// [`setup_lens`] through the projection `lens`.
+fn setup_projection(
+    k1: f64,
+    k2: f64,
+    lens: Lens,
+) -> (GradPlane, GradPlane, Quat, Quat, Intrinsics) {
     let k = Intrinsics {
         k1,
         k2,
+        lens,
         ..Intrinsics::new(150.0, 80.3, 59.1)
     };
     let qa = from_yaw_pitch_roll(0.05, 0.02, 0.01);
     let qb = from_yaw_pitch_roll(0.05 - 0.45, 0.02 + 0.4, 0.03);
-    (
-        smooth_plane(160, 120, 0.0),
-        smooth_plane(480, 360, 1.3),
-        qa,
-        qb,
-        k,
-    )
+    // A fisheye's target: a plane whose bilinear interpolant is exact (its slope is the stored
+    // gradient), so the check is of the warp's derivatives alone; the smooth plane's 1 %
+    // interpolation error does not cancel in a fisheye's smaller gradient sums.
+    let target = if lens.is_rectilinear() {
+        smooth_plane(480, 360, 1.3)
+    } else {
+        let val = Plane::from_fn(480, 360, |u, v| 0.01 * u as f32 - 0.007 * v as f32);
+        let gx = Plane::from_fn(480, 360, |_, _| 0.01);
+        let gy = Plane::from_fn(480, 360, |_, _| -0.007);
+        GradPlane::new(&val, &gx, &gy)
+    };
+    (smooth_plane(160, 120, 0.0), target, qa, qb, k)
 }
 
 fn one_way(
@@ -127,8 +143,12 @@ fn tangent_gradient_and_hessian_match_finite_differences() {
 }
 
 fn tangent_fd(k1: f64, k2: f64) {
+    tangent_fd_through(k1, k2, Lens::Rectilinear)
+}
+
+fn tangent_fd_through(k1: f64, k2: f64, lens: Lens) {
     use crate::geometry::rotation::retract;
-    let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
+    let (pa, pb, qa, qb, k) = setup_projection(k1, k2, lens);
     let sys = one_way(&pa, &pb, qa, qb, &k, 0);
     let (g_a, g_b, _, _, h_bb) = sys.rotation_blocks();
     // H = Σ j jᵀ with j from central differences of the residual vector.
@@ -164,12 +184,12 @@ fn tangent_fd(k1: f64, k2: f64) {
         let fd_a = (e(retract(qa, t), qb) - e(retract(qa, -t), qb)) / 2e-4;
         assert!(
             rel_close(fd_b, 2.0 * g_b[axis], 0.01),
-            "b axis {axis}: {fd_b} vs {}",
+            "{lens} b axis {axis}: {fd_b} vs {}",
             2.0 * g_b[axis]
         );
         assert!(
             rel_close(fd_a, 2.0 * g_a[axis], 0.01),
-            "a axis {axis}: {fd_a} vs {}",
+            "{lens} a axis {axis}: {fd_a} vs {}",
             2.0 * g_a[axis]
         );
     }
@@ -183,7 +203,11 @@ fn intrinsics_gradient_matches_finite_differences() {
 }
 
 fn intrinsics_fd(k1: f64, k2: f64) {
-    let (pa, pb, qa, qb, k) = setup_lens(k1, k2);
+    intrinsics_fd_through(k1, k2, Lens::Rectilinear)
+}
+
+fn intrinsics_fd_through(k1: f64, k2: f64, lens: Lens) {
+    let (pa, pb, qa, qb, k) = setup_projection(k1, k2, lens);
     let n = if k.has_distortion() { N_INTRINSICS } else { 3 };
     for level in [0usize, 1] {
         // The same level-`level` camera for every level, so the support stays inside.
@@ -213,10 +237,38 @@ fn intrinsics_fd(k1: f64, k2: f64) {
             let an = 2.0 * sys.ab.g_int[c];
             assert!(
                 rel_close(fd, an, 0.01),
-                "k1 {k1} level {level} param {c}: fd {fd} vs {an}"
+                "{lens} k1 {k1} level {level} param {c}: fd {fd} vs {an}"
             );
         }
     }
+}
+
+/// Every fisheye projection, with and without distortion: the rotation gradient and
+/// Gauss–Newton Hessian, and the gradient of f, cx, cy (k1, k2) at two levels, against finite
+/// differences of the objective (the per-pixel path, [`accumulate_direction_reference`]).
+#[test]
+fn every_lens_gradients_match_finite_differences() {
+    for lens in &Lens::ALL[1..] {
+        for (k1, k2) in LENSES {
+            let (pa, pb, qa, qb, k) = setup_projection(k1, k2, *lens);
+            assert_eq!(
+                one_way(&pa, &pb, qa, qb, &k, 0).count(),
+                160 * 120,
+                "{lens}"
+            );
+            tangent_fd_through(k1, k2, *lens);
+            intrinsics_fd_through(k1, k2, *lens);
+        }
+    }
+}
+
+/// A fisheye's pass is not the pinhole's: through the lens the same cameras give other terms.
+#[test]
+fn a_fisheye_pass_differs_from_the_pinhole_pass() {
+    let (pa, pb, qa, qb, k) = setup_projection(0.0, 0.0, Lens::Equisolid);
+    let fish = one_way(&pa, &pb, qa, qb, &k, 0).sse();
+    let pin = one_way(&pa, &pb, qa, qb, &k.with_lens(Lens::Rectilinear), 0).sse();
+    assert!((fish - pin).abs() > 1e-3 * pin.abs(), "{fish} vs {pin}");
 }
 
 #[test]

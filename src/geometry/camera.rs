@@ -12,11 +12,17 @@
 //! where it is monotone in the radius (`D′(r) = 1 + 3 k1 r² + 5 k2 r⁴ > 0`, i.e. `r² <`
 //! [`Intrinsics::fold_radius2`]): a ray beyond that radius does not project (a real lens images no
 //! point twice), and a pixel beyond `D(fold)` has no ray.
+//!
+//! **Projection** ([`Lens`]): for a fisheye, `n_u = L(θ) (x, y)/ρ` replaces `(x/z, y/z)` (θ the
+//! angle off the axis, [`crate::geometry::lens`]); k1, k2 then act on it as above and the pixel is
+//! `f n_d + c`, the convention of `synth.py --lens` and Hugin. The rectilinear lens (`L = tan θ`)
+//! keeps the pinhole code unchanged, so pinhole results are bit-identical to before lenses existed.
 
 use glam::{DMat2, DMat3, DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{num, Error, Result};
+pub use crate::geometry::lens::Lens;
 
 /// Shared internal calibration: focal length and principal point in full-resolution pixels, and the
 /// radial distortion coefficients (see the module doc; 0 = pinhole, the default when absent).
@@ -29,10 +35,17 @@ pub struct Intrinsics {
     pub k1: f64,
     #[serde(default, skip_serializing_if = "is_zero")]
     pub k2: f64,
+    /// The projection (rectilinear, the default, when absent).
+    #[serde(default, skip_serializing_if = "is_rectilinear")]
+    pub lens: Lens,
 }
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+fn is_rectilinear(l: &Lens) -> bool {
+    l.is_rectilinear()
 }
 
 impl Intrinsics {
@@ -45,7 +58,30 @@ impl Intrinsics {
             cy,
             k1: 0.0,
             k2: 0.0,
+            lens: Lens::Rectilinear,
         }
+    }
+
+    /// The same camera with projection `lens` (f, c, k1, k2 kept).
+    #[inline]
+    pub fn with_lens(self, lens: Lens) -> Self {
+        Self { lens, ..self }
+    }
+
+    /// Focal length from a horizontal field of view (degrees) through `lens`:
+    /// `f = (W/2) / L(hfov/2)` (so a fisheye's hfov may exceed 180°, up to twice its reach).
+    pub fn from_hfov_lens(lens: Lens, hfov_deg: f64, width: usize, height: usize) -> Result<Self> {
+        if lens.is_rectilinear() {
+            return Self::from_hfov(hfov_deg, width, height);
+        }
+        let top = 2.0 * lens.max_theta().to_degrees() - 1.0;
+        if !(hfov_deg.is_finite() && hfov_deg > 1.0 && hfov_deg < top) {
+            return Err(Error::InvalidIntrinsics(format!(
+                "horizontal field of view {hfov_deg}° must be between 1° and {top}° for a {lens} lens"
+            )));
+        }
+        let f = width as f64 / (2.0 * lens.radius(hfov_deg.to_radians() / 2.0));
+        Ok(Self::centred(f, width, height).with_lens(lens))
     }
 
     /// Focal length from a horizontal field of view (degrees) for an image of `width` pixels, with
@@ -95,9 +131,14 @@ impl Intrinsics {
         k
     }
 
-    /// Horizontal field of view in degrees for an image of `width` pixels (of the pinhole part).
+    /// Horizontal field of view in degrees for an image of `width` pixels (through the lens,
+    /// without the distortion; at most twice the lens's reach).
     pub fn hfov_deg(&self, width: usize) -> f64 {
-        (2.0 * (width as f64 / (2.0 * self.f)).atan()).to_degrees()
+        let r = width as f64 / (2.0 * self.f);
+        if self.lens.is_rectilinear() {
+            return (2.0 * r.atan()).to_degrees();
+        }
+        (2.0 * self.lens.theta(r).unwrap_or(self.lens.max_theta())).to_degrees()
     }
 
     /// Checks the values are usable (finite, positive focal, finite distortion).
@@ -134,7 +175,7 @@ impl Intrinsics {
         self.validate()?;
         let long = width.max(height) as f64;
         let fov = 2.0 * (long / (2.0 * self.f)).atan().to_degrees();
-        if !(0.5..=179.5).contains(&fov) {
+        if self.lens.is_rectilinear() && !(0.5..=179.5).contains(&fov) {
             return Err(Error::InvalidIntrinsics(format!(
                 "focal length f = {} px gives a {width}×{height} photo a {}° field of view; \
                  give f = W / (2 tan(fov/2)) for a field of view of 0.5° to 179.5° \
@@ -325,20 +366,39 @@ impl Intrinsics {
     /// The ray of pixel `(u, v)`: `(U((u − cx)/f, (v − cy)/f), 1)` (not normalised; z = 1). A pixel
     /// beyond the fold (rejected by [`Intrinsics::validate_for_size`] for real images) gets the
     /// pinhole ray instead.
+    ///
+    /// Through a fisheye the ray is a unit vector, and a pixel beyond the lens's reach (outside
+    /// an equisolid's or orthographic's image of the whole sphere) gets the ray at the reach.
     #[inline]
     pub fn unproject(&self, u: f64, v: f64) -> DVec3 {
         let nd = DVec2::new((u - self.cx) / self.f, (v - self.cy) / self.f);
         let n = self.undistort(nd).unwrap_or(nd);
-        DVec3::new(n.x, n.y, 1.0)
+        if self.lens.is_rectilinear() {
+            return DVec3::new(n.x, n.y, 1.0);
+        }
+        self.lens.to_ray_clamped(n)
     }
 
-    /// Pixel of a camera ray; `None` when the ray points behind the camera or beyond the fold.
+    /// The ray of pixel `(u, v)`, `None` where the pixel has no ray (beyond the fold or the
+    /// lens's reach).
+    #[inline]
+    pub fn try_unproject(&self, u: f64, v: f64) -> Option<DVec3> {
+        let nd = DVec2::new((u - self.cx) / self.f, (v - self.cy) / self.f);
+        self.lens.to_ray(self.undistort(nd)?)
+    }
+
+    /// Pixel of a camera ray; `None` when the ray is beyond the lens's reach (behind a
+    /// rectilinear camera) or beyond the fold.
     #[inline]
     pub fn project(&self, r: DVec3) -> Option<(f64, f64)> {
-        if r.z <= 1e-9 {
-            return None;
-        }
-        let n = DVec2::new(r.x / r.z, r.y / r.z);
+        let n = if self.lens.is_rectilinear() {
+            if r.z <= 1e-9 {
+                return None;
+            }
+            DVec2::new(r.x / r.z, r.y / r.z)
+        } else {
+            self.lens.to_plane(r)?
+        };
         if self.has_distortion() && n.length_squared() >= self.fold_radius2() {
             return None;
         }
@@ -403,9 +463,12 @@ impl std::str::FromStr for RadialTerms {
 pub struct WarpPoint {
     /// Target pixel.
     pub p: DVec2,
-    /// Target ray `r = M (n_u, 1)` and its undistorted normalised coordinates `n' = (r_x, r_y)/r_z`.
+    /// Target ray `r = M ray_a(n_u)` and its undistorted normalised coordinates `n' = P(r)`
+    /// (pinhole: `ray_a = (n_u, 1)`, `P(r) = (r_x, r_y)/r_z`; a fisheye: [`Lens`]).
     pub r: DVec3,
     pub n: DVec2,
+    /// `∂n'/∂r` as two rows: `∂p/∂θ = f J_D J_P ∂r/∂θ`.
+    pub jp: [DVec3; 2],
     /// `J_D(n')`: the rotation derivatives of p are those of the pinhole warp times `f J_D`.
     pub jd: DMat2,
     /// `∂p/∂(f, cx, cy, k1, k2)` (same K on both sides, the level's values). With two focal
@@ -444,11 +507,30 @@ pub fn warp_point_between(
 ) -> Option<WarpPoint> {
     let nd = DVec2::new((u - ka.cx) / ka.f, (v - ka.cy) / ka.f);
     let nu = ka.undistort(nd)?;
-    let r = m * DVec3::new(nu.x, nu.y, 1.0);
-    if r.z <= 1e-9 {
-        return None;
-    }
-    let n = DVec2::new(r.x / r.z, r.y / r.z);
+    let pinhole = ka.lens.is_rectilinear() && kb.lens.is_rectilinear();
+    // Source ray and its derivative along n_u (pinhole: (n_u, 1), ∂ = the x, y axes).
+    let (ra, ja) = if pinhole {
+        (DVec3::new(nu.x, nu.y, 1.0), [DVec3::X, DVec3::Y])
+    } else {
+        ka.lens.to_ray_jacobian(nu)?
+    };
+    let r = m * ra;
+    let (n, jp) = if pinhole {
+        if r.z <= 1e-9 {
+            return None;
+        }
+        let n = DVec2::new(r.x / r.z, r.y / r.z);
+        let iz = 1.0 / r.z;
+        (
+            n,
+            [
+                DVec3::new(iz, 0.0, -n.x * iz),
+                DVec3::new(0.0, iz, -n.y * iz),
+            ],
+        )
+    } else {
+        kb.lens.to_plane_jacobian(r)?
+    };
     let rn2 = n.length_squared();
     if kb.has_distortion() && rn2 >= kb.fold_radius2() {
         return None;
@@ -477,17 +559,24 @@ pub fn warp_point_between(
         n * (kb.f * rn2),
         n * (kb.f * rn2 * rn2),
     ];
-    let iz = 1.0 / r.z;
     let mut dp = [DVec2::ZERO; 5];
+    let (ma, mb) = (m * ja[0], m * ja[1]);
     for c in 0..5 {
-        let dr = m.x_axis * dnu[c].x + m.y_axis * dnu[c].y;
-        let dn = DVec2::new(dr.x - n.x * dr.z, dr.y - n.y * dr.z) * iz;
+        let dn = if pinhole {
+            let iz = 1.0 / r.z;
+            let dr = m.x_axis * dnu[c].x + m.y_axis * dnu[c].y;
+            DVec2::new(dr.x - n.x * dr.z, dr.y - n.y * dr.z) * iz
+        } else {
+            let dr = ma * dnu[c].x + mb * dnu[c].y;
+            DVec2::new(jp[0].dot(dr), jp[1].dot(dr))
+        };
         dp[c] = jd * dn * kb.f + direct[c];
     }
     Some(WarpPoint {
         p,
         r,
         n,
+        jp,
         jd,
         dp,
         dp_ln_fb: n * (lp * kb.f),
@@ -717,6 +806,21 @@ mod tests {
         }
     }
 
+    /// The two cameras with parameter `n` bumped by `s`: 0..5 the shared ones (f scaling both per
+    /// unit of f_b, cx, cy, k1, k2), 5 ln f_b alone.
+    fn bumped(ka: Intrinsics, kb: Intrinsics, n: usize, s: f64) -> (Intrinsics, Intrinsics) {
+        let (mut a, mut b) = (ka, kb);
+        match n {
+            0 => (a.f *= 1.0 + s / kb.f, b.f += s),
+            1 => (a.cx += s, b.cx += s),
+            2 => (a.cy += s, b.cy += s),
+            3 => (a.k1 += s, b.k1 += s),
+            4 => (a.k2 += s, b.k2 += s),
+            _ => ((), b.f *= s.exp()),
+        };
+        (a, b)
+    }
+
     #[test]
     fn warp_between_two_focal_lengths_matches_finite_differences() {
         let qi = crate::geometry::rotation::normalize([0.99, 0.02, 0.1, -0.03]).unwrap();
@@ -741,15 +845,7 @@ mod tests {
                 for n in 0..6 {
                     let h = if n < 3 { 1e-4 } else { 1e-6 };
                     let bump = |s: f64| {
-                        let (mut a, mut b) = (ka, kb);
-                        match n {
-                            0 => (a.f *= 1.0 + s / kb.f, b.f += s),
-                            1 => (a.cx += s, b.cx += s),
-                            2 => (a.cy += s, b.cy += s),
-                            3 => (a.k1 += s, b.k1 += s),
-                            4 => (a.k2 += s, b.k2 += s),
-                            _ => ((), b.f *= s.exp()),
-                        };
+                        let (a, b) = bumped(ka, kb, n, s);
                         warp2(&a, &b, u, v)
                     };
                     let fd = (bump(h) - bump(-h)) / (2.0 * h);
@@ -761,6 +857,115 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// A 150° camera (100° for the lenses that reach 90°) for lens `l` on a 900×600 photo, with distortion.
+    fn lens_camera(l: Lens) -> Intrinsics {
+        let hfov = if l.max_theta() > 2.0 { 150.0 } else { 100.0 };
+        Intrinsics {
+            k1: -0.02,
+            k2: 0.004,
+            cx: 452.0,
+            cy: 297.5,
+            ..Intrinsics::from_hfov_lens(l, hfov, 900, 600).unwrap()
+        }
+    }
+
+    #[test]
+    fn every_lens_round_trips_pixels() {
+        for l in Lens::ALL {
+            let k = lens_camera(l);
+            assert!(k.validate_for_size(900, 600).is_ok(), "{l}");
+            for (u, v) in [(0.0, 0.0), (899.0, 599.0), (452.0, 297.5), (100.5, 400.25)] {
+                let ray = k.unproject(u, v);
+                assert_eq!(Some(ray), k.try_unproject(u, v));
+                let (pu, pv) = k.project(ray * 2.5).unwrap();
+                assert!(
+                    (pu - u).abs() < 1e-8 && (pv - v).abs() < 1e-8,
+                    "{l} ({u}, {v})"
+                );
+            }
+            // The lens, not the pinhole: a point 80° off the axis lands at f L(80°) (k = 0).
+            let k0 = Intrinsics {
+                k1: 0.0,
+                k2: 0.0,
+                ..k
+            };
+            let t = 80f64.to_radians();
+            let (pu, _) = k0.project(DVec3::new(t.sin(), 0.0, t.cos())).unwrap();
+            assert!((pu - k0.cx - k0.f * l.radius(t)).abs() < 1e-9, "{l}");
+        }
+        // A fisheye sees beside and behind itself; the pinhole does not.
+        let fish = lens_camera(Lens::Equidistant);
+        assert!(fish.project(DVec3::new(1.0, 0.0, -0.2)).is_some());
+        assert!(lens_camera(Lens::Rectilinear)
+            .project(DVec3::new(1.0, 0.0, -0.2))
+            .is_none());
+        let fov = Intrinsics::from_hfov_lens(Lens::Equisolid, 150.0, 900, 600).unwrap();
+        assert!((fov.hfov_deg(900) - 150.0).abs() < 1e-9);
+        assert!(Intrinsics::from_hfov_lens(Lens::Equidistant, 200.0, 900, 600).is_ok());
+        assert!(Intrinsics::from_hfov_lens(Lens::Orthographic, 200.0, 900, 600).is_err());
+    }
+
+    #[test]
+    fn every_lens_warp_jacobian_matches_finite_differences() {
+        let qi = crate::geometry::rotation::normalize([0.98, 0.05, 0.15, -0.03]).unwrap();
+        let qj = crate::geometry::rotation::normalize([0.97, -0.01, -0.1, 0.05]).unwrap();
+        let m = quat_to_mat(qj) * quat_to_mat(qi).transpose();
+        for l in Lens::ALL {
+            let kb = lens_camera(l);
+            let ka = Intrinsics {
+                f: kb.f * 1.03,
+                cx: kb.cx - 9.0,
+                cy: kb.cy + 5.0,
+                ..kb
+            };
+            let warp2 = |ka: &Intrinsics, kb: &Intrinsics, m: DMat3, u: f64, v: f64| {
+                let (a, b) = kb.project(m * ka.unproject(u, v))?;
+                Some(DVec2::new(a, b))
+            };
+            let mut checked = 0;
+            for (u, v) in [(10.0, 20.0), (850.0, 500.0), (452.0, 300.0), (150.0, 420.0)] {
+                let Some(w) = warp_point_between(&ka, &kb, m, u, v) else {
+                    continue;
+                };
+                checked += 1;
+                assert!(
+                    (w.p - warp2(&ka, &kb, m, u, v).unwrap()).length() < 1e-9,
+                    "{l}"
+                );
+                for n in 0..6 {
+                    let h = if n < 3 { 1e-4 } else { 1e-6 };
+                    let bump = |s: f64| {
+                        let (a, b) = bumped(ka, kb, n, s);
+                        warp2(&a, &b, m, u, v).unwrap()
+                    };
+                    let fd = (bump(h) - bump(-h)) / (2.0 * h);
+                    let d = if n < 5 { w.dp[n] } else { w.dp_ln_fb };
+                    assert!(
+                        (fd - d).length() < 2e-6 * (1.0 + fd.length()),
+                        "{l} param {n} at ({u}, {v}): {d} vs {fd}"
+                    );
+                }
+                // Rotation of the target by a small angle about each axis: dp = f J_D J_P dr.
+                for axis in 0..3 {
+                    let mut t = DVec3::ZERO;
+                    t[axis] = 1.0;
+                    let rot = |s: f64| crate::geometry::rotation::axis_angle(t, s) * m;
+                    let fd = (warp2(&ka, &kb, rot(1e-6), u, v).unwrap()
+                        - warp2(&ka, &kb, rot(-1e-6), u, v).unwrap())
+                        / 2e-6;
+                    let dr = t.cross(w.r);
+                    let dn = DVec2::new(w.jp[0].dot(dr), w.jp[1].dot(dr));
+                    let an = w.jd * dn * kb.f;
+                    assert!(
+                        (fd - an).length() < 1e-5 * (1.0 + an.length()),
+                        "{l} axis {axis}: {fd} vs {an}"
+                    );
+                }
+            }
+            assert!(checked >= 3, "{l}: only {checked} points overlap");
         }
     }
 }
