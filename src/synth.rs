@@ -11,6 +11,7 @@ use crate::cameras::{CameraEntry, CameraSet};
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::{axis_angle, mat_to_quat, quat_to_mat, Quat};
+use crate::geometry::Lens;
 use crate::graph::adjacency::from_view_overlap;
 use crate::graph::grid::Grid;
 use crate::imaging::image::RgbaImage;
@@ -230,6 +231,9 @@ pub struct SynthOptions {
     /// True radial distortion of the lens (see [`crate::geometry::camera`]); the initial cameras get 0.
     pub radial_k1: f64,
     pub radial_k2: f64,
+    /// The lens's projection (`hfov_deg` is through it, as `synth.py --lens --fov`); the
+    /// initial cameras get the same lens.
+    pub lens: Lens,
 }
 
 /// The largest synthetic photo side, and the most pixels of a whole synthetic set.
@@ -306,6 +310,7 @@ impl Default for SynthOptions {
             noise: 0.0,
             radial_k1: 0.0,
             radial_k2: 0.0,
+            lens: Lens::Rectilinear,
         }
     }
 }
@@ -379,7 +384,7 @@ pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<Syn
     let k = Intrinsics {
         k1: o.radial_k1,
         k2: o.radial_k2,
-        ..Intrinsics::from_hfov(o.hfov_deg, o.width, o.height)?
+        ..Intrinsics::from_hfov_lens(o.lens, o.hfov_deg, o.width, o.height)?
     };
     if o.width < 8 || o.height < 8 {
         return Err(Error::BadOption(
@@ -440,7 +445,8 @@ pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<Syn
             entry(i, mat_to_quat(err * quat_to_mat(q)))
         })
         .collect();
-    let init_k = Intrinsics::centred(k.f * (1.0 + sign * o.init_f_pct / 100.0), o.width, o.height);
+    let init_k = Intrinsics::centred(k.f * (1.0 + sign * o.init_f_pct / 100.0), o.width, o.height)
+        .with_lens(o.lens);
     let init = CameraSet {
         adjacency: Some(adjacency),
         ..CameraSet::new(init_k, init_images)

@@ -22,7 +22,7 @@ fn pan(init: Option<&str>) -> (CameraSet, f64) {
                 .iter()
                 .map(|e| (e.name.clone(), e.width, e.height))
                 .collect();
-            cameras_from_grid(&Grid::parse(g).unwrap(), 60.0, &photos).unwrap()
+            cameras_from_grid(&Grid::parse(g).unwrap(), 60.0, Default::default(), &photos).unwrap()
         }
         None => set.init.clone(),
     };

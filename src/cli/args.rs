@@ -8,7 +8,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use spheremosaic::align::{AlignOptions, IntrinsicsMode};
 use spheremosaic::cameras::Method;
-use spheremosaic::geometry::RadialTerms;
+use spheremosaic::geometry::{Lens, RadialTerms};
 use spheremosaic::imaging::BandPass;
 use spheremosaic::output::{Blend, Seams};
 use spheremosaic::pipeline::{OutputWidth, RenderSettings, WorkingSize};
@@ -171,6 +171,11 @@ pub struct InputArgs {
     /// a hint for placing the photos by themselves, which otherwise read it from EXIF or find it).
     #[arg(long)]
     pub hfov: Option<f64>,
+    /// The lens's projection: rectilinear (ordinary lenses), fisheye (= equidistant),
+    /// equisolid, stereographic or orthographic; --hfov is then through it (a fisheye's may
+    /// exceed 180°). With --init, replaces the file's lens. Default: the file's, else rectilinear.
+    #[arg(long)]
+    pub lens: Option<Lens>,
 }
 
 /// `--focal`: one focal length for all photos, or one each.

@@ -369,9 +369,9 @@ fn align_images(
     );
     let init = match start {
         Start::Cameras(c) => to_working(c, photos)?,
-        Start::Photos { names, hint } => {
+        Start::Photos { names, hint, lens } => {
             let hint = working_hint(hint, photos);
-            let placed = cameras_from_photos(&lumas, names, &hint, |p| {
+            let placed = cameras_from_photos(&lumas, names, &hint, *lens, |p| {
                 bar.set_message(format!(
                     "placing the photos: {:?} {}/{}",
                     p.stage, p.done, p.total

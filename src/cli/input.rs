@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use spheremosaic::cameras::CameraSet;
+use spheremosaic::geometry::Lens;
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
 use spheremosaic::pipeline::codec::{load_image, load_working, load_working_luminance, read_file};
@@ -19,7 +20,11 @@ pub enum Start {
     /// From these cameras (`--init`, or `--grid` with `--hfov`).
     Cameras(Box<CameraSet>),
     /// From the photos alone (neither given): these names, this field-of-view hint.
-    Photos { names: Vec<String>, hint: FovHint },
+    Photos {
+        names: Vec<String>,
+        hint: FovHint,
+        lens: Lens,
+    },
 }
 
 /// The photos as the alignment sees them (reduced working copies, [`WorkingPhoto`]), their files
@@ -63,7 +68,11 @@ pub fn load_input(
                 exif_hint(&sizes, &focals)
             }
         };
-        Start::Photos { names, hint }
+        Start::Photos {
+            names,
+            hint,
+            lens: a.lens.unwrap_or_default(),
+        }
     } else {
         Start::Cameras(Box::new(start_cameras(a, &paths, &photos)?))
     };
@@ -120,7 +129,11 @@ fn missing_start() -> Error {
 /// `--init` or `--grid` + `--hfov`, in the photos' own pixels.
 fn start_cameras(a: &InputArgs, paths: &[PathBuf], photos: &[WorkingPhoto]) -> Result<CameraSet> {
     if let Some(init) = &a.init {
-        return read_cameras(init);
+        let mut cams = read_cameras(init)?;
+        if let Some(lens) = a.lens {
+            cams.intrinsics.lens = lens;
+        }
+        return Ok(cams);
     }
     let (Some(grid), Some(hfov)) = (&a.grid, a.hfov) else {
         return Err(missing_start());
@@ -131,7 +144,7 @@ fn start_cameras(a: &InputArgs, paths: &[PathBuf], photos: &[WorkingPhoto]) -> R
         .zip(photos)
         .map(|(p, ph)| (file_name(p), ph.width, ph.height))
         .collect();
-    cameras_from_grid(&grid, hfov, &sizes)
+    cameras_from_grid(&grid, hfov, a.lens.unwrap_or_default(), &sizes)
 }
 
 /// The photo files: those given, or a directory's PNG and JPEG files in name order.

@@ -31,6 +31,7 @@ use crate::cameras::{CameraEntry, CameraSet};
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::{from_yaw_pitch_roll, to_yaw_pitch_roll};
+use crate::geometry::Lens;
 
 /// The largest image side read from a project (as cameras.json, [`crate::cameras::MAX_SIDE`]).
 use crate::cameras::MAX_SIDE;
@@ -81,7 +82,13 @@ pub fn to_pto(cams: &CameraSet, pano_width: usize, image_dir: &str) -> Result<St
             });
         }
         let (y, p, r) = to_yaw_pitch_roll(e.q);
-        let _ = write!(s, "i w{} h{} f0", e.width, e.height);
+        let _ = write!(
+            s,
+            "i w{} h{} f{}",
+            e.width,
+            e.height,
+            cams.intrinsics.lens.hugin_type()
+        );
         // A photo with its own focal length (`--focal per-photo`) gets its own lens values.
         if i == 0 || e.focal.is_some() {
             let k = if i == 0 { k } else { cams.intrinsics_of(i) };
@@ -171,6 +178,7 @@ fn brown_to_hugin(k: &Intrinsics, w: usize, h: usize) -> Result<(f64, f64, f64, 
 /// Our intrinsics from Hugin's `v` (`hfov_deg`), `a, b, c` and shifts `d, e` on a `w × h` image
 /// (see the module doc).
 fn hugin_to_brown(
+    lens: Lens,
     hfov_deg: f64,
     abc: [f64; 3],
     shift: [f64; 2],
@@ -178,7 +186,7 @@ fn hugin_to_brown(
     h: usize,
 ) -> Result<Intrinsics> {
     let [a, b, c] = abc;
-    let mut k = Intrinsics::from_hfov(hfov_deg, w, h)?;
+    let mut k = Intrinsics::from_hfov_lens(lens, hfov_deg, w, h)?;
     k.cx += shift[0];
     k.cy += shift[1];
     if a == 0.0 && b == 0.0 && c == 0.0 {
@@ -359,12 +367,18 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
             rows[0].2
         ))
     })?;
-    if get(0, "f")?.unwrap_or(0.0) != 0.0 {
-        return Err(Error::Pto(format!(
-            "pto line {}: only rectilinear images (f0) are supported",
-            rows[0].2
-        )));
-    }
+    let ftype = get(0, "f")?.unwrap_or(0.0);
+    let projection = (ftype >= 0.0 && ftype.fract() == 0.0)
+        .then(|| Lens::from_hugin_type(ftype as u32))
+        .flatten()
+        .ok_or_else(|| {
+            Error::Pto(format!(
+                "pto line {}: lens type f{ftype} is not a lens this program knows: use f0 \
+                 (rectilinear), f2 or f3 (fisheye), f8 (orthographic), f10 (stereographic) or \
+                 f21 (equisolid)",
+                rows[0].2
+            ))
+        })?;
     // Image i's lens from its field of view `v` and its a, b, c, d, e.
     let lens = |i: usize, v: f64, w: usize, h: usize| -> Result<Intrinsics> {
         let num = |key: &str| -> Result<f64> {
@@ -379,6 +393,7 @@ pub fn from_pto(text: &str) -> Result<CameraSet> {
             }
         };
         hugin_to_brown(
+            projection,
             v,
             [num("a")?, num("b")?, num("c")?],
             [num("d")?, num("e")?],
@@ -416,6 +431,31 @@ mod tests {
             })
             .collect();
         CameraSet::new(k, images)
+    }
+
+    /// Every lens goes out as Hugin's lens type and its field of view through the lens, and comes
+    /// back the same (f to 1e-6 px).
+    #[test]
+    fn lens_types_round_trip() {
+        for lens in Lens::ALL {
+            let mut s = set();
+            s.intrinsics = Intrinsics::from_hfov_lens(lens, 100.0, 640, 480).unwrap();
+            s.intrinsics.k1 = -0.01;
+            let text = to_pto(&s, 4000, "").unwrap();
+            assert!(text.contains(&format!("i w640 h480 f{} ", lens.hugin_type())));
+            let back = from_pto(&text).unwrap();
+            assert_eq!(back.intrinsics.lens, lens);
+            assert!((back.intrinsics.f - s.intrinsics.f).abs() < 1e-6, "{lens}");
+            assert!(
+                (back.intrinsics.k1 - s.intrinsics.k1).abs() < 1e-9,
+                "{lens}"
+            );
+        }
+        let bad = to_pto(&set(), 4000, "").unwrap().replace(" f0 ", " f4 ");
+        assert!(from_pto(&bad)
+            .unwrap_err()
+            .to_string()
+            .contains("f21 (equisolid)"));
     }
 
     #[test]

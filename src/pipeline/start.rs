@@ -4,16 +4,18 @@ use crate::align::AlignOptions;
 use crate::cameras::{CameraEntry, CameraSet, Placement, PlacementSummary};
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
+use crate::geometry::Lens;
 use crate::graph::grid::Grid;
 use crate::imaging::image::Plane;
 use crate::init::auto::{self, AutoError, Hints, PhotoInput, Placer, Progress, Step};
 
 /// Initial cameras for photos taken on `grid` (numbered row by row) with a horizontal field of
 /// view of about `hfov_deg` across the longer side; `photos` are `(name, width, height)` in
-/// capture order. The pair graph follows from the view overlap.
+/// capture order, through `lens`. The pair graph follows from the view overlap.
 pub fn cameras_from_grid(
     grid: &Grid,
     hfov_deg: f64,
+    lens: Lens,
     photos: &[(String, usize, usize)],
 ) -> Result<CameraSet> {
     if photos.len() < 2 {
@@ -26,7 +28,8 @@ pub fn cameras_from_grid(
         });
     }
     let (_, w, h) = photos[0];
-    let k = Intrinsics::from_long_side_fov(hfov_deg, w, h)?;
+    let long = Intrinsics::from_hfov_lens(lens, hfov_deg, w.max(h), h)?;
+    let k = Intrinsics::centred(long.f, w, h).with_lens(lens);
     let images = grid
         .rotations()
         .into_iter()
@@ -73,16 +76,21 @@ pub fn exif_hint(sizes: &[(usize, usize)], focals: &[Option<(f64, String)>]) -> 
 
 /// The placement's hint (field of view across photo 0's longer side, `long0` pixels) and the
 /// words saying where the field of view came from.
-fn auto_hints(hint: &FovHint, long0: f64) -> (Hints, String) {
+/// `lens`: the lens's projection, through which the field of view is meant.
+fn auto_hints(hint: &FovHint, long0: f64, lens: Lens) -> (Hints, String) {
     let (hfov_deg, fov_source) = match hint {
         FovHint::Unknown => (None, "found from the photos".to_string()),
         FovHint::Exif { focal_px, source } => (
-            Some((2.0 * (long0 / (2.0 * focal_px)).atan()).to_degrees()),
+            Some(
+                Intrinsics::new(*focal_px, 0.0, 0.0)
+                    .with_lens(lens)
+                    .hfov_deg(long0 as usize),
+            ),
             source.clone(),
         ),
         FovHint::Given { hfov_deg } => (Some(*hfov_deg), "given".to_string()),
     };
-    (Hints { hfov_deg }, fov_source)
+    (Hints { hfov_deg, lens }, fov_source)
 }
 
 /// The core's error for a placement that failed, naming the photos.
@@ -121,11 +129,13 @@ pub fn cameras_from_photos(
     lumas: &[Plane],
     names: &[String],
     hint: &FovHint,
+    lens: Lens,
     mut on_progress: impl FnMut(Progress) -> bool,
 ) -> Result<CameraSet> {
     check_names(lumas.len(), names)?;
     let photos: Vec<PhotoInput> = lumas.iter().map(PhotoInput::from).collect();
-    let (hints, fov_source) = auto_hints(hint, lumas[0].width.max(lumas[0].height) as f64);
+    let long0 = lumas[0].width.max(lumas[0].height) as f64;
+    let (hints, fov_source) = auto_hints(hint, long0, lens);
     #[cfg(not(target_arch = "wasm32"))]
     let t0 = std::time::Instant::now();
     let p = auto::place_with(&photos, &hints, auto::Options::default(), &mut on_progress)
@@ -161,9 +171,11 @@ pub enum PlaceStep {
 
 impl PhotoPlacer {
     /// Checks the photos and the hint and prepares the run.
-    pub fn new(lumas: Vec<Plane>, names: Vec<String>, hint: &FovHint) -> Result<Self> {
+    /// `lens`: the lens's projection ([`Lens::Rectilinear`] for ordinary lenses).
+    pub fn new(lumas: Vec<Plane>, names: Vec<String>, hint: &FovHint, lens: Lens) -> Result<Self> {
         check_names(lumas.len(), &names)?;
-        let (hints, fov_source) = auto_hints(hint, lumas[0].width.max(lumas[0].height) as f64);
+        let long0 = lumas[0].width.max(lumas[0].height) as f64;
+        let (hints, fov_source) = auto_hints(hint, long0, lens);
         let sizes = lumas.iter().map(|l| (l.width, l.height)).collect();
         let placer = Placer::owned(lumas, &hints, auto::Options::default())
             .map_err(|e| placement_error(e, &names))?;
@@ -246,6 +258,7 @@ fn cameras_from_placement(
     let (w0, h0) = sizes[0];
     let mut k = Intrinsics::centred(p.focal, w0, h0);
     k.k1 = p.k1;
+    k.lens = p.lens;
     let reasons: Vec<Option<&str>> = (0..sizes.len())
         .map(|i| {
             p.unplaced

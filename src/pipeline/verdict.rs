@@ -20,6 +20,7 @@
 
 use crate::align::{is_plain, mismatched_photos, plain_only, texture_floor};
 use crate::cameras::{CameraSet, Method, PairStats, Reason, ReasonCode, Status, Verdict};
+use crate::geometry::{Intrinsics, Lens};
 
 pub use crate::align::{MISMATCH, MISMATCH_FACTOR, MISMATCH_FLOOR};
 
@@ -153,11 +154,12 @@ fn photo_mismatches(cams: &CameraSet, found: &mut Vec<Finding>) -> Vec<usize> {
         "{} line{} up with no neighbour (overlap residual up to {:.0} % of unrelated content's; \
          the photos here typically {:.0} %): the alignment found a wrong fit. Check the order \
          of the photos, or try rough grid accuracy (--search-range 10); a photo of another \
-         scene does not belong",
+         scene does not belong{}",
         listed(&names),
         if names.len() == 1 { "s" } else { "" },
         100.0 * worst,
-        100.0 * typical
+        100.0 * typical,
+        wrong_lens_advice(cams)
     );
     found.push((
         severity,
@@ -352,10 +354,18 @@ fn lens(cams: &CameraSet) -> Option<Finding> {
         ((first.width as f64 / 2.0).powi(2) + (first.height as f64 / 2.0).powi(2)) / (k.f * k.f);
     let corner = k.k1 * r2 + k.k2 * r2 * r2;
     (corner.abs() > LENS_MAX).then(|| {
+        let fisheye = closest_fisheye(k, first.width, first.height)
+            .map(|l| {
+                format!(
+                    "; a barrel this strong is what a fisheye lens shows: if it is one, give \
+                     --lens {l} (the projection closest to the one found)"
+                )
+            })
+            .unwrap_or_default();
         let message = format!(
             "the lens distortion found moves the corners by {:.0} % (k1 = {:.3}): more than \
              ordinary lenses, a sign of a wrong fit. Try rough grid accuracy, or \
-             --distortion none for a lens without distortion",
+             --distortion none for a lens without distortion{fisheye}",
             100.0 * corner.abs(),
             k.k1
         );
@@ -364,6 +374,68 @@ fn lens(cams: &CameraSet) -> Option<Finding> {
             reason(ReasonCode::Lens, message, vec![], vec![]),
         )
     })
+}
+
+/// The advice for a fit that may be through the wrong lens: a rectilinear fit whose barrel
+/// looks like a fisheye ([`closest_fisheye`]) or whose field of view across the longer side is
+/// beyond 100° (a fisheye's, seldom an ordinary lens's) names the lens to give; else nothing.
+fn wrong_lens_advice(cams: &CameraSet) -> String {
+    let k = &cams.intrinsics;
+    let Some(first) = cams.images.first() else {
+        return String::new();
+    };
+    if !k.lens.is_rectilinear() {
+        return String::new();
+    }
+    let wide = k.hfov_deg(first.width.max(first.height)) > 100.0;
+    match closest_fisheye(k, first.width, first.height) {
+        Some(l) => format!(
+            ". The lens found bends like a {l} fisheye: if the photos are from a fisheye, \
+             give --lens {l}"
+        ),
+        None if wide => ". The field of view found is a fisheye's: if the photos are from a \
+                         fisheye, give --lens fisheye (or equisolid, stereographic)"
+            .to_string(),
+        None => String::new(),
+    }
+}
+
+/// For a rectilinear fit with barrel distortion (k1 < 0): the fisheye projection whose radius
+/// `f' L(θ)` (best f' by least squares) is closest to the one found, `f D(tan θ)`, over the
+/// angles off the axis out to the photo's corner, when it is closer than the fit's own pinhole
+/// part is. `None` for a fisheye already, or without barrel.
+pub fn closest_fisheye(k: &Intrinsics, width: usize, height: usize) -> Option<Lens> {
+    if !k.lens.is_rectilinear() || k.k1 >= 0.0 {
+        return None;
+    }
+    let corner = (width as f64 / 2.0).hypot(height as f64 / 2.0) / k.f;
+    // The radii found, at undistorted radii up to the corner's (below the fold).
+    let top = k.undistort(glam::DVec2::new(corner, 0.0))?.x;
+    let samples: Vec<(f64, f64)> = (1..=32)
+        .map(|i| {
+            let ru = top * i as f64 / 32.0;
+            (ru.atan(), ru * k.radial_factor(ru * ru))
+        })
+        .collect();
+    let misfit = |l: Lens| {
+        let (mut num, mut den) = (0.0, 0.0);
+        for &(t, rd) in &samples {
+            num += rd * l.radius(t);
+            den += l.radius(t) * l.radius(t);
+        }
+        let s = num / den;
+        samples
+            .iter()
+            .map(|&(t, rd)| (rd - s * l.radius(t)).powi(2))
+            .sum::<f64>()
+    };
+    let pinhole = misfit(Lens::Rectilinear);
+    Lens::ALL[1..]
+        .iter()
+        .map(|&l| (l, misfit(l)))
+        .filter(|&(_, m)| m < 0.25 * pinhole)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(l, _)| l)
 }
 
 /// Placed photos whose overlaps carry almost no terms.

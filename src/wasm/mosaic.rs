@@ -13,6 +13,7 @@ const JS_MAX_SIDE: usize = 1 << 16;
 use crate::align::{AlignOptions, Exchange};
 use crate::cameras::CameraSet;
 use crate::error::Error;
+use crate::geometry::Lens;
 use crate::graph::grid::Grid;
 use crate::imaging::image::Plane;
 use crate::imaging::image::RgbaImage;
@@ -117,6 +118,8 @@ pub struct Mosaic {
     exif_focals: Vec<Option<(f64, String)>>,
     /// Whether the options set chose how focal lengths are refined (`per_photo_focal`).
     focal_chosen: bool,
+    /// The lens's projection for the grid and the automatic placement ([`Mosaic::set_lens`]).
+    lens: Lens,
 }
 
 /// An automatic placement: the hint, and the stepper while it runs.
@@ -218,8 +221,18 @@ impl Mosaic {
             final_cams: None,
             automatic: None,
             exif_focals: Vec::new(),
+            lens: Lens::Rectilinear,
             focal_chosen: false,
         }
+    }
+
+    /// `setLens(name)`: the lens's projection (as the CLI's `--lens`: rectilinear, fisheye =
+    /// equidistant, equisolid, stereographic, orthographic) for the grid (`setGrid`, call this
+    /// first) and the automatic placement; a cameras.json given to `setInit` carries its own.
+    #[wasm_bindgen(js_name = setLens)]
+    pub fn set_lens(&mut self, name: &str) -> Result<(), JsError> {
+        self.lens = name.parse::<Lens>().map_err(js)?;
+        Ok(())
     }
 
     /// `setAutomatic(hints)`: the photos place themselves ([`Mosaic::set_automatic`]); `hints`
@@ -664,7 +677,7 @@ impl Mosaic {
         hfov_deg: Option<f64>,
         focal_px: Option<f64>,
     ) -> Result<(), JsError> {
-        if let Some(h) = hfov_deg {
+        if let Some(h) = hfov_deg.filter(|_| self.lens.is_rectilinear()) {
             if !(h > 1.0 && h < 170.0) {
                 return Err(bad(format!(
                     "setAutomatic: the field of view hint {h}° must be between 1° and 170°"
@@ -708,7 +721,7 @@ impl Mosaic {
             .zip(&self.images)
             .map(|(n, i)| (n.clone(), i.width, i.height))
             .collect();
-        self.init = Some(cameras_from_grid(&grid, hfov_deg, &photos).map_err(js)?);
+        self.init = Some(cameras_from_grid(&grid, hfov_deg, self.lens, &photos).map_err(js)?);
         self.init_from_file = false;
         self.automatic = None;
         self.run = None;
@@ -871,7 +884,7 @@ impl Mosaic {
             }
         };
         let lumas: Vec<Plane> = self.images.iter().map(RgbaImage::luminance).collect();
-        let placer = PhotoPlacer::new(lumas, self.names.clone(), &hint).map_err(js)?;
+        let placer = PhotoPlacer::new(lumas, self.names.clone(), &hint, self.lens).map_err(js)?;
         if let Some(a) = &mut self.automatic {
             a.placer = Some(placer);
             a.started_ms = now_ms();

@@ -15,7 +15,9 @@
 //! needs another focal length gets one, and the gauge of `f` vs the offsets is fixed). The normal
 //! equations are dense (≤ 4 unknowns a photo: a few hundred at most), solved by Cholesky.
 
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec2, DVec3};
+
+use crate::geometry::Lens;
 
 use super::geometry::exp_so3;
 
@@ -69,6 +71,8 @@ pub struct State {
     pub dlog_f: Vec<f64>,
     /// Shared lens term (see [`ray_k`](super::geometry::ray_k)).
     pub kappa: f64,
+    /// The lens's projection (see [`ray_lens`](super::geometry::ray_lens)).
+    pub lens: Lens,
 }
 
 impl State {
@@ -89,11 +93,25 @@ pub struct BundleReport {
 
 /// Unit camera ray of centred pixel `p` at focal `f` and lens term `kappa`, and its
 /// derivatives by `ln f` and by `kappa`.
+/// Through a fisheye the ray is `lens.to_ray(n_u)`, a unit vector, whose derivatives are its
+/// Jacobian times those of `n_u` (zero beyond the reach, where the ray is held at the reach).
 #[inline]
-fn ray_derivs(p: [f64; 2], f: f64, kappa: f64) -> (DVec3, DVec3, DVec3) {
+fn ray_derivs(lens: Lens, p: [f64; 2], f: f64, kappa: f64) -> (DVec3, DVec3, DVec3) {
     let (nx, ny) = (p[0] / f, p[1] / f);
     let r2 = nx * nx + ny * ny;
     let s = 1.0 + kappa * r2;
+    if !lens.is_rectilinear() {
+        let g = 1.0 + 3.0 * kappa * r2;
+        let nu = DVec2::new(nx * s, ny * s);
+        return match lens.to_ray_jacobian(nu) {
+            Some((n, j)) => (
+                n,
+                -(j[0] * nx + j[1] * ny) * g,
+                j[0] * (nx * r2) + j[1] * (ny * r2),
+            ),
+            None => (lens.to_ray_clamped(nu), DVec3::ZERO, DVec3::ZERO),
+        };
+    }
     let a = DVec3::new(nx * s, ny * s, 1.0);
     let len = a.length();
     let n = a / len;
@@ -109,9 +127,17 @@ fn ray_derivs(p: [f64; 2], f: f64, kappa: f64) -> (DVec3, DVec3, DVec3) {
 /// rays' angles off their axes (`f / cos² θ` radially). Without it the chord residual either
 /// rewards a growing f (fixed scale: rays of an open chain drawn together) or a shrinking one
 /// (scale f: rays crowding at 90° off axis).
+/// Through a fisheye: `√(L′(θ_a) L′(θ_b))` (the rectilinear `L′ = 1/cos² θ` gives the above).
 #[inline]
-fn density(na: DVec3, nb: DVec3) -> f64 {
-    1.0 / (na.z * nb.z).max(1e-3)
+fn density(lens: Lens, na: DVec3, nb: DVec3) -> f64 {
+    if lens.is_rectilinear() {
+        return 1.0 / (na.z * nb.z).max(1e-3);
+    }
+    let d = |n: DVec3| {
+        lens.radius_derivative(n.z.clamp(-1.0, 1.0).acos())
+            .max(1e-3)
+    };
+    (d(na) * d(nb)).sqrt()
 }
 
 /// Residual (pixels, at focal length `scale` times the photos' own focal factors) of each match
@@ -119,12 +145,12 @@ fn density(na: DVec3, nb: DVec3) -> f64 {
 pub fn residuals(s: &State, obs: &[Obs], scale: f64) -> Vec<f64> {
     obs.iter()
         .map(|o| {
-            let (na, _, _) = ray_derivs(o.pa, s.focal_of(o.a), s.kappa);
-            let (nb, _, _) = ray_derivs(o.pb, s.focal_of(o.b), s.kappa);
+            let (na, _, _) = ray_derivs(s.lens, o.pa, s.focal_of(o.a), s.kappa);
+            let (nb, _, _) = ray_derivs(s.lens, o.pb, s.focal_of(o.b), s.kappa);
             let wa = s.rotations[o.a].transpose() * na;
             let wb = s.rotations[o.b].transpose() * nb;
             let fab = (s.focal_of(o.a) * s.focal_of(o.b)).sqrt() / s.f;
-            (wa - wb).length() * scale * fab * density(na, nb)
+            (wa - wb).length() * scale * fab * density(s.lens, na, nb)
         })
         .collect()
 }
@@ -256,14 +282,14 @@ pub fn adjust_masked(
         for o in obs {
             let fa = s.focal_of(o.a);
             let fb = s.focal_of(o.b);
-            let (na, dna, dka) = ray_derivs(o.pa, fa, s.kappa);
-            let (nb, dnb, dkb) = ray_derivs(o.pb, fb, s.kappa);
+            let (na, dna, dka) = ray_derivs(s.lens, o.pa, fa, s.kappa);
+            let (nb, dnb, dkb) = ray_derivs(s.lens, o.pb, fb, s.kappa);
             let ca = s.rotations[o.a].transpose();
             let cb = s.rotations[o.b].transpose();
             let wa = ca * na;
             let wb = cb * nb;
             // The density factor is held within a step (its derivative is left out of J).
-            let scale = (fa * fb).sqrt() * density(na, nb);
+            let scale = (fa * fb).sqrt() * density(s.lens, na, nb);
             let e = (wa - wb) * scale;
             let el = e.length();
             let w = if el <= opt.huber_px {
@@ -494,6 +520,7 @@ mod tests {
             f: f * 1.08,
             dlog_f: vec![0.0; 12],
             kappa: 0.0,
+            lens: Lens::Rectilinear,
         };
         let rep = adjust(&mut s, &obs, &[true; 12], 0, &BundleOptions::default());
         assert!(rep.rms_px < 1e-6, "{rep:?}");
@@ -514,6 +541,7 @@ mod tests {
             f,
             dlog_f: vec![0.0; 12],
             kappa: 0.0,
+            lens: Lens::Rectilinear,
         };
         let opt = BundleOptions {
             per_photo_focal: true,

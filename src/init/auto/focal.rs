@@ -15,7 +15,8 @@
 
 use glam::{DMat3, DVec3};
 
-use super::geometry::{horn, ray_k};
+use super::geometry::{horn, ray_lens};
+use crate::geometry::Lens;
 
 /// One pair's homography inliers in centred full-resolution pixels, with the pixel threshold in
 /// photo b's full-resolution pixels.
@@ -24,6 +25,8 @@ pub struct PairRays {
     pub a: Vec<[f64; 2]>,
     pub b: Vec<[f64; 2]>,
     pub tau: f64,
+    /// The photos' lens (one camera).
+    pub lens: Lens,
 }
 
 /// Truncated squared error of one pair at focal `f` and lens `kappa` (in b's pixels), after its
@@ -34,8 +37,9 @@ pub fn pair_cost(p: &PairRays, f: f64, kappa: f64) -> f64 {
 
 /// As [`pair_cost`] with focal `fa` for photo a and `fb` for photo b (a zoomed photo).
 pub fn pair_cost_ab(p: &PairRays, fa: f64, fb: f64, kappa: f64) -> f64 {
-    let ra: Vec<DVec3> = p.a.iter().map(|q| ray_k(q[0], q[1], fa, kappa)).collect();
-    let rb: Vec<DVec3> = p.b.iter().map(|q| ray_k(q[0], q[1], fb, kappa)).collect();
+    let ray = |q: &[f64; 2], f: f64| ray_lens(p.lens, q[0], q[1], f, kappa);
+    let ra: Vec<DVec3> = p.a.iter().map(|q| ray(q, fa)).collect();
+    let rb: Vec<DVec3> = p.b.iter().map(|q| ray(q, fb)).collect();
     let r = horn(ra.iter().zip(&rb).map(|(&a, &b)| (a, b, 1.0)));
     let t2 = p.tau * p.tau;
     ra.iter()
@@ -227,7 +231,15 @@ mod tests {
         }
         let k = DMat3::from_diagonal(DVec3::new(f, f, 1.0));
         let h = k * rot * k.inverse();
-        (PairRays { a, b, tau: 2.0 }, h)
+        (
+            PairRays {
+                a,
+                b,
+                tau: 2.0,
+                lens: Lens::Rectilinear,
+            },
+            h,
+        )
     }
 
     #[test]

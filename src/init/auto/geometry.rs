@@ -5,7 +5,9 @@
 //! centred coordinates `(X, Y) = (U − (W−1)/2, V − (H−1)/2)` and camera ray
 //! `normalise(X/f, Y/f, 1)`; the camera looks along +z, x right, y down.
 
-use glam::{DMat3, DQuat, DVec3};
+use glam::{DMat3, DQuat, DVec2, DVec3};
+
+use crate::geometry::Lens;
 
 pub use crate::geometry::rotation::{exp_so3, mat_to_quat};
 
@@ -19,7 +21,9 @@ pub fn orthonormalise(m: DMat3) -> DMat3 {
     DMat3::from_quat(DQuat::from_mat3(&m).normalize())
 }
 
-/// Unit camera ray of centred full-resolution coordinates `(x, y)` at focal length `f`.
+/// Unit camera ray of centred full-resolution coordinates `(x, y)` at focal length `f` (the
+/// placement itself uses [`ray_lens`]).
+#[cfg(test)]
 #[inline]
 pub fn ray(x: f64, y: f64, f: f64) -> DVec3 {
     DVec3::new(x / f, y / f, 1.0).normalize()
@@ -34,6 +38,28 @@ pub fn ray_k(x: f64, y: f64, f: f64, kappa: f64) -> DVec3 {
     let (nx, ny) = (x / f, y / f);
     let s = 1.0 + kappa * (nx * nx + ny * ny);
     DVec3::new(nx * s, ny * s, 1.0).normalize()
+}
+
+/// [`ray_k`] through `lens`: the undistorted coordinates `n_u` are the lens's f-normalised
+/// radius of the ray ([`Lens`]); the rectilinear lens is [`ray_k`] itself.
+#[inline]
+pub fn ray_lens(lens: Lens, x: f64, y: f64, f: f64, kappa: f64) -> DVec3 {
+    if lens.is_rectilinear() {
+        return ray_k(x, y, f, kappa);
+    }
+    let (nx, ny) = (x / f, y / f);
+    let s = 1.0 + kappa * (nx * nx + ny * ny);
+    lens.to_ray_clamped(DVec2::new(nx * s, ny * s))
+}
+
+/// Centred pixel `f n` of camera ray `c` through `lens` (no distortion), `None` beyond its
+/// reach (behind a rectilinear camera).
+#[inline]
+pub fn project_lens(lens: Lens, c: DVec3, f: f64) -> Option<[f64; 2]> {
+    if lens.is_rectilinear() {
+        return (c.z > 1e-9).then(|| [f * c.x / c.z, f * c.y / c.z]);
+    }
+    lens.to_plane(c).map(|n| [f * n.x, f * n.y])
 }
 
 /// The crate's forward coefficient `k1` (`x_d = x_u (1 + k1 r_u²)`) closest, in least squares

@@ -50,6 +50,7 @@ mod tests;
 
 use std::fmt;
 
+use crate::geometry::Lens;
 use crate::imaging::image::Plane;
 use descriptor::Pattern;
 use features::DetectOptions;
@@ -80,6 +81,9 @@ pub struct Hints {
     /// Field of view across the longer side, degrees (from EXIF). The search then stays within
     /// ±20 % of it, so a wrong EXIF value (a crop) is still corrected.
     pub hfov_deg: Option<f64>,
+    /// The lens's projection (rectilinear unless told): the field of view is through it, and a
+    /// fisheye's pairs are found by rotations of rays instead of homographies.
+    pub lens: Lens,
 }
 
 /// How the shared focal length is first estimated (the report compares both).
@@ -200,6 +204,8 @@ pub struct Placement {
     pub k1: f64,
     /// The lens term itself (see `geometry::ray_k`).
     pub kappa: f64,
+    /// The lens's projection (the hint's).
+    pub lens: Lens,
     /// Overlapping pairs `[i, j]`, `i < j`, of placed photos.
     pub adjacency: Vec<[usize; 2]>,
     pub unplaced: Vec<Unplaced>,
@@ -446,6 +452,11 @@ impl<'a> Placer<'a> {
                     &self.opt,
                     &self.pattern,
                 );
+                let mut view = view;
+                view.lens = self.hints.lens;
+                if !view.lens.is_rectilinear() {
+                    view.f_trials = self.focal_trials();
+                }
                 self.views.push(view);
                 self.too_small[i] = small;
                 self.next += 1;
@@ -607,11 +618,31 @@ impl<'a> Placer<'a> {
     /// Focal range searched (full-resolution pixels).
     fn focal_range(&self) -> (f64, f64) {
         let l = self.long_side();
+        let lens = self.hints.lens;
+        if !lens.is_rectilinear() {
+            let f_of = |h: f64| l / (2.0 * lens.radius(h.to_radians() / 2.0));
+            // A fisheye: 90° across the longer side to twice its reach (less a margin).
+            let widest = (2.0 * lens.max_theta().to_degrees() - 20.0).min(300.0);
+            return match self.hints.hfov_deg {
+                Some(h) => (f_of(h) / 1.2, f_of(h) * 1.2),
+                None => (f_of(widest), f_of(90.0)),
+            };
+        }
         let f_of = |h: f64| l / (2.0 * (h.to_radians() / 2.0).tan());
         match self.hints.hfov_deg {
             Some(h) => (f_of(h) / 1.2, f_of(h) * 1.2),
             None => (f_of(150.0), f_of(15.0)),
         }
+    }
+
+    /// A fisheye's overlap-test focal lengths ([`pairs::View::f_trials`]): the focal range in
+    /// steps of 4 %, whose rays are within 2 % of the truth's.
+    fn focal_trials(&self) -> Vec<f64> {
+        let (lo, hi) = self.focal_range();
+        let n = ((hi / lo).ln() / 1.04f64.ln()).ceil().max(1.0) as usize;
+        (0..=n)
+            .map(|k| lo * (hi / lo).powf(k as f64 / n as f64))
+            .collect()
     }
 }
 
@@ -640,10 +671,19 @@ fn check(photos: &[PhotoInput], hints: &Hints, opt: &Options) -> Result<(), Auto
             });
         }
     }
-    if let Some(h) = hints.hfov_deg {
+    if let Some(h) = hints.hfov_deg.filter(|_| hints.lens.is_rectilinear()) {
         if !(h.is_finite() && h > 1.0 && h < 170.0) {
             return Err(AutoError::BadHint(format!(
                 "field of view hint {h}° must be between 1° and 170°"
+            )));
+        }
+    }
+    if let Some(h) = hints.hfov_deg.filter(|_| !hints.lens.is_rectilinear()) {
+        let top = (2.0 * hints.lens.max_theta().to_degrees() - 20.0).min(300.0);
+        if !(h.is_finite() && h > 1.0 && h < top) {
+            return Err(AutoError::BadHint(format!(
+                "field of view hint {h}° must be between 1° and {top}° for a {} lens",
+                hints.lens
             )));
         }
     }

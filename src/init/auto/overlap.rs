@@ -8,7 +8,8 @@
 
 use glam::{DMat3, DVec3};
 
-use super::geometry::ray;
+use super::geometry::{project_lens, ray_lens};
+use crate::geometry::Lens;
 
 /// A placed photo: world → camera rotation, focal length, full-resolution size.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -17,6 +18,7 @@ pub struct PlacedView {
     pub f: f64,
     pub width: usize,
     pub height: usize,
+    pub lens: Lens,
 }
 
 /// Fraction of `a`'s grid that lands inside `b`.
@@ -30,11 +32,10 @@ pub fn fraction(a: &PlacedView, b: &PlacedView) -> f64 {
         for j in 0..n {
             let u = (j as f64 + 0.5) * a.width as f64 / n as f64 - 0.5 - ca;
             let v = (i as f64 + 0.5) * a.height as f64 / n as f64 - 0.5 - ra;
-            let c = m * ray(u, v, a.f);
-            if c.z <= 1e-9 {
+            let c = m * ray_lens(a.lens, u, v, a.f, 0.0);
+            let Some([x, y]) = project_lens(b.lens, c, b.f) else {
                 continue;
-            }
-            let (x, y) = (b.f * c.x / c.z, b.f * c.y / c.z);
+            };
             if x.abs() <= hx && y.abs() <= hy {
                 inside += 1;
             }

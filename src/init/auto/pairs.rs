@@ -10,8 +10,9 @@ use glam::{DMat3, DVec3};
 
 use super::descriptor::{Descriptor, Rng};
 use super::focal::{pair_cost_ab, PairRays};
-use super::geometry::{horn, ray_k};
+use super::geometry::{horn, ray_lens};
 use super::homography;
+use crate::geometry::Lens;
 
 /// A photo as the geometry sees it.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -29,6 +30,11 @@ pub struct View {
     pub n_screen: usize,
     /// Fraction of the photo with detail (see `solve::texture_fraction`).
     pub texture: f64,
+    /// The lens's projection (rectilinear: the homography test holds).
+    pub lens: Lens,
+    /// For a fisheye: the focal lengths the overlap test tries (full-resolution pixels), since
+    /// no homography holds to find pairs before f is known.
+    pub f_trials: Vec<f64>,
 }
 
 impl View {
@@ -39,6 +45,7 @@ impl View {
             pts: self.pts[..n].to_vec(),
             desc: self.desc[..n].to_vec(),
             n_screen: n,
+            f_trials: self.f_trials.clone(),
             ..*self
         }
     }
@@ -79,6 +86,7 @@ impl HomPair {
                 .map(|&k| vb.pts[self.matches[k].1 as usize])
                 .collect(),
             tau: tau_work / vb.scale(),
+            lens: vb.lens,
         }
     }
 }
@@ -103,6 +111,9 @@ pub fn homography_pair(
         return (None, 0);
     }
     let (va, vb) = (&views[a], &views[b]);
+    if !(va.lens.is_rectilinear() && vb.lens.is_rectilinear()) {
+        return ray_pair(views, a, b, matches, tau_work, min_inliers);
+    }
     let pts: Vec<([f64; 2], [f64; 2])> = matches
         .iter()
         .map(|&(i, j)| {
@@ -233,7 +244,7 @@ pub fn rotation_pair(
         .iter()
         .map(|&(i, _)| {
             let p = va.pts[i as usize];
-            ray_k(p[0], p[1], fa, kappa)
+            ray_lens(va.lens, p[0], p[1], fa, kappa)
         })
         .collect();
     let rb: Vec<DVec3> = hp
@@ -241,7 +252,7 @@ pub fn rotation_pair(
         .iter()
         .map(|&(_, j)| {
             let p = vb.pts[j as usize];
-            ray_k(p[0], p[1], fb, kappa)
+            ray_lens(vb.lens, p[0], p[1], fb, kappa)
         })
         .collect();
     let n = ra.len();
@@ -249,19 +260,51 @@ pub fn rotation_pair(
         return (None, 0);
     }
     let tau = tau_work / vb.scale() / fb;
-    let t2 = tau * tau;
+    let mut rng = Rng::new((hp.a * 104_729 + hp.b) as u64 + 7);
+    // Seed with the homography inliers' rotation (usually already right).
+    let seed = horn(hp.inliers.iter().map(|&k| (ra[k], rb[k], 1.0)));
+    let (r, fl) = ransac_rotation(&ra, &rb, tau * tau, Some(seed), &mut rng);
+    let count = fl.iter().filter(|&&f| f).count();
+    if !enough_inliers(count, n, min_inliers) {
+        return (None, count);
+    }
+    let inliers = hp
+        .matches
+        .iter()
+        .zip(&fl)
+        .filter(|(_, &f)| f)
+        .map(|(m, _)| *m)
+        .collect();
+    (
+        Some(RotPair {
+            a: hp.a,
+            b: hp.b,
+            relative: r,
+            inliers,
+            n_matches: n,
+        }),
+        count,
+    )
+}
+
+/// 2-point RANSAC of the rotation `r` with `b ≈ r a` (chord² below `t2`), from `seed` when
+/// given, then three Horn refits on the inliers: the rotation and the inlier flags.
+fn ransac_rotation(
+    ra: &[DVec3],
+    rb: &[DVec3],
+    t2: f64,
+    seed: Option<DMat3>,
+    rng: &mut Rng,
+) -> (DMat3, Vec<bool>) {
+    let n = ra.len();
     let flags = |r: &DMat3| -> Vec<bool> {
         ra.iter()
-            .zip(&rb)
+            .zip(rb)
             .map(|(&a, &b)| (b - *r * a).length_squared() < t2)
             .collect()
     };
-    let mut rng = Rng::new((hp.a * 104_729 + hp.b) as u64 + 7);
-    let mut best: Option<(DMat3, usize)> = None;
-    // Seed with the homography inliers' rotation (usually already right).
-    let seed = horn(hp.inliers.iter().map(|&k| (ra[k], rb[k], 1.0)));
-    let c0 = flags(&seed).iter().filter(|&&f| f).count();
-    best = best.or(Some((seed, c0)));
+    let mut best: Option<(DMat3, usize)> =
+        seed.map(|s| (s, flags(&s).iter().filter(|&&f| f).count()));
     let mut needed = 200usize;
     let mut it = 0;
     while it < needed.min(200) {
@@ -284,39 +327,73 @@ pub fn rotation_pair(
             };
         }
     }
-    let Some((mut r, _)) = best else {
-        return (None, 0);
-    };
+    let mut r = best.map_or(DMat3::IDENTITY, |b| b.0);
     let mut fl = flags(&r);
     for _ in 0..3 {
         r = horn(
             ra.iter()
-                .zip(&rb)
+                .zip(rb)
                 .zip(&fl)
                 .filter(|(_, &f)| f)
                 .map(|((&a, &b), _)| (a, b, 1.0)),
         );
         fl = flags(&r);
     }
-    let count = fl.iter().filter(|&&f| f).count();
-    if !enough_inliers(count, n, min_inliers) {
-        return (None, count);
+    (r, fl)
+}
+
+/// The overlap test of a fisheye pair (in place of [`homography_pair`]: straight lines are
+/// bent, no homography holds): the matches as rays at each of the photos' trial focal lengths
+/// ([`View::f_trials`]), a rotation by [`ransac_rotation`] at twice the pixel threshold, the
+/// trial with the largest consensus kept; the pair passes [`enough_inliers`] as a homography
+/// pair would. (`h` of the result is the identity: no homography.)
+fn ray_pair(
+    views: &[View],
+    a: usize,
+    b: usize,
+    matches: Vec<(u32, u32)>,
+    tau_work: f64,
+    min_inliers: usize,
+) -> (Option<HomPair>, usize) {
+    let (va, vb) = (&views[a], &views[b]);
+    let mut rng = Rng::new((a * 7919 + b) as u64 + 1);
+    let mut best: Option<Vec<bool>> = None;
+    let mut best_count = 0;
+    for &f in &vb.f_trials {
+        let ray = |v: &View, k: u32| {
+            let p = v.pts[k as usize];
+            ray_lens(v.lens, p[0], p[1], f, 0.0)
+        };
+        let ra: Vec<DVec3> = matches.iter().map(|&(i, _)| ray(va, i)).collect();
+        let rb: Vec<DVec3> = matches.iter().map(|&(_, j)| ray(vb, j)).collect();
+        let tau = 2.0 * tau_work / vb.scale() / f;
+        let (_, fl) = ransac_rotation(&ra, &rb, tau * tau, None, &mut rng);
+        let c = fl.iter().filter(|&&x| x).count();
+        if c > best_count {
+            best_count = c;
+            best = Some(fl);
+        }
     }
-    let inliers = hp
-        .matches
+    let Some(fl) = best else {
+        return (None, 0);
+    };
+    if !enough_inliers(best_count, matches.len(), min_inliers) {
+        return (None, best_count);
+    }
+    let inliers = fl
         .iter()
-        .zip(&fl)
+        .enumerate()
         .filter(|(_, &f)| f)
-        .map(|(m, _)| *m)
+        .map(|(k, _)| k)
         .collect();
     (
-        Some(RotPair {
-            a: hp.a,
-            b: hp.b,
-            relative: r,
+        Some(HomPair {
+            a,
+            b,
+            matches,
+            h: DMat3::IDENTITY,
             inliers,
-            n_matches: n,
         }),
-        count,
+        best_count,
     )
 }

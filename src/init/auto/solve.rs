@@ -17,6 +17,8 @@ use super::{
 
 use glam::{DMat3, DVec3};
 
+use crate::geometry::Lens;
+
 /// Working copy, corners and descriptors of one photo; the flag is true when the photo is too
 /// small to describe.
 pub fn describe_photo(
@@ -49,6 +51,8 @@ pub fn describe_photo(
         desc: Vec::new(),
         n_screen: 0,
         texture: 0.0,
+        lens: Lens::Rectilinear,
+        f_trials: Vec::new(),
     };
     let m = opt.detect.margin;
     if nw < 2 * m + 16 || nh < 2 * m + 16 {
@@ -125,8 +129,10 @@ fn landing(from: &View, to: &View, m: DMat3, f_from: f64, f_to: f64, kappa: f64)
         .iter()
         .enumerate()
         .filter(|(_, p)| {
-            let c = m * super::geometry::ray_k(p[0], p[1], f_from, kappa);
-            c.z > 0.05 && (f_to * c.x / c.z).abs() <= hx && (f_to * c.y / c.z).abs() <= hy
+            let c = m * super::geometry::ray_lens(from.lens, p[0], p[1], f_from, kappa);
+            super::geometry::project_lens(to.lens, c, f_to).is_some_and(|q| {
+                (!to.lens.is_rectilinear() || c.z > 0.05) && q[0].abs() <= hx && q[1].abs() <= hy
+            })
         })
         .map(|(k, _)| k)
         .collect()
@@ -291,6 +297,7 @@ fn solve_group(
             f,
             dlog_f: dlog_f.to_vec(),
             kappa,
+            lens: views.first().map_or(Lens::Rectilinear, |v| v.lens),
         };
         let (obs, owner) = obs_of(views, &edges, &placed);
         let bo = BundleOptions {
@@ -512,6 +519,7 @@ pub fn place_all(ctx: &Context, times: &mut StageTimes) -> Result<Placement, Aut
                 f: sol.state.focal_of(i),
                 width: views[i].width,
                 height: views[i].height,
+                lens: views[i].lens,
             })
         })
         .collect();
@@ -562,6 +570,7 @@ pub fn place_all(ctx: &Context, times: &mut StageTimes) -> Result<Placement, Aut
     };
     let r_max = (w0 as f64 / 2.0).hypot(h0 as f64 / 2.0) / sol.state.f;
     Ok(Placement {
+        lens: sol.state.lens,
         kappa: sol.state.kappa,
         k1: super::geometry::k1_from_kappa(sol.state.kappa, r_max),
         rotations: (0..n)
@@ -710,6 +719,7 @@ pub fn candidates(
                 f: pl.focal_per_photo[i].unwrap_or(pl.focal),
                 width: views[i].width,
                 height: views[i].height,
+                lens: views[i].lens,
             })
         })
         .collect();

@@ -165,6 +165,7 @@ fn finds_the_focal_length_of_a_wide_lens_with_a_wrong_hint() {
     let lumas = photos(&shots);
     let hints = Hints {
         hfov_deg: Some(90.0),
+        ..Default::default()
     };
     let pl = place(&inputs(&shots, &lumas), &hints).unwrap();
     assert!(pl.unplaced.is_empty(), "{:?}", pl.unplaced);
@@ -296,6 +297,7 @@ fn bad_input_is_an_error_not_a_panic() {
     ));
     let hint = Hints {
         hfov_deg: Some(f64::NAN),
+        ..Default::default()
     };
     assert!(matches!(
         place(&[one[0], one[0]], &hint),
