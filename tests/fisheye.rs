@@ -7,7 +7,7 @@ use spheremosaic::align::AlignOptions;
 use spheremosaic::cameras::{CameraSet, Method};
 use spheremosaic::geometry::Lens;
 use spheremosaic::graph::Grid;
-use spheremosaic::pipeline::align;
+use spheremosaic::pipeline::{align, cameras_from_photos, FovHint};
 use spheremosaic::synth::SynthOptions;
 use spheremosaic::synth::{pairwise_rotation_error_deg, synth_set, ProceduralScene, SynthSet};
 use spheremosaic::Plane;
@@ -64,4 +64,22 @@ fn equisolid_set_aligns_from_rough_cameras() {
     assert!(rms <= 0.02, "rotation RMS {rms}°");
     assert!(fe.abs() <= 0.001, "focal error {fe}");
     assert_eq!(cams.intrinsics.lens, Lens::Equisolid);
+}
+
+/// The wrong lens is never "good": the fisheye photos placed by themselves as if rectilinear
+/// place nowhere, and the error names the lens that does place them, the true one.
+#[test]
+fn a_fisheye_set_forced_rectilinear_names_the_lens() {
+    let set = fisheye_set(Lens::Equisolid, 450);
+    let names: Vec<String> = set.init.images.iter().map(|e| e.name.clone()).collect();
+    let err = cameras_from_photos(
+        &lumas(&set),
+        &names,
+        &FovHint::Unknown,
+        Lens::Rectilinear,
+        |_| true,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("give --lens equisolid"), "{err}");
 }

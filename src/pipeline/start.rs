@@ -107,6 +107,34 @@ fn placement_error(e: AutoError, names: &[String]) -> Error {
     }
 }
 
+/// A rectilinear placement that placed nothing, tried again through each fisheye projection:
+/// the error `e` with the lens that places the most photos (at least two; else `e`), and of
+/// those the one whose matches fit best, named.
+fn with_fisheye_advice(e: Error, photos: &[PhotoInput], hints: &Hints) -> Error {
+    let tried = Lens::ALL[1..].iter().filter_map(|&lens| {
+        let h = Hints {
+            lens,
+            ..hints.clone()
+        };
+        let p = auto::place_with(photos, &h, auto::Options::default(), &mut |_| true).ok()?;
+        Some((
+            lens,
+            p.placed.iter().filter(|&&x| x).count(),
+            p.report.rms_px,
+        ))
+    });
+    // The most photos placed, then the matches' smallest RMS: the lens that fits best.
+    let best = tried.max_by(|a, b| a.1.cmp(&b.1).then(b.2.total_cmp(&a.2)));
+    match (e, best) {
+        (Error::NotPlaced(why), Some((lens, n, _))) if n >= 2 => Error::NotPlaced(format!(
+            "{why}. Through a fisheye lens they do: {n} of {} photos place with --lens {lens}, \
+             so give --lens {lens} if the photos are from a fisheye",
+            photos.len()
+        )),
+        (e, _) => e,
+    }
+}
+
 /// Checks that there is a name per photo and at least two photos.
 fn check_names(photos: usize, names: &[String]) -> Result<()> {
     if photos != names.len() {
@@ -138,8 +166,14 @@ pub fn cameras_from_photos(
     let (hints, fov_source) = auto_hints(hint, long0, lens);
     #[cfg(not(target_arch = "wasm32"))]
     let t0 = std::time::Instant::now();
-    let p = auto::place_with(&photos, &hints, auto::Options::default(), &mut on_progress)
-        .map_err(|e| placement_error(e, names))?;
+    let p = match auto::place_with(&photos, &hints, auto::Options::default(), &mut on_progress) {
+        Ok(p) => p,
+        Err(AutoError::NothingPlaced(u)) if lens.is_rectilinear() => {
+            let e = placement_error(AutoError::NothingPlaced(u), names);
+            return Err(with_fisheye_advice(e, &photos, &hints));
+        }
+        Err(e) => return Err(placement_error(e, names)),
+    };
     #[cfg(not(target_arch = "wasm32"))]
     let wall_s = t0.elapsed().as_secs_f64();
     #[cfg(target_arch = "wasm32")]
