@@ -227,6 +227,9 @@ async function render(m, settings = {}, photos) {
   if (signal?.aborted) throw abortError(signal);
   if (signal) return result(await renderInThread(m.camerasJson(), photos, s, settings.width === 'auto', signal), s);
   if (settings.width === 'auto') s.width = m.suggestedPanoWidth();
+  // The pyramids and the placement's planes are not needed any more: their memory goes to the
+  // render (wasm's memory never shrinks, so what is still held now adds to the peak).
+  if (m.done) m.releaseAlignment();
   await tick();
   return result(m.render(s), s);
 }

@@ -567,6 +567,35 @@ impl Mosaic {
         self.run.as_ref().is_some_and(Alignment::is_done)
     }
 
+    /// `releaseAlignment()`: after the alignment has converged, lets go of what only the alignment
+    /// and the placement need (the pyramids, the placement's planes), keeping the cameras with
+    /// their report, so the render that follows has that memory for itself — wasm's memory never
+    /// shrinks, so what is still held when the render starts adds to the peak (the native
+    /// `stitch` drops the same before its render). → whether anything was let go. Stepping again
+    /// afterwards starts a new alignment from these cameras.
+    #[wasm_bindgen(js_name = releaseAlignment)]
+    pub fn release_alignment(&mut self) -> Result<bool, JsError> {
+        match &self.run {
+            None => return Ok(false),
+            Some(r) if !r.is_done() => {
+                return Err(bad(
+                    "releaseAlignment: the alignment is still running; step until it is done",
+                ))
+            }
+            Some(_) => {}
+        }
+        let mut cams = self.current()?;
+        cams.report.wall_s = self.wall_s;
+        self.init = Some(cams);
+        self.init_from_file = false;
+        self.run = None;
+        if let Some(a) = &mut self.automatic {
+            a.placer = None;
+            a.planes = None;
+        }
+        Ok(true)
+    }
+
     /// The cameras now (after alignment: the result, with the report the CLI writes: per photo
     /// figures, loop closure, coarse search), as `cameras.json` text.
     #[wasm_bindgen(js_name = camerasJson)]
