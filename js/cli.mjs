@@ -18,6 +18,7 @@ import { parseArgs } from 'node:util';
 import { checkOutput, MAX_CAMERAS_BYTES, readRegular, writeOutput } from './files.mjs';
 import { abortError } from './job.mjs';
 import { align, core, encodeImage, readPhotos, renderCameras } from './node.mjs';
+import { LENSES } from './job.mjs';
 
 const USAGE = `spheremosaic (Node) — 360° panoramas from overlapping photos taken from one point
 
@@ -32,6 +33,7 @@ themselves (any order; --hfov DEG, else their EXIF focal length, a hint).
 
 alignment options (defaults as the native CLI's):
   --levels N  --iterations N (30)  --tolerance X (1e-5)  --sigma-fine PX (0.5)  --sigma-coarse PX (4)
+  --lens rectilinear|fisheye|equisolid|stereographic|orthographic (the lens's projection; fisheye = equidistant)
   --intrinsics joint|alternate|fixed  --fix-focal  --focal shared|per-photo  --refine-principal-point
   --distortion k1|none|k1k2  --stride N  --focal-sweep X  --no-photometric  --no-vignetting
   --huber X (1.345)  --search-range DEG  --max-step DEG  --fov-uncertain X  --base N  -q|--quiet  -v|--verbose
@@ -69,7 +71,7 @@ const ALIGN_FLAGS = {
   verbose: { type: 'boolean', short: 'v' },
   strict: { type: 'boolean' },
 };
-const INPUT_FLAGS = { init: { type: 'string' }, grid: { type: 'string' }, hfov: { type: 'string' } };
+const INPUT_FLAGS = { init: { type: 'string' }, grid: { type: 'string' }, hfov: { type: 'string' }, lens: { type: 'string' } };
 const RENDER_FLAGS = {
   width: { type: 'string' },
   projection: { type: 'string' },
@@ -182,6 +184,18 @@ async function readCameras(path) {
 
 /** The photos and the start the input flags describe. */
 async function input(positionals, f) {
+  const { photos, start } = await inputAs(positionals, f);
+  if (f.lens === undefined) return { photos, start };
+  if (!LENSES.includes(f.lens)) throw new UsageError(`--lens '${f.lens}': use ${LENSES.filter((l) => l !== 'equidistant').join(', ')} (fisheye = equidistant)`);
+  if (start.init === undefined) return { photos, start: { ...start, lens: f.lens } };
+  // As natively: a lens given replaces the cameras file's.
+  const cams = JSON.parse(start.init);
+  cams.intrinsics = { ...cams.intrinsics, lens: f.lens === 'fisheye' ? 'equidistant' : f.lens };
+  return { photos, start: { init: JSON.stringify(cams) } };
+}
+
+/** The photos and where the alignment starts (--init, --grid, or neither), as the flags say. */
+async function inputAs(positionals, f) {
   if (!positionals.length) throw new UsageError('give the photos: files, or one folder');
   if (f.init !== undefined && f.grid !== undefined) throw new UsageError('give either --init or --grid, not both');
   if (f.init !== undefined) {

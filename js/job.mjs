@@ -43,7 +43,10 @@ function finiteDeep(v, path) {
   if (isObject(v)) for (const [k, x] of Object.entries(v)) finiteDeep(x, `${path}.${k}`);
 }
 
-const ALIGN_KEYS = new Set(['grid', 'hfov', 'init', 'focalPx', 'focal_px', 'options', 'onProgress', 'onPreview', 'preview', 'signal', 'alignMaxSide', 'workers']);
+const ALIGN_KEYS = new Set(['grid', 'hfov', 'init', 'focalPx', 'focal_px', 'lens', 'options', 'onProgress', 'onPreview', 'preview', 'signal', 'alignMaxSide', 'workers']);
+
+/** The lens projections the core knows (the CLI's --lens; fisheye = equidistant). */
+export const LENSES = ['rectilinear', 'fisheye', 'equidistant', 'equisolid', 'stereographic', 'orthographic'];
 
 /**
  * Checks align()'s options against js/spheremosaic.d.ts before any work: an object of known keys,
@@ -61,6 +64,7 @@ export function checkAlignOptions(o) {
   finite(o, 'focal_px', 'a number of pixels');
   if (o.grid != null) expect(typeof o.grid === 'string', 'grid', 'text in the CLI’s --grid form, e.g. "-30:8,0:12,30:8"', o.grid);
   if (o.init != null) expect(typeof o.init === 'string' || isObject(o.init), 'init', 'a cameras.json (its text, or the object)', o.init);
+  if (o.lens != null) expect(LENSES.includes(o.lens), 'lens', `one of ${LENSES.join(', ')}`, o.lens);
   if (o.options != null) {
     expect(isObject(o.options), 'options', 'an object of the core’s options, e.g. {max_iterations: 30}', o.options);
     finiteDeep(o.options, 'options');
@@ -108,18 +112,20 @@ export function checkPhotos(photos) {
  */
 export function startOf(o = {}) {
   checkAlignOptions(o);
+  // (a cameras.json carries its own lens; the grid and the placement take the one given)
+  const lens = o.lens != null ? { lens: o.lens } : {};
   if (o.init != null) return { init: typeof o.init === 'string' ? o.init : JSON.stringify(o.init) };
   if (o.grid != null) {
     if (typeof o.grid !== 'string') throw new Error('The grid is text in the CLI’s --grid form, e.g. "-30:8,0:12,30:8".');
     const hfov = Number(o.hfov);
-    if (!(hfov > 0 && hfov < 180)) throw new Error('With a grid, give the field of view across a photo’s longer side (hfov), in degrees between 0 and 180.');
-    return { grid: o.grid, hfov };
+    if (!(hfov > 0 && hfov < (o.lens && o.lens !== 'rectilinear' ? 360 : 180))) throw new Error('With a grid, give the field of view across a photo’s longer side (hfov), in degrees between 0 and 180 (360 for a fisheye).');
+    return { grid: o.grid, hfov, ...lens };
   }
   const hints = {};
   if (o.hfov != null) hints.hfov = Number(o.hfov);
   const focal = o.focalPx ?? o.focal_px;
   if (focal != null) hints.focal_px = Number(focal);
-  return { automatic: hints };
+  return { automatic: hints, ...lens };
 }
 
 /**
@@ -157,6 +163,10 @@ export async function runPlacement(m, { onProgress, pause, aborted, signal } = {
 
 /** Gives `m` its starting cameras (see startOf). */
 export function applyStart(m, start) {
+  if (start.lens != null) {
+    if (typeof m.setLens !== 'function') throw new Error('This build of the stitcher has no lens choice: build it again (npm run build).');
+    m.setLens(start.lens);
+  }
   if (start.init != null) m.setInit(start.init);
   else if (start.grid != null) m.setGrid(start.grid, start.hfov);
   else setAutomatic(m, start.automatic ?? {});

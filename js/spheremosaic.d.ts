@@ -138,6 +138,11 @@ export interface AlignOptions {
   /** Start from a cameras.json (text or object) instead of a grid. */
   init?: string | Cameras;
   /**
+   * The lens's projection (the CLI's --lens; default rectilinear) for the grid and the automatic
+   * placement; a cameras.json given as `init` carries its own (docs/lenses.md).
+   */
+  lens?: 'rectilinear' | 'fisheye' | 'equidistant' | 'equisolid' | 'stereographic' | 'orthographic';
+  /**
    * Neither `grid` nor `init`: the photos place themselves (any order, any sizes; photos that
    * match none are left out, named in `notes` and cameras.json). Photo 0's focal length in its
    * own pixels (from EXIF) narrows the search; in Node the files' EXIF is read by itself.

@@ -186,6 +186,24 @@ test('node js/cli.mjs stitch with the defaults is the native CLI\'s twin: the sa
   assert.ok(mean < 0.5, `the Node CLI's mosaic differs from the native one by ${mean} levels on average`);
 });
 
+test('node js/cli.mjs align --lens reaches the core as the native CLI\'s --lens does', { timeout: 300_000 }, () => {
+  // (issue 29: the native CLI took --lens, the Node CLI refused it) A fisheye lens on the grid
+  // start: the cameras carry it, and both CLIs find the same ones.
+  const args = (out) => ['align', set, '--grid', '0:8', '--hfov', '67', '--lens', 'equisolid', '--iterations', '8', '-q', '-o', out];
+  const nat = join(work, 'lens-native.json');
+  const js = join(work, 'lens-node.json');
+  nativeCli(args(nat));
+  const r = run('node', [CLI, ...args(js)]);
+  assert.equal(r.code, 0, r.err);
+  const [a, b] = [JSON.parse(readFileSync(js, 'utf8')), JSON.parse(readFileSync(nat, 'utf8'))];
+  assert.equal(b.intrinsics.lens, 'equisolid');
+  assert.equal(a.intrinsics.lens, 'equisolid');
+  sameCameras(a, b, 'align --lens equisolid');
+  const bad = run('node', [CLI, 'align', set, '--lens', 'pinhole', '-o', join(work, 'x.json')]);
+  assert.equal(bad.code, 2, bad.err);
+  assert.match(bad.err, /--lens 'pinhole': use rectilinear, fisheye, equisolid/);
+});
+
 test('the Node CLI says what is wrong, in words, with a non-zero exit', { timeout: 120_000 }, () => {
   const bad = (args, re, code = 1) => {
     const r = run('node', [CLI, ...args]);
