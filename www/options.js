@@ -1,5 +1,5 @@
 // The stitch's options: Stitch → Options (align at most N px, focal length one / per photo,
-// mosaic width, blending, workers) and the grid section's Grid accuracy; stitchOptions() reads them for a
+// the lens, mosaic width, blending, workers) and the grid section's Grid accuracy; stitchOptions() reads them for a
 // job. Picking a mosaic width beyond the device's memory or the GPU's texture size shows a
 // warning with the largest width that fits.
 
@@ -11,7 +11,7 @@ const MAX_PANO_WIDTH = 16384;
 /**
  * The options of the next stitch: {alignMax (px, longest side), panoWidth ('auto' | N),
  * workers ('auto' | N), options (the core's alignment options, or undefined), searchOn,
- * render (the render settings {blend, seams})}.
+ * render (the render settings {blend, seams}), lens (the lens's projection, as the CLI's --lens)}.
  */
 export function stitchOptions() {
   const range = Number(el.gridAccuracy.value) || 0;
@@ -25,6 +25,7 @@ export function stitchOptions() {
     options: Object.keys(options).length ? options : undefined,
     searchOn: range > 0,
     render: renderChoice(),
+    lens: $('lens')?.value || 'rectilinear',
   };
 }
 

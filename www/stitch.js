@@ -82,6 +82,8 @@ async function runStitch(signal) {
   }
   const job = await stitcher.align(libraryPhotos(), {
     ...start,
+    // (a cameras.json start carries its own lens)
+    ...(opt.lens !== 'rectilinear' && !app.init ? { lens: opt.lens } : {}),
     options,
     workers: opt.workers,
     alignMaxSide: opt.alignMax,

@@ -366,6 +366,20 @@ test('"each photo its own" focal length gives every photo an f in cameras.json',
   await context.close();
 });
 
+test('a fisheye lens chosen under Options reaches the core (cameras.json "lens")', { timeout: TIMEOUT }, async () => {
+  // (issue 29) The set is rectilinear, so the fit is not the point: the choice is carried.
+  const { context, page } = await openPage();
+  await page.setInputFiles('#files', pngs());
+  await page.waitForFunction(() => document.body.dataset.state === 'ready', null, { timeout: 60_000 });
+  await page.evaluate(([g, h]) => window.spheremosaic.setGrid(g, h), [GRID, HFOV_GUESS]);
+  await page.click('#run-section details > summary');
+  await page.selectOption('#lens', 'equisolid');
+  const cams = await page.evaluate(() => window.spheremosaic.stitch().catch((e) => ({ error: e.message })));
+  assert.ok(!cams.error, cams.error);
+  assert.equal(cams.intrinsics.lens, 'equisolid');
+  await context.close();
+});
+
 test('photos aligned smaller than they are: cameras.json in the photos\' own pixels, both ways', { timeout: TIMEOUT }, async () => {
   // Options → Align at most 160 px: the 320×240 photos are aligned at 160×120 (the core is told
   // their own size), yet the cameras the page reports and downloads, and a cameras.json given to
