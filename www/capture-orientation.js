@@ -21,13 +21,13 @@
 // elevation above the horizon, roll_deg its turn about the axis (C = R_y(yaw) R_x(pitch) R_z(roll),
 // the same decomposition as docs/output.md's y/p/r).
 
+import { matMul, mulVec, quatToMatrix, transpose } from './grid.js';
+
 export const RAD = Math.PI / 180;
 export const DEG = 180 / Math.PI;
 
-/** 3×3 matrices are arrays of rows. */
-export const matMul = (A, B) => A.map((r) => [0, 1, 2].map((j) => r[0] * B[0][j] + r[1] * B[1][j] + r[2] * B[2][j]));
-export const transpose = (A) => [0, 1, 2].map((i) => [0, 1, 2].map((j) => A[j][i]));
-export const mulVec = (A, v) => A.map((r) => r[0] * v[0] + r[1] * v[1] + r[2] * v[2]);
+/** 3×3 matrices are arrays of rows (grid.js's, which the grid and the preview use). */
+export { matMul, transpose, mulVec };
 
 export function rotX(a) {
   const c = Math.cos(a), s = Math.sin(a);
@@ -54,13 +54,7 @@ export function deviceToEarth(alpha, beta, gamma) {
 
 /** A unit quaternion [x, y, z, w] (the orientation sensors' order) → its rotation matrix. */
 export function quatToMat([x, y, z, w]) {
-  const n = Math.hypot(x, y, z, w) || 1;
-  x /= n; y /= n; z /= n; w /= n;
-  return [
-    [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-  ];
+  return quatToMatrix([w, x, y, z]);
 }
 
 /** A rotation matrix → its unit quaternion [x, y, z, w] (w ≥ 0). */
