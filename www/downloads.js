@@ -26,16 +26,13 @@ export function clearDownloads() {
  * PNG encoded in the background (a large mosaic takes seconds); a click before that waits.
  */
 export function setDownloads(view, cams) {
-  while (urls.length) URL.revokeObjectURL(urls.pop());
+  clearDownloads();
   const link = (a, blob) => {
     const u = URL.createObjectURL(blob);
     urls.push(u);
     a.href = u;
   };
-  for (const a of [el.dlPng, el.dlJpeg, el.dlJson]) {
-    a.removeAttribute('href');
-    a.classList.remove('disabled');
-  }
+  for (const a of [el.dlPng, el.dlJpeg, el.dlJson]) a.classList.remove('disabled');
   link(el.dlJson, new Blob([JSON.stringify(cams, null, 2) + '\n'], { type: 'application/json' }));
   const { part, crop, full } = view;
   // JPEG has no alpha: what is left uncovered inside the part becomes black (the canvas's

@@ -37,10 +37,6 @@ function duplicateOf(file, hash, more) {
   return null;
 }
 
-/** The grid and field of view a set starts with (the page's defaults). */
-const DEFAULT_GRID = '0:8';
-const DEFAULT_HFOV = '70';
-
 /**
  * Starts a new set: the photos, the hints given for them (field of view, grid, a cameras.json
  * start), the sample's truth and the result all go. How the stitch starts (Automatic or grid)
@@ -51,10 +47,10 @@ export function newSet() {
   hideSetChoice();
   for (const im of app.images) im.bitmap?.close?.();
   Object.assign(app, { images: [], set: null, truth: null, init: null, initLabel: null, hfovFromUser: false });
-  el.hfov.value = DEFAULT_HFOV;
+  // (the page's defaults: the markup's own values)
+  el.hfov.value = el.hfov.defaultValue;
   el.hfovSource.textContent = '';
-  setGrid(DEFAULT_GRID);
-  app.hfovFromUser = false;
+  setGrid(el.grid.defaultValue);
   clearResult();
   clearError();
   afterImagesChanged();
@@ -94,8 +90,7 @@ export async function addFiles(fileList) {
   else if (app.result && app.images.length && photosIn) {
     const answer = await askAddOrNew(photosIn);
     if (!answer) return;
-    el.setChoice.hidden = true;
-    choice = null;
+    hideSetChoice();
     if (answer === 'new') newSet();
     else clearResult(); // the result was of the set before these photos joined it
   }
