@@ -7,7 +7,7 @@
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { spawnSync } from 'node:child_process';
-import { existsSync, mkdtempSync, readFileSync, readdirSync, rmSync, writeFileSync } from 'node:fs';
+import { cpSync, existsSync, mkdirSync, mkdtempSync, readFileSync, readdirSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -40,7 +40,7 @@ before(() => {
   const [{ filename }] = JSON.parse(packed.out);
   project = join(work, 'project');
   writeFileSync(join(work, 'package.json'), '{}\n'); // (keeps npm from walking up past work/)
-  spawnSync('mkdir', ['-p', project]);
+  mkdirSync(project, { recursive: true });
   writeFileSync(join(project, 'package.json'), JSON.stringify({ name: 'my-pano', version: '1.0.0', type: 'module', private: true }) + '\n');
   const inst = run('npm', ['install', '--offline', '--no-audit', '--no-fund', join(work, filename)], project);
   assert.equal(inst.code, 0, `npm install of the packed tarball: ${inst.err}`);
@@ -66,7 +66,7 @@ console.log(JSON.stringify({ n: cameras.images.length, f: cameras.intrinsics.f, 
 `;
   writeFileSync(join(project, 'snippet.mjs'), code);
   // The README's 'shots/' folder, beside the snippet.
-  spawnSync('cp', ['-r', shots, join(project, 'shots')]);
+  cpSync(shots, join(project, 'shots'), { recursive: true });
   const r = run('node', ['snippet.mjs'], project);
   assert.equal(r.code, 0, `the README's snippet failed outside the repository:\n${code}\n${r.err}`);
   const out = JSON.parse(r.out.trim().split('\n').pop());
