@@ -335,15 +335,15 @@ export function coverFrame({ width: W, height: H, data }, aspect = 16 / 9) {
   const pitch = (latTop + latBottom) / 2;
   if (gap < W / 36) {
     // covered all round: look at the horizon (or the middle of a cap), straight ahead
-    return { yaw: 0, pitch: latSpan > 0.9 * Math.PI ? 0 : pitch, vfov: 70 * RAD };
+    return { ...home, pitch: latSpan > 0.9 * Math.PI ? 0 : pitch };
   }
   const lonSpan = ((W - gap) / W) * 2 * Math.PI;
   // the covered run starts just after the gap's end
   const startCol = (gapEnd + xs) % W;
   const mid = (startCol + (W - gap) / 2) % W;
   const yaw = (mid / W - 0.5) * 2 * Math.PI;
-  // A span seen from its middle needs 2·atan(tan(span/2)); past 180° no rectilinear view holds it.
-  const need = (span) => 2 * Math.atan(Math.tan(Math.min(span, 0.95 * Math.PI) / 2));
+  // A span seen from its middle needs a field of view as wide; past 180° no rectilinear view holds it.
+  const need = (span) => Math.min(span, 0.95 * Math.PI);
   const vNeed = need(latSpan * 1.1);
   const hNeed = need(lonSpan * 1.1);
   const vFromH = 2 * Math.atan(Math.tan(hNeed / 2) / Math.max(0.2, aspect));
