@@ -255,6 +255,11 @@ test('9: the Node CLI checks its outputs before aligning: extension, a folder th
   const ro = fresh('readonly');
   chmodSync(ro, 0o555);
   const asNobody = process.getuid?.() === 0 ? { uid: 65534, gid: 65534 } : {};
+  // (a checkout nobody cannot read, e.g. a clone under a 0700 mktemp folder: this case cannot run)
+  if (asNobody.uid && /MODULE_NOT_FOUND|EACCES/.test(run(['--help'], asNobody).err)) {
+    console.log('# read-only folder case not run: the checkout is not readable by nobody');
+    return;
+  }
   const r = run(['align', set, '--init', cams, '-o', join(ro, 'c.json')], asNobody);
   assert.equal(r.code, 1, r.err);
   assert.match(r.err, /Could not write .*readonly\/c\.json.*permission denied/, r.err);
