@@ -37,7 +37,8 @@
 //           showDisagreement(on), explain(cameras)
 //   window.spheremosaic.capture                      capture on the phone (capture.js): start(opts),
 //                                                    targets() → [{yaw_deg, pitch_deg, done}], shoot(),
-//                                                    finish() → as stitch(); body[data-capture-state] ∈
+//                                                    finish() → as stitch(), start({resume: true}),
+//                                                    saved(), zip(); body[data-capture-state] ∈
 //                                                    idle | asking | aiming | shooting | done | error
 
 import { parseGrid } from './grid.js';

@@ -23,6 +23,11 @@
 //                 sensorOff() after finish: [{name, deg}] the sensor's error per shot (from the first),
 //                 coverage() the fraction of the coverage map (an equirect) shot so far
 //   body[data-capture-state] ∈ idle | asking | aiming | shooting | done | error
+//   start({resume: true}) goes on with the capture kept on this device (capture-store.js: each
+//                 shot is saved as it is taken); saved() → Promise<number> its shots;
+//   zip()         Promise<Blob>: the shots and their cameras.json (the sensor's start) as one zip,
+//                 for the CLI (`spheremosaic stitch shot-*.jpg --init cameras.json`); the capture
+//                 running or finished, else the one kept
 
 import * as O from './capture-orientation.js';
 import { parseGrid, rowStep } from './grid.js';
@@ -30,6 +35,8 @@ import { app, el as pageEl, $ } from './state.js';
 import { addFiles, newSet, setInit } from './photos.js';
 import { setStart } from './start.js';
 import { stitch } from './stitch.js';
+import { saveShot, loadSaved, savedCount, discardSaved } from './capture-store.js';
+import { zipStored } from './zip.js';
 
 /** A phone's main camera across the longer side of its photo (26 mm equivalent on a 4:3 sensor). */
 const DEFAULT_HFOV = 65;
@@ -65,6 +72,7 @@ const cap = {
   imageCapture: null, // null: grab the video frame
   map: null, // the coverage map: {canvas (MAP_W × MAP_H equirect of the shots so far), covered}
   error: null,
+  fresh: true, // no shot saved yet for this capture: its first replaces the capture kept
 };
 
 const el = {};
@@ -85,8 +93,8 @@ function cameraNow() {
 // ------------------------------------------------------------------ targets
 
 /** The photo's field of view across its width and height (degrees) from the one across its longer side. */
-function fovs(width, height) {
-  const f = Math.max(width, height) / (2 * Math.tan((cap.hfov * O.RAD) / 2));
+function fovs(width, height, hfov = cap.hfov) {
+  const f = Math.max(width, height) / (2 * Math.tan((hfov * O.RAD) / 2));
   return { fx: 2 * Math.atan(width / 2 / f) * O.DEG, fy: 2 * Math.atan(height / 2 / f) * O.DEG, f };
 }
 
@@ -361,6 +369,7 @@ export async function shoot() {
     const shot = { name: `shot-${String(cap.shots.length + 1).padStart(3, '0')}.jpg`, ...s, C, ...aim, target };
     await paintShot(shot).catch(() => {}); // the map is a guide: a shot it cannot show is still taken
     cap.shots.push(shot);
+    if (await saveShot(shot, savedMeta(), cap.fresh)) cap.fresh = false;
     el.flash.classList.remove('flash');
     void el.flash.offsetWidth;
     el.flash.classList.add('flash');
@@ -372,17 +381,39 @@ export async function shoot() {
   }
 }
 
+/** What the capture kept on the device says besides its shots (capture-store.js). */
+const savedMeta = () => ({ hfov: cap.hfov, rowsText: cap.rowsText, auto: cap.auto, source: cap.source, targets: cap.targets });
+
 const publicShot = (s) => ({ name: s.name, width: s.width, height: s.height, yaw_deg: s.yaw_deg, pitch_deg: s.pitch_deg, roll_deg: s.roll_deg, target: s.target });
 
 /** cameras.json of the shots: each one's sensor rotation, the focal length from the field of view. */
-function initCameras() {
-  const first = cap.shots[0];
-  const { f } = fovs(first.width, first.height);
+function initCameras(shots = cap.shots, hfov = cap.hfov, source = cap.source) {
+  const first = shots[0];
+  const { f } = fovs(first.width, first.height, hfov);
   return {
     intrinsics: { f, cx: (first.width - 1) / 2, cy: (first.height - 1) / 2 },
-    images: cap.shots.map((s) => ({ name: s.name, width: s.width, height: s.height, q: O.camerasJsonQ(s.C) })),
-    capture: { source: cap.source, hfov_deg: cap.hfov, screen_angle_deg: screenAngle() },
+    images: shots.map((s) => ({ name: s.name, width: s.width, height: s.height, q: O.camerasJsonQ(s.C) })),
+    capture: { source, hfov_deg: hfov, screen_angle_deg: screenAngle() },
   };
+}
+
+/**
+ * The shots and their cameras.json (the sensor's start) as one zip: those of the capture running
+ * or finished, else the capture kept on the device. Rejects in words when there are none.
+ */
+export async function zipShots() {
+  let shots = cap.shots, hfov = cap.hfov, source = cap.source;
+  if (!shots.length) {
+    const kept = await loadSaved();
+    if (!kept) throw new Error('There are no shots to download: capture first.');
+    ({ shots } = kept);
+    ({ hfov, source } = kept.meta);
+  }
+  const files = [];
+  for (const s of shots) files.push({ name: s.name, bytes: new Uint8Array(await s.blob.arrayBuffer()) });
+  const json = JSON.stringify(initCameras(shots, hfov, source), null, 1) + '\n';
+  files.push({ name: 'cameras.json', bytes: new TextEncoder().encode(json) });
+  return zipStored(files);
 }
 
 // ------------------------------------------------------------------ the coverage map
@@ -489,13 +520,19 @@ function showCaptureError(e) {
 export async function start(opts = {}) {
   if (cap.state === 'asking' || cap.state === 'aiming' || cap.state === 'shooting') throw new Error('A capture is already running.');
   if (['loading', 'aligning', 'rendering'].includes(app.state)) throw new Error('Wait for the stitch under way to end (or cancel it) before capturing.');
+  let kept = null;
+  if (opts.resume) {
+    kept = await loadSaved();
+    if (!kept) throw new Error('There is no capture kept on this device to resume: press Capture to start one.');
+  }
   if (opts.rows != null) parseGrid(String(opts.rows)); // throws its words on bad text
-  const hfov = opts.hfov != null ? Number(opts.hfov) : Number(el.fov.value) || DEFAULT_HFOV;
+  const hfov = kept ? kept.meta.hfov : opts.hfov != null ? Number(opts.hfov) : Number(el.fov.value) || DEFAULT_HFOV;
   if (!(hfov > 10 && hfov < 170)) throw new Error('The camera’s field of view must be between 10° and 170°.');
   cap.hfov = hfov;
-  cap.rowsText = opts.rows != null ? String(opts.rows) : null;
-  cap.auto = opts.auto !== false;
-  cap.shots = [];
+  cap.rowsText = kept ? kept.meta.rowsText : opts.rows != null ? String(opts.rows) : null;
+  cap.auto = opts.auto != null ? opts.auto !== false : kept ? kept.meta.auto !== false : true;
+  cap.shots = kept ? kept.shots : [];
+  cap.fresh = !kept;
   cap.sensorOff = null;
   cap.targets = [];
   cap.reading = null;
@@ -521,8 +558,15 @@ export async function start(opts = {}) {
   } catch {
     cap.wakeLock = null; // the screen may dim: not a reason to stop
   }
-  makeTargets();
-  resetMap();
+  if (kept) {
+    // the dots of the capture kept (those shot done), its shots on the map
+    cap.targets = kept.meta.targets.map((t) => ({ ...t }));
+    resetMap();
+    for (const s of cap.shots) await paintShot(s).catch(() => {});
+  } else {
+    makeTargets();
+    resetMap();
+  }
   setCaptureState('aiming');
   draw();
 }
@@ -545,6 +589,7 @@ export async function finish({ start: from = 'automatic' } = {}) {
   stopDevices();
   showPanel(false);
   setCaptureState('done');
+  showKept();
   // The capture is a new set of photos: it replaces any loaded before, with their hints and result.
   newSet();
   const files = cap.shots.map((s) => new File([s.blob], s.name, { type: 'image/jpeg' }));
@@ -596,16 +641,37 @@ function sensorDisagreement(cams) {
   });
 }
 
-/** Closes the capture without stitching (the shots are dropped). */
+/** Closes the capture without stitching (the shots taken stay kept on the device: Resume). */
 function close() {
   stopDevices();
   showPanel(false);
   setCaptureState('idle');
+  showKept();
+}
+
+/** The Resume / Download / Discard line: shown while a capture is kept on the device. */
+async function showKept() {
+  const n = await savedCount();
+  el.kept.hidden = n === 0;
+  el.resume.textContent = `Resume the capture (${n} shot${n === 1 ? '' : 's'})`;
+}
+
+/** Downloads zipShots() as spheremosaic-shots.zip. */
+async function downloadShots() {
+  const url = URL.createObjectURL(await zipShots());
+  const a = document.createElement('a');
+  a.href = url;
+  a.download = 'spheremosaic-shots.zip';
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 60_000);
 }
 
 export function setupCapture() {
   for (const id of ['capture-start', 'capture-panel', 'capture-video', 'capture-overlay', 'capture-guide', 'capture-count',
-    'capture-shoot', 'capture-finish', 'capture-close', 'capture-message', 'capture-fallback', 'capture-fov', 'capture-flash', 'capture-map']) {
+    'capture-shoot', 'capture-finish', 'capture-close', 'capture-message', 'capture-fallback', 'capture-fov', 'capture-flash', 'capture-map',
+    'capture-kept', 'capture-resume', 'capture-download', 'capture-discard']) {
     el[id.replace('capture-', '')] = $(id);
   }
   el.start.addEventListener('click', () => start().catch((e) => {
@@ -617,6 +683,20 @@ export function setupCapture() {
   // (a stitch's own errors are shown by the page, as for dropped photos)
   el.finish.addEventListener('click', () => finish().catch((e) => { if (!el.panel.hidden) el.guide.textContent = e.message; }));
   el.close.addEventListener('click', close);
+  el.resume.addEventListener('click', () => start({ resume: true }).catch((e) => {
+    if (cap.state === 'error') return;
+    el.message.textContent = e.message;
+    el.message.hidden = false;
+  }));
+  el.download.addEventListener('click', () => downloadShots().catch((e) => {
+    el.message.textContent = e.message;
+    el.message.hidden = false;
+  }));
+  el.discard.addEventListener('click', async () => {
+    await discardSaved();
+    showKept();
+  });
+  showKept();
   el.fallback.addEventListener('click', () => {
     el.message.hidden = true;
     el.fallback.hidden = true;
@@ -635,6 +715,10 @@ export function setupCapture() {
     sensorOff: () => cap.sensorOff ?? null,
     /** The fraction of the coverage map (an equirect) the shots so far cover. */
     coverage,
+    /** How many shots the capture kept on this device has (Promise<number>; 0: none). */
+    saved: savedCount,
+    /** The shots and their cameras.json (the sensor's start) as one zip (Promise<Blob>). */
+    zip: zipShots,
     /** After finish(): where the stitch started from ('automatic', 'sensor', or 'sensor (…)' after a fallback). */
     get startUsed() { return cap.startUsed ?? null; },
     get state() { return cap.state; },

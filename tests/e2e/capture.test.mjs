@@ -6,7 +6,11 @@
 //   node --test tests/e2e/capture.test.mjs    (part 2 below: the page in headless Chromium)
 import { test, describe, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { existsSync } from 'node:fs';
+import { existsSync, mkdtempSync, writeFileSync, readFileSync, rmSync } from 'node:fs';
+import { execFileSync } from 'node:child_process';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { crc32 as zipCrc32, zipStored } from '../../www/zip.js';
 import * as O from '../../www/capture-orientation.js';
 import { cameraToWorld as gridCameraToWorld } from '../../www/grid.js';
 import { CHROMIUM_ARGS, rng, rotationRms } from './lib.mjs';
@@ -285,6 +289,64 @@ function fakeCamera({ width, height, hfov, refuse, noSensors, sceneWidth = 2048 
   };
 }
 
+/**
+ * The files of a zip (stored entries only, as www/zip.js writes them), read from its central
+ * directory as the format says (APPNOTE §4.3.12–16), each checked against its local header and CRC.
+ */
+function readZip(buf) {
+  const dv = new DataView(buf.buffer, buf.byteOffset, buf.byteLength);
+  let end = buf.length - 22;
+  while (end >= 0 && dv.getUint32(end, true) !== 0x06054b50) end--;
+  assert.ok(end >= 0, 'the zip has an end of central directory record');
+  const count = dv.getUint16(end + 10, true);
+  let at = dv.getUint32(end + 16, true);
+  const files = [];
+  for (let i = 0; i < count; i++) {
+    assert.equal(dv.getUint32(at, true), 0x02014b50, 'a central directory header');
+    assert.equal(dv.getUint16(at + 10, true), 0, 'stored');
+    const crc = dv.getUint32(at + 16, true), size = dv.getUint32(at + 20, true);
+    const nameLen = dv.getUint16(at + 28, true), extra = dv.getUint16(at + 30, true), comment = dv.getUint16(at + 32, true);
+    const off = dv.getUint32(at + 42, true);
+    const name = new TextDecoder().decode(buf.subarray(at + 46, at + 46 + nameLen));
+    assert.equal(dv.getUint32(off, true), 0x04034b50, `${name}: a local header where the directory says`);
+    const start = off + 30 + dv.getUint16(off + 26, true) + dv.getUint16(off + 28, true);
+    const bytes = buf.subarray(start, start + size);
+    assert.equal(zipCrc32(bytes), crc, `${name}: its CRC`);
+    files.push({ name, bytes });
+    at += 46 + nameLen + extra + comment;
+  }
+  return files;
+}
+
+test('the zip writer: CRC-32 of the standard check string; an archive Python and unzip read back', () => {
+  assert.equal(zipCrc32(new TextEncoder().encode('123456789')), 0xcbf43926);
+  const files = [{ name: 'a.txt', bytes: new TextEncoder().encode('hello') }, { name: 'ü/b.bin', bytes: new Uint8Array(70000).map((_, i) => i * 7) }];
+  return zipStored(files).arrayBuffer().then((ab) => {
+    const buf = new Uint8Array(ab);
+    const back = readZip(buf);
+    assert.deepEqual(back.map((f) => f.name), files.map((f) => f.name));
+    back.forEach((f, i) => assert.deepEqual(f.bytes, files[i].bytes));
+    // an independent reader, where the machine has one
+    const dir = mkdtempSync(join(tmpdir(), 'sm-zip-'));
+    try {
+      writeFileSync(join(dir, 'x.zip'), buf);
+      for (const [cmd, args] of [['python3', ['-c', 'import sys, zipfile; z = zipfile.ZipFile(sys.argv[1]); assert z.testzip() is None; print(",".join(z.namelist()))', join(dir, 'x.zip')]], ['unzip', ['-tq', join(dir, 'x.zip')]]]) {
+        let out;
+        try {
+          out = execFileSync(cmd, args, { encoding: 'utf8' });
+        } catch (e) {
+          if (e.code === 'ENOENT') continue; // not on this machine
+          throw e;
+        }
+        if (cmd === 'python3') assert.deepEqual(out.trim().split(','), files.map((f) => f.name), 'Python reads the names');
+        else assert.match(out, /No errors/, 'unzip finds no error');
+      }
+    } finally {
+      rmSync(dir, { recursive: true, force: true });
+    }
+  });
+});
+
 describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'pkg/ is missing: npm run build' }, () => {
   let server, browser, origin;
   before(async () => {
@@ -323,11 +385,12 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
    * a shot), then holds the phone on it, up to ±2° off with up to ±3° of roll, until the page has
    * shot. → the truth ({images: [{name, aim, q}]}) and the capture's duration in seconds.
    */
-  async function follow(page, aimAt, r, from, drift = null) {
+  async function follow(page, aimAt, r, from, drift = null, limit = Infinity) {
     const theta = await page.evaluate(() => screen.orientation?.angle ?? 0);
     const truth = { images: [] };
+    const before = await page.evaluate(() => window.spheremosaic.capture.shots().length); // a resumed capture's
     const t0 = Date.now();
-    for (;;) {
+    while (truth.images.length < limit) {
       const targets = await page.evaluate(() => window.spheremosaic.capture.targets());
       const k = targets.findIndex((t) => !t.done);
       if (k < 0) break;
@@ -336,7 +399,7 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       const shake = 4 * (r() - 0.5);
       const pitch = Math.abs(t.pitch_deg) + Math.abs(shake) > 90 ? Math.sign(t.pitch_deg) * (90 - Math.abs(shake)) : t.pitch_deg + shake;
       const aim = [t.yaw_deg + 4 * (r() - 0.5), pitch, 6 * (r() - 0.5)];
-      const count = truth.images.length;
+      const count = before + truth.images.length;
       const coveredBefore = await page.evaluate(() => window.spheremosaic.capture.coverage());
       // with a drift, the phone truly points drift° left of where the sensor says (that view is
       // drawn first: a slow fake camera must not lag the shutter)
@@ -450,6 +513,65 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       // the sensor's error found, shot by shot: the drift from the first shot, and the jump
       off.forEach((o, k) => near(o.deg, drift(k) - drift(0), 0.5, `the sensor's error at ${o.name}`));
     } finally {
+      await context.close();
+    }
+  });
+
+  test('a capture cut short: after a reload Resume goes on where it stopped; the shots and their cameras.json download as one zip the CLI takes', { timeout: TIMEOUT }, async () => {
+    const { context, page, cdp } = await phone({ noSensors: true });
+    const dir = mkdtempSync(join(tmpdir(), 'sm-capture-'));
+    try {
+      const from = [180, -40, 0];
+      await aimPhone(cdp, ...from);
+      assert.ok(!(await page.locator('#capture-resume').isVisible()), 'nothing kept yet: no Resume');
+      await page.evaluate((hfov) => window.spheremosaic.capture.start({ hfov, rows: '0:4:0:30,35:4:0:30' }), CAM.hfov);
+      const first = await follow(page, (...a) => aimPhone(cdp, ...a), rng(306), from, null, 3);
+      assert.equal(first.truth.images.length, 3);
+      // the page goes away in the middle of the capture
+      await page.reload({ waitUntil: 'load' });
+      await page.waitForFunction(() => window.spheremosaic?.version, null, { timeout: 60_000 });
+      assert.equal(await page.evaluate(() => window.spheremosaic.capture.saved()), 3);
+      await page.waitForSelector('#capture-resume', { state: 'visible' });
+      assert.match(await page.locator('#capture-resume').textContent(), /Resume the capture \(3 shots\)/);
+      await aimPhone(cdp, ...first.truth.images.at(-1).aim);
+      await page.click('#capture-resume');
+      await page.waitForFunction(() => document.body.dataset.captureState === 'aiming');
+      const targets = await page.evaluate(() => window.spheremosaic.capture.targets());
+      assert.equal(targets.length, 8, 'the same dots as before the reload');
+      assert.equal(targets.filter((t) => t.done).length, 3, 'those shot before the reload done');
+      assert.deepEqual((await page.evaluate(() => window.spheremosaic.capture.shots())).map((s) => s.name), ['shot-001.jpg', 'shot-002.jpg', 'shot-003.jpg']);
+      assert.ok(await page.evaluate(() => window.spheremosaic.capture.coverage()) > 0.05, 'the shots kept are on the map again');
+      const rest = await follow(page, (...a) => aimPhone(cdp, ...a), rng(307), first.truth.images.at(-1).aim);
+      const truth = { images: [...first.truth.images, ...rest.truth.images] };
+      assert.equal(truth.images.length, 8);
+      // the zip: the eight shots and their cameras.json (the sensor's start), read as the format says
+      const b64 = await page.evaluate(async () => {
+        const bytes = new Uint8Array(await (await window.spheremosaic.capture.zip()).arrayBuffer());
+        let s = '';
+        for (let i = 0; i < bytes.length; i += 0x8000) s += String.fromCharCode(...bytes.subarray(i, i + 0x8000));
+        return btoa(s);
+      });
+      const files = readZip(new Uint8Array(Buffer.from(b64, 'base64')));
+      assert.deepEqual(files.map((f) => f.name), [...truth.images.map((i) => i.name), 'cameras.json']);
+      for (const f of files) writeFileSync(join(dir, f.name), f.bytes);
+      const init = JSON.parse(readFileSync(join(dir, 'cameras.json'), 'utf8'));
+      const fromSensor = rotationRms(init, truth);
+      assert.ok(fromSensor.rms < 1e-3, `the zip's cameras.json is the sensor's rotations (RMS ${fromSensor.rms}°)`);
+      // the CLI takes them as they are (the Node CLI: the same core as the native one)
+      const cli = new URL('../../js/cli.mjs', import.meta.url).pathname;
+      execFileSync(process.execPath, [cli, 'align', ...truth.images.map((i) => join(dir, i.name)), '--init', join(dir, 'cameras.json'), '-o', join(dir, 'out.json')], { stdio: 'pipe' });
+      const out = JSON.parse(readFileSync(join(dir, 'out.json'), 'utf8'));
+      const e = rotationRms(out, truth);
+      console.log(`# resumed capture: 3 shots, a reload, 5 more; the zip's ${files.length} files aligned by the Node CLI from the sensor's start: RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°), verdict ${out.verdict?.status}`);
+      assert.ok(e.rms < 0.05, `the CLI's alignment of the downloaded shots: RMS ${e.rms}°`);
+      assert.ok(out.images.every((im) => im.placed !== false), 'every shot placed');
+      // Discard forgets it
+      await page.click('#capture-close');
+      await page.click('#capture-discard');
+      await page.waitForSelector('#capture-kept', { state: 'hidden' });
+      assert.equal(await page.evaluate(() => window.spheremosaic.capture.saved()), 0);
+    } finally {
+      rmSync(dir, { recursive: true, force: true });
       await context.close();
     }
   });
