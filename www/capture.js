@@ -25,6 +25,9 @@
 //   body[data-capture-state] ∈ idle | asking | aiming | shooting | done | error
 //   start({resume: true}) goes on with the capture kept on this device (capture-store.js: each
 //                 shot is saved as it is taken); saved() → Promise<number> its shots;
+//   live()        the last live stitch drawn: {shots, ms, cameras, sensorOffDeg, running, rejected} (after each
+//                 shot the shots so far are stitched small from the sensor's start, in the worker,
+//                 and drawn on the coverage map: the map sharpens as the capture goes)
 //   zip()         Promise<Blob>: the shots and their cameras.json (the sensor's start) as one zip,
 //                 for the CLI (`spheremosaic stitch shot-*.jpg --init cameras.json`); the capture
 //                 running or finished, else the one kept
@@ -37,6 +40,7 @@ import { setStart } from './start.js';
 import { stitch } from './stitch.js';
 import { saveShot, loadSaved, savedCount, discardSaved } from './capture-store.js';
 import { zipStored } from './zip.js';
+import { stitcher } from './worker-client.js';
 
 /** A phone's main camera across the longer side of its photo (26 mm equivalent on a 4:3 sensor). */
 const DEFAULT_HFOV = 65;
@@ -49,6 +53,14 @@ const STEADY_DEG = 0.6;
 const STEADY_MS = 500;
 /** The coverage map's size (an equirect: heading across, elevation down). */
 const MAP_W = 240, MAP_H = 120;
+/** The live stitch: shots aligned at this longest side, the sphere rendered this wide. */
+const LIVE_SIDE = 192, LIVE_WIDTH = 512;
+/**
+ * A live stitch that turned a shot further than this from the sensor's start is not drawn: it
+ * starts from the sensor and does not search, so it cannot have found a compass jump; such a
+ * result is a small alignment gone astray (the map keeps the shots' rough placement).
+ */
+const LIVE_TRUST_DEG = 5;
 /** No reading from any orientation source after this long: no sensor. */
 const SENSOR_WAIT_MS = 2500;
 
@@ -73,6 +85,8 @@ const cap = {
   map: null, // the coverage map: {canvas (MAP_W × MAP_H equirect of the shots so far), covered}
   error: null,
   fresh: true, // no shot saved yet for this capture: its first replaces the capture kept
+  // the live stitch: running, asked again meanwhile, the last one's figures, the small copies of the shots
+  live: { running: null, again: false, last: null, rejected: null, small: new Map() },
 };
 
 const el = {};
@@ -370,6 +384,7 @@ export async function shoot() {
     await paintShot(shot).catch(() => {}); // the map is a guide: a shot it cannot show is still taken
     cap.shots.push(shot);
     if (await saveShot(shot, savedMeta(), cap.fresh)) cap.fresh = false;
+    liveStitch();
     el.flash.classList.remove('flash');
     void el.flash.offsetWidth;
     el.flash.classList.add('flash');
@@ -414,6 +429,83 @@ export async function zipShots() {
   const json = JSON.stringify(initCameras(shots, hfov, source), null, 1) + '\n';
   files.push({ name: 'cameras.json', bytes: new TextEncoder().encode(json) });
   return zipStored(files);
+}
+
+// ------------------------------------------------------------------ the live stitch
+
+const capturing = () => cap.state === 'aiming' || cap.state === 'shooting';
+
+/** A shot at the live stitch's size: {name, width, height, rgba, C} (decoded once, kept). */
+async function smallShot(s) {
+  let small = cap.live.small.get(s.name);
+  if (!small) {
+    const k = Math.min(1, LIVE_SIDE / Math.max(s.width, s.height));
+    const width = Math.max(8, Math.round(s.width * k)), height = Math.max(8, Math.round(s.height * k));
+    const bmp = await createImageBitmap(s.blob, { resizeWidth: width, resizeHeight: height, resizeQuality: 'high' });
+    const ctx = new OffscreenCanvas(width, height).getContext('2d', { willReadFrequently: true });
+    ctx.drawImage(bmp, 0, 0);
+    bmp.close();
+    small = { name: s.name, width, height, rgba: ctx.getImageData(0, 0, width, height).data, C: s.C };
+    cap.live.small.set(s.name, small);
+  }
+  return small;
+}
+
+/**
+ * Stitches the shots so far, small, from the sensor's start (in the page's worker, between
+ * shots), and draws the sphere on the coverage map. One at a time: a shot taken meanwhile asks
+ * for one more after it. A failure only leaves the map as it was (the map is a guide).
+ */
+function liveStitch() {
+  if (cap.live.running) {
+    cap.live.again = true;
+    return;
+  }
+  if (cap.shots.length < 2 || !stitcher) return;
+  cap.live.running = (async () => {
+    do {
+      cap.live.again = false;
+      const shots = await Promise.all(cap.shots.map(smallShot));
+      const t0 = performance.now();
+      const job = await stitcher.align(shots.map(({ name, width, height, rgba }) => ({ name, width, height, rgba })),
+        { init: JSON.stringify(initCameras(shots)), alignMaxSide: LIVE_SIDE, workers: 1 });
+      const pano = await job.render({ width: LIVE_WIDTH, covered: true });
+      job.close();
+      if (!capturing() || !cap.map) return;
+      const off = Math.max(...sensorDisagreement(job.cameras).map((o) => o.deg ?? 0));
+      const figures = { shots: shots.length, ms: performance.now() - t0, cameras: job.cameras, sensorOffDeg: off };
+      if (off > LIVE_TRUST_DEG) {
+        cap.live.rejected = figures;
+      } else {
+        cap.live.last = figures;
+        drawLive(pano);
+      }
+    } while (cap.live.again && capturing());
+  })().catch((e) => {
+    cap.live.error = e.message;
+  }).finally(() => {
+    cap.live.running = null;
+  });
+}
+
+/**
+ * The live sphere onto the coverage map. The render is the covered part (`crop` places it on
+ * its sphere; uncovered pixels transparent); the render's longitude 0 is in its middle, the
+ * map's at its left.
+ */
+function drawLive(pano) {
+  const c = pano.crop ?? { fullWidth: pano.width, fullHeight: pano.height, left: 0, top: 0, width: pano.width, height: pano.height };
+  const part = new OffscreenCanvas(c.width, c.height);
+  part.getContext('2d').putImageData(new ImageData(new Uint8ClampedArray(pano.rgba.buffer, pano.rgba.byteOffset, pano.rgba.byteLength), c.width, c.height), 0, 0);
+  const sphere = new OffscreenCanvas(c.fullWidth, c.fullHeight);
+  sphere.getContext('2d').drawImage(part, c.left, c.top);
+  const live = new OffscreenCanvas(MAP_W, MAP_H);
+  const ctx = live.getContext('2d');
+  ctx.imageSmoothingQuality = 'high';
+  const half = c.fullWidth / 2;
+  ctx.drawImage(sphere, half, 0, half, c.fullHeight, 0, 0, MAP_W / 2, MAP_H);
+  ctx.drawImage(sphere, 0, 0, half, c.fullHeight, MAP_W / 2, 0, MAP_W / 2, MAP_H);
+  cap.map.live = live;
 }
 
 // ------------------------------------------------------------------ the coverage map
@@ -467,7 +559,9 @@ function drawMap(C) {
   }
   const ctx = c.getContext('2d');
   const sx = c.width / MAP_W, sy = c.height / MAP_H;
+  ctx.clearRect(0, 0, c.width, c.height); // (the map's shade is see-through: not drawn over the last frame's)
   ctx.drawImage(cap.map.canvas, 0, 0, c.width, c.height);
+  if (cap.map.live) ctx.drawImage(cap.map.live, 0, 0, c.width, c.height); // the stitched sphere over the shots
   const at = (yaw, pitch) => [(O.wrap360(yaw) / 360) * MAP_W * sx, ((90 - pitch) / 180) * MAP_H * sy];
   for (const t of cap.targets) {
     const [x, y] = at(t.yaw_deg, t.pitch_deg);
@@ -533,6 +627,7 @@ export async function start(opts = {}) {
   cap.auto = opts.auto != null ? opts.auto !== false : kept ? kept.meta.auto !== false : true;
   cap.shots = kept ? kept.shots : [];
   cap.fresh = !kept;
+  cap.live = { running: null, again: false, last: null, rejected: null, small: new Map() };
   cap.sensorOff = null;
   cap.targets = [];
   cap.reading = null;
@@ -563,6 +658,8 @@ export async function start(opts = {}) {
     cap.targets = kept.meta.targets.map((t) => ({ ...t }));
     resetMap();
     for (const s of cap.shots) await paintShot(s).catch(() => {});
+    setCaptureState('aiming');
+    liveStitch();
   } else {
     makeTargets();
     resetMap();
@@ -590,6 +687,7 @@ export async function finish({ start: from = 'automatic' } = {}) {
   showPanel(false);
   setCaptureState('done');
   showKept();
+  await cap.live.running; // a live stitch under way ends first (the worker does one job at a time)
   // The capture is a new set of photos: it replaces any loaded before, with their hints and result.
   newSet();
   const files = cap.shots.map((s) => new File([s.blob], s.name, { type: 'image/jpeg' }));
@@ -715,6 +813,11 @@ export function setupCapture() {
     sensorOff: () => cap.sensorOff ?? null,
     /** The fraction of the coverage map (an equirect) the shots so far cover. */
     coverage,
+    /**
+     * The live stitch during the capture: the last one drawn {shots, ms, cameras, sensorOffDeg}
+     * or null, `running` while one is under way, `rejected` the last one not drawn (LIVE_TRUST_DEG).
+     */
+    live: () => ({ ...(cap.live.last ?? { shots: 0 }), running: cap.live.running != null, rejected: cap.live.rejected }),
     /** How many shots the capture kept on this device has (Promise<number>; 0: none). */
     saved: savedCount,
     /** The shots and their cameras.json (the sensor's start) as one zip (Promise<Blob>). */

@@ -453,6 +453,14 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     const init = await page.evaluate(() => window.spheremosaic.capture.init());
     const fromSensor = rotationRms(init, truth);
     assert.ok(fromSensor.rms < (drawFirst ? 0.1 : 1e-3), `the cameras.json start is the sensor's rotations (RMS ${fromSensor.rms}°)`);
+    // the live stitch: the shots so far, stitched small in the worker between shots, on the map
+    // (the last one drawn, once none is under way: one gone astray is not drawn, and said)
+    await page.waitForFunction(() => !window.spheremosaic.capture.live().running, null, { timeout: 120_000 });
+    const live = await page.evaluate(() => window.spheremosaic.capture.live());
+    assert.ok(live.shots >= 2, `a live stitch was drawn (${JSON.stringify({ shots: live.shots, rejected: live.rejected?.shots })})`);
+    const eLive = rotationRms(live.cameras, { images: truth.images.slice(0, live.shots) });
+    console.log(`# ${label}: the live stitch of ${live.shots} of ${count} shots took ${(live.ms / 1000).toFixed(2)} s; rotation RMS ${eLive.rms.toFixed(4)}° against the views drawn${live.rejected ? `; one of ${live.rejected.shots} not drawn (a shot ${live.rejected.sensorOffDeg.toFixed(1)}° from the sensor)` : ''}`);
+    assert.ok(eLive.rms < 0.1, `the live stitch's rotations: RMS ${eLive.rms}°`);
     const t1 = Date.now();
     const cams = await page.evaluate((s) => window.spheremosaic.capture.finish(s ? { start: s } : undefined), start);
     const stitchS = (Date.now() - t1) / 1000;
@@ -525,7 +533,10 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       await aimPhone(cdp, ...from);
       assert.ok(!(await page.locator('#capture-resume').isVisible()), 'nothing kept yet: no Resume');
       await page.evaluate((hfov) => window.spheremosaic.capture.start({ hfov, rows: '0:4:0:30,35:4:0:30' }), CAM.hfov);
-      const first = await follow(page, (...a) => aimPhone(cdp, ...a), rng(306), from, null, 3);
+      // (each view drawn before the sensor reports it: a loaded machine's slow fake camera must not
+      // hand over an earlier view, as in the 28-shot test; the start is then Chromium's 0.1° rounding off)
+      const drawFirst = () => 0;
+      const first = await follow(page, (...a) => aimPhone(cdp, ...a), rng(306), from, drawFirst, 3);
       assert.equal(first.truth.images.length, 3);
       // the page goes away in the middle of the capture
       await page.reload({ waitUntil: 'load' });
@@ -541,7 +552,7 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       assert.equal(targets.filter((t) => t.done).length, 3, 'those shot before the reload done');
       assert.deepEqual((await page.evaluate(() => window.spheremosaic.capture.shots())).map((s) => s.name), ['shot-001.jpg', 'shot-002.jpg', 'shot-003.jpg']);
       assert.ok(await page.evaluate(() => window.spheremosaic.capture.coverage()) > 0.05, 'the shots kept are on the map again');
-      const rest = await follow(page, (...a) => aimPhone(cdp, ...a), rng(307), first.truth.images.at(-1).aim);
+      const rest = await follow(page, (...a) => aimPhone(cdp, ...a), rng(307), first.truth.images.at(-1).aim, drawFirst);
       const truth = { images: [...first.truth.images, ...rest.truth.images] };
       assert.equal(truth.images.length, 8);
       // the zip: the eight shots and their cameras.json (the sensor's start), read as the format says
@@ -556,7 +567,7 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       for (const f of files) writeFileSync(join(dir, f.name), f.bytes);
       const init = JSON.parse(readFileSync(join(dir, 'cameras.json'), 'utf8'));
       const fromSensor = rotationRms(init, truth);
-      assert.ok(fromSensor.rms < 1e-3, `the zip's cameras.json is the sensor's rotations (RMS ${fromSensor.rms}°)`);
+      assert.ok(fromSensor.rms < 0.1, `the zip's cameras.json is the sensor's rotations (RMS ${fromSensor.rms}°)`);
       // the CLI takes them as they are (the Node CLI: the same core as the native one)
       const cli = new URL('../../js/cli.mjs', import.meta.url).pathname;
       execFileSync(process.execPath, [cli, 'align', ...truth.images.map((i) => join(dir, i.name)), '--init', join(dir, 'cameras.json'), '-o', join(dir, 'out.json')], { stdio: 'pipe' });
