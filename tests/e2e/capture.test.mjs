@@ -147,11 +147,13 @@ test('the target dots cover the whole sphere, each point seen by a photo inset b
 const ROOT = new URL('../..', import.meta.url);
 const HAS_PKG = existsSync(new URL('pkg/spheremosaic_bg.wasm', ROOT));
 const TIMEOUT = Number(process.env.SPHEREMOSAIC_E2E_TIMEOUT_MS || 600_000);
+/** A real scene for the camera, when the shared photos are there (the suite passes without them). */
+const SHARED_SCENE = new URL('../shared/data/equirect-jordan-pond/jordan-pond-4096x2048.jpg', ROOT);
 /** The test camera: a portrait stream, its field of view across the longer side (height). */
 const CAM = { width: 300, height: 400, hfov: 60 };
 
 /** In the page before its scripts: the fake camera (getUserMedia → a canvas stream of the scene). */
-function fakeCamera({ width, height, hfov, refuse, noSensors, sceneWidth = 2048 }) {
+function fakeCamera({ width, height, hfov, refuse, noSensors, sceneWidth = 2048, sceneJpeg = null }) {
   if (noSensors) {
     delete window.AbsoluteOrientationSensor;
     delete window.RelativeOrientationSensor;
@@ -179,9 +181,20 @@ function fakeCamera({ width, height, hfov, refuse, noSensors, sceneWidth = 2048 
     ];
     state.dirty = true;
   };
-  // The scene: an equirect of 3D value noise (three colour channels, five octaves), made once.
+  // The scene: an equirect photo (`sceneJpeg`, base64, longitude 0 in its middle), or one of 3D
+  // value noise (three colour channels, five octaves); made once, EW × EH RGB.
   const EW = sceneWidth, EH = sceneWidth / 2;
   let scene = null;
+  async function photoScene() {
+    const bytes = Uint8Array.from(atob(sceneJpeg), (c) => c.charCodeAt(0));
+    const bmp = await createImageBitmap(new Blob([bytes], { type: 'image/jpeg' }), { resizeWidth: EW, resizeHeight: EH, resizeQuality: 'high' });
+    const ctx = new OffscreenCanvas(EW, EH).getContext('2d', { willReadFrequently: true });
+    ctx.drawImage(bmp, 0, 0);
+    bmp.close();
+    const rgba = ctx.getImageData(0, 0, EW, EH).data;
+    scene = new Uint8ClampedArray(EW * EH * 3);
+    for (let k = 0; k < EW * EH; k++) for (let ch = 0; ch < 3; ch++) scene[k * 3 + ch] = rgba[k * 4 + ch];
+  }
   function makeScene() {
     const hash = (x, y, z, s) => {
       let h = (x * 374761393 + y * 668265263 + z * 2147483647 + s * 1274126177) | 0;
@@ -265,7 +278,10 @@ function fakeCamera({ width, height, hfov, refuse, noSensors, sceneWidth = 2048 
       s.addEventListener('reading', () => listenSensor(s.quaternion));
       s.start();
     }
-    if (!scene) makeScene();
+    if (!scene) {
+      if (sceneJpeg) await photoScene();
+      else makeScene();
+    }
     const canvas = document.createElement('canvas');
     canvas.width = width;
     canvas.height = height;
@@ -496,6 +512,18 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     const { context, page, cdp } = await phone({ noSensors: true, ...cam, sceneWidth: 4096 });
     try {
       await smallCapture(page, cdp, 305, '28 shots', process.env.SPHEREMOSAIC_E2E_CAPTURE_START, { cam, rows: '0:10,-45:8,45:8,90:1,-90:1', count: 28, drawFirst: true });
+    } finally {
+      await context.close();
+    }
+  });
+
+  // The issue's scene: the view drawn from one of the shared equirects (Jordan Pond; its sky is
+  // plain, so the rows are the horizon and the rock below it), the photos placing themselves.
+  test('a capture of a real scene (a shared equirect photo): the photos place themselves', { timeout: TIMEOUT, skip: existsSync(SHARED_SCENE) ? false : `${SHARED_SCENE.pathname} is not there` }, async () => {
+    const sceneJpeg = readFileSync(SHARED_SCENE).toString('base64');
+    const { context, page, cdp } = await phone({ noSensors: true, sceneJpeg });
+    try {
+      await smallCapture(page, cdp, 308, 'Jordan Pond', 'automatic', { rows: '-35:4:0:30,0:4:0:30' });
     } finally {
       await context.close();
     }
