@@ -144,7 +144,8 @@ export class Stitcher {
     if (signal?.aborted) throw abortError(signal);
     onProgress?.({ phase: 'starting', count: images.length, width: images[0].width, height: images[0].height });
     const preview = onPreview ? { ...(options.preview ?? {}) } : null;
-    const job = { type: 'align', images, start, options: options.options, workers: options.workers ?? 'auto', preview };
+    const orientLike = options.orientLike == null ? undefined : typeof options.orientLike === 'string' ? options.orientLike : JSON.stringify(options.orientLike);
+    const job = { type: 'align', images, start, options: options.options, workers: options.workers ?? 'auto', preview, orientLike };
     const m = await this.request(job, transfer, 'aligned', { onProgress, onPreview, signal });
     const prepare_ms = performance.now() - t0 - m.timings.setup_ms - m.timings.align_ms;
     const stitcher = this;
@@ -152,6 +153,7 @@ export class Stitcher {
       cameras: JSON.parse(m.cameras),
       camerasJson: m.cameras,
       notes: m.notes,
+      orientation: m.orientation ?? null,
       steps: m.timings.steps,
       alignedAt: { width: images[0].width, height: images[0].height },
       timings: { ...m.timings, prepare_ms },

@@ -43,7 +43,7 @@ function finiteDeep(v, path) {
   if (isObject(v)) for (const [k, x] of Object.entries(v)) finiteDeep(x, `${path}.${k}`);
 }
 
-const ALIGN_KEYS = new Set(['grid', 'hfov', 'init', 'focalPx', 'focal_px', 'lens', 'options', 'onProgress', 'onPreview', 'preview', 'signal', 'alignMaxSide', 'workers']);
+const ALIGN_KEYS = new Set(['grid', 'hfov', 'init', 'focalPx', 'focal_px', 'lens', 'options', 'onProgress', 'onPreview', 'preview', 'signal', 'alignMaxSide', 'workers', 'orientLike']);
 
 /** The lens projections the core knows (the CLI's --lens; fisheye = equidistant). */
 export const LENSES = ['rectilinear', 'fisheye', 'equidistant', 'equisolid', 'stereographic', 'orthographic'];
@@ -64,6 +64,7 @@ export function checkAlignOptions(o) {
   finite(o, 'focal_px', 'a number of pixels');
   if (o.grid != null) expect(typeof o.grid === 'string', 'grid', 'text in the CLI’s --grid form, e.g. "-30:8,0:12,30:8"', o.grid);
   if (o.init != null) expect(typeof o.init === 'string' || isObject(o.init), 'init', 'a cameras.json (its text, or the object)', o.init);
+  if (o.orientLike != null) expect(typeof o.orientLike === 'string' || isObject(o.orientLike), 'orientLike', 'a cameras.json (its text, or the object)', o.orientLike);
   if (o.lens != null) expect(LENSES.includes(o.lens), 'lens', `one of ${LENSES.join(', ')}`, o.lens);
   if (o.options != null) {
     expect(isObject(o.options), 'options', 'an object of the core’s options, e.g. {max_iterations: 30}', o.options);
@@ -126,6 +127,16 @@ export function startOf(o = {}) {
   const focal = o.focalPx ?? o.focal_px;
   if (focal != null) hints.focal_px = Number(focal);
   return { automatic: hints, ...lens };
+}
+
+/**
+ * After the alignment: the whole set turned to agree with `orientLike`'s rotations (a cameras.json,
+ * text or object; a phone's sensor at capture) — `Mosaic.orientLike`, the gauge only — or nothing.
+ * → its figures {used, left_out, rms_deg, max_deg, turn_deg} or null.
+ */
+export function orientAfter(m, orientLike) {
+  if (orientLike == null) return null;
+  return m.orientLike(typeof orientLike === 'string' ? orientLike : JSON.stringify(orientLike));
 }
 
 /**

@@ -20,7 +20,7 @@ import { setImmediate as tick } from 'node:timers/promises';
 import { Worker } from 'node:worker_threads';
 import { MAX_PHOTO_BYTES, pathInside, readRegular } from './files.mjs';
 export { checkOutput, writeOutput } from './files.mjs';
-import { abortError, applyStart, checkPhotos, describe, renderSettings, runAlignment, runPlacement, startOf } from './job.mjs';
+import { abortError, applyStart, checkPhotos, describe, orientAfter, renderSettings, runAlignment, runPlacement, startOf } from './job.mjs';
 
 let wasm = null;
 
@@ -153,6 +153,7 @@ export async function align(photos, options = {}) {
     m.start();
     const preview = onPreview ? { ...(options.preview ?? {}), onFrame: onPreview } : null;
     const steps = await runAlignment(m, { onProgress, signal, pause: () => tick(), searchOn: options.options?.search_range_deg > 0, preview });
+    const orientation = orientAfter(m, options.orientLike);
     const camerasJson = m.camerasJson();
     let closed = false;
     // After close() the wasm object is gone: say so rather than "null pointer passed to rust".
@@ -164,6 +165,7 @@ export async function align(photos, options = {}) {
       cameras: JSON.parse(camerasJson),
       camerasJson,
       notes: m.notes(),
+      orientation,
       steps,
       alignMs: performance.now() - t0,
       placement,

@@ -163,6 +163,12 @@ export interface AlignOptions {
   alignMaxSide?: number | 'full';
   /** Browser only: split the alignment over this many Web Workers ('auto': 2 on multi-core devices). */
   workers?: number | 'auto';
+  /**
+   * After the alignment, turn the whole set (heading and horizon only: how the photos fit does
+   * not change) to agree with these cameras' rotations, matched by photo name — e.g. a phone's
+   * sensor at capture. Rotations far from the others' consensus (a compass jump) are left out.
+   */
+  orientLike?: string | object;
 }
 
 export interface RenderOptions {
@@ -255,6 +261,8 @@ export interface Alignment {
   /** What the user should know, in plain words (photos left out, weak constraints, loops). */
   notes: string[];
   steps: number;
+  /** With `orientLike`: how the set was turned (photo names used and left out, degrees); else null. */
+  orientation?: { used: string[]; left_out: string[]; rms_deg: number; max_deg: number; turn_deg: number } | null;
   /** Node, automatic start: the last placement report (stage 'placed', placed, photos, focal, hfov_deg); else null. */
   placement?: Extract<Progress, { phase: 'placing' }> | null;
   render(options?: RenderOptions): Promise<Mosaic>;

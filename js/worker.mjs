@@ -8,7 +8,7 @@
 //     {type: 'align', images: [{name, width, height, rgba, render?: {width, height, rgba},
 //                               photo?: {width, height}}],
 //      start: {grid, hfov} | {init: cameras.json text} | {automatic: {hfov?}}, options?: {...},
-//      workers?: 'auto' | N, preview?: {width?, intervalMs?, budget?}}
+//      workers?: 'auto' | N, preview?: {width?, intervalMs?, budget?}, orientLike?: cameras.json text}
 //      (width × height: the copy aligned; render: a larger copy for the render; photo: the photo's
 //      own size — when every image has one, `init` and the cameras.json of 'aligned' are in the
 //      photos' own pixels, and the core rescales them: Mosaic.setPhotoSize)
@@ -22,7 +22,8 @@
 //            level, levels, pass, iteration, render_ms}   (with `preview: {width?, intervalMs?,
 //            budget?}` in the request: the live preview, js/job.mjs previewer — 'start' before
 //            the first step, then each level, throttled updates, 'final')
-//         → {type: 'aligned', cameras: cameras.json text, notes: [...], timings: {setup_ms,
+//         → {type: 'aligned', cameras: cameras.json text, notes: [...], orientation (orientLike's
+//            turn: {used, left_out, rms_deg, max_deg, turn_deg} or null), timings: {setup_ms,
 //            align_ms, steps, workers, placing_ms, previews, preview_ms}}   (the worker keeps the
 //            job for 'render' and 'disagreement' until the next)
 //      workers: split the alignment over N workers when the page is cross-origin isolated, which
@@ -51,7 +52,7 @@
 //   worker → page once loaded: {type: 'ready', version} or {type: 'error', message, fatal: true}
 
 import init, { Mosaic, addGpanoXmp, synthSample, version } from '../pkg/spheremosaic.js';
-import { applyStart, runAlignment, runPlacement, renderSettings } from './job.mjs';
+import { applyStart, orientAfter, runAlignment, runPlacement, renderSettings } from './job.mjs';
 
 let cancelled = false;
 let busy = false;
@@ -347,10 +348,12 @@ async function alignJob(msg) {
       return;
     }
     const t2 = performance.now();
+    const orientation = orientAfter(m, msg.orientLike);
     postMessage({
       type: 'aligned',
       cameras: m.camerasJson(),
       notes: m.notes(),
+      orientation,
       timings: { setup_ms: t1 - t0 - placingMs, align_ms: t2 - t1, steps, workers: count, placing_ms: placingMs, previews: previews.count, preview_ms: previews.ms },
     });
     job = m;

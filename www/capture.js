@@ -696,6 +696,9 @@ export async function finish({ start: from = 'automatic' } = {}) {
   if (app.state === 'error') throw new Error(app.error);
   cap.startUsed = from;
   let cams = null;
+  // the photos placing themselves settle in a frame of their own (one shot's, tilted by its
+  // pitch): the result is turned to the sensor's heading and horizon (Mosaic.orientLike)
+  app.orientLike = JSON.stringify(init);
   if (from === 'automatic') {
     pageEl.hfov.value = cap.hfov;
     app.hfovFromUser = true; // the field of view the capture was given, as if typed

@@ -46,7 +46,7 @@ export function newSet() {
   if (app.pending) return; // a stitch runs: Cancel first (the button is disabled meanwhile)
   hideSetChoice();
   for (const im of app.images) im.bitmap?.close?.();
-  Object.assign(app, { images: [], set: null, truth: null, init: null, initLabel: null, hfovFromUser: false });
+  Object.assign(app, { images: [], set: null, truth: null, init: null, initLabel: null, hfovFromUser: false, orientLike: null });
   // (the page's defaults: the markup's own values)
   el.hfov.value = el.hfov.defaultValue;
   el.hfovSource.textContent = '';

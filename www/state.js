@@ -39,6 +39,7 @@ export const app = {
   truth: null, // cameras object of the sample's truth
   init: null, // cameras.json text to start from instead of the grid (the sample's perturbed init)
   initLabel: null, // where `init` came from, in words
+  orientLike: null, // cameras.json text whose rotations the result is turned to agree with (a capture's sensor)
   result: null,
   error: null,
   timings: null,

@@ -87,6 +87,8 @@ async function runStitch(signal) {
     options,
     workers: opt.workers,
     alignMaxSide: opt.alignMax,
+    // (a capture's sensor rotations: the result's heading and horizon are the phone's)
+    ...(app.orientLike ? { orientLike: app.orientLike } : {}),
     signal,
     onProgress: (p) => onProgress(p, from),
     onPreview: onPreviewFrame,

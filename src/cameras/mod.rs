@@ -11,10 +11,12 @@
 //! ([`CameraSet::intrinsics_of`]).
 
 mod input;
+mod orient;
 mod report;
 mod verdict;
 
 pub use input::{check_input, check_input_with, CheckedInput};
+pub use orient::{orient_like, Orientation};
 pub use report::{
     AlignReport, CoarseSummary, FailedPair, LocalSummary, LoopReport, Method, PhotoStats,
     PlacementSummary, RevisitSummary,

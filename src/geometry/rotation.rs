@@ -178,6 +178,25 @@ pub fn log_so3(m: DMat3) -> DVec3 {
     }
 }
 
+/// The mean of rotations (the Karcher mean on SO(3): the rotation that minimises the sum of squared
+/// angles to them), by Gauss–Newton from the first; `None` for none. For rotations within a few
+/// tens of degrees of each other, as the gauge fits of [`crate::cameras::orient_like`] are.
+pub fn mean_rotation(rots: &[DMat3]) -> Option<DMat3> {
+    let mut m = *rots.first()?;
+    for _ in 0..50 {
+        let step = rots
+            .iter()
+            .map(|r| log_so3(m.transpose() * *r))
+            .fold(DVec3::ZERO, |a, v| a + v)
+            / rots.len() as f64;
+        m *= exp_so3(step);
+        if step.length() < 1e-13 {
+            break;
+        }
+    }
+    Some(m)
+}
+
 /// The world's up direction from cameras' world → camera rotations: the smallest eigenvector of
 /// `Σ xᵢ xᵢᵀ` of their x axes `xᵢ = R_iᵀ e_x` (photographers keep the camera's x axis level),
 /// signed like their up (`−y`) axes; `None` when the x axes do not determine it (all alike:
@@ -205,6 +224,28 @@ pub fn level_up(rot: impl IntoIterator<Item = DMat3>) -> Option<DVec3> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_mean_rotation_of_rotations_about_one_mean() {
+        // rotations spread symmetrically about m: ±a about three axes → exactly m
+        let m = quat_to_mat(from_yaw_pitch_roll(0.7, -0.3, 0.2));
+        let mut rots = Vec::new();
+        for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
+            for a in [-0.2, 0.2] {
+                rots.push(m * exp_so3(axis * a));
+            }
+        }
+        let got = mean_rotation(&rots).unwrap();
+        assert!(angle_of(got.transpose() * m) < 1e-10);
+        // one rotation is its own mean; none has none
+        assert!(angle_of(mean_rotation(&[m]).unwrap().transpose() * m) < 1e-12);
+        assert!(mean_rotation(&[]).is_none());
+        // two rotations: the midpoint on the geodesic
+        let b = m * exp_so3(DVec3::new(0.0, 0.4, 0.0));
+        let mid = mean_rotation(&[m, b]).unwrap();
+        assert!((angle_of(mid.transpose() * m) - 0.2).abs() < 1e-10);
+        assert!((angle_of(mid.transpose() * b) - 0.2).abs() < 1e-10);
+    }
+
     use super::*;
 
     fn close(a: DMat3, b: DMat3, tol: f64) -> bool {

@@ -596,6 +596,44 @@ impl Mosaic {
         Ok(true)
     }
 
+    /// `orientLike(camerasJson)`: after the alignment, turns the whole set to agree best with the
+    /// rotations of the cameras given (matched by photo name; a phone's sensor at capture), so
+    /// the mosaic's heading and horizon are theirs rather than the automatic placement's (one
+    /// photo's, tilted by its pitch). Only the gauge changes: how the photos fit does not
+    /// ([`crate::cameras::orient_like`]). Lets go of the alignment as `releaseAlignment` does.
+    /// → `{used, left_out, rms_deg, max_deg, turn_deg}` (names, degrees).
+    #[wasm_bindgen(js_name = orientLike)]
+    pub fn orient_like_js(&mut self, json: &str) -> Result<JsValue, JsError> {
+        if self.run.as_ref().is_some_and(|r| !r.is_done()) {
+            return Err(bad(
+                "orientLike: the alignment is still running; step until it is done",
+            ));
+        }
+        let reference = CameraSet::from_json_str(json).map_err(js)?;
+        let mut cams = self.current()?;
+        cams.report.wall_s = self.wall_s;
+        let (turned, o) = crate::cameras::orient_like(&cams, &reference).map_err(js)?;
+        self.release_alignment()?;
+        self.init = Some(turned);
+        self.init_from_file = false;
+        #[derive(serde::Serialize)]
+        struct Out {
+            used: Vec<String>,
+            left_out: Vec<String>,
+            rms_deg: f64,
+            max_deg: f64,
+            turn_deg: f64,
+        }
+        let out = Out {
+            used: o.used,
+            left_out: o.left_out,
+            rms_deg: o.rms_deg,
+            max_deg: o.max_deg,
+            turn_deg: o.turn_deg,
+        };
+        serde_wasm_bindgen::to_value(&out).map_err(|e| bad(e.to_string()))
+    }
+
     /// The cameras now (after alignment: the result, with the report the CLI writes: per photo
     /// figures, loop closure, coarse search), as `cameras.json` text.
     #[wasm_bindgen(js_name = camerasJson)]

@@ -306,6 +306,24 @@ function fakeCamera({ width, height, hfov, refuse, noSensors, sceneWidth = 2048,
 }
 
 /**
+ * Where the result's world is against the truth's (the gauge the photos alone cannot fix): the
+ * largest angle between a photo's found and true absolute rotation, and how far the found
+ * world's up is tilted from the true up (degrees).
+ */
+function gaugeOff(cams, truth) {
+  const R = ([w, x, y, z]) => O.quatToMat([x, y, z, w]); // world → camera
+  const found = new Map(cams.images.map((im) => [im.name, R(im.q)]));
+  let maxDeg = 0, upDeg = 0;
+  for (const t of truth.images) {
+    const A = R(t.q), B = found.get(t.name);
+    maxDeg = Math.max(maxDeg, O.angleBetween(A, B));
+    const G = O.matMul(O.transpose(B), A); // true world → found world
+    upDeg = Math.max(upDeg, Math.acos(Math.max(-1, Math.min(1, G[1][1]))) * 180 / Math.PI);
+  }
+  return { maxDeg, upDeg };
+}
+
+/**
  * The files of a zip (stored entries only, as www/zip.js writes them), read from its central
  * directory as the format says (APPNOTE §4.3.12–16), each checked against its local header and CRC.
  */
@@ -488,6 +506,10 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     const used = await page.evaluate(() => window.spheremosaic.capture.startUsed);
     console.log(`# ${label}, start ${start ?? 'automatic'} (used: ${used}): capture of ${count} ${cam.width}×${cam.height} shots ${captureS.toFixed(1)} s, finish → stitched ${stitchS.toFixed(1)} s; rotation RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°) over ${e.n} pairs; field of view found ${fov.toFixed(2)}° (drawn ${cam.hfov}°); verdict ${cams.verdict?.status}`);
     assert.ok(e.rms < 0.05, `rotation RMS ${e.rms}° against the views drawn`);
+    // the sphere's heading and horizon are the phone's, however the photos were placed
+    const g = gaugeOff(cams, truth);
+    console.log(`# ${label}: the result's frame against the truth's: rotations within ${g.maxDeg.toFixed(3)}°, up tilted ${g.upDeg.toFixed(3)}°`);
+    assert.ok(g.maxDeg < 0.5 && g.upDeg < 0.5, `the result's frame is the sensor's: ${JSON.stringify(g)}`);
     assert.ok(Math.abs(fov - cam.hfov) < 0.5, `field of view ${fov}°`);
     assert.ok(cams.images.every((im) => im.placed !== false), 'every shot placed');
     assert.equal(cams.verdict?.status, 'good');
@@ -546,6 +568,11 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       console.log(`# drift + jump, start ${start}: sensor start RMS ${sensorStart.rms.toFixed(2)}°; stitched RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°); verdict ${cams.verdict?.status}; the sensor's error per shot ${off.map((o) => o.deg?.toFixed(1)).join(', ')}°`);
       assert.ok(cams.images.every((im) => im.placed !== false), 'every shot placed');
       assert.ok(e.rms < 0.05, `rotation RMS ${e.rms}° against the views drawn`);
+      // the compass drifted in heading only: the horizon is the sensor's, level; the jumped shots
+      // are left out of the turn, so the heading is the drifted compass's mean before the jump
+      const g = gaugeOff(cams, truth);
+      console.log(`# drift + jump: the result's frame against the truth's: up tilted ${g.upDeg.toFixed(3)}°, rotations within ${g.maxDeg.toFixed(2)}°`);
+      assert.ok(g.upDeg < 0.5, `the horizon is the sensor's: ${JSON.stringify(g)}`);
       // the sensor's error found, shot by shot: the drift from the first shot, and the jump
       off.forEach((o, k) => near(o.deg, drift(k) - drift(0), 0.5, `the sensor's error at ${o.name}`));
     } finally {

@@ -240,6 +240,23 @@ test('the Node CLI --strict exits 3 unless the verdict is good, as the native CL
   assert.ok(existsSync(join(work, 'wrong.json')), 'the cameras are written either way');
 });
 
+test('the library: orientLike turns the result to the reference cameras\' frame, how the photos fit unchanged', { timeout: 300_000 }, async () => {
+  const photos = await lib.readPhotos([set]);
+  const nat = JSON.parse(readFileSync(native, 'utf8'));
+  // the reference: the native result in a world turned by 40° about a tilted axis (q ⊗ conj(m))
+  const mul = ([a, b, c, d], [e, f, g, h]) => [a * e - b * f - c * g - d * h, a * f + b * e + c * h - d * g, a * g - b * h + c * e + d * f, a * h + b * g - c * f + d * e];
+  const half = (20 * Math.PI) / 180, ax = [1, 2, -1].map((v) => v / Math.sqrt(6));
+  const conjM = [Math.cos(half), ...ax.map((v) => -v * Math.sin(half))];
+  const reference = { ...nat, images: nat.images.map((im) => ({ ...im, q: mul(im.q, conjM) })) };
+  const job = await lib.align(photos, { grid: '0:8', hfov: 67, orientLike: reference });
+  assert.equal(job.orientation.used.length, 8);
+  assert.deepEqual(job.orientation.left_out, []);
+  assert.ok(Math.abs(job.orientation.turn_deg - 40) < 0.01, `turned by ${job.orientation.turn_deg}°`);
+  sameCameras(job.cameras, reference, 'orientLike: the reference frame');
+  await assert.rejects(lib.align(photos, { grid: '0:8', hfov: 67, orientLike: 7 }), /orientLike.*cameras\.json/);
+  job.close();
+});
+
 test('the library: decoded pixels in, progress out, AbortSignal', { timeout: 300_000 }, async () => {
   const photos = await lib.readPhotos([set]);
   assert.equal(photos.length, 8);
