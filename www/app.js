@@ -38,7 +38,7 @@
 //   window.spheremosaic.capture                      capture on the phone (capture.js): start(opts),
 //                                                    targets() → [{yaw_deg, pitch_deg, done}], shoot(),
 //                                                    finish() → as stitch(), start({resume: true}),
-//                                                    saved(), live(), zip(); body[data-capture-state] ∈
+//                                                    saved(), live(), fov(), zip(); body[data-capture-state] ∈
 //                                                    idle | asking | aiming | shooting | done | error
 
 import { parseGrid } from './grid.js';

@@ -28,6 +28,8 @@
 //   live()        the last live stitch drawn: {shots, ms, cameras, sensorOffDeg, running, rejected} (after each
 //                 shot the shots so far are stitched small from the sensor's start, in the worker,
 //                 and drawn on the coverage map: the map sharpens as the capture goes)
+//   fov()         {typed, measured, planned}: the field of view typed, the one the live stitch
+//                 measured (null before), the one the dots are planned for (degrees, longer side)
 //   zip()         Promise<Blob>: the shots and their cameras.json (the sensor's start) as one zip,
 //                 for the CLI (`spheremosaic stitch shot-*.jpg --init cameras.json`); the capture
 //                 running or finished, else the one kept
@@ -61,6 +63,8 @@ const LIVE_SIDE = 192, LIVE_WIDTH = 512;
  * result is a small alignment gone astray (the map keeps the shots' rough placement).
  */
 const LIVE_TRUST_DEG = 5;
+/** The dots are planned again when the field of view measured differs by more than this share from the one they were planned for. */
+const REPLAN_SHARE = 0.05;
 /** No reading from any orientation source after this long: no sensor. */
 const SENSOR_WAIT_MS = 2500;
 
@@ -123,6 +127,7 @@ function makeTargets() {
   const v = el.video;
   const { fx, fy } = fovs(v.videoWidth || 3, v.videoHeight || 4);
   cap.targets = O.planTargets(fx, fy, OVERLAP);
+  cap.hfovPlanned = cap.hfov;
 }
 
 /** The not-done target nearest the camera's axis, with its angle, or null when all are done. */
@@ -479,6 +484,7 @@ function liveStitch() {
       } else {
         cap.live.last = figures;
         drawLive(pano);
+        measuredFov(shots[0], job.cameras);
       }
     } while (cap.live.again && capturing());
   })().catch((e) => {
@@ -486,6 +492,28 @@ function liveStitch() {
   }).finally(() => {
     cap.live.running = null;
   });
+}
+
+/**
+ * The field of view the live stitch found (the shots' own, whatever was typed): kept as the
+ * capture's, and the dots not yet shot planned again for it when it differs enough from the
+ * one they were planned for (rows given by `start({rows})` stay as given). A dot near a shot
+ * already taken is done.
+ */
+function measuredFov(small, cams) {
+  const f = cams?.intrinsics?.f;
+  if (!(f > 0) || cams.verdict?.status === 'failed') return;
+  const hfov = 2 * Math.atan(Math.max(small.width, small.height) / 2 / f) * O.DEG;
+  if (!(hfov > 10 && hfov < 170)) return;
+  cap.hfovMeasured = hfov;
+  cap.hfov = hfov; // the finish's hint and the cameras.json start
+  el.found.textContent = ` · field of view ${Math.round(hfov)}°`;
+  if (cap.rowsText || Math.abs(hfov / cap.hfovPlanned - 1) <= REPLAN_SHARE) return;
+  makeTargets();
+  for (const t of cap.targets) {
+    const ray = O.rayOf(t.yaw_deg, t.pitch_deg);
+    if (cap.shots.some((s) => O.offAxisDeg(s.C, ray) < AIM_TOL_DEG * 3)) t.done = true;
+  }
 }
 
 /**
@@ -623,6 +651,10 @@ export async function start(opts = {}) {
   const hfov = kept ? kept.meta.hfov : opts.hfov != null ? Number(opts.hfov) : Number(el.fov.value) || DEFAULT_HFOV;
   if (!(hfov > 10 && hfov < 170)) throw new Error('The camera’s field of view must be between 10° and 170°.');
   cap.hfov = hfov;
+  cap.hfovTyped = hfov;
+  cap.hfovPlanned = hfov;
+  cap.hfovMeasured = null;
+  el.found.textContent = '';
   cap.rowsText = kept ? kept.meta.rowsText : opts.rows != null ? String(opts.rows) : null;
   cap.auto = opts.auto != null ? opts.auto !== false : kept ? kept.meta.auto !== false : true;
   cap.shots = kept ? kept.shots : [];
@@ -772,7 +804,7 @@ async function downloadShots() {
 export function setupCapture() {
   for (const id of ['capture-start', 'capture-panel', 'capture-video', 'capture-overlay', 'capture-guide', 'capture-count',
     'capture-shoot', 'capture-finish', 'capture-close', 'capture-message', 'capture-fallback', 'capture-fov', 'capture-flash', 'capture-map',
-    'capture-kept', 'capture-resume', 'capture-download', 'capture-discard']) {
+    'capture-kept', 'capture-resume', 'capture-download', 'capture-discard', 'capture-found']) {
     el[id.replace('capture-', '')] = $(id);
   }
   el.start.addEventListener('click', () => start().catch((e) => {
@@ -821,6 +853,8 @@ export function setupCapture() {
      * or null, `running` while one is under way, `rejected` the last one not drawn (LIVE_TRUST_DEG).
      */
     live: () => ({ ...(cap.live.last ?? { shots: 0 }), running: cap.live.running != null, rejected: cap.live.rejected }),
+    /** The field of view typed, measured by the live stitch (null before) and planned for (degrees). */
+    fov: () => ({ typed: cap.hfovTyped ?? null, measured: cap.hfovMeasured ?? null, planned: cap.hfovPlanned ?? null }),
     /** How many shots the capture kept on this device has (Promise<number>; 0: none). */
     saved: savedCount,
     /** The shots and their cameras.json (the sensor's start) as one zip (Promise<Blob>). */

@@ -551,6 +551,34 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     }
   });
 
+  test('the field of view measured by the live stitch: typed 50° for a 60° camera, the dots planned again for 60°', { timeout: TIMEOUT }, async () => {
+    const { context, page, cdp } = await phone({ noSensors: true });
+    try {
+      const from = [180, -40, 0];
+      await aimPhone(cdp, ...from);
+      await page.evaluate(() => window.spheremosaic.capture.start({ hfov: 50 }));
+      const planned = (hfov) => {
+        const f = Math.max(CAM.width, CAM.height) / 2 / Math.tan((hfov * Math.PI) / 360);
+        const fov = (side) => (2 * Math.atan(side / 2 / f) * 180) / Math.PI;
+        return O.planTargets(fov(CAM.width), fov(CAM.height), 0.35).length;
+      };
+      assert.equal((await page.evaluate(() => window.spheremosaic.capture.targets())).length, planned(50), 'the dots for the 50° typed');
+      await follow(page, (...a) => aimPhone(cdp, ...a), rng(309), from, () => 0, 3);
+      await page.waitForFunction(() => { const c = window.spheremosaic.capture; return !c.live().running && c.fov().measured != null; }, null, { timeout: 120_000 });
+      const fov = await page.evaluate(() => window.spheremosaic.capture.fov());
+      const targets = await page.evaluate(() => window.spheremosaic.capture.targets());
+      console.log(`# field of view: typed ${fov.typed}°, measured ${fov.measured.toFixed(2)}° by the live stitch of ${(await page.evaluate(() => window.spheremosaic.capture.live().shots))} shots (drawn 60°); ${planned(50)} dots for 50°, now ${targets.length} (${targets.filter((t) => t.done).length} done)`);
+      assert.ok(Math.abs(fov.measured - CAM.hfov) < 1.5, `measured ${fov.measured}°`);
+      assert.equal(fov.planned, fov.measured, 'the dots planned again for the field of view measured');
+      assert.equal(targets.length, planned(fov.measured));
+      assert.ok(targets.length < planned(50), 'fewer dots for the wider view');
+      assert.ok(targets.some((t) => t.done), 'a dot where a shot was taken is done');
+      assert.match(await page.locator('.capture-count').textContent(), /field of view 6\d°/);
+    } finally {
+      await context.close();
+    }
+  });
+
   test('a drifting compass (15° over the capture) that jumps by 25°: the photos place themselves', { timeout: TIMEOUT }, async () => {
     const { context, page, cdp } = await phone({ noSensors: true });
     const start = process.env.SPHEREMOSAIC_E2E_CAPTURE_START || 'automatic';
