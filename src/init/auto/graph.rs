@@ -17,16 +17,18 @@ pub struct Edge {
     pub relative: DMat3,
 }
 
+/// The root of `x` in the union-find forest `p` (halving the path on the way).
+pub fn find(p: &mut [usize], mut x: usize) -> usize {
+    while p[x] != x {
+        p[x] = p[p[x]];
+        x = p[x];
+    }
+    x
+}
+
 /// Connected components of `n` nodes under `edges`, largest first (each sorted).
 pub fn components(n: usize, edges: &[Edge]) -> Vec<Vec<usize>> {
     let mut parent: Vec<usize> = (0..n).collect();
-    fn find(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
     for e in edges {
         if e.a < n && e.b < n {
             let (ra, rb) = (find(&mut parent, e.a), find(&mut parent, e.b));

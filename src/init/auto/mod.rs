@@ -25,7 +25,11 @@
 //!    the adjusted cameras do not explain are dropped and the group solved again; then the pairs
 //!    are fitted once more at the adjusted focal length (a pair first rejected for a wrong f comes
 //!    back) and adjusted again, last with a focal length per photo where one clearly differs.
-//! 5. [`overlap`]: the adjacency at the found cameras; photos outside the group are reported
+//! 5. [`dense`]: photos still outside the largest group (a smooth scene has too few stable
+//!    corners) are joined by pairs found from their pixels: a direct search of the rotation at
+//!    the focal length found, trusted only where it lines up clearly, then verified with the
+//!    feature pairs in the same bundle adjustment.
+//! 6. [`overlap`]: the adjacency at the found cameras; photos outside the group are reported
 //!    with a reason in plain words.
 //!
 //! The stage is a stepper ([`Placer::step`]): a page calls it repeatedly between frames and
@@ -34,6 +38,7 @@
 //! is an [`AutoError`].
 
 pub(crate) mod bundle;
+pub(crate) mod dense;
 pub(crate) mod descriptor;
 pub(crate) mod features;
 pub(crate) mod focal;
@@ -115,6 +120,9 @@ pub struct Options {
     /// Screening consensus (homography inliers) that makes a pair a candidate for full matching
     /// by itself.
     pub min_screen_matches: usize,
+    /// Search the pairs of photos the features left out of the largest group by their pixels
+    /// ([`dense`]).
+    pub dense: bool,
 }
 
 impl Default for Options {
@@ -129,6 +137,7 @@ impl Default for Options {
             per_photo_focal_min: 0.02,
             min_screen_matches: 8,
             lens: true,
+            dense: true,
         }
     }
 }
@@ -505,6 +514,7 @@ impl<'a> Placer<'a> {
                         f_range: self.focal_range(),
                         norm: self.norm(),
                         quick: true,
+                        photos: &[],
                     };
                     let first = solve::place_all(&ctx, &mut t).ok();
                     self.cand = solve::candidates(
@@ -558,6 +568,8 @@ impl<'a> Placer<'a> {
             }
             Stage::Placement => {
                 self.finished = true;
+                let photos: Vec<PhotoInput> =
+                    (0..self.photos.len()).map(|i| self.photos.get(i)).collect();
                 let ctx = solve::Context {
                     views: &self.views,
                     hom: &self.hom,
@@ -567,6 +579,7 @@ impl<'a> Placer<'a> {
                     f_range: self.focal_range(),
                     norm: self.norm(),
                     quick: false,
+                    photos: &photos,
                 };
                 let mut placement = solve::place_all(&ctx, &mut self.times)?;
                 placement.report.times = self.times;

@@ -2,6 +2,7 @@
 //! (focal length, pair rotations, graph, bundle adjustment, verification, adjacency, reasons).
 
 use super::bundle::{self, BundleOptions, Obs, State};
+use super::dense::{self, DenseView};
 use super::descriptor::Pattern;
 use super::focal;
 use super::geometry::mat_to_quat;
@@ -203,8 +204,11 @@ pub struct Context<'a> {
     pub opt: &'a Options,
     pub f_range: (f64, f64),
     pub norm: f64,
-    /// A rough placement only (the screening's): one pass, no per-photo focal lengths.
+    /// A rough placement only (the screening's): one pass, no per-photo focal lengths, no dense
+    /// fallback.
     pub quick: bool,
+    /// The photos, for the dense fallback ([`dense`]; empty: none).
+    pub photos: &'a [PhotoInput<'a>],
 }
 
 /// A solved group.
@@ -508,6 +512,26 @@ pub fn place_all(ctx: &Context, times: &mut StageTimes) -> Result<Placement, Aut
         )));
     };
 
+    // Photos the features left out of the largest group: pairs searched by their pixels.
+    let joined_views;
+    let joined_ctx;
+    let orig = ctx;
+    let ctx = match (!ctx.quick && opt.dense && sol.placed.iter().any(|&p| !p))
+        .then(|| dense_join(ctx, &sol, lens))
+        .flatten()
+    {
+        Some((v, s)) => {
+            sol = s;
+            joined_views = v;
+            joined_ctx = Context {
+                views: &joined_views,
+                ..*ctx
+            };
+            &joined_ctx
+        }
+        None => ctx,
+    };
+
     if !ctx.quick {
         per_photo_focal(ctx, &mut sol, lens);
     }
@@ -543,7 +567,7 @@ pub fn place_all(ctx: &Context, times: &mut StageTimes) -> Result<Placement, Aut
             (h.a, h.b, h.matches.len(), h.inliers.len(), rot, kept)
         })
         .collect();
-    let unplaced = reasons(ctx, &best_rot, &sol.edges, &sol.dropped, Some(&sol.placed));
+    let unplaced = reasons(orig, &best_rot, &sol.edges, &sol.dropped, Some(&sol.placed));
     times.placement += clock.seconds();
     let report = Report {
         corners: views.iter().map(|v| v.pts.len()).collect(),
@@ -591,6 +615,112 @@ pub fn place_all(ctx: &Context, times: &mut StageTimes) -> Result<Placement, Aut
         unplaced,
         report,
     })
+}
+
+/// Most pairs the dense fallback searches in one placement (each about 0.1 s): a photo left out
+/// is tried against every photo outside its group, the largest group's first.
+const MAX_DENSE_PAIRS: usize = 64;
+
+/// The dense fallback ([`dense`]): the pairs between photos the feature pairs left in different
+/// groups (of textured photos, rectilinear) searched by their pixels at the solved focal length;
+/// the trusted ones join the feature pairs as matches (added to copies of the views) and the
+/// group is solved again. The views and the solution when that places more photos.
+fn dense_join(ctx: &Context, sol: &Solution, lens: bool) -> Option<(Vec<View>, Solution)> {
+    let views = ctx.views;
+    let n = views.len();
+    if ctx.photos.len() != n || !views.iter().all(|v| v.lens.is_rectilinear()) {
+        return None;
+    }
+    let f = sol.state.f;
+    let gedges: Vec<Edge> = sol
+        .edges
+        .iter()
+        .map(|e| Edge {
+            a: e.a,
+            b: e.b,
+            weight: 1.0,
+            relative: e.relative,
+        })
+        .collect();
+    let mut comp = vec![0usize; n];
+    for (k, c) in graph::components(n, &gedges).iter().enumerate() {
+        for &i in c {
+            comp[i] = k;
+        }
+    }
+    let main = comp[sol.root];
+    let usable = |i: usize| !ctx.too_small[i] && views[i].texture >= MIN_TEXTURE;
+    let mut todo: Vec<(usize, usize)> = (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .filter(|&(i, j)| comp[i] != comp[j] && usable(i) && usable(j))
+        .collect();
+    todo.sort_by_key(|&(i, j)| comp[i] != main && comp[j] != main);
+    todo.truncate(MAX_DENSE_PAIRS);
+    if todo.is_empty() {
+        return None;
+    }
+    let dv: Vec<Option<DenseView>> = (0..n)
+        .map(|i| todo.iter().any(|&(a, b)| a == i || b == i))
+        .zip(ctx.photos)
+        .map(|(used, p)| used.then(|| DenseView::new(p)))
+        .collect();
+    let mut out = views.to_vec();
+    let mut edges = sol.edges.clone();
+    // The groups joined so far (union-find over the groups) and each group's trusted pairs: a
+    // pair is not searched once its two groups are joined and each has two trusted pairs (two
+    // pairs per photo close the loops that check them; more cost time and add nothing).
+    let mut parent: Vec<usize> = (0..n).collect();
+    let find = graph::find;
+    let mut links = vec![0usize; n];
+    for &(a, b) in &todo {
+        let (ca, cb) = (comp[a], comp[b]);
+        let (ra, rb) = (find(&mut parent, ca), find(&mut parent, cb));
+        if ra == rb && links[ca] >= 2 && links[cb] >= 2 {
+            continue;
+        }
+        let (Some(da), Some(db)) = (&dv[a], &dv[b]) else {
+            continue;
+        };
+        let Some(p) = dense::search(da, db, f).filter(|p| p.trusted()) else {
+            continue;
+        };
+        let gm = dense::grid_matches(
+            p.relative,
+            f,
+            (views[a].width, views[a].height),
+            (views[b].width, views[b].height),
+        );
+        let mut inliers = Vec::with_capacity(gm.len());
+        for (pa, pb) in gm {
+            inliers.push((out[a].pts.len() as u32, out[b].pts.len() as u32));
+            out[a].pts.push(pa);
+            out[b].pts.push(pb);
+        }
+        parent[ra] = rb;
+        links[ca] += 1;
+        links[cb] += 1;
+        edges.push(RotPair {
+            a,
+            b,
+            relative: p.relative,
+            n_matches: inliers.len(),
+            inliers,
+        });
+    }
+    if edges.len() == sol.edges.len() {
+        return None;
+    }
+    let placed = |s: &Solution| s.placed.iter().filter(|&&p| p).count();
+    let s = solve_group(
+        &out,
+        edges,
+        f,
+        &sol.state.dlog_f,
+        sol.state.kappa,
+        lens,
+        ctx.opt,
+    )?;
+    (placed(&s) > placed(sol)).then_some((out, s))
 }
 
 fn list(v: &[usize]) -> String {

@@ -339,3 +339,88 @@ fn bad_input_is_an_error_not_a_panic() {
         other => panic!("{other:?}"),
     }
 }
+
+/// The `good` set of issue 33 (`spheremosaic synth --grid 0:8 --hfov 70 --width 320 --height
+/// 240 --seed 1`: a level 360° row of the smooth procedural scene, whose round discs give few
+/// stable corners), as luminance, with its true rotations (world → camera).
+fn smooth_row() -> (Vec<Plane>, Vec<DMat3>) {
+    use crate::graph::grid::Grid;
+    use crate::synth::{synth_set, ProceduralScene, SynthOptions};
+    let o = SynthOptions {
+        hfov_deg: 70.0,
+        seed: 1,
+        ..Default::default()
+    };
+    let set = synth_set(
+        &ProceduralScene { seed: 1 },
+        &Grid::parse("0:8").unwrap(),
+        &o,
+    )
+    .unwrap();
+    let lumas = set.images.iter().map(|im| im.luminance()).collect();
+    let truth = set.truth.images.iter().map(|e| quat_to_mat(e.q)).collect();
+    (lumas, truth)
+}
+
+fn inputs_of(lumas: &[Plane]) -> Vec<PhotoInput<'_>> {
+    lumas.iter().map(PhotoInput::from).collect()
+}
+
+/// Largest pair error (degrees) of the photos `which` against `truth`.
+fn max_error_vs(pl: &Placement, truth: &[DMat3], which: &[usize]) -> f64 {
+    let shots: Vec<Shot> = truth
+        .iter()
+        .map(|&r| Shot {
+            w: 0,
+            h: 0,
+            f: 0.0,
+            r,
+            seed: 0,
+        })
+        .collect();
+    max_pair_error(pl, &shots, which)
+}
+
+#[test]
+fn the_dense_fallback_places_a_smooth_row_the_features_cannot() {
+    let (lumas, truth) = smooth_row();
+    let photos = inputs_of(&lumas);
+    let without = Options {
+        dense: false,
+        ..Default::default()
+    };
+    let features = place_with(&photos, &Hints::default(), without, |_| true).unwrap();
+    let n_features = features.placed.iter().filter(|&&p| p).count();
+    assert!(
+        n_features < 8,
+        "the features alone placed {n_features} of 8"
+    );
+    let pl = place(&photos, &Hints::default()).unwrap();
+    assert!(pl.placed.iter().all(|&p| p), "{:?}", pl.unplaced);
+    let all: Vec<usize> = (0..8).collect();
+    let err = max_error_vs(&pl, &truth, &all);
+    // Close enough for the dense aligner (its basin is about 2°).
+    assert!(err < 1.0, "pair error {err}°");
+    let f_true = 160.0 / 35f64.to_radians().tan();
+    assert!((pl.focal / f_true - 1.0).abs() < 0.02, "f {}", pl.focal);
+}
+
+#[test]
+fn the_dense_fallback_does_not_attach_a_stranger() {
+    use crate::geometry::camera::Intrinsics;
+    use crate::geometry::rotation::from_yaw_pitch_roll;
+    use crate::synth::{render_view, ProceduralScene};
+    let (mut lumas, _) = smooth_row();
+    // A view of the same scene straight above the row (pitch 80°: its lowest edge at 53°, the
+    // row's top at 27°): the same kind of detail, nothing in common with any photo.
+    let k = Intrinsics::from_hfov_lens(crate::geometry::Lens::Rectilinear, 70.0, 320, 240).unwrap();
+    let q = from_yaw_pitch_roll(0.4, 80f64.to_radians(), 0.0);
+    lumas.insert(
+        3,
+        render_view(&ProceduralScene { seed: 1 }, q, &k, 320, 240, 2).luminance(),
+    );
+    let pl = place(&inputs_of(&lumas), &Hints::default()).unwrap();
+    assert!(!pl.placed[3], "the stranger was placed");
+    let placed = pl.placed.iter().filter(|&&p| p).count();
+    assert_eq!(placed, 8, "{:?}", pl.unplaced);
+}
