@@ -202,8 +202,8 @@ impl DensePair {
 /// pixels, both photos): its best place and the runner-up, or none when they have no texture or
 /// cannot overlap.
 pub fn search(a: &DenseView, b: &DenseView, f: f64) -> Option<DensePair> {
-    // Every second pixel: the band-pass is smooth at this scale.
-    let sa = samples(&a.coarse, f, 2);
+    // Every third pixel: the band-pass is smooth at this scale, and the peaks are climbed finer.
+    let sa = samples(&a.coarse, f, 3);
     // Offsets at which the views still overlap: up to the sum of the half fields of view, less
     // a tenth of a's.
     let half = |s: usize| (s as f64 / 2.0 / f).atan();
@@ -213,8 +213,8 @@ pub fn search(a: &DenseView, b: &DenseView, f: f64) -> Option<DensePair> {
     let step = 1.5 / f_l;
     let np = (psi_max / step).ceil() as i64;
     let nt = (theta_max / step).ceil() as i64;
-    // Rolls: 1.5 pixels at b's edge, where the overlap is.
-    let roll_step = 1.5 / (0.5 * b.coarse.plane.width as f64);
+    // Rolls: 2.5 pixels apart at b's edge, where the overlap is (the climb finds the rest).
+    let roll_step = 2.5 / (0.5 * b.coarse.plane.width as f64);
     let nr = (ROLL_DEG.to_radians() / roll_step).ceil() as i64;
     let mut surf: Vec<(f64, f64, f64, f64)> = Vec::new();
     for ir in -nr..=nr {
