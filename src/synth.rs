@@ -11,7 +11,7 @@ use crate::cameras::{CameraEntry, CameraSet};
 use crate::error::{Error, Result};
 use crate::geometry::camera::Intrinsics;
 use crate::geometry::rotation::{axis_angle, mat_to_quat, quat_to_mat, Quat};
-use crate::geometry::Lens;
+use crate::geometry::{ImageCircle, Lens};
 use crate::graph::adjacency::from_view_overlap;
 use crate::graph::grid::Grid;
 use crate::imaging::image::RgbaImage;
@@ -157,7 +157,8 @@ impl Scene for EquirectScene {
 }
 
 /// Renders one perspective view through `k`'s lens (its radial distortion included, as
-/// `synth.py --radial` does): each pixel averages `ss × ss` samples of the scene.
+/// `synth.py --radial` does): each pixel averages `ss × ss` samples of the scene, those outside
+/// `k`'s image circle black (as `synth.py --circle`).
 pub fn render_view(
     scene: &dyn Scene,
     q: Quat,
@@ -176,7 +177,13 @@ pub fn render_view(
                 for sx in 0..ss {
                     let ox = (sx as f64 + 0.5) / ss as f64 - 0.5;
                     let oy = (sy as f64 + 0.5) / ss as f64 - 0.5;
-                    let c = scene.color(rt * k.unproject(u as f64 + ox, v as f64 + oy));
+                    let (x, y) = (u as f64 + ox, v as f64 + oy);
+                    if k.circle
+                        .is_some_and(|c| (x - c.cx).hypot(y - c.cy) > c.radius)
+                    {
+                        continue;
+                    }
+                    let c = scene.color(rt * k.unproject(x, y));
                     for i in 0..3 {
                         acc[i] += c[i];
                     }
@@ -234,6 +241,10 @@ pub struct SynthOptions {
     /// The lens's projection (`hfov_deg` is through it, as `synth.py --lens --fov`); the
     /// initial cameras get the same lens.
     pub lens: Lens,
+    /// A circular fisheye (`synth.py --circle D`): only the disc of this diameter (pixels) about
+    /// the principal point is lit, the rest is black; the truth's intrinsics carry the circle,
+    /// the initial cameras' do not (it is for the run to find). 0: the whole frame is lit.
+    pub circle_diameter: f64,
 }
 
 /// The largest synthetic photo side, and the most pixels of a whole synthetic set.
@@ -280,6 +291,7 @@ impl SynthOptions {
             ("noise σ (levels)", self.noise, 0.0, 255.0),
             ("radial k1", self.radial_k1, -10.0, 10.0),
             ("radial k2", self.radial_k2, -10.0, 10.0),
+            ("circle diameter (pixels)", self.circle_diameter, 0.0, 1e5),
         ] {
             if !within(v, lo, hi) {
                 return bad(format!(
@@ -311,6 +323,7 @@ impl Default for SynthOptions {
             radial_k1: 0.0,
             radial_k2: 0.0,
             lens: Lens::Rectilinear,
+            circle_diameter: 0.0,
         }
     }
 }
@@ -385,6 +398,14 @@ pub fn synth_set(scene: &dyn Scene, grid: &Grid, o: &SynthOptions) -> Result<Syn
         k1: o.radial_k1,
         k2: o.radial_k2,
         ..Intrinsics::from_hfov_lens(o.lens, o.hfov_deg, o.width, o.height)?
+    };
+    let k = Intrinsics {
+        circle: (o.circle_diameter > 0.0).then_some(ImageCircle {
+            cx: k.cx,
+            cy: k.cy,
+            radius: o.circle_diameter / 2.0,
+        }),
+        ..k
     };
     if o.width < 8 || o.height < 8 {
         return Err(Error::BadOption(

@@ -328,6 +328,7 @@ impl CameraSet {
         out.intrinsics.f *= sx;
         out.intrinsics.cx = pixel(out.intrinsics.cx, sx);
         out.intrinsics.cy = pixel(out.intrinsics.cy, sy);
+        out.intrinsics.circle = out.intrinsics.circle.map(|c| c.scaled(sx));
         // The placement's focal length is in photo 0's pixels too.
         if let Some(p) = &mut out.report.placement {
             p.focal *= sx;

@@ -11,7 +11,7 @@ use spheremosaic::cameras::Method;
 use spheremosaic::geometry::{Lens, RadialTerms};
 use spheremosaic::imaging::BandPass;
 use spheremosaic::output::{Blend, Seams};
-use spheremosaic::pipeline::{OutputWidth, RenderSettings, WorkingSize};
+use spheremosaic::pipeline::{CircleChoice, OutputWidth, RenderSettings, WorkingSize};
 use spheremosaic::{Error, Result};
 
 const D: AlignOptions = AlignOptions::DEFAULT;
@@ -179,6 +179,11 @@ pub struct InputArgs {
     /// exceed 180°). With --init, replaces the file's lens. Default: the file's, else rectilinear.
     #[arg(long)]
     pub lens: Option<Lens>,
+    /// A circular fisheye's image circle, outside which nothing is compared, matched or
+    /// blended: auto (found from the photos' dark surround, the default), none, or
+    /// CX,CY,RADIUS in pixels of the first photo. With --init, replaces the file's circle.
+    #[arg(long, value_name = "auto|none|CX,CY,RADIUS")]
+    pub circle: Option<CircleChoice>,
 }
 
 /// `--focal`: one focal length for all photos, or one each.

@@ -9,8 +9,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use spheremosaic::align::Progress;
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::formats::pto::to_pto;
+use spheremosaic::geometry::ImageCircle;
 use spheremosaic::graph::Grid;
-use spheremosaic::imaging::RgbaImage;
+use spheremosaic::imaging::{Plane, RgbaImage};
 use spheremosaic::output::equirect_to_cubemap;
 use spheremosaic::output::projection::{output_size, Projection, RenderOptions};
 use spheremosaic::output::render_region;
@@ -382,11 +383,29 @@ fn align_images(
         ProgressStyle::with_template("{spinner} {elapsed} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_spinner()),
     );
+    // A circular fisheye's circle: given, else the --init file's, else found in the photos.
+    let choice = input.and_then(|i| i.circle);
+    let scale = photos
+        .first()
+        .map_or(1.0, |p| p.working_dims().0 as f64 / p.width.max(1) as f64);
+    let circle = |given: Option<ImageCircle>, lumas: &[Plane]| match (choice, given) {
+        (None, Some(c)) => Some(c),
+        (c, _) => pipeline::choose_circle(lumas, c.unwrap_or_default(), scale),
+    };
+    let mut lumas = lumas;
     let init = match start {
-        Start::Cameras(c) => to_working(c, photos)?,
+        Start::Cameras(c) => {
+            let mut init = to_working(c, photos)?;
+            init.intrinsics.circle = circle(init.intrinsics.circle, &lumas);
+            init
+        }
         Start::Photos { names, hint, lens } => {
             let hint = working_hint(hint, photos);
-            let placed = cameras_from_photos(&lumas, names, &hint, *lens, |p| {
+            let circle = circle(None, &lumas);
+            if let Some(c) = &circle {
+                pipeline::fill_surrounds_with(&mut lumas, c);
+            }
+            let placed = cameras_from_photos(&lumas, names, &hint, *lens, circle, |p| {
                 bar.set_message(format!(
                     "placing the photos: {:?} {}/{}",
                     p.stage, p.done, p.total

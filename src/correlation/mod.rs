@@ -24,6 +24,10 @@
 //! above is this for `P(r) = (r_x, r_y)/r_z`). Such a pass runs [`accumulate_direction_reference`]
 //! (per pixel, f64): a fisheye's source rows are not lines in the target, so the row intervals and
 //! the f32 lanes of the fast path do not apply; the pinhole keeps the fast path.
+//!
+//! **Image circle** ([`crate::geometry::camera::ImageCircle`]): a term needs its source pixel and
+//! its target point inside their photos' texture discs, `margin` pixels in from the rim as from
+//! the frame's border; such a pass runs the per-pixel form too.
 
 pub(crate) mod solver;
 mod sums;
@@ -717,8 +721,10 @@ pub fn accumulate_direction_between(
     level: usize,
     opts: &TermOptions,
 ) -> DirectionSums {
-    if !(ka.lens.is_rectilinear() && kb.lens.is_rectilinear()) {
-        // A fisheye's rows do not map to lines: the per-pixel f64 form, exact for every lens.
+    let circle = ka.circle.is_some() || kb.circle.is_some();
+    if !(ka.lens.is_rectilinear() && kb.lens.is_rectilinear()) || circle {
+        // A fisheye's rows do not map to lines, and an image circle cuts them: the per-pixel
+        // f64 form, exact for every lens.
         return accumulate_direction_reference(src, dst, qa, qb, ka, kb, level, opts);
     }
     let k = kb;
@@ -889,6 +895,11 @@ pub fn accumulate_direction_reference(
     for v in (mg..h - mg).step_by(stride) {
         let row = &src.data[v * w..(v + 1) * w];
         for u in (mg..w - mg).step_by(stride) {
+            // Outside a circular fisheye's texture disc nothing is lit (or only its rim is): no
+            // term on either side, `mg` inside it as inside the frame.
+            if !ksrc.sees(u as f64, v as f64, mg as f64) {
+                continue;
+            }
             let Some(wp) = warp_point_between(&ksrc, &kl, m, u as f64, v as f64) else {
                 continue;
             };
@@ -897,6 +908,9 @@ pub fn accumulate_direction_reference(
             }
             let (px, py) = (wp.p.x as f32, wp.p.y as f32);
             if !(px >= lo && px <= hi_x && py >= lo && py <= hi_y) {
+                continue;
+            }
+            if !kl.sees(wp.p.x, wp.p.y, mg as f64) {
                 continue;
             }
             let Some([lb, gx, gy]) = dst.sample(px, py) else {
@@ -997,6 +1011,7 @@ pub fn residuals_direction_between(
             let r = m * ksrc.unproject(u as f64, v as f64);
             let e = kl
                 .project(r)
+                .filter(|&(x, y)| ksrc.sees(u as f64, v as f64, 0.0) && kl.sees(x, y, 0.0))
                 .and_then(|(x, y)| dst.sample(x as f32, y as f32));
             out.push(e.map(|[lb, _, _]| src.data[v * src.width + u][0] - lb));
         }

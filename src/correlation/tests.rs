@@ -671,3 +671,67 @@ fn fast_path_equals_the_reference_for_two_focal_lengths() {
         }
     }
 }
+
+/// A circular fisheye's pair (issue 29): terms only where both photos are lit, and at the true
+/// cameras the lit parts agree; without the circle the black surround is compared and the rim
+/// is an edge.
+#[test]
+fn a_circular_fisheye_is_compared_inside_its_circle_only() {
+    use crate::geometry::ImageCircle;
+    use crate::imaging::circle::fill_outside;
+    use crate::imaging::pyramid::{BandPass, Pyramid};
+    use crate::synth::{render_view, ProceduralScene};
+    let scene = ProceduralScene { seed: 4 };
+    // A 185° circle of 190 px diameter in a 300×200 frame.
+    let (w, h) = (300, 200);
+    let mut k = Intrinsics::from_hfov_lens(Lens::Equidistant, 185.0 * 300.0 / 190.0, w, h).unwrap();
+    let circle = ImageCircle {
+        cx: k.cx,
+        cy: k.cy,
+        radius: 95.0,
+    };
+    k.circle = Some(circle);
+    let qa = from_yaw_pitch_roll(0.0, 0.0, 0.0);
+    let qb = from_yaw_pitch_roll(std::f64::consts::FRAC_PI_2, 0.1, 0.02);
+    let plane = |q: Quat, fill: bool| {
+        let mut l = render_view(&scene, q, &k, w, h, 2).luminance();
+        if fill {
+            fill_outside(&mut l, &circle);
+        }
+        Pyramid::build(&l, 1, BandPass::default()).levels.remove(0)
+    };
+    let opts = TermOptions {
+        margin: 4,
+        ..Default::default()
+    };
+    let (pa, pb) = (plane(qa, true), plane(qb, true));
+    let inside = (0..h)
+        .flat_map(|v| (0..w).map(move |u| (u, v)))
+        .filter(|&(u, v)| k.sees(u as f64, v as f64, 4.0))
+        .count() as u64;
+    let masked = accumulate_direction_between(&pa, &pb, qa, qb, &k, &k, 0, &opts);
+    assert!(masked.count > 2000, "{}", masked.count);
+    assert!(
+        masked.count < inside,
+        "{} terms, {inside} lit pixels",
+        masked.count
+    );
+    // Every residual is of two lit pixels.
+    let res = residuals_direction_between(&pa, &pb, qa, qb, &k, &k, 0, 1);
+    for (i, r) in res.iter().enumerate() {
+        if r.is_some() {
+            assert!(k.sees((i % w) as f64, (i / w) as f64, 0.0), "pixel {i}");
+        }
+    }
+    // The lit parts agree at the truth far better than the whole frames do.
+    let open = Intrinsics { circle: None, ..k };
+    let (ra, rb) = (plane(qa, false), plane(qb, false));
+    let whole = accumulate_direction_between(&ra, &rb, qa, qb, &open, &open, 0, &opts);
+    let mse = |s: &DirectionSums| s.sse / s.count.max(1) as f64;
+    assert!(
+        mse(&whole) > 4.0 * mse(&masked),
+        "{} vs {}",
+        mse(&whole),
+        mse(&masked)
+    );
+}

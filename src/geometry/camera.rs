@@ -38,6 +38,79 @@ pub struct Intrinsics {
     /// The projection (rectilinear, the default, when absent).
     #[serde(default, skip_serializing_if = "is_rectilinear")]
     pub lens: Lens,
+    /// A circular fisheye's image circle (none, the default when absent: the whole frame is lit).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub circle: Option<ImageCircle>,
+}
+
+/// The lit disc of a circular fisheye, in the image's pixels (the convention of the module doc):
+/// nothing outside it is compared, matched or blended. It is where the lens lights the sensor,
+/// not part of the projection: its centre need not be the principal point, and it stays where
+/// it is when f or c are refined.
+///
+/// **Rim.** A real lens's circle fades over a few pixels (and the band-pass filters smear its
+/// edge further), so only the disc of [`ImageCircle::texture_radius`] — the radius less
+/// [`ImageCircle::rim`] — counts as texture.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ImageCircle {
+    pub cx: f64,
+    pub cy: f64,
+    pub radius: f64,
+}
+
+impl ImageCircle {
+    /// The soft rim left out: 2 px plus 1.5 % of the radius (a 180° circle of 290 px radius
+    /// loses 6 px, under 2° at its edge).
+    #[inline]
+    pub fn rim(&self) -> f64 {
+        2.0 + 0.015 * self.radius
+    }
+
+    /// The radius of the disc taken for texture.
+    #[inline]
+    pub fn texture_radius(&self) -> f64 {
+        (self.radius - self.rim()).max(0.0)
+    }
+
+    /// Whether pixel `(u, v)` is at least `inset` pixels inside the texture disc.
+    #[inline]
+    pub fn contains(&self, u: f64, v: f64, inset: f64) -> bool {
+        let r = self.texture_radius() - inset;
+        let (du, dv) = (u - self.cx, v - self.cy);
+        r > 0.0 && du * du + dv * dv <= r * r
+    }
+
+    /// The circle of the image resampled by `s` (pixel centres map by `u' = s (u + ½) − ½`).
+    #[inline]
+    pub fn scaled(&self, s: f64) -> Self {
+        Self {
+            cx: (self.cx + 0.5) * s - 0.5,
+            cy: (self.cy + 0.5) * s - 0.5,
+            radius: self.radius * s,
+        }
+    }
+
+    /// Checks the values for a `width × height` image: finite, a radius of at least 8 px, the
+    /// centre inside the image.
+    pub fn validate_for_size(&self, width: usize, height: usize) -> Result<()> {
+        let (w, h) = (width as f64, height as f64);
+        let finite = self.cx.is_finite() && self.cy.is_finite() && self.radius.is_finite();
+        if !(finite
+            && self.radius >= 8.0
+            && (0.0..=w).contains(&self.cx)
+            && (0.0..=h).contains(&self.cy))
+        {
+            return Err(Error::InvalidIntrinsics(format!(
+                "image circle at ({}, {}) of radius {} px does not fit the {width}×{height} photo: \
+                 give its centre inside the photo and a radius of at least 8 px (or leave it out \
+                 for a lens that lights the whole frame)",
+                num(self.cx),
+                num(self.cy),
+                num(self.radius)
+            )));
+        }
+        Ok(())
+    }
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -59,7 +132,15 @@ impl Intrinsics {
             k1: 0.0,
             k2: 0.0,
             lens: Lens::Rectilinear,
+            circle: None,
         }
+    }
+
+    /// Whether pixel `(u, v)` is lit and taken for texture, at least `inset` pixels inside the
+    /// image circle's texture disc (always, without a circle).
+    #[inline]
+    pub fn sees(&self, u: f64, v: f64, inset: f64) -> bool {
+        self.circle.is_none_or(|c| c.contains(u, v, inset))
     }
 
     /// The same camera with projection `lens` (f, c, k1, k2 kept).
@@ -117,6 +198,7 @@ impl Intrinsics {
         k.f = self.f * s;
         k.cx = (self.cx + 0.5) * s - 0.5;
         k.cy = (self.cy + 0.5) * s - 0.5;
+        k.circle = self.circle.map(|c| c.scaled(s));
         k
     }
 
@@ -126,8 +208,16 @@ impl Intrinsics {
     #[inline]
     pub fn for_image(&self, ref_w: usize, ref_h: usize, w: usize, h: usize) -> Self {
         let mut k = *self;
-        k.cx += (w as f64 - ref_w as f64) / 2.0;
-        k.cy += (h as f64 - ref_h as f64) / 2.0;
+        let (dx, dy) = (
+            (w as f64 - ref_w as f64) / 2.0,
+            (h as f64 - ref_h as f64) / 2.0,
+        );
+        k.cx += dx;
+        k.cy += dy;
+        if let Some(c) = &mut k.circle {
+            c.cx += dx;
+            c.cy += dy;
+        }
         k
     }
 
@@ -220,6 +310,9 @@ impl Intrinsics {
                 num(100.0 * shift)
             )));
         }
+        if let Some(c) = &self.circle {
+            c.validate_for_size(width, height)?;
+        }
         Ok(())
     }
 
@@ -245,6 +338,7 @@ impl Intrinsics {
             f: self.f * s,
             cx: (self.cx + 0.5) * s - 0.5,
             cy: (self.cy + 0.5) * s - 0.5,
+            circle: self.circle.map(|c| c.scaled(s)),
             ..*self
         }
     }

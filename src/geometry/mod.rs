@@ -17,6 +17,7 @@ pub mod lens;
 pub(crate) mod linalg;
 pub mod rotation;
 
+pub use camera::ImageCircle;
 pub use camera::{
     warp_intrinsics_jacobian, warp_point, warp_point_between, Intrinsics, RadialTerms, WarpPoint,
 };

@@ -3,6 +3,7 @@
 //! gradients, and the coarse-to-fine [`Pyramid`] of band-passed luminance interleaved with its
 //! gradient ([`GradPlane`]). Pixel conventions: [`crate::geometry`].
 
+pub mod circle;
 pub(crate) mod filter;
 pub(crate) mod image;
 pub(crate) mod pyramid;

@@ -44,6 +44,9 @@ pub(super) struct View<'a> {
     pub(super) k1: f32,
     pub(super) k2: f32,
     pub(super) fold2: f32,
+    /// A fisheye's or an image circle's camera at this image's size: projected through
+    /// [`crate::geometry::Intrinsics`] (the pinhole lines below are for the rectilinear lens).
+    pub(super) lens: Option<crate::geometry::Intrinsics>,
 }
 
 impl View<'_> {
@@ -54,6 +57,13 @@ impl View<'_> {
             return None;
         }
         let r = self.r * d;
+        if let Some(k) = &self.lens {
+            // Through the lens, and lit: within the image circle's texture disc.
+            let (u, v) = k.project(r.as_dvec3())?;
+            let (iw, ih) = ((self.img.width - 1) as f64, (self.img.height - 1) as f64);
+            let inside = u >= 0.0 && v >= 0.0 && u <= iw && v <= ih && k.sees(u, v, 0.0);
+            return inside.then_some((u as f32, v as f32));
+        }
         if r.z <= 1e-6 {
             return None;
         }
@@ -111,7 +121,21 @@ impl<'a> Warper<'a> {
             let ru = k
                 .undistort(glam::DVec2::new(rd, 0.0))
                 .map_or(k.fold_radius2().sqrt(), |n| n.x);
-            let half = ru.atan() as f32;
+            let ks = k.scaled(s);
+            let lens = (!k.lens.is_rectilinear() || k.circle.is_some()).then_some(ks);
+            // Through a fisheye the cone is that of the farthest corner's ray.
+            let half = match lens {
+                Some(ks) => [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)]
+                    .iter()
+                    .map(|&(a, b)| {
+                        let ray =
+                            ks.unproject(a * (img.width - 1) as f64, b * (img.height - 1) as f64);
+                        ray.z.atan2(ray.truncate().length())
+                    })
+                    .fold(0.0f64, |m, elev| m.max(std::f64::consts::FRAC_PI_2 - elev))
+                    as f32,
+                None => ru.atan() as f32,
+            };
             // A photo the alignment could not place ("placed": false) is left out: no direction
             // is within its view cone.
             let placed = e.is_placed();
@@ -120,7 +144,13 @@ impl<'a> Warper<'a> {
                 r,
                 axis: r.transpose() * Vec3::Z,
                 cos_limit: if placed {
-                    (half + 0.01).min(std::f32::consts::FRAC_PI_2).cos()
+                    (half + 0.01)
+                        .min(if lens.is_some() {
+                            std::f32::consts::PI
+                        } else {
+                            std::f32::consts::FRAC_PI_2
+                        })
+                        .cos()
                 } else {
                     2.0
                 },
@@ -133,6 +163,7 @@ impl<'a> Warper<'a> {
                 k1: k.k1 as f32,
                 k2: k.k2 as f32,
                 fold2: k.fold_radius2() as f32,
+                lens,
             });
         }
         let full = output_size(cams, opts);

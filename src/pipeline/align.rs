@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 use crate::graph::loops::{loop_closures, relative_from_absolute, summary};
 use crate::imaging::image::Plane;
 use crate::init::local::{align_local, LocalOptions};
+use crate::pipeline::circle::fill_surrounds;
 use crate::pipeline::verdict::{verdict_lines, with_verdict, Evidence};
 
 /// A global alignment run step by step ([`Aligner`] with the report of [`align`]).
@@ -20,7 +21,9 @@ pub struct Alignment {
 impl Alignment {
     /// Validates `options` and prepares the alignment of `lumas` (luminance planes in the order
     /// of `init.images`) from the cameras `init`.
-    pub fn new(lumas: Vec<Plane>, init: &CameraSet, options: AlignOptions) -> Result<Self> {
+    /// A circular fisheye's surrounds are filled first ([`crate::pipeline::fill_surrounds`]).
+    pub fn new(mut lumas: Vec<Plane>, init: &CameraSet, options: AlignOptions) -> Result<Self> {
+        fill_surrounds(&mut lumas, init);
         Ok(Self {
             aligner: Aligner::new(lumas, init, options)?,
         })
@@ -110,6 +113,8 @@ pub fn align(
             run.cameras()
         }
         Method::Local => {
+            let mut lumas = lumas;
+            fill_surrounds(&mut lumas, init);
             let r = align_local(lumas, init, &local_options(options))?;
             let cams = with_loops(r.cameras, &r.relative, options.base_image);
             with_verdict(cams, &Evidence::default())

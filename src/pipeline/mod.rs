@@ -7,6 +7,7 @@
 //! image files.
 
 mod align;
+mod circle;
 mod render;
 mod start;
 pub mod verdict;
@@ -19,6 +20,7 @@ mod working;
 pub mod codec;
 
 pub use align::{align, local_options, notes, with_loops, Alignment};
+pub use circle::{choose_circle, fill_surrounds, fill_surrounds_with, CircleChoice};
 pub use render::{
     check_renderable, covered_render_cost, native_width, plan_render, render_covered, seam_window,
     OutputWidth, RenderPlan, RenderSettings,

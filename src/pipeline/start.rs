@@ -4,10 +4,12 @@ use crate::align::AlignOptions;
 use crate::cameras::{CameraEntry, CameraSet, Placement, PlacementSummary};
 use crate::error::{num, Error, Result};
 use crate::geometry::camera::Intrinsics;
-use crate::geometry::Lens;
+use crate::geometry::{ImageCircle, Lens};
 use crate::graph::grid::Grid;
+use crate::imaging::circle::find_set_circle;
 use crate::imaging::image::Plane;
 use crate::init::auto::{self, AutoError, Hints, PhotoInput, Placer, Progress, Step};
+use crate::pipeline::circle::fill_surrounds_with;
 
 /// Initial cameras for photos taken on `grid` (numbered row by row) with a horizontal field of
 /// view of about `hfov_deg` across the longer side; `photos` are `(name, width, height)` in
@@ -114,7 +116,12 @@ pub fn exif_hint(
 /// The placement's hint (field of view across photo 0's longer side, `long0` pixels) and the
 /// words saying where the field of view came from.
 /// `lens`: the lens's projection, through which the field of view is meant.
-fn auto_hints(hint: &FovHint, long0: f64, lens: Lens) -> (Hints, String) {
+fn auto_hints(
+    hint: &FovHint,
+    long0: f64,
+    lens: Lens,
+    circle: Option<ImageCircle>,
+) -> (Hints, String) {
     let (hfov_deg, fov_source) = match hint {
         FovHint::Unknown => (None, FOV_FOUND.to_string()),
         FovHint::Exif { focal_px, source } => (
@@ -127,7 +134,14 @@ fn auto_hints(hint: &FovHint, long0: f64, lens: Lens) -> (Hints, String) {
         ),
         FovHint::Given { hfov_deg } => (Some(*hfov_deg), "given".to_string()),
     };
-    (Hints { hfov_deg, lens }, fov_source)
+    (
+        Hints {
+            hfov_deg,
+            lens,
+            circle,
+        },
+        fov_source,
+    )
 }
 
 /// The core's error for a placement that failed, naming the photos.
@@ -189,18 +203,22 @@ fn check_names(photos: usize, names: &[String]) -> Result<()> {
 /// Starting cameras for photos `lumas` (luminance, in `names` order, any order of capture, any
 /// sizes) from the photos alone: placed by [`crate::init::auto`] (features, pairs, focal length,
 /// rotations), photos that match no other left out with their reason, the pairs that overlap.
-/// `on_progress` sees each step and cancels by returning `false`.
+/// `on_progress` sees each step and cancels by returning `false`. `circle`: a circular
+/// fisheye's image circle in the first photo's pixels (corners outside it are not matched; the
+/// planes' surrounds should already be filled, [`crate::pipeline::fill_surrounds_with`]), kept
+/// in the cameras.
 pub fn cameras_from_photos(
     lumas: &[Plane],
     names: &[String],
     hint: &FovHint,
     lens: Lens,
+    circle: Option<ImageCircle>,
     mut on_progress: impl FnMut(Progress) -> bool,
 ) -> Result<CameraSet> {
     check_names(lumas.len(), names)?;
     let photos: Vec<PhotoInput> = lumas.iter().map(PhotoInput::from).collect();
     let long0 = lumas[0].width.max(lumas[0].height) as f64;
-    let (hints, fov_source) = auto_hints(hint, long0, lens);
+    let (hints, fov_source) = auto_hints(hint, long0, lens, circle);
     #[cfg(not(target_arch = "wasm32"))]
     let t0 = std::time::Instant::now();
     let p = match auto::place_with(&photos, &hints, auto::Options::default(), &mut on_progress) {
@@ -217,7 +235,7 @@ pub fn cameras_from_photos(
     let wall_s = 0.0;
     let sizes: Vec<(usize, usize)> = lumas.iter().map(|l| (l.width, l.height)).collect();
     Ok(cameras_from_placement(
-        &p, &sizes, names, fov_source, wall_s,
+        &p, &sizes, names, fov_source, wall_s, circle,
     ))
 }
 
@@ -230,6 +248,7 @@ pub struct PhotoPlacer {
     names: Vec<String>,
     sizes: Vec<(usize, usize)>,
     fov_source: String,
+    circle: Option<ImageCircle>,
 }
 
 /// What a [`PhotoPlacer::step`] produced.
@@ -242,11 +261,22 @@ pub enum PlaceStep {
 
 impl PhotoPlacer {
     /// Checks the photos and the hint and prepares the run.
-    /// `lens`: the lens's projection ([`Lens::Rectilinear`] for ordinary lenses).
-    pub fn new(lumas: Vec<Plane>, names: Vec<String>, hint: &FovHint, lens: Lens) -> Result<Self> {
+    /// `lens`: the lens's projection ([`Lens::Rectilinear`] for ordinary lenses). A circular
+    /// fisheye's image circle is found from the photos (their surrounds filled, in the planes
+    /// handed back) and kept in the cameras.
+    pub fn new(
+        mut lumas: Vec<Plane>,
+        names: Vec<String>,
+        hint: &FovHint,
+        lens: Lens,
+    ) -> Result<Self> {
         check_names(lumas.len(), &names)?;
+        let circle = find_set_circle(&lumas);
+        if let Some(c) = &circle {
+            fill_surrounds_with(&mut lumas, c);
+        }
         let long0 = lumas[0].width.max(lumas[0].height) as f64;
-        let (hints, fov_source) = auto_hints(hint, long0, lens);
+        let (hints, fov_source) = auto_hints(hint, long0, lens, circle);
         let sizes = lumas.iter().map(|l| (l.width, l.height)).collect();
         let placer = Placer::owned(lumas, &hints, auto::Options::default())
             .map_err(|e| placement_error(e, &names))?;
@@ -255,6 +285,7 @@ impl PhotoPlacer {
             names,
             sizes,
             fov_source,
+            circle,
         })
     }
 
@@ -287,6 +318,7 @@ impl PhotoPlacer {
                     &self.names,
                     self.fov_source.clone(),
                     wall_s,
+                    self.circle,
                 );
                 let planes = self
                     .placer
@@ -325,11 +357,13 @@ fn cameras_from_placement(
     names: &[String],
     fov_source: String,
     wall_s: f64,
+    circle: Option<ImageCircle>,
 ) -> CameraSet {
     let (w0, h0) = sizes[0];
     let mut k = Intrinsics::centred(p.focal, w0, h0);
     k.k1 = p.k1;
     k.lens = p.lens;
+    k.circle = circle;
     let reasons: Vec<Option<&str>> = (0..sizes.len())
         .map(|i| {
             p.unplaced

@@ -50,7 +50,7 @@ mod tests;
 
 use std::fmt;
 
-use crate::geometry::Lens;
+use crate::geometry::{ImageCircle, Lens};
 use crate::imaging::image::Plane;
 use descriptor::Pattern;
 use features::DetectOptions;
@@ -84,6 +84,9 @@ pub struct Hints {
     /// The lens's projection (rectilinear unless told): the field of view is through it, and a
     /// fisheye's pairs are found by rotations of rays instead of homographies.
     pub lens: Lens,
+    /// A circular fisheye's image circle, in the first photo's pixels (each other photo's at the
+    /// same offset from its own centre): corners outside its texture disc are not matched.
+    pub circle: Option<ImageCircle>,
 }
 
 /// How the shared focal length is first estimated (the report compares both).
@@ -453,6 +456,18 @@ impl<'a> Placer<'a> {
                     &self.pattern,
                 );
                 let mut view = view;
+                if let Some(c) = self.hints.circle {
+                    let p0 = self.photos.get(0);
+                    let (w0, h0) = (p0.width as f64, p0.height as f64);
+                    // Centred pixels of this photo (the view's); a corner's descriptor patch
+                    // within the disc too (8 working pixels in).
+                    let at = ImageCircle {
+                        cx: c.cx - (w0 - 1.0) / 2.0,
+                        cy: c.cy - (h0 - 1.0) / 2.0,
+                        ..c
+                    };
+                    view.keep_inside(&at, 8.0 / view.sx.min(view.sy));
+                }
                 view.lens = self.hints.lens;
                 if !view.lens.is_rectilinear() {
                     view.f_trials = self.focal_trials();

@@ -38,6 +38,24 @@ pub struct View {
 }
 
 impl View {
+    /// Keeps the corners at least `inset` pixels inside `circle`'s texture disc (centred
+    /// pixels, as [`View::pts`]); the screening set stays first.
+    pub fn keep_inside(&mut self, circle: &crate::geometry::ImageCircle, inset: f64) {
+        let keep: Vec<bool> = self
+            .pts
+            .iter()
+            .map(|p| circle.contains(p[0], p[1], inset))
+            .collect();
+        self.n_screen = keep[..self.n_screen.min(keep.len())]
+            .iter()
+            .filter(|&&k| k)
+            .count();
+        let mut k = keep.iter();
+        self.pts.retain(|_| *k.next().unwrap_or(&false));
+        let mut k = keep.iter();
+        self.desc.retain(|_| *k.next().unwrap_or(&false));
+    }
+
     /// The view restricted to its screening corners.
     pub fn screen(&self) -> View {
         let n = self.n_screen.min(self.pts.len());
