@@ -473,6 +473,37 @@ fn rational(n: u32, d: u32) -> Vec<u8> {
     [n.to_be_bytes(), d.to_be_bytes()].concat()
 }
 
+/// Issue 29: the lens a photo's EXIF names, by its LensModel or a focal length only a fisheye
+/// has (the CLI's hint when no --lens is given).
+#[test]
+fn exif_names_a_fisheye_by_its_lens_model_or_its_focal_length() {
+    use spheremosaic::geometry::Lens;
+    use spheremosaic::pipeline::codec::{encode_image, exif_lens};
+    let img =
+        spheremosaic::imaging::RgbaImage::from_rgb("grey", 60, 40, &[128; 60 * 40 * 3]).unwrap();
+    let jpeg = encode_image(&img, "jpg").unwrap();
+    let model = |m: &str| {
+        let mut d = m.as_bytes().to_vec();
+        d.push(0);
+        with_exif(&jpeg, &[(0xA434, 2, d.len() as u32, 0, true)], &d)
+    };
+    let (lens, why) = exif_lens(&model("EF8-15mm f/4L FISHEYE USM"), 600, 400).unwrap();
+    assert_eq!(lens, Lens::Equidistant);
+    assert!(
+        why.contains("LensModel 'EF8-15mm f/4L FISHEYE USM'"),
+        "{why}"
+    );
+    assert!(exif_lens(&model("Samyang 8mm Fish-eye CS II"), 600, 400).is_some());
+    assert_eq!(exif_lens(&model("EF24-105mm f/4L IS USM"), 600, 400), None);
+    // 35 mm-equivalent 8 mm: 132° across a 3:2 photo through an ordinary lens.
+    let f35 = |mm: u32| with_exif(&jpeg, &[(0xA405, 3, 1, mm, false)], &[]);
+    let (lens, why) = exif_lens(&f35(8), 600, 400).unwrap();
+    assert_eq!(lens, Lens::Equidistant);
+    assert!(why.contains("FocalLengthIn35mmFilm 8 mm"), "{why}");
+    assert_eq!(exif_lens(&f35(14), 600, 400), None);
+    assert_eq!(exif_lens(&jpeg, 600, 400), None);
+}
+
 #[test]
 fn absurd_exif_is_ignored_with_a_note_and_the_placement_goes_on() {
     let d = scratch("exif");

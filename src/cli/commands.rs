@@ -9,7 +9,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use spheremosaic::align::Progress;
 use spheremosaic::cameras::CameraSet;
 use spheremosaic::formats::pto::to_pto;
-use spheremosaic::geometry::ImageCircle;
+use spheremosaic::geometry::{ImageCircle, Lens};
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::{Plane, RgbaImage};
 use spheremosaic::output::equirect_to_cubemap;
@@ -405,7 +405,22 @@ fn align_images(
             if let Some(c) = &circle {
                 pipeline::fill_surrounds_with(&mut lumas, c);
             }
-            let placed = cameras_from_photos(&lumas, names, &hint, *lens, circle, |p| {
+            // An image circle is a circular fisheye's: the lens, unless one was chosen.
+            let mut lens = *lens;
+            if let (Some(c), true) = (&circle, lens.is_rectilinear()) {
+                if input.is_some_and(|i| i.lens.is_none()) {
+                    lens = Lens::Equidistant;
+                    bar.suspend(|| {
+                        eprintln!(
+                            "the photos have an image circle (radius {:.0} px): a circular \
+                             fisheye; placing them through --lens {lens} (give --lens to \
+                             choose another)",
+                            c.radius / scale
+                        )
+                    });
+                }
+            }
+            let placed = cameras_from_photos(&lumas, names, &hint, lens, circle, |p| {
                 bar.set_message(format!(
                     "placing the photos: {:?} {}/{}",
                     p.stage, p.done, p.total

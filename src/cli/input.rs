@@ -6,7 +6,9 @@ use spheremosaic::cameras::CameraSet;
 use spheremosaic::geometry::Lens;
 use spheremosaic::graph::Grid;
 use spheremosaic::imaging::RgbaImage;
-use spheremosaic::pipeline::codec::{load_image, load_working, load_working_luminance, read_file};
+use spheremosaic::pipeline::codec::{
+    exif_lens, load_image, load_working, load_working_luminance, read_file, MAX_FILE_BYTES,
+};
 use spheremosaic::pipeline::{cameras_from_grid, exif_hint, FovHint, WorkingPhoto, WorkingSize};
 use spheremosaic::{Error, Result};
 
@@ -60,6 +62,18 @@ pub fn load_input(
         photos.push(photo);
         focals.push(focal);
     }
+    // The lens: --lens, else (without --init) a fisheye the photos' EXIF names, said.
+    let mut lens = a.lens;
+    if lens.is_none() && a.init.is_none() {
+        let sizes: Vec<_> = photos.iter().map(|p| (p.width, p.height)).collect();
+        if let Some((l, why)) = exif_fisheye(&paths, &sizes) {
+            eprintln!(
+                "the photos' EXIF ({why}) names a fisheye lens: placing them through --lens \
+                 {l} (give --lens to choose another)"
+            );
+            lens = Some(l);
+        }
+    }
     let start = if a.init.is_none() && a.grid.is_none() {
         let names: Vec<String> = paths.iter().map(|p| file_name(p)).collect();
         let hint = match a.hfov {
@@ -76,15 +90,24 @@ pub fn load_input(
         Start::Photos {
             names,
             hint,
-            lens: a.lens.unwrap_or_default(),
+            lens: lens.unwrap_or_default(),
         }
     } else {
-        Start::Cameras(Box::new(start_cameras(a, &paths, &photos)?))
+        Start::Cameras(Box::new(start_cameras(a, lens, &paths, &photos)?))
     };
     Ok(Input {
         photos,
         paths,
         start,
+    })
+}
+
+/// The fisheye lens the first of `paths` (of `sizes`) whose EXIF names one names ([`exif_lens`];
+/// the first three files are read; one that cannot be read again gives nothing).
+pub fn exif_fisheye(paths: &[PathBuf], sizes: &[(usize, usize)]) -> Option<(Lens, String)> {
+    paths.iter().zip(sizes).take(3).find_map(|(p, &(w, h))| {
+        let bytes = read_file(p, MAX_FILE_BYTES).ok()?;
+        exif_lens(&bytes, w, h)
     })
 }
 
@@ -132,7 +155,13 @@ fn missing_start() -> Error {
 }
 
 /// `--init` or `--grid` + `--hfov`, in the photos' own pixels.
-fn start_cameras(a: &InputArgs, paths: &[PathBuf], photos: &[WorkingPhoto]) -> Result<CameraSet> {
+/// `lens`: `--lens`, or the one the photos' EXIF names.
+fn start_cameras(
+    a: &InputArgs,
+    lens: Option<Lens>,
+    paths: &[PathBuf],
+    photos: &[WorkingPhoto],
+) -> Result<CameraSet> {
     if let Some(init) = &a.init {
         let mut cams = read_cameras(init)?;
         if let Some(lens) = a.lens {
@@ -149,7 +178,7 @@ fn start_cameras(a: &InputArgs, paths: &[PathBuf], photos: &[WorkingPhoto]) -> R
         .zip(photos)
         .map(|(p, ph)| (file_name(p), ph.width, ph.height))
         .collect();
-    cameras_from_grid(&grid, hfov, a.lens.unwrap_or_default(), &sizes)
+    cameras_from_grid(&grid, hfov, lens.unwrap_or_default(), &sizes)
 }
 
 /// The photo files: those given, or a directory's PNG and JPEG files in name order.

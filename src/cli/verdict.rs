@@ -33,8 +33,14 @@ pub fn evidence(input: &InputArgs, cams: &CameraSet) -> Evidence {
         })
         .collect();
     known.sort_by(f64::total_cmp);
+    let (paths, sizes): (Vec<PathBuf>, Vec<_>) = cams
+        .images
+        .iter()
+        .filter_map(|e| Some((photo_path(input, &e.name)?, (e.width, e.height))))
+        .unzip();
     Evidence {
         exif_focal_px: known.get(known.len() / 2).copied(),
+        exif_fisheye: crate::input::exif_fisheye(&paths, &sizes).map(|(_, why)| why),
     }
 }
 

@@ -8,6 +8,7 @@ use std::path::Path;
 
 use crate::error::{num, Error, Result};
 use crate::formats::xmp::{crop_to_coverage, gpano_packet, insert_xmp, GPano};
+use crate::geometry::Lens;
 use crate::imaging::image::RgbaImage;
 
 mod write;
@@ -207,6 +208,48 @@ pub fn exif_focal_px(bytes: &[u8], width: usize, height: usize) -> Option<(f64, 
     let f35 = value(Tag::FocalLengthIn35mmFilm)?;
     let f = f35 * (width as f64).hypot(height as f64) / 36f64.hypot(24.0);
     Some((f, format!("EXIF FocalLengthIn35mmFilm {} mm", num(f35))))
+}
+
+/// Fields of view across the longer side beyond this (degrees, through a rectilinear lens) are
+/// a fisheye's: an 8 mm lens on a full-frame sensor (132°) is one, a rectilinear lens that wide
+/// is a rarity.
+pub const FISHEYE_EXIF_FOV_DEG: f64 = 130.0;
+
+/// The lens a photo's EXIF names, with the tag that named it: a fisheye (taken as the
+/// equidistant projection, Hugin's "fisheye") when its LensModel or LensMake says "fisheye"
+/// ("fish-eye", "fish eye"), or when its focal length and sensor ([`exif_focal_px`]) give a
+/// field of view beyond [`FISHEYE_EXIF_FOV_DEG`] through a rectilinear lens; `None` otherwise
+/// (an ordinary lens, or no such tags). A hint for the placement, never a choice over `--lens`.
+pub fn exif_lens(bytes: &[u8], width: usize, height: usize) -> Option<(Lens, String)> {
+    use exif::{In, Tag, Value};
+    let e = exif::Reader::new()
+        .read_from_container(&mut std::io::Cursor::new(bytes))
+        .ok()?;
+    for (tag, what) in [(Tag::LensModel, "LensModel"), (Tag::LensMake, "LensMake")] {
+        let Some(Value::Ascii(v)) = e.get_field(tag, In::PRIMARY).map(|f| &f.value) else {
+            continue;
+        };
+        let text: String = v
+            .iter()
+            .map(|s| String::from_utf8_lossy(s).trim().to_string())
+            .collect::<Vec<_>>()
+            .join(" ");
+        let flat = text.to_ascii_lowercase().replace(['-', ' '], "");
+        if flat.contains("fisheye") {
+            return Some((Lens::Equidistant, format!("EXIF {what} '{text}'")));
+        }
+    }
+    let (f, source) = exif_focal_px(bytes, width, height)?;
+    let fov = (2.0 * (width.max(height) as f64 / (2.0 * f)).atan()).to_degrees();
+    (fov > FISHEYE_EXIF_FOV_DEG && fov.is_finite()).then(|| {
+        (
+            Lens::Equidistant,
+            format!(
+                "{source} ({}° across the photo through an ordinary lens)",
+                num(fov.round())
+            ),
+        )
+    })
 }
 
 /// Whether a JPEG stream has an end-of-image marker (`FF D9`) after its first scan: walks the

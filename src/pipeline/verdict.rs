@@ -73,10 +73,12 @@ pub const IDENTICAL_NSSD: f64 = 1e-6;
 pub const FOV_AT_LIMIT: f64 = 0.005;
 
 /// What the alignment itself does not know: the EXIF focal length (pixels of photo 0's size),
-/// when the photos carry one.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+/// when the photos carry one, and the fisheye their EXIF names ([`crate::pipeline::codec`]'s
+/// `exif_lens`), with the tag that named it.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Evidence {
     pub exif_focal_px: Option<f64>,
+    pub exif_fisheye: Option<String>,
 }
 
 /// The verdict on `cams` (an alignment's result, with its report) given `evidence`.
@@ -89,6 +91,7 @@ pub fn verdict(cams: &CameraSet, evidence: &Evidence) -> Verdict {
     found.extend(parallax(cams));
     found.extend(focal_vs_exif(cams, evidence));
     found.extend(lens(cams));
+    found.extend(lens_vs_exif(cams, evidence));
     found.extend(weak_overlap(cams));
     found.extend(uncertain(cams, &mismatched));
     found.extend(loops(cams));
@@ -395,6 +398,26 @@ fn focal_vs_exif(cams: &CameraSet, evidence: &Evidence) -> Option<Finding> {
             reason(ReasonCode::FocalVsExif, message, vec![], vec![]),
         )
     })
+}
+
+/// The lens the photos' EXIF names: said in a note, and when the photos were aligned as
+/// rectilinear anyway (`--lens` is never overridden), the note says how to use it.
+fn lens_vs_exif(cams: &CameraSet, evidence: &Evidence) -> Option<Finding> {
+    let why = evidence.exif_fisheye.as_ref()?;
+    let lens = cams.intrinsics.lens;
+    let message = if lens.is_rectilinear() {
+        format!(
+            "the photos' EXIF ({why}) names a fisheye lens, but they were aligned through an \
+             ordinary (rectilinear) one: if they are from a fisheye, give --lens fisheye (or \
+             equisolid, stereographic)"
+        )
+    } else {
+        format!("a fisheye lens, as the photos' EXIF says ({why}): aligned through --lens {lens}")
+    };
+    Some((
+        Status::Good,
+        reason(ReasonCode::Lens, message, vec![], vec![]),
+    ))
 }
 
 /// Lens distortion larger than ordinary lenses have.

@@ -235,6 +235,7 @@ fn focal_length_against_exif() {
             &cams,
             &Evidence {
                 exif_focal_px: Some(f),
+                ..Default::default()
             },
         )
     };
@@ -369,4 +370,31 @@ fn a_field_of_view_found_at_the_end_of_the_search_is_not_vouched_for() {
     // Within the range, or from a hint (the hint sets the range): nothing to say.
     assert!(placed(550.0, crate::pipeline::start::FOV_FOUND).is_good());
     assert!(placed(at_end, "given").is_good());
+}
+
+#[test]
+fn a_fisheye_named_by_exif_is_said_and_never_overrides_the_lens() {
+    let mut cams = ring();
+    let evidence = Evidence {
+        exif_fisheye: Some("EXIF LensModel 'EF8-15mm f/4L FISHEYE USM'".into()),
+        ..Default::default()
+    };
+    // Aligned as rectilinear (as --lens said): a note that says how to use the EXIF's lens.
+    let v = verdict(&cams, &evidence);
+    assert!(v.is_good());
+    assert_eq!(v.notes.len(), 1);
+    assert!(
+        v.notes[0].message.contains("give --lens fisheye"),
+        "{}",
+        v.notes[0].message
+    );
+    assert!(v.notes[0].message.contains("FISHEYE USM"));
+    // Aligned through the fisheye: the note says so.
+    cams.intrinsics.lens = crate::geometry::Lens::Equidistant;
+    let v = verdict(&cams, &evidence);
+    assert!(v.notes[0]
+        .message
+        .contains("aligned through --lens equidistant"));
+    // No such EXIF: no note.
+    assert!(verdict(&cams, &Evidence::default()).notes.is_empty());
 }
