@@ -311,6 +311,10 @@ fn collect_samples(
                     if !(x >= 2.0 && y >= 2.0 && x <= (wb - 3) as f64 && y <= (hb - 3) as f64) {
                         continue;
                     }
+                    // A circular fisheye's surround and soft rim are not the scene's colours.
+                    if !(ka.sees(u as f64, v as f64, 2.0) && kb.sees(x, y, 2.0)) {
+                        continue;
+                    }
                     let mut d = [0.0f32; 3];
                     let mut ok = true;
                     for c in 0..nc {
