@@ -51,6 +51,9 @@ pub enum Cmd {
         /// No progress bar (as `align -q`).
         #[arg(long, short)]
         quiet: bool,
+        /// Print the time of each stage of the render (reading, seams, pyramids, encoding).
+        #[arg(long, short)]
+        verbose: bool,
     },
     /// Align and render in one go.
     Stitch {
@@ -359,6 +362,9 @@ pub struct RenderArgs {
     /// No progress bar: `render -q`, or `stitch -q` (the flag is the command's, see [`Cmd`]).
     #[arg(skip)]
     pub quiet: bool,
+    /// The time of each stage of the render: `render -v`, or `stitch -v`.
+    #[arg(skip)]
+    pub verbose: bool,
 }
 
 impl RenderArgs {

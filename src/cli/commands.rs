@@ -22,7 +22,7 @@ use spheremosaic::pipeline::codec::{
     check_output, load_image, save_image, write_file, write_gpano_jpeg,
 };
 use spheremosaic::pipeline::{
-    self, cameras_from_photos, plan_render, render_covered, seam_window, to_photo_pixels,
+    self, cameras_from_photos, plan_render, render_covered_timed, seam_window, to_photo_pixels,
     to_working, FovHint, WorkingPhoto, WorkingSize,
 };
 use spheremosaic::synth::{
@@ -53,8 +53,17 @@ pub fn render(cameras: &Path, dir: &Path, r: &RenderArgs, output: &Path) -> Resu
     let cams = read_cameras(cameras)?;
     pipeline::check_renderable(&cams)?;
     let paths: Vec<_> = cams.images.iter().map(|e| dir.join(&e.name)).collect();
+    let t = Instant::now();
     let images = read_photos(&paths, r.quiet)?;
+    stage_time(r, "reading the photos", t.elapsed().as_secs_f64());
     render_to(&images, &images, &cams, r, output)
+}
+
+/// Prints how long a stage of the render took, with `-v`.
+fn stage_time(r: &RenderArgs, what: &str, secs: f64) {
+    if r.verbose {
+        eprintln!("render: {what} {secs:.2} s");
+    }
 }
 
 /// `stitch`: `align` then `render`; the exit code (see [`verdict::exit_code`]).
@@ -82,7 +91,9 @@ pub fn stitch(
     // The alignment's copies go; the exposure estimate keeps the small colour ones, and the
     // render reads the files again at full size.
     let colour: Vec<RgbaImage> = photos.into_iter().map(|p| p.colour).collect();
+    let t = Instant::now();
     let images = read_photos(&paths, a.quiet)?;
+    stage_time(r, "reading the photos", t.elapsed().as_secs_f64());
     render_to(&images, &colour, &cams, r, output)?;
     Ok(verdict::exit_code(&cams, a.strict))
 }
@@ -548,7 +559,7 @@ fn crop_region(
 /// Renders `cams` per the render arguments and writes the mosaic (or its six cube faces, or a
 /// window of it).
 /// `colour` (the photos at any size proportional to the cameras') serve the exposure estimate.
-/// An equirectangular JPEG is only the covered part ([`render_covered`]).
+/// An equirectangular JPEG is only the covered part ([`render_covered_timed`]).
 fn render_to(
     images: &[RgbaImage],
     colour: &[RgbaImage],
@@ -556,7 +567,9 @@ fn render_to(
     r: &RenderArgs,
     output: &Path,
 ) -> Result<()> {
+    let t = Instant::now();
     let plan = plan_render(cams, colour, &r.settings()?)?;
+    stage_time(r, "exposure and plan", t.elapsed().as_secs_f64());
     if let Some(tilt) = plan.levelled_deg {
         eprintln!("levelled the horizon (tilt {tilt:.2}°)");
     }
@@ -598,11 +611,16 @@ fn render_to(
     if opts.projection == Projection::Equirectangular && jpeg && !r.cube() {
         // 360° viewers and photo sites recognise the sphere from GPano XMP; only the covered
         // part is written (and, beyond 2²⁵ pixels, only the covered rows rendered).
-        let (crop, g) = render_covered(images, &plan, &mut |f| {
-            bar.set_message(format!("rendering {w}×{h} ({how}): {:.0} %", 100.0 * f))
-        })?;
+        let (crop, g) = render_covered_timed(
+            images,
+            &plan,
+            &mut |f| bar.set_message(format!("rendering {w}×{h} ({how}): {:.0} %", 100.0 * f)),
+            &mut |what, secs| stage_time(r, what, secs),
+        )?;
         bar.set_message(format!("encoding {}", output.display()));
+        let te = Instant::now();
         write_gpano_jpeg(output, &crop, &g, 92)?;
+        stage_time(r, "encoding the JPEG", te.elapsed().as_secs_f64());
         bar.finish_and_clear();
         eprintln!(
             "rendered {w}×{h} ({how}; covered part {}×{} written) in {:.2} s → {}",

@@ -57,8 +57,10 @@ fn run(cli: Cli) -> spheremosaic::Result<u8> {
             mut render,
             output,
             quiet,
+            verbose,
         } => {
             render.quiet = quiet;
+            render.verbose = verbose;
             done(commands::render(&cameras, &images_dir, &render, &output))
         }
         Cmd::Stitch {
@@ -69,6 +71,7 @@ fn run(cli: Cli) -> spheremosaic::Result<u8> {
             cameras_out,
         } => {
             render.quiet = align.quiet;
+            render.verbose = align.verbose;
             commands::stitch(&input, &align, &render, &output, cameras_out.as_deref())
         }
         Cmd::Seams {

@@ -4,6 +4,7 @@
 //! visibility, where the photos disagree).
 
 pub(crate) mod blend;
+pub(crate) mod covered;
 pub(crate) mod cubemap;
 pub(crate) mod disagreement;
 pub(crate) mod feather;
@@ -16,6 +17,7 @@ pub(crate) mod tiled;
 pub(crate) mod warp;
 
 pub use blend::{render_blended, render_with_seams, seam_labels_with, Blend};
+pub use covered::{COVERED_BYTES_PER_PIXEL, COVERED_MAX_PIXELS};
 pub use cubemap::{
     equirect_to_cubemap, estimate_up, face_direction, level_horizon, rotate_output, rotate_world,
     FACE_NAMES,

@@ -37,7 +37,7 @@ pub(super) struct Win {
 }
 
 impl Win {
-    fn full(w: usize, h: usize) -> Self {
+    pub(super) fn full(w: usize, h: usize) -> Self {
         Self {
             w,
             h,
@@ -72,7 +72,7 @@ impl Win {
     /// The window of the next coarser level (`⌈w/2⌉ × ⌈h/2⌉`) that holds everything this one's
     /// data can reach: the 5-tap decimation's support (±1 coarse pixel, +1 for the half-pixel shift
     /// of odd widths at the wrap) and the bilinear up-sampling's reads (±1 coarse pixel).
-    fn coarser(&self) -> Self {
+    pub(super) fn coarser(&self) -> Self {
         let (w2, h2) = (self.w.div_ceil(2), self.h.div_ceil(2));
         let lo = self.x0 as isize;
         let hi = lo + self.xlen as isize - 1;
@@ -133,14 +133,14 @@ impl Win {
 }
 
 /// Data over a [`Win`]; pixels outside it have the value `outside`.
-struct WinBuf<const N: usize> {
-    win: Win,
-    d: Vec<[f32; N]>,
-    outside: [f32; N],
+pub(super) struct WinBuf<const N: usize> {
+    pub(super) win: Win,
+    pub(super) d: Vec<[f32; N]>,
+    pub(super) outside: [f32; N],
 }
 
 impl<const N: usize> WinBuf<N> {
-    fn zeros(win: Win) -> Self {
+    pub(super) fn zeros(win: Win) -> Self {
         Self {
             win,
             d: vec![[0.0; N]; win.len()],
@@ -149,7 +149,7 @@ impl<const N: usize> WinBuf<N> {
     }
 
     #[inline]
-    fn get(&self, x: usize, y: usize) -> [f32; N] {
+    pub(super) fn get(&self, x: usize, y: usize) -> [f32; N] {
         match self.win.idx(x, y) {
             Some(i) => self.d[i],
             None => self.outside,
@@ -207,9 +207,47 @@ impl<const N: usize> WinBuf<N> {
 }
 
 impl WinBuf<4> {
+    /// Divides the colour by the weight (channel 3) where it exceeds `eps`, weight 1 there;
+    /// elsewhere all 0 (a hole). Rows in parallel.
+    pub(super) fn normalise(&mut self, eps: f32) {
+        let xl = self.win.xlen;
+        for_rows(&mut self.d, xl, |_, line| {
+            for p in line.iter_mut() {
+                if p[3] > eps {
+                    let inv = 1.0 / p[3];
+                    *p = [p[0] * inv, p[1] * inv, p[2] * inv, 1.0];
+                } else {
+                    *p = [0.0; 4];
+                }
+            }
+        });
+    }
+
+    /// Fills the holes (weight 0) and the outside with the mean colour of the rest (the
+    /// coarsest level of a photo's pyramid).
+    pub(super) fn fill_with_mean(&mut self) {
+        let (mut m, mut c) = ([0.0f64; 3], 0.0f64);
+        for p in &self.d {
+            if p[3] > 0.0 {
+                for k in 0..3 {
+                    m[k] += p[k] as f64;
+                }
+                c += 1.0;
+            }
+        }
+        let mean = m.map(|v| (v / c.max(1.0)) as f32);
+        let fill = [mean[0], mean[1], mean[2], 1.0];
+        for p in self.d.iter_mut() {
+            if p[3] == 0.0 {
+                *p = fill;
+            }
+        }
+        self.outside = fill;
+    }
+
     /// Bilinear value of this (coarser) level at the centre of pixel `(x, y)` of a `w × h` level.
     #[inline]
-    fn up_at(&self, x: usize, y: usize, w: usize, h: usize) -> [f32; 4] {
+    pub(super) fn up_at(&self, x: usize, y: usize, w: usize, h: usize) -> [f32; 4] {
         let (cw, ch) = (self.win.w, self.win.h);
         let xc = (x as f32 + 0.5) * cw as f32 / w as f32 - 0.5;
         let yc = ((y as f32 + 0.5) * ch as f32 / h as f32 - 0.5).clamp(0.0, (ch - 1) as f32);
@@ -248,9 +286,9 @@ pub(super) fn auto_levels(h: usize) -> usize {
 /// Per photo, which output columns (a bit set) and which rows it covers.
 #[derive(Clone)]
 pub(crate) struct Cover {
-    words: usize,
-    cols: Vec<u64>,
-    rows: Vec<(usize, usize)>,
+    pub(super) words: usize,
+    pub(super) cols: Vec<u64>,
+    pub(super) rows: Vec<(usize, usize)>,
 }
 
 impl Cover {
@@ -303,7 +341,7 @@ impl Cover {
 /// The window of rows `ya..=yb` whose columns are the shortest arc holding every `covered`
 /// column of a `w × h` plane: it starts at the covered column ending the longest uncovered run
 /// and has `w − run` columns. `None` when no column is covered.
-fn arc_window(
+pub(super) fn arc_window(
     w: usize,
     h: usize,
     covered: impl Fn(usize) -> bool,
@@ -526,37 +564,11 @@ fn photo_bands(
     drop(sp);
     drop(cp);
     for g in gp.iter_mut() {
-        for p in g.d.iter_mut() {
-            if p[3] > 1e-4 {
-                let inv = 1.0 / p[3];
-                *p = [p[0] * inv, p[1] * inv, p[2] * inv, 1.0];
-            } else {
-                *p = [0.0; 4];
-            }
-        }
+        g.normalise(1e-4);
     }
     // Fill holes coarse to fine: the coarsest by the mean colour, others from the level above.
     // Everything a window reads of the next coarser level lies inside that level's window.
-    {
-        let top = &mut gp[levels];
-        let (mut m, mut c) = ([0.0f64; 3], 0.0f64);
-        for p in &top.d {
-            if p[3] > 0.0 {
-                for k in 0..3 {
-                    m[k] += p[k] as f64;
-                }
-                c += 1.0;
-            }
-        }
-        let mean = m.map(|v| (v / c.max(1.0)) as f32);
-        let fill = [mean[0], mean[1], mean[2], 1.0];
-        for p in top.d.iter_mut() {
-            if p[3] == 0.0 {
-                *p = fill;
-            }
-        }
-        top.outside = fill;
-    }
+    gp[levels].fill_with_mean();
     for l in (0..levels).rev() {
         let (coarse, fine) = {
             let (a, b) = gp.split_at_mut(l + 1);
@@ -712,17 +724,7 @@ pub(crate) fn multiband_labelled(
     }
     // Normalise each band and collapse from the coarsest.
     for a in acc.iter_mut() {
-        let aw = a.win.w;
-        for_rows(&mut a.d, aw, |_, line| {
-            for p in line.iter_mut() {
-                if p[3] > 1e-8 {
-                    let inv = 1.0 / p[3];
-                    *p = [p[0] * inv, p[1] * inv, p[2] * inv, 1.0];
-                } else {
-                    *p = [0.0; 4];
-                }
-            }
-        });
+        a.normalise(1e-8);
     }
     for l in (0..levels).rev() {
         let (coarse, fine) = {

@@ -13,6 +13,7 @@ use crate::cameras::CameraSet;
 use crate::error::{Error, Result};
 use crate::imaging::image::RgbaImage;
 use crate::output::blend::{Blend, MULTIBAND_WHOLE_PIXELS};
+use crate::output::covered::{COVERED_BYTES_PER_PIXEL, COVERED_MAX_PIXELS};
 use crate::output::multiband::{
     auto_levels, covered_window, multiband_labelled, nearest_labels, Covered,
 };
@@ -375,9 +376,10 @@ pub struct CoveredCost {
     /// wide (so a few pixels generous); the whole width when it wraps at ±180°. `None`: nothing
     /// is covered.
     pub covered: Option<[usize; 4]>,
-    /// Peak bytes of the render's own buffers (not counting the photos): for multi-band about 30
-    /// a pixel of one plane (the whole mosaic up to 2²⁵ pixels, else one band), plus the covered
-    /// rows at full width, 4 bytes a pixel.
+    /// Peak bytes of the render's own buffers (not counting the photos): for multi-band
+    /// [`COVERED_BYTES_PER_PIXEL`] a pixel of the covered window up to [`COVERED_MAX_PIXELS`],
+    /// beyond it about 30 a pixel of one plane (the whole mosaic up to 2²⁵ pixels, else one
+    /// band) plus the covered rows at full width, 4 bytes a pixel.
     pub bytes: u64,
 }
 
@@ -405,7 +407,12 @@ pub fn covered_cost(
         Some([x0, cols, ..]) if x0 + cols <= w => cols as u64,
         _ => w64,
     };
+    let plane = window.map(|c| crate::output::covered::plane_of(c, w, h));
+    let plane_pixels = plane.map_or(0, |p| (p[2] * p[3]) as u64);
     let bytes = match blend {
+        Blend::MultiBand if plane_pixels > 0 && plane_pixels <= COVERED_MAX_PIXELS as u64 => {
+            COVERED_BYTES_PER_PIXEL * plane_pixels
+        }
         Blend::MultiBand if w * h <= MULTIBAND_WHOLE_PIXELS => 30 * whole,
         Blend::MultiBand => 30 * (TILE_PIXELS as u64).min(whole) + 4 * band_cols * rows,
         Blend::Feather if w * h <= MULTIBAND_WHOLE_PIXELS => 4 * whole,
@@ -415,7 +422,7 @@ pub fn covered_cost(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::graph::grid::Grid;
     use crate::output::blend::Blend;
@@ -442,7 +449,13 @@ mod tests {
     }
 
     /// `grid`'s views of the procedural scene `seed`, `width × height` at `hfov_deg`.
-    fn views(grid: &str, width: usize, height: usize, hfov_deg: f64, seed: u64) -> SynthSet {
+    pub(crate) fn views(
+        grid: &str,
+        width: usize,
+        height: usize,
+        hfov_deg: f64,
+        seed: u64,
+    ) -> SynthSet {
         let o = SynthOptions {
             width,
             height,

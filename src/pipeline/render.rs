@@ -8,12 +8,13 @@ use crate::formats::xmp::{crop_to_coverage_owned, GPano};
 use crate::geometry::rotation::quat_to_mat;
 use crate::imaging::image::RgbaImage;
 use crate::output::blend::{render_with_seams, Blend, MULTIBAND_WHOLE_PIXELS};
+use crate::output::covered::{covered_plane, render_covered_multiband};
 use crate::output::cubemap::{level_horizon, rotate_output};
 use crate::output::projection::{output_size, Projection, RenderOptions};
 use crate::output::seams::Seams;
 use crate::output::{
-    covered_cost, render_multiband_covered, render_tiled_covered, CoveredCost, FEATHER_BAND_ROWS,
-    TILE_PIXELS,
+    covered_cost, render_multiband_covered, render_tiled_covered, CoveredCost, COVERED_MAX_PIXELS,
+    FEATHER_BAND_ROWS, TILE_PIXELS,
 };
 use crate::photometric::estimate_colour;
 
@@ -150,15 +151,28 @@ pub fn plan_render(
 }
 
 /// The equirectangular mosaic of `plan` cropped to what the photos cover, with the GPano fields
-/// placing the crop on the sphere: what a 360° JPEG holds. Up to 2²⁵ pixels the whole mosaic is
-/// rendered and cropped; beyond, only the covered rows are rendered, band by band, so the
-/// photos' own detail (a sphere of hundreds of megapixels) needs the crop's rows and one band.
-/// `images`: the photos in `plan.cams` order, at any size proportional to the cameras';
-/// `done(fraction)` as the bands are rendered.
+/// placing the crop on the sphere: what a 360° JPEG holds. Multi-band over a covered window of
+/// up to [`COVERED_MAX_PIXELS`] is rendered over that window only, each photo's pyramid once
+/// ([`crate::output::covered`]: the same pixels as the whole mosaic cropped). Otherwise up to
+/// 2²⁵ pixels the whole mosaic is rendered and cropped; beyond, only the covered rows are
+/// rendered, band by band, so the photos' own detail (a sphere of hundreds of megapixels) needs
+/// the crop's rows and one band. `images`: the photos in `plan.cams` order, at any size
+/// proportional to the cameras'; `done(fraction)` as it goes.
 pub fn render_covered(
     images: &[RgbaImage],
     plan: &RenderPlan,
     done: &mut dyn FnMut(f64),
+) -> Result<(RgbaImage, GPano)> {
+    render_covered_timed(images, plan, done, &mut |_, _| ())
+}
+
+/// [`render_covered`], with `stage(name, seconds)` after each stage of a multi-band render of
+/// the covered window (natively; 0 s in wasm).
+pub fn render_covered_timed(
+    images: &[RgbaImage],
+    plan: &RenderPlan,
+    done: &mut dyn FnMut(f64),
+    stage: &mut dyn FnMut(&str, f64),
 ) -> Result<(RgbaImage, GPano)> {
     let (cams, opts) = (&plan.cams, &plan.options);
     if opts.projection != Projection::Equirectangular {
@@ -169,6 +183,14 @@ pub fn render_covered(
         ));
     }
     let (w, h) = output_size(cams, opts);
+    if plan.blend == Blend::MultiBand {
+        let plane = covered_plane(images, cams, opts)?;
+        if let Some(p @ [left, top, pw, ph]) = plane.filter(|p| p[2] * p[3] <= COVERED_MAX_PIXELS) {
+            let strip = render_covered_multiband(images, cams, opts, plan.seams, p, done, stage)?;
+            debug_assert_eq!((strip.width, strip.height), (pw, ph));
+            return Ok(place_strip(strip, top, left, (w, h)));
+        }
+    }
     if w * h <= MULTIBAND_WHOLE_PIXELS {
         let pano = render_with_seams(images, cams, opts, plan.blend, plan.seams)?;
         done(1.0);
@@ -183,6 +205,17 @@ pub fn render_covered(
             render_multiband_covered(images, cams, opts, plan.seams, TILE_PIXELS, done)?
         }
     };
+    Ok(place_strip(strip, top, left, (w, h)))
+}
+
+/// The covered crop of `strip`, rows and columns of a `(w, h)` mosaic from `top` and `left`, and
+/// its GPano fields on that mosaic.
+fn place_strip(
+    strip: RgbaImage,
+    top: usize,
+    left: usize,
+    (w, h): (usize, usize),
+) -> (RgbaImage, GPano) {
     let (mut crop, mut g) = crop_to_coverage_owned(strip, 0.0);
     (g.full_width, g.full_height) = (w, h);
     g.cropped_top += top;
@@ -194,7 +227,7 @@ pub fn render_covered(
         crop.height += 1;
         g.cropped_height += 1;
     }
-    Ok((crop, g))
+    (crop, g)
 }
 
 /// What [`render_covered`] of `plan` will hold in memory and roughly where the photos are.
