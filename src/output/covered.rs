@@ -37,7 +37,7 @@ pub const COVERED_MAX_PIXELS: usize = 1 << 26;
 pub const COVERED_BYTES_PER_PIXEL: u64 = 22;
 
 /// Coarse rows of each block of the finest level's warp.
-const BLOCK_ROWS: usize = 16;
+const BLOCK_ROWS: usize = 64;
 
 /// The 5-tap binomial kernel of every pyramid level.
 const K: [f32; 5] = [1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0];
