@@ -9,8 +9,9 @@ impl Aligner {
 
     /// One damped step over the unknowns selected by `rot` / `int`; retries with more damping until
     /// the normalised objective decreases (at most a few times). Returns (accepted, relative
-    /// decrease, largest rotation step in degrees).
-    pub(super) fn lm_step(&mut self, rot: bool, int: bool) -> Result<(bool, f64, f64)> {
+    /// decrease, largest rotation step in degrees, the same weighted by the hold, see
+    /// [`Hold::turn`]).
+    pub(super) fn lm_step(&mut self, rot: bool, int: bool) -> Result<Stepped> {
         let free: Vec<bool> = if rot {
             self.free.clone()
         } else {
@@ -29,7 +30,7 @@ impl Aligner {
         };
         let layout = Layout::with_zoom(&free, imask, &zoom_free);
         if layout.dim == 0 {
-            return Ok((false, 0.0, 0.0));
+            return Ok(Stepped::default());
         }
         let cur = self.eval.take().expect("evaluation present");
         let focals = Focals {
@@ -37,9 +38,12 @@ impl Aligner {
             zoom: &self.zoom,
         };
         let ne = NormalEquations::assemble_with(layout.clone(), &self.pairs, &cur.pairs, &focals);
+        let hold = Hold::new(&self.pairs, &cur.pairs, &self.free);
         let mut mu = if rot { self.mu_rot } else { self.mu_int };
-        let mut result = (false, 0.0, 0.0);
+        let mut result = Stepped::default();
         let mut next = cur;
+        // The last step that failed to lower the objective.
+        let mut failed: Option<Vec<f64>> = None;
         // Up to 8 tries (μ × 10 each): from the small μ of a converging level, 4 tries never reach
         // a damping that shortens the step (μ ≈ 1), so a level whose Gauss–Newton step overshoots
         // once ended there (Jordan Pond's sky view img_022 0.009° short of its place).
@@ -55,6 +59,7 @@ impl Aligner {
                 }
             }
             let max_step = longest_turn(&layout, &x);
+            let held_step = hold.turn(&layout, &x);
             let mut k = self.k;
             let params = [&mut k.f, &mut k.cx, &mut k.cy, &mut k.k1, &mut k.k2];
             for (c, p) in params.into_iter().enumerate() {
@@ -74,12 +79,21 @@ impl Aligner {
             // promises (almost) nothing, the level has converged: don't spend an evaluation pass
             // (or four, with rising damping) to find that out.
             // (× (1 + μ): Marquardt's damping shortens the step by about that; a short step
-            // from heavy damping is not convergence.)
-            let step_px = self.step_pixels(max_step, &k, max_dz) * (1.0 + mu_step);
+            // from heavy damping is not convergence.) A weakly held photo's step counts as far as
+            // its hold makes it matter (see [`Hold`]).
+            let step_px = self.step_pixels(held_step, &k, max_dz) * (1.0 + mu_step);
             if step_px < self.opts.step_tolerance_px
                 || ne.predicted_decrease(&x) < 1e-3 * self.opts.tolerance * next.sse
             {
                 break;
+            }
+            // More damping changes the step only once μ nears the curvature's scale (μ ≈ 1e-2–1
+            // of Marquardt's diagonal): from a converging level's μ ≈ 1e-7 the first five tries
+            // are the same step. Evaluated again, each cost a pass over all pairs to fail again,
+            // on Jordan Pond's finest level seven of its eleven passes.
+            if failed.as_ref().is_some_and(|f| nearly_the_same(&x, f)) {
+                mu *= 10.0;
+                continue;
             }
             let full = &self.pyramids[0].levels[0];
             // (A photo's focal length more than 30 % from the others' is no zoom but a runaway.)
@@ -96,7 +110,12 @@ impl Aligner {
                 self.q = q;
                 self.k = k;
                 self.zoom = zoom;
-                result = (true, (old - new) / old.max(1e-300), max_step.to_degrees());
+                result = Stepped {
+                    accepted: true,
+                    rel: (old - new) / old.max(1e-300),
+                    step_deg: max_step.to_degrees(),
+                    held_step_deg: held_step.to_degrees(),
+                };
                 next = trial;
                 mu = (mu * 0.3).max(1e-10);
                 break;
@@ -106,6 +125,7 @@ impl Aligner {
             if step_px < self.opts.step_tolerance_px {
                 break;
             }
+            failed = Some(x);
             mu *= 10.0;
         }
         if rot {
@@ -164,15 +184,19 @@ impl Aligner {
         Some((x, mu))
     }
 
-    /// One LM iteration per the intrinsics mode: (accepted, relative decrease, step in degrees).
-    pub(super) fn iterate(&mut self) -> Result<(bool, f64, f64)> {
+    /// One LM iteration per the intrinsics mode.
+    pub(super) fn iterate(&mut self) -> Result<Stepped> {
         Ok(match self.opts.intrinsics {
             IntrinsicsMode::Fixed => self.lm_step(true, false)?,
             IntrinsicsMode::Joint => self.lm_step(true, true)?,
             IntrinsicsMode::Alternate => {
                 let a = self.lm_step(true, false)?;
                 let b = self.lm_step(false, true)?;
-                (a.0 || b.0, a.1.max(b.1), a.2)
+                Stepped {
+                    accepted: a.accepted || b.accepted,
+                    rel: a.rel.max(b.rel),
+                    ..a
+                }
             }
         })
     }
@@ -213,9 +237,10 @@ impl Aligner {
                 continue;
             }
             for _ in 0..self.opts.max_iterations {
-                let (accepted, rel, step_deg) = self.iterate()?;
-                let step_px = step_deg.to_radians() * self.k.at_level(self.level()).f;
-                if !accepted || (rel < self.opts.tolerance && step_px < self.opts.step_tolerance_px)
+                let s = self.iterate()?;
+                let step_px = s.held_step_deg.to_radians() * self.k.at_level(self.level()).f;
+                if !s.accepted
+                    || (s.rel < self.opts.tolerance && step_px < self.opts.step_tolerance_px)
                 {
                     break;
                 }
@@ -248,4 +273,116 @@ pub(super) fn longest_turn(layout: &Layout, x: &[f64]) -> f64 {
         .flatten()
         .map(|&v| 2.0 * DVec3::new(x[v], x[v + 1], x[v + 2]).length())
         .fold(0.0f64, f64::max)
+}
+
+/// Whether the step `x` is within 10 % (Euclidean) of the step `failed` that did not lower the
+/// objective: the same step, not worth an evaluation.
+fn nearly_the_same(x: &[f64], failed: &[f64]) -> bool {
+    let d2: f64 = x.iter().zip(failed).map(|(a, b)| (a - b) * (a - b)).sum();
+    let f2: f64 = failed.iter().map(|b| b * b).sum();
+    d2 <= 0.01 * f2
+}
+
+/// What one LM step did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct Stepped {
+    pub accepted: bool,
+    /// Relative decrease of the objective.
+    pub rel: f64,
+    /// Largest rotation of any photo, degrees.
+    pub step_deg: f64,
+    /// Largest rotation weighted by how firmly each photo is held ([`Hold::turn`]), degrees.
+    pub held_step_deg: f64,
+}
+
+/// How firmly the evaluation holds each photo's rotation, for the tests that end a level: a
+/// photo held by plain sky slides on a nearly flat valley (Jordan Pond's img_025, λ_min 0.002 of
+/// the median photo's) by steps of a pixel or more that lower the objective by nothing. Counted
+/// at full length, such a step kept every converged level of that set from ending by its step
+/// size: the level ended only when eight ever more damped tries had each failed to lower the
+/// objective — eight evaluation passes, at the finest level half its time.
+pub(super) struct Hold {
+    /// Each photo's rotation block of the Gauss–Newton Hessian, `Σ Jᵀ J` over its pairs.
+    info: Vec<DMat3>,
+    /// The median over the free photos of the smallest eigenvalue of their block: the curvature
+    /// of a firmly held photo.
+    reference: f64,
+}
+
+impl Hold {
+    pub(super) fn new(pairs: &[[usize; 2]], sums: &[PairSystem], free: &[bool]) -> Self {
+        let mut info = vec![DMat3::ZERO; free.len()];
+        for (&[a, b], s) in pairs.iter().zip(sums) {
+            let (_, _, h_aa, _, h_bb) = s.rotation_blocks();
+            info[a] += h_aa;
+            info[b] += h_bb;
+        }
+        let mut eig: Vec<f64> = (0..free.len())
+            .filter(|&i| free[i])
+            .map(|i| min_eigenvalue(info[i]))
+            .collect();
+        eig.sort_by(f64::total_cmp);
+        let reference = eig.get(eig.len() / 2).copied().unwrap_or(0.0);
+        Self { info, reference }
+    }
+
+    /// The largest rotation (radians) of the step `x`, each photo's weighted by
+    /// `min(1, √(c / c_ref))`, `c` its curvature along its own step and `c_ref` the reference:
+    /// the turn of a firmly held photo that would change the objective as much. A firmly held
+    /// photo's turn counts in full.
+    pub(super) fn turn(&self, layout: &Layout, x: &[f64]) -> f64 {
+        layout
+            .rot_var
+            .iter()
+            .enumerate()
+            .filter_map(|(i, v)| v.map(|v| (i, DVec3::new(x[v], x[v + 1], x[v + 2]))))
+            .map(|(i, t)| {
+                let len2 = t.length_squared();
+                if len2 == 0.0 || self.reference <= 0.0 {
+                    return 2.0 * len2.sqrt();
+                }
+                let c = t.dot(self.info[i] * t) / len2;
+                2.0 * len2.sqrt() * (c / self.reference).sqrt().min(1.0)
+            })
+            .fold(0.0f64, f64::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two free photos: 0 held firmly about every axis, 1 only about x (plain sky: its y and z
+    /// curvature 1e-4 of photo 0's).
+    fn hold() -> (Hold, Layout) {
+        let firm = DMat3::from_diagonal(DVec3::splat(1.0));
+        let weak = DMat3::from_diagonal(DVec3::new(1.0, 1e-4, 1e-4));
+        let hold = Hold {
+            info: vec![firm, weak],
+            reference: 1.0,
+        };
+        (hold, Layout::new(&[true, true], [false; 5]))
+    }
+
+    #[test]
+    fn a_weakly_held_photo_turn_counts_by_its_hold() {
+        let (hold, layout) = hold();
+        // Photo 1 slides 0.01 rad along its weak axis, photo 0 turns 0.001 rad.
+        let x = [0.0005, 0.0, 0.0, 0.0, 0.005, 0.0];
+        assert!((longest_turn(&layout, &x) - 0.01).abs() < 1e-12);
+        // Weighted by √(1e-4): 1e-4 rad; photo 0's 1e-3 rad is the largest that counts.
+        assert!((hold.turn(&layout, &x) - 0.001).abs() < 1e-12);
+        // Along its firm axis photo 1's turn counts in full.
+        let x = [0.0, 0.0, 0.0, 0.005, 0.0, 0.0];
+        assert!((hold.turn(&layout, &x) - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_step_within_a_tenth_of_the_failed_one_is_the_same() {
+        let failed = [1.0, 2.0, 2.0];
+        assert!(nearly_the_same(&[1.0, 2.0, 2.0], &failed));
+        assert!(nearly_the_same(&[1.0, 1.8, 2.0], &failed));
+        assert!(!nearly_the_same(&[0.9, 1.8, 1.5], &failed));
+        assert!(!nearly_the_same(&[0.5, 1.0, 1.0], &failed));
+    }
 }

@@ -158,7 +158,12 @@ impl Aligner {
         }
         self.prepare_fine_levels_when_due()?;
         self.ensure_evaluation()?;
-        let (accepted, rel, step_deg) = self.iterate()?;
+        let super::lm::Stepped {
+            accepted,
+            rel,
+            step_deg,
+            held_step_deg,
+        } = self.iterate()?;
         if !self.q.iter().all(|q| q.iter().all(|v| v.is_finite())) {
             return Err(Error::Diverged("rotations became non-finite".into()));
         }
@@ -167,15 +172,17 @@ impl Aligner {
         let level = self.level();
         let tol = self.level_tolerance();
         // Converged when the objective stalls AND no image still moves by more than `step_tolerance`
-        // pixels of this level (weakly textured images move while the total barely changes).
-        let step_px = step_deg.to_radians() * self.k.at_level(level).f;
+        // pixels of this level (weakly textured images move while the total barely changes: their
+        // steps count as far as their hold makes them matter, see [`super::lm::Hold`]).
+        let px = |deg: f64| deg.to_radians() * self.k.at_level(level).f;
+        let step_px = px(step_deg);
         if self.iter_in_level == 1 {
             self.recent.clear();
         }
         self.recent.push((rel, step_px));
         // Or when it only crawls along a weakly held direction (see [`super::stall`]).
         let converged = !accepted
-            || (rel < tol && step_px < self.opts.step_tolerance_px)
+            || (rel < tol && px(held_step_deg) < self.opts.step_tolerance_px)
             || super::stall::crawls(&self.recent, self.opts.tolerance)
             || self.iter_in_level >= self.opts.max_iterations;
         let p = self.progress(step_deg, accepted);

@@ -404,7 +404,9 @@ fn align_images(
     if a.method == spheremosaic::cameras::Method::Local {
         eprintln!("local method: registering every adjacent pair …");
     }
+    let mut clock = StageClock::new();
     let cams = pipeline::align(lumas, &init, a.method, &options, |p: &Progress| {
+        clock.iteration(p);
         let line = format!(
             "level {}/{} iteration {} objective {:.4e} step {:.4}° f {:.2} μ {:.0e}{}",
             p.levels - p.level,
@@ -424,6 +426,9 @@ fn align_images(
         !cancel.requested()
     })?;
     bar.finish_and_clear();
+    if a.verbose {
+        clock.print();
+    }
     let cams = to_photo_pixels(&cams, photos)?;
     let evidence = input.map_or_else(Default::default, |i| verdict::evidence(i, &cams));
     let cams = pipeline::with_verdict(cams, &evidence);
@@ -438,6 +443,62 @@ fn align_images(
         cams.intrinsics.f
     );
     Ok(cams)
+}
+
+/// The alignment's wall time per stage, as `-v` prints it: each level of each pass (the seconds
+/// from the previous iteration's end to the last one's of the level; the first includes the
+/// set-up — photometric model, pyramids — and any coarse search), then what follows the last
+/// iteration (the pair checks, the confidence, the loop closure).
+struct StageClock {
+    last: Instant,
+    /// `(pass, level shown as in the progress line, iterations, seconds)`, in order.
+    stages: Vec<(u8, usize, usize, usize, f64)>,
+}
+
+impl StageClock {
+    fn new() -> Self {
+        Self {
+            last: Instant::now(),
+            stages: Vec::new(),
+        }
+    }
+
+    fn iteration(&mut self, p: &Progress) {
+        let now = Instant::now();
+        let dt = now.duration_since(self.last).as_secs_f64();
+        self.last = now;
+        let shown = p.levels - p.level;
+        match self.stages.last_mut() {
+            Some(s) if s.0 == p.pass && s.1 == shown && p.iteration > s.3 => {
+                s.3 = p.iteration;
+                s.4 += dt;
+            }
+            _ => self.stages.push((p.pass, shown, p.levels, p.iteration, dt)),
+        }
+    }
+
+    fn print(&self) {
+        let mut parts: Vec<String> = self
+            .stages
+            .iter()
+            .map(|&(pass, shown, levels, iters, secs)| {
+                let pass = if pass > 1 {
+                    format!(" (pass {pass})")
+                } else {
+                    String::new()
+                };
+                format!("level {shown}/{levels}{pass} {iters} it. {secs:.2} s")
+            })
+            .collect();
+        parts.push(format!(
+            "checks at the end {:.2} s",
+            self.last.elapsed().as_secs_f64()
+        ));
+        eprintln!(
+            "time per stage (the first with the set-up): {}",
+            parts.join(", ")
+        );
+    }
 }
 
 /// Ctrl-C was pressed while a stage that stops at its next step ran ([`Cancellable`]).
