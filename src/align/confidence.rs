@@ -3,6 +3,20 @@
 //! photo), scaled by the residual variance per term and by the residuals' correlation area —
 //! neighbouring band-passed residuals are not independent, so a naive `σ² (JᵀJ)⁻¹` would be too
 //! confident by about the number of pixels over which they stay correlated.
+//!
+//! **How firmly the focal length holds the set's shape.** On a partial pan through a long lens the
+//! overlaps barely tell the focal length: a longer one with every turn between the photos a little
+//! shorter fits them nearly as well (the overlaps differ only by second-order terms), and the ends
+//! of the pan turn against each other by the focal length's error times the pan's width. What
+//! limits f there is not the noise the σ above measures but the matching's own floor (resampling,
+//! band-pass filtering, the lens model: [`MATCH_FLOOR_PX`] of displacement, alike across an
+//! overlap). How many pixels a relative change of f still moves once the rotations follow it is
+//! `√ρ · r_rms`, with `ρ = 1 / (H_ff (H⁻¹)_ff)` the share of f's curvature the rotations leave
+//! (1: nothing trades with f; the long-lens pan of issue 33 ~0.01) and
+//! `r_rms` the RMS distance of a photo's pixels from its centre. So the focal length is known to
+//! about `MATCH_FLOOR_PX / (√ρ r_rms)` ([`Confidence::focal_floor_sigma_px`]), and
+//! [`Confidence::focal_spread_deg`] is how far that turns the photos against each other: the
+//! rotations' regression on f (`Cov(θ, f) / Var f`, a column of `H⁻¹`) times it.
 
 use super::evaluate::photo_intrinsics;
 use super::*;
@@ -12,6 +26,12 @@ use crate::imaging::image::GradPlane;
 /// Above this many unknowns the covariance is not computed (a dense factorisation of the
 /// Hessian: ~0.3 s at 1500 unknowns, 500 photos).
 const MAX_DIM: usize = 1500;
+
+/// The displacement (pixels of the finest level) to which the dense matching of one overlap is
+/// trusted whatever its pixel count: on the long-lens pans of `bench/longlens.py` (10 seeds) the
+/// focal length found is off by about this (median 0.14 %, 0.08–0.38 %) over the pixels a relative
+/// change of f moves once the rotations follow it (~25 px there; module docs).
+pub const MATCH_FLOOR_PX: f64 = 0.035;
 
 /// Lags (pixels of the finest level) over which the residuals' autocorrelation is summed.
 const LAG: i64 = 5;
@@ -24,6 +44,11 @@ pub struct Confidence {
     pub rotation_sigma_deg: Vec<Option<f64>>,
     /// σ of the shared focal length, pixels, when it is refined.
     pub focal_sigma_px: Option<f64>,
+    /// σ of the focal length with each overlap counted as one measurement (module docs), pixels.
+    pub focal_floor_sigma_px: Option<f64>,
+    /// The largest angle (degrees) by which a focal length off by [`Self::focal_floor_sigma_px`]
+    /// turns two photos against each other once the rotations follow it (module docs).
+    pub focal_spread_deg: Option<f64>,
     /// The residuals' correlation area (pixels) the variances are scaled by.
     pub correlation_area: f64,
 }
@@ -52,7 +77,9 @@ impl Aligner {
             zoom: &self.zoom,
         };
         let ne = NormalEquations::assemble_with(layout.clone(), &self.pairs, &e.pairs, &focals);
-        let chol = Cholesky::new(ne.to_dense(0.0)).ok()?;
+        let dense = ne.to_dense(0.0);
+        let h_ff = layout.int_var[0].map(|v| dense[v][v]);
+        let chol = Cholesky::new(dense).ok()?;
         let area = self.correlation_area();
         let s2 = e.objective() * area;
         let variance = |v: usize| {
@@ -72,9 +99,21 @@ impl Aligner {
             })
             .collect();
         let focal_sigma_px = layout.int_var[0].map(|v| (s2 * variance(v)).sqrt());
+        let (w, h) = self.sizes[0];
+        let r_rms = ((w * w + h * h) as f64 / 12.0).sqrt();
+        let (focal_floor_sigma_px, focal_spread_deg) = match (layout.int_var[0], h_ff) {
+            (Some(v), Some(h_ff)) if h_ff > 0.0 && variance(v) > 0.0 => {
+                let rho = (1.0 / (h_ff * variance(v))).min(1.0);
+                let floor = self.k.f * MATCH_FLOOR_PX / (rho.sqrt() * r_rms);
+                (Some(floor), Some(focal_spread(&layout, &chol, v, floor)))
+            }
+            _ => (None, None),
+        };
         Some(Confidence {
             rotation_sigma_deg,
             focal_sigma_px,
+            focal_floor_sigma_px,
+            focal_spread_deg,
             correlation_area: area,
         })
     }
@@ -138,6 +177,34 @@ impl Aligner {
         }
         area.max(1.0)
     }
+}
+
+/// The largest angle, degrees, between the turns of two photos (the held ones turn by nothing)
+/// when the focal length moves by `df` px and the rotations follow it along their regression on
+/// f: `δθ = (H⁻¹ e_f / (H⁻¹)_ff) df`, tangent increments (a turn of 2|θ|).
+fn focal_spread(layout: &Layout, chol: &Cholesky, v: usize, df: f64) -> f64 {
+    let mut unit = vec![0.0; layout.dim];
+    unit[v] = 1.0;
+    let col = chol.solve(&unit);
+    if !(col[v] > 0.0) {
+        return 0.0;
+    }
+    let turns: Vec<DVec3> = std::iter::once(DVec3::ZERO)
+        .chain(
+            layout
+                .rot_var
+                .iter()
+                .flatten()
+                .map(|&r| DVec3::new(col[r], col[r + 1], col[r + 2]) * (df / col[v])),
+        )
+        .collect();
+    let mut widest: f64 = 0.0;
+    for (i, a) in turns.iter().enumerate() {
+        for b in &turns[i + 1..] {
+            widest = widest.max(2.0 * (*a - *b).length());
+        }
+    }
+    widest.to_degrees()
 }
 
 /// The residuals of the direction `src → dst` (as [`residuals_direction_between`], stride 1) on

@@ -113,6 +113,8 @@ impl Aligner {
         }
         if let Some(c) = &conf {
             out.report.focal_sigma_px = c.focal_sigma_px;
+            out.report.focal_floor_sigma_px = c.focal_floor_sigma_px;
+            out.report.focal_spread_deg = c.focal_spread_deg;
             out.report.residual_correlation_area = Some(c.correlation_area);
         }
         out

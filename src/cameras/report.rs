@@ -140,6 +140,13 @@ pub struct AlignReport {
     pub wall_s: Option<f64>,
     /// σ of the shared focal length, pixels ([`crate::align::Confidence`]).
     pub focal_sigma_px: Option<f64>,
+    /// σ of the focal length with each overlap counted as one measurement, pixels
+    /// ([`crate::align::Confidence::focal_floor_sigma_px`]).
+    pub focal_floor_sigma_px: Option<f64>,
+    /// How far (degrees) that focal length error turns the photos against each other
+    /// ([`crate::align::Confidence::focal_spread_deg`]): above a few hundredths, f holds the set's
+    /// shape weakly.
+    pub focal_spread_deg: Option<f64>,
     /// The residuals' correlation area (pixels) the σ are scaled by.
     pub residual_correlation_area: Option<f64>,
     pub loops: Option<LoopReport>,

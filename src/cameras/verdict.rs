@@ -63,11 +63,14 @@ pub enum ReasonCode {
     /// The field of view found from the photos is at an end of the range searched: they did not
     /// tell it.
     FocalAtLimit,
+    /// The focal length is held by few overlaps: its uncertainty turns the photos against each
+    /// other by more than the set can be vouched for at (a partial pan through a long lens).
+    FocalWeak,
 }
 
 impl ReasonCode {
     /// Every code, for reading a file back.
-    pub const ALL: [ReasonCode; 12] = [
+    pub const ALL: [ReasonCode; 13] = [
         ReasonCode::Unplaced,
         ReasonCode::PhotoMismatch,
         ReasonCode::PairMismatch,
@@ -80,6 +83,7 @@ impl ReasonCode {
         ReasonCode::NoEvidence,
         ReasonCode::SameView,
         ReasonCode::FocalAtLimit,
+        ReasonCode::FocalWeak,
     ];
 
     /// The name in `cameras.json`.
@@ -97,6 +101,7 @@ impl ReasonCode {
             ReasonCode::NoEvidence => "no_evidence",
             ReasonCode::SameView => "same_view",
             ReasonCode::FocalAtLimit => "focal_at_limit",
+            ReasonCode::FocalWeak => "focal_weak",
         }
     }
 

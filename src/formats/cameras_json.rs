@@ -205,6 +205,10 @@ struct FileSet {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     focal_sigma_px: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    focal_floor_sigma_px: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    focal_spread_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     residual_correlation_area: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     unplaced: Option<Vec<String>>,
@@ -445,6 +449,8 @@ impl TryFrom<FileSet> for CameraSet {
                 photometric_downweighted: f.photometric_downweighted,
                 wall_s: f.wall_s,
                 focal_sigma_px: f.focal_sigma_px,
+                focal_floor_sigma_px: f.focal_floor_sigma_px,
+                focal_spread_deg: f.focal_spread_deg,
                 residual_correlation_area: f.residual_correlation_area,
                 loops,
                 coarse,
@@ -486,6 +492,8 @@ impl From<&CameraSet> for FileSet {
             photometric_downweighted: r.photometric_downweighted,
             wall_s: r.wall_s,
             focal_sigma_px: r.focal_sigma_px,
+            focal_floor_sigma_px: r.focal_floor_sigma_px,
+            focal_spread_deg: r.focal_spread_deg,
             residual_correlation_area: r.residual_correlation_area,
             unplaced: (r.method == Some(Method::Global)).then(|| s.unplaced()),
             loops: r.loops.map(|l| l.count),

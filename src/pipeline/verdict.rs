@@ -12,6 +12,9 @@
 //!   fit poorly overall but well in part, the photos disagree by depth: not taken from one point.
 //! - `rotation_sigma_deg` ([`crate::align::Confidence`]): the RMS rotation error the curvature
 //!   allows; above [`SIGMA_MAX_DEG`] a photo's place cannot be vouched for.
+//! - `focal_spread_deg` ([`crate::align::Confidence::focal_spread_deg`]): how far the focal
+//!   length's uncertainty, each overlap counted as one measurement, turns the photos against each
+//!   other; above [`FOCAL_SPREAD_MAX_DEG`] the set's shape is held by f weakly.
 //! - The focal length against the EXIF one, the lens distortion at the corner, the terms per
 //!   photo against the median photo's, the loop closure (the local method's).
 //!
@@ -57,6 +60,10 @@ pub const WEAK_TERMS: f64 = 0.03;
 /// A photo held more loosely than this (degrees, 1σ) cannot be vouched for at 0.1°.
 pub const SIGMA_MAX_DEG: f64 = 0.05;
 
+/// Largest turn between two photos, degrees, that the focal length's uncertainty may allow in a
+/// trusted set (`focal_spread_deg`): the bar of [`SIGMA_MAX_DEG`] for one photo's place.
+pub const FOCAL_SPREAD_MAX_DEG: f64 = SIGMA_MAX_DEG;
+
 /// Largest loop closure gap of a trusted set, degrees.
 pub const LOOP_MAX_DEG: f64 = 0.5;
 
@@ -94,6 +101,7 @@ pub fn verdict(cams: &CameraSet, evidence: &Evidence) -> Verdict {
     found.extend(loops(cams));
     found.extend(same_view(cams));
     found.extend(focal_at_limit(cams));
+    found.extend(focal_weak(cams));
     Verdict::of(found)
 }
 
@@ -695,6 +703,30 @@ fn focal_at_limit(cams: &CameraSet) -> Option<Finding> {
     Some((
         Status::Doubtful,
         reason(ReasonCode::FocalAtLimit, message, vec![], vec![]),
+    ))
+}
+
+/// The focal length held by few overlaps (`focal_spread_deg` above [`FOCAL_SPREAD_MAX_DEG`]):
+/// a longer focal length with smaller turns between the photos fits them nearly as well, so the
+/// panorama's ends may be turned against each other although every seam lines up.
+fn focal_weak(cams: &CameraSet) -> Option<Finding> {
+    let r = &cams.report;
+    let spread = r.focal_spread_deg.filter(|s| s.is_finite())?;
+    if spread <= FOCAL_SPREAD_MAX_DEG {
+        return None;
+    }
+    let f = cams.intrinsics.f;
+    let pct = r
+        .focal_floor_sigma_px
+        .filter(|s| s.is_finite() && f > 0.0)
+        .map(|s| format!(" (uncertain by about {:.2} %)", 100.0 * s / f))
+        .unwrap_or_default();
+    let message = format!(
+        "the focal length is held by few overlaps{pct}: a slightly longer or shorter one with the          photos turned a little less or more apart fits them almost as well, so the ends of the          panorama may be off by up to {spread:.2}° against each other although every seam lines          up (usual for a partial pan with a long lens). Give the field of view if you know it          exactly (--hfov DEG with --fix-focal), or add photos that close the circle or another          row"
+    );
+    Some((
+        Status::Doubtful,
+        reason(ReasonCode::FocalWeak, message, vec![], vec![]),
     ))
 }
 

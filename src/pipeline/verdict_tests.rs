@@ -370,3 +370,28 @@ fn a_field_of_view_found_at_the_end_of_the_search_is_not_vouched_for() {
     assert!(placed(550.0, crate::pipeline::start::FOV_FOUND).is_good());
     assert!(placed(at_end, "given").is_good());
 }
+
+#[test]
+fn a_focal_length_held_by_few_overlaps_is_not_good() {
+    let with_spread = |spread: Option<f64>| {
+        let mut cams = ring();
+        cams.report.focal_floor_sigma_px = Some(0.6);
+        cams.report.focal_spread_deg = spread;
+        judge(&cams)
+    };
+    // The long-lens pans of bench/longlens.py: 0.07°; a 360° ring: ~0.002°.
+    let v = with_spread(Some(0.07));
+    assert_eq!(v.status, Status::Doubtful);
+    assert_eq!(codes(&v), vec![ReasonCode::FocalWeak]);
+    let m = &v.reasons[0].message;
+    assert!(m.contains("focal length is held by few overlaps"), "{m}");
+    assert!(m.contains("0.11 %") && m.contains("0.07°"), "{m}");
+    for fine in [
+        Some(0.002),
+        Some(FOCAL_SPREAD_MAX_DEG),
+        None,
+        Some(f64::NAN),
+    ] {
+        assert_eq!(with_spread(fine).status, Status::Good, "{fine:?}");
+    }
+}

@@ -231,6 +231,7 @@ pub fn to_photo_pixels(cams: &CameraSet, photos: &[WorkingPhoto]) -> Result<Came
     if s != 1.0 {
         let r = &mut out.report;
         r.focal_sigma_px = r.focal_sigma_px.map(|v| v * s);
+        r.focal_floor_sigma_px = r.focal_floor_sigma_px.map(|v| v * s);
         if let Some(l) = r.loops.as_mut() {
             l.gap_px_max *= s;
         }
