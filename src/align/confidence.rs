@@ -186,7 +186,7 @@ fn focal_spread(layout: &Layout, chol: &Cholesky, v: usize, df: f64) -> f64 {
     let mut unit = vec![0.0; layout.dim];
     unit[v] = 1.0;
     let col = chol.solve(&unit);
-    if !(col[v] > 0.0) {
+    if col[v].is_nan() || col[v] <= 0.0 {
         return 0.0;
     }
     let turns: Vec<DVec3> = std::iter::once(DVec3::ZERO)
