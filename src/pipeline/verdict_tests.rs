@@ -398,3 +398,28 @@ fn a_fisheye_named_by_exif_is_said_and_never_overrides_the_lens() {
     // No such EXIF: no note.
     assert!(verdict(&cams, &Evidence::default()).notes.is_empty());
 }
+
+#[test]
+fn a_focal_length_held_by_few_overlaps_is_not_good() {
+    let with_spread = |spread: Option<f64>| {
+        let mut cams = ring();
+        cams.report.focal_floor_sigma_px = Some(0.6);
+        cams.report.focal_spread_deg = spread;
+        judge(&cams)
+    };
+    // The long-lens pans of bench/longlens.py: 0.07°; a 360° ring: ~0.002°.
+    let v = with_spread(Some(0.07));
+    assert_eq!(v.status, Status::Doubtful);
+    assert_eq!(codes(&v), vec![ReasonCode::FocalWeak]);
+    let m = &v.reasons[0].message;
+    assert!(m.contains("focal length is held by few overlaps"), "{m}");
+    assert!(m.contains("0.11 %") && m.contains("0.07°"), "{m}");
+    for fine in [
+        Some(0.002),
+        Some(FOCAL_SPREAD_MAX_DEG),
+        None,
+        Some(f64::NAN),
+    ] {
+        assert_eq!(with_spread(fine).status, Status::Good, "{fine:?}");
+    }
+}
