@@ -159,6 +159,59 @@ fn overlapping(inp: &RelocateInput, i: usize, r: &DMat3, diagonal: f64) -> Vec<u
         .collect()
 }
 
+/// The mean value that the views `which` (of `views`: world → camera rotation, width, height,
+/// seen through `kl`) see along `d`, summed in their order; NaN where none sees it.
+fn mean_seen(
+    d: DVec3,
+    views: &[(DMat3, usize, usize)],
+    which: impl Iterator<Item = usize>,
+    kl: &Intrinsics,
+    sample: &impl Fn(usize, f32, f32) -> Option<f32>,
+) -> f32 {
+    let (mut sum, mut cnt) = (0.0f64, 0u32);
+    for v in which {
+        let (r, w, h) = views[v];
+        let Some((x, y)) = kl.project(r * d) else {
+            continue;
+        };
+        if x < 0.0 || y < 0.0 || x > (w - 1) as f64 || y > (h - 1) as f64 {
+            continue;
+        }
+        if let Some(s) = sample(v, x as f32, y as f32) {
+            sum += s as f64;
+            cnt += 1;
+        }
+    }
+    if cnt > 0 {
+        (sum / cnt as f64) as f32
+    } else {
+        f32::NAN
+    }
+}
+
+/// Cells a side of the blocks of a [`CubeMap`] whose views are found together.
+const TILE: usize = 32;
+
+/// The widest angle from the optical axis that a pixel of a `w × h` photo seen through `kl`
+/// sees, radians: at a corner (the lenses are radial and fold back nowhere inside the photo),
+/// its border sampled all round to be sure; π when a border pixel has no ray.
+fn reach(kl: &Intrinsics, w: usize, h: usize) -> f64 {
+    const ALONG: usize = 16;
+    let (wm, hm) = ((w.max(1) - 1) as f64, (h.max(1) - 1) as f64);
+    let mut widest: f64 = 0.0;
+    for k in 0..=ALONG {
+        let t = k as f64 / ALONG as f64;
+        for (x, y) in [(t * wm, 0.0), (t * wm, hm), (0.0, t * hm), (wm, t * hm)] {
+            let Some(ray) = kl.try_unproject(x, y) else {
+                return std::f64::consts::PI;
+            };
+            widest = widest.max(ray.normalize().z.clamp(-1.0, 1.0).acos());
+        }
+    }
+    // (A pixel's width more, for the sampling between the corners.)
+    (widest + 2.0 / kl.f).min(std::f64::consts::PI)
+}
+
 /// The aligned photos' band-passed luminance on one pyramid level resampled onto a cube about
 /// the world (each cell the mean of the photos that see it), so that scoring a rotation of the
 /// photo sought costs one look-up per sample, not one projection per sample and neighbour.
@@ -184,6 +237,12 @@ impl CubeMap {
 
     /// Cells `cell` radians apart of `views` (world → camera rotation, width, height; all seen
     /// through `kl`), `sample(view, x, y)` giving a view's value at a pixel position.
+    ///
+    /// A cell is seen by the few views about it, not by all: the cells are taken [`TILE`] ×
+    /// [`TILE`] at a time, and only the views whose reach (the widest angle from the optical
+    /// axis any pixel sees, [`reach`]) meets the tile are projected into (thousands of photos
+    /// made this quadratic: 3000 photos, 99.9 % of the time). A view left aside cannot see the
+    /// tile's cells, and the others are summed in their order, so the map is the same.
     pub(super) fn of_views(
         views: &[(DMat3, usize, usize)],
         kl: &Intrinsics,
@@ -192,23 +251,49 @@ impl CubeMap {
     ) -> Self {
         let n = ((2.0 / cell.tan()).ceil() as usize).max(8);
         let mut cells = vec![f32::NAN; 6 * n * n];
-        for (c, out) in cells.iter_mut().enumerate() {
-            let d = Self::direction(n, c);
-            let (mut sum, mut cnt) = (0.0f64, 0u32);
-            for (v, &(r, w, h)) in views.iter().enumerate() {
-                let Some((x, y)) = kl.project(r * d) else {
-                    continue;
-                };
-                if x < 0.0 || y < 0.0 || x > (w - 1) as f64 || y > (h - 1) as f64 {
-                    continue;
+        // Per view: its optical axis (world), its reach and the reach's cosine and sine.
+        let axes: Vec<(DVec3, f64, f64, f64)> = views
+            .iter()
+            .map(|&(r, w, h)| {
+                let a = reach(kl, w, h);
+                (r.row(2), a, a.cos(), a.sin())
+            })
+            .collect();
+        let to_face = |i: usize| i as f64 / n as f64 * 2.0 - 1.0;
+        let mut near = Vec::new();
+        for face in 0..6 {
+            for v0 in (0..n).step_by(TILE) {
+                for u0 in (0..n).step_by(TILE) {
+                    let (u1, v1) = ((u0 + TILE).min(n), (v0 + TILE).min(n));
+                    let centre = Self::face_direction(
+                        face,
+                        0.5 * (to_face(u0) + to_face(u1)),
+                        0.5 * (to_face(v0) + to_face(v1)),
+                    );
+                    // (The tile is convex on the sphere: its farthest point is a corner.)
+                    let radius = [(u0, v0), (u1, v0), (u0, v1), (u1, v1)]
+                        .into_iter()
+                        .map(|(u, v)| {
+                            let c = Self::face_direction(face, to_face(u), to_face(v));
+                            c.dot(centre).clamp(-1.0, 1.0).acos()
+                        })
+                        .fold(0.0, f64::max)
+                        + 1e-9;
+                    let (cr, sr) = (radius.cos(), radius.sin());
+                    near.clear();
+                    // angle(axis, centre) ≤ reach + radius (its cosine from the sum's)
+                    near.extend((0..views.len()).filter(|&v| {
+                        let (axis, a, ca, sa) = axes[v];
+                        a + radius >= std::f64::consts::PI || axis.dot(centre) >= ca * cr - sa * sr
+                    }));
+                    for cv in v0..v1 {
+                        for cu in u0..u1 {
+                            let c = (face * n + cv) * n + cu;
+                            let d = Self::direction(n, c);
+                            cells[c] = mean_seen(d, views, near.iter().copied(), kl, &sample);
+                        }
+                    }
                 }
-                if let Some(s) = sample(v, x as f32, y as f32) {
-                    sum += s as f64;
-                    cnt += 1;
-                }
-            }
-            if cnt > 0 {
-                *out = (sum / cnt as f64) as f32;
             }
         }
         Self { n, cells }
@@ -219,7 +304,12 @@ impl CubeMap {
         let (face, rest) = (c / (n * n), c % (n * n));
         let u = ((rest % n) as f64 + 0.5) / n as f64 * 2.0 - 1.0;
         let v = ((rest / n) as f64 + 0.5) / n as f64 * 2.0 - 1.0;
-        let s = if face % 2 == 0 { 1.0 } else { -1.0 };
+        Self::face_direction(face, u, v)
+    }
+
+    /// The unit direction through `(u, v)` (each −1…1) of cube face `face`.
+    fn face_direction(face: usize, u: f64, v: f64) -> DVec3 {
+        let s = if face.is_multiple_of(2) { 1.0 } else { -1.0 };
         match face / 2 {
             0 => DVec3::new(s, u, v),
             1 => DVec3::new(u, s, v),
@@ -503,6 +593,121 @@ pub fn relocate(inp: &RelocateInput, maps: &SearchMaps, i: usize) -> Relocation 
         Relocation::Unclear {
             best: Some(best),
             runner_up,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::camera::Lens;
+    use crate::geometry::rotation::axis_angle;
+    use crate::synth::Rng;
+
+    /// The map as it was built before the tiles: every cell projected into every view.
+    fn every_view(
+        views: &[(DMat3, usize, usize)],
+        kl: &Intrinsics,
+        cell: f64,
+        sample: impl Fn(usize, f32, f32) -> Option<f32>,
+    ) -> Vec<f32> {
+        let n = ((2.0 / cell.tan()).ceil() as usize).max(8);
+        (0..6 * n * n)
+            .map(|c| mean_seen(CubeMap::direction(n, c), views, 0..views.len(), kl, &sample))
+            .collect()
+    }
+
+    /// The tiled map is the map of every view, bit for bit: narrow photos, a distorted lens
+    /// with its centre off the middle, a 150° fisheye, photos of two sizes.
+    #[test]
+    fn tiled_cube_map_is_every_views() {
+        let narrow = Intrinsics::from_hfov(20.0, 40, 30).unwrap();
+        let distorted = Intrinsics {
+            k1: -0.05,
+            k2: 0.01,
+            cx: 24.0,
+            cy: 12.5,
+            ..Intrinsics::from_hfov(60.0, 40, 30).unwrap()
+        };
+        let fisheye = Intrinsics::from_hfov_lens(Lens::Equidistant, 150.0, 40, 30).unwrap();
+        for (seed, kl) in [narrow, distorted, fisheye].into_iter().enumerate() {
+            let mut rng = Rng::new(seed as u64 + 7);
+            let views: Vec<(DMat3, usize, usize)> = (0..40)
+                .map(|v| {
+                    let r = axis_angle(rng.unit_vector(), 3.0 * rng.uniform());
+                    (r, 40 - 8 * (v % 2), 30)
+                })
+                .collect();
+            let sample = |v: usize, x: f32, y: f32| {
+                (v % 5 != 4).then(|| (v as f32 * 0.7 + x * 0.31 + y * 0.17).sin())
+            };
+            let cell = 0.5 / kl.f;
+            let tiled = CubeMap::of_views(&views, &kl, cell, sample);
+            let want = every_view(&views, &kl, cell, sample);
+            assert_eq!(tiled.cells.len(), want.len());
+            let seen = want.iter().filter(|c| c.is_finite()).count();
+            assert!(seen > want.len() / 50, "lens {seed}: {seen} cells seen");
+            for (c, (a, b)) in tiled.cells.iter().zip(&want).enumerate() {
+                assert_eq!(
+                    a.to_bits(),
+                    b.to_bits(),
+                    "lens {seed}, cell {c}: {a} vs {b}"
+                );
+            }
+        }
+    }
+
+    /// This thread's CPU seconds (the machine is shared: wall time says little).
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    fn cpu_s() -> f64 {
+        let mut t = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `t` is a valid timespec for the call to write.
+        unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+        t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+    }
+
+    /// The figures of docs/limits.md: the coarsest level's map of 1000 and 3000 photos as the
+    /// relocation builds it for the procedural grid set there (64×48 photos, 6° across, rows of
+    /// 100 photos 3.6° apart; the coarsest level 16×12), every view against the tiles.
+    /// `cargo test --release --lib relocate::tests::cube_map_cost -- --ignored --nocapture`
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    #[test]
+    #[ignore]
+    fn cube_map_cost() {
+        let k = Intrinsics::from_hfov(6.0, 64, 48).unwrap().at_level(2);
+        for rows in [10, 30] {
+            let views: Vec<(DMat3, usize, usize)> = (0..rows)
+                .flat_map(|r| {
+                    let pitch = ((r as f64 - (rows as f64 - 1.0) / 2.0) * 3.6).to_radians();
+                    (0..100).map(move |c| {
+                        let yaw = (c as f64 * 3.6).to_radians();
+                        let r = axis_angle(DVec3::X, pitch) * axis_angle(DVec3::Y, yaw);
+                        (r, 16, 12)
+                    })
+                })
+                .collect();
+            let sample = |v: usize, x: f32, y: f32| Some((v as f32 + x * 0.3 + y * 0.2).sin());
+            let cell = 0.5 / k.f;
+            let t = cpu_s();
+            let tiled = CubeMap::of_views(&views, &k, cell, sample);
+            let t_tiled = cpu_s() - t;
+            let t = cpu_s();
+            let want = every_view(&views, &k, cell, sample);
+            let t_every = cpu_s() - t;
+            let same = tiled
+                .cells
+                .iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            println!(
+                "{} photos, {} cells: every view {t_every:.2} s, tiled {t_tiled:.3} s CPU; same: {same}",
+                views.len(),
+                want.len()
+            );
+            assert!(same);
         }
     }
 }
