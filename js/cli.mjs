@@ -16,7 +16,7 @@ import { basename, dirname, extname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { parseArgs } from 'node:util';
 import { checkOutput, MAX_CAMERAS_BYTES, readRegular, writeOutput } from './files.mjs';
-import { abortError } from './job.mjs';
+import { abortError, renderSettings } from './job.mjs';
 import { align, core, encodeImage, readPhotos, renderCameras } from './node.mjs';
 import { LENSES } from './job.mjs';
 
@@ -280,6 +280,9 @@ async function checkOutputs(cmd, f) {
   if (image && !['.png', '.jpg', '.jpeg'].includes(extname(f.output).toLowerCase())) throw new UsageError(`output '${f.output}' must end in .png or .jpg`);
   for (const o of outputs) await checkOutput(o, { image });
   if (f['cameras-out']) await checkOutput(f['cameras-out']);
+  // The render's settings as the core will check them (a width beyond its limit, a projection
+  // misspelt), so that `stitch` refuses them before the alignment.
+  if (s) (await core()).checkRenderSettings(renderSettings(settingsFor(f.output, s)), true);
 }
 
 /**

@@ -5,14 +5,17 @@
 // - reads: regular files only (a FIFO, a device, a folder, or a link to one is refused; the file
 //   is opened O_NONBLOCK and checked with fstat, so a FIFO never hangs), at most the native
 //   caps; a name a cameras.json gives stays inside the images folder (checked on the text before
-//   anything is opened, and on the opened file's real path after);
+//   anything is opened). A symbolic link in the folder is followed wherever it points, as
+//   natively: a folder of links into a photo library is a photographer's own (whoever can put
+//   a link there could as well copy the file), and what it reaches is read only if it is a
+//   regular file within the caps;
 // - writes: into a new hidden file beside the target, created exclusively (O_CREAT|O_EXCL, so a
 //   planted symlink is never followed) under an unpredictable name, fsynced, then renamed over
 //   the target: a kill or a full disk leaves the old file or the complete new one. A target that
 //   exists and is not a regular file (a device, FIFO, symlink or folder) is refused in words.
 import { randomBytes } from 'node:crypto';
 import { constants } from 'node:fs';
-import { lstat, mkdir, open, readdir, readlink, realpath, rename, stat, unlink } from 'node:fs/promises';
+import { lstat, mkdir, open, readdir, rename, stat, unlink } from 'node:fs/promises';
 import { basename, dirname, extname, isAbsolute, join, relative, resolve, sep } from 'node:path';
 
 /** The largest photo file read, bytes (the native `pipeline::codec::MAX_FILE_BYTES`). */
@@ -62,21 +65,11 @@ export function pathInside(dir, name) {
   return path;
 }
 
-/** The real path of an open file (Linux: /proc/self/fd), else of `path`. */
-async function realOf(fh, path) {
-  try {
-    return await readlink(`/proc/self/fd/${fh.fd}`);
-  } catch {
-    return realpath(path);
-  }
-}
-
 /**
- * A regular file's bytes, at most `cap` (`what` names it in errors: 'photo', 'cameras'). With
- * `inside` (a folder), the opened file's real path must be in the folder's real path too (a
- * symlink in the folder that points out of it is refused).
+ * A regular file's bytes, at most `cap` (`what` names it in errors: 'photo', 'cameras'); a
+ * symbolic link is followed (module doc).
  */
-export async function readRegular(path, { cap, inside, what = 'file' }) {
+export async function readRegular(path, { cap, what = 'file' }) {
   const fail = (why) => new Error(`Could not read “${path}” (the ${what}): ${why}.`);
   let st;
   try {
@@ -96,10 +89,6 @@ export async function readRegular(path, { cap, inside, what = 'file' }) {
     const f = await fh.stat();
     if (!f.isFile()) throw fail(`it is ${kindOf(f)}, not a regular file; give a file`);
     if (f.size > cap) throw fail(`the file is ${f.size} bytes; at most ${cap} are read`);
-    if (inside !== undefined) {
-      const [real, realDir] = await Promise.all([realOf(fh, path), realpath(inside)]);
-      if (!isInside(realDir, real)) throw fail(`it is a link to “${real}”, outside the images folder; copy the photo into the folder`);
-    }
     const buf = Buffer.allocUnsafe(Math.min(cap + 1, f.size + 1));
     let n = 0;
     for (;;) {

@@ -11,6 +11,45 @@ export function abortError(signal) {
   return e;
 }
 
+/**
+ * The wasm `Mosaic` class (`glue.Mosaic`) made to say so when one is used after `free()`:
+ * wasm-bindgen's own message is "null pointer passed to rust". Each method and getter of the
+ * class checks the object's pointer first (wasm-bindgen sets it to 0 on free), and a second
+ * `free()` does nothing. Done once per class; returns `glue`.
+ */
+export function guardFreed(glue) {
+  const proto = glue.Mosaic.prototype;
+  if (proto.__freedGuard) return glue;
+  const check = (self, name) => {
+    if (!self.__wbg_ptr) throw new Error(`Mosaic.${name}: this Mosaic was freed (free() releases it); make a new Mosaic() and give it the photos again.`);
+  };
+  for (const name of Object.getOwnPropertyNames(proto)) {
+    if (name === 'constructor' || name.startsWith('__')) continue;
+    const d = Object.getOwnPropertyDescriptor(proto, name);
+    if (name === 'free') {
+      const f = d.value;
+      d.value = function () {
+        if (this.__wbg_ptr) f.call(this);
+      };
+    } else if (typeof d.value === 'function') {
+      const f = d.value;
+      d.value = function (...args) {
+        check(this, name);
+        return f.apply(this, args);
+      };
+    } else if (d.get) {
+      const g = d.get;
+      d.get = function () {
+        check(this, name);
+        return g.call(this);
+      };
+    } else continue;
+    Object.defineProperty(proto, name, d);
+  }
+  Object.defineProperty(proto, '__freedGuard', { value: true });
+  return glue;
+}
+
 /** A value, in words, for "must be …, not …" (what the caller gave). */
 export function describe(v) {
   if (v === null) return 'null';

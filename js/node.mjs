@@ -20,7 +20,7 @@ import { setImmediate as tick } from 'node:timers/promises';
 import { Worker } from 'node:worker_threads';
 import { MAX_PHOTO_BYTES, pathInside, readRegular } from './files.mjs';
 export { checkOutput, writeOutput } from './files.mjs';
-import { abortError, applyStart, checkPhotos, describe, renderSettings, runAlignment, runPlacement, startOf } from './job.mjs';
+import { abortError, applyStart, checkPhotos, describe, guardFreed, renderSettings, runAlignment, runPlacement, startOf } from './job.mjs';
 
 let wasm = null;
 
@@ -35,6 +35,8 @@ export async function core() {
     throw new Error('The Node build of the stitcher (pkg-node/) is missing: run `npm run build` once in the spheremosaic folder (it needs Rust), or install a packed copy that includes it.');
   }
   glue.initSync({ module: readFileSync(new URL('spheremosaic_bg.wasm', dir)) });
+  // (A module namespace is frozen, its classes are not: the guard goes on the class.)
+  guardFreed(glue);
   wasm = glue;
   return wasm;
 }
@@ -49,8 +51,8 @@ const IMAGE_FILE = /\.(png|jpe?g)$/i;
 /**
  * Photos from files, or from one folder (its PNG and JPEG files in name order, as the CLI takes
  * them) → [{name, data}] for align(). `names`: only these files of the folder, in this order
- * (e.g. those a cameras.json names; each must stay inside the folder). Only regular files are
- * read, at most 1 GiB each, as natively (js/files.mjs).
+ * (e.g. those a cameras.json names; each must stay inside the folder, though a link in it may
+ * point anywhere). Only regular files are read, at most 1 GiB each, as natively (js/files.mjs).
  */
 export async function readPhotos(paths, names) {
   const list = Array.isArray(paths) ? paths : [paths];
@@ -61,13 +63,13 @@ export async function readPhotos(paths, names) {
   if (names != null && !(Array.isArray(names) && names.every((n) => typeof n === 'string'))) {
     throw new Error('readPhotos: `names` must be a list of file names (text), as a cameras.json gives them.');
   }
-  const read = (path, name, inside) => readRegular(path, { cap: MAX_PHOTO_BYTES, inside, what: 'photo' }).then((data) => ({ name, data }));
+  const read = (path, name) => readRegular(path, { cap: MAX_PHOTO_BYTES, what: 'photo' }).then((data) => ({ name, data }));
   if (list.length === 1 && (await stat(list[0]).catch(() => null))?.isDirectory()) {
     const dir = list[0];
     if (names) {
       // Every name checked before any file is opened.
       const files = names.map((n) => pathInside(dir, n));
-      return Promise.all(files.map((f, i) => read(f, names[i], dir)));
+      return Promise.all(files.map((f, i) => read(f, names[i])));
     }
     const files = (await readdir(dir)).filter((f) => IMAGE_FILE.test(f)).sort();
     if (!files.length) throw new Error(`There are no PNG or JPEG photos in ${dir}.`);

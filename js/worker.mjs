@@ -51,7 +51,10 @@
 //   worker → page once loaded: {type: 'ready', version} or {type: 'error', message, fatal: true}
 
 import init, { Mosaic, addGpanoXmp, synthSample, version } from '../pkg/spheremosaic.js';
-import { applyStart, runAlignment, runPlacement, renderSettings } from './job.mjs';
+import { applyStart, guardFreed, runAlignment, runPlacement, renderSettings } from './job.mjs';
+
+// A Mosaic used after free() says so (js/job.mjs).
+guardFreed({ Mosaic });
 
 let cancelled = false;
 let busy = false;

@@ -551,3 +551,58 @@ fn a_render_of_cameras_with_no_placed_photo_is_an_error() {
     );
     assert!(!d.join("r.png").exists());
 }
+
+/// The photos' own width (`render` without `--width`) beyond a whole mosaic's is refused before
+/// the colour estimate and the render, naming that limit and the way to a wider one — not the
+/// windows' 1048576, nor a width the user never gave.
+#[test]
+fn the_photos_own_width_beyond_a_whole_mosaic_names_that_limit() {
+    let d = scratch("nativewidth");
+    good(&d);
+    let text = std::fs::read_to_string(d.join("good/init.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    // A 0.6° lens: 2π f is about 188 000 pixels.
+    v["intrinsics"]["f"] = 30000.0.into();
+    std::fs::write(d.join("long.json"), v.to_string()).unwrap();
+    for out in ["r.png", "r.jpg"] {
+        let o = run(&["render", "long.json", "good", "-o", out], &d);
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{e}");
+        assert!(
+            e.contains("the photos' own detail needs a mosaic 188496 pixels wide")
+                && e.contains("at most 32768")
+                && e.contains("--region X,Y,W,H"),
+            "{e}"
+        );
+        assert!(!d.join(out).exists());
+    }
+}
+
+/// A folder of links into a photo library is read as the photos (the links are followed, as the
+/// Node reader does): reading through a link is the photographer's own choice; writing never
+/// follows one (`a_planted_symlink_at_the_temporary_name_is_not_followed`).
+#[test]
+fn a_folder_of_links_to_photos_elsewhere_is_read() {
+    let d = scratch("linkfolder");
+    good(&d);
+    std::fs::create_dir(d.join("links")).unwrap();
+    for i in 0..8 {
+        let name = format!("img_{i:03}.png");
+        std::os::unix::fs::symlink(d.join("good").join(&name), d.join("links").join(&name))
+            .unwrap();
+    }
+    let o = run(
+        &[
+            "render",
+            "good/init.json",
+            "links",
+            "--width",
+            "64",
+            "-o",
+            "r.png",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(d.join("r.png").is_file());
+}

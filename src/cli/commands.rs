@@ -22,8 +22,8 @@ use spheremosaic::pipeline::codec::{
     check_output, load_image, save_image, write_file, write_gpano_jpeg,
 };
 use spheremosaic::pipeline::{
-    self, cameras_from_photos, plan_render, render_covered, seam_window, to_photo_pixels,
-    to_working, FovHint, WorkingPhoto, WorkingSize,
+    self, cameras_from_photos, check_render_width, native_width, plan_render, render_covered,
+    seam_window, to_photo_pixels, to_working, FovHint, WorkingPhoto, WorkingSize,
 };
 use spheremosaic::synth::{
     pairwise_rotation_error_deg, synth_set, CellScene, EquirectScene, ProceduralScene, Scene,
@@ -556,6 +556,13 @@ fn render_to(
     r: &RenderArgs,
     output: &Path,
 ) -> Result<()> {
+    if r.native_scale || r.width.is_none() {
+        // The photos' own width, known only now: checked before the colour estimate, against
+        // the limit that applies.
+        let windowed = r.region.is_some() || r.seam.is_some();
+        let width = native_width(cams.intrinsics.f);
+        check_render_width(width, true, windowed, "--region X,Y,W,H")?;
+    }
     let plan = plan_render(cams, colour, &r.settings()?)?;
     if let Some(tilt) = plan.levelled_deg {
         eprintln!("levelled the horizon (tilt {tilt:.2}°)");

@@ -20,8 +20,8 @@ pub mod codec;
 
 pub use align::{align, local_options, notes, with_loops, Alignment};
 pub use render::{
-    check_renderable, covered_render_cost, native_width, plan_render, render_covered, seam_window,
-    OutputWidth, RenderPlan, RenderSettings,
+    check_render_width, check_renderable, covered_render_cost, native_width, plan_render,
+    render_covered, seam_window, OutputWidth, RenderPlan, RenderSettings,
 };
 pub use start::{
     cameras_from_grid, cameras_from_photos, exif_hint, options_for_placed, plausible_exif_fov,

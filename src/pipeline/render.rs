@@ -9,7 +9,9 @@ use crate::geometry::rotation::quat_to_mat;
 use crate::imaging::image::RgbaImage;
 use crate::output::blend::{render_with_seams, Blend, MULTIBAND_WHOLE_PIXELS};
 use crate::output::cubemap::{level_horizon, rotate_output};
-use crate::output::projection::{output_size, Projection, RenderOptions};
+use crate::output::projection::{
+    output_size, Projection, RenderOptions, MAX_OUTPUT_WIDTH, MAX_WINDOWED_WIDTH,
+};
 use crate::output::seams::Seams;
 use crate::output::{
     covered_cost, render_multiband_covered, render_tiled_covered, CoveredCost, FEATHER_BAND_ROWS,
@@ -88,6 +90,28 @@ pub fn check_renderable(cams: &CameraSet) -> Result<()> {
         "none of the {} photos is placed (each has \"placed\": false), so the mosaic would be \
          blank; align the photos again (or set \"placed\": true on those that belong)",
         cams.images.len()
+    )))
+}
+
+/// Checks, before any work, the width a render is asked for against the limit that applies:
+/// a window of the mosaic (`windowed`: a region, or a seam's) is cut from one up to
+/// [`MAX_WINDOWED_WIDTH`] wide; anything else, the covered part too (its bands are the whole
+/// mosaic's), is at most [`MAX_OUTPUT_WIDTH`]. `native`: the width is the photos' own detail,
+/// not one given. `window`: how the front end asks for a window (`--region X,Y,W,H`), named in
+/// the message as the way to a wider mosaic.
+pub fn check_render_width(width: usize, native: bool, windowed: bool, window: &str) -> Result<()> {
+    if windowed || width <= MAX_OUTPUT_WIDTH {
+        return RenderOptions::check_width(width, windowed);
+    }
+    let what = if native {
+        format!("the photos' own detail needs a mosaic {width} pixels wide")
+    } else {
+        format!("output width {width}")
+    };
+    Err(Error::BadOption(format!(
+        "{what}: a whole mosaic is at most {MAX_OUTPUT_WIDTH} pixels wide (the covered part \
+         too); give a smaller width, or render windows of a wider one with {window} (up to \
+         {MAX_WINDOWED_WIDTH} wide)"
     )))
 }
 

@@ -151,11 +151,13 @@ test('4: names a cameras.json gives stay inside the images folder, checked on th
     await assert.rejects(lib.readPhotos([set], [name]), /leaves the images folder|absolute path|NUL|is empty/, name);
     assert.throws(() => files.pathInside('/nonexistent/folder', name), /The cameras name a photo/, name);
   }
-  // A link inside the folder to a file outside it is refused after the open (its real path).
+  // A link inside the folder to a file outside it is followed, as natively (a folder of links
+  // into a photo library is the photographer's own); what it reaches must be a regular file.
   const d = fresh('links');
   writeFileSync(join(work, 'outside.png'), readFileSync(join(set, sample.images[0].name)));
   symlinkSync(join(work, 'outside.png'), join(d, 'in.png'));
-  await assert.rejects(lib.readPhotos([d], ['in.png']), /a link to .*outside\.png.*outside the images folder/);
+  const [linked] = await lib.readPhotos([d], ['in.png']);
+  assert.ok(Buffer.from(linked.data).equals(readFileSync(join(work, 'outside.png'))), 'the linked photo was not read whole');
   // Names below the folder are fine.
   mkdirSync(join(d, 'sub'));
   writeFileSync(join(d, 'sub', 'a.png'), 'x');
@@ -336,4 +338,53 @@ test('13: NaN named as NaN with its option, "an array" not "a object", a folder 
   assert.throws(() => m.setAutomatic([]), (e) => /an array/.test(e.message) && !/a object/.test(e.message));
   m.free();
   await assert.rejects(lib.align('shots/'), /“shots\/” is a name, not the photos.*readPhotos\("shots\/"\)/);
+});
+
+// ---- follow-ups: the width's limit, links into a library, a freed Mosaic ----
+
+test('13: a render width beyond its limit names the limit that applies and what to do', { timeout: 120_000 }, async () => {
+  const job = await lib.align(pixels, { init: sample.truth, options: { max_iterations: 1 } });
+  try {
+    // A whole mosaic (the covered part too): 32768, and the way to a wider one.
+    await assert.rejects(job.render({ width: 2_000_000 }), /output width 2000000: a whole mosaic is at most 32768 pixels wide.*region: \[x, y, w, h\]/);
+    await assert.rejects(job.render({ width: 40_000, covered: true }), /output width 40000: a whole mosaic is at most 32768 pixels wide/);
+    // A window: the mosaic it is cut from may be up to 1048576 wide.
+    await assert.rejects(job.render({ width: 2_000_000, region: [0, 0, 64, 64] }), /output width 2000000 must be an even number of pixels from 16 to 1048576/);
+    const win = await job.render({ width: 40_000, region: [20_000, 9_000, 64, 48] });
+    assert.deepEqual([win.width, win.height], [64, 48]);
+  } finally {
+    job.close();
+  }
+  // The raw wasm check, as the Node CLI calls it (the command line's words).
+  assert.throws(() => w.checkRenderSettings({ width: 2_000_000 }, true), /at most 32768 pixels wide.*--region X,Y,W,H/);
+  assert.throws(() => w.checkRenderSettings({ projection: 'fisheye' }), /fisheye/);
+  w.checkRenderSettings({ width: 40_000, region: [0, 0, 8, 8] }, true);
+});
+
+test('13: the Node CLI refuses a width beyond its limit before the alignment', { timeout: 120_000 }, () => {
+  const d = fresh('widecli');
+  const r = run(['stitch', set, '--init', cams, '--width', '2000000', '-o', join(d, 'w.png')]);
+  assert.equal(r.code, 1, r.err);
+  assert.match(r.err, /output width 2000000: a whole mosaic is at most 32768 pixels wide.*--region X,Y,W,H/);
+  assert.doesNotMatch(r.err, /from 16 to 1048576/);
+  assert.ok(r.s < 10, `refused after ${r.s.toFixed(1)} s: the alignment ran first`);
+  assert.deepEqual(readdirSync(d), []);
+});
+
+test('4: a folder of links into a photo library renders through the Node CLI as natively', { timeout: 120_000 }, () => {
+  const d = fresh('linkfolder');
+  for (const im of sample.images) symlinkSync(join(set, im.name), join(d, im.name));
+  const out = join(work, 'linked.png');
+  const r = run(['render', cams, d, '--width', '64', '-o', out]);
+  assert.equal(r.code, 0, r.err);
+  assert.ok(wholePng(readFileSync(out)));
+});
+
+test('12: a raw wasm Mosaic used after free() says so and what to do', () => {
+  const m = new w.Mosaic();
+  m.free();
+  assert.throws(() => m.step(), /Mosaic\.step: this Mosaic was freed \(free\(\) releases it\); make a new Mosaic/);
+  assert.throws(() => m.camerasJson(), /Mosaic\.camerasJson: this Mosaic was freed/);
+  assert.throws(() => m.done, /Mosaic\.done: this Mosaic was freed/);
+  m.free(); // twice is harmless
 });

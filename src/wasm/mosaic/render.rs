@@ -7,10 +7,11 @@ use wasm_bindgen::prelude::*;
 use super::{image_object, set, Mosaic};
 use crate::output::blend::{render_with_seams, Blend};
 use crate::output::projection::{output_size, Projection};
+use crate::output::seams::Seams;
 use crate::output::{equirect_to_cubemap, render_region, FACE_NAMES};
 use crate::pipeline::{
-    covered_render_cost, native_width, plan_render, render_covered, seam_window, OutputWidth,
-    RenderPlan, RenderSettings,
+    check_render_width, covered_render_cost, native_width, plan_render, render_covered,
+    seam_window, OutputWidth, RenderPlan, RenderSettings,
 };
 use crate::wasm::{bad, js};
 
@@ -36,36 +37,17 @@ impl Mosaic {
         #[wasm_bindgen(js_name = onProgress)] on_progress: Option<js_sys::Function>,
     ) -> Result<JsValue, JsError> {
         let s = JsRender::from_js(&settings)?;
-        let plan = self.render_plan(&s)?;
+        s.check()?;
+        let plan = self.render_plan(&s, s.windowed())?;
         let cube = s.projection == "cubemap";
         let region = match (&s.region, &s.seam) {
             (Some(r), _) => Some(*r),
             (None, Some(v)) => {
-                let (i, j, size) = match v[..] {
-                    [i, j] => (i, j, 600),
-                    [i, j, n] => (i, j, n),
-                    _ => return Err(bad("seam: give [i, j] or [i, j, size]")),
-                };
+                let (i, j, size) = s.seam_of(v)?;
                 Some(seam_window(&plan.cams, &plan.options, i, j, size).map_err(js)?)
             }
             (None, None) => None,
         };
-        if cube && region.is_some() {
-            return Err(bad(
-                "a region or seam crops the equirectangular or cylindrical mosaic, not a cube map",
-            ));
-        }
-        if s.jpeg && !s.covered {
-            return Err(bad(
-                "jpeg encodes the covered part: give covered: true with it",
-            ));
-        }
-        if s.covered && (cube || region.is_some()) {
-            return Err(bad(
-                "covered crops the equirectangular mosaic to the photos: not with a cube map, a \
-                 region or a seam",
-            ));
-        }
         let blend = if region.is_some() {
             Blend::Feather
         } else {
@@ -148,7 +130,8 @@ impl Mosaic {
                 "renderCost measures the covered equirectangular render: leave projection out",
             ));
         }
-        let plan = self.render_plan(&s)?;
+        // (The covered render: a whole mosaic's width.)
+        let plan = self.render_plan(&s, false)?;
         let cost = self
             .with_render_images(|images| covered_render_cost(images, &plan))
             .map_err(js)?;
@@ -181,34 +164,49 @@ impl Mosaic {
 }
 
 impl Mosaic {
-    /// The core's render plan for `s` (the width `2π f` of the render copies with `native_scale`).
-    fn render_plan(&self, s: &JsRender) -> Result<RenderPlan, JsError> {
+    /// The core's render plan for `s` (the width `2π f` of the render copies with `native_scale`),
+    /// its width checked first against the limit that applies (`windowed`: a window of the mosaic
+    /// is rendered), so that the message names that limit.
+    fn render_plan(&self, s: &JsRender, windowed: bool) -> Result<RenderPlan, JsError> {
         let width = if s.native_scale {
             native_width(self.render_focal()?)
         } else {
             s.width
         };
+        check_render_width(width, s.native_scale, windowed, REGION_HINT).map_err(js)?;
+        let (projection, blend, seams) = s.parsed()?;
         let rs = RenderSettings {
             width: OutputWidth::Pixels(width),
-            projection: if s.projection == "cubemap" {
-                Projection::Equirectangular
-            } else {
-                s.projection.parse().map_err(js)?
-            },
-            blend: s.blend.as_deref().map(str::parse).transpose().map_err(js)?,
-            seams: s
-                .seams
-                .as_deref()
-                .map(str::parse)
-                .transpose()
-                .map_err(js)?
-                .unwrap_or_default(),
+            projection,
+            blend,
+            seams,
             exposure: s.exposure,
             level: s.level,
             turn_deg: [s.yaw, s.pitch, s.roll],
         };
         plan_render(&self.current()?, &self.images, &rs).map_err(js)
     }
+}
+
+/// `checkRenderSettings(settings, cli)`: the checks [`Mosaic::render`] makes of `settings` before
+/// any work — the settings' kinds, those that cannot go together, the width's limit (unless it
+/// is `native_scale`'s, known only from the cameras) — so that a front end that aligns first (the
+/// Node CLI's `stitch`) refuses them at once. `cli` true: the fixes are named as the command
+/// line's flags.
+#[wasm_bindgen(js_name = checkRenderSettings)]
+pub fn check_render_settings(settings: JsValue, cli: JsValue) -> Result<(), JsError> {
+    let cli = match cli.as_bool() {
+        Some(b) => b,
+        None if cli.is_undefined() => false,
+        None => return Err(bad("checkRenderSettings: cli must be true or false")),
+    };
+    let s = JsRender::from_js(&settings)?;
+    s.check()?;
+    if !s.native_scale {
+        let hint = if cli { "--region X,Y,W,H" } else { REGION_HINT };
+        check_render_width(s.width, false, s.windowed(), hint).map_err(js)?;
+    }
+    Ok(())
 }
 
 /// `{name: "mosaic", width, height, jpeg: Uint8Array}`: the covered part `img`, placed by `g`,
@@ -263,7 +261,74 @@ struct JsRender {
     jpeg: bool,
 }
 
+/// How a wider mosaic is rendered from JS, for the width's message.
+const REGION_HINT: &str = "region: [x, y, w, h]";
+
 impl JsRender {
+    /// Whether only a window of the mosaic is rendered (a region, or a seam's): it may then be
+    /// cut from a mosaic wider than one rendered whole.
+    fn windowed(&self) -> bool {
+        self.region.is_some() || self.seam.is_some()
+    }
+
+    /// `seam: [i, j]` or `[i, j, size]` (600 by default) as `(i, j, size)`.
+    fn seam_of(&self, v: &[usize]) -> Result<(usize, usize, usize), JsError> {
+        match *v {
+            [i, j] => Ok((i, j, 600)),
+            [i, j, n] => Ok((i, j, n)),
+            _ => Err(bad("seam: give [i, j] or [i, j, size]")),
+        }
+    }
+
+    /// The settings that cannot go together, refused before any work (the width is checked with
+    /// the plan, once `native_scale`'s is known).
+    fn check(&self) -> Result<(), JsError> {
+        let cube = self.projection == "cubemap";
+        if let Some(v) = &self.seam {
+            self.seam_of(v)?;
+        }
+        if cube && self.windowed() {
+            return Err(bad(
+                "a region or seam crops the equirectangular or cylindrical mosaic, not a cube map",
+            ));
+        }
+        if self.jpeg && !self.covered {
+            return Err(bad(
+                "jpeg encodes the covered part: give covered: true with it",
+            ));
+        }
+        if self.covered && (cube || self.windowed()) {
+            return Err(bad(
+                "covered crops the equirectangular mosaic to the photos: not with a cube map, a \
+                 region or a seam",
+            ));
+        }
+        self.parsed().map(|_| ())
+    }
+
+    /// The projection rendered (a cube map's faces are cut from the equirectangular mosaic),
+    /// the blend and the seams, parsed.
+    fn parsed(&self) -> Result<(Projection, Option<Blend>, Seams), JsError> {
+        let projection = if self.projection == "cubemap" {
+            Projection::Equirectangular
+        } else {
+            self.projection.parse().map_err(js)?
+        };
+        let blend = self
+            .blend
+            .as_deref()
+            .map(str::parse)
+            .transpose()
+            .map_err(js)?;
+        let seams = self
+            .seams
+            .as_deref()
+            .map(str::parse)
+            .transpose()
+            .map_err(js)?;
+        Ok((projection, blend, seams.unwrap_or_default()))
+    }
+
     /// The settings object (undefined or null: the defaults), through JSON text as `setOptions`
     /// (no second deserialiser in the module).
     fn from_js(settings: &JsValue) -> Result<Self, JsError> {
