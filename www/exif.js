@@ -99,6 +99,36 @@ const UNIT_MM = { 2: 25.4, 3: 10, 4: 1, 5: 0.001 };
  * decoded size), source}.
  */
 export function hfovFromExif(exif, width, height) {
+  const g = exifFocal(exif, width, height);
+  return g && lensHas(longFov(g, width, height)) ? g : null;
+}
+
+/**
+ * The fields of view across a photo's longer side (degrees, exclusive) that a lens gives: an EXIF
+ * focal length beyond them is a broken tag, ignored (the core's `EXIF_FOV_RANGE_DEG`,
+ * src/pipeline/start.rs, which the CLIs apply).
+ */
+export const LENS_FOV_DEG = [1, 170];
+
+const lensHas = (fov) => Number.isFinite(fov) && fov > LENS_FOV_DEG[0] && fov < LENS_FOV_DEG[1];
+
+/** The field of view across the longer side (degrees) that `g` gives. */
+const longFov = (g, width, height) => (2 * Math.atan(Math.max(width, height) / (2 * g.focalPx)) * 180) / Math.PI;
+
+/**
+ * Why photo `name`'s EXIF focal length is ignored, in words, or null (none given, or one a lens
+ * has): as the CLIs say it (`pipeline::exif_hint`).
+ */
+export function exifIgnored(exif, width, height, name) {
+  const g = exifFocal(exif, width, height);
+  const fov = g && longFov(g, width, height);
+  if (!g || lensHas(fov)) return null;
+  const shown = fov >= 0.1 ? fov.toFixed(1) : fov.toPrecision(2);
+  return `${name}: its ${g.source} gives a field of view of ${shown}° across the photo, which no lens has: that EXIF is ignored (the field of view is found from the photos, or type it)`;
+}
+
+/** {hfov, focalPx, source} from EXIF as it stands, plausible or not, or null. */
+function exifFocal(exif, width, height) {
   if (!exif || !width || !height) return null;
   // 1. FocalLength + focal-plane resolution (pixels per unit on the sensor): focal in pixels.
   const unit = UNIT_MM[exif.FocalPlaneResolutionUnit ?? 2];

@@ -3,7 +3,7 @@
 // from a cameras.json (which puts the photos in its order). Only small copies are kept: photos
 // from files are decoded again at stitch time (stitch.js).
 
-import { parseExif, hfovFromExif } from './exif.js';
+import { exifIgnored, parseExif, hfovFromExif } from './exif.js';
 import { updateStartSummary } from './start.js';
 import { app, el, setState, showError, clearError, status } from './state.js';
 import { whenReady, requestSample } from './worker-client.js';
@@ -133,14 +133,17 @@ export async function addFiles(fileList) {
   loaded.sort((a, b) => a.name.localeCompare(b.name, undefined, { numeric: true }));
   app.images.push(...loaded);
   afterImagesChanged();
+  // A broken EXIF focal length (0.0001 mm, 10⁹ mm, a 35 mm-equivalent of 1 mm) is said and
+  // ignored: the field keeps its value, the placement finds the field of view from the photos.
+  const ignored = loaded.map((im) => exifIgnored(im.exif, im.width, im.height, im.name)).filter(Boolean);
   if (!app.hfovFromUser) {
-    for (const im of loaded) {
-      const g = hfovFromExif(im.exif, im.width, im.height);
-      if (g) {
-        el.hfov.value = g.hfov;
-        el.hfovSource.textContent = `from ${g.source} (${im.name})`;
-        break;
-      }
+    const found = loaded.find((im) => hfovFromExif(im.exif, im.width, im.height));
+    if (found) {
+      const g = hfovFromExif(found.exif, found.width, found.height);
+      el.hfov.value = g.hfov;
+      el.hfovSource.textContent = `from ${g.source} (${found.name})`;
+    } else if (ignored.length) {
+      el.hfovSource.textContent = ignored[0];
     }
   }
   autoPreset();
@@ -165,7 +168,8 @@ export async function addFiles(fileList) {
   }
   updateStartSummary();
   setState(app.images.length ? 'ready' : 'idle');
-  status(`${photos(app.images.length)} loaded. ${app.start === 'grid' ? 'Check the grid, then Stitch.' : 'Press Stitch: they place themselves.'}`);
+  const notes = ignored.length ? ` ${ignored.join('. ')}.` : '';
+  status(`${photos(app.images.length)} loaded. ${app.start === 'grid' ? 'Check the grid, then Stitch.' : 'Press Stitch: they place themselves.'}${notes}`);
 }
 
 export async function loadSample() {

@@ -428,9 +428,8 @@ test('photos aligned smaller than they are: cameras.json in the photos\' own pix
   await context.close();
 });
 
-test('a JPEG with EXIF pre-fills the field of view', { timeout: 60_000 }, async () => {
-  const { context, page } = await openPage();
-  // a real JPEG made by the browser, with an EXIF segment (35 mm-equivalent 24 mm) spliced in
+/** A real 320×240 JPEG made by the browser in `page`, with an EXIF segment of `tags` spliced in, as `work/name`. */
+async function exifJpeg(page, tags, name) {
   const b64 = await page.evaluate(() => {
     const c = document.createElement('canvas');
     c.width = 320;
@@ -444,14 +443,42 @@ test('a JPEG with EXIF pre-fills the field of view', { timeout: 60_000 }, async 
     return c.toDataURL('image/jpeg', 0.9).split(',')[1];
   });
   const jpeg = Buffer.from(b64, 'base64');
-  const exif = Buffer.from(jpegWithExif([[0xa405, 3, 24]]));
-  const file = join(work, 'IMG_0001.JPG');
+  const exif = Buffer.from(jpegWithExif(tags));
+  const file = join(work, name);
   writeFileSync(file, Buffer.concat([jpeg.subarray(0, 2), exif.subarray(2, exif.length - 2), jpeg.subarray(2)]));
+  return file;
+}
+
+test('a JPEG with EXIF pre-fills the field of view', { timeout: 60_000 }, async () => {
+  const { context, page } = await openPage();
+  // 35 mm-equivalent 24 mm
+  const file = await exifJpeg(page, [[0xa405, 3, 24]], 'IMG_0001.JPG');
   await page.setInputFiles('#files', [file]);
   await page.waitForFunction(() => document.body.dataset.state === 'ready');
   const want = (2 * Math.atan(160 / ((24 * 400) / Math.hypot(36, 24))) * 180) / Math.PI; // 71.6°
   assert.ok(Math.abs(Number(await page.inputValue('#hfov')) - want) < 0.1);
   assert.match(await page.textContent('#hfov-source'), /35 mm-equivalent 24 mm.*IMG_0001\.JPG/);
+  await context.close();
+});
+
+test('an absurd EXIF focal length is said in words and ignored; the photos load and place themselves without it', { timeout: 60_000 }, async () => {
+  const { context, page } = await openPage();
+  const cases = [
+    // a 35 mm-equivalent of 1 mm (173° across), a 10⁹ mm lens on a 1000 px/cm sensor, orientation 99
+    [[[0xa405, 3, 1]], 'IMG_WIDE.JPG', /IMG_WIDE\.JPG: its EXIF 35 mm-equivalent 1 mm gives a field of view of 173\.4° across the photo, which no lens has: that EXIF is ignored/],
+    [[[0x920a, 5, [1e9, 1]], [0xa20e, 5, [1000, 1]], [0xa210, 3, 3], [0x0112, 3, 99]], 'IMG_LONG.JPG', /IMG_LONG\.JPG: its EXIF focal length 1000000000 mm \+ sensor size gives a field of view of .*° across the photo, which no lens has/],
+  ];
+  for (const [tags, name, said] of cases) {
+    const file = await exifJpeg(page, tags, name);
+    await page.evaluate(() => window.spheremosaic.newSet());
+    await page.setInputFiles('#files', [file]);
+    await page.waitForFunction(() => document.body.dataset.state === 'ready');
+    assert.equal(await page.inputValue('#hfov'), '70', 'the field took the absurd EXIF value');
+    assert.match(await page.textContent('#hfov-source'), said);
+    assert.match(await page.textContent('#status'), said);
+    // The automatic start goes on without the hint.
+    assert.match(await page.textContent('#auto-summary'), /the field of view found from the photos \(no EXIF\)/);
+  }
   await context.close();
 });
 
