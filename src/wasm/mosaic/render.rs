@@ -130,8 +130,10 @@ impl Mosaic {
                 "renderCost measures the covered equirectangular render: leave projection out",
             ));
         }
-        // (The covered render: a whole mosaic's width.)
-        let plan = self.render_plan(&s, false)?;
+        // An estimate, of widths up to a window's mosaic's: the page narrows the photos' own
+        // width from it to what the device holds (js/worker.mjs `fitCovered`); `render` then
+        // checks the whole mosaic's limit.
+        let plan = self.render_plan(&s, true)?;
         let cost = self
             .with_render_images(|images| covered_render_cost(images, &plan))
             .map_err(js)?;
