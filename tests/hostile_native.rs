@@ -637,3 +637,44 @@ fn a_folder_of_links_to_photos_elsewhere_is_read() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(d.join("r.png").is_file());
 }
+
+// Issue 32: the EXIF parser's values, not only its bytes (tests/fuzz_decoder.rs): whatever
+// numbers a photo's focal-length tags hold, the focal length read is finite and positive or
+// nothing, and the hint the placement takes from it is a field of view in the placement's range
+// or, with a note naming the photo and the tag, none — never an error that stops the placement.
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 256, ..Default::default() })]
+    #[test]
+    fn any_exif_focal_values_give_a_hint_in_range_or_a_note(
+        mm in (proptest::num::u32::ANY, proptest::num::u32::ANY),
+        res in (proptest::num::u32::ANY, proptest::num::u32::ANY),
+        unit in proptest::option::of(0u32..8),
+        f35 in proptest::option::of(proptest::num::u32::ANY),
+        pixel in proptest::option::of(proptest::num::u32::ANY),
+    ) {
+        use spheremosaic::pipeline::codec::{encode_image, exif_focal_px};
+        use spheremosaic::pipeline::{exif_hint, plausible_exif_fov, FovHint};
+        let img = spheremosaic::imaging::RgbaImage::from_rgb("grey", 16, 12, &[128; 16 * 12 * 3]).unwrap();
+        let jpeg = encode_image(&img, "jpg").unwrap();
+        // FocalLength, FocalPlaneXResolution (rationals), the unit, the 35 mm equivalent, PixelXDimension
+        let mut entries = vec![(0x920A, 5, 1, 0, true), (0xA20E, 5, 1, 8, true)];
+        if let Some(u) = unit { entries.push((0xA210, 3, 1, u, false)); }
+        if let Some(f) = f35 { entries.push((0xA405, 3, 1, f & 0xffff, false)); }
+        if let Some(p) = pixel { entries.push((0xA002, 4, 1, p, false)); }
+        entries.sort_by_key(|e| e.0);
+        let data = [rational(mm.0, mm.1), rational(res.0, res.1)].concat();
+        let bytes = with_exif(&jpeg, &entries, &data);
+        let read = exif_focal_px(&bytes, 600, 400);
+        if let Some((f, source)) = &read {
+            proptest::prop_assert!(f.is_finite() && *f > 0.0, "focal {f} from {source}");
+        }
+        let (hint, notes) = exif_hint(&["p.jpg".to_string()], &[(600, 400)], std::slice::from_ref(&read));
+        match hint {
+            FovHint::Exif { focal_px, .. } => {
+                proptest::prop_assert!(plausible_exif_fov(focal_px, 600, 400).is_some(), "hint {focal_px} px");
+                proptest::prop_assert!(notes.is_empty());
+            }
+            _ => proptest::prop_assert!(read.is_none() || notes.iter().any(|n| n.starts_with("p.jpg: its EXIF")), "{read:?} {notes:?}"),
+        }
+    }
+}

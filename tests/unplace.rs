@@ -68,10 +68,13 @@ fn a_correct_set_keeps_every_photo() {
     let (cams, rms) = aligned(&set.images, &set.init, &set.truth);
     assert!(cams.images.iter().all(|e| e.is_placed()));
     assert!(rms < 0.05, "rotation RMS {rms}°");
-    // (The end photos of a partial pan are held loosely: the verdict may say so, nothing more.)
+    // (The end photos of a partial pan are held loosely, and so is its focal length (issue 33):
+    // the verdict may say so, nothing more.)
     let v = cams.report.verdict.as_ref().unwrap();
     assert!(
-        v.reasons.iter().all(|r| r.code == ReasonCode::Uncertain),
+        v.reasons
+            .iter()
+            .all(|r| matches!(r.code, ReasonCode::Uncertain | ReasonCode::FocalWeak)),
         "{v:?}"
     );
 }

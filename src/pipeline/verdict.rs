@@ -229,7 +229,8 @@ fn unplaced(cams: &CameraSet) -> Vec<Finding> {
         let n = names(&strangers);
         let one = n.len() == 1;
         let message = format!(
-            "{} {} not belong to this panorama and {} left out: nothing in {} matches the other              photos (if {} {} belong, take a photo that overlaps both {} and the others)",
+            "{} {} not belong to this panorama and {} left out: nothing in {} matches the other \
+             photos (if {} {} belong, take a photo that overlaps both {} and the others)",
             listed(&n),
             if one { "does" } else { "do" },
             if one { "was" } else { "were" },
@@ -745,7 +746,12 @@ fn focal_weak(cams: &CameraSet) -> Option<Finding> {
         .map(|s| format!(" (uncertain by about {:.2} %)", 100.0 * s / f))
         .unwrap_or_default();
     let message = format!(
-        "the focal length is held by few overlaps{pct}: a slightly longer or shorter one with the          photos turned a little less or more apart fits them almost as well, so the ends of the          panorama may be off by up to {spread:.2}° against each other although every seam lines          up (usual for a partial pan with a long lens). Give the field of view if you know it          exactly (--hfov DEG with --fix-focal), or add photos that close the circle or another          row"
+        "the focal length is held by few overlaps{pct}: a slightly longer or shorter one with the \
+         photos turned a little less or more apart fits them almost as well, so the ends of the \
+         panorama may be off by up to {spread:.2}° against each other although every seam lines \
+         up (usual for a partial pan with a long lens). Give the field of view if you know it \
+         exactly (--hfov DEG with --fix-focal), or add photos that close the circle or another \
+         row"
     );
     Some((
         Status::Doubtful,

@@ -138,6 +138,7 @@ fn a_stranger_that_matches_nothing_is_a_note_on_a_good_panorama() {
         "{m}"
     );
     assert!(!m.contains("59") && !m.contains("grid"), "{m}");
+    assert!(!m.contains("  "), "a run of spaces in the words: {m}");
     // With the placed photos in doubt the note stays a note and the doubt is said apart.
     cams.report.pairs[2].nssd = Some(0.9);
     cams.report.pairs[2].nssd_best_tiles = Some(0.9);
@@ -413,6 +414,7 @@ fn a_focal_length_held_by_few_overlaps_is_not_good() {
     assert_eq!(codes(&v), vec![ReasonCode::FocalWeak]);
     let m = &v.reasons[0].message;
     assert!(m.contains("focal length is held by few overlaps"), "{m}");
+    assert!(!m.contains("  "), "a run of spaces in the words: {m}");
     assert!(m.contains("0.11 %") && m.contains("0.07°"), "{m}");
     for fine in [
         Some(0.002),

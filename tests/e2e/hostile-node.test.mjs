@@ -78,7 +78,7 @@ test('3: -o naming a device, a FIFO, a symlink or a folder is refused before the
 
 test('3: a write that fails part-way (a file-size limit, as a full disk) leaves the old file and no leftover', { timeout: 120_000 }, () => {
   // ulimit -f: writes beyond 8 KiB fail with EFBIG after 8 KiB were written — what a disk that
-  // fills during the write does (ENOSPC), on the same code path. (A real full disk is not tested.)
+  // fills during the write does (ENOSPC), on the same code path. (A real full disk: the next test.)
   const d = fresh('efbig');
   const out = join(d, 'pano.png');
   writeFileSync(out, 'the old mosaic');
@@ -87,6 +87,41 @@ test('3: a write that fails part-way (a file-size limit, as a full disk) leaves 
   assert.match(r.stderr, /Could not write .*pano\.png.*larger than this system lets a file be \(EFBIG\); nothing was replaced/, r.stderr);
   assert.equal(readFileSync(out, 'utf8'), 'the old mosaic');
   assert.deepEqual(readdirSync(d), ['pano.png'], 'a temporary file was left behind');
+});
+
+/** A tmpfs of `kb` KiB mounted at a new folder (root only, where mounting is allowed), or null. */
+function smallDisk(kb) {
+  if (process.getuid?.() !== 0) return null;
+  const d = fresh(`disk-${kb}`);
+  return spawnSync('mount', ['-t', 'tmpfs', '-o', `size=${kb}k`, 'tmpfs', d]).status === 0 ? d : null;
+}
+
+test('3: a real full disk (a small tmpfs): the old files stay, no leftover, the words say so — Node CLI and native CLI', { timeout: 300_000 }, (t) => {
+  const d = smallDisk(256);
+  if (!d) return t.skip('mounting a tmpfs needs root (and a system that allows it)');
+  try {
+    writeFileSync(join(d, 'pano.jpg'), 'the old mosaic');
+    writeFileSync(join(d, 'cameras.json'), '{"old": true}');
+    // fill the rest (the filler itself stops at the disk's end)
+    spawnSync('dd', ['if=/dev/zero', `of=${join(d, 'filler')}`, 'bs=1k', 'count=1024']);
+    const clis = [['Node CLI', (args) => run(args)]];
+    const native = join(ROOT, 'target', 'release', 'spheremosaic');
+    if (existsSync(native)) clis.push(['native CLI', (args) => { const r = spawnSync(native, args, { encoding: 'utf8', timeout: 60_000 }); return { code: r.status, err: r.stderr }; }]);
+    for (const [who, cli] of clis) {
+      const r1 = cli(['render', cams, set, '--width', '2048', '-o', join(d, 'pano.jpg')]);
+      assert.equal(r1.code, 1, `${who} render: ${r1.err}`);
+      assert.match(r1.err, /disk is full \(ENOSPC\); nothing was replaced|No space left on device/, `${who} render: ${r1.err}`);
+      const r2 = cli(['align', set, '--grid', '0:8', '--hfov', '70', '-q', '-o', join(d, 'cameras.json')]);
+      assert.equal(r2.code, 1, `${who} align: ${r2.err}`);
+      assert.match(r2.err, /disk is full \(ENOSPC\); nothing was replaced|No space left on device/, `${who} align: ${r2.err}`);
+      assert.equal(readFileSync(join(d, 'pano.jpg'), 'utf8'), 'the old mosaic', who);
+      assert.equal(readFileSync(join(d, 'cameras.json'), 'utf8'), '{"old": true}', who);
+      assert.deepEqual(readdirSync(d).sort(), ['cameras.json', 'filler', 'pano.jpg'], `${who}: a temporary file was left behind`);
+    }
+    console.log(`# a full disk: ${clis.map(([w]) => w).join(' and ')}: both writes refused in words, the old files whole, nothing left behind`);
+  } finally {
+    spawnSync('umount', [d]);
+  }
 });
 
 test('3: kill -9 during the write leaves the old file or the whole new one, and the next write removes the leftover', { timeout: 300_000 }, async () => {
