@@ -208,8 +208,16 @@ fn covered_render_is_the_whole_renders_covered_box(m: &mut Mosaic) {
         "{} vs {ch}",
         k("height")
     );
+    // (multi-band over the covered window: its bytes a pixel of that window, at least the
+    // covered box's, never more than the whole mosaic's plane)
     let bytes = get(&cost, "bytes").as_f64().unwrap();
-    assert!(bytes >= 30.0 * (w * h) as f64, "{bytes} bytes");
+    let per = spheremosaic::output::COVERED_BYTES_PER_PIXEL as f64;
+    assert!(
+        bytes >= per * (k("width") * k("height")) as f64 && bytes <= 30.0 * (w * h) as f64,
+        "{bytes} bytes for a covered {}×{} of {w}×{h}",
+        k("width"),
+        k("height")
+    );
     assert_eq!(get(&cost, "width").as_f64(), Some(w as f64));
 }
 
