@@ -63,6 +63,9 @@ pub const SIGMA_MAX_DEG: f64 = 0.05;
 /// Largest turn between two photos, degrees, that the focal length's uncertainty may allow in a
 /// trusted set (`focal_spread_deg`): the bar of [`SIGMA_MAX_DEG`] for one photo's place.
 pub const FOCAL_SPREAD_MAX_DEG: f64 = SIGMA_MAX_DEG;
+/// …and above this many pixels at the photos' own scale: a spread of a pixel or two between the
+/// panorama's ends is not seen in it.
+pub const FOCAL_SPREAD_MAX_PX: f64 = 2.0;
 
 /// Largest loop closure gap of a trusted set, degrees.
 pub const LOOP_MAX_DEG: f64 = 0.5;
@@ -730,16 +733,20 @@ fn focal_at_limit(cams: &CameraSet) -> Option<Finding> {
     ))
 }
 
-/// The focal length held by few overlaps (`focal_spread_deg` above [`FOCAL_SPREAD_MAX_DEG`]):
+/// A note (not a reason: the floor model behind the spread is not yet predictive across
+/// content — it gives 0.13–0.15° on long-lens pans that are 0.04–0.17° off, and 0.34° on a
+/// Jordan Pond capture that is 0.001° off): the focal length held by few overlaps
+/// (`focal_spread_deg` above [`FOCAL_SPREAD_MAX_DEG`] and [`FOCAL_SPREAD_MAX_PX`] pixels):
 /// a longer focal length with smaller turns between the photos fits them nearly as well, so the
 /// panorama's ends may be turned against each other although every seam lines up.
 fn focal_weak(cams: &CameraSet) -> Option<Finding> {
     let r = &cams.report;
     let spread = r.focal_spread_deg.filter(|s| s.is_finite())?;
-    if spread <= FOCAL_SPREAD_MAX_DEG {
+    let f = cams.intrinsics.f;
+    let pixel_deg = if f > 0.0 { (1.0 / f).to_degrees() } else { 0.0 };
+    if spread <= FOCAL_SPREAD_MAX_DEG.max(FOCAL_SPREAD_MAX_PX * pixel_deg) {
         return None;
     }
-    let f = cams.intrinsics.f;
     let pct = r
         .focal_floor_sigma_px
         .filter(|s| s.is_finite() && f > 0.0)
@@ -754,7 +761,7 @@ fn focal_weak(cams: &CameraSet) -> Option<Finding> {
          row"
     );
     Some((
-        Status::Doubtful,
+        Status::Good,
         reason(ReasonCode::FocalWeak, message, vec![], vec![]),
     ))
 }

@@ -402,17 +402,27 @@ fn a_fisheye_named_by_exif_is_said_and_never_overrides_the_lens() {
 
 #[test]
 fn a_focal_length_held_by_few_overlaps_is_not_good() {
-    let with_spread = |spread: Option<f64>| {
+    // (a long lens: f 4000 px, a pixel 0.014°; the bar is then FOCAL_SPREAD_MAX_DEG)
+    let with_spread_at = |spread: Option<f64>, f: f64| {
         let mut cams = ring();
-        cams.report.focal_floor_sigma_px = Some(0.6);
+        cams.intrinsics.f = f;
+        cams.report.focal_floor_sigma_px = Some(0.0011 * f);
         cams.report.focal_spread_deg = spread;
         judge(&cams)
     };
+    let with_spread = |spread: Option<f64>| with_spread_at(spread, 4000.0);
+    let noted = |v: &Verdict| v.notes.iter().any(|n| n.code == ReasonCode::FocalWeak);
+    // Small photos (f 550 px, a pixel 0.10°): the same 0.07° is under two pixels, not seen.
+    assert!(!noted(&with_spread_at(Some(0.07), 550.0)));
+    assert!(noted(&with_spread_at(Some(0.25), 550.0)));
     // The long-lens pans of bench/longlens.py: 0.07°; a 360° ring: ~0.002°.
+    // A note, the status as the other checks say (the spread is not yet predictive across content).
     let v = with_spread(Some(0.07));
-    assert_eq!(v.status, Status::Doubtful);
-    assert_eq!(codes(&v), vec![ReasonCode::FocalWeak]);
-    let m = &v.reasons[0].message;
+    assert_eq!(v.status, Status::Good);
+    assert!(v.reasons.is_empty(), "{v:?}");
+    assert_eq!(v.notes.len(), 1);
+    assert_eq!(v.notes[0].code, ReasonCode::FocalWeak);
+    let m = &v.notes[0].message;
     assert!(m.contains("focal length is held by few overlaps"), "{m}");
     assert!(!m.contains("  "), "a run of spaces in the words: {m}");
     assert!(m.contains("0.11 %") && m.contains("0.07°"), "{m}");
@@ -422,6 +432,6 @@ fn a_focal_length_held_by_few_overlaps_is_not_good() {
         None,
         Some(f64::NAN),
     ] {
-        assert_eq!(with_spread(fine).status, Status::Good, "{fine:?}");
+        assert!(!noted(&with_spread(fine)), "{fine:?}");
     }
 }

@@ -447,7 +447,9 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       const trueAim = drift ? [aim[0] - drift(count), aim[1], aim[2]] : null;
       if (trueAim) await page.evaluate((R) => window.__camera.setTrue(R), O.deviceFromCamera(O.cameraFromAim(...trueAim), theta));
       await aimAt(...aim, theta);
-      await page.waitForFunction((n) => window.spheremosaic.capture.shots().length > n, count, { timeout: 10_000 });
+      // (or the dots are planned again, for the field of view measured: aim at the new one)
+      await page.waitForFunction(([n, m]) => { const c = window.spheremosaic.capture; return c.shots().length > n || c.targets().length !== m; }, [count, targets.length], { timeout: 10_000 });
+      if ((await page.evaluate(() => window.spheremosaic.capture.shots().length)) === count) continue;
       const shot = (await page.evaluate(() => window.spheremosaic.capture.shots())).at(-1);
       assert.equal(shot.name, `shot-${String(count + 1).padStart(3, '0')}.jpg`);
       assert.equal(shot.target, k, 'the shot is of the dot aimed at');
@@ -504,7 +506,7 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
     const e = rotationRms(cams, truth);
     const fov = (2 * Math.atan(Math.max(cam.width, cam.height) / 2 / cams.intrinsics.f) * 180) / Math.PI;
     const used = await page.evaluate(() => window.spheremosaic.capture.startUsed);
-    console.log(`# ${label}, start ${start ?? 'automatic'} (used: ${used}): capture of ${count} ${cam.width}×${cam.height} shots ${captureS.toFixed(1)} s, finish → stitched ${stitchS.toFixed(1)} s; rotation RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°) over ${e.n} pairs; field of view found ${fov.toFixed(2)}° (drawn ${cam.hfov}°); verdict ${cams.verdict?.status}`);
+    console.log(`# ${label}, start ${start ?? 'automatic'} (used: ${used}): capture of ${count} ${cam.width}×${cam.height} shots ${captureS.toFixed(1)} s, finish → stitched ${stitchS.toFixed(1)} s; rotation RMS ${e.rms.toFixed(4)}° (max ${e.max.toFixed(4)}°) over ${e.n} pairs; field of view found ${fov.toFixed(2)}° (drawn ${cam.hfov}°); verdict ${cams.verdict?.status}${(cams.verdict?.reasons ?? []).map((r) => ` — ${r.message}`).join('')}`);
     assert.ok(e.rms < 0.05, `rotation RMS ${e.rms}° against the views drawn`);
     // the sphere's heading and horizon are the phone's, however the photos were placed
     const g = gaugeOff(cams, truth);
@@ -569,8 +571,9 @@ describe('capture in the page (headless Chromium)', { skip: HAS_PKG ? false : 'p
       const targets = await page.evaluate(() => window.spheremosaic.capture.targets());
       console.log(`# field of view: typed ${fov.typed}°, measured ${fov.measured.toFixed(2)}° by the live stitch of ${(await page.evaluate(() => window.spheremosaic.capture.live().shots))} shots (drawn 60°); ${planned(50)} dots for 50°, now ${targets.length} (${targets.filter((t) => t.done).length} done)`);
       assert.ok(Math.abs(fov.measured - CAM.hfov) < 1.5, `measured ${fov.measured}°`);
-      assert.equal(fov.planned, fov.measured, 'the dots planned again for the field of view measured');
-      assert.equal(targets.length, planned(fov.measured));
+      // (planned again once it differed by more than 5 %; a later, closer measure keeps the plan)
+      assert.ok(Math.abs(fov.planned / fov.measured - 1) <= 0.05 && Math.abs(fov.planned - 50) > 5, `the dots planned again for the field of view measured: ${JSON.stringify(fov)}`);
+      assert.equal(targets.length, planned(fov.planned));
       assert.ok(targets.length < planned(50), 'fewer dots for the wider view');
       assert.ok(targets.some((t) => t.done), 'a dot where a shot was taken is done');
       assert.match(await page.locator('.capture-count').textContent(), /field of view 6\d°/);
