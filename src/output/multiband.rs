@@ -132,6 +132,28 @@ impl Win {
     }
 }
 
+/// Fills the pixels of weight 0 in `d` (RGBA, weight in A) with the mean colour of the others,
+/// weight 1, and returns that fill (the coarsest level of a photo's pyramid).
+fn fill_holes_with_mean(d: &mut [[f32; 4]]) -> [f32; 4] {
+    let (mut m, mut c) = ([0.0f64; 3], 0.0f64);
+    for p in d.iter() {
+        if p[3] > 0.0 {
+            for k in 0..3 {
+                m[k] += p[k] as f64;
+            }
+            c += 1.0;
+        }
+    }
+    let mean = m.map(|v| (v / c.max(1.0)) as f32);
+    let fill = [mean[0], mean[1], mean[2], 1.0];
+    for p in d.iter_mut() {
+        if p[3] == 0.0 {
+            *p = fill;
+        }
+    }
+    fill
+}
+
 /// Data over a [`Win`]; pixels outside it have the value `outside`.
 pub(super) struct WinBuf<const N: usize> {
     pub(super) win: Win,
@@ -226,23 +248,7 @@ impl WinBuf<4> {
     /// Fills the holes (weight 0) and the outside with the mean colour of the rest (the
     /// coarsest level of a photo's pyramid).
     pub(super) fn fill_with_mean(&mut self) {
-        let (mut m, mut c) = ([0.0f64; 3], 0.0f64);
-        for p in &self.d {
-            if p[3] > 0.0 {
-                for k in 0..3 {
-                    m[k] += p[k] as f64;
-                }
-                c += 1.0;
-            }
-        }
-        let mean = m.map(|v| (v / c.max(1.0)) as f32);
-        let fill = [mean[0], mean[1], mean[2], 1.0];
-        for p in self.d.iter_mut() {
-            if p[3] == 0.0 {
-                *p = fill;
-            }
-        }
-        self.outside = fill;
+        self.outside = fill_holes_with_mean(&mut self.d);
     }
 
     /// Bilinear value of this (coarser) level at the centre of pixel `(x, y)` of a `w × h` level.
@@ -926,24 +932,7 @@ mod tests {
                 }
             }
             // Fill holes coarse to fine: the coarsest by the mean colour, others from the level above.
-            {
-                let top = &mut gp[levels];
-                let (mut m, mut c) = ([0.0f64; 3], 0.0f64);
-                for p in &top.d {
-                    if p[3] > 0.0 {
-                        for k in 0..3 {
-                            m[k] += p[k] as f64;
-                        }
-                        c += 1.0;
-                    }
-                }
-                let mean = m.map(|v| (v / c.max(1.0)) as f32);
-                for p in top.d.iter_mut() {
-                    if p[3] == 0.0 {
-                        *p = [mean[0], mean[1], mean[2], 1.0];
-                    }
-                }
-            }
+            fill_holes_with_mean(&mut gp[levels].d);
             for l in (0..levels).rev() {
                 let (coarse, fine) = {
                     let (a, b) = gp.split_at_mut(l + 1);
